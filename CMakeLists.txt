@@ -1,0 +1,49 @@
+cmake_minimum_required(VERSION 3.25)
+project(gaitflow VERSION 0.1.0 LANGUAGES C CXX)
+
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+
+option(GAITFLOW_BUILD_TESTS "Build the test suite" ON)
+option(GAITFLOW_BUILD_BENCH "Build the benchmarks in bench/" OFF)
+option(GAITFLOW_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
+
+find_package(TBB REQUIRED COMPONENTS tbb)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(CLI11 REQUIRED)
+find_package(GSL REQUIRED)
+
+# Warnings for our own targets only (users of the library do not inherit them).
+add_library(gaitflow_warnings INTERFACE)
+target_compile_options(gaitflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+  -Wno-sign-conversion)
+add_library(gaitflow_arch INTERFACE)
+if(GAITFLOW_NATIVE)
+  target_compile_options(gaitflow_arch INTERFACE -march=native)
+endif()
+
+# Version and git sha for the store's `producer` attribute.
+execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+  OUTPUT_VARIABLE GAITFLOW_GIT_SHA OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+if(NOT GAITFLOW_GIT_SHA)
+  set(GAITFLOW_GIT_SHA "unknown")
+endif()
+
+add_subdirectory(engine)
+add_subdirectory(nodes)
+add_subdirectory(pipelines)
+
+if(GAITFLOW_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GAITFLOW_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,6 @@
+file(GLOB GAITFLOW_BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${GAITFLOW_BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_warnings gaitflow_arch)
+endforeach()

@@ -1,0 +1,11 @@
+configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/gaitflow/version.hpp @ONLY)
+file(GLOB GAITFLOW_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+add_library(gaitflow_engine ${GAITFLOW_ENGINE_SOURCES})
+add_library(gaitflow::engine ALIAS gaitflow_engine)
+target_include_directories(gaitflow_engine PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
+target_include_directories(gaitflow_engine SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
+target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES}
+  PRIVATE gaitflow_warnings gaitflow_arch)
+target_compile_definitions(gaitflow_engine PUBLIC ${HDF5_C_DEFINITIONS})

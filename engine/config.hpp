@@ -1,0 +1,31 @@
+#pragma once
+// Configuration shared by the commands: where the CMU data is, which trials make a set.
+#include <string>
+#include <vector>
+
+#include "engine/messages.hpp"
+
+namespace gaitflow {
+
+/// Data directory: `cli_value` if non-empty, else $GAITFLOW_DATA, else `data/cmu` under the
+/// current directory, else `../shared/data/cmu`. Throws UsageError naming every place tried
+/// when none holds an `asfamc/` (or `bvh/`, `c3d/`) folder.
+std::string resolve_data_dir(const std::string& cli_value);
+
+/// The paper's training set (SPEC §0): 67 trial ids "SS_TT".
+const std::vector<std::string>& paper_trials();
+
+/// Trial ids for a `--trials` value: "paper", "all" (every trial found in `data_dir`) or a comma
+/// list of SS_TT ids. Throws UsageError on a malformed id.
+std::vector<std::string> select_trials(const std::string& value, const std::string& data_dir);
+
+/// The files for trial `id` in `data_dir` (layout of SOURCES.md: asfamc/SS/SS.asf + SS_TT.amc,
+/// bvh/SS/SS_TT.bvh, c3d/SS/SS_TT.c3d). Format::Auto prefers AMC, then BVH, then C3D.
+/// Throws DataError when no file of the requested format exists.
+TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Format format);
+
+/// A trial given as a path to a file (query mode): format from the extension unless `format`
+/// says otherwise; AMC takes the ASF beside it (SS.asf from "SS_TT.amc", else the only .asf).
+TrialSpec trial_from_path(const std::string& path, Format format);
+
+}  // namespace gaitflow

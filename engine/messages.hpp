@@ -1,0 +1,69 @@
+#pragma once
+// Message types that travel between flow-graph nodes. Large payloads travel as
+// std::shared_ptr<const T>.
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace gaitflow {
+
+inline constexpr int kJoints = 15;   ///< SPEC §1 body model
+inline constexpr int kLimbs = 12;
+inline constexpr int kPostureDim = 3 * kLimbs;  ///< 36 direction cosines
+
+/// Row-major matrix, the layout of every dataset in the store.
+using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+/// Joint positions of one trial: frames x (15 joints * 3 coords), metres, in a Y-up world
+/// (CMU convention; C3D's Z-up lab frame is rotated into it). Joint j (0-based, SPEC number j+1)
+/// of frame t is columns 3j..3j+2 of row t.
+struct Joints {
+  RowMatrix xyz;  // [T, 45]
+  double fps = 120.0;
+  int frames() const { return static_cast<int>(xyz.rows()); }
+  Eigen::Vector3d at(int frame, int joint) const {
+    return xyz.row(frame).segment<3>(3 * joint).transpose();
+  }
+};
+
+enum class Format { Auto, Amc, Bvh, C3d };
+const char* format_name(Format f);
+Format parse_format(const std::string& s);  // throws UsageError
+
+enum class PostureFrame { Heading, World };
+
+/// A trial to ingest: id "SS_TT", subject SS, and the files to read it from.
+struct TrialSpec {
+  std::string id;        // "07_01"
+  int subject = 0;       // 7
+  std::string path;      // motion file (.amc/.bvh/.c3d)
+  std::string skeleton;  // .asf for AMC, empty otherwise
+  Format format = Format::Auto;
+};
+
+/// One detected walking cycle: frames [start, stop) of its trial; `stop` closes the period.
+struct Cycle {
+  std::int64_t start = 0, stop = 0;
+};
+
+struct DiscardedCycle {
+  std::int64_t start = 0, stop = 0;
+  std::string reason;
+};
+
+/// Everything ingest produces for one trial.
+struct TrialResult {
+  std::size_t index = 0;  ///< position in the trial list (restores order before the writer)
+  TrialSpec spec;
+  Joints joints;
+  std::vector<Cycle> cycles;
+  std::vector<DiscardedCycle> discarded;
+  /// Per kept cycle: (stop - start) postures of frames [start, stop), then one more row: the
+  /// closing posture at frame `stop`, in the same frame of reference (needed by resampling).
+  std::vector<RowMatrix> postures;
+};
+
+}  // namespace gaitflow

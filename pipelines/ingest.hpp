@@ -1,0 +1,30 @@
+#pragma once
+// The ingest pipeline: trials -> joints -> cycles -> postures -> store.
+#include <string>
+#include <vector>
+
+#include "engine/messages.hpp"
+
+namespace gaitflow {
+
+struct IngestOptions {
+  std::string store;                 ///< output HDF5 file
+  std::string data_dir;              ///< resolved CMU data directory
+  std::vector<TrialSpec> trials;     ///< in the order they are written
+  PostureFrame frame = PostureFrame::Heading;
+  int threads = 0;                   ///< 0: all cores
+};
+
+struct IngestSummary {
+  std::size_t trials = 0, cycles = 0, discarded = 0, postures = 0;
+  double seconds = 0;
+};
+
+/// Loads one trial: parse, joints, cycles, postures (no store I/O). Throws InputError.
+TrialResult process_trial(const TrialSpec& spec, PostureFrame frame);
+
+/// Parses and processes every trial in parallel (oneTBB flow graph) and writes the store
+/// atomically from one serial writer in trial-list order.
+IngestSummary run_ingest(const IngestOptions& opt);
+
+}  // namespace gaitflow
