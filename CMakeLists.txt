@@ -23,7 +23,9 @@ find_package(GSL REQUIRED)
 # Warnings for our own targets only (users of the library do not inherit them).
 add_library(gaitflow_warnings INTERFACE)
 target_compile_options(gaitflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
-  -Wno-sign-conversion)
+  -Wno-sign-conversion
+  # g++ 12 false positives inside Eigen's AVX-512 intrinsics (avx512fintrin.h)
+  $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 add_library(gaitflow_arch INTERFACE)
 if(GAITFLOW_NATIVE)
   target_compile_options(gaitflow_arch INTERFACE -march=native)

@@ -1,1 +1,3 @@
-int main(){return 0;}
+#include "pipelines/cli.hpp"
+
+int main(int argc, char** argv) { return gaitflow::cli::main(argc, argv); }

@@ -1,0 +1,235 @@
+#pragma once
+// The HDF5 store: a thin, checked wrapper of the HDF5 C API.
+//
+// Every dataset, model and result of gaitflow lives in one HDF5 file, written so that h5py
+// users can read it (see shared/STYLE.md):
+//   * the root carries `schema = "gaitflow"`, `schema_version = 1` (int64) and `producer`;
+//   * datasets are row-major with the shape given by the caller (h5py sees the same shape);
+//     float64 / int32 / int64 are stored little-endian, strings as variable-length UTF-8;
+//   * datasets larger than 64 KiB are chunked and compressed (shuffle + deflate level 4), small
+//     ones are contiguous;
+//   * object modification times are not recorded and the library-version bounds are fixed,
+//     so the same content written twice gives byte-identical files.
+//
+// Every HDF5 call is checked; a failure throws StoreError (exit code 4) whose message names
+// the file and the object, e.g. "store.h5: /cycles/start: cannot open dataset". HDF5's own
+// error-stack printing is silenced process-wide the first time a store is opened.
+//
+// Writes are atomic: a StoreWriter writes to `<path>.tmp.<pid>` (a copy of the existing store,
+// if any) and commit() renames it over `path`; without commit() the temp file is deleted and
+// the target is left untouched.
+//
+// Thread safety: libhdf5 (serial build) is NOT thread-safe, not even across different files.
+// One serial place (one flow-graph node, or code under one mutex) must do all store I/O; none
+// of these classes may be used concurrently with any other HDF5 use in the process.
+#include <hdf5.h>
+
+#include <cstdint>
+#include <string>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#include "engine/messages.hpp"
+
+namespace gaitflow {
+
+inline constexpr const char* kStoreSchema = "gaitflow";  ///< root attribute `schema`
+inline constexpr std::int64_t kStoreSchemaVersion = 1;   ///< newest `schema_version` we read
+
+/// Datasets larger than this many bytes are chunked and compressed.
+inline constexpr std::size_t kStoreChunkThreshold = 64 * 1024;
+
+/// Owns one HDF5 identifier and closes it with the matching H5?close (move-only).
+class Handle {
+ public:
+  using Closer = herr_t (*)(hid_t);
+
+  Handle() noexcept = default;
+  /// Takes ownership of `id` (which must be valid), to be closed with `closer`.
+  Handle(hid_t id, Closer closer) noexcept : id_(id), closer_(closer) {}
+  ~Handle() { (void)close(); }
+
+  Handle(Handle&& o) noexcept : id_(o.id_), closer_(o.closer_) { o.id_ = H5I_INVALID_HID; }
+  Handle& operator=(Handle&& o) noexcept;
+  Handle(const Handle&) = delete;
+  Handle& operator=(const Handle&) = delete;
+
+  hid_t get() const noexcept { return id_; }
+  bool valid() const noexcept { return id_ >= 0; }
+  /// Closes now (no-op when empty); returns the H5?close status so callers that must know
+  /// (closing a file being written) can check it.
+  herr_t close() noexcept;
+
+ private:
+  hid_t id_ = H5I_INVALID_HID;
+  Closer closer_ = nullptr;
+};
+
+/// An n-dimensional array read from the store: row-major `data`, `shape` outermost first.
+/// A scalar dataset has an empty shape and one element.
+template <class T>
+struct Array {
+  std::vector<T> data;
+  std::vector<hsize_t> shape;
+};
+using ArrayD = Array<double>;
+using ArrayI32 = Array<std::int32_t>;
+using ArrayI64 = Array<std::int64_t>;
+
+class StoreWriter;
+
+/// An open store, read side. Object paths are absolute ("/cycles/start") or relative to the
+/// root ("cycles/start"); "/" is the root group. Not for concurrent use (see the top).
+class Store {
+ public:
+  /// Opens an existing store read-only. Throws StoreError when `path` is missing, is not an
+  /// HDF5 file, lacks `schema = "gaitflow"`, or has a schema_version newer than ours.
+  static Store open_read(const std::string& path);
+
+  Store(Store&&) noexcept = default;
+  Store& operator=(Store&&) noexcept = default;
+  // No slicing a writer into a reader (the writer owns a temp file and its cleanup).
+  Store(StoreWriter&&) = delete;
+  Store& operator=(StoreWriter&&) = delete;
+  ~Store() = default;
+
+  /// The path named in error messages (for a writer: the target, not the temp file).
+  const std::string& path() const noexcept { return path_; }
+
+  // --- structure ------------------------------------------------------------------------
+  /// True when an object (group or dataset) exists at `obj`; false also when a parent is
+  /// missing or is not a group.
+  bool exists(const std::string& obj) const;
+  bool is_group(const std::string& obj) const;
+  bool is_dataset(const std::string& obj) const;
+  /// Names of the members of group `group`, sorted (byte order).
+  std::vector<std::string> list(const std::string& group) const;
+  /// Shape of dataset `obj` (empty for a scalar).
+  std::vector<hsize_t> shape(const std::string& obj) const;
+
+  // --- datasets ---------------------------------------------------------------------------
+  // Each read checks the element type and rank and throws StoreError naming what was found.
+  /// A rank-2 float dataset as a row-major matrix.
+  RowMatrix read_matrix(const std::string& obj) const;
+  ArrayD read_f64(const std::string& obj) const;    ///< any float dataset, any rank
+  ArrayI32 read_i32(const std::string& obj) const;  ///< integer values that fit in int32
+  ArrayI64 read_i64(const std::string& obj) const;  ///< integer values that fit in int64
+  /// A rank-1 string dataset (variable- or fixed-length).
+  std::vector<std::string> read_strings(const std::string& obj) const;
+  std::int64_t read_scalar_i64(const std::string& obj) const;  ///< rank-0 integer dataset
+  double read_scalar_double(const std::string& obj) const;     ///< rank-0 float dataset
+
+  // --- attributes (on a group, a dataset or "/") ------------------------------------------
+  bool has_attr(const std::string& obj, const std::string& name) const;
+  std::vector<std::string> list_attrs(const std::string& obj) const;  ///< sorted
+  std::string read_attr_string(const std::string& obj, const std::string& name) const;
+  std::int64_t read_attr_i64(const std::string& obj, const std::string& name) const;
+  double read_attr_double(const std::string& obj, const std::string& name) const;
+
+ protected:
+  Store(Handle file, std::string display_path) noexcept
+      : file_(std::move(file)), path_(std::move(display_path)) {}
+  /// The file id; throws StoreError when the store has been closed (e.g. after commit()).
+  hid_t file() const;
+  /// Checks the root's schema attributes (throws StoreError).
+  void check_schema() const;
+
+  Handle file_;
+  std::string path_;
+};
+
+/// Atomic creation or update of a store.
+///
+/// Writes go to `<path>.tmp.<pid>` beside the target. In Mode::Update (the default), if the
+/// target exists (it must be a gaitflow store), the temp file starts as a byte copy of it, so a
+/// command that adds groups keeps the old content; Mode::Create starts from an empty store. commit() flushes, closes and renames the temp file over the target
+/// (atomic on POSIX). Destroying the writer without commit() (e.g. during exception unwinding)
+/// deletes the temp file and leaves any existing target untouched.
+///
+/// A dataset path that already exists is an error (remove() it first); missing parent groups
+/// are created. Attributes are replaced when they exist.
+class StoreWriter : public Store {
+ public:
+  /// What to do with an existing target.
+  enum class Mode {
+    /// Start from a copy of the existing store (which must pass the checks of open_read),
+    /// keeping its content and root attributes; start empty when there is none.
+    Update,
+    /// Start empty; commit() replaces the existing target, which must be a gaitflow store
+    /// (any schema_version), so a mistyped path cannot clobber some other file.
+    Create,
+  };
+
+  /// Starts writing `path`. A store started empty gets the root attributes schema,
+  /// schema_version and `producer` (e.g. "gaitflow 0.1.0 (abc123)"). Throws StoreError, and
+  /// leaves no temp file, when the existing target is refused (see Mode).
+  StoreWriter(const std::string& path, const std::string& producer, Mode mode = Mode::Update);
+  ~StoreWriter();
+  StoreWriter(StoreWriter&& o) noexcept;
+  StoreWriter& operator=(StoreWriter&&) = delete;
+  StoreWriter(const StoreWriter&) = delete;
+  StoreWriter& operator=(const StoreWriter&) = delete;
+
+  /// Flushes, closes and renames the temp file over the target. The writer is closed
+  /// afterwards (any further call throws StoreError). On failure the temp file is deleted.
+  void commit();
+  bool committed() const noexcept { return committed_; }
+  const std::string& temp_path() const noexcept { return temp_; }
+
+  // --- structure ------------------------------------------------------------------------
+  /// Creates group `obj` and any missing parents; an existing group is fine.
+  void create_group(const std::string& obj);
+  /// Deletes the link `obj` (group with all its members, or dataset), e.g. so a command can
+  /// replace a group it rewrites. Throws when `obj` does not exist. Note: HDF5 does not
+  /// reclaim the freed space in the file (h5repack would); for our sizes that is fine.
+  void remove(const std::string& obj);
+
+  // --- datasets ---------------------------------------------------------------------------
+  /// float64 [rows, cols].
+  void write(const std::string& obj, const RowMatrix& m);
+  /// Row-major `data` with any `shape` (e.g. {N, F, b}); the product of `shape` must equal
+  /// data.size(). An empty shape writes a scalar (data.size() == 1); a 0 in the shape writes
+  /// an empty dataset.
+  void write(const std::string& obj, const std::vector<double>& data, std::vector<hsize_t> shape);
+  void write(const std::string& obj, const std::vector<std::int32_t>& data,
+             std::vector<hsize_t> shape);
+  void write(const std::string& obj, const std::vector<std::int64_t>& data,
+             std::vector<hsize_t> shape);
+  /// One-dimensional [N] convenience forms.
+  void write(const std::string& obj, const std::vector<double>& data);
+  void write(const std::string& obj, const std::vector<std::int32_t>& data);
+  void write(const std::string& obj, const std::vector<std::int64_t>& data);
+  /// Variable-length UTF-8 strings [N] (no embedded NUL characters).
+  void write(const std::string& obj, const std::vector<std::string>& strings);
+  /// Rank-0 datasets.
+  void write_scalar(const std::string& obj, std::int64_t value);
+  void write_scalar(const std::string& obj, double value);
+  /// Any other integer (int, std::size_t, ...) is stored as int64.
+  template <class I>
+    requires(std::is_integral_v<I> && !std::is_same_v<I, bool> && !std::is_same_v<I, std::int64_t>)
+  void write_scalar(const std::string& obj, I value) {
+    write_scalar(obj, static_cast<std::int64_t>(value));
+  }
+
+  // --- attributes -------------------------------------------------------------------------
+  void set_attr(const std::string& obj, const std::string& name, const std::string& value);
+  void set_attr(const std::string& obj, const std::string& name, const char* value) {
+    set_attr(obj, name, std::string(value));
+  }
+  void set_attr(const std::string& obj, const std::string& name, std::int64_t value);
+  void set_attr(const std::string& obj, const std::string& name, double value);
+  /// Any other integer (int, std::size_t, ...) is stored as int64.
+  template <class I>
+    requires(std::is_integral_v<I> && !std::is_same_v<I, bool> && !std::is_same_v<I, std::int64_t>)
+  void set_attr(const std::string& obj, const std::string& name, I value) {
+    set_attr(obj, name, static_cast<std::int64_t>(value));
+  }
+
+ private:
+  std::string target_;     // final path
+  std::string temp_;       // "<target>.tmp.<pid>"; empty once moved from
+  bool committed_ = false;
+};
+
+}  // namespace gaitflow

@@ -1,0 +1,165 @@
+// SPEC §6–§7: all ordered-pair DSI distances, as a oneTBB flow graph (see allpairs.hpp).
+#include "nodes/allpairs.hpp"
+
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/flow_graph.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <string>
+
+#include "engine/errors.hpp"
+
+namespace gaitflow {
+
+namespace {
+
+/// Base cycles per block. One block lays out its other cycle once and runs this many kernels
+/// (~1 ms at F = 200, D = 100), small enough to balance, large enough to amortise the layout.
+constexpr int kBasesPerBlock = 32;
+
+/// A unit of work: other cycle m against base cycles [n0, n1).
+struct Block {
+  int m = 0;
+  int n0 = 0, n1 = 0;
+};
+
+void check_inputs(const RowMatrix& X, int F, int b, const DsiParams& params) {
+  validate(params, F);
+  if (b < 1) throw UsageError("all_pairs_distance: b must be >= 1 (b = " + std::to_string(b) + ")");
+  if (X.cols() != static_cast<Eigen::Index>(F) * b)
+    throw UsageError("all_pairs_distance: X has " + std::to_string(X.cols()) +
+                     " columns, expected F*b = " + std::to_string(F) + "*" + std::to_string(b));
+}
+
+/// Runs one block: column m of the result for rows [n0, n1), diagonal excluded (left 0).
+/// Returns the number of pairs computed.
+std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params,
+                      DsiWorkspace& ws, RowMatrix& out) {
+  ws.prepare_other(X.row(blk.m).data(), F, b, params);
+  std::size_t pairs = 0;
+  for (int n = blk.n0; n < blk.n1; ++n) {
+    if (n == blk.m) continue;
+    out(n, blk.m) = dsi_distance_prepared(X.row(n).data(), params, ws);
+    ++pairs;
+  }
+  return pairs;
+}
+
+/// input_node body: emits the blocks column by column (m), then stops.
+class BlockSource {
+ public:
+  explicit BlockSource(int N) : N_(N) {}
+  Block operator()(tbb::flow_control& fc) {
+    if (m_ >= N_) {
+      fc.stop();
+      return {};
+    }
+    Block blk{m_, n0_, std::min(N_, n0_ + kBasesPerBlock)};
+    n0_ = blk.n1;
+    if (n0_ >= N_) {
+      n0_ = 0;
+      ++m_;
+    }
+    return blk;
+  }
+
+ private:
+  int N_;
+  int m_ = 0, n0_ = 0;
+};
+
+/// function_node body: one block with this thread's workspace. Writes distinct cells of `out`.
+class ComputeBlock {
+ public:
+  ComputeBlock(const RowMatrix& X, int F, int b, const DsiParams& params,
+               tbb::enumerable_thread_specific<DsiWorkspace>& workspaces, RowMatrix& out)
+      : X_(&X), F_(F), b_(b), params_(params), workspaces_(&workspaces), out_(&out) {}
+  std::size_t operator()(const Block& blk) const {
+    return run_block(blk, *X_, F_, b_, params_, workspaces_->local(), *out_);
+  }
+
+ private:
+  const RowMatrix* X_;
+  int F_, b_;
+  DsiParams params_;
+  tbb::enumerable_thread_specific<DsiWorkspace>* workspaces_;
+  RowMatrix* out_;
+};
+
+/// Serial node body: accumulates finished pairs, reports progress, releases the limiter.
+class ReportProgress {
+ public:
+  ReportProgress(std::size_t total, const AllPairsProgress& progress, std::size_t& done)
+      : total_(total), progress_(&progress), done_(&done) {}
+  tbb::flow::continue_msg operator()(std::size_t pairs) const {
+    *done_ += pairs;
+    if (*progress_) (*progress_)(*done_, total_);
+    return {};
+  }
+
+ private:
+  std::size_t total_;
+  const AllPairsProgress* progress_;
+  std::size_t* done_;  // touched by this serial node only
+};
+
+/// Builds and runs the graph in the calling arena.
+void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in_flight,
+               const AllPairsProgress& progress, RowMatrix& out) {
+  const int N = static_cast<int>(X.rows());
+  const std::size_t total = static_cast<std::size_t>(N) * static_cast<std::size_t>(N - 1);
+  std::size_t done = 0;
+  tbb::enumerable_thread_specific<DsiWorkspace> workspaces;
+
+  tbb::flow::graph g;  // declared before its nodes: destroyed after them
+  tbb::flow::input_node<Block> source(g, BlockSource(N));
+  tbb::flow::limiter_node<Block> limiter(g, static_cast<std::size_t>(in_flight));
+  tbb::flow::function_node<Block, std::size_t> compute(
+      g, tbb::flow::unlimited, ComputeBlock(X, F, b, params, workspaces, out));
+  tbb::flow::function_node<std::size_t, tbb::flow::continue_msg> report(
+      g, tbb::flow::serial, ReportProgress(total, progress, done));
+
+  tbb::flow::make_edge(source, limiter);
+  tbb::flow::make_edge(limiter, compute);
+  tbb::flow::make_edge(compute, report);
+  tbb::flow::make_edge(report, limiter.decrementer());
+  source.activate();
+  g.wait_for_all();
+}
+
+}  // namespace
+
+RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
+                             int threads, const AllPairsProgress& progress) {
+  check_inputs(X, F, b, params);
+  if (threads < 0)
+    throw UsageError("all_pairs_distance: threads must be >= 0 (threads = " +
+                     std::to_string(threads) + ")");
+  const Eigen::Index N = X.rows();
+  RowMatrix out = RowMatrix::Zero(N, N);
+  if (N < 2) {
+    if (progress) progress(0, 0);
+    return out;
+  }
+  if (threads == 0) {
+    const int in_flight = 2 * tbb::this_task_arena::max_concurrency();
+    run_graph(X, F, b, params, in_flight, progress, out);
+  } else {
+    tbb::task_arena arena(threads);
+    // The graph is built inside execute(), so it attaches to (and runs in) this arena.
+    arena.execute([&] { run_graph(X, F, b, params, 2 * threads, progress, out); });
+  }
+  return out;
+}
+
+RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params) {
+  check_inputs(X, F, b, params);
+  const int N = static_cast<int>(X.rows());
+  RowMatrix out = RowMatrix::Zero(N, N);
+  DsiWorkspace ws;
+  for (int m = 0; m < N; ++m) run_block(Block{m, 0, N}, X, F, b, params, ws, out);
+  return out;
+}
+
+}  // namespace gaitflow

@@ -1,0 +1,35 @@
+#pragma once
+// SPEC §6–§7: the synchronisation distance D_{n,m} of every ordered pair of a set of cycles.
+#include <cstddef>
+#include <functional>
+
+#include "engine/messages.hpp"
+#include "nodes/dsi.hpp"
+
+namespace gaitflow {
+
+/// Progress of all_pairs_distance: `done` of `total` ordered pairs (n != m) finished. Called
+/// from a serial flow-graph node, so never concurrently; the last call has done == total.
+using AllPairsProgress = std::function<void(std::size_t done, std::size_t total)>;
+
+/// out(n, m) = D_{n,m} (n = base cycle, m = the cycle synchronised onto it), out(n, n) = 0.
+/// X: N x (F*b), row i = cycle i, F samples of b values (row-major, as dsi.hpp expects).
+/// Not symmetric in general, so all N(N-1) ordered pairs are computed.
+///
+/// Runs as a oneTBB flow graph: an input_node emits blocks (one other cycle m, up to 32 base
+/// cycles n), a limiter_node keeps at most 2 x threads blocks in flight, a function_node
+/// (unlimited concurrency, bounded by the limiter) lays x_m out once and runs the DSI kernel
+/// against each base with a thread-local workspace, and a serial node reports progress and
+/// releases the limiter. Memory: O(threads · b · (F + 2D)) scratch + the N x N result.
+/// Each cell is written by exactly one task with the same deterministic kernel, so the result
+/// is bitwise identical for every thread count and equal to all_pairs_distance_serial().
+///
+/// threads: worker threads (a task_arena of that size); 0 = the current arena's concurrency.
+/// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
+RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
+                             int threads = 0, const AllPairsProgress& progress = {});
+
+/// The same matrix from a plain serial loop (tests, and a baseline for the benchmark).
+RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params);
+
+}  // namespace gaitflow

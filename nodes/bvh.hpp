@@ -1,0 +1,38 @@
+#pragma once
+// BVH motion files of the cgspeed / B. Hahne "cmuconvert" MotionBuilder-friendly release of the
+// CMU database (ROOT Hips, LHipJoint, LeftUpLeg, ...; 31 joints, 96 channels, 120 fps).
+//
+// What load_bvh() does (SPEC §0, §1):
+//  - parses HIERARCHY (ROOT / JOINT / End Site, OFFSET, CHANNELS with any order of the six
+//    X/Y/Z position/rotation channels) and MOTION (Frames:, Frame Time:, one row per frame);
+//  - forward kinematics per standard BVH: a joint's local transform is
+//    translate(OFFSET + position channels) * R_1 * R_2 * R_3, the rotations (degrees) multiplied
+//    in the order the CHANNELS line lists them (intrinsic; "Zrotation Yrotation Xrotation" gives
+//    Rz * Ry * Rx); world = parent world * local;
+//  - drops frame 1, the T-pose cgspeed adds, so frame t matches AMC/C3D frame t;
+//  - scales lengths to metres like the CMU ASF/AMC they were converted from (`:units length
+//    0.45`): metres = value / 0.45 * 0.0254; the axes are kept (Y up, as the CMU world);
+//  - maps joints (a joint is the origin of the named BVH joint = the start of that bone):
+//    LeftUpLeg -> left hip, RightUpLeg -> right hip, LeftLeg/RightLeg -> knees,
+//    LeftFoot/RightFoot -> ankles, LeftArm/RightArm -> shoulders, LeftForeArm/RightForeArm ->
+//    elbows, LeftHand/RightHand -> wrists, head = the End Site of Head; pelvis and neck via
+//    complete_derived_joints().
+//
+// The Daz-friendly cgspeed variant (ROOT hip, abdomen, chest, lThigh, lShin, ...) is rejected
+// with an InputError that says so: it is retargeted onto a generic Daz figure (bone lengths are
+// the figure's, not the subject's; e.g. subject 16's femur is 0.397 m in its ASF but lThigh is
+// 36.8 cm and lShin 45.1 cm vs the ASF tibia's 0.439 m), so use the AMC of the same trial.
+//
+// Every malformed input throws InputError(file, "line N", what); counts are checked against the
+// file size before anything is allocated for them.
+#include <string>
+
+#include "engine/messages.hpp"
+
+namespace gaitflow {
+
+/// Loads a cgspeed MotionBuilder-friendly BVH file as SPEC §1 joints (metres, Y up), without
+/// its first (T-pose) frame. Throws InputError for any malformed or unsupported file.
+Joints load_bvh(const std::string& path);
+
+}  // namespace gaitflow

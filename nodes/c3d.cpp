@@ -1,0 +1,453 @@
+// C3D reader; see c3d.hpp for the format subset and the conventions.
+#include "nodes/c3d.hpp"
+
+#include <algorithm>
+#include <array>
+#include <bit>
+#include <cctype>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <limits>
+#include <optional>
+#include <string_view>
+#include <vector>
+
+#include "engine/errors.hpp"
+#include "nodes/body_model.hpp"
+
+namespace gaitflow {
+namespace {
+
+constexpr std::size_t kBlock = 512;  ///< C3D block size (header, parameters, data start)
+
+enum class Processor : std::uint8_t { Intel = 84, Dec = 85, Mips = 86 };
+
+/// One parameter record: where its data lie in the file (nothing is copied).
+struct Param {
+  std::string group, name;  ///< upper case
+  int type = 0;             ///< -1 char, 1 byte, 2 int16, 4 float
+  std::vector<std::size_t> dims;
+  std::size_t offset = 0;   ///< file offset of the data
+  std::size_t count = 0;    ///< number of elements (product of dims; 1 for a scalar)
+};
+
+std::string upper(std::string_view s) {
+  std::string u(s);
+  for (char& c : u) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return u;
+}
+
+std::string_view trim(std::string_view s) {
+  const auto keep = [](char c) { return c != ' ' && c != '\0' && c != '\t' && c != '\r' && c != '\n'; };
+  while (!s.empty() && !keep(s.front())) s.remove_prefix(1);
+  while (!s.empty() && !keep(s.back())) s.remove_suffix(1);
+  return s;
+}
+
+std::string read_whole_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary | std::ios::ate);
+  if (!in) throw InputError(path, "", "cannot open file");
+  const std::streamoff size = in.tellg();
+  if (size < 0) throw InputError(path, "", "cannot determine the file size");
+  std::string bytes(static_cast<std::size_t>(size), '\0');
+  in.seekg(0);
+  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)))
+    throw InputError(path, "", "cannot read file");
+  return bytes;
+}
+
+/// Markers the body model needs (SPEC §1), in the order of kMarkerNames.
+enum Marker : int {
+  LFHD, RFHD, LSHO, RSHO, LELB, RELB, LWRA, LWRB, RWRA, RWRB,
+  LFWT, LBWT, RFWT, RBWT, LKNE, RKNE, LANK, RANK, kMarkers
+};
+constexpr std::array<std::string_view, kMarkers> kMarkerNames{
+    "LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB", "LWRA", "LWRB", "RWRA",
+    "RWRB", "LFWT", "LBWT", "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
+
+/// Joint = mean of markers a and b (a == b: the marker itself).
+struct JointFromMarkers {
+  int joint;
+  Marker a, b;
+};
+constexpr std::array<JointFromMarkers, 13> kJointMarkers{{
+    {joint::Head, LFHD, RFHD},
+    {joint::LShoulder, LSHO, LSHO},
+    {joint::RShoulder, RSHO, RSHO},
+    {joint::LElbow, LELB, LELB},
+    {joint::RElbow, RELB, RELB},
+    {joint::LWrist, LWRA, LWRB},
+    {joint::RWrist, RWRA, RWRB},
+    {joint::LHip, LFWT, LBWT},
+    {joint::RHip, RFWT, RBWT},
+    {joint::LKnee, LKNE, LKNE},
+    {joint::RKnee, RKNE, RKNE},
+    {joint::LAnkle, LANK, LANK},
+    {joint::RAnkle, RANK, RANK},
+}};
+
+class C3dReader {
+ public:
+  C3dReader(const std::string& path, std::string_view bytes) : path_(path), bytes_(bytes) {}
+
+  Joints read() {
+    read_header_and_preamble();
+    read_parameters();
+    return read_points();
+  }
+
+ private:
+  [[noreturn]] void fail(std::size_t offset, const std::string& what) const {
+    throw InputError(path_, "byte " + std::to_string(offset), what);
+  }
+
+  // ---- bounds-checked primitive reads in the file's processor format ---------------------
+
+  void need(std::size_t offset, std::size_t n, std::string_view what) const {
+    if (offset > bytes_.size() || n > bytes_.size() - offset)
+      fail(offset, std::string(what) + " runs past the end of the file (" +
+                       std::to_string(bytes_.size()) + " bytes)");
+  }
+  std::uint8_t u8(std::size_t off) const {
+    need(off, 1, "a byte");
+    return static_cast<std::uint8_t>(bytes_[off]);
+  }
+  std::int8_t i8(std::size_t off) const { return static_cast<std::int8_t>(u8(off)); }
+  std::uint16_t u16(std::size_t off) const {
+    need(off, 2, "a 16-bit word");
+    const auto b0 = static_cast<std::uint16_t>(static_cast<std::uint8_t>(bytes_[off]));
+    const auto b1 = static_cast<std::uint16_t>(static_cast<std::uint8_t>(bytes_[off + 1]));
+    return proc_ == Processor::Mips ? static_cast<std::uint16_t>((b0 << 8) | b1)
+                                    : static_cast<std::uint16_t>((b1 << 8) | b0);
+  }
+  std::int16_t i16(std::size_t off) const { return static_cast<std::int16_t>(u16(off)); }
+  /// 32-bit float: IEEE little-endian (Intel), IEEE big-endian (MIPS) or VAX F (DEC).
+  double f32(std::size_t off) const {
+    need(off, 4, "a 32-bit float");
+    std::array<std::uint32_t, 4> b{};
+    for (std::size_t k = 0; k < 4; ++k) b[k] = static_cast<std::uint8_t>(bytes_[off + k]);
+    switch (proc_) {
+      case Processor::Intel:
+        return std::bit_cast<float>(b[0] | b[1] << 8 | b[2] << 16 | b[3] << 24);
+      case Processor::Mips:
+        return std::bit_cast<float>(b[3] | b[2] << 8 | b[1] << 16 | b[0] << 24);
+      case Processor::Dec: {
+        // VAX F: two little-endian 16-bit words, the first holding sign, 8-bit exponent
+        // (bias 128) and the top 7 fraction bits; value = 0.1fff... * 2^(e - 128).
+        const std::uint32_t w = (b[1] << 24) | (b[0] << 16) | (b[3] << 8) | b[2];
+        const auto e = static_cast<int>((w >> 23) & 0xffu);
+        const bool negative = (w >> 31) != 0;
+        if (e == 0) return negative ? std::numeric_limits<double>::quiet_NaN() : 0.0;  // reserved operand / 0
+        const double mant = 1.0 + static_cast<double>(w & 0x7fffffu) / 8388608.0;
+        const double v = std::ldexp(mant, e - 129);
+        return negative ? -v : v;
+      }
+    }
+    return 0;  // unreachable
+  }
+
+  // ---- header ----------------------------------------------------------------------------
+
+  void read_header_and_preamble() {
+    if (bytes_.empty()) fail(0, "empty file");
+    if (bytes_.size() < kBlock)
+      fail(bytes_.size(), "file ends after " + std::to_string(bytes_.size()) +
+                              " bytes, inside the 512-byte C3D header");
+    if (u8(1) != 0x50)
+      fail(1, "not a C3D file: header byte 1 is " + std::to_string(u8(1)) + ", expected 80 (0x50)");
+    const std::size_t pblock = u8(0);
+    if (pblock < 2) fail(0, "parameter section block " + std::to_string(pblock) + " is invalid");
+    param_start_ = (pblock - 1) * kBlock;
+    need(param_start_, 4, "the parameter section (block " + std::to_string(pblock) + ")");
+    const std::size_t nblocks = u8(param_start_ + 2);
+    const std::uint8_t proc = u8(param_start_ + 3);
+    if (proc == 84) proc_ = Processor::Intel;
+    else if (proc == 85) proc_ = Processor::Dec;
+    else if (proc == 86) proc_ = Processor::Mips;
+    else
+      fail(param_start_ + 3, "unknown processor type " + std::to_string(proc) +
+                                 " (84 Intel, 85 DEC, 86 MIPS)");
+    if (nblocks == 0) fail(param_start_ + 2, "the parameter section declares 0 blocks");
+    param_end_ = param_start_ + nblocks * kBlock;
+    if (param_end_ > bytes_.size())
+      fail(param_start_ + 2, "the parameter section (" + std::to_string(nblocks) +
+                                 " blocks, bytes " + std::to_string(param_start_) + ".." +
+                                 std::to_string(param_end_) + ") runs past the end of the file (" +
+                                 std::to_string(bytes_.size()) + " bytes)");
+
+    hdr_points_ = u16(2);
+    hdr_analog_ = u16(4);
+    hdr_first_ = u16(6);
+    hdr_last_ = u16(8);
+    hdr_scale_ = f32(12);
+    hdr_data_start_ = u16(16);
+    hdr_rate_ = f32(20);
+  }
+
+  // ---- parameter section -----------------------------------------------------------------
+
+  void read_parameters() {
+    std::vector<std::pair<int, std::string>> groups;  // id, name
+    struct Pending {
+      int group;
+      Param p;
+    };
+    std::vector<Pending> pending;
+    std::size_t pos = param_start_ + 4;
+    // Each record starts with: int8 name length (negative = locked), int8 id (negative =
+    // group, positive = parameter of that group), the name, int16 offset from that offset
+    // field to the next record (0 = last record).
+    while (pos + 2 <= param_end_) {
+      const int name_len = std::abs(static_cast<int>(i8(pos)));
+      const int id = i8(pos + 1);
+      if (name_len == 0 || id == 0) break;  // end of the records
+      const std::size_t name_at = pos + 2;
+      const std::size_t link_at = name_at + static_cast<std::size_t>(name_len);
+      if (link_at + 2 > param_end_) fail(pos, "parameter record runs past the parameter section");
+      const std::string name = upper(trim(bytes_.substr(name_at, static_cast<std::size_t>(name_len))));
+      const int link = i16(link_at);
+      if (link < 0) fail(link_at, "negative offset to the next parameter record");
+      const std::size_t next = link == 0 ? param_end_ : link_at + static_cast<std::size_t>(link);
+      if (next > param_end_) fail(link_at, "parameter record " + name + " points past the parameter section");
+      std::size_t at = link_at + 2;
+
+      if (id < 0) {
+        groups.emplace_back(-id, name);
+      } else {
+        Param p;
+        p.name = name;
+        if (at + 2 > param_end_) fail(at, "parameter " + name + " runs past the parameter section");
+        p.type = i8(at);
+        if (p.type != -1 && p.type != 1 && p.type != 2 && p.type != 4)
+          fail(at, "parameter " + name + " has invalid data type " + std::to_string(p.type));
+        const std::size_t ndims = u8(at + 1);
+        if (ndims > 7) fail(at + 1, "parameter " + name + " has " + std::to_string(ndims) + " dimensions (at most 7)");
+        at += 2;
+        if (at + ndims > param_end_) fail(at, "parameter " + name + " runs past the parameter section");
+        p.count = 1;
+        for (std::size_t d = 0; d < ndims; ++d) {
+          p.dims.push_back(u8(at + d));
+          p.count *= p.dims.back();  // <= 255^7 < 2^56: no overflow
+        }
+        at += ndims;
+        p.offset = at;
+        const auto elem = static_cast<std::size_t>(std::abs(p.type));
+        if (p.count > (param_end_ - at) / elem)
+          fail(at, "parameter " + name + " data (" + std::to_string(p.count) +
+                       " elements) run past the parameter section");
+        pending.push_back({id, std::move(p)});
+      }
+      if (link == 0) break;
+      pos = next;  // strictly increases (link >= 1, after the name): the loop terminates
+    }
+    for (Pending& q : pending) {
+      for (const auto& [gid, gname] : groups)
+        if (gid == q.group) q.p.group = gname;
+      params_.push_back(std::move(q.p));
+    }
+  }
+
+  const Param* find(std::string_view group, std::string_view name) const {
+    for (const Param& p : params_)
+      if (p.group == group && p.name == name) return &p;
+    return nullptr;
+  }
+
+  std::string where_param(const Param& p) const { return p.group + ":" + p.name; }
+
+  /// First element of a numeric parameter as a double.
+  std::optional<double> number(std::string_view group, std::string_view name) const {
+    const Param* p = find(group, name);
+    if (!p || p->count == 0 || p->type == -1) return std::nullopt;
+    switch (p->type) {
+      case 1: return static_cast<double>(u8(p->offset));
+      case 2: return static_cast<double>(i16(p->offset));
+      default: return f32(p->offset);
+    }
+  }
+  /// First element of an integer parameter, read as unsigned 16-bit (C3D counts are).
+  std::optional<std::size_t> count(std::string_view group, std::string_view name) const {
+    const Param* p = find(group, name);
+    if (!p || p->count == 0 || p->type == -1) return std::nullopt;
+    if (p->type == 1) return u8(p->offset);
+    if (p->type == 2) return u16(p->offset);
+    const double v = f32(p->offset);
+    if (!(v >= 0 && v <= 65535)) fail(p->offset, where_param(*p) + " is not a valid count");
+    return static_cast<std::size_t>(v);
+  }
+  /// A character parameter as strings: dims [len] = one string, [len, n, ...] = n... strings.
+  std::vector<std::string> strings(const Param& p) const {
+    std::vector<std::string> out;
+    if (p.type != -1) fail(p.offset, where_param(p) + " is not a character parameter");
+    if (p.dims.empty()) {
+      out.emplace_back(trim(bytes_.substr(p.offset, p.count)));
+      return out;
+    }
+    const std::size_t len = p.dims[0];
+    if (len == 0) return out;
+    const std::size_t n = p.count / len;
+    for (std::size_t k = 0; k < n; ++k) out.emplace_back(trim(bytes_.substr(p.offset + k * len, len)));
+    return out;
+  }
+
+  // ---- point data ------------------------------------------------------------------------
+
+  Joints read_points() {
+    // Layout: header words, checked against the POINT parameters where those exist.
+    const std::size_t points = hdr_points_;
+    if (const auto used = count("POINT", "USED"); used && *used != points)
+      fail(2, "header has " + std::to_string(points) + " points but POINT:USED is " + std::to_string(*used));
+    if (points == 0) fail(2, "the file has no 3D points");
+    double scale = hdr_scale_;
+    if (const auto s = number("POINT", "SCALE")) {
+      if ((*s < 0) != (scale < 0))
+        fail(12, "header scale " + std::to_string(scale) + " and POINT:SCALE " + std::to_string(*s) +
+                     " disagree on the data format (negative = float)");
+      scale = *s;
+    }
+    if (!std::isfinite(scale) || scale == 0) fail(12, "invalid scale factor " + std::to_string(scale));
+    std::size_t data_start = hdr_data_start_;
+    if (const auto ds = count("POINT", "DATA_START")) {
+      if (data_start == 0) data_start = *ds;
+      else if (*ds != data_start)
+        fail(16, "header data start block " + std::to_string(data_start) + " but POINT:DATA_START is " +
+                     std::to_string(*ds));
+    }
+    if (data_start < 2) fail(16, "invalid data start block " + std::to_string(data_start));
+    double rate = hdr_rate_;
+    if (const auto r = number("POINT", "RATE")) rate = *r;
+    if (!std::isfinite(rate) || rate <= 0) fail(20, "invalid frame rate " + std::to_string(rate));
+    if (hdr_last_ < hdr_first_)
+      fail(8, "last frame " + std::to_string(hdr_last_) + " is before the first frame " +
+                  std::to_string(hdr_first_));
+    const std::size_t frames = static_cast<std::size_t>(hdr_last_) - hdr_first_ + 1;
+
+    // Analog samples interleaved after each frame's points (skipped).
+    std::size_t analog = hdr_analog_;
+    if (analog == 0) {
+      const auto aused = count("ANALOG", "USED");
+      const auto arate = number("ANALOG", "RATE");
+      if (aused && *aused > 0 && arate && std::isfinite(*arate) && *arate > 0)
+        analog = *aused * static_cast<std::size_t>(std::max(1.0, std::round(*arate / rate)));
+    }
+
+    const double to_m = units_to_metres();
+    const bool z_up = read_up_axis();
+    const std::array<std::size_t, kMarkers> marker = find_markers(points);
+
+    const bool is_float = scale < 0;
+    const std::size_t word = is_float ? 4 : 2;
+    const std::size_t frame_bytes = (4 * points + analog) * word;  // < 2^20: no overflow
+    const std::size_t data_off = (data_start - 1) * kBlock;
+    const std::size_t available = bytes_.size() > data_off ? bytes_.size() - data_off : 0;
+    if (frames > available / frame_bytes)
+      fail(bytes_.size(), "point data truncated: " + std::to_string(frames) + " frames of " +
+                              std::to_string(points) + " points" +
+                              (analog ? " + " + std::to_string(analog) + " analog samples" : std::string()) +
+                              " need " + std::to_string(frames * frame_bytes) + " bytes from byte " +
+                              std::to_string(data_off) + ", the file has " + std::to_string(available));
+
+    Joints out;
+    out.fps = rate;
+    out.xyz.setZero(static_cast<Eigen::Index>(frames), 3 * kJoints);
+    constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+    const double int_scale = std::abs(scale);
+    std::array<Eigen::Vector3d, kMarkers> m;
+    for (std::size_t f = 0; f < frames; ++f) {
+      const std::size_t frame_at = data_off + f * frame_bytes;
+      for (int k = 0; k < kMarkers; ++k) {
+        const std::size_t at = frame_at + marker[static_cast<std::size_t>(k)] * 4 * word;
+        double x, y, z, residual;
+        if (is_float) {
+          x = f32(at), y = f32(at + 4), z = f32(at + 8), residual = f32(at + 12);
+        } else {
+          x = i16(at) * int_scale, y = i16(at + 2) * int_scale, z = i16(at + 4) * int_scale;
+          residual = i16(at + 6);
+        }
+        auto& v = m[static_cast<std::size_t>(k)];
+        if (!(residual >= 0)) {  // negative (or NaN) residual word: invalid in this frame
+          v.setConstant(kNaN);
+        } else if (z_up) {
+          v = Eigen::Vector3d(x, z, -y) * to_m;
+        } else {
+          v = Eigen::Vector3d(x, y, z) * to_m;
+        }
+      }
+      const auto r = static_cast<Eigen::Index>(f);
+      for (const JointFromMarkers& j : kJointMarkers)
+        out.xyz.row(r).segment<3>(3 * j.joint) =
+            (0.5 * (m[static_cast<std::size_t>(j.a)] + m[static_cast<std::size_t>(j.b)])).transpose();
+    }
+    complete_derived_joints(out);
+    return out;
+  }
+
+  double units_to_metres() const {
+    const Param* p = find("POINT", "UNITS");
+    if (!p) return 1e-3;  // the C3D default
+    const std::vector<std::string> s = strings(*p);
+    const std::string u = s.empty() ? std::string() : s[0];
+    if (u == "mm") return 1e-3;
+    if (u == "cm") return 1e-2;
+    if (u == "m") return 1.0;
+    fail(p->offset, "unsupported POINT:UNITS '" + u + "' (mm, cm or m)");
+  }
+
+  /// True for a Z-up lab (rotated into Y-up), false for data that are Y-up already.
+  bool read_up_axis() const {
+    const Param* p = find("POINT", "Y_SCREEN");
+    if (!p) return true;  // CMU / Vicon convention
+    const std::vector<std::string> s = strings(*p);
+    const std::string v = s.empty() ? std::string() : upper(s[0]);
+    if (v == "+Z" || v.empty()) return true;
+    if (v == "+Y") return false;
+    fail(p->offset, "unsupported POINT:Y_SCREEN '" + v + "' (up axis must be +Z or +Y)");
+  }
+
+  /// Point index of each required marker, from POINT:LABELS (+ LABELS2), prefix stripped.
+  std::array<std::size_t, kMarkers> find_markers(std::size_t points) const {
+    std::vector<std::string> labels;
+    for (std::string_view name : {"LABELS", "LABELS2"})
+      if (const Param* p = find("POINT", name)) {
+        std::vector<std::string> s = strings(*p);
+        labels.insert(labels.end(), s.begin(), s.end());
+      }
+    if (labels.empty()) throw InputError(path_, "POINT:LABELS", "no POINT:LABELS parameter");
+    std::array<std::size_t, kMarkers> index{};
+    for (int k = 0; k < kMarkers; ++k) {
+      const std::string_view want = kMarkerNames[static_cast<std::size_t>(k)];
+      bool found = false;
+      for (std::size_t i = 0; i < labels.size() && i < points && !found; ++i) {
+        std::string_view l = labels[i];
+        if (const std::size_t colon = l.rfind(':'); colon != std::string_view::npos) l.remove_prefix(colon + 1);
+        if (upper(trim(l)) == want) {
+          index[static_cast<std::size_t>(k)] = i;
+          found = true;
+        }
+      }
+      if (!found)
+        throw InputError(path_, "POINT:LABELS",
+                         "missing marker " + std::string(want) + " (needed for the body model; the file labels " +
+                             std::to_string(std::min(labels.size(), points)) + " points)");
+    }
+    return index;
+  }
+
+  const std::string& path_;
+  std::string_view bytes_;
+  Processor proc_ = Processor::Intel;
+  std::size_t param_start_ = 0, param_end_ = 0;
+  std::uint16_t hdr_points_ = 0, hdr_analog_ = 0, hdr_first_ = 0, hdr_last_ = 0, hdr_data_start_ = 0;
+  double hdr_scale_ = 0, hdr_rate_ = 0;
+  std::vector<Param> params_;
+};
+
+}  // namespace
+
+Joints load_c3d(const std::string& path) {
+  const std::string bytes = read_whole_file(path);
+  return C3dReader(path, bytes).read();
+}
+
+}  // namespace gaitflow

@@ -1,0 +1,145 @@
+#include "nodes/cycles.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numeric>
+
+#include "nodes/body_model.hpp"
+#include "nodes/postures.hpp"
+
+namespace gaitflow {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool frame_finite(const Joints& j, int t) { return j.xyz.row(t).allFinite(); }
+
+/// Gaussian smoothing that ignores NaN samples (renormalises over the finite ones).
+std::vector<double> smooth(const std::vector<double>& x, double sigma) {
+  if (sigma <= 0) return x;
+  const int half = static_cast<int>(std::ceil(3 * sigma));
+  std::vector<double> w(2 * half + 1);
+  for (int k = -half; k <= half; ++k) w[k + half] = std::exp(-0.5 * k * k / (sigma * sigma));
+  const int n = static_cast<int>(x.size());
+  std::vector<double> y(x.size(), kNaN);
+  for (int t = 0; t < n; ++t) {
+    if (!std::isfinite(x[t])) continue;
+    double s = 0, ws = 0;
+    for (int k = -half; k <= half; ++k) {
+      const int u = t + k;
+      if (u < 0 || u >= n || !std::isfinite(x[u])) continue;
+      s += w[k + half] * x[u];
+      ws += w[k + half];
+    }
+    y[t] = s / ws;
+  }
+  return y;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return kNaN;
+  std::sort(v.begin(), v.end());
+  const std::size_t m = v.size() / 2;
+  return v.size() % 2 ? v[m] : 0.5 * (v[m - 1] + v[m]);
+}
+
+/// Horizontal direction of travel around frame t (pelvis displacement over ±half frames).
+Eigen::Vector3d travel_direction(const Joints& j, int t, int half) {
+  const int a = std::max(0, t - half), b = std::min(j.frames() - 1, t + half);
+  Eigen::Vector3d d = j.at(b, joint::Pelvis) - j.at(a, joint::Pelvis);
+  d -= d.dot(kWorldUp) * kWorldUp;
+  const double n = d.norm();
+  return n > 0 ? Eigen::Vector3d(d / n) : Eigen::Vector3d::Zero();
+}
+
+}  // namespace
+
+std::vector<double> leg_angle(const Joints& j) {
+  std::vector<double> a(j.frames(), kNaN);
+  for (int t = 0; t < j.frames(); ++t) {
+    const Eigen::Vector3d l = j.at(t, joint::LAnkle) - j.at(t, joint::LHip);
+    const Eigen::Vector3d r = j.at(t, joint::RAnkle) - j.at(t, joint::RHip);
+    const double nl = l.norm(), nr = r.norm();
+    if (!std::isfinite(nl) || !std::isfinite(nr) || nl <= 0 || nr <= 0) continue;
+    a[t] = std::acos(std::clamp(l.dot(r) / (nl * nr), -1.0, 1.0));
+  }
+  return a;
+}
+
+CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
+  CycleDetection out;
+  const int T = j.frames();
+  const double fps = j.fps > 0 ? j.fps : 120.0;
+  out.angle = smooth(leg_angle(j), opt.smooth_sigma_s * fps);
+  const auto& th = out.angle;
+
+  // 1. Local maxima (plateaus: first sample), then greedy by height with a minimum separation.
+  std::vector<int> cand;
+  for (int t = 1; t + 1 < T; ++t)
+    if (std::isfinite(th[t]) && std::isfinite(th[t - 1]) && std::isfinite(th[t + 1]) &&
+        th[t] > th[t - 1] && th[t] >= th[t + 1])
+      cand.push_back(t);
+  std::vector<int> by_height = cand;
+  std::stable_sort(by_height.begin(), by_height.end(), [&](int a, int b) { return th[a] > th[b]; });
+  const int min_sep = std::max(1, static_cast<int>(std::lround(opt.min_peak_separation_s * fps)));
+  std::vector<int> peaks;
+  for (int t : by_height) {
+    bool ok = true;
+    for (int p : peaks)
+      if (std::abs(p - t) < min_sep) { ok = false; break; }
+    if (ok) peaks.push_back(t);
+  }
+  std::sort(peaks.begin(), peaks.end());
+  // 2. Reject maxima far lower than the trial's typical maximum (standing, turning).
+  std::vector<double> heights;
+  for (int p : peaks) heights.push_back(th[p]);
+  const double typical = median(heights);
+  std::erase_if(peaks, [&](int p) { return th[p] < opt.min_peak_ratio * typical; });
+
+  // 3. Which leg is behind at each maximum (along the local direction of travel).
+  const int half = std::max(1, static_cast<int>(std::lround(opt.travel_window_s * fps)));
+  for (int p : peaks) {
+    const Eigen::Vector3d dir = travel_direction(j, p, half);
+    if (dir.squaredNorm() == 0) continue;  // not travelling: neither
+    const double left = (j.at(p, joint::LAnkle) - j.at(p, joint::Pelvis)).dot(dir);
+    const double right = (j.at(p, joint::RAnkle) - j.at(p, joint::Pelvis)).dot(dir);
+    if (left < 0 && left < right) out.left_behind.push_back(p);
+    else if (right < 0 && right < left) out.right_behind.push_back(p);
+  }
+
+  // 4. Candidate cycles between consecutive left-behind maxima, then plausibility checks.
+  const auto& L = out.left_behind;
+  if (L.empty()) {
+    if (T > 0) out.discarded.push_back({0, T, "no left-leg-behind maximum in the trial"});
+    return out;
+  }
+  if (L.front() > 0) out.discarded.push_back({0, L.front(), "incomplete cycle at the trial's start"});
+  std::vector<double> lengths;
+  for (std::size_t i = 0; i + 1 < L.size(); ++i) lengths.push_back(L[i + 1] - L[i]);
+  const double typical_len = median(lengths);
+  for (std::size_t i = 0; i + 1 < L.size(); ++i) {
+    const int a = L[i], b = L[i + 1];
+    const double len = b - a, secs = len / fps;
+    std::string why;
+    const bool has_right = std::any_of(out.right_behind.begin(), out.right_behind.end(),
+                                       [&](int r) { return r > a && r < b; });
+    bool finite = true;
+    for (int t = a; t <= b && finite; ++t) finite = frame_finite(j, t);
+    Eigen::Matrix3d frame;
+    if (!finite) why = "missing or non-finite joint data";
+    else if (secs < opt.min_cycle_s || secs > opt.max_cycle_s)
+      why = "implausible length (" + std::to_string(b - a) + " frames)";
+    else if (len > opt.max_cycle_ratio * typical_len || len * opt.max_cycle_ratio < typical_len)
+      why = "implausible length (" + std::to_string(b - a) + " frames vs trial median " +
+            std::to_string(static_cast<int>(typical_len)) + ")";
+    else if (!has_right) why = "no right-leg-behind maximum inside";
+    else if (!heading_frame(j, a, b, frame, opt.min_displacement_m)) why = "no forward displacement";
+    if (why.empty()) out.kept.push_back({a, b});
+    else out.discarded.push_back({a, b, why});
+  }
+  if (L.back() < T) out.discarded.push_back({L.back(), T, "incomplete cycle at the trial's end"});
+  return out;
+}
+
+}  // namespace gaitflow

@@ -1,0 +1,105 @@
+#pragma once
+// SPEC §6: DSI (dynamic-programming) synchronisation of two walking cycles.
+//
+// A cycle is F samples of b values, row-major and contiguous: sample p is x[p*b .. p*b+b).
+// For a base cycle x_n and another cycle x_m, with disparity d in [-D, D]:
+//   E(p,d)  = ||x_n(p) - x_m(p+d)||²        (p+d modulo F, or +inf outside [0,F) for Clamp)
+//   S(0,d)  = E(0,d)
+//   S(p,d)  = E(p,d) + min_{k in {-1,0,+1}, |d+k| <= D} [ S(p-1,d+k) + mu*|k| ]
+//   D_{n,m} = S(F-1, 0)                       (end constraint d(F-1) = 0)
+// The disparity path is recovered by backtracking the argmin k: d(p-1) = d(p) + k(p, d(p)),
+// and the synchronised cycle is x_{n,m}(p) = x_m(p + d(p)).
+//
+// Guarantees
+// - Tie-breaking of the argmin is fixed: k = 0 is preferred, then k = -1 (coming from d-1),
+//   then k = +1 (from d+1). A candidate replaces the current best only when strictly smaller.
+// - The fast kernels (dsi_distance, dsi_path) and the reference kernels (*_reference) compute
+//   every cost E(p,d) with the same operations in the same order (direct differences, summed
+//   over the b dimensions in order 0..b-1, with a fused multiply-add where the target has one),
+//   and every S(p,d) with the same additions. Their distances are therefore bitwise equal and
+//   their paths identical (the 1e-12 relative tolerance the tests allow is never needed).
+// - All results are deterministic: no dependence on thread count, alignment or call order.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace gaitflow {
+
+/// How p+d is mapped when it leaves [0, F).
+enum class Boundary {
+  Cyclic,  ///< p+d is taken modulo F (walking cycles are periodic). SPEC default.
+  Clamp,   ///< p+d outside [0, F) is forbidden (its cost is +inf).
+};
+
+const char* boundary_name(Boundary b);            ///< "cyclic" / "clamp"
+Boundary parse_boundary(const std::string& s);    ///< inverse; throws UsageError
+
+struct DsiParams {
+  int D = 10;                             ///< disparity range [-D, D]; 0 <= D < F
+  double mu = 0.0;                        ///< penalty per unit disparity change; finite, >= 0
+  Boundary boundary = Boundary::Cyclic;   ///< see Boundary
+};
+
+/// Throws UsageError for D < 0, D >= F, mu < 0 or non-finite mu (and F < 1).
+void validate(const DsiParams& params, int F);
+
+/// Reusable scratch memory of the fast kernels. One per thread; grows to the largest problem
+/// seen and is never shrunk. Holds x_m in the kernel's layout and the DP rows.
+class DsiWorkspace {
+ public:
+  DsiWorkspace() = default;
+
+  /// Lays out the other cycle x_m (F x b) for the kernel: dimension-major, F + 2D columns,
+  /// column j = sample (j - D) mod F (Cyclic) or +inf outside [0, F) (Clamp). After this call
+  /// dsi_distance_prepared() may be called for any number of base cycles with the same F, b,
+  /// params. Does not validate (dsi_distance/dsi_path do).
+  void prepare_other(const double* xm, int F, int b, const DsiParams& params);
+
+  /// Tests and benchmarks only: run the portable (compiler-vectorised) row kernel instead of
+  /// the target-specific one (AVX-512 intrinsics where available). Same results either way.
+  bool generic_kernel = false;
+
+  // Internal state, public for the kernels in dsi.cpp (not part of the API).
+  int F_ = 0, b_ = 0, D_ = -1;
+  Boundary boundary_ = Boundary::Cyclic;
+  std::vector<double> xmt_;    ///< b rows x (F + 2D) columns
+  std::vector<double> rows_;   ///< two rolling DP rows + a zero row, each 2D+3 wide
+  std::vector<double> acc_;    ///< partial cost row for b > 16
+  std::vector<double> full_;   ///< F x (2D+3) DP matrix, dsi_path only
+};
+
+/// D_{n,m}: cost only, O(D) DP state, no path. Fast kernel (vectorised across disparities).
+/// xn, xm: F x b row-major. Validates params (UsageError) and b >= 1.
+double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                    DsiWorkspace& ws);
+
+/// D_{n,m} against the cycle last given to ws.prepare_other() (same F, b, params); no
+/// validation. The all-pairs driver uses it to lay out each x_m once for many bases.
+double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws);
+
+/// D_{n,m} and the disparity path (resized to F; disparity[F-1] == 0). Fast kernel: stores the
+/// F x (2D+1) DP matrix and backtracks it with the tie-breaking rule above.
+double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                std::vector<int>& disparity);
+double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                std::vector<int>& disparity, DsiWorkspace& ws);
+
+/// Straightforward reference implementations of the same recurrence (modulo and branches per
+/// cell, argmin stored per cell), for tests and benchmarks. Same results as the fast kernels.
+double dsi_distance_reference(const double* xn, const double* xm, int F, int b,
+                              const DsiParams& params);
+double dsi_path_reference(const double* xn, const double* xm, int F, int b,
+                          const DsiParams& params, std::vector<int>& disparity);
+
+/// Synchronised cycle: out(p) = xm(p + disparity[p]) (modulo F for Cyclic; for Clamp an index
+/// outside [0, F) throws UsageError, as it can never come from dsi_path). out: F x b, must not
+/// alias xm.
+void synchronize(const double* xm, const std::vector<int>& disparity, int F, int b,
+                 Boundary boundary, double* out);
+
+/// The objective Σ_p E(p, d(p)) + mu Σ_p |d(p+1) - d(p)| of a given path, in the same order as
+/// the DP (for tests). Does not check the path's constraints; +inf for a forbidden Clamp cell.
+double dsi_objective(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                     const std::vector<int>& disparity);
+
+}  // namespace gaitflow

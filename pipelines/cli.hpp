@@ -1,0 +1,20 @@
+#pragma once
+// The gaitflow command line: one registration function per command family.
+#include <CLI/CLI.hpp>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace gaitflow::cli {
+
+/// A command's action, run after parsing; returns the exit code.
+using Action = std::function<int()>;
+
+/// Each command family adds its subcommands to `app` and sets `action` when chosen.
+void add_ingest_commands(CLI::App& app, Action& action);  // ingest, info
+void add_sync_commands(CLI::App& app, Action& action);    // sync
+
+/// Entry point used by main() (and by tests): parses, runs, maps errors to exit codes.
+int main(int argc, char** argv);
+
+}  // namespace gaitflow::cli

@@ -1,0 +1,63 @@
+// `gaitflow ingest` and `gaitflow info`.
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <set>
+
+#include "engine/config.hpp"
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+#include "pipelines/cli.hpp"
+#include "pipelines/info.hpp"
+#include "pipelines/ingest.hpp"
+
+namespace gaitflow::cli {
+
+void add_ingest_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    std::string store, data, trials = "paper", format = "auto", frame = "heading";
+    int threads = 0;
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* ing = app.add_subcommand(
+      "ingest",
+      "Parse CMU trials, build the 15-joint body model, split walking cycles and write postures.\n"
+      "Example: gaitflow ingest --store paper.h5 --trials paper --data ~/cmu");
+  ing->add_option("--store", o->store, "HDF5 store to write (replaced atomically)")->required();
+  ing->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
+  ing->add_option("--trials", o->trials, "paper | all | SS_TT,SS_TT,...")->capture_default_str();
+  ing->add_option("--format", o->format, "auto | amc | bvh | c3d")->capture_default_str();
+  ing->add_option("--frame", o->frame, "posture frame: heading | world")->capture_default_str();
+  ing->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  ing->callback([o, &action] {
+    action = [o] {
+      IngestOptions opt;
+      opt.store = o->store;
+      if (o->frame == "heading") opt.frame = PostureFrame::Heading;
+      else if (o->frame == "world") opt.frame = PostureFrame::World;
+      else throw UsageError("--frame must be heading or world, not '" + o->frame + "'");
+      const Format fmt = parse_format(o->format);
+      opt.data_dir = resolve_data_dir(o->data);
+      opt.threads = o->threads;
+      for (const auto& id : select_trials(o->trials, opt.data_dir))
+        opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
+      const IngestSummary s = run_ingest(opt);
+      std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded
+                << " discarded, " << s.postures << " postures -> " << opt.store << " ("
+                << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+      return 0;
+    };
+  });
+
+  auto info_path = std::make_shared<std::string>();
+  CLI::App* info = app.add_subcommand("info", "Print what a store holds.\nExample: gaitflow info paper.h5");
+  info->add_option("store", *info_path, "HDF5 store")->required();
+  info->callback([info_path, &action] {
+    action = [info_path] {
+      print_store_info(*info_path, std::cout);
+      return 0;
+    };
+  });
+}
+
+}  // namespace gaitflow::cli

@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Installs the Debian 12 packages gaitflow needs (only those missing), then configures and
+# builds it in build/ (Release). Safe to run again: it only does what is left to do.
+#   scripts/setup.sh            # packages + build
+#   GAITFLOW_BUILD_DIR=dir      # build somewhere else
+#   GAITFLOW_CMAKE_ARGS="..."   # extra CMake arguments (e.g. -DGAITFLOW_BUILD_BENCH=ON)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev
+          libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  echo "setup: installing ${missing[*]}"
+  sudo_cmd=()
+  [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
+  export DEBIAN_FRONTEND=noninteractive
+  "${sudo_cmd[@]}" apt-get update -qq
+  "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+build=${GAITFLOW_BUILD_DIR:-build}
+# shellcheck disable=SC2086
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release ${GAITFLOW_CMAKE_ARGS:-} >/dev/null
+cmake --build "$build" -j"$(nproc)"

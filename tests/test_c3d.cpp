@@ -1,0 +1,458 @@
+// C3D reader: the real CMU files (frames, rate, units, up axis, handedness, walking speed),
+// synthetic files written here (float / int16 data, Intel / DEC / MIPS encodings, invalid
+// points, analog samples, units) and malformed inputs.
+#include <array>
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+
+#include "engine/errors.hpp"
+#include "nodes/body_model.hpp"
+#include "nodes/c3d.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+using Catch::Matchers::Contains;
+
+namespace {
+
+std::string c3d_path(const std::string& trial) {
+  return test::data_dir() + "/c3d/" + trial.substr(0, 2) + "/" + trial + ".c3d";
+}
+
+std::string read_bytes(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void write_bytes(const std::string& path, const std::string& bytes) {
+  std::ofstream(path, std::ios::binary) << bytes;
+}
+
+/// Horizontal pelvis speed over the trial (first and last finite frames), m/s.
+double walking_speed(const Joints& j) {
+  int a = 0, b = j.frames() - 1;
+  while (a < b && !j.at(a, joint::Pelvis).allFinite()) ++a;
+  while (b > a && !j.at(b, joint::Pelvis).allFinite()) --b;
+  const Eigen::Vector3d d = j.at(b, joint::Pelvis) - j.at(a, joint::Pelvis);
+  return std::hypot(d.x(), d.z()) / ((b - a) / j.fps);
+}
+
+// ---- a small C3D writer for synthetic files ------------------------------------------------
+
+constexpr std::array<const char*, 18> kMarkers{"LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB",
+                                               "LWRA", "LWRB", "RWRA", "RWRB", "LFWT", "LBWT",
+                                               "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
+
+enum class Proc : std::uint8_t { Intel = 84, Dec = 85, Mips = 86 };
+
+struct Synth {
+  Proc proc = Proc::Intel;
+  float scale = -0.1f;  // negative: float data; positive: int16 * scale
+  std::string units = "mm";
+  std::string y_screen = "+Z";
+  int analog_per_frame = 0;  // analog samples after each frame's points
+  std::vector<std::string> labels;
+  /// data[frame][point] = x, y, z, residual (lab units)
+  std::vector<std::vector<std::array<float, 4>>> data;
+};
+
+/// Bytes of a 32-bit float in the given processor's format. DEC (VAX F) = IEEE * 4 with the
+/// two 16-bit halves swapped (checked against the known VAX encoding of 1.0 in a test).
+std::array<std::uint8_t, 4> float_bytes(float v, Proc p) {
+  const float w = p == Proc::Dec ? v * 4.0f : v;
+  const auto u = std::bit_cast<std::uint32_t>(w);
+  const std::array<std::uint8_t, 4> le{static_cast<std::uint8_t>(u), static_cast<std::uint8_t>(u >> 8),
+                                       static_cast<std::uint8_t>(u >> 16), static_cast<std::uint8_t>(u >> 24)};
+  if (p == Proc::Mips) return {le[3], le[2], le[1], le[0]};
+  if (p == Proc::Dec) return {le[2], le[3], le[0], le[1]};
+  return le;
+}
+
+struct Writer {
+  Proc proc;
+  std::string out;
+  void u8(int v) { out.push_back(static_cast<char>(static_cast<std::uint8_t>(v))); }
+  void i16(int v) {
+    const auto u = static_cast<std::uint16_t>(static_cast<std::int16_t>(v));
+    if (proc == Proc::Mips) {
+      u8(u >> 8);
+      u8(u & 0xff);
+    } else {
+      u8(u & 0xff);
+      u8(u >> 8);
+    }
+  }
+  void f32(float v) {
+    for (std::uint8_t b : float_bytes(v, proc)) u8(b);
+  }
+  void str(const std::string& s) { out += s; }
+  void pad_to_block() { out.resize((out.size() + 511) / 512 * 512, '\0'); }
+};
+
+/// Parameter records: groups POINT (1) and ANALOG (2).
+std::string parameter_records(const Synth& s, int data_start) {
+  Writer w{s.proc, {}};
+  const auto group = [&](int id, const std::string& name) {
+    w.u8(static_cast<int>(name.size()));
+    w.u8(-id);
+    w.str(name);
+    w.i16(3);  // offset: itself (2) + description length byte (1)
+    w.u8(0);
+  };
+  // A parameter: type (-1 char, 2 int16, 4 float), dims, raw data bytes (already encoded).
+  const auto param = [&](int gid, const std::string& name, int type, const std::vector<int>& dims,
+                         const std::string& data) {
+    w.u8(static_cast<int>(name.size()));
+    w.u8(gid);
+    w.str(name);
+    w.i16(2 + 2 + static_cast<int>(dims.size()) + static_cast<int>(data.size()) + 1);
+    w.u8(type);
+    w.u8(static_cast<int>(dims.size()));
+    for (int d : dims) w.u8(d);
+    w.str(data);
+    w.u8(0);  // description length
+  };
+  const auto i16_data = [&](int v) {
+    Writer d{s.proc, {}};
+    d.i16(v);
+    return d.out;
+  };
+  const auto f32_data = [&](float v) {
+    Writer d{s.proc, {}};
+    d.f32(v);
+    return d.out;
+  };
+  group(1, "POINT");
+  group(2, "ANALOG");
+  param(1, "USED", 2, {}, i16_data(static_cast<int>(s.labels.size())));
+  param(1, "SCALE", 4, {}, f32_data(s.scale));
+  param(1, "RATE", 4, {}, f32_data(120.0f));
+  param(1, "DATA_START", 2, {}, i16_data(data_start));
+  param(1, "UNITS", -1, {static_cast<int>(s.units.size())}, s.units);
+  param(1, "Y_SCREEN", -1, {static_cast<int>(s.y_screen.size())}, s.y_screen);
+  std::string labels;
+  for (const std::string& l : s.labels) labels += l + std::string(16 - l.size(), ' ');
+  param(1, "LABELS", -1, {16, static_cast<int>(s.labels.size())}, labels);
+  param(2, "USED", 2, {}, i16_data(s.analog_per_frame > 0 ? 1 : 0));
+  param(2, "RATE", 4, {}, f32_data(120.0f * static_cast<float>(std::max(1, s.analog_per_frame))));
+  w.u8(0);  // name length 0: end of the records
+  w.u8(0);
+  return w.out;
+}
+
+std::string encode(const Synth& s) {
+  const std::string records = parameter_records(s, 0);  // size only
+  const int param_blocks = static_cast<int>((4 + records.size() + 511) / 512);
+  const int data_start = 2 + param_blocks;
+  Writer w{s.proc, {}};
+  // Header (block 1).
+  w.u8(2);
+  w.u8(0x50);
+  w.i16(static_cast<int>(s.labels.size()));
+  w.i16(s.analog_per_frame);
+  w.i16(1);                                   // first frame
+  w.i16(static_cast<int>(s.data.size()));     // last frame
+  w.i16(0);                                   // max interpolation gap
+  w.f32(s.scale);
+  w.i16(data_start);
+  w.i16(s.analog_per_frame);
+  w.f32(120.0f);
+  w.pad_to_block();
+  // Parameter section (blocks 2..).
+  w.u8(1);
+  w.u8(0x50);
+  w.u8(param_blocks);
+  w.u8(static_cast<int>(s.proc));
+  w.str(parameter_records(s, data_start));
+  w.pad_to_block();
+  // Point data.
+  const bool is_float = s.scale < 0;
+  for (const auto& frame : s.data) {
+    for (const auto& p : frame)
+      for (int c = 0; c < 4; ++c) {
+        const float v = p[static_cast<std::size_t>(c)];
+        if (is_float) w.f32(v);
+        else w.i16(c == 3 ? static_cast<int>(v) : static_cast<int>(std::lround(v / s.scale)));
+      }
+    for (int a = 0; a < s.analog_per_frame; ++a) {
+      if (is_float) w.f32(12345.0f);
+      else w.i16(-32000);
+    }
+  }
+  w.pad_to_block();
+  return w.out;
+}
+
+/// Synthetic marker k of frame f, Z-up lab in mm: x = 100 k + 10 f, y = 50 + k, z = 1000 + k.
+std::array<float, 4> synth_marker(int k, int f) {
+  return {static_cast<float>(100 * k + 10 * f), static_cast<float>(50 + k), static_cast<float>(1000 + k), 2.0f};
+}
+
+Synth synth(int frames = 3) {
+  Synth s;
+  for (const char* m : kMarkers) s.labels.push_back(std::string("sub:") + m);
+  s.labels.push_back("sub:EXTRA");
+  for (int f = 0; f < frames; ++f) {
+    std::vector<std::array<float, 4>> fr;
+    for (int k = 0; k < static_cast<int>(s.labels.size()); ++k) fr.push_back(synth_marker(k, f));
+    s.data.push_back(fr);
+  }
+  return s;
+}
+
+/// Expected Y-up position in metres of synthetic marker k at frame f: (x, z, -y) / 1000.
+Eigen::Vector3d synth_yup(int k, int f) {
+  const auto m = synth_marker(k, f);
+  return Eigen::Vector3d(m[0], m[2], -m[1]) / 1000.0;
+}
+
+Joints load_synth(const test::TempDir& dir, const Synth& s, const std::string& name) {
+  const std::string p = dir / name;
+  write_bytes(p, encode(s));
+  return load_c3d(p);
+}
+
+void require_input_error(const std::string& path, const std::vector<std::string>& needles = {}) {
+  INFO("file " << path);
+  REQUIRE_THROWS_AS(load_c3d(path), InputError);
+  REQUIRE_THROWS_WITH(load_c3d(path), Contains(path));
+  for (const std::string& n : needles) REQUIRE_THROWS_WITH(load_c3d(path), Contains(n));
+}
+
+}  // namespace
+
+// ---- real data ---------------------------------------------------------------------------
+
+TEST_CASE("07_01.c3d: 316 frames at 120 fps, joints finite", "[c3d][data]") {
+  GAITFLOW_REQUIRE_DATA();
+  const Joints j = load_c3d(c3d_path("07_01"));
+  REQUIRE(j.frames() == 316);  // header frames 235..550, as the AMC's 316
+  REQUIRE(j.xyz.cols() == 3 * kJoints);
+  REQUIRE(j.fps == 120.0);
+  int finite = 0;
+  for (int f = 0; f < j.frames(); ++f) finite += j.xyz.row(f).allFinite() ? 1 : 0;
+  REQUIRE(finite >= 0.95 * j.frames());  // measured: all 316 (no invalid marker in the file)
+}
+
+TEST_CASE("07_01.c3d: Z-up lab rotated to Y-up, metres, not mirrored", "[c3d][data]") {
+  GAITFLOW_REQUIRE_DATA();
+  const Joints j = load_c3d(c3d_path("07_01"));
+  double head_y = 0, ankle_y = 0, hip_width = 0;
+  int n = 0;
+  for (int f = 0; f < j.frames(); ++f) {
+    if (!j.xyz.row(f).allFinite()) continue;
+    const Eigen::Vector3d head = j.at(f, joint::Head);
+    // Y is the vertical: the head's Y is its largest coordinate and the highest of all joints.
+    REQUIRE(head.y() > std::abs(head.z()));
+    for (int k = 0; k < kJoints; ++k)
+      if (k != joint::Head) REQUIRE(j.at(f, k).y() < head.y());
+    head_y += head.y();
+    ankle_y += 0.5 * (j.at(f, joint::LAnkle).y() + j.at(f, joint::RAnkle).y());
+    hip_width += (j.at(f, joint::LHip) - j.at(f, joint::RHip)).norm();
+    ++n;
+  }
+  head_y /= n;
+  ankle_y /= n;
+  hip_width /= n;
+  REQUIRE(head_y > 1.5);  // measured 1.60 m (forehead markers)
+  REQUIRE(head_y < 1.9);
+  REQUIRE(ankle_y > 0.0);  // measured 0.10 m: the floor is y = 0
+  REQUIRE(ankle_y < 0.2);
+  REQUIRE(hip_width > 0.12);  // measured 0.198 m: mm were scaled to metres
+  REQUIRE(hip_width < 0.35);
+  // A rotation, not a mirror: walking forward with Y up, the left hip is on the left, i.e.
+  // (forward x up) . (left - right) < 0 since forward x up points to the subject's right.
+  const Eigen::Vector3d fwd = j.at(j.frames() - 1, joint::Pelvis) - j.at(0, joint::Pelvis);
+  const Eigen::Vector3d right = Eigen::Vector3d(fwd.x(), 0, fwd.z()).cross(Eigen::Vector3d::UnitY());
+  for (int f = 0; f < j.frames(); f += 20)
+    REQUIRE(right.dot(j.at(f, joint::LHip) - j.at(f, joint::RHip)) < 0);
+}
+
+TEST_CASE("07_01.c3d: walking speed", "[c3d][data]") {
+  GAITFLOW_REQUIRE_DATA();
+  const double v = walking_speed(load_c3d(c3d_path("07_01")));
+  REQUIRE(v > 1.0);  // measured 1.364 m/s (3.582 m in 2.625 s), as the BVH's 1.364
+  REQUIRE(v < 2.0);
+}
+
+TEST_CASE("02_01.c3d loads: 343 frames", "[c3d][data]") {
+  GAITFLOW_REQUIRE_DATA();
+  const Joints j = load_c3d(c3d_path("02_01"));
+  REQUIRE(j.frames() == 343);  // header frames 50..392
+  REQUIRE(j.fps == 120.0);
+  REQUIRE(j.xyz.allFinite());
+  const double v = walking_speed(j);
+  REQUIRE(v > 0.8);  // measured 1.181 m/s
+  REQUIRE(v < 2.0);
+}
+
+TEST_CASE("damaged copies of 07_01.c3d throw InputError naming the file", "[c3d][data][errors]") {
+  GAITFLOW_REQUIRE_DATA();
+  const std::string bytes = read_bytes(c3d_path("07_01"));
+  REQUIRE(bytes.size() == 214976);
+  test::TempDir dir;
+  const auto write = [&](const std::string& name, const std::string& b) {
+    write_bytes(dir / name, b);
+    return dir / name;
+  };
+  require_input_error(write("half.c3d", bytes.substr(0, bytes.size() / 2)), {"truncated"});
+  require_input_error(write("last_byte.c3d", bytes.substr(0, bytes.size() - 1)), {"truncated"});
+  std::string magic = bytes;
+  magic[1] = static_cast<char>(magic[1] ^ 0xff);
+  require_input_error(write("magic.c3d", magic), {"byte 1", "0x50"});
+  require_input_error(write("short.c3d", bytes.substr(0, 300)), {"512"});
+  require_input_error(write("empty.c3d", ""), {"empty"});
+  // Parameter section past EOF: the header survives, the parameter blocks do not.
+  require_input_error(write("params_cut.c3d", bytes.substr(0, 600)), {"parameter section"});
+  // Absurd counts: last frame 65535 (+ header points) -> far more data than the file has.
+  std::string frames = bytes;
+  frames[8] = static_cast<char>(0xff);
+  frames[9] = static_cast<char>(0xff);
+  require_input_error(write("frames.c3d", frames), {"truncated"});
+  std::string proc = bytes;
+  proc[512 + 3] = 99;  // processor type byte of the parameter section
+  require_input_error(write("proc.c3d", proc), {"processor type 99"});
+  REQUIRE_THROWS_AS(load_c3d(dir / "does_not_exist.c3d"), InputError);
+}
+
+// ---- synthetic files -----------------------------------------------------------------------
+
+TEST_CASE("the test's DEC float encoder matches the known VAX F encoding", "[c3d]") {
+  // VAX F 1.0 = 0x4080 0x0000 (two little-endian words): bytes 80 40 00 00.
+  REQUIRE(float_bytes(1.0f, Proc::Dec) == std::array<std::uint8_t, 4>{0x80, 0x40, 0x00, 0x00});
+  REQUIRE(float_bytes(1.0f, Proc::Mips) == std::array<std::uint8_t, 4>{0x3f, 0x80, 0x00, 0x00});
+  REQUIRE(float_bytes(-2.0f, Proc::Intel) == std::array<std::uint8_t, 4>{0x00, 0x00, 0x00, 0xc0});
+}
+
+TEST_CASE("synthetic C3D: markers to joints, Y-up metres, prefix stripped", "[c3d]") {
+  test::TempDir dir;
+  const Joints j = load_synth(dir, synth(), "float.c3d");
+  REQUIRE(j.frames() == 3);
+  REQUIRE(j.fps == 120.0);
+  REQUIRE(j.xyz.allFinite());
+  // Marker indices follow kMarkers: LFHD 0, RFHD 1, LSHO 2, ..., LANK 16, RANK 17.
+  for (int f = 0; f < 3; ++f) {
+    REQUIRE((j.at(f, joint::Head) - 0.5 * (synth_yup(0, f) + synth_yup(1, f))).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::LShoulder) - synth_yup(2, f)).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::RElbow) - synth_yup(5, f)).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::LWrist) - 0.5 * (synth_yup(6, f) + synth_yup(7, f))).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::RWrist) - 0.5 * (synth_yup(8, f) + synth_yup(9, f))).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::LHip) - 0.5 * (synth_yup(10, f) + synth_yup(11, f))).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::RHip) - 0.5 * (synth_yup(12, f) + synth_yup(13, f))).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::RKnee) - synth_yup(15, f)).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::RAnkle) - synth_yup(17, f)).norm() < 1e-6);
+    REQUIRE((j.at(f, joint::Pelvis) - 0.5 * (j.at(f, joint::LHip) + j.at(f, joint::RHip))).norm() < 1e-12);
+  }
+  // Concretely: LKNE (k = 14) at frame 2 is lab (1420, 64, 1014) mm -> (1.420, 1.014, -0.064) m.
+  REQUIRE((j.at(2, joint::LKnee) - Eigen::Vector3d(1.420, 1.014, -0.064)).norm() < 1e-6);
+}
+
+TEST_CASE("synthetic C3D: int16 data, DEC and MIPS encodings, analog samples, units, Y-up",
+          "[c3d]") {
+  test::TempDir dir;
+  const Joints ref = load_synth(dir, synth(), "ref.c3d");
+  SECTION("scaled int16 data") {
+    Synth s = synth();
+    s.scale = 0.5f;
+    REQUIRE((load_synth(dir, s, "int.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+  }
+  SECTION("DEC (VAX floats) and MIPS (big-endian)") {
+    for (Proc p : {Proc::Dec, Proc::Mips}) {
+      Synth s = synth();
+      s.proc = p;
+      REQUIRE((load_synth(dir, s, "proc.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+      s.scale = 0.5f;
+      REQUIRE((load_synth(dir, s, "proc_int.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+    }
+  }
+  SECTION("analog samples between frames are skipped") {
+    Synth s = synth();
+    s.analog_per_frame = 7;
+    REQUIRE((load_synth(dir, s, "analog.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+    s.scale = 0.5f;
+    REQUIRE((load_synth(dir, s, "analog_int.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+  }
+  SECTION("POINT:UNITS cm") {
+    Synth s = synth();
+    s.units = "cm";
+    REQUIRE((load_synth(dir, s, "cm.c3d").xyz - 10.0 * ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+  }
+  SECTION("POINT:Y_SCREEN +Y: the data are kept as they are") {
+    Synth s = synth();
+    s.y_screen = "+Y";
+    const Joints j = load_synth(dir, s, "yup.c3d");
+    const auto m = synth_marker(14, 1);
+    REQUIRE((j.at(1, joint::LKnee) - Eigen::Vector3d(m[0], m[1], m[2]) / 1000.0).norm() < 1e-6);
+  }
+}
+
+TEST_CASE("synthetic C3D: a negative residual makes the point NaN in that frame", "[c3d]") {
+  test::TempDir dir;
+  Synth s = synth();
+  s.data[1][17][3] = -1.0f;  // RANK invalid in frame 1
+  s.data[2][0][3] = -1.0f;   // LFHD invalid in frame 2
+  for (float scale : {-0.1f, 0.5f}) {
+    s.scale = scale;
+    const Joints j = load_synth(dir, s, "invalid.c3d");
+    REQUIRE(j.at(0, joint::RAnkle).allFinite());
+    REQUIRE(j.at(1, joint::RAnkle).array().isNaN().all());
+    REQUIRE(j.at(2, joint::RAnkle).allFinite());
+    REQUIRE(j.at(2, joint::Head).array().isNaN().all());  // mean(LFHD, RFHD) with LFHD invalid
+    REQUIRE(j.at(1, joint::Head).allFinite());
+    REQUIRE(j.at(1, joint::LAnkle).allFinite());
+  }
+}
+
+TEST_CASE("synthetic C3D: malformed files throw InputError", "[c3d][errors]") {
+  test::TempDir dir;
+  const auto write = [&](const std::string& name, const std::string& b) {
+    write_bytes(dir / name, b);
+    return dir / name;
+  };
+  {
+    Synth s = synth();
+    s.labels[16] = "sub:LANX";  // LANK missing
+    require_input_error(write("missing.c3d", encode(s)), {"missing marker LANK", "POINT:LABELS"});
+  }
+  {
+    Synth s = synth();
+    s.units = "ft";
+    require_input_error(write("units.c3d", encode(s)), {"POINT:UNITS"});
+  }
+  {
+    std::string b = encode(synth());
+    b[2] = 20;  // header point count 20, POINT:USED 19
+    require_input_error(write("used.c3d", b), {"POINT:USED"});
+  }
+  {
+    std::string b = encode(synth());
+    b[512 + 2] = 100;  // 100 parameter blocks: past the end of the file
+    require_input_error(write("blocks.c3d", b), {"parameter section", "past the end"});
+  }
+  {
+    std::string b = encode(synth());
+    b[0] = static_cast<char>(250);  // parameter block far past the end
+    require_input_error(write("pblock.c3d", b), {"parameter section"});
+  }
+  {
+    std::string b = encode(synth());
+    b.resize(b.size() - 512);  // drop the padded data block: truncated point data
+    require_input_error(write("cut.c3d", b), {"truncated"});
+  }
+  {
+    // A parameter whose dimensions claim more data than the parameter section holds.
+    std::string b = encode(synth());
+    const std::size_t at = b.find("LABELS", 512);
+    REQUIRE(at != std::string::npos);
+    b[at + 6 + 2 + 2] = static_cast<char>(255);  // dims[0] = 255 (was 16)
+    b[at + 6 + 2 + 3] = static_cast<char>(255);  // dims[1] = 255 (was 19)
+    require_input_error(write("dims.c3d", b), {"LABELS", "past the parameter section"});
+  }
+}

@@ -1,0 +1,746 @@
+// Tests of the HDF5 store (engine/store.hpp). Everything written through the API is also read
+// back through the plain HDF5 C API, so a row/column-order or shape bug cannot hide by being
+// read back through the same wrong layout.
+#include <fcntl.h>
+#include <hdf5.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdint>
+#include <fstream>
+#include <iterator>
+#include <limits>
+#include <sstream>
+#include <thread>
+
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+#include "tests_common.hpp"
+
+using Catch::Matchers::Contains;
+using gaitflow::RowMatrix;
+using gaitflow::Store;
+using gaitflow::StoreError;
+using gaitflow::StoreWriter;
+using gaitflow::test::TempDir;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kProducer = "gaitflow test (0000)";
+
+// --- independent reader: the plain C API -------------------------------------------------
+
+/// Closes a raw id at scope exit (the test's own, deliberately not gaitflow::Handle).
+struct Raw {
+  hid_t id;
+  herr_t (*closer)(hid_t);
+  ~Raw() {
+    if (id >= 0) closer(id);
+  }
+};
+
+/// Dims and flat row-major contents of a dataset, read with the C API into `mem_type`.
+template <class T>
+struct RawData {
+  std::vector<hsize_t> dims;
+  std::vector<T> flat;
+  bool scalar = false;
+};
+
+template <class T>
+RawData<T> raw_read(const std::string& file, const std::string& dset, hid_t mem_type) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  REQUIRE(f.id >= 0);
+  Raw d{H5Dopen2(f.id, dset.c_str(), H5P_DEFAULT), H5Dclose};
+  REQUIRE(d.id >= 0);
+  Raw s{H5Dget_space(d.id), H5Sclose};
+  REQUIRE(s.id >= 0);
+  RawData<T> out;
+  out.scalar = H5Sget_simple_extent_type(s.id) == H5S_SCALAR;
+  const int rank = H5Sget_simple_extent_ndims(s.id);
+  REQUIRE(rank >= 0);
+  out.dims.resize(static_cast<std::size_t>(rank));
+  if (rank > 0) REQUIRE(H5Sget_simple_extent_dims(s.id, out.dims.data(), nullptr) == rank);
+  const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(s.id));
+  out.flat.assign(n, T{});
+  if (n > 0) REQUIRE(H5Dread(d.id, mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, out.flat.data()) >= 0);
+  return out;
+}
+
+/// True when the stored (file) type of `dset` equals `type`, e.g. H5T_IEEE_F64LE.
+bool raw_type_is(const std::string& file, const std::string& dset, hid_t type) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  Raw d{H5Dopen2(f.id, dset.c_str(), H5P_DEFAULT), H5Dclose};
+  Raw t{H5Dget_type(d.id), H5Tclose};
+  return H5Tequal(t.id, type) > 0;
+}
+
+/// Reads a variable-length UTF-8 string dataset [N] with the C API; checks its type on the way.
+std::vector<std::string> raw_read_vlen_strings(const std::string& file, const std::string& dset,
+                                               std::vector<hsize_t>& dims) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  Raw d{H5Dopen2(f.id, dset.c_str(), H5P_DEFAULT), H5Dclose};
+  REQUIRE(d.id >= 0);
+  Raw t{H5Dget_type(d.id), H5Tclose};
+  REQUIRE(H5Tget_class(t.id) == H5T_STRING);
+  REQUIRE(H5Tis_variable_str(t.id) > 0);
+  REQUIRE(H5Tget_cset(t.id) == H5T_CSET_UTF8);
+  Raw s{H5Dget_space(d.id), H5Sclose};
+  const int rank = H5Sget_simple_extent_ndims(s.id);
+  dims.assign(static_cast<std::size_t>(rank), 0);
+  if (rank > 0) H5Sget_simple_extent_dims(s.id, dims.data(), nullptr);
+  const auto n = static_cast<std::size_t>(H5Sget_simple_extent_npoints(s.id));
+  std::vector<std::string> out;
+  if (n == 0) return out;
+  std::vector<char*> ptrs(n, nullptr);
+  REQUIRE(H5Dread(d.id, t.id, H5S_ALL, H5S_ALL, H5P_DEFAULT, ptrs.data()) >= 0);
+  for (char* p : ptrs) out.emplace_back(p ? p : "<null>");
+  H5Dvlen_reclaim(t.id, s.id, H5P_DEFAULT, ptrs.data());
+  return out;
+}
+
+/// Reads a scalar attribute of `obj` with the C API into `mem_type`; checks the file type.
+template <class T>
+T raw_attr(const std::string& file, const std::string& obj, const std::string& name, hid_t mem_type,
+           hid_t file_type) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  Raw a{H5Aopen_by_name(f.id, obj.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose};
+  REQUIRE(a.id >= 0);
+  Raw t{H5Aget_type(a.id), H5Tclose};
+  CHECK(H5Tequal(t.id, file_type) > 0);
+  T value{};
+  REQUIRE(H5Aread(a.id, mem_type, &value) >= 0);
+  return value;
+}
+
+std::string raw_attr_string(const std::string& file, const std::string& obj, const std::string& name) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  Raw a{H5Aopen_by_name(f.id, obj.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose};
+  REQUIRE(a.id >= 0);
+  Raw t{H5Aget_type(a.id), H5Tclose};
+  REQUIRE(H5Tget_class(t.id) == H5T_STRING);
+  REQUIRE(H5Tis_variable_str(t.id) > 0);
+  CHECK(H5Tget_cset(t.id) == H5T_CSET_UTF8);
+  char* p = nullptr;
+  REQUIRE(H5Aread(a.id, t.id, &p) >= 0);
+  std::string s = p ? p : "<null>";
+  H5free_memory(p);
+  return s;
+}
+
+// --- helpers -----------------------------------------------------------------------------
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  REQUIRE(in.good());
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+/// Names in `dir` that look like our temp files.
+std::vector<std::string> temp_files(const fs::path& dir) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir)) {
+    const std::string name = e.path().filename().string();
+    if (name.find(".tmp.") != std::string::npos) out.push_back(name);
+  }
+  return out;
+}
+
+/// Runs `f`, which must throw StoreError (exit code 4); returns its message.
+template <class F>
+std::string store_error(F&& f) {
+  try {
+    f();
+  } catch (const StoreError& e) {
+    CHECK(e.exit_code() == 4);
+    return e.what();
+  } catch (const std::exception& e) {
+    FAIL("expected StoreError, got: " << e.what());
+  }
+  FAIL("expected StoreError, nothing was thrown");
+  return "";
+}
+
+/// A 3x5 matrix with distinct values: m(i, j) = 10 i + j + 0.25.
+RowMatrix sample_matrix() {
+  RowMatrix m(3, 5);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 5; ++j) m(i, j) = 10.0 * i + j + 0.25;
+  return m;
+}
+
+/// A large, compressible matrix (200 x 1000 doubles = 1.6 MB).
+RowMatrix large_matrix() {
+  RowMatrix m(200, 1000);
+  for (int i = 0; i < 200; ++i)
+    for (int j = 0; j < 1000; ++j) m(i, j) = i * 1000.0 + (j % 37);
+  return m;
+}
+
+/// Writes one of everything to a new store at `path`.
+void write_sample(const std::string& path) {
+  StoreWriter w(path, kProducer);
+  w.write("/cycles/matrix", sample_matrix());
+  w.write("/cycles/large", large_matrix());
+  w.write("/cycles/start", std::vector<std::int64_t>{0, 120, 241});
+  w.write("/cycles/labels", std::vector<std::string>{"Gonzàlez", "", "walk"});
+  w.write("/empty", std::vector<std::int64_t>{}, {0});
+  w.write_scalar("/cycles/fps", 120.0);
+  w.set_attr("/cycles", "frame", "heading");
+  w.set_attr("/cycles", "count", std::int64_t{3});
+  w.commit();
+}
+
+}  // namespace
+
+// ==========================================================================================
+// Round trips
+
+TEST_CASE("a non-square RowMatrix keeps its shape and row-major order", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  const RowMatrix m = sample_matrix();
+  // A column-major Eigen matrix must land with the same element positions.
+  Eigen::MatrixXd colmajor(2, 3);
+  colmajor << 1, 2, 3, 4, 5, 6;
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/a/b/m", m);
+    w.write("/colmajor", colmajor);
+    w.commit();
+  }
+
+  const Store s = Store::open_read(path);
+  const RowMatrix back = s.read_matrix("/a/b/m");
+  REQUIRE(back.rows() == 3);
+  REQUIRE(back.cols() == 5);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 5; ++j) CHECK(back(i, j) == 10.0 * i + j + 0.25);
+  CHECK(s.shape("a/b/m") == std::vector<hsize_t>{3, 5});
+
+  // Independent path: dims [3, 5]; element [i][j] at flat index i*5 + j; stored float64 LE.
+  const auto raw = raw_read<double>(path, "/a/b/m", H5T_NATIVE_DOUBLE);
+  REQUIRE(raw.dims == std::vector<hsize_t>{3, 5});
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 5; ++j) CHECK(raw.flat[static_cast<std::size_t>(i * 5 + j)] == 10.0 * i + j + 0.25);
+  CHECK(raw_type_is(path, "/a/b/m", H5T_IEEE_F64LE));
+
+  const auto rawc = raw_read<double>(path, "/colmajor", H5T_NATIVE_DOUBLE);
+  REQUIRE(rawc.dims == std::vector<hsize_t>{2, 3});
+  CHECK(rawc.flat == std::vector<double>{1, 2, 3, 4, 5, 6});
+}
+
+TEST_CASE("a rank-3 float64 array keeps its shape [2,3,4]", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  auto value = [](int i, int j, int k) { return 100.0 * i + 10.0 * j + k + 0.5; };
+  std::vector<double> data(24);
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 4; ++k) data[static_cast<std::size_t>((i * 3 + j) * 4 + k)] = value(i, j, k);
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/basis", data, {2, 3, 4});
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  const gaitflow::ArrayD a = s.read_f64("/basis");
+  CHECK(a.shape == std::vector<hsize_t>{2, 3, 4});
+  CHECK(a.data == data);
+
+  const auto raw = raw_read<double>(path, "/basis", H5T_NATIVE_DOUBLE);
+  REQUIRE(raw.dims == std::vector<hsize_t>{2, 3, 4});
+  for (int i = 0; i < 2; ++i)
+    for (int j = 0; j < 3; ++j)
+      for (int k = 0; k < 4; ++k)
+        CHECK(raw.flat[static_cast<std::size_t>(i * 12 + j * 4 + k)] == value(i, j, k));
+}
+
+TEST_CASE("int32 and int64 arrays round-trip with their full range", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  const std::vector<std::int32_t> i32 = {std::numeric_limits<std::int32_t>::min(), -7, 0,
+                                         1, 65536, std::numeric_limits<std::int32_t>::max()};
+  const std::vector<std::int64_t> i64 = {std::numeric_limits<std::int64_t>::min(), -1,
+                                         (std::int64_t{1} << 40) + 3, std::numeric_limits<std::int64_t>::max()};
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/i32", i32, {2, 3});
+    w.write("/i64", i64);
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  const gaitflow::ArrayI32 a = s.read_i32("/i32");
+  CHECK(a.shape == std::vector<hsize_t>{2, 3});
+  CHECK(a.data == i32);
+  const gaitflow::ArrayI64 b = s.read_i64("/i64");
+  CHECK(b.shape == std::vector<hsize_t>{4});
+  CHECK(b.data == i64);
+  CHECK(s.read_i64("/i32").data == std::vector<std::int64_t>(i32.begin(), i32.end()));  // widening
+
+  const auto raw32 = raw_read<std::int32_t>(path, "/i32", H5T_NATIVE_INT32);
+  CHECK(raw32.dims == std::vector<hsize_t>{2, 3});
+  CHECK(raw32.flat == i32);
+  CHECK(raw_type_is(path, "/i32", H5T_STD_I32LE));
+  const auto raw64 = raw_read<std::int64_t>(path, "/i64", H5T_NATIVE_INT64);
+  CHECK(raw64.dims == std::vector<hsize_t>{4});
+  CHECK(raw64.flat == i64);
+  CHECK(raw_type_is(path, "/i64", H5T_STD_I64LE));
+}
+
+TEST_CASE("strings are variable-length UTF-8, including non-ASCII and empty", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  const std::vector<std::string> names = {"Gonzàlez", "", "07_01", "歩行", "too short"};
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/names", names);
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.read_strings("/names") == names);
+  CHECK(s.shape("/names") == std::vector<hsize_t>{5});
+  std::vector<hsize_t> dims;
+  CHECK(raw_read_vlen_strings(path, "/names", dims) == names);
+  CHECK(dims == std::vector<hsize_t>{5});
+}
+
+TEST_CASE("scalars are rank-0 datasets", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  const std::int64_t big = (std::int64_t{1} << 53) + 7;
+  {
+    StoreWriter w(path, kProducer);
+    w.write_scalar("/n", big);
+    w.write_scalar("/x", -2.5e-7);
+    w.write_scalar("/k", 42);  // int goes to int64
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.read_scalar_i64("/n") == big);
+  CHECK(s.read_scalar_double("/x") == -2.5e-7);
+  CHECK(s.read_scalar_i64("/k") == 42);
+  CHECK(s.shape("/n").empty());
+
+  const auto rn = raw_read<std::int64_t>(path, "/n", H5T_NATIVE_INT64);
+  CHECK(rn.scalar);
+  CHECK(rn.dims.empty());
+  CHECK(rn.flat == std::vector<std::int64_t>{big});
+  const auto rx = raw_read<double>(path, "/x", H5T_NATIVE_DOUBLE);
+  CHECK(rx.scalar);
+  CHECK(rx.flat == std::vector<double>{-2.5e-7});
+  CHECK(raw_type_is(path, "/k", H5T_STD_I64LE));
+}
+
+TEST_CASE("attributes on the root, a group and a dataset", "[store][roundtrip][attr]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.create_group("/model/pca");
+    w.write("/model/pca/mean", std::vector<double>{1.0, 2.0});
+    w.set_attr("/", "note", "Gonzàlez");
+    w.set_attr("/model/pca", "components", std::int64_t{-12});
+    w.set_attr("/model/pca", "variance_kept", 0.95);
+    w.set_attr("/model/pca/mean", "units", "m");
+    w.set_attr("/model/pca/mean", "units", "metres");  // replaced, not duplicated
+    w.set_attr("/model/pca", "frames", std::size_t{240});
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.read_attr_string("/", "note") == "Gonzàlez");
+  CHECK(s.read_attr_i64("/model/pca", "components") == -12);
+  CHECK(s.read_attr_double("/model/pca", "variance_kept") == 0.95);
+  CHECK(s.read_attr_string("/model/pca/mean", "units") == "metres");
+  CHECK(s.read_attr_i64("/model/pca", "frames") == 240);
+  CHECK(s.has_attr("/model/pca", "components"));
+  CHECK_FALSE(s.has_attr("/model/pca", "nope"));
+  CHECK_FALSE(s.has_attr("/missing", "components"));
+  CHECK(s.list_attrs("/model/pca") == std::vector<std::string>{"components", "frames", "variance_kept"});
+  CHECK(s.list_attrs("/") == std::vector<std::string>{"note", "producer", "schema", "schema_version"});
+
+  // Independent path, with the stored types.
+  CHECK(raw_attr_string(path, "/", "note") == "Gonzàlez");
+  CHECK(raw_attr_string(path, "/model/pca/mean", "units") == "metres");
+  CHECK(raw_attr<std::int64_t>(path, "/model/pca", "components", H5T_NATIVE_INT64, H5T_STD_I64LE) == -12);
+  CHECK(raw_attr<double>(path, "/model/pca", "variance_kept", H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE) == 0.95);
+  // The schema attributes of a new store.
+  CHECK(raw_attr_string(path, "/", "schema") == "gaitflow");
+  CHECK(raw_attr<std::int64_t>(path, "/", "schema_version", H5T_NATIVE_INT64, H5T_STD_I64LE) == 1);
+  CHECK(raw_attr_string(path, "/", "producer") == kProducer);
+}
+
+TEST_CASE("groups: intermediate creation, exists, sorted list", "[store][structure]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.create_group("/trials/07_02");
+    w.create_group("trials/07_01/");  // relative, trailing slash
+    w.create_group("/trials/07_01");  // existing: fine
+    w.write("/trials/10_04/joints", RowMatrix::Zero(2, 45));
+    w.write("/trials/b", std::vector<double>{1});
+    w.write("/trials/a", std::vector<double>{1});
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.list("/trials") == std::vector<std::string>{"07_01", "07_02", "10_04", "a", "b"});
+  CHECK(s.list("/") == std::vector<std::string>{"trials"});
+  CHECK(s.exists("/"));
+  CHECK(s.exists("/trials/10_04/joints"));
+  CHECK(s.exists("trials/07_01"));
+  CHECK_FALSE(s.exists("/trials/99_99"));
+  CHECK_FALSE(s.exists("/nothing/below/here"));
+  CHECK_FALSE(s.exists("/trials/a/below"));  // parent is a dataset
+  CHECK(s.is_group("/trials/07_02"));
+  CHECK_FALSE(s.is_group("/trials/a"));
+  CHECK(s.is_dataset("/trials/a"));
+  CHECK_FALSE(s.is_dataset("/trials"));
+  CHECK_THAT(store_error([&] { (void)s.list("/trials/a"); }), Contains("/trials/a: is not a group"));
+  CHECK_THAT(store_error([&] { (void)s.list("/zzz"); }), Contains("/zzz: no such group"));
+}
+
+TEST_CASE("zero-size datasets", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/discarded/start", std::vector<std::int64_t>{}, {0});
+    w.write("/discarded/reason", std::vector<std::string>{});
+    w.write("/nocycles", RowMatrix(0, 36));
+    w.write("/d", std::vector<double>{}, {2, 0, 3});
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  const auto a = s.read_i64("/discarded/start");
+  CHECK(a.shape == std::vector<hsize_t>{0});
+  CHECK(a.data.empty());
+  CHECK(s.read_strings("/discarded/reason").empty());
+  CHECK(s.shape("/discarded/reason") == std::vector<hsize_t>{0});
+  const RowMatrix m = s.read_matrix("/nocycles");
+  CHECK(m.rows() == 0);
+  CHECK(m.cols() == 36);
+  CHECK(s.read_f64("/d").shape == std::vector<hsize_t>{2, 0, 3});
+
+  CHECK(raw_read<std::int64_t>(path, "/discarded/start", H5T_NATIVE_INT64).dims == std::vector<hsize_t>{0});
+  CHECK(raw_read<double>(path, "/nocycles", H5T_NATIVE_DOUBLE).dims == std::vector<hsize_t>{0, 36});
+  std::vector<hsize_t> dims;
+  CHECK(raw_read_vlen_strings(path, "/discarded/reason", dims).empty());
+  CHECK(dims == std::vector<hsize_t>{0});
+}
+
+// ==========================================================================================
+// Layout: chunking, compression, no timestamps
+
+TEST_CASE("a large dataset is chunked with shuffle + deflate(4); a small one is contiguous",
+          "[store][layout]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  const RowMatrix big = large_matrix();
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/big", big);
+    w.write("/small", sample_matrix());
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.read_matrix("/big") == big);
+  const auto raw = raw_read<double>(path, "/big", H5T_NATIVE_DOUBLE);
+  REQUIRE(raw.dims == std::vector<hsize_t>{200, 1000});
+  CHECK(raw.flat[static_cast<std::size_t>(123 * 1000 + 456)] == 123 * 1000.0 + (456 % 37));
+  CHECK(raw.flat[static_cast<std::size_t>(199 * 1000 + 999)] == 199 * 1000.0 + (999 % 37));
+
+  Raw f{H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  {
+    Raw d{H5Dopen2(f.id, "/big", H5P_DEFAULT), H5Dclose};
+    Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
+    CHECK(H5Pget_layout(dcpl.id) == H5D_CHUNKED);
+    REQUIRE(H5Pget_nfilters(dcpl.id) == 2);
+    unsigned flags = 0, cd[4] = {0, 0, 0, 0};
+    std::size_t ncd = 4;
+    char name[64];
+    CHECK(H5Pget_filter2(dcpl.id, 0, &flags, &ncd, cd, sizeof name, name, nullptr) == H5Z_FILTER_SHUFFLE);
+    ncd = 4;
+    CHECK(H5Pget_filter2(dcpl.id, 1, &flags, &ncd, cd, sizeof name, name, nullptr) == H5Z_FILTER_DEFLATE);
+    REQUIRE(ncd >= 1);
+    CHECK(cd[0] == 4);
+    // It really is compressed.
+    CHECK(H5Dget_storage_size(d.id) < 200u * 1000u * sizeof(double) / 2);
+  }
+  {
+    Raw d{H5Dopen2(f.id, "/small", H5P_DEFAULT), H5Dclose};
+    Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
+    CHECK(H5Pget_layout(dcpl.id) == H5D_CONTIGUOUS);
+    CHECK(H5Pget_nfilters(dcpl.id) == 0);
+  }
+}
+
+TEST_CASE("no object records its modification time", "[store][layout][determinism]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  Raw f{H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  for (const char* group : {"/", "/cycles"}) {
+    Raw g{H5Gopen2(f.id, group, H5P_DEFAULT), H5Gclose};
+    Raw gcpl{H5Gget_create_plist(g.id), H5Pclose};
+    hbool_t track = true;
+    REQUIRE(H5Pget_obj_track_times(gcpl.id, &track) >= 0);
+    INFO(group);
+    CHECK_FALSE(track);
+  }
+  for (const char* dset : {"/cycles/matrix", "/cycles/large", "/cycles/labels", "/cycles/fps"}) {
+    Raw d{H5Dopen2(f.id, dset, H5P_DEFAULT), H5Dclose};
+    Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
+    hbool_t track = true;
+    REQUIRE(H5Pget_obj_track_times(dcpl.id, &track) >= 0);
+    INFO(dset);
+    CHECK_FALSE(track);
+  }
+}
+
+TEST_CASE("the same content written twice gives byte-identical files", "[store][determinism]") {
+  TempDir tmp;
+  write_sample(tmp / "a.h5");
+  // Object timestamps have 1 s resolution: a later second would show in the bytes.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1100));
+  write_sample(tmp / "b.h5");
+  const std::string a = slurp(tmp / "a.h5"), b = slurp(tmp / "b.h5");
+  CHECK(a.size() > 10000);  // the large dataset is in there (compressed)
+  CHECK(a.size() == b.size());
+  const auto diff = std::mismatch(a.begin(), a.end(), b.begin(), b.end());
+  INFO("first differing byte at offset " << (diff.first - a.begin()));
+  CHECK((diff.first == a.end() && diff.second == b.end()));
+}
+
+// ==========================================================================================
+// Atomic writes
+
+TEST_CASE("a new store appears only on commit", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "new.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/x", std::vector<double>{1, 2, 3});
+    CHECK(w.temp_path() == path + ".tmp." + std::to_string(::getpid()));
+    CHECK(fs::exists(w.temp_path()));
+    CHECK_FALSE(fs::exists(path));
+  }  // destroyed without commit
+  CHECK_FALSE(fs::exists(path));
+  CHECK(temp_files(tmp.path).empty());
+}
+
+TEST_CASE("an uncommitted writer leaves an existing store byte-identical", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  const std::string before = slurp(path);
+
+  SECTION("writer destroyed without commit") {
+    {
+      StoreWriter w(path, kProducer);
+      w.write("/pca/mean", std::vector<double>{1, 2});
+      w.remove("/cycles");
+      w.set_attr("/", "producer", "someone else");
+      CHECK(fs::exists(w.temp_path()));
+      CHECK(slurp(path) == before);  // the target is untouched while writing, too
+    }
+  }
+  SECTION("an exception unwinds through the writer") {
+    try {
+      StoreWriter w(path, kProducer);
+      w.write("/pca/mean", std::vector<double>{1, 2});
+      w.write("/pca/mean", std::vector<double>{3});  // already exists: throws
+      FAIL("second write of /pca/mean did not throw");
+    } catch (const StoreError& e) {
+      CHECK_THAT(e.what(), Contains("/pca/mean: already exists"));
+    }
+  }
+  CHECK(slurp(path) == before);
+  CHECK(temp_files(tmp.path).empty());
+}
+
+TEST_CASE("commit replaces the target, keeping the old content", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  {
+    StoreWriter w(path, "gaitflow later (1111)");
+    CHECK(w.read_matrix("/cycles/matrix") == sample_matrix());  // the copy is readable
+    w.write("/pca/mean", std::vector<double>{1, 2});
+    w.commit();
+    CHECK(w.committed());
+    CHECK_THAT(store_error([&] { w.write("/more", std::vector<double>{1}); }), Contains("store is closed"));
+    CHECK_THAT(store_error([&] { w.commit(); }), Contains("already committed"));
+  }
+  CHECK(temp_files(tmp.path).empty());
+  const Store s = Store::open_read(path);
+  CHECK(s.read_f64("/pca/mean").data == std::vector<double>{1, 2});  // new
+  CHECK(s.read_matrix("/cycles/matrix") == sample_matrix());         // old
+  CHECK(s.read_matrix("/cycles/large") == large_matrix());
+  CHECK(s.read_strings("/cycles/labels") == std::vector<std::string>{"Gonzàlez", "", "walk"});
+  CHECK(s.read_attr_i64("/cycles", "count") == 3);
+  CHECK(s.read_attr_string("/", "producer") == kProducer);  // an existing store keeps its own
+  CHECK(s.list("/") == std::vector<std::string>{"cycles", "empty", "pca"});
+}
+
+TEST_CASE("remove lets a command replace a group it rewrites", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  {
+    StoreWriter w(path, kProducer);
+    w.remove("/cycles");
+    CHECK_FALSE(w.exists("/cycles/matrix"));
+    w.write("/cycles/matrix", RowMatrix::Constant(2, 2, 7.0));
+    CHECK_THAT(store_error([&] { w.remove("/cycles/nope"); }), Contains("/cycles/nope") && Contains("no such object"));
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.list("/cycles") == std::vector<std::string>{"matrix"});
+  CHECK(s.read_matrix("/cycles/matrix") == RowMatrix::Constant(2, 2, 7.0));
+}
+
+TEST_CASE("a moved writer still commits once", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter a(path, kProducer);
+    a.write("/x", std::vector<std::int32_t>{5});
+    StoreWriter b(std::move(a));
+    CHECK(fs::exists(b.temp_path()));
+    b.commit();
+  }  // a's destructor must not delete anything
+  CHECK(Store::open_read(path).read_i32("/x").data == std::vector<std::int32_t>{5});
+  CHECK(temp_files(tmp.path).empty());
+}
+
+// ==========================================================================================
+// Refusals
+
+TEST_CASE("open_read refuses what is not a usable gaitflow store", "[store][errors]") {
+  TempDir tmp;
+  SECTION("missing file") {
+    const std::string path = tmp / "missing.h5";
+    CHECK_THAT(store_error([&] { (void)Store::open_read(path); }), Contains(path + ": no such file"));
+  }
+  SECTION("a text file") {
+    const std::string path = tmp / "notes.h5";
+    std::ofstream(path) << "this is not HDF5\n";
+    CHECK_THAT(store_error([&] { (void)Store::open_read(path); }), Contains(path + ": not an HDF5 file"));
+  }
+  SECTION("HDF5 without the schema attribute") {
+    const std::string path = tmp / "foreign.h5";
+    {
+      Raw f{H5Fcreate(path.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose};
+      REQUIRE(f.id >= 0);
+    }
+    CHECK_THAT(store_error([&] { (void)Store::open_read(path); }),
+               Contains(path) && Contains("not a gaitflow store") && Contains("schema"));
+  }
+  SECTION("another schema") {
+    const std::string path = tmp / "other.h5";
+    {
+      StoreWriter w(path, kProducer);
+      w.set_attr("/", "schema", "otherflow");
+      w.commit();
+    }
+    CHECK_THAT(store_error([&] { (void)Store::open_read(path); }),
+               Contains(path) && Contains("not a gaitflow store (schema = 'otherflow')"));
+  }
+  SECTION("a newer schema_version") {
+    const std::string path = tmp / "future.h5";
+    {
+      StoreWriter w(path, kProducer);
+      w.set_attr("/", "schema_version", std::int64_t{99});
+      w.commit();
+    }
+    CHECK_THAT(store_error([&] { (void)Store::open_read(path); }),
+               Contains(path + ": store written by a newer gaitflow (schema_version 99 > 1)"));
+    // A writer refuses to update it too, and leaves it alone.
+    const std::string before = slurp(path);
+    CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer); }), Contains("schema_version 99 > 1"));
+    CHECK(slurp(path) == before);
+    CHECK(temp_files(tmp.path).empty());
+  }
+}
+
+TEST_CASE("a writer refuses to overwrite a file that is not a store", "[store][errors]") {
+  TempDir tmp;
+  const std::string path = tmp / "notes.txt";
+  std::ofstream(path) << "keep me\n";
+  CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer); }), Contains(path) && Contains("not an HDF5 file"));
+  CHECK(slurp(path) == "keep me\n");
+  CHECK(temp_files(tmp.path).empty());
+}
+
+TEST_CASE("reads check type and rank, naming file and object", "[store][errors]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/i32", std::vector<std::int32_t>{1, 2, 3});
+    w.write("/i64", std::vector<std::int64_t>{1, 2, 3});
+    w.write("/cube", std::vector<double>(8, 0.0), {2, 2, 2});
+    w.write("/names", std::vector<std::string>{"a"});
+    w.write_scalar("/fps", 120.0);
+    w.set_attr("/", "n", std::int64_t{1});
+    w.create_group("/g");
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  auto err = [&](auto f) { return store_error(f); };
+  CHECK_THAT(err([&] { (void)s.read_matrix("/i32"); }),
+             Contains(path + ": /i32: expected a rank-2 float64 dataset, found int32 [3]"));
+  CHECK_THAT(err([&] { (void)s.read_matrix("/cube"); }), Contains("/cube") && Contains("found float64 [2, 2, 2]"));
+  CHECK_THAT(err([&] { (void)s.read_strings("/cube"); }), Contains("expected a rank-1 string dataset"));
+  CHECK_THAT(err([&] { (void)s.read_f64("/names"); }), Contains("/names") && Contains("found string [1]"));
+  CHECK_THAT(err([&] { (void)s.read_i32("/i64"); }), Contains("/i64: expected a int32 dataset, found int64"));
+  CHECK_THAT(err([&] { (void)s.read_f64("/i32"); }), Contains("found int32"));
+  CHECK_THAT(err([&] { (void)s.read_scalar_double("/cube"); }), Contains("expected a scalar float64 dataset"));
+  CHECK_THAT(err([&] { (void)s.read_scalar_i64("/fps"); }), Contains("expected a scalar int64 dataset, found float64 scalar"));
+  CHECK_THAT(err([&] { (void)s.read_f64("/cycles/start"); }), Contains(path + ": /cycles/start: no such dataset"));
+  CHECK_THAT(err([&] { (void)s.read_f64("/g"); }), Contains("/g: is not a dataset"));
+  CHECK_THAT(err([&] { (void)s.read_attr_string("/", "n"); }),
+             Contains("/: attribute 'n': expected one string value, found int64 scalar"));
+  CHECK_THAT(err([&] { (void)s.read_attr_i64("/", "missing"); }), Contains("attribute 'missing': not found"));
+  CHECK_THAT(err([&] { (void)s.read_attr_i64("/nope", "n"); }), Contains("/nope: no such object"));
+}
+
+TEST_CASE("writes check shape and existing objects", "[store][errors]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  StoreWriter w(path, kProducer);
+  CHECK_THAT(store_error([&] { w.write("/x", std::vector<double>{1, 2, 3}, {2, 2}); }),
+             Contains("/x: shape [2, 2] holds 4 elements but the data has 3"));
+  CHECK_FALSE(w.exists("/x"));
+  w.write("/x", std::vector<double>{1, 2, 3, 4}, {2, 2});
+  CHECK_THAT(store_error([&] { w.write("/x", RowMatrix::Zero(1, 1)); }), Contains("/x: already exists"));
+  CHECK_THAT(store_error([&] { w.write("/x/y", std::vector<double>{1}); }), Contains("/x: exists and is not a group"));
+  CHECK_THAT(store_error([&] { w.write("/s", std::vector<std::string>{std::string("a\0b", 3)}); }),
+             Contains("NUL"));
+  CHECK_THAT(store_error([&] { w.set_attr("/nope", "a", 1.0); }), Contains("/nope: no such object"));
+}
+
+TEST_CASE("HDF5's own error stack is not printed", "[store][errors]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  const Store s = Store::open_read(path);
+  // exists() below makes HDF5 fail internally (a link lookup under a dataset). Capture stderr.
+  const std::string log = tmp / "stderr.txt";
+  std::fflush(stderr);
+  const int saved = ::dup(2);
+  const int fd = ::open(log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  REQUIRE(fd >= 0);
+  ::dup2(fd, 2);
+  const bool found = s.exists("/cycles/matrix/below");
+  (void)store_error([&] { (void)s.read_f64("/cycles/matrix/below"); });
+  std::fflush(stderr);
+  ::dup2(saved, 2);
+  ::close(fd);
+  ::close(saved);
+  CHECK_FALSE(found);
+  CHECK(slurp(log).empty());
+}
