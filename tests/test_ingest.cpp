@@ -1,0 +1,192 @@
+// The ingest pipeline end to end through the CLI: store contract read back through the plain
+// HDF5 C API, determinism across thread counts, and broken inputs leaving a store untouched.
+#include <hdf5.h>
+
+#include <fstream>
+#include <iterator>
+
+#include "engine/config.hpp"
+#include "nodes/asf_amc.hpp"
+#include "nodes/cycles.hpp"
+#include "nodes/postures.hpp"
+#include "nodes/text_lines.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+void spit(const std::string& path, const std::string& bytes) {
+  fs::create_directories(fs::path(path).parent_path());
+  std::ofstream(path, std::ios::binary) << bytes;
+}
+
+/// Reads a whole dataset of doubles with the plain C API; returns its dims too.
+std::vector<double> h5_read_f64(hid_t f, const char* name, std::vector<hsize_t>& dims) {
+  hid_t d = H5Dopen2(f, name, H5P_DEFAULT);
+  REQUIRE(d >= 0);
+  hid_t s = H5Dget_space(d);
+  const int rank = H5Sget_simple_extent_ndims(s);
+  dims.assign(static_cast<std::size_t>(rank), 0);
+  H5Sget_simple_extent_dims(s, dims.data(), nullptr);
+  hssize_t n = H5Sget_simple_extent_npoints(s);
+  std::vector<double> v(static_cast<std::size_t>(n));
+  REQUIRE(H5Dread(d, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) >= 0);
+  H5Sclose(s);
+  H5Dclose(d);
+  return v;
+}
+std::vector<long long> h5_read_i64(hid_t f, const char* name) {
+  hid_t d = H5Dopen2(f, name, H5P_DEFAULT);
+  REQUIRE(d >= 0);
+  hid_t s = H5Dget_space(d);
+  std::vector<long long> v(static_cast<std::size_t>(H5Sget_simple_extent_npoints(s)));
+  REQUIRE(H5Dread(d, H5T_NATIVE_LLONG, H5S_ALL, H5S_ALL, H5P_DEFAULT, v.data()) >= 0);
+  H5Sclose(s);
+  H5Dclose(d);
+  return v;
+}
+
+bool has_temp_files(const fs::path& dir) {
+  for (auto& e : fs::directory_iterator(dir))
+    if (e.path().filename().string().find(".tmp.") != std::string::npos) return true;
+  return false;
+}
+
+}  // namespace
+
+TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C API", "[ingest][store][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() +
+                        " --trials 02_01,07_01,35_01 --threads 2") == 0);
+  // The reference: the same trial loaded directly.
+  const TrialSpec spec = locate_trial("07_01", test::data_dir(), Format::Amc);
+  const Joints j = load_amc(spec.path, parse_asf(spec.skeleton));
+  const CycleDetection det = detect_cycles(j);
+  REQUIRE(!det.kept.empty());
+
+  H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  hid_t f = H5Fopen(store.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  REQUIRE(f >= 0);
+  std::vector<hsize_t> dims;
+  const auto joints = h5_read_f64(f, "/trials/07_01/joints", dims);
+  REQUIRE(dims == std::vector<hsize_t>{316, 15, 3});
+  for (int t : {0, 100, 315})
+    for (int k : {0, 4, 14})
+      for (int c = 0; c < 3; ++c) CHECK(joints[(t * 15 + k) * 3 + c] == j.at(t, k)[c]);
+
+  const auto starts = h5_read_i64(f, "/cycles/start");
+  const auto stops = h5_read_i64(f, "/cycles/stop");
+  const auto offsets = h5_read_i64(f, "/postures/offsets");
+  REQUIRE(offsets.size() == starts.size() + 1);
+  REQUIRE(offsets.front() == 0);
+  for (std::size_t i = 0; i < starts.size(); ++i) CHECK(offsets[i + 1] - offsets[i] == stops[i] - starts[i]);
+  const auto postures = h5_read_f64(f, "/postures/data", dims);
+  REQUIRE(dims.size() == 2);
+  CHECK(dims[1] == 36);
+  CHECK(static_cast<long long>(dims[0]) == offsets.back());
+  // Trials are written in list order: 02_01's cycles, then 07_01's. Find 07_01's first cycle.
+  std::size_t idx = 0;
+  while (idx < starts.size() && starts[idx] != det.kept[0].start) ++idx;
+  REQUIRE(idx < starts.size());
+  REQUIRE(stops[idx] == det.kept[0].stop);
+  Eigen::Matrix3d axes;
+  REQUIRE(heading_frame(j, static_cast<int>(det.kept[0].start), static_cast<int>(det.kept[0].stop), axes));
+  const RowMatrix ref = compute_postures(j, static_cast<int>(det.kept[0].start), static_cast<int>(det.kept[0].stop), axes);
+  for (long long r = 0; r < stops[idx] - starts[idx]; r += 7)
+    for (int c = 0; c < 36; ++c)
+      CHECK(postures[static_cast<std::size_t>((offsets[idx] + r) * 36 + c)] == Approx(ref(r, c)).margin(1e-15));
+  const auto closing = h5_read_f64(f, "/postures/closing", dims);
+  REQUIRE(dims == std::vector<hsize_t>{starts.size(), 36});
+  for (int c = 0; c < 36; ++c) CHECK(closing[idx * 36 + c] == Approx(ref(ref.rows() - 1, c)).margin(1e-15));
+  H5Fclose(f);
+}
+
+TEST_CASE("Ingest gives the same store bytes for --threads 1 and --threads 2", "[ingest][determinism][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  REQUIRE(test::run_cli("ingest --store " + tmp / "a.h5" + " --data " + test::data_dir() + " --threads 1") == 0);
+  REQUIRE(test::run_cli("ingest --store " + tmp / "b.h5" + " --data " + test::data_dir() + " --threads 2") == 0);
+  const std::string a = slurp(tmp / "a.h5"), b = slurp(tmp / "b.h5");
+  REQUIRE(a.size() > 100000);
+  CHECK(a == b);
+}
+
+TEST_CASE("Broken input files: exit code 2, the file and place named, the store left unchanged",
+          "[ingest][errors][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() + " --trials 02_01") == 0);
+  const std::string before = slurp(store);
+
+  const fs::path real(test::data_dir());
+  const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
+  const std::string bvh = slurp((real / "bvh/07/07_01.bvh").string());
+  const std::string c3d = slurp((real / "c3d/07/07_01.c3d").string());
+  struct Case {
+    const char* name;
+    const char* format;
+    std::string file;   // relative to the fake data dir
+    std::string bytes;
+    const char* where;  // expected in the message ("" = just the file)
+  };
+  std::string unknown = amc, nonnum = amc, nan = amc, badbvh = bvh, absurd = bvh, magic = c3d;
+  unknown.replace(unknown.find("lowerback"), 9, "lowerbacq");
+  nonnum.replace(nonnum.find("rtibia ") + 7, 3, "x1y");
+  nan.replace(nan.find("rtibia ") + 7, 3, "NaN");
+  const std::size_t motion = badbvh.find("Frame Time:");
+  const std::size_t row = badbvh.find('\n', motion) + 1;
+  badbvh.insert(badbvh.find('\n', row), " 1.0");  // one channel too many on the first row
+  absurd.replace(absurd.find("Frames:"), std::string("Frames: 317").size(), "Frames: 999999999");
+  magic[1] = 0x51;
+  const std::vector<Case> cases = {
+      {"truncated AMC", "amc", "asfamc/07/07_01.amc", amc.substr(0, amc.size() * 2 / 3 + 5), "line"},
+      {"unknown bone", "amc", "asfamc/07/07_01.amc", unknown, "line"},
+      {"non-numeric token", "amc", "asfamc/07/07_01.amc", nonnum, "line"},
+      {"NaN value", "amc", "asfamc/07/07_01.amc", nan, "line"},
+      {"empty AMC", "amc", "asfamc/07/07_01.amc", "", ""},
+      {"BVH channel count", "bvh", "bvh/07/07_01.bvh", badbvh, "line"},
+      {"BVH absurd frame count", "bvh", "bvh/07/07_01.bvh", absurd, "line"},
+      {"empty BVH", "bvh", "bvh/07/07_01.bvh", "", ""},
+      {"truncated C3D", "c3d", "c3d/07/07_01.c3d", c3d.substr(0, c3d.size() / 2), ""},
+      {"wrong-magic C3D", "c3d", "c3d/07/07_01.c3d", magic, ""},
+      {"empty C3D", "c3d", "c3d/07/07_01.c3d", "", ""},
+  };
+  for (const auto& c : cases) {
+    INFO(c.name);
+    test::TempDir data;
+    fs::create_directories(data.path / "asfamc/07");
+    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
+    spit(data / c.file, c.bytes);
+    const std::string log = tmp / "log.txt";
+    const int rc = test::run_cli("ingest --store " + store + " --data " + data.path.string() +
+                                     " --trials 07_01 --format " + c.format,
+                                 log);
+    const std::string msg = slurp(log);
+    INFO(msg);
+    CHECK(rc == 2);
+    CHECK(msg.find(data / c.file) != std::string::npos);
+    if (*c.where) CHECK(msg.find(c.where) != std::string::npos);
+    CHECK(msg.find("internal error") == std::string::npos);
+    CHECK(slurp(store) == before);
+    CHECK_FALSE(has_temp_files(tmp.path));
+  }
+}
+
+TEST_CASE("Usage errors are rejected before any work with exit code 2", "[ingest][errors]") {
+  test::TempDir tmp;
+  CHECK(test::run_cli("ingest --store " + tmp / "s.h5" + " --data " + tmp.path.string()) == 2);  // not a data dir
+  CHECK(test::run_cli("ingest --store " + tmp / "s.h5" + " --trials 7-1") == 2);
+  CHECK(test::run_cli("ingest --store " + tmp / "s.h5" + " --frame sideways") == 2);
+  CHECK(test::run_cli("ingest --store " + tmp / "s.h5" + " --format xyz") == 2);
+  CHECK(test::run_cli("ingest") == 2);
+  CHECK_FALSE(fs::exists(tmp / "s.h5"));
+}
