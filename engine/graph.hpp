@@ -43,3 +43,37 @@ oneapi::tbb::flow::sequencer_node<Indexed<T>> make_sequencer(oneapi::tbb::flow::
 }
 
 }  // namespace gaitflow
+
+namespace gaitflow {
+
+/// Runs fn(i) for every i in [0, n) as the tasks of a flow graph: an input_node emits the
+/// indices, a limiter_node keeps at most `max_in_flight` of them in flight (memory stays bounded
+/// whatever n is), a function_node runs them in parallel. fn must write only its own slot i of a
+/// pre-sized output, so the results do not depend on the schedule. Exceptions thrown by fn come
+/// out of here (the graph is cancelled). Call inside run_in_arena() to fix the thread count.
+template <class F>
+void graph_for_each(std::size_t n, std::size_t max_in_flight, F&& fn) {
+  namespace flow = oneapi::tbb::flow;
+  if (n == 0) return;
+  flow::graph g;
+  std::size_t next = 0;
+  flow::input_node<std::size_t> source(g, [&](oneapi::tbb::flow_control& fc) -> std::size_t {
+    if (next >= n) {
+      fc.stop();
+      return 0;
+    }
+    return next++;
+  });
+  flow::limiter_node<std::size_t> limit(g, max_in_flight > 0 ? max_in_flight : 1);
+  flow::function_node<std::size_t, flow::continue_msg> work(g, flow::unlimited, [&](std::size_t i) {
+    fn(i);
+    return flow::continue_msg{};
+  });
+  flow::make_edge(source, limit);
+  flow::make_edge(limit, work);
+  flow::make_edge(work, limit.decrementer());
+  source.activate();
+  g.wait_for_all();
+}
+
+}  // namespace gaitflow

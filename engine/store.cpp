@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <limits>
 #include <mutex>
+#include <set>
 
 #include "engine/errors.hpp"
 
@@ -667,6 +668,37 @@ std::string root_schema(const std::string& path) {
     return "";
   }
 }
+
+/// Temp files of the writers alive in this process. Two writers of one target in one process
+/// would share "<path>.tmp.<pid>" and overwrite each other's file; the second is refused.
+std::mutex& temps_mutex() {
+  static std::mutex m;
+  return m;
+}
+std::set<std::string>& live_temps() {
+  static std::set<std::string> temps;
+  return temps;
+}
+
+/// Registers `temp` (throws StoreError naming `target` if a live writer holds it); returns the
+/// key to release.
+std::string claim_temp(const std::string& temp, const std::string& target) {
+  std::error_code ec;
+  const fs::path abs = fs::absolute(temp, ec);
+  const std::string key = (ec ? fs::path(temp) : abs).lexically_normal().string();
+  const std::lock_guard<std::mutex> lock(temps_mutex());
+  if (!live_temps().insert(key).second) {
+    fail(target, "", "another writer of this store is already open in this process");
+  }
+  return key;
+}
+
+void release_temp(std::string& key) noexcept {
+  if (key.empty()) return;
+  const std::lock_guard<std::mutex> lock(temps_mutex());
+  live_temps().erase(key);
+  key.clear();  // never release twice: the name may belong to a newer writer by then
+}
 }  // namespace
 
 StoreWriter::StoreWriter(const std::string& path, const std::string& producer, Mode mode)
@@ -674,6 +706,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
   silence_hdf5_errors();
   const std::string root = "/";
   const Where w{path_, root};
+  claim_ = claim_temp(temp_, target_);  // before `try`: a refused claim must not touch temp_
   try {
     std::error_code ec;
     const fs::file_status st = fs::status(target_, ec);
@@ -711,6 +744,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     (void)file_.close();
     std::error_code ec;
     fs::remove(temp_, ec);
+    release_temp(claim_);
     throw;
   }
 }
@@ -719,15 +753,18 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
     : Store(static_cast<Store&&>(o)),
       target_(std::move(o.target_)),
       temp_(std::move(o.temp_)),
+      claim_(std::move(o.claim_)),
       committed_(o.committed_) {
   o.temp_.clear();  // the moved-from writer no longer owns the temp file
+  o.claim_.clear();
 }
 
 StoreWriter::~StoreWriter() {
-  if (temp_.empty() || committed_) return;
+  if (temp_.empty() || committed_) return;  // moved from, or done
   (void)file_.close();
   std::error_code ec;
   fs::remove(temp_, ec);  // the target, if any, was never touched
+  release_temp(claim_);
 }
 
 void StoreWriter::commit() {
@@ -746,6 +783,7 @@ void StoreWriter::commit() {
     fs::rename(temp_, target_, ec);  // atomic replacement on POSIX
     if (ec) fail(target_, "", "cannot rename " + temp_ + " over it: " + ec.message());
     committed_ = true;
+    release_temp(claim_);
     // Make the rename itself durable; best effort (not every file system syncs directories).
     fs::path dir = fs::path(target_).parent_path();
     (void)sync_path(dir.empty() ? "." : dir.string(), true);
@@ -753,6 +791,7 @@ void StoreWriter::commit() {
     (void)file_.close();
     std::error_code ec;
     fs::remove(temp_, ec);
+    release_temp(claim_);
     throw;
   }
 }
@@ -802,11 +841,10 @@ struct Payload {
   hid_t file_type;  // e.g. H5T_IEEE_F64LE (explicit little-endian: portable files)
   bool compressible;
 };
-}  // namespace
 
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
 /// chunked with shuffle + deflate(4); the rest is contiguous.
-static void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj,
+void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj,
                           const Payload& payload, const std::vector<hsize_t>& shape) {
   const std::string p = normalize(obj);
   const Where where{file, p};
@@ -843,6 +881,7 @@ static void write_dataset(StoreWriter& w, hid_t f, const std::string& file, cons
   }
   check(dset.close(), where, "cannot close dataset");
 }
+}  // namespace
 
 void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
   // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.

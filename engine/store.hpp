@@ -148,7 +148,8 @@ class Store {
 /// deletes the temp file and leaves any existing target untouched.
 ///
 /// A dataset path that already exists is an error (remove() it first); missing parent groups
-/// are created. Attributes are replaced when they exist.
+/// are created. Attributes are replaced when they exist. Only one writer of a given target may
+/// be alive in a process (they would share the temp file); a second one is refused.
 class StoreWriter : public Store {
  public:
   /// What to do with an existing target.
@@ -229,6 +230,7 @@ class StoreWriter : public Store {
  private:
   std::string target_;     // final path
   std::string temp_;       // "<target>.tmp.<pid>"; empty once moved from
+  std::string claim_;      // key of temp_ in the process-wide set of live temp files
   bool committed_ = false;
 };
 

@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "pipelines/sync.hpp"
+
 namespace gaitflow::cli {
 
 /// A command's action, run after parsing; returns the exit code.
@@ -13,6 +15,10 @@ using Action = std::function<int()>;
 /// Each command family adds its subcommands to `app` and sets `action` when chosen.
 void add_ingest_commands(CLI::App& app, Action& action);  // ingest, info
 void add_sync_commands(CLI::App& app, Action& action);    // sync
+
+
+/// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).
+void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope);
 
 /// Entry point used by main() (and by tests): parses, runs, maps errors to exit codes.
 int main(int argc, char** argv);

@@ -1,6 +1,53 @@
-// `gaitflow sync` (filled in by the synchronisation pipeline).
+// `gaitflow sync`.
+#include <iomanip>
+#include <iostream>
+
+#include "engine/errors.hpp"
 #include "pipelines/cli.hpp"
+#include "pipelines/sync.hpp"
 
 namespace gaitflow::cli {
-void add_sync_commands(CLI::App&, Action&) {}
+
+/// Adds the options shared by every command that synchronises (sync, train, identify, ...).
+void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope) {
+  cmd->add_option("--b", p.b, "PCA dimensions (1..36)")->capture_default_str();
+  cmd->add_option("--mu", p.mu, "DSI penalty per unit change of disparity (>= 0)")->capture_default_str();
+  cmd->add_option("--D", p.D, "DSI disparity range [-D, D] (< F)")->capture_default_str();
+  cmd->add_option("--frames", p.F, "resampled frames F (0 = longest training cycle)")->capture_default_str();
+  cmd->add_option("--boundary", boundary, "cyclic | clamp")->capture_default_str();
+  cmd->add_option("--scope", scope, "all | subject")->capture_default_str();
+}
+
+void add_sync_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    SyncOptions o;
+    std::string boundary = "cyclic", scope = "all";
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* cmd = app.add_subcommand(
+      "sync",
+      "PCA space, cubic-spline resampling, all-pairs DSI synchronisation, median cycle, and every\n"
+      "cycle synchronised to it (SPEC 4-7). Reuses /sync/<key> when the parameters match.\n"
+      "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
+  cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
+  add_sync_options(cmd, o->o.params, o->boundary, o->scope);
+  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--force", o->o.force, "recompute even if the same parameters were synchronised before");
+  cmd->callback([o, &action] {
+    action = [o] {
+      o->o.params.boundary = parse_boundary(o->boundary);
+      o->o.params.scope = parse_scope(o->scope);
+      const SyncSummary s = run_sync(o->o);
+      std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", "
+                << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+      std::cout << "explained variance (cumulative) b=1..12:";
+      for (std::size_t k = 0; k < 12 && k < s.explained.size(); ++k)
+        std::cout << " " << std::setprecision(3) << s.explained[k];
+      std::cout << "\n";
+      for (const auto& [name, row] : s.medians) std::cout << "median of " << name << ": cycle " << row << "\n";
+      return 0;
+    };
+  });
+}
+
 }  // namespace gaitflow::cli

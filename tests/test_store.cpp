@@ -616,6 +616,22 @@ TEST_CASE("a moved writer still commits once", "[store][atomic]") {
   CHECK(temp_files(tmp.path).empty());
 }
 
+TEST_CASE("a second writer of the same store in one process is refused", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  {
+    StoreWriter first(path, kProducer);
+    first.write("/pca/mean", std::vector<double>{1, 2});
+    CHECK_THAT(store_error([&] { StoreWriter second(tmp / "./store.h5", kProducer); }),
+               Contains("another writer of this store is already open"));
+    CHECK(fs::exists(first.temp_path()));  // the refused writer did not delete its temp file
+    first.commit();
+  }
+  StoreWriter again(path, kProducer);  // free again after commit
+  CHECK(again.read_f64("/pca/mean").data == std::vector<double>{1, 2});
+}
+
 // ==========================================================================================
 // Refusals
 

@@ -1,0 +1,222 @@
+#include "pipelines/sync.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <map>
+
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "engine/store.hpp"
+#include "nodes/allpairs.hpp"
+#include "nodes/resample.hpp"
+#include "pipelines/producer.hpp"
+
+namespace gaitflow {
+
+const char* scope_name(SyncScope s) { return s == SyncScope::All ? "all" : "subject"; }
+
+SyncScope parse_scope(const std::string& s) {
+  if (s == "all") return SyncScope::All;
+  if (s == "subject") return SyncScope::Subject;
+  throw UsageError("--scope must be all or subject, not '" + s + "'");
+}
+
+void SyncParams::validate() const {
+  if (b < 1 || b > kPostureDim) throw UsageError("--b must be in 1..36 (got " + std::to_string(b) + ")");
+  if (F < 3) throw UsageError("--frames must be at least 3 (got " + std::to_string(F) + ")");
+  DsiParams d{D, mu, boundary};
+  gaitflow::validate(d, F);
+}
+
+std::string sync_key(const SyncParams& p) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "b%d_mu%.6g_D%d_F%d_%s_%s", p.b, p.mu, p.D, p.F, boundary_name(p.boundary),
+                scope_name(p.scope));
+  return buf;
+}
+
+TrainingSet read_training_set(const Store& store) {
+  if (!store.exists("/postures/data"))
+    throw DataError(store.path() + ": no postures (run `gaitflow ingest` first)");
+  TrainingSet s;
+  s.subject = store.read_i32("/cycles/subject").data;
+  s.trial = store.read_strings("/cycles/trial");
+  const RowMatrix data = store.read_matrix("/postures/data");
+  const RowMatrix closing = store.read_matrix("/postures/closing");
+  const auto offsets = store.read_i64("/postures/offsets").data;
+  const std::size_t N = s.subject.size();
+  if (offsets.size() != N + 1 || static_cast<std::size_t>(closing.rows()) != N || data.cols() != kPostureDim ||
+      offsets.back() != data.rows())
+    throw StoreError(store.path() + ": /postures and /cycles disagree in size (damaged store?)");
+  if (N == 0) throw DataError(store.path() + ": the training set has no cycles");
+  s.postures.resize(N);
+  for (std::size_t i = 0; i < N; ++i) {
+    const Eigen::Index a = offsets[i], n = offsets[i + 1] - offsets[i];
+    if (n < 2 || a < 0) throw StoreError(store.path() + ": /postures/offsets not increasing at cycle " + std::to_string(i));
+    RowMatrix p(n + 1, kPostureDim);
+    p.topRows(n) = data.middleRows(a, n);
+    p.row(n) = closing.row(static_cast<Eigen::Index>(i));
+    s.postures[i] = std::move(p);
+    s.longest = std::max(s.longest, static_cast<int>(n));
+  }
+  return s;
+}
+
+Pca fit_training_pca(const TrainingSet& set) {
+  std::vector<RowMatrix> frames;
+  frames.reserve(set.postures.size());
+  for (const auto& p : set.postures) frames.push_back(p.topRows(p.rows() - 1));
+  std::vector<const RowMatrix*> blocks;
+  for (const auto& f : frames) blocks.push_back(&f);
+  return fit_pca(blocks);
+}
+
+RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int threads) {
+  const std::size_t N = set.postures.size();
+  RowMatrix out(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(F) * b);
+  run_in_arena(threads, [&] {
+    graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t i) {
+      const RowMatrix r = resample_cycle(pca.project(set.postures[i], b), F);
+      out.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+    });
+  });
+  return out;
+}
+
+std::int64_t select_median(const RowMatrix& distance) {
+  std::int64_t best = 0;
+  double best_sum = 0;
+  for (Eigen::Index n = 0; n < distance.rows(); ++n) {
+    double sum = 0;  // fixed order: m = 0..N-1, so the choice never depends on threads
+    for (Eigen::Index m = 0; m < distance.cols(); ++m)
+      if (m != n) sum += distance(n, m);
+    if (n == 0 || sum < best_sum) {
+      best = n;
+      best_sum = sum;
+    }
+  }
+  return best;
+}
+
+SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
+                          const DsiParams& dsi, int threads) {
+  SyncedSet s;
+  s.cycles = std::move(cycles);
+  s.resampled = resampled;
+  const std::size_t N = static_cast<std::size_t>(resampled.rows());
+  s.distance = all_pairs_distance(resampled, F, b, dsi, threads);
+  s.median = select_median(s.distance);
+  s.disparity.assign(N * static_cast<std::size_t>(F), 0);
+  s.synchronized.resize(resampled.rows(), resampled.cols());
+  const double* base = resampled.row(s.median).data();
+  run_in_arena(threads, [&] {
+    graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t m) {
+      std::vector<int> path(static_cast<std::size_t>(F), 0);
+      const double* xm = resampled.row(static_cast<Eigen::Index>(m)).data();
+      if (static_cast<std::int64_t>(m) != s.median) dsi_path(base, xm, F, b, dsi, path);
+      synchronize(xm, path, F, b, dsi.boundary, s.synchronized.row(static_cast<Eigen::Index>(m)).data());
+      std::copy(path.begin(), path.end(), s.disparity.begin() + static_cast<std::ptrdiff_t>(m * F));
+    });
+  });
+  return s;
+}
+
+SyncParams resolve_sync_params(const Store& store, SyncParams p) {
+  if (p.F == 0) {
+    if (!store.exists("/cycles/start")) throw DataError(store.path() + ": no cycles (run `gaitflow ingest` first)");
+    const auto a = store.read_i64("/cycles/start").data, z = store.read_i64("/cycles/stop").data;
+    for (std::size_t i = 0; i < a.size(); ++i) p.F = std::max<int>(p.F, static_cast<int>(z[i] - a[i]));
+    if (p.F == 0) throw DataError(store.path() + ": the training set has no cycles");
+  }
+  p.validate();
+  return p;
+}
+
+namespace {
+
+void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int F, int b) {
+  const auto N = static_cast<hsize_t>(s.cycles.size());
+  const auto hF = static_cast<hsize_t>(F), hb = static_cast<hsize_t>(b);
+  w.write(g + "/cycles", s.cycles);
+  w.write(g + "/resampled", std::vector<double>(s.resampled.data(), s.resampled.data() + s.resampled.size()),
+          {N, hF, hb});
+  w.write(g + "/distance", s.distance);
+  w.write_scalar(g + "/median", s.median);
+  w.write(g + "/disparity", s.disparity, {N, hF});
+  w.write(g + "/synchronized",
+          std::vector<double>(s.synchronized.data(), s.synchronized.data() + s.synchronized.size()), {N, hF, hb});
+}
+
+}  // namespace
+
+void write_pca(StoreWriter& w, const Pca& pca) {
+  if (w.exists("/pca")) w.remove("/pca");
+  w.write("/pca/mean", std::vector<double>(pca.mean.data(), pca.mean.data() + pca.mean.size()));
+  w.write("/pca/components", pca.components);
+  w.write("/pca/eigenvalues", std::vector<double>(pca.eigenvalues.data(), pca.eigenvalues.data() + pca.eigenvalues.size()));
+  w.write("/pca/explained_variance_ratio",
+          std::vector<double>(pca.explained_variance_ratio.data(),
+                              pca.explained_variance_ratio.data() + pca.explained_variance_ratio.size()));
+  w.set_attr("/pca", "description", "row i of components is eigenvector i+1 (descending eigenvalue)");
+}
+
+SyncSummary run_sync(const SyncOptions& opt) {
+  const auto t0 = std::chrono::steady_clock::now();
+  SyncSummary sum;
+  SyncParams p;
+  TrainingSet set;
+  {
+    const Store in = Store::open_read(opt.store);
+    p = resolve_sync_params(in, opt.params);
+    sum.key = sync_key(p);
+    sum.F = p.F;
+    set = read_training_set(in);
+    if (!opt.force && in.exists("/sync/" + sum.key) && in.exists("/pca/explained_variance_ratio")) {
+      sum.reused = true;
+      const auto r = in.read_f64("/pca/explained_variance_ratio").data;
+      double c = 0;
+      for (double v : r) sum.explained.push_back(c += v);
+      sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      return sum;
+    }
+  }
+  const Pca pca = fit_training_pca(set);
+  double c = 0;
+  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
+    sum.explained.push_back(c += pca.explained_variance_ratio[k]);
+  const RowMatrix resampled = resample_set(set, pca, p.b, p.F, opt.threads);
+  const DsiParams dsi{p.D, p.mu, p.boundary};
+
+  // The sets to synchronise: all cycles, or one per subject (in subject order).
+  std::map<std::string, std::vector<std::int64_t>> sets;
+  for (std::size_t i = 0; i < set.subject.size(); ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%02d", set.subject[i]);
+    sets[p.scope == SyncScope::All ? std::string("all") : std::string(name)].push_back(static_cast<std::int64_t>(i));
+  }
+
+  StoreWriter w(opt.store, producer_string());
+  write_pca(w, pca);
+  const std::string g = "/sync/" + sum.key;
+  if (w.exists(g)) w.remove(g);
+  w.create_group(g);
+  w.set_attr(g, "b", static_cast<std::int64_t>(p.b));
+  w.set_attr(g, "mu", p.mu);
+  w.set_attr(g, "D", static_cast<std::int64_t>(p.D));
+  w.set_attr(g, "F", static_cast<std::int64_t>(p.F));
+  w.set_attr(g, "boundary", boundary_name(p.boundary));
+  w.set_attr(g, "scope", scope_name(p.scope));
+  for (const auto& [name, rows] : sets) {
+    RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
+    for (std::size_t k = 0; k < rows.size(); ++k) x.row(static_cast<Eigen::Index>(k)) = resampled.row(rows[k]);
+    const SyncedSet s = synchronize_set(x, rows, p.F, p.b, dsi, opt.threads);
+    write_synced(w, p.scope == SyncScope::All ? g : g + "/" + name, s, p.F, p.b);
+    sum.medians.emplace_back(name, rows[static_cast<std::size_t>(s.median)]);
+  }
+  w.commit();
+  sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+}  // namespace gaitflow

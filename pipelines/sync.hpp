@@ -1,0 +1,92 @@
+#pragma once
+// The synchronisation pipeline (SPEC §4–§7): PCA space, resampling, all-pairs DSI distances,
+// median selection and synchronisation of every cycle to the median, per set of cycles.
+#include <string>
+#include <vector>
+
+#include "engine/messages.hpp"
+#include "nodes/dsi.hpp"
+#include "nodes/pca.hpp"
+
+namespace gaitflow {
+
+class Store;
+class StoreWriter;
+
+enum class SyncScope { All, Subject };
+const char* scope_name(SyncScope s);
+SyncScope parse_scope(const std::string& s);  // throws UsageError
+
+/// Parameters of a synchronisation. Defaults are justified in the README ("Choosing μ and D").
+struct SyncParams {
+  int b = 10;             ///< PCA dimensions, 1..36
+  double mu = 0.05;       ///< penalty per unit change of disparity (README: Choosing mu and D)
+  int D = 40;             ///< disparity range [-D, D], < F
+  int F = 0;              ///< resampled frames; 0 = the longest training cycle's length
+  Boundary boundary = Boundary::Cyclic;
+  SyncScope scope = SyncScope::All;
+  /// Throws UsageError for b outside 1..36, D < 0, D >= F, mu < 0 (F must be resolved).
+  void validate() const;
+};
+
+/// The store's training set as the sync needs it.
+struct TrainingSet {
+  std::vector<int> subject;      ///< per cycle
+  std::vector<std::string> trial;
+  std::vector<RowMatrix> postures;  ///< per cycle: its frames [a, b) then the closing frame b
+  int longest = 0;               ///< longest cycle (frames a..b-1)
+};
+TrainingSet read_training_set(const Store& store);
+
+/// PCA over all postures of the training cycles (closing frames excluded).
+Pca fit_training_pca(const TrainingSet& set);
+
+/// Projects each cycle to b dims and resamples it to F frames: result row i = cycle i, F*b values.
+RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int threads);
+
+/// One synchronised set of cycles (SPEC §7).
+struct SyncedSet {
+  std::vector<std::int64_t> cycles;  ///< rows of /cycles
+  RowMatrix resampled;               ///< [N, F*b]
+  RowMatrix distance;                ///< [N, N]
+  std::int64_t median = 0;           ///< index into cycles
+  std::vector<std::int32_t> disparity;  ///< [N, F]
+  RowMatrix synchronized;            ///< [N, F*b]
+};
+
+/// Median = argmin of the distance matrix's row sums (ties: lowest index).
+std::int64_t select_median(const RowMatrix& distance);
+
+/// All-pairs distances, the median, and every cycle synchronised to the median.
+SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
+                          const DsiParams& dsi, int threads);
+
+/// The `/sync/<key>` group name of a parameter set.
+std::string sync_key(const SyncParams& p);
+
+struct SyncOptions {
+  std::string store;
+  SyncParams params;
+  int threads = 0;
+  bool force = false;  ///< recompute even when /sync/<key> exists
+};
+
+struct SyncSummary {
+  std::string key;
+  bool reused = false;
+  int F = 0;
+  std::vector<double> explained;          ///< cumulative explained variance, b = 1..36
+  std::vector<std::pair<std::string, std::int64_t>> medians;  ///< set name -> median cycle row
+  double seconds = 0;
+};
+
+/// Replaces /pca with `pca` (mean, components, eigenvalues, explained_variance_ratio).
+void write_pca(StoreWriter& w, const Pca& pca);
+
+/// Runs (or reuses) the synchronisation and writes /pca and /sync/<key> atomically.
+SyncSummary run_sync(const SyncOptions& opt);
+
+/// Resolves F (0 -> longest cycle of the store) and validates; used before any work starts.
+SyncParams resolve_sync_params(const Store& store, SyncParams p);
+
+}  // namespace gaitflow

@@ -1,0 +1,113 @@
+// SPEC §6–§7: all ordered-pair DSI distances through the flow graph.
+#include <atomic>
+#include <cstring>
+#include <random>
+#include <vector>
+
+#include "engine/errors.hpp"
+#include "nodes/allpairs.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+
+namespace {
+
+RowMatrix random_cycles(int N, int F, int b, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd;
+  RowMatrix X(N, static_cast<Eigen::Index>(F) * b);
+  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
+  return X;
+}
+
+/// The plain pairwise loop the graph must reproduce.
+RowMatrix pairwise_loop(const RowMatrix& X, int F, int b, const DsiParams& P) {
+  const auto N = X.rows();
+  RowMatrix out = RowMatrix::Zero(N, N);
+  for (Eigen::Index n = 0; n < N; ++n)
+    for (Eigen::Index m = 0; m < N; ++m)
+      if (n != m)
+        out(n, m) = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
+  return out;
+}
+
+bool bitwise_equal(const RowMatrix& a, const RowMatrix& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+}  // namespace
+
+TEST_CASE("all_pairs_distance equals the pairwise loop", "[allpairs]") {
+  const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
+  // N = 9: one block per column; N = 45: two blocks per column (32 bases per block).
+  const int N = GENERATE(9, 45);
+  const int F = 16, b = 3;
+  const DsiParams P{5, 0.1, boundary};
+  const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(N));
+  const RowMatrix expected = pairwise_loop(X, F, b, P);
+
+  const RowMatrix serial = all_pairs_distance_serial(X, F, b, P);
+  CHECK(bitwise_equal(serial, expected));
+  for (int threads : {0, 1, 2, 3}) {
+    INFO("threads " << threads);
+    CHECK(bitwise_equal(all_pairs_distance(X, F, b, P, threads), expected));
+  }
+}
+
+TEST_CASE("all_pairs_distance is bitwise identical for 1 and 2 threads", "[allpairs][threads]") {
+  const int N = 24, F = 60, b = 10;
+  const DsiParams P{20, 0.01, Boundary::Cyclic};
+  const RowMatrix X = random_cycles(N, F, b, 42);
+  const RowMatrix one = all_pairs_distance(X, F, b, P, 1);
+  const RowMatrix two = all_pairs_distance(X, F, b, P, 2);
+  REQUIRE(one.rows() == N);
+  REQUIRE(one.cols() == N);
+  CHECK(std::memcmp(one.data(), two.data(), sizeof(double) * static_cast<std::size_t>(N * N)) == 0);
+
+  // Diagonal zero, off-diagonal positive, and not symmetric in general.
+  bool asymmetric = false;
+  for (int n = 0; n < N; ++n) {
+    CHECK(one(n, n) == 0.0);
+    for (int m = 0; m < N; ++m) {
+      if (n != m) CHECK(one(n, m) > 0.0);
+      if (one(n, m) != one(m, n)) asymmetric = true;
+    }
+  }
+  CHECK(asymmetric);
+}
+
+TEST_CASE("all_pairs_distance reports progress serially", "[allpairs][progress]") {
+  const int N = 40, F = 12, b = 2;
+  const RowMatrix X = random_cycles(N, F, b, 3);
+  std::vector<std::size_t> seen;
+  std::atomic<int> inside{0};
+  bool overlapped = false;
+  std::size_t total_seen = 0;
+  all_pairs_distance(X, F, b, DsiParams{3, 0.0, Boundary::Cyclic}, 2,
+                     [&](std::size_t done, std::size_t total) {
+                       if (inside.fetch_add(1) != 0) overlapped = true;
+                       seen.push_back(done);
+                       total_seen = total;
+                       inside.fetch_sub(1);
+                     });
+  CHECK_FALSE(overlapped);
+  REQUIRE(!seen.empty());
+  CHECK(total_seen == static_cast<std::size_t>(N * (N - 1)));
+  CHECK(seen.back() == total_seen);
+  CHECK(std::is_sorted(seen.begin(), seen.end()));
+}
+
+TEST_CASE("all_pairs_distance edge cases and errors", "[allpairs][errors]") {
+  const DsiParams P{2, 0.0, Boundary::Cyclic};
+  CHECK(all_pairs_distance(RowMatrix(0, 20), 10, 2, P).size() == 0);
+  const RowMatrix one = all_pairs_distance(random_cycles(1, 10, 2, 1), 10, 2, P, 2);
+  REQUIRE(one.rows() == 1);
+  CHECK(one(0, 0) == 0.0);
+
+  const RowMatrix X = random_cycles(4, 10, 2, 1);
+  CHECK_THROWS_AS(all_pairs_distance(X, 10, 3, P), UsageError);           // cols != F*b
+  CHECK_THROWS_AS(all_pairs_distance(X, 10, 2, DsiParams{10, 0.0}), UsageError);  // D >= F
+  CHECK_THROWS_AS(all_pairs_distance(X, 10, 2, P, -1), UsageError);
+  CHECK_THROWS_AS(all_pairs_distance_serial(X, 10, 2, DsiParams{1, -1.0}), UsageError);
+}
