@@ -3,6 +3,7 @@
 
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/flow_graph.h>
+#include <tbb/info.h>
 #include <tbb/task_arena.h>
 
 #include <algorithm>
@@ -146,6 +147,9 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
     const int in_flight = 2 * tbb::this_task_arena::max_concurrency();
     run_graph(X, F, b, params, in_flight, progress, out);
   } else {
+    // More threads than the machine runs at once would only oversubscribe (and make oneTBB
+    // warn that it cannot add the workers), so the arena is capped at its concurrency.
+    threads = std::min(threads, tbb::info::default_concurrency());
     tbb::task_arena arena(threads);
     // The graph is built inside execute(), so it attaches to (and runs in) this arena.
     arena.execute([&] { run_graph(X, F, b, params, 2 * threads, progress, out); });

@@ -18,6 +18,11 @@
 //    elbows, LeftHand/RightHand -> wrists, head = the End Site of Head; pelvis and neck via
 //    complete_derived_joints().
 //
+// Known property of the data (every cgspeed MotionBuilder file here): the skeleton has no
+// thorax bone — JOINT Neck has OFFSET 0 0 0 where the ASF's thorax is ~2.2 units (07: 2.21314 =
+// 0.125 m) — so shoulders, neck, head, arms sit ~0.125 m lower along the trunk than by FK of the
+// AMC, while the legs, the pelvis and the limb directions agree with AMC FK (07_01: < 0.1 mm).
+//
 // The Daz-friendly cgspeed variant (ROOT hip, abdomen, chest, lThigh, lShin, ...) is rejected
 // with an InputError that says so: it is retargeted onto a generic Daz figure (bone lengths are
 // the figure's, not the subject's; e.g. subject 16's femur is 0.397 m in its ASF but lThigh is

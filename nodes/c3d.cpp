@@ -328,8 +328,13 @@ class C3dReader {
     if (analog == 0) {
       const auto aused = count("ANALOG", "USED");
       const auto arate = number("ANALOG", "RATE");
-      if (aused && *aused > 0 && arate && std::isfinite(*arate) && *arate > 0)
-        analog = *aused * static_cast<std::size_t>(std::max(1.0, std::round(*arate / rate)));
+      if (aused && *aused > 0 && arate && std::isfinite(*arate) && *arate > 0) {
+        const double per_frame = std::max(1.0, std::round(*arate / rate));
+        if (per_frame > 65535)
+          fail(find("ANALOG", "RATE")->offset, "ANALOG:RATE " + std::to_string(*arate) +
+                                                   " is absurd for a point rate of " + std::to_string(rate));
+        analog = *aused * static_cast<std::size_t>(per_frame);
+      }
     }
 
     const double to_m = units_to_metres();

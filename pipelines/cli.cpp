@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   Action action;
   add_ingest_commands(app, action);
   add_sync_commands(app, action);
+  add_model_commands(app, action);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

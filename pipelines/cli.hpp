@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "pipelines/sync.hpp"
+#include "nodes/model.hpp"
 
 namespace gaitflow::cli {
 
@@ -15,10 +16,14 @@ using Action = std::function<int()>;
 /// Each command family adds its subcommands to `app` and sets `action` when chosen.
 void add_ingest_commands(CLI::App& app, Action& action);  // ingest, info
 void add_sync_commands(CLI::App& app, Action& action);    // sync
+void add_model_commands(CLI::App& app, Action& action);   // train, analyze, export
 
 
 /// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).
 void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope);
+
+/// The options of commands that learn models (--d, --ends, --splice-window).
+void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends);
 
 /// Entry point used by main() (and by tests): parses, runs, maps errors to exit codes.
 int main(int argc, char** argv);

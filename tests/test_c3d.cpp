@@ -58,6 +58,7 @@ struct Synth {
   std::string units = "mm";
   std::string y_screen = "+Z";
   int analog_per_frame = 0;  // analog samples after each frame's points
+  bool analog_in_header = true;  // false: header word 3 = 0, only ANALOG:USED/RATE tell
   std::vector<std::string> labels;
   /// data[frame][point] = x, y, z, residual (lab units)
   std::vector<std::vector<std::array<float, 4>>> data;
@@ -156,7 +157,7 @@ std::string encode(const Synth& s) {
   w.u8(2);
   w.u8(0x50);
   w.i16(static_cast<int>(s.labels.size()));
-  w.i16(s.analog_per_frame);
+  w.i16(s.analog_in_header ? s.analog_per_frame : 0);
   w.i16(1);                                   // first frame
   w.i16(static_cast<int>(s.data.size()));     // last frame
   w.i16(0);                                   // max interpolation gap
@@ -378,6 +379,8 @@ TEST_CASE("synthetic C3D: int16 data, DEC and MIPS encodings, analog samples, un
     REQUIRE((load_synth(dir, s, "analog.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
     s.scale = 0.5f;
     REQUIRE((load_synth(dir, s, "analog_int.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
+    s.analog_in_header = false;  // 1 channel at 7 x the point rate: 7 samples per frame
+    REQUIRE((load_synth(dir, s, "analog_param.c3d").xyz - ref.xyz).cwiseAbs().maxCoeff() < 1e-9);
   }
   SECTION("POINT:UNITS cm") {
     Synth s = synth();

@@ -434,7 +434,7 @@ TEST_CASE("zero-size datasets", "[store][roundtrip]") {
 // ==========================================================================================
 // Layout: chunking, compression, no timestamps
 
-TEST_CASE("a large dataset is chunked with shuffle + deflate(4); a small one is contiguous",
+TEST_CASE("a large dataset is chunked with shuffle + deflate(4) and a small one is contiguous",
           "[store][layout]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";
@@ -613,6 +613,47 @@ TEST_CASE("a moved writer still commits once", "[store][atomic]") {
     b.commit();
   }  // a's destructor must not delete anything
   CHECK(Store::open_read(path).read_i32("/x").data == std::vector<std::int32_t>{5});
+  CHECK(temp_files(tmp.path).empty());
+}
+
+TEST_CASE("Mode::Create starts empty and replaces only a gaitflow store", "[store][atomic]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  write_sample(path);
+  const std::string before = slurp(path);
+  {
+    StoreWriter w(path, "gaitflow new (2222)", StoreWriter::Mode::Create);
+    CHECK_FALSE(w.exists("/cycles"));  // empty, not a copy
+    w.write("/trials/x", std::vector<double>{9});
+    CHECK(slurp(path) == before);  // untouched until commit
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.list("/") == std::vector<std::string>{"trials"});
+  CHECK(s.read_attr_string("/", "producer") == "gaitflow new (2222)");
+  CHECK(s.read_attr_i64("/", "schema_version") == 1);
+
+  SECTION("a foreign HDF5 file is not replaced") {
+    const std::string foreign = tmp / "foreign.h5";
+    {
+      Raw f{H5Fcreate(foreign.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose};
+      REQUIRE(f.id >= 0);
+    }
+    const std::string foreign_bytes = slurp(foreign);
+    CHECK_THAT(store_error([&] { StoreWriter w(foreign, kProducer, StoreWriter::Mode::Create); }),
+               Contains(foreign + ": exists but is not a gaitflow store"));
+    CHECK(slurp(foreign) == foreign_bytes);
+  }
+  SECTION("a store of a newer schema_version may be recreated") {
+    {
+      StoreWriter w(path, kProducer);
+      w.set_attr("/", "schema_version", std::int64_t{99});
+      w.commit();
+    }
+    StoreWriter w(path, kProducer, StoreWriter::Mode::Create);
+    w.commit();
+    CHECK(Store::open_read(path).read_attr_i64("/", "schema_version") == 1);
+  }
   CHECK(temp_files(tmp.path).empty());
 }
 

@@ -1,0 +1,128 @@
+// `gaitflow train`, `gaitflow analyze`, `gaitflow export`.
+#include <iomanip>
+#include <iostream>
+
+#include "engine/errors.hpp"
+#include "pipelines/analyze.hpp"
+#include "pipelines/cli.hpp"
+#include "pipelines/export.hpp"
+#include "pipelines/train.hpp"
+
+namespace gaitflow::cli {
+
+namespace {
+std::vector<std::string> split_commas(const std::string& s) {
+  std::vector<std::string> out;
+  std::size_t pos = 0;
+  while (pos <= s.size()) {
+    const std::size_t c = s.find(',', pos);
+    out.push_back(s.substr(pos, c == std::string::npos ? std::string::npos : c - pos));
+    if (c == std::string::npos) break;
+    pos = c + 1;
+  }
+  return out;
+}
+}  // namespace
+
+void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends) {
+  cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
+  cmd->add_option("--ends", ends, "periodic | splice (the paper's splice-and-spline of the cycle ends)")
+      ->capture_default_str();
+  cmd->add_option("--splice-window", m.splice_window, "frames re-splined each side of the junction (splice)")
+      ->capture_default_str();
+}
+
+void add_model_commands(CLI::App& app, Action& action) {
+  {
+    struct Opts {
+      TrainOptions o;
+      std::string boundary = "cyclic", scope = "all", ends = "periodic";
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* cmd = app.add_subcommand(
+        "train",
+        "Learn action models (mean performance, sigma_t, direction vectors; SPEC 8) from a\n"
+        "synchronised set, running or reusing the sync it needs.\n"
+        "Example: gaitflow train --store paper.h5 --scope subject --d 10");
+    cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
+    add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
+    add_model_options(cmd, o->o.model, o->ends);
+    cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+    cmd->callback([o, &action] {
+      action = [o] {
+        o->o.sync.boundary = parse_boundary(o->boundary);
+        o->o.sync.scope = parse_scope(o->scope);
+        o->o.model.ends = parse_ends(o->ends);
+        const TrainSummary s = run_train(o->o);
+        std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
+                  << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
+                  << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+        for (const auto& [name, n] : s.n_cycles) std::cout << "  " << name << ": " << n << " cycles\n";
+        return 0;
+      };
+    });
+  }
+  {
+    struct Opts {
+      AnalyzeOptions o;
+      std::string cycles, limbs = "hip,shoulders,right_arm,right_thigh", boundary = "cyclic", scope = "all",
+                          ends = "periodic";
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* cmd = app.add_subcommand(
+        "analyze",
+        "Gait analysis (SPEC 9): synchronise chosen cycles to the action's time pattern and compare\n"
+        "their limbs' world-frame direction cosines phase by phase.\n"
+        "Example: gaitflow analyze --store paper.h5 --cycles 02_01:0,05_01:0,07_02:0 "
+        "--limbs hip,shoulders,right_arm,right_thigh");
+    cmd->add_option("--store", o->o.store, "HDF5 store")->required();
+    cmd->add_option("--cycles", o->cycles, "SS_TT:k,... (k-th kept cycle of trial SS_TT)")->required();
+    cmd->add_option("--limbs", o->limbs, "limb names, comma separated")->capture_default_str();
+    std::string scope_unused;
+    add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
+    add_model_options(cmd, o->o.model, o->ends);
+    cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+    cmd->callback([o, &action] {
+      action = [o] {
+        o->o.sync.boundary = parse_boundary(o->boundary);
+        o->o.model.ends = parse_ends(o->ends);
+        if (o->scope != "all") throw UsageError("analyze uses the action's time pattern: --scope must be all");
+        o->o.cycles = parse_cycle_list(o->cycles);
+        o->o.limbs = split_commas(o->limbs);
+        const AnalyzeSummary s = run_analyze(o->o);
+        std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
+        std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";
+        for (const auto& d : s.differences)
+          std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b
+                    << ": max " << std::fixed << std::setprecision(1) << d.max_deg << " at p=" << d.at_phase
+                    << ", mean " << d.mean_deg << "\n";
+        std::cout << "  mean deviation from the action model (sigma per dimension):";
+        for (std::size_t i = 0; i < s.mean_deviation_sigma.size(); ++i)
+          std::cout << " " << o->o.cycles[i] << "=" << std::setprecision(2) << s.mean_deviation_sigma[i];
+        std::cout << "\n";
+        return 0;
+      };
+    });
+  }
+  {
+    struct Opts {
+      std::string store, what, dir;
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* cmd = app.add_subcommand(
+        "export", "Write store datasets as CSV.\nExample: gaitflow export --store paper.h5 --what models --csv out/csv");
+    cmd->add_option("--store", o->store, "HDF5 store")->required();
+    cmd->add_option("--what", o->what, "a store path or: cycles, pca, postures, sync, models, analysis, identify, sweeps")
+        ->required();
+    cmd->add_option("--csv", o->dir, "output directory")->required();
+    cmd->callback([o, &action] {
+      action = [o] {
+        const auto files = export_csv(o->store, o->what, o->dir);
+        std::cout << "wrote " << files.size() << " CSV files to " << o->dir << "\n";
+        return 0;
+      };
+    });
+  }
+}
+
+}  // namespace gaitflow::cli
