@@ -3,6 +3,8 @@
 #include <cmath>
 #include <regex>
 
+#include <Eigen/Geometry>
+
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
 #include "nodes/body_model.hpp"
@@ -129,9 +131,10 @@ AnalyzeSummary run_analyze(const AnalyzeOptions& opt) {
       for (std::size_t l = 0; l < L; ++l) {
         LimbDifference diff{opt.limbs[l], opt.cycles[a], opt.cycles[c], 0, 0, 0};
         for (int t = 0; t < F; ++t) {
-          double dot = 0;
-          for (int k = 0; k < 3; ++k) dot += cosines[((a * L + l) * F + t) * 3 + k] * cosines[((c * L + l) * F + t) * 3 + k];
-          const double deg = std::acos(std::clamp(dot, -1.0, 1.0)) * 180.0 / kPi;
+          const Eigen::Map<const Eigen::Vector3d> u(&cosines[((a * L + l) * F + t) * 3]);
+          const Eigen::Map<const Eigen::Vector3d> v(&cosines[((c * L + l) * F + t) * 3]);
+          // atan2 keeps small angles accurate (acos of a dot product near 1 does not)
+          const double deg = std::atan2(u.cross(v).norm(), u.dot(v)) * 180.0 / kPi;
           angles.push_back(deg);
           diff.mean_deg += deg / F;
           if (deg > diff.max_deg) {
