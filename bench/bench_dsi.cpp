@@ -20,6 +20,10 @@
 #include "nodes/allpairs.hpp"
 #include "nodes/dsi.hpp"
 
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#endif
+
 using namespace gaitflow;
 
 namespace {
@@ -57,6 +61,48 @@ double best_time(int repeat, Fn&& f) {
   }
   return best;
 }
+
+/// The serial fast kernel over every ordered pair with a given row-kernel variant.
+double serial_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, bool generic,
+                          int repeat) {
+  const int N = static_cast<int>(X.rows());
+  DsiWorkspace ws;
+  ws.generic_kernel = generic;
+  double sink = 0.0;
+  const double t = best_time(repeat, [&] {
+    for (int m = 0; m < N; ++m) {
+      ws.prepare_other(X.row(m).data(), F, b, P);
+      for (int n = 0; n < N; ++n)
+        if (n != m) sink += dsi_distance_prepared(X.row(n).data(), P, ws);
+    }
+  });
+  if (sink < 0) std::printf("?");
+  return static_cast<double>(F) * (2.0 * P.D + 1.0) * N * (N - 1) / t;
+}
+
+#if defined(__AVX512F__)
+/// What one core can do right now: 512-bit FMAs per second over 16 independent chains (enough
+/// to cover latency x ports), best of a few 50 ms bursts. On a shared or throttled machine this
+/// moves with the load, so the kernel's share of it is the more stable figure.
+double zmm_fma_rate() {
+  double best = 0.0;
+  for (int r = 0; r < 5; ++r) {
+    __m512d a[16];
+    for (int j = 0; j < 16; ++j) a[j] = _mm512_set1_pd(1.0 + 1e-3 * j);
+    const __m512d m = _mm512_set1_pd(0.999999), c = _mm512_set1_pd(1e-9);
+    const long n = 2000000;
+    const auto t0 = Clock::now();
+    for (long i = 0; i < n; ++i)
+      for (int j = 0; j < 16; ++j) a[j] = _mm512_fmadd_pd(a[j], m, c);
+    const double t = seconds_since(t0);
+    double s = 0.0;
+    for (int j = 0; j < 16; ++j) s += _mm512_reduce_add_pd(a[j]);
+    if (s == 0.0) std::printf("?");
+    best = std::max(best, 16.0 * static_cast<double>(n) / t);
+  }
+  return best;
+}
+#endif
 
 }  // namespace
 
@@ -137,6 +183,16 @@ int main(int argc, char** argv) {
                   secs, rate, rate / t, t_first / secs, serial_rate, ref_rate,
                   serial_rate / ref_rate, same ? "" : "  MISMATCH vs serial");
     }
+    const double generic_rate = serial_kernel_rate(X, F, b, P, true, repeat);
+    const double best_rate = serial_kernel_rate(X, F, b, P, false, repeat);
+    std::printf("      serial kernels (1 thread, no graph): fast %.4g, generic row kernel %.4g, "
+                "reference %.4g cells/s\n", best_rate, generic_rate, ref_rate);
+#if defined(__AVX512F__)
+    // 2b + 4 vector FP ops per 8 cells (b subs, b FMAs, 2 mins, 2 adds).
+    const double peak = zmm_fma_rate();
+    std::printf("      core FP throughput now: %.3g zmm ops/s; the fast kernel uses %.0f%% of it\n",
+                peak, 100.0 * best_rate * (2.0 * b + 4.0) / 8.0 / peak);
+#endif
     if (mismatches != 0) {
       all_ok = false;
       std::printf("      reference differs on %zu of %zu pairs (max rel %.3g)\n", mismatches,

@@ -6,6 +6,8 @@ target_include_directories(gaitflow_engine PUBLIC
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
 target_include_directories(gaitflow_engine SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
-target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES}
-  PRIVATE gaitflow_warnings gaitflow_arch)
+# gaitflow_arch is PUBLIC: Eigen's object layout depends on -march (AVX-512 alignment), so
+# everything that shares Eigen types with the engine must be compiled with the same flags.
+target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES} gaitflow_arch
+  PRIVATE gaitflow_warnings)
 target_compile_definitions(gaitflow_engine PUBLIC ${HDF5_C_DEFINITIONS})

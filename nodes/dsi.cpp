@@ -10,9 +10,12 @@
 // - A DP row holds W = 2D+1 disparities at indices 1..W (index i+1 <-> d = i - D) with +inf
 //   sentinels at 0 and W+1, so S(p-1, d±1) never needs a range check. Row 0 reads a "previous"
 //   row of zeros, which turns the recurrence into S(0,d) = E(0,d) + 0 = E(0,d) exactly.
-// - One row is one loop over i = 0..W-1 whose body is the b-term cost (fully unrolled for
-//   b <= 16, chunks of 16 beyond) followed by the two-min DP update; the compiler vectorises
-//   it across disparities (checked with -fopt-info-vec and objdump, see the bench notes).
+// - One row is one pass over its W disparities: the b-term cost (fully unrolled for b <= 16;
+//   chunks of 16 beyond, the partial sums kept in acc) and then the two-min DP update. Two
+//   variants with identical arithmetic: row_avx512 (intrinsics, blocks of 4 interleaved
+//   vectors, masked tail) where the target has AVX-512, and row_generic (plain loop that GCC
+//   vectorises across disparities; -fopt-info-vec reports every instantiation vectorised with
+//   64-byte vectors) elsewhere or when DsiWorkspace::generic_kernel is set.
 // Bitwise agreement with the reference kernel
 // - Both compute t = xn - xm and e = fma(t, t, e) for k = 0..b-1 starting from e = 0 (plain
 //   t*t + e on targets without FMA, where the compiler cannot contract it either).
@@ -111,7 +114,7 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, const double*
 /// AVX-512 variant. Each cell's cost is a chain of KC dependent FMAs (~4 cycles each), so the
 /// loop works on kLanes = 4 vectors (32 disparities) at once and interleaves them per dimension:
 /// four independent chains are always ready, without relying on the out-of-order window to
-/// overlap whole iterations. The last < 32 disparities run one (masked) vector at a time.
+/// overlap whole iterations. The last < 32 disparities run as one block of 1-4 vectors.
 constexpr int kLanes = 4;
 
 /// min(a, b) as vminpd: a < b ? a : b per lane, the same value as the scalar kernels' minimum.
@@ -120,24 +123,57 @@ inline __m512d vmin(__m512d a, __m512d b) {
   return _mm512_mask_min_pd(a, static_cast<__mmask8>(0xFF), a, b);
 }
 
-template <int KC, bool First, bool Last>
-inline __m512d cost_vec(const __m512d (&xv)[KC], const double* xm, std::ptrdiff_t ld,
-                        const double* acc, __mmask8 m) {
-  __m512d e = First ? _mm512_setzero_pd() : _mm512_maskz_loadu_pd(m, acc);
-  for (int k = 0; k < KC; ++k) {
-    const __m512d t = _mm512_sub_pd(xv[k], _mm512_maskz_loadu_pd(m, xm + k * ld));
-    e = _mm512_fmadd_pd(t, t, e);
-  }
-  return e;
+/// S(p, d) = E + min(S(p-1,d), min(S(p-1,d-1), S(p-1,d+1)) + mu) for 8 disparities at prev/cur.
+template <bool Masked>
+inline void dp_vec(__m512d e, const double* prev, double* cur, __m512d vmu, __mmask8 m) {
+  const __m512d l = Masked ? _mm512_maskz_loadu_pd(m, prev) : _mm512_loadu_pd(prev);
+  const __m512d s = Masked ? _mm512_maskz_loadu_pd(m, prev + 1) : _mm512_loadu_pd(prev + 1);
+  const __m512d r = Masked ? _mm512_maskz_loadu_pd(m, prev + 2) : _mm512_loadu_pd(prev + 2);
+  const __m512d side = _mm512_add_pd(vmin(r, l), vmu);
+  const __m512d out = _mm512_add_pd(e, vmin(side, s));
+  if constexpr (Masked)
+    _mm512_mask_storeu_pd(cur + 1, m, out);
+  else
+    _mm512_storeu_pd(cur + 1, out);
 }
 
-/// S(p, d) = E + min(S(p-1,d), min(S(p-1,d-1), S(p-1,d+1)) + mu) for 8 disparities at prev/cur.
-inline void dp_vec(__m512d e, const double* prev, double* cur, __m512d vmu, __mmask8 m) {
-  const __m512d l = _mm512_maskz_loadu_pd(m, prev);
-  const __m512d s = _mm512_maskz_loadu_pd(m, prev + 1);
-  const __m512d r = _mm512_maskz_loadu_pd(m, prev + 2);
-  const __m512d side = _mm512_add_pd(vmin(r, l), vmu);
-  _mm512_mask_storeu_pd(cur + 1, m, _mm512_add_pd(e, vmin(side, s)));
+/// NV vectors (8·NV disparities from i) of one row, interleaved per dimension. Masked: the last
+/// vector covers only the lanes of `last` (the row's tail); lanes outside it are neither read
+/// nor written.
+template <int KC, bool First, bool Last, int NV, bool Masked>
+inline void row_block(const __m512d (&xv)[KC], const double* xm, std::ptrdiff_t ld, double* acc,
+                      const double* prev, double* cur, __m512d vmu, int i, __mmask8 last) {
+  const auto load = [&](int u, const double* p) {
+    if constexpr (Masked)
+      return _mm512_maskz_loadu_pd(u == NV - 1 ? last : static_cast<__mmask8>(0xFF), p);
+    else
+      return _mm512_loadu_pd(p);
+  };
+  __m512d e[NV];
+  for (int u = 0; u < NV; ++u)
+    e[u] = First ? _mm512_setzero_pd() : load(u, acc + i + 8 * u);
+#pragma GCC unroll 16
+  for (int k = 0; k < KC; ++k) {
+#pragma GCC unroll 4
+    for (int u = 0; u < NV; ++u) {
+      const __m512d t = _mm512_sub_pd(xv[k], load(u, xm + k * ld + i + 8 * u));
+      e[u] = _mm512_fmadd_pd(t, t, e[u]);
+    }
+  }
+  for (int u = 0; u < NV; ++u) {
+    const bool masked = Masked && u == NV - 1;
+    if constexpr (Last) {
+      if (masked)
+        dp_vec<true>(e[u], prev + i + 8 * u, cur + i + 8 * u, vmu, last);
+      else
+        dp_vec<false>(e[u], prev + i + 8 * u, cur + i + 8 * u, vmu, 0xFF);
+    } else {
+      if (masked)
+        _mm512_mask_storeu_pd(acc + i + 8 * u, last, e[u]);
+      else
+        _mm512_storeu_pd(acc + i + 8 * u, e[u]);
+    }
+  }
 }
 
 template <int KC, bool First, bool Last>
@@ -148,34 +184,19 @@ void row_avx512(const double* __restrict xnp, const double* __restrict xm, std::
   for (int k = 0; k < KC; ++k) xv[k] = _mm512_set1_pd(xnp[k]);
   const __m512d vmu = _mm512_set1_pd(mu);
   int i = 0;
-  for (; i + 8 * kLanes <= W; i += 8 * kLanes) {
-    __m512d e[kLanes];
-    for (int u = 0; u < kLanes; ++u)
-      e[u] = First ? _mm512_setzero_pd() : _mm512_loadu_pd(acc + i + 8 * u);
-#pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k) {
-#pragma GCC unroll 4
-      for (int u = 0; u < kLanes; ++u) {
-        const __m512d t = _mm512_sub_pd(xv[k], _mm512_loadu_pd(xm + k * ld + i + 8 * u));
-        e[u] = _mm512_fmadd_pd(t, t, e[u]);
-      }
-    }
-    for (int u = 0; u < kLanes; ++u) {
-      if constexpr (Last)
-        dp_vec(e[u], prev + i + 8 * u, cur + i + 8 * u, vmu, 0xFF);
-      else
-        _mm512_storeu_pd(acc + i + 8 * u, e[u]);
-    }
-  }
-  for (; i < W; i += 8) {
-    const int left = W - i;
-    const __mmask8 m = left >= 8 ? static_cast<__mmask8>(0xFF)
-                                 : static_cast<__mmask8>((1u << left) - 1u);
-    const __m512d e = cost_vec<KC, First, Last>(xv, xm + i, ld, acc + i, m);
-    if constexpr (Last)
-      dp_vec(e, prev + i, cur + i, vmu, m);
-    else
-      _mm512_mask_storeu_pd(acc + i, m, e);
+  for (; i + 8 * kLanes <= W; i += 8 * kLanes)
+    row_block<KC, First, Last, kLanes, false>(xv, xm, ld, acc, prev, cur, vmu, i, 0xFF);
+  // The tail (< 32 disparities) as one block of 1..4 vectors, the last one masked.
+  const int rem = W - i;
+  if (rem == 0) return;
+  const int tail = rem % 8;
+  const __mmask8 last = tail == 0 ? static_cast<__mmask8>(0xFF)
+                                  : static_cast<__mmask8>((1u << tail) - 1u);
+  switch ((rem + 7) / 8) {
+    case 1: row_block<KC, First, Last, 1, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
+    case 2: row_block<KC, First, Last, 2, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
+    case 3: row_block<KC, First, Last, 3, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
+    default: row_block<KC, First, Last, 4, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
   }
 }
 #endif

@@ -19,6 +19,8 @@
 //   and every S(p,d) with the same additions. Their distances are therefore bitwise equal and
 //   their paths identical (the 1e-12 relative tolerance the tests allow is never needed).
 // - All results are deterministic: no dependence on thread count, alignment or call order.
+//   Across builds they can differ in the last bits: the cost uses a fused multiply-add only
+//   where the target has one (e.g. -march=native on x86-64-v3 and later, every AArch64).
 #include <cstddef>
 #include <string>
 #include <vector>

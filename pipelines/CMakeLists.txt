@@ -4,6 +4,7 @@ add_library(gaitflow_pipelines ${GAITFLOW_PIPELINES_SOURCES})
 add_library(gaitflow::pipelines ALIAS gaitflow_pipelines)
 target_link_libraries(gaitflow_pipelines PUBLIC gaitflow::nodes CLI11::CLI11
   PRIVATE gaitflow_warnings gaitflow_arch)
+target_compile_definitions(gaitflow_pipelines PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 
 add_executable(gaitflow main.cpp)
 target_link_libraries(gaitflow PRIVATE gaitflow::pipelines gaitflow_warnings)

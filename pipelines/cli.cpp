@@ -19,6 +19,8 @@ int main(int argc, char** argv) {
   add_ingest_commands(app, action);
   add_sync_commands(app, action);
   add_model_commands(app, action);
+  add_plot_commands(app, action);
+  add_identify_commands(app, action);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

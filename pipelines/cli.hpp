@@ -17,6 +17,11 @@ using Action = std::function<int()>;
 void add_ingest_commands(CLI::App& app, Action& action);  // ingest, info
 void add_sync_commands(CLI::App& app, Action& action);    // sync
 void add_model_commands(CLI::App& app, Action& action);   // train, analyze, export
+void add_plot_commands(CLI::App& app, Action& action);    // plot
+void add_identify_commands(CLI::App& app, Action& action);  // identify
+
+/// Runs scripts/plot.py on a store (used by `plot` and `paper`).
+int run_plot(const std::string& store, const std::string& out, bool quiet);
 
 
 /// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).

@@ -1,0 +1,138 @@
+// `gaitflow identify`: the leave-one-out protocols, or query mode.
+#include <iomanip>
+#include <iostream>
+
+#include "engine/errors.hpp"
+#include "pipelines/cli.hpp"
+#include "pipelines/identify.hpp"
+#include "pipelines/report_text.hpp"
+
+namespace gaitflow::cli {
+
+namespace {
+
+std::string json_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '"' || c == '\\') o += '\\';
+    o += c;
+  }
+  return o;
+}
+
+void print_query(const QueryResult& q, bool json, std::ostream& out) {
+  if (json) {
+    out << std::setprecision(10) << "{\"cycles\": [";
+    for (std::size_t i = 0; i < q.cycles.size(); ++i) {
+      const auto& c = q.cycles[i];
+      out << (i ? ", " : "") << "{\"trial\": \"" << json_escape(c.trial) << "\", \"start\": " << c.start
+          << ", \"stop\": " << c.stop << ", \"predicted\": \"" << c.predicted << "\", \"score\": " << c.score << "}";
+    }
+    out << "], \"trials\": [";
+    for (std::size_t i = 0; i < q.trials.size(); ++i) {
+      const auto& t = q.trials[i];
+      out << (i ? ", " : "") << "{\"trial\": \"" << json_escape(t.trial) << "\", \"predicted\": \"" << t.predicted
+          << "\", \"votes\": {";
+      bool first = true;
+      for (const auto& [name, n] : t.votes) {
+        out << (first ? "" : ", ") << "\"" << name << "\": " << n;
+        first = false;
+      }
+      out << "}}";
+    }
+    out << "]}\n";
+    return;
+  }
+  out << "trial      start   stop  predicted      score\n";
+  for (const auto& c : q.cycles)
+    out << std::left << std::setw(9) << c.trial << std::right << std::setw(7) << c.start << std::setw(7) << c.stop
+        << std::setw(11) << c.predicted << std::setw(11) << std::fixed << std::setprecision(2) << c.score << "\n";
+  for (const auto& t : q.trials) {
+    out << "trial " << t.trial << ": " << t.predicted << " (votes:";
+    for (const auto& [name, n] : t.votes) out << " " << name << "=" << n;
+    out << ")\n";
+  }
+}
+
+}  // namespace
+
+void add_identify_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    IdentifyOptions o;
+    std::string boundary = "cyclic", scope = "subject", ends = "periodic", protocol = "fullcycle",
+                covariance = "pca", pca_scope = "global", holdout = "cycle", format = "auto", exclude = "55";
+    std::vector<std::string> query;
+    bool json = false, force = false;
+    double reject = 0;
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* cmd = app.add_subcommand(
+      "identify",
+      "Gait identification (SPEC 10). Leave-one-out protocols over the training set, or --query to\n"
+      "name the walker of new trials against the per-subject models.\n"
+      "Examples: gaitflow identify --store paper.h5 --protocol fullcycle --alpha 1\n"
+      "          gaitflow identify --store paper.h5 --query new/07_12.amc --json");
+  cmd->add_option("--store", o->o.store, "HDF5 store")->required();
+  cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all")->capture_default_str();
+  cmd->add_option("--alpha", o->o.params.alpha, "direction weight alpha (>= 0)")->capture_default_str();
+  cmd->add_option("--repeats", o->o.params.repeats, "repetitions R (subseq)")->capture_default_str();
+  cmd->add_option("--seed", o->o.params.seed, "seed of the subseq draws")->capture_default_str();
+  cmd->add_option("--covariance", o->covariance, "pca | model | action")->capture_default_str();
+  cmd->add_option("--pca-scope", o->pca_scope, "global (one PCA space, the paper) | fold (PCA relearnt without the tested cycles)")
+      ->capture_default_str();
+  cmd->add_option("--holdout", o->holdout,
+                  "cycle (the paper: the tested cycle leaves its model) | trial (its whole trial does)")
+      ->capture_default_str();
+  cmd->add_option("--exclude", o->exclude, "subjects left out of the protocols, comma separated ('' = none)")
+      ->capture_default_str();
+  add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
+  add_model_options(cmd, o->o.model, o->ends);
+  cmd->add_option("--query", o->query, "trial files or directories to identify (query mode)");
+  cmd->add_option("--format", o->format, "query file format: auto | amc | bvh | c3d")->capture_default_str();
+  cmd->add_flag("--json", o->json, "query mode: print one JSON object");
+  cmd->add_option("--reject-below", o->reject, "query mode: report `unknown` for cycles scoring below this");
+  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->callback([o, cmd, &action] {
+    action = [o, cmd] {
+      o->o.sync.boundary = parse_boundary(o->boundary);
+      if (o->scope != "subject") throw UsageError("identify uses per-subject models: --scope must be subject");
+      o->o.model.ends = parse_ends(o->ends);
+      o->o.params.d = o->o.model.d;  // --d: the direction window and the subsequence length
+      o->o.params.protocol = parse_protocol(o->protocol);
+      o->o.params.covariance = parse_covariance(o->covariance);
+      o->o.params.pca_scope = parse_pca_scope(o->pca_scope);
+      o->o.params.holdout = parse_holdout(o->holdout);
+      o->o.params.exclude.clear();
+      for (std::size_t pos = 0; pos < o->exclude.size();) {
+        const std::size_t c = std::min(o->exclude.find(',', pos), o->exclude.size());
+        const std::string item = o->exclude.substr(pos, c - pos);
+        try {
+          o->o.params.exclude.push_back(std::stoi(item));
+        } catch (const std::exception&) {
+          throw UsageError("--exclude: '" + item + "' is not a subject number");
+        }
+        pos = c + 1;
+      }
+      if (!o->query.empty()) {
+        QueryOptions q;
+        q.store = o->o.store;
+        q.paths = o->query;
+        q.format = parse_format(o->format);
+        q.sync = o->o.sync;
+        q.model = o->o.model;
+        q.params = o->o.params;
+        q.has_reject = cmd->count("--reject-below") > 0;
+        q.reject_below = o->reject;
+        q.threads = o->o.threads;
+        print_query(run_query(q), o->json, std::cout);
+        return 0;
+      }
+      const IdentifyResult r = run_identify(o->o);
+      print_identify_result(r, std::string("identify ") + o->protocol + " -> /identify/" + r.key, std::cout);
+      std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
+      return 0;
+    };
+  });
+}
+
+}  // namespace gaitflow::cli

@@ -1,0 +1,574 @@
+#include "pipelines/identify.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <limits>
+#include <random>
+#include <set>
+
+#include "engine/config.hpp"
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "engine/store.hpp"
+#include "nodes/allpairs.hpp"
+#include "nodes/loo_model.hpp"
+#include "nodes/resample.hpp"
+#include "pipelines/ingest.hpp"
+#include "pipelines/producer.hpp"
+
+namespace gaitflow {
+
+const char* protocol_name(Protocol p) {
+  switch (p) {
+    case Protocol::FullCycle: return "fullcycle";
+    case Protocol::Subseq: return "subseq";
+    case Protocol::SubseqAll: return "subseq-all";
+  }
+  return "?";
+}
+
+Protocol parse_protocol(const std::string& s) {
+  if (s == "fullcycle") return Protocol::FullCycle;
+  if (s == "subseq") return Protocol::Subseq;
+  if (s == "subseq-all") return Protocol::SubseqAll;
+  throw UsageError("--protocol must be fullcycle, subseq or subseq-all, not '" + s + "'");
+}
+
+const char* holdout_name(Holdout h) { return h == Holdout::Cycle ? "cycle" : "trial"; }
+
+Holdout parse_holdout(const std::string& s) {
+  if (s == "cycle") return Holdout::Cycle;
+  if (s == "trial") return Holdout::Trial;
+  throw UsageError("--holdout must be cycle or trial, not '" + s + "'");
+}
+
+const char* pca_scope_name(PcaScope p) { return p == PcaScope::Global ? "global" : "fold"; }
+
+PcaScope parse_pca_scope(const std::string& s) {
+  if (s == "global") return PcaScope::Global;
+  if (s == "fold") return PcaScope::Fold;
+  throw UsageError("--pca-scope must be global or fold, not '" + s + "'");
+}
+
+void IdentifyParams::validate(int F) const {
+  if (!std::isfinite(alpha) || alpha < 0) throw UsageError("--alpha must be a finite number >= 0");
+  if (d < 1 || d >= F) throw UsageError("--d must be in 1.." + std::to_string(F - 1) + " (got " + std::to_string(d) + ")");
+  if (protocol == Protocol::Subseq && repeats < 1) throw UsageError("--repeats must be >= 1");
+}
+
+std::string identify_key(const std::string& sync_key, const IdentifyParams& p) {
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%s_a%.6g_d%d_%s_%s", protocol_name(p.protocol), p.alpha, p.d,
+                covariance_name(p.covariance), pca_scope_name(p.pca_scope));
+  std::string k = buf;
+  if (p.protocol == Protocol::Subseq) k += "_R" + std::to_string(p.repeats) + "_s" + std::to_string(p.seed);
+  if (p.holdout == Holdout::Trial) k += "_holdtrial";
+  if (p.exclude != std::vector<int>{55}) {
+    k += "_x";
+    for (int s : p.exclude) k += std::to_string(s) + ".";
+  }
+  return k + "__" + sync_key;
+}
+
+namespace {
+
+using Rows = std::vector<std::int64_t>;
+
+/// A PCA space with everything the tests need in it.
+struct Space {
+  int F = 0, b = 0;
+  RowMatrix resampled;                 ///< [N, F*b], row = row of /cycles
+  Eigen::RowVectorXd inv_lambda;       ///< [b]
+  std::map<int, Rows> members;         ///< eligible subject -> its rows
+  std::map<int, RowMatrix> dist;       ///< eligible subject -> distances among its rows
+  RowMatrix action_dist;               ///< [N, N] when the covariance needs the action model
+};
+
+struct Context {
+  IdentifyParams params;
+  DsiParams dsi;
+  ModelOptions mopt;
+  std::vector<int> subject;   ///< per cycle
+  std::vector<std::string> trial;  ///< per cycle
+  std::vector<int> eligible;  ///< ascending
+  bool naive = false;         ///< relearn left-out models by a full re-synchronisation
+  bool need_action = false;
+};
+
+RowMatrix gather(const RowMatrix& X, const Rows& rows) {
+  RowMatrix out(static_cast<Eigen::Index>(rows.size()), X.cols());
+  for (std::size_t k = 0; k < rows.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = X.row(rows[k]);
+  return out;
+}
+
+/// The model of the cycles `rows` without those in `removed`.
+ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& dist, const Rows& rows,
+                          const std::set<std::int64_t>& removed) {
+  std::vector<char> keep(rows.size());
+  for (std::size_t k = 0; k < rows.size(); ++k) keep[k] = removed.count(rows[k]) ? 0 : 1;
+  const RowMatrix X = gather(sp.resampled, rows);
+  if (!ctx.naive) return model_from_subset(X, dist, keep, sp.F, sp.b, ctx.dsi, ctx.mopt);
+  // Naive: synchronise the reduced set from scratch.
+  Rows kept;
+  for (std::size_t k = 0; k < rows.size(); ++k)
+    if (keep[k]) kept.push_back(static_cast<std::int64_t>(k));
+  const RowMatrix Xk = gather(X, kept);
+  const RowMatrix Dk = all_pairs_distance_serial(Xk, sp.F, sp.b, ctx.dsi);
+  return model_from_subset(Xk, Dk, std::vector<char>(kept.size(), 1), sp.F, sp.b, ctx.dsi, ctx.mopt);
+}
+
+/// 1/c for scoring against `target` (SPEC §10 covariance options).
+RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action) {
+  if (ctx.params.covariance == Covariance::Pca) return sp.inv_lambda;
+  const ActionModel& m =
+      ctx.params.covariance == Covariance::Action || target.n_cycles < 2 ? *action : target;
+  const double floor = sigma_floor(m);
+  return m.sigma.cwiseMax(floor).cwiseAbs2().cwiseInverse();
+}
+
+struct ScoredModel {
+  int subject;
+  const ActionModel* model;
+  RowMatrix inv_c;
+};
+
+/// Full-cycle test: warp x onto each model's mean, score, best wins.
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models) {
+  TestOutcome o;
+  o.score = -std::numeric_limits<double>::infinity();
+  std::vector<int> path;
+  DsiWorkspace ws;
+  RowMatrix xs(sp.F, sp.b);
+  for (const auto& sm : models) {
+    dsi_path(sm.model->mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
+    synchronize(x, path, sp.F, sp.b, ctx.dsi.boundary, xs.data());
+    const RowMatrix v = direction_vectors(xs, ctx.params.d);
+    const double s = sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha);
+    if (s > o.score) {
+      o.score = s;
+      o.predicted = sm.subject;
+    }
+  }
+  return o;
+}
+
+/// Subsequence test: every window of d postures of x against every cyclic window of every mean.
+std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
+                                       const std::vector<ScoredModel>& models) {
+  const int d = ctx.params.d, b = sp.b, F = sp.F;
+  std::vector<TestOutcome> out;
+  for (int w = 0; w + d <= F; ++w) {
+    TestOutcome o;
+    o.window = w;
+    o.score = -std::numeric_limits<double>::infinity();
+    for (const auto& sm : models) {
+      const int stride = sm.inv_c.rows() == 1 ? 0 : b;
+      for (int t = 0; t < F; ++t) {
+        const double s = window_log_similarity(x + w * b, sm.model->mean.data(), F, t, d, b, sm.inv_c.data(), stride,
+                                               ctx.params.alpha);
+        if (s > o.score) {
+          o.score = s;
+          o.predicted = sm.subject;
+        }
+      }
+    }
+    out.push_back(o);
+  }
+  return out;
+}
+
+/// Runs one unit of a protocol: the test cycles `tests` are removed at once from their sets,
+/// the affected models relearnt, and every test cycle scored against every eligible subject.
+std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
+                                  const Rows& tests, const Rows& left_out, int repeat) {
+  const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
+  std::map<int, ActionModel> relearnt;
+  for (int s : ctx.eligible) {
+    const Rows& rows = sp.members.at(s);
+    bool hit = false;
+    for (auto r : rows) hit = hit || removed.count(r);
+    if (hit) relearnt.emplace(s, model_without(ctx, sp, sp.dist.at(s), rows, removed));
+  }
+  std::unique_ptr<ActionModel> action;
+  if (ctx.need_action) {
+    Rows all(static_cast<std::size_t>(sp.resampled.rows()));
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
+    action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, removed));
+  }
+  std::vector<ScoredModel> models;
+  for (int s : ctx.eligible) {
+    const ActionModel* m = relearnt.count(s) ? &relearnt.at(s) : &full.at(s);
+    models.push_back({s, m, inverse_variance(ctx, sp, *m, action.get())});
+  }
+  std::vector<TestOutcome> out;
+  for (auto row : tests) {
+    const double* x = sp.resampled.row(row).data();
+    std::vector<TestOutcome> got;
+    if (ctx.params.protocol == Protocol::FullCycle) got.push_back(score_full_cycle(ctx, sp, x, models));
+    else got = score_windows(ctx, sp, x, models);
+    for (auto& o : got) {
+      o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
+      o.cycle = row;
+      o.repeat = repeat;
+      out.push_back(o);
+    }
+  }
+  return out;
+}
+
+std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp) {
+  std::map<int, ActionModel> full;
+  for (int s : ctx.eligible) full.emplace(s, model_without(ctx, sp, sp.dist.at(s), sp.members.at(s), {}));
+  return full;
+}
+
+/// The space of the paper (one global Ω) from the store's subject-scope (and all-scope) syncs.
+Space global_space(const Context& ctx, const Store& st, const std::string& subj_key, const std::string& all_key) {
+  Space sp;
+  const std::string g = "/sync/" + subj_key;
+  sp.F = static_cast<int>(st.read_attr_i64(g, "F"));
+  sp.b = static_cast<int>(st.read_attr_i64(g, "b"));
+  const auto N = static_cast<Eigen::Index>(ctx.subject.size());
+  sp.resampled.resize(N, static_cast<Eigen::Index>(sp.F) * sp.b);
+  for (const auto& name : st.list(g)) {
+    const Rows rows = st.read_i64(g + "/" + name + "/cycles").data;
+    const auto res = st.read_f64(g + "/" + name + "/resampled").data;
+    const Eigen::Map<const RowMatrix> R(res.data(), static_cast<Eigen::Index>(rows.size()), sp.resampled.cols());
+    for (std::size_t k = 0; k < rows.size(); ++k) sp.resampled.row(rows[k]) = R.row(static_cast<Eigen::Index>(k));
+    const int s = std::stoi(name);
+    if (std::find(ctx.eligible.begin(), ctx.eligible.end(), s) != ctx.eligible.end()) {
+      sp.members[s] = rows;
+      sp.dist[s] = st.read_matrix(g + "/" + name + "/distance");
+    }
+  }
+  const auto ev = st.read_f64("/pca/eigenvalues").data;
+  sp.inv_lambda.resize(sp.b);
+  for (int k = 0; k < sp.b; ++k) sp.inv_lambda[k] = 1.0 / std::max(ev[static_cast<std::size_t>(k)], 1e-300);
+  if (ctx.need_action) sp.action_dist = st.read_matrix("/sync/" + all_key + "/distance");
+  return sp;
+}
+
+/// A space whose Ω is fitted without the cycles `excluded` (pca-scope fold).
+Space fold_space(const Context& ctx, const TrainingSet& set, const SyncParams& p, const Rows& excluded) {
+  TrainingSet reduced;
+  const std::set<std::int64_t> ex(excluded.begin(), excluded.end());
+  for (std::size_t i = 0; i < set.postures.size(); ++i)
+    if (!ex.count(static_cast<std::int64_t>(i))) reduced.postures.push_back(set.postures[i]);
+  const Pca pca = fit_training_pca(reduced);
+  Space sp;
+  sp.F = p.F;
+  sp.b = p.b;
+  sp.resampled.resize(static_cast<Eigen::Index>(set.postures.size()), static_cast<Eigen::Index>(p.F) * p.b);
+  for (std::size_t i = 0; i < set.postures.size(); ++i) {
+    const RowMatrix r = resample_cycle(pca.project(set.postures[i], p.b), p.F);
+    sp.resampled.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+  }
+  sp.inv_lambda.resize(p.b);
+  for (int k = 0; k < p.b; ++k) sp.inv_lambda[k] = 1.0 / std::max(pca.eigenvalues[k], 1e-300);
+  for (int s : ctx.eligible) {
+    Rows rows;
+    for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+      if (ctx.subject[i] == s) rows.push_back(static_cast<std::int64_t>(i));
+    sp.dist[s] = all_pairs_distance_serial(gather(sp.resampled, rows), p.F, p.b, ctx.dsi);
+    sp.members[s] = std::move(rows);
+  }
+  if (ctx.need_action) sp.action_dist = all_pairs_distance_serial(sp.resampled, p.F, p.b, ctx.dsi);
+  return sp;
+}
+
+void summarise(IdentifyResult& r, const std::vector<int>& eligible) {
+  const std::size_t S = eligible.size();
+  r.subjects.assign(eligible.begin(), eligible.end());
+  std::map<int, std::size_t> index;
+  for (std::size_t k = 0; k < S; ++k) index[eligible[k]] = k;
+  RowMatrix counts = RowMatrix::Zero(static_cast<Eigen::Index>(S), static_cast<Eigen::Index>(S));
+  std::size_t correct = 0;
+  for (const auto& t : r.tests) {
+    counts(static_cast<Eigen::Index>(index.at(t.true_subject)), static_cast<Eigen::Index>(index.at(t.predicted))) += 1;
+    correct += t.true_subject == t.predicted;
+  }
+  r.confusion = counts;
+  double diag = 0;
+  for (Eigen::Index i = 0; i < counts.rows(); ++i) {
+    const double n = counts.row(i).sum();
+    if (n > 0) r.confusion.row(i) *= 100.0 / n;
+    diag += r.confusion(i, i);
+  }
+  r.accuracy = r.tests.empty() ? 0.0 : static_cast<double>(correct) / static_cast<double>(r.tests.size());
+  r.mean_class_accuracy = S ? diag / 100.0 / static_cast<double>(S) : 0.0;
+}
+
+/// The random test cycle of each eligible subject for repetition r (deterministic for a seed).
+Rows draw_tests(const Context& ctx, const Space& sp, std::uint64_t seed, int r) {
+  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(r));
+  Rows tests;
+  for (int s : ctx.eligible) {
+    const Rows& rows = sp.members.at(s);
+    tests.push_back(rows[static_cast<std::size_t>(rng() % rows.size())]);
+  }
+  return tests;
+}
+
+IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
+  const auto t0 = std::chrono::steady_clock::now();
+  SyncParams sp_params = opt.sync;
+  sp_params.scope = SyncScope::Subject;
+  Context ctx;
+  ctx.params = opt.params;
+  ctx.naive = naive;
+  ctx.mopt = opt.model;
+  ctx.mopt.d = opt.params.d;
+  ctx.need_action = opt.params.covariance != Covariance::Pca;
+  {  // everything validated before any work
+    const Store in = Store::open_read(opt.store);
+    sp_params = resolve_sync_params(in, sp_params);
+    opt.params.validate(sp_params.F);
+    ctx.mopt.validate(sp_params.F);
+    const auto subj = in.read_i32("/cycles/subject").data;
+    ctx.subject.assign(subj.begin(), subj.end());
+    ctx.trial = in.read_strings("/cycles/trial");
+  }
+  ctx.dsi = DsiParams{sp_params.D, sp_params.mu, sp_params.boundary};
+  // Eligible: >= 2 cycles (holdout cycle) or cycles in >= 2 trials (holdout trial), not excluded.
+  std::map<int, std::set<std::string>> units_of;
+  for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+    units_of[ctx.subject[i]].insert(opt.params.holdout == Holdout::Trial ? ctx.trial[i] : std::to_string(i));
+  for (const auto& [s, u] : units_of)
+    if (u.size() >= 2 && std::find(opt.params.exclude.begin(), opt.params.exclude.end(), s) == opt.params.exclude.end())
+      ctx.eligible.push_back(s);
+  if (ctx.eligible.size() < 2)
+    throw DataError(std::string("identification needs at least 2 subjects with >= 2 ") +
+                    (opt.params.holdout == Holdout::Trial ? "trials" : "cycles") + " (have " +
+                    std::to_string(ctx.eligible.size()) + ")");
+
+  // The syncs the protocols reuse (computed here if the store lacks them).
+  SyncOptions so{opt.store, sp_params, opt.threads, false};
+  const SyncSummary subj_sync = run_sync(so);
+  std::string all_key;
+  if (ctx.need_action) {
+    so.params.scope = SyncScope::All;
+    all_key = run_sync(so).key;
+  }
+  IdentifyResult res;
+  res.key = identify_key(subj_sync.key, opt.params);
+
+  const Store st = Store::open_read(opt.store);
+  const bool fold = opt.params.pca_scope == PcaScope::Fold;
+  TrainingSet set;
+  if (fold) set = read_training_set(st);
+  Space global;
+  std::map<int, ActionModel> global_full;
+  if (!fold) {
+    global = global_space(ctx, st, subj_sync.key, all_key);
+    global_full.clear();
+    const std::vector<int>& el = ctx.eligible;
+    std::vector<ActionModel> models(el.size());
+    run_in_arena(opt.threads, [&] {
+      graph_for_each(el.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
+        models[k] = model_without(ctx, global, global.dist.at(el[k]), global.members.at(el[k]), {});
+      });
+    });
+    for (std::size_t k = 0; k < el.size(); ++k) global_full.emplace(el[k], std::move(models[k]));
+  }
+
+  // The units: one per test cycle (fullcycle, subseq-all) or per repetition (subseq).
+  std::vector<Rows> units, left_out;
+  std::vector<int> unit_repeat;
+  // What a unit leaves out of the models: its test cycles, or (holdout trial) their whole trials.
+  auto leave_out = [&](const Rows& tests) {
+    if (opt.params.holdout == Holdout::Cycle) return tests;
+    Rows out;
+    for (std::size_t i = 0; i < ctx.trial.size(); ++i)
+      for (auto t : tests)
+        if (ctx.trial[i] == ctx.trial[static_cast<std::size_t>(t)]) {
+          out.push_back(static_cast<std::int64_t>(i));
+          break;
+        }
+    return out;
+  };
+  if (opt.params.protocol == Protocol::Subseq) {
+    // Draws use the member lists, which do not depend on the PCA space.
+    Space members_only;
+    for (int s : ctx.eligible)
+      for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+        if (ctx.subject[i] == s) members_only.members[s].push_back(static_cast<std::int64_t>(i));
+    for (int r = 0; r < opt.params.repeats; ++r) {
+      units.push_back(draw_tests(ctx, members_only, opt.params.seed, r));
+      left_out.push_back(leave_out(units.back()));
+      unit_repeat.push_back(r);
+    }
+  } else {
+    for (int s : ctx.eligible)
+      for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+        if (ctx.subject[i] == s) {
+          units.push_back({static_cast<std::int64_t>(i)});
+          left_out.push_back(leave_out(units.back()));
+          unit_repeat.push_back(0);
+        }
+  }
+  std::vector<std::vector<TestOutcome>> results(units.size());
+  run_in_arena(opt.threads, [&] {
+    graph_for_each(units.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t u) {
+      if (fold) {
+        const Space sp = fold_space(ctx, set, sp_params, left_out[u]);
+        results[u] = run_unit(ctx, sp, full_models(ctx, sp), units[u], left_out[u], unit_repeat[u]);
+      } else {
+        results[u] = run_unit(ctx, global, global_full, units[u], left_out[u], unit_repeat[u]);
+      }
+    });
+  });
+  for (auto& r : results) res.tests.insert(res.tests.end(), r.begin(), r.end());
+  summarise(res, ctx.eligible);
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+
+  if (!naive) {
+    StoreWriter w(opt.store, producer_string());
+    const std::string g = "/identify/" + res.key;
+    if (w.exists(g)) w.remove(g);
+    w.create_group(g);
+    w.set_attr(g, "protocol", protocol_name(opt.params.protocol));
+    w.set_attr(g, "alpha", opt.params.alpha);
+    w.set_attr(g, "d", static_cast<std::int64_t>(opt.params.d));
+    w.set_attr(g, "b", static_cast<std::int64_t>(sp_params.b));
+    w.set_attr(g, "mu", sp_params.mu);
+    w.set_attr(g, "D", static_cast<std::int64_t>(sp_params.D));
+    w.set_attr(g, "F", static_cast<std::int64_t>(sp_params.F));
+    w.set_attr(g, "boundary", boundary_name(sp_params.boundary));
+    w.set_attr(g, "repeats", static_cast<std::int64_t>(opt.params.protocol == Protocol::Subseq ? opt.params.repeats : 1));
+    w.set_attr(g, "seed", static_cast<std::int64_t>(opt.params.seed));
+    w.set_attr(g, "covariance", covariance_name(opt.params.covariance));
+    w.set_attr(g, "pca_scope", pca_scope_name(opt.params.pca_scope));
+    w.set_attr(g, "holdout", holdout_name(opt.params.holdout));
+    w.set_attr(g, "sync", subj_sync.key);
+    std::string ex;
+    for (int s : opt.params.exclude) ex += (ex.empty() ? "" : ",") + std::to_string(s);
+    w.set_attr(g, "excluded_subjects", ex);
+    w.set_attr(g, "seconds", res.seconds);
+    w.write(g + "/subjects", res.subjects);
+    w.write(g + "/confusion", res.confusion);
+    w.write_scalar(g + "/accuracy", res.accuracy);
+    w.write_scalar(g + "/mean_class_accuracy", res.mean_class_accuracy);
+    std::vector<std::int32_t> tr, pr, rep, win;
+    std::vector<std::int64_t> cyc;
+    std::vector<double> sc;
+    for (const auto& t : res.tests) {
+      tr.push_back(t.true_subject);
+      pr.push_back(t.predicted);
+      cyc.push_back(t.cycle);
+      sc.push_back(t.score);
+      rep.push_back(t.repeat);
+      win.push_back(t.window);
+    }
+    w.write(g + "/true", tr);
+    w.write(g + "/predicted", pr);
+    w.write(g + "/cycle", cyc);
+    w.write(g + "/score", sc);
+    w.write(g + "/repeat", rep);
+    w.write(g + "/window", win);
+    w.commit();
+  }
+  return res;
+}
+
+}  // namespace
+
+IdentifyResult run_identify(const IdentifyOptions& opt) { return identify_impl(opt, false); }
+IdentifyResult run_identify_naive(const IdentifyOptions& opt) { return identify_impl(opt, true); }
+
+QueryResult run_query(const QueryOptions& opt) {
+  namespace fs = std::filesystem;
+  // The query trials: files, or every motion file in a directory.
+  std::vector<TrialSpec> specs;
+  for (const auto& p : opt.paths) {
+    if (fs::is_directory(p)) {
+      std::vector<fs::path> files;
+      for (auto& e : fs::recursive_directory_iterator(p)) {
+        const std::string ext = e.path().extension().string();
+        if (e.is_regular_file() && (ext == ".amc" || ext == ".bvh" || ext == ".c3d") &&
+            e.path().string().find(".daz.") == std::string::npos)
+          files.push_back(e.path());
+      }
+      std::sort(files.begin(), files.end());
+      for (const auto& f : files) specs.push_back(trial_from_path(f.string(), opt.format));
+    } else {
+      specs.push_back(trial_from_path(p, opt.format));
+    }
+  }
+  if (specs.empty()) throw DataError("--query: no motion files found");
+
+  SyncParams sp_params = opt.sync;
+  sp_params.scope = SyncScope::Subject;
+  {
+    const Store in = Store::open_read(opt.store);
+    sp_params = resolve_sync_params(in, sp_params);
+    opt.params.validate(sp_params.F);
+  }
+  SyncOptions so{opt.store, sp_params, opt.threads, false};
+  const SyncSummary ss = run_sync(so);
+  const Store st = Store::open_read(opt.store);
+  Context ctx;
+  ctx.params = opt.params;
+  ctx.mopt = opt.model;
+  ctx.mopt.d = opt.params.d;
+  ctx.dsi = DsiParams{sp_params.D, sp_params.mu, sp_params.boundary};
+  ctx.need_action = opt.params.covariance != Covariance::Pca;
+  const auto subj = st.read_i32("/cycles/subject").data;
+  ctx.subject.assign(subj.begin(), subj.end());
+  for (const auto& name : st.list("/sync/" + ss.key)) ctx.eligible.push_back(std::stoi(name));
+  std::string all_key;
+  if (ctx.need_action) {
+    so.params.scope = SyncScope::All;
+    all_key = run_sync(so).key;
+  }
+  const Space sp = global_space(ctx, st, ss.key, all_key);
+  const auto full = full_models(ctx, sp);
+  std::unique_ptr<ActionModel> action;
+  if (ctx.need_action) {
+    Rows all(ctx.subject.size());
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
+    action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, {}));
+  }
+  std::vector<ScoredModel> models;
+  for (int s : ctx.eligible) models.push_back({s, &full.at(s), inverse_variance(ctx, sp, full.at(s), action.get())});
+  Pca pca;
+  pca.mean = Eigen::Map<const Eigen::VectorXd>(st.read_f64("/pca/mean").data.data(), kPostureDim);
+  pca.components = st.read_matrix("/pca/components");
+
+  QueryResult out;
+  std::vector<TrialResult> trials(specs.size());
+  run_in_arena(opt.threads, [&] {
+    graph_for_each(specs.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)),
+                   [&](std::size_t i) { trials[i] = process_trial(specs[i], PostureFrame::Heading); });
+  });
+  for (const auto& tr : trials) {
+    QueryTrial qt;
+    qt.trial = tr.spec.id;
+    for (std::size_t c = 0; c < tr.cycles.size(); ++c) {
+      const RowMatrix x = resample_cycle(pca.project(tr.postures[c], sp.b), sp.F);
+      const TestOutcome o = score_full_cycle(ctx, sp, x.data(), models);
+      QueryCycle qc;
+      qc.trial = tr.spec.id;
+      qc.start = tr.cycles[c].start;
+      qc.stop = tr.cycles[c].stop;
+      qc.score = o.score;
+      char name[16];
+      std::snprintf(name, sizeof name, "%02d", o.predicted);
+      qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : name;
+      if (qc.predicted != "unknown") qt.votes[qc.predicted]++;
+      out.cycles.push_back(qc);
+    }
+    int best = 0;
+    qt.predicted = tr.cycles.empty() ? "none" : "unknown";
+    for (const auto& [name, n] : qt.votes)
+      if (n > best) {
+        best = n;
+        qt.predicted = name;
+      }
+    out.trials.push_back(qt);
+  }
+  return out;
+}
+
+}  // namespace gaitflow

@@ -1,0 +1,43 @@
+#include "pipelines/report_text.hpp"
+
+#include <cstdio>
+
+namespace gaitflow {
+
+void print_identify_result(const IdentifyResult& r, const std::string& title, std::ostream& out, bool markdown) {
+  char buf[64];
+  const std::size_t S = r.subjects.size();
+  out << (markdown ? "#### " : "") << title << "\n";
+  if (markdown) out << "\n";
+  out << (markdown ? "| true \\ predicted |" : "true\\pred");
+  for (auto s : r.subjects) {
+    std::snprintf(buf, sizeof buf, markdown ? " %02d |" : " %5.2d", s);
+    out << buf;
+  }
+  out << (markdown ? " accuracy |\n" : "   acc\n");
+  if (markdown) {
+    out << "|---|";
+    for (std::size_t k = 0; k <= S; ++k) out << "---|";
+    out << "\n";
+  }
+  for (std::size_t i = 0; i < S; ++i) {
+    std::snprintf(buf, sizeof buf, markdown ? "| %02d |" : "%9.2d", r.subjects[i]);
+    out << buf;
+    for (std::size_t j = 0; j < S; ++j) {
+      const double v = r.confusion(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
+      if (markdown) std::snprintf(buf, sizeof buf, v == 0 ? " |" : " %.0f |", v);
+      else std::snprintf(buf, sizeof buf, v == 0 ? "     ." : " %5.1f", v);
+      out << buf;
+    }
+    std::snprintf(buf, sizeof buf, markdown ? " %.1f%% |" : " %5.1f%%",
+                  r.confusion(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(i)));
+    out << buf << "\n";
+  }
+  std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.accuracy);
+  out << (markdown ? "\n" : "") << "overall accuracy " << buf;
+  std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.mean_class_accuracy);
+  out << ", mean per-subject accuracy " << buf << " (" << r.tests.size() << " tests)\n";
+  if (markdown) out << "\n";
+}
+
+}  // namespace gaitflow

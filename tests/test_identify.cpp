@@ -1,0 +1,242 @@
+// Gait identification (SPEC §10): similarity, protocols on synthetic subjects, leave-one-out
+// without leaks and without waste, determinism, and the paper set.
+#include <cmath>
+#include <random>
+
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+#include "nodes/similarity.hpp"
+#include "pipelines/identify.hpp"
+#include "pipelines/producer.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+/// A gait: 36 smooth periodic signals; `style` shifts amplitudes and phases per subject.
+RowMatrix gait_cycle(int frames, double style, double noise, std::mt19937_64& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  RowMatrix p(frames + 1, kPostureDim);  // frames + the closing frame
+  const double jitter = 0.02 * n(rng);
+  for (int t = 0; t <= frames; ++t)
+    for (int k = 0; k < kPostureDim; ++k) {
+      const double ph = 2 * kPi * t / frames;
+      p(t, k) = std::sin(ph * (1 + k % 3) + 0.3 * k + style * (1 + 0.1 * k)) * (1 + 0.5 * style * (k % 2)) +
+                0.2 * std::cos(ph + jitter) + noise * n(rng);
+    }
+  return p;
+}
+
+/// Writes a store holding only cycles and postures (what identification needs), from
+/// per-subject styles: subject s gets `per_subject` cycles of style styles[s]. Each cycle is its
+/// own trial unless `trials_per_subject` > 0.
+void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject,
+                           double noise, unsigned seed = 3, const std::vector<std::vector<RowMatrix>>* custom = nullptr) {
+  std::mt19937_64 rng(seed);
+  std::vector<std::int32_t> subject;
+  std::vector<std::string> trial;
+  std::vector<std::int64_t> start, stop, offsets{0};
+  std::vector<double> data, closing;
+  for (std::size_t s = 0; s < styles.size(); ++s)
+    for (int c = 0; c < per_subject; ++c) {
+      const int frames = 50 + static_cast<int>(rng() % 8);
+      const RowMatrix p = custom ? (*custom)[s][static_cast<std::size_t>(c)] : gait_cycle(frames, styles[s], noise, rng);
+      const auto n = p.rows() - 1;
+      subject.push_back(static_cast<std::int32_t>(10 + s));
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c + 1);
+      trial.emplace_back(buf);
+      start.push_back(0);
+      stop.push_back(n);
+      data.insert(data.end(), p.data(), p.data() + n * kPostureDim);
+      closing.insert(closing.end(), p.data() + n * kPostureDim, p.data() + (n + 1) * kPostureDim);
+      offsets.push_back(offsets.back() + n);
+    }
+  StoreWriter w(path, producer_string(), StoreWriter::Mode::Create);
+  w.write("/cycles/subject", subject);
+  w.write("/cycles/trial", trial);
+  w.write("/cycles/start", start);
+  w.write("/cycles/stop", stop);
+  w.write("/postures/data", data, {static_cast<hsize_t>(offsets.back()), 36});
+  w.write("/postures/offsets", offsets);
+  w.write("/postures/closing", closing, {static_cast<hsize_t>(subject.size()), 36});
+  w.set_attr("/postures", "frame", "heading");
+  w.commit();
+}
+
+IdentifyOptions options(const std::string& store, Protocol p, double alpha = 1.0) {
+  IdentifyOptions o;
+  o.store = store;
+  o.sync.b = 6;
+  o.sync.D = 8;
+  o.sync.mu = 0.05;
+  o.params.protocol = p;
+  o.params.alpha = alpha;
+  o.params.d = 8;
+  o.params.repeats = 3;
+  o.params.exclude = {};
+  return o;
+}
+
+}  // namespace
+
+TEST_CASE("Similarity: identical windows score highest, alpha 0 ignores direction, direction term monotone",
+          "[identify][similarity]") {
+  std::mt19937_64 rng(1);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const int F = 30, d = 6, b = 4;
+  RowMatrix seq(F, b);
+  for (int t = 0; t < F; ++t)
+    for (int k = 0; k < b; ++k) seq(t, k) = std::sin(2 * kPi * t / F + k);
+  const RowMatrix inv = RowMatrix::Ones(1, b);
+  const double self = window_log_similarity(seq.row(5).data(), seq.data(), F, 5, d, b, inv.data(), 0, 1.0);
+  CHECK(self == Approx(0.0).margin(1e-12));  // D_M = 0 and cos = 1: log 1 = 0, the maximum
+  for (int t = 0; t < F; ++t)
+    if (t != 5) CHECK(window_log_similarity(seq.row(5).data(), seq.data(), F, t, d, b, inv.data(), 0, 1.0) < self);
+  // alpha = 0: only the Mahalanobis term; a reversed window then scores like D_M alone.
+  RowMatrix rev(d, b);
+  for (int j = 0; j < d; ++j) rev.row(j) = seq.row(5 + d - 1 - j);
+  const double dm_only = window_log_similarity(rev.data(), seq.data(), F, 5, d, b, inv.data(), 0, 0.0);
+  CHECK(dm_only == Approx(-mahalanobis_sum(rev.data(), seq.row(5).data(), inv.data(), d, b, 0)).epsilon(1e-12));
+  CHECK(window_log_similarity(rev.data(), seq.data(), F, 5, d, b, inv.data(), 0, 2.0) < dm_only);
+  // Direction term: strictly increasing in the cosine, 0 at cos = 1, finite at cos = -1.
+  double prev = -1e300;
+  for (double angle = kPi; angle >= 0; angle -= kPi / 16) {
+    const double term = direction_log_term(std::cos(angle));
+    CHECK(term > prev);
+    CHECK(std::isfinite(term));
+    prev = term;
+  }
+  CHECK(direction_log_term(1.0) == 0.0);
+  const double zero[4] = {0, 0, 0, 0}, one[4] = {1, 0, 0, 0};
+  CHECK(direction_cosine(zero, one, 4) == 0.0);  // a zero direction counts as cosine 0
+  // Mahalanobis with c = lambda: a dimension with 4x the variance counts half.
+  const double a[2] = {2, 0}, bb[2] = {0, 0}, c1[2] = {1.0, 1.0}, c4[2] = {0.25, 1.0};
+  CHECK(mahalanobis_sum(a, bb, c1, 1, 2, 0) == Approx(2.0));
+  CHECK(mahalanobis_sum(a, bb, c4, 1, 2, 0) == Approx(1.0));
+}
+
+TEST_CASE("Synthetic subjects with clearly different gaits are identified 100%", "[identify]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.6, 1.2, 1.8}, 5, 0.02);
+  for (Protocol p : {Protocol::FullCycle, Protocol::Subseq, Protocol::SubseqAll}) {
+    INFO(protocol_name(p));
+    const IdentifyResult r = run_identify(options(store, p));
+    CHECK(r.accuracy == 1.0);
+    CHECK(r.mean_class_accuracy == 1.0);
+    CHECK(r.subjects == std::vector<std::int32_t>{10, 11, 12, 13});
+    for (Eigen::Index i = 0; i < 4; ++i) CHECK(r.confusion(i, i) == 100.0);
+  }
+}
+
+TEST_CASE("With identical gaits identification is at chance level", "[identify]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.5, 0.5, 0.5, 0.5}, 6, 0.05);
+  auto o = options(store, Protocol::Subseq);
+  o.params.repeats = 5;
+  const IdentifyResult r = run_identify(o);
+  INFO("accuracy " << r.accuracy);
+  // Chance is 25%; leave-one-out slightly favours the other subjects' fuller models.
+  CHECK(r.accuracy < 0.40);
+  const IdentifyResult f = run_identify(options(store, Protocol::FullCycle));
+  CHECK(f.accuracy < 0.5);
+}
+
+TEST_CASE("The tested cycle never contributes to the model it is scored against", "[identify][leak]") {
+  // Subject 10: cycle 0 walks like X, cycle 1 like A; subject 11 walks like X + delta.
+  // |A - X| = 1, delta = 0.8: scored against models without it, cycle 0 is nearer subject 11
+  // (0.8 < 1); had it leaked into subject 10's model (mean of X and A: 0.5 away), it would be
+  // named 10.
+  std::mt19937_64 rng(9);
+  auto cyc = [&](double offset) {
+    RowMatrix p = gait_cycle(52, 0.3, 0.0, rng);
+    p.array() += offset;
+    return p;
+  };
+  const std::vector<std::vector<RowMatrix>> cycles = {{cyc(0.0), cyc(1.0)}, {cyc(0.8), cyc(0.8)}};
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0, 0}, 2, 0, 3, &cycles);
+  auto o = options(store, Protocol::FullCycle, 0.0);
+  o.sync.b = 36;
+  o.params.covariance = Covariance::Pca;
+  const IdentifyResult r = run_identify(o);
+  REQUIRE(r.tests.size() == 4);
+  const auto& t0 = r.tests[0];
+  REQUIRE(t0.cycle == 0);
+  CHECK(t0.true_subject == 10);
+  CHECK(t0.predicted == 11);
+}
+
+TEST_CASE("Fast leave-one-out equals naive retraining", "[identify][loo]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.02, 0.04}, 5, 0.3);
+  for (Protocol p : {Protocol::FullCycle, Protocol::Subseq}) {
+    for (Covariance c : {Covariance::Pca, Covariance::Model}) {
+      INFO(protocol_name(p) << " " << covariance_name(c));
+      auto o = options(store, p);
+      o.params.covariance = c;
+      const IdentifyResult fast = run_identify(o), naive = run_identify_naive(o);
+      REQUIRE(fast.tests.size() == naive.tests.size());
+      for (std::size_t i = 0; i < fast.tests.size(); ++i) {
+        CHECK(fast.tests[i].predicted == naive.tests[i].predicted);
+        CHECK(fast.tests[i].score == Approx(naive.tests[i].score).epsilon(1e-12));
+      }
+      CHECK(fast.accuracy < 1.0);  // a set hard enough that models matter
+    }
+  }
+}
+
+TEST_CASE("Identification gives the same results for --threads 1 and 2", "[identify][determinism]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.2, 0.4}, 5, 0.1);
+  for (Protocol p : {Protocol::FullCycle, Protocol::Subseq, Protocol::SubseqAll}) {
+    auto o = options(store, p);
+    o.threads = 1;
+    const IdentifyResult a = run_identify(o);
+    o.threads = 2;
+    const IdentifyResult b = run_identify(o);
+    REQUIRE(a.tests.size() == b.tests.size());
+    for (std::size_t i = 0; i < a.tests.size(); ++i) {
+      CHECK(a.tests[i].predicted == b.tests[i].predicted);
+      CHECK(a.tests[i].score == b.tests[i].score);
+    }
+    CHECK(a.confusion == b.confusion);
+  }
+}
+
+TEST_CASE("pca-scope fold and holdout trial run and differ from the defaults only where expected", "[identify]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 4, 0.02);
+  auto o = options(store, Protocol::FullCycle);
+  o.params.pca_scope = PcaScope::Fold;
+  const IdentifyResult r = run_identify(o);
+  CHECK(r.accuracy == 1.0);
+  o.params.pca_scope = PcaScope::Global;
+  o.params.holdout = Holdout::Trial;
+  CHECK(run_identify(o).accuracy == 1.0);  // each synthetic cycle is its own trial here
+}
+
+TEST_CASE("Identification input checks", "[identify][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.6}, 1, 0.02);  // one cycle per subject
+  CHECK_THROWS_AS(run_identify(options(store, Protocol::FullCycle)), DataError);
+  write_synthetic_store(store, {0.0, 0.6}, 3, 0.02);
+  auto o = options(store, Protocol::Subseq);
+  o.params.d = 500;
+  CHECK_THROWS_AS(run_identify(o), UsageError);
+  o.params.d = 8;
+  o.params.alpha = -1;
+  CHECK_THROWS_AS(run_identify(o), UsageError);
+  CHECK(test::run_cli("identify --store " + store + " --protocol sometimes") == 2);
+  CHECK(test::run_cli("identify --store " + store + " --covariance wrong") == 2);
+}
