@@ -10,9 +10,11 @@ namespace gaitflow::cli {
 int main(int argc, char** argv) {
   CLI::App app{"gaitflow: gait analysis and identification from 3D motion capture "
                "(parallel dataflow engine)\n\n"
-               "Example (the paper's experiments on the CMU data):\n"
+               "Examples:\n"
+               "  gaitflow paper --out out/paper             # the paper's experiments end to end\n"
                "  gaitflow ingest --store paper.h5 --trials paper\n"
-               "  gaitflow sync --store paper.h5\n"};
+               "  gaitflow sync --store paper.h5 --scope subject\n"
+               "  gaitflow identify --store paper.h5 --protocol subseq\n"};
   app.set_version_flag("--version", producer_string());
   app.require_subcommand(1);
   Action action;
@@ -21,6 +23,7 @@ int main(int argc, char** argv) {
   add_model_commands(app, action);
   add_plot_commands(app, action);
   add_identify_commands(app, action);
+  add_paper_commands(app, action);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

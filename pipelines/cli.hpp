@@ -19,6 +19,7 @@ void add_sync_commands(CLI::App& app, Action& action);    // sync
 void add_model_commands(CLI::App& app, Action& action);   // train, analyze, export
 void add_plot_commands(CLI::App& app, Action& action);    // plot
 void add_identify_commands(CLI::App& app, Action& action);  // identify
+void add_paper_commands(CLI::App& app, Action& action);   // paper
 
 /// Runs scripts/plot.py on a store (used by `plot` and `paper`).
 int run_plot(const std::string& store, const std::string& out, bool quiet);

@@ -155,26 +155,64 @@ TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* 
 }
 
 /// Subsequence test: every window of d postures of x against every cyclic window of every mean.
+/// Per model, the posture distances δ(p, t) = sqrt(Σ_k (x_pk − m_tk)² w_tk) come from two matrix
+/// products (Σ x²w − 2 Σ x m w + Σ m²w), and the window sums S(w, t) = Σ_j δ(w+j, t+j) slide
+/// along the diagonals: S(w, t) = S(w−1, t−1) − δ(w−1, t−1) + δ(w−1+d, t−1+d). The same
+/// similarity as window_log_similarity() up to rounding (tested), O(F²·b) per model instead of
+/// O(F²·d·b).
 std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
                                        const std::vector<ScoredModel>& models) {
-  const int d = ctx.params.d, b = sp.b, F = sp.F;
-  std::vector<TestOutcome> out;
-  for (int w = 0; w + d <= F; ++w) {
-    TestOutcome o;
-    o.window = w;
-    o.score = -std::numeric_limits<double>::infinity();
-    for (const auto& sm : models) {
-      const int stride = sm.inv_c.rows() == 1 ? 0 : b;
+  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
+  const double alpha = ctx.params.alpha;
+  std::vector<TestOutcome> out(static_cast<std::size_t>(W));
+  for (int w = 0; w < W; ++w) {
+    out[w].window = w;
+    out[w].score = -std::numeric_limits<double>::infinity();
+  }
+  const Eigen::Map<const RowMatrix> X(x, F, b);
+  const RowMatrix X2 = X.cwiseAbs2();
+  // Directions of the test windows: (last − first), normalised (zero stays zero).
+  RowMatrix u(W, b);
+  for (int w = 0; w < W; ++w) {
+    u.row(w) = X.row(w + d - 1) - X.row(w);
+    const double n = u.row(w).norm();
+    if (n > 0) u.row(w) /= n;
+  }
+  RowMatrix Wt(F, b), v(F, b), S(W, F);
+  for (const auto& sm : models) {
+    const RowMatrix& M = sm.model->mean;
+    for (int t = 0; t < F; ++t) Wt.row(t) = sm.inv_c.row(sm.inv_c.rows() == 1 ? 0 : t);
+    const RowMatrix MW = M.cwiseProduct(Wt);
+    const Eigen::VectorXd B = M.cwiseProduct(MW).rowwise().sum();
+    RowMatrix delta = X2 * Wt.transpose() - 2.0 * (X * MW.transpose());
+    delta.rowwise() += B.transpose();
+    delta = delta.cwiseMax(0.0).cwiseSqrt();
+    for (int t = 0; t < F; ++t) {
+      v.row(t) = M.row((t + d - 1) % F) - M.row(t);
+      const double n = v.row(t).norm();
+      if (n > 0) v.row(t) /= n;
+    }
+    for (int t = 0; t < F; ++t) {
+      double sum = 0;
+      for (int j = 0; j < d; ++j) sum += delta(j, (t + j) % F);
+      S(0, t) = sum;
+    }
+    for (int w = 1; w < W; ++w)
       for (int t = 0; t < F; ++t) {
-        const double s = window_log_similarity(x + w * b, sm.model->mean.data(), F, t, d, b, sm.inv_c.data(), stride,
-                                               ctx.params.alpha);
-        if (s > o.score) {
-          o.score = s;
-          o.predicted = sm.subject;
+        const int tp = (t + F - 1) % F;
+        S(w, t) = S(w - 1, tp) - delta(w - 1, tp) + delta(w - 1 + d, (tp + d) % F);
+      }
+    RowMatrix cosines;
+    if (alpha != 0) cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
+    for (int w = 0; w < W; ++w)
+      for (int t = 0; t < F; ++t) {
+        double score = -S(w, t);
+        if (alpha != 0) score += alpha * direction_log_term(cosines(w, t));
+        if (score > out[w].score) {
+          out[w].score = score;
+          out[w].predicted = sm.subject;
         }
       }
-    }
-    out.push_back(o);
   }
   return out;
 }
@@ -311,6 +349,53 @@ Rows draw_tests(const Context& ctx, const Space& sp, std::uint64_t seed, int r) 
   return tests;
 }
 
+void write_identify_group(StoreWriter& w, const IdentifyResult& res) {
+  const IdentifyParams& p = res.params;
+  const SyncParams& sp = res.sync;
+  const std::string g = "/identify/" + res.key;
+  if (w.exists(g)) w.remove(g);
+  w.create_group(g);
+  w.set_attr(g, "protocol", protocol_name(p.protocol));
+  w.set_attr(g, "alpha", p.alpha);
+  w.set_attr(g, "d", static_cast<std::int64_t>(p.d));
+  w.set_attr(g, "b", static_cast<std::int64_t>(sp.b));
+  w.set_attr(g, "mu", sp.mu);
+  w.set_attr(g, "D", static_cast<std::int64_t>(sp.D));
+  w.set_attr(g, "F", static_cast<std::int64_t>(sp.F));
+  w.set_attr(g, "boundary", boundary_name(sp.boundary));
+  w.set_attr(g, "repeats", static_cast<std::int64_t>(p.protocol == Protocol::Subseq ? p.repeats : 1));
+  w.set_attr(g, "seed", static_cast<std::int64_t>(p.seed));
+  w.set_attr(g, "covariance", covariance_name(p.covariance));
+  w.set_attr(g, "pca_scope", pca_scope_name(p.pca_scope));
+  w.set_attr(g, "holdout", holdout_name(p.holdout));
+  w.set_attr(g, "sync", res.sync_key);
+  std::string ex;
+  for (int s : p.exclude) ex += (ex.empty() ? "" : ",") + std::to_string(s);
+  w.set_attr(g, "excluded_subjects", ex);
+  w.set_attr(g, "seconds", res.seconds);
+  w.write(g + "/subjects", res.subjects);
+  w.write(g + "/confusion", res.confusion);
+  w.write_scalar(g + "/accuracy", res.accuracy);
+  w.write_scalar(g + "/mean_class_accuracy", res.mean_class_accuracy);
+  std::vector<std::int32_t> tr, pr, rep, win;
+  std::vector<std::int64_t> cyc;
+  std::vector<double> sc;
+  for (const auto& t : res.tests) {
+    tr.push_back(t.true_subject);
+    pr.push_back(t.predicted);
+    cyc.push_back(t.cycle);
+    sc.push_back(t.score);
+    rep.push_back(t.repeat);
+    win.push_back(t.window);
+  }
+  w.write(g + "/true", tr);
+  w.write(g + "/predicted", pr);
+  w.write(g + "/cycle", cyc);
+  w.write(g + "/score", sc);
+  w.write(g + "/repeat", rep);
+  w.write(g + "/window", win);
+}
+
 IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
   const auto t0 = std::chrono::steady_clock::now();
   SyncParams sp_params = opt.sync;
@@ -423,58 +508,25 @@ IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
   summarise(res, ctx.eligible);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
 
-  if (!naive) {
-    StoreWriter w(opt.store, producer_string());
-    const std::string g = "/identify/" + res.key;
-    if (w.exists(g)) w.remove(g);
-    w.create_group(g);
-    w.set_attr(g, "protocol", protocol_name(opt.params.protocol));
-    w.set_attr(g, "alpha", opt.params.alpha);
-    w.set_attr(g, "d", static_cast<std::int64_t>(opt.params.d));
-    w.set_attr(g, "b", static_cast<std::int64_t>(sp_params.b));
-    w.set_attr(g, "mu", sp_params.mu);
-    w.set_attr(g, "D", static_cast<std::int64_t>(sp_params.D));
-    w.set_attr(g, "F", static_cast<std::int64_t>(sp_params.F));
-    w.set_attr(g, "boundary", boundary_name(sp_params.boundary));
-    w.set_attr(g, "repeats", static_cast<std::int64_t>(opt.params.protocol == Protocol::Subseq ? opt.params.repeats : 1));
-    w.set_attr(g, "seed", static_cast<std::int64_t>(opt.params.seed));
-    w.set_attr(g, "covariance", covariance_name(opt.params.covariance));
-    w.set_attr(g, "pca_scope", pca_scope_name(opt.params.pca_scope));
-    w.set_attr(g, "holdout", holdout_name(opt.params.holdout));
-    w.set_attr(g, "sync", subj_sync.key);
-    std::string ex;
-    for (int s : opt.params.exclude) ex += (ex.empty() ? "" : ",") + std::to_string(s);
-    w.set_attr(g, "excluded_subjects", ex);
-    w.set_attr(g, "seconds", res.seconds);
-    w.write(g + "/subjects", res.subjects);
-    w.write(g + "/confusion", res.confusion);
-    w.write_scalar(g + "/accuracy", res.accuracy);
-    w.write_scalar(g + "/mean_class_accuracy", res.mean_class_accuracy);
-    std::vector<std::int32_t> tr, pr, rep, win;
-    std::vector<std::int64_t> cyc;
-    std::vector<double> sc;
-    for (const auto& t : res.tests) {
-      tr.push_back(t.true_subject);
-      pr.push_back(t.predicted);
-      cyc.push_back(t.cycle);
-      sc.push_back(t.score);
-      rep.push_back(t.repeat);
-      win.push_back(t.window);
-    }
-    w.write(g + "/true", tr);
-    w.write(g + "/predicted", pr);
-    w.write(g + "/cycle", cyc);
-    w.write(g + "/score", sc);
-    w.write(g + "/repeat", rep);
-    w.write(g + "/window", win);
-    w.commit();
-  }
+  res.params = opt.params;
+  res.sync = sp_params;
+  res.sync_key = subj_sync.key;
   return res;
 }
 
 }  // namespace
 
-IdentifyResult run_identify(const IdentifyOptions& opt) { return identify_impl(opt, false); }
+IdentifyResult run_identify(const IdentifyOptions& opt, bool write) {
+  IdentifyResult r = identify_impl(opt, false);
+  if (write) write_identify_results(opt.store, {r});
+  return r;
+}
+
+void write_identify_results(const std::string& store, const std::vector<IdentifyResult>& results) {
+  StoreWriter w(store, producer_string());
+  for (const auto& r : results) write_identify_group(w, r);
+  w.commit();
+}
 IdentifyResult run_identify_naive(const IdentifyOptions& opt) { return identify_impl(opt, true); }
 
 QueryResult run_query(const QueryOptions& opt) {

@@ -65,13 +65,20 @@ struct IdentifyResult {
   double mean_class_accuracy = 0;      ///< mean of the confusion's diagonal / 100
   std::vector<TestOutcome> tests;
   double seconds = 0;
+  IdentifyParams params;   ///< what made it
+  SyncParams sync;         ///< resolved (F set)
+  std::string sync_key;
 };
 
 /// `/identify/<key>` of a parameter set.
 std::string identify_key(const std::string& sync_key, const IdentifyParams& p);
 
-/// Runs a protocol (reusing or running the subject-scope sync it needs) and writes /identify/<key>.
-IdentifyResult run_identify(const IdentifyOptions& opt);
+/// Runs a protocol (reusing or running the subject-scope sync it needs) and, when `write`, writes
+/// /identify/<key> (replacing an older group of the same key).
+IdentifyResult run_identify(const IdentifyOptions& opt, bool write = true);
+
+/// Writes results as /identify/<key> groups in one atomic store update.
+void write_identify_results(const std::string& store, const std::vector<IdentifyResult>& results);
 
 /// The same protocol computed naively: every left-out model learnt by a full re-synchronisation
 /// of its reduced set (all pairs recomputed). For tests of the fast leave-one-out.

@@ -25,7 +25,7 @@ void print_identify_result(const IdentifyResult& r, const std::string& title, st
     out << buf;
     for (std::size_t j = 0; j < S; ++j) {
       const double v = r.confusion(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
-      if (markdown) std::snprintf(buf, sizeof buf, v == 0 ? " |" : " %.0f |", v);
+      if (markdown) std::snprintf(buf, sizeof buf, v == 0 ? " |" : v < 9.95 ? " %.1f |" : " %.0f |", v);
       else std::snprintf(buf, sizeof buf, v == 0 ? "     ." : " %5.1f", v);
       out << buf;
     }

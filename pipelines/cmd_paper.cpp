@@ -1,0 +1,40 @@
+// `gaitflow paper`: the main job.
+#include <iostream>
+
+#include "engine/config.hpp"
+#include "pipelines/cli.hpp"
+#include "pipelines/paper.hpp"
+
+namespace gaitflow::cli {
+
+void add_paper_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    PaperOptions o;
+    std::string data;
+    bool no_figures = false, no_table = false;
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* cmd = app.add_subcommand(
+      "paper",
+      "The paper's experiments end to end: ingest the training set, synchronise, learn the action\n"
+      "and subject models, the gait-analysis example, both identification protocols, figures and\n"
+      "summary.md with the tables and per-stage times.\n"
+      "Example: gaitflow paper --data ~/cmu --out out/paper");
+  cmd->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
+  cmd->add_option("--out", o->o.out, "output directory (store, figures, summary.md)")->capture_default_str();
+  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--no-figures", o->no_figures, "skip the figures");
+  cmd->add_flag("--no-table", o->no_table, "skip the alpha x covariance accuracy table");
+  cmd->callback([o, &action] {
+    action = [o] {
+      o->o.data_dir = resolve_data_dir(o->data);
+      o->o.figures = !o->no_figures;
+      o->o.table = !o->no_table;
+      const std::string summary = run_paper(o->o);
+      std::cout << "wrote " << summary << "\n";
+      return 0;
+    };
+  });
+}
+
+}  // namespace gaitflow::cli
