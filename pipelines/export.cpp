@@ -39,7 +39,11 @@ void export_dataset(const Store& s, const std::string& path, const fs::path& dir
   const std::size_t lead = shape.size() > 2 ? shape.size() - 1 : 0;
   // header
   for (std::size_t k = 0; k < lead; ++k) f << "i" << k << ",";
-  for (std::size_t c = 0; c < cols; ++c) f << (c ? "," : "") << (shape.size() >= 2 ? "c" + std::to_string(c) : name);
+  for (std::size_t c = 0; c < cols; ++c) {
+    if (c) f << ",";
+    if (shape.size() >= 2) f << "c" << c;
+    else f << name;
+  }
   f << "\n";
   for (std::size_t r = 0; r * cols < n; ++r) {
     if (lead) {
