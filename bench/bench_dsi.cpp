@@ -8,7 +8,6 @@
 // It also checks that every thread count gives the serial matrix bit for bit and that the
 // fast and reference kernels agree on the sampled pairs.
 #include <CLI/CLI.hpp>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -89,7 +88,8 @@ double zmm_fma_rate() {
   for (int r = 0; r < 5; ++r) {
     __m512d a[16];
     for (int j = 0; j < 16; ++j) a[j] = _mm512_set1_pd(1.0 + 1e-3 * j);
-    const __m512d m = _mm512_set1_pd(0.999999), c = _mm512_set1_pd(1e-9);
+    __m512d m = _mm512_set1_pd(0.999999), c = _mm512_set1_pd(1e-9);
+    asm volatile("" : "+v"(m), "+v"(c));  // keep the operands in registers, not memory
     const long n = 2000000;
     const auto t0 = Clock::now();
     for (long i = 0; i < n; ++i)
@@ -115,13 +115,19 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   app.add_option("--F", F, "frames per cycle")->capture_default_str();
   app.add_option("--b", b, "dimensions per sample")->capture_default_str();
-  app.add_option("--D", Ds, "disparity ranges, comma separated")->delimiter(',')->capture_default_str();
+  app.add_option("--D", Ds, "disparity ranges, comma separated")
+      ->delimiter(',')
+      ->capture_default_str();
   app.add_option("--N", N, "cycles (N(N-1) ordered pairs)")->capture_default_str();
-  app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',')->capture_default_str();
+  app.add_option("--threads", threads, "thread counts, comma separated")
+      ->delimiter(',')
+      ->capture_default_str();
   app.add_option("--mu", mu, "disparity-change penalty")->capture_default_str();
   app.add_option("--boundary", boundary, "cyclic or clamp")->capture_default_str();
-  app.add_option("--repeat", repeat, "runs per measurement (best is reported)")->capture_default_str();
-  app.add_option("--ref-pairs", ref_pairs, "pairs timed with the reference kernel")->capture_default_str();
+  app.add_option("--repeat", repeat, "runs per measurement (best is reported)")
+      ->capture_default_str();
+  app.add_option("--ref-pairs", ref_pairs, "pairs timed with the reference kernel")
+      ->capture_default_str();
   app.add_option("--seed", seed, "data seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
@@ -137,9 +143,8 @@ int main(int argc, char** argv) {
               F, b, N, pairs, mu, boundary_name(bd), kernel);
   std::printf("cells/pair = F(2D+1); best of %d runs; reference timed on %d pairs\n\n", repeat,
               ref_pairs);
-  std::printf("%5s %7s %7s %9s %12s %14s %8s | %12s %12s %9s\n", "D", "threads", "pairs",
-              "seconds", "cells/s", "cells/s/core", "speedup", "serial c/s", "ref c/s",
-              "fast/ref");
+  std::printf("%5s %7s %7s %9s %12s %14s %8s | %12s %12s %9s\n", "D", "threads", "pairs", "seconds",
+              "cells/s", "cells/s/core", "speedup", "serial c/s", "ref c/s", "fast/ref");
 
   bool all_ok = true;
   for (int D : Ds) {
@@ -149,7 +154,8 @@ int main(int argc, char** argv) {
 
     // Serial fast kernel (no flow graph): the baseline matrix and the per-core kernel speed.
     RowMatrix serial;
-    const double t_serial = best_time(repeat, [&] { serial = all_pairs_distance_serial(X, F, b, P); });
+    const double t_serial =
+        best_time(repeat, [&] { serial = all_pairs_distance_serial(X, F, b, P); });
     const double serial_rate = cells_per_pair * static_cast<double>(pairs) / t_serial;
 
     // Reference kernel on the first ref_pairs ordered pairs, checked against the fast matrix.
@@ -185,8 +191,10 @@ int main(int argc, char** argv) {
     }
     const double generic_rate = serial_kernel_rate(X, F, b, P, true, repeat);
     const double best_rate = serial_kernel_rate(X, F, b, P, false, repeat);
-    std::printf("      serial kernels (1 thread, no graph): fast %.4g, generic row kernel %.4g, "
-                "reference %.4g cells/s\n", best_rate, generic_rate, ref_rate);
+    std::printf(
+        "      serial kernels (1 thread, no graph): fast %.4g, generic row kernel %.4g, "
+        "reference %.4g cells/s\n",
+        best_rate, generic_rate, ref_rate);
 #if defined(__AVX512F__)
     // 2b + 4 vector FP ops per 8 cells (b subs, b FMAs, 2 mins, 2 adds).
     const double peak = zmm_fma_rate();
@@ -199,9 +207,12 @@ int main(int argc, char** argv) {
                   sample.size(), max_rel);
     }
   }
-  std::printf("\nspeedup = time(first thread count) / time; serial c/s = fast kernel, plain loop, "
-              "1 thread; fast/ref = serial c/s / ref c/s\n");
-  std::printf("checks: every matrix bitwise equal to the serial one, reference equal on sampled "
-              "pairs: %s\n", all_ok ? "ok" : "FAILED");
+  std::printf(
+      "\nspeedup = time(first thread count) / time; serial c/s = fast kernel, plain loop, "
+      "1 thread; fast/ref = serial c/s / ref c/s\n");
+  std::printf(
+      "checks: every matrix bitwise equal to the serial one, reference equal on sampled "
+      "pairs: %s\n",
+      all_ok ? "ok" : "FAILED");
   return all_ok ? 0 : 1;
 }

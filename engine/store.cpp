@@ -3,10 +3,12 @@
 #include "engine/store.hpp"
 
 #include <fcntl.h>
+#include <sys/file.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdio>
 #include <cstring>
 #include <filesystem>
 #include <limits>
@@ -701,12 +703,48 @@ void release_temp(std::string& key) noexcept {
 }
 }  // namespace
 
+namespace {
+
+/// Takes an exclusive flock on `<target>.lock` (created if needed), waiting if another process
+/// holds it. Returns the descriptor.
+int lock_store(const std::string& target) {
+  const std::string lock = target + ".lock";
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) throw StoreError(target + ": cannot open lock file " + lock + ": " + std::strerror(errno));
+  if (::flock(fd, LOCK_EX | LOCK_NB) == 0) return fd;
+  if (errno == EWOULDBLOCK) {
+    std::fprintf(stderr, "gaitflow: %s is being written by another gaitflow process; waiting for it\n", target.c_str());
+    int rc;
+    while ((rc = ::flock(fd, LOCK_EX)) != 0 && errno == EINTR) {
+    }
+    if (rc == 0) return fd;
+  }
+  const int err = errno;
+  ::close(fd);
+  throw StoreError(target + ": cannot lock " + lock + ": " + std::strerror(err));
+}
+
+void unlock_store(int& fd) {
+  if (fd >= 0) ::close(fd);  // closing the descriptor releases the flock
+  fd = -1;
+}
+
+}  // namespace
+
 StoreWriter::StoreWriter(const std::string& path, const std::string& producer, Mode mode)
     : Store(Handle(), path), target_(path), temp_(path + ".tmp." + std::to_string(::getpid())) {
   silence_hdf5_errors();
   const std::string root = "/";
   const Where w{path_, root};
   claim_ = claim_temp(temp_, target_);  // before `try`: a refused claim must not touch temp_
+  // After the in-process claim (a second writer in this process is refused, not left waiting on
+  // its own lock), before anything reads the target.
+  try {
+    lock_fd_ = lock_store(target_);
+  } catch (...) {
+    release_temp(claim_);
+    throw;
+  }
   try {
     std::error_code ec;
     const fs::file_status st = fs::status(target_, ec);
@@ -745,6 +783,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     std::error_code ec;
     fs::remove(temp_, ec);
     release_temp(claim_);
+    unlock_store(lock_fd_);
     throw;
   }
 }
@@ -754,17 +793,23 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
       target_(std::move(o.target_)),
       temp_(std::move(o.temp_)),
       claim_(std::move(o.claim_)),
+      lock_fd_(o.lock_fd_),
       committed_(o.committed_) {
   o.temp_.clear();  // the moved-from writer no longer owns the temp file
   o.claim_.clear();
+  o.lock_fd_ = -1;
 }
 
 StoreWriter::~StoreWriter() {
-  if (temp_.empty() || committed_) return;  // moved from, or done
+  if (temp_.empty() || committed_) {  // moved from, or done
+    unlock_store(lock_fd_);
+    return;
+  }
   (void)file_.close();
   std::error_code ec;
   fs::remove(temp_, ec);  // the target, if any, was never touched
   release_temp(claim_);
+  unlock_store(lock_fd_);
 }
 
 void StoreWriter::commit() {
@@ -787,11 +832,13 @@ void StoreWriter::commit() {
     // Make the rename itself durable; best effort (not every file system syncs directories).
     fs::path dir = fs::path(target_).parent_path();
     (void)sync_path(dir.empty() ? "." : dir.string(), true);
+    unlock_store(lock_fd_);
   } catch (...) {
     (void)file_.close();
     std::error_code ec;
     fs::remove(temp_, ec);
     release_temp(claim_);
+    unlock_store(lock_fd_);
     throw;
   }
 }

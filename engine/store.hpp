@@ -150,6 +150,9 @@ class Store {
 /// A dataset path that already exists is an error (remove() it first); missing parent groups
 /// are created. Attributes are replaced when they exist. Only one writer of a given target may
 /// be alive in a process (they would share the temp file); a second one is refused.
+// Two processes never interleave their updates of one store: a writer holds an exclusive
+// flock(2) on `<path>.lock` from its construction (before it copies the store) until commit or
+// destruction; a second writer says on stderr that it waits, then waits.
 class StoreWriter : public Store {
  public:
   /// What to do with an existing target.
@@ -231,6 +234,7 @@ class StoreWriter : public Store {
   std::string target_;     // final path
   std::string temp_;       // "<target>.tmp.<pid>"; empty once moved from
   std::string claim_;      // key of temp_ in the process-wide set of live temp files
+  int lock_fd_ = -1;       // flock on "<target>.lock", held from construction to commit/destruction
   bool committed_ = false;
 };
 

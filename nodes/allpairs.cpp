@@ -131,12 +131,12 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
 
 }  // namespace
 
-RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
-                             int threads, const AllPairsProgress& progress) {
+RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
+                             const AllPairsProgress& progress) {
   check_inputs(X, F, b, params);
   if (threads < 0)
-    throw UsageError("all_pairs_distance: threads must be >= 0 (threads = " +
-                     std::to_string(threads) + ")");
+    throw UsageError(
+        "all_pairs_distance: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
   const Eigen::Index N = X.rows();
   RowMatrix out = RowMatrix::Zero(N, N);
   if (N < 2) {

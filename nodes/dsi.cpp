@@ -2,20 +2,22 @@
 //
 // Fast kernel layout
 // - x_m is copied once per pair (or once per other cycle, see prepare_other) into a
-//   dimension-major buffer xmt of b rows and L = F + 2D columns: column j holds sample
-//   q = j - D (taken modulo F for Cyclic; +inf for Clamp when q is outside [0, F)). For row p
-//   the disparities d = -D..D read columns p .. p+2D, i.e. one contiguous slice per dimension:
-//   no modulo and no branch per cell. A +inf sample gives (x - inf)² = +inf, which is exactly
-//   the forbidden-cell cost of Clamp.
-// - A DP row holds W = 2D+1 disparities at indices 1..W (index i+1 <-> d = i - D) with +inf
-//   sentinels at 0 and W+1, so S(p-1, d±1) never needs a range check. Row 0 reads a "previous"
-//   row of zeros, which turns the recurrence into S(0,d) = E(0,d) + 0 = E(0,d) exactly.
-// - One row is one pass over its W disparities: the b-term cost (fully unrolled for b <= 16;
-//   chunks of 16 beyond, the partial sums kept in acc) and then the two-min DP update. Two
-//   variants with identical arithmetic: row_avx512 (intrinsics, blocks of 4 interleaved
-//   vectors, masked tail) where the target has AVX-512, and row_generic (plain loop that GCC
-//   vectorises across disparities; -fopt-info-vec reports every instantiation vectorised with
-//   64-byte vectors) elsewhere or when DsiWorkspace::generic_kernel is set.
+//   dimension-major buffer xmt of b rows and L = F + 2D columns (plus slack): column j holds
+//   sample q = j - D (taken modulo F for Cyclic; +inf for Clamp when q is outside [0, F)). For
+//   row p the disparities d = -D..D read columns p .. p+2D, i.e. one contiguous slice per
+//   dimension: no modulo and no branch per cell. A +inf sample gives (x - inf)² = +inf, which
+//   is exactly the forbidden-cell cost of Clamp.
+// - Each DP row is computed for all disparities at once, with +inf in the cells just outside
+//   the band (d = ±(D+1)), so S(p-1, d±1) never needs a range check. Row 0 reads a
+//   "previous" row of zeros, which makes the recurrence S(0,d) = E(0,d) + 0 = E(0,d) exactly.
+// - Two row variants with identical arithmetic:
+//   row_avx512 (where the target has AVX-512): intrinsics; rows indexed by xmt column so that
+//     every xmt load and row store is aligned; blocks of 4 interleaved vectors; all b
+//     dimensions summed in registers in one pass.
+//   row_generic (elsewhere, or DsiWorkspace::generic_kernel): a plain loop over disparities
+//     that GCC vectorises (-fopt-info-vec: every instantiation "vectorized using 64 byte
+//     vectors" with -march=native here); fully unrolled for b <= 16, chunks of 16 beyond with
+//     the partial cost kept in acc.
 // Bitwise agreement with the reference kernel
 // - Both compute t = xn - xm and e = fma(t, t, e) for k = 0..b-1 starting from e = 0 (plain
 //   t*t + e on targets without FMA, where the compiler cannot contract it either).
@@ -51,6 +53,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kChunk = 16;  ///< dimensions per fully unrolled cost chunk
+constexpr int kPad = 8;     ///< column-indexed rows: doubles before column 0 (keeps alignment)
 
 /// e + t², the one cost step both kernels share (see the file comment).
 inline double sq_acc(double t, double e) {
@@ -76,26 +79,29 @@ inline int other_index(int p, int d, int F, Boundary boundary) {
 }
 
 // One row of the fast kernel ------------------------------------------------------------------
-// row_*<KC, First, Last>: the cost of dimensions [0, KC) for all W disparities of row p and,
-// when Last, the DP update. First: the cost starts at 0, otherwise it continues from acc;
-// !Last: the cost is stored to acc (rows with b > kChunk run several chunks). Arguments:
-//   xnp   x_n(p) shifted to the chunk's first dimension (KC values)
-//   xm    xmt at the chunk's first dimension, column p (the row's window start)
-//   ld    columns per xmt row (F + 2D)
-//   acc   partial costs, W values (b > kChunk only)
-//   prev  previous DP row, padded (W + 2); cur: this row, padded, only 1..W are written
-// Both variants perform exactly the same floating-point operations per cell.
+// A row function (RowFn) computes row p: the cost of the 2D+1 cells and the DP update.
+// Arguments: xnp = x_n(p) (b values), xm = xmt row of the first dimension, ld = xmt row
+// length, acc = partial-cost scratch, prev/cur = DP rows p-1 and p in the variant's layout
+// (see RowLayout), p, D, mu. Both variants perform exactly the same floating-point operations
+// per in-band cell.
 
-/// Portable variant, vectorised by the compiler across i. The pointers are restrict parameters
-/// (GCC ignores restrict on locals), so the loop needs no run-time alias checks, which it would
-/// otherwise exceed for KC > 8 and leave the loop scalar.
+/// Portable variant, vectorised by the compiler across disparities, for the dimensions
+/// [0, KC) of xnp/xm. First: the cost starts at 0, otherwise it continues from acc; Last: the
+/// DP update follows, otherwise the cost is stored to acc (b > kChunk runs several chunks).
+/// Rows are disparity-indexed:
+/// index i + 1 <-> d = i - D, with +inf sentinels at 0 and 2D+2 (set by forward()); acc is
+/// disparity-indexed too. The pointers are restrict parameters (GCC ignores restrict on
+/// locals), so the loop needs no run-time alias checks, which it would otherwise exceed for
+/// KC > 8 and leave the loop scalar.
 template <int KC, bool First, bool Last>
-GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, const double* __restrict xm,
-                                     std::ptrdiff_t ld, double* __restrict acc,
-                                     const double* __restrict prev, double* __restrict cur,
-                                     int W, double mu) {
+GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
+                                     const double* __restrict xmt, std::ptrdiff_t ld,
+                                     double* __restrict acc, const double* __restrict prev,
+                                     double* __restrict cur, int p, int D, double mu) {
   double xv[KC];
   for (int k = 0; k < KC; ++k) xv[k] = xnp[k];
+  const double* __restrict xm = xmt + p;  // column p + i <-> disparity i - D
+  const int W = 2 * D + 1;
   for (int i = 0; i < W; ++i) {
     double e = First ? 0.0 : acc[i];
 #pragma GCC unroll 16
@@ -111,10 +117,17 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, const double*
 }
 
 #if defined(__AVX512F__)
-/// AVX-512 variant. Each cell's cost is a chain of KC dependent FMAs (~4 cycles each), so the
-/// loop works on kLanes = 4 vectors (32 disparities) at once and interleaves them per dimension:
-/// four independent chains are always ready, without relying on the out-of-order window to
-/// overlap whole iterations. The last < 32 disparities run as one block of 1-4 vectors.
+// AVX-512 variant. Rows are column-indexed: S(p, d) sits at index kPad + j, j = p + d + D (the
+// xmt column it reads), so every xmt load and every row store is 64-byte aligned (row p covers
+// the vectors from column p & ~7; unaligned loads cost ~20% here, measured). The neighbours
+// S(p-1, d-1), S(p-1, d), S(p-1, d+1) are at j-2, j-1, j of row p-1. Lanes outside the band
+// [p, p+2D] are computed but stored as +inf, and after each row the two cells just outside
+// the band (j = p-1 and p+2D+1) are set to +inf: exactly the values row p+1 may read there.
+//
+// Each cell's cost is a chain of b dependent FMAs, so the loop works on kLanes = 4 vectors
+// (32 columns) at once, interleaved per dimension: four independent chains are always ready,
+// without relying on the out-of-order window to overlap whole iterations. All b dimensions are
+// summed in registers in one pass (no partial-cost buffer).
 constexpr int kLanes = 4;
 
 /// min(a, b) as vminpd: a < b ? a : b per lane, the same value as the scalar kernels' minimum.
@@ -123,168 +136,231 @@ inline __m512d vmin(__m512d a, __m512d b) {
   return _mm512_mask_min_pd(a, static_cast<__mmask8>(0xFF), a, b);
 }
 
-/// S(p, d) = E + min(S(p-1,d), min(S(p-1,d-1), S(p-1,d+1)) + mu) for 8 disparities at prev/cur.
-template <bool Masked>
-inline void dp_vec(__m512d e, const double* prev, double* cur, __m512d vmu, __mmask8 m) {
-  const __m512d l = Masked ? _mm512_maskz_loadu_pd(m, prev) : _mm512_loadu_pd(prev);
-  const __m512d s = Masked ? _mm512_maskz_loadu_pd(m, prev + 1) : _mm512_loadu_pd(prev + 1);
-  const __m512d r = Masked ? _mm512_maskz_loadu_pd(m, prev + 2) : _mm512_loadu_pd(prev + 2);
-  const __m512d side = _mm512_add_pd(vmin(r, l), vmu);
-  const __m512d out = _mm512_add_pd(e, vmin(side, s));
-  if constexpr (Masked)
-    _mm512_mask_storeu_pd(cur + 1, m, out);
-  else
-    _mm512_storeu_pd(cur + 1, out);
+/// Lanes of the vector at column j inside the band [lo, hi].
+inline __mmask8 band_mask(int j, int lo, int hi) {
+  const int from = std::max(lo - j, 0), to = std::min(hi - j, 7);  // lane range, may be empty
+  if (from > to) return 0;
+  return static_cast<__mmask8>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
 }
 
-/// NV vectors (8·NV disparities from i) of one row, interleaved per dimension. Masked: the last
-/// vector covers only the lanes of `last` (the row's tail); lanes outside it are neither read
-/// nor written.
-template <int KC, bool First, bool Last, int NV, bool Masked>
-inline void row_block(const __m512d (&xv)[KC], const double* xm, std::ptrdiff_t ld, double* acc,
-                      const double* prev, double* cur, __m512d vmu, int i, __mmask8 last) {
-  const auto load = [&](int u, const double* p) {
-    if constexpr (Masked)
-      return _mm512_maskz_loadu_pd(u == NV - 1 ? last : static_cast<__mmask8>(0xFF), p);
-    else
-      return _mm512_loadu_pd(p);
-  };
+/// What one row needs besides its pointers.
+template <int KC>
+struct RowCtx {
+  __m512d xv[KC > 0 ? KC : 1];  ///< x_n(p) broadcast, when b = KC is a compile-time constant
+  const double* xnp;            ///< x_n(p), when b is a run-time value (KC == 0)
+  int b;
+  const double* xm;  ///< xmt, column 0 of dimension 0
+  std::ptrdiff_t ld;
+  const double* prev;  ///< column 0 of row p-1
+  double* cur;         ///< column 0 of row p
+  __m512d vmu;
+};
+
+/// NV vectors of one row from column j (aligned). Edge: the first vector keeps only the lanes
+/// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
+template <int KC, int NV, bool Edge>
+inline void row_block(const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_last) {
   __m512d e[NV];
-  for (int u = 0; u < NV; ++u)
-    e[u] = First ? _mm512_setzero_pd() : load(u, acc + i + 8 * u);
+  for (int u = 0; u < NV; ++u) e[u] = _mm512_setzero_pd();
+  if constexpr (KC > 0) {
 #pragma GCC unroll 16
-  for (int k = 0; k < KC; ++k) {
+    for (int k = 0; k < KC; ++k) {
 #pragma GCC unroll 4
-    for (int u = 0; u < NV; ++u) {
-      const __m512d t = _mm512_sub_pd(xv[k], load(u, xm + k * ld + i + 8 * u));
-      e[u] = _mm512_fmadd_pd(t, t, e[u]);
+      for (int u = 0; u < NV; ++u) {
+        const __m512d t = _mm512_sub_pd(c.xv[k], _mm512_load_pd(c.xm + k * c.ld + j + 8 * u));
+        e[u] = _mm512_fmadd_pd(t, t, e[u]);
+      }
+    }
+  } else {
+    const double* x = c.xm + j;
+    for (int k = 0; k < c.b; ++k, x += c.ld) {
+      const __m512d xk = _mm512_set1_pd(c.xnp[k]);
+#pragma GCC unroll 4
+      for (int u = 0; u < NV; ++u) {
+        const __m512d t = _mm512_sub_pd(xk, _mm512_load_pd(x + 8 * u));
+        e[u] = _mm512_fmadd_pd(t, t, e[u]);
+      }
     }
   }
   for (int u = 0; u < NV; ++u) {
-    const bool masked = Masked && u == NV - 1;
-    if constexpr (Last) {
-      if (masked)
-        dp_vec<true>(e[u], prev + i + 8 * u, cur + i + 8 * u, vmu, last);
-      else
-        dp_vec<false>(e[u], prev + i + 8 * u, cur + i + 8 * u, vmu, 0xFF);
-    } else {
-      if (masked)
-        _mm512_mask_storeu_pd(acc + i + 8 * u, last, e[u]);
-      else
-        _mm512_storeu_pd(acc + i + 8 * u, e[u]);
+    const int ju = j + 8 * u;
+    const __m512d l = _mm512_loadu_pd(c.prev + ju - 2);  // S(p-1, d-1)
+    const __m512d s = _mm512_loadu_pd(c.prev + ju - 1);  // S(p-1, d)
+    const __m512d r = _mm512_load_pd(c.prev + ju);       // S(p-1, d+1)
+    const __m512d side = _mm512_add_pd(vmin(r, l), c.vmu);
+    __m512d out = _mm512_add_pd(e[u], vmin(side, s));
+    if constexpr (Edge) {
+      const __m512d inf = _mm512_set1_pd(kInf);
+      if (u == 0) out = _mm512_mask_mov_pd(inf, m_first, out);
+      if (u == NV - 1) out = _mm512_mask_mov_pd(inf, m_last, out);
     }
+    _mm512_store_pd(c.cur + ju, out);
   }
 }
 
-template <int KC, bool First, bool Last>
-void row_avx512(const double* __restrict xnp, const double* __restrict xm, std::ptrdiff_t ld,
-                double* __restrict acc, const double* __restrict prev, double* __restrict cur,
-                int W, double mu) {
-  __m512d xv[KC];
-  for (int k = 0; k < KC; ++k) xv[k] = _mm512_set1_pd(xnp[k]);
-  const __m512d vmu = _mm512_set1_pd(mu);
-  int i = 0;
-  for (; i + 8 * kLanes <= W; i += 8 * kLanes)
-    row_block<KC, First, Last, kLanes, false>(xv, xm, ld, acc, prev, cur, vmu, i, 0xFF);
-  // The tail (< 32 disparities) as one block of 1..4 vectors, the last one masked.
-  const int rem = W - i;
-  if (rem == 0) return;
-  const int tail = rem % 8;
-  const __mmask8 last = tail == 0 ? static_cast<__mmask8>(0xFF)
-                                  : static_cast<__mmask8>((1u << tail) - 1u);
-  switch ((rem + 7) / 8) {
-    case 1: row_block<KC, First, Last, 1, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
-    case 2: row_block<KC, First, Last, 2, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
-    case 3: row_block<KC, First, Last, 3, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
-    default: row_block<KC, First, Last, 4, true>(xv, xm, ld, acc, prev, cur, vmu, i, last); break;
+/// row_block for a run-time NV in 1..4 (the row's first and last blocks).
+template <int KC>
+inline void edge_block(int nv, const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_last) {
+  switch (nv) {
+    case 1: row_block<KC, 1, true>(c, j, m_first, m_last); break;
+    case 2: row_block<KC, 2, true>(c, j, m_first, m_last); break;
+    case 3: row_block<KC, 3, true>(c, j, m_first, m_last); break;
+    default: row_block<KC, 4, true>(c, j, m_first, m_last); break;
   }
+}
+
+/// One full row (cost of all b dimensions + DP). KC = b for b <= kChunk, KC = 0 for any b.
+/// prev/cur point at column 0 of their rows (kPad doubles into the buffer); acc is unused.
+template <int KC>
+void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld,
+                double* /*acc*/, const double* __restrict prev, double* __restrict cur, int p,
+                int D, double mu) {
+  RowCtx<KC> c;
+  if constexpr (KC > 0)
+    for (int k = 0; k < KC; ++k) c.xv[k] = _mm512_set1_pd(xnp[k]);
+  c.xnp = xnp;
+  c.b = b;
+  c.xm = xm;
+  c.ld = ld;
+  c.prev = prev;
+  c.cur = cur;
+  c.vmu = _mm512_set1_pd(mu);
+  const int lo = p, hi = p + 2 * D;  // the band: columns of d = -D .. D
+  const int j0 = p & ~7;
+  const int nvec = (hi - j0) / 8 + 1;
+  const __mmask8 m_lo = band_mask(j0, lo, hi);                   // first vector of the row
+  const __mmask8 m_hi = band_mask(j0 + 8 * (nvec - 1), lo, hi);  // last vector of the row
+  const __mmask8 all = 0xFF;
+  // First block (holds column lo), interior blocks, last block (holds column hi).
+  const int n_first = std::min(kLanes, nvec);
+  // (With a single vector, row_block applies both masks to it.)
+  edge_block(n_first, c, j0, m_lo, n_first == nvec ? m_hi : all);
+  int v = n_first;
+  for (; v + kLanes < nvec; v += kLanes) row_block<KC, kLanes, false>(c, j0 + 8 * v, all, all);
+  if (v < nvec) edge_block(nvec - v, c, j0 + 8 * v, all, m_hi);
+  cur[lo - 1] = kInf;  // S(p, -D-1) and S(p, D+1), read by row p+1
+  cur[hi + 1] = kInf;
 }
 #endif
 
-using RowFn = void (*)(const double*, const double*, std::ptrdiff_t, double*, const double*,
-                      double*, int, double);
+using RowFn = void (*)(const double*, int, const double*, std::ptrdiff_t, double*, const double*,
+                       double*, int, int, double);
 
-/// The row functions of one variant. fused[KC-1]: b = KC <= kChunk in one pass; otherwise
-/// first (kChunk dims), mid (kChunk dims) ..., last[KC-1] for the final KC dims.
+/// The row functions and row layout of one variant. fused[KC-1]: b = KC <= kChunk in one pass.
+/// Larger b: `wide` if the variant has one (any b in one pass), else first (kChunk dims),
+/// mid (kChunk dims) ..., last[KC-1] for the final KC dims, the partial cost kept in acc.
 struct RowKernels {
   std::array<RowFn, kChunk> fused, last;
-  RowFn first, mid;
+  RowFn first, mid, wide;
+  bool column_indexed;  ///< row layout: column-indexed (AVX-512) or disparity-indexed (generic)
 };
 
 template <bool First, bool Last, std::size_t... I>
 constexpr std::array<RowFn, sizeof...(I)> generic_table(std::index_sequence<I...>) {
   return {&row_generic<static_cast<int>(I) + 1, First, Last>...};
 }
-constexpr RowKernels kGenericKernels{
-    generic_table<true, true>(std::make_index_sequence<kChunk>{}),
-    generic_table<false, true>(std::make_index_sequence<kChunk>{}),
-    &row_generic<kChunk, true, false>, &row_generic<kChunk, false, false>};
+constexpr RowKernels kGenericKernels{generic_table<true, true>(std::make_index_sequence<kChunk>{}),
+                                     generic_table<false, true>(std::make_index_sequence<kChunk>{}),
+                                     &row_generic<kChunk, true, false>,
+                                     &row_generic<kChunk, false, false>,
+                                     nullptr,
+                                     false};
 
 #if defined(__AVX512F__)
-template <bool First, bool Last, std::size_t... I>
+template <std::size_t... I>
 constexpr std::array<RowFn, sizeof...(I)> avx512_table(std::index_sequence<I...>) {
-  return {&row_avx512<static_cast<int>(I) + 1, First, Last>...};
+  return {&row_avx512<static_cast<int>(I) + 1>...};
 }
 constexpr RowKernels kAvx512Kernels{
-    avx512_table<true, true>(std::make_index_sequence<kChunk>{}),
-    avx512_table<false, true>(std::make_index_sequence<kChunk>{}),
-    &row_avx512<kChunk, true, false>, &row_avx512<kChunk, false, false>};
+    avx512_table(std::make_index_sequence<kChunk>{}), {}, nullptr, nullptr, &row_avx512<0>, true};
 constexpr const RowKernels& kBestKernels = kAvx512Kernels;
 #else
 constexpr const RowKernels& kBestKernels = kGenericKernels;
 #endif
 
+/// Where S(p, d) lives in a row buffer of either layout. Buffers are ws.row_len_ doubles and
+/// start 64-byte aligned; `row` below is the buffer start.
+struct RowLayout {
+  bool column_indexed;
+  int D;
+  /// Pointer the row kernels take for a buffer.
+  double* kernel_ptr(double* row) const { return column_indexed ? row + kPad : row; }
+  /// Pointer to S(p, 0) in the buffer holding row p; S(p, d) is at [d], including the +inf
+  /// cells at d = ±(D+1).
+  const double* center(const double* row, int p) const {
+    return column_indexed ? row + kPad + p + D : row + D + 1;
+  }
+};
+
+RowLayout layout_of(const RowKernels& kern, int D) { return RowLayout{kern.column_indexed, D}; }
+
 /// Runs the whole forward DP of the fast kernel for base xn against ws.xmt_. Row p is written
-/// to `row_out(p)` (padded, W + 2). Returns S(F-1, 0).
+/// to the buffer `row_out(p)` (ws.row_len_ doubles, aligned; must not be the zero row).
+/// Returns S(F-1, 0).
 template <class RowOut>
-double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, RowOut row_out) {
-  const RowKernels& kern = ws.generic_kernel ? kGenericKernels : kBestKernels;
+double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, const RowKernels& kern,
+               RowOut row_out) {
   const int F = ws.F_, b = ws.b_, D = ws.D_;
-  const int W = 2 * D + 1;
-  const std::ptrdiff_t ld = F + 2 * D;
-  const double* zero_row = ws.rows_.data() + 2 * (W + 2);
+  const RowLayout lay = layout_of(kern, D);
+  const std::ptrdiff_t ld = ws.ld_;
   const double* xmt = ws.xmt_.data();
   double* acc = ws.acc_.data();
   const double mu = params.mu;
-  const double* prev = zero_row;
-  double* cur = nullptr;
+  // Row 0 reads an all-zero "previous" row: S(0,d) = E(0,d) + min(0, 0 + mu) = E(0,d).
+  const double* prev = lay.kernel_ptr(ws.rows_.data() + 2 * ws.row_len_);
+  double* last_row = nullptr;
   for (int p = 0; p < F; ++p) {
-    cur = row_out(p);
+    last_row = row_out(p);
+    double* cur = lay.kernel_ptr(last_row);
+    if (!lay.column_indexed) {  // sentinels of the disparity-indexed layout
+      cur[0] = kInf;
+      cur[2 * D + 2] = kInf;
+    }
     const double* xnp = xn + static_cast<std::ptrdiff_t>(p) * b;
     if (b <= kChunk) {
-      kern.fused[static_cast<std::size_t>(b - 1)](xnp, xmt + p, ld, acc, prev, cur, W, mu);
+      kern.fused[static_cast<std::size_t>(b - 1)](xnp, b, xmt, ld, acc, prev, cur, p, D, mu);
+    } else if (kern.wide) {
+      kern.wide(xnp, b, xmt, ld, acc, prev, cur, p, D, mu);
     } else {
       // Chunks of kChunk dimensions, in order; the cost stays in acc between chunks.
       for (int k0 = 0; k0 < b; k0 += kChunk) {
         const int kc = std::min(kChunk, b - k0);
-        const double* xm = xmt + static_cast<std::ptrdiff_t>(k0) * ld + p;
-        RowFn fn = k0 == 0             ? kern.first
-                   : k0 + kc < b       ? kern.mid
+        const RowFn fn = k0 == 0       ? kern.first
+                         : k0 + kc < b ? kern.mid
                                        : kern.last[static_cast<std::size_t>(kc - 1)];
-        fn(xnp + k0, xm, ld, acc, prev, cur, W, mu);
+        fn(xnp + k0, kc, xmt + static_cast<std::ptrdiff_t>(k0) * ld, ld, acc, prev, cur, p, D, mu);
       }
     }
     prev = cur;
   }
-  return cur[D + 1];
+  return lay.center(last_row, F - 1)[0];
 }
 
-/// The fast kernel's choice of k at (p, d) from the stored row p-1 (padded, index d + D + 1):
+/// The fast kernel's choice of k at (p, d), given S(p-1, ·) centred at d = 0 (see RowLayout):
 /// the same tie-breaking as the reference (k = 0, then -1, then +1; strict improvement only).
-inline int choose_k(const double* prev_row, int d, int D, double mu) {
-  const double stay = prev_row[d + D + 1];
-  const double from_lo = prev_row[d + D] + mu;      // k = -1 (d-1), +inf sentinel at d = -D
-  const double from_hi = prev_row[d + D + 2] + mu;  // k = +1 (d+1), +inf sentinel at d = D
+inline int choose_k(const double* prev_center, int d, double mu) {
+  const double stay = prev_center[d];
+  const double from_lo = prev_center[d - 1] + mu;  // k = -1; +inf at d = -D
+  const double from_hi = prev_center[d + 1] + mu;  // k = +1; +inf at d = D
   int k = 0;
   double best = stay;
-  if (from_lo < best) { best = from_lo; k = -1; }
+  if (from_lo < best) {
+    best = from_lo;
+    k = -1;
+  }
   if (from_hi < best) k = 1;
   return k;
 }
 
+const RowKernels& kernels_for(const DsiWorkspace& ws) {
+  return ws.generic_kernel ? kGenericKernels : kBestKernels;
+}
+
 void check_shape(int F, int b) {
-  if (F < 1) throw UsageError("DSI: a cycle needs at least one frame (F = " + std::to_string(F) + ")");
-  if (b < 1) throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
+  if (F < 1)
+    throw UsageError("DSI: a cycle needs at least one frame (F = " + std::to_string(F) + ")");
+  if (b < 1)
+    throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
 }
 
 }  // namespace
@@ -309,34 +385,33 @@ void validate(const DsiParams& params, int F) {
 
 void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams& params) {
   const int D = params.D;
-  const int W = 2 * D + 1;
-  const std::ptrdiff_t L = F + 2 * D;
   F_ = F;
   b_ = b;
   D_ = D;
   boundary_ = params.boundary;
-  xmt_.resize(static_cast<std::size_t>(b) * static_cast<std::size_t>(L));
+  // Columns j = 0 .. F+2D-1 hold sample j - D; the row kernels may read up to 7 columns past
+  // the band (and the AVX-512 one aligns its vectors down), so rows get slack and a length
+  // that keeps every row 64-byte aligned. Slack columns hold 0 (read only for lanes that are
+  // never used).
+  const std::ptrdiff_t L = F + 2 * D;
+  ld_ = (L + 8 + 7) / 8 * 8;
+  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0);
   for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int q = static_cast<int>(j) - D;
-    const int qi = other_index(q, 0, F, params.boundary);
+    const int qi = other_index(static_cast<int>(j) - D, 0, F, params.boundary);
     for (int k = 0; k < b; ++k)
-      xmt_[static_cast<std::size_t>(k * L + j)] =
+      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
           qi < 0 ? kInf : xm[static_cast<std::ptrdiff_t>(qi) * b + k];
   }
-  // Two rolling rows and the zero row, each with +inf sentinels at both ends.
-  const std::size_t w2 = static_cast<std::size_t>(W + 2);
-  rows_.assign(3 * w2, 0.0);
-  for (std::size_t r = 0; r < 3; ++r) {
-    rows_[r * w2] = kInf;
-    rows_[r * w2 + w2 - 1] = kInf;
-  }
-  if (b > kChunk) acc_.resize(static_cast<std::size_t>(W));
+  // A row buffer serves either layout: disparity-indexed needs 2D+3 doubles, column-indexed
+  // kPad + ld_ + 8 (vectors reach 7 past column F+2D-1, sentinels one before column 0).
+  row_len_ = static_cast<std::ptrdiff_t>(kPad) + ld_ + 8;
+  rows_.assign(3 * static_cast<std::size_t>(row_len_), 0.0);  // two rolling rows, zero row
+  acc_.assign(static_cast<std::size_t>(ld_) + 8, 0.0);
 }
 
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws) {
-  const int W = 2 * ws.D_ + 1;
-  double* rows[2] = {ws.rows_.data(), ws.rows_.data() + (W + 2)};
-  return forward(xn, params, ws, [&](int p) { return rows[p & 1]; });
+  double* rows[2] = {ws.rows_.data(), ws.rows_.data() + ws.row_len_};
+  return forward(xn, params, ws, kernels_for(ws), [&](int p) { return rows[p & 1]; });
 }
 
 double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
@@ -352,21 +427,18 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
   check_shape(F, b);
   validate(params, F);
   ws.prepare_other(xm, F, b, params);
-  const int D = params.D;
-  const std::size_t w2 = static_cast<std::size_t>(2 * D + 3);
-  ws.full_.resize(static_cast<std::size_t>(F) * w2);
+  const RowKernels& kern = kernels_for(ws);
+  const RowLayout lay = layout_of(kern, params.D);
+  const std::size_t len = static_cast<std::size_t>(ws.row_len_);
+  ws.full_.resize(static_cast<std::size_t>(F) * len);  // every row kept for the backtrack
   double* full = ws.full_.data();
-  for (int p = 0; p < F; ++p) {  // sentinels of every stored row
-    full[static_cast<std::size_t>(p) * w2] = kInf;
-    full[static_cast<std::size_t>(p) * w2 + w2 - 1] = kInf;
-  }
-  const double dist =
-      forward(xn, params, ws, [&](int p) { return full + static_cast<std::size_t>(p) * w2; });
+  const auto row = [&](int p) { return full + static_cast<std::size_t>(p) * len; };
+  const double dist = forward(xn, params, ws, kern, row);
   disparity.assign(static_cast<std::size_t>(F), 0);
   int d = 0;  // end constraint d(F-1) = 0
   for (int p = F - 1; p > 0; --p) {
     disparity[static_cast<std::size_t>(p)] = d;
-    d += choose_k(full + static_cast<std::size_t>(p - 1) * w2, d, D, params.mu);
+    d += choose_k(lay.center(row(p - 1), p - 1), d, params.mu);
   }
   disparity[0] = d;
   return dist;
@@ -408,8 +480,8 @@ double dsi_distance_reference(const double* xn, const double* xm, int F, int b,
   return prev[static_cast<std::size_t>(D)];
 }
 
-double dsi_path_reference(const double* xn, const double* xm, int F, int b,
-                          const DsiParams& params, std::vector<int>& disparity) {
+double dsi_path_reference(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                          std::vector<int>& disparity) {
   check_shape(F, b);
   validate(params, F);
   const int D = params.D;
@@ -461,10 +533,11 @@ void synchronize(const double* xm, const std::vector<int>& disparity, int F, int
   for (int p = 0; p < F; ++p) {
     const int q = other_index(p, disparity[static_cast<std::size_t>(p)], F, boundary);
     if (q < 0)
-      throw UsageError("synchronize: p + d(p) = " +
-                       std::to_string(p + disparity[static_cast<std::size_t>(p)]) +
-                       " is outside [0, F) under the clamp boundary");
-    std::copy_n(xm + static_cast<std::ptrdiff_t>(q) * b, b, out + static_cast<std::ptrdiff_t>(p) * b);
+      throw UsageError(
+          "synchronize: p + d(p) = " + std::to_string(p + disparity[static_cast<std::size_t>(p)]) +
+          " is outside [0, F) under the clamp boundary");
+    std::copy_n(xm + static_cast<std::ptrdiff_t>(q) * b, b,
+                out + static_cast<std::ptrdiff_t>(p) * b);
   }
 }
 

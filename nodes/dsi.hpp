@@ -22,6 +22,7 @@
 //   Across builds they can differ in the last bits: the cost uses a fused multiply-add only
 //   where the target has one (e.g. -march=native on x86-64-v3 and later, every AArch64).
 #include <cstddef>
+#include <new>
 #include <string>
 #include <vector>
 
@@ -33,13 +34,13 @@ enum class Boundary {
   Clamp,   ///< p+d outside [0, F) is forbidden (its cost is +inf).
 };
 
-const char* boundary_name(Boundary b);            ///< "cyclic" / "clamp"
-Boundary parse_boundary(const std::string& s);    ///< inverse; throws UsageError
+const char* boundary_name(Boundary b);          ///< "cyclic" / "clamp"
+Boundary parse_boundary(const std::string& s);  ///< inverse; throws UsageError
 
 struct DsiParams {
-  int D = 10;                             ///< disparity range [-D, D]; 0 <= D < F
-  double mu = 0.0;                        ///< penalty per unit disparity change; finite, >= 0
-  Boundary boundary = Boundary::Cyclic;   ///< see Boundary
+  int D = 10;                            ///< disparity range [-D, D]; 0 <= D < F
+  double mu = 0.0;                       ///< penalty per unit disparity change; finite, >= 0
+  Boundary boundary = Boundary::Cyclic;  ///< see Boundary
 };
 
 /// Throws UsageError for D < 0, D >= F, mu < 0 or non-finite mu (and F < 1).
@@ -51,10 +52,10 @@ class DsiWorkspace {
  public:
   DsiWorkspace() = default;
 
-  /// Lays out the other cycle x_m (F x b) for the kernel: dimension-major, F + 2D columns,
-  /// column j = sample (j - D) mod F (Cyclic) or +inf outside [0, F) (Clamp). After this call
-  /// dsi_distance_prepared() may be called for any number of base cycles with the same F, b,
-  /// params. Does not validate (dsi_distance/dsi_path do).
+  /// Lays out the other cycle x_m (F x b) for the kernel: dimension-major, F + 2D columns
+  /// (plus slack), column j = sample (j - D) mod F (Cyclic) or +inf outside [0, F) (Clamp).
+  /// After this call dsi_distance_prepared() may be called for any number of base cycles with
+  /// the same F, b, params. Does not validate (dsi_distance/dsi_path do).
   void prepare_other(const double* xm, int F, int b, const DsiParams& params);
 
   /// Tests and benchmarks only: run the portable (compiler-vectorised) row kernel instead of
@@ -62,15 +63,35 @@ class DsiWorkspace {
   bool generic_kernel = false;
 
   // Internal state, public for the kernels in dsi.cpp (not part of the API).
+  template <class T>
+  struct CacheAligned {  ///< 64-byte aligned storage, so the kernels' vectors are aligned
+    using value_type = T;
+    CacheAligned() = default;
+    template <class U>
+    CacheAligned(const CacheAligned<U>&) noexcept {}
+    T* allocate(std::size_t n) {
+      return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{64}));
+    }
+    void deallocate(T* p, std::size_t) noexcept { ::operator delete (p, std::align_val_t{64}); }
+    template <class U>
+    bool operator==(const CacheAligned<U>&) const noexcept {
+      return true;
+    }
+  };
+  using Buffer = std::vector<double, CacheAligned<double>>;
+
   int F_ = 0, b_ = 0, D_ = -1;
   Boundary boundary_ = Boundary::Cyclic;
-  std::vector<double> xmt_;    ///< b rows x (F + 2D) columns
-  std::vector<double> rows_;   ///< two rolling DP rows + a zero row, each 2D+3 wide
-  std::vector<double> acc_;    ///< partial cost row for b > 16
-  std::vector<double> full_;   ///< F x (2D+3) DP matrix, dsi_path only
+  std::ptrdiff_t ld_ = 0;       ///< xmt_ row length (multiple of 8)
+  std::ptrdiff_t row_len_ = 0;  ///< one DP row buffer (multiple of 8)
+  Buffer xmt_;                  ///< b rows x ld_ columns: x_m dimension-major, padded
+  Buffer rows_;                 ///< two rolling DP rows + an all-zero row
+  Buffer acc_;                  ///< partial costs of a row for b > 16
+  Buffer full_;                 ///< F DP rows, dsi_path only
 };
 
-/// D_{n,m}: cost only, O(D) DP state, no path. Fast kernel (vectorised across disparities).
+/// D_{n,m}: cost only, two rolling DP rows (O(F + D) scratch), no path. Fast kernel
+/// (vectorised across disparities).
 /// xn, xm: F x b row-major. Validates params (UsageError) and b >= 1.
 double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                     DsiWorkspace& ws);
@@ -79,8 +100,8 @@ double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiP
 /// validation. The all-pairs driver uses it to lay out each x_m once for many bases.
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws);
 
-/// D_{n,m} and the disparity path (resized to F; disparity[F-1] == 0). Fast kernel: stores the
-/// F x (2D+1) DP matrix and backtracks it with the tie-breaking rule above.
+/// D_{n,m} and the disparity path (resized to F; disparity[F-1] == 0). Fast kernel: keeps every
+/// DP row (F x O(F + D) doubles) and backtracks with the tie-breaking rule above.
 double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                 std::vector<int>& disparity);
 double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
@@ -90,8 +111,8 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
 /// cell, argmin stored per cell), for tests and benchmarks. Same results as the fast kernels.
 double dsi_distance_reference(const double* xn, const double* xm, int F, int b,
                               const DsiParams& params);
-double dsi_path_reference(const double* xn, const double* xm, int F, int b,
-                          const DsiParams& params, std::vector<int>& disparity);
+double dsi_path_reference(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                          std::vector<int>& disparity);
 
 /// Synchronised cycle: out(p) = xm(p + disparity[p]) (modulo F for Cyclic; for Clamp an index
 /// outside [0, F) throws UsageError, as it can never come from dsi_path). out: F x b, must not

@@ -26,8 +26,7 @@ RowMatrix pairwise_loop(const RowMatrix& X, int F, int b, const DsiParams& P) {
   RowMatrix out = RowMatrix::Zero(N, N);
   for (Eigen::Index n = 0; n < N; ++n)
     for (Eigen::Index m = 0; m < N; ++m)
-      if (n != m)
-        out(n, m) = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
+      if (n != m) out(n, m) = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
   return out;
 }
 
@@ -106,7 +105,7 @@ TEST_CASE("all_pairs_distance edge cases and errors", "[allpairs][errors]") {
   CHECK(one(0, 0) == 0.0);
 
   const RowMatrix X = random_cycles(4, 10, 2, 1);
-  CHECK_THROWS_AS(all_pairs_distance(X, 10, 3, P), UsageError);           // cols != F*b
+  CHECK_THROWS_AS(all_pairs_distance(X, 10, 3, P), UsageError);                   // cols != F*b
   CHECK_THROWS_AS(all_pairs_distance(X, 10, 2, DsiParams{10, 0.0}), UsageError);  // D >= F
   CHECK_THROWS_AS(all_pairs_distance(X, 10, 2, P, -1), UsageError);
   CHECK_THROWS_AS(all_pairs_distance_serial(X, 10, 2, DsiParams{1, -1.0}), UsageError);

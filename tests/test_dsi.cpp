@@ -56,10 +56,13 @@ double objective_plain(const Cycle& xn, const Cycle& xm, int F, int b, const Dsi
       return std::numeric_limits<double>::infinity();
     const int qq = wrap(q, F);
     for (int k = 0; k < b; ++k) {
-      const double t = xn[static_cast<std::size_t>(p * b + k)] - xm[static_cast<std::size_t>(qq * b + k)];
+      const double t =
+          xn[static_cast<std::size_t>(p * b + k)] - xm[static_cast<std::size_t>(qq * b + k)];
       cost += t * t;
     }
-    if (p > 0) changes += std::abs(path[static_cast<std::size_t>(p)] - path[static_cast<std::size_t>(p - 1)]);
+    if (p > 0)
+      changes +=
+          std::abs(path[static_cast<std::size_t>(p)] - path[static_cast<std::size_t>(p - 1)]);
   }
   return cost + P.mu * changes;
 }
@@ -132,8 +135,9 @@ TEST_CASE("validate rejects bad parameters", "[dsi][validate]") {
   CHECK_THROWS_AS(validate(DsiParams{11, 0.0, Boundary::Cyclic}, 10), UsageError);
   CHECK_THROWS_AS(validate(DsiParams{2, -0.1, Boundary::Cyclic}, 10), UsageError);
   CHECK_THROWS_AS(validate(DsiParams{2, std::nan(""), Boundary::Cyclic}, 10), UsageError);
-  CHECK_THROWS_AS(validate(DsiParams{2, std::numeric_limits<double>::infinity(), Boundary::Cyclic}, 10),
-                  UsageError);
+  CHECK_THROWS_AS(
+      validate(DsiParams{2, std::numeric_limits<double>::infinity(), Boundary::Cyclic}, 10),
+      UsageError);
   CHECK_THROWS_AS(validate(DsiParams{0, 0.0, Boundary::Cyclic}, 0), UsageError);
 
   // Every entry point validates.
@@ -170,8 +174,8 @@ TEST_CASE("DP minimum equals brute force over every admissible path", "[dsi][bru
     const Cycle xm = integer_data ? integer_cycle(F, b, rng) : random_cycle(F, b, rng);
     const auto paths = all_paths(F, D, boundary);
     REQUIRE(!paths.empty());
-    double best = std::numeric_limits<double>::infinity();      // DP summation order
-    double best_plain = std::numeric_limits<double>::infinity(); // independent formula
+    double best = std::numeric_limits<double>::infinity();        // DP summation order
+    double best_plain = std::numeric_limits<double>::infinity();  // independent formula
     for (const auto& path : paths) {
       best = std::min(best, dsi_objective(xn.data(), xm.data(), F, b, P, path));
       best_plain = std::min(best_plain, objective_plain(xn, xm, F, b, P, path));
@@ -197,7 +201,8 @@ TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][s
   const Cycle xn = smooth_cycle(F, b, rng);
   Cycle xm(xn.size());
   for (int q = 0; q < F; ++q)
-    std::copy_n(&xn[static_cast<std::size_t>(wrap(q - s, F) * b)], b, &xm[static_cast<std::size_t>(q * b)]);
+    std::copy_n(&xn[static_cast<std::size_t>(wrap(q - s, F) * b)], b,
+                &xm[static_cast<std::size_t>(q * b)]);
   const DsiParams P{D, 1e-3, Boundary::Cyclic};
 
   std::vector<int> path;
@@ -210,8 +215,7 @@ TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][s
 
   // The fastest ramp (Δ = s, then one step per frame to 0) bounds the optimum from above.
   std::vector<int> guess(static_cast<std::size_t>(F), s);
-  for (int j = 0; j < ramp; ++j)
-    guess[static_cast<std::size_t>(F - 1 - j)] = s > 0 ? j : -j;
+  for (int j = 0; j < ramp; ++j) guess[static_cast<std::size_t>(F - 1 - j)] = s > 0 ? j : -j;
   const double guess_cost = dsi_objective(xn.data(), xm.data(), F, b, P, guess);
   CHECK(dist <= guess_cost);
   const std::vector<int> zero(static_cast<std::size_t>(F), 0);
@@ -249,7 +253,8 @@ TEST_CASE("Fast kernels equal the reference on random inputs", "[dsi][fast]") {
                           Case{64, 2, 63}, Case{200, 10, 100}, Case{90, 36, 20});
   const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
   const double mu = GENERATE(0.0, 0.05, 3.0);
-  INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " " << boundary_name(boundary));
+  INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " "
+            << boundary_name(boundary));
   std::mt19937_64 rng(static_cast<std::uint64_t>(c.F * 7919 + c.b * 31 + c.D));
   const DsiParams P{c.D, mu, boundary};
   for (int trial = 0; trial < 2; ++trial) {
@@ -295,7 +300,8 @@ TEST_CASE("A workspace is reusable across problem sizes", "[dsi][workspace]") {
 }
 
 TEST_CASE("Clamp forbids p + d outside the cycle", "[dsi][clamp]") {
-  // With clamp and a huge D, the first sample can only match x_m(0..D) and the last x_m(F-1-D..F-1).
+  // With clamp and a huge D, the first sample can only match x_m(0..D) and the last
+  // x_m(F-1-D..F-1).
   std::mt19937_64 rng(9);
   const int F = 12, b = 2;
   const Cycle xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
@@ -316,8 +322,10 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
   std::vector<int> path(static_cast<std::size_t>(F), 0);
   std::uniform_int_distribution<int> step(-1, 1);
   for (int p = F - 2; p >= 0; --p)
-    path[static_cast<std::size_t>(p)] = std::clamp(path[static_cast<std::size_t>(p + 1)] + step(rng), -D, D);
-  path[0] = -D;  // wraps below 0 under Cyclic (path[1] may differ by more; synchronize doesn't care)
+    path[static_cast<std::size_t>(p)] =
+        std::clamp(path[static_cast<std::size_t>(p + 1)] + step(rng), -D, D);
+  path[0] =
+      -D;  // wraps below 0 under Cyclic (path[1] may differ by more; synchronize doesn't care)
   Cycle out(xm.size(), std::nan(""));
   synchronize(xm.data(), path, F, b, Boundary::Cyclic, out.data());
   for (int p = 0; p < F; ++p) {
@@ -326,8 +334,9 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
       CHECK(out[static_cast<std::size_t>(p * b + k)] == xm[static_cast<std::size_t>(q * b + k)]);
   }
   CHECK_THROWS_AS(synchronize(xm.data(), path, F, b, Boundary::Clamp, out.data()), UsageError);
-  CHECK_THROWS_AS(synchronize(xm.data(), std::vector<int>(3, 0), F, b, Boundary::Cyclic, out.data()),
-                  UsageError);
+  CHECK_THROWS_AS(
+      synchronize(xm.data(), std::vector<int>(3, 0), F, b, Boundary::Cyclic, out.data()),
+      UsageError);
 
   // The synchronised cycle of a DSI path: its cost against x_n is the E part of the objective.
   const Cycle xn = random_cycle(F, b, rng);

@@ -9,13 +9,10 @@
 
 using namespace gaitflow;
 namespace fs = std::filesystem;
+using test::slurp;
 
 namespace {
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
 
 /// Debian's python3 with matplotlib + h5py + numpy, which scripts/plot.py needs.
 bool plot_python_available() {

@@ -7,13 +7,7 @@
 
 using namespace gaitflow;
 namespace fs = std::filesystem;
-
-namespace {
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-}  // namespace
+using test::slurp;
 
 TEST_CASE("identify --query names the walker of trials that are not in the training set", "[identify][query][real]") {
   GAITFLOW_REQUIRE_DATA();

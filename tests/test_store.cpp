@@ -3,6 +3,7 @@
 // read back through the same wrong layout.
 #include <fcntl.h>
 #include <hdf5.h>
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -800,4 +801,43 @@ TEST_CASE("HDF5's own error stack is not printed", "[store][errors]") {
   ::close(saved);
   CHECK_FALSE(found);
   CHECK(slurp(log).empty());
+}
+
+TEST_CASE("A second process writing the same store waits for the first", "[store][lock]") {
+  GAITFLOW_REQUIRE_DATA();
+  gaitflow::test::TempDir tmp;
+  const std::string path = tmp / "locked.h5";
+  const std::string log = tmp / "child.log";
+  // The first writer lives in a forked child, so that the ingest started below does not inherit
+  // its open HDF5 file (HDF5 flocks files it has open; an inherited descriptor would hold that).
+  const pid_t holder = fork();
+  REQUIRE(holder >= 0);
+  if (holder == 0) {
+    {
+      gaitflow::StoreWriter first(path, "test", gaitflow::StoreWriter::Mode::Create);
+      first.write("/first", std::vector<double>{1.0, 2.0});
+      std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+      first.commit();
+    }
+    _exit(0);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // the holder has the lock by now
+  const auto t0 = std::chrono::steady_clock::now();
+  const std::string cmd = std::string(GAITFLOW_BINARY) + " ingest --store " + path + " --data " +
+                          gaitflow::test::data_dir() + " --trials 02_01 >" + log + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  int status = 0;
+  REQUIRE(waitpid(holder, &status, 0) == holder);
+  CHECK(WIFEXITED(status));
+  const std::string text = gaitflow::test::slurp(log);
+  INFO(text);
+  CHECK(rc == 0);
+  CHECK(text.find("is being written by another gaitflow process; waiting") != std::string::npos);
+  CHECK(text.find("ingested 1 trials") != std::string::npos);
+  CHECK(waited > 0.8);  // it waited for the holder's commit
+  // The ingest (Mode::Create) replaced the holder's committed store; nothing was interleaved.
+  const gaitflow::Store s = gaitflow::Store::open_read(path);
+  CHECK(s.exists("/cycles/start"));
+  CHECK_FALSE(s.exists("/first"));
 }

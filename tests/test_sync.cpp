@@ -11,13 +11,10 @@
 
 using namespace gaitflow;
 namespace fs = std::filesystem;
+using test::slurp;
 
 namespace {
 
-std::string slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
 
 /// One ingested paper-set store shared by the tests of this file (ingest once).
 const std::string& paper_store() {
