@@ -13,6 +13,23 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 option(GAITFLOW_BUILD_TESTS "Build the test suite" ON)
 option(GAITFLOW_BUILD_BENCH "Build the benchmarks in bench/" OFF)
 option(GAITFLOW_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
+option(GAITFLOW_SANITIZE "Build everything with ASan + UBSan (any undefined behaviour aborts)" OFF)
+option(GAITFLOW_FUZZ "Build the libFuzzer targets in fuzz/ (clang only: CC=clang CXX=clang++)" OFF)
+
+# Sanitizers (issue 9): GAITFLOW_SANITIZE for the test suite (gcc or clang), GAITFLOW_FUZZ for
+# the fuzz targets (clang: coverage instrumentation for libFuzzer on every target, the fuzzer
+# main linked into fuzz/ executables only). -fno-sanitize-recover: UB fails, not just warns.
+if(GAITFLOW_SANITIZE OR GAITFLOW_FUZZ)
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+if(GAITFLOW_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "GAITFLOW_FUZZ=ON needs clang with libFuzzer: configure with CC=clang CXX=clang++")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link -g)
+endif()
 
 find_package(TBB REQUIRED COMPONENTS tbb)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -41,6 +58,10 @@ endif()
 add_subdirectory(engine)
 add_subdirectory(nodes)
 add_subdirectory(pipelines)
+include(cmake/GaitflowInstall.cmake)  # cmake --install: headers, libraries, find_package(gaitflow)
+if(GAITFLOW_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 if(GAITFLOW_BUILD_TESTS)
   enable_testing()

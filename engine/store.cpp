@@ -320,8 +320,10 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
   if (is_vlen > 0) {
     check(H5Tset_size(mtype.get(), H5T_VARIABLE), w, "cannot create string type");
     std::vector<char*> ptrs(n, nullptr);
-    read(ptrs.data());
+    // The guard comes first: a read that fails part-way (corrupt heap) has already allocated
+    // the strings it converted, and they must be freed when read() throws (fuzz_store leak).
     VlenReclaim reclaim{mtype.get(), space, ptrs.data()};
+    read(ptrs.data());
     for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
   } else {
     const std::size_t size = H5Tget_size(ftype);

@@ -387,8 +387,13 @@ class BvhParser {
         const auto r = static_cast<Eigen::Index>(row - 1);
         for (int jt = 0; jt < kJoints; ++jt) {
           const int s = source[static_cast<std::size_t>(jt)];
-          if (s >= 0)
-            out.xyz.row(r).segment<3>(3 * jt) = kToMetres * pos[static_cast<std::size_t>(s)].transpose();
+          if (s < 0) continue;
+          const Eigen::Vector3d p = kToMetres * pos[static_cast<std::size_t>(s)];
+          // Finite but huge OFFSET/channel values can overflow in the sums: no inf/NaN joints.
+          if (!p.allFinite())
+            fail(line, "non-finite position of joint " +
+                           quoted(joints_[static_cast<std::size_t>(s)].name) + " (values too large)");
+          out.xyz.row(r).segment<3>(3 * jt) = p.transpose();
         }
       }
       ++row;
@@ -466,7 +471,11 @@ class BvhParser {
 
 Joints load_bvh(const std::string& path) {
   const std::string text = read_whole_file(path);
-  return BvhParser(path, text).parse();
+  return load_bvh_bytes(text, path);
+}
+
+Joints load_bvh_bytes(std::string_view text, const std::string& name_for_errors) {
+  return BvhParser(name_for_errors, text).parse();
 }
 
 }  // namespace gaitflow

@@ -31,6 +31,7 @@
 // Every malformed input throws InputError(file, "line N", what); counts are checked against the
 // file size before anything is allocated for them.
 #include <string>
+#include <string_view>
 
 #include "engine/messages.hpp"
 
@@ -39,5 +40,7 @@ namespace gaitflow {
 /// Loads a cgspeed MotionBuilder-friendly BVH file as SPEC §1 joints (metres, Y up), without
 /// its first (T-pose) frame. Throws InputError for any malformed or unsupported file.
 Joints load_bvh(const std::string& path);
+/// The same for a BVH file already in memory; `name_for_errors` is the file named in errors.
+Joints load_bvh_bytes(std::string_view text, const std::string& name_for_errors);
 
 }  // namespace gaitflow

@@ -371,7 +371,9 @@ class C3dReader {
           residual = i16(at + 6);
         }
         auto& v = m[static_cast<std::size_t>(k)];
-        if (!(residual >= 0)) {  // negative (or NaN) residual word: invalid in this frame
+        // Negative (or NaN) residual word: invalid in this frame; so is a non-finite float
+        // coordinate (an inf bit pattern), which must not reach the joints as inf.
+        if (!(residual >= 0) || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
           v.setConstant(kNaN);
         } else if (z_up) {
           v = Eigen::Vector3d(x, z, -y) * to_m;
@@ -452,7 +454,11 @@ class C3dReader {
 
 Joints load_c3d(const std::string& path) {
   const std::string bytes = read_whole_file(path);
-  return C3dReader(path, bytes).read();
+  return load_c3d_bytes(bytes, path);
+}
+
+Joints load_c3d_bytes(std::string_view bytes, const std::string& name_for_errors) {
+  return C3dReader(name_for_errors, bytes).read();
 }
 
 }  // namespace gaitflow

@@ -13,8 +13,9 @@
 //    (mm, cm or m; mm when absent), POINT:LABELS (+ LABELS2), POINT:Y_SCREEN (up axis),
 //    ANALOG:USED / ANALOG:RATE (only to skip analog samples if the header gives none);
 //  - the point data: per frame, per point x, y, z, residual word (float or int16 * scale),
-//    then the frame's analog samples (skipped). A point whose residual is negative is invalid:
-//    NaN in that frame. The frame count is the header's last - first + 1.
+//    then the frame's analog samples (skipped). A point whose residual is negative (or whose
+//    coordinates are not finite) is invalid: NaN in that frame. The frame count is the
+//    header's last - first + 1.
 //
 // Joints (SPEC §1) from markers, the label prefix "xxx:" stripped: head = mean(LFHD, RFHD);
 // shoulders LSHO/RSHO; elbows LELB/RELB; wrists mean(LWRA, LWRB)/mean(RWRA, RWRB);
@@ -30,6 +31,7 @@
 // "POINT:LABELS" for a missing marker); every read is bounds-checked and every count is checked
 // against the file size before anything is allocated for it.
 #include <string>
+#include <string_view>
 
 #include "engine/messages.hpp"
 
@@ -38,5 +40,7 @@ namespace gaitflow {
 /// Loads a C3D file as SPEC §1 joints (metres, Y up). Throws InputError for any malformed or
 /// unsupported file.
 Joints load_c3d(const std::string& path);
+/// The same for a C3D file already in memory; `name_for_errors` is the file named in errors.
+Joints load_c3d_bytes(std::string_view bytes, const std::string& name_for_errors);
 
 }  // namespace gaitflow

@@ -24,6 +24,9 @@ int main(int argc, char** argv) {
   add_plot_commands(app, action);
   add_identify_commands(app, action);
   add_paper_commands(app, action);
+  add_sweep_commands(app, action);
+  add_augment_commands(app, action);
+  add_report_commands(app, action);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -20,9 +20,14 @@ void add_model_commands(CLI::App& app, Action& action);   // train, analyze, exp
 void add_plot_commands(CLI::App& app, Action& action);    // plot
 void add_identify_commands(CLI::App& app, Action& action);  // identify
 void add_paper_commands(CLI::App& app, Action& action);   // paper
+void add_sweep_commands(CLI::App& app, Action& action);   // sweep
+void add_augment_commands(CLI::App& app, Action& action); // augment
+void add_report_commands(CLI::App& app, Action& action);  // report
 
 /// Runs scripts/plot.py on a store (used by `plot` and `paper`).
 int run_plot(const std::string& store, const std::string& out, bool quiet);
+/// Runs scripts/report.py on a store: OUT/report.html and OUT/figures/ (used by `report` and `paper`).
+int run_report(const std::string& store, const std::string& out, bool quiet, bool link = false);
 
 
 /// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).

@@ -25,6 +25,7 @@ const char* protocol_name(Protocol p) {
     case Protocol::FullCycle: return "fullcycle";
     case Protocol::Subseq: return "subseq";
     case Protocol::SubseqAll: return "subseq-all";
+    case Protocol::KFold: return "kfold";
   }
   return "?";
 }
@@ -33,7 +34,8 @@ Protocol parse_protocol(const std::string& s) {
   if (s == "fullcycle") return Protocol::FullCycle;
   if (s == "subseq") return Protocol::Subseq;
   if (s == "subseq-all") return Protocol::SubseqAll;
-  throw UsageError("--protocol must be fullcycle, subseq or subseq-all, not '" + s + "'");
+  if (s == "kfold") return Protocol::KFold;
+  throw UsageError("--protocol must be fullcycle, subseq, subseq-all or kfold, not '" + s + "'");
 }
 
 const char* holdout_name(Holdout h) { return h == Holdout::Cycle ? "cycle" : "trial"; }
@@ -56,6 +58,8 @@ void IdentifyParams::validate(int F) const {
   if (!std::isfinite(alpha) || alpha < 0) throw UsageError("--alpha must be a finite number >= 0");
   if (d < 1 || d >= F) throw UsageError("--d must be in 1.." + std::to_string(F - 1) + " (got " + std::to_string(d) + ")");
   if (protocol == Protocol::Subseq && repeats < 1) throw UsageError("--repeats must be >= 1");
+  if (protocol == Protocol::KFold && folds < 2)
+    throw UsageError("--folds must be >= 2 (got " + std::to_string(folds) + ")");
 }
 
 std::string identify_key(const std::string& sync_key, const IdentifyParams& p) {
@@ -64,6 +68,7 @@ std::string identify_key(const std::string& sync_key, const IdentifyParams& p) {
                 covariance_name(p.covariance), pca_scope_name(p.pca_scope));
   std::string k = buf;
   if (p.protocol == Protocol::Subseq) k += "_R" + std::to_string(p.repeats) + "_s" + std::to_string(p.seed);
+  if (p.protocol == Protocol::KFold) k += "_K" + std::to_string(p.folds) + "_s" + std::to_string(p.seed);
   if (p.holdout == Holdout::Trial) k += "_holdtrial";
   if (p.exclude != std::vector<int>{55}) {
     k += "_x";
@@ -244,7 +249,8 @@ std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std
   for (auto row : tests) {
     const double* x = sp.resampled.row(row).data();
     std::vector<TestOutcome> got;
-    if (ctx.params.protocol == Protocol::FullCycle) got.push_back(score_full_cycle(ctx, sp, x, models));
+    if (ctx.params.protocol == Protocol::FullCycle || ctx.params.protocol == Protocol::KFold)
+      got.push_back(score_full_cycle(ctx, sp, x, models));
     else got = score_windows(ctx, sp, x, models);
     for (auto& o : got) {
       o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
@@ -264,6 +270,10 @@ std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp) {
 
 /// The space of the paper (one global Ω) from the store's subject-scope (and all-scope) syncs.
 Space global_space(const Context& ctx, const Store& st, const std::string& subj_key, const std::string& all_key) {
+  if (!st.exists("/sync/" + subj_key) || !st.exists("/pca/eigenvalues"))
+    throw DataError(st.path() + ": no /sync/" + subj_key + " (run `gaitflow sync --scope subject` with these parameters)");
+  if (ctx.need_action && !st.exists("/sync/" + all_key))
+    throw DataError(st.path() + ": no /sync/" + all_key + " (run `gaitflow sync --scope all` with these parameters)");
   Space sp;
   const std::string g = "/sync/" + subj_key;
   sp.F = static_cast<int>(st.read_attr_i64(g, "F"));
@@ -276,10 +286,8 @@ Space global_space(const Context& ctx, const Store& st, const std::string& subj_
     const Eigen::Map<const RowMatrix> R(res.data(), static_cast<Eigen::Index>(rows.size()), sp.resampled.cols());
     for (std::size_t k = 0; k < rows.size(); ++k) sp.resampled.row(rows[k]) = R.row(static_cast<Eigen::Index>(k));
     const int s = std::stoi(name);
-    if (std::find(ctx.eligible.begin(), ctx.eligible.end(), s) != ctx.eligible.end()) {
-      sp.members[s] = rows;
-      sp.dist[s] = st.read_matrix(g + "/" + name + "/distance");
-    }
+    sp.members[s] = rows;  // every subject's set: which are tested is decided per run (ctx.eligible)
+    sp.dist[s] = st.read_matrix(g + "/" + name + "/distance");
   }
   const auto ev = st.read_f64("/pca/eigenvalues").data;
   sp.inv_lambda.resize(sp.b);
@@ -349,7 +357,7 @@ Rows draw_tests(const Context& ctx, const Space& sp, std::uint64_t seed, int r) 
   return tests;
 }
 
-void write_identify_group(StoreWriter& w, const IdentifyResult& res) {
+void write_group(StoreWriter& w, const IdentifyResult& res) {
   const IdentifyParams& p = res.params;
   const SyncParams& sp = res.sync;
   const std::string g = "/identify/" + res.key;
@@ -364,6 +372,7 @@ void write_identify_group(StoreWriter& w, const IdentifyResult& res) {
   w.set_attr(g, "F", static_cast<std::int64_t>(sp.F));
   w.set_attr(g, "boundary", boundary_name(sp.boundary));
   w.set_attr(g, "repeats", static_cast<std::int64_t>(p.protocol == Protocol::Subseq ? p.repeats : 1));
+  if (p.protocol == Protocol::KFold) w.set_attr(g, "folds", static_cast<std::int64_t>(p.folds));
   w.set_attr(g, "seed", static_cast<std::int64_t>(p.seed));
   w.set_attr(g, "covariance", covariance_name(p.covariance));
   w.set_attr(g, "pca_scope", pca_scope_name(p.pca_scope));
@@ -396,69 +405,165 @@ void write_identify_group(StoreWriter& w, const IdentifyResult& res) {
   w.write(g + "/window", win);
 }
 
-IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
+/// The units of kfold: every eligible subject's cycles (holdout cycle) or trials (holdout trial)
+/// shuffled with the seed and dealt round-robin to K folds, the deal continuing across subjects so
+/// folds are balanced and a subject's units land in different folds. Returns the K folds' cycle
+/// rows (ascending; a fold may be empty when there are fewer units than folds).
+std::vector<Rows> kfold_folds(const Context& ctx) {
+  const auto K = static_cast<std::size_t>(ctx.params.folds);
+  std::mt19937_64 rng(ctx.params.seed * 0x9E3779B97F4A7C15ull + 0x6B666F6C64ull);  // "kfold"
+  std::vector<Rows> folds(K);
+  std::size_t next = 0;
+  for (int s : ctx.eligible) {
+    std::vector<Rows> units;  // in order of first appearance
+    std::map<std::string, std::size_t> unit_of_trial;
+    for (std::size_t i = 0; i < ctx.subject.size(); ++i) {
+      if (ctx.subject[i] != s) continue;
+      if (ctx.params.holdout == Holdout::Cycle) {
+        units.push_back({static_cast<std::int64_t>(i)});
+        continue;
+      }
+      auto [it, fresh] = unit_of_trial.emplace(ctx.trial[i], units.size());
+      if (fresh) units.emplace_back();
+      units[it->second].push_back(static_cast<std::int64_t>(i));
+    }
+    for (std::size_t i = units.size(); i > 1; --i) std::swap(units[i - 1], units[static_cast<std::size_t>(rng() % i)]);
+    for (const auto& u : units) {
+      Rows& f = folds[next++ % K];
+      f.insert(f.end(), u.begin(), u.end());
+    }
+  }
+  for (auto& f : folds) std::sort(f.begin(), f.end());
+  return folds;
+}
+
+}  // namespace
+
+/// What load_identify_inputs() read; parts are shared (shared_ptr) between runs with the same keys.
+struct IdentifyInputs {
+  std::vector<int> subject;        ///< per cycle
+  std::vector<std::string> trial;  ///< per cycle
+  std::string space_key;           ///< "<sync_key>|<action_sync_key>" of `space`
+  std::shared_ptr<const Space> space;  ///< pca_scope global
+  std::string models_key;          ///< model key of `models`
+  std::shared_ptr<const std::map<std::string, ActionModel>> models;  ///< stored full models, or null
+  std::shared_ptr<const TrainingSet> training;  ///< pca_scope fold
+};
+
+IdentifyPlan plan_identify(const Store& in, const IdentifyOptions& opt) {
+  IdentifyPlan plan;
+  SyncParams sp = opt.sync;
+  sp.scope = SyncScope::Subject;
+  sp = resolve_sync_params(in, sp);
+  opt.params.validate(sp.F);
+  plan.model = opt.model;
+  plan.model.d = opt.params.d;
+  plan.model.validate(sp.F);
+  plan.sync = sp;
+  plan.sync_key = sync_key(sp);
+  plan.key = identify_key(plan.sync_key, opt.params);
+  plan.uses_syncs = opt.params.pca_scope == PcaScope::Global;
+  if (plan.uses_syncs) {
+    plan.model_key = model_key(plan.sync_key, plan.model);
+    if (opt.params.covariance != Covariance::Pca) {
+      SyncParams all = sp;
+      all.scope = SyncScope::All;
+      plan.action_sync_key = sync_key(all);
+    }
+  }
+  // Eligible: >= 2 cycles (holdout cycle) or cycles in >= 2 trials (holdout trial), not excluded.
+  const auto subject = in.read_i32("/cycles/subject").data;
+  const auto trial = in.read_strings("/cycles/trial");
+  std::map<int, std::set<std::string>> units_of;
+  for (std::size_t i = 0; i < subject.size(); ++i)
+    units_of[subject[i]].insert(opt.params.holdout == Holdout::Trial ? trial[i] : std::to_string(i));
+  for (const auto& [s, u] : units_of)
+    if (u.size() >= 2 && std::find(opt.params.exclude.begin(), opt.params.exclude.end(), s) == opt.params.exclude.end())
+      plan.eligible.push_back(s);
+  if (plan.eligible.size() < 2)
+    throw DataError(std::string("identification needs at least 2 subjects with >= 2 ") +
+                    (opt.params.holdout == Holdout::Trial ? "trials" : "cycles") + " (have " +
+                    std::to_string(plan.eligible.size()) + ")");
+  return plan;
+}
+
+std::shared_ptr<const IdentifyInputs> load_identify_inputs(const Store& st, const IdentifyPlan& plan,
+                                                           const std::shared_ptr<const IdentifyInputs>& previous) {
+  auto in = std::make_shared<IdentifyInputs>();
+  const auto subj = st.read_i32("/cycles/subject").data;
+  in->subject.assign(subj.begin(), subj.end());
+  in->trial = st.read_strings("/cycles/trial");
+  if (plan.uses_syncs) {
+    in->space_key = plan.sync_key + "|" + plan.action_sync_key;
+    if (previous && previous->space && previous->space_key == in->space_key && previous->subject == in->subject) {
+      in->space = previous->space;
+    } else {
+      Context ctx;
+      ctx.subject = in->subject;
+      ctx.need_action = !plan.action_sync_key.empty();
+      in->space = std::make_shared<const Space>(global_space(ctx, st, plan.sync_key, plan.action_sync_key));
+    }
+    in->models_key = plan.model_key;
+    if (previous && previous->models_key == plan.model_key && previous->models && previous->space_key == in->space_key) {
+      in->models = previous->models;
+    } else if (st.exists("/models/" + plan.model_key)) {
+      auto models = read_models(st, plan.model_key);
+      for (const auto& [name, m] : models)
+        if (m.F != plan.sync.F || m.b != plan.sync.b || m.d != plan.model.d)
+          throw StoreError(st.path() + ": /models/" + plan.model_key + "/" + name + " does not match its key");
+      in->models = std::make_shared<const std::map<std::string, ActionModel>>(std::move(models));
+    }
+  } else {
+    if (previous && previous->training) in->training = previous->training;
+    else in->training = std::make_shared<const TrainingSet>(read_training_set(st));
+  }
+  return in;
+}
+
+bool inputs_have_stored_models(const IdentifyInputs& in) { return in.models != nullptr; }
+
+namespace {
+
+IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                            const std::atomic<bool>* cancel, bool naive) {
   const auto t0 = std::chrono::steady_clock::now();
-  SyncParams sp_params = opt.sync;
-  sp_params.scope = SyncScope::Subject;
   Context ctx;
   ctx.params = opt.params;
   ctx.naive = naive;
-  ctx.mopt = opt.model;
-  ctx.mopt.d = opt.params.d;
+  ctx.mopt = plan.model;
   ctx.need_action = opt.params.covariance != Covariance::Pca;
-  {  // everything validated before any work
-    const Store in = Store::open_read(opt.store);
-    sp_params = resolve_sync_params(in, sp_params);
-    opt.params.validate(sp_params.F);
-    ctx.mopt.validate(sp_params.F);
-    const auto subj = in.read_i32("/cycles/subject").data;
-    ctx.subject.assign(subj.begin(), subj.end());
-    ctx.trial = in.read_strings("/cycles/trial");
-  }
-  ctx.dsi = DsiParams{sp_params.D, sp_params.mu, sp_params.boundary};
-  // Eligible: >= 2 cycles (holdout cycle) or cycles in >= 2 trials (holdout trial), not excluded.
-  std::map<int, std::set<std::string>> units_of;
-  for (std::size_t i = 0; i < ctx.subject.size(); ++i)
-    units_of[ctx.subject[i]].insert(opt.params.holdout == Holdout::Trial ? ctx.trial[i] : std::to_string(i));
-  for (const auto& [s, u] : units_of)
-    if (u.size() >= 2 && std::find(opt.params.exclude.begin(), opt.params.exclude.end(), s) == opt.params.exclude.end())
-      ctx.eligible.push_back(s);
-  if (ctx.eligible.size() < 2)
-    throw DataError(std::string("identification needs at least 2 subjects with >= 2 ") +
-                    (opt.params.holdout == Holdout::Trial ? "trials" : "cycles") + " (have " +
-                    std::to_string(ctx.eligible.size()) + ")");
-
-  // The syncs the protocols reuse (computed here if the store lacks them).
-  SyncOptions so{opt.store, sp_params, opt.threads, false};
-  const SyncSummary subj_sync = run_sync(so);
-  std::string all_key;
-  if (ctx.need_action) {
-    so.params.scope = SyncScope::All;
-    all_key = run_sync(so).key;
-  }
-  IdentifyResult res;
-  res.key = identify_key(subj_sync.key, opt.params);
-
-  const Store st = Store::open_read(opt.store);
+  ctx.subject = in.subject;
+  ctx.trial = in.trial;
+  ctx.eligible = plan.eligible;
+  ctx.dsi = DsiParams{plan.sync.D, plan.sync.mu, plan.sync.boundary};
   const bool fold = opt.params.pca_scope == PcaScope::Fold;
-  TrainingSet set;
-  if (fold) set = read_training_set(st);
-  Space global;
+  if (fold ? !in.training : !in.space) throw DataError("identification inputs not loaded for this plan");
+
+  IdentifyResult res;
+  res.key = plan.key;
   std::map<int, ActionModel> global_full;
   if (!fold) {
-    global = global_space(ctx, st, subj_sync.key, all_key);
-    global_full.clear();
     const std::vector<int>& el = ctx.eligible;
-    std::vector<ActionModel> models(el.size());
-    run_in_arena(opt.threads, [&] {
-      graph_for_each(el.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
-        models[k] = model_without(ctx, global, global.dist.at(el[k]), global.members.at(el[k]), {});
+    if (in.models && !naive) {
+      for (int s : el) {
+        char name[16];
+        std::snprintf(name, sizeof name, "%02d", s);
+        const auto it = in.models->find(name);
+        if (it == in.models->end()) throw DataError("/models/" + plan.model_key + " has no model " + name);
+        global_full.emplace(s, it->second);
+      }
+    } else {
+      std::vector<ActionModel> models(el.size());
+      run_in_arena(opt.threads, [&] {
+        graph_for_each(el.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
+          models[k] = model_without(ctx, *in.space, in.space->dist.at(el[k]), in.space->members.at(el[k]), {});
+        });
       });
-    });
-    for (std::size_t k = 0; k < el.size(); ++k) global_full.emplace(el[k], std::move(models[k]));
+      for (std::size_t k = 0; k < el.size(); ++k) global_full.emplace(el[k], std::move(models[k]));
+    }
   }
 
-  // The units: one per test cycle (fullcycle, subseq-all) or per repetition (subseq).
+  // The units: one per test cycle (fullcycle, subseq-all), per repetition (subseq), per fold (kfold).
   std::vector<Rows> units, left_out;
   std::vector<int> unit_repeat;
   // What a unit leaves out of the models: its test cycles, or (holdout trial) their whole trials.
@@ -484,6 +589,14 @@ IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
       left_out.push_back(leave_out(units.back()));
       unit_repeat.push_back(r);
     }
+  } else if (opt.params.protocol == Protocol::KFold) {
+    const std::vector<Rows> folds = kfold_folds(ctx);
+    for (std::size_t k = 0; k < folds.size(); ++k)
+      if (!folds[k].empty()) {
+        units.push_back(folds[k]);
+        left_out.push_back(leave_out(folds[k]));
+        unit_repeat.push_back(static_cast<int>(k));
+      }
   } else {
     for (int s : ctx.eligible)
       for (std::size_t i = 0; i < ctx.subject.size(); ++i)
@@ -494,27 +607,67 @@ IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
         }
   }
   std::vector<std::vector<TestOutcome>> results(units.size());
+  std::atomic<bool> cancelled{false};
   run_in_arena(opt.threads, [&] {
     graph_for_each(units.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t u) {
+      if (cancel && cancel->load()) {  // a task boundary: stop before starting a unit
+        cancelled = true;
+        return;
+      }
       if (fold) {
-        const Space sp = fold_space(ctx, set, sp_params, left_out[u]);
+        const Space sp = fold_space(ctx, *in.training, plan.sync, left_out[u]);
         results[u] = run_unit(ctx, sp, full_models(ctx, sp), units[u], left_out[u], unit_repeat[u]);
       } else {
-        results[u] = run_unit(ctx, global, global_full, units[u], left_out[u], unit_repeat[u]);
+        results[u] = run_unit(ctx, *in.space, global_full, units[u], left_out[u], unit_repeat[u]);
       }
     });
   });
+  if (cancelled) throw Interrupted();
   for (auto& r : results) res.tests.insert(res.tests.end(), r.begin(), r.end());
   summarise(res, ctx.eligible);
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-
   res.params = opt.params;
-  res.sync = sp_params;
-  res.sync_key = subj_sync.key;
+  res.sync = plan.sync;
+  res.sync_key = plan.sync_key;
+  return res;
+}
+
+IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
+  const auto t0 = std::chrono::steady_clock::now();
+  IdentifyPlan plan;
+  bool need_subject = false, need_all = false;
+  {  // everything validated before any work
+    const Store in = Store::open_read(opt.store);
+    plan = plan_identify(in, opt);
+    const bool pca = in.exists("/pca/explained_variance_ratio");
+    need_subject = plan.uses_syncs && (!pca || !in.exists("/sync/" + plan.sync_key));
+    need_all = !plan.action_sync_key.empty() && (!pca || !in.exists("/sync/" + plan.action_sync_key));
+  }
+  // The syncs the protocols reuse (computed here if the store lacks them).
+  SyncOptions so{opt.store, plan.sync, opt.threads, false};
+  if (need_subject) run_sync(so);
+  if (need_all) {
+    so.params.scope = SyncScope::All;
+    run_sync(so);
+  }
+  std::shared_ptr<const IdentifyInputs> inputs;
+  {
+    const Store st = Store::open_read(opt.store);
+    inputs = load_identify_inputs(st, plan);
+  }
+  IdentifyResult res = compute_impl(*inputs, plan, opt, nullptr, naive);
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return res;
 }
 
 }  // namespace
+
+IdentifyResult compute_identify(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                                const std::atomic<bool>* cancel) {
+  return compute_impl(in, plan, opt, cancel, false);
+}
+
+void write_identify_group(StoreWriter& w, const IdentifyResult& r) { write_group(w, r); }
 
 IdentifyResult run_identify(const IdentifyOptions& opt, bool write) {
   IdentifyResult r = identify_impl(opt, false);

@@ -1,16 +1,29 @@
 #pragma once
 // Gait identification (SPEC §10): leave-one-out protocols over the training set, and query mode.
+//
+// A protocol run has three phases, which run_identify() chains and the sweep (pipelines/sweep.hpp)
+// drives separately: plan_identify() resolves and validates the options and names every stored
+// input it needs (no work); load_identify_inputs() reads those inputs from the store (the only
+// phase with store I/O); compute_identify() runs the protocol's units on them (no store I/O, so
+// several runs may compute concurrently while one serial place does the HDF5 work).
+#include <atomic>
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "engine/errors.hpp"
 #include "nodes/similarity.hpp"
 #include "pipelines/train.hpp"
 
 namespace gaitflow {
 
-enum class Protocol { FullCycle, Subseq, SubseqAll };
+/// The protocols. KFold: the cycles of every eligible subject (or, with holdout trial, its trials)
+/// are shuffled with the seed and dealt round-robin into K folds, continuing across subjects, so
+/// every fold holds about 1/K of each subject; each fold is one unit: all its cycles are left out
+/// of every model at once and each is scored as a full cycle. Every cycle is tested exactly once.
+enum class Protocol { FullCycle, Subseq, SubseqAll, KFold };
 const char* protocol_name(Protocol p);
 Protocol parse_protocol(const std::string& s);  // throws UsageError
 
@@ -32,7 +45,8 @@ struct IdentifyParams {
   double alpha = 1.0;       ///< direction weight
   int d = 10;               ///< subsequence / direction window
   int repeats = 10;         ///< R (subseq)
-  std::uint64_t seed = 1;   ///< subseq draws
+  int folds = 10;           ///< K (kfold), >= 2
+  std::uint64_t seed = 1;   ///< subseq draws, kfold fold assignment
   Covariance covariance = Covariance::Pca;
   PcaScope pca_scope = PcaScope::Global;
   Holdout holdout = Holdout::Cycle;
@@ -52,7 +66,7 @@ struct IdentifyOptions {
 struct TestOutcome {
   std::int32_t true_subject = 0, predicted = 0;
   std::int64_t cycle = -1;   ///< row of /cycles
-  std::int32_t repeat = 0;   ///< repetition (subseq), 0 otherwise
+  std::int32_t repeat = 0;   ///< repetition (subseq), fold (kfold), 0 otherwise
   std::int32_t window = -1;  ///< first posture of the window (subseq), -1 for full cycles
   double score = 0;          ///< best log similarity
 };
@@ -79,6 +93,51 @@ IdentifyResult run_identify(const IdentifyOptions& opt, bool write = true);
 
 /// Writes results as /identify/<key> groups in one atomic store update.
 void write_identify_results(const std::string& store, const std::vector<IdentifyResult>& results);
+
+/// Writes one result as /identify/<key> into an open writer (replacing a group of the same key).
+void write_identify_group(StoreWriter& w, const IdentifyResult& r);
+
+/// Thrown by compute_identify() when its cancel flag is set (exit code 130, as for SIGINT).
+class Interrupted : public Error {
+ public:
+  Interrupted() : Error("interrupted", 130) {}
+};
+
+/// What a protocol run is and which stored results it reads, decided before any work.
+struct IdentifyPlan {
+  SyncParams sync;              ///< resolved (F set), scope subject
+  ModelOptions model;           ///< the subject models' options (d = params.d)
+  std::string sync_key;         ///< the subject-scope sync; part of every identify key
+  std::string action_sync_key;  ///< the all-scope sync the covariance needs ("" for pca, or pca_scope fold)
+  std::string model_key;        ///< /models/<key> of the full subject models ("" for pca_scope fold)
+  std::string key;              ///< /identify/<key>
+  bool uses_syncs = true;       ///< false for pca_scope fold: Ω, distances and models relearnt per unit
+  std::vector<int> eligible;    ///< subjects tested (ascending)
+};
+
+/// Resolves and validates `opt` against the store (reads /cycles only). Throws UsageError for bad
+/// parameters, DataError when fewer than 2 subjects are eligible.
+IdentifyPlan plan_identify(const Store& store, const IdentifyOptions& opt);
+
+/// The store data a protocol run needs (opaque; immutable once loaded, shared between runs).
+struct IdentifyInputs;
+
+/// Reads what `plan` needs: the cycles' labels, and for pca_scope global the syncs
+/// (/sync/<sync_key>, /sync/<action_sync_key>, /pca/eigenvalues), which must exist (DataError
+/// otherwise), and the full subject models /models/<model_key> when the store holds them (else
+/// compute_identify() learns them; the result is the same bit for bit). pca_scope fold reads the
+/// training postures instead. Parts of `previous` with the same keys are shared, not read again.
+std::shared_ptr<const IdentifyInputs> load_identify_inputs(const Store& store, const IdentifyPlan& plan,
+                                                           const std::shared_ptr<const IdentifyInputs>& previous = nullptr);
+
+/// True when `in` holds the stored full subject models (so compute_identify() reads, not learns, them).
+bool inputs_have_stored_models(const IdentifyInputs& in);
+
+/// Runs the protocol's units (parallel, opt.threads) on loaded inputs; no store I/O. Checks
+/// `cancel` before each unit and throws Interrupted once it is set. The result's `seconds` is
+/// the compute time.
+IdentifyResult compute_identify(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                                const std::atomic<bool>* cancel = nullptr);
 
 /// The same protocol computed naively: every left-out model learnt by a full re-synchronisation
 /// of its reduced set (all pairs recomputed). For tests of the fast leave-one-out.

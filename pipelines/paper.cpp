@@ -108,8 +108,9 @@ std::string run_paper(const PaperOptions& opt) {
           }
     });
   stage("store identification results", [&] { write_identify_results(store, results); });
-  if (opt.figures)
-    stage("figures", [&] { cli::run_plot(store, (fs::path(opt.out) / "figures").string(), true); });
+  // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
+  // them in OUT/report.html.
+  if (opt.figures) stage("figures and report.html", [&] { cli::run_report(store, opt.out, true); });
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
   // summary.md
@@ -175,7 +176,9 @@ std::string run_paper(const PaperOptions& opt) {
   }
   std::snprintf(buf, sizeof buf, "| **total** | **%.2f** |\n", total);
   md << buf;
-  if (opt.figures) md << "\nFigures: `" << (fs::path(opt.out) / "figures").string() << "/*.png`.\n";
+  if (opt.figures)
+    md << "\nFigures: `" << (fs::path(opt.out) / "figures").string() << "/*.png`; report: `"
+       << (fs::path(opt.out) / "report.html").string() << "`.\n";
   const std::string path = (fs::path(opt.out) / "summary.md").string();
   std::ofstream(path) << md.str();
   return path;

@@ -100,12 +100,12 @@ std::int64_t select_median(const RowMatrix& distance) {
 }
 
 SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
-                          const DsiParams& dsi, int threads) {
+                          const DsiParams& dsi, int threads, const AllPairsProgress& progress) {
   SyncedSet s;
   s.cycles = std::move(cycles);
   s.resampled = resampled;
   const std::size_t N = static_cast<std::size_t>(resampled.rows());
-  s.distance = all_pairs_distance(resampled, F, b, dsi, threads);
+  s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
   s.median = select_median(s.distance);
   s.disparity.assign(N * static_cast<std::size_t>(F), 0);
   s.synchronized.resize(resampled.rows(), resampled.cols());
@@ -150,6 +150,30 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
 
 }  // namespace
 
+std::map<std::string, std::vector<std::int64_t>> sync_sets(const std::vector<int>& subject, SyncScope scope) {
+  std::map<std::string, std::vector<std::int64_t>> sets;
+  for (std::size_t i = 0; i < subject.size(); ++i) {
+    char name[16];
+    std::snprintf(name, sizeof name, "%02d", subject[i]);
+    sets[scope == SyncScope::All ? std::string("all") : std::string(name)].push_back(static_cast<std::int64_t>(i));
+  }
+  return sets;
+}
+
+void write_sync_group(StoreWriter& w, const std::string& key, const SyncParams& p,
+                      const std::vector<std::pair<std::string, SyncedSet>>& sets) {
+  const std::string g = "/sync/" + key;
+  if (w.exists(g)) w.remove(g);
+  w.create_group(g);
+  w.set_attr(g, "b", static_cast<std::int64_t>(p.b));
+  w.set_attr(g, "mu", p.mu);
+  w.set_attr(g, "D", static_cast<std::int64_t>(p.D));
+  w.set_attr(g, "F", static_cast<std::int64_t>(p.F));
+  w.set_attr(g, "boundary", boundary_name(p.boundary));
+  w.set_attr(g, "scope", scope_name(p.scope));
+  for (const auto& [name, s] : sets) write_synced(w, p.scope == SyncScope::All ? g : g + "/" + name, s, p.F, p.b);
+}
+
 void write_pca(StoreWriter& w, const Pca& pca) {
   if (w.exists("/pca")) w.remove("/pca");
   w.write("/pca/mean", std::vector<double>(pca.mean.data(), pca.mean.data() + pca.mean.size()));
@@ -188,32 +212,16 @@ SyncSummary run_sync(const SyncOptions& opt) {
   const RowMatrix resampled = resample_set(set, pca, p.b, p.F, opt.threads);
   const DsiParams dsi{p.D, p.mu, p.boundary};
 
-  // The sets to synchronise: all cycles, or one per subject (in subject order).
-  std::map<std::string, std::vector<std::int64_t>> sets;
-  for (std::size_t i = 0; i < set.subject.size(); ++i) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%02d", set.subject[i]);
-    sets[p.scope == SyncScope::All ? std::string("all") : std::string(name)].push_back(static_cast<std::int64_t>(i));
-  }
-
-  StoreWriter w(opt.store, producer_string());
-  write_pca(w, pca);
-  const std::string g = "/sync/" + sum.key;
-  if (w.exists(g)) w.remove(g);
-  w.create_group(g);
-  w.set_attr(g, "b", static_cast<std::int64_t>(p.b));
-  w.set_attr(g, "mu", p.mu);
-  w.set_attr(g, "D", static_cast<std::int64_t>(p.D));
-  w.set_attr(g, "F", static_cast<std::int64_t>(p.F));
-  w.set_attr(g, "boundary", boundary_name(p.boundary));
-  w.set_attr(g, "scope", scope_name(p.scope));
-  for (const auto& [name, rows] : sets) {
+  std::vector<std::pair<std::string, SyncedSet>> synced;
+  for (const auto& [name, rows] : sync_sets(set.subject, p.scope)) {
     RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
     for (std::size_t k = 0; k < rows.size(); ++k) x.row(static_cast<Eigen::Index>(k)) = resampled.row(rows[k]);
-    const SyncedSet s = synchronize_set(x, rows, p.F, p.b, dsi, opt.threads);
-    write_synced(w, p.scope == SyncScope::All ? g : g + "/" + name, s, p.F, p.b);
-    sum.medians.emplace_back(name, rows[static_cast<std::size_t>(s.median)]);
+    synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads));
+    sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
   }
+  StoreWriter w(opt.store, producer_string());
+  write_pca(w, pca);
+  write_sync_group(w, sum.key, p, synced);
   w.commit();
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;

@@ -4,7 +4,10 @@
 #include <string>
 #include <vector>
 
+#include <map>
+
 #include "engine/messages.hpp"
+#include "nodes/allpairs.hpp"
 #include "nodes/dsi.hpp"
 #include "nodes/pca.hpp"
 
@@ -57,9 +60,19 @@ struct SyncedSet {
 /// Median = argmin of the distance matrix's row sums (ties: lowest index).
 std::int64_t select_median(const RowMatrix& distance);
 
-/// All-pairs distances, the median, and every cycle synchronised to the median.
+/// All-pairs distances, the median, and every cycle synchronised to the median. `progress` is
+/// passed to all_pairs_distance() (an exception it throws cancels the pass and comes out here).
 SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
-                          const DsiParams& dsi, int threads);
+                          const DsiParams& dsi, int threads, const AllPairsProgress& progress = {});
+
+/// The sets a scope synchronises, name -> rows of /cycles: "all" -> every row, or one set per
+/// subject named "SS" (in subject order).
+std::map<std::string, std::vector<std::int64_t>> sync_sets(const std::vector<int>& subject, SyncScope scope);
+
+/// Writes /sync/<key> (replacing it): the parameters as attributes and each synchronised set
+/// (the group itself for scope all, subgroup "SS" per subject otherwise).
+void write_sync_group(StoreWriter& w, const std::string& key, const SyncParams& p,
+                      const std::vector<std::pair<std::string, SyncedSet>>& sets);
 
 /// The `/sync/<key>` group name of a parameter set.
 std::string sync_key(const SyncParams& p);

@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev
-          libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy)
+          libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy chromium)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

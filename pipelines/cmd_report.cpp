@@ -1,0 +1,77 @@
+// `gaitflow report`: one self-contained HTML page of a store, written by scripts/report.py
+// (matplotlib + h5py; it draws the figures with scripts/plot.py's functions).
+#include <cstdlib>
+#include <filesystem>
+#include <sys/wait.h>
+#include <system_error>
+#include <vector>
+
+#include "engine/errors.hpp"
+#include "pipelines/cli.hpp"
+
+namespace fs = std::filesystem;
+
+namespace gaitflow::cli {
+
+namespace {
+
+/// scripts/report.py: $GAITFLOW_REPORT_SCRIPT, else the source tree's, else the installed copy
+/// (<prefix>/share/gaitflow/scripts/report.py beside <prefix>/bin/gaitflow).
+std::string report_script_path() {
+  if (const char* e = std::getenv("GAITFLOW_REPORT_SCRIPT"); e && *e) return e;
+  std::vector<fs::path> candidates{fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "report.py"};
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) candidates.push_back(exe.parent_path().parent_path() / "share" / "gaitflow" / "scripts" / "report.py");
+  for (const auto& c : candidates)
+    if (fs::exists(c, ec)) return c.string();
+  return candidates.front().string();
+}
+
+std::string quoted(const std::string& s) {
+  std::string q = "'";
+  for (char c : s) q += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return q + "'";
+}
+
+}  // namespace
+
+int run_report(const std::string& store, const std::string& out, bool quiet, bool link) {
+  const std::string script = report_script_path();
+  if (!fs::exists(script)) throw UsageError("report script not found: " + script + " (set GAITFLOW_REPORT_SCRIPT)");
+  if (!fs::exists(store)) throw DataError(store + ": no such store");
+  // Debian's python3 has python3-matplotlib and python3-h5py; a pyenv python on PATH may not.
+  const std::string python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
+  const std::string cmd = python + " " + quoted(script) + " --store " + quoted(store) + " --out " + quoted(out) +
+                          (link ? " --link" : "") + (quiet ? " --quiet >/dev/null" : "");
+  const int rc = std::system(cmd.c_str());
+  const int status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  if (status == 1) throw DataError("report written to " + out + ", but some figures failed (see above)");
+  if (status != 0) throw DataError("report script failed (" + cmd + ")");
+  return 0;
+}
+
+void add_report_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    std::string store, out = "report";
+    bool quiet = false, link = false;
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* cmd = app.add_subcommand(
+      "report",
+      "Write DIR/report.html: one static page (figures embedded, no network) with the data set, PCA,\n"
+      "synchronisation before/after, the action model, the gait analysis, a confusion heatmap per\n"
+      "identification run and the parameter sweeps of a store; the figures also go to DIR/figures/.\n"
+      "Example: gaitflow report --store paper.h5 --out out/report");
+  cmd->add_option("--store", o->store, "HDF5 store")->required();
+  cmd->add_option("--out", o->out, "output directory (report.html, figures/)")->capture_default_str();
+  cmd->add_flag("--link", o->link, "refer to figures/*.png beside the page instead of embedding them");
+  cmd->add_flag("--quiet", o->quiet, "print nothing");
+  cmd->callback([o, &action] {
+    action = [o] {
+      return run_report(o->store, o->out, o->quiet, o->link);  // the script prints the page's path
+    };
+  });
+}
+
+}  // namespace gaitflow::cli

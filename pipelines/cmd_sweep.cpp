@@ -1,0 +1,282 @@
+// `gaitflow sweep` (parameter sweeps, stored tables, best points) and `gaitflow augment`.
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+#include <iomanip>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+#include "pipelines/augment.hpp"
+#include "pipelines/cli.hpp"
+#include "pipelines/sweep.hpp"
+
+namespace gaitflow::cli {
+
+namespace {
+
+std::atomic<bool> g_stop{false};  // lock-free: safe to set from a signal handler
+static_assert(std::atomic<bool>::is_always_lock_free);
+
+extern "C" void on_stop_signal(int sig) {
+  g_stop.store(true);
+  ::signal(sig, SIG_DFL);  // a second Ctrl-C kills at once (the store stays consistent anyway)
+}
+
+/// Installs the handlers for SIGINT and SIGTERM for its lifetime.
+struct StopSignals {
+  struct sigaction old_int {}, old_term {};
+  StopSignals() {
+    g_stop.store(false);
+    struct sigaction sa {};
+    sa.sa_handler = on_stop_signal;
+    sigemptyset(&sa.sa_mask);
+    ::sigaction(SIGINT, &sa, &old_int);
+    ::sigaction(SIGTERM, &sa, &old_term);
+  }
+  ~StopSignals() {
+    ::sigaction(SIGINT, &old_int, nullptr);
+    ::sigaction(SIGTERM, &old_term, nullptr);
+  }
+  StopSignals(const StopSignals&) = delete;
+  StopSignals& operator=(const StopSignals&) = delete;
+};
+
+std::string num(double v, int prec = 10) {
+  std::ostringstream s;
+  s << std::setprecision(prec) << v;
+  return s.str();
+}
+
+std::string json_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '"' || c == '\\') o += '\\';
+    o += c;
+  }
+  return o;
+}
+
+std::string clock_text(double seconds) {
+  if (seconds < 0) return "?";
+  const long s = static_cast<long>(seconds + 0.5);
+  char buf[32];
+  if (s >= 3600) std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
+  else std::snprintf(buf, sizeof buf, "%ld:%02ld", s / 60, s % 60);
+  return buf;
+}
+
+std::string point_json(const SweepPoint& p) {
+  return "{\"mu\": " + num(p.sync.mu) + ", \"D\": " + std::to_string(p.sync.D) + ", \"b\": " + std::to_string(p.sync.b) +
+         ", \"F\": " + std::to_string(p.sync.F) + ", \"boundary\": \"" + boundary_name(p.sync.boundary) +
+         "\", \"alpha\": " + num(p.params.alpha) + ", \"d\": " + std::to_string(p.params.d) + ", \"covariance\": \"" +
+         covariance_name(p.params.covariance) + "\", \"pca_scope\": \"" + pca_scope_name(p.params.pca_scope) +
+         "\", \"holdout\": \"" + holdout_name(p.params.holdout) + "\"}";
+}
+
+std::string stage_counts_text(const StageCounts& c) {
+  std::string s;
+  for (std::size_t k = 0; k < kSweepStages; ++k)
+    s += (k ? ", " : "") + std::string(sweep_stage_name(static_cast<SweepStage>(k))) + " " +
+         std::to_string(c.computed[k]) + "/" + std::to_string(c.reused[k]);
+  return s;
+}
+
+/// The progress reporter: a status line on a terminal, or one JSON line per finished point.
+struct Reporter {
+  enum class Mode { None, Tty, Json } mode = Mode::None;
+  std::string last_stage;
+
+  void operator()(const SweepProgress& e) {
+    if (mode == Mode::Json) {
+      if (e.kind != SweepProgress::Kind::Point) return;
+      const SweepRow& r = *e.row;
+      std::cerr << "{\"event\": \"point\", \"point\": " << e.index << ", \"done\": " << e.done << ", \"total\": " << e.total
+                << ", \"accuracy\": " << num(r.accuracy) << ", \"mean_class_accuracy\": " << num(r.mean_class_accuracy)
+                << ", \"seconds\": " << num(r.seconds, 4) << ", \"tests\": " << r.tests
+                << ", \"computed\": " << (r.computed ? "true" : "false") << ", \"identify\": \""
+                << json_escape(r.identify_key) << "\", \"params\": " << point_json(r.point)
+                << ", \"stages_computed\": " << e.counts.total_computed()
+                << ", \"stages_reused\": " << e.counts.total_reused() << ", \"elapsed\": " << num(e.elapsed, 4)
+                << ", \"eta\": " << num(e.eta, 4) << "}" << std::endl;
+      return;
+    }
+    if (mode != Mode::Tty) return;
+    if (e.kind == SweepProgress::Kind::Stage) last_stage = e.stage;
+    else last_stage.clear();
+    std::cerr << "\r\033[Ksweep: " << e.done << "/" << e.total << " points, stages " << e.counts.total_computed()
+              << " computed / " << e.counts.total_reused() << " reused, " << clock_text(e.elapsed) << " elapsed, ETA "
+              << clock_text(e.eta) << (last_stage.empty() ? "" : ", " + last_stage) << std::flush;
+  }
+};
+
+void print_best(const std::string& store, std::ostream& out) {
+  const Store st = Store::open_read(store);
+  const auto tables = read_sweep_tables(st);
+  if (tables.empty()) throw DataError(store + ": no stored sweeps (/sweeps)");
+  struct Best {
+    const SweepTable* table = nullptr;
+    std::size_t row = 0;
+  };
+  std::map<std::string, Best> best;
+  for (const auto& t : tables) {
+    const std::ptrdiff_t r = best_row(t);
+    if (r < 0) continue;
+    const auto row = static_cast<std::size_t>(r);
+    Best& b = best[t.protocol];
+    if (!b.table || t.accuracy[row] > b.table->accuracy[b.row] ||
+        (t.accuracy[row] == b.table->accuracy[b.row] && t.mean_class_accuracy[row] > b.table->mean_class_accuracy[b.row]))
+      b = {&t, row};
+  }
+  out << "best point per protocol (" << tables.size() << " stored sweeps):\n";
+  for (const auto& [protocol, b] : best) {
+    const SweepTable& t = *b.table;
+    std::string params;
+    for (std::size_t c = 0; c < t.columns.size(); ++c) {
+      const std::string& col = t.columns[c];
+      if (col == "accuracy" || col == "mean_class_accuracy" || col == "identify_key" || col == "seconds" || col == "tests")
+        continue;
+      params += (params.empty() ? "" : " ") + col + "=" + t.cells[b.row][c];
+    }
+    out << "  " << std::left << std::setw(11) << protocol << std::right << " accuracy " << std::fixed
+        << std::setprecision(1) << 100 * t.accuracy[b.row] << "% (mean class " << 100 * t.mean_class_accuracy[b.row]
+        << "%)  " << params << "  [/sweeps/" << t.key << " row " << b.row << "]\n";
+    out.unsetf(std::ios::fixed);
+  }
+}
+
+}  // namespace
+
+void add_sweep_commands(CLI::App& app, Action& action) {
+  struct Opts {
+    SweepOptions o;
+    std::string grid, protocol = "fullcycle", exclude = "55", progress = "auto", csv;
+    bool best = false;
+  };
+  auto o = std::make_shared<Opts>();
+  CLI::App* cmd = app.add_subcommand(
+      "sweep",
+      "Parameter sweep: one identification protocol at every point of a grid, each stage (PCA,\n"
+      "resampling, syncs, models, identification) computed once per distinct key and kept in the\n"
+      "store; resumable after a kill, stops cleanly on Ctrl-C. The table goes to /sweeps/<key>.\n"
+      "Grid parameters: mu D b F alpha d (values or ranges start:stop:step) and boundary,\n"
+      "covariance, pca_scope, holdout (names); the others keep their defaults.\n"
+      "Examples: gaitflow sweep --store paper.h5 --grid 'mu=0,0.02,0.05 D=20,40 alpha=0,1,4' --protocol fullcycle\n"
+      "          gaitflow sweep --store paper.h5 --grid 'b=6:12:2 d=5,10' --protocol kfold --folds 5\n"
+      "          gaitflow sweep --store paper.h5 --best\n"
+      "          gaitflow sweep --store paper.h5 --csv out/sweeps");
+  cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest` (or augment)")->required();
+  cmd->add_option("--grid", o->grid, "the grid, e.g. 'mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action'");
+  cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all | kfold")->capture_default_str();
+  cmd->add_option("--folds", o->o.base.folds, "folds K (kfold)")->capture_default_str();
+  cmd->add_option("--repeats", o->o.base.repeats, "repetitions R (subseq)")->capture_default_str();
+  cmd->add_option("--seed", o->o.base.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
+  cmd->add_option("--exclude", o->exclude, "subjects left out of the protocols, comma separated ('' = none)")
+      ->capture_default_str();
+  cmd->add_option("--threads", o->o.threads, "worker threads in all (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-in-flight", o->o.max_in_flight, "grid points in flight (0 = max(2, threads/4))")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--progress", o->progress, "auto (a status line when stderr is a terminal) | tty | json | none")
+      ->capture_default_str();
+  cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
+  cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
+  cmd->callback([o, cmd, &action] {
+    action = [o, cmd]() -> int {
+      const bool run = cmd->count("--grid") > 0;
+      if (!run && !o->best && o->csv.empty()) throw UsageError("sweep: give --grid (run a sweep), --best or --csv");
+      Reporter rep;
+      if (o->progress == "auto") rep.mode = ::isatty(STDERR_FILENO) ? Reporter::Mode::Tty : Reporter::Mode::None;
+      else if (o->progress == "tty") rep.mode = Reporter::Mode::Tty;
+      else if (o->progress == "json") rep.mode = Reporter::Mode::Json;
+      else if (o->progress == "none") rep.mode = Reporter::Mode::None;
+      else throw UsageError("--progress must be auto, tty, json or none, not '" + o->progress + "'");
+      if (run) {
+        SweepOptions& so = o->o;
+        so.grid = parse_grid(o->grid);
+        so.base.protocol = parse_protocol(o->protocol);
+        so.base.exclude.clear();
+        for (std::size_t pos = 0; pos < o->exclude.size();) {
+          const std::size_t c = std::min(o->exclude.find(',', pos), o->exclude.size());
+          const std::string item = o->exclude.substr(pos, c - pos);
+          try {
+            so.base.exclude.push_back(std::stoi(item));
+          } catch (const std::exception&) {
+            throw UsageError("--exclude: '" + item + "' is not a subject number");
+          }
+          pos = c + 1;
+        }
+        for (const auto& f : remove_stale_temp_files(so.store))
+          std::cerr << "sweep: removed " << f << " (left by a killed process)\n";
+        StopSignals signals;
+        so.cancel = &g_stop;
+        so.progress = [&rep](const SweepProgress& e) { rep(e); };
+        const SweepSummary s = run_sweep(so);
+        if (rep.mode == Reporter::Mode::Tty) std::cerr << "\n";
+        if (s.interrupted) {
+          std::cerr << "sweep: interrupted after " << s.finished << " of " << s.rows.size()
+                    << " points; every finished stage is stored and the store is consistent; run the same command "
+                       "again to resume\n";
+          return 130;
+        }
+        std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << o->protocol << ", "
+                  << std::fixed << std::setprecision(2) << s.seconds << " s\n";
+        std::cout.unsetf(std::ios::fixed);
+        std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()
+                  << " computed, " << s.counts.total_reused() << " reused)\n";
+        std::size_t best = 0;
+        for (std::size_t i = 1; i < s.rows.size(); ++i)
+          if (s.rows[i].accuracy > s.rows[best].accuracy ||
+              (s.rows[i].accuracy == s.rows[best].accuracy &&
+               s.rows[i].mean_class_accuracy > s.rows[best].mean_class_accuracy))
+            best = i;
+        if (!s.rows.empty())
+          std::cout << "best: accuracy " << std::fixed << std::setprecision(1) << 100 * s.rows[best].accuracy
+                    << "% (mean class " << 100 * s.rows[best].mean_class_accuracy << "%) at point " << best << ": "
+                    << describe_point(s.rows[best].point) << "\n";
+        std::cout.unsetf(std::ios::fixed);
+      }
+      if (o->best) print_best(o->o.store, std::cout);
+      if (!o->csv.empty()) {
+        const auto files = export_sweep_csv(o->o.store, o->csv);
+        std::cout << "wrote " << files.size() << " CSV files to " << o->csv << "\n";
+      }
+      return 0;
+    };
+  });
+}
+
+void add_augment_commands(CLI::App& app, Action& action) {
+  auto o = std::make_shared<AugmentOptions>();
+  CLI::App* cmd = app.add_subcommand(
+      "augment",
+      "A scale data set for benchmarks: a new store of N synthetic cycles made from the real ones\n"
+      "(random smooth time warps, small smooth posture noise, unit limb vectors, subject labels kept;\n"
+      "deterministic for a seed), with the /cycles and /postures layout of ingest.\n"
+      "Example: gaitflow augment --store paper.h5 --cycles 2000 --out scale2000.h5");
+  cmd->add_option("--store", o->store, "input store (ingested)")->required();
+  cmd->add_option("--cycles", o->cycles, "number N of synthetic cycles")->required();
+  cmd->add_option("--out", o->out, "output store (created)")->required();
+  cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
+  cmd->add_option("--warp", o->warp, "time-warp strength in [0, 1)")->capture_default_str();
+  cmd->add_option("--tempo", o->tempo, "relative change of cycle length in [0, 0.5)")->capture_default_str();
+  cmd->add_option("--noise", o->noise, "posture noise (standard deviation, about radians)")->capture_default_str();
+  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  cmd->callback([o, &action] {
+    action = [o] {
+      const AugmentSummary s = run_augment(*o);
+      std::cout << "augmented " << s.sources << " real cycles -> " << s.cycles << " synthetic cycles (" << s.postures
+                << " postures) -> " << o->out << " (" << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+      std::cout << "cycles per subject:";
+      for (const auto& [subject, n] : s.per_subject) std::cout << " " << std::setfill('0') << std::setw(2) << subject
+                                                                << std::setfill(' ') << "=" << n;
+      std::cout << "\n";
+      return 0;
+    };
+  });
+}
+
+}  // namespace gaitflow::cli

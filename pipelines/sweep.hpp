@@ -1,0 +1,198 @@
+#pragma once
+// Parameter sweeps and cross-validation at scale (`gaitflow sweep`).
+//
+// A sweep runs one identification protocol at every point of a grid of parameters (the Cartesian
+// product of per-parameter value lists) and tabulates accuracy per point under /sweeps/<key>.
+//
+// Stages. Every point is the last stage of a chain of stages, each keyed by its inputs and
+// parameters and stored in the store, so a stage runs once per distinct key, in this run or any
+// earlier one (an interrupted sweep, another sweep, `gaitflow sync/train/identify`):
+//
+//   stage      key (store path)                          depends on            parameters
+//   pca        /pca                                      the training set      -
+//   resample   /sync/<any key with b, F>/.../resampled   pca                   b, F
+//   sync       /sync/<sync_key>   (scope subject; scope   resample              b, mu, D, F, boundary
+//              all as well for covariance model|action)
+//   models     /models/<model_key> (full subject models)  sync (subject)        + d (ends periodic)
+//   identify   /identify/<identify_key>                  sync(s), models       + protocol, alpha,
+//                                                                              covariance, pca_scope,
+//                                                                              holdout, R/K, seed
+//
+// (pca_scope fold points need no stored stage but their own: Ω, distances and models are
+// relearnt per test unit inside the identify stage.) Evaluation is demand driven: a point whose
+// identify result is stored reads it and needs nothing else; otherwise each missing input is
+// computed (and written) before the point's identification runs. A stage counts as *reused*
+// only when its stored result was read instead of computed, and each distinct key is counted
+// once per run. So sweeping alpha or d reuses every synchronisation, sweeping b reuses the PCA,
+// and a second identical sweep computes nothing.
+//
+// Execution is a oneTBB flow graph: an input_node emits the points in plan order (grouped by
+// sync key, so each distinct synchronisation is computed once and its points follow it), a
+// limiter_node bounds the points in flight, a serial `store` node does every HDF5 access
+// (checks stored stages, computes and writes missing syncs/models, loads a point's inputs,
+// commits finished results and reports progress), and an unlimited `compute` node runs the
+// points' identifications concurrently (each one parallel inside, over its test units). Peak
+// memory is bounded by the in-flight limit and one loaded input set per in-flight point (inputs
+// of the same syncs are shared), not by the grid's size.
+//
+// Durability. Every store write is atomic (StoreWriter: temp copy + rename). Finished
+// identification results are committed in batches: a batch is committed once its compute time
+// reaches 4x the last commit's time (so commit overhead stays <= 20% even for large stores) or it
+// holds `max_in_flight` results; syncs and models are committed as soon as they are computed,
+// together with the pending batch. A point is reported finished (progress line) only once
+// committed. After kill -9 the store is the last commit; running the same sweep again reuses
+// every committed stage and yields the same table. SIGINT/SIGTERM (`cancel`) stops at the next
+// task boundary (no new point, no new identification unit; a running all-pairs pass is
+// cancelled), commits what finished and writes no table.
+//
+// Several processes (a later MPI backend). Stage keys are pure functions of the parameters
+// (relative to the store's training set), every stage result is deterministic and bit-identical
+// for any thread count and schedule, and grid points are independent once their inputs exist.
+// So the plan can be partitioned without changing results: rank r takes the sync groups (or
+// points) with index % P == r, or the all-pairs blocks of one large sync (blocks of one other
+// cycle m x up to 32 base cycles n write disjoint cells of the distance matrix), computes them
+// into its own store shard (or sends them to one writer rank), and the sweep's table is then
+// assembled from the stored stages exactly as a resumed run does (every point reused).
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "pipelines/identify.hpp"
+
+namespace gaitflow {
+
+// --- grid --------------------------------------------------------------------------------------
+
+/// One parameter of a grid with its values (numbers for mu, D, b, F, alpha, d; names for
+/// boundary, covariance, pca_scope, holdout), in the order given.
+struct GridAxis {
+  std::string name;                ///< canonical name (see kGridParameters)
+  std::vector<double> numbers;     ///< numeric parameters
+  std::vector<std::string> names;  ///< categorical parameters
+  std::size_t size() const { return numbers.empty() ? names.size() : numbers.size(); }
+};
+
+/// The parameters a grid may name, in canonical order (the table's column order).
+inline constexpr std::array<const char*, 10> kGridParameters = {
+    "mu", "D", "b", "F", "boundary", "alpha", "d", "covariance", "pca_scope", "holdout"};
+
+struct Grid {
+  std::vector<GridAxis> axes;  ///< in canonical order; parameters not named keep their defaults
+  /// Number of points (1 for an empty grid: the defaults).
+  std::size_t points() const;
+  /// Canonical text, e.g. "mu=0,0.01 D=25,50" (numbers as %.17g shortest round-trip).
+  std::string canonical() const;
+};
+
+/// Parses `mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action`: whitespace-separated
+/// name=values, values comma separated, each a value or a range start:stop:step (inclusive of
+/// stop within rounding; values rounded to 12 significant digits). Names: mu, D, b, F (or
+/// frames), alpha, d, boundary, covariance, pca_scope (or pca-scope), holdout. Throws
+/// UsageError naming the problem: unknown parameter, duplicate parameter, empty list or value,
+/// non-numeric or non-integer value, inverted range, zero or negative step, unknown category,
+/// a value listed twice, or more than kMaxGridPoints points.
+Grid parse_grid(const std::string& text);
+
+inline constexpr std::size_t kMaxGridPoints = 1000000;
+
+/// One point of a grid: every parameter (the grid's values, defaults elsewhere).
+struct SweepPoint {
+  SyncParams sync;        ///< scope subject; F as given (0 = the longest cycle)
+  IdentifyParams params;  ///< protocol etc. from the sweep's base
+};
+
+/// Point i of the grid (0 <= i < points()): mixed radix, the last axis varying fastest.
+SweepPoint grid_point(const Grid& grid, std::size_t i, const SyncParams& base_sync, const IdentifyParams& base);
+
+/// "mu=0.05 D=40 b=10 F=167 boundary=cyclic alpha=1 d=10 covariance=pca pca_scope=global holdout=cycle".
+std::string describe_point(const SweepPoint& p);
+
+// --- running -----------------------------------------------------------------------------------
+
+enum class SweepStage { Pca, Resample, Sync, Models, Identify };
+inline constexpr std::size_t kSweepStages = 5;
+const char* sweep_stage_name(SweepStage s);
+
+struct StageCounts {
+  std::array<std::size_t, kSweepStages> computed{}, reused{};
+  std::size_t total_computed() const;
+  std::size_t total_reused() const;
+};
+
+/// One row of a sweep's table.
+struct SweepRow {
+  SweepPoint point;          ///< F resolved
+  std::string identify_key;  ///< the point's /identify/<key>
+  double accuracy = 0, mean_class_accuracy = 0;
+  double seconds = 0;        ///< the identify stage's compute time (as stored with it)
+  std::size_t tests = 0;
+  bool computed = false;     ///< computed in this run (false: read from the store)
+};
+
+/// A progress event, reported from one serial place (never concurrently).
+struct SweepProgress {
+  enum class Kind { Point, Stage } kind = Kind::Point;
+  std::size_t done = 0, total = 0;  ///< points finished (committed or reused) of all
+  const SweepRow* row = nullptr;    ///< Kind::Point: the finished point's row
+  std::size_t index = 0;            ///< Kind::Point: its grid index
+  std::string stage;                ///< Kind::Stage: e.g. "sync b10_mu0.05_..._subject 45%"
+  StageCounts counts;               ///< so far
+  double elapsed = 0;               ///< seconds since the sweep started
+  double eta = -1;                  ///< seconds left (estimate; -1 unknown)
+};
+
+struct SweepOptions {
+  std::string store;
+  Grid grid;
+  SyncParams base_sync;     ///< defaults of the sync parameters not on the grid
+  IdentifyParams base;      ///< protocol, repeats, folds, seed, exclude; defaults of the rest
+  ModelOptions model;       ///< ends, splice_window (d comes from the grid)
+  int threads = 0;          ///< worker threads in all (0 = every core)
+  std::size_t max_in_flight = 0;  ///< grid points in flight (0: max(2, threads / 4))
+  const std::atomic<bool>* cancel = nullptr;  ///< set (e.g. by SIGINT) to stop at the next task boundary
+  std::function<void(const SweepProgress&)> progress;  ///< optional
+};
+
+struct SweepSummary {
+  std::string key;               ///< /sweeps/<key>
+  std::vector<SweepRow> rows;    ///< grid order; complete unless interrupted
+  StageCounts counts;
+  std::size_t finished = 0;      ///< points finished in this run (computed or reused)
+  bool interrupted = false;      ///< stopped by `cancel`: no table written
+  double seconds = 0;
+};
+
+/// The /sweeps/<key> name of a sweep: "<protocol>_<16 hex digits>", a hash of its canonical
+/// description (grid, protocol and the protocol parameters that matter to it, model options).
+std::string sweep_key(const SweepOptions& opt);
+
+/// Validates every grid point against the store (UsageError / DataError before any work), runs
+/// the sweep and writes /sweeps/<key> (unless interrupted). See the top of this file.
+SweepSummary run_sweep(const SweepOptions& opt);
+
+// --- stored sweeps -----------------------------------------------------------------------------
+
+/// A stored sweep table (columns of equal length).
+struct SweepTable {
+  std::string key, protocol, grid;
+  std::vector<std::string> columns;  ///< in order
+  std::vector<std::vector<std::string>> cells;  ///< [row][column], as text (numbers %.17g)
+  std::vector<double> accuracy, mean_class_accuracy;
+};
+std::vector<SweepTable> read_sweep_tables(const Store& store);
+
+/// The best row of a table: highest accuracy, then mean class accuracy, then lowest index
+/// (-1 for an empty table).
+std::ptrdiff_t best_row(const SweepTable& t);
+
+/// Writes each stored sweep as DIR/sweep_<key>.csv (header + one line per point); returns the files.
+std::vector<std::string> export_sweep_csv(const std::string& store, const std::string& dir);
+
+/// Removes `<store>.tmp.<pid>` files left by killed processes (pid no longer running on this
+/// host); returns their names.
+std::vector<std::string> remove_stale_temp_files(const std::string& store);
+
+}  // namespace gaitflow

@@ -1,0 +1,1078 @@
+#!/usr/bin/python3
+"""One self-contained static HTML report of a gaitflow store.
+
+Usage: /usr/bin/python3 scripts/report.py --store FILE.h5 --out DIR [--link] [--jobs N] [--quiet]
+
+Run by `gaitflow report` (and `gaitflow paper`). Needs Debian's python3-matplotlib, python3-h5py
+and python3-numpy. Writes
+  DIR/report.html     the page: every figure embedded as a base64 PNG (no network, no other file
+                      needed; `--link` refers to DIR/figures/*.png instead of embedding them)
+  DIR/figures/*.png   the figures, drawn by scripts/plot.py's functions plus the report's own
+                      (data set, confusion heatmaps, sweeps)
+Sections: data set (trials, cycles per subject, discards and why), PCA space, synchronisation
+before/after, the action model (mean ± 3σ, direction vectors, stick-figure postures), gait
+analysis, gait identification (a confusion heatmap per /identify/<key> run) and parameter sweeps
+(/sweeps/<key>: a table and accuracy against each swept parameter). What the store lacks is
+named in its section with the command that makes it.
+
+The page carries a small inline script that, on load, checks that every image decoded
+(naturalWidth > 0) and records the result on <body> (data-checked, data-images,
+data-broken-images, data-js-errors), so a headless browser can verify the page.
+
+Exit status: 0; 2 when the store is missing or unreadable; 1 when a figure failed (the page is
+still written, with the failure shown in its section).
+"""
+import argparse
+import base64
+import datetime
+import html
+import multiprocessing
+import os
+import sys
+import traceback
+
+sys.dont_write_bytecode = True  # no __pycache__ beside the scripts (source tree or install prefix)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import plot  # noqa: E402  (sets the Agg backend and the figures' style)
+from plot import attr, np, plt, text  # noqa: E402
+
+try:
+    import h5py  # noqa: E402
+except ImportError:  # pragma: no cover
+    sys.exit("report: h5py is missing (run with Debian's /usr/bin/python3, apt install python3-h5py)")
+
+# plot.py's figure functions by section; any function it gains later lands in "other".
+PLOT_SECTION = {
+    "fig_pca_variance": "pca",
+    "fig_sync_before_after": "sync",
+    "fig_distance_matrix": "sync",
+    "fig_model_mean_sigma": "model",
+    "fig_model_3d": "model",
+    "fig_subject_models": "model",
+    "fig_analysis_cosines": "analysis",
+    "fig_analysis_angles": "analysis",
+}
+RESULT_COLUMNS = ("accuracy", "mean_class_accuracy", "seconds", "tests")
+LABEL_COLUMNS = ("identify_key",)  # a sweep row's /identify/<key>: a link, not a parameter
+
+
+def esc(v):
+    return html.escape(str(v), quote=True)
+
+
+def pct(x, digits=1):
+    try:
+        return ("%." + str(digits) + "f%%") % (100.0 * float(x))
+    except (TypeError, ValueError):
+        return "–"
+
+
+def num(v):
+    """A number as a short string (ints without decimals, floats with up to 6 significant)."""
+    if isinstance(v, (bytes, np.bytes_)):
+        return v.decode()
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else "%.6g" % v
+    return str(v)
+
+
+def scalar(ds):
+    v = ds[()]
+    return v.item() if hasattr(v, "item") else v
+
+
+# ----------------------------------------------------------------------------------------------
+# Figures of the report's own (plot.py draws the rest)
+
+
+class RecordingOut(plot.Out):
+    """plot.Out that records (base, key, path) of every figure and prints nothing."""
+
+    def __init__(self, directory):
+        super().__init__(directory)
+        self.records = []
+
+    def save(self, fig, base, key=None):
+        path = os.path.join(self.dir, self.name(base, key))
+        fig.savefig(path, dpi=plot.DPI)
+        plt.close(fig)
+        self.written.append(path)
+        self.records.append((base, key, path))
+
+    def save_keyed(self, fig, base, key):
+        """Always `base_<key>.png`: each key is drawn by its own task (its own Out)."""
+        self.used.add(base)
+        path = os.path.join(self.dir, "%s_%s.png" % (base, plot.safe(key)))
+        fig.savefig(path, dpi=plot.DPI, bbox_inches="tight", pad_inches=0.08)
+        plt.close(fig)
+        self.written.append(path)
+        self.records.append((base, key, path))
+
+
+def fig_dataset(f, out):
+    """Cycles per subject: kept and discarded (stacked by reason)."""
+    if "cycles/subject" not in f:
+        return plot.note("no /cycles: dataset_cycles.png skipped")
+    subj = np.asarray(f["cycles/subject"][:], dtype=int)
+    dtrial = [text(t) for t in f["cycles/discarded/trial"][:]] if "cycles/discarded/trial" in f else []
+    dreason = [short_reason(text(r)) for r in f["cycles/discarded/reason"][:]] if dtrial else []
+    tsub = {t: int(attr(f["trials"][t], "subject", int(t.split("_")[0]))) for t in f["trials"]} if "trials" in f else {}
+    dsub = [tsub.get(t, int(t.split("_")[0])) for t in dtrial]
+    subjects = sorted(set(subj.tolist()) | set(dsub))
+    reasons = sorted(set(dreason))
+    x = np.arange(len(subjects))
+    fig, ax = plt.subplots(figsize=(12, 3.9))
+    kept = np.array([np.sum(subj == s) for s in subjects])
+    ax.bar(x - 0.2, kept, width=0.4, color="tab:green", label="kept cycles")
+    bottom = np.zeros(len(subjects))
+    cmap = plt.get_cmap("Set2")
+    for i, r in enumerate(reasons):
+        n = np.array([sum(1 for s2, r2 in zip(dsub, dreason) if s2 == s and r2 == r) for s in subjects])
+        ax.bar(x + 0.2, n, width=0.4, bottom=bottom, color=cmap(i % 8), label="discarded: " + r)
+        bottom += n
+    for xi, k in zip(x, kept):
+        ax.text(xi - 0.2, k + 0.4, str(k), ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x)
+    ax.set_xticklabels(["S%02d" % s for s in subjects])
+    ax.set_ylabel("walking cycles")
+    ax.set_xlabel("subject")
+    top = max(kept.max() if len(kept) else 1, bottom.max() if len(bottom) else 1)
+    ax.set_ylim(0, top * 1.15 + 1)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("Walking cycles per subject: %d kept, %d discarded" % (len(subj), len(dtrial)))
+    fig.tight_layout()
+    out.save(fig, "dataset_cycles")
+
+
+def fig_confusion(f, out, key):
+    """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent."""
+    g = f["identify"][key]
+    C = np.asarray(g["confusion"][:], dtype=float)
+    subjects = [int(s) for s in g["subjects"][:]]
+    S = len(subjects)
+    counts = {}
+    if "true" in g:
+        t, c = np.unique(np.asarray(g["true"][:]), return_counts=True)
+        counts = dict(zip(t.tolist(), c.tolist()))
+    side = 2.6 + 0.16 * S
+    fig, ax = plt.subplots(figsize=(side + 0.9, side))
+    eye = np.eye(S, dtype=bool)
+    ax.imshow(np.ma.masked_where(~eye, C), cmap="Blues", vmin=-15, vmax=100, interpolation="nearest")
+    ax.imshow(np.ma.masked_where(eye | (C <= 0), C), cmap="Reds", vmin=-15, vmax=100, interpolation="nearest")
+    fs = 8 if S <= 12 else (6.5 if S <= 20 else 0)
+    if fs:
+        for i in range(S):
+            for j in range(S):
+                v = C[i, j]
+                if v < 0.05 and i != j:
+                    continue
+                s = "%.0f" % v if v >= 9.95 or v == 0 else "%.1f" % v
+                ax.text(j, i, s, ha="center", va="center", fontsize=fs,
+                        color="white" if v > 50 else "0.1")
+    ax.set_xticks(range(S))
+    ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
+    ax.set_yticks(range(S))
+    ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
+    ax.set_xticks(np.arange(-0.5, S, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, S, 1), minor=True)
+    ax.tick_params(which="minor", length=0)
+    ax.grid(which="minor", color="white", lw=0.8)
+    ax.grid(which="major", visible=False)
+    ax.set_xlabel("predicted subject")
+    ax.set_ylabel("true subject (tests)")
+    acc = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
+    mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
+    extra = [("PCA " + str(attr(g, "pca_scope"))) if attr(g, "pca_scope", "global") != "global" else "",
+             ("holdout " + str(attr(g, "holdout"))) if attr(g, "holdout", "cycle") != "cycle" else ""]
+    ax.set_title("%s · cov %s · α = %s%s\naccuracy %s · per-subject %s"
+                 % (attr(g, "protocol", "?"), attr(g, "covariance", "?"), num(attr(g, "alpha", "?")),
+                    "".join(" · " + e for e in extra if e), pct(acc), pct(mca)), fontsize=9.5)
+    fig.tight_layout()
+    out.save_keyed(fig, "confusion", key)
+
+
+def sweep_columns(g):
+    """(n, parameters {name: values}, results {name: values}) of a /sweeps/<key> group."""
+    cols = {}
+    for name in g:
+        ds = g[name]
+        if isinstance(ds, h5py.Dataset) and ds.ndim == 1:
+            cols[name] = ds[:]
+    lengths = {len(v) for v in cols.values()}
+    n = max(lengths) if lengths else 0
+    cols = {k: v for k, v in cols.items() if len(v) == n}
+    params, results = {}, {}
+    for k, v in cols.items():
+        if v.dtype.kind in "OSU":
+            v = np.array([text(x) for x in v], dtype=object)
+        (results if k in RESULT_COLUMNS or k in LABEL_COLUMNS else params)[k] = v
+    return n, params, results
+
+
+def sweep_members(f):
+    """{sweep key: [its rows' /identify keys]} for sweeps that name them."""
+    out = {}
+    for k in (f["sweeps"] if "sweeps" in f else []):
+        g = f["sweeps"][k]
+        if isinstance(g, h5py.Group) and "identify_key" in g:
+            out[k] = [text(x) for x in g["identify_key"][:]]
+    return out
+
+
+def swept(params, order=None):
+    """The parameters taking more than one value (label-like columns, all distinct strings, left out),
+    in `order` (e.g. the sweep's `columns` attribute) where given."""
+    out = {}
+    names = [k for k in (order or []) if k in params] + sorted(k for k in params if k not in (order or []))
+    for k in names:
+        v = params[k]
+        u = list(dict.fromkeys(v.tolist()))
+        if len(u) < 2:
+            continue
+        if v.dtype == object and len(u) == len(v) and len(v) > 3:
+            continue
+        out[k] = v
+    return out
+
+
+def fig_sweep(f, out, key):
+    g = f["sweeps"][key]
+    n, params, results = sweep_columns(g)
+    sw = swept(params, str(attr(g, "columns", "")).split(","))
+    ys = [r for r in ("accuracy", "mean_class_accuracy") if r in results]
+    if n == 0 or not sw or not ys:
+        return plot.note("/sweeps/%s has no swept parameter with accuracy: sweep figure skipped" % key)
+    names = list(sw)
+    ncol = min(3, len(names))
+    nrow = int(np.ceil(len(names) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.3 * ncol + 0.6, 3.3 * nrow + 0.5), squeeze=False)
+    styles = {"accuracy": ("tab:blue", "o", "accuracy"),
+              "mean_class_accuracy": ("tab:orange", "s", "mean per-subject accuracy")}
+    for i, p in enumerate(names):
+        ax = axes.flat[i]
+        x = sw[p]
+        numeric = x.dtype != object
+        values = sorted(set(x.tolist())) if numeric else list(dict.fromkeys(x.tolist()))
+        pos = {v: j for j, v in enumerate(values)}
+        for r in ys:
+            color, marker, label = styles[r]
+            y = 100 * np.asarray(results[r], dtype=float)
+            xs = np.asarray(x, dtype=float) if numeric else np.array([pos[v] for v in x], dtype=float)
+            ax.scatter(xs, y, s=14, color=color, alpha=0.35, lw=0)
+            means = [np.nanmean(y[x == v]) for v in values]
+            xm = np.asarray(values, dtype=float) if numeric else np.arange(len(values), dtype=float)
+            ax.plot(xm, means, marker=marker, ms=4.5, lw=1.5, color=color,
+                    label=label + (" (mean over the other parameters)" if len(names) > 1 else ""))
+        if not numeric:
+            ax.set_xticks(range(len(values)))
+            ax.set_xticklabels([str(v) for v in values])
+        elif len(values) > 2 and min(values) > 0 and max(values) / min(values) >= 50:
+            ax.set_xscale("log")
+        lo = min(np.nanmin(100 * np.asarray(results[r], dtype=float)) for r in ys)
+        hi = max(np.nanmax(100 * np.asarray(results[r], dtype=float)) for r in ys)
+        pad = max(2.0, 0.08 * (hi - lo))
+        ax.set_ylim(max(0.0, lo - pad), min(100.0, hi + pad) + (1.5 if hi + pad > 100 else 0))
+        ax.set_xlabel(p)
+        ax.set_ylabel("accuracy (%)")
+        ax.set_title("accuracy against %s" % p)
+        if i == 0:
+            ax.legend(loc="best", fontsize=7)
+    for j in range(len(names), nrow * ncol):
+        axes.flat[j].set_visible(False)
+    fig.suptitle("Sweep %s: %d runs" % (key, n))
+    fig.tight_layout()
+    out.save_keyed(fig, "sweep", key)
+
+
+OWN = {"fig_dataset": fig_dataset, "fig_confusion": fig_confusion, "fig_sweep": fig_sweep}
+
+
+def draw_task(task):
+    """Runs one figure function (in a worker process): returns its records, notes and failure."""
+    store, figdir, fn_name, key = task
+    notes = []
+    plot.note = notes.append  # plot.py's functions report what they skip through note()
+    out = RecordingOut(figdir)
+    error = None
+    try:
+        with h5py.File(store, "r") as f:
+            fn = OWN.get(fn_name) or getattr(plot, fn_name)
+            if key is None:
+                fn(f, out)
+            else:
+                fn(f, out, key)
+    except Exception:
+        plt.close("all")
+        error = traceback.format_exc()
+    return {"fn": fn_name, "key": key, "records": out.records, "notes": notes, "error": error}
+
+
+def draw_all(store, figdir, tasks, jobs):
+    if jobs <= 1 or len(tasks) <= 1:
+        return [draw_task(t) for t in tasks]
+    # fork: the workers inherit the imported modules; no HDF5 file is open in the parent now.
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(min(jobs, len(tasks))) as pool:
+        return pool.map(draw_task, tasks, chunksize=1)
+
+
+# ----------------------------------------------------------------------------------------------
+# Reading the store
+
+
+def short_reason(r):
+    p = r.find(" (")
+    return r[:p] if p >= 0 else r
+
+
+def read_dataset(f):
+    d = {"trials": [], "subjects": {}, "discarded": [], "cycles": 0, "postures": 0}
+    if "trials" in f:
+        for t in f["trials"]:
+            g = f["trials"][t]
+            d["trials"].append({
+                "id": t, "subject": int(attr(g, "subject", 0)), "format": attr(g, "format", "?"),
+                "frames": int(attr(g, "frames", 0)), "fps": float(attr(g, "fps", 120.0)),
+                "kept": 0, "discarded": []})
+    by_id = {t["id"]: t for t in d["trials"]}
+    if "cycles/subject" in f:
+        subj = f["cycles/subject"][:]
+        trial = [text(t) for t in f["cycles/trial"][:]]
+        start, stop = f["cycles/start"][:], f["cycles/stop"][:]
+        d["cycles"] = len(subj)
+        for s, t, a, b in zip(subj, trial, start, stop):
+            r = d["subjects"].setdefault(int(s), {"trials": 0, "kept": 0, "frames": 0, "discarded": {}})
+            r["kept"] += 1
+            r["frames"] += int(b - a)
+            if t in by_id:
+                by_id[t]["kept"] += 1
+        if "cycles/discarded/trial" in f:
+            for t, a, b, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
+                                    f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
+                t, why = text(t), text(why)
+                s = by_id[t]["subject"] if t in by_id else int(t.split("_")[0])
+                d["discarded"].append((t, int(a), int(b), why))
+                r = d["subjects"].setdefault(s, {"trials": 0, "kept": 0, "frames": 0, "discarded": {}})
+                r["discarded"][short_reason(why)] = r["discarded"].get(short_reason(why), 0) + 1
+                if t in by_id:
+                    by_id[t]["discarded"].append(short_reason(why))
+    for t in d["trials"]:
+        d["subjects"].setdefault(t["subject"], {"trials": 0, "kept": 0, "frames": 0, "discarded": {}})["trials"] += 1
+    if "postures/data" in f:
+        d["postures"] = f["postures/data"].shape[0]
+        d["frame"] = attr(f["postures"], "frame", "?")
+    fps = sorted({t["fps"] for t in d["trials"]})
+    d["fps"] = fps[0] if len(fps) == 1 else None
+    return d
+
+
+def read_identify(f):
+    runs = []
+    if "identify" not in f:
+        return runs
+    for k in f["identify"]:
+        g = f["identify"][k]
+        if "confusion" not in g:
+            continue
+        r = {a: attr(g, a) for a in g.attrs}
+        r["key"] = k
+        r["accuracy"] = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
+        r["mean_class_accuracy"] = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
+        r["tests"] = g["true"].shape[0] if "true" in g else None
+        r["subjects"] = len(g["subjects"]) if "subjects" in g else None
+        runs.append(r)
+
+    def fnum(r, k, default=float("nan")):
+        try:
+            return float(r.get(k, default))
+        except (TypeError, ValueError):
+            return default
+
+    def is_default(r):
+        """The CLI's defaults: covariance pca, alpha 1, d 10, b 10, mu 0.05, D 40, cyclic, global, cycle."""
+        return (str(r.get("covariance")) == "pca" and fnum(r, "alpha") == 1.0 and fnum(r, "d", 10) == 10
+                and fnum(r, "b", 10) == 10 and fnum(r, "mu", 0.05) == 0.05 and fnum(r, "D", 40) == 40
+                and str(r.get("boundary", "cyclic")) == "cyclic" and str(r.get("pca_scope", "global")) == "global"
+                and str(r.get("holdout", "cycle")) == "cycle" and str(r.get("excluded_subjects", "55")) == "55"
+                and (str(r.get("protocol")) != "subseq" or fnum(r, "repeats", 10) == 10))
+
+    order = {"fullcycle": 0, "subseq": 1, "subseq-all": 2, "kfold": 3}
+    cov = {"pca": 0, "action": 1, "model": 2}
+    runs.sort(key=lambda r: (order.get(str(r.get("protocol")), 9), not is_default(r),
+                             cov.get(str(r.get("covariance")), 9), fnum(r, "alpha", 0), fnum(r, "mu", 0),
+                             fnum(r, "D", 0), fnum(r, "b", 0), fnum(r, "d", 0), r["key"]))
+    for r in runs:
+        r["default"] = is_default(r)
+    return runs
+
+
+# ----------------------------------------------------------------------------------------------
+# HTML
+
+
+CSS = """
+:root { --fg:#1d2327; --muted:#5d6a73; --accent:#1a5fb4; --bg:#f3f5f7; --card:#fff; --line:#dfe4e8;
+        --good:#2e7d32; --warn:#b26a00; --bad:#c62828; }
+* { box-sizing: border-box; }
+html { scroll-padding-top: 56px; }
+body { margin:0; font:15px/1.55 system-ui,-apple-system,"Segoe UI",Roboto,"Helvetica Neue",Arial,sans-serif;
+       color:var(--fg); background:var(--bg); }
+header.top { background:#14213d; color:#fff; padding:26px 0 18px; }
+header.top .wrap h1 { margin:0 0 6px; font-size:26px; font-weight:650; letter-spacing:.2px; }
+header.top .wrap p { margin:2px 0; color:#cfd8e3; font-size:14px; }
+header.top code { color:#fff; background:rgba(255,255,255,.12); }
+.wrap { max-width:1240px; margin:0 auto; padding:0 22px; }
+nav.toc { position:sticky; top:0; z-index:5; background:#fff; border-bottom:1px solid var(--line);
+          box-shadow:0 1px 3px rgba(0,0,0,.05); }
+nav.toc .wrap { display:flex; flex-wrap:wrap; gap:2px 4px; padding-top:8px; padding-bottom:8px; }
+nav.toc a { color:var(--fg); text-decoration:none; padding:3px 10px; border-radius:14px; font-size:14px; }
+nav.toc a:hover { background:#e8eef6; color:var(--accent); }
+nav.toc a .n { color:var(--muted); font-size:12px; margin-right:4px; }
+main { padding:22px 0 40px; }
+section { background:var(--card); border:1px solid var(--line); border-radius:10px; padding:18px 26px 22px;
+          margin:0 0 22px; }
+section > h2 { margin:0 0 4px; font-size:21px; }
+section > h2 .spec { font-size:13px; color:var(--muted); font-weight:normal; margin-left:8px; }
+h3 { font-size:16.5px; margin:22px 0 6px; }
+p.lead { color:#39444c; margin:6px 0 12px; max-width:980px; }
+p.note { color:var(--muted); font-size:13.5px; }
+.missing { background:#fff8e6; border:1px solid #f1d48a; border-radius:6px; padding:8px 12px; color:#6a4d00;
+           font-size:14px; margin:10px 0; }
+.failed { background:#fdecea; border:1px solid #f5b7b1; border-radius:6px; padding:8px 12px; color:#8a1c12;
+          font-size:13px; margin:10px 0; white-space:pre-wrap; font-family:ui-monospace,Menlo,Consolas,monospace; }
+code, .mono { font-family:ui-monospace,"SF Mono",Menlo,Consolas,monospace; font-size:12.5px; background:#f0f2f4;
+       padding:1px 4px; border-radius:3px; word-break:break-all; }
+figure { margin:16px 0 8px; }
+figure img { display:block; max-width:100%; height:auto; margin:0 auto; cursor:zoom-in; border-radius:4px; }
+figcaption { color:var(--muted); font-size:13px; margin-top:6px; text-align:center; }
+.stats { display:flex; flex-wrap:wrap; gap:10px; margin:12px 0 6px; }
+.stat { border:1px solid var(--line); border-radius:8px; padding:8px 14px; min-width:118px; background:#fafbfc; }
+.stat b { display:block; font-size:22px; font-weight:650; }
+.stat span { color:var(--muted); font-size:12.5px; }
+.tablewrap { overflow-x:auto; margin:8px 0; }
+.tablewrap.scroll { max-height:460px; overflow-y:auto; border:1px solid var(--line); border-radius:6px; }
+table { border-collapse:collapse; font-size:13.5px; }
+th, td { padding:4px 8px; border-bottom:1px solid var(--line); text-align:right; vertical-align:top; }
+th { background:#f5f7f9; font-weight:600; position:sticky; top:0; white-space:nowrap; }
+td .pill { white-space:nowrap; }
+td:first-child { white-space:nowrap; }
+th.l, td.l { text-align:left; }
+tr.default td { background:#f2f7ff; }
+tr.total td { font-weight:600; border-top:2px solid #c9d1d8; }
+td .barcell { display:flex; align-items:center; gap:6px; justify-content:flex-end; }
+td .bar { display:inline-block; height:9px; border-radius:2px; background:#4a86c8; }
+td .bar.mca { background:#e39a3b; }
+.grid3 { display:grid; grid-template-columns:repeat(auto-fill, minmax(340px, 1fr)); gap:4px 18px; }
+.grid3 figure { margin:8px 0; }
+.grid3 figcaption { font-size:11.5px; }
+.keyline { font-size:12px; color:var(--muted); word-break:break-all; }
+details { margin:10px 0; }
+details > summary { cursor:pointer; color:var(--accent); font-size:14px; }
+dl.params { display:grid; grid-template-columns:max-content 1fr; gap:2px 14px; font-size:13.5px; margin:8px 0; }
+dl.params dt { color:var(--muted); }
+dl.params dd { margin:0; }
+ol.howto li, ul.plain li { margin:3px 0; }
+.pill { display:inline-block; font-size:11.5px; padding:0 7px; border-radius:9px; background:#e3ecf8;
+        color:var(--accent); margin-left:6px; vertical-align:middle; }
+#zoom { display:none; position:fixed; inset:0; background:rgba(15,20,25,.86); z-index:20; overflow:auto;
+        cursor:zoom-out; padding:24px; }
+#zoom img { display:block; margin:0 auto; background:#fff; max-width:none; }
+#zoom.on { display:block; }
+footer { color:var(--muted); font-size:13px; padding:0 0 30px; }
+@media print { nav.toc { display:none; } section { break-inside:avoid-page; } body { background:#fff; } }
+"""
+
+# Runs before the page loads: records script errors; on load, checks every <img> decoded and
+# writes the result onto <body> for headless checks; clicking a figure shows it at full size.
+SCRIPT = """
+(function () {
+  var errors = [];
+  window.addEventListener('error', function (e) {
+    var t = e.target;
+    errors.push(t && t.tagName ? ('resource failed: ' + (t.getAttribute('data-name') || t.tagName)) :
+                (e.message || 'error'));
+  }, true);
+  window.addEventListener('load', function () {
+    var imgs = document.images, broken = [], n = 0;
+    for (var i = 0; i < imgs.length; i++) {
+      var im = imgs[i];
+      if (im.id === 'zoom-img') continue;
+      n++;
+      if (!im.complete || !(im.naturalWidth > 0)) broken.push(im.getAttribute('data-name') || ('#' + i));
+    }
+    var b = document.body;
+    b.setAttribute('data-images', String(n));
+    b.setAttribute('data-broken-images', String(broken.length));
+    b.setAttribute('data-broken-list', broken.join(' '));
+    b.setAttribute('data-js-errors', String(errors.length));
+    b.setAttribute('data-js-error-list', errors.join(' | '));
+    b.setAttribute('data-checked', '1');
+    if (broken.length) console.error('gaitflow report: broken images: ' + broken.join(', '));
+    var zoom = document.getElementById('zoom'), zimg = document.getElementById('zoom-img');
+    if (!zoom || !zimg) return;
+    document.addEventListener('click', function (ev) {
+      var t = ev.target;
+      if (t && t.tagName === 'IMG' && t.id !== 'zoom-img' && t.getAttribute('data-name')) {
+        zimg.src = t.src; zimg.alt = t.alt; zoom.className = 'on';
+      } else if (zoom.className === 'on' && (t === zoom || t === zimg)) {
+        zoom.className = ''; zimg.removeAttribute('src');
+      }
+    });
+    document.addEventListener('keydown', function (ev) {
+      if (ev.key === 'Escape') { zoom.className = ''; zimg.removeAttribute('src'); }
+    });
+  });
+})();
+"""
+
+
+class Page:
+    def __init__(self, out_dir, link):
+        self.out_dir = out_dir
+        self.link = link
+        self.parts = []
+        self.nfig = 0
+
+    def add(self, s):
+        self.parts.append(s)
+
+    def img(self, path, alt, caption=None, key=None):
+        self.nfig += 1
+        name = os.path.basename(path)
+        if self.link:
+            src = esc(os.path.relpath(path, self.out_dir).replace(os.sep, "/"))
+        else:
+            with open(path, "rb") as fh:
+                src = "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
+        cap = ""
+        if caption or key:
+            cap = "<figcaption>%s%s</figcaption>" % (
+                caption or "", ("<br><span class=\"keyline\">%s</span>" % esc(key)) if key else "")
+        return ('<figure id="fig-%d"><img src="%s" alt="%s" data-name="%s" loading="eager" decoding="sync">%s</figure>'
+                % (self.nfig, src, esc(alt), esc(name), cap))
+
+
+def table(head, rows, cls=None, left=1, scroll=False, row_classes=None, align=None):
+    """An HTML table; `align` ("llrr...") sets each column's alignment, else the first `left` are left."""
+    if align is None:
+        align = "l" * left + "r" * max(0, len(head) - left)
+
+    def cell(tag, i, c):
+        return '<%s class="l">%s</%s>' % (tag, c, tag) if i < len(align) and align[i] == "l" else \
+            "<%s>%s</%s>" % (tag, c, tag)
+
+    h = "".join(cell("th", i, c) for i, c in enumerate(head))
+    body = []
+    for n, r in enumerate(rows):
+        rc = (row_classes[n] if row_classes else "") or ""
+        tds = "".join(cell("td", i, c) for i, c in enumerate(r))
+        body.append('<tr%s>%s</tr>' % (' class="%s"' % rc if rc else "", tds))
+    return '<div class="tablewrap%s"><table%s><thead><tr>%s</tr></thead><tbody>%s</tbody></table></div>' % (
+        " scroll" if scroll else "", ' class="%s"' % cls if cls else "", h, "".join(body))
+
+
+def bar(x, cls=""):
+    try:
+        w = max(0.0, min(1.0, float(x))) * 56
+    except (TypeError, ValueError):
+        return "–"
+    return '<span class="barcell">%s<span class="bar %s" style="width:%.0fpx"></span></span>' % (pct(x), cls, w)
+
+
+def missing(what, command):
+    return '<div class="missing">%s Make it with <code>%s</code>.</div>' % (what, esc(command))
+
+
+def failures(results, section):
+    s = ""
+    for r in results:
+        if r["error"] and r["section"] == section:
+            s += '<div class="failed">figure %s%s failed:\n%s</div>' % (
+                esc(r["fn"]), (" (" + esc(r["key"]) + ")") if r["key"] else "", esc(r["error"]))
+    return s
+
+
+def figures_of(results, fn):
+    return [rec for r in results if r["fn"] == fn for rec in r["records"]]
+
+
+def build(f, store, out_dir, results, link):
+    page = Page(out_dir, link)
+    S = os.path.basename(store)
+    g_store = "gaitflow %%s --store %s" % S
+    sections = []  # (id, title)
+    glance = []  # (value, what) for the "at a glance" box
+
+    def section(sid, title, spec=""):
+        sections.append((sid, title))
+        page.add('<section id="%s"><h2>%s%s</h2>' % (sid, esc(title), '<span class="spec">%s</span>' % esc(spec) if spec else ""))
+
+    def end():
+        page.add("</section>")
+
+    def figs(fn, caption, alt):
+        for base, key, path in figures_of(results, fn):
+            page.add(page.img(path, alt, caption, key))
+
+    # ---- data set
+    d = read_dataset(f)
+    section("data", "Data set", "SPEC 0-3")
+    page.add('<p class="lead">CMU motion-capture walking trials are read, turned into the 15-joint body model and '
+             'the 36 direction cosines of its 12 limbs per frame (a <i>posture</i>), and cut into walking cycles: '
+             'from one maximum of the angle between the legs (left leg behind) to the next. The partial cycles '
+             'at the start and end of every trial are always discarded; any other discard points at a problem '
+             'in the recording.</p>')
+    if not d["trials"]:
+        page.add(missing("This store holds no trials.", "gaitflow ingest --store %s --trials paper" % S))
+    else:
+        subjects = sorted(d["subjects"])
+        nd = len(d["discarded"])
+        incomplete = sum(1 for t in d["discarded"] if short_reason(t[3]).startswith("incomplete cycle"))
+        glance.append(("%d / %d / %d" % (len(d["trials"]), len(subjects), d["cycles"]), "trials / subjects / cycles"))
+        page.add('<div class="stats">%s</div>' % "".join(
+            '<div class="stat"><b>%s</b><span>%s</span></div>' % (esc(v), esc(k)) for v, k in [
+                (len(d["trials"]), "trials"), (len(subjects), "subjects"), (d["cycles"], "cycles kept"),
+                (nd, "cycles discarded"), (format(d["postures"], ","), "postures"),
+                ("%.0f fps" % d["fps"] if d["fps"] else "mixed", "frame rate"),
+                (d.get("frame", "?"), "posture frame")]))
+        figs("fig_dataset", "Kept cycles (green) and discarded ones by reason, per subject.", "cycles per subject")
+        page.add(failures(results, "data"))
+        rows, tot = [], {"trials": 0, "kept": 0, "frames": 0, "discarded": {}}
+        fps = d["fps"] or 120.0
+        for s in subjects:
+            r = d["subjects"][s]
+            why = "; ".join("%d %s" % (n, k) for k, n in sorted(r["discarded"].items())) or "–"
+            ml = r["frames"] / r["kept"] if r["kept"] else 0
+            rows.append(["S%02d" % s, r["trials"], r["kept"], format(r["frames"], ","),
+                         "%.1f (%.2f s)" % (ml, ml / fps) if r["kept"] else "–", esc(why)])
+            tot["trials"] += r["trials"]
+            tot["kept"] += r["kept"]
+            tot["frames"] += r["frames"]
+            for k, n in r["discarded"].items():
+                tot["discarded"][k] = tot["discarded"].get(k, 0) + n
+        ml = tot["frames"] / tot["kept"] if tot["kept"] else 0
+        rows.append(["all", tot["trials"], tot["kept"], format(tot["frames"], ","), "%.1f (%.2f s)" % (ml, ml / fps),
+                     esc("; ".join("%d %s" % (n, k) for k, n in sorted(tot["discarded"].items())) or "–")])
+        page.add("<h3>Cycles per subject</h3>")
+        page.add(table(["subject", "trials", "cycles kept", "postures", "mean cycle length (frames)", "discarded (why)"],
+                       rows, row_classes=[""] * (len(rows) - 1) + ["total"], align="lrrrrl"))
+        if nd > incomplete:
+            page.add('<p class="note"><b>%d</b> cycle(s) were discarded for a reason other than being incomplete at '
+                     'a trial\'s ends; see the list below.</p>' % (nd - incomplete))
+        else:
+            page.add('<p class="note">Every discarded cycle is an incomplete one at the start or end of its trial '
+                     '(expected: a recording starts and stops mid-stride).</p>')
+        trows = [[esc(t["id"]), "S%02d" % t["subject"], esc(t["format"]), t["frames"], "%.2f" % (t["frames"] / t["fps"]),
+                  t["kept"], esc(", ".join(t["discarded"]) or "–")] for t in d["trials"]]
+        page.add("<details><summary>Every trial (%d)</summary>%s</details>" % (len(trows), table(
+            ["trial", "subject", "format", "frames", "seconds", "cycles kept", "discarded"], trows, scroll=True,
+            align="lllrrrl")))
+        drows = [[esc(t), a, b, b - a, esc(why)] for t, a, b, why in d["discarded"]]
+        page.add("<details><summary>Every discarded cycle (%d)</summary>%s</details>" % (len(drows), table(
+            ["trial", "first frame", "stop frame", "frames", "reason"], drows, scroll=True, align="lrrrl")))
+    end()
+
+    # ---- PCA
+    section("pca", "PCA space Ω", "SPEC 4")
+    page.add('<p class="lead">One principal-component analysis over every posture of the training cycles gives the '
+             'space Ω shared by all models. A posture ψ (36 cosines) is represented by its first <i>b</i> scores '
+             'ψ̃ = [e<sub>1</sub>..e<sub>b</sub>]<sup>T</sup>(ψ − ψ̄). The curve shows how much of the postures\' '
+             'variance the first <i>b</i> components keep; the dashed line marks the <i>b</i> used.</p>')
+    if "pca/explained_variance_ratio" in f:
+        figs("fig_pca_variance", "Explained variance per component and cumulative.", "PCA explained variance")
+        r = np.cumsum(np.asarray(f["pca/explained_variance_ratio"][:], dtype=float))
+        k = min(12, len(r))
+        b_used = [int(attr(f["sync"][x], "b", 0)) for x in f["sync"]] if "sync" in f else []
+        if b_used and 1 <= b_used[0] <= len(r):
+            glance.append(("%.1f%%" % (100 * r[b_used[0] - 1]), "posture variance kept by b = %d PCA dims" % b_used[0]))
+        page.add(table(["b"] + [str(i + 1) for i in range(k)],
+                       [["cumulative explained variance"] + ["%.1f%%" % (100 * r[i]) for i in range(k)]]))
+    else:
+        page.add(missing("This store has no PCA space yet.", g_store % "sync"))
+    page.add(failures(results, "pca"))
+    end()
+
+    # ---- Sync
+    section("sync", "Synchronisation", "SPEC 5-7")
+    page.add('<p class="lead">Each cycle\'s PCA scores are resampled by cubic splines to <i>F</i> frames, so all '
+             'cycles share one normalised time axis p/F. Cycles still differ in timing within the stride; the '
+             'DSI dynamic-programming matcher finds, for every ordered pair of cycles, the disparity path '
+             '(a time shift per frame, |d| ≤ D, penalty μ per change) that best aligns one onto the other. The '
+             '<b>median</b> cycle, the one closest to all others, becomes the time pattern, and every cycle is '
+             'synchronised to it. Left column: before; right column: after — the curves collapse onto the '
+             'pattern (black).</p>')
+    if "sync" in f and len(f["sync"]):
+        rows = []
+        labels = plot.cycle_labels(f)
+        for k in f["sync"]:
+            g = f["sync"][k]
+            scope = attr(g, "scope", "?")
+            if scope == "all" and "median" in g:
+                n = g["cycles"].shape[0] if "cycles" in g else "?"
+                m = int(g["median"][()])
+                row = int(g["cycles"][m]) if "cycles" in g else m
+                med = "%s cycle %d" % (labels[row][0], labels[row][2]) if labels else "row %d" % row
+                if not any(w == "median (time pattern) cycle" for _, w in glance):
+                    glance.append((med, "median (time pattern) cycle"))
+            else:
+                subs = [s for s in g if isinstance(g[s], h5py.Group)]
+                n = sum(g[s]["cycles"].shape[0] for s in subs if "cycles" in g[s])
+                med = "%d subject sets, one median each" % len(subs)
+            rows.append(['<span class="mono">%s</span>' % esc(k), esc(scope), num(attr(g, "b", "?")), num(attr(g, "mu", "?")),
+                         num(attr(g, "D", "?")), num(attr(g, "F", "?")), esc(attr(g, "boundary", "?")), n, esc(med)])
+        page.add(table(["/sync/&lt;key&gt;", "scope", "b", "μ", "D", "F", "boundary", "cycles", "median (pattern)"], rows,
+                       align="llrrrrlrl"))
+        figs("fig_sync_before_after", "The first PCA dimensions of every cycle over the normalised gait cycle, "
+             "before and after synchronisation to the median (black); colour = subject.", "synchronisation before and after")
+        figs("fig_distance_matrix", "Synchronisation distance D(n,m) of every ordered pair, grouped by subject: "
+             "dark blocks on the diagonal mean a subject's cycles are closer to each other than to others'.",
+             "DSI distance matrix")
+        if not figures_of(results, "fig_sync_before_after"):
+            page.add(missing("No synchronisation of scope <i>all</i> (the before/after figure needs one).",
+                             g_store % "sync" + " --scope all"))
+    else:
+        page.add(missing("This store has no synchronised sets.", g_store % "sync" + " --scope all"))
+    page.add(failures(results, "sync"))
+    end()
+
+    # ---- Model
+    section("model", "Action model", "SPEC 8")
+    page.add('<p class="lead">From the synchronised cycles the action model Γ keeps, at every phase t of the cycle, '
+             'the mean performance Ψ̄<sub>t</sub>, the standard deviation σ<sub>t</sub> of each PCA dimension '
+             '(shaded: ±1σ and ±3σ; a walk outside ±3σ is unusual) and the unit direction of motion '
+             'v̄<sub>t</sub> over the last <i>d</i> postures. The 3-D view follows the mean through the first three '
+             'dimensions with the direction vectors as arrows; the stick figures are the mean postures at six '
+             'phases, reconstructed from Ω. A model is learnt for the whole action and one per subject.</p>')
+    if "models" in f and len(f["models"]):
+        rows = []
+        for k in f["models"]:
+            g = f["models"][k]
+            subs = list(g)
+            nc = [int(attr(g[s], "n_cycles", 0)) for s in subs]
+            rows.append(['<span class="mono">%s</span>' % esc(k), esc(attr(g, "sync", "?")), num(attr(g, "d", "?")),
+                         esc(attr(g, "ends", "?")), ", ".join(esc(s) for s in subs) if len(subs) <= 3 else "%d subjects" % len(subs),
+                         sum(nc)])
+        page.add(table(["/models/&lt;key&gt;", "sync", "d", "ends", "models", "cycles"], rows, align="llrllr"))
+        figs("fig_model_mean_sigma", "Mean performance Ψ̄<sub>t</sub> with ±1σ and ±3σ bands per PCA dimension.",
+             "action model mean and sigma")
+        figs("fig_model_3d", "The mean performance in PC1-3 with the direction vectors v̄<sub>t</sub>, and the "
+             "postures at six phases as stick figures.", "action model in 3D with stick figures")
+        figs("fig_subject_models", "Each subject's own mean performance against the action model.", "subject models")
+        if not figures_of(results, "fig_model_mean_sigma"):
+            page.add(missing("No whole-action model (scope all).", g_store % "train" + " --scope all"))
+    else:
+        page.add(missing("This store has no models.", g_store % "train" + " --scope all"))
+    page.add(failures(results, "model"))
+    end()
+
+    # ---- Analysis
+    section("analysis", "Gait analysis", "SPEC 9")
+    page.add('<p class="lead">With every performance on the model\'s time pattern, walks can be compared phase by '
+             'phase: the world-frame direction cosines of chosen limbs (x, y = up, z), the angle between '
+             'corresponding limbs of two performances, and how far a performance is from the model in units of '
+             'σ<sub>t</sub> (about √b for a typical cycle).</p>')
+    if "analysis" in f and len(f["analysis"]):
+        for k in f["analysis"]:
+            g = f["analysis"][k]
+            if "angles" not in g or "pairs" not in g:
+                continue
+            ang = g["angles"][:]
+            pairs = g["pairs"][:]
+            P = g["cosines"].shape[0] if "cosines" in g else int(pairs.max() + 1)
+            perfs = plot.perf_labels(g, f, P)
+            limbs = plot.limb_names(g, ang.shape[1])
+            rows = []
+            for q in range(ang.shape[0]):
+                for li in range(ang.shape[1]):
+                    a = ang[q, li]
+                    F = len(a)
+                    rows.append([esc(limbs[li].replace("_", " ")), esc("%s vs %s" % (perfs[pairs[q][0]], perfs[pairs[q][1]])),
+                                 "%.1f" % a.max(), "%.2f" % (int(np.argmax(a)) / F), "%.1f" % a.mean()])
+            dev = ""
+            if "deviation_norm" in g:
+                dn = g["deviation_norm"][:]
+                dev = " Mean deviation from the action model: " + ", ".join(
+                    "%s %.2f σ" % (esc(perfs[i]), dn[i].mean() / np.sqrt(g["deviation"].shape[2] if "deviation" in g else 1))
+                    for i in range(dn.shape[0])) + " (per dimension)."
+            page.add('<h3>%s</h3><p class="note">model <code>%s</code>.%s</p>' % (
+                esc(", ".join(perfs)), esc(attr(g, "model", "?")), dev))
+            page.add("<details><summary>Angle between corresponding limbs, per pair (%d rows)</summary>%s</details>" % (
+                len(rows), table(["limb", "pair", "max (deg)", "at phase p/F", "mean (deg)"], rows, left=2)))
+        figs("fig_analysis_cosines", "Direction cosines of each analysed limb (rows) and axis (columns) over the "
+             "synchronised cycle, one colour per performance.", "analysis direction cosines")
+        figs("fig_analysis_angles", "Angle between corresponding limbs for each pair of performances, and each "
+             "performance's deviation from the action model.", "analysis angles and deviation")
+    else:
+        page.add(missing("This store has no gait analysis.",
+                         g_store % "analyze" + " --cycles 02_01:0,05_01:0,07_02:0"))
+    page.add(failures(results, "analysis"))
+    end()
+
+    # ---- Identification
+    runs = read_identify(f)
+    members = sweep_members(f)
+    run_by_key = {r["key"]: r for r in runs}
+    section("identify", "Gait identification", "SPEC 10")
+    page.add('<p class="lead">Who is walking? Every test cycle (or window of <i>d</i> postures) is scored against '
+             'every subject\'s model by log S = −D<sub>M</sub> + α·log((v̄<sub>a</sub>·v̄<sub>b</sub>+1)/2): a '
+             'Mahalanobis distance in Ω (covariance <i>pca</i>: the PCA eigenvalues; <i>model</i>/<i>action</i>: '
+             'σ<sub>t</sub>² of a model) plus α times a direction-agreement term. The best score names the '
+             'subject. The tested cycle is always removed from its subject\'s model (leave-one-out). '
+             '<b>fullcycle</b>: each whole cycle once; <b>subseq</b>: R repetitions of one random test cycle per '
+             'subject, every window scored; <b>subseq-all</b>: every cycle\'s windows; <b>kfold</b>: K folds of cycles, each tested against models '
+             'learnt without it. A confusion matrix row is a '
+             'true subject, in percent of its tests; the diagonal is the per-subject accuracy. Subjects with few '
+             'cycles (n) have little to learn from once one is left out.</p>')
+    if not runs:
+        page.add(missing("This store has no identification results.", g_store % "identify" + " --protocol fullcycle"))
+    else:
+        heat = {key: path for _, key, path in figures_of(results, "fig_confusion")}
+        for r in runs:
+            if r["default"]:
+                glance.append((pct(r["accuracy"]), "identified correctly, %s (default parameters; mean per subject %s)"
+                               % (r.get("protocol", "?"), pct(r["mean_class_accuracy"]))))
+        rows, rcls = [], []
+        for i, r in enumerate(runs):
+            r["anchor"] = "id-%d" % i
+            rows.append(['<a href="#%s">%s</a>%s' % (r["anchor"], esc(r.get("protocol", "?")),
+                                                     '<span class="pill">default</span>' if r["default"] else ""),
+                         esc(r.get("covariance", "?")), num(r.get("alpha", "?")), num(r.get("d", "?")),
+                         esc(r.get("pca_scope", "?")), esc(r.get("holdout", "?")),
+                         num(r.get("folds", "?")) if r.get("protocol") == "kfold" else num(r.get("repeats", "?")),
+                         num(r.get("b", "?")), num(r.get("mu", "?")), num(r.get("D", "?")),
+                         r["subjects"] if r["subjects"] is not None else "?",
+                         format(r["tests"], ",") if r["tests"] is not None else "?",
+                         bar(r["accuracy"]), bar(r["mean_class_accuracy"], "mca"),
+                         "%.2f" % float(r["seconds"]) if r.get("seconds") is not None else "–"])
+            rcls.append("default" if r["default"] else "")
+        page.add("<h3>All runs</h3>")
+        page.add(table(["protocol", "covariance", "α", "d", "PCA scope", "holdout", "R / K", "b", "μ", "D", "subjects",
+                        "tests", "accuracy", "per subject", "seconds"], rows, row_classes=rcls,
+                       align="llrrllrrrrrrrrr", scroll=len(rows) > 30))
+        page.add('<p class="note">Highlighted: the default parameters (covariance pca, α = 1, d = 10, b = 10, '
+                 'μ = 0.05, D = 40, global PCA, the tested cycle held out). <i>accuracy</i> counts every test; <i>per subject</i> averages the diagonal, '
+                 'so subjects with many cycles do not dominate it. Runs excluded subjects %s.</p>'
+                 % esc(", ".join(sorted({str(r.get("excluded_subjects", "")) or "none" for r in runs}))))
+        page.add("<h3>Confusion matrices</h3>")
+        in_sweeps = {key for keys in members.values() for key in keys}
+        moved = [r for r in runs if r["key"] in in_sweeps and not r["default"]]
+        if moved:
+            page.add('<p class="note">%d run(s) made by sweeps have their heatmaps with their sweep, under '
+                     '<a href="#sweeps">Parameter sweeps</a>.</p>' % len(moved))
+        current = None
+        for r in runs:
+            if r in moved:
+                continue
+            proto = str(r.get("protocol", "?"))
+            if proto != current:
+                if current is not None:
+                    page.add("</div>")
+                page.add('<h3 class="proto">%s</h3><div class="grid3">' % esc(proto))
+                current = proto
+            page.add('<div id="%s">' % r["anchor"])
+            if r["key"] in heat:
+                page.add(page.img(heat[r["key"]], "confusion matrix " + r["key"], None, r["key"]))
+            else:
+                page.add('<div class="missing">No heatmap for %s.</div>' % esc(r["key"]))
+            page.add("</div>")
+        if current is not None:
+            page.add("</div>")
+    page.add(failures(results, "identify"))
+    end()
+
+    # ---- Sweeps
+    section("sweeps", "Parameter sweeps")
+    page.add('<p class="lead">A sweep runs the identification over a grid of parameters (μ, D, b, F, α, d, ...) and '
+             'stores one row per run. The plots show accuracy against each swept parameter: the faint dots are the '
+             'single runs, the line the mean over the other parameters\' values.</p>')
+    keys = list(f["sweeps"]) if "sweeps" in f else []
+    if not keys:
+        page.add(missing("This store has no sweeps.", g_store % "sweep"))
+    sweep_figs = {key: path for _, key, path in figures_of(results, "fig_sweep")}
+    heat = {key: path for _, key, path in figures_of(results, "fig_confusion")}
+    shown = {"protocol", "grid", "points", "best_point", "description"}
+    for k in keys:
+        g = f["sweeps"][k]
+        if not isinstance(g, h5py.Group):
+            continue
+        n, params, res = sweep_columns(g)
+        sw = swept(params, str(attr(g, "columns", "")).split(","))
+        fixed = {p: v[0] for p, v in params.items() if p not in sw and len(v)}
+        page.add('<h3>%s</h3>' % esc(k))
+        meta = [(a, attr(g, a)) for a in ("protocol", "grid", "points", "best_point") if a in g.attrs]
+        if fixed:
+            meta.append(("fixed parameters", ", ".join("%s = %s" % (p, num(v)) for p, v in fixed.items())))
+        if meta:
+            page.add('<dl class="params">%s</dl>' % "".join("<dt>%s</dt><dd>%s</dd>" % (esc(a), esc(num(v))) for a, v in meta))
+        rest = [(a, attr(g, a)) for a in g.attrs if a not in shown]
+        if rest or "description" in g.attrs:
+            page.add('<details><summary>All attributes of /sweeps/%s</summary><dl class="params">%s</dl></details>' % (
+                esc(k), "".join("<dt>%s</dt><dd>%s</dd>" % (esc(a), esc(num(v)))
+                                for a, v in [("description", attr(g, "description"))] * ("description" in g.attrs) + rest)))
+        if k in sweep_figs:
+            page.add(page.img(sweep_figs[k], "sweep " + k, "Accuracy against each swept parameter (%d runs)." % n, k))
+        cols = list(sw) + [c for c in RESULT_COLUMNS if c in res]
+        best = -1
+        if "accuracy" in res and n:
+            acc = np.asarray(res["accuracy"], dtype=float)
+            best = int(attr(g, "best_point", -1)) if 0 <= int(attr(g, "best_point", -1)) < n else int(np.nanargmax(acc))
+        keys_of = [text(x) for x in res["identify_key"]] if "identify_key" in res else []
+        rows, rc = [], []
+        for i in range(n):
+            row = []
+            for c in cols:
+                v = (sw.get(c) if c in sw else res[c])[i]
+                row.append(pct(v) if c in ("accuracy", "mean_class_accuracy") else
+                           ("%.2f" % float(v) if c == "seconds" else esc(num(v))))
+            if keys_of:
+                r = run_by_key.get(keys_of[i])
+                row.append('<a href="#%s">heatmap</a>' % r["anchor"] if r and "anchor" in r else "–")
+            rows.append(row)
+            rc.append("default" if i == best else "")
+        heads = {"accuracy": "accuracy", "mean_class_accuracy": "mean per-subject", "seconds": "seconds",
+                 "tests": "tests"}
+        align = "".join("l" if c in sw and sw[c].dtype == object else "r" for c in cols) + ("l" if keys_of else "")
+        if n:
+            if best >= 0:
+                glance.append((pct(res["accuracy"][best]), "best accuracy of sweep %s (%s)" % (
+                    k, ", ".join("%s = %s" % (c, num(sw[c][best])) for c in sw))))
+            page.add(table([esc(heads.get(c, c)) for c in cols] + (["run"] if keys_of else []), rows,
+                           scroll=n > 16, row_classes=rc, align=align))
+            if best >= 0:
+                page.add('<p class="note">Highlighted: the most accurate run.</p>')
+        else:
+            page.add('<div class="missing">/sweeps/%s holds no rows.</div>' % esc(k))
+        mine = [run_by_key[x] for x in dict.fromkeys(keys_of) if x in run_by_key and not run_by_key[x]["default"]]
+        if mine:
+            page.add('<details><summary>Confusion matrices of this sweep\'s %d runs</summary><div class="grid3">' % len(mine))
+            for r in mine:
+                page.add('<div id="%s">%s</div>' % (r["anchor"], page.img(heat[r["key"]], "confusion matrix " + r["key"],
+                                                                          None, r["key"]) if r["key"] in heat else ""))
+            page.add("</div></details>")
+    page.add(failures(results, "sweeps"))
+    end()
+
+    # ---- other figures (plot.py functions this report does not know yet)
+    other = [r for r in results if r["section"] == "other" and (r["records"] or r["error"])]
+    if other:
+        section("other", "Other figures")
+        for r in other:
+            for base, key, path in r["records"]:
+                page.add(page.img(path, base, esc(base), key))
+        page.add(failures(results, "other"))
+        end()
+
+    # ---- about
+    section("about", "About this store")
+    root = {a: attr(f, a) for a in f.attrs}
+    groups = []
+    for gname in ("trials", "cycles", "postures", "pca", "sync", "models", "analysis", "identify", "sweeps"):
+        if gname in f:
+            members = list(f[gname]) if isinstance(f[gname], h5py.Group) else []
+            groups.append("<li><code>/%s</code> — %d member(s)%s</li>" % (
+                gname, len(members), (": " + ", ".join("<code>%s</code>" % esc(m) for m in members[:6]) +
+                                      (" …" if len(members) > 6 else "")) if gname not in ("trials",) else ""))
+    page.add('<dl class="params">%s</dl>' % "".join("<dt>%s</dt><dd>%s</dd>" % (esc(k), esc(num(v))) for k, v in sorted(root.items())))
+    page.add('<ul class="plain">%s</ul>' % "".join(groups))
+    page.add('<p class="note">Every group, dataset, shape, unit and attribute of the store is described in '
+             '<code>docs/store.md</code>; <code>examples/read_store.py</code> reads the results with h5py. '
+             'Remake this page with <code>gaitflow report --store %s --out DIR</code>; the figures are also in '
+             '<code>DIR/figures/</code>.</p>' % esc(S))
+    end()
+
+    intro = ('<section id="glance"><h2>At a glance</h2><p class="lead">How this page reads: walking trials become '
+             'postures and cycles (1), postures are compressed to a few PCA dimensions (2), all cycles are aligned '
+             'in time to a median cycle (3), and the aligned cycles give a statistical model of walking: mean, '
+             'spread and direction at every phase (4). The model serves two uses: comparing two people\'s walks '
+             'phase by phase (5) and naming who walks (6), whose accuracy depends on the parameters (7).</p>'
+             '<div class="stats">%s</div></section>' % "".join(
+                 '<div class="stat"><b>%s</b><span>%s</span></div>' % (esc(v), esc(w)) for v, w in glance))
+    page.parts.insert(0, intro)
+    toc = "".join('<a href="#%s"><span class="n">%d</span>%s</a>' % (sid, i + 1, esc(t)) for i, (sid, t) in enumerate(sections))
+    return page, toc, root
+
+
+def render(store, out_dir, results, link):
+    with h5py.File(store, "r") as f:
+        page, toc, root = build(f, store, out_dir, results, link)
+    now = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
+    producer = root.get("producer", "?")
+    csp = ("default-src 'none'; img-src data:%s; style-src 'unsafe-inline'; script-src 'unsafe-inline'"
+           % (" 'self' file:" if link else ""))
+    head = ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+            '<meta http-equiv="Content-Security-Policy" content="%s">'
+            '<meta name="viewport" content="width=device-width, initial-scale=1">'
+            '<title>gaitflow report: %s</title><style>%s</style><script>%s</script></head>'
+            % (csp, esc(os.path.basename(store)), CSS, SCRIPT))
+    top = ('<body data-report="gaitflow"><header class="top"><div class="wrap"><h1>gaitflow report</h1>'
+           '<p>Gait analysis and identification from 3D motion capture: an action-specific model of walking '
+           '(Rius, Gonzàlez, Mozerov, Roca, <i>Automatic Learning of 3D Pose Variability in Walking Performances '
+           'for Gait Analysis</i>), on CMU walking trials.</p>'
+           '<p>Store <code>%s</code> · produced by %s · page made %s · click a figure to see it at full size</p>'
+           '</div></header><nav class="toc"><div class="wrap">%s</div></nav><main><div class="wrap">'
+           % (esc(os.path.abspath(store)), esc(producer), esc(now), toc))
+    tail = ('</div></main><footer><div class="wrap">gaitflow report · %d figures · no network resources</div></footer>'
+            '<div id="zoom" title="click or Esc to close"><img id="zoom-img" alt=""></div></body></html>\n'
+            % page.nfig)
+    return head + top + "".join(page.parts) + tail
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Write a self-contained HTML report of a gaitflow store.")
+    ap.add_argument("--store", required=True, help="HDF5 store written by gaitflow")
+    ap.add_argument("--out", required=True, help="output directory (report.html, figures/)")
+    ap.add_argument("--link", action="store_true", help="refer to figures/*.png instead of embedding them")
+    ap.add_argument("--jobs", type=int, default=min(8, os.cpu_count() or 1), help="figure-drawing processes")
+    ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    args = ap.parse_args(argv)
+    if not os.path.isfile(args.store):
+        print("report: %s: no such store" % args.store, file=sys.stderr)
+        return 2
+    try:
+        with h5py.File(args.store, "r") as f:
+            if text(attr(f, "schema", "")) != "gaitflow":
+                print("report: %s: not a gaitflow store (no schema = \"gaitflow\")" % args.store, file=sys.stderr)
+                return 2
+            ids = [k for k in f["identify"] if "confusion" in f["identify"][k]] if "identify" in f else []
+            sweeps = list(f["sweeps"]) if "sweeps" in f else []
+    except OSError as e:
+        print("report: %s: cannot read the store as HDF5 (%s)" % (args.store, e), file=sys.stderr)
+        return 2
+    figdir = os.path.join(args.out, "figures")
+    try:
+        os.makedirs(figdir, exist_ok=True)
+    except OSError as e:
+        print("report: cannot create %s: %s" % (figdir, e), file=sys.stderr)
+        return 2
+    store = os.path.abspath(args.store)
+    tasks = [(store, figdir, "fig_dataset", None)]
+    tasks += [(store, figdir, fn.__name__, None) for fn in plot.FIGURES]
+    tasks += [(store, figdir, "fig_confusion", k) for k in ids]
+    tasks += [(store, figdir, "fig_sweep", k) for k in sweeps]
+    section = dict(PLOT_SECTION, fig_dataset="data", fig_confusion="identify", fig_sweep="sweeps")
+    results = draw_all(store, figdir, tasks, args.jobs)
+    for r in results:
+        r["section"] = section.get(r["fn"], "other")
+    doc = render(store, args.out, results, args.link)
+    path = os.path.join(args.out, "report.html")
+    tmp = path + ".tmp.%d" % os.getpid()
+    with open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(doc)
+    os.replace(tmp, path)
+    failed = [r for r in results if r["error"]]
+    for r in failed:
+        print("report: figure %s%s failed:\n%s" % (r["fn"], " (%s)" % r["key"] if r["key"] else "", r["error"]),
+              file=sys.stderr)
+    if not args.quiet:
+        for r in results:
+            for n in r["notes"]:
+                print("report: " + n)
+        print(path)
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

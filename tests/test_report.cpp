@@ -1,0 +1,339 @@
+// `gaitflow report` end to end: a store with every kind of result (ingest, models, analysis, two
+// identification runs, a sweep group written here) becomes one self-contained HTML page that
+// headless Chromium renders with every figure decoded and no console output. A deliberately
+// broken copy of the page proves the check sees broken images and script errors. A store with
+// only ingested data still gives a page (sections say what is missing); a missing or non-HDF5
+// store fails. Every subcommand's --help carries an example.
+#include <algorithm>
+#include <fstream>
+#include <iterator>
+#include <regex>
+#include <set>
+#include <sstream>
+#include <vector>
+
+#include "engine/store.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+namespace fs = std::filesystem;
+
+namespace {
+
+std::string read_text(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+bool report_python_available() {
+  return std::system("/usr/bin/python3 -c 'import matplotlib, h5py, numpy' >/dev/null 2>&1") == 0;
+}
+
+bool chromium_available() { return std::system("command -v chromium >/dev/null 2>&1") == 0; }
+
+#define GAITFLOW_REQUIRE_REPORT_TOOLS()                                                              \
+  do {                                                                                               \
+    if (!report_python_available()) {                                                                \
+      if (std::getenv("CI")) FAIL("/usr/bin/python3 lacks matplotlib/h5py/numpy; CI is set");        \
+      WARN("/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy not found: "       \
+           "report test not run");                                                                   \
+      return;                                                                                        \
+    }                                                                                                \
+    if (!chromium_available()) {                                                                     \
+      if (std::getenv("CI")) FAIL("chromium not found (apt-get install chromium); CI is set");       \
+      WARN("chromium not found (apt-get install chromium): report rendering test not run");         \
+      return;                                                                                        \
+    }                                                                                                \
+  } while (0)
+
+/// Headless Chromium on a local page: `extra` is --dump-dom or --screenshot=...; a fresh profile
+/// per run; stdout (the DOM) and stderr (the log, console messages included) are returned.
+struct Rendered {
+  int rc = -1;
+  std::string dom, log;
+};
+
+Rendered chromium(const test::TempDir& dir, const fs::path& page, const std::string& extra, const std::string& tag) {
+  const std::string profile = dir / ("chromium-profile-" + tag);
+  fs::create_directories(profile);
+  const std::string out = dir / (tag + ".stdout"), err = dir / (tag + ".stderr");
+  const std::string cmd =
+      "timeout 120 chromium --headless --no-sandbox --disable-gpu --no-first-run --disable-background-networking "
+      "--disable-component-update --disable-sync --hide-scrollbars --user-data-dir='" + profile +
+      "' --enable-logging=stderr --v=0 " + extra + " 'file://" + fs::absolute(page).string() + "' >'" + out +
+      "' 2>'" + err + "'";
+  Rendered r;
+  const int rc = std::system(cmd.c_str());
+  r.rc = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  r.dom = read_text(out);
+  r.log = read_text(err);
+  return r;
+}
+
+/// Attribute `name` of the <body> element of a dumped DOM ("" when absent).
+std::string body_attr(const std::string& dom, const std::string& name) {
+  std::smatch body;
+  if (!std::regex_search(dom, body, std::regex("<body[^>]*>"))) return "";
+  const std::string tag = body.str();
+  std::smatch m;
+  if (!std::regex_search(tag, m, std::regex(" " + name + "=\"([^\"]*)\""))) return "";
+  return m[1].str();
+}
+
+/// Console messages (any level: Chromium logs them all as INFO:CONSOLE) from the log.
+std::vector<std::string> console_lines(const std::string& log) {
+  std::vector<std::string> out;
+  std::istringstream in(log);
+  for (std::string line; std::getline(in, line);)
+    if (line.find(":CONSOLE") != std::string::npos) out.push_back(line);
+  return out;
+}
+
+std::size_t count(const std::string& s, const std::string& what) {
+  std::size_t n = 0;
+  for (std::size_t p = s.find(what); p != std::string::npos; p = s.find(what, p + what.size())) ++n;
+  return n;
+}
+
+std::set<std::string> pngs_in(const fs::path& dir) {
+  std::set<std::string> out;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().extension() == ".png") out.insert(e.path().filename().string());
+  return out;
+}
+
+/// Width and height from a PNG's IHDR chunk.
+std::pair<std::uint32_t, std::uint32_t> png_size(const std::string& bytes) {
+  auto be32 = [&](std::size_t at) {
+    return (static_cast<std::uint32_t>(static_cast<unsigned char>(bytes[at])) << 24) |
+           (static_cast<std::uint32_t>(static_cast<unsigned char>(bytes[at + 1])) << 16) |
+           (static_cast<std::uint32_t>(static_cast<unsigned char>(bytes[at + 2])) << 8) |
+           static_cast<std::uint32_t>(static_cast<unsigned char>(bytes[at + 3]));
+  };
+  if (bytes.size() < 24 || bytes.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) != 0) return {0, 0};
+  return {be32(16), be32(20)};
+}
+
+/// A /sweeps/<key> group as the sweep command writes it: equal-length datasets, one per
+/// parameter, plus accuracy, mean_class_accuracy and seconds.
+void write_test_sweep(const std::string& store) {
+  // Every row names an /identify run; here all the one fullcycle run the test made.
+  std::string fullcycle;
+  for (const auto& k : Store::open_read(store).list("/identify"))
+    if (k.rfind("fullcycle_", 0) == 0) fullcycle = k;
+  StoreWriter w(store, "gaitflow test");
+  const std::string g = "/sweeps/test_mu_D";
+  w.write(g + "/mu", std::vector<double>{0.0, 0.0, 0.05, 0.05, 0.2, 0.2});
+  w.write(g + "/D", std::vector<std::int64_t>{20, 40, 20, 40, 20, 40});
+  w.write(g + "/b", std::vector<std::int64_t>(6, 10));
+  w.write(g + "/accuracy", std::vector<double>{0.95, 0.97, 0.96, 0.98, 0.93, 0.94});
+  w.write(g + "/mean_class_accuracy", std::vector<double>{0.85, 0.88, 0.87, 0.91, 0.80, 0.82});
+  w.write(g + "/seconds", std::vector<double>{0.2, 0.3, 0.2, 0.3, 0.2, 0.3});
+  w.write(g + "/covariance", std::vector<std::string>(6, "pca"));
+  w.write(g + "/tests", std::vector<std::int64_t>(6, 122));
+  w.write(g + "/identify_key", std::vector<std::string>(6, fullcycle));
+  w.set_attr(g, "protocol", "fullcycle");
+  w.set_attr(g, "columns", "mu,D,b,covariance,accuracy,mean_class_accuracy,seconds,tests,identify_key");
+  w.commit();
+}
+
+void check_self_contained(const std::string& html) {
+  // Nothing the page loads may come from the network (links in text would be fine, but there are none).
+  CHECK_FALSE(std::regex_search(html, std::regex(R"((src|href)\s*=\s*["']?\s*(https?:)?//)", std::regex::icase)));
+  CHECK(html.find("Content-Security-Policy") != std::string::npos);
+  CHECK(html.find("<link") == std::string::npos);
+}
+
+}  // namespace
+
+TEST_CASE("report: one self-contained page that Chromium renders with every figure", "[report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_REPORT_TOOLS();
+  test::TempDir dir;
+  const std::string store = dir / "paper.h5";
+  const std::string log = dir / "log.txt";
+  const std::string s = " --store '" + store + "'";
+  REQUIRE(test::run_cli("ingest" + s + " --data '" + test::data_dir() + "'", log) == 0);
+  REQUIRE(test::run_cli("train" + s, log) == 0);
+  REQUIRE(test::run_cli("train" + s + " --scope subject", log) == 0);
+  REQUIRE(test::run_cli("analyze" + s + " --cycles 02_01:0,05_01:0,07_02:0", log) == 0);
+  REQUIRE(test::run_cli("identify" + s + " --protocol fullcycle", log) == 0);
+  REQUIRE(test::run_cli("identify" + s + " --protocol subseq --repeats 2", log) == 0);
+  write_test_sweep(store);
+
+  const fs::path out = dir.path / "report";
+  const int rc = test::run_cli("report" + s + " --out '" + out.string() + "'", log);
+  INFO(read_text(log));
+  REQUIRE(rc == 0);
+  const fs::path page = out / "report.html";
+  REQUIRE(fs::exists(page));
+  const std::string html = read_text(page);
+  check_self_contained(html);
+  for (const char* id : {"glance", "data", "pca", "sync", "model", "analysis", "identify", "sweeps", "about"})
+    CHECK(html.find(std::string("<section id=\"") + id + "\"") != std::string::npos);
+  CHECK(html.find("class=\"missing\"") == std::string::npos);  // this store has everything
+  CHECK(html.find("class=\"failed\"") == std::string::npos);
+  CHECK(html.find(">heatmap</a>") != std::string::npos);  // sweep rows link to their run's heatmap
+
+  // Every figure drawn is on the page, embedded.
+  const auto figures = pngs_in(out / "figures");
+  for (const char* f : {"dataset_cycles.png", "pca_variance.png", "sync_before_after.png", "distance_matrix.png",
+                        "model_mean_sigma.png", "model_3d.png", "subject_models.png", "analysis_cosines.png",
+                        "analysis_angles.png", "sweep_test_mu_D.png"})
+    CHECK(figures.count(f) == 1);
+  std::size_t confusions = 0;
+  for (const auto& f : figures) confusions += f.rfind("confusion_", 0) == 0;
+  CHECK(confusions == 2);  // one heatmap per /identify/<key>
+  for (const auto& f : figures) CHECK(html.find("data-name=\"" + f + "\"") != std::string::npos);
+  CHECK(count(html, "<img src=\"data:image/png;base64,") == figures.size());
+
+  // Chromium: every image decoded, no script error, no console message at all.
+  const Rendered dom = chromium(dir, page, "--dump-dom", "dom");
+  INFO(dom.log.substr(0, 4000));
+  REQUIRE(dom.rc == 0);
+  CHECK(body_attr(dom.dom, "data-checked") == "1");
+  CHECK(body_attr(dom.dom, "data-images") == std::to_string(figures.size()));
+  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
+  CHECK(body_attr(dom.dom, "data-broken-list").empty());
+  CHECK(body_attr(dom.dom, "data-js-errors") == "0");
+  CHECK(console_lines(dom.log).empty());
+
+  const fs::path shot = dir.path / "report.png";
+  const Rendered sh = chromium(dir, page, "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot");
+  REQUIRE(sh.rc == 0);
+  const std::string png = read_text(shot);
+  CHECK(png_size(png) == std::pair<std::uint32_t, std::uint32_t>{1280, 4000});
+  CHECK(png.size() > 100 * 1024);  // a page with figures, not a blank one
+  CHECK(console_lines(sh.log).empty());
+  if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
+    fs::create_directories(keep);
+    fs::copy_file(shot, fs::path(keep) / "report_full_store.png", fs::copy_options::overwrite_existing);
+  }
+
+  // examples/read_store.py reads this store.
+  const std::string example_log = dir / "read_store.txt";
+  const std::string example = "/usr/bin/python3 '" + std::string(GAITFLOW_SOURCE_DIR) + "/examples/read_store.py' '" +
+                              store + "' >'" + example_log + "' 2>&1";
+  CHECK(std::system(example.c_str()) == 0);
+  const std::string example_out = read_text(example_log);
+  INFO(example_out);
+  CHECK(example_out.find("fullcycle") != std::string::npos);
+  CHECK(example_out.find("sweep test_mu_D: best accuracy 98.0%") != std::string::npos);
+
+  // The check itself: a copy with one undecodable image and a script error is caught.
+  std::string bad = html;
+  const std::size_t at = bad.find("base64,");
+  REQUIRE(at != std::string::npos);
+  bad.insert(at + 7, "!!not-base64!!");
+  bad.insert(bad.rfind("</body>"), "<script>no_such_function_in_the_report();</script>");
+  const fs::path bad_page = out / "broken.html";
+  std::ofstream(bad_page) << bad;
+  const Rendered broken = chromium(dir, bad_page, "--dump-dom", "broken");
+  REQUIRE(broken.rc == 0);
+  CHECK(body_attr(broken.dom, "data-checked") == "1");
+  CHECK(body_attr(broken.dom, "data-broken-images") == "1");
+  CHECK(body_attr(broken.dom, "data-js-errors") != "0");
+  CHECK_FALSE(console_lines(broken.log).empty());
+}
+
+TEST_CASE("report: figures beside the page with --link", "[report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_REPORT_TOOLS();
+  test::TempDir dir;
+  const std::string store = dir / "ingested.h5";
+  const std::string log = dir / "log.txt";
+  REQUIRE(test::run_cli("ingest --store '" + store + "' --data '" + test::data_dir() + "'", log) == 0);
+  REQUIRE(test::run_cli("train --store '" + store + "'", log) == 0);
+  const fs::path out = dir.path / "linked";
+  const int rc = test::run_cli("report --store '" + store + "' --out '" + out.string() + "' --link", log);
+  INFO(read_text(log));
+  REQUIRE(rc == 0);
+  const std::string html = read_text(out / "report.html");
+  check_self_contained(html);
+  CHECK(html.find("data:image/png;base64,") == std::string::npos);
+  CHECK(html.find("<img src=\"figures/model_3d.png\"") != std::string::npos);
+  const Rendered dom = chromium(dir, out / "report.html", "--dump-dom", "dom");
+  REQUIRE(dom.rc == 0);
+  CHECK(body_attr(dom.dom, "data-checked") == "1");
+  CHECK(body_attr(dom.dom, "data-images") == std::to_string(pngs_in(out / "figures").size()));
+  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
+  CHECK(console_lines(dom.log).empty());
+}
+
+TEST_CASE("report: a store with only ingested data still gives a page", "[report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_REPORT_TOOLS();
+  test::TempDir dir;
+  const std::string store = dir / "ingested.h5";
+  const std::string log = dir / "log.txt";
+  REQUIRE(test::run_cli("ingest --store '" + store + "' --data '" + test::data_dir() + "' --trials 07_01,07_02,35_01",
+                        log) == 0);
+  const fs::path out = dir.path / "report";
+  const int rc = test::run_cli("report --store '" + store + "' --out '" + out.string() + "'", log);
+  INFO(read_text(log));
+  REQUIRE(rc == 0);
+  const std::string html = read_text(out / "report.html");
+  check_self_contained(html);
+  // PCA, sync, models, analysis, identification and sweeps are missing; each says how to make it.
+  CHECK(count(html, "class=\"missing\"") >= 6);
+  CHECK(html.find("gaitflow train --store ingested.h5") != std::string::npos);
+  CHECK(html.find("class=\"failed\"") == std::string::npos);
+  const Rendered dom = chromium(dir, out / "report.html", "--dump-dom", "dom");
+  REQUIRE(dom.rc == 0);
+  CHECK(body_attr(dom.dom, "data-checked") == "1");
+  CHECK(body_attr(dom.dom, "data-images") == "1");  // the cycles-per-subject chart
+  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
+  CHECK(console_lines(dom.log).empty());
+  if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
+    const fs::path shot = dir.path / "ingest.png";
+    REQUIRE(chromium(dir, out / "report.html", "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot")
+                .rc == 0);
+    fs::create_directories(keep);
+    fs::copy_file(shot, fs::path(keep) / "report_ingest_only.png", fs::copy_options::overwrite_existing);
+  }
+}
+
+TEST_CASE("report fails on a missing or unreadable store", "[report]") {
+  test::TempDir dir;
+  const std::string log = dir / "log.txt";
+  const fs::path out = dir.path / "report";
+  CHECK(test::run_cli("report --store '" + (dir / "no_such.h5") + "' --out '" + out.string() + "'", log) != 0);
+  CHECK(read_text(log).find("no_such.h5") != std::string::npos);
+  CHECK_FALSE(fs::exists(out / "report.html"));
+  if (!report_python_available()) return;  // the junk file is read by the script itself
+  const std::string junk = dir / "junk.h5";
+  std::ofstream(junk) << "this is not an HDF5 file\n";
+  CHECK(test::run_cli("report --store '" + junk + "' --out '" + out.string() + "'", log) != 0);
+  CHECK(read_text(log).find("HDF5") != std::string::npos);
+  CHECK_FALSE(fs::exists(out / "report.html"));
+}
+
+TEST_CASE("every subcommand's help has an example", "[cli]") {
+  test::TempDir dir;
+  const std::string log = dir / "help.txt";
+  REQUIRE(test::run_cli("--help", log) == 0);
+  const std::string top = read_text(log);
+  CHECK(top.find("Example") != std::string::npos);
+  // The names listed under "Subcommands:" (two-space indent, then the name).
+  const std::size_t at = top.find("Subcommands:");
+  REQUIRE(at != std::string::npos);
+  std::vector<std::string> names;
+  std::istringstream in(top.substr(at));
+  std::string line;
+  std::getline(in, line);
+  const std::regex entry(R"(^  ([a-z][a-z0-9-]*)(\s|$))");
+  while (std::getline(in, line)) {
+    std::smatch m;
+    if (std::regex_search(line, m, entry)) names.push_back(m[1].str());
+  }
+  CHECK(names.size() >= 10);
+  for (const char* expected : {"ingest", "info", "sync", "train", "analyze", "identify", "plot", "paper", "report"})
+    CHECK(std::find(names.begin(), names.end(), expected) != names.end());
+  for (const auto& name : names) {
+    INFO("gaitflow " << name << " --help");
+    REQUIRE(test::run_cli(name + " --help", log) == 0);
+    const std::string help = read_text(log);
+    CHECK(help.find("Example") != std::string::npos);
+    CHECK(help.find("gaitflow " + name) != std::string::npos);  // the example runs this command
+  }
+}
