@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <map>
 
 #include "engine/errors.hpp"
@@ -184,11 +185,14 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       } else if (key == "name") {
         std::string_view n;
         if (!t.next(n)) r.fail("bone name missing");
+        // "root" in :hierarchy and in AMC frames always means the root itself.
+        if (n == "root") r.fail("bone name 'root' is reserved for the root");
         b.bone.name = std::string(n);
       } else if (key == "direction") {
         b.bone.direction = r.vec3(t, "direction");
         const double n = b.bone.direction.norm();
         if (!(n > 0)) r.fail("zero bone direction");
+        if (!std::isfinite(n)) r.fail("bone direction too large");
         b.bone.direction /= n;
       } else if (key == "length") {
         std::string_view v;
@@ -240,7 +244,10 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       throw InputError(file, "line " + std::to_string(raw[i].line), "duplicate bone '" + raw[i].bone.name + "'");
   }
   std::vector<int> parent(raw.size(), -2);  // -2 = not linked yet
-  std::map<std::string, std::vector<int>> kids;
+  // Children by parent index (kids[0] = the root's, kids[i + 1] = bone i's): the walk below
+  // visits each bone once, whatever the names (a name-keyed walk looped forever, growing
+  // the bone list, on a bone named "root"; issue 9).
+  std::vector<std::vector<int>> kids(raw.size() + 1);
   for (std::size_t h = 0; h < hierarchy.size(); ++h) {
     const auto& [par, children] = hierarchy[h];
     const std::string where = "line " + std::to_string(hierarchy_lines[h]);
@@ -255,15 +262,16 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       if (it == index.end()) throw InputError(file, where, "hierarchy names unknown bone '" + c + "'");
       if (parent[it->second] != -2) throw InputError(file, where, "bone '" + c + "' has two parents");
       parent[it->second] = p;
-      kids[par].push_back(it->second);
+      kids[static_cast<std::size_t>(p + 1)].push_back(it->second);
     }
   }
-  std::deque<std::pair<std::string, int>> queue{{"root", -1}};
+  std::deque<std::pair<int, int>> queue{{-1, -1}};  // (old index, new index) of a parent
   std::vector<int> new_index(raw.size(), -1);
   while (!queue.empty()) {
-    auto [name, new_parent] = queue.front();
+    const auto [old_parent, new_parent] = queue.front();
     queue.pop_front();
-    for (int c : kids[name]) {
+    for (int c : kids[static_cast<std::size_t>(old_parent + 1)]) {
+      if (new_index[c] >= 0) continue;  // already placed (cannot happen: one parent each)
       RawBone& rb = raw[c];
       AsfBone b = rb.bone;
       b.length = rb.raw_length * skel.length_to_m;
@@ -271,7 +279,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       b.parent = new_parent;
       new_index[c] = static_cast<int>(skel.bones.size());
       skel.bones.push_back(std::move(b));
-      queue.emplace_back(rb.bone.name, new_index[c]);
+      queue.emplace_back(c, new_index[c]);
     }
   }
   for (std::size_t i = 0; i < raw.size(); ++i)
@@ -320,7 +328,8 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
   LineReader lines(txt);
   std::string_view line;
   bool degrees = skel.degrees;
-  long long expected_frame = -1;
+  long long expected_frame = 0;
+  bool have_frame = false;
   int frame_line = 0;
   bool in_frame = false, root_seen = false;
 
@@ -359,6 +368,9 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
       const int bi = need_bone[k];
       const AsfBone& b = skel.bones[bi];
       const Eigen::Vector3d p = kNeeds[k].at_end ? end[bi] : (b.parent < 0 ? trans : end[b.parent]);
+      if (!p.allFinite())
+        throw InputError(file, fwhere, std::string("non-finite position of joint '") + kNeeds[k].bone +
+                                           "' (values too large)");
       for (int c = 0; c < 3; ++c) row[3 * kNeeds[k].joint + c] = p[c];
     }
     rows.push_back(row);
@@ -380,9 +392,10 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
       std::string_view extra;
       if (t.next(extra)) throw InputError(file, where(), "unexpected token after frame number");
       if (in_frame) finish_frame(lines.number());
-      if (expected_frame < 0) {
+      if (!have_frame) {
         expected_frame = fnum;
-      } else if (fnum != expected_frame + 1) {
+        have_frame = true;
+      } else if (expected_frame == std::numeric_limits<long long>::max() || fnum != expected_frame + 1) {
         throw InputError(file, where(), "frame number " + std::to_string(fnum) + " follows frame " +
                                             std::to_string(expected_frame));
       } else {

@@ -18,6 +18,7 @@
 #include <optional>
 #include <set>
 #include <tuple>
+#include <unordered_map>
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
@@ -412,7 +413,7 @@ void SweepRun::plan() {
   sum_.rows.resize(n);
   base_of_.resize(n);
   std::map<std::string, std::uint32_t> memo;  // a point without its alpha -> its base plan
-  std::map<std::string, std::size_t> key_of;  // identify key -> grid index
+  std::unordered_map<std::uint64_t, std::size_t> key_of;  // hash of the identify key -> grid index
   for (std::size_t i = 0; i < n; ++i) {
     SweepPoint pt = grid_point(opt_.grid, i, opt_.base_sync, opt_.base);
     SweepPoint no_alpha = pt;
@@ -439,7 +440,8 @@ void SweepRun::plan() {
     SweepRow& row = sum_.rows[i];
     row.identify_key = identify_key(base.sync_key, pt.params);
     row.point = pt;
-    if (auto [it, fresh] = key_of.emplace(row.identify_key, i); !fresh)
+    if (auto [it, fresh] = key_of.emplace(fnv1a(row.identify_key), i);
+        !fresh && sum_.rows[it->second].identify_key == row.identify_key)
       throw UsageError("--grid: points " + std::to_string(it->second) + " and " + std::to_string(i) +
                        " are the same computation (/identify/" + row.identify_key + "; F=0 means F=" +
                        std::to_string(pt.sync.F) + ")");
@@ -617,8 +619,7 @@ void SweepRun::ensure_models(const IdentifyPlan& plan, const std::vector<std::pa
 }
 
 bool SweepRun::try_reuse(std::size_t g) {
-  const std::string grp = "/identify/" + sum_.rows[g].identify_key;
-  if (!first_use("identify:" + sum_.rows[g].identify_key)) return false;  // (cannot happen: keys are unique)
+  const std::string grp = "/identify/" + sum_.rows[g].identify_key;  // (keys are unique: see plan())
   const Store& st = reader();
   if (!st.exists(grp + "/accuracy")) return false;
   SweepRow& row = sum_.rows[g];
