@@ -47,6 +47,10 @@ add_library(gaitflow_arch INTERFACE)
 if(GAITFLOW_NATIVE)
   target_compile_options(gaitflow_arch INTERFACE -march=native)
 endif()
+if(GAITFLOW_SANITIZE OR GAITFLOW_FUZZ)
+  # Whatever links the instrumented libraries (an installed package's users too) needs the runtime.
+  target_link_options(gaitflow_arch INTERFACE -fsanitize=address,undefined)
+endif()
 
 # Version and git sha for the store's `producer` attribute.
 execute_process(COMMAND git rev-parse --short=12 HEAD WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}

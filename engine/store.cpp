@@ -10,7 +10,9 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
+#include <cstdlib>
 #include <filesystem>
+#include <iterator>
 #include <limits>
 #include <mutex>
 #include <set>
@@ -283,6 +285,36 @@ std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t 
   return chunk;
 }
 
+/// Owns every block HDF5 allocates for the variable-length strings of one dataset read (its
+/// vlen memory manager, set on the transfer list), and frees them all at scope exit. HDF5 1.10
+/// converts into a temporary buffer: when a read fails part-way (a corrupt global heap), the
+/// strings converted so far never reach the caller's buffer and H5Dvlen_reclaim cannot free
+/// them (a leak found by fuzz_store); this arena can.
+struct VlenArena {
+  std::vector<void*> blocks;
+  static void* alloc(std::size_t size, void* info) noexcept {
+    auto* a = static_cast<VlenArena*>(info);
+    try {
+      a->blocks.reserve(a->blocks.size() + 1);  // may throw: then nothing is allocated
+    } catch (...) {
+      return nullptr;
+    }
+    void* p = std::malloc(size > 0 ? size : 1);
+    if (p != nullptr) a->blocks.push_back(p);
+    return p;
+  }
+  static void release(void* p, void* info) noexcept {
+    auto& b = static_cast<VlenArena*>(info)->blocks;
+    if (p == nullptr) return;
+    const auto it = std::find(b.rbegin(), b.rend(), p);
+    if (it != b.rend()) b.erase(std::next(it).base());
+    std::free(p);
+  }
+  ~VlenArena() {
+    for (void* p : blocks) std::free(p);
+  }
+};
+
 /// Frees the strings HDF5 allocated for a variable-length read, also on early exit.
 struct VlenReclaim {
   hid_t type, space;
@@ -312,19 +344,26 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
   if (is_vlen < 0) fail_h5(w.file, w.obj, "cannot inspect string type");
   Handle mtype = checked(H5Tcopy(H5T_C_S1), H5Tclose, w, "cannot create string type");
   check(H5Tset_cset(mtype.get(), H5Tget_cset(ftype)), w, "cannot create string type");
-  auto read = [&](void* buf) {
+  auto read = [&](void* buf, hid_t dxpl) {
     const herr_t rc = attr ? H5Aread(id, mtype.get(), buf)
-                           : H5Dread(id, mtype.get(), H5S_ALL, H5S_ALL, H5P_DEFAULT, buf);
+                           : H5Dread(id, mtype.get(), H5S_ALL, H5S_ALL, dxpl, buf);
     check(rc, w, attr ? "cannot read attribute" : "cannot read dataset");
   };
   if (is_vlen > 0) {
     check(H5Tset_size(mtype.get(), H5T_VARIABLE), w, "cannot create string type");
     std::vector<char*> ptrs(n, nullptr);
-    // The guard comes first: a read that fails part-way (corrupt heap) has already allocated
-    // the strings it converted, and they must be freed when read() throws (fuzz_store leak).
-    VlenReclaim reclaim{mtype.get(), space, ptrs.data()};
-    read(ptrs.data());
-    for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
+    if (attr) {  // H5Aread takes no transfer list (and attributes hold one string here)
+      read(ptrs.data(), H5P_DEFAULT);
+      VlenReclaim reclaim{mtype.get(), space, ptrs.data()};
+      for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
+    } else {
+      VlenArena arena;  // declared before the read: frees the strings also when it throws
+      Handle dxpl = checked(H5Pcreate(H5P_DATASET_XFER), H5Pclose, w, "cannot create property list");
+      check(H5Pset_vlen_mem_manager(dxpl.get(), &VlenArena::alloc, &arena, &VlenArena::release, &arena), w,
+            "cannot set the string memory manager");
+      read(ptrs.data(), dxpl.get());
+      for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
+    }
   } else {
     const std::size_t size = H5Tget_size(ftype);
     if (size == 0) fail_h5(w.file, w.obj, "cannot inspect string type");
@@ -332,7 +371,7 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
     const H5T_str_t pad = H5Tget_strpad(ftype);
     check(H5Tset_strpad(mtype.get(), pad), w, "cannot create string type");
     std::vector<char> buf(n * size);
-    read(buf.data());
+    read(buf.data(), H5P_DEFAULT);
     for (std::size_t i = 0; i < n; ++i) out.push_back(unpad(buf.data() + i * size, size, pad));
   }
   return out;

@@ -152,8 +152,9 @@ TEST_CASE("fuzz regression: an infinite C3D coordinate makes the marker invalid 
 
 TEST_CASE("fuzz regression: a string dataset whose read fails part-way leaks nothing", "[fuzz][store]") {
   // fuzz_store found it: two corrupted bytes in a store make H5Dread fail after converting
-  // some variable-length strings; read_strings threw before installing the guard that frees
-  // them (a leak under LSan). The store is the fuzzer's seed, rebuilt here byte for byte.
+  // two of the three variable-length strings; HDF5 1.10 had put them in its own conversion
+  // buffer, so they were lost (a leak under LSan) until read_strings gave the read its own
+  // vlen memory manager. The store is the fuzzer's seed, rebuilt here byte for byte.
   test::TempDir dir;
   const std::string path = dir / "seed.h5";
   {
