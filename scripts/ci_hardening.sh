@@ -1,0 +1,37 @@
+#!/usr/bin/env bash
+# The hardening CI step (issue 9), not yet called by .ci/run: its full run time and result on a
+# CI machine have not been verified. Run it after the tests: scripts/ci_hardening.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Hardening (issue 9): the test suite again under ASan + UBSan (gcc, -O1; any UB or leak fails
+# the test), then a 30-second smoke run of each libFuzzer target (clang, installed if missing).
+# Suppressions are scoped to third-party code: scripts/lsan.supp (libhdf5's own metadata-cache
+# leak on corrupt files), scripts/ubsan.supp (oneTBB headers; see that file).
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:fast_unwind_on_malloc=0}
+export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/scripts/lsan.supp:print_suppressions=0}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$PWD/scripts/ubsan.supp}
+cmake -S . -B build-asan -DGAITFLOW_SANITIZE=ON -DCMAKE_BUILD_TYPE=Release \
+  "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" >/dev/null
+cmake --build build-asan -j"$(nproc)"
+ctest --test-dir build-asan --output-on-failure -j2
+clang_ok=1
+for p in clang libclang-rt-14-dev; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
+    sudo_cmd=()
+    [[ $(id -u) -ne 0 ]] && sudo_cmd=(sudo)
+    { "${sudo_cmd[@]}" apt-get update -qq &&
+      DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends \
+        clang libclang-rt-14-dev; } || clang_ok=0
+    break
+  fi
+done
+if ((clang_ok)) && command -v clang++ >/dev/null; then
+  for t in amc asf bvh c3d; do scripts/fuzz.sh "$t" 30; done
+  # fuzz_store: Debian 12's libhdf5 1.10.8 itself hangs on some corrupt global heaps (inside
+  # H5HG_read; not fixable in gaitflow), which the fuzzer finds within seconds: fork mode with
+  # timeouts ignored, so crashes, ASan/UBSan reports and leaks still fail CI.
+  FUZZ_ARGS="-fork=1 -ignore_timeouts=1" scripts/fuzz.sh store 30
+else
+  echo "ci: clang/libFuzzer not installable here: fuzz smoke runs skipped"
+fi
