@@ -124,8 +124,10 @@ TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behin
         // and the raw angle is within 2 degrees of its local maximum
         double best_raw = 0;
         for (int k = -5; k <= 5; ++k) {
-          CHECK(det.angle[b] >= det.angle[b + k]);
-          best_raw = std::max(best_raw, raw[b + k]);
+          const int u = b + k;
+          if (u < 0 || u >= static_cast<int>(det.angle.size())) continue;  // near the trial's ends
+          CHECK(det.angle[b] >= det.angle[u]);
+          best_raw = std::max(best_raw, raw[u]);
         }
         CHECK(raw[b] > best_raw - 2 * kPi / 180);
         // left ankle behind the pelvis along the cycle's direction of travel
