@@ -4,21 +4,13 @@
 
 #include "engine/errors.hpp"
 #include "pipelines/cli.hpp"
+#include "pipelines/json.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/report_text.hpp"
 
 namespace gaitflow::cli {
 
 namespace {
-
-std::string json_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    o += c;
-  }
-  return o;
-}
 
 void print_query(const QueryResult& q, bool json, std::ostream& out) {
   if (json) {

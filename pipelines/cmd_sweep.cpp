@@ -13,6 +13,7 @@
 #include "engine/store.hpp"
 #include "pipelines/augment.hpp"
 #include "pipelines/cli.hpp"
+#include "pipelines/json.hpp"
 #include "pipelines/sweep.hpp"
 
 namespace gaitflow::cli {
@@ -50,15 +51,6 @@ std::string num(double v, int prec = 10) {
   std::ostringstream s;
   s << std::setprecision(prec) << v;
   return s.str();
-}
-
-std::string json_escape(const std::string& s) {
-  std::string o;
-  for (char c : s) {
-    if (c == '"' || c == '\\') o += '\\';
-    o += c;
-  }
-  return o;
 }
 
 std::string clock_text(double seconds) {
