@@ -7,7 +7,7 @@ target_link_libraries(gaitflow_catch_main PUBLIC Catch2::Catch2)
 file(GLOB GAITFLOW_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
 foreach(src ${GAITFLOW_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src} tests_common.hpp)
+  add_executable(${name} ${src} tests_common.hpp synthetic_store.hpp)
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_catch_main gaitflow_arch
     ${HDF5_C_LIBRARIES})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

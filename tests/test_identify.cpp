@@ -8,6 +8,7 @@
 #include "nodes/similarity.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/producer.hpp"
+#include "synthetic_store.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -36,35 +37,16 @@ RowMatrix gait_cycle(int frames, double style, double noise, std::mt19937_64& rn
 void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject,
                            double noise, unsigned seed = 3, const std::vector<std::vector<RowMatrix>>* custom = nullptr) {
   std::mt19937_64 rng(seed);
-  std::vector<std::int32_t> subject;
-  std::vector<std::string> trial;
-  std::vector<std::int64_t> start, stop, offsets{0};
-  std::vector<double> data, closing;
+  std::vector<test::SyntheticCycle> cycles;
   for (std::size_t s = 0; s < styles.size(); ++s)
     for (int c = 0; c < per_subject; ++c) {
       const int frames = 50 + static_cast<int>(rng() % 8);
       const RowMatrix p = custom ? (*custom)[s][static_cast<std::size_t>(c)] : gait_cycle(frames, styles[s], noise, rng);
-      const auto n = p.rows() - 1;
-      subject.push_back(static_cast<std::int32_t>(10 + s));
       char buf[16];
       std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c + 1);
-      trial.emplace_back(buf);
-      start.push_back(0);
-      stop.push_back(n);
-      data.insert(data.end(), p.data(), p.data() + n * kPostureDim);
-      closing.insert(closing.end(), p.data() + n * kPostureDim, p.data() + (n + 1) * kPostureDim);
-      offsets.push_back(offsets.back() + n);
+      cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});
     }
-  StoreWriter w(path, producer_string(), StoreWriter::Mode::Create);
-  w.write("/cycles/subject", subject);
-  w.write("/cycles/trial", trial);
-  w.write("/cycles/start", start);
-  w.write("/cycles/stop", stop);
-  w.write("/postures/data", data, {static_cast<hsize_t>(offsets.back()), 36});
-  w.write("/postures/offsets", offsets);
-  w.write("/postures/closing", closing, {static_cast<hsize_t>(subject.size()), 36});
-  w.set_attr("/postures", "frame", "heading");
-  w.commit();
+  test::write_cycles_store(path, cycles);
 }
 
 IdentifyOptions options(const std::string& store, Protocol p, double alpha = 1.0) {

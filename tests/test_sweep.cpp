@@ -20,6 +20,7 @@
 #include "pipelines/identify.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/sweep.hpp"
+#include "synthetic_store.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -35,10 +36,7 @@ void write_synthetic_store(const std::string& path, const std::vector<double>& s
                            unsigned seed = 5) {
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> nd(0.0, 1.0);
-  std::vector<std::int32_t> subject;
-  std::vector<std::string> trial;
-  std::vector<std::int64_t> start, stop, offsets{0};
-  std::vector<double> data, closing;
+  std::vector<test::SyntheticCycle> cycles;
   for (std::size_t s = 0; s < styles.size(); ++s)
     for (int c = 0; c < per_subject; ++c) {
       const int frames = 40 + static_cast<int>(rng() % 6);
@@ -49,27 +47,11 @@ void write_synthetic_store(const std::string& path, const std::vector<double>& s
           p(t, k) = std::sin(ph * (1 + k % 3) + 0.3 * k + styles[s] * (1 + 0.1 * k)) * (1 + 0.5 * styles[s] * (k % 2)) +
                     noise * nd(rng);
         }
-      const auto n = p.rows() - 1;
-      subject.push_back(static_cast<std::int32_t>(10 + s));
       char buf[16];
       std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c / 2 + 1);
-      trial.emplace_back(buf);
-      start.push_back(0);
-      stop.push_back(n);
-      data.insert(data.end(), p.data(), p.data() + n * kPostureDim);
-      closing.insert(closing.end(), p.data() + n * kPostureDim, p.data() + (n + 1) * kPostureDim);
-      offsets.push_back(offsets.back() + n);
+      cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});
     }
-  StoreWriter w(path, producer_string(), StoreWriter::Mode::Create);
-  w.write("/cycles/subject", subject);
-  w.write("/cycles/trial", trial);
-  w.write("/cycles/start", start);
-  w.write("/cycles/stop", stop);
-  w.write("/postures/data", data, {static_cast<hsize_t>(offsets.back()), 36});
-  w.write("/postures/offsets", offsets);
-  w.write("/postures/closing", closing, {static_cast<hsize_t>(subject.size()), 36});
-  w.set_attr("/postures", "frame", "heading");
-  w.commit();
+  test::write_cycles_store(path, cycles);
 }
 
 SweepOptions sweep_options(const std::string& store, const std::string& grid, Protocol p = Protocol::FullCycle) {
