@@ -7,6 +7,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/sync.hpp"
@@ -106,10 +107,12 @@ AugmentSummary run_augment(const AugmentOptions& opt) {
   std::vector<std::size_t> source(N);
   for (std::size_t i = 0; i < N; ++i) source[i] = i * M / N;  // N, M < 2^31: no overflow
   std::vector<RowMatrix> cycles(N);
+  progress::Stage stage("augment", N, "cycles");
   run_in_arena(opt.threads, [&] {
     graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t i) {
       Rng mix{opt.seed ^ (0xD1B54A32D192ED03ull * (i + 1))};
       cycles[i] = augment_cycle(set.postures[source[i]], mix.next(), opt.warp, opt.tempo, opt.noise);
+      stage.advance();
     });
   });
 

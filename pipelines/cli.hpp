@@ -24,6 +24,12 @@ void add_sweep_commands(CLI::App& app, Action& action);   // sweep
 void add_augment_commands(CLI::App& app, Action& action); // augment
 void add_report_commands(CLI::App& app, Action& action);  // report
 
+/// A script of scripts/ (plot.py, report.py): $`env`, else the source tree's, else the installed
+/// copy (<prefix>/share/gaitflow/scripts/NAME beside <prefix>/bin/gaitflow).
+std::string script_path(const std::string& name, const char* env);
+/// Runs `script` with Debian's python3 (matplotlib, h5py); returns its exit status.
+int run_python_script(const std::string& script, const std::vector<std::string>& args, bool quiet);
+
 /// Runs scripts/plot.py on a store (used by `plot` and `paper`).
 int run_plot(const std::string& store, const std::string& out, bool quiet);
 /// Runs scripts/report.py on a store: OUT/report.html and OUT/figures/ (used by `report` and `paper`).

@@ -4,7 +4,7 @@
 
 #include "engine/errors.hpp"
 #include "pipelines/cli.hpp"
-#include "pipelines/json.hpp"
+#include "engine/json.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/report_text.hpp"
 

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/errors.hpp"
+#include "engine/progress.hpp"
 #include "pipelines/cli.hpp"
 
 namespace fs = std::filesystem;
@@ -14,19 +15,6 @@ namespace fs = std::filesystem;
 namespace gaitflow::cli {
 
 namespace {
-
-/// scripts/report.py: $GAITFLOW_REPORT_SCRIPT, else the source tree's, else the installed copy
-/// (<prefix>/share/gaitflow/scripts/report.py beside <prefix>/bin/gaitflow).
-std::string report_script_path() {
-  if (const char* e = std::getenv("GAITFLOW_REPORT_SCRIPT"); e && *e) return e;
-  std::vector<fs::path> candidates{fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "report.py"};
-  std::error_code ec;
-  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  if (!ec) candidates.push_back(exe.parent_path().parent_path() / "share" / "gaitflow" / "scripts" / "report.py");
-  for (const auto& c : candidates)
-    if (fs::exists(c, ec)) return c.string();
-  return candidates.front().string();
-}
 
 std::string quoted(const std::string& s) {
   std::string q = "'";
@@ -36,25 +24,45 @@ std::string quoted(const std::string& s) {
 
 }  // namespace
 
-int run_report(const std::string& store, const std::string& out, bool quiet, bool link) {
-  const std::string script = report_script_path();
-  if (!fs::exists(script)) throw UsageError("report script not found: " + script + " (set GAITFLOW_REPORT_SCRIPT)");
-  if (!fs::exists(store)) throw DataError(store + ": no such store");
+std::string script_path(const std::string& name, const char* env) {
+  if (const char* e = std::getenv(env); e && *e) return e;
+  std::vector<fs::path> candidates{fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / name};
+  std::error_code ec;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  if (!ec) candidates.push_back(exe.parent_path().parent_path() / "share" / "gaitflow" / "scripts" / name);
+  for (const auto& c : candidates)
+    if (fs::exists(c, ec)) return c.string();
+  return candidates.front().string();
+}
+
+int run_python_script(const std::string& script, const std::vector<std::string>& args, bool quiet) {
+  if (!fs::exists(script)) throw UsageError("script not found: " + script + " (see `gaitflow " +
+                                            fs::path(script).stem().string() + " --help`)");
   // Debian's python3 has python3-matplotlib and python3-h5py; a pyenv python on PATH may not.
-  const std::string python = fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3";
-  const std::string cmd = python + " " + quoted(script) + " --store " + quoted(store) + " --out " + quoted(out) +
-                          (link ? " --link" : "") + (quiet ? " --quiet >/dev/null" : "");
+  std::string cmd = (fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3") + std::string(" ") + quoted(script);
+  for (const auto& a : args) cmd += " " + quoted(a);
+  if (quiet) cmd += " >/dev/null";
+  progress::Stage stage(fs::path(script).filename().string());
   const int rc = std::system(cmd.c_str());
-  const int status = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+int run_report(const std::string& store, const std::string& out, bool quiet, bool link) {
+  const std::string script = script_path("report.py", "GAITFLOW_REPORT_SCRIPT");
+  if (!fs::exists(store)) throw DataError(store + ": no such store");
+  std::vector<std::string> args{"--store", store, "--out", out};
+  if (link) args.emplace_back("--link");
+  if (quiet) args.emplace_back("--quiet");
+  const int status = run_python_script(script, args, quiet);
   if (status == 1) throw DataError("report written to " + out + ", but some figures failed (see above)");
-  if (status != 0) throw DataError("report script failed (" + cmd + ")");
+  if (status != 0) throw DataError("report script " + script + " failed (exit " + std::to_string(status) + ")");
   return 0;
 }
 
 void add_report_commands(CLI::App& app, Action& action) {
   struct Opts {
     std::string store, out = "report";
-    bool quiet = false, link = false;
+    bool link = false;
   };
   auto o = std::make_shared<Opts>();
   CLI::App* cmd = app.add_subcommand(
@@ -66,10 +74,9 @@ void add_report_commands(CLI::App& app, Action& action) {
   cmd->add_option("--store", o->store, "HDF5 store")->required();
   cmd->add_option("--out", o->out, "output directory (report.html, figures/)")->capture_default_str();
   cmd->add_flag("--link", o->link, "refer to figures/*.png beside the page instead of embedding them");
-  cmd->add_flag("--quiet", o->quiet, "print nothing");
   cmd->callback([o, &action] {
     action = [o] {
-      return run_report(o->store, o->out, o->quiet, o->link);  // the script prints the page's path
+      return run_report(o->store, o->out, progress::quiet(), o->link);  // the script prints the page's path
     };
   });
 }

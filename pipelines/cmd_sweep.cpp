@@ -1,6 +1,5 @@
 // `gaitflow sweep` (parameter sweeps, stored tables, best points) and `gaitflow augment`.
 #include <signal.h>
-#include <unistd.h>
 
 #include <atomic>
 #include <cstdio>
@@ -13,7 +12,8 @@
 #include "engine/store.hpp"
 #include "pipelines/augment.hpp"
 #include "pipelines/cli.hpp"
-#include "pipelines/json.hpp"
+#include "engine/json.hpp"
+#include "engine/progress.hpp"
 #include "pipelines/sweep.hpp"
 
 namespace gaitflow::cli {
@@ -53,14 +53,6 @@ std::string num(double v, int prec = 10) {
   return s.str();
 }
 
-std::string clock_text(double seconds) {
-  if (seconds < 0) return "?";
-  const long s = static_cast<long>(seconds + 0.5);
-  char buf[32];
-  if (s >= 3600) std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
-  else std::snprintf(buf, sizeof buf, "%ld:%02ld", s / 60, s % 60);
-  return buf;
-}
 
 std::string point_json(const SweepPoint& p) {
   return "{\"mu\": " + num(p.sync.mu) + ", \"D\": " + std::to_string(p.sync.D) + ", \"b\": " + std::to_string(p.sync.b) +
@@ -80,7 +72,8 @@ std::string stage_counts_text(const StageCounts& c) {
 
 /// The progress reporter: a status line on a terminal, or one JSON line per finished point.
 struct Reporter {
-  enum class Mode { None, Tty, Json } mode = Mode::None;
+  using Mode = progress::Mode;
+  Mode mode = Mode::None;
   std::string last_stage;
 
   void operator()(const SweepProgress& e) {
@@ -101,8 +94,8 @@ struct Reporter {
     if (e.kind == SweepProgress::Kind::Stage) last_stage = e.stage;
     else last_stage.clear();
     std::cerr << "\r\033[Ksweep: " << e.done << "/" << e.total << " points, stages " << e.counts.total_computed()
-              << " computed / " << e.counts.total_reused() << " reused, " << clock_text(e.elapsed) << " elapsed, ETA "
-              << clock_text(e.eta) << (last_stage.empty() ? "" : ", " + last_stage) << std::flush;
+              << " computed / " << e.counts.total_reused() << " reused, " << progress::clock_text(e.elapsed) << " elapsed, ETA "
+              << progress::clock_text(e.eta) << (last_stage.empty() ? "" : ", " + last_stage) << std::flush;
   }
 };
 
@@ -146,7 +139,7 @@ void print_best(const std::string& store, std::ostream& out) {
 void add_sweep_commands(CLI::App& app, Action& action) {
   struct Opts {
     SweepOptions o;
-    std::string grid, protocol = "fullcycle", exclude = "55", progress = "auto", csv;
+    std::string grid, protocol = "fullcycle", exclude = "55", csv;
     bool best = false;
   };
   auto o = std::make_shared<Opts>();
@@ -172,20 +165,17 @@ void add_sweep_commands(CLI::App& app, Action& action) {
   cmd->add_option("--threads", o->o.threads, "worker threads in all (0 = all cores)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--max-in-flight", o->o.max_in_flight, "grid points in flight (0 = max(2, threads/4))")
       ->check(CLI::NonNegativeNumber);
-  cmd->add_option("--progress", o->progress, "auto (a status line when stderr is a terminal) | tty | json | none")
-      ->capture_default_str();
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
   cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
   cmd->callback([o, cmd, &action] {
     action = [o, cmd]() -> int {
       const bool run = cmd->count("--grid") > 0;
       if (!run && !o->best && o->csv.empty()) throw UsageError("sweep: give --grid (run a sweep), --best or --csv");
+      // The sweep reports per point (its points run pipelines in parallel): the generic stage bars
+      // are off, the global --progress / --quiet choose this reporter's mode.
+      progress::set_stages(false);
       Reporter rep;
-      if (o->progress == "auto") rep.mode = ::isatty(STDERR_FILENO) ? Reporter::Mode::Tty : Reporter::Mode::None;
-      else if (o->progress == "tty") rep.mode = Reporter::Mode::Tty;
-      else if (o->progress == "json") rep.mode = Reporter::Mode::Json;
-      else if (o->progress == "none") rep.mode = Reporter::Mode::None;
-      else throw UsageError("--progress must be auto, tty, json or none, not '" + o->progress + "'");
+      rep.mode = progress::mode();
       if (run) {
         SweepOptions& so = o->o;
         so.grid = parse_grid(o->grid);
@@ -202,7 +192,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
           pos = c + 1;
         }
         for (const auto& f : remove_stale_temp_files(so.store))
-          std::cerr << "sweep: removed " << f << " (left by a killed process)\n";
+          progress::note("sweep: removed " + f + " (left by a killed process)");
         StopSignals signals;
         so.cancel = &g_stop;
         so.progress = [&rep](const SweepProgress& e) { rep(e); };

@@ -11,6 +11,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/loo_model.hpp"
@@ -608,6 +609,7 @@ IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, 
   }
   std::vector<std::vector<TestOutcome>> results(units.size());
   std::atomic<bool> cancelled{false};
+  progress::Stage stage(std::string("identify ") + protocol_name(opt.params.protocol), units.size(), "units");
   run_in_arena(opt.threads, [&] {
     graph_for_each(units.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t u) {
       if (cancel && cancel->load()) {  // a task boundary: stop before starting a unit
@@ -620,6 +622,7 @@ IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, 
       } else {
         results[u] = run_unit(ctx, *in.space, global_full, units[u], left_out[u], unit_repeat[u]);
       }
+      stage.advance();
     });
   });
   if (cancelled) throw Interrupted();

@@ -7,6 +7,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/bvh.hpp"
@@ -139,6 +140,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   StoreWriter store(opt.store, producer_string(), StoreWriter::Mode::Create);
   store.set_attr("/", "data_dir", opt.data_dir);
   IngestWriter writer(store, opt.frame);
+  progress::Stage stage("ingest", opt.trials.size(), "trials");
 
   run_in_arena(opt.threads, [&] {
     flow::graph g;
@@ -164,6 +166,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
     flow::function_node<Indexed<TrialResult>, flow::continue_msg> write(
         g, flow::serial, [&](const Indexed<TrialResult>& m) {
           writer.consume(*m.value);
+          stage.advance();
           return flow::continue_msg{};
         });
     flow::make_edge(source, limit);
@@ -176,7 +179,10 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   });
 
   IngestSummary s = writer.finish();
-  store.commit();
+  {
+    progress::Stage write("write " + opt.store);
+    store.commit();
+  }
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return s;
 }

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "engine/config.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/analyze.hpp"
 #include "pipelines/cli.hpp"
@@ -29,10 +30,14 @@ std::string run_paper(const PaperOptions& opt) {
   std::vector<std::pair<std::string, double>> stages;
   auto stage = [&](const std::string& name, const std::function<void()>& fn) {
     const auto t0 = std::chrono::steady_clock::now();
-    std::cerr << "paper: " << name << "..." << std::flush;
-    fn();
+    {
+      progress::Stage st(name);
+      fn();
+    }
     const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    std::cerr << " " << std::fixed << std::setprecision(2) << s << " s\n";
+    char secs[32];
+    std::snprintf(secs, sizeof secs, "%.2f s", s);
+    progress::note("paper: " + name + ": " + secs);
     stages.emplace_back(name, s);
   };
   const auto t_start = std::chrono::steady_clock::now();

@@ -7,6 +7,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/resample.hpp"
@@ -213,12 +214,20 @@ SyncSummary run_sync(const SyncOptions& opt) {
   const DsiParams dsi{p.D, p.mu, p.boundary};
 
   std::vector<std::pair<std::string, SyncedSet>> synced;
-  for (const auto& [name, rows] : sync_sets(set.subject, p.scope)) {
+  const auto sets = sync_sets(set.subject, p.scope);
+  std::size_t pairs = 0;
+  for (const auto& [name, rows] : sets) pairs += rows.size() * (rows.size() - 1);
+  progress::Stage stage(std::string("all-pairs DSI, scope ") + scope_name(p.scope), pairs, "pairs");
+  std::size_t before = 0;  // pairs of the sets already synchronised
+  for (const auto& [name, rows] : sets) {
     RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
     for (std::size_t k = 0; k < rows.size(); ++k) x.row(static_cast<Eigen::Index>(k)) = resampled.row(rows[k]);
-    synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads));
+    synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads,
+                                              [&](std::size_t done, std::size_t) { stage.set_done(before + done); }));
+    before += rows.size() * (rows.size() - 1);
     sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
   }
+  progress::Stage write("write " + opt.store);
   StoreWriter w(opt.store, producer_string());
   write_pca(w, pca);
   write_sync_group(w, sum.key, p, synced);

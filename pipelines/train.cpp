@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "engine/errors.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/producer.hpp"
 
@@ -81,12 +82,14 @@ TrainSummary run_train(const TrainOptions& opt) {
     std::vector<std::int64_t> cycles;
   };
   std::vector<Learnt> learnt;
+  progress::Stage stage("train " + ss.key, sets.size(), "models");
   for (const auto& set : sets) {
     const std::string g = set.empty() ? sg : sg + "/" + set;
     const auto syn = in.read_f64(g + "/synchronized");
     const auto N = static_cast<Eigen::Index>(syn.shape[0]);
     const RowMatrix X = Eigen::Map<const RowMatrix>(syn.data.data(), N, static_cast<Eigen::Index>(F) * b);
     learnt.push_back({set.empty() ? "all" : set, learn_model(X, F, b, opt.model), in.read_i64(g + "/cycles").data});
+    stage.advance();
   }
   StoreWriter w(opt.store, producer_string());
   for (const auto& l : learnt) {

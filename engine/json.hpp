@@ -1,5 +1,5 @@
 #pragma once
-// Tiny helpers for the JSON the CLI prints (query results, sweep progress lines).
+// Tiny helpers for the JSON the CLI prints (query results, sweep and stage progress lines).
 #include <string>
 
 namespace gaitflow {
