@@ -42,6 +42,11 @@ void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::
 /// The options of commands that learn models (--d, --ends, --splice-window).
 void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends);
 
+/// --exclude and --skip-ineligible of the identification protocols (identify, sweep).
+void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible);
+/// "55,12" -> {55, 12}; "" -> {}; throws UsageError naming a bad item.
+std::vector<int> parse_exclude(const std::string& list);
+
 /// Entry point used by main() (and by tests): parses, runs, maps errors to exit codes.
 int main(int argc, char** argv);
 

@@ -48,6 +48,33 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
 
 }  // namespace
 
+void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible) {
+  cmd->add_option("--exclude", exclude, "subjects left out of the protocols, comma separated ('' = none)")
+      ->capture_default_str();
+  cmd->add_flag("--skip-ineligible", skip_ineligible,
+                "leave out subjects with a single cycle (holdout trial: a single trial) instead of stopping "
+                "with an error (SPEC 10 leaves them out silently)");
+}
+
+std::vector<int> parse_exclude(const std::string& list) {
+  std::vector<int> out;
+  for (std::size_t pos = 0; pos < list.size();) {
+    const std::size_t c = std::min(list.find(',', pos), list.size());
+    const std::string item = list.substr(pos, c - pos);
+    std::size_t used = 0;
+    int v = 0;
+    try {
+      v = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size()) throw UsageError("--exclude: '" + item + "' is not a subject number");
+    out.push_back(v);
+    pos = c + 1;
+  }
+  return out;
+}
+
 void add_identify_commands(CLI::App& app, Action& action) {
   struct Opts {
     IdentifyOptions o;
@@ -76,8 +103,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
   cmd->add_option("--holdout", o->holdout,
                   "cycle (the paper: the tested cycle leaves its model) | trial (its whole trial does)")
       ->capture_default_str();
-  cmd->add_option("--exclude", o->exclude, "subjects left out of the protocols, comma separated ('' = none)")
-      ->capture_default_str();
+  add_subject_options(cmd, o->exclude, o->o.params.skip_ineligible);
   add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
   add_model_options(cmd, o->o.model, o->ends);
   cmd->add_option("--query", o->query, "trial files or directories to identify (query mode)");
@@ -95,17 +121,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       o->o.params.covariance = parse_covariance(o->covariance);
       o->o.params.pca_scope = parse_pca_scope(o->pca_scope);
       o->o.params.holdout = parse_holdout(o->holdout);
-      o->o.params.exclude.clear();
-      for (std::size_t pos = 0; pos < o->exclude.size();) {
-        const std::size_t c = std::min(o->exclude.find(',', pos), o->exclude.size());
-        const std::string item = o->exclude.substr(pos, c - pos);
-        try {
-          o->o.params.exclude.push_back(std::stoi(item));
-        } catch (const std::exception&) {
-          throw UsageError("--exclude: '" + item + "' is not a subject number");
-        }
-        pos = c + 1;
-      }
+      o->o.params.exclude = parse_exclude(o->exclude);
       if (!o->query.empty()) {
         QueryOptions q;
         q.store = o->o.store;

@@ -160,8 +160,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
   cmd->add_option("--folds", o->o.base.folds, "folds K (kfold)")->capture_default_str();
   cmd->add_option("--repeats", o->o.base.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--seed", o->o.base.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
-  cmd->add_option("--exclude", o->exclude, "subjects left out of the protocols, comma separated ('' = none)")
-      ->capture_default_str();
+  add_subject_options(cmd, o->exclude, o->o.base.skip_ineligible);
   cmd->add_option("--threads", o->o.threads, "worker threads in all (0 = all cores)")->check(CLI::NonNegativeNumber);
   cmd->add_option("--max-in-flight", o->o.max_in_flight, "grid points in flight (0 = max(2, threads/4))")
       ->check(CLI::NonNegativeNumber);
@@ -180,17 +179,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
         SweepOptions& so = o->o;
         so.grid = parse_grid(o->grid);
         so.base.protocol = parse_protocol(o->protocol);
-        so.base.exclude.clear();
-        for (std::size_t pos = 0; pos < o->exclude.size();) {
-          const std::size_t c = std::min(o->exclude.find(',', pos), o->exclude.size());
-          const std::string item = o->exclude.substr(pos, c - pos);
-          try {
-            so.base.exclude.push_back(std::stoi(item));
-          } catch (const std::exception&) {
-            throw UsageError("--exclude: '" + item + "' is not a subject number");
-          }
-          pos = c + 1;
-        }
+        so.base.exclude = parse_exclude(o->exclude);
         for (const auto& f : remove_stale_temp_files(so.store))
           progress::note("sweep: removed " + f + " (left by a killed process)");
         StopSignals signals;

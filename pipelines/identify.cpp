@@ -478,9 +478,18 @@ IdentifyPlan plan_identify(const Store& in, const IdentifyOptions& opt) {
   std::map<int, std::set<std::string>> units_of;
   for (std::size_t i = 0; i < subject.size(); ++i)
     units_of[subject[i]].insert(opt.params.holdout == Holdout::Trial ? trial[i] : std::to_string(i));
-  for (const auto& [s, u] : units_of)
-    if (u.size() >= 2 && std::find(opt.params.exclude.begin(), opt.params.exclude.end(), s) == opt.params.exclude.end())
-      plan.eligible.push_back(s);
+  const char* unit = opt.params.holdout == Holdout::Trial ? "trial" : "cycle";
+  std::string single;  // subjects neither excluded nor testable
+  for (const auto& [s, u] : units_of) {
+    if (std::find(opt.params.exclude.begin(), opt.params.exclude.end(), s) != opt.params.exclude.end()) continue;
+    if (u.size() >= 2) plan.eligible.push_back(s);
+    else if (!opt.params.skip_ineligible) single += (single.empty() ? "" : ", ") + std::to_string(s);
+  }
+  if (!single.empty())
+    throw DataError(in.path() + ": subject(s) " + single + " have a single " + unit + ", so " +
+                    protocol_name(opt.params.protocol) + " (leave one " + unit +
+                    " out) cannot test them; leave them out with --exclude, or pass --skip-ineligible to skip "
+                    "every such subject");
   if (plan.eligible.size() < 2)
     throw DataError(std::string("identification needs at least 2 subjects with >= 2 ") +
                     (opt.params.holdout == Holdout::Trial ? "trials" : "cycles") + " (have " +

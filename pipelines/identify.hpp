@@ -51,6 +51,10 @@ struct IdentifyParams {
   PcaScope pca_scope = PcaScope::Global;
   Holdout holdout = Holdout::Cycle;
   std::vector<int> exclude{55};  ///< subjects left out of the protocols (SPEC: S55)
+  /// A subject that is not excluded but has fewer than 2 cycles (holdout trial: 2 trials) cannot be
+  /// tested by leaving one out: false = a DataError naming it (the default), true = leave it out
+  /// silently, as SPEC §10 does. Does not change the results of a run that passes either way.
+  bool skip_ineligible = false;
   void validate(int F) const;    ///< throws UsageError
 };
 

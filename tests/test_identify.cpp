@@ -222,3 +222,43 @@ TEST_CASE("Identification input checks", "[identify][errors]") {
   CHECK(test::run_cli("identify --store " + store + " --protocol sometimes") == 2);
   CHECK(test::run_cli("identify --store " + store + " --covariance wrong") == 2);
 }
+
+TEST_CASE("A subject with a single cycle is an error naming it, unless excluded or --skip-ineligible",
+          "[identify][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  std::mt19937_64 rng(11);
+  std::vector<test::SyntheticCycle> cycles;
+  const int per_subject[] = {3, 3, 1};  // subjects 10, 11: three cycles; 12: one
+  for (int s = 0; s < 3; ++s)
+    for (int c = 0; c < per_subject[s]; ++c) {
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "%02d_%02d", 10 + s, c + 1);
+      cycles.push_back({10 + s, buf, gait_cycle(50 + c, 0.6 * s, 0.02, rng)});
+    }
+  test::write_cycles_store(store, cycles);
+  auto o = options(store, Protocol::FullCycle);
+  try {
+    run_identify(o);
+    FAIL("a single-cycle subject was accepted");
+  } catch (const DataError& e) {
+    const std::string msg = e.what();
+    CHECK(msg.find("subject(s) 12 have a single cycle") != std::string::npos);
+    CHECK(msg.find("--skip-ineligible") != std::string::npos);
+    CHECK(msg.find("s.h5") != std::string::npos);
+  }
+  o.params.exclude = {12};
+  const IdentifyResult excluded = run_identify(o);
+  CHECK(excluded.subjects == std::vector<std::int32_t>{10, 11});
+  o.params.exclude = {};
+  o.params.skip_ineligible = true;
+  const IdentifyResult skipped = run_identify(o);
+  CHECK(skipped.subjects == excluded.subjects);
+  CHECK(skipped.accuracy == excluded.accuracy);
+  CHECK(skipped.tests.size() == excluded.tests.size());
+
+  CHECK(test::run_cli("identify --store " + store + " --exclude '' --b 6 --D 8 --d 8", log) == 3);
+  CHECK(test::slurp(log).find("subject(s) 12 have a single cycle") != std::string::npos);
+  CHECK(test::run_cli("identify --store " + store + " --exclude '' --b 6 --D 8 --d 8 --skip-ineligible", log) == 0);
+  CHECK(test::run_cli("identify --store " + store + " --exclude 12,abc", log) == 2);
+}
