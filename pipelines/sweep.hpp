@@ -96,7 +96,10 @@ struct Grid {
 /// a value listed twice, or more than kMaxGridPoints points.
 Grid parse_grid(const std::string& text);
 
-inline constexpr std::size_t kMaxGridPoints = 1000000;
+/// At most 100,000 points (and values per parameter): each point is a whole identification run,
+/// so 1e5 points are already days of work on one machine. (fuzz_grid found that a range of
+/// 750,000 values, within the earlier 1e6 bound, took over a second just to parse under ASan.)
+inline constexpr std::size_t kMaxGridPoints = 100000;
 
 /// One point of a grid: every parameter (the grid's values, defaults elsewhere).
 struct SweepPoint {

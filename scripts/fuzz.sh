@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Runs one libFuzzer target (fuzz/) for SECONDS, seeded from the real CMU files.
-#   scripts/fuzz.sh TARGET SECONDS     TARGET: amc | asf | bvh | c3d | store (or fuzz_amc ...)
+#   scripts/fuzz.sh TARGET SECONDS     TARGET: amc | asf | bvh | c3d | store | grid (or fuzz_amc ...)
 # Environment:
 #   GAITFLOW_DATA        the CMU data (default: ../shared/data/cmu beside the project)
 #   GAITFLOW_FUZZ_BUILD  the fuzz build dir (default: build-fuzz; configured with clang and
@@ -22,8 +22,8 @@ fi
 target=${1#fuzz_}
 seconds=$2
 case $target in
-  amc | asf | bvh | c3d | store) ;;
-  *) echo "fuzz.sh: unknown target '$1' (amc, asf, bvh, c3d, store)" >&2; exit 2 ;;
+  amc | asf | bvh | c3d | store | grid) ;;
+  *) echo "fuzz.sh: unknown target '$1' (amc, asf, bvh, c3d, store, grid)" >&2; exit 2 ;;
 esac
 [[ $seconds =~ ^[0-9]+$ ]] || { echo "fuzz.sh: SECONDS must be a whole number" >&2; exit 2; }
 
@@ -92,6 +92,13 @@ PY
     store)
       GAITFLOW_FUZZ_STORE_SEED=$corpus "$bin"
       rm -f "$corpus"/*.lock ;;
+    grid)  # the grids of the README, the tests and the issue
+      i=0
+      for g in 'mu=0,0.02,0.05,0.1 D=20,40 alpha=0,1,4 d=5,10 covariance=pca,action' \
+               'b=6:12:2 d=5,10' 'mu=0:0.1:0.01' 'alpha=0:19.9:0.1' 'F=100,150,200 boundary=cyclic,clamp' \
+               'pca_scope=global,fold holdout=cycle,trial' 'μ=0.05 D=25' 'mu=1e-3,2.5E-2 D=0:100:25'; do
+        printf '%s' "$g" >"$corpus/grid_$((i++))"
+      done ;;
   esac
 fi
 
@@ -100,6 +107,7 @@ case $target in
   asf) max_len=16384 ;;
   c3d) max_len=32768 ;;
   store) max_len=16384 ;;
+  grid) max_len=512 ;;
 esac
 jobs=${FUZZ_JOBS:-1}
 echo "fuzz.sh: $bin for ${seconds}s, corpus $corpus ($(find "$corpus" -type f | wc -l) files), findings $findings"

@@ -15,6 +15,7 @@
 #include "nodes/body_model.hpp"
 #include "nodes/bvh.hpp"
 #include "nodes/c3d.hpp"
+#include "pipelines/sweep.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -191,4 +192,14 @@ TEST_CASE("fuzz regression: a string dataset whose read fails part-way leaks not
   const Store s = Store::open_read(path);
   REQUIRE_THROWS_AS(s.read_strings("/trials/names"), StoreError);
   REQUIRE_THROWS_WITH(s.read_strings("/trials/names"), Contains("/trials/names") && Contains("cannot read dataset"));
+}
+
+TEST_CASE("fuzz regression: a grid range of 750,000 values is refused before it is expanded", "[fuzz][grid]") {
+  // fuzz_grid's timeout input (> 1 s under ASan to expand and check 754,351 values).
+  CHECK_THROWS_WITH(parse_grid("alpha=5:75440:.1"), Contains("too many values"));
+  CHECK_THROWS_WITH(parse_grid("alpha=0:9:1 mu=0:0.1:0.00001"), Contains("100010 points; at most 100000"));
+  CHECK_THROWS_WITH(parse_grid("alpha=0:999:1 mu=0:0.1:0.001"), Contains("101000 points; at most 100000"));
+  const Grid g = parse_grid("alpha=0:9999.9:0.1");  // the largest axis allowed: 100,000 values
+  CHECK(g.points() == kMaxGridPoints);
+  CHECK(parse_grid(g.canonical()).points() == kMaxGridPoints);
 }
