@@ -18,6 +18,7 @@
 
 #include "nodes/allpairs.hpp"
 #include "nodes/dsi.hpp"
+#include "nodes/dsi_float.hpp"
 
 #if defined(__AVX512F__)
 #include <immintrin.h>
@@ -76,6 +77,27 @@ double serial_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, 
     }
   });
   if (sink < 0) std::printf("?");
+  return static_cast<double>(F) * (2.0 * P.D + 1.0) * N * (N - 1) / t;
+}
+
+/// The serial single-precision kernel over every ordered pair; `worst` gets the largest
+/// relative difference from the double matrix `dbl`.
+double float_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, int repeat, const RowMatrix& dbl,
+                         double& worst) {
+  const int N = static_cast<int>(X.rows());
+  DsiWorkspaceFloat ws;
+  RowMatrix out = RowMatrix::Zero(N, N);
+  const double t = best_time(repeat, [&] {
+    for (int m = 0; m < N; ++m) {
+      ws.prepare_other(X.row(m).data(), F, b, P);
+      for (int n = 0; n < N; ++n)
+        if (n != m) out(n, m) = dsi_distance_float_prepared(X.row(n).data(), P, ws);
+    }
+  });
+  worst = 0.0;
+  for (int n = 0; n < N; ++n)
+    for (int m = 0; m < N; ++m)
+      if (n != m) worst = std::max(worst, std::abs(out(n, m) - dbl(n, m)) / dbl(n, m));
   return static_cast<double>(F) * (2.0 * P.D + 1.0) * N * (N - 1) / t;
 }
 
@@ -191,10 +213,14 @@ int main(int argc, char** argv) {
     }
     const double generic_rate = serial_kernel_rate(X, F, b, P, true, repeat);
     const double best_rate = serial_kernel_rate(X, F, b, P, false, repeat);
+    double float_err = 0.0;
+    const double float_rate = float_kernel_rate(X, F, b, P, repeat, serial, float_err);
     std::printf(
         "      serial kernels (1 thread, no graph): fast %.4g, generic row kernel %.4g, "
         "reference %.4g cells/s\n",
         best_rate, generic_rate, ref_rate);
+    std::printf("      --precision float: %.4g cells/s, %.2fx the double kernel; largest relative error %.3g\n",
+                float_rate, float_rate / best_rate, float_err);
 #if defined(__AVX512F__)
     // 2b + 4 vector FP ops per 8 cells (b subs, b FMAs, 2 mins, 2 adds).
     const double peak = zmm_fma_rate();

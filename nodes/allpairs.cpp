@@ -10,6 +10,7 @@
 #include <string>
 
 #include "engine/errors.hpp"
+#include "nodes/dsi_float.hpp"
 
 namespace gaitflow {
 
@@ -35,13 +36,22 @@ void check_inputs(const RowMatrix& X, int F, int b, const DsiParams& params) {
 
 /// Runs one block: column m of the result for rows [n0, n1), diagonal excluded (left 0).
 /// Returns the number of pairs computed.
+/// Both precisions' scratch memory (one per thread; the unused one stays empty).
+struct Workspaces {
+  DsiWorkspace dbl;
+  DsiWorkspaceFloat flt;
+};
+
 std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params,
-                      DsiWorkspace& ws, RowMatrix& out) {
-  ws.prepare_other(X.row(blk.m).data(), F, b, params);
+                      Workspaces& ws, RowMatrix& out) {
+  const bool single = params.precision == Precision::Float;
+  if (single) ws.flt.prepare_other(X.row(blk.m).data(), F, b, params);
+  else ws.dbl.prepare_other(X.row(blk.m).data(), F, b, params);
   std::size_t pairs = 0;
   for (int n = blk.n0; n < blk.n1; ++n) {
     if (n == blk.m) continue;
-    out(n, blk.m) = dsi_distance_prepared(X.row(n).data(), params, ws);
+    out(n, blk.m) = single ? dsi_distance_float_prepared(X.row(n).data(), params, ws.flt)
+                           : dsi_distance_prepared(X.row(n).data(), params, ws.dbl);
     ++pairs;
   }
   return pairs;
@@ -74,7 +84,7 @@ class BlockSource {
 class ComputeBlock {
  public:
   ComputeBlock(const RowMatrix& X, int F, int b, const DsiParams& params,
-               tbb::enumerable_thread_specific<DsiWorkspace>& workspaces, RowMatrix& out)
+               tbb::enumerable_thread_specific<Workspaces>& workspaces, RowMatrix& out)
       : X_(&X), F_(F), b_(b), params_(params), workspaces_(&workspaces), out_(&out) {}
   std::size_t operator()(const Block& blk) const {
     return run_block(blk, *X_, F_, b_, params_, workspaces_->local(), *out_);
@@ -84,7 +94,7 @@ class ComputeBlock {
   const RowMatrix* X_;
   int F_, b_;
   DsiParams params_;
-  tbb::enumerable_thread_specific<DsiWorkspace>* workspaces_;
+  tbb::enumerable_thread_specific<Workspaces>* workspaces_;
   RowMatrix* out_;
 };
 
@@ -111,7 +121,7 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
   const int N = static_cast<int>(X.rows());
   const std::size_t total = static_cast<std::size_t>(N) * static_cast<std::size_t>(N - 1);
   std::size_t done = 0;
-  tbb::enumerable_thread_specific<DsiWorkspace> workspaces;
+  tbb::enumerable_thread_specific<Workspaces> workspaces;
 
   tbb::flow::graph g;  // declared before its nodes: destroyed after them
   tbb::flow::input_node<Block> source(g, BlockSource(N));
@@ -161,7 +171,7 @@ RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiP
   check_inputs(X, F, b, params);
   const int N = static_cast<int>(X.rows());
   RowMatrix out = RowMatrix::Zero(N, N);
-  DsiWorkspace ws;
+  Workspaces ws;
   for (int m = 0; m < N; ++m) run_block(Block{m, 0, N}, X, F, b, params, ws, out);
   return out;
 }

@@ -37,10 +37,16 @@ enum class Boundary {
 const char* boundary_name(Boundary b);          ///< "cyclic" / "clamp"
 Boundary parse_boundary(const std::string& s);  ///< inverse; throws UsageError
 
+/// Arithmetic of the all-pairs distances (nodes/dsi_float.hpp). Paths are always double.
+enum class Precision { Double, Float };
+const char* precision_name(Precision p);          ///< "double" / "float"
+Precision parse_precision(const std::string& s);  ///< inverse; throws UsageError
+
 struct DsiParams {
   int D = 10;                            ///< disparity range [-D, D]; 0 <= D < F
   double mu = 0.0;                       ///< penalty per unit disparity change; finite, >= 0
   Boundary boundary = Boundary::Cyclic;  ///< see Boundary
+  Precision precision = Precision::Double;  ///< all_pairs_distance only
 };
 
 /// Throws UsageError for D < 0, D >= F, mu < 0 or non-finite mu (and F < 1).

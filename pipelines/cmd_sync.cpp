@@ -16,6 +16,17 @@ void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::
   cmd->add_option("--frames", p.F, "resampled frames F (0 = longest training cycle)")->capture_default_str();
   cmd->add_option("--boundary", boundary, "cyclic | clamp")->capture_default_str();
   cmd->add_option("--scope", scope, "all | subject")->capture_default_str();
+  cmd->add_option_function<std::string>(
+         "--precision",
+         [&p](const std::string& s) {
+           try {
+             p.precision = parse_precision(s);
+           } catch (const Error& e) {
+             throw CLI::ValidationError("--precision", e.what());
+           }
+         },
+         "double | float: arithmetic of the all-pairs distances (float: about 2x faster; paths stay double)")
+      ->default_str("double");
 }
 
 void add_sync_commands(CLI::App& app, Action& action) {

@@ -545,7 +545,7 @@ IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, 
   ctx.subject = in.subject;
   ctx.trial = in.trial;
   ctx.eligible = plan.eligible;
-  ctx.dsi = DsiParams{plan.sync.D, plan.sync.mu, plan.sync.boundary};
+  ctx.dsi = plan.sync.dsi();
   const bool fold = opt.params.pca_scope == PcaScope::Fold;
   if (fold ? !in.training : !in.space) throw DataError("identification inputs not loaded for this plan");
 
@@ -729,7 +729,7 @@ QueryResult run_query(const QueryOptions& opt) {
   ctx.params = opt.params;
   ctx.mopt = opt.model;
   ctx.mopt.d = opt.params.d;
-  ctx.dsi = DsiParams{sp_params.D, sp_params.mu, sp_params.boundary};
+  ctx.dsi = sp_params.dsi();
   ctx.need_action = opt.params.covariance != Covariance::Pca;
   const auto subj = st.read_i32("/cycles/subject").data;
   ctx.subject.assign(subj.begin(), subj.end());

@@ -560,7 +560,7 @@ std::optional<std::vector<std::pair<std::string, SyncedSet>>> SweepRun::ensure_s
     return std::nullopt;
   }
   const RowMatrix& R = ensure_resampled(p.b, p.F);
-  const DsiParams dsi{p.D, p.mu, p.boundary};
+  const DsiParams dsi = p.dsi();
   std::vector<std::pair<std::string, SyncedSet>> synced;
   const auto sets = sync_sets(subject_, p.scope);
   std::size_t done_before = 0, total = 0;

@@ -26,14 +26,13 @@ SyncScope parse_scope(const std::string& s) {
 void SyncParams::validate() const {
   if (b < 1 || b > kPostureDim) throw UsageError("--b must be in 1..36 (got " + std::to_string(b) + ")");
   if (F < 3) throw UsageError("--frames must be at least 3 (got " + std::to_string(F) + ")");
-  DsiParams d{D, mu, boundary};
-  gaitflow::validate(d, F);
+  gaitflow::validate(dsi(), F);
 }
 
 std::string sync_key(const SyncParams& p) {
   char buf[160];
-  std::snprintf(buf, sizeof buf, "b%d_mu%.6g_D%d_F%d_%s_%s", p.b, p.mu, p.D, p.F, boundary_name(p.boundary),
-                scope_name(p.scope));
+  std::snprintf(buf, sizeof buf, "b%d_mu%.6g_D%d_F%d_%s_%s%s", p.b, p.mu, p.D, p.F, boundary_name(p.boundary),
+                scope_name(p.scope), p.precision == Precision::Float ? "_f32" : "");
   return buf;
 }
 
@@ -172,6 +171,7 @@ void write_sync_group(StoreWriter& w, const std::string& key, const SyncParams& 
   w.set_attr(g, "F", static_cast<std::int64_t>(p.F));
   w.set_attr(g, "boundary", boundary_name(p.boundary));
   w.set_attr(g, "scope", scope_name(p.scope));
+  w.set_attr(g, "precision", precision_name(p.precision));
   for (const auto& [name, s] : sets) write_synced(w, p.scope == SyncScope::All ? g : g + "/" + name, s, p.F, p.b);
 }
 
@@ -211,7 +211,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
   for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
     sum.explained.push_back(c += pca.explained_variance_ratio[k]);
   const RowMatrix resampled = resample_set(set, pca, p.b, p.F, opt.threads);
-  const DsiParams dsi{p.D, p.mu, p.boundary};
+  const DsiParams dsi = p.dsi();
 
   std::vector<std::pair<std::string, SyncedSet>> synced;
   const auto sets = sync_sets(set.subject, p.scope);

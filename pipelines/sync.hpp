@@ -28,6 +28,11 @@ struct SyncParams {
   int F = 0;              ///< resampled frames; 0 = the longest training cycle's length
   Boundary boundary = Boundary::Cyclic;
   SyncScope scope = SyncScope::All;
+  /// Arithmetic of the all-pairs distances (median choice, leave-one-out medians); the
+  /// synchronising paths are always double. Float adds "_f32" to the key.
+  Precision precision = Precision::Double;
+  /// DSI parameters of these sync parameters.
+  DsiParams dsi() const { return DsiParams{D, mu, boundary, precision}; }
   /// Throws UsageError for b outside 1..36, D < 0, D >= F, mu < 0 (F must be resolved).
   void validate() const;
 };

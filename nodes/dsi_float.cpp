@@ -1,0 +1,136 @@
+// Single-precision DSI cost-only kernel; see dsi_float.hpp.
+//
+// Layout as the portable double kernel of dsi.cpp: x_m dimension-major with F + 2D columns
+// (column j = sample j - D, modulo F for Cyclic, +inf outside [0, F) for Clamp), DP rows
+// disparity-indexed with +inf sentinels at both ends, so a row is one branch-free loop over the
+// 2D+1 disparities that GCC vectorises across 16 float lanes (-fopt-info-vec: "vectorized using
+// 64 byte vectors" for every b instantiation with -march=native here).
+#include "nodes/dsi_float.hpp"
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "engine/errors.hpp"
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
+#define GAITFLOW_DSI_FLOAT_KERNEL __attribute__((target("prefer-vector-width=512")))
+#else
+#define GAITFLOW_DSI_FLOAT_KERNEL
+#endif
+
+namespace gaitflow {
+
+namespace {
+
+constexpr float kInfF = std::numeric_limits<float>::infinity();
+constexpr int kUnrolled = 16;  ///< b up to this is a compile-time constant (fully unrolled)
+
+inline float sq_acc(float t, float e) {
+#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
+  return std::fma(t, t, e);
+#else
+  return t * t + e;
+#endif
+}
+
+/// Row p for all disparities: cur[i+1] = E(p, i-D) + min(min(prev[i], prev[i+2]) + mu, prev[i+1]).
+/// KC = b when b <= kUnrolled, else 0 (run-time b).
+template <int KC>
+GAITFLOW_DSI_FLOAT_KERNEL void row_float(const float* __restrict xnp, int b, const float* __restrict xmt,
+                                         std::ptrdiff_t ld, const float* __restrict prev, float* __restrict cur,
+                                         int p, int D, float mu) {
+  const float* __restrict xm = xmt + p;
+  const int W = 2 * D + 1;
+  if constexpr (KC > 0) {
+    float xv[KC];
+    for (int k = 0; k < KC; ++k) xv[k] = xnp[k];
+    for (int i = 0; i < W; ++i) {
+      float e = 0.0f;
+#pragma GCC unroll 16
+      for (int k = 0; k < KC; ++k) e = sq_acc(xv[k] - xm[k * ld + i], e);
+      const float l = prev[i], r = prev[i + 2], s = prev[i + 1];
+      const float side = (r < l ? r : l) + mu;
+      cur[i + 1] = e + (side < s ? side : s);
+    }
+  } else {
+    for (int i = 0; i < W; ++i) {
+      float e = 0.0f;
+      for (int k = 0; k < b; ++k) e = sq_acc(xnp[k] - xm[k * ld + i], e);
+      const float l = prev[i], r = prev[i + 2], s = prev[i + 1];
+      const float side = (r < l ? r : l) + mu;
+      cur[i + 1] = e + (side < s ? side : s);
+    }
+  }
+}
+
+using RowFloatFn = void (*)(const float*, int, const float*, std::ptrdiff_t, const float*, float*, int, int, float);
+
+template <std::size_t... I>
+constexpr std::array<RowFloatFn, sizeof...(I) + 1> row_table(std::index_sequence<I...>) {
+  return {&row_float<0>, &row_float<static_cast<int>(I) + 1>...};
+}
+constexpr auto kRows = row_table(std::make_index_sequence<kUnrolled>{});
+
+}  // namespace
+
+const char* precision_name(Precision p) { return p == Precision::Double ? "double" : "float"; }
+
+Precision parse_precision(const std::string& s) {
+  if (s == "double") return Precision::Double;
+  if (s == "float") return Precision::Float;
+  throw UsageError("unknown precision '" + s + "' (known: double, float)");
+}
+
+void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiParams& params) {
+  const int D = params.D;
+  F_ = F;
+  b_ = b;
+  D_ = D;
+  const std::ptrdiff_t L = F + 2 * D;
+  ld_ = (L + 16 + 15) / 16 * 16;
+  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0f);
+  for (std::ptrdiff_t j = 0; j < L; ++j) {
+    int q = static_cast<int>(j) - D;
+    if (params.boundary == Boundary::Cyclic) q = ((q % F) + F) % F;
+    else if (q < 0 || q >= F) q = -1;
+    for (int k = 0; k < b; ++k)
+      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
+          q < 0 ? kInfF : static_cast<float>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
+  }
+  rows_.assign(3 * static_cast<std::size_t>(2 * D + 3), 0.0f);
+  xn_.resize(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
+}
+
+double dsi_distance_float_prepared(const double* xn, const DsiParams& params, DsiWorkspaceFloat& ws) {
+  const int F = ws.F_, b = ws.b_, D = ws.D_;
+  const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
+  for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
+  const std::ptrdiff_t len = 2 * D + 3;
+  float* rows[2] = {ws.rows_.data(), ws.rows_.data() + len};
+  const float* prev = ws.rows_.data() + 2 * len;  // all zeros: S(0,d) = E(0,d)
+  const RowFloatFn row = kRows[b <= kUnrolled ? static_cast<std::size_t>(b) : 0];
+  const float mu = static_cast<float>(params.mu);
+  float* cur = rows[0];
+  for (int p = 0; p < F; ++p) {
+    cur = rows[p & 1];
+    cur[0] = kInfF;
+    cur[2 * D + 2] = kInfF;
+    row(ws.xn_.data() + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);
+    prev = cur;
+  }
+  return static_cast<double>(cur[D + 1]);  // S(F-1, 0)
+}
+
+double dsi_distance_float(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                          DsiWorkspaceFloat& ws) {
+  validate(params, F);
+  if (b < 1) throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
+  ws.prepare_other(xm, F, b, params);
+  return dsi_distance_float_prepared(xn, params, ws);
+}
+
+}  // namespace gaitflow
