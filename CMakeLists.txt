@@ -15,6 +15,7 @@ option(GAITFLOW_BUILD_BENCH "Build the benchmarks in bench/" OFF)
 option(GAITFLOW_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(GAITFLOW_SANITIZE "Build everything with ASan + UBSan (any undefined behaviour aborts)" OFF)
 option(GAITFLOW_FUZZ "Build the libFuzzer targets in fuzz/ (clang only: CC=clang CXX=clang++)" OFF)
+option(GAITFLOW_WITH_MPI "Run sync and sweep over MPI ranks (mpirun -np K gaitflow ...; Debian libopenmpi-dev)" OFF)
 
 # Sanitizers (issue 9): GAITFLOW_SANITIZE for the test suite (gcc or clang), GAITFLOW_FUZZ for
 # the fuzz targets (clang: coverage instrumentation for libFuzzer on every target, the fuzzer
@@ -36,6 +37,9 @@ find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
 find_package(CLI11 REQUIRED)
 find_package(GSL REQUIRED)
+if(GAITFLOW_WITH_MPI)
+  find_package(MPI REQUIRED COMPONENTS C)
+endif()
 
 # Warnings for our own targets only (users of the library do not inherit them).
 add_library(gaitflow_warnings INTERFACE)

@@ -11,3 +11,8 @@ target_include_directories(gaitflow_engine SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES} gaitflow_arch
   PRIVATE gaitflow_warnings)
 target_compile_definitions(gaitflow_engine PUBLIC ${HDF5_C_DEFINITIONS})
+if(GAITFLOW_WITH_MPI)
+  # Only engine/distributed.cpp calls MPI; the define is PUBLIC so tests can tell the build kind.
+  target_link_libraries(gaitflow_engine PUBLIC MPI::MPI_C)
+  target_compile_definitions(gaitflow_engine PUBLIC GAITFLOW_WITH_MPI=1)
+endif()

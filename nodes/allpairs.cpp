@@ -57,28 +57,59 @@ std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const 
   return pairs;
 }
 
-/// input_node body: emits the blocks column by column (m), then stops.
-class BlockSource {
+/// The blocks in order, column by column (m); `next` advances and returns false at the end.
+class BlockList {
  public:
-  explicit BlockSource(int N) : N_(N) {}
-  Block operator()(tbb::flow_control& fc) {
-    if (m_ >= N_) {
-      fc.stop();
-      return {};
-    }
-    Block blk{m_, n0_, std::min(N_, n0_ + kBasesPerBlock)};
+  explicit BlockList(int N) : N_(N) {}
+  bool next(Block& blk) {
+    if (m_ >= N_) return false;
+    blk = Block{m_, n0_, std::min(N_, n0_ + kBasesPerBlock)};
     n0_ = blk.n1;
     if (n0_ >= N_) {
       n0_ = 0;
       ++m_;
     }
-    return blk;
+    return true;
   }
 
  private:
   int N_;
   int m_ = 0, n0_ = 0;
 };
+
+/// Pairs (n != m) of a block.
+std::size_t block_pairs(const Block& blk) {
+  const auto n = static_cast<std::size_t>(blk.n1 - blk.n0);
+  return blk.m >= blk.n0 && blk.m < blk.n1 ? n - 1 : n;
+}
+
+/// input_node body: emits this share's blocks, then stops.
+class BlockSource {
+ public:
+  BlockSource(int N, const AllPairsShare& share) : list_(N), share_(share) {}
+  Block operator()(tbb::flow_control& fc) {
+    Block blk;
+    while (list_.next(blk))
+      if (static_cast<int>(i_++ % static_cast<std::size_t>(share_.count)) == share_.index) return blk;
+    fc.stop();
+    return {};
+  }
+
+ private:
+  BlockList list_;
+  AllPairsShare share_;
+  std::size_t i_ = 0;
+};
+
+/// Ordered pairs (n != m) in this share's blocks.
+std::size_t share_pairs(int N, const AllPairsShare& share) {
+  BlockList list(N);
+  Block blk;
+  std::size_t i = 0, pairs = 0;
+  while (list.next(blk))
+    if (static_cast<int>(i++ % static_cast<std::size_t>(share.count)) == share.index) pairs += block_pairs(blk);
+  return pairs;
+}
 
 /// function_node body: one block with this thread's workspace. Writes distinct cells of `out`.
 class ComputeBlock {
@@ -117,14 +148,14 @@ class ReportProgress {
 
 /// Builds and runs the graph in the calling arena.
 void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in_flight,
-               const AllPairsProgress& progress, RowMatrix& out) {
+               const AllPairsProgress& progress, const AllPairsShare& share, RowMatrix& out) {
   const int N = static_cast<int>(X.rows());
-  const std::size_t total = static_cast<std::size_t>(N) * static_cast<std::size_t>(N - 1);
+  const std::size_t total = share_pairs(N, share);
   std::size_t done = 0;
   tbb::enumerable_thread_specific<Workspaces> workspaces;
 
   tbb::flow::graph g;  // declared before its nodes: destroyed after them
-  tbb::flow::input_node<Block> source(g, BlockSource(N));
+  tbb::flow::input_node<Block> source(g, BlockSource(N, share));
   tbb::flow::limiter_node<Block> limiter(g, static_cast<std::size_t>(in_flight));
   tbb::flow::function_node<Block, std::size_t> compute(
       g, tbb::flow::unlimited, ComputeBlock(X, F, b, params, workspaces, out));
@@ -141,9 +172,22 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
 
 }  // namespace
 
+std::size_t all_pairs_blocks(int N) {
+  BlockList list(N);
+  Block blk;
+  std::size_t n = 0;
+  while (list.next(blk)) ++n;
+  return n;
+}
+
+std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share) { return share_pairs(N, share); }
+
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                             const AllPairsProgress& progress) {
+                             const AllPairsProgress& progress, const AllPairsShare& share) {
   check_inputs(X, F, b, params);
+  if (share.count < 1 || share.index < 0 || share.index >= share.count)
+    throw UsageError("all_pairs_distance: share " + std::to_string(share.index) + " of " +
+                     std::to_string(share.count) + " does not exist");
   if (threads < 0)
     throw UsageError(
         "all_pairs_distance: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
@@ -155,14 +199,14 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
   }
   if (threads == 0) {
     const int in_flight = 2 * tbb::this_task_arena::max_concurrency();
-    run_graph(X, F, b, params, in_flight, progress, out);
+    run_graph(X, F, b, params, in_flight, progress, share, out);
   } else {
     // More threads than the machine runs at once would only oversubscribe (and make oneTBB
     // warn that it cannot add the workers), so the arena is capped at its concurrency.
     threads = std::min(threads, tbb::info::default_concurrency());
     tbb::task_arena arena(threads);
     // The graph is built inside execute(), so it attaches to (and runs in) this arena.
-    arena.execute([&] { run_graph(X, F, b, params, 2 * threads, progress, out); });
+    arena.execute([&] { run_graph(X, F, b, params, 2 * threads, progress, share, out); });
   }
   return out;
 }

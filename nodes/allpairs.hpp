@@ -12,6 +12,19 @@ namespace gaitflow {
 /// from a serial flow-graph node, so never concurrently; the last call has done == total.
 using AllPairsProgress = std::function<void(std::size_t done, std::size_t total)>;
 
+/// A static share of the work (distributed runs, engine/distributed.hpp): block i of the list
+/// below is computed only when i mod count == index; the other cells stay 0. Every share's
+/// cells are written by the same kernel, so the element-wise sum of all shares' matrices is
+/// the full matrix bit for bit.
+struct AllPairsShare {
+  int index = 0, count = 1;
+};
+
+/// Number of blocks of an N-cycle set (the unit the shares are made of).
+std::size_t all_pairs_blocks(int N);
+/// Ordered pairs (n != m) in a share's blocks (N(N-1) for the whole set).
+std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share);
+
 /// out(n, m) = D_{n,m} (n = base cycle, m = the cycle synchronised onto it), out(n, n) = 0.
 /// X: N x (F*b), row i = cycle i, F samples of b values (row-major, as dsi.hpp expects).
 /// Not symmetric in general, so all N(N-1) ordered pairs are computed.
@@ -28,7 +41,8 @@ using AllPairsProgress = std::function<void(std::size_t done, std::size_t total)
 /// 0 = the current arena's concurrency.
 /// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
-                             int threads = 0, const AllPairsProgress& progress = {});
+                             int threads = 0, const AllPairsProgress& progress = {},
+                             const AllPairsShare& share = {});
 
 /// The same matrix from a plain serial loop (tests, and a baseline for the benchmark).
 RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params);

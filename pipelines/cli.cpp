@@ -3,6 +3,7 @@
 #include <cstdlib>
 #include <iostream>
 
+#include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/progress.hpp"
 #include "pipelines/producer.hpp"
@@ -46,23 +47,41 @@ int main(int argc, char** argv) {
     const int rc = app.exit(e);
     return rc == 0 ? 0 : 2;
   }
+  // Distributed runs (mpirun -np K): sync splits its all-pairs pass and sweep its grid over the
+  // ranks; every other command runs on rank 0 alone. Only rank 0 prints results and progress.
+  std::string command;
+  for (const CLI::App* sub : app.get_subcommands()) command = sub->get_name();
+  const bool distributed_command = command == "sync" || command == "sweep";
+  if (!dist::is_root()) {
+    if (!distributed_command) return 0;
+    std::cout.setstate(std::ios::failbit);
+  }
+  const auto fail = [&](int code, const std::string& what) {
+    if (dist::size() > 1) {
+      std::cerr << "gaitflow: rank " << dist::rank() << " of " << dist::size() << ": " << what
+                << (dist::work().empty() ? "" : " (it held " + dist::work() + ")")
+                << "; ending every rank, the store is unchanged\n";
+      dist::abort_all(code);
+    }
+    std::cerr << "gaitflow: " << what << "\n";
+    return code;
+  };
   int rc = 0;
   try {
     progress::Settings ps;
     ps.mode = progress::parse_mode(progress_mode);
     ps.quiet = quiet;
     if (const char* d = std::getenv("GAITFLOW_PROGRESS_DELAY"); d && *d) ps.tty_delay = std::atof(d);  // for tests
-    for (const CLI::App* sub : app.get_subcommands()) ps.command = sub->get_name();
+    ps.command = command;
+    if (!dist::is_root()) ps.mode = progress::Mode::None;
     progress::configure(ps);
     rc = action ? action() : 0;
   } catch (const Error& e) {
     progress::finish(e.exit_code());
-    std::cerr << "gaitflow: error: " << e.what() << "\n";
-    return e.exit_code();
+    return fail(e.exit_code(), std::string("error: ") + e.what());
   } catch (const std::exception& e) {
     progress::finish(1);
-    std::cerr << "gaitflow: internal error: " << e.what() << "\n";
-    return 1;
+    return fail(1, std::string("internal error: ") + e.what());
   }
   progress::finish(rc);
   return rc;

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <map>
 
+#include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
@@ -100,12 +101,26 @@ std::int64_t select_median(const RowMatrix& distance) {
 }
 
 SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
-                          const DsiParams& dsi, int threads, const AllPairsProgress& progress) {
+                          const DsiParams& dsi, int threads, const AllPairsProgress& progress, bool distributed) {
   SyncedSet s;
   s.cycles = std::move(cycles);
   s.resampled = resampled;
   const std::size_t N = static_cast<std::size_t>(resampled.rows());
-  s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
+  if (distributed && dist::size() > 1) {
+    // Each rank computes its round-robin share of the blocks; rank 0 sums the shares (each cell
+    // is one rank's value plus zeros: the single-process matrix bit for bit) and goes on alone.
+    const AllPairsShare share{dist::rank(), dist::size()};
+    dist::set_work("all-pairs blocks i = " + std::to_string(share.index) + " mod " + std::to_string(share.count) +
+                   " of " + std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) +
+                   " cycles)");
+    s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress, share);
+    dist::fault_point("all-pairs");
+    dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
+    dist::set_work("");
+    if (!dist::is_root()) return s;
+  } else {
+    s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
+  }
   s.median = select_median(s.distance);
   s.disparity.assign(N * static_cast<std::size_t>(F), 0);
   s.synchronized.resize(resampled.rows(), resampled.cols());
@@ -215,17 +230,26 @@ SyncSummary run_sync(const SyncOptions& opt) {
 
   std::vector<std::pair<std::string, SyncedSet>> synced;
   const auto sets = sync_sets(set.subject, p.scope);
-  std::size_t pairs = 0;
-  for (const auto& [name, rows] : sets) pairs += rows.size() * (rows.size() - 1);
+  std::size_t pairs = 0;  // this rank's share of them
+  const AllPairsShare share{dist::rank(), dist::size()};
+  if (share.count > 1)
+    progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
+                   std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
+  for (const auto& [name, rows] : sets) pairs += all_pairs_share_pairs(static_cast<int>(rows.size()), share);
   progress::Stage stage(std::string("all-pairs DSI, scope ") + scope_name(p.scope), pairs, "pairs");
   std::size_t before = 0;  // pairs of the sets already synchronised
   for (const auto& [name, rows] : sets) {
     RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
     for (std::size_t k = 0; k < rows.size(); ++k) x.row(static_cast<Eigen::Index>(k)) = resampled.row(rows[k]);
     synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads,
-                                              [&](std::size_t done, std::size_t) { stage.set_done(before + done); }));
-    before += rows.size() * (rows.size() - 1);
-    sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
+                                              [&](std::size_t done, std::size_t) { stage.set_done(before + done); },
+                                              true));
+    before += all_pairs_share_pairs(static_cast<int>(rows.size()), share);
+    if (dist::is_root()) sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
+  }
+  if (!dist::is_root()) {  // rank 0 alone writes the store
+    sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    return sum;
   }
   progress::Stage write("write " + opt.store);
   StoreWriter w(opt.store, producer_string());

@@ -68,7 +68,8 @@ std::int64_t select_median(const RowMatrix& distance);
 /// All-pairs distances, the median, and every cycle synchronised to the median. `progress` is
 /// passed to all_pairs_distance() (an exception it throws cancels the pass and comes out here).
 SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
-                          const DsiParams& dsi, int threads, const AllPairsProgress& progress = {});
+                          const DsiParams& dsi, int threads, const AllPairsProgress& progress = {},
+                          bool distributed = false);
 
 /// The sets a scope synchronises, name -> rows of /cycles: "all" -> every row, or one set per
 /// subject named "SS" (in subject order).

@@ -4,11 +4,15 @@
 #   scripts/setup.sh            # packages + build
 #   GAITFLOW_BUILD_DIR=dir      # build somewhere else
 #   GAITFLOW_CMAKE_ARGS="..."   # extra CMake arguments (e.g. -DGAITFLOW_BUILD_BENCH=ON)
+#   GAITFLOW_MPI=OFF            # build without MPI (default ON: Open MPI, `mpirun -np K gaitflow
+#                               # sync|sweep`; the binary behaves the same when not under mpirun)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev
           libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy chromium)
+mpi=${GAITFLOW_MPI:-ON}
+[[ $mpi == ON ]] && packages+=(libopenmpi-dev openmpi-bin)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -24,5 +28,5 @@ fi
 
 build=${GAITFLOW_BUILD_DIR:-build}
 # shellcheck disable=SC2086
-cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release ${GAITFLOW_CMAKE_ARGS:-} >/dev/null
+cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DGAITFLOW_WITH_MPI="$mpi" ${GAITFLOW_CMAKE_ARGS:-} >/dev/null
 cmake --build "$build" -j"$(nproc)"

@@ -1,0 +1,51 @@
+#pragma once
+// Ranks of a distributed run (MPI), or a single process.
+//
+// With -DGAITFLOW_WITH_MPI=ON, `mpirun -np K gaitflow sync ...` starts K processes (ranks);
+// every rank reads the store (it must be on a filesystem they all see), runs its own oneTBB flow
+// graph on a static, deterministic share of the work (share_of), and sends its results to rank
+// 0, which alone writes the store. Without MPI (or under a plain `gaitflow ...`) there is one
+// rank and every call here is a no-op, so the pipelines are written once for both.
+//
+// Failure: an exception on any rank is reported by that rank ("rank r of K: ...", with the work
+// it held) and ends the whole job through MPI_Abort before rank 0 has written anything; a rank
+// killed by a signal makes mpirun end the others. Either way the store is unchanged and a rerun
+// resumes from the stages already stored.
+#include <cstddef>
+#include <string>
+#include <vector>
+
+namespace gaitflow::dist {
+
+/// Starts MPI when built with it (threads: funneled; the flow graphs never call MPI).
+void init(int* argc, char*** argv);
+/// Ends MPI (collectively); a no-op without it.
+void finalize();
+/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed.
+[[noreturn]] void abort_all(int code);
+
+int rank();  ///< 0 .. size()-1
+int size();  ///< number of ranks (1 without MPI)
+inline bool is_root() { return rank() == 0; }
+bool built_with_mpi();
+
+/// Whether work item `i` (of a list every rank enumerates in the same order) is this rank's:
+/// round-robin, i mod size() == rank(). Static and deterministic for any K.
+inline bool mine(std::size_t i) { return static_cast<int>(i % static_cast<std::size_t>(size())) == rank(); }
+
+/// Element-wise sum of `data` over all ranks, into rank 0's `data` (others' are unchanged).
+/// Used for matrices whose cells each rank fills only for its own work items (0 elsewhere):
+/// x + 0 = x exactly, so rank 0 gets the single-process values bit for bit.
+void sum_to_root(double* data, std::size_t n);
+/// Blocks until every rank is here.
+void barrier();
+
+/// What this rank holds now, for error messages ("all-pairs blocks 1, 3, 5 of set all").
+void set_work(const std::string& what);
+const std::string& work();
+
+/// Fault injection for the failure tests: with GAITFLOW_FAULT="<rank>:<throw|kill>:<where>",
+/// rank <rank> throws a DataError or kills itself (SIGKILL) when it reaches fault_point(where).
+void fault_point(const char* where);
+
+}  // namespace gaitflow::dist

@@ -1,0 +1,75 @@
+// Distributed runs (-DGAITFLOW_WITH_MPI=ON): `mpirun -np 2` gives the single-process store bit
+// for bit, and a rank that throws or is killed ends the job with the store unchanged.
+// Everything stays on loopback; CI runs as root, hence the OMPI_ALLOW_RUN_AS_ROOT variables.
+#include <filesystem>
+#include <string>
+
+#include "tests_common.hpp"
+
+namespace fs = std::filesystem;
+using namespace gaitflow;
+
+namespace {
+
+/// Runs `mpirun -np K gaitflow args` (with `env` in front); returns its exit status.
+int run_mpi(int K, const std::string& args, const std::string& log, const std::string& env = "") {
+  const std::string cmd = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 " +
+                          env + " " + GAITFLOW_MPIEXEC + " --oversubscribe --mca btl self,vader,tcp --mca btl_tcp_if_include lo "
+                          "--mca oob_tcp_if_include lo -np " + std::to_string(K) + " " + GAITFLOW_BINARY + " " + args +
+                          " >" + log + " 2>&1";
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+struct PaperStore {
+  test::TempDir dir;
+  std::string ingested = dir / "ingested.h5", log = dir / "log";
+  PaperStore() {
+    REQUIRE(test::run_cli("ingest --store " + ingested + " --data " + test::data_dir() + " --trials paper") == 0);
+  }
+  std::string copy(const std::string& name) const {
+    const std::string p = dir / name;
+    fs::copy_file(ingested, p, fs::copy_options::overwrite_existing);
+    return p;
+  }
+};
+
+}  // namespace
+
+TEST_CASE("mpirun -np 2 sync writes the single-process store bit for bit", "[mpi]") {
+  GAITFLOW_REQUIRE_DATA();
+  PaperStore ps;
+  for (const std::string scope : {"all", "subject"}) {
+    const std::string one = ps.copy("one.h5"), two = ps.copy("two.h5");
+    REQUIRE(test::run_cli("sync --store " + one + " --scope " + scope + " --threads 1") == 0);
+    INFO(test::slurp(ps.log));
+    REQUIRE(run_mpi(2, "sync --store " + two + " --scope " + scope + " --threads 1", ps.log) == 0);
+    CHECK(test::slurp(ps.log).find("median of") != std::string::npos);  // rank 0 printed the results once
+    CHECK(test::slurp(one) == test::slurp(two));
+  }
+  const std::string three = ps.copy("three.h5"), one = ps.copy("one.h5");
+  REQUIRE(test::run_cli("sync --store " + one + " --D 25") == 0);
+  REQUIRE(run_mpi(3, "sync --store " + three + " --D 25", ps.log) == 0);  // K does not divide the blocks
+  CHECK(test::slurp(one) == test::slurp(three));
+}
+
+TEST_CASE("A rank that throws or is killed ends the job; the store is unchanged and a rerun works", "[mpi]") {
+  GAITFLOW_REQUIRE_DATA();
+  PaperStore ps;
+  const std::string store = ps.copy("s.h5"), before = test::slurp(store);
+
+  CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:throw:all-pairs") != 0);
+  const std::string out = test::slurp(ps.log);
+  CHECK(out.find("rank 1 of 2: error: fault injected") != std::string::npos);
+  CHECK(out.find("it held all-pairs blocks i = 1 mod 2") != std::string::npos);
+  CHECK(test::slurp(store) == before);
+
+  CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:kill:all-pairs") != 0);
+  CHECK(test::slurp(ps.log).find("rank 1") != std::string::npos);  // mpirun names the dead rank
+  CHECK(test::slurp(store) == before);
+
+  REQUIRE(run_mpi(2, "sync --store " + store, ps.log) == 0);
+  const std::string one = ps.copy("one.h5");
+  REQUIRE(test::run_cli("sync --store " + one) == 0);
+  CHECK(test::slurp(store) == test::slurp(one));
+}
