@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <csignal>
+#include <cstdio>
 #include <cstdlib>
 #include <limits>
 
@@ -58,7 +59,17 @@ void finalize() {
 #endif
 }
 
+namespace {
+std::vector<std::string> g_remove_on_abort;
+}
+
+void remove_on_abort(const std::string& path) {
+  if (path.empty()) g_remove_on_abort.clear();
+  else g_remove_on_abort.push_back(path);
+}
+
 void abort_all(int code) {
+  for (const auto& p : g_remove_on_abort) std::remove(p.c_str());
 #if defined(GAITFLOW_WITH_MPI)
   if (g_started && g_size > 1) MPI_Abort(MPI_COMM_WORLD, code);
 #endif
@@ -82,6 +93,18 @@ void sum_to_root(double* data, std::size_t n) {
   (void)data;
   (void)n;
 #endif
+}
+
+std::vector<double> gather_to_root(const std::vector<double>& values) {
+#if defined(GAITFLOW_WITH_MPI)
+  if (g_size > 1) {
+    std::vector<double> all(g_rank == 0 ? values.size() * static_cast<std::size_t>(g_size) : 0);
+    MPI_Gather(values.data(), static_cast<int>(values.size()), MPI_DOUBLE, all.data(), static_cast<int>(values.size()),
+               MPI_DOUBLE, 0, MPI_COMM_WORLD);
+    return all;
+  }
+#endif
+  return values;
 }
 
 void barrier() {

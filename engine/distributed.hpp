@@ -21,8 +21,11 @@ namespace gaitflow::dist {
 void init(int* argc, char*** argv);
 /// Ends MPI (collectively); a no-op without it.
 void finalize();
-/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed.
+/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed and
+/// the files given to remove_on_abort() are deleted.
 [[noreturn]] void abort_all(int code);
+/// Files this rank deletes if it ends the job (its shard); "" clears the list.
+void remove_on_abort(const std::string& path);
 
 int rank();  ///< 0 .. size()-1
 int size();  ///< number of ranks (1 without MPI)
@@ -37,6 +40,9 @@ inline bool mine(std::size_t i) { return static_cast<int>(i % static_cast<std::s
 /// Used for matrices whose cells each rank fills only for its own work items (0 elsewhere):
 /// x + 0 = x exactly, so rank 0 gets the single-process values bit for bit.
 void sum_to_root(double* data, std::size_t n);
+/// Every rank's `values` (the same length on all ranks), concatenated in rank order, on rank 0
+/// (other ranks get an empty vector).
+std::vector<double> gather_to_root(const std::vector<double>& values);
 /// Blocks until every rank is here.
 void barrier();
 

@@ -916,6 +916,54 @@ void StoreWriter::remove(const std::string& obj) {
   check(H5Ldelete(file(), p.c_str(), H5P_DEFAULT), Where{path_, p}, "cannot remove");
 }
 
+namespace {
+/// Class and size of a dataset's or attribute's element type.
+std::pair<H5T_class_t, std::size_t> type_of(hid_t type_id) {
+  const Handle t(type_id, H5Tclose);
+  return {H5Tget_class(t.get()), H5Tget_size(t.get())};
+}
+}  // namespace
+
+void StoreWriter::copy_from(const Store& src, const std::string& obj) {
+  // Through the typed reads and writes rather than H5Ocopy: libhdf5 1.10's H5Ocopy crashes on
+  // variable-length string attributes in dense storage (a NULL conversion callback), and this
+  // way the copy gets exactly the layout a direct write would (chunking, compression, no times).
+  const std::string p = normalize(obj);
+  if (p == "/") fail(path_, p, "cannot copy the root group");
+  if (!src.exists(p)) fail(src.path(), p, "cannot copy: no such object");
+  if (exists(p)) fail(path_, p, "cannot copy: exists already");
+  if (src.is_group(p)) {
+    create_group(p);
+    for (const auto& name : src.list(p)) copy_from(src, p + "/" + name);
+  } else {
+    const Handle d = checked(H5Dopen2(src.file(), p.c_str(), H5P_DEFAULT), H5Dclose, Where{src.path(), p},
+                             "cannot open dataset");
+    const auto [cls, size] = type_of(H5Dget_type(d.get()));
+    std::vector<hsize_t> shape = src.shape(p);
+    if (cls == H5T_FLOAT) {
+      write(p, src.read_f64(p).data, shape);
+    } else if (cls == H5T_INTEGER && size <= 4) {
+      write(p, src.read_i32(p).data, shape);
+    } else if (cls == H5T_INTEGER) {
+      write(p, src.read_i64(p).data, shape);
+    } else if (cls == H5T_STRING && shape.size() == 1) {
+      write(p, src.read_strings(p));
+    } else {
+      fail(src.path(), p, "cannot copy: unsupported dataset type");
+    }
+  }
+  for (const auto& name : src.list_attrs(p)) {
+    const Handle a = checked(H5Aopen_by_name(src.file(), p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+                             H5Aclose, Where{src.path(), p}, "cannot open attribute");
+    const auto [cls, size] = type_of(H5Aget_type(a.get()));
+    (void)size;
+    if (cls == H5T_STRING) set_attr(p, name, src.read_attr_string(p, name));
+    else if (cls == H5T_FLOAT) set_attr(p, name, src.read_attr_double(p, name));
+    else if (cls == H5T_INTEGER) set_attr(p, name, src.read_attr_i64(p, name));
+    else fail(src.path(), p, "cannot copy attribute " + name + ": unsupported type");
+  }
+}
+
 // ---------------------------------------------------------------------------------------------
 // StoreWriter: datasets
 

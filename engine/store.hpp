@@ -128,6 +128,7 @@ class Store {
   double read_attr_double(const std::string& obj, const std::string& name) const;
 
  protected:
+  friend class StoreWriter;  // copy_from reads another store's file id
   Store(Handle file, std::string display_path) noexcept
       : file_(std::move(file)), path_(std::move(display_path)) {}
   /// The file id; throws StoreError when the store has been closed (e.g. after commit()).
@@ -188,6 +189,9 @@ class StoreWriter : public Store {
   /// replace a group it rewrites. Throws when `obj` does not exist. Note: HDF5 does not
   /// reclaim the freed space in the file (h5repack would); for our sizes that is fine.
   void remove(const std::string& obj);
+  /// Copies group or dataset `obj` (with everything under it and its attributes) from `src`
+  /// to the same path here, creating its parent groups. Fails if `obj` exists here.
+  void copy_from(const Store& src, const std::string& obj);
 
   // --- datasets ---------------------------------------------------------------------------
   /// float64 [rows, cols].

@@ -185,7 +185,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
         StopSignals signals;
         so.cancel = &g_stop;
         so.progress = [&rep](const SweepProgress& e) { rep(e); };
-        const SweepSummary s = run_sweep(so);
+        const SweepSummary s = run_sweep_distributed(so);  // run_sweep unless under mpirun
         if (rep.mode == Reporter::Mode::Tty) std::cerr << "\n";
         if (s.interrupted) {
           std::cerr << "sweep: interrupted after " << s.finished << " of " << s.rows.size()

@@ -20,6 +20,7 @@
 #include <tuple>
 #include <unordered_map>
 
+#include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/store.hpp"
@@ -806,6 +807,14 @@ SweepSummary SweepRun::run() {
   sum_.key = sweep_key(opt_);
   plan();  // everything validated before any work
   const std::size_t n = sum_.rows.size();
+  if (opt_.share_count > 1) {
+    // A distributed run's share: a contiguous slice of the plan order, so that the points
+    // reading one synchronisation mostly land on one rank (only a slice's edges repeat a sync).
+    const auto K = static_cast<std::size_t>(opt_.share_count), r = static_cast<std::size_t>(opt_.share_index);
+    std::vector<std::size_t> mine(order_.begin() + static_cast<std::ptrdiff_t>(r * n / K),
+                                  order_.begin() + static_cast<std::ptrdiff_t>((r + 1) * n / K));
+    order_.swap(mine);
+  }
   have_.assign(n, 0);
   const int threads = effective_threads(opt_.threads);
   const std::size_t L = opt_.max_in_flight ? opt_.max_in_flight : std::max<std::size_t>(2, static_cast<std::size_t>(threads) / 4);
@@ -818,7 +827,7 @@ SweepSummary SweepRun::run() {
       flow::graph graph;
       std::size_t next = 0;
       flow::input_node<StoreMsg> source(graph, [&](oneapi::tbb::flow_control& fc) -> StoreMsg {
-        if (next >= n || cancelled()) {
+        if (next >= order_.size() || cancelled()) {
           fc.stop();
           return {};
         }
@@ -870,6 +879,79 @@ SweepSummary run_sweep(const SweepOptions& opt) {
   SweepOptions copy = opt;
   SweepRun run(copy);
   return run.run();
+}
+
+SweepSummary run_sweep_distributed(const SweepOptions& opt) {
+  const int K = dist::size(), r = dist::rank();
+  if (K == 1) return run_sweep(opt);
+  const auto t0 = Clock::now();
+  // 1. This rank's points, on its own shard (a copy of the store: the stages it already holds
+  //    are reused, the new ones stay in the shard).
+  const std::string shard = opt.store + ".tmp." + std::to_string(::getpid());
+  dist::remove_on_abort(shard);
+  dist::remove_on_abort(shard + ".lock");
+  fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
+  SweepOptions so = opt;
+  so.store = shard;
+  so.share_index = r;
+  so.share_count = K;
+  if (r != 0) so.progress = nullptr;
+  const std::size_t n = opt.grid.points();
+  dist::set_work("sweep points " + std::to_string(static_cast<std::size_t>(r) * n / static_cast<std::size_t>(K)) +
+                 ".." + std::to_string((static_cast<std::size_t>(r) + 1) * n / static_cast<std::size_t>(K)) +
+                 " of the plan order of " + std::to_string(n) + ", shard " + shard);
+  const SweepSummary mine = run_sweep(so);
+  dist::fault_point("sweep");
+  dist::set_work("");
+  // 2. Gather the shards' names (pids), statuses and stage counts on rank 0.
+  std::vector<double> info{static_cast<double>(::getpid()), mine.interrupted ? 1.0 : 0.0};
+  for (std::size_t k = 0; k < kSweepStages; ++k) {
+    info.push_back(static_cast<double>(mine.counts.computed[k]));
+    info.push_back(static_cast<double>(mine.counts.reused[k]));
+  }
+  const std::vector<double> all = dist::gather_to_root(info);
+  SweepSummary sum;
+  if (r == 0) {
+    bool interrupted = false;
+    StageCounts counts;
+    StoreWriter w(opt.store, producer_string());
+    for (int q = 0; q < K; ++q) {
+      const double* v = all.data() + static_cast<std::size_t>(q) * info.size();
+      interrupted = interrupted || v[1] != 0.0;
+      for (std::size_t k = 0; k < kSweepStages; ++k) {
+        counts.computed[k] += static_cast<std::size_t>(v[2 + 2 * k]);
+        counts.reused[k] += static_cast<std::size_t>(v[3 + 2 * k]);
+      }
+      const std::string path = opt.store + ".tmp." + std::to_string(static_cast<long>(v[0]));
+      const Store s = Store::open_read(path);
+      if (s.exists("/pca") && !w.exists("/pca")) w.copy_from(s, "/pca");
+      for (const char* top : {"/sync", "/models", "/identify"}) {
+        if (!s.exists(top)) continue;
+        for (const auto& name : s.list(top)) {
+          const std::string g = std::string(top) + "/" + name;
+          if (!w.exists(g)) w.copy_from(s, g);
+        }
+      }
+    }
+    w.commit();
+    // 3. The whole grid on the store: every stage is there now, so this only writes the table.
+    if (interrupted) {
+      sum = mine;
+      sum.interrupted = true;
+    } else {
+      sum = run_sweep(opt);
+    }
+    sum.counts = counts;
+    sum.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  } else {
+    sum = mine;
+  }
+  dist::barrier();  // rank 0 has read every shard
+  std::error_code ec;
+  fs::remove(shard, ec);
+  fs::remove(shard + ".lock", ec);
+  dist::remove_on_abort("");
+  return sum;
 }
 
 // --- stored sweeps -----------------------------------------------------------------------------
@@ -961,8 +1043,14 @@ std::vector<std::string> remove_stale_temp_files(const std::string& store) {
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
-    const std::string pid = name.substr(prefix.size());
-    if (pid.empty() || pid.find_first_not_of("0123456789") != std::string::npos || pid.size() > 9) continue;
+    // <store>.tmp.<pid>, or what a shard of a distributed sweep leaves beside itself:
+    // <store>.tmp.<pid>.lock, <store>.tmp.<pid>.tmp.<pid2>
+    const std::string rest = name.substr(prefix.size());
+    const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
+    const std::string tail = rest.substr(pid.size());
+    const bool companion = tail == ".lock" || (tail.rfind(".tmp.", 0) == 0 && tail.size() > 5 &&
+                                                tail.find_first_not_of("0123456789", 5) == std::string::npos);
+    if (pid.empty() || pid.size() > 9 || !(tail.empty() || companion)) continue;
     const long p = std::strtol(pid.c_str(), nullptr, 10);
     if (p <= 0 || p == static_cast<long>(::getpid())) continue;
     if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)

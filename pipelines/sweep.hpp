@@ -157,6 +157,10 @@ struct SweepOptions {
   std::size_t max_in_flight = 0;  ///< grid points in flight (0: max(2, threads / 4))
   const std::atomic<bool>* cancel = nullptr;  ///< set (e.g. by SIGINT) to stop at the next task boundary
   std::function<void(const SweepProgress&)> progress;  ///< optional
+  /// Distributed runs: only slice share_index of share_count equal contiguous slices of the plan
+  /// order (points grouped by their syncs) is run; the table is then not written (see
+  /// run_sweep_distributed).
+  int share_index = 0, share_count = 1;
 };
 
 struct SweepSummary {
@@ -175,6 +179,16 @@ std::string sweep_key(const SweepOptions& opt);
 /// Validates every grid point against the store (UsageError / DataError before any work), runs
 /// the sweep and writes /sweeps/<key> (unless interrupted). See the top of this file.
 SweepSummary run_sweep(const SweepOptions& opt);
+
+/// run_sweep over the ranks of a distributed run (engine/distributed.hpp; run_sweep itself with
+/// one rank). Rank r runs slice r of K of the plan order on its own copy of the store
+/// (`<store>.tmp.<pid>`, a shard); when every rank is done, rank 0 copies the shards' new
+/// /pca, /sync, /models and /identify groups into the store in one atomic update, then runs the
+/// whole grid there (every stage now reused) to write the table. The results are those of a
+/// single process: each stage is the same deterministic computation wherever it runs. A rank
+/// that fails ends the job before rank 0 writes anything. Counts in the summary are the sums
+/// over the ranks (a sync or model that two ranks both needed is computed by both).
+SweepSummary run_sweep_distributed(const SweepOptions& opt);
 
 // --- stored sweeps -----------------------------------------------------------------------------
 

@@ -2,8 +2,10 @@
 // for bit, and a rank that throws or is killed ends the job with the store unchanged.
 // Everything stays on loopback; CI runs as root, hence the OMPI_ALLOW_RUN_AS_ROOT variables.
 #include <filesystem>
+#include <set>
 #include <string>
 
+#include "engine/store.hpp"
 #include "tests_common.hpp"
 
 namespace fs = std::filesystem;
@@ -72,4 +74,50 @@ TEST_CASE("A rank that throws or is killed ends the job; the store is unchanged 
   const std::string one = ps.copy("one.h5");
   REQUIRE(test::run_cli("sync --store " + one) == 0);
   CHECK(test::slurp(store) == test::slurp(one));
+}
+
+TEST_CASE("mpirun -np 2 sweep gives the single-process table and results; a killed rank changes nothing",
+          "[mpi][sweep]") {
+  GAITFLOW_REQUIRE_DATA();
+  PaperStore ps;
+  const std::string grid = " --grid 'mu=0.02,0.05 D=20,30 alpha=0,1 d=5' --threads 1";
+  const std::string one = ps.copy("one.h5"), two = ps.copy("two.h5");
+  REQUIRE(test::run_cli("sweep --store " + one + grid) == 0);
+
+  const std::string before = test::slurp(two);
+  CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=1:kill:sweep") != 0);
+  CHECK(test::slurp(two) == before);
+  CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=0:throw:sweep") != 0);
+  CHECK(test::slurp(ps.log).find("rank 0 of 2: error: fault injected") != std::string::npos);
+  CHECK(test::slurp(two) == before);
+
+  // What the killed ranks left (their shards) goes with a later sweep, once their pids are
+  // gone; the successful run leaves nothing of its own.
+  std::set<std::string> left;
+  for (const auto& e : fs::directory_iterator(ps.dir.path)) left.insert(e.path().filename().string());
+  REQUIRE(run_mpi(2, "sweep --store " + two + grid, ps.log) == 0);
+  INFO(test::slurp(ps.log));
+  CHECK(test::slurp(ps.log).find("sweep /sweeps/") != std::string::npos);
+  for (const auto& e : fs::directory_iterator(ps.dir.path)) {
+    const std::string name = e.path().filename().string();
+    INFO(name);
+    CHECK((name.find(".tmp.") == std::string::npos || left.count(name) > 0));
+  }
+
+  const Store a = Store::open_read(one), b = Store::open_read(two);
+  REQUIRE(a.list("/sweeps") == b.list("/sweeps"));
+  const std::string table = "/sweeps/" + a.list("/sweeps").front();
+  for (const char* col : {"mu", "alpha", "accuracy", "mean_class_accuracy"})
+    CHECK(a.read_f64(table + "/" + col).data == b.read_f64(table + "/" + col).data);
+  CHECK(a.read_strings(table + "/identify_key") == b.read_strings(table + "/identify_key"));
+  for (const std::string top : {"/identify", "/sync", "/models"}) CHECK(a.list(top) == b.list(top));
+  for (const auto& key : a.list("/identify")) {
+    const std::string g = "/identify/" + key;
+    CHECK(a.read_i32(g + "/predicted").data == b.read_i32(g + "/predicted").data);
+    CHECK(a.read_f64(g + "/score").data == b.read_f64(g + "/score").data);
+  }
+  for (const auto& key : a.list("/sync"))
+    for (const auto& set : a.list("/sync/" + key))
+      CHECK(a.read_f64("/sync/" + key + "/" + set + "/synchronized").data ==
+            b.read_f64("/sync/" + key + "/" + set + "/synchronized").data);
 }
