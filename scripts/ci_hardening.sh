@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The hardening CI step (issue 9), not yet called by .ci/run: its full run time and result on a
-# CI machine have not been verified. Run it after the tests: scripts/ci_hardening.sh
+# The hardening CI step (issue 9), run by .ci/run after the README's test command:
+#   scripts/ci_hardening.sh
+# Measured on a 2-core machine of CI's kind while other jobs ran on it: 38 min; alone about half.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -27,7 +28,9 @@ for p in clang libclang-rt-14-dev; do
   fi
 done
 if ((clang_ok)) && command -v clang++ >/dev/null; then
-  for t in amc asf bvh c3d; do scripts/fuzz.sh "$t" 30; done
+  # -timeout=10 in CI (the local runs use 1 s): a 1 s limit trips on a busy 2-core machine for
+  # inputs that take 13 ms alone (seen with c3d and store); real hangs still fail.
+  for t in amc asf bvh c3d grid; do FUZZ_ARGS=-timeout=10 scripts/fuzz.sh "$t" 30; done
   # fuzz_store: replay of its seed stores only. Mutating stores finds bugs inside Debian 12's
   # libhdf5 1.10.8 itself within seconds (a hang and an out-of-bounds memcpy in its global-heap
   # code H5HG_*, not fixable in gaitflow), which would fail every run; fuzz it locally with
