@@ -170,7 +170,7 @@ Grid parse_grid(const std::string& text) {
         if (step <= 0) throw UsageError("--grid: " + name + ": range '" + item + "' needs a step > 0");
         if (a > z) throw UsageError("--grid: " + name + ": range '" + item + "' is inverted (start > stop)");
         const double span = (z - a) / step;
-        if (!(span <= static_cast<double>(kMaxGridPoints)))
+        if (!(span < static_cast<double>(kMaxAxisValues)))  // n = floor(span) + 1 values
           throw UsageError("--grid: " + name + ": range '" + item + "' has too many values");
         const auto n = static_cast<std::size_t>(std::floor(span + 1e-9 * std::max(1.0, span))) + 1;
         for (std::size_t k = 0; k < n; ++k) vals.push_back(round12(a + static_cast<double>(k) * step));
@@ -192,8 +192,8 @@ Grid parse_grid(const std::string& text) {
                              " agree to the 6 significant digits the store's keys keep");
         }
         axis.numbers.push_back(v);
-        if (axis.numbers.size() > kMaxGridPoints)
-          throw UsageError("--grid: " + name + ": more than " + std::to_string(kMaxGridPoints) + " values");
+        if (axis.numbers.size() > kMaxAxisValues)
+          throw UsageError("--grid: " + name + ": more than " + std::to_string(kMaxAxisValues) + " values");
       }
     }
     axes.emplace(name, std::move(axis));

@@ -93,13 +93,17 @@ struct Grid {
 /// frames), alpha, d, boundary, covariance, pca_scope (or pca-scope), holdout. Throws
 /// UsageError naming the problem: unknown parameter, duplicate parameter, empty list or value,
 /// non-numeric or non-integer value, inverted range, zero or negative step, unknown category,
-/// a value listed twice, or more than kMaxGridPoints points.
+/// a value listed twice, more than kMaxAxisValues values of one parameter or more than
+/// kMaxGridPoints points.
 Grid parse_grid(const std::string& text);
 
 /// At most 100,000 points (and values per parameter): each point is a whole identification run,
 /// so 1e5 points are already days of work on one machine. (fuzz_grid found that a range of
 /// 750,000 values, within the earlier 1e6 bound, took over a second just to parse under ASan.)
 inline constexpr std::size_t kMaxGridPoints = 100000;
+/// At most 10,000 values per parameter (a 10-minute fuzz_grid run found ranges of ~100,000
+/// values taking up to 1.8 s to check under ASan).
+inline constexpr std::size_t kMaxAxisValues = 10000;
 
 /// One point of a grid: every parameter (the grid's values, defaults elsewhere).
 struct SweepPoint {

@@ -194,12 +194,17 @@ TEST_CASE("fuzz regression: a string dataset whose read fails part-way leaks not
   REQUIRE_THROWS_WITH(s.read_strings("/trials/names"), Contains("/trials/names") && Contains("cannot read dataset"));
 }
 
-TEST_CASE("fuzz regression: a grid range of 750,000 values is refused before it is expanded", "[fuzz][grid]") {
-  // fuzz_grid's timeout input (> 1 s under ASan to expand and check 754,351 values).
+TEST_CASE("fuzz regression: grid ranges of up to 750,000 values are refused before they are expanded", "[fuzz][grid]") {
+  // fuzz_grid's timeout inputs (> 1 s under ASan to expand and check each value): first a
+  // 754,351-value range, then, once points were capped at 100,000, ranges of ~100,000 values.
   CHECK_THROWS_WITH(parse_grid("alpha=5:75440:.1"), Contains("too many values"));
-  CHECK_THROWS_WITH(parse_grid("alpha=0:9:1 mu=0:0.1:0.00001"), Contains("100010 points; at most 100000"));
+  CHECK_THROWS_WITH(parse_grid("alpha=0:9938.:0.1"), Contains("too many values"));
+  CHECK_THROWS_WITH(parse_grid("mu=-3:178088:02"), Contains("too many values"));
+  CHECK_THROWS_WITH(parse_grid("alpha=0:9:1 mu=0:1.1:0.0001"), Contains("too many values"));
   CHECK_THROWS_WITH(parse_grid("alpha=0:999:1 mu=0:0.1:0.001"), Contains("101000 points; at most 100000"));
-  const Grid g = parse_grid("alpha=0:9999.9:0.1");  // the largest axis allowed: 100,000 values
+  const Grid axis = parse_grid("alpha=0:999.9:0.1");  // the largest axis allowed: 10,000 values
+  CHECK(axis.points() == kMaxAxisValues);
+  const Grid g = parse_grid("alpha=0:999.9:0.1 mu=0:0.09:0.01");  // and the largest grid
   CHECK(g.points() == kMaxGridPoints);
   CHECK(parse_grid(g.canonical()).points() == kMaxGridPoints);
 }

@@ -235,7 +235,7 @@ TEST_CASE("Grid parser rejects bad grids with a clear message", "[sweep][grid][e
       {"boundary=", "empty list"},
       {"mu0.1", "not name=values"},
       {"=1", "not name=values"},
-      {"mu=0:1:0.001 D=0:10000:1", "points; at most"},
+      {"mu=0:1:0.001 D=0:1000:1", "points; at most"}, {"D=0:10000:1", "too many values"},
       {"alpha=0:1e9:1", "too many values"},
   };
   for (const auto& [grid, message] : bad) {
