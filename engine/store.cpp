@@ -291,9 +291,16 @@ std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t 
 /// strings converted so far never reach the caller's buffer and H5Dvlen_reclaim cannot free
 /// them (a leak found by fuzz_store); this arena can.
 struct VlenArena {
+  /// gaitflow's strings are names, keys and descriptions: a string over 16 MiB, or over 256 MiB
+  /// in one read, can only come from a damaged file. Refusing it makes libhdf5 fail the read
+  /// instead of zero-filling gigabytes (fuzz_store found such a file: a > 10 s "hang").
+  static constexpr std::size_t kMaxString = std::size_t{16} << 20, kMaxTotal = std::size_t{256} << 20;
   std::vector<void*> blocks;
+  std::size_t total = 0;
   static void* alloc(std::size_t size, void* info) noexcept {
     auto* a = static_cast<VlenArena*>(info);
+    if (size > kMaxString || a->total + size > kMaxTotal) return nullptr;
+    a->total += size;
     try {
       a->blocks.reserve(a->blocks.size() + 1);  // may throw: then nothing is allocated
     } catch (...) {
@@ -338,6 +345,20 @@ std::string unpad(const char* p, std::size_t size, H5T_str_t pad) {
 std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space,
                                           std::size_t n, const Where& w) {
   std::vector<std::string> out;
+  // A damaged file can claim any extent; gaitflow never writes more than a few hundred thousand
+  // strings in one dataset, so 16 Mi is a bound on memory (~0.5 GiB), not on real stores.
+  constexpr std::size_t kMaxStrings = std::size_t{16} << 20;
+  if (n > kMaxStrings)
+    fail(w.file, w.obj, "claims " + std::to_string(n) + " strings, more than any gaitflow store holds (damaged file?)");
+  if (!attr && n > 1024) {
+    // Each stored string takes at least a 16-byte heap reference in the dataset's storage
+    // (deflate shrinks a run of references a few times, never 64 times): an extent far beyond
+    // the storage is a damaged file, and reading it would allocate for all of it.
+    const hsize_t stored = H5Dget_storage_size(id);
+    if (static_cast<double>(n) * 16.0 > 64.0 * static_cast<double>(stored) + 65536.0)
+      fail(w.file, w.obj, "claims " + std::to_string(n) + " strings in " + std::to_string(stored) +
+                              " bytes of storage (damaged file?)");
+  }
   out.reserve(n);
   if (n == 0) return out;
   const htri_t is_vlen = H5Tis_variable_str(ftype);
@@ -370,6 +391,9 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
     check(H5Tset_size(mtype.get(), size), w, "cannot create string type");
     const H5T_str_t pad = H5Tget_strpad(ftype);
     check(H5Tset_strpad(mtype.get(), pad), w, "cannot create string type");
+    if (size > VlenArena::kMaxString || n * size > VlenArena::kMaxTotal)
+      fail(w.file, w.obj, "claims " + std::to_string(n) + " strings of " + std::to_string(size) +
+                              " bytes, more than any gaitflow store holds (damaged file?)");
     std::vector<char> buf(n * size);
     read(buf.data(), H5P_DEFAULT);
     for (std::size_t i = 0; i < n; ++i) out.push_back(unpad(buf.data() + i * size, size, pad));
