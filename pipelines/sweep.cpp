@@ -887,7 +887,8 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const auto t0 = Clock::now();
   // 1. This rank's points, on its own shard (a copy of the store: the stages it already holds
   //    are reused, the new ones stay in the shard).
-  const std::string shard = opt.store + ".tmp." + std::to_string(::getpid());
+  // Not <store>.tmp.<pid> itself: that is the temp file of rank 0's own writer of the store.
+  const std::string shard = opt.store + ".tmp." + std::to_string(::getpid()) + ".shard";
   dist::remove_on_abort(shard);
   dist::remove_on_abort(shard + ".lock");
   fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
@@ -922,7 +923,7 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
         counts.computed[k] += static_cast<std::size_t>(v[2 + 2 * k]);
         counts.reused[k] += static_cast<std::size_t>(v[3 + 2 * k]);
       }
-      const std::string path = opt.store + ".tmp." + std::to_string(static_cast<long>(v[0]));
+      const std::string path = opt.store + ".tmp." + std::to_string(static_cast<long>(v[0])) + ".shard";
       const Store s = Store::open_read(path);
       if (s.exists("/pca") && !w.exists("/pca")) w.copy_from(s, "/pca");
       for (const char* top : {"/sync", "/models", "/identify"}) {
@@ -1043,11 +1044,12 @@ std::vector<std::string> remove_stale_temp_files(const std::string& store) {
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
-    // <store>.tmp.<pid>, or what a shard of a distributed sweep leaves beside itself:
-    // <store>.tmp.<pid>.lock, <store>.tmp.<pid>.tmp.<pid2>
+    // <store>.tmp.<pid>, or a distributed sweep's shard <store>.tmp.<pid>.shard and what it
+    // leaves beside itself: <store>.tmp.<pid>.shard.lock, <store>.tmp.<pid>.shard.tmp.<pid2>
     const std::string rest = name.substr(prefix.size());
     const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
-    const std::string tail = rest.substr(pid.size());
+    std::string tail = rest.substr(pid.size());
+    if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
     const bool companion = tail == ".lock" || (tail.rfind(".tmp.", 0) == 0 && tail.size() > 5 &&
                                                 tail.find_first_not_of("0123456789", 5) == std::string::npos);
     if (pid.empty() || pid.size() > 9 || !(tail.empty() || companion)) continue;

@@ -186,7 +186,7 @@ SweepSummary run_sweep(const SweepOptions& opt);
 
 /// run_sweep over the ranks of a distributed run (engine/distributed.hpp; run_sweep itself with
 /// one rank). Rank r runs slice r of K of the plan order on its own copy of the store
-/// (`<store>.tmp.<pid>`, a shard); when every rank is done, rank 0 copies the shards' new
+/// (`<store>.tmp.<pid>.shard`); when every rank is done, rank 0 copies the shards' new
 /// /pca, /sync, /models and /identify groups into the store in one atomic update, then runs the
 /// whole grid there (every stage now reused) to write the table. The results are those of a
 /// single process: each stage is the same deterministic computation wherever it runs. A rank

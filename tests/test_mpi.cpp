@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <set>
 #include <string>
+#include <vector>
 
 #include "engine/store.hpp"
 #include "tests_common.hpp"
@@ -95,9 +96,19 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results; a kill
   // gone; the successful run leaves nothing of its own.
   std::set<std::string> left;
   for (const auto& e : fs::directory_iterator(ps.dir.path)) left.insert(e.path().filename().string());
-  REQUIRE(run_mpi(2, "sweep --store " + two + grid, ps.log) == 0);
-  INFO(test::slurp(ps.log));
-  CHECK(test::slurp(ps.log).find("sweep /sweeps/") != std::string::npos);
+  REQUIRE(run_mpi(2, "sweep --store " + two + grid + " --progress json", ps.log) == 0);
+  const std::string out = test::slurp(ps.log);
+  INFO(out);
+  CHECK(out.find("sweep /sweeps/") != std::string::npos);
+  // Rank 0's final pass over the whole grid finds every point's result merged from the shards:
+  // its 8 point events (the last 8) all say computed false.
+  std::vector<std::string> points;
+  for (std::size_t at = out.find("{\"event\": \"point\""); at != std::string::npos;
+       at = out.find("{\"event\": \"point\"", at + 1))
+    points.push_back(out.substr(at, out.find('\n', at) - at));
+  REQUIRE(points.size() >= 8);
+  for (std::size_t i = points.size() - 8; i < points.size(); ++i)
+    CHECK(points[i].find("\"computed\": false") != std::string::npos);
   for (const auto& e : fs::directory_iterator(ps.dir.path)) {
     const std::string name = e.path().filename().string();
     INFO(name);
