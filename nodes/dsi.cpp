@@ -365,6 +365,23 @@ void check_shape(int F, int b) {
 
 }  // namespace
 
+void validate(const DsiParams& params, int F, int b) {
+  check_shape(F, b);
+  validate(params, F);
+}
+
+int dsi_column_sample(std::ptrdiff_t j, int D, int F, Boundary boundary) {
+  return other_index(static_cast<int>(j) - D, 0, F, boundary);
+}
+
+const char* precision_name(Precision p) { return p == Precision::Double ? "double" : "float"; }
+
+Precision parse_precision(const std::string& s) {
+  if (s == "double") return Precision::Double;
+  if (s == "float") return Precision::Float;
+  throw UsageError("unknown precision '" + s + "' (known: double, float)");
+}
+
 const char* boundary_name(Boundary b) { return b == Boundary::Cyclic ? "cyclic" : "clamp"; }
 
 Boundary parse_boundary(const std::string& s) {
@@ -397,7 +414,7 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
   ld_ = (L + 8 + 7) / 8 * 8;
   xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0);
   for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int qi = other_index(static_cast<int>(j) - D, 0, F, params.boundary);
+    const int qi = dsi_column_sample(j, D, F, params.boundary);
     for (int k = 0; k < b; ++k)
       xmt_[static_cast<std::size_t>(k * ld_ + j)] =
           qi < 0 ? kInf : xm[static_cast<std::ptrdiff_t>(qi) * b + k];

@@ -51,6 +51,13 @@ struct DsiParams {
 
 /// Throws UsageError for D < 0, D >= F, mu < 0 or non-finite mu (and F < 1).
 void validate(const DsiParams& params, int F);
+/// Throws UsageError for F < 1 or b < 1 (and validates params).
+void validate(const DsiParams& params, int F, int b);
+
+/// The sample a kernel workspace's column j holds (columns 0 .. F+2D-1, column j = sample
+/// j - D, modulo F for Cyclic), or -1 where Clamp forbids it. Shared by the double and float
+/// workspaces so that both lay out x_m the same way.
+int dsi_column_sample(std::ptrdiff_t j, int D, int F, Boundary boundary);
 
 /// Reusable scratch memory of the fast kernels. One per thread; grows to the largest problem
 /// seen and is never shrunk. Holds x_m in the kernel's layout and the DP rows.

@@ -77,14 +77,6 @@ constexpr auto kRows = row_table(std::make_index_sequence<kUnrolled>{});
 
 }  // namespace
 
-const char* precision_name(Precision p) { return p == Precision::Double ? "double" : "float"; }
-
-Precision parse_precision(const std::string& s) {
-  if (s == "double") return Precision::Double;
-  if (s == "float") return Precision::Float;
-  throw UsageError("unknown precision '" + s + "' (known: double, float)");
-}
-
 void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiParams& params) {
   const int D = params.D;
   F_ = F;
@@ -94,9 +86,7 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
   ld_ = (L + 16 + 15) / 16 * 16;
   xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0f);
   for (std::ptrdiff_t j = 0; j < L; ++j) {
-    int q = static_cast<int>(j) - D;
-    if (params.boundary == Boundary::Cyclic) q = ((q % F) + F) % F;
-    else if (q < 0 || q >= F) q = -1;
+    const int q = dsi_column_sample(j, D, F, params.boundary);
     for (int k = 0; k < b; ++k)
       xmt_[static_cast<std::size_t>(k * ld_ + j)] =
           q < 0 ? kInfF : static_cast<float>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
@@ -127,8 +117,7 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 
 double dsi_distance_float(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                           DsiWorkspaceFloat& ws) {
-  validate(params, F);
-  if (b < 1) throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
+  validate(params, F, b);
   ws.prepare_other(xm, F, b, params);
   return dsi_distance_float_prepared(xn, params, ws);
 }

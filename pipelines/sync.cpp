@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <numeric>
 
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
@@ -230,12 +231,13 @@ SyncSummary run_sync(const SyncOptions& opt) {
 
   std::vector<std::pair<std::string, SyncedSet>> synced;
   const auto sets = sync_sets(set.subject, p.scope);
-  std::size_t pairs = 0;  // this rank's share of them
   const AllPairsShare share{dist::rank(), dist::size()};
   if (share.count > 1)
     progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
                    std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
-  for (const auto& [name, rows] : sets) pairs += all_pairs_share_pairs(static_cast<int>(rows.size()), share);
+  std::vector<std::size_t> set_pairs;  // this rank's share of each set's pairs
+  for (const auto& [name, rows] : sets) set_pairs.push_back(all_pairs_share_pairs(static_cast<int>(rows.size()), share));
+  const std::size_t pairs = std::accumulate(set_pairs.begin(), set_pairs.end(), std::size_t{0});
   progress::Stage stage(std::string("all-pairs DSI, scope ") + scope_name(p.scope), pairs, "pairs");
   std::size_t before = 0;  // pairs of the sets already synchronised
   for (const auto& [name, rows] : sets) {
@@ -244,7 +246,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
     synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads,
                                               [&](std::size_t done, std::size_t) { stage.set_done(before + done); },
                                               true));
-    before += all_pairs_share_pairs(static_cast<int>(rows.size()), share);
+    before += set_pairs[synced.size() - 1];
     if (dist::is_root()) sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
   }
   if (!dist::is_root()) {  // rank 0 alone writes the store
