@@ -154,7 +154,32 @@ struct RowCtx {
   const double* prev;  ///< column 0 of row p-1
   double* cur;         ///< column 0 of row p
   __m512d vmu;
+  __m512d one;  ///< 1.0, hidden from the optimiser so that fnmadd(x, 1, y) stays an FMA
 };
+
+/// xv - xm for dimension k. Most dimensions use vsubpd; kOnFma of them use the bitwise-equal
+/// fnmadd(xm, 1, xv) = -(xm * 1) + xv (xm * 1 is exact, so both round xv - xm once), which runs
+/// on the FMA pipes instead of the add pipes. Zen 5 (measured with a port micro-benchmark) has
+/// two of each; the row's other add-pipe work (2 min, 2 add, 2 valignq per vector) would
+/// otherwise leave the FMA pipes idle a third of the time.
+constexpr int kOnFma = 2;
+inline __m512d diff(int k, __m512d xv, __m512d xm, __m512d one) {
+  return k < kOnFma ? _mm512_fnmadd_pd(xm, one, xv) : _mm512_sub_pd(xv, xm);
+}
+
+/// The row p-1 cells a vector at column j needs, from two aligned loads: r = S(p-1, d+1) at
+/// columns j..j+7, and from the vector before it (a = columns j-8..j-1) s = S(p-1, d) at j-1..
+/// and l = S(p-1, d-1) at j-2.. . Unaligned loads there would split a cache line every time,
+/// which costs a second load slot (measured: half the load rate).
+struct Neighbours {
+  __m512d l, s, r;
+};
+inline Neighbours neighbours(const double* prev, int j) {
+  const __m512d a = _mm512_load_pd(prev + j - 8), r = _mm512_load_pd(prev + j);
+  const __m512i ai = _mm512_castpd_si512(a), ri = _mm512_castpd_si512(r);
+  return {_mm512_castsi512_pd(_mm512_alignr_epi64(ri, ai, 6)),
+          _mm512_castsi512_pd(_mm512_alignr_epi64(ri, ai, 7)), r};
+}
 
 /// NV vectors of one row from column j (aligned). Edge: the first vector keeps only the lanes
 /// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
@@ -165,9 +190,9 @@ inline void row_block(const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_l
   if constexpr (KC > 0) {
 #pragma GCC unroll 16
     for (int k = 0; k < KC; ++k) {
-#pragma GCC unroll 4
+#pragma GCC unroll 8
       for (int u = 0; u < NV; ++u) {
-        const __m512d t = _mm512_sub_pd(c.xv[k], _mm512_load_pd(c.xm + k * c.ld + j + 8 * u));
+        const __m512d t = diff(k, c.xv[k], _mm512_load_pd(c.xm + k * c.ld + j + 8 * u), c.one);
         e[u] = _mm512_fmadd_pd(t, t, e[u]);
       }
     }
@@ -175,20 +200,18 @@ inline void row_block(const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_l
     const double* x = c.xm + j;
     for (int k = 0; k < c.b; ++k, x += c.ld) {
       const __m512d xk = _mm512_set1_pd(c.xnp[k]);
-#pragma GCC unroll 4
+#pragma GCC unroll 8
       for (int u = 0; u < NV; ++u) {
-        const __m512d t = _mm512_sub_pd(xk, _mm512_load_pd(x + 8 * u));
+        const __m512d t = diff(k, xk, _mm512_load_pd(x + 8 * u), c.one);
         e[u] = _mm512_fmadd_pd(t, t, e[u]);
       }
     }
   }
   for (int u = 0; u < NV; ++u) {
     const int ju = j + 8 * u;
-    const __m512d l = _mm512_loadu_pd(c.prev + ju - 2);  // S(p-1, d-1)
-    const __m512d s = _mm512_loadu_pd(c.prev + ju - 1);  // S(p-1, d)
-    const __m512d r = _mm512_load_pd(c.prev + ju);       // S(p-1, d+1)
-    const __m512d side = _mm512_add_pd(vmin(r, l), c.vmu);
-    __m512d out = _mm512_add_pd(e[u], vmin(side, s));
+    const Neighbours nb = neighbours(c.prev, ju);
+    const __m512d side = _mm512_add_pd(vmin(nb.r, nb.l), c.vmu);
+    __m512d out = _mm512_add_pd(e[u], vmin(side, nb.s));
     if constexpr (Edge) {
       const __m512d inf = _mm512_set1_pd(kInf);
       if (u == 0) out = _mm512_mask_mov_pd(inf, m_first, out);
@@ -198,15 +221,13 @@ inline void row_block(const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_l
   }
 }
 
-/// row_block for a run-time NV in 1..4 (the row's first and last blocks).
-template <int KC>
+/// row_block for a run-time NV in 1..kLanes (the row's first and last blocks).
+template <int KC, int NV = kLanes>
 inline void edge_block(int nv, const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_last) {
-  switch (nv) {
-    case 1: row_block<KC, 1, true>(c, j, m_first, m_last); break;
-    case 2: row_block<KC, 2, true>(c, j, m_first, m_last); break;
-    case 3: row_block<KC, 3, true>(c, j, m_first, m_last); break;
-    default: row_block<KC, 4, true>(c, j, m_first, m_last); break;
+  if constexpr (NV > 1) {
+    if (nv < NV) return edge_block<KC, NV - 1>(nv, c, j, m_first, m_last);
   }
+  row_block<KC, NV, true>(c, j, m_first, m_last);
 }
 
 /// One full row (cost of all b dimensions + DP). KC = b for b <= kChunk, KC = 0 for any b.
@@ -225,21 +246,32 @@ void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm
   c.prev = prev;
   c.cur = cur;
   c.vmu = _mm512_set1_pd(mu);
+  c.one = _mm512_set1_pd(1.0);
+  asm("" : "+v"(c.one));
   const int lo = p, hi = p + 2 * D;  // the band: columns of d = -D .. D
-  const int j0 = p & ~7;
-  const int nvec = (hi - j0) / 8 + 1;
-  const __mmask8 m_lo = band_mask(j0, lo, hi);                   // first vector of the row
-  const __mmask8 m_hi = band_mask(j0 + 8 * (nvec - 1), lo, hi);  // last vector of the row
+  // The row's vectors run from the one holding column lo - 1 to the one holding hi + 1: the
+  // cells S(p, -D-1) and S(p, D+1) just outside the band, which row p+1 reads, are then lanes
+  // of full-vector stores (+inf, outside the band mask). Writing them with scalar stores
+  // instead made every row's first loads of row p+1 overlap a narrow store still in flight,
+  // which x86 cannot forward: those loads waited for the whole row to retire (measured:
+  // about a third of the time per row at D = 100).
+  int j0 = (lo - 1) & ~7;
+  if (j0 < 0) {  // p = 0: column -1 lies in the pad before column 0, which has no x_m
+    _mm512_store_pd(cur - 8, _mm512_set1_pd(kInf));
+    j0 = 0;
+  }
+  const int jl = (hi + 1) & ~7;
+  const int nvec = (jl - j0) / 8 + 1;
+  const __mmask8 m_lo = band_mask(j0, lo, hi);  // first vector of the row
+  const __mmask8 m_hi = band_mask(jl, lo, hi);  // last vector of the row
   const __mmask8 all = 0xFF;
-  // First block (holds column lo), interior blocks, last block (holds column hi).
+  // First block (holds column lo - 1), interior blocks, last block (holds column hi + 1).
   const int n_first = std::min(kLanes, nvec);
   // (With a single vector, row_block applies both masks to it.)
   edge_block(n_first, c, j0, m_lo, n_first == nvec ? m_hi : all);
   int v = n_first;
   for (; v + kLanes < nvec; v += kLanes) row_block<KC, kLanes, false>(c, j0 + 8 * v, all, all);
   if (v < nvec) edge_block(nvec - v, c, j0 + 8 * v, all, m_hi);
-  cur[lo - 1] = kInf;  // S(p, -D-1) and S(p, D+1), read by row p+1
-  cur[hi + 1] = kInf;
 }
 #endif
 
