@@ -1,6 +1,6 @@
 // Benchmark of the DSI kernels (SPEC §6) and the all-pairs flow graph (SPEC §7).
 //
-//   bench_dsi --F 200 --b 10 --D 25,50,100 --N 64 --threads 1,2
+//   bench_dsi --F 200 --b 10 --D 25,50,100 --N 96 --threads 1,2
 //
 // For each D: N random smooth cycles; the all-pairs matrix with every thread count (best of
 // --repeat runs), and on the same data the reference kernel over --ref-pairs pairs. One DP
@@ -102,25 +102,30 @@ double float_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, i
 }
 
 #if defined(__AVX512F__)
-/// What one core can do right now: 512-bit FMAs per second over 16 independent chains (enough
-/// to cover latency x ports), best of a few 50 ms bursts. On a shared or throttled machine this
-/// moves with the load, so the kernel's share of it is the more stable figure.
-double zmm_fma_rate() {
+/// What one core's vector FP pipes can do right now: 512-bit FMAs and subtractions in equal
+/// numbers over 24 independent chains (enough to cover latency x pipes; Zen 5 runs two of each
+/// per cycle, measured), best of a few 50 ms bursts, in vector ops per second. On a shared or
+/// throttled machine this moves with the load, so the kernel's share of it is the more stable
+/// figure.
+double zmm_peak_rate() {
   double best = 0.0;
   for (int r = 0; r < 5; ++r) {
-    __m512d a[16];
-    for (int j = 0; j < 16; ++j) a[j] = _mm512_set1_pd(1.0 + 1e-3 * j);
+    __m512d a[12], s[12];
+    for (int j = 0; j < 12; ++j) a[j] = s[j] = _mm512_set1_pd(1.0 + 1e-3 * j);
     __m512d m = _mm512_set1_pd(0.999999), c = _mm512_set1_pd(1e-9);
     asm volatile("" : "+v"(m), "+v"(c));  // keep the operands in registers, not memory
-    const long n = 2000000;
+    const long n = 1000000;
     const auto t0 = Clock::now();
     for (long i = 0; i < n; ++i)
-      for (int j = 0; j < 16; ++j) a[j] = _mm512_fmadd_pd(a[j], m, c);
+      for (int j = 0; j < 12; ++j) {
+        a[j] = _mm512_fmadd_pd(a[j], m, c);
+        s[j] = _mm512_sub_pd(s[j], c);
+      }
     const double t = seconds_since(t0);
-    double s = 0.0;
-    for (int j = 0; j < 16; ++j) s += _mm512_reduce_add_pd(a[j]);
-    if (s == 0.0) std::printf("?");
-    best = std::max(best, 16.0 * static_cast<double>(n) / t);
+    double sum = 0.0;
+    for (int j = 0; j < 12; ++j) sum += _mm512_reduce_add_pd(a[j]) + _mm512_reduce_add_pd(s[j]);
+    if (sum == 0.0) std::printf("?");
+    best = std::max(best, 24.0 * static_cast<double>(n) / t);
   }
   return best;
 }
@@ -130,7 +135,7 @@ double zmm_fma_rate() {
 
 int main(int argc, char** argv) {
   CLI::App app{"DSI kernel and all-pairs benchmark"};
-  int F = 200, b = 10, N = 64, repeat = 3, ref_pairs = 256;
+  int F = 200, b = 10, N = 96, repeat = 5, ref_pairs = 256;
   std::vector<int> Ds{25, 50, 100}, threads{1, 2};
   double mu = 0.01;
   std::string boundary = "cyclic";
@@ -174,42 +179,52 @@ int main(int argc, char** argv) {
     validate(P, F);
     const double cells_per_pair = static_cast<double>(F) * (2.0 * D + 1.0);
 
-    // Serial fast kernel (no flow graph): the baseline matrix and the per-core kernel speed.
-    RowMatrix serial;
-    const double t_serial =
-        best_time(repeat, [&] { serial = all_pairs_distance_serial(X, F, b, P); });
-    const double serial_rate = cells_per_pair * static_cast<double>(pairs) / t_serial;
-
     // Reference kernel on the first ref_pairs ordered pairs, checked against the fast matrix.
     std::vector<std::pair<int, int>> sample;
     for (int m = 0; m < N && static_cast<int>(sample.size()) < ref_pairs; ++m)
       for (int n = 0; n < N && static_cast<int>(sample.size()) < ref_pairs; ++n)
         if (n != m) sample.emplace_back(n, m);
+
+    // Serial fast kernel (no flow graph: the baseline matrix and the per-core kernel speed),
+    // the reference kernel, and the flow graph at each thread count, interleaved within every
+    // repetition so that a slow spell of this shared machine hits them all alike; best of
+    // `repeat` for each.
+    RowMatrix serial;
+    double t_serial = 1e300, t_ref = 1e300;
+    std::vector<double> t_threads(threads.size(), 1e300);
+    std::vector<bool> same(threads.size(), true);
     double max_rel = 0.0;
     std::size_t mismatches = 0;
-    const double t_ref = best_time(std::min(repeat, 2), [&] {
+    for (int r = 0; r < repeat; ++r) {
+      auto t0 = Clock::now();
+      serial = all_pairs_distance_serial(X, F, b, P);
+      t_serial = std::min(t_serial, seconds_since(t0));
+      t0 = Clock::now();
       for (auto [n, m] : sample) {
-        const double r = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
-        if (r != serial(n, m)) ++mismatches;
-        max_rel = std::max(max_rel, std::abs(r - serial(n, m)) / std::max(std::abs(r), 1e-300));
+        const double ref = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
+        if (r == 0 && ref != serial(n, m)) ++mismatches;
+        if (r == 0)
+          max_rel = std::max(max_rel, std::abs(ref - serial(n, m)) / std::max(std::abs(ref), 1e-300));
       }
-    });
+      t_ref = std::min(t_ref, seconds_since(t0));
+      for (std::size_t ti = 0; ti < threads.size(); ++ti) {
+        t0 = Clock::now();
+        const RowMatrix out = all_pairs_distance(X, F, b, P, threads[ti]);
+        t_threads[ti] = std::min(t_threads[ti], seconds_since(t0));
+        same[ti] = same[ti] && out.size() == serial.size() &&
+                   std::memcmp(out.data(), serial.data(),
+                               sizeof(double) * static_cast<std::size_t>(out.size())) == 0;
+      }
+    }
+    const double serial_rate = cells_per_pair * static_cast<double>(pairs) / t_serial;
     const double ref_rate = cells_per_pair * static_cast<double>(sample.size()) / t_ref;
-
-    double t_first = 0.0;
     for (std::size_t ti = 0; ti < threads.size(); ++ti) {
-      const int t = threads[ti];
-      RowMatrix out;
-      const double secs = best_time(repeat, [&] { out = all_pairs_distance(X, F, b, P, t); });
-      if (ti == 0) t_first = secs;
-      const bool same = out.size() == serial.size() &&
-                        std::memcmp(out.data(), serial.data(),
-                                    sizeof(double) * static_cast<std::size_t>(out.size())) == 0;
-      all_ok = all_ok && same;
-      const double rate = cells_per_pair * static_cast<double>(pairs) / secs;
-      std::printf("%5d %7d %7zu %9.4f %12.4g %14.4g %8.2f | %12.4g %12.4g %9.1f%s\n", D, t, pairs,
-                  secs, rate, rate / t, t_first / secs, serial_rate, ref_rate,
-                  serial_rate / ref_rate, same ? "" : "  MISMATCH vs serial");
+      all_ok = all_ok && same[ti];
+      const double rate = cells_per_pair * static_cast<double>(pairs) / t_threads[ti];
+      std::printf("%5d %7d %7zu %9.4f %12.4g %14.4g %8.2f | %12.4g %12.4g %9.1f%s\n", D, threads[ti],
+                  pairs, t_threads[ti], rate, rate / threads[ti], t_threads[0] / t_threads[ti],
+                  serial_rate, ref_rate, serial_rate / ref_rate,
+                  same[ti] ? "" : "  MISMATCH vs serial");
     }
     const double generic_rate = serial_kernel_rate(X, F, b, P, true, repeat);
     const double best_rate = serial_kernel_rate(X, F, b, P, false, repeat);
@@ -222,10 +237,13 @@ int main(int argc, char** argv) {
     std::printf("      --precision float: %.4g cells/s, %.2fx the double kernel; largest relative error %.3g\n",
                 float_rate, float_rate / best_rate, float_err);
 #if defined(__AVX512F__)
-    // 2b + 4 vector FP ops per 8 cells (b subs, b FMAs, 2 mins, 2 adds).
-    const double peak = zmm_fma_rate();
-    std::printf("      core FP throughput now: %.3g zmm ops/s; the fast kernel uses %.0f%% of it\n",
-                peak, 100.0 * best_rate * (2.0 * b + 4.0) / 8.0 / peak);
+    // 2b + 6 vector FP-pipe ops per 8 cells: b subtractions (some as fnmadd), b FMAs, 2 mins,
+    // 2 adds, 2 valignq (the lanes just outside a row's band add a few percent more).
+    const double peak = zmm_peak_rate();
+    std::printf(
+        "      core FP pipes now: %.3g zmm ops/s (FMA + add mix); the fast kernel's %d ops per "
+        "8 cells use %.0f%% of it\n",
+        peak, 2 * b + 6, 100.0 * best_rate * (2.0 * b + 6.0) / 8.0 / peak);
 #endif
     if (mismatches != 0) {
       all_ok = false;

@@ -11,9 +11,10 @@
 //   the band (d = ±(D+1)), so S(p-1, d±1) never needs a range check. Row 0 reads a
 //   "previous" row of zeros, which makes the recurrence S(0,d) = E(0,d) + 0 = E(0,d) exactly.
 // - Two row variants with identical arithmetic:
-//   row_avx512 (where the target has AVX-512): intrinsics; rows indexed by xmt column so that
-//     every xmt load and row store is aligned; blocks of 4 interleaved vectors; all b
-//     dimensions summed in registers in one pass.
+//   row_avx512 (where the target has AVX-512): intrinsics, nodes/dsi_row_avx512.hpp (shared
+//     with the float kernel); rows indexed by xmt column so that every xmt load and row store
+//     is aligned; blocks of 4 interleaved vectors; all b dimensions summed in registers in one
+//     pass.
 //   row_generic (elsewhere, or DsiWorkspace::generic_kernel): a plain loop over disparities
 //     that GCC vectorises (-fopt-info-vec: every instantiation "vectorized using 64 byte
 //     vectors" with -march=native here); fully unrolled for b <= 16, chunks of 16 beyond with
@@ -34,10 +35,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
-
-#if defined(__AVX512F__)
-#include <immintrin.h>
-#endif
+#include "nodes/dsi_row_avx512.hpp"
 
 // GCC tunes most AVX-512 CPUs for 256-bit auto-vectorisation; the DP rows are long and
 // L1-resident, so the kernels ask for 512-bit vectors where the target has them.
@@ -53,7 +51,12 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kChunk = 16;  ///< dimensions per fully unrolled cost chunk
-constexpr int kPad = 8;     ///< column-indexed rows: doubles before column 0 (keeps alignment)
+/// Column-indexed rows: doubles before column 0 (keeps alignment).
+#if defined(__AVX512F__)
+constexpr int kPad = dsi_avx512::kPadBytes / static_cast<int>(sizeof(double));
+#else
+constexpr int kPad = 8;
+#endif
 
 /// e + t², the one cost step both kernels share (see the file comment).
 inline double sq_acc(double t, double e) {
@@ -117,161 +120,13 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
 }
 
 #if defined(__AVX512F__)
-// AVX-512 variant. Rows are column-indexed: S(p, d) sits at index kPad + j, j = p + d + D (the
-// xmt column it reads), so every xmt load and every row store is 64-byte aligned (row p covers
-// the vectors from column p & ~7; unaligned loads cost ~20% here, measured). The neighbours
-// S(p-1, d-1), S(p-1, d), S(p-1, d+1) are at j-2, j-1, j of row p-1. Lanes outside the band
-// [p, p+2D] are computed but stored as +inf, and after each row the two cells just outside
-// the band (j = p-1 and p+2D+1) are set to +inf: exactly the values row p+1 may read there.
-//
-// Each cell's cost is a chain of b dependent FMAs, so the loop works on kLanes = 4 vectors
-// (32 columns) at once, interleaved per dimension: four independent chains are always ready,
-// without relying on the out-of-order window to overlap whole iterations. All b dimensions are
-// summed in registers in one pass (no partial-cost buffer).
-constexpr int kLanes = 4;
-
-/// min(a, b) as vminpd: a < b ? a : b per lane, the same value as the scalar kernels' minimum.
-/// (Through the masked form: GCC 12's _mm512_min_pd trips -Wmaybe-uninitialized, PR 105593.)
-inline __m512d vmin(__m512d a, __m512d b) {
-  return _mm512_mask_min_pd(a, static_cast<__mmask8>(0xFF), a, b);
-}
-
-/// Lanes of the vector at column j inside the band [lo, hi].
-inline __mmask8 band_mask(int j, int lo, int hi) {
-  const int from = std::max(lo - j, 0), to = std::min(hi - j, 7);  // lane range, may be empty
-  if (from > to) return 0;
-  return static_cast<__mmask8>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
-}
-
-/// What one row needs besides its pointers.
-template <int KC>
-struct RowCtx {
-  __m512d xv[KC > 0 ? KC : 1];  ///< x_n(p) broadcast, when b = KC is a compile-time constant
-  const double* xnp;            ///< x_n(p), when b is a run-time value (KC == 0)
-  int b;
-  const double* xm;  ///< xmt, column 0 of dimension 0
-  std::ptrdiff_t ld;
-  const double* prev;  ///< column 0 of row p-1
-  double* cur;         ///< column 0 of row p
-  __m512d vmu;
-  __m512d one;  ///< 1.0, hidden from the optimiser so that fnmadd(x, 1, y) stays an FMA
-};
-
-/// xv - xm for dimension k. Most dimensions use vsubpd; kOnFma of them use the bitwise-equal
-/// fnmadd(xm, 1, xv) = -(xm * 1) + xv (xm * 1 is exact, so both round xv - xm once), which runs
-/// on the FMA pipes instead of the add pipes. Zen 5 (measured with a port micro-benchmark) has
-/// two of each; the row's other add-pipe work (2 min, 2 add, 2 valignq per vector) would
-/// otherwise leave the FMA pipes idle a third of the time.
-constexpr int kOnFma = 2;
-inline __m512d diff(int k, __m512d xv, __m512d xm, __m512d one) {
-  return k < kOnFma ? _mm512_fnmadd_pd(xm, one, xv) : _mm512_sub_pd(xv, xm);
-}
-
-/// The row p-1 cells a vector at column j needs, from two aligned loads: r = S(p-1, d+1) at
-/// columns j..j+7, and from the vector before it (a = columns j-8..j-1) s = S(p-1, d) at j-1..
-/// and l = S(p-1, d-1) at j-2.. . Unaligned loads there would split a cache line every time,
-/// which costs a second load slot (measured: half the load rate).
-struct Neighbours {
-  __m512d l, s, r;
-};
-inline Neighbours neighbours(const double* prev, int j) {
-  const __m512d a = _mm512_load_pd(prev + j - 8), r = _mm512_load_pd(prev + j);
-  const __m512i ai = _mm512_castpd_si512(a), ri = _mm512_castpd_si512(r);
-  return {_mm512_castsi512_pd(_mm512_alignr_epi64(ri, ai, 6)),
-          _mm512_castsi512_pd(_mm512_alignr_epi64(ri, ai, 7)), r};
-}
-
-/// NV vectors of one row from column j (aligned). Edge: the first vector keeps only the lanes
-/// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
-template <int KC, int NV, bool Edge>
-inline void row_block(const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_last) {
-  __m512d e[NV];
-  for (int u = 0; u < NV; ++u) e[u] = _mm512_setzero_pd();
-  if constexpr (KC > 0) {
-#pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k) {
-#pragma GCC unroll 8
-      for (int u = 0; u < NV; ++u) {
-        const __m512d t = diff(k, c.xv[k], _mm512_load_pd(c.xm + k * c.ld + j + 8 * u), c.one);
-        e[u] = _mm512_fmadd_pd(t, t, e[u]);
-      }
-    }
-  } else {
-    const double* x = c.xm + j;
-    for (int k = 0; k < c.b; ++k, x += c.ld) {
-      const __m512d xk = _mm512_set1_pd(c.xnp[k]);
-#pragma GCC unroll 8
-      for (int u = 0; u < NV; ++u) {
-        const __m512d t = diff(k, xk, _mm512_load_pd(x + 8 * u), c.one);
-        e[u] = _mm512_fmadd_pd(t, t, e[u]);
-      }
-    }
-  }
-  for (int u = 0; u < NV; ++u) {
-    const int ju = j + 8 * u;
-    const Neighbours nb = neighbours(c.prev, ju);
-    const __m512d side = _mm512_add_pd(vmin(nb.r, nb.l), c.vmu);
-    __m512d out = _mm512_add_pd(e[u], vmin(side, nb.s));
-    if constexpr (Edge) {
-      const __m512d inf = _mm512_set1_pd(kInf);
-      if (u == 0) out = _mm512_mask_mov_pd(inf, m_first, out);
-      if (u == NV - 1) out = _mm512_mask_mov_pd(inf, m_last, out);
-    }
-    _mm512_store_pd(c.cur + ju, out);
-  }
-}
-
-/// row_block for a run-time NV in 1..kLanes (the row's first and last blocks).
-template <int KC, int NV = kLanes>
-inline void edge_block(int nv, const RowCtx<KC>& c, int j, __mmask8 m_first, __mmask8 m_last) {
-  if constexpr (NV > 1) {
-    if (nv < NV) return edge_block<KC, NV - 1>(nv, c, j, m_first, m_last);
-  }
-  row_block<KC, NV, true>(c, j, m_first, m_last);
-}
-
-/// One full row (cost of all b dimensions + DP). KC = b for b <= kChunk, KC = 0 for any b.
-/// prev/cur point at column 0 of their rows (kPad doubles into the buffer); acc is unused.
+/// AVX-512 variant (nodes/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
+/// KC = b for b <= kChunk, KC = 0 for any b; acc is unused.
 template <int KC>
 void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld,
                 double* /*acc*/, const double* __restrict prev, double* __restrict cur, int p,
                 int D, double mu) {
-  RowCtx<KC> c;
-  if constexpr (KC > 0)
-    for (int k = 0; k < KC; ++k) c.xv[k] = _mm512_set1_pd(xnp[k]);
-  c.xnp = xnp;
-  c.b = b;
-  c.xm = xm;
-  c.ld = ld;
-  c.prev = prev;
-  c.cur = cur;
-  c.vmu = _mm512_set1_pd(mu);
-  c.one = _mm512_set1_pd(1.0);
-  asm("" : "+v"(c.one));
-  const int lo = p, hi = p + 2 * D;  // the band: columns of d = -D .. D
-  // The row's vectors run from the one holding column lo - 1 to the one holding hi + 1: the
-  // cells S(p, -D-1) and S(p, D+1) just outside the band, which row p+1 reads, are then lanes
-  // of full-vector stores (+inf, outside the band mask). Writing them with scalar stores
-  // instead made every row's first loads of row p+1 overlap a narrow store still in flight,
-  // which x86 cannot forward: those loads waited for the whole row to retire (measured:
-  // about a third of the time per row at D = 100).
-  int j0 = (lo - 1) & ~7;
-  if (j0 < 0) {  // p = 0: column -1 lies in the pad before column 0, which has no x_m
-    _mm512_store_pd(cur - 8, _mm512_set1_pd(kInf));
-    j0 = 0;
-  }
-  const int jl = (hi + 1) & ~7;
-  const int nvec = (jl - j0) / 8 + 1;
-  const __mmask8 m_lo = band_mask(j0, lo, hi);  // first vector of the row
-  const __mmask8 m_hi = band_mask(jl, lo, hi);  // last vector of the row
-  const __mmask8 all = 0xFF;
-  // First block (holds column lo - 1), interior blocks, last block (holds column hi + 1).
-  const int n_first = std::min(kLanes, nvec);
-  // (With a single vector, row_block applies both masks to it.)
-  edge_block(n_first, c, j0, m_lo, n_first == nvec ? m_hi : all);
-  int v = n_first;
-  for (; v + kLanes < nvec; v += kLanes) row_block<KC, kLanes, false>(c, j0 + 8 * v, all, all);
-  if (v < nvec) edge_block(nvec - v, c, j0 + 8 * v, all, m_hi);
+  dsi_avx512::row<double, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
 }
 #endif
 

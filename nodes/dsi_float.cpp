@@ -1,10 +1,14 @@
 // Single-precision DSI cost-only kernel; see dsi_float.hpp.
 //
-// Layout as the portable double kernel of dsi.cpp: x_m dimension-major with F + 2D columns
-// (column j = sample j - D, modulo F for Cyclic, +inf outside [0, F) for Clamp), DP rows
-// disparity-indexed with +inf sentinels at both ends, so a row is one branch-free loop over the
-// 2D+1 disparities that GCC vectorises across 16 float lanes (-fopt-info-vec: "vectorized using
-// 64 byte vectors" for every b instantiation with -march=native here).
+// Layout as the double kernels of dsi.cpp: x_m dimension-major with F + 2D columns (column
+// j = sample j - D, modulo F for Cyclic, +inf outside [0, F) for Clamp). Two row variants with
+// the same operations per cell, as in dsi.cpp:
+// - AVX-512 (where the target has it): the double kernel's row (nodes/dsi_row_avx512.hpp) on
+//   16 float lanes, rows column-indexed.
+// - portable (elsewhere, or DsiWorkspaceFloat::generic_kernel): rows disparity-indexed with
+//   +inf sentinels at both ends, one branch-free loop over the 2D+1 disparities that GCC
+//   vectorises (-fopt-info-vec: "vectorized using 64 byte vectors" for every b instantiation
+//   with -march=native here).
 #include "nodes/dsi_float.hpp"
 
 #include <algorithm>
@@ -15,6 +19,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
+#include "nodes/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
 #define GAITFLOW_DSI_FLOAT_KERNEL __attribute__((target("prefer-vector-width=512")))
@@ -75,6 +80,21 @@ constexpr std::array<RowFloatFn, sizeof...(I) + 1> row_table(std::index_sequence
 }
 constexpr auto kRows = row_table(std::make_index_sequence<kUnrolled>{});
 
+#if defined(__AVX512F__)
+constexpr std::ptrdiff_t kPadF = dsi_avx512::kPadBytes / static_cast<int>(sizeof(float));
+
+template <int KC>
+void row_avx512(const float* __restrict xnp, int b, const float* __restrict xm, std::ptrdiff_t ld,
+                const float* __restrict prev, float* __restrict cur, int p, int D, float mu) {
+  dsi_avx512::row<float, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
+}
+template <std::size_t... I>
+constexpr std::array<RowFloatFn, sizeof...(I) + 1> avx512_table(std::index_sequence<I...>) {
+  return {&row_avx512<0>, &row_avx512<static_cast<int>(I) + 1>...};
+}
+constexpr auto kRowsAvx512 = avx512_table(std::make_index_sequence<kUnrolled>{});
+#endif
+
 }  // namespace
 
 void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiParams& params) {
@@ -91,7 +111,10 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
       xmt_[static_cast<std::size_t>(k * ld_ + j)] =
           q < 0 ? kInfF : static_cast<float>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
   }
-  rows_.assign(3 * static_cast<std::size_t>(2 * D + 3), 0.0f);
+  // A row buffer serves either layout: disparity-indexed needs 2D+3 floats, column-indexed
+  // a pad of 16 + ld_ + 16 (vectors reach 15 past column F+2D-1).
+  row_len_ = (std::max<std::ptrdiff_t>(2 * D + 3, 16 + ld_ + 16) + 15) / 16 * 16;
+  rows_.assign(3 * static_cast<std::size_t>(row_len_), 0.0f);  // two rolling rows, zero row
   xn_.resize(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
 }
 
@@ -99,17 +122,32 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
   const int F = ws.F_, b = ws.b_, D = ws.D_;
   const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
   for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
-  const std::ptrdiff_t len = 2 * D + 3;
+  const std::ptrdiff_t len = ws.row_len_;
   float* rows[2] = {ws.rows_.data(), ws.rows_.data() + len};
-  const float* prev = ws.rows_.data() + 2 * len;  // all zeros: S(0,d) = E(0,d)
-  const RowFloatFn row = kRows[b <= kUnrolled ? static_cast<std::size_t>(b) : 0];
+  const float* zero = ws.rows_.data() + 2 * len;  // all zeros: S(0,d) = E(0,d)
+  const std::size_t fn = b <= kUnrolled ? static_cast<std::size_t>(b) : 0;
   const float mu = static_cast<float>(params.mu);
+  const float* xnf = ws.xn_.data();
+#if defined(__AVX512F__)
+  if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
+    const RowFloatFn row = kRowsAvx512[fn];
+    const float* prev = zero + kPadF;
+    for (int p = 0; p < F; ++p) {
+      float* cur = rows[p & 1] + kPadF;
+      row(xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);
+      prev = cur;
+    }
+    return static_cast<double>(prev[F - 1 + D]);  // S(F-1, 0)
+  }
+#endif
+  const RowFloatFn row = kRows[fn];
+  const float* prev = zero;
   float* cur = rows[0];
   for (int p = 0; p < F; ++p) {
     cur = rows[p & 1];
     cur[0] = kInfF;
     cur[2 * D + 2] = kInfF;
-    row(ws.xn_.data() + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);
+    row(xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);
     prev = cur;
   }
   return static_cast<double>(cur[D + 1]);  // S(F-1, 0)

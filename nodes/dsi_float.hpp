@@ -23,12 +23,18 @@ class DsiWorkspaceFloat {
   /// dsi_distance_float_prepared() may run for any number of base cycles.
   void prepare_other(const double* xm, int F, int b, const DsiParams& params);
 
+  /// Tests and benchmarks only: run the portable (compiler-vectorised) row kernel instead of
+  /// the AVX-512 one where the target has it. Same results either way.
+  bool generic_kernel = false;
+
   // Internal state (dsi_float.cpp).
+  using Buffer = std::vector<float, DsiWorkspace::CacheAligned<float>>;
   int F_ = 0, b_ = 0, D_ = -1;
-  std::ptrdiff_t ld_ = 0;
-  std::vector<float> xmt_;   ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
-  std::vector<float> xn_;    ///< the base cycle in float
-  std::vector<float> rows_;  ///< two rolling DP rows + a zero row, disparity-indexed
+  std::ptrdiff_t ld_ = 0;       ///< xmt_ row length (multiple of 16)
+  std::ptrdiff_t row_len_ = 0;  ///< one DP row buffer (multiple of 16)
+  Buffer xmt_;   ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
+  Buffer xn_;    ///< the base cycle in float
+  Buffer rows_;  ///< two rolling DP rows + a zero row (layout as the kernel's, see dsi.cpp)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().

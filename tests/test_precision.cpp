@@ -2,6 +2,7 @@
 // and on the paper set (largest relative error printed; medians and identification unchanged).
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -40,6 +41,37 @@ double max_relative_error(const RowMatrix& a, const RowMatrix& b) {
   return worst;
 }
 
+/// The recurrence of dsi.hpp written out in float, with the float kernels' operations per cell
+/// (t = x_n - x_m, e = fma(t, t, e) for k in order, e + min(min(S(d+1), S(d-1)) + mu, S(d))).
+double float_reference(const std::vector<double>& xn, const std::vector<double>& xm, int F, int b,
+                       const DsiParams& P) {
+  const int D = P.D, W = 2 * D + 1;
+  const float inf = std::numeric_limits<float>::infinity(), mu = static_cast<float>(P.mu);
+  std::vector<float> prev(static_cast<std::size_t>(W + 2), 0.0f), cur(prev.size());
+  for (int p = 0; p < F; ++p) {
+    cur.front() = cur.back() = inf;
+    for (int d = -D; d <= D; ++d) {
+      int q = p + d;
+      float e = 0.0f;
+      if (P.boundary == Boundary::Cyclic) q = ((q % F) + F) % F;
+      if (q < 0 || q >= F) {
+        e = inf;
+      } else {
+        for (int k = 0; k < b; ++k) {
+          const float t = static_cast<float>(xn[static_cast<std::size_t>(p * b + k)]) -
+                          static_cast<float>(xm[static_cast<std::size_t>(q * b + k)]);
+          e = std::fma(t, t, e);
+        }
+      }
+      const std::size_t i = static_cast<std::size_t>(d + D + 1);
+      const float side = std::min(prev[i + 1], prev[i - 1]) + mu;
+      cur[i] = e + std::min(side, prev[i]);
+    }
+    std::swap(prev, cur);
+  }
+  return static_cast<double>(prev[static_cast<std::size_t>(D + 1)]);
+}
+
 }  // namespace
 
 TEST_CASE("float kernel: parse, and within single precision of double on random inputs", "[dsi][float]") {
@@ -59,12 +91,16 @@ TEST_CASE("float kernel: parse, and within single precision of double on random 
   std::mt19937_64 rng(static_cast<std::uint64_t>(c.F * 131 + c.b * 7 + c.D));
   const DsiParams P{c.D, mu, boundary};
   DsiWorkspace wd;
-  DsiWorkspaceFloat wf;
+  DsiWorkspaceFloat wf, wg;
+  wg.generic_kernel = true;
   for (int t = 0; t < 3; ++t) {
     const auto xn = smooth_cycle(c.F, c.b, rng), xm = smooth_cycle(c.F, c.b, rng);
     const double d = dsi_distance(xn.data(), xm.data(), c.F, c.b, P, wd);
     const double f = dsi_distance_float(xn.data(), xm.data(), c.F, c.b, P, wf);
     REQUIRE(std::isfinite(d));
+    // Both float row variants perform the reference's operations: bitwise equal.
+    CHECK(f == float_reference(xn, xm, c.F, c.b, P));
+    CHECK(dsi_distance_float(xn.data(), xm.data(), c.F, c.b, P, wg) == f);
     // float's rounding per cell (2^-24) accumulated over at most F cells of the path
     CHECK(std::fabs(f - d) <= 4.0 * c.F * 6e-8 * d + 1e-30);
   }

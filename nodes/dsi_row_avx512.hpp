@@ -1,0 +1,216 @@
+#pragma once
+// Internal to nodes/dsi.cpp and nodes/dsi_float.cpp: the AVX-512 row of the DSI fast kernel,
+// for double (8 lanes) and float (16 lanes). Only defined where the target has AVX-512F.
+//
+// Rows are column-indexed: S(p, d) sits at index j = p + d + D of the row (the xmt column it
+// reads), with kPadBytes before column 0, so every xmt load and every row store is 64-byte
+// aligned. The neighbours S(p-1, d-1), S(p-1, d), S(p-1, d+1) are at j-2, j-1, j of row p-1;
+// they come from two aligned loads and valignq/valignd (an unaligned load there splits a cache
+// line every time, which costs a second load slot: measured, half the load rate). A row's
+// vectors run from the one holding column p-1 to the one holding p+2D+1; lanes outside the
+// band [p, p+2D] are stored as +inf, which is exactly what row p+1 must read at d = ±(D+1).
+// (Writing those two cells with scalar stores instead made row p+1's first loads overlap a
+// narrow store still in flight, which x86 cannot forward.)
+//
+// Each cell's cost is a chain of b dependent FMAs, so a block works on kLanes = 4 vectors at
+// once, interleaved per dimension, all b dimensions summed in registers in one pass. Per cell
+// the operations are those of the reference kernels (t = x_n - x_m, e = fma(t, t, e) for
+// k = 0..b-1, then e + min(min(S(d+1), S(d-1)) + mu, S(d))), so the results are bitwise equal.
+#if defined(__AVX512F__)
+#include <immintrin.h>
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <limits>
+
+namespace gaitflow::dsi_avx512 {
+
+constexpr int kPadBytes = 64;  ///< bytes before column 0 of a row buffer (keeps alignment)
+constexpr int kLanes = 4;      ///< vectors per block
+/// Dimensions whose subtraction runs as fnmadd(x_m, 1, x_n) = -(x_m * 1) + x_n on the FMA pipes
+/// (x_m * 1 is exact, so it rounds x_n - x_m once, exactly as vsubpd). Zen 5 has two FMA and two
+/// add pipes (measured with a port micro-benchmark); the row's other add-pipe work (2 min, 2
+/// add, 2 valign per vector) would otherwise leave the FMA pipes idle part of the time.
+constexpr int kOnFma = 2;
+
+/// The vector operations of one element type.
+template <class T>
+struct Vec;
+
+template <>
+struct Vec<double> {
+  using V = __m512d;
+  using M = __mmask8;
+  static constexpr int kW = 8;
+  static V load(const double* p) { return _mm512_load_pd(p); }
+  static void store(double* p, V v) { _mm512_store_pd(p, v); }
+  static V set1(double x) { return _mm512_set1_pd(x); }
+  static V zero() { return _mm512_setzero_pd(); }
+  static V sub(V a, V b) { return _mm512_sub_pd(a, b); }
+  static V add(V a, V b) { return _mm512_add_pd(a, b); }
+  static V fmadd(V a, V b, V c) { return _mm512_fmadd_pd(a, b, c); }
+  static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_pd(a, b, c); }
+  /// a < b ? a : b per lane (vminpd). Through the masked form: GCC 12's _mm512_min_pd trips
+  /// -Wmaybe-uninitialized (PR 105593).
+  static V min(V a, V b) { return _mm512_mask_min_pd(a, static_cast<M>(0xFF), a, b); }
+  static V blend_inf(M keep, V v) { return _mm512_mask_mov_pd(set1(kInfinity), keep, v); }
+  /// Lanes (hi:lo) shifted down by kW - s: s = 1 gives lo[kW-1], hi[0..kW-2].
+  template <int S>
+  static V shift_in(V lo, V hi) {
+    return _mm512_castsi512_pd(
+        _mm512_alignr_epi64(_mm512_castpd_si512(hi), _mm512_castpd_si512(lo), kW - S));
+  }
+  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
+};
+
+template <>
+struct Vec<float> {
+  using V = __m512;
+  using M = __mmask16;
+  static constexpr int kW = 16;
+  static V load(const float* p) { return _mm512_load_ps(p); }
+  static void store(float* p, V v) { _mm512_store_ps(p, v); }
+  static V set1(float x) { return _mm512_set1_ps(x); }
+  static V zero() { return _mm512_setzero_ps(); }
+  static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
+  static V add(V a, V b) { return _mm512_add_ps(a, b); }
+  static V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
+  static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_ps(a, b, c); }
+  static V min(V a, V b) { return _mm512_mask_min_ps(a, static_cast<M>(0xFFFF), a, b); }
+  static V blend_inf(M keep, V v) { return _mm512_mask_mov_ps(set1(kInfinity), keep, v); }
+  template <int S>
+  static V shift_in(V lo, V hi) {
+    return _mm512_castsi512_ps(
+        _mm512_alignr_epi32(_mm512_castps_si512(hi), _mm512_castps_si512(lo), kW - S));
+  }
+  static constexpr float kInfinity = std::numeric_limits<float>::infinity();
+};
+
+/// Lanes of the vector at column j inside the band [lo, hi].
+template <class T>
+inline typename Vec<T>::M band_mask(int j, int lo, int hi) {
+  constexpr int W = Vec<T>::kW;
+  const int from = std::max(lo - j, 0), to = std::min(hi - j, W - 1);  // may be empty
+  if (from > to) return 0;
+  return static_cast<typename Vec<T>::M>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
+}
+
+/// What one row needs besides its pointers.
+template <class T, int KC>
+struct RowCtx {
+  using V = typename Vec<T>::V;
+  V xv[KC > 0 ? KC : 1];  ///< x_n(p) broadcast, when b = KC is a compile-time constant
+  const T* xnp;           ///< x_n(p), when b is a run-time value (KC == 0)
+  int b;
+  const T* xm;  ///< xmt, column 0 of dimension 0
+  std::ptrdiff_t ld;
+  const T* prev;  ///< column 0 of row p-1
+  T* cur;         ///< column 0 of row p
+  V vmu;
+  V one;  ///< 1.0, hidden from the optimiser so that fnmadd(x, 1, y) stays an FMA
+};
+
+/// x_n - x_m for dimension k (see kOnFma).
+template <class T>
+inline typename Vec<T>::V diff(int k, typename Vec<T>::V xv, typename Vec<T>::V xm,
+                               typename Vec<T>::V one) {
+  return k < kOnFma ? Vec<T>::fnmadd(xm, one, xv) : Vec<T>::sub(xv, xm);
+}
+
+/// NV vectors of one row from column j (aligned). Edge: the first vector keeps only the lanes
+/// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
+template <class T, int KC, int NV, bool Edge>
+inline void row_block(const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
+                      typename Vec<T>::M m_last) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  constexpr int W = O::kW;
+  V e[NV];
+  for (int u = 0; u < NV; ++u) e[u] = O::zero();
+  if constexpr (KC > 0) {
+#pragma GCC unroll 16
+    for (int k = 0; k < KC; ++k) {
+#pragma GCC unroll 8
+      for (int u = 0; u < NV; ++u) {
+        const V t = diff<T>(k, c.xv[k], O::load(c.xm + k * c.ld + j + W * u), c.one);
+        e[u] = O::fmadd(t, t, e[u]);
+      }
+    }
+  } else {
+    const T* x = c.xm + j;
+    for (int k = 0; k < c.b; ++k, x += c.ld) {
+      const V xk = O::set1(c.xnp[k]);
+#pragma GCC unroll 8
+      for (int u = 0; u < NV; ++u) {
+        const V t = diff<T>(k, xk, O::load(x + W * u), c.one);
+        e[u] = O::fmadd(t, t, e[u]);
+      }
+    }
+  }
+  for (int u = 0; u < NV; ++u) {
+    const int ju = j + W * u;
+    const V a = O::load(c.prev + ju - W), r = O::load(c.prev + ju);  // columns ju-W.., ju..
+    const V l = O::template shift_in<2>(a, r), s = O::template shift_in<1>(a, r);
+    V out = O::add(e[u], O::min(O::add(O::min(r, l), c.vmu), s));
+    if constexpr (Edge) {
+      if (u == 0) out = O::blend_inf(m_first, out);
+      if (u == NV - 1) out = O::blend_inf(m_last, out);
+    }
+    O::store(c.cur + ju, out);
+  }
+}
+
+/// row_block for a run-time NV in 1..kLanes (the row's first and last blocks).
+template <class T, int KC, int NV = kLanes>
+inline void edge_block(int nv, const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
+                       typename Vec<T>::M m_last) {
+  if constexpr (NV > 1) {
+    if (nv < NV) return edge_block<T, KC, NV - 1>(nv, c, j, m_first, m_last);
+  }
+  row_block<T, KC, NV, true>(c, j, m_first, m_last);
+}
+
+/// One full row p (cost of all b dimensions + DP). KC = b when b is a compile-time constant,
+/// KC = 0 for any b. prev/cur point at column 0 of rows p-1 and p (kPadBytes into buffers
+/// that are 64-byte aligned); xm at column 0 of dimension 0 of xmt (ld a multiple of kW).
+template <class T, int KC>
+void row(const T* __restrict xnp, int b, const T* __restrict xm, std::ptrdiff_t ld,
+         const T* __restrict prev, T* __restrict cur, int p, int D, T mu) {
+  using O = Vec<T>;
+  constexpr int W = O::kW;
+  RowCtx<T, KC> c;
+  if constexpr (KC > 0)
+    for (int k = 0; k < KC; ++k) c.xv[k] = O::set1(xnp[k]);
+  c.xnp = xnp;
+  c.b = b;
+  c.xm = xm;
+  c.ld = ld;
+  c.prev = prev;
+  c.cur = cur;
+  c.vmu = O::set1(mu);
+  c.one = O::set1(T(1));
+  asm("" : "+v"(c.one));
+  const int lo = p, hi = p + 2 * D;  // the band: columns of d = -D .. D
+  // Vectors from the one holding column lo - 1 to the one holding hi + 1 (see the top).
+  int j0 = (lo - 1) & ~(W - 1);
+  if (j0 < 0) {  // p = 0: column -1 lies in the pad before column 0, which has no x_m
+    O::store(cur - W, O::set1(O::kInfinity));
+    j0 = 0;
+  }
+  const int jl = (hi + 1) & ~(W - 1);
+  const int nvec = (jl - j0) / W + 1;
+  using M = typename O::M;
+  const M m_lo = band_mask<T>(j0, lo, hi);  // first vector of the row
+  const M m_hi = band_mask<T>(jl, lo, hi);  // last vector of the row
+  const M all = static_cast<M>(~M(0));
+  const int n_first = std::min(kLanes, nvec);
+  // (With a single vector, row_block applies both masks to it.)
+  edge_block<T, KC>(n_first, c, j0, m_lo, n_first == nvec ? m_hi : all);
+  int v = n_first;
+  for (; v + kLanes < nvec; v += kLanes) row_block<T, KC, kLanes, false>(c, j0 + W * v, all, all);
+  if (v < nvec) edge_block<T, KC>(nvec - v, c, j0 + W * v, all, m_hi);
+}
+
+}  // namespace gaitflow::dsi_avx512
+#endif
