@@ -128,10 +128,21 @@ void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm
                 int D, double mu) {
   dsi_avx512::row<double, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
 }
+template <int KC>
+void rows_tiled_avx512(const double* xn, int b, const double* xm, std::ptrdiff_t ld,
+                       const double* prev, double* const* cur, int p, int R, int D, double mu) {
+  dsi_avx512::rows_tiled<double, KC>(xn, b, xm, ld, prev, cur, p, R, D, mu);
+}
+constexpr int kTileRows = dsi_avx512::kTileRows;
+#else
+constexpr int kTileRows = 1;
 #endif
 
 using RowFn = void (*)(const double*, int, const double*, std::ptrdiff_t, double*, const double*,
                        double*, int, int, double);
+/// Rows p .. p+R-1 at once, R <= kTileRows: (x_n(p) .., b, xmt, ld, row p-1, rows, p, R, D, mu).
+using TiledFn = void (*)(const double*, int, const double*, std::ptrdiff_t, const double*,
+                         double* const*, int, int, int, double);
 
 /// The row functions and row layout of one variant. fused[KC-1]: b = KC <= kChunk in one pass.
 /// Larger b: `wide` if the variant has one (any b in one pass), else first (kChunk dims),
@@ -140,6 +151,9 @@ struct RowKernels {
   std::array<RowFn, kChunk> fused, last;
   RowFn first, mid, wide;
   bool column_indexed;  ///< row layout: column-indexed (AVX-512) or disparity-indexed (generic)
+  /// Blocks of kTileRows rows (see tiled_rows_pay), if the variant has them: tiled[KC] for
+  /// b = KC <= kChunk, tiled[0] for any b.
+  std::array<TiledFn, kChunk + 1> tiled;
 };
 
 template <bool First, bool Last, std::size_t... I>
@@ -151,15 +165,25 @@ constexpr RowKernels kGenericKernels{generic_table<true, true>(std::make_index_s
                                      &row_generic<kChunk, true, false>,
                                      &row_generic<kChunk, false, false>,
                                      nullptr,
-                                     false};
+                                     false,
+                                     {}};
 
 #if defined(__AVX512F__)
 template <std::size_t... I>
 constexpr std::array<RowFn, sizeof...(I)> avx512_table(std::index_sequence<I...>) {
   return {&row_avx512<static_cast<int>(I) + 1>...};
 }
-constexpr RowKernels kAvx512Kernels{
-    avx512_table(std::make_index_sequence<kChunk>{}), {}, nullptr, nullptr, &row_avx512<0>, true};
+template <std::size_t... I>
+constexpr std::array<TiledFn, sizeof...(I) + 1> tiled_table(std::index_sequence<I...>) {
+  return {&rows_tiled_avx512<0>, &rows_tiled_avx512<static_cast<int>(I) + 1>...};
+}
+constexpr RowKernels kAvx512Kernels{avx512_table(std::make_index_sequence<kChunk>{}),
+                                    {},
+                                    nullptr,
+                                    nullptr,
+                                    &row_avx512<0>,
+                                    true,
+                                    tiled_table(std::make_index_sequence<kChunk>{})};
 constexpr const RowKernels& kBestKernels = kAvx512Kernels;
 #else
 constexpr const RowKernels& kBestKernels = kGenericKernels;
@@ -179,6 +203,10 @@ struct RowLayout {
   }
 };
 
+/// Rolling row buffers of the cost-only pass (the block of rows being written and the row
+/// before it); the workspace holds one more, all zeros, as row 0's predecessor.
+constexpr int kRolling = kTileRows + 1;
+
 RowLayout layout_of(const RowKernels& kern, int D) { return RowLayout{kern.column_indexed, D}; }
 
 /// Runs the whole forward DP of the fast kernel for base xn against ws.xmt_. Row p is written
@@ -194,8 +222,20 @@ double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, cons
   double* acc = ws.acc_.data();
   const double mu = params.mu;
   // Row 0 reads an all-zero "previous" row: S(0,d) = E(0,d) + min(0, 0 + mu) = E(0,d).
-  const double* prev = lay.kernel_ptr(ws.rows_.data() + 2 * ws.row_len_);
+  const double* prev = lay.kernel_ptr(ws.rows_.data() + kRolling * ws.row_len_);
   double* last_row = nullptr;
+  const TiledFn tiled = kern.tiled[b <= kChunk ? static_cast<std::size_t>(b) : 0];
+  if (tiled != nullptr && dsi_tiled_rows_pay(b, D, sizeof(double))) {  // blocks of rows, for L1 reuse of x_m
+    std::array<double*, kTileRows> cur{};
+    for (int p = 0; p < F; p += kTileRows) {
+      const int R = std::min(kTileRows, F - p);
+      for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = lay.kernel_ptr(row_out(p + r));
+      tiled(xn + static_cast<std::ptrdiff_t>(p) * b, b, xmt, ld, prev, cur.data(), p, R, D, mu);
+      last_row = row_out(p + R - 1);
+      prev = cur[static_cast<std::size_t>(R - 1)];
+    }
+    return lay.center(last_row, F - 1)[0];
+  }
   for (int p = 0; p < F; ++p) {
     last_row = row_out(p);
     double* cur = lay.kernel_ptr(last_row);
@@ -309,13 +349,16 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
   // A row buffer serves either layout: disparity-indexed needs 2D+3 doubles, column-indexed
   // kPad + ld_ + 8 (vectors reach 7 past column F+2D-1, sentinels one before column 0).
   row_len_ = static_cast<std::ptrdiff_t>(kPad) + ld_ + 8;
-  rows_.assign(3 * static_cast<std::size_t>(row_len_), 0.0);  // two rolling rows, zero row
+  rows_.assign((kRolling + 1) * static_cast<std::size_t>(row_len_), 0.0);  // rolling rows, zero row
   acc_.assign(static_cast<std::size_t>(ld_) + 8, 0.0);
 }
 
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws) {
-  double* rows[2] = {ws.rows_.data(), ws.rows_.data() + ws.row_len_};
-  return forward(xn, params, ws, kernels_for(ws), [&](int p) { return rows[p & 1]; });
+  // kRolling rows in turn: a block of kTileRows rows is written while row p-1 is read.
+  double* const base = ws.rows_.data();
+  const std::ptrdiff_t len = ws.row_len_;
+  return forward(xn, params, ws, kernels_for(ws),
+                 [=](int p) { return base + (p % kRolling) * len; });
 }
 
 double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,

@@ -88,12 +88,29 @@ void row_avx512(const float* __restrict xnp, int b, const float* __restrict xm, 
                 const float* __restrict prev, float* __restrict cur, int p, int D, float mu) {
   dsi_avx512::row<float, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
 }
+template <int KC>
+void rows_tiled_avx512(const float* xn, int b, const float* xm, std::ptrdiff_t ld, const float* prev,
+                       float* const* cur, int p, int R, int D, float mu) {
+  dsi_avx512::rows_tiled<float, KC>(xn, b, xm, ld, prev, cur, p, R, D, mu);
+}
+using TiledFloatFn = void (*)(const float*, int, const float*, std::ptrdiff_t, const float*, float* const*, int,
+                              int, int, float);
 template <std::size_t... I>
 constexpr std::array<RowFloatFn, sizeof...(I) + 1> avx512_table(std::index_sequence<I...>) {
   return {&row_avx512<0>, &row_avx512<static_cast<int>(I) + 1>...};
 }
+template <std::size_t... I>
+constexpr std::array<TiledFloatFn, sizeof...(I) + 1> tiled_table(std::index_sequence<I...>) {
+  return {&rows_tiled_avx512<0>, &rows_tiled_avx512<static_cast<int>(I) + 1>...};
+}
 constexpr auto kRowsAvx512 = avx512_table(std::make_index_sequence<kUnrolled>{});
+constexpr auto kTiledAvx512 = tiled_table(std::make_index_sequence<kUnrolled>{});
+constexpr int kTileRows = dsi_avx512::kTileRows;
+#else
+constexpr int kTileRows = 1;
 #endif
+/// Rolling row buffers (a block of kTileRows rows and the row before it); one more is all zeros.
+constexpr int kRolling = kTileRows + 1;
 
 }  // namespace
 
@@ -114,7 +131,7 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
   // A row buffer serves either layout: disparity-indexed needs 2D+3 floats, column-indexed
   // a pad of 16 + ld_ + 16 (vectors reach 15 past column F+2D-1).
   row_len_ = (std::max<std::ptrdiff_t>(2 * D + 3, 16 + ld_ + 16) + 15) / 16 * 16;
-  rows_.assign(3 * static_cast<std::size_t>(row_len_), 0.0f);  // two rolling rows, zero row
+  rows_.assign((kRolling + 1) * static_cast<std::size_t>(row_len_), 0.0f);  // rolling rows, zero row
   xn_.resize(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
 }
 
@@ -123,17 +140,28 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
   const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
   for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
   const std::ptrdiff_t len = ws.row_len_;
-  float* rows[2] = {ws.rows_.data(), ws.rows_.data() + len};
-  const float* zero = ws.rows_.data() + 2 * len;  // all zeros: S(0,d) = E(0,d)
+  const auto row_buf = [&](int p) { return ws.rows_.data() + (p % kRolling) * len; };
+  const float* zero = ws.rows_.data() + kRolling * len;  // all zeros: S(0,d) = E(0,d)
   const std::size_t fn = b <= kUnrolled ? static_cast<std::size_t>(b) : 0;
   const float mu = static_cast<float>(params.mu);
   const float* xnf = ws.xn_.data();
 #if defined(__AVX512F__)
   if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
-    const RowFloatFn row = kRowsAvx512[fn];
     const float* prev = zero + kPadF;
+    if (dsi_tiled_rows_pay(b, D, sizeof(float))) {  // blocks of rows, see dsi_row_avx512.hpp
+      std::array<float*, kTileRows> cur{};
+      for (int p = 0; p < F; p += kTileRows) {
+        const int R = std::min(kTileRows, F - p);
+        for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = row_buf(p + r) + kPadF;
+        kTiledAvx512[fn](xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p,
+                         R, D, mu);
+        prev = cur[static_cast<std::size_t>(R - 1)];
+      }
+      return static_cast<double>(prev[F - 1 + D]);  // S(F-1, 0)
+    }
+    const RowFloatFn row = kRowsAvx512[fn];
     for (int p = 0; p < F; ++p) {
-      float* cur = rows[p & 1] + kPadF;
+      float* cur = row_buf(p) + kPadF;
       row(xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);
       prev = cur;
     }
@@ -142,9 +170,9 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 #endif
   const RowFloatFn row = kRows[fn];
   const float* prev = zero;
-  float* cur = rows[0];
+  float* cur = row_buf(0);
   for (int p = 0; p < F; ++p) {
-    cur = rows[p & 1];
+    cur = row_buf(p);
     cur[0] = kInfF;
     cur[2 * D + 2] = kInfF;
     row(xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur, p, D, mu);

@@ -16,11 +16,26 @@
 // once, interleaved per dimension, all b dimensions summed in registers in one pass. Per cell
 // the operations are those of the reference kernels (t = x_n - x_m, e = fma(t, t, e) for
 // k = 0..b-1, then e + min(min(S(d+1), S(d-1)) + mu, S(d))), so the results are bitwise equal.
+#include <cstddef>
+
+namespace gaitflow {
+
+/// Whether blocks of rows (dsi_avx512::rows_tiled) beat row by row: when the x_m a row reads
+/// (b x (2D+1) values of `bytes` each) no longer fits in L1 with room to spare. Measured on
+/// Zen 5 (48 kB L1d; bench_dsi in double, tiled / row by row): b (2D+1) 8 = 28 kB 1.03x,
+/// 37 kB 0.96x, 38 kB 0.95x, 45 kB 1.12x, 51 kB 1.39x, 58 kB 1.73x, 62 kB 1.78x.
+inline bool dsi_tiled_rows_pay(int b, int D, std::size_t bytes) {
+  constexpr std::size_t kRowSliceL1Bytes = 40 * 1024;
+  return static_cast<std::size_t>(b) * static_cast<std::size_t>(2 * D + 1) * bytes >
+         kRowSliceL1Bytes;
+}
+
+}  // namespace gaitflow
+
 #if defined(__AVX512F__)
 #include <immintrin.h>
 
 #include <algorithm>
-#include <cstddef>
 #include <cstdint>
 #include <limits>
 
@@ -210,6 +225,59 @@ void row(const T* __restrict xnp, int b, const T* __restrict xm, std::ptrdiff_t 
   int v = n_first;
   for (; v + kLanes < nvec; v += kLanes) row_block<T, KC, kLanes, false>(c, j0 + W * v, all, all);
   if (v < nvec) edge_block<T, KC>(nvec - v, c, j0 + W * v, all, m_hi);
+}
+
+/// Rows p .. p+R-1 (R <= kTileRows), KC as in row(), in column blocks of kLanes vectors: block
+/// by block, each row computes its vectors in the block, row after row. Row r's vector at
+/// column j needs row r-1 at j-W and j, which this or an earlier block has computed, so the
+/// cells and their operations are those of R calls of row<T, KC>; only the order differs. It
+/// keeps x_m's columns of a block in L1 for all R rows: for large b a row's x_m slice
+/// (b x (2D+1) values; 58 kB for b = 36, D = 100 in double) no longer fits there, and row by row
+/// every cell's x_m was refetched from L2 (measured: b = 36 ran at a third of b = 24's speed per
+/// dimension). xn: R consecutive samples; cur[r] points at column 0 of row p+r; prev at row p-1.
+constexpr int kTileRows = 8;
+
+template <class T, int KC>
+void rows_tiled(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld,
+                const T* __restrict prev, T* const* cur, int p, int R, int D, T mu) {
+  using O = Vec<T>;
+  using M = typename O::M;
+  constexpr int W = O::kW;
+  RowCtx<T, KC> c[kTileRows];
+  int j0[kTileRows], jl[kTileRows];
+  M m_lo[kTileRows], m_hi[kTileRows];
+  typename O::V one = O::set1(T(1));
+  asm("" : "+v"(one));
+  for (int r = 0; r < R; ++r) {
+    c[r].xnp = xn + static_cast<std::ptrdiff_t>(r) * b;
+    if constexpr (KC > 0)
+      for (int k = 0; k < KC; ++k) c[r].xv[k] = O::set1(c[r].xnp[k]);
+    c[r].b = b;
+    c[r].xm = xm;
+    c[r].ld = ld;
+    c[r].prev = r == 0 ? prev : cur[r - 1];
+    c[r].cur = cur[r];
+    c[r].vmu = O::set1(mu);
+    c[r].one = one;
+    const int lo = p + r, hi = lo + 2 * D;  // as in row()
+    j0[r] = (lo - 1) & ~(W - 1);
+    if (j0[r] < 0) {
+      O::store(cur[r] - W, O::set1(O::kInfinity));
+      j0[r] = 0;
+    }
+    jl[r] = (hi + 1) & ~(W - 1);
+    m_lo[r] = band_mask<T>(j0[r], lo, hi);
+    m_hi[r] = band_mask<T>(jl[r], lo, hi);
+  }
+  const M all = static_cast<M>(~M(0));
+  constexpr int kBlock = W * kLanes;
+  for (int J = j0[0]; J <= jl[R - 1]; J += kBlock)
+    for (int r = 0; r < R; ++r) {
+      const int ja = std::max(J, j0[r]), jb = std::min(J + kBlock - W, jl[r]);  // vector starts
+      if (ja > jb) continue;
+      edge_block<T, KC>((jb - ja) / W + 1, c[r], ja, ja == j0[r] ? m_lo[r] : all,
+                       jb == jl[r] ? m_hi[r] : all);
+    }
 }
 
 }  // namespace gaitflow::dsi_avx512

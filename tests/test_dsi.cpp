@@ -247,10 +247,13 @@ TEST_CASE("Fast kernels equal the reference on random inputs", "[dsi][fast]") {
     int F, b, D;
   };
   // D = 0, D = F - 1, b = 1, b = 36 (three cost chunks), b = 17 (chunk + 1), odd widths so
-  // that every vector-tail length occurs, and the bench size F = 200, b = 10, D = 100.
+  // that every vector-tail length occurs, and the bench size F = 200, b = 10, D = 100. The last
+  // three read more x_m per row than L1 holds (b (2D+1) 8 bytes > 40 kB), so the AVX-512 kernel
+  // runs them in blocks of 8 rows: run-time b and compiled-in b, F not a multiple of 8, D = F-1.
   const auto c = GENERATE(Case{1, 3, 0}, Case{8, 1, 0}, Case{16, 1, 15}, Case{30, 36, 29},
                           Case{50, 10, 25}, Case{37, 17, 10}, Case{40, 33, 12}, Case{23, 16, 7},
-                          Case{64, 2, 63}, Case{200, 10, 100}, Case{90, 36, 20});
+                          Case{64, 2, 63}, Case{200, 10, 100}, Case{90, 36, 20},
+                          Case{203, 36, 100}, Case{301, 10, 300}, Case{61, 100, 30});
   const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
   const double mu = GENERATE(0.0, 0.05, 3.0);
   INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " "

@@ -84,7 +84,9 @@ TEST_CASE("float kernel: parse, and within single precision of double on random 
     int F, b, D;
   };
   const auto c = GENERATE(Case{1, 3, 0}, Case{8, 1, 0}, Case{30, 36, 29}, Case{50, 10, 25}, Case{37, 17, 10},
-                          Case{200, 10, 100}, Case{64, 2, 63});
+                          Case{200, 10, 100}, Case{64, 2, 63},
+                          // b (2D+1) 4 bytes > 40 kB: blocks of 8 rows (F % 8 != 0, b run-time and not)
+                          Case{203, 60, 100}, Case{501, 16, 400});
   const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
   const double mu = GENERATE(0.0, 0.05);
   INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " " << boundary_name(boundary));
