@@ -203,6 +203,12 @@ struct RowLayout {
   }
 };
 
+/// The variant's blocked-rows kernel for b, if it has one and it pays for this b and D.
+TiledFn tiled_rows(const RowKernels& kern, int b, int D) {
+  const TiledFn fn = kern.tiled[b <= kChunk ? static_cast<std::size_t>(b) : 0];
+  return fn != nullptr && dsi_tiled_rows_pay(b, D, sizeof(double)) ? fn : nullptr;
+}
+
 /// Rolling row buffers of the cost-only pass (the block of rows being written and the row
 /// before it); the workspace holds one more, all zeros, as row 0's predecessor.
 constexpr int kRolling = kTileRows + 1;
@@ -224,8 +230,7 @@ double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, cons
   // Row 0 reads an all-zero "previous" row: S(0,d) = E(0,d) + min(0, 0 + mu) = E(0,d).
   const double* prev = lay.kernel_ptr(ws.rows_.data() + kRolling * ws.row_len_);
   double* last_row = nullptr;
-  const TiledFn tiled = kern.tiled[b <= kChunk ? static_cast<std::size_t>(b) : 0];
-  if (tiled != nullptr && dsi_tiled_rows_pay(b, D, sizeof(double))) {  // blocks of rows, for L1 reuse of x_m
+  if (const TiledFn tiled = tiled_rows(kern, b, D)) {  // blocks of rows, for L1 reuse of x_m
     std::array<double*, kTileRows> cur{};
     for (int p = 0; p < F; p += kTileRows) {
       const int R = std::min(kTileRows, F - p);
@@ -354,11 +359,15 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
 }
 
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws) {
-  // kRolling rows in turn: a block of kTileRows rows is written while row p-1 is read.
+  // Rows in turn over kRolling buffers when blocks of kTileRows rows are written while row
+  // p-1 is read, else over two: cycling through more buffers than needed pushes them out of
+  // L1 (measured: 9 buffers row by row cost 20-30% at b = 10).
+  const RowKernels& kern = kernels_for(ws);
   double* const base = ws.rows_.data();
   const std::ptrdiff_t len = ws.row_len_;
-  return forward(xn, params, ws, kernels_for(ws),
-                 [=](int p) { return base + (p % kRolling) * len; });
+  if (tiled_rows(kern, ws.b_, ws.D_) != nullptr)
+    return forward(xn, params, ws, kern, [=](int p) { return base + (p % kRolling) * len; });
+  return forward(xn, params, ws, kern, [=](int p) { return base + (p & 1) * len; });
 }
 
 double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,

@@ -140,7 +140,9 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
   const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
   for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
   const std::ptrdiff_t len = ws.row_len_;
-  const auto row_buf = [&](int p) { return ws.rows_.data() + (p % kRolling) * len; };
+  // Rows in turn over kRolling buffers for blocks of rows, else over two (see dsi.cpp).
+  const bool blocks = dsi_tiled_rows_pay(b, D, sizeof(float));
+  const auto row_buf = [&](int p) { return ws.rows_.data() + (blocks ? p % kRolling : p & 1) * len; };
   const float* zero = ws.rows_.data() + kRolling * len;  // all zeros: S(0,d) = E(0,d)
   const std::size_t fn = b <= kUnrolled ? static_cast<std::size_t>(b) : 0;
   const float mu = static_cast<float>(params.mu);
@@ -148,7 +150,7 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 #if defined(__AVX512F__)
   if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
     const float* prev = zero + kPadF;
-    if (dsi_tiled_rows_pay(b, D, sizeof(float))) {  // blocks of rows, see dsi_row_avx512.hpp
+    if (blocks) {  // blocks of rows, see dsi_row_avx512.hpp
       std::array<float*, kTileRows> cur{};
       for (int p = 0; p < F; p += kTileRows) {
         const int R = std::min(kTileRows, F - p);

@@ -136,7 +136,7 @@ inline typename Vec<T>::V diff(int k, typename Vec<T>::V xv, typename Vec<T>::V 
 /// NV vectors of one row from column j (aligned). Edge: the first vector keeps only the lanes
 /// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
 template <class T, int KC, int NV, bool Edge>
-inline void row_block(const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
+[[gnu::always_inline]] inline void row_block(const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
                       typename Vec<T>::M m_last) {
   using O = Vec<T>;
   using V = typename O::V;
@@ -176,9 +176,10 @@ inline void row_block(const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
   }
 }
 
-/// row_block for a run-time NV in 1..kLanes (the row's first and last blocks).
+/// row_block for a run-time NV in 1..kLanes (the row's first and last blocks). Always inlined:
+/// as a call (which GCC chose once rows_tiled also used it) the row ran 20-30% slower at b = 10.
 template <class T, int KC, int NV = kLanes>
-inline void edge_block(int nv, const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
+[[gnu::always_inline]] inline void edge_block(int nv, const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
                        typename Vec<T>::M m_last) {
   if constexpr (NV > 1) {
     if (nv < NV) return edge_block<T, KC, NV - 1>(nv, c, j, m_first, m_last);
