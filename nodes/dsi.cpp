@@ -215,6 +215,29 @@ constexpr int kRolling = kTileRows + 1;
 
 RowLayout layout_of(const RowKernels& kern, int D) { return RowLayout{kern.column_indexed, D}; }
 
+/// forward() in blocks of kTileRows rows with the kernel `tiled` (see tiled_rows): same cells,
+/// same results. A separate function, never inlined, so that forward()'s row loop compiles as
+/// before (inlined beside it, the row-by-row pass ran 3-5% slower at D = 25..40: its caller's
+/// frame was realigned and the loop's values moved to the stack).
+template <class RowOut>
+[[gnu::noinline]] double forward_tiled(const double* xn, const DsiParams& params, DsiWorkspace& ws,
+                     const RowKernels& kern, TiledFn tiled, RowOut row_out) {
+  const int F = ws.F_, b = ws.b_, D = ws.D_;
+  const RowLayout lay = layout_of(kern, D);
+  const double* prev = lay.kernel_ptr(ws.rows_.data() + kRolling * ws.row_len_);  // zero row
+  double* last_row = nullptr;
+  std::array<double*, kTileRows> cur{};
+  for (int p = 0; p < F; p += kTileRows) {
+    const int R = std::min(kTileRows, F - p);
+    for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = lay.kernel_ptr(row_out(p + r));
+    tiled(xn + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p,
+          R, D, params.mu);
+    last_row = row_out(p + R - 1);
+    prev = cur[static_cast<std::size_t>(R - 1)];
+  }
+  return lay.center(last_row, F - 1)[0];
+}
+
 /// Runs the whole forward DP of the fast kernel for base xn against ws.xmt_. Row p is written
 /// to the buffer `row_out(p)` (ws.row_len_ doubles, aligned; must not be the zero row).
 /// Returns S(F-1, 0).
@@ -230,17 +253,6 @@ double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, cons
   // Row 0 reads an all-zero "previous" row: S(0,d) = E(0,d) + min(0, 0 + mu) = E(0,d).
   const double* prev = lay.kernel_ptr(ws.rows_.data() + kRolling * ws.row_len_);
   double* last_row = nullptr;
-  if (const TiledFn tiled = tiled_rows(kern, b, D)) {  // blocks of rows, for L1 reuse of x_m
-    std::array<double*, kTileRows> cur{};
-    for (int p = 0; p < F; p += kTileRows) {
-      const int R = std::min(kTileRows, F - p);
-      for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = lay.kernel_ptr(row_out(p + r));
-      tiled(xn + static_cast<std::ptrdiff_t>(p) * b, b, xmt, ld, prev, cur.data(), p, R, D, mu);
-      last_row = row_out(p + R - 1);
-      prev = cur[static_cast<std::size_t>(R - 1)];
-    }
-    return lay.center(last_row, F - 1)[0];
-  }
   for (int p = 0; p < F; ++p) {
     last_row = row_out(p);
     double* cur = lay.kernel_ptr(last_row);
@@ -365,8 +377,9 @@ double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorks
   const RowKernels& kern = kernels_for(ws);
   double* const base = ws.rows_.data();
   const std::ptrdiff_t len = ws.row_len_;
-  if (tiled_rows(kern, ws.b_, ws.D_) != nullptr)
-    return forward(xn, params, ws, kern, [=](int p) { return base + (p % kRolling) * len; });
+  if (const TiledFn tiled = tiled_rows(kern, ws.b_, ws.D_))
+    return forward_tiled(xn, params, ws, kern, tiled,
+                         [=](int p) { return base + (p % kRolling) * len; });
   return forward(xn, params, ws, kern, [=](int p) { return base + (p & 1) * len; });
 }
 
@@ -389,7 +402,9 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
   ws.full_.resize(static_cast<std::size_t>(F) * len);  // every row kept for the backtrack
   double* full = ws.full_.data();
   const auto row = [&](int p) { return full + static_cast<std::size_t>(p) * len; };
-  const double dist = forward(xn, params, ws, kern, row);
+  const TiledFn tiled = tiled_rows(kern, b, params.D);
+  const double dist = tiled ? forward_tiled(xn, params, ws, kern, tiled, row)
+                            : forward(xn, params, ws, kern, row);
   disparity.assign(static_cast<std::size_t>(F), 0);
   int d = 0;  // end constraint d(F-1) = 0
   for (int p = F - 1; p > 0; --p) {
