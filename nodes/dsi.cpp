@@ -14,7 +14,8 @@
 //   row_avx512 (where the target has AVX-512): intrinsics, nodes/dsi_row_avx512.hpp (shared
 //     with the float kernel); rows indexed by xmt column so that every xmt load and row store
 //     is aligned; blocks of 4 interleaved vectors; all b dimensions summed in registers in one
-//     pass.
+//     pass. When a row's slice of xmt overflows L1 (b (2D+1) doubles > 40 kB), rows_tiled runs
+//     8 rows at a time block by block, the same cells in another order.
 //   row_generic (elsewhere, or DsiWorkspace::generic_kernel): a plain loop over disparities
 //     that GCC vectorises (-fopt-info-vec: every instantiation "vectorized using 64 byte
 //     vectors" with -march=native here); fully unrolled for b <= 16, chunks of 16 beyond with

@@ -98,13 +98,13 @@ class DsiWorkspace {
   std::ptrdiff_t ld_ = 0;       ///< xmt_ row length (multiple of 8)
   std::ptrdiff_t row_len_ = 0;  ///< one DP row buffer (multiple of 8)
   Buffer xmt_;                  ///< b rows x ld_ columns: x_m dimension-major, padded
-  Buffer rows_;                 ///< two rolling DP rows + an all-zero row
+  Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row
   Buffer acc_;                  ///< partial costs of a row for b > 16
   Buffer full_;                 ///< F DP rows, dsi_path only
 };
 
-/// D_{n,m}: cost only, two rolling DP rows (O(F + D) scratch), no path. Fast kernel
-/// (vectorised across disparities).
+/// D_{n,m}: cost only, a few rolling DP rows (O(F + D) scratch), no path. Fast kernel
+/// (vectorised across disparities; rows in blocks of 8 when a row's x_m slice overflows L1).
 /// xn, xm: F x b row-major. Validates params (UsageError) and b >= 1.
 double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                     DsiWorkspace& ws);

@@ -34,7 +34,7 @@ class DsiWorkspaceFloat {
   std::ptrdiff_t row_len_ = 0;  ///< one DP row buffer (multiple of 16)
   Buffer xmt_;   ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
   Buffer xn_;    ///< the base cycle in float
-  Buffer rows_;  ///< two rolling DP rows + a zero row (layout as the kernel's, see dsi.cpp)
+  Buffer rows_;  ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().
