@@ -8,6 +8,9 @@
 // It also checks that every thread count gives the serial matrix bit for bit and that the
 // fast and reference kernels agree on the sampled pairs.
 #include <CLI/CLI.hpp>
+#if defined(__linux__)
+#include <sched.h>
+#endif
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -251,6 +254,28 @@ int main(int argc, char** argv) {
                   sample.size(), max_rel);
     }
   }
+#if defined(__linux__)
+  // On a VM whose vCPUs share host cores with other tenants one vCPU can be much slower than
+  // another for minutes at a time, which makes a one-thread figure (and the speed-up against
+  // it) depend on where the thread ran. Show it: the serial kernel pinned to each CPU in turn.
+  {
+    cpu_set_t allowed;
+    if (sched_getaffinity(0, sizeof(allowed), &allowed) == 0 && CPU_COUNT(&allowed) > 1) {
+      const DsiParams P{Ds.back(), mu, bd};
+      std::printf("\nserial fast kernel pinned to each CPU (D = %d):", P.D);
+      for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu) {
+        if (!CPU_ISSET(cpu, &allowed)) continue;
+        cpu_set_t one;
+        CPU_ZERO(&one);
+        CPU_SET(cpu, &one);
+        if (sched_setaffinity(0, sizeof(one), &one) != 0) continue;
+        std::printf(" cpu%d %.3g", cpu, serial_kernel_rate(X, F, b, P, false, std::max(1, repeat / 2)));
+      }
+      sched_setaffinity(0, sizeof(allowed), &allowed);
+      std::printf(" cells/s\n");
+    }
+  }
+#endif
   std::printf(
       "\nspeedup = time(first thread count) / time; serial c/s = fast kernel, plain loop, "
       "1 thread; fast/ref = serial c/s / ref c/s\n");
