@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "engine/errors.hpp"
+#include "engine/store.hpp"
 #include "nodes/dsi.hpp"
 #include "tests_common.hpp"
 
@@ -14,27 +15,27 @@ using namespace gaitflow;
 
 namespace {
 
-using Cycle = std::vector<double>;  // F x b row-major
+using Samples = std::vector<double>;  // F x b row-major
 
-Cycle random_cycle(int F, int b, std::mt19937_64& rng, double scale = 1.0) {
+Samples random_cycle(int F, int b, std::mt19937_64& rng, double scale = 1.0) {
   std::normal_distribution<double> nd(0.0, scale);
-  Cycle x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
+  Samples x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
   for (double& v : x) v = nd(rng);
   return x;
 }
 
 /// Small integers: exact arithmetic and many equal costs, so tie-breaking is exercised.
-Cycle integer_cycle(int F, int b, std::mt19937_64& rng) {
+Samples integer_cycle(int F, int b, std::mt19937_64& rng) {
   std::uniform_int_distribution<int> ud(0, 2);
-  Cycle x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
+  Samples x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
   for (double& v : x) v = ud(rng);
   return x;
 }
 
 /// A smooth periodic cycle: a few random harmonics per dimension.
-Cycle smooth_cycle(int F, int b, std::mt19937_64& rng) {
+Samples smooth_cycle(int F, int b, std::mt19937_64& rng) {
   std::normal_distribution<double> nd;
-  Cycle x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b), 0.0);
+  Samples x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b), 0.0);
   for (int k = 0; k < b; ++k)
     for (int h = 1; h <= 3; ++h) {
       const double a = nd(rng) / h, ph = nd(rng);
@@ -47,7 +48,7 @@ Cycle smooth_cycle(int F, int b, std::mt19937_64& rng) {
 int wrap(int q, int F) { return ((q % F) + F) % F; }
 
 /// Independent objective: Σ_p ||xn(p) - xm(p+Δ(p))||² + mu Σ |Δ(p+1) - Δ(p)|, plain loops.
-double objective_plain(const Cycle& xn, const Cycle& xm, int F, int b, const DsiParams& P,
+double objective_plain(const Samples& xn, const Samples& xm, int F, int b, const DsiParams& P,
                        const std::vector<int>& path) {
   double cost = 0.0, changes = 0.0;
   for (int p = 0; p < F; ++p) {
@@ -102,7 +103,7 @@ void check_path_constraints(const std::vector<int>& path, int F, const DsiParams
 
 /// Runs all four kernels (fast with both row variants, reference) and checks they agree.
 /// Returns the reference distance and path.
-double check_fast_equals_reference(const Cycle& xn, const Cycle& xm, int F, int b,
+double check_fast_equals_reference(const Samples& xn, const Samples& xm, int F, int b,
                                    const DsiParams& P, std::vector<int>* path_out = nullptr) {
   std::vector<int> ref_path;
   const double ref_path_dist = dsi_path_reference(xn.data(), xm.data(), F, b, P, ref_path);
@@ -142,7 +143,7 @@ TEST_CASE("validate rejects bad parameters", "[dsi][validate]") {
 
   // Every entry point validates.
   std::mt19937_64 rng(1);
-  const Cycle x = random_cycle(10, 2, rng);
+  const Samples x = random_cycle(10, 2, rng);
   const DsiParams bad{10, 0.0, Boundary::Cyclic};
   DsiWorkspace ws;
   std::vector<int> path;
@@ -170,8 +171,8 @@ TEST_CASE("DP minimum equals brute force over every admissible path", "[dsi][bru
             << (integer_data ? " integer data" : " gaussian data"));
   std::mt19937_64 rng(static_cast<std::uint64_t>(1000 * F + 100 * D + 10 * mu + integer_data));
   for (int trial = 0; trial < 3; ++trial) {
-    const Cycle xn = integer_data ? integer_cycle(F, b, rng) : random_cycle(F, b, rng);
-    const Cycle xm = integer_data ? integer_cycle(F, b, rng) : random_cycle(F, b, rng);
+    const Samples xn = integer_data ? integer_cycle(F, b, rng) : random_cycle(F, b, rng);
+    const Samples xm = integer_data ? integer_cycle(F, b, rng) : random_cycle(F, b, rng);
     const auto paths = all_paths(F, D, boundary);
     REQUIRE(!paths.empty());
     double best = std::numeric_limits<double>::infinity();        // DP summation order
@@ -198,8 +199,8 @@ TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][s
   const int s = GENERATE(3, -5, 12, -12);
   INFO("shift " << s);
   std::mt19937_64 rng(7);
-  const Cycle xn = smooth_cycle(F, b, rng);
-  Cycle xm(xn.size());
+  const Samples xn = smooth_cycle(F, b, rng);
+  Samples xm(xn.size());
   for (int q = 0; q < F; ++q)
     std::copy_n(&xn[static_cast<std::size_t>(wrap(q - s, F) * b)], b,
                 &xm[static_cast<std::size_t>(q * b)]);
@@ -223,7 +224,7 @@ TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][s
   CHECK(dist < 0.05 * zero_cost);
 
   // Before the ramp, the synchronised cycle is x_n exactly.
-  Cycle sync(xn.size(), -1.0);
+  Samples sync(xn.size(), -1.0);
   synchronize(xm.data(), path, F, b, Boundary::Cyclic, sync.data());
   for (int p = 0; p < F - 1 - 2 * ramp; ++p)
     for (int k = 0; k < b; ++k)
@@ -235,7 +236,7 @@ TEST_CASE("D_{n,n} = 0 with the zero path", "[dsi][self]") {
   const int D = GENERATE(0, 5, 39);
   std::mt19937_64 rng(3);
   const int F = 40, b = 10;
-  const Cycle x = smooth_cycle(F, b, rng);
+  const Samples x = smooth_cycle(F, b, rng);
   const DsiParams P{D, 0.5, boundary};
   std::vector<int> path;
   CHECK(check_fast_equals_reference(x, x, F, b, P, &path) == 0.0);
@@ -261,8 +262,8 @@ TEST_CASE("Fast kernels equal the reference on random inputs", "[dsi][fast]") {
   std::mt19937_64 rng(static_cast<std::uint64_t>(c.F * 7919 + c.b * 31 + c.D));
   const DsiParams P{c.D, mu, boundary};
   for (int trial = 0; trial < 2; ++trial) {
-    const Cycle xn = trial == 0 ? random_cycle(c.F, c.b, rng) : integer_cycle(c.F, c.b, rng);
-    const Cycle xm = trial == 0 ? random_cycle(c.F, c.b, rng) : integer_cycle(c.F, c.b, rng);
+    const Samples xn = trial == 0 ? random_cycle(c.F, c.b, rng) : integer_cycle(c.F, c.b, rng);
+    const Samples xm = trial == 0 ? random_cycle(c.F, c.b, rng) : integer_cycle(c.F, c.b, rng);
     std::vector<int> path;
     const double dist = check_fast_equals_reference(xn, xm, c.F, c.b, P, &path);
     CHECK(std::isfinite(dist));
@@ -275,7 +276,7 @@ TEST_CASE("Every disparity width gives the reference result", "[dsi][fast]") {
   // W = 2D + 1 from 1 to 81 covers every tail of the 32-wide AVX-512 blocks.
   std::mt19937_64 rng(11);
   const int F = 41, b = 5;
-  const Cycle xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
+  const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
   for (int D = 0; D < F; ++D)
     for (Boundary boundary : {Boundary::Cyclic, Boundary::Clamp}) {
       INFO("D=" << D << " " << boundary_name(boundary));
@@ -288,14 +289,14 @@ TEST_CASE("A workspace is reusable across problem sizes", "[dsi][workspace]") {
   DsiWorkspace ws;
   for (auto [F, b, D] : {std::tuple{100, 20, 60}, std::tuple{10, 3, 2}, std::tuple{60, 7, 59},
                          std::tuple{5, 1, 0}}) {
-    const Cycle xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
+    const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
     const DsiParams P{D, 0.1, Boundary::Cyclic};
     CHECK(dsi_distance(xn.data(), xm.data(), F, b, P, ws) ==
           dsi_distance_reference(xn.data(), xm.data(), F, b, P));
     // prepare_other once, many bases.
     ws.prepare_other(xm.data(), F, b, P);
     for (int t = 0; t < 3; ++t) {
-      const Cycle base = random_cycle(F, b, rng);
+      const Samples base = random_cycle(F, b, rng);
       CHECK(dsi_distance_prepared(base.data(), P, ws) ==
             dsi_distance_reference(base.data(), xm.data(), F, b, P));
     }
@@ -307,7 +308,7 @@ TEST_CASE("Clamp forbids p + d outside the cycle", "[dsi][clamp]") {
   // x_m(F-1-D..F-1).
   std::mt19937_64 rng(9);
   const int F = 12, b = 2;
-  const Cycle xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
+  const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
   std::vector<int> path;
   dsi_path(xn.data(), xm.data(), F, b, DsiParams{F - 1, 0.0, Boundary::Clamp}, path);
   check_path_constraints(path, F, DsiParams{F - 1, 0.0, Boundary::Clamp});
@@ -320,7 +321,7 @@ TEST_CASE("Clamp forbids p + d outside the cycle", "[dsi][clamp]") {
 TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
   std::mt19937_64 rng(13);
   const int F = 30, b = 3, D = 6;
-  const Cycle xm = random_cycle(F, b, rng);
+  const Samples xm = random_cycle(F, b, rng);
   // A random admissible path (random walk within [-D, D], ending at 0).
   std::vector<int> path(static_cast<std::size_t>(F), 0);
   std::uniform_int_distribution<int> step(-1, 1);
@@ -329,7 +330,7 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
         std::clamp(path[static_cast<std::size_t>(p + 1)] + step(rng), -D, D);
   path[0] =
       -D;  // wraps below 0 under Cyclic (path[1] may differ by more; synchronize doesn't care)
-  Cycle out(xm.size(), std::nan(""));
+  Samples out(xm.size(), std::nan(""));
   synchronize(xm.data(), path, F, b, Boundary::Cyclic, out.data());
   for (int p = 0; p < F; ++p) {
     const int q = wrap(p + path[static_cast<std::size_t>(p)], F);
@@ -342,7 +343,7 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
       UsageError);
 
   // The synchronised cycle of a DSI path: its cost against x_n is the E part of the objective.
-  const Cycle xn = random_cycle(F, b, rng);
+  const Samples xn = random_cycle(F, b, rng);
   const DsiParams P{D, 0.0, Boundary::Clamp};
   std::vector<int> dpath;
   const double dist = dsi_path(xn.data(), xm.data(), F, b, P, dpath);
@@ -350,4 +351,51 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
   double e = 0.0;
   for (std::size_t i = 0; i < out.size(); ++i) e += (xn[i] - out[i]) * (xn[i] - out[i]);
   CHECK_THAT(e, Catch::Matchers::WithinRel(dist, 1e-12));  // mu = 0: objective = Σ E
+}
+
+TEST_CASE("Fast kernels equal the reference on the paper set's cycles", "[dsi][fast][real]") {
+  // Real inputs: the resampled PCA cycles of the paper set (b = 36, every component), their
+  // first b = 1, 10, 36 components, D = 0, the sync's D and D = F - 1 (b = 36 there takes the
+  // blocked-rows path), both boundaries; and the distances `sync` stored are the reference's.
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir dir;
+  const std::string store = dir / "paper.h5";
+  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() +
+                        " --trials paper") == 0);
+  REQUIRE(test::run_cli("sync --store " + store + " --b 36 --D 30 --mu 0.05 --threads 2") == 0);
+  const Store s = Store::open_read(store);
+  const auto keys = s.list("/sync");
+  REQUIRE(keys.size() == 1);
+  const std::string g = "/sync/" + keys[0];
+  REQUIRE(s.read_attr_i64(g, "b") == 36);
+  const int F = static_cast<int>(s.read_attr_i64(g, "F"));
+  const auto res = s.read_f64(g + "/resampled");
+  const RowMatrix dist = s.read_matrix(g + "/distance");
+  const int N = static_cast<int>(dist.rows());
+  REQUIRE(N > 10);
+  REQUIRE(res.data.size() == static_cast<std::size_t>(N) * static_cast<std::size_t>(F) * 36);
+  const auto cycle = [&](int n, int b) {  // first b components of cycle n, F x b
+    Samples x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
+    for (int p = 0; p < F; ++p)
+      for (int k = 0; k < b; ++k)
+        x[static_cast<std::size_t>(p * b + k)] =
+            res.data[(static_cast<std::size_t>(n) * F + static_cast<std::size_t>(p)) * 36 + k];
+    return x;
+  };
+  const std::vector<std::pair<int, int>> pairs{{0, 1}, {N - 1, 0}, {N / 2, N / 3}, {7, N - 5}};
+  for (auto [n, m] : pairs) {
+    INFO("pair " << n << ", " << m);
+    // The stored all-pairs entry (flow graph, fast kernel) is the reference's value.
+    CHECK(dist(n, m) == dsi_distance_reference(cycle(n, 36).data(), cycle(m, 36).data(), F, 36,
+                                               DsiParams{30, 0.05, Boundary::Cyclic}));
+    for (int b : {1, 10, 36})
+      for (int D : {0, 30, F - 1})
+        for (Boundary boundary : {Boundary::Cyclic, Boundary::Clamp})
+          for (double mu : {0.0, 0.05}) {
+            INFO("b=" << b << " D=" << D << " mu=" << mu << " " << boundary_name(boundary));
+            const double d =
+                check_fast_equals_reference(cycle(n, b), cycle(m, b), F, b, DsiParams{D, mu, boundary});
+            CHECK(std::isfinite(d));
+          }
+  }
 }
