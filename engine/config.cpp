@@ -1,6 +1,8 @@
 #include "engine/config.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <regex>
@@ -183,6 +185,19 @@ TrialSpec trial_from_path(const std::string& path, Format format) {
     t.skeleton = asf.string();
   }
   return t;
+}
+
+std::string key_number(double v) {
+  char buf[40];
+  if (v == std::floor(v) && std::fabs(v) < 1e15) {
+    std::snprintf(buf, sizeof buf, "%.0f", v);
+    return buf;
+  }
+  for (int prec = 1; prec <= 17; ++prec) {  // shortest text that reads back exactly
+    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
+    if (std::strtod(buf, nullptr) == v) break;
+  }
+  return buf;
 }
 
 }  // namespace gaitflow

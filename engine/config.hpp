@@ -12,6 +12,11 @@ namespace gaitflow {
 /// when none holds an `asfamc/` (or `bvh/`, `c3d/`) folder.
 std::string resolve_data_dir(const std::string& cli_value);
 
+/// The shortest decimal text that reads back as exactly `v` ("0.05", "1e-07", "40"; integers
+/// without a point). The store's group keys print mu and alpha with it, so that two different
+/// values never share a key (and a result computed for one is never reused for the other).
+std::string key_number(double v);
+
 /// The paper's training set (SPEC §0): 67 trial ids "SS_TT".
 const std::vector<std::string>& paper_trials();
 

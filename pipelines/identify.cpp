@@ -65,7 +65,7 @@ void IdentifyParams::validate(int F) const {
 
 std::string identify_key(const std::string& sync_key, const IdentifyParams& p) {
   char buf[256];
-  std::snprintf(buf, sizeof buf, "%s_a%.6g_d%d_%s_%s", protocol_name(p.protocol), p.alpha, p.d,
+  std::snprintf(buf, sizeof buf, "%s_a%s_d%d_%s_%s", protocol_name(p.protocol), key_number(p.alpha).c_str(), p.d,
                 covariance_name(p.covariance), pca_scope_name(p.pca_scope));
   std::string k = buf;
   if (p.protocol == Protocol::Subseq) k += "_R" + std::to_string(p.repeats) + "_s" + std::to_string(p.seed);

@@ -20,6 +20,7 @@
 #include <tuple>
 #include <unordered_map>
 
+#include "engine/config.hpp"
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
@@ -50,18 +51,7 @@ std::string canonical_name(const std::string& raw) {
   return "";
 }
 
-std::string fmt_number(double v) {
-  char buf[40];
-  if (v == std::floor(v) && std::fabs(v) < 1e15) {
-    std::snprintf(buf, sizeof buf, "%.0f", v);
-    return buf;
-  }
-  for (int prec = 1; prec <= 17; ++prec) {  // shortest text that reads back exactly
-    std::snprintf(buf, sizeof buf, "%.*g", prec, v);
-    if (std::strtod(buf, nullptr) == v) break;
-  }
-  return buf;
-}
+std::string fmt_number(double v) { return key_number(v); }
 
 double parse_number(const std::string& name, const std::string& text) {
   if (text.empty()) throw UsageError("--grid: " + name + ": empty value");
@@ -151,7 +141,6 @@ Grid parse_grid(const std::string& text) {
     GridAxis axis;
     axis.name = name;
     std::set<double> seen;
-    std::map<std::string, double> printed;
     for (const auto& item : split(values, ',')) {
       if (item.empty()) throw UsageError("--grid: " + name + ": empty value in '" + values + "'");
       if (is_categorical(name)) {
@@ -182,15 +171,6 @@ Grid parse_grid(const std::string& text) {
           throw UsageError("--grid: " + name + ": " + fmt_number(v) + " is not an integer");
         if (!seen.insert(v).second)
           throw UsageError("--grid: " + name + ": value " + fmt_number(v) + " listed twice");
-        // The store's keys print mu and alpha with 6 significant digits: values that print the
-        // same there would share (and wrongly reuse) each other's results.
-        if (name == "mu" || name == "alpha") {
-          char a[32];
-          std::snprintf(a, sizeof a, "%.6g", v);
-          if (auto [it, fresh] = printed.emplace(a, v); !fresh)
-            throw UsageError("--grid: " + name + ": values " + fmt_number(it->second) + " and " + fmt_number(v) +
-                             " agree to the 6 significant digits the store's keys keep");
-        }
         axis.numbers.push_back(v);
         if (axis.numbers.size() > kMaxAxisValues)
           throw UsageError("--grid: " + name + ": more than " + std::to_string(kMaxAxisValues) + " values");

@@ -6,6 +6,7 @@
 #include <map>
 #include <numeric>
 
+#include "engine/config.hpp"
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
@@ -33,7 +34,8 @@ void SyncParams::validate() const {
 
 std::string sync_key(const SyncParams& p) {
   char buf[160];
-  std::snprintf(buf, sizeof buf, "b%d_mu%.6g_D%d_F%d_%s_%s%s", p.b, p.mu, p.D, p.F, boundary_name(p.boundary),
+  std::snprintf(buf, sizeof buf, "b%d_mu%s_D%d_F%d_%s_%s%s", p.b, key_number(p.mu).c_str(), p.D, p.F,
+                boundary_name(p.boundary),
                 scope_name(p.scope), p.precision == Precision::Float ? "_f32" : "");
   return buf;
 }

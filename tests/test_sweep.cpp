@@ -15,6 +15,7 @@
 #include <set>
 #include <thread>
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
 #include "pipelines/identify.hpp"
@@ -216,6 +217,39 @@ TEST_CASE("Grid parser: values, ranges, canonical order and point order", "[swee
   CHECK(p4.sync.scope == SyncScope::Subject);
 }
 
+TEST_CASE("Group keys tell every mu and alpha apart", "[sweep][keys]") {
+  // Keys once printed mu and alpha with 6 significant digits: sync --mu 0.0500001 then reused
+  // the group of mu = 0.05. Now they print the shortest text that reads back exactly.
+  SyncParams a;
+  a.F = 167;
+  CHECK(sync_key(a) == "b10_mu0.05_D40_F167_cyclic_all");  // the usual keys are unchanged
+  SyncParams b = a;
+  b.mu = 0.0500001;
+  CHECK(sync_key(b) == "b10_mu0.0500001_D40_F167_cyclic_all");
+  b.mu = std::nextafter(0.05, 1.0);
+  CHECK(sync_key(b) != sync_key(a));
+  IdentifyParams ia, ib;
+  ib.alpha = 1.0000001;
+  CHECK(identify_key(sync_key(a), ia) != identify_key(sync_key(a), ib));
+  CHECK(identify_key(sync_key(a), ia).find("_a1_") != std::string::npos);
+  std::mt19937_64 rng(3);
+  std::uniform_real_distribution<double> u(0.0, 10.0);
+  for (int i = 0; i < 1000; ++i) {
+    const double v = u(rng);
+    CHECK(std::strtod(key_number(v).c_str(), nullptr) == v);
+  }
+  CHECK(key_number(40) == "40");
+  CHECK(key_number(1e-7) == "1e-07");
+  // A grid may now hold values that agree to 6 digits; each gets its own sync.
+  const Grid g = parse_grid("mu=0.1234567,0.1234568");
+  REQUIRE(g.axes.size() == 1);
+  REQUIRE(g.axes[0].numbers.size() == 2);
+  SyncParams m1 = a, m2 = a;
+  m1.mu = g.axes[0].numbers[0];
+  m2.mu = g.axes[0].numbers[1];
+  CHECK(sync_key(m1) != sync_key(m2));
+}
+
 TEST_CASE("Grid parser rejects bad grids with a clear message", "[sweep][grid][errors]") {
   const std::vector<std::pair<std::string, std::string>> bad = {
       {"nu=0,1", "unknown parameter 'nu'"},
@@ -230,7 +264,6 @@ TEST_CASE("Grid parser rejects bad grids with a clear message", "[sweep][grid][e
       {"D=2.5", "not an integer"},
       {"mu=0 D=20 mu=1", "given twice"},
       {"alpha=1,1", "listed twice"},
-      {"mu=0.1234567,0.1234568", "6 significant digits"},
       {"covariance=pca,diag", "unknown value 'diag'"},
       {"boundary=", "empty list"},
       {"mu0.1", "not name=values"},
