@@ -205,9 +205,9 @@ int main(int argc, char** argv) {
       t0 = Clock::now();
       for (auto [n, m] : sample) {
         const double ref = dsi_distance_reference(X.row(n).data(), X.row(m).data(), F, b, P);
-        if (r == 0 && ref != serial(n, m)) ++mismatches;
-        if (r == 0)
-          max_rel = std::max(max_rel, std::abs(ref - serial(n, m)) / std::max(std::abs(ref), 1e-300));
+        if (r > 0) continue;  // checked once
+        if (ref != serial(n, m)) ++mismatches;
+        max_rel = std::max(max_rel, std::abs(ref - serial(n, m)) / std::max(std::abs(ref), 1e-300));
       }
       t_ref = std::min(t_ref, seconds_since(t0));
       for (std::size_t ti = 0; ti < threads.size(); ++ti) {

@@ -152,7 +152,7 @@ struct RowKernels {
   std::array<RowFn, kChunk> fused, last;
   RowFn first, mid, wide;
   bool column_indexed;  ///< row layout: column-indexed (AVX-512) or disparity-indexed (generic)
-  /// Blocks of kTileRows rows (see tiled_rows_pay), if the variant has them: tiled[KC] for
+  /// Blocks of kTileRows rows (see tiled_rows), if the variant has them: tiled[KC] for
   /// b = KC <= kChunk, tiled[0] for any b.
   std::array<TiledFn, kChunk + 1> tiled;
 };
@@ -373,8 +373,7 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
 
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws) {
   // Rows in turn over kRolling buffers when blocks of kTileRows rows are written while row
-  // p-1 is read, else over two: cycling through more buffers than needed pushes them out of
-  // L1 (measured: 9 buffers row by row cost 20-30% at b = 10).
+  // p-1 is read, else over two (the fewest, so the rows stay in L1 beside x_m).
   const RowKernels& kern = kernels_for(ws);
   double* const base = ws.rows_.data();
   const std::ptrdiff_t len = ws.row_len_;

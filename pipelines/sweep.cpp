@@ -51,8 +51,6 @@ std::string canonical_name(const std::string& raw) {
   return "";
 }
 
-std::string fmt_number(double v) { return key_number(v); }
-
 double parse_number(const std::string& name, const std::string& text) {
   if (text.empty()) throw UsageError("--grid: " + name + ": empty value");
   char* end = nullptr;
@@ -108,7 +106,7 @@ std::string Grid::canonical() const {
   for (const auto& a : axes) {
     s += (s.empty() ? "" : " ") + a.name + "=";
     for (std::size_t k = 0; k < a.size(); ++k)
-      s += (k ? "," : "") + (a.numbers.empty() ? a.names[k] : fmt_number(a.numbers[k]));
+      s += (k ? "," : "") + (a.numbers.empty() ? a.names[k] : key_number(a.numbers[k]));
   }
   return s;
 }
@@ -168,9 +166,9 @@ Grid parse_grid(const std::string& text) {
       }
       for (double v : vals) {
         if (is_integer(name) && (v != std::floor(v) || std::fabs(v) > 1e9))
-          throw UsageError("--grid: " + name + ": " + fmt_number(v) + " is not an integer");
+          throw UsageError("--grid: " + name + ": " + key_number(v) + " is not an integer");
         if (!seen.insert(v).second)
-          throw UsageError("--grid: " + name + ": value " + fmt_number(v) + " listed twice");
+          throw UsageError("--grid: " + name + ": value " + key_number(v) + " listed twice");
         axis.numbers.push_back(v);
         if (axis.numbers.size() > kMaxAxisValues)
           throw UsageError("--grid: " + name + ": more than " + std::to_string(kMaxAxisValues) + " values");
@@ -186,7 +184,7 @@ Grid parse_grid(const std::string& text) {
       g.axes.push_back(std::move(it->second));
     }
   if (n > static_cast<double>(kMaxGridPoints))
-    throw UsageError("--grid: " + fmt_number(n) + " points; at most " + std::to_string(kMaxGridPoints));
+    throw UsageError("--grid: " + key_number(n) + " points; at most " + std::to_string(kMaxGridPoints));
   return g;
 }
 
@@ -216,9 +214,9 @@ SweepPoint grid_point(const Grid& grid, std::size_t i, const SyncParams& base_sy
 }
 
 std::string describe_point(const SweepPoint& p) {
-  return "mu=" + fmt_number(p.sync.mu) + " D=" + std::to_string(p.sync.D) + " b=" + std::to_string(p.sync.b) +
+  return "mu=" + key_number(p.sync.mu) + " D=" + std::to_string(p.sync.D) + " b=" + std::to_string(p.sync.b) +
          " F=" + std::to_string(p.sync.F) + " boundary=" + boundary_name(p.sync.boundary) +
-         " alpha=" + fmt_number(p.params.alpha) + " d=" + std::to_string(p.params.d) +
+         " alpha=" + key_number(p.params.alpha) + " d=" + std::to_string(p.params.d) +
          " covariance=" + covariance_name(p.params.covariance) + " pca_scope=" + pca_scope_name(p.params.pca_scope) +
          " holdout=" + holdout_name(p.params.holdout);
 }
@@ -959,7 +957,7 @@ std::vector<SweepTable> read_sweep_tables(const Store& st) {
       std::vector<std::string> text(n);
       try {
         const auto v = st.read_f64(ds).data;
-        for (std::size_t i = 0; i < n; ++i) text[i] = fmt_number(v[i]);
+        for (std::size_t i = 0; i < n; ++i) text[i] = key_number(v[i]);
       } catch (const StoreError&) {
         try {
           const auto v = st.read_i64(ds).data;
