@@ -4,6 +4,7 @@
 
 #include <fcntl.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -14,7 +15,9 @@
 #include <filesystem>
 #include <iterator>
 #include <limits>
+#include <map>
 #include <mutex>
+#include <random>
 #include <set>
 
 #include "engine/errors.hpp"
@@ -52,7 +55,14 @@ namespace {
 /// serial library has one error-stack setting). Our messages carry the useful part instead.
 void silence_hdf5_errors() {
   static std::once_flag once;
-  std::call_once(once, [] { (void)H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr); });
+  std::call_once(once, [] {
+    // No library clean-up at exit: after a failed write (a full disk) libhdf5 1.10 keeps a half-
+    // closed file in its tables and crashes (SIGSEGV) flushing it from its atexit handler. Every
+    // file we write is closed and committed or deleted explicitly, so nothing needs that handler.
+    // Effective only before the library's first use, so main() also calls it first thing.
+    (void)H5dont_atexit();
+    (void)H5Eset_auto2(H5E_DEFAULT, nullptr, nullptr);
+  });
 }
 
 /// The description of the innermost entry of HDF5's error stack ("" when empty). Must be
@@ -80,6 +90,13 @@ std::string message(const std::string& file, const std::string& obj, const std::
 /// Throws StoreError for a failed HDF5 call, with HDF5's innermost explanation appended.
 [[noreturn]] void fail_h5(const std::string& file, const std::string& obj, const std::string& what) {
   const std::string detail = hdf5_detail();
+  // A failed write's detail carries the errno; a full disk (or quota) is said first, in words.
+  if (detail.find("errno = 28,") != std::string::npos || detail.find("errno = 122,") != std::string::npos) {
+    throw StoreError(message(file, obj, what + ": " + (detail.find("errno = 28,") != std::string::npos
+                                                          ? "the disk is full (No space left on device)"
+                                                          : "the disk quota is exceeded") +
+                                          "; the store is unchanged"));
+  }
   throw StoreError(message(file, obj, what) + (detail.empty() ? "" : " (HDF5: " + detail + ")"));
 }
 
@@ -418,6 +435,91 @@ bool sync_path(const std::string& path, bool dir) {
 
 }  // namespace
 
+namespace {
+/// The file a store path names. A symbolic link (the last component; a chain of them) is followed
+/// to the file it points to, which need not exist yet: writes replace that file, and the lock and
+/// the temp file sit beside it, so the link keeps pointing at the updated store and two commands
+/// that name the store through different links lock the same file.
+std::string resolve_target(const std::string& path) {
+  fs::path p(path);
+  for (int hops = 0; hops < 40; ++hops) {
+    std::error_code ec;
+    const fs::file_status st = fs::symlink_status(p, ec);
+    if (ec || !fs::is_symlink(st)) return p.string();
+    const fs::path to = fs::read_symlink(p, ec);
+    if (ec) fail(path, "", "cannot read symbolic link " + p.string() + ": " + ec.message());
+    p = to.is_absolute() ? to : p.parent_path() / to;
+  }
+  fail(path, "", "too many levels of symbolic links");
+}
+
+/// The key of a store in the process's tables: its resolved target, absolute and normalised.
+std::string store_key(const std::string& target) {
+  std::error_code ec;
+  const fs::path abs = fs::absolute(target, ec);
+  return (ec ? fs::path(target) : abs).lexically_normal().string();
+}
+
+/// ReadScope's state: how deep the open scopes nest, and each store's pinned ingest id.
+struct Pins {
+  std::mutex m;
+  int depth = 0;
+  std::map<std::string, std::string> ingest;  // store key -> ingest id
+};
+Pins& pins() {
+  static Pins p;
+  return p;
+}
+
+/// Inside a ReadScope: pins `id` for `target` on first sight, else throws StoreConflict when it
+/// differs from the pinned one. Outside any scope: nothing.
+void check_pin(const std::string& target, const std::string& display, const std::string& id) {
+  Pins& p = pins();
+  const std::lock_guard<std::mutex> lock(p.m);
+  if (p.depth == 0) return;
+  const auto [it, fresh] = p.ingest.emplace(store_key(target), id);
+  if (fresh || it->second == id) return;
+  throw StoreConflict(display + ": another process replaced the store's ingested data while this command ran (" +
+                      kIngestIdAttr + " " + (it->second.empty() ? "none" : it->second) + " when it was read, now " +
+                      (id.empty() ? "none" : id) +
+                      "); nothing computed from the old data was written by this command: run it again");
+}
+
+/// After a commit that wrote new ingested data: the scope's reads now expect it.
+void move_pin(const std::string& target, const std::string& id) {
+  Pins& p = pins();
+  const std::lock_guard<std::mutex> lock(p.m);
+  if (p.depth > 0) p.ingest[store_key(target)] = id;
+}
+
+/// 64-bit FNV-1a, fed in pieces.
+struct Fnv {
+  std::uint64_t h = 1469598103934665603ull;
+  void add(const void* data, std::size_t n) {
+    const auto* b = static_cast<const unsigned char*>(data);
+    for (std::size_t i = 0; i < n; ++i) h = (h ^ b[i]) * 1099511628211ull;
+  }
+  template <class T>
+  void add_values(const std::vector<T>& v) {
+    const std::uint64_t n = v.size();
+    add(&n, sizeof n);
+    add(v.data(), v.size() * sizeof(T));
+  }
+};
+}  // namespace
+
+ReadScope::ReadScope() {
+  Pins& p = pins();
+  const std::lock_guard<std::mutex> lock(p.m);
+  ++p.depth;
+}
+
+ReadScope::~ReadScope() {
+  Pins& p = pins();
+  const std::lock_guard<std::mutex> lock(p.m);
+  if (--p.depth == 0) p.ingest.clear();
+}
+
 // ---------------------------------------------------------------------------------------------
 // Store: opening
 
@@ -437,7 +539,45 @@ Store Store::open_read(const std::string& path) {
                       Where{path, ""}, "cannot open file"),
               path);
   store.check_schema();
+  check_pin(resolve_target(path), path, store.ingest_id());
   return store;
+}
+
+std::string Store::compute_ingest_id() const {
+  if (!exists("/cycles/subject")) return "";
+  // Every dataset the derived results are computed from, each with its length, in fixed order
+  // (a missing one counts as empty): two stores have the same id exactly when they hold the same
+  // cycles and postures.
+  Fnv h;
+  const auto ints = [&](const char* obj) { h.add_values(exists(obj) ? read_i64(obj).data : std::vector<std::int64_t>{}); };
+  const auto reals = [&](const char* obj) { h.add_values(exists(obj) ? read_f64(obj).data : std::vector<double>{}); };
+  ints("/cycles/subject");
+  for (const std::string& t : exists("/cycles/trial") ? read_strings("/cycles/trial") : std::vector<std::string>{}) {
+    h.add(t.data(), t.size());
+    h.add("", 1);
+  }
+  ints("/cycles/start");
+  ints("/cycles/stop");
+  ints("/postures/offsets");
+  reals("/postures/data");
+  reals("/postures/closing");
+  const std::string frame = exists("/postures") && has_attr("/postures", "frame") ? read_attr_string("/postures", "frame") : "";
+  h.add(frame.data(), frame.size());
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h.h));
+  return hex;
+}
+
+std::string Store::stale_reason(const std::string& group) const {
+  if (!has_attr(group, kIngestIdAttr)) return "provenance unknown: written before gaitflow recorded it";
+  const std::string from = read_attr_string(group, kIngestIdAttr), now = ingest_id();
+  if (from == now) return "";
+  return "stale: computed from ingest_id " + from + ", the store holds " + (now.empty() ? "no cycles" : now);
+}
+
+std::string Store::ingest_id() const {
+  if (has_attr("/", kIngestIdAttr)) return read_attr_string("/", kIngestIdAttr);
+  return compute_ingest_id();
 }
 
 hid_t Store::file() const {
@@ -736,8 +876,8 @@ std::string root_schema(const std::string& path) {
   }
 }
 
-/// Temp files of the writers alive in this process. Two writers of one target in one process
-/// would share "<path>.tmp.<pid>" and overwrite each other's file; the second is refused.
+/// Writers alive in this process, by resolved target. Two writers of one target in one process
+/// would each commit over the other's work; the second is refused.
 std::mutex& temps_mutex() {
   static std::mutex m;
   return m;
@@ -747,15 +887,15 @@ std::set<std::string>& live_temps() {
   return temps;
 }
 
-/// Registers `temp` (throws StoreError naming `target` if a live writer holds it); returns the
+/// Registers `target` (throws StoreError if a live writer of this process holds it); returns the
 /// key to release.
-std::string claim_temp(const std::string& temp, const std::string& target) {
+std::string claim_temp(const std::string& target, const std::string& display) {
   std::error_code ec;
-  const fs::path abs = fs::absolute(temp, ec);
-  const std::string key = (ec ? fs::path(temp) : abs).lexically_normal().string();
+  const fs::path abs = fs::absolute(target, ec);
+  const std::string key = (ec ? fs::path(target) : abs).lexically_normal().string();
   const std::lock_guard<std::mutex> lock(temps_mutex());
   if (!live_temps().insert(key).second) {
-    fail(target, "", "another writer of this store is already open in this process");
+    fail(display, "", "another writer of this store is already open in this process");
   }
   return key;
 }
@@ -766,19 +906,27 @@ void release_temp(std::string& key) noexcept {
   live_temps().erase(key);
   key.clear();  // never release twice: the name may belong to a newer writer by then
 }
-}  // namespace
 
-namespace {
+/// strerror, with a full disk or quota said in words a user acts on.
+std::string describe_errno(int err) {
+  if (err == ENOSPC) return "the disk is full (No space left on device)";
+  if (err == EDQUOT) return "the disk quota is exceeded (Disk quota exceeded)";
+  return std::strerror(err);
+}
 
-/// Takes an exclusive flock on `<target>.lock` (created if needed), waiting if another process
-/// holds it. Returns the descriptor.
-int lock_store(const std::string& target) {
+/// Takes an exclusive flock on `<target>.lock` (created if needed, never through a symbolic
+/// link), waiting if another process holds it. Returns the descriptor.
+int lock_store(const std::string& target, const std::string& display) {
   const std::string lock = target + ".lock";
-  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
-  if (fd < 0) throw StoreError(target + ": cannot open lock file " + lock + ": " + std::strerror(errno));
+  const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
+  if (fd < 0) {
+    const int err = errno;
+    throw StoreError(display + ": cannot open lock file " + lock + ": " +
+                     (err == ELOOP ? std::string("it is a symbolic link (refusing to follow it)") : describe_errno(err)));
+  }
   if (::flock(fd, LOCK_EX | LOCK_NB) == 0) return fd;
   if (errno == EWOULDBLOCK) {
-    std::fprintf(stderr, "gaitflow: %s is being written by another gaitflow process; waiting for it\n", target.c_str());
+    std::fprintf(stderr, "gaitflow: %s is being written by another gaitflow process; waiting for it\n", display.c_str());
     int rc;
     while ((rc = ::flock(fd, LOCK_EX)) != 0 && errno == EINTR) {
     }
@@ -786,7 +934,7 @@ int lock_store(const std::string& target) {
   }
   const int err = errno;
   ::close(fd);
-  throw StoreError(target + ": cannot lock " + lock + ": " + std::strerror(err));
+  throw StoreError(display + ": cannot lock " + lock + ": " + std::strerror(err));
 }
 
 void unlock_store(int& fd) {
@@ -794,18 +942,99 @@ void unlock_store(int& fd) {
   fd = -1;
 }
 
+/// Eight characters from [0-9a-z], from the system's entropy source: the temp file's name is not
+/// predictable from the pid.
+std::string random_tag() {
+  static constexpr char kChars[] = "0123456789abcdefghijklmnopqrstuvwxyz";
+  std::random_device rd;
+  std::string s;
+  for (int i = 0; i < 8; ++i) s += kChars[rd() % 36];
+  return s;
+}
+
+/// Creates a new, empty temp file `<target>.tmp.<pid>.<random>` beside `target`: exclusively
+/// (O_CREAT|O_EXCL, which never follows a link at the name; O_NOFOLLOW says so twice), mode 0600.
+/// Returns its descriptor and sets `temp` to its name.
+int create_temp(const std::string& target, const std::string& display, std::string& temp) {
+  for (int attempt = 0; attempt < 16; ++attempt) {
+    temp = target + ".tmp." + std::to_string(::getpid()) + "." + random_tag();
+    const int fd = ::open(temp.c_str(), O_RDWR | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
+    if (fd >= 0) return fd;
+    if (errno != EEXIST) fail(display, "", "cannot create " + temp + ": " + describe_errno(errno));
+  }
+  temp.clear();
+  fail(display, "", "cannot create a temp file beside it (16 random names taken)");
+}
+
+/// Copies the content of `from` into the descriptor `to` (written from its start). Throws
+/// StoreError naming `display` (a full disk says so).
+void copy_into(const std::string& from, int to, const std::string& temp, const std::string& display) {
+  const int in = ::open(from.c_str(), O_RDONLY | O_CLOEXEC);
+  if (in < 0) fail(display, "", std::string("cannot open: ") + std::strerror(errno));
+  std::vector<char> buf(std::size_t{1} << 20);
+  for (;;) {
+    ssize_t n = ::read(in, buf.data(), buf.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      const int err = errno;
+      ::close(in);
+      fail(display, "", std::string("cannot read: ") + std::strerror(err));
+    }
+    if (n == 0) break;
+    for (ssize_t off = 0; off < n;) {
+      const ssize_t m = ::write(to, buf.data() + off, static_cast<std::size_t>(n - off));
+      if (m < 0 && errno == EINTR) continue;
+      if (m <= 0) {
+        const int err = m < 0 ? errno : ENOSPC;
+        ::close(in);
+        fail(display, "", "cannot copy to " + temp + ": " + describe_errno(err));
+      }
+      off += m;
+    }
+  }
+  ::close(in);
+}
+
+/// The root attributes `schema` and `schema_version` of the HDF5 file at `path`: {"", 0} when
+/// it has none or they are not readable.
+std::pair<std::string, std::int64_t> root_schema_of(const std::string& path) {
+  std::pair<std::string, std::int64_t> out{root_schema(path), 0};
+  if (out.first.empty()) return out;
+  const hid_t f = H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT);
+  if (f < 0) return out;
+  Handle file(f, H5Fclose);
+  try {
+    out.second = read_attr_number<std::int64_t>(f, path, "/", true, "schema_version", Want::I64);
+  } catch (const StoreError&) {
+  }
+  return out;
+}
 }  // namespace
 
 StoreWriter::StoreWriter(const std::string& path, const std::string& producer, Mode mode)
-    : Store(Handle(), path), target_(path), temp_(path + ".tmp." + std::to_string(::getpid())) {
+    : Store(Handle(), path), target_(resolve_target(path)) {
   silence_hdf5_errors();
   const std::string root = "/";
   const Where w{path_, root};
-  claim_ = claim_temp(temp_, target_);  // before `try`: a refused claim must not touch temp_
+  // Refused before any file is touched (no lock file beside a directory or in a missing one).
+  {
+    std::error_code ec;
+    const fs::file_status st = fs::status(target_, ec);
+    if (fs::is_directory(st)) fail(path_, "", "is a directory, not a store");
+    const fs::path dir = fs::path(target_).parent_path();
+    if (!dir.empty() && !fs::is_directory(dir, ec)) fail(path_, "", "no such directory: " + dir.string());
+  }
+  // Testing hook (tests/test_integrity.cpp): widen the window between a command's reads and its
+  // writer, so races with another process are reproducible. Not for production use.
+  if (const char* d = std::getenv("GAITFLOW_TEST_WRITER_DELAY"); d != nullptr && *d != '\0') {
+    const double seconds = std::strtod(d, nullptr);
+    if (seconds > 0 && seconds < 60) ::usleep(static_cast<useconds_t>(seconds * 1e6));
+  }
+  claim_ = claim_temp(target_, path_);  // before `try`: a refused claim must not release another's
   // After the in-process claim (a second writer in this process is refused, not left waiting on
   // its own lock), before anything reads the target.
   try {
-    lock_fd_ = lock_store(target_);
+    lock_fd_ = lock_store(target_, path_);
   } catch (...) {
     release_temp(claim_);
     throw;
@@ -816,24 +1045,45 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     const bool existing = fs::exists(st);
     if (existing) {
       // Whatever the mode, only a gaitflow store is ever replaced.
-      if (fs::is_directory(st)) fail(target_, "", "is a directory, not a store");
+      if (fs::is_directory(st)) fail(path_, "", "is a directory, not a store");
       const htri_t is_hdf5 = H5Fis_hdf5(target_.c_str());
-      if (is_hdf5 < 0) fail_h5(target_, "", "cannot read file");
-      if (is_hdf5 == 0) fail(target_, "", "exists but is not an HDF5 file (not overwriting it)");
+      if (is_hdf5 < 0) fail_h5(path_, "", "cannot read file");
+      if (is_hdf5 == 0) fail(path_, "", "exists but is not an HDF5 file (not overwriting it)");
+      struct stat sb {};
+      if (::stat(target_.c_str(), &sb) == 0) {
+        mode_ = sb.st_mode & 07777;
+        keep_mode_ = true;
+      }
     }
+    if (existing && mode != Mode::Update) {
+      const auto [schema, version] = root_schema_of(target_);
+      if (schema != kStoreSchema) fail(path_, "", "exists but is not a gaitflow store (not overwriting it)");
+      if (version > kStoreSchemaVersion && mode != Mode::CreateReplacingNewer) {
+        fail(path_, "", "exists and was written by a newer gaitflow (schema_version " + std::to_string(version) +
+                            " > " + std::to_string(kStoreSchemaVersion) +
+                            "); not replacing it (ingest --force replaces it anyway)");
+      }
+    }
+    const int fd = create_temp(target_, path_, temp_);
     if (existing && mode == Mode::Update) {
       // Start from a byte copy of the existing store, which must be one we can read.
-      fs::copy_file(target_, temp_, fs::copy_options::overwrite_existing, ec);
-      if (ec) fail(target_, "", "cannot copy to " + temp_ + ": " + ec.message());
+      try {
+        copy_into(target_, fd, temp_, path_);
+      } catch (...) {
+        ::close(fd);
+        throw;
+      }
+      ::close(fd);
       Handle fapl = file_access(true, w);
       file_ = checked(H5Fopen(temp_.c_str(), H5F_ACC_RDWR, fapl.get()), H5Fclose, Where{path_, ""},
                       "cannot open copy for writing");
       check_schema();
+      // Under the lock: the store must still hold the ingested data this command read.
+      check_pin(target_, path_, ingest_id());
     } else {
-      if (existing && root_schema(target_) != kStoreSchema) {
-        fail(target_, "", "exists but is not a gaitflow store (not overwriting it)");
-      }
-      // New store. The file-creation list is also the root group's creation list.
+      ::close(fd);
+      // New store, in the empty file just created. The file-creation list is also the root
+      // group's creation list.
       Handle fapl = file_access(true, w);
       Handle fcpl = untimed_creation(H5P_FILE_CREATE, w);
       const std::string what = "cannot create " + temp_;
@@ -845,8 +1095,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     }
   } catch (...) {
     (void)file_.close();
-    std::error_code ec;
-    fs::remove(temp_, ec);
+    if (!temp_.empty()) ::unlink(temp_.c_str());
     release_temp(claim_);
     unlock_store(lock_fd_);
     throw;
@@ -859,8 +1108,12 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
       temp_(std::move(o.temp_)),
       claim_(std::move(o.claim_)),
       lock_fd_(o.lock_fd_),
-      committed_(o.committed_) {
-  o.temp_.clear();  // the moved-from writer no longer owns the temp file
+      mode_(o.mode_),
+      keep_mode_(o.keep_mode_),
+      committed_(o.committed_),
+      ingest_written_(o.ingest_written_),
+      new_groups_(std::move(o.new_groups_)) {
+  o.temp_.clear();  // the moved-from writer no longer owns the file
   o.claim_.clear();
   o.lock_fd_ = -1;
 }
@@ -871,37 +1124,48 @@ StoreWriter::~StoreWriter() {
     return;
   }
   (void)file_.close();
-  std::error_code ec;
-  fs::remove(temp_, ec);  // the target, if any, was never touched
+  ::unlink(temp_.c_str());  // the target, if any, was never touched
   release_temp(claim_);
   unlock_store(lock_fd_);
 }
 
 void StoreWriter::commit() {
-  if (committed_) fail(target_, "", "store already committed");
+  if (committed_) fail(path_, "", "store already committed");
   const hid_t f = file();
   try {
+    stamp_integrity();
+    const std::string ingest = ingest_written_ ? ingest_id() : "";
     check(H5Fflush(f, H5F_SCOPE_GLOBAL), Where{path_, ""}, "cannot flush file");
     // With the default (weak) close degree the file only really closes once nothing in it is
     // open. Every handle of this class is scoped to one call, so only the file itself is.
     if (H5Fget_obj_count(f, H5F_OBJ_ALL | H5F_OBJ_LOCAL) != 1) {
-      fail(target_, "", "cannot commit: objects of the file are still open");
+      fail(path_, "", "cannot commit: objects of the file are still open");
     }
-    if (file_.close() < 0) fail_h5(target_, "", "cannot close file");
-    if (!sync_path(temp_, false)) fail(target_, "", "cannot sync " + temp_ + ": " + std::strerror(errno));
-    std::error_code ec;
-    fs::rename(temp_, target_, ec);  // atomic replacement on POSIX
-    if (ec) fail(target_, "", "cannot rename " + temp_ + " over it: " + ec.message());
+    if (file_.close() < 0) fail_h5(path_, "", "cannot close file");
+    // The temp file gets the replaced store's permissions (it was created 0600), then reaches
+    // the disk before it replaces the store.
+    const int fd = ::open(temp_.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+    if (fd < 0) fail(path_, "", "cannot reopen " + temp_ + ": " + std::strerror(errno));
+    const bool moded = !keep_mode_ || ::fchmod(fd, static_cast<mode_t>(mode_)) == 0;
+    const int mode_err = errno;
+    const bool synced = ::fsync(fd) == 0;
+    const int sync_err = errno;
+    ::close(fd);
+    if (!moded) fail(path_, "", "cannot set the mode of " + temp_ + ": " + std::strerror(mode_err));
+    if (!synced) fail(path_, "", "cannot sync " + temp_ + ": " + describe_errno(sync_err));
+    if (::rename(temp_.c_str(), target_.c_str()) != 0) {  // atomic replacement on POSIX
+      fail(path_, "", "cannot rename " + temp_ + " over " + target_ + ": " + describe_errno(errno));
+    }
     committed_ = true;
     release_temp(claim_);
+    if (ingest_written_) move_pin(target_, ingest);
     // Make the rename itself durable; best effort (not every file system syncs directories).
-    fs::path dir = fs::path(target_).parent_path();
+    const fs::path dir = fs::path(target_).parent_path();
     (void)sync_path(dir.empty() ? "." : dir.string(), true);
     unlock_store(lock_fd_);
   } catch (...) {
     (void)file_.close();
-    std::error_code ec;
-    fs::remove(temp_, ec);
+    ::unlink(temp_.c_str());
     release_temp(claim_);
     unlock_store(lock_fd_);
     throw;
@@ -911,7 +1175,39 @@ void StoreWriter::commit() {
 // ---------------------------------------------------------------------------------------------
 // StoreWriter: structure
 
+namespace {
+/// The result group an object belongs to ("/sync/<key>" for "/sync/<key>/median"; "/pca"), or
+/// "" for objects outside the result collections.
+std::string result_group_of(const std::vector<std::string>& parts) {
+  if (parts.empty()) return "";
+  if (parts[0] == "pca") return "/pca";
+  static const std::set<std::string> collections{"sync", "models", "analysis", "identify", "sweeps"};
+  if (parts.size() >= 2 && collections.count(parts[0])) return "/" + parts[0] + "/" + parts[1];
+  return "";
+}
+}  // namespace
+
+void StoreWriter::note_write(const std::string& obj) {
+  const std::vector<std::string> parts = components(obj);
+  if (!parts.empty() && (parts[0] == "cycles" || parts[0] == "postures")) ingest_written_ = true;
+  const std::string g = result_group_of(parts);
+  if (!g.empty() && std::find(new_groups_.begin(), new_groups_.end(), g) == new_groups_.end()) new_groups_.push_back(g);
+}
+
+void StoreWriter::stamp_integrity() {
+  if (ingest_written_ || !has_attr("/", kIngestIdAttr)) {
+    const std::string id = compute_ingest_id();
+    if (!id.empty()) set_attr("/", kIngestIdAttr, id);
+  }
+  if (new_groups_.empty()) return;
+  const std::string id = ingest_id();
+  for (const std::string& g : new_groups_) {
+    if (is_group(g)) set_attr(g, kIngestIdAttr, id);
+  }
+}
+
 void StoreWriter::create_group(const std::string& obj) {
+  note_write(obj);
   const hid_t f = file();
   // Groups are created one level at a time (not with H5Pset_create_intermediate_group) so that
   // every one gets the untimed creation list.
@@ -932,6 +1228,7 @@ void StoreWriter::create_group(const std::string& obj) {
 }
 
 void StoreWriter::remove(const std::string& obj) {
+  note_write(obj);
   const std::string p = normalize(obj);
   if (p == "/") fail(path_, p, "cannot remove the root group");
   if (!exists(p)) fail(path_, p, "cannot remove: no such object");
@@ -949,6 +1246,7 @@ std::pair<H5T_class_t, std::size_t> type_of(hid_t type_id) {
 }  // namespace
 
 void StoreWriter::copy_from(const Store& src, const std::string& obj) {
+  note_write(obj);
   // Through the typed reads and writes rather than H5Ocopy: libhdf5 1.10's H5Ocopy crashes on
   // variable-length string attributes in dense storage (a NULL conversion callback), and this
   // way the copy gets exactly the layout a direct write would (chunking, compression, no times).
@@ -1044,6 +1342,7 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
 }  // namespace
 
 void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
+  note_write(obj);
   // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.
   write_dataset(*this, file(), path_, obj,
                 Payload{m.data(), static_cast<std::size_t>(m.size()), sizeof(double),
@@ -1053,6 +1352,7 @@ void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
 
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
                         std::vector<hsize_t> shape) {
+  note_write(obj);
   write_dataset(*this, file(), path_, obj,
                 Payload{data.data(), data.size(), sizeof(double), H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, true},
                 shape);
@@ -1060,6 +1360,7 @@ void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data,
                         std::vector<hsize_t> shape) {
+  note_write(obj);
   write_dataset(*this, file(), path_, obj,
                 Payload{data.data(), data.size(), sizeof(std::int32_t), H5T_NATIVE_INT32, H5T_STD_I32LE, true},
                 shape);
@@ -1067,6 +1368,7 @@ void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>&
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data,
                         std::vector<hsize_t> shape) {
+  note_write(obj);
   write_dataset(*this, file(), path_, obj,
                 Payload{data.data(), data.size(), sizeof(std::int64_t), H5T_NATIVE_INT64, H5T_STD_I64LE, true},
                 shape);
@@ -1085,6 +1387,7 @@ void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>&
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::string>& strings) {
+  note_write(obj);
   const std::string p = normalize(obj);
   const Where where{path_, p};
   std::vector<const char*> ptrs;
@@ -1104,11 +1407,13 @@ void StoreWriter::write(const std::string& obj, const std::vector<std::string>& 
 }
 
 void StoreWriter::write_scalar(const std::string& obj, std::int64_t value) {
+  note_write(obj);
   write_dataset(*this, file(), path_, obj,
                 Payload{&value, 1, sizeof value, H5T_NATIVE_INT64, H5T_STD_I64LE, false}, {});
 }
 
 void StoreWriter::write_scalar(const std::string& obj, double value) {
+  note_write(obj);
   write_dataset(*this, file(), path_, obj,
                 Payload{&value, 1, sizeof value, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, false}, {});
 }

@@ -15,9 +15,17 @@
 // the file and the object, e.g. "store.h5: /cycles/start: cannot open dataset". HDF5's own
 // error-stack printing is silenced process-wide the first time a store is opened.
 //
-// Writes are atomic: a StoreWriter writes to `<path>.tmp.<pid>` (a copy of the existing store,
-// if any) and commit() renames it over `path`; without commit() the temp file is deleted and
-// the target is left untouched.
+// Writes are atomic: a StoreWriter writes to a new temp file `<target>.tmp.<pid>.<random>` beside
+// the target (created exclusively, never through a link; a copy of the existing store, if any)
+// and commit() renames it over the target; without commit() the temp file is deleted and the
+// target is left untouched. A store path that is a symbolic link is followed: the file it points
+// to is locked and replaced.
+//
+// Lost updates (docs/store.md, "Integrity"): every store carries the identity of its ingested data
+// (root attribute `ingest_id`), and every result group the ingest id it was computed from.
+// Inside a ReadScope (one per command), the first read of a store pins its ingest id; any later
+// read, and every writer, checks it under the lock and throws StoreConflict (exit 4) when another
+// process replaced the ingested data meanwhile, so a commit never mixes results of two ingests.
 //
 // Thread safety: libhdf5 (serial build) is NOT thread-safe, not even across different files.
 // One serial place (one flow-graph node, or code under one mutex) must do all store I/O; none
@@ -30,6 +38,7 @@
 #include <utility>
 #include <vector>
 
+#include "engine/errors.hpp"
 #include "engine/messages.hpp"
 
 namespace gaitflow {
@@ -39,6 +48,29 @@ inline constexpr std::int64_t kStoreSchemaVersion = 1;   ///< newest `schema_ver
 
 /// Datasets larger than this many bytes are chunked and compressed.
 inline constexpr std::size_t kStoreChunkThreshold = 64 * 1024;
+
+/// Root attribute naming the ingested data (a content hash of /cycles and /postures), and the
+/// attribute of every result group naming the ingested data it was computed from.
+inline constexpr const char* kIngestIdAttr = "ingest_id";
+
+/// Another process changed the store's ingested data while this command ran (exit code 4).
+class StoreConflict : public StoreError {
+ public:
+  explicit StoreConflict(const std::string& what) : StoreError(what) {}
+};
+
+/// One command's view of its stores. While a scope is open (scopes nest; the outermost one
+/// counts), the first read of each store pins the identity of its ingested data; every later
+/// Store::open_read and every StoreWriter of that store (after taking its lock) checks that the
+/// store still holds the same ingested data and throws StoreConflict otherwise. A StoreWriter
+/// that commits new ingested data (ingest) moves the pin to it. Not for concurrent use.
+class ReadScope {
+ public:
+  ReadScope();
+  ~ReadScope();
+  ReadScope(const ReadScope&) = delete;
+  ReadScope& operator=(const ReadScope&) = delete;
+};
 
 /// Owns one HDF5 identifier and closes it with the matching H5?close (move-only).
 class Handle {
@@ -86,6 +118,17 @@ class Store {
   /// Opens an existing store read-only. Throws StoreError when `path` is missing, is not an
   /// HDF5 file, lacks `schema = "gaitflow"`, or has a schema_version newer than ours.
   static Store open_read(const std::string& path);
+
+  /// The identity of the ingested data: the root attribute `ingest_id`, else (stores written
+  /// before gaitflow recorded it) the same content hash computed now; "" for a store without
+  /// /cycles.
+  std::string ingest_id() const;
+  /// The content hash of /cycles and /postures (16 hex digits; "" without /cycles).
+  std::string compute_ingest_id() const;
+  /// Whether result group `group` was computed from the ingested data the store holds now:
+  /// "" when it was, else why not ("stale: computed from ingest_id X, the store holds Y", or
+  /// "provenance unknown: ..." for a group written before gaitflow recorded it).
+  std::string stale_reason(const std::string& group) const;
 
   Store(Store&&) noexcept = default;
   Store& operator=(Store&&) noexcept = default;
@@ -142,18 +185,28 @@ class Store {
 
 /// Atomic creation or update of a store.
 ///
-/// Writes go to `<path>.tmp.<pid>` beside the target. In Mode::Update (the default), if the
-/// target exists (it must be a gaitflow store), the temp file starts as a byte copy of it, so a
-/// command that adds groups keeps the old content; Mode::Create starts from an empty store. commit() flushes, closes and renames the temp file over the target
-/// (atomic on POSIX). Destroying the writer without commit() (e.g. during exception unwinding)
-/// deletes the temp file and leaves any existing target untouched.
+/// Writes go to `<target>.tmp.<pid>.<random>` beside the target, created with
+/// O_CREAT|O_EXCL|O_NOFOLLOW and mode 0600 (the existing store's mode at commit). In Mode::Update
+/// (the default), if the target exists (it must be a gaitflow store), the temp file starts as a
+/// byte copy of it, so a command that adds groups keeps the old content; Mode::Create starts
+/// from an empty store. commit() flushes, closes, syncs and renames the temp file over the target
+/// (atomic on POSIX); a full disk is a StoreError that says so, with the store unchanged.
+/// Destroying the writer without commit() (e.g. during exception unwinding) deletes the temp
+/// file and leaves any existing target untouched.
+/// A target that is a symbolic link is followed to the file it names, which is what gets locked
+/// and replaced.
+///
+/// commit() also stamps the integrity attributes: the root `ingest_id` when this writer wrote
+/// /cycles or /postures, and `ingest_id` on every result group it created (/pca, /sync/<key>,
+/// /models/<key>, /analysis/<key>, /identify/<key>, /sweeps/<key>).
 ///
 /// A dataset path that already exists is an error (remove() it first); missing parent groups
 /// are created. Attributes are replaced when they exist. Only one writer of a given target may
 /// be alive in a process (they would share the temp file); a second one is refused.
 // Two processes never interleave their updates of one store: a writer holds an exclusive
-// flock(2) on `<path>.lock` from its construction (before it copies the store) until commit or
-// destruction; a second writer says on stderr that it waits, then waits.
+// flock(2) on `<target>.lock` from its construction (before it reads the store) until commit or
+// destruction; a second writer says on stderr that it waits, then waits. The lock file stays
+// (an empty file; removing it while no gaitflow runs is harmless).
 class StoreWriter : public Store {
  public:
   /// What to do with an existing target.
@@ -162,13 +215,16 @@ class StoreWriter : public Store {
     /// keeping its content and root attributes; start empty when there is none.
     Update,
     /// Start empty; commit() replaces the existing target, which must be a gaitflow store
-    /// (any schema_version), so a mistyped path cannot clobber some other file.
+    /// with a schema_version we know, so a mistyped path cannot clobber some other file.
     Create,
+    /// As Create, but a store of a newer schema_version is replaced too (ingest --force).
+    CreateReplacingNewer,
   };
 
   /// Starts writing `path`. A store started empty gets the root attributes schema,
-  /// schema_version and `producer` (e.g. "gaitflow 0.1.0 (abc123)"). Throws StoreError, and
-  /// leaves no temp file, when the existing target is refused (see Mode).
+  /// schema_version and `producer` (e.g. "gaitflow 0.1.0 (abc123)"). Throws StoreError when the
+  /// existing target is refused (see Mode), StoreConflict when a ReadScope pinned other
+  /// ingested data than the store now holds.
   StoreWriter(const std::string& path, const std::string& producer, Mode mode = Mode::Update);
   ~StoreWriter();
   StoreWriter(StoreWriter&& o) noexcept;
@@ -176,10 +232,12 @@ class StoreWriter : public Store {
   StoreWriter(const StoreWriter&) = delete;
   StoreWriter& operator=(const StoreWriter&) = delete;
 
-  /// Flushes, closes and renames the temp file over the target. The writer is closed
-  /// afterwards (any further call throws StoreError). On failure the temp file is deleted.
+  /// Writes the store to a temp file and renames it over the target. The writer is closed
+  /// afterwards (any further call throws StoreError). On failure no temp file is left.
   void commit();
   bool committed() const noexcept { return committed_; }
+  /// The file this writer replaces: the store path with symbolic links followed.
+  const std::string& target_path() const noexcept { return target_; }
   const std::string& temp_path() const noexcept { return temp_; }
 
   // --- structure ------------------------------------------------------------------------
@@ -235,11 +293,18 @@ class StoreWriter : public Store {
   }
 
  private:
-  std::string target_;     // final path
-  std::string temp_;       // "<target>.tmp.<pid>"; empty once moved from
-  std::string claim_;      // key of temp_ in the process-wide set of live temp files
+  void note_write(const std::string& obj);  // tracks what commit() must stamp
+  void stamp_integrity();
+
+  std::string target_;     // the file replaced: path_ with symbolic links followed
+  std::string temp_;       // "<target>.tmp.<pid>.<random>"; empty once moved from
+  std::string claim_;      // key of target_ in the process-wide set of live writers
   int lock_fd_ = -1;       // flock on "<target>.lock", held from construction to commit/destruction
+  unsigned mode_ = 0;      // permission bits of the existing target
+  bool keep_mode_ = false;  // the target existed: the new file gets mode_
   bool committed_ = false;
+  bool ingest_written_ = false;          // /cycles or /postures changed: re-stamp the root
+  std::vector<std::string> new_groups_;  // result groups created by this writer
 };
 
 }  // namespace gaitflow

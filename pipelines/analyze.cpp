@@ -51,6 +51,7 @@ std::int64_t find_cycle(const Store& s, const std::string& spec) {
 }  // namespace
 
 AnalyzeSummary run_analyze(const AnalyzeOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   std::vector<int> limbs;
   for (const auto& l : opt.limbs) limbs.push_back(limb_index(l));
   if (limbs.empty()) throw UsageError("--limbs: need at least one limb");

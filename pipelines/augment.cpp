@@ -92,6 +92,7 @@ RowMatrix augment_cycle(const RowMatrix& P, std::uint64_t cycle_seed, double war
 }
 
 AugmentSummary run_augment(const AugmentOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   opt.validate();
   TrainingSet set;

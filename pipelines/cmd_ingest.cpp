@@ -17,6 +17,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   struct Opts {
     std::string store, data, trials = "paper", format = "auto", frame = "heading";
     int threads = 0;
+    bool force = false;
   };
   auto o = std::make_shared<Opts>();
   CLI::App* ing = app.add_subcommand(
@@ -29,6 +30,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   ing->add_option("--format", o->format, "auto | amc | bvh | c3d")->capture_default_str();
   ing->add_option("--frame", o->frame, "posture frame: heading | world")->capture_default_str();
   ing->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   ing->callback([o, &action] {
     action = [o] {
       IngestOptions opt;
@@ -39,6 +41,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
       const Format fmt = parse_format(o->format);
       opt.data_dir = resolve_data_dir(o->data);
       opt.threads = o->threads;
+      opt.force = o->force;
       for (const auto& id : select_trials(o->trials, opt.data_dir))
         opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
       const IngestSummary s = run_ingest(opt);

@@ -645,6 +645,7 @@ IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, 
 }
 
 IdentifyResult identify_impl(const IdentifyOptions& opt, bool naive) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   IdentifyPlan plan;
   bool need_subject = false, need_all = false;
@@ -682,12 +683,14 @@ IdentifyResult compute_identify(const IdentifyInputs& in, const IdentifyPlan& pl
 void write_identify_group(StoreWriter& w, const IdentifyResult& r) { write_group(w, r); }
 
 IdentifyResult run_identify(const IdentifyOptions& opt, bool write) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   IdentifyResult r = identify_impl(opt, false);
   if (write) write_identify_results(opt.store, {r});
   return r;
 }
 
 void write_identify_results(const std::string& store, const std::vector<IdentifyResult>& results) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   StoreWriter w(store, producer_string());
   for (const auto& r : results) write_identify_group(w, r);
   w.commit();

@@ -57,6 +57,7 @@ void print_store_info(const std::string& path, std::ostream& out) {
   out << path << ": " << s.read_attr_string("/", "schema") << " schema_version "
       << s.read_attr_i64("/", "schema_version") << ", produced by " << s.read_attr_string("/", "producer")
       << "\n";
+  if (!s.ingest_id().empty()) out << "  ingest_id " << s.ingest_id() << "\n";
   if (!s.exists("/cycles")) {
     out << "  (no ingested cycles)\n";
     return;
@@ -64,9 +65,16 @@ void print_store_info(const std::string& path, std::ostream& out) {
   out << "  postures: frame " << s.read_attr_string("/postures", "frame") << ", " << s.shape("/postures/data")[0]
       << " rows\n";
   print_subject_table(summarize_subjects(s), out, false);
+  // Every result group, flagged when it was not computed from the cycles the store holds now.
+  if (s.is_group("/pca"))
+    if (const std::string why = s.stale_reason("/pca"); !why.empty()) out << "  /pca  [" << why << "]\n";
   for (const char* group : {"sync", "models", "analysis", "identify", "sweeps"})
     if (s.exists(std::string("/") + group))
-      for (const auto& k : s.list(std::string("/") + group)) out << "  /" << group << "/" << k << "\n";
+      for (const auto& k : s.list(std::string("/") + group)) {
+        const std::string g = std::string("/") + group + "/" + k;
+        const std::string why = s.stale_reason(g);
+        out << "  " << g << (why.empty() ? "" : "  [" + why + "]") << "\n";
+      }
 }
 
 }  // namespace gaitflow

@@ -3,6 +3,8 @@
 #include <oneapi/tbb/flow_graph.h>
 
 #include <chrono>
+#include <filesystem>
+#include <optional>
 #include <map>
 
 #include "engine/errors.hpp"
@@ -134,10 +136,36 @@ TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
   return r;
 }
 
+namespace {
+/// Re-ingesting exactly the cycles and postures the store already holds (same ingest_id) keeps
+/// the results computed from them, so a command that reads them meanwhile still finds them; a
+/// group that was already stale is dropped as before.
+void keep_results_of_same_cycles(StoreWriter& w, const std::string& path) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(w.target_path(), ec)) return;
+  std::optional<Store> old;
+  try {
+    old.emplace(Store::open_read(path));
+  } catch (const StoreError&) {
+    return;  // not a store we read: nothing to keep
+  }
+  if (old->ingest_id().empty() || old->ingest_id() != w.compute_ingest_id()) return;
+  if (old->is_group("/pca") && old->stale_reason("/pca").empty()) w.copy_from(*old, "/pca");
+  for (const char* coll : {"sync", "models", "analysis", "identify", "sweeps"}) {
+    const std::string c = std::string("/") + coll;
+    if (!old->is_group(c)) continue;
+    for (const std::string& k : old->list(c))
+      if (old->stale_reason(c + "/" + k).empty()) w.copy_from(*old, c + "/" + k);
+  }
+}
+}  // namespace
+
 IngestSummary run_ingest(const IngestOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   if (opt.trials.empty()) throw DataError("no trials to ingest");
   const auto t0 = std::chrono::steady_clock::now();
-  StoreWriter store(opt.store, producer_string(), StoreWriter::Mode::Create);
+  StoreWriter store(opt.store, producer_string(),
+                    opt.force ? StoreWriter::Mode::CreateReplacingNewer : StoreWriter::Mode::Create);
   store.set_attr("/", "data_dir", opt.data_dir);
   IngestWriter writer(store, opt.frame);
   progress::Stage stage("ingest", opt.trials.size(), "trials");
@@ -181,6 +209,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   IngestSummary s = writer.finish();
   {
     progress::Stage write("write " + opt.store);
+    keep_results_of_same_cycles(store, opt.store);
     store.commit();
   }
   s.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

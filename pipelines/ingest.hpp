@@ -13,6 +13,7 @@ struct IngestOptions {
   std::vector<TrialSpec> trials;     ///< in the order they are written
   PostureFrame frame = PostureFrame::Heading;
   int threads = 0;                   ///< 0: all cores
+  bool force = false;                ///< also replace a store written by a newer gaitflow
 };
 
 struct IngestSummary {

@@ -25,6 +25,7 @@ namespace fs = std::filesystem;
 namespace gaitflow {
 
 std::string run_paper(const PaperOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   fs::create_directories(opt.out);
   const std::string store = (fs::path(opt.out) / "paper.h5").string();
   std::vector<std::pair<std::string, double>> stages;

@@ -854,12 +854,14 @@ SweepSummary SweepRun::run() {
 }  // namespace
 
 SweepSummary run_sweep(const SweepOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   SweepOptions copy = opt;
   SweepRun run(copy);
   return run.run();
 }
 
 SweepSummary run_sweep_distributed(const SweepOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   const int K = dist::size(), r = dist::rank();
   if (K == 1) return run_sweep(opt);
   const auto t0 = Clock::now();
@@ -1028,9 +1030,18 @@ std::vector<std::string> remove_stale_temp_files(const std::string& store) {
     const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
     std::string tail = rest.substr(pid.size());
     if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
-    const bool companion = tail == ".lock" || (tail.rfind(".tmp.", 0) == 0 && tail.size() > 5 &&
-                                                tail.find_first_not_of("0123456789", 5) == std::string::npos);
-    if (pid.empty() || pid.size() > 9 || !(tail.empty() || companion)) continue;
+    // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
+    const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
+      return t.empty() || (t.size() == 9 && t[0] == '.' &&
+                           t.find_first_not_of("0123456789abcdefghijklmnopqrstuvwxyz", 1) == std::string::npos);
+    };
+    const bool temp = temp_tail(tail);
+    bool companion = tail == ".lock";
+    if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
+      const std::size_t end = tail.find_first_not_of("0123456789", 5);
+      companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
+    }
+    if (pid.empty() || pid.size() > 9 || !(temp || companion)) continue;
     const long p = std::strtol(pid.c_str(), nullptr, 10);
     if (p <= 0 || p == static_cast<long>(::getpid())) continue;
     if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)

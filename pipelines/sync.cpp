@@ -205,6 +205,7 @@ void write_pca(StoreWriter& w, const Pca& pca) {
 }
 
 SyncSummary run_sync(const SyncOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   SyncSummary sum;
   SyncParams p;

@@ -47,6 +47,7 @@ std::map<std::string, ActionModel> read_models(const Store& s, const std::string
 }
 
 TrainSummary run_train(const TrainOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   TrainSummary sum;
   SyncOptions so;

@@ -524,7 +524,10 @@ TEST_CASE("a new store appears only on commit", "[store][atomic]") {
   {
     StoreWriter w(path, kProducer);
     w.write("/x", std::vector<double>{1, 2, 3});
-    CHECK(w.temp_path() == path + ".tmp." + std::to_string(::getpid()));
+    // <store>.tmp.<pid>.<8 random characters>: not predictable from the pid alone
+    const std::string prefix = path + ".tmp." + std::to_string(::getpid()) + ".";
+    CHECK(w.temp_path().rfind(prefix, 0) == 0);
+    CHECK(w.temp_path().size() == prefix.size() + 8);
     CHECK(fs::exists(w.temp_path()));
     CHECK_FALSE(fs::exists(path));
   }  // destroyed without commit
@@ -645,13 +648,17 @@ TEST_CASE("Mode::Create starts empty and replaces only a gaitflow store", "[stor
                Contains(foreign + ": exists but is not a gaitflow store"));
     CHECK(slurp(foreign) == foreign_bytes);
   }
-  SECTION("a store of a newer schema_version may be recreated") {
+  SECTION("a store of a newer schema_version is replaced only when asked (ingest --force)") {
     {
       StoreWriter w(path, kProducer);
       w.set_attr("/", "schema_version", std::int64_t{99});
       w.commit();
     }
-    StoreWriter w(path, kProducer, StoreWriter::Mode::Create);
+    const std::string newer = slurp(path);
+    CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer, StoreWriter::Mode::Create); }),
+               Contains("written by a newer gaitflow (schema_version 99 > 1); not replacing it"));
+    CHECK(slurp(path) == newer);
+    StoreWriter w(path, kProducer, StoreWriter::Mode::CreateReplacingNewer);
     w.commit();
     CHECK(Store::open_read(path).read_attr_i64("/", "schema_version") == 1);
   }
