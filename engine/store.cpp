@@ -952,6 +952,19 @@ std::string random_tag() {
   return s;
 }
 
+/// The mode a new file gets by default, 0666 less the umask (read from /proc, since umask(2)
+/// cannot read it without setting it, which other threads would see).
+mode_t new_file_mode() {
+  unsigned mask = 022;
+  if (std::FILE* f = std::fopen("/proc/self/status", "r")) {
+    char line[256];
+    while (std::fgets(line, sizeof line, f) != nullptr)
+      if (std::sscanf(line, "Umask: %o", &mask) == 1) break;
+    std::fclose(f);
+  }
+  return static_cast<mode_t>(0666 & ~mask);
+}
+
 /// Creates a new, empty temp file `<target>.tmp.<pid>.<random>` beside `target`: exclusively
 /// (O_CREAT|O_EXCL, which never follows a link at the name; O_NOFOLLOW says so twice), mode 0600.
 /// Returns its descriptor and sets `temp` to its name.
@@ -1146,7 +1159,7 @@ void StoreWriter::commit() {
     // the disk before it replaces the store.
     const int fd = ::open(temp_.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     if (fd < 0) fail(path_, "", "cannot reopen " + temp_ + ": " + std::strerror(errno));
-    const bool moded = !keep_mode_ || ::fchmod(fd, static_cast<mode_t>(mode_)) == 0;
+    const bool moded = ::fchmod(fd, keep_mode_ ? static_cast<mode_t>(mode_) : new_file_mode()) == 0;
     const int mode_err = errno;
     const bool synced = ::fsync(fd) == 0;
     const int sync_err = errno;

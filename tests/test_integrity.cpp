@@ -235,6 +235,13 @@ TEST_CASE("the temp file gets the store's mode; a failed command leaves no lock 
     CHECK((st.st_mode & 077) == 0);  // 0600 while it is being written
     w.commit();
   }
+  {
+    const mode_t mask = ::umask(0);
+    ::umask(mask);
+    struct stat st {};
+    REQUIRE(::stat(store.c_str(), &st) == 0);
+    CHECK((st.st_mode & 07777) == (0666 & ~mask));  // a new store: like any new file
+  }
   REQUIRE(::chmod(store.c_str(), 0640) == 0);
   {
     StoreWriter w(store, "test");
