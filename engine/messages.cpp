@@ -1,5 +1,6 @@
 #include "engine/messages.hpp"
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 
 namespace gaitflow {
@@ -12,6 +13,11 @@ const char* format_name(Format f) {
     case Format::C3d: return "c3d";
   }
   return "?";
+}
+
+std::string fps_out_of_range(double fps) {
+  return key_number(fps) + " frames per second is outside the plausible " + key_number(kMinFps) + ".." +
+         key_number(kMaxFps) + " Hz";
 }
 
 Format parse_format(const std::string& s) {

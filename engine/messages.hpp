@@ -14,6 +14,14 @@ inline constexpr int kJoints = 15;   ///< SPEC §1 body model
 inline constexpr int kLimbs = 12;
 inline constexpr int kPostureDim = 3 * kLimbs;  ///< 36 direction cosines
 
+/// Frame rates (Hz) a motion file may declare, whatever its format (BVH Frame Time, C3D
+/// POINT:RATE; AMC is 120 Hz). Capture systems run at 1..10000 Hz; a rate outside is a malformed
+/// file, and the cycle detector's windows (seconds x fps frames) would overflow an int.
+inline constexpr double kMinFps = 1.0, kMaxFps = 10000.0;
+inline bool plausible_fps(double fps) { return fps >= kMinFps && fps <= kMaxFps; }  // false for NaN
+/// "X frames per second is outside the plausible 1..10000 Hz", for error messages.
+std::string fps_out_of_range(double fps);
+
 /// Row-major matrix, the layout of every dataset in the store.
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 

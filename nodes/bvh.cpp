@@ -339,9 +339,15 @@ class BvhParser {
     t = next();
     if (t == "Time") expect(":", "after Frame Time");
     else if (t != "Time:") fail(token_line_, "expected 'Frame Time:', found " + quoted(t));
-    const double frame_time = number(next(), token_line_);
+    const std::string_view time_token = next();
+    const double frame_time = number(time_token, token_line_);
     const std::size_t time_line = token_line_;
     if (frame_time <= 0) fail(time_line, "Frame Time must be positive");
+    // A tiny Frame Time is a huge rate: every window of the cycle detector (seconds x fps
+    // frames) would be huge too (1e-12 overflowed an int and crashed, 1e-9 took 28 s).
+    const double fps = fps_from_frame_time(frame_time);
+    if (!plausible_fps(fps))
+      fail(time_line, "Frame Time " + quoted(time_token) + ": " + fps_out_of_range(fps));
     {
       std::string_view rest;
       std::size_t l = 0;
@@ -366,7 +372,7 @@ class BvhParser {
                             " channels)");
 
     Joints out;
-    out.fps = fps_from_frame_time(frame_time);
+    out.fps = fps;
     out.xyz.setZero(static_cast<Eigen::Index>(frames - 1), 3 * kJoints);
 
     std::vector<double> values(nch);

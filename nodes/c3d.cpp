@@ -13,6 +13,7 @@
 #include <string_view>
 #include <vector>
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
 
@@ -316,8 +317,14 @@ class C3dReader {
     }
     if (data_start < 2) fail(16, "invalid data start block " + std::to_string(data_start));
     double rate = hdr_rate_;
-    if (const auto r = number("POINT", "RATE")) rate = *r;
-    if (!std::isfinite(rate) || rate <= 0) fail(20, "invalid frame rate " + std::to_string(rate));
+    std::string rate_where = "byte 20";  // the header's rate, unless POINT:RATE overrides it
+    if (const auto r = number("POINT", "RATE")) {
+      rate = *r;
+      rate_where = "POINT:RATE";
+    }
+    // Also bounds the cycle detector's windows (seconds x rate frames): 1e12 crashed it.
+    if (!plausible_fps(rate))
+      throw InputError(path_, rate_where, "frame rate: " + fps_out_of_range(rate));
     if (hdr_last_ < hdr_first_)
       fail(8, "last frame " + std::to_string(hdr_last_) + " is before the first frame " +
                   std::to_string(hdr_first_));

@@ -5,6 +5,7 @@
 #include <limits>
 #include <numeric>
 
+#include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/postures.hpp"
 
@@ -15,13 +16,23 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 bool frame_finite(const Joints& j, int t) { return j.xyz.row(t).allFinite(); }
 
+/// `seconds` x `fps` as a whole number of frames in [lo, hi], computed in double so that no
+/// product overflows an int whatever the values (NaN gives lo).
+int frames_of(double seconds, double fps, int lo, int hi) {
+  const double f = std::round(seconds * fps);
+  if (!(f >= lo)) return lo;
+  return f >= hi ? hi : static_cast<int>(f);
+}
+
 /// Gaussian smoothing that ignores NaN samples (renormalises over the finite ones).
 std::vector<double> smooth(const std::vector<double>& x, double sigma) {
-  if (sigma <= 0) return x;
-  const int half = static_cast<int>(std::ceil(3 * sigma));
+  if (!(sigma > 0)) return x;
+  const int n = static_cast<int>(x.size());
+  // A window wider than the signal adds nothing: cap it there (no overflow, bounded work).
+  const double h = std::ceil(3 * sigma);
+  const int half = h < n ? static_cast<int>(h) : std::max(n, 1);
   std::vector<double> w(2 * half + 1);
   for (int k = -half; k <= half; ++k) w[k + half] = std::exp(-0.5 * k * k / (sigma * sigma));
-  const int n = static_cast<int>(x.size());
   std::vector<double> y(x.size(), kNaN);
   for (int t = 0; t < n; ++t) {
     if (!std::isfinite(x[t])) continue;
@@ -70,7 +81,9 @@ std::vector<double> leg_angle(const Joints& j) {
 CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   CycleDetection out;
   const int T = j.frames();
-  const double fps = j.fps > 0 ? j.fps : 120.0;
+  // Loaders refuse other rates (InputError naming the file); this guards any other caller.
+  if (!plausible_fps(j.fps)) throw DataError("cycle detection: " + fps_out_of_range(j.fps));
+  const double fps = j.fps;
   out.angle = smooth(leg_angle(j), opt.smooth_sigma_s * fps);
   const auto& th = out.angle;
 
@@ -82,7 +95,7 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
       cand.push_back(t);
   std::vector<int> by_height = cand;
   std::stable_sort(by_height.begin(), by_height.end(), [&](int a, int b) { return th[a] > th[b]; });
-  const int min_sep = std::max(1, static_cast<int>(std::lround(opt.min_peak_separation_s * fps)));
+  const int min_sep = frames_of(opt.min_peak_separation_s, fps, 1, std::max(T, 1));
   std::vector<int> peaks;
   for (int t : by_height) {
     bool ok = true;
@@ -98,7 +111,7 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   std::erase_if(peaks, [&](int p) { return th[p] < opt.min_peak_ratio * typical; });
 
   // 3. Which leg is behind at each maximum (along the local direction of travel).
-  const int half = std::max(1, static_cast<int>(std::lround(opt.travel_window_s * fps)));
+  const int half = frames_of(opt.travel_window_s, fps, 1, std::max(T, 1));
   for (int p : peaks) {
     const Eigen::Vector3d dir = travel_direction(j, p, half);
     if (dir.squaredNorm() == 0) continue;  // not travelling: neither

@@ -384,6 +384,9 @@ TEST_CASE("frame 1 (T-pose) is dropped; CRLF equals LF; fps from Frame Time", "[
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}), "a.bvh").fps == 120.0);
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0123"), "b.bvh").fps ==
           Approx(1 / 0.0123));
+  // The plausible rates' bounds themselves: 10000 Hz and 1 Hz.
+  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0001"), "fast.bvh").fps == 10000.0);
+  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "1"), "slow.bvh").fps == 1.0);
   // Blank lines between and after rows are ignored.
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), "", row(), "  "}), "c.bvh").frames() == 1);
 }
@@ -419,6 +422,10 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
   require_input_error(dir, "tpose_only.bvh", h + motion(1, {r}), {line(H + 2), "T-pose"});
   require_input_error(dir, "extra.bvh", h + motion(2, {r, r, r}), {line(H + 6), "Frames:"});
   require_input_error(dir, "frametime.bvh", h + motion(2, {r, r}, "0"), {line(H + 3)});
+  // Rates outside 1..10000 Hz (1e-12 s crashed the cycle detector, 1e-9 s took 28 s of CPU).
+  for (const char* dt : {"1e-12", "1e-300", "1e-9", "0.00005", "1.5", "1e300"})
+    require_input_error(dir, "rate.bvh", h + motion(2, {r, r}, dt),
+                        {line(H + 3), "Frame Time '" + std::string(dt) + "'", "1..10000 Hz"});
   require_input_error(dir, "nomotion.bvh", h, {line(H + 1), "MOTION"});
   require_input_error(dir, "missing.bvh", hierarchy("Xposition Yposition Zposition Zrotation Yrotation Xrotation",
                                                     "LeftToe") + motion(2, {r, r}),

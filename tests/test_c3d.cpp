@@ -57,6 +57,7 @@ struct Synth {
   float scale = -0.1f;  // negative: float data; positive: int16 * scale
   std::string units = "mm";
   std::string y_screen = "+Z";
+  float rate = 120.0f;       // POINT:RATE and the header's rate
   int analog_per_frame = 0;  // analog samples after each frame's points
   bool analog_in_header = true;  // false: header word 3 = 0, only ANALOG:USED/RATE tell
   std::vector<std::string> labels;
@@ -134,7 +135,7 @@ std::string parameter_records(const Synth& s, int data_start) {
   group(2, "ANALOG");
   param(1, "USED", 2, {}, i16_data(static_cast<int>(s.labels.size())));
   param(1, "SCALE", 4, {}, f32_data(s.scale));
-  param(1, "RATE", 4, {}, f32_data(120.0f));
+  param(1, "RATE", 4, {}, f32_data(s.rate));
   param(1, "DATA_START", 2, {}, i16_data(data_start));
   param(1, "UNITS", -1, {static_cast<int>(s.units.size())}, s.units);
   param(1, "Y_SCREEN", -1, {static_cast<int>(s.y_screen.size())}, s.y_screen);
@@ -142,7 +143,7 @@ std::string parameter_records(const Synth& s, int data_start) {
   for (const std::string& l : s.labels) labels += l + std::string(16 - l.size(), ' ');
   param(1, "LABELS", -1, {16, static_cast<int>(s.labels.size())}, labels);
   param(2, "USED", 2, {}, i16_data(s.analog_per_frame > 0 ? 1 : 0));
-  param(2, "RATE", 4, {}, f32_data(120.0f * static_cast<float>(std::max(1, s.analog_per_frame))));
+  param(2, "RATE", 4, {}, f32_data(s.rate * static_cast<float>(std::max(1, s.analog_per_frame))));
   w.u8(0);  // name length 0: end of the records
   w.u8(0);
   return w.out;
@@ -164,7 +165,7 @@ std::string encode(const Synth& s) {
   w.f32(s.scale);
   w.i16(data_start);
   w.i16(s.analog_per_frame);
-  w.f32(120.0f);
+  w.f32(s.rate);
   w.pad_to_block();
   // Parameter section (blocks 2..).
   w.u8(1);
@@ -428,6 +429,17 @@ TEST_CASE("synthetic C3D: malformed files throw InputError", "[c3d][errors]") {
     Synth s = synth();
     s.units = "ft";
     require_input_error(write("units.c3d", encode(s)), {"POINT:UNITS"});
+  }
+  for (float rate : {1e12f, 1e30f, 20000.0f, 0.5f, 1e-30f}) {
+    // Rates outside 1..10000 Hz: 1e12 crashed the cycle detector (an int overflow).
+    Synth s = synth();
+    s.rate = rate;
+    require_input_error(write("rate.c3d", encode(s)), {"POINT:RATE", "1..10000 Hz"});
+  }
+  for (float rate : {1.0f, 10000.0f}) {
+    Synth s = synth();
+    s.rate = rate;
+    REQUIRE(load_synth(dir, s, "rate_ok.c3d").fps == rate);
   }
   {
     std::string b = encode(synth());

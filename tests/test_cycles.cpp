@@ -2,6 +2,7 @@
 #include <cmath>
 
 #include "engine/config.hpp"
+#include "engine/errors.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/cycles.hpp"
@@ -101,6 +102,23 @@ TEST_CASE("Cycles with missing data or standing are discarded with their reason"
     int implausible = 0;
     for (const auto& d : det.discarded) implausible += d.reason.find("implausible length") != std::string::npos;
     CHECK(implausible == 3);
+  }
+}
+
+TEST_CASE("Frame rates outside 1..10000 Hz are refused, not overflowed", "[cycles]") {
+  // 1e12 fps made ceil(3 sigma) overflow an int in the smoothing (SIGSEGV); 0 was taken as 120.
+  for (double fps : {1e12, 1e300, 20000.0, 0.5, 0.0, -120.0, std::nan(""), HUGE_VAL}) {
+    INFO("fps " << fps);
+    Joints j = synthetic_gait(500, 120, 10);
+    j.fps = fps;
+    REQUIRE_THROWS_AS(detect_cycles(j), DataError);
+    REQUIRE_THROWS_WITH(detect_cycles(j), Catch::Contains("1..10000 Hz"));
+  }
+  // The bounds themselves work: every window stays within the trial.
+  for (double fps : {1.0, 10000.0}) {
+    Joints j = synthetic_gait(500, 120, 10);
+    j.fps = fps;
+    REQUIRE_NOTHROW(detect_cycles(j));
   }
 }
 

@@ -144,6 +144,8 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
   badbvh.insert(badbvh.find('\n', row), " 1.0");  // one channel too many on the first row
   absurd.replace(absurd.find("Frames:"), std::string("Frames: 317").size(), "Frames: 999999999");
   magic[1] = 0x51;
+  std::string fast = bvh;  // 1e12 frames per second: crashed the cycle detector (SIGSEGV)
+  fast.replace(fast.find("Frame Time: .0083333"), std::string("Frame Time: .0083333").size(), "Frame Time: 1e-12");
   const std::vector<Case> cases = {
       {"truncated AMC", "amc", "asfamc/07/07_01.amc", amc.substr(0, amc.size() * 2 / 3 + 5), "line"},
       {"unknown bone", "amc", "asfamc/07/07_01.amc", unknown, "line"},
@@ -152,6 +154,7 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
       {"empty AMC", "amc", "asfamc/07/07_01.amc", "", ""},
       {"BVH channel count", "bvh", "bvh/07/07_01.bvh", badbvh, "line"},
       {"BVH absurd frame count", "bvh", "bvh/07/07_01.bvh", absurd, "line"},
+      {"BVH frame rate 1e12", "bvh", "bvh/07/07_01.bvh", fast, "line 187: Frame Time '1e-12'"},
       {"empty BVH", "bvh", "bvh/07/07_01.bvh", "", ""},
       {"truncated C3D", "c3d", "c3d/07/07_01.c3d", c3d.substr(0, c3d.size() / 2), ""},
       {"wrong-magic C3D", "c3d", "c3d/07/07_01.c3d", magic, ""},

@@ -41,6 +41,14 @@ TEST_CASE("identify --query names the walker of trials that are not in the train
   CHECK(rejected.find("\"predicted\": \"35\"") == std::string::npos);
   // A query file that does not exist: data error, nothing written.
   CHECK(test::run_cli("identify --store " + store + " --query " + tmp / "nope.amc") == 3);
+  // A query BVH declaring 1e12 frames per second: the loader's input error (it crashed, rc 139).
+  std::string fast = slurp((d / "bvh/07/07_03.bvh").string());
+  const std::size_t ft = fast.find("Frame Time: ");
+  REQUIRE(ft != std::string::npos);
+  fast.replace(ft, fast.find('\n', ft) - ft, "Frame Time: 1e-12");
+  std::ofstream(tmp / "07_03.bvh", std::ios::binary) << fast;
+  CHECK(test::run_cli("identify --store " + store + " --query " + tmp / "07_03.bvh", log) == 2);
+  CHECK(slurp(log).find("Frame Time '1e-12'") != std::string::npos);
 }
 
 TEST_CASE("gaitflow paper runs the experiments end to end and writes the summary", "[paper][real]") {
