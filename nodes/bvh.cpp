@@ -2,6 +2,7 @@
 #include "nodes/bvh.hpp"
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -371,9 +372,13 @@ class BvhParser {
                             std::to_string(max_frames) + " rows of " + std::to_string(nch) +
                             " channels)");
 
-    Joints out;
-    out.fps = fps;
-    out.xyz.setZero(static_cast<Eigen::Index>(frames - 1), 3 * kJoints);
+    // Rows are stored as they are read, not allocated from Frames: up front: the check above
+    // allows 1 row per 2 bytes of a 1-channel file, and each row is 45 doubles (360 bytes), so
+    // 2 MB of blanks under `Frames: 1000000` used to cost 371 MB before any row was read.
+    constexpr std::size_t kRowValues = 3 * kJoints;
+    constexpr std::size_t kReserveRows = 1024;  // a typical trial; more grow geometrically
+    std::vector<double> xyz;
+    xyz.reserve(std::min(static_cast<std::size_t>(frames - 1), kReserveRows) * kRowValues);
 
     std::vector<double> values(nch);
     std::vector<Eigen::Matrix3d> rot(joints_.size());
@@ -390,7 +395,8 @@ class BvhParser {
       parse_row(text_row, line, values);
       if (row > 0) {  // row 0 is the T-pose cgspeed adds: validated, not kept
         forward_kinematics(values, rot, pos);
-        const auto r = static_cast<Eigen::Index>(row - 1);
+        const std::size_t r = xyz.size();
+        xyz.resize(r + kRowValues, 0.0);  // derived joints (pelvis, neck) are filled below
         for (int jt = 0; jt < kJoints; ++jt) {
           const int s = source[static_cast<std::size_t>(jt)];
           if (s < 0) continue;
@@ -399,7 +405,7 @@ class BvhParser {
           if (!p.allFinite())
             fail(line, "non-finite position of joint " +
                            quoted(joints_[static_cast<std::size_t>(s)].name) + " (values too large)");
-          out.xyz.row(r).segment<3>(3 * jt) = p.transpose();
+          for (int c = 0; c < 3; ++c) xyz[r + static_cast<std::size_t>(3 * jt + c)] = p[c];
         }
       }
       ++row;
@@ -408,6 +414,10 @@ class BvhParser {
       if (!blank(text_row))
         fail(line, "data after the " + std::to_string(frames) + " rows declared by Frames: (line " +
                        std::to_string(frames_line) + ")");
+    Joints out;
+    out.fps = fps;
+    out.xyz = Eigen::Map<const RowMatrix>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / kRowValues),
+                                          static_cast<Eigen::Index>(kRowValues));
     complete_derived_joints(out);
     return out;
   }

@@ -29,8 +29,9 @@
 // 36.8 cm and lShin 45.1 cm vs the ASF tibia's 0.439 m), so use the AMC of the same trial.
 //
 // Every malformed input throws InputError(file, "line N", what); counts are checked against the
-// file size before anything is allocated for them. Frame Time must give a rate of
-// kMinFps..kMaxFps (1..10000 Hz).
+// file size before anything is allocated for them, and rows are stored as they are read (not
+// allocated from Frames:), so memory follows the rows the file really holds. Frame Time must
+// give a rate of kMinFps..kMaxFps (1..10000 Hz).
 #include <string>
 #include <string_view>
 

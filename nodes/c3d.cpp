@@ -360,6 +360,9 @@ class C3dReader {
                               " need " + std::to_string(frames * frame_bytes) + " bytes from byte " +
                               std::to_string(data_off) + ", the file has " + std::to_string(available));
 
+    // Bounded by the file: frames <= 65535 and each frame's bytes are in the file; a frame holds
+    // >= 18 points (the markers found above) of >= 8 bytes, so the joints (360 bytes a frame)
+    // take at most 2.5x the file's size.
     Joints out;
     out.fps = rate;
     out.xyz.setZero(static_cast<Eigen::Index>(frames), 3 * kJoints);

@@ -1,5 +1,7 @@
 // BVH parser: real cgspeed files (units, frame alignment with AMC, rigid FK, plausibility),
 // synthetic files (FK conventions, channel orders, line endings) and malformed inputs.
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -447,4 +449,26 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
       " JOINT abdomen\n {\n  OFFSET 0 20 0\n  CHANNELS 0\n  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n";
   require_input_error(dir, "daz.bvh", daz + motion(2, {"0 0 0", "0 0 0"}), {line(2), "Daz", "AMC"});
   REQUIRE_THROWS_AS(load_bvh(dir / "does_not_exist.bvh"), InputError);
+}
+
+TEST_CASE("a huge Frames: over blank MOTION data fails without allocating for the rows", "[bvh][errors]") {
+  // Review D7: 1 channel, so Frames: may claim a row per 2 bytes; each row is 45 doubles. The
+  // parser used to allocate all the rows (here 2,000,000 x 360 bytes = 720 MB) before reading any.
+  test::TempDir dir;
+  const std::string one_channel =
+      replace_all(replace_all(hierarchy("Xposition"), "CHANNELS 6 Xposition", "CHANNELS 1 Xposition"),
+                  "CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 0");
+  const std::string p = dir / "bomb.bvh";
+  write_file(p, one_channel + "MOTION\nFrames: 2000000\nFrame Time: .0083333\n" + std::string(4000000, ' ') + "\n");
+  rusage before{};
+  getrusage(RUSAGE_SELF, &before);
+  REQUIRE_THROWS_WITH(load_bvh(p), Contains(p) && Contains("file ends after 0 of the 2000000 rows"));
+  rusage after{};
+  getrusage(RUSAGE_SELF, &after);
+  // ru_maxrss is the peak in KiB: reading the 4 MB file is all the growth there should be.
+  CHECK(after.ru_maxrss - before.ru_maxrss < 40 * 1024);
+  // The same skeleton with real rows still loads (one value per row).
+  const Joints j = load_text(dir, one_channel + motion(3, {"0", "1", "2"}), "one.bvh");
+  REQUIRE(j.frames() == 2);
+  REQUIRE(j.at(1, joint::Pelvis).x() == Approx(2 * kUnit));
 }
