@@ -14,6 +14,12 @@ inline constexpr int Pelvis = 0, LHip = 1, RHip = 2, Neck = 3, Head = 4, LShould
                      LAnkle = 12, RKnee = 13, RAnkle = 14;
 }
 
+/// Joint names for messages, by 0-based index (SPEC §1 order).
+inline constexpr std::array<std::string_view, kJoints> kJointNames{
+    "pelvis",         "left_hip",    "right_hip",   "neck",       "head",
+    "left_shoulder",  "left_elbow",  "left_wrist",  "right_shoulder", "right_elbow",
+    "right_wrist",    "left_knee",   "left_ankle",  "right_knee", "right_ankle"};
+
 struct Limb {
   std::string_view name;
   int parent, child;  // 0-based joints

@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <numeric>
+#include <string>
+#include <string_view>
 
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
@@ -62,6 +65,61 @@ Eigen::Vector3d travel_direction(const Joints& j, int t, int half) {
   d -= d.dot(kWorldUp) * kWorldUp;
   const double n = d.norm();
   return n > 0 ? Eigen::Vector3d(d / n) : Eigen::Vector3d::Zero();
+}
+
+/// A value for a message: whole numbers up to 1e7, else 3 significant digits.
+std::string shown(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, std::fabs(v) < 1e7 ? "%.0f" : "%.3g", v);
+  return buf;
+}
+std::string shown_m(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, std::fabs(v) < 1e3 ? "%.3f" : "%.3g", v);
+  return buf;
+}
+/// A joint's or limb's name in quotes.
+std::string quoted(std::string_view name) {
+  std::string q;  // appended piecewise (GCC 12 warns falsely on "'" + std::string(...))
+  q.push_back('\'');
+  q.append(name);
+  q.push_back('\'');
+  return q;
+}
+std::string joint_name(int k) { return quoted(kJointNames[static_cast<std::size_t>(k)]); }
+
+/// Why frames [a, b] of a cycle cannot be a body's motion, or "" (finite values assumed). The
+/// bounds also keep huge finite values (1e300 in a file) out of later arithmetic, where they
+/// would overflow to inf/NaN or lose every digit of the motion.
+std::string implausible_motion(const Joints& j, int a, int b, double fps, const CycleOptions& opt) {
+  for (int t = a; t < b; ++t)
+    for (int k = 0; k < kJoints; ++k) {
+      const double v = (j.at(t + 1, k) - j.at(t, k)).norm() * fps;  // inf when it overflows
+      if (!(v <= opt.max_joint_speed_mps))
+        return "implausible joint speed (joint " + joint_name(k) + " moves " + shown(v) + " m/s at frame " +
+               std::to_string(t + 1) + ")";
+    }
+  // Far from the origin without a jump: the motion is lost in rounding (x + 1e300 == 1e300).
+  for (int t = a; t <= b; ++t)
+    for (int k = 0; k < kJoints; ++k) {
+      const double r = j.at(t, k).cwiseAbs().maxCoeff();
+      if (!(r <= opt.max_position_m))
+        return "implausible position (joint " + joint_name(k) + " has a coordinate of " + shown_m(r) +
+               " m at frame " + std::to_string(t) + ")";
+    }
+  std::vector<double> len(static_cast<std::size_t>(b - a + 1));
+  for (const Limb& l : kLimbTable) {
+    for (int t = a; t <= b; ++t)
+      len[static_cast<std::size_t>(t - a)] = (j.at(t, l.child) - j.at(t, l.parent)).norm();
+    const double m = median(len);
+    for (int t = a; t <= b; ++t) {
+      const double x = len[static_cast<std::size_t>(t - a)];
+      if (!(std::abs(x - m) <= opt.max_limb_deviation * m))
+        return "limb length not constant (limb " + quoted(l.name) + " is " + shown_m(x) +
+               " m at frame " + std::to_string(t) + ", its cycle median " + shown_m(m) + " m)";
+    }
+  }
+  return "";
 }
 
 }  // namespace
@@ -139,8 +197,11 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
                                        [&](int r) { return r > a && r < b; });
     bool finite = true;
     for (int t = a; t <= b && finite; ++t) finite = frame_finite(j, t);
+    ++out.candidates;
     Eigen::Matrix3d frame;
     if (!finite) why = "missing or non-finite joint data";
+    else if (why = implausible_motion(j, a, b, fps, opt); !why.empty())
+      out.implausible.push_back(out.discarded.size());  // it is discarded below
     else if (secs < opt.min_cycle_s || secs > opt.max_cycle_s)
       why = "implausible length (" + std::to_string(b - a) + " frames)";
     else if (len > opt.max_cycle_ratio * typical_len || len * opt.max_cycle_ratio < typical_len)

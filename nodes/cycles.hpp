@@ -16,6 +16,13 @@ struct CycleOptions {
   double max_cycle_s = 2.0;
   double max_cycle_ratio = 1.4;        ///< and relative to the trial's median cycle (both ways)
   double min_displacement_m = 0.2;     ///< a cycle must travel (horizontal pelvis displacement)
+  // Implausible motion (finite values no body makes, e.g. a corrupt file): checked per cycle.
+  double max_position_m = 1e4;         ///< no joint farther than this from the origin
+  double max_joint_speed_mps = 20.0;   ///< no joint faster than this between two frames (real: <= 7)
+  /// Limb length within this fraction of its cycle median. The AMC skeleton's neck limb (from
+  /// the mean of the shoulders, which the clavicles move) varies by up to 28% in one real cycle
+  /// (03_03), other cycles up to 8%; every other limb of every real cycle stays within 4%.
+  double max_limb_deviation = 0.5;
 };
 
 struct CycleDetection {
@@ -24,6 +31,10 @@ struct CycleDetection {
   std::vector<int> right_behind;       ///< accepted maxima with the right leg behind
   std::vector<Cycle> kept;
   std::vector<DiscardedCycle> discarded;
+  std::size_t candidates = 0;  ///< complete cycles (between two left-behind maxima) checked
+  /// Indices into `discarded` of the candidates discarded for implausible motion (joint speed,
+  /// position, limb length): values no body produces, i.e. a corrupt file.
+  std::vector<std::size_t> implausible;
 };
 
 /// Angle between hip→ankle vectors of the left (2→13) and right (3→15) legs, per frame;

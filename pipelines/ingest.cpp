@@ -113,6 +113,12 @@ TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
   r.spec = spec;
   r.joints = load_joints(spec);
   CycleDetection det = detect_cycles(r.joints);
+  // Every cycle impossible for a body (a jump of kilometres, limbs that stretch): the file is
+  // corrupt, not a trial without walking (standing still stays "0 cycles kept", exit 0).
+  if (det.kept.empty() && det.candidates > 0 && det.implausible.size() == det.candidates)
+    throw DataError("trial " + spec.id + " (" + spec.path + "): all " + std::to_string(det.candidates) +
+                    " cycles discarded as implausible motion (corrupt file?), the first: " +
+                    det.discarded[det.implausible.front()].reason);
   r.discarded = std::move(det.discarded);
   for (const Cycle& c : det.kept) {
     const int a = static_cast<int>(c.start), b = static_cast<int>(c.stop);

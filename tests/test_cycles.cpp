@@ -1,5 +1,7 @@
 // Walking cycles (SPEC §3) on a synthetic gait with known boundaries and on the paper set.
 #include <cmath>
+#include <string>
+#include <tuple>
 
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
@@ -7,6 +9,7 @@
 #include "nodes/body_model.hpp"
 #include "nodes/cycles.hpp"
 #include "nodes/postures.hpp"
+#include "nodes/text_lines.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -105,6 +108,72 @@ TEST_CASE("Cycles with missing data or standing are discarded with their reason"
   }
 }
 
+namespace {
+
+/// The discarded cycle [start, stop) of `det` (its reason), or "" when there is none.
+std::string reason_of(const CycleDetection& det, std::int64_t start, std::int64_t stop) {
+  for (const auto& d : det.discarded)
+    if (d.start == start && d.stop == stop) return d.reason;
+  return "";
+}
+
+/// Moves every joint of frame t by `d`.
+void shift_frame(Joints& j, int t, const Eigen::Vector3d& d) {
+  for (int k = 0; k < kJoints; ++k) j.xyz.row(t).segment<3>(3 * k) += d.transpose();
+}
+
+}  // namespace
+
+TEST_CASE("Cycles with implausible motion are discarded with their reason", "[cycles]") {
+  // Review D10: finite values no body produces were kept as walking.
+  SECTION("a one-frame jump of 1e300 m, or of 56 km, inside the second cycle") {
+    for (double jump : {1e300, 5.6e4}) {
+      Joints j = synthetic_gait(500, 120, 10);
+      shift_frame(j, 250, Eigen::Vector3d(jump, 0, 0));
+      const CycleDetection det = detect_cycles(j);
+      INFO("jump " << jump);
+      REQUIRE(det.kept.size() == 2);
+      CHECK(det.kept[0].start == 100);
+      CHECK(det.kept[1].start == 340);
+      const std::string why = reason_of(det, 220, 340);
+      INFO(why);
+      CHECK(why.starts_with("implausible joint speed (joint 'pelvis' moves "));
+      CHECK(why.ends_with(" m/s at frame 250)"));
+    }
+    Joints j = synthetic_gait(500, 120, 10);
+    shift_frame(j, 250, Eigen::Vector3d(5.6e4 / 120, 0, 0));  // 56 km/s for one frame
+    CHECK(reason_of(detect_cycles(j), 220, 340) ==  // + the walk's own 1.2 m/s
+          "implausible joint speed (joint 'pelvis' moves 56001 m/s at frame 250)");
+  }
+  SECTION("a shank that stretches slowly (no fast joint) to three times its length") {
+    Joints j = synthetic_gait(500, 120, 10);
+    for (int t = 220; t <= 340; ++t) {
+      const double grow = 2 * std::sin(kPi * (t - 220) / 120.0);  // 0 at the cycle's ends
+      const Eigen::Vector3d knee = j.at(t, joint::LKnee), ankle = j.at(t, joint::LAnkle);
+      j.xyz.row(t).segment<3>(3 * joint::LAnkle) = (ankle + grow * (ankle - knee)).transpose();
+    }
+    const CycleDetection det = detect_cycles(j);
+    const std::string why = reason_of(det, 220, 340);
+    INFO(why);
+    CHECK(why.starts_with("limb length not constant (limb 'left_leg' is "));
+    CHECK(why.find("its cycle median") != std::string::npos);
+    CHECK(det.kept.size() == 2);
+  }
+  SECTION("a walker 100 km from the origin: every cycle is implausible") {
+    Joints j = synthetic_gait(500, 120, 10);
+    for (int t = 0; t < j.frames(); ++t) shift_frame(j, t, Eigen::Vector3d(1e5, 0, 0));
+    const CycleDetection det = detect_cycles(j);
+    CHECK(det.kept.empty());
+    for (int a : {100, 220, 340})
+      CHECK(reason_of(det, a, a + 120).starts_with("implausible position (joint 'pelvis' has a coordinate of 1"));
+  }
+  SECTION("plain walking passes every check") {
+    const CycleDetection det = detect_cycles(synthetic_gait(500, 120, 10));
+    CHECK(det.kept.size() == 3);
+    CHECK(det.discarded.size() == 2);  // the incomplete ends only
+  }
+}
+
 TEST_CASE("Frame rates outside 1..10000 Hz are refused, not overflowed", "[cycles]") {
   // 1e12 fps made ceil(3 sigma) overflow an int in the smoothing (SIGSEGV); 0 was taken as 120.
   for (double fps : {1e12, 1e300, 20000.0, 0.5, 0.0, -120.0, std::nan(""), HUGE_VAL}) {
@@ -164,4 +233,37 @@ TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behin
     }
   }
   CHECK(kept >= 100);
+}
+
+TEST_CASE("07_01 with implausible values in its cycle keeps no cycle", "[cycles][real]") {
+  // The review's reproductions (D10) on the real file: frame 200 of 07_01.amc (row 199)
+  // lies inside its one kept cycle.
+  GAITFLOW_REQUIRE_DATA();
+  const TrialSpec t = locate_trial("07_01", test::data_dir(), Format::Amc);
+  const Skeleton skel = parse_asf(t.skeleton);
+  const std::string amc = text::read_file(t.path);
+  const CycleDetection clean = detect_cycles(load_amc_text(amc, skel, "07_01.amc"));
+  REQUIRE(clean.kept.size() == 1);
+  REQUIRE(clean.kept[0].start < 199);
+  REQUIRE(clean.kept[0].stop > 199);
+  /// 07_01.amc with the first value after `bone ` in frame 200 replaced by `value`.
+  auto edited = [&](const std::string& bone, const std::string& value) {
+    std::string s = amc;
+    const std::size_t frame = s.find("\n200\n");
+    REQUIRE(frame != std::string::npos);
+    const std::size_t at = s.find("\n" + bone + " ", frame) + bone.size() + 2;
+    s.replace(at, s.find_first_of(" \r\n", at) - at, value);
+    return s;
+  };
+  for (const auto& [bone, value, needle] :
+       {std::tuple<std::string, std::string, std::string>{"root", "1e300", "implausible joint speed (joint 'pelvis'"},
+        {"root", "1e6", "implausible joint speed (joint 'pelvis' moves 6"},
+        {"rtibia", "1e300", "implausible joint speed (joint 'right_ankle'"}}) {
+    INFO(bone << " = " << value);
+    const CycleDetection det = detect_cycles(load_amc_text(edited(bone, value), skel, "07_01.amc"));
+    CHECK(det.kept.empty());
+    const std::string why = reason_of(det, clean.kept[0].start, clean.kept[0].stop);
+    INFO(why);
+    CHECK(why.starts_with(needle));
+  }
 }

@@ -181,6 +181,40 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
   }
 }
 
+TEST_CASE("Implausible motion ends ingest with exit 3, naming the trial and the reason", "[ingest][errors][real]") {
+  // Review D10 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() + " --trials 02_01") == 0);
+  const std::string before = slurp(store);
+  const fs::path real(test::data_dir());
+  const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
+  auto data_dir_with = [&](const test::TempDir& data, const std::string& bytes) {
+    fs::create_directories(data.path / "asfamc/07");
+    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
+    spit(data / "asfamc/07/07_01.amc", bytes);
+  };
+  const std::string log = tmp / "log.txt";
+  for (const auto& [bone, value] : {std::pair<std::string, std::string>{"root", "1e300"}, {"root", "1e6"},
+                                    {"rtibia", "1e300"}}) {
+    INFO(bone << " = " << value << " in frame 200");
+    std::string bad = amc;
+    const std::size_t at = bad.find("\n" + bone + " ", bad.find("\n200\n")) + bone.size() + 2;
+    bad.replace(at, bad.find_first_of(" \r\n", at) - at, value);
+    test::TempDir data;
+    data_dir_with(data, bad);
+    const int rc = test::run_cli("ingest --store " + store + " --data " + data.path.string() + " --trials 07_01", log);
+    const std::string msg = slurp(log);
+    INFO(msg);
+    CHECK(rc == 3);
+    CHECK(msg.find("trial 07_01") != std::string::npos);
+    CHECK(msg.find("implausible joint speed (joint '") != std::string::npos);
+    CHECK(slurp(store) == before);
+    CHECK_FALSE(has_temp_files(tmp.path));
+  }
+}
+
 TEST_CASE("Usage errors are rejected before any work with exit code 2", "[ingest][errors]") {
   test::TempDir tmp;
   CHECK(test::run_cli("ingest --store " + tmp / "s.h5" + " --data " + tmp.path.string()) == 2);  // not a data dir
