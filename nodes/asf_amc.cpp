@@ -76,7 +76,7 @@ struct AsfReader {
     Eigen::Vector3d v;
     for (int k = 0; k < 3; ++k) {
       std::string_view tok;
-      if (!t.next(tok)) fail("expected 3 numbers after '" + std::string(what) + "'");
+      if (!t.next(tok)) fail("expected 3 numbers after " + text::quoted(what));
       v[k] = num(tok, what);
     }
     return v;
@@ -122,7 +122,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
     std::string_view tok;
     if (!t.next(tok) || tok.front() == '#') continue;
     if (tok.front() == ':') {
-      if (in_bone) r.fail("section " + std::string(tok) + " inside an unterminated bone (missing 'end')");
+      if (in_bone) r.fail("section " + text::quoted(tok) + " inside an unterminated bone (missing 'end')");
       section = lower(tok);
       if (section == ":units") {
         // values may follow on the same line or on the next lines
@@ -139,7 +139,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
     if (section == ":units") {
       const std::string key = lower(tok);
       std::string_view val;
-      if (!t.next(val)) r.fail("missing value for units '" + key + "'");
+      if (!t.next(val)) r.fail("missing value for units " + text::quoted(key));
       if (key == "length") {
         const double L = r.num(val, "units length");
         if (!(L > 0)) r.fail("units length must be positive");
@@ -148,7 +148,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
         const std::string a = lower(val);
         if (a == "deg" || a == "degree" || a == "degrees") skel.degrees = true;
         else if (a == "rad" || a == "radian" || a == "radians") skel.degrees = false;
-        else r.fail("unknown angle unit '" + std::string(val) + "'");
+        else r.fail("unknown angle unit " + text::quoted(val));
       }
     } else if (section == ":root") {
       const std::string key = lower(tok);
@@ -156,7 +156,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
         std::string_view c;
         while (t.next(c)) {
           const int ch = channel_of(c);
-          if (ch < 0) r.fail("unknown root channel '" + std::string(c) + "'");
+          if (ch < 0) r.fail("unknown root channel " + text::quoted(c));
           skel.root_order.push_back(ch);
         }
         have_root_order = true;
@@ -177,7 +177,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
         raw.back().line = r.lines.number();
         continue;
       }
-      if (!in_bone) r.fail("'" + key + "' outside a begin/end bone block");
+      if (!in_bone) r.fail(text::quoted(key) + " outside a begin/end bone block");
       RawBone& b = raw.back();
       if (key == "end") {
         if (b.bone.name.empty()) r.fail("bone without a name");
@@ -202,14 +202,14 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       } else if (key == "axis") {
         b.axis_deg = r.vec3(t, "axis");
         std::string_view o;
-        if (t.next(o) && !parse_axis_order(o, b.axis_order)) r.fail("bad axis order '" + std::string(o) + "'");
+        if (t.next(o) && !parse_axis_order(o, b.axis_order)) r.fail("bad axis order " + text::quoted(o));
       } else if (key == "dof") {
         std::string_view c;
         while (t.next(c)) {
           const int ch = channel_of(c);
           if (ch < 0) {
             if (lower(c) == "l") continue;  // bone stretch, not used by CMU
-            r.fail("unknown dof '" + std::string(c) + "'");
+            r.fail("unknown dof " + text::quoted(c));
           }
           b.bone.dof.push_back(ch);
         }
@@ -241,7 +241,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
   std::map<std::string, int> index;
   for (std::size_t i = 0; i < raw.size(); ++i) {
     if (!index.emplace(raw[i].bone.name, static_cast<int>(i)).second)
-      throw InputError(file, "line " + std::to_string(raw[i].line), "duplicate bone '" + raw[i].bone.name + "'");
+      throw InputError(file, "line " + std::to_string(raw[i].line), "duplicate bone " + text::quoted(raw[i].bone.name));
   }
   std::vector<int> parent(raw.size(), -2);  // -2 = not linked yet
   // Children by parent index (kids[0] = the root's, kids[i + 1] = bone i's): the walk below
@@ -254,13 +254,13 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
     int p = -1;
     if (par != "root") {
       auto it = index.find(par);
-      if (it == index.end()) throw InputError(file, where, "hierarchy names unknown bone '" + par + "'");
+      if (it == index.end()) throw InputError(file, where, "hierarchy names unknown bone " + text::quoted(par));
       p = it->second;
     }
     for (const auto& c : children) {
       auto it = index.find(c);
-      if (it == index.end()) throw InputError(file, where, "hierarchy names unknown bone '" + c + "'");
-      if (parent[it->second] != -2) throw InputError(file, where, "bone '" + c + "' has two parents");
+      if (it == index.end()) throw InputError(file, where, "hierarchy names unknown bone " + text::quoted(c));
+      if (parent[it->second] != -2) throw InputError(file, where, "bone " + text::quoted(c) + " has two parents");
       parent[it->second] = p;
       kids[static_cast<std::size_t>(p + 1)].push_back(it->second);
     }
@@ -285,7 +285,7 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
   for (std::size_t i = 0; i < raw.size(); ++i)
     if (new_index[i] < 0)
       throw InputError(file, "line " + std::to_string(raw[i].line),
-                       "bone '" + raw[i].bone.name + "' is not connected to the root in :hierarchy");
+                       "bone " + text::quoted(raw[i].bone.name) + " is not connected to the root in :hierarchy");
   return skel;
 }
 
@@ -339,8 +339,8 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
     if (!root_seen) throw InputError(file, fwhere, "frame has no root line (truncated file?)");
     for (std::size_t i = 0; i < nb; ++i)
       if (!skel.bones[i].dof.empty() && !seen[i])
-        throw InputError(file, fwhere, "frame is missing bone '" + skel.bones[i].name +
-                                           "' (truncated file?) before line " + std::to_string(line_no));
+        throw InputError(file, fwhere, "frame is missing bone " + text::quoted(skel.bones[i].name) +
+                                           " (truncated file?) before line " + std::to_string(line_no));
     // Forward kinematics.
     Eigen::Vector3d trans = skel.root_position, rot = Eigen::Vector3d::Zero();
     std::array<int, 3> rot_order{};
@@ -408,7 +408,7 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
       for (auto& v : bone_rot) v.setZero();
       continue;
     }
-    if (!in_frame) throw InputError(file, where(), "'" + std::string(tok) + "' before the first frame number");
+    if (!in_frame) throw InputError(file, where(), text::quoted(tok) + " before the first frame number");
     if (tok == "root") {
       std::size_t k = 0;
       std::string_view v;
@@ -425,21 +425,21 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
     }
     auto it = bone_index.find(tok);
     if (it == bone_index.end())
-      throw InputError(file, where(), "unknown bone '" + std::string(tok) + "' (not in " + skel.file + ")");
+      throw InputError(file, where(), "unknown bone " + text::quoted(tok) + " (not in " + skel.file + ")");
     const int bi = it->second;
     const AsfBone& b = skel.bones[bi];
-    if (seen[bi]) throw InputError(file, where(), "bone '" + b.name + "' twice in one frame");
+    if (seen[bi]) throw InputError(file, where(), "bone " + text::quoted(b.name) + " twice in one frame");
     std::size_t k = 0;
     std::string_view v;
     while (t.next(v)) {
       if (k >= b.dof.size())
-        throw InputError(file, where(), "bone '" + b.name + "' has more than " + std::to_string(b.dof.size()) + " values");
+        throw InputError(file, where(), "bone " + text::quoted(b.name) + " has more than " + std::to_string(b.dof.size()) + " values");
       const double val = text::number_or_throw(v, file, lines.number(), b.name);
       if (b.dof[k] < 3) bone_rot[bi][b.dof[k]] = val * (degrees ? kPi / 180.0 : 1.0);
       ++k;
     }
     if (k != b.dof.size())
-      throw InputError(file, where(), "bone '" + b.name + "' has " + std::to_string(k) + " values, expected " +
+      throw InputError(file, where(), "bone " + text::quoted(b.name) + " has " + std::to_string(k) + " values, expected " +
                                           std::to_string(b.dof.size()));
     seen[bi] = 1;
   }

@@ -17,6 +17,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/text_lines.hpp"
 
 namespace gaitflow {
 namespace {
@@ -62,16 +63,8 @@ constexpr std::array<JointMap, 12> kJointMap{{
 constexpr bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
 constexpr bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
 
-/// A token for an error message: quoted, at most 40 characters.
-std::string quoted(std::string_view t) {
-  constexpr std::size_t kMax = 40;
-  std::string q;  // appended piecewise (GCC 12 warns falsely on "'" + std::string(...))
-  q.reserve(kMax + 5);
-  q.push_back('\'');
-  q.append(t.substr(0, kMax));
-  q.append(t.size() > kMax ? "...'" : "'");
-  return q;
-}
+/// A token for an error message: quoted, cut and escaped (the helper every parser uses).
+using text::quoted;
 
 std::string read_whole_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
@@ -186,7 +179,7 @@ class BvhParser {
                               std::to_string(joints_[static_cast<std::size_t>(it->second)].line) +
                               ")");
     }
-    expect("{", "after " + std::string(end_site ? "End Site" : "joint " + j.name));
+    expect("{", "after " + std::string(end_site ? "End Site" : "joint " + quoted(j.name)));
     joints_.push_back(std::move(j));
   }
 

@@ -16,6 +16,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/text_lines.hpp"
 
 namespace gaitflow {
 namespace {
@@ -207,10 +208,11 @@ class C3dReader {
       const std::size_t link_at = name_at + static_cast<std::size_t>(name_len);
       if (link_at + 2 > param_end_) fail(pos, "parameter record runs past the parameter section");
       const std::string name = upper(trim(bytes_.substr(name_at, static_cast<std::size_t>(name_len))));
+      const std::string shown = text::printable(name);  // file bytes: escaped before any message
       const int link = i16(link_at);
       if (link < 0) fail(link_at, "negative offset to the next parameter record");
       const std::size_t next = link == 0 ? param_end_ : link_at + static_cast<std::size_t>(link);
-      if (next > param_end_) fail(link_at, "parameter record " + name + " points past the parameter section");
+      if (next > param_end_) fail(link_at, "parameter record " + shown + " points past the parameter section");
       std::size_t at = link_at + 2;
 
       if (id < 0) {
@@ -218,14 +220,14 @@ class C3dReader {
       } else {
         Param p;
         p.name = name;
-        if (at + 2 > param_end_) fail(at, "parameter " + name + " runs past the parameter section");
+        if (at + 2 > param_end_) fail(at, "parameter " + shown + " runs past the parameter section");
         p.type = i8(at);
         if (p.type != -1 && p.type != 1 && p.type != 2 && p.type != 4)
-          fail(at, "parameter " + name + " has invalid data type " + std::to_string(p.type));
+          fail(at, "parameter " + shown + " has invalid data type " + std::to_string(p.type));
         const std::size_t ndims = u8(at + 1);
-        if (ndims > 7) fail(at + 1, "parameter " + name + " has " + std::to_string(ndims) + " dimensions (at most 7)");
+        if (ndims > 7) fail(at + 1, "parameter " + shown + " has " + std::to_string(ndims) + " dimensions (at most 7)");
         at += 2;
-        if (at + ndims > param_end_) fail(at, "parameter " + name + " runs past the parameter section");
+        if (at + ndims > param_end_) fail(at, "parameter " + shown + " runs past the parameter section");
         p.count = 1;
         for (std::size_t d = 0; d < ndims; ++d) {
           p.dims.push_back(u8(at + d));
@@ -235,7 +237,7 @@ class C3dReader {
         p.offset = at;
         const auto elem = static_cast<std::size_t>(std::abs(p.type));
         if (p.count > (param_end_ - at) / elem)
-          fail(at, "parameter " + name + " data (" + std::to_string(p.count) +
+          fail(at, "parameter " + shown + " data (" + std::to_string(p.count) +
                        " elements) run past the parameter section");
         pending.push_back({id, std::move(p)});
       }
@@ -408,7 +410,7 @@ class C3dReader {
     if (u == "mm") return 1e-3;
     if (u == "cm") return 1e-2;
     if (u == "m") return 1.0;
-    fail(p->offset, "unsupported POINT:UNITS '" + u + "' (mm, cm or m)");
+    fail(p->offset, "unsupported POINT:UNITS " + text::quoted(u) + " (mm, cm or m)");
   }
 
   /// True for a Z-up lab (rotated into Y-up), false for data that are Y-up already.
@@ -419,7 +421,7 @@ class C3dReader {
     const std::string v = s.empty() ? std::string() : upper(s[0]);
     if (v == "+Z" || v.empty()) return true;
     if (v == "+Y") return false;
-    fail(p->offset, "unsupported POINT:Y_SCREEN '" + v + "' (up axis must be +Z or +Y)");
+    fail(p->offset, "unsupported POINT:Y_SCREEN " + text::quoted(v) + " (up axis must be +Z or +Y)");
   }
 
   /// Point index of each required marker, from POINT:LABELS (+ LABELS2), prefix stripped.

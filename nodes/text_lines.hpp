@@ -1,6 +1,7 @@
 #pragma once
 // Line/token scanning over an in-memory text file, shared by the text parsers (ASF, AMC).
 // Accepts LF and CRLF. Numbers are parsed with std::from_chars (locale independent).
+// printable()/quoted() make any text taken from an input file safe to echo (all parsers).
 #include <charconv>
 #include <cmath>
 #include <string>
@@ -9,6 +10,16 @@
 #include "engine/errors.hpp"
 
 namespace gaitflow::text {
+
+/// Longest echo of a file's token in an error message (characters, after escaping).
+inline constexpr std::size_t kMaxEcho = 40;
+
+/// `t` made safe to print: bytes other than printable ASCII (control bytes such as ESC, which
+/// would reach the terminal, and bytes >= 0x7f) and the backslash become \xNN / \\, and the
+/// result is cut to `max` characters followed by "..." (a 10 MB token gave a 10 MB message).
+std::string printable(std::string_view t, std::size_t max = kMaxEcho);
+/// printable(t) in single quotes: how every parser echoes a token of the file.
+std::string quoted(std::string_view t, std::size_t max = kMaxEcho);
 
 /// Reads a whole file into memory; InputError if it cannot be read. `max_bytes` bounds it.
 std::string read_file(const std::string& path, std::size_t max_bytes = std::size_t(1) << 31);
@@ -81,12 +92,10 @@ inline double number_or_throw(std::string_view tok, const std::string& file, int
                               std::string_view what) {
   double v;
   if (parse_double(tok, v)) return v;
-  std::string t(tok);
-  std::string why = (t == "nan" || t == "NaN" || t == "inf" || t == "-inf" || t == "Inf" ||
-                     t.find("nan") != std::string::npos || t.find("inf") != std::string::npos)
-                        ? "non-finite value '" + t + "'"
-                        : "non-numeric token '" + t + "'";
-  throw InputError(file, "line " + std::to_string(line), why + " in " + std::string(what));
+  const bool non_finite = tok == "NaN" || tok == "Inf" || tok.find("nan") != std::string_view::npos ||
+                          tok.find("inf") != std::string_view::npos;
+  const std::string why = (non_finite ? "non-finite value " : "non-numeric token ") + quoted(tok);
+  throw InputError(file, "line " + std::to_string(line), why + " in " + printable(what));
 }
 
 }  // namespace gaitflow::text

@@ -1,4 +1,5 @@
 // ASF/AMC parsing and forward kinematics on real CMU trials and on broken inputs.
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <sstream>
@@ -132,4 +133,58 @@ TEST_CASE("Broken ASF input gives an InputError naming the file and line", "[asf
                                    ":hierarchy\n begin\n root b\n end\n",
                                    "e.asf"),
                     Catch::Contains("unknown bone 'b'"));
+}
+
+TEST_CASE("ASF/AMC errors echo a file's token cut short and with control bytes escaped", "[amc][asf][errors]") {
+  // Review D11: a 10 MB token gave a 10 MB message; ESC ] 0 ; ... BEL reached the terminal raw.
+  GAITFLOW_REQUIRE_DATA();
+  const TrialSpec t = locate_trial("07_01", test::data_dir(), Format::Amc);
+  const std::string asf = text::read_file(t.skeleton);
+  const Skeleton skel = parse_asf_text(asf, "07.asf");
+  const std::string good = text::read_file(t.path);
+  const std::string huge(10'000'000, 'X'), digits(10'000'000, '1');
+  const std::string escape = "\x1b]0;PWNED\x07\x1b[31mRED\x9b";
+  auto message = [](auto&& parse) {
+    try {
+      parse();
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    FAIL("no InputError");
+    return std::string();
+  };
+  auto safe = [](const std::string& m) {
+    INFO(m.substr(0, 300));
+    CHECK(m.size() < 200);
+    // nothing raw for a terminal: printable ASCII only
+    CHECK(std::all_of(m.begin(), m.end(), [](char c) { return c >= 0x20 && c < 0x7f; }));
+  };
+  std::string bad = good;
+  bad.replace(bad.find("rtibia ") + 7, 3, digits);
+  std::string m = message([&] { (void)load_amc_text(bad, skel, "bad.amc"); });
+  safe(m);
+  CHECK(m.find("non-numeric token '1111") != std::string::npos);
+  CHECK(m.find("...' in rtibia") != std::string::npos);
+
+  bad = good;
+  bad.replace(bad.find("lowerback"), 9, huge);
+  m = message([&] { (void)load_amc_text(bad, skel, "bad.amc"); });
+  safe(m);
+  CHECK(m.find("unknown bone 'XXXX") != std::string::npos);
+
+  m = message([&] { (void)load_amc_text(escape + "\n" + good, skel, "bad.amc"); });
+  safe(m);
+  CHECK(m.find("'\\x1b]0;PWNED\\x07\\x1b[31mRED\\x9b' before the first frame number") != std::string::npos);
+
+  std::string hier = asf;
+  hier.replace(hier.find("root lhipjoint"), 4, "root " + huge);
+  m = message([&] { (void)parse_asf_text(hier, "07.asf"); });
+  safe(m);
+  CHECK(m.find("hierarchy names unknown bone 'XXXX") != std::string::npos);
+
+  std::string units = asf;
+  units.replace(units.find("angle deg"), 9, "angle " + escape);
+  m = message([&] { (void)parse_asf_text(units, "07.asf"); });
+  safe(m);
+  CHECK(m.find("unknown angle unit '\\x1b]0;PWNED") != std::string::npos);
 }

@@ -443,7 +443,12 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
                       {line(8), "zero"});
   require_input_error(dir, "duplicate.bvh", replace_all(h, "JOINT Spine", "JOINT LeftLeg") + motion(2, {r, r}),
                       {"LeftLeg", "twice"});
-  require_input_error(dir, "garbage.bvh", "\x7f" "ELF\x01\x02 binary\n", {line(1), "HIERARCHY"});
+  require_input_error(dir, "garbage.bvh", "\x7f" "ELF\x01\x02 binary\n", {line(1), "HIERARCHY", "'\\x7fELF\\x01\\x02'"});
+  // Tokens are echoed cut to 40 characters and with control bytes escaped (no terminal escapes).
+  require_input_error(dir, "escape.bvh", "\x1b]0;PWNED\x07\x1b[31mRED\n",
+                      {line(1), "found '\\x1b]0;PWNED\\x07\\x1b[31mRED'"});
+  require_input_error(dir, "long.bvh", replace_all(h, "JOINT Spine\n  {", "JOINT " + std::string(1000000, 'S') + "\n  ["),
+                      {"after joint '" + std::string(40, 'S') + "...', found '['"});
   const std::string daz =
       "HIERARCHY\nROOT hip\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
       " JOINT abdomen\n {\n  OFFSET 0 20 0\n  CHANNELS 0\n  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n";

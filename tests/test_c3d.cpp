@@ -429,6 +429,9 @@ TEST_CASE("synthetic C3D: malformed files throw InputError", "[c3d][errors]") {
     Synth s = synth();
     s.units = "ft";
     require_input_error(write("units.c3d", encode(s)), {"POINT:UNITS"});
+    s.units = "\x1b]0;PWNED\x07";  // echoed escaped, never raw to the terminal
+    require_input_error(write("units_escape.c3d", encode(s)), {"POINT:UNITS '\\x1b]0;PWNED\\x07'"});
+    REQUIRE_THROWS_WITH(load_c3d(dir / "units_escape.c3d"), !Contains("\x1b") && !Contains("\x07"));
   }
   for (float rate : {1e12f, 1e30f, 20000.0f, 0.5f, 1e-30f}) {
     // Rates outside 1..10000 Hz: 1e12 crashed the cycle detector (an int overflow).
