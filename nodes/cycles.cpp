@@ -1,5 +1,7 @@
 #include "nodes/cycles.hpp"
 
+#include <Eigen/Geometry>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -122,6 +124,22 @@ std::string implausible_motion(const Joints& j, int a, int b, double fps, const 
   return "";
 }
 
+/// Whether the walker faces the way the cycle travels: the body's forward direction (up x the
+/// left-to-right hip vector, horizontal, averaged over the cycle) against the pelvis
+/// displacement. Negative for a walk played backwards, which otherwise looks like walking.
+bool faces_travel(const Joints& j, int a, int b) {
+  Eigen::Vector3d facing = Eigen::Vector3d::Zero();
+  for (int t = a; t <= b; ++t) {
+    Eigen::Vector3d f = kWorldUp.cross(j.at(t, joint::RHip) - j.at(t, joint::LHip));
+    f -= f.dot(kWorldUp) * kWorldUp;
+    const double n = f.norm();
+    if (n > 0) facing += f / n;
+  }
+  Eigen::Vector3d d = j.at(b, joint::Pelvis) - j.at(a, joint::Pelvis);
+  d -= d.dot(kWorldUp) * kWorldUp;
+  return facing.dot(d) > 0;
+}
+
 }  // namespace
 
 std::vector<double> leg_angle(const Joints& j) {
@@ -209,6 +227,7 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
             std::to_string(static_cast<int>(typical_len)) + ")";
     else if (!has_right) why = "no right-leg-behind maximum inside";
     else if (!heading_frame(j, a, b, frame, opt.min_displacement_m)) why = "no forward displacement";
+    else if (!faces_travel(j, a, b)) why = "walking backwards (facing opposite to the direction of travel)";
     if (why.empty()) out.kept.push_back({a, b});
     else out.discarded.push_back({a, b, why});
   }

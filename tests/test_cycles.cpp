@@ -174,6 +174,20 @@ TEST_CASE("Cycles with implausible motion are discarded with their reason", "[cy
   }
 }
 
+TEST_CASE("A walk played backwards is not a walking cycle", "[cycles]") {
+  // Review D16: the frames in reverse order still have leg-angle maxima and travel, but the
+  // walker moves away from the way it faces.
+  const Joints fwd = synthetic_gait(500, 120, 10);
+  Joints back = fwd;
+  back.xyz = fwd.xyz.colwise().reverse();
+  const CycleDetection det = detect_cycles(back);
+  CHECK(det.kept.empty());
+  int backwards = 0;
+  for (const auto& d : det.discarded)
+    backwards += d.reason == "walking backwards (facing opposite to the direction of travel)";
+  CHECK(backwards == 3);
+}
+
 TEST_CASE("Frame rates outside 1..10000 Hz are refused, not overflowed", "[cycles]") {
   // 1e12 fps made ceil(3 sigma) overflow an int in the smoothing (SIGSEGV); 0 was taken as 120.
   for (double fps : {1e12, 1e300, 20000.0, 0.5, 0.0, -120.0, std::nan(""), HUGE_VAL}) {
@@ -235,8 +249,8 @@ TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behin
   CHECK(kept >= 100);
 }
 
-TEST_CASE("07_01 with implausible values in its cycle keeps no cycle", "[cycles][real]") {
-  // The review's reproductions (D10) on the real file: frame 200 of 07_01.amc (row 199)
+TEST_CASE("07_01 with implausible values in its cycle, or played backwards, keeps no cycle", "[cycles][real]") {
+  // The review's reproductions (D10, D16) on the real file: frame 200 of 07_01.amc (row 199)
   // lies inside its one kept cycle.
   GAITFLOW_REQUIRE_DATA();
   const TrialSpec t = locate_trial("07_01", test::data_dir(), Format::Amc);
@@ -266,4 +280,11 @@ TEST_CASE("07_01 with implausible values in its cycle keeps no cycle", "[cycles]
     INFO(why);
     CHECK(why.starts_with(needle));
   }
+  Joints back = load_amc_text(amc, skel, "07_01.amc");
+  back.xyz = back.xyz.colwise().reverse().eval();
+  const CycleDetection det = detect_cycles(back);
+  CHECK(det.kept.empty());
+  bool backwards = false;
+  for (const auto& d : det.discarded) backwards |= d.reason.starts_with("walking backwards");
+  CHECK(backwards);
 }

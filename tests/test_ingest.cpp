@@ -181,8 +181,34 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
   }
 }
 
-TEST_CASE("Implausible motion ends ingest with exit 3, naming the trial and the reason", "[ingest][errors][real]") {
-  // Review D10 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
+namespace {
+
+/// 07_01.amc with its frames in reverse order (renumbered 1..N): a walk played backwards.
+std::string reversed_amc(const std::string& amc) {
+  std::string header;
+  std::vector<std::string> frames;
+  std::size_t pos = 0;
+  while (pos < amc.size()) {
+    std::size_t end = amc.find('\n', pos);
+    if (end == std::string::npos) end = amc.size();
+    std::string line = amc.substr(pos, end - pos + 1);
+    pos = end + 1;
+    std::string bare = line;
+    while (!bare.empty() && (bare.back() == '\n' || bare.back() == '\r')) bare.pop_back();
+    const bool number = !bare.empty() && bare.find_first_not_of("0123456789") == std::string::npos;
+    if (number) frames.emplace_back();
+    else if (frames.empty()) header += line;
+    else frames.back() += line;
+  }
+  std::string out = header;
+  for (std::size_t i = 0; i < frames.size(); ++i) out += std::to_string(i + 1) + "\n" + frames[frames.size() - 1 - i];
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("Implausible motion ends ingest with exit 3; a backward walk is discarded", "[ingest][errors][real]") {
+  // Review D10 and D16 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
@@ -213,6 +239,15 @@ TEST_CASE("Implausible motion ends ingest with exit 3, naming the trial and the 
     CHECK(slurp(store) == before);
     CHECK_FALSE(has_temp_files(tmp.path));
   }
+  // Played backwards: real motion, so not an error; the cycle is discarded with its reason.
+  test::TempDir data;
+  data_dir_with(data, reversed_amc(amc));
+  const std::string back = tmp / "back.h5";
+  REQUIRE(test::run_cli("ingest --store " + back + " --data " + data.path.string() + " --trials 07_01", log) == 0);
+  CHECK(slurp(log).find("0 cycles kept") != std::string::npos);
+  REQUIRE(test::run_cli("info " + back, log) == 0);
+  INFO(slurp(log));
+  CHECK(slurp(log).find("1 walking backwards") != std::string::npos);  // info wraps the rest
 }
 
 TEST_CASE("Usage errors are rejected before any work with exit code 2", "[ingest][errors]") {
