@@ -2,6 +2,7 @@
 #include "nodes/bvh.hpp"
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <array>
 #include <charconv>
 #include <cmath>
@@ -16,6 +17,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/text_lines.hpp"
 
 namespace gaitflow {
 namespace {
@@ -61,16 +63,8 @@ constexpr std::array<JointMap, 12> kJointMap{{
 constexpr bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
 constexpr bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
 
-/// A token for an error message: quoted, at most 40 characters.
-std::string quoted(std::string_view t) {
-  constexpr std::size_t kMax = 40;
-  std::string q;  // appended piecewise (GCC 12 warns falsely on "'" + std::string(...))
-  q.reserve(kMax + 5);
-  q.push_back('\'');
-  q.append(t.substr(0, kMax));
-  q.append(t.size() > kMax ? "...'" : "'");
-  return q;
-}
+/// A token for an error message: quoted, cut and escaped (the helper every parser uses).
+using text::quoted;
 
 std::string read_whole_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary | std::ios::ate);
@@ -185,7 +179,7 @@ class BvhParser {
                               std::to_string(joints_[static_cast<std::size_t>(it->second)].line) +
                               ")");
     }
-    expect("{", "after " + std::string(end_site ? "End Site" : "joint " + j.name));
+    expect("{", "after " + std::string(end_site ? "End Site" : "joint " + quoted(j.name)));
     joints_.push_back(std::move(j));
   }
 
@@ -339,9 +333,15 @@ class BvhParser {
     t = next();
     if (t == "Time") expect(":", "after Frame Time");
     else if (t != "Time:") fail(token_line_, "expected 'Frame Time:', found " + quoted(t));
-    const double frame_time = number(next(), token_line_);
+    const std::string_view time_token = next();
+    const double frame_time = number(time_token, token_line_);
     const std::size_t time_line = token_line_;
     if (frame_time <= 0) fail(time_line, "Frame Time must be positive");
+    // A tiny Frame Time is a huge rate: every window of the cycle detector (seconds x fps
+    // frames) would be huge too (1e-12 overflowed an int and crashed, 1e-9 took 28 s).
+    const double fps = fps_from_frame_time(frame_time);
+    if (!plausible_fps(fps))
+      fail(time_line, "Frame Time " + quoted(time_token) + ": " + fps_out_of_range(fps));
     {
       std::string_view rest;
       std::size_t l = 0;
@@ -365,9 +365,13 @@ class BvhParser {
                             std::to_string(max_frames) + " rows of " + std::to_string(nch) +
                             " channels)");
 
-    Joints out;
-    out.fps = fps_from_frame_time(frame_time);
-    out.xyz.setZero(static_cast<Eigen::Index>(frames - 1), 3 * kJoints);
+    // Rows are stored as they are read, not allocated from Frames: up front: the check above
+    // allows 1 row per 2 bytes of a 1-channel file, and each row is 45 doubles (360 bytes), so
+    // 2 MB of blanks under `Frames: 1000000` used to cost 371 MB before any row was read.
+    constexpr std::size_t kRowValues = 3 * kJoints;
+    constexpr std::size_t kReserveRows = 1024;  // a typical trial; more grow geometrically
+    std::vector<double> xyz;
+    xyz.reserve(std::min(static_cast<std::size_t>(frames - 1), kReserveRows) * kRowValues);
 
     std::vector<double> values(nch);
     std::vector<Eigen::Matrix3d> rot(joints_.size());
@@ -384,7 +388,8 @@ class BvhParser {
       parse_row(text_row, line, values);
       if (row > 0) {  // row 0 is the T-pose cgspeed adds: validated, not kept
         forward_kinematics(values, rot, pos);
-        const auto r = static_cast<Eigen::Index>(row - 1);
+        const std::size_t r = xyz.size();
+        xyz.resize(r + kRowValues, 0.0);  // derived joints (pelvis, neck) are filled below
         for (int jt = 0; jt < kJoints; ++jt) {
           const int s = source[static_cast<std::size_t>(jt)];
           if (s < 0) continue;
@@ -393,7 +398,7 @@ class BvhParser {
           if (!p.allFinite())
             fail(line, "non-finite position of joint " +
                            quoted(joints_[static_cast<std::size_t>(s)].name) + " (values too large)");
-          out.xyz.row(r).segment<3>(3 * jt) = p.transpose();
+          for (int c = 0; c < 3; ++c) xyz[r + static_cast<std::size_t>(3 * jt + c)] = p[c];
         }
       }
       ++row;
@@ -402,6 +407,10 @@ class BvhParser {
       if (!blank(text_row))
         fail(line, "data after the " + std::to_string(frames) + " rows declared by Frames: (line " +
                        std::to_string(frames_line) + ")");
+    Joints out;
+    out.fps = fps;
+    out.xyz = Eigen::Map<const RowMatrix>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / kRowValues),
+                                          static_cast<Eigen::Index>(kRowValues));
     complete_derived_joints(out);
     return out;
   }

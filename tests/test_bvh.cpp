@@ -1,5 +1,7 @@
 // BVH parser: real cgspeed files (units, frame alignment with AMC, rigid FK, plausibility),
 // synthetic files (FK conventions, channel orders, line endings) and malformed inputs.
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <cmath>
 #include <fstream>
@@ -384,6 +386,9 @@ TEST_CASE("frame 1 (T-pose) is dropped; CRLF equals LF; fps from Frame Time", "[
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}), "a.bvh").fps == 120.0);
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0123"), "b.bvh").fps ==
           Approx(1 / 0.0123));
+  // The plausible rates' bounds themselves: 10000 Hz and 1 Hz.
+  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0001"), "fast.bvh").fps == 10000.0);
+  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "1"), "slow.bvh").fps == 1.0);
   // Blank lines between and after rows are ignored.
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), "", row(), "  "}), "c.bvh").frames() == 1);
 }
@@ -419,6 +424,10 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
   require_input_error(dir, "tpose_only.bvh", h + motion(1, {r}), {line(H + 2), "T-pose"});
   require_input_error(dir, "extra.bvh", h + motion(2, {r, r, r}), {line(H + 6), "Frames:"});
   require_input_error(dir, "frametime.bvh", h + motion(2, {r, r}, "0"), {line(H + 3)});
+  // Rates outside 1..10000 Hz (1e-12 s crashed the cycle detector, 1e-9 s took 28 s of CPU).
+  for (const char* dt : {"1e-12", "1e-300", "1e-9", "0.00005", "1.5", "1e300"})
+    require_input_error(dir, "rate.bvh", h + motion(2, {r, r}, dt),
+                        {line(H + 3), "Frame Time '" + std::string(dt) + "'", "1..10000 Hz"});
   require_input_error(dir, "nomotion.bvh", h, {line(H + 1), "MOTION"});
   require_input_error(dir, "missing.bvh", hierarchy("Xposition Yposition Zposition Zrotation Yrotation Xrotation",
                                                     "LeftToe") + motion(2, {r, r}),
@@ -434,10 +443,37 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
                       {line(8), "zero"});
   require_input_error(dir, "duplicate.bvh", replace_all(h, "JOINT Spine", "JOINT LeftLeg") + motion(2, {r, r}),
                       {"LeftLeg", "twice"});
-  require_input_error(dir, "garbage.bvh", "\x7f" "ELF\x01\x02 binary\n", {line(1), "HIERARCHY"});
+  require_input_error(dir, "garbage.bvh", "\x7f" "ELF\x01\x02 binary\n", {line(1), "HIERARCHY", "'\\x7fELF\\x01\\x02'"});
+  // Tokens are echoed cut to 40 characters and with control bytes escaped (no terminal escapes).
+  require_input_error(dir, "escape.bvh", "\x1b]0;PWNED\x07\x1b[31mRED\n",
+                      {line(1), "found '\\x1b]0;PWNED\\x07\\x1b[31mRED'"});
+  require_input_error(dir, "long.bvh", replace_all(h, "JOINT Spine\n  {", "JOINT " + std::string(1000000, 'S') + "\n  ["),
+                      {"after joint '" + std::string(40, 'S') + "...', found '['"});
   const std::string daz =
       "HIERARCHY\nROOT hip\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
       " JOINT abdomen\n {\n  OFFSET 0 20 0\n  CHANNELS 0\n  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n";
   require_input_error(dir, "daz.bvh", daz + motion(2, {"0 0 0", "0 0 0"}), {line(2), "Daz", "AMC"});
   REQUIRE_THROWS_AS(load_bvh(dir / "does_not_exist.bvh"), InputError);
+}
+
+TEST_CASE("a huge Frames: over blank MOTION data fails without allocating for the rows", "[bvh][errors]") {
+  // Review D7: 1 channel, so Frames: may claim a row per 2 bytes; each row is 45 doubles. The
+  // parser used to allocate all the rows (here 2,000,000 x 360 bytes = 720 MB) before reading any.
+  test::TempDir dir;
+  const std::string one_channel =
+      replace_all(replace_all(hierarchy("Xposition"), "CHANNELS 6 Xposition", "CHANNELS 1 Xposition"),
+                  "CHANNELS 3 Zrotation Yrotation Xrotation", "CHANNELS 0");
+  const std::string p = dir / "bomb.bvh";
+  write_file(p, one_channel + "MOTION\nFrames: 2000000\nFrame Time: .0083333\n" + std::string(4000000, ' ') + "\n");
+  rusage before{};
+  getrusage(RUSAGE_SELF, &before);
+  REQUIRE_THROWS_WITH(load_bvh(p), Contains(p) && Contains("file ends after 0 of the 2000000 rows"));
+  rusage after{};
+  getrusage(RUSAGE_SELF, &after);
+  // ru_maxrss is the peak in KiB: reading the 4 MB file is all the growth there should be.
+  CHECK(after.ru_maxrss - before.ru_maxrss < 40 * 1024);
+  // The same skeleton with real rows still loads (one value per row).
+  const Joints j = load_text(dir, one_channel + motion(3, {"0", "1", "2"}), "one.bvh");
+  REQUIRE(j.frames() == 2);
+  REQUIRE(j.at(1, joint::Pelvis).x() == Approx(2 * kUnit));
 }

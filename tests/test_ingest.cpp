@@ -144,6 +144,8 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
   badbvh.insert(badbvh.find('\n', row), " 1.0");  // one channel too many on the first row
   absurd.replace(absurd.find("Frames:"), std::string("Frames: 317").size(), "Frames: 999999999");
   magic[1] = 0x51;
+  std::string fast = bvh;  // 1e12 frames per second: crashed the cycle detector (SIGSEGV)
+  fast.replace(fast.find("Frame Time: .0083333"), std::string("Frame Time: .0083333").size(), "Frame Time: 1e-12");
   const std::vector<Case> cases = {
       {"truncated AMC", "amc", "asfamc/07/07_01.amc", amc.substr(0, amc.size() * 2 / 3 + 5), "line"},
       {"unknown bone", "amc", "asfamc/07/07_01.amc", unknown, "line"},
@@ -152,6 +154,7 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
       {"empty AMC", "amc", "asfamc/07/07_01.amc", "", ""},
       {"BVH channel count", "bvh", "bvh/07/07_01.bvh", badbvh, "line"},
       {"BVH absurd frame count", "bvh", "bvh/07/07_01.bvh", absurd, "line"},
+      {"BVH frame rate 1e12", "bvh", "bvh/07/07_01.bvh", fast, "line 187: Frame Time '1e-12'"},
       {"empty BVH", "bvh", "bvh/07/07_01.bvh", "", ""},
       {"truncated C3D", "c3d", "c3d/07/07_01.c3d", c3d.substr(0, c3d.size() / 2), ""},
       {"wrong-magic C3D", "c3d", "c3d/07/07_01.c3d", magic, ""},
@@ -176,6 +179,75 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
     CHECK(slurp(store) == before);
     CHECK_FALSE(has_temp_files(tmp.path));
   }
+}
+
+namespace {
+
+/// 07_01.amc with its frames in reverse order (renumbered 1..N): a walk played backwards.
+std::string reversed_amc(const std::string& amc) {
+  std::string header;
+  std::vector<std::string> frames;
+  std::size_t pos = 0;
+  while (pos < amc.size()) {
+    std::size_t end = amc.find('\n', pos);
+    if (end == std::string::npos) end = amc.size();
+    std::string line = amc.substr(pos, end - pos + 1);
+    pos = end + 1;
+    std::string bare = line;
+    while (!bare.empty() && (bare.back() == '\n' || bare.back() == '\r')) bare.pop_back();
+    const bool number = !bare.empty() && bare.find_first_not_of("0123456789") == std::string::npos;
+    if (number) frames.emplace_back();
+    else if (frames.empty()) header += line;
+    else frames.back() += line;
+  }
+  std::string out = header;
+  for (std::size_t i = 0; i < frames.size(); ++i) out += std::to_string(i + 1) + "\n" + frames[frames.size() - 1 - i];
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("Implausible motion ends ingest with exit 3; a backward walk is discarded", "[ingest][errors][real]") {
+  // Review D10 and D16 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() + " --trials 02_01") == 0);
+  const std::string before = slurp(store);
+  const fs::path real(test::data_dir());
+  const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
+  auto data_dir_with = [&](const test::TempDir& data, const std::string& bytes) {
+    fs::create_directories(data.path / "asfamc/07");
+    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
+    spit(data / "asfamc/07/07_01.amc", bytes);
+  };
+  const std::string log = tmp / "log.txt";
+  for (const auto& [bone, value] : {std::pair<std::string, std::string>{"root", "1e300"}, {"root", "1e6"},
+                                    {"rtibia", "1e300"}}) {
+    INFO(bone << " = " << value << " in frame 200");
+    std::string bad = amc;
+    const std::size_t at = bad.find("\n" + bone + " ", bad.find("\n200\n")) + bone.size() + 2;
+    bad.replace(at, bad.find_first_of(" \r\n", at) - at, value);
+    test::TempDir data;
+    data_dir_with(data, bad);
+    const int rc = test::run_cli("ingest --store " + store + " --data " + data.path.string() + " --trials 07_01", log);
+    const std::string msg = slurp(log);
+    INFO(msg);
+    CHECK(rc == 3);
+    CHECK(msg.find("trial 07_01") != std::string::npos);
+    CHECK(msg.find("implausible joint speed (joint '") != std::string::npos);
+    CHECK(slurp(store) == before);
+    CHECK_FALSE(has_temp_files(tmp.path));
+  }
+  // Played backwards: real motion, so not an error; the cycle is discarded with its reason.
+  test::TempDir data;
+  data_dir_with(data, reversed_amc(amc));
+  const std::string back = tmp / "back.h5";
+  REQUIRE(test::run_cli("ingest --store " + back + " --data " + data.path.string() + " --trials 07_01", log) == 0);
+  CHECK(slurp(log).find("0 cycles kept") != std::string::npos);
+  REQUIRE(test::run_cli("info " + back, log) == 0);
+  INFO(slurp(log));
+  CHECK(slurp(log).find("1 walking backwards") != std::string::npos);  // info wraps the rest
 }
 
 TEST_CASE("Usage errors are rejected before any work with exit code 2", "[ingest][errors]") {
