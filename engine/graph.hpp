@@ -1,8 +1,8 @@
 #pragma once
 // Flow-graph helpers shared by the pipelines (oneTBB 2021 flow graph).
 //
-//  - run_in_arena(): runs a graph (or any parallel work) on exactly `threads` worker threads, so
-//    `--threads N` means the same everywhere; graphs built inside attach to that arena.
+//  - run_in_arena(): runs a graph (or any parallel work) on `threads` worker threads (at most the
+//    machine's), so `--threads N` means the same everywhere; graphs built inside attach to that arena.
 //  - Indexed<T>: a message with its position in the input order; a sequencer_node keyed on the
 //    index restores that order before a serial writer, which makes stores byte-identical for any
 //    thread count.
@@ -10,18 +10,32 @@
 #include <oneapi/tbb/info.h>
 #include <oneapi/tbb/task_arena.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <memory>
 #include <utility>
 
 namespace gaitflow {
 
-/// Worker threads for a `--threads` value: 0 means every core.
+/// The largest `--threads` value accepted (the CLI rejects more with exit 2). Results never depend
+/// on the thread count and a count above the cores is clamped to them (effective_threads), so the
+/// bound only turns nonsense into a usage error: 70,000 or more once crashed oneTBB's allocator
+/// (review D6), and 4096 is above the hardware threads of any machine gaitflow runs on.
+inline constexpr int kMaxThreads = 4096;
+
+/// Threads this process can run at once: oneTBB's default concurrency (the CPUs of its affinity
+/// mask, or its cgroup's quota).
+inline int hardware_threads() { return static_cast<int>(oneapi::tbb::info::default_concurrency()); }
+
+/// Worker threads for a `--threads` value: 0 means every core, and a count above the cores is
+/// clamped to them. More threads than cores would only oversubscribe the machine (oneTBB warns
+/// that it cannot add the workers) and never change a result.
 inline int effective_threads(int threads) {
-  return threads > 0 ? threads : static_cast<int>(oneapi::tbb::info::default_concurrency());
+  const int hw = hardware_threads();
+  return threads > 0 ? std::min(threads, hw) : hw;
 }
 
-/// Runs `fn` inside a task arena of `threads` threads (0 = all cores) and returns its result.
+/// Runs `fn` inside a task arena of effective_threads(threads) threads and returns its result.
 template <class F>
 decltype(auto) run_in_arena(int threads, F&& fn) {
   oneapi::tbb::task_arena arena(effective_threads(threads));

@@ -5,10 +5,26 @@
 
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
+#include "engine/graph.hpp"
 #include "engine/progress.hpp"
 #include "pipelines/producer.hpp"
 
 namespace gaitflow::cli {
+
+void add_threads_option(CLI::App* cmd, int& threads, const std::string& what) {
+  const std::string range = "0.." + std::to_string(kMaxThreads);
+  cmd->add_option_function<int>(
+         "--threads",
+         [&threads, range](const int& n) {
+           if (n < 0 || n > kMaxThreads)
+             throw CLI::ValidationError("--threads must be in " + range + " (0 = all cores), got " + std::to_string(n));
+           threads = n;
+         },
+         what + " (0 = all cores; at most " + std::to_string(kMaxThreads) +
+             "; more than the cores run as many as the cores, results never depend on it)")
+      ->type_name("INT")
+      ->default_str("0");
+}
 
 int main(int argc, char** argv) {
   CLI::App app{"gaitflow: gait analysis and identification from 3D motion capture "
@@ -75,6 +91,12 @@ int main(int argc, char** argv) {
     ps.command = command;
     if (!dist::is_root()) ps.mode = progress::Mode::None;
     progress::configure(ps);
+    for (const CLI::App* sub : app.get_subcommands())
+      if (const CLI::Option* t = sub->get_option_no_throw("--threads"); t && t->count() && dist::is_root())
+        if (const int n = t->as<int>(); n > hardware_threads())
+          progress::note("gaitflow: --threads " + std::to_string(n) + ": this machine runs " +
+                         std::to_string(hardware_threads()) + " threads at once, so " +
+                         std::to_string(hardware_threads()) + " are used (results do not depend on the count)");
     rc = action ? action() : 0;
   } catch (const Error& e) {
     progress::finish(e.exit_code());

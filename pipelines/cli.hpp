@@ -36,6 +36,10 @@ int run_plot(const std::string& store, const std::string& out, bool quiet);
 int run_report(const std::string& store, const std::string& out, bool quiet, bool link = false);
 
 
+/// --threads of every parallel command: 0 = all cores; 1..kMaxThreads (engine/graph.hpp), more
+/// than the cores running as many as the cores; anything else is a usage error (exit 2).
+void add_threads_option(CLI::App* cmd, int& threads, const std::string& what = "worker threads");
+
 /// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).
 void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope);
 

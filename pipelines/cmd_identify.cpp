@@ -110,7 +110,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
   cmd->add_option("--format", o->format, "query file format: auto | amc | bvh | c3d")->capture_default_str();
   cmd->add_flag("--json", o->json, "query mode: print one JSON object");
   cmd->add_option("--reject-below", o->reject, "query mode: report `unknown` for cycles scoring below this");
-  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(cmd, o->o.threads);
   cmd->callback([o, cmd, &action] {
     action = [o, cmd] {
       o->o.sync.boundary = parse_boundary(o->boundary);

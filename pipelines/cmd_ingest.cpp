@@ -28,7 +28,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   ing->add_option("--trials", o->trials, "paper | all | SS_TT,SS_TT,...")->capture_default_str();
   ing->add_option("--format", o->format, "auto | amc | bvh | c3d")->capture_default_str();
   ing->add_option("--frame", o->frame, "posture frame: heading | world")->capture_default_str();
-  ing->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(ing, o->threads);
   ing->callback([o, &action] {
     action = [o] {
       IngestOptions opt;

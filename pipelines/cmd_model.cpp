@@ -47,7 +47,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
     add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
     add_model_options(cmd, o->o.model, o->ends);
-    cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+    add_threads_option(cmd, o->o.threads);
     cmd->callback([o, &action] {
       action = [o] {
         o->o.sync.boundary = parse_boundary(o->boundary);
@@ -81,7 +81,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     std::string scope_unused;
     add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
     add_model_options(cmd, o->o.model, o->ends);
-    cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+    add_threads_option(cmd, o->o.threads);
     cmd->callback([o, &action] {
       action = [o] {
         o->o.sync.boundary = parse_boundary(o->boundary);

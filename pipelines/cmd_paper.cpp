@@ -22,7 +22,7 @@ void add_paper_commands(CLI::App& app, Action& action) {
       "Example: gaitflow paper --data ~/cmu --out out/paper");
   cmd->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
   cmd->add_option("--out", o->o.out, "output directory (store, figures, summary.md)")->capture_default_str();
-  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(cmd, o->o.threads);
   cmd->add_flag("--no-figures", o->no_figures, "skip the figures");
   cmd->add_flag("--no-table", o->no_table, "skip the alpha x covariance accuracy table");
   cmd->callback([o, &action] {

@@ -161,7 +161,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
   cmd->add_option("--repeats", o->o.base.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--seed", o->o.base.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
   add_subject_options(cmd, o->exclude, o->o.base.skip_ineligible);
-  cmd->add_option("--threads", o->o.threads, "worker threads in all (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(cmd, o->o.threads, "worker threads in all");
   cmd->add_option("--max-in-flight", o->o.max_in_flight, "grid points in flight (0 = max(2, threads/4))")
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
@@ -235,7 +235,7 @@ void add_augment_commands(CLI::App& app, Action& action) {
   cmd->add_option("--warp", o->warp, "time-warp strength in [0, 1)")->capture_default_str();
   cmd->add_option("--tempo", o->tempo, "relative change of cycle length in [0, 0.5)")->capture_default_str();
   cmd->add_option("--noise", o->noise, "posture noise (standard deviation, about radians)")->capture_default_str();
-  cmd->add_option("--threads", o->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(cmd, o->threads);
   cmd->callback([o, &action] {
     action = [o] {
       const AugmentSummary s = run_augment(*o);

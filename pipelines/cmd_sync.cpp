@@ -42,7 +42,7 @@ void add_sync_commands(CLI::App& app, Action& action) {
       "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
   cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
   add_sync_options(cmd, o->o.params, o->boundary, o->scope);
-  cmd->add_option("--threads", o->o.threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  add_threads_option(cmd, o->o.threads);
   cmd->add_flag("--force", o->o.force, "recompute even if the same parameters were synchronised before");
   cmd->callback([o, &action] {
     action = [o] {

@@ -1,0 +1,112 @@
+// Limits of the command line (review 2026-12-15, section 4 and D6, D8, D9, D13): every bad value is
+// a usage error (exit 2) with a short message, before any work and with the store unchanged.
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "engine/graph.hpp"
+#include "engine/store.hpp"
+#include "pipelines/sweep.hpp"
+#include "pipelines/sync.hpp"
+#include "synthetic_store.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+namespace fs = std::filesystem;
+using test::slurp;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+/// Subject 10+s gets `per_subject` noisy cycles of gait style styles[s] (one trial per cycle).
+void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise) {
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<test::SyntheticCycle> cycles;
+  for (std::size_t s = 0; s < styles.size(); ++s)
+    for (int c = 0; c < per_subject; ++c) {
+      const int frames = 40 + static_cast<int>(rng() % 6);
+      RowMatrix p(frames + 1, kPostureDim);
+      for (int t = 0; t <= frames; ++t)
+        for (int k = 0; k < kPostureDim; ++k) {
+          const double ph = 2 * kPi * t / frames;
+          p(t, k) = std::sin(ph * (1 + k % 3) + 0.3 * k + styles[s] * (1 + 0.1 * k)) * (1 + 0.5 * styles[s] * (k % 2)) +
+                    noise * nd(rng);
+        }
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c + 1);
+      cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});
+    }
+  test::write_cycles_store(path, cycles);
+}
+
+/// Small parameters, so that the synthetic store's commands take a fraction of a second.
+const std::string kSync = " --b 6 --D 8";
+const std::string kIdentify = kSync + " --d 6 --exclude ''";
+
+bool contains(const std::string& text, const std::string& needle) { return text.find(needle) != std::string::npos; }
+
+}  // namespace
+
+TEST_CASE("CLI: --threads outside 0..4096 is a usage error with a one-line message, on every command",
+          "[cli][threads][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const std::string before = slurp(store);
+  const std::vector<std::string> commands = {
+      "sync --store " + store + kSync,
+      "train --store " + store + kSync + " --d 6",
+      "analyze --store " + store + kSync + " --d 6 --cycles 10_01:0,11_01:0",
+      "identify --store " + store + kIdentify,
+      "sweep --store " + store + " --grid 'b=6 D=8 d=6' --exclude ''",
+      "augment --store " + store + " --cycles 4 --out " + (tmp / "aug.h5"),
+      "ingest --store " + (tmp / "new.h5") + " --data " + tmp.path.string() + " --trials 10_01"};
+  for (const auto& cmd : commands)
+    for (const char* bad : {"100000", "70000", "4097", "-1"}) {
+      INFO(cmd << " --threads " << bad);
+      CHECK(test::run_cli(cmd + " --threads " + bad, log) == 2);
+      const std::string out = slurp(log);
+      CHECK(contains(out, "--threads must be in 0..4096 (0 = all cores)"));
+      CHECK(out.size() < 400);  // no 300-digit range
+    }
+  // paper runs everything: only the values the old parser already refused are tried on it.
+  CHECK(test::run_cli("paper --out " + (tmp / "paper") + " --threads -1", log) == 2);
+  CHECK(contains(slurp(log), "--threads must be in 0..4096"));
+  CHECK(slurp(store) == before);
+  CHECK(!fs::exists(tmp / "aug.h5"));
+  CHECK(!fs::exists(tmp / "new.h5"));
+}
+
+TEST_CASE("CLI: --threads above the cores runs as many as the cores: one note, no oneTBB warning, same results",
+          "[cli][threads]") {
+  test::TempDir tmp;
+  const std::string a = tmp / "a.h5", b = tmp / "b.h5", log = tmp / "log";
+  write_synthetic_store(a, {0.0, 0.6, 1.2}, 3, 0.02);
+  fs::copy_file(a, b);
+  const int more = hardware_threads() + 3;
+  REQUIRE(test::run_cli("sync --store " + a + kSync + " --threads 1", log) == 0);
+  REQUIRE(test::run_cli("sync --store " + b + kSync + " --threads " + std::to_string(more), log) == 0);
+  const std::string out = slurp(log);
+  CHECK(!contains(out, "TBB"));
+  CHECK(contains(out, "--threads " + std::to_string(more) + ": this machine runs " +
+                          std::to_string(hardware_threads()) + " threads at once"));
+  const Store sa = Store::open_read(a), sb = Store::open_read(b);
+  REQUIRE(sa.list("/sync").size() == 1);
+  const std::string key = "/sync/" + sa.list("/sync").front();
+  CHECK(sa.read_f64(key + "/distance").data == sb.read_f64(key + "/distance").data);
+  CHECK(sa.read_f64(key + "/synchronized").data == sb.read_f64(key + "/synchronized").data);
+  // The sweep and identification (nested arenas, a global_control) are as quiet.
+  REQUIRE(test::run_cli("sweep --store " + b + " --grid 'b=6 D=8 d=6 alpha=0,1' --exclude '' --threads " +
+                            std::to_string(more),
+                        log) == 0);
+  CHECK(!contains(slurp(log), "TBB"));
+  CHECK(effective_threads(0) == hardware_threads());
+  CHECK(effective_threads(more) == hardware_threads());
+  CHECK(effective_threads(1) == 1);
+}
