@@ -13,7 +13,11 @@ void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::
   cmd->add_option("--b", p.b, "PCA dimensions (1..36)")->capture_default_str();
   cmd->add_option("--mu", p.mu, "DSI penalty per unit change of disparity (>= 0)")->capture_default_str();
   cmd->add_option("--D", p.D, "DSI disparity range [-D, D] (< F)")->capture_default_str();
-  cmd->add_option("--frames", p.F, "resampled frames F (0 = longest training cycle)")->capture_default_str();
+  cmd->add_option("--frames", p.F,
+                  "resampled frames F: 3..10000, or 0 = the longest training cycle; refused (exit 2) when the "
+                  "estimated memory (6 x cycles x F x b doubles, plus F x (F + 2D) per thread) exceeds 3/4 of "
+                  "the machine's (GAITFLOW_MEMORY_LIMIT=bytes sets the limit)")
+      ->capture_default_str();
   cmd->add_option("--boundary", boundary, "cyclic | clamp")->capture_default_str();
   cmd->add_option("--scope", scope, "all | subject")->capture_default_str();
   cmd->add_option_function<std::string>(

@@ -455,7 +455,7 @@ IdentifyPlan plan_identify(const Store& in, const IdentifyOptions& opt) {
   IdentifyPlan plan;
   SyncParams sp = opt.sync;
   sp.scope = SyncScope::Subject;
-  sp = resolve_sync_params(in, sp);
+  sp = resolve_sync_params(in, sp, opt.threads);
   opt.params.validate(sp.F);
   plan.model = opt.model;
   plan.model.d = opt.params.d;
@@ -719,7 +719,7 @@ QueryResult run_query(const QueryOptions& opt) {
   sp_params.scope = SyncScope::Subject;
   {
     const Store in = Store::open_read(opt.store);
-    sp_params = resolve_sync_params(in, sp_params);
+    sp_params = resolve_sync_params(in, sp_params, opt.threads);
     opt.params.validate(sp_params.F);
   }
   SyncOptions so{opt.store, sp_params, opt.threads, false};

@@ -406,6 +406,7 @@ void SweepRun::plan() {
         io.sync = pt.sync;
         io.model = opt_.model;
         io.params = pt.params;
+        io.threads = opt_.threads;
         bases_.push_back(std::make_shared<const IdentifyPlan>(plan_identify(in, io)));
         it = memo.emplace(m, static_cast<std::uint32_t>(bases_.size() - 1)).first;
       }

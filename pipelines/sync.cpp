@@ -1,8 +1,12 @@
 #include "pipelines/sync.hpp"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <numeric>
 
@@ -29,6 +33,8 @@ SyncScope parse_scope(const std::string& s) {
 void SyncParams::validate() const {
   if (b < 1 || b > kPostureDim) throw UsageError("--b must be in 1..36 (got " + std::to_string(b) + ")");
   if (F < 3) throw UsageError("--frames must be at least 3 (got " + std::to_string(F) + ")");
+  if (F > kMaxFrames)
+    throw UsageError("--frames must be at most " + std::to_string(kMaxFrames) + " (got " + std::to_string(F) + ")");
   gaitflow::validate(dsi(), F);
 }
 
@@ -140,14 +146,61 @@ SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> 
   return s;
 }
 
-SyncParams resolve_sync_params(const Store& store, SyncParams p) {
-  if (p.F == 0) {
+double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads) {
+  const double n = static_cast<double>(N), F = p.F, b = p.b, D = p.D;
+  return 8.0 * (6.0 * n * F * b + 0.5 * n * F + n * n) +
+         8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
+}
+
+double memory_limit() {
+  if (const char* e = std::getenv("GAITFLOW_MEMORY_LIMIT"); e && *e) {
+    char* end = nullptr;
+    const double v = std::strtod(e, &end);
+    if (end != e && *end == '\0' && std::isfinite(v) && v > 0) return v;
+    throw UsageError(std::string("GAITFLOW_MEMORY_LIMIT must be a number of bytes > 0, not '") + e + "'");
+  }
+  double bytes = static_cast<double>(::sysconf(_SC_PHYS_PAGES)) * static_cast<double>(::sysconf(_SC_PAGE_SIZE));
+  struct rlimit as {};
+  if (::getrlimit(RLIMIT_AS, &as) == 0 && as.rlim_cur != RLIM_INFINITY)
+    bytes = std::min(bytes, static_cast<double>(as.rlim_cur));
+  return 0.75 * bytes;
+}
+
+namespace {
+
+std::string megabytes(double bytes) {
+  char buf[32];
+  if (bytes < 1e9) std::snprintf(buf, sizeof buf, "%.0f MB", bytes / 1e6);
+  else std::snprintf(buf, sizeof buf, "%.1f GB", bytes / 1e9);
+  return buf;
+}
+
+}  // namespace
+
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads) {
+  const bool longest = p.F == 0;
+  if (longest) {
     if (!store.exists("/cycles/start")) throw DataError(store.path() + ": no cycles (run `gaitflow ingest` first)");
     const auto a = store.read_i64("/cycles/start").data, z = store.read_i64("/cycles/stop").data;
-    for (std::size_t i = 0; i < a.size(); ++i) p.F = std::max<int>(p.F, static_cast<int>(z[i] - a[i]));
-    if (p.F == 0) throw DataError(store.path() + ": the training set has no cycles");
+    std::int64_t F = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) F = std::max(F, z[i] - a[i]);
+    if (F == 0) throw DataError(store.path() + ": the training set has no cycles");
+    if (F > kMaxFrames)
+      throw UsageError("--frames 0 means the longest training cycle, " + std::to_string(F) +
+                       " frames here, more than the " + std::to_string(kMaxFrames) + " allowed: give --frames");
+    p.F = static_cast<int>(F);
   }
   p.validate();
+  const std::size_t N =
+      store.exists("/cycles/subject") ? static_cast<std::size_t>(store.shape("/cycles/subject").at(0)) : 0;
+  const double need = sync_memory_estimate(p, N, threads), limit = memory_limit();
+  if (need > limit)
+    throw UsageError("--frames " + std::to_string(p.F) + (longest ? " (the longest cycle)" : "") + " needs about " +
+                     megabytes(need) + " of memory (" + std::to_string(N) + " cycles x F x b = " + std::to_string(p.b) +
+                     " resampled values, and " + std::to_string(effective_threads(threads)) +
+                     " threads x F x (F + 2D) DP cells), more than the " + megabytes(limit) +
+                     " allowed (3/4 of this machine's memory; GAITFLOW_MEMORY_LIMIT sets it): use a smaller "
+                     "--frames, --b or --threads");
   return p;
 }
 
@@ -211,7 +264,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
   TrainingSet set;
   {
     const Store in = Store::open_read(opt.store);
-    p = resolve_sync_params(in, opt.params);
+    p = resolve_sync_params(in, opt.params, opt.threads);
     sum.key = sync_key(p);
     sum.F = p.F;
     set = read_training_set(in);

@@ -20,6 +20,12 @@ enum class SyncScope { All, Subject };
 const char* scope_name(SyncScope s);
 SyncScope parse_scope(const std::string& s);  // throws UsageError
 
+/// The largest resampled cycle length F accepted (--frames, or the longest cycle that F = 0
+/// resolves to). Real walking cycles are about 100-170 frames at 120 Hz, so 10,000 is 60x
+/// oversampling; and the synchronising DP keeps F x (F + 2D) doubles per thread (800 MB at
+/// F = 10,000), which grows with the square of F.
+inline constexpr int kMaxFrames = 10000;
+
 /// Parameters of a synchronisation. Defaults are justified in the README ("Choosing μ and D").
 struct SyncParams {
   int b = 10;             ///< PCA dimensions, 1..36
@@ -33,9 +39,20 @@ struct SyncParams {
   Precision precision = Precision::Double;
   /// DSI parameters of these sync parameters.
   DsiParams dsi() const { return DsiParams{D, mu, boundary, precision}; }
-  /// Throws UsageError for b outside 1..36, D < 0, D >= F, mu < 0 (F must be resolved).
+  /// Throws UsageError for b outside 1..36, F outside 3..kMaxFrames, D < 0, D >= F, mu < 0
+  /// (F must be resolved).
   void validate() const;
 };
+
+/// Bytes a synchronisation of N cycles with these parameters needs at its peak, about: the
+/// resampled and synchronised cycles and their copies (6 x N x F x b doubles), the disparities
+/// (N x F ints) and the distance matrix (N x N doubles), plus, per worker thread, the rows of
+/// the backtracking DP (F x (F + 2D + 40) doubles). Identification and training need no more.
+double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads);
+
+/// The memory a command may plan for: GAITFLOW_MEMORY_LIMIT (bytes) when set, else 3/4 of the
+/// smaller of the physical memory and the address-space limit (ulimit -v).
+double memory_limit();
 
 /// The store's training set as the sync needs it.
 struct TrainingSet {
@@ -105,7 +122,9 @@ void write_pca(StoreWriter& w, const Pca& pca);
 /// Runs (or reuses) the synchronisation and writes /pca and /sync/<key> atomically.
 SyncSummary run_sync(const SyncOptions& opt);
 
-/// Resolves F (0 -> longest cycle of the store) and validates; used before any work starts.
-SyncParams resolve_sync_params(const Store& store, SyncParams p);
+/// Resolves F (0 -> longest cycle of the store) and validates, including that the memory the
+/// store's N cycles need at this F (sync_memory_estimate, with `threads` workers; 0 = all cores)
+/// is within memory_limit(): UsageError otherwise. Used before any work starts.
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads = 0);
 
 }  // namespace gaitflow

@@ -55,7 +55,7 @@ TrainSummary run_train(const TrainOptions& opt) {
   so.threads = opt.threads;
   {
     const Store in = Store::open_read(opt.store);
-    const SyncParams p = resolve_sync_params(in, opt.sync);
+    const SyncParams p = resolve_sync_params(in, opt.sync, opt.threads);
     opt.model.validate(p.F);  // before any work
   }
   const SyncSummary ss = run_sync(so);

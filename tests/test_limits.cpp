@@ -110,3 +110,57 @@ TEST_CASE("CLI: --threads above the cores runs as many as the cores: one note, n
   CHECK(effective_threads(more) == hardware_threads());
   CHECK(effective_threads(1) == 1);
 }
+
+TEST_CASE("CLI: --frames above 10000 is a usage error before any work, on every command that takes it",
+          "[cli][frames][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const std::string before = slurp(store);
+  for (const std::string cmd : {"sync --store " + store + kSync, "train --store " + store + kSync + " --d 6",
+                                "analyze --store " + store + kSync + " --d 6 --cycles 10_01:0,11_01:0",
+                                "identify --store " + store + kIdentify})
+    for (const char* F : {"100000", "10001"}) {
+      INFO(cmd << " --frames " << F);
+      CHECK(test::run_cli(cmd + " --frames " + F, log) == 2);
+      CHECK(contains(slurp(log), "--frames must be at most 10000 (got " + std::string(F) + ")"));
+    }
+  CHECK(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 F=45,10001' --exclude ''", log) == 2);
+  CHECK(contains(slurp(log), "--frames must be at most 10000"));
+  CHECK(slurp(store) == before);
+}
+
+TEST_CASE("CLI: --frames whose estimated memory exceeds the limit is refused, naming the estimate and the limit",
+          "[cli][frames][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const std::string before = slurp(store);
+  // 9 cycles at F = 3000, b = 6 with one thread: 8 x (6 x 9 x 3000 x 6 + ...) + 8 x 3000 x 3056, about 81 MB.
+  SyncParams p;
+  p.b = 6;
+  p.D = 8;
+  p.F = 3000;
+  const double need = sync_memory_estimate(p, 9, 1);
+  CHECK(need > 8.0 * 3000 * 3000);
+  CHECK(need < 1e8);
+  CHECK(sync_memory_estimate(p, 9, 2) > need);
+  const auto run_env = [&](const std::string& env, const std::string& args) {
+    const std::string cmd = env + " " + GAITFLOW_BINARY + " " + args + " >" + log + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  };
+  for (const std::string cmd : {"sync --store " + store + kSync, "identify --store " + store + kIdentify,
+                                "sweep --store " + store + " --grid 'b=6 D=8 d=6 F=3000' --exclude ''"}) {
+    INFO(cmd);
+    const std::string frames = cmd.rfind("sweep", 0) == 0 ? "" : " --frames 3000";
+    CHECK(run_env("GAITFLOW_MEMORY_LIMIT=50e6", cmd + frames + " --threads 1") == 2);
+    const std::string out = slurp(log);
+    CHECK(contains(out, "needs about 81 MB of memory"));
+    CHECK(contains(out, "more than the 50 MB allowed"));
+  }
+  CHECK(run_env("GAITFLOW_MEMORY_LIMIT=lots", "sync --store " + store + kSync) == 2);
+  CHECK(slurp(store) == before);
+  CHECK(run_env("GAITFLOW_MEMORY_LIMIT=200e6", "sync --store " + store + kSync + " --frames 3000 --threads 1") == 0);
+  CHECK(memory_limit() > 1e8);  // 3/4 of this machine's memory
+}
