@@ -7,6 +7,7 @@
 #include <limits>
 #include <random>
 #include <set>
+#include <stdexcept>
 
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
@@ -56,7 +57,8 @@ PcaScope parse_pca_scope(const std::string& s) {
 }
 
 void IdentifyParams::validate(int F) const {
-  if (!std::isfinite(alpha) || alpha < 0) throw UsageError("--alpha must be a finite number >= 0");
+  if (!std::isfinite(alpha) || alpha < 0 || alpha > kMaxAlpha)
+    throw UsageError("--alpha must be a finite number in 0..1e300 (got " + key_number(alpha) + ")");
   if (d < 1 || d >= F) throw UsageError("--d must be in 1.." + std::to_string(F - 1) + " (got " + std::to_string(d) + ")");
   if (protocol == Protocol::Subseq && repeats < 1) throw UsageError("--repeats must be >= 1");
   if (protocol == Protocol::KFold && folds < 2)
@@ -140,7 +142,12 @@ struct ScoredModel {
   RowMatrix inv_c;
 };
 
-/// Full-cycle test: warp x onto each model's mean, score, best wins.
+/// A score as the argmax compares it: NaN (never expected: validate() keeps the arithmetic
+/// finite) counts as -inf, the lowest score.
+double comparable(double score) { return std::isnan(score) ? -std::numeric_limits<double>::infinity() : score; }
+
+/// Full-cycle test: warp x onto each model's mean, score, best wins (ties: the first subject; the
+/// first model is taken whatever its score, so a test always names an eligible subject).
 TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models) {
   TestOutcome o;
   o.score = -std::numeric_limits<double>::infinity();
@@ -151,8 +158,9 @@ TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* 
     dsi_path(sm.model->mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
     synchronize(x, path, sp.F, sp.b, ctx.dsi.boundary, xs.data());
     const RowMatrix v = direction_vectors(xs, ctx.params.d);
-    const double s = sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha);
-    if (s > o.score) {
+    const double s =
+        comparable(sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha));
+    if (&sm == &models.front() || s > o.score) {
       o.score = s;
       o.predicted = sm.subject;
     }
@@ -214,7 +222,8 @@ std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, cons
       for (int t = 0; t < F; ++t) {
         double score = -S(w, t);
         if (alpha != 0) score += alpha * direction_log_term(cosines(w, t));
-        if (score > out[w].score) {
+        score = comparable(score);
+        if ((&sm == &models.front() && t == 0) || score > out[w].score) {
           out[w].score = score;
           out[w].predicted = sm.subject;
         }
@@ -333,7 +342,12 @@ void summarise(IdentifyResult& r, const std::vector<int>& eligible) {
   RowMatrix counts = RowMatrix::Zero(static_cast<Eigen::Index>(S), static_cast<Eigen::Index>(S));
   std::size_t correct = 0;
   for (const auto& t : r.tests) {
-    counts(static_cast<Eigen::Index>(index.at(t.true_subject)), static_cast<Eigen::Index>(index.at(t.predicted))) += 1;
+    const auto truth = index.find(t.true_subject), guess = index.find(t.predicted);
+    if (truth == index.end() || guess == index.end())
+      throw std::logic_error("identification: cycle " + std::to_string(t.cycle) + " of subject " +
+                             std::to_string(t.true_subject) + " was named " + std::to_string(t.predicted) +
+                             ", not an eligible subject");
+    counts(static_cast<Eigen::Index>(truth->second), static_cast<Eigen::Index>(guess->second)) += 1;
     correct += t.true_subject == t.predicted;
   }
   r.confusion = counts;

@@ -40,9 +40,16 @@ Holdout parse_holdout(const std::string& s);
 const char* pca_scope_name(PcaScope p);
 PcaScope parse_pca_scope(const std::string& s);
 
+/// The largest direction weight accepted (--alpha, the grid's alpha). A score adds alpha times
+/// the direction term, which is at least log(kMinDirectionTerm) = -27.6 per posture and is summed
+/// over up to kMaxFrames postures before it is divided by F: at alpha <= 1e300 that stays below
+/// 3e305, finite. (1.7e308 made every subject's score -inf, and the run ended in an internal
+/// error, review D9.) Any alpha above about 1e16 already lets the direction term alone decide.
+inline constexpr double kMaxAlpha = 1e300;
+
 struct IdentifyParams {
   Protocol protocol = Protocol::FullCycle;
-  double alpha = 1.0;       ///< direction weight
+  double alpha = 1.0;       ///< direction weight, 0..kMaxAlpha
   int d = 10;               ///< subsequence / direction window
   int repeats = 10;         ///< R (subseq)
   int folds = 10;           ///< K (kfold), >= 2

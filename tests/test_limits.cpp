@@ -164,3 +164,34 @@ TEST_CASE("CLI: --frames whose estimated memory exceeds the limit is refused, na
   CHECK(run_env("GAITFLOW_MEMORY_LIMIT=200e6", "sync --store " + store + kSync + " --frames 3000 --threads 1") == 0);
   CHECK(memory_limit() > 1e8);  // 3/4 of this machine's memory
 }
+
+TEST_CASE("CLI: --alpha above 1e300 is a usage error; at 1e300 every test still names an eligible subject",
+          "[cli][alpha][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  // Noisy cycles: the direction term sums to well below -1 over a cycle, so alpha = 1.7e308 made
+  // every score -inf and the run ended in `internal error: map::at` (review D9).
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.3);
+  REQUIRE(test::run_cli("sync --store " + store + kSync + " --scope subject") == 0);
+  const std::string before = slurp(store);
+  for (const char* alpha : {"1.7e308", "1e308", "1e301"}) {
+    INFO(alpha);
+    CHECK(test::run_cli("identify --store " + store + kIdentify + " --alpha " + alpha, log) == 2);
+    CHECK(contains(slurp(log), "--alpha must be a finite number in 0..1e300 (got "));
+    CHECK(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 alpha=1," + alpha + "' --exclude ''", log) ==
+          2);
+    CHECK(contains(slurp(log), "--alpha must be a finite number in 0..1e300"));
+  }
+  CHECK(slurp(store) == before);
+  for (const char* protocol : {"fullcycle", "subseq-all"}) {
+    INFO(protocol);
+    REQUIRE(test::run_cli("identify --store " + store + kIdentify + " --alpha 1e300 --protocol " + protocol, log) == 0);
+    CHECK(contains(slurp(log), "accuracy"));
+  }
+  const Store st = Store::open_read(store);
+  for (const auto& key : st.list("/identify")) {
+    INFO(key);
+    for (int s : st.read_i32("/identify/" + key + "/predicted").data) CHECK((s >= 10 && s <= 12));
+    for (double v : st.read_f64("/identify/" + key + "/score").data) CHECK(std::isfinite(v));
+  }
+}
