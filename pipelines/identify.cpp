@@ -710,6 +710,8 @@ IdentifyResult run_identify_naive(const IdentifyOptions& opt) { return identify_
 
 QueryResult run_query(const QueryOptions& opt) {
   namespace fs = std::filesystem;
+  if (opt.has_reject && !std::isfinite(opt.reject_below))
+    throw UsageError("--reject-below must be a finite number (a score; got " + key_number(opt.reject_below) + ")");
   // The query trials: files, or every motion file in a directory.
   std::vector<TrialSpec> specs;
   for (const auto& p : opt.paths) {

@@ -195,3 +195,22 @@ TEST_CASE("CLI: --alpha above 1e300 is a usage error; at 1e300 every test still 
     for (double v : st.read_f64("/identify/" + key + "/score").data) CHECK(std::isfinite(v));
   }
 }
+
+TEST_CASE("CLI: identify --reject-below needs a finite number", "[cli][query][errors]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const std::string query = test::data_dir() + "/asfamc/07/07_01.amc";
+  REQUIRE(fs::exists(query));
+  const std::string before = slurp(store);
+  for (const char* bad : {"nan", "inf", "-inf", "NaN"}) {
+    INFO(bad);
+    CHECK(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below " + bad, log) ==
+          2);
+    CHECK(contains(slurp(log), "--reject-below must be a finite number"));
+  }
+  CHECK(slurp(store) == before);
+  REQUIRE(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below 1e9", log) == 0);
+  CHECK(contains(slurp(log), "trial 07_01: unknown"));
+}
