@@ -150,12 +150,18 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       "store; resumable after a kill, stops cleanly on Ctrl-C. The table goes to /sweeps/<key>.\n"
       "Grid parameters: mu D b F alpha d (values or ranges start:stop:step) and boundary,\n"
       "covariance, pca_scope, holdout (names); the others keep their defaults.\n"
+      "Before it starts it prints its points (those already stored are not computed again) and an\n"
+      "estimate of its time (the DSI kernels timed here x the kernel calls each stage makes, within\n"
+      "a factor of 2-3); more than 1000 points to compute or an estimated hour needs --yes.\n"
       "Examples: gaitflow sweep --store paper.h5 --grid 'mu=0,0.02,0.05 D=20,40 alpha=0,1,4' --protocol fullcycle\n"
       "          gaitflow sweep --store paper.h5 --grid 'b=6:12:2 d=5,10' --protocol kfold --folds 5\n"
       "          gaitflow sweep --store paper.h5 --best\n"
       "          gaitflow sweep --store paper.h5 --csv out/sweeps");
   cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest` (or augment)")->required();
-  cmd->add_option("--grid", o->grid, "the grid, e.g. 'mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action'");
+  cmd->add_option("--grid", o->grid,
+                  "the grid, e.g. 'mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action' (at least one "
+                  "parameter; to run the defaults alone give one, e.g. 'mu=0.05')");
+  cmd->add_flag("--yes", o->o.yes, "run a sweep of more than 1000 points to compute or an estimated hour");
   cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all | kfold")->capture_default_str();
   cmd->add_option("--folds", o->o.base.folds, "folds K (kfold)")->capture_default_str();
   cmd->add_option("--repeats", o->o.base.repeats, "repetitions R (subseq)")->capture_default_str();
@@ -178,6 +184,8 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       if (run) {
         SweepOptions& so = o->o;
         so.grid = parse_grid(o->grid);
+        if (so.grid.axes.empty())
+          throw UsageError("--grid is empty: name at least one parameter (e.g. --grid 'mu=0.05' runs the defaults)");
         so.base.protocol = parse_protocol(o->protocol);
         so.base.exclude = parse_exclude(o->exclude);
         for (const auto& f : remove_stale_temp_files(so.store))

@@ -16,6 +16,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <set>
 #include <tuple>
 #include <unordered_map>
@@ -24,7 +25,9 @@
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/progress.hpp"
 #include "engine/store.hpp"
+#include "nodes/dsi.hpp"
 #include "nodes/model.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/train.hpp"
@@ -316,12 +319,18 @@ class SweepRun {
   explicit SweepRun(const SweepOptions& opt) : opt_(opt) {}
 
   SweepSummary run();
+  /// Plans (validating every point) and estimates; no work, no writes.
+  SweepEstimate estimate_only(int ranks) {
+    plan();
+    return estimate(ranks);
+  }
   SweepRun(const SweepRun&) = delete;
   SweepRun& operator=(const SweepRun&) = delete;
 
  private:
   // --- planning (before any work) ---
   void plan();
+  SweepEstimate estimate(int ranks);
   // --- the store node's work (serial) ---
   void on_store(const StoreMsg& m, flow::multifunction_node<StoreMsg, std::tuple<ComputeMsg, flow::continue_msg>>::output_ports_type& out);
   bool try_reuse(std::size_t g);
@@ -440,6 +449,146 @@ void SweepRun::plan() {
   order_.resize(n);
   for (std::size_t i = 0; i < n; ++i) order_[i] = i;
   std::stable_sort(order_.begin(), order_.end(), [&](std::size_t a, std::size_t b) { return rank[a] < rank[b]; });
+}
+
+/// Seconds per cell (F x (2D + 1) x b) of the DSI kernels, and per cell (F x F) of the
+/// subsequence scoring of one test against one model (two F x b x F products and, for alpha != 0,
+/// a direction term per cell), timed here.
+struct KernelCost {
+  double dist = 0, path = 0, window = 0, window_direction = 0;
+};
+
+KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
+  // Cost grows with the cells; time them at a small size (a few milliseconds in all).
+  const int Fc = std::min(F, 256), Dc = std::min({D, Fc - 1, 128});
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<double> x(static_cast<std::size_t>(Fc) * static_cast<std::size_t>(b)), y(x.size());
+  for (auto& v : x) v = nd(rng);
+  for (auto& v : y) v = nd(rng);
+  const DsiParams p{Dc, 0.05, boundary, Precision::Double};
+  DsiWorkspace ws;
+  std::vector<int> path;
+  const double cells = static_cast<double>(Fc) * (2.0 * Dc + 1) * b;
+  const auto per_cell = [&](const auto& fn) {
+    fn();  // warm-up (the workspace grows once)
+    int n = 0;
+    const auto t0 = Clock::now();
+    double elapsed = 0;
+    do {
+      fn();
+      ++n;
+      elapsed = since(t0);
+    } while (elapsed < 2e-3 && n < 1000);
+    return elapsed / n / cells;
+  };
+  KernelCost k;
+  k.dist = per_cell([&] { (void)dsi_distance(x.data(), y.data(), Fc, b, p, ws); });
+  k.path = per_cell([&] { (void)dsi_path(x.data(), y.data(), Fc, b, p, path, ws); });
+  const Eigen::Map<const RowMatrix> X(x.data(), Fc, b), M(y.data(), Fc, b);
+  RowMatrix P;
+  double sink = 0;
+  const double window_cells = static_cast<double>(Fc) * Fc;
+  k.window = per_cell([&] {
+    P = X * M.transpose() + X.cwiseAbs2() * M.transpose();
+    sink += P(0, 0);
+  }) * cells / window_cells;
+  k.window_direction = per_cell([&] {
+    for (Eigen::Index i = 0; i < P.size(); ++i) sink += direction_log_term(std::tanh(P.data()[i]));
+  }) * cells / window_cells;
+  if (sink == 42.4242) k.window += 1e-30;  // keeps the timed work from being optimised away
+  return k;
+}
+
+SweepEstimate SweepRun::estimate(int ranks) {
+  SweepEstimate e;
+  e.points = sum_.rows.size();
+  e.workers = effective_threads(opt_.threads) * std::max(1, ranks);
+  const Store& st = reader();
+  std::map<int, double> n_of;  // cycles per subject
+  for (int s : subject_) n_of[s] += 1;
+  const double N = static_cast<double>(subject_.size());
+  double subject_pairs = 0;  // ordered pairs within subjects: a scope-subject synchronisation
+  for (const auto& [s, n] : n_of) subject_pairs += n * (n - 1);
+  // Serial work of the store node, measured on the paper set (12 MB, 2 cores): a new synchronisation
+  // costs about 0.1 s of PCA, resampling and models plus its commit (a copy of the store, the
+  // compressed writes: about 40 MB/s); a point about 0.05 s of loading and committing.
+  std::error_code ec;
+  const double store_bytes = static_cast<double>(fs::file_size(opt_.store, ec));
+  const double sync_overhead = 0.1 + store_bytes / 4e7, point_overhead = 0.05;
+  std::map<std::tuple<int, int, int, int>, KernelCost> kernels;
+  const auto kernel = [&](const SyncParams& p) {
+    const auto key = std::make_tuple(p.F, p.D, p.b, static_cast<int>(p.boundary));
+    if (auto it = kernels.find(key); it != kernels.end()) return it->second;
+    if (kernels.size() < 16) return kernels.emplace(key, time_kernels(p.F, p.D, p.b, p.boundary)).first->second;
+    KernelCost mean;
+    for (const auto& [k, c] : kernels) {
+      mean.dist += c.dist / static_cast<double>(kernels.size());
+      mean.path += c.path / static_cast<double>(kernels.size());
+    }
+    return mean;
+  };
+  std::set<std::string> syncs;
+  double seconds = 0, serial = 0;  // parallel kernel work; serial store-node work
+  for (std::size_t i = 0; i < sum_.rows.size(); ++i) {
+    const SweepRow& row = sum_.rows[i];
+    if (st.exists("/identify/" + row.identify_key + "/accuracy")) continue;
+    ++e.to_compute;
+    const IdentifyPlan& p = *bases_[base_of_[i]];
+    const IdentifyParams& ip = row.point.params;
+    const SyncParams& sp = p.sync;
+    const KernelCost k = kernel(sp);
+    const double F = sp.F, cells = F * (2.0 * sp.D + 1) * sp.b;
+    const double dist = k.dist * cells, path = k.path * cells;
+    const double window = F * F * (k.window + (row.point.params.alpha != 0 ? k.window_direction : 0));
+    if (p.uses_syncs) {
+      if (syncs.insert(p.sync_key).second && !st.exists("/sync/" + p.sync_key)) {
+        ++e.syncs;
+        seconds += subject_pairs * dist + N * path;
+        serial += sync_overhead;
+      }
+      if (!p.action_sync_key.empty() && syncs.insert(p.action_sync_key).second &&
+          !st.exists("/sync/" + p.action_sync_key)) {
+        ++e.syncs;
+        seconds += N * (N - 1) * dist + N * path;
+        serial += sync_overhead;
+      }
+    }
+    double Nel = 0, sq = 0;  // eligible cycles; sum of n (n - 1) over the eligible subjects
+    for (int s : p.eligible) {
+      Nel += n_of[s];
+      sq += n_of[s] * (n_of[s] - 1);
+    }
+    const double S = static_cast<double>(p.eligible.size());
+    const bool action = ip.covariance != Covariance::Pca;
+    const double relearn_action = action ? (N - 1) * path : 0;  // per unit
+    double units = 0, cost = 0;
+    switch (ip.protocol) {
+      case Protocol::FullCycle:
+        units = Nel;
+        cost = Nel * S * path + sq * path;
+        break;
+      case Protocol::KFold:
+        units = std::min(static_cast<double>(ip.folds), Nel);
+        cost = Nel * S * path + units * std::min(Nel, (Nel / units) * (Nel / std::max(S, 1.0))) * path;
+        break;
+      case Protocol::Subseq:
+        units = ip.repeats;
+        cost = units * (S * S * window + Nel * path);
+        break;
+      case Protocol::SubseqAll:
+        units = Nel;
+        cost = Nel * S * window + sq * path;
+        break;
+    }
+    cost += units * relearn_action;
+    if (ip.pca_scope == PcaScope::Fold)  // each unit: its own distances and full models
+      cost += units * (sq * dist + Nel * path + (action ? N * (N - 1) * dist + N * path : 0));
+    seconds += cost;
+    serial += point_overhead;
+  }
+  e.seconds = serial + seconds / e.workers;
+  return e;
 }
 
 const Store& SweepRun::reader() {
@@ -785,6 +934,11 @@ void SweepRun::on_store(const StoreMsg& m,
 SweepSummary SweepRun::run() {
   sum_.key = sweep_key(opt_);
   plan();  // everything validated before any work
+  if (opt_.check_size) {
+    const SweepEstimate e = estimate(1);
+    progress::note(describe_estimate(e));
+    check_sweep_size(e, opt_.yes);
+  }
   const std::size_t n = sum_.rows.size();
   if (opt_.share_count > 1) {
     // A distributed run's share: a contiguous slice of the plan order, so that the points
@@ -854,6 +1008,39 @@ SweepSummary SweepRun::run() {
 
 }  // namespace
 
+SweepEstimate estimate_sweep(const SweepOptions& opt, int ranks) {
+  SweepOptions copy = opt;
+  SweepRun run(copy);
+  return run.estimate_only(ranks);
+}
+
+namespace {
+
+/// "12.3 s" under a minute, else "m:ss" / "h:mm:ss".
+std::string duration_text(double seconds) {
+  if (seconds >= 60) return progress::clock_text(seconds);
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.1f s", seconds);
+  return buf;
+}
+
+}  // namespace
+
+std::string describe_estimate(const SweepEstimate& e) {
+  return "sweep: " + std::to_string(e.points) + " points: " + std::to_string(e.to_compute) + " to compute (" +
+         std::to_string(e.points - e.to_compute) + " stored), " + std::to_string(e.syncs) +
+         " synchronisations; estimated " + duration_text(e.seconds) + " with " + std::to_string(e.workers) +
+         " threads";
+}
+
+void check_sweep_size(const SweepEstimate& e, bool yes) {
+  if (yes || (e.to_compute <= kConfirmPoints && e.seconds <= kConfirmSeconds)) return;
+  throw UsageError("sweep: " + std::to_string(e.to_compute) + " points to compute (of " + std::to_string(e.points) +
+                   "), estimated " + duration_text(e.seconds) + " with " + std::to_string(e.workers) +
+                   " threads; a sweep of more than " + std::to_string(kConfirmPoints) +
+                   " points or an estimated hour needs --yes (pass --yes to run it, or use a smaller --grid)");
+}
+
 SweepSummary run_sweep(const SweepOptions& opt) {
   SweepOptions copy = opt;
   SweepRun run(copy);
@@ -864,6 +1051,11 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const int K = dist::size(), r = dist::rank();
   if (K == 1) return run_sweep(opt);
   const auto t0 = Clock::now();
+  if (opt.check_size) {  // once for the whole grid, on every rank (a rank that refuses ends them all)
+    const SweepEstimate e = estimate_sweep(opt, K);
+    if (r == 0) progress::note(describe_estimate(e));
+    check_sweep_size(e, opt.yes);
+  }
   // 1. This rank's points, on its own shard (a copy of the store: the stages it already holds
   //    are reused, the new ones stay in the shard).
   // Not <store>.tmp.<pid> itself: that is the temp file of rank 0's own writer of the store.
@@ -872,6 +1064,7 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   dist::remove_on_abort(shard + ".lock");
   fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
   SweepOptions so = opt;
+  so.check_size = false;
   so.store = shard;
   so.share_index = r;
   so.share_count = K;
@@ -919,7 +1112,9 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
       sum = mine;
       sum.interrupted = true;
     } else {
-      sum = run_sweep(opt);
+      SweepOptions whole = opt;
+      whole.check_size = false;
+      sum = run_sweep(whole);
     }
     sum.counts = counts;
     sum.seconds = std::chrono::duration<double>(Clock::now() - t0).count();

@@ -151,6 +151,32 @@ struct SweepProgress {
   double eta = -1;                  ///< seconds left (estimate; -1 unknown)
 };
 
+/// What a sweep will compute and how long that is estimated to take, worked out before it starts.
+/// Points and stages already in the store (an earlier or interrupted run) are not counted.
+///
+/// The estimate: the DSI kernels (distance and backtracking path) and the subsequence scoring are
+/// timed here for each distinct (F, D, b, boundary) of the points to compute (at F <= 256 and
+/// D <= 128, scaled by the cells F x (2D + 1) x b, or F x F; at most 16 timings, the rest use
+/// their mean), then every stage is counted in kernel calls: a synchronisation computes the
+/// all-pairs distances of its sets and one path per cycle, an identification one path (or one
+/// window scoring) per test and model plus the paths that relearn the models a unit leaves cycles
+/// out of (pca_scope fold adds each unit's own distances and models). That sum is divided by the
+/// worker threads; the store node's serial work is added: per new synchronisation 0.1 s plus the
+/// store's size at 40 MB/s (its commit), per point 0.05 s (measured on the paper set). It is meant
+/// to be right within a factor of 2-3 (README, "Commands": sweeps).
+struct SweepEstimate {
+  std::size_t points = 0;      ///< grid points
+  std::size_t to_compute = 0;  ///< points whose identification is not stored yet
+  std::size_t syncs = 0;       ///< synchronisations to compute
+  int workers = 1;             ///< threads (x ranks) the estimate divides by
+  double seconds = 0;          ///< estimated wall time of the to_compute points
+};
+
+/// A sweep that would compute more points than this, or run for longer than kConfirmSeconds by
+/// its estimate, needs SweepOptions::yes (`--yes`): UsageError otherwise, before any work.
+inline constexpr std::size_t kConfirmPoints = 1000;
+inline constexpr double kConfirmSeconds = 3600;
+
 struct SweepOptions {
   std::string store;
   Grid grid;
@@ -165,6 +191,11 @@ struct SweepOptions {
   /// order (points grouped by their syncs) is run; the table is then not written (see
   /// run_sweep_distributed).
   int share_index = 0, share_count = 1;
+  /// Run even above kConfirmPoints points to compute or kConfirmSeconds estimated (`--yes`).
+  bool yes = false;
+  /// Print the estimate (progress::note) and check it against the limits before the run. The
+  /// runs of run_sweep_distributed turn it off: it checks once, for the whole grid.
+  bool check_size = true;
 };
 
 struct SweepSummary {
@@ -180,8 +211,19 @@ struct SweepSummary {
 /// description (grid, protocol and the protocol parameters that matter to it, model options).
 std::string sweep_key(const SweepOptions& opt);
 
-/// Validates every grid point against the store (UsageError / DataError before any work), runs
-/// the sweep and writes /sweeps/<key> (unless interrupted). See the top of this file.
+/// Validates every grid point against the store and estimates the sweep (no work, no writes).
+/// `ranks`: processes that will share the grid (the estimate divides by threads x ranks).
+SweepEstimate estimate_sweep(const SweepOptions& opt, int ranks = 1);
+
+/// "sweep: 120 points: 96 to compute (24 stored), 4 synchronisations; estimated 0:42 with 2 threads".
+std::string describe_estimate(const SweepEstimate& e);
+
+/// Throws UsageError unless `yes` or the estimate is within kConfirmPoints and kConfirmSeconds.
+void check_sweep_size(const SweepEstimate& e, bool yes);
+
+/// Validates every grid point against the store (UsageError / DataError before any work), prints
+/// the estimate and checks its size (check_sweep_size, unless !opt.check_size), runs the sweep and
+/// writes /sweeps/<key> (unless interrupted). See the top of this file.
 SweepSummary run_sweep(const SweepOptions& opt);
 
 /// run_sweep over the ranks of a distributed run (engine/distributed.hpp; run_sweep itself with

@@ -214,3 +214,73 @@ TEST_CASE("CLI: identify --reject-below needs a finite number", "[cli][query][er
   REQUIRE(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below 1e9", log) == 0);
   CHECK(contains(slurp(log), "trial 07_01: unknown"));
 }
+
+TEST_CASE("CLI: a sweep of more than 1000 points to compute needs --yes; --grid '' is refused", "[cli][sweep][errors]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5", log = tmp / "log";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const std::string before = slurp(store);
+  CHECK(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0:1:0.01 alpha=0:9:1' --exclude ''", log) ==
+        2);
+  std::string out = slurp(log);
+  CHECK(contains(out, "sweep: 1010 points to compute (of 1010), estimated "));
+  CHECK(contains(out, "needs --yes"));
+  for (const char* grid : {"", " ", "\t"}) {
+    INFO("'" << grid << "'");
+    CHECK(test::run_cli("sweep --store " + store + " --grid '" + grid + "' --exclude ''", log) == 2);
+    CHECK(contains(slurp(log), "--grid is empty"));
+  }
+  CHECK(slurp(store) == before);
+  // A small sweep prints its size and estimate first, and --yes is accepted.
+  REQUIRE(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0,0.05 alpha=0,1' --exclude '' --yes", log) ==
+          0);
+  out = slurp(log);
+  CHECK(contains(out, "sweep: 4 points: 4 to compute (0 stored), 2 synchronisations; estimated "));
+  CHECK(out.find("sweep: 4 points:") < out.find("sweep /sweeps/"));
+}
+
+TEST_CASE("The sweep estimate leaves out what the store holds; over an hour needs --yes", "[sweep][estimate]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  SweepOptions o;
+  o.store = store;
+  o.grid = parse_grid("mu=0,0.05 alpha=0,1");
+  o.base_sync.b = 6;
+  o.base_sync.D = 8;
+  o.base.d = 6;
+  o.base.exclude = {};
+  o.threads = 1;
+  const std::string before = slurp(store);
+  const SweepEstimate e = estimate_sweep(o);
+  CHECK(slurp(store) == before);
+  CHECK(e.points == 4);
+  CHECK(e.to_compute == 4);
+  CHECK(e.syncs == 2);
+  CHECK(e.workers == 1);
+  CHECK(e.seconds > 0);
+  CHECK(e.seconds < 60);
+  const SweepSummary s = run_sweep(o);
+  REQUIRE(s.rows.size() == 4);
+  const SweepEstimate again = estimate_sweep(o);
+  CHECK(again.to_compute == 0);
+  CHECK(again.syncs == 0);
+  CHECK(again.seconds == 0);
+  o.grid = parse_grid("mu=0,0.05,0.1 alpha=0,1");  // a resumed, larger sweep: only the new points count
+  const SweepEstimate more = estimate_sweep(o);
+  CHECK(more.points == 6);
+  CHECK(more.to_compute == 2);
+  CHECK(more.syncs == 1);
+  CHECK(more.seconds > 0);
+  CHECK(estimate_sweep(o, 2).workers == 2);
+
+  SweepEstimate big;
+  big.points = big.to_compute = 10;
+  big.seconds = 2 * kConfirmSeconds;
+  CHECK_THROWS_WITH(check_sweep_size(big, false), Catch::Contains("estimated 2:00:00") && Catch::Contains("--yes"));
+  CHECK_NOTHROW(check_sweep_size(big, true));
+  big.seconds = 10;
+  CHECK_NOTHROW(check_sweep_size(big, false));
+  big.to_compute = kConfirmPoints + 1;
+  CHECK_THROWS_AS(check_sweep_size(big, false), UsageError);
+}
