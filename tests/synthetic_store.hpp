@@ -1,6 +1,9 @@
 #pragma once
 // Writes a store holding only /cycles and /postures (what sync and identification need), from
 // synthetic cycles, in the layout ingest writes.
+#include <cmath>
+#include <cstdio>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -41,6 +44,31 @@ inline void write_cycles_store(const std::string& path, const std::vector<Synthe
   w.write("/postures/closing", closing, {static_cast<hsize_t>(subject.size()), static_cast<hsize_t>(kPostureDim)});
   w.set_attr("/postures", "frame", "heading");
   w.commit();
+}
+
+/// `per_subject` noisy cycles of gait style styles[s] for subject 10+s (a sine pattern per
+/// posture coordinate, shifted by the style); `cycles_per_trial` consecutive cycles share a trial.
+inline void write_styled_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise,
+                               unsigned seed, int cycles_per_trial) {
+  constexpr double kTwoPi = 6.283185307179586476925;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<SyntheticCycle> cycles;
+  for (std::size_t s = 0; s < styles.size(); ++s)
+    for (int c = 0; c < per_subject; ++c) {
+      const int frames = 40 + static_cast<int>(rng() % 6);
+      RowMatrix p(frames + 1, kPostureDim);
+      for (int t = 0; t <= frames; ++t)
+        for (int k = 0; k < kPostureDim; ++k) {
+          const double ph = kTwoPi * t / frames;
+          p(t, k) = std::sin(ph * (1 + k % 3) + 0.3 * k + styles[s] * (1 + 0.1 * k)) * (1 + 0.5 * styles[s] * (k % 2)) +
+                    noise * nd(rng);
+        }
+      char buf[16];
+      std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c / cycles_per_trial + 1);
+      cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});
+    }
+  write_cycles_store(path, cycles);
 }
 
 }  // namespace gaitflow::test

@@ -29,30 +29,12 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 /// A store with cycles and postures only (what identification needs): subject 10+s gets
 /// `per_subject` noisy cycles of gait style styles[s]; cycle c of a subject is in trial c / 2.
 void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise,
                            unsigned seed = 5) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> nd(0.0, 1.0);
-  std::vector<test::SyntheticCycle> cycles;
-  for (std::size_t s = 0; s < styles.size(); ++s)
-    for (int c = 0; c < per_subject; ++c) {
-      const int frames = 40 + static_cast<int>(rng() % 6);
-      RowMatrix p(frames + 1, kPostureDim);
-      for (int t = 0; t <= frames; ++t)
-        for (int k = 0; k < kPostureDim; ++k) {
-          const double ph = 2 * kPi * t / frames;
-          p(t, k) = std::sin(ph * (1 + k % 3) + 0.3 * k + styles[s] * (1 + 0.1 * k)) * (1 + 0.5 * styles[s] * (k % 2)) +
-                    noise * nd(rng);
-        }
-      char buf[16];
-      std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c / 2 + 1);
-      cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});
-    }
-  test::write_cycles_store(path, cycles);
+  test::write_styled_store(path, styles, per_subject, noise, seed, 2);
 }
 
 SweepOptions sweep_options(const std::string& store, const std::string& grid, Protocol p = Protocol::FullCycle) {
