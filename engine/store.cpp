@@ -471,6 +471,13 @@ Pins& pins() {
   return p;
 }
 
+/// Whether a ReadScope is open (outside one, nothing is pinned or checked).
+bool scope_open() {
+  Pins& p = pins();
+  const std::lock_guard<std::mutex> lock(p.m);
+  return p.depth > 0;
+}
+
 /// Inside a ReadScope: pins `id` for `target` on first sight, else throws StoreConflict when it
 /// differs from the pinned one. Outside any scope: nothing.
 void check_pin(const std::string& target, const std::string& display, const std::string& id) {
@@ -539,7 +546,7 @@ Store Store::open_read(const std::string& path) {
                       Where{path, ""}, "cannot open file"),
               path);
   store.check_schema();
-  check_pin(resolve_target(path), path, store.ingest_id());
+  if (scope_open()) check_pin(resolve_target(path), path, store.ingest_id());
   return store;
 }
 
@@ -1092,7 +1099,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
                       "cannot open copy for writing");
       check_schema();
       // Under the lock: the store must still hold the ingested data this command read.
-      check_pin(target_, path_, ingest_id());
+      if (scope_open()) check_pin(target_, path_, ingest_id());
     } else {
       ::close(fd);
       // New store, in the empty file just created. The file-creation list is also the root
