@@ -93,7 +93,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       "          gaitflow identify --store paper.h5 --query new/07_12.amc --json");
   cmd->add_option("--store", o->o.store, "HDF5 store")->required();
   cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all | kfold")->capture_default_str();
-  cmd->add_option("--alpha", o->o.params.alpha, "direction weight alpha (>= 0)")->capture_default_str();
+  cmd->add_option("--alpha", o->o.params.alpha, "direction weight alpha (0..1e300)")->capture_default_str();
   cmd->add_option("--repeats", o->o.params.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--folds", o->o.params.folds, "folds K (kfold: folds stratified by subject)")->capture_default_str();
   cmd->add_option("--seed", o->o.params.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
