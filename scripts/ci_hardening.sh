@@ -1,13 +1,15 @@
 #!/usr/bin/env bash
-# The hardening CI step (issue 9), run by .ci/run after the README's test command:
+# The hardening CI step (issues 9, 15), run by .ci/run after the README's test command:
 #   scripts/ci_hardening.sh
-set -euo pipefail
-cd "$(dirname "$0")/.."
-
-# Hardening (issue 9): the test suite again under ASan + UBSan (gcc, -O1; any UB or leak fails
-# the test), then a 10-second smoke run of each libFuzzer target (after replaying its seeds) (clang, installed if missing).
+# One sanitizer tree, built once: clang with ASan + UBSan (-O1; any UB or leak fails) and
+# libFuzzer's coverage instrumentation. It runs the test suite (less the slow end-to-end tests,
+# which the README's test command has just run), then each libFuzzer target: a replay of its whole
+# seed corpus and a 10-second smoke run. Without clang (not installable), a gcc ASan + UBSan tree
+# runs the suite and the fuzz runs are skipped with a message.
 # Suppressions are scoped to third-party code: scripts/lsan.supp (libhdf5's own metadata-cache
 # leak on corrupt files), scripts/ubsan.supp (oneTBB headers; see that file).
+set -euo pipefail
+cd "$(dirname "$0")/.."
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:fast_unwind_on_malloc=0}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/scripts/lsan.supp:print_suppressions=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$PWD/scripts/ubsan.supp}
@@ -19,20 +21,17 @@ substep() {  # substep NAME COMMAND...
   [[ -n ${GAITFLOW_CI_STEP_LOG:-} ]] && printf '%-26s %5d s\n' "$name" $((SECONDS - t0)) >>"$GAITFLOW_CI_STEP_LOG"
   return 0
 }
-# The slow end-to-end tests run once, in the plain build (the README's test command): the
-# Chromium/matplotlib report and plot tests (their time is Python's), the install test (a CMake
-# project of its own), kill -9 loops and the store race loop (time in sleeps and process starts).
-# Their code paths are covered under the sanitizers by the unit and CLI tests that stay.
+# The slow end-to-end tests run once, in the plain build: the Chromium/matplotlib report and plot
+# tests (their time is Python's), the install test (a CMake project of its own), the kill -9
+# loops and the store race loop (their time is sleeps and process starts). Their code paths are
+# covered under the sanitizers by the unit and CLI tests that stay.
 slow_tests='^test_(report|plot|install|kill|mpi):|^test_integrity:a command racing|^test_sweep:kill -9'
-asan_targets=()
+targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)
-  [[ $t =~ ^test_(report|plot|install|kill|mpi)$ ]] || asan_targets+=("$t")
+  [[ $t =~ ^test_(report|plot|install|kill|mpi)$ ]] || targets+=("$t")
 done
-cmake -S . -B build-asan -DGAITFLOW_SANITIZE=ON -DCMAKE_BUILD_TYPE=Release \
-  "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" >/dev/null
-substep "ASan build" cmake --build build-asan -j"$(nproc)" --target gaitflow "${asan_targets[@]}"
-substep "ASan tests" ctest --test-dir build-asan --output-on-failure -j2 -E "$slow_tests|_NOT_BUILT"
+
 clang_ok=1
 for p in clang libclang-rt-14-dev; do
   if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then
@@ -44,16 +43,28 @@ for p in clang libclang-rt-14-dev; do
     break
   fi
 done
-if ((clang_ok)) && command -v clang++ >/dev/null; then
+((clang_ok)) && command -v clang++ >/dev/null || clang_ok=0
+
+if ((clang_ok)); then
+  tree=build-fuzz  # scripts/fuzz.sh's default tree: it finds the targets built and does not rebuild
+  CC=clang CXX=clang++ cmake -S . -B "$tree" -DGAITFLOW_FUZZ=ON -DGAITFLOW_BUILD_TESTS=ON \
+    -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" >/dev/null
+  targets+=(fuzz_all)
+else
+  echo "ci: clang/libFuzzer not installable here: gcc sanitizer tree, fuzz runs skipped"
+  tree=build-asan
+  cmake -S . -B "$tree" -DGAITFLOW_SANITIZE=ON -DCMAKE_BUILD_TYPE=Release \
+    "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" >/dev/null
+fi
+substep "sanitizer build" cmake --build "$tree" -j"$(nproc)" --target "${targets[@]}"
+substep "sanitizer tests" ctest --test-dir "$tree" --output-on-failure -j2 -E "$slow_tests|_NOT_BUILT"
+if ((clang_ok)); then
   # -timeout=10 in CI (the local runs use 1 s): a 1 s limit trips on a busy 2-core machine for
   # inputs that take 13 ms alone (seen with c3d and store); real hangs still fail.
-  # Each run first replays its whole seed corpus, then mutates for 10 s.
   for t in amc asf bvh c3d grid; do substep "fuzz $t" env FUZZ_ARGS=-timeout=10 scripts/fuzz.sh "$t" 10; done
   # fuzz_store: replay of its seed stores only. Mutating stores finds bugs inside Debian 12's
   # libhdf5 1.10.8 itself within seconds (a hang and an out-of-bounds memcpy in its global-heap
   # code H5HG_*, not fixable in gaitflow), which would fail every run; fuzz it locally with
   # `scripts/fuzz.sh store SECONDS`.
   substep "fuzz store (replay)" env FUZZ_ARGS=-runs=0 scripts/fuzz.sh store 30
-else
-  echo "ci: clang/libFuzzer not installable here: fuzz smoke runs skipped"
 fi
