@@ -897,9 +897,7 @@ std::set<std::string>& live_temps() {
 /// Registers `target` (throws StoreError if a live writer of this process holds it); returns the
 /// key to release.
 std::string claim_temp(const std::string& target, const std::string& display) {
-  std::error_code ec;
-  const fs::path abs = fs::absolute(target, ec);
-  const std::string key = (ec ? fs::path(target) : abs).lexically_normal().string();
+  const std::string key = store_key(target);
   const std::lock_guard<std::mutex> lock(temps_mutex());
   if (!live_temps().insert(key).second) {
     fail(display, "", "another writer of this store is already open in this process");
