@@ -1,5 +1,6 @@
 #pragma once
 // Gait analysis (SPEC §9): chosen performances on one time pattern, compared limb by limb.
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -37,5 +38,19 @@ std::vector<std::string> parse_cycle_list(const std::string& s);
 /// `angles` [pairs, L, F] (degrees), `pairs` [pairs, 2], `deviation` [P, F, b] (σ units),
 /// `deviation_norm` [P, F], `disparity` [P, F], `cycles` (rows of /cycles).
 AnalyzeSummary run_analyze(const AnalyzeOptions& opt);
+
+class Stages;
+/// The analyze stage (and the stages it needs) for options whose sync is resolved, scope all.
+/// Validates the cycles and limbs (UsageError / DataError).
+std::size_t analyze_stage(Stages& st, const AnalyzeOptions& opt, const std::string& store_path);
+/// The summary of a run analyze stage.
+const AnalyzeSummary& analyze_summary(const StageRunner& run, std::size_t stage);
+
+/// Analysis planned against its store.
+struct AnalyzeJob {
+  std::unique_ptr<StagePlan> plan;
+  std::size_t target = 0;
+};
+AnalyzeJob plan_analyze(const AnalyzeOptions& opt, bool estimate = false);
 
 }  // namespace gaitflow

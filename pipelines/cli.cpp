@@ -7,6 +7,7 @@
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
+#include "pipelines/stages.hpp"
 #include "pipelines/producer.hpp"
 
 namespace gaitflow::cli {
@@ -26,7 +27,54 @@ void add_threads_option(CLI::App* cmd, int& threads, const std::string& what) {
       ->default_str("0");
 }
 
+namespace {
+
+bool g_plan = false, g_dot = false;
+
+/// `gaitflow [global options] plan COMMAND ...` -> `gaitflow [global options] COMMAND --plan ...`.
+std::vector<std::string> rewrite_plan_command(int argc, char** argv) {
+  std::vector<std::string> args(argv, argv + argc);
+  for (std::size_t k = 1; k < args.size(); ++k) {
+    const std::string& a = args[k];
+    if (a == "--progress") {
+      ++k;
+      continue;
+    }
+    if (!a.empty() && a[0] == '-') continue;
+    if (a != "plan") break;
+    if (k + 1 >= args.size() || args[k + 1].empty() || args[k + 1][0] == '-')
+      throw UsageError("plan: name the command to plan: sync, train, analyze, identify, sweep or paper "
+                       "(e.g. gaitflow plan identify --store S --protocol subseq)");
+    args.erase(args.begin() + static_cast<std::ptrdiff_t>(k));
+    args.insert(args.begin() + static_cast<std::ptrdiff_t>(k) + 1, "--plan");
+    break;
+  }
+  return args;
+}
+
+}  // namespace
+
+bool plan_requested() { return g_plan; }
+bool plan_dot() { return g_dot; }
+
+int print_stage_plan(const StagePlan& plan, const std::string& title) {
+  print_plan(plan, g_dot, title);
+  return 0;
+}
+
 int main(int argc, char** argv) {
+  g_plan = g_dot = false;
+  std::vector<std::string> args;
+  try {
+    args = rewrite_plan_command(argc, argv);
+  } catch (const Error& e) {
+    std::cerr << "gaitflow: " << e.what() << "\n";
+    return e.exit_code();
+  }
+  std::vector<char*> argp;
+  for (auto& a : args) argp.push_back(a.data());
+  argc = static_cast<int>(argp.size());
+  argv = argp.data();
   CLI::App app{"gaitflow: gait analysis and identification from 3D motion capture "
                "(parallel dataflow engine)\n\n"
                "Examples:\n"
@@ -44,6 +92,10 @@ int main(int argc, char** argv) {
                  "(one JSON object per line on stderr) | none")
       ->capture_default_str();
   app.add_flag("-q,--quiet", quiet, "no progress and no informational messages (errors and results still print)");
+  app.add_flag("--plan", g_plan,
+               "print the command's stage plan (each stage, its key, computed or reused, estimated cost) "
+               "instead of running it; also `gaitflow plan COMMAND ...`");
+  app.add_flag("--dot", g_dot, "with --plan: the plan as Graphviz DOT (render with `dot -Tpng`)");
   Action action;
   add_ingest_commands(app, action);
   add_sync_commands(app, action);
@@ -55,7 +107,7 @@ int main(int argc, char** argv) {
   add_augment_commands(app, action);
   add_report_commands(app, action);
   for (CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; }))
-    sub->footer("Global options (before or after the command): --progress auto|tty|json|none, -q/--quiet; "
+    sub->footer("Global options (before or after the command): --progress auto|tty|json|none, -q/--quiet, --plan [--dot]; "
                 "see `gaitflow --help`.");
   try {
     app.parse(argc, argv);
@@ -68,6 +120,16 @@ int main(int argc, char** argv) {
   std::string command;
   for (const CLI::App* sub : app.get_subcommands()) command = sub->get_name();
   const bool distributed_command = command == "sync" || command == "sweep";
+  if (g_dot && !g_plan) {
+    std::cerr << "gaitflow: --dot needs --plan (or `gaitflow plan " << command << " ...`)\n";
+    return 2;
+  }
+  if (g_plan && command != "sync" && command != "train" && command != "analyze" && command != "identify" &&
+      command != "sweep" && command != "paper") {
+    std::cerr << "gaitflow: " << command << " has no stage plan (--plan works with sync, train, analyze, identify, "
+              << "sweep and paper)\n";
+    return 2;
+  }
   if (!dist::is_root()) {
     if (!distributed_command) return 0;
     std::cout.setstate(std::ios::failbit);

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "pipelines/paper.hpp"
 #include "pipelines/sync.hpp"
 #include "nodes/model.hpp"
 
@@ -50,6 +51,17 @@ void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends);
 void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible);
 /// "55,12" -> {55, 12}; "" -> {}; throws UsageError naming a bad item.
 std::vector<int> parse_exclude(const std::string& list);
+
+/// `gaitflow plan <command> ...` or `--plan` (with `--dot`): print the command's stage plan instead
+/// of running it (sync, train, analyze, identify, sweep, paper).
+bool plan_requested();
+/// Prints `plan` as text (with `title`) or, with --dot, as Graphviz DOT; returns 0.
+int print_stage_plan(const StagePlan& plan, const std::string& title);
+/// --dot was given.
+bool plan_dot();
+/// `paper --plan`: the stage graph after the ingest (against OUT/paper.h5 when it exists, else a
+/// temporary ingest of the trials to size it).
+int print_paper_plan(const PaperOptions& opt);
 
 /// Entry point used by main() (and by tests): parses, runs, maps errors to exit codes.
 int main(int argc, char** argv);

@@ -136,6 +136,8 @@ void add_identify_commands(CLI::App& app, Action& action) {
         print_query(run_query(q), o->json, std::cout);
         return 0;
       }
+      if (plan_requested())
+        return print_stage_plan(*plan_identify_job(o->o, true, false, true).plan, "gaitflow identify " + o->protocol);
       const IdentifyResult r = run_identify(o->o);
       print_identify_result(r, std::string("identify ") + o->protocol + " -> /identify/" + r.key, std::cout);
       std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";

@@ -53,6 +53,7 @@ void add_model_commands(CLI::App& app, Action& action) {
         o->o.sync.boundary = parse_boundary(o->boundary);
         o->o.sync.scope = parse_scope(o->scope);
         o->o.model.ends = parse_ends(o->ends);
+        if (plan_requested()) return print_stage_plan(*plan_train(o->o, true).plan, "gaitflow train");
         const TrainSummary s = run_train(o->o);
         std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
                   << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
@@ -89,6 +90,7 @@ void add_model_commands(CLI::App& app, Action& action) {
         if (o->scope != "all") throw UsageError("analyze uses the action's time pattern: --scope must be all");
         o->o.cycles = parse_cycle_list(o->cycles);
         o->o.limbs = split_commas(o->limbs);
+        if (plan_requested()) return print_stage_plan(*plan_analyze(o->o, true).plan, "gaitflow analyze");
         const AnalyzeSummary s = run_analyze(o->o);
         std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
         std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";

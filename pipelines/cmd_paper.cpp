@@ -30,6 +30,7 @@ void add_paper_commands(CLI::App& app, Action& action) {
       o->o.data_dir = resolve_data_dir(o->data);
       o->o.figures = !o->no_figures;
       o->o.table = !o->no_table;
+      if (plan_requested()) return print_paper_plan(o->o);
       const std::string summary = run_paper(o->o);
       std::cout << "wrote " << summary << "\n";
       return 0;

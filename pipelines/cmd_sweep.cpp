@@ -188,6 +188,10 @@ void add_sweep_commands(CLI::App& app, Action& action) {
           throw UsageError("--grid is empty: name at least one parameter (e.g. --grid 'mu=0.05' runs the defaults)");
         so.base.protocol = parse_protocol(o->protocol);
         so.base.exclude = parse_exclude(o->exclude);
+        if (plan_requested()) {
+          std::cout << sweep_plan(so, plan_dot());
+          return 0;
+        }
         for (const auto& f : remove_stale_temp_files(so.store))
           progress::note("sweep: removed " + f + " (left by a killed process)");
         StopSignals signals;

@@ -52,6 +52,7 @@ void add_sync_commands(CLI::App& app, Action& action) {
     action = [o] {
       o->o.params.boundary = parse_boundary(o->boundary);
       o->o.params.scope = parse_scope(o->scope);
+      if (plan_requested()) return print_stage_plan(*plan_sync(o->o, true).plan, "gaitflow sync");
       const SyncSummary s = run_sync(o->o);
       std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", "
                 << std::fixed << std::setprecision(3) << s.seconds << " s)\n";

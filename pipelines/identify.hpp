@@ -1,11 +1,11 @@
 #pragma once
 // Gait identification (SPEC §10): leave-one-out protocols over the training set, and query mode.
 //
-// A protocol run has three phases, which run_identify() chains and the sweep (pipelines/sweep.hpp)
-// drives separately: plan_identify() resolves and validates the options and names every stored
-// input it needs (no work); load_identify_inputs() reads those inputs from the store (the only
-// phase with store I/O); compute_identify() runs the protocol's units on them (no store I/O, so
-// several runs may compute concurrently while one serial place does the HDF5 work).
+// A protocol run is one stage of the stage graph (pipelines/stages.hpp): plan_identify() resolves
+// and validates the options and names the keys it needs (no work); identify_stage() declares the
+// stage with its inputs (labels, the in-memory PCA space of the syncs, the subject models; or the
+// training set for pca_scope fold); the runner computes it in memory. run_identify(), `paper` and
+// the sweep all plan through identify_stage(): there is no second path.
 #include <atomic>
 #include <cstdint>
 #include <map>
@@ -15,6 +15,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/similarity.hpp"
+#include "engine/stage_graph.hpp"
 #include "pipelines/train.hpp"
 
 namespace gaitflow {
@@ -95,18 +96,20 @@ struct IdentifyResult {
   std::string sync_key;
 };
 
-/// `/identify/<key>` of a parameter set.
-std::string identify_key(const std::string& sync_key, const IdentifyParams& p);
+/// `/identify/<key>` of a parameter set: the protocol's parameters, the models' ends when not
+/// periodic, then "__" and the subject-scope sync key (its inputs' identity).
+std::string identify_key(const std::string& sync_key, const IdentifyParams& p, const ModelOptions& m = {});
 
-/// Runs a protocol (reusing or running the subject-scope sync it needs) and, when `write`, writes
-/// /identify/<key> (replacing an older group of the same key).
+/// Runs a protocol: plans its stages (the syncs, models and space it needs are reused from the
+/// store or computed, in memory), computes the result (always, so thread counts and timings can be
+/// compared) and commits once: the computed syncs and models and, when `write`, /identify/<key>.
 IdentifyResult run_identify(const IdentifyOptions& opt, bool write = true);
-
-/// Writes results as /identify/<key> groups in one atomic store update.
-void write_identify_results(const std::string& store, const std::vector<IdentifyResult>& results);
 
 /// Writes one result as /identify/<key> into an open writer (replacing a group of the same key).
 void write_identify_group(StoreWriter& w, const IdentifyResult& r);
+
+/// Reads a stored /identify/<key> group back (every test).
+IdentifyResult read_identify_result(const Store& store, const std::string& key);
 
 /// Thrown by compute_identify() when its cancel flag is set (exit code 130, as for SIGINT).
 class Interrupted : public Error {
@@ -130,25 +133,25 @@ struct IdentifyPlan {
 /// parameters, DataError when fewer than 2 subjects are eligible.
 IdentifyPlan plan_identify(const Store& store, const IdentifyOptions& opt);
 
-/// The store data a protocol run needs (opaque; immutable once loaded, shared between runs).
+/// The inputs a protocol run computes on (opaque; pipelines/detail/identify_units.hpp).
 struct IdentifyInputs;
 
-/// Reads what `plan` needs: the cycles' labels, and for pca_scope global the syncs
-/// (/sync/<sync_key>, /sync/<action_sync_key>, /pca/eigenvalues), which must exist (DataError
-/// otherwise), and the full subject models /models/<model_key> when the store holds them (else
-/// compute_identify() learns them; the result is the same bit for bit). pca_scope fold reads the
-/// training postures instead. Parts of `previous` with the same keys are shared, not read again.
-std::shared_ptr<const IdentifyInputs> load_identify_inputs(const Store& store, const IdentifyPlan& plan,
-                                                           const std::shared_ptr<const IdentifyInputs>& previous = nullptr);
+class Stages;
+/// The in-memory PCA space of a plan's subject-scope sync (and action distances).
+std::size_t space_stage(Stages& st, const IdentifyPlan& plan);
+/// The identify stage of `plan` (and the stages it needs). `write`: its result is stored.
+/// `naive`: left-out models by a full re-synchronisation (tests).
+std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyOptions& opt, bool write = true,
+                           bool naive = false);
 
-/// True when `in` holds the stored full subject models (so compute_identify() reads, not learns, them).
-bool inputs_have_stored_models(const IdentifyInputs& in);
-
-/// Runs the protocol's units (parallel, opt.threads) on loaded inputs; no store I/O. Checks
-/// `cancel` before each unit and throws Interrupted once it is set. The result's `seconds` is
-/// the compute time.
-IdentifyResult compute_identify(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
-                                const std::atomic<bool>* cancel = nullptr);
+/// A protocol run planned against its store: the stage plan (resolved) and its target.
+struct IdentifyJob {
+  std::unique_ptr<StagePlan> plan;
+  IdentifyPlan identify;
+  std::size_t target = 0;
+};
+/// Plans run_identify (no work): `estimate` times the kernels for the stages' costs.
+IdentifyJob plan_identify_job(const IdentifyOptions& opt, bool write = true, bool naive = false, bool estimate = false);
 
 /// The same protocol computed naively: every left-out model learnt by a full re-synchronisation
 /// of its reduced set (all pairs recomputed). For tests of the fast leave-one-out.

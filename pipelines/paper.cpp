@@ -1,6 +1,9 @@
 #include "pipelines/paper.hpp"
 
 #include <chrono>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -10,6 +13,7 @@
 #include <sstream>
 
 #include "engine/config.hpp"
+#include "engine/errors.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/analyze.hpp"
@@ -19,17 +23,118 @@
 #include "pipelines/ingest.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/report_text.hpp"
+#include "pipelines/stages.hpp"
 
 namespace fs = std::filesystem;
 
 namespace gaitflow {
+
+namespace {
+
+/// The identification runs of the paper: both protocols at alpha = 1, covariance pca, then (table)
+/// alpha in {0, 1, 4} x covariance in {pca, model, action} for both (the first two are among them).
+struct PaperRun {
+  Protocol protocol;
+  double alpha;
+  Covariance covariance;
+};
+std::vector<PaperRun> paper_runs(bool table) {
+  std::vector<PaperRun> runs = {{Protocol::FullCycle, 1.0, Covariance::Pca}, {Protocol::Subseq, 1.0, Covariance::Pca}};
+  if (table)
+    for (Protocol p : {Protocol::FullCycle, Protocol::Subseq})
+      for (Covariance c : {Covariance::Pca, Covariance::Model, Covariance::Action})
+        for (double a : {0.0, 1.0, 4.0}) runs.push_back({p, a, c});
+  return runs;
+}
+
+AnalyzeOptions paper_analysis(const std::string& store, const SyncParams& all) {
+  AnalyzeOptions ao;
+  ao.store = store;
+  ao.cycles = {"02_01:0", "05_01:0", "07_02:0"};
+  ao.limbs = {"hip", "shoulders", "right_arm", "right_thigh"};
+  ao.sync = all;
+  return ao;
+}
+
+}  // namespace
+
+PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool estimate) {
+  PaperJob job;
+  job.plan = std::make_unique<StagePlan>();
+  const Store in = Store::open_read(store);
+  Stages st(*job.plan, in, estimate);
+  st.ingest("ingest (" + std::to_string(paper_trials().size()) + " trials)");
+  SyncParams all;  // the defaults: b = 10, mu, D, F = longest cycle, cyclic
+  all = resolve_sync_params(in, all, opt.threads);
+  SyncParams subject = all;
+  subject.scope = SyncScope::Subject;
+  job.sync_all = st.sync(all);
+  job.sync_subject = st.sync(subject);
+  job.pca = st.pca();
+  job.models_all = st.models(all, ModelOptions{});
+  job.models_subject = st.models(subject, ModelOptions{});
+  job.analyze = analyze_stage(st, paper_analysis(store, all), store);
+  for (std::size_t t : {job.pca, job.sync_all, job.sync_subject, job.models_all, job.models_subject})
+    job.plan->target(t);
+  job.plan->target(job.analyze, true);
+  for (const PaperRun& r : paper_runs(opt.table)) {
+    IdentifyOptions o;
+    o.store = store;
+    o.sync = subject;
+    o.threads = opt.threads;
+    o.params.protocol = r.protocol;
+    o.params.alpha = r.alpha;
+    o.params.covariance = r.covariance;
+    job.identify.push_back(identify_stage(st, plan_identify(in, o), o));
+    job.plan->target(job.identify.back(), true);  // recomputed, as `gaitflow identify` does
+  }
+  job.plan->resolve(in);
+  return job;
+}
+
+namespace cli {
+
+int print_paper_plan(const PaperOptions& opt) {
+  const ReadScope scope;
+  std::string store = (fs::path(opt.out) / "paper.h5").string();
+  std::string title = "gaitflow paper (after its ingest; " + store + ")";
+  fs::path tmp;
+  if (!fs::exists(store)) {
+    // Nothing ingested yet: the trials are parsed into a temporary store to size the plan.
+    char dir[] = "/tmp/gaitflow-plan-XXXXXX";
+    if (!::mkdtemp(dir)) throw StoreError(std::string("paper --plan: cannot make a temporary directory: ") + std::strerror(errno));
+    tmp = dir;
+    store = (tmp / "paper.h5").string();
+    IngestOptions io;
+    io.store = store;
+    io.data_dir = opt.data_dir;
+    io.threads = opt.threads;
+    for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, opt.data_dir, Format::Auto));
+    (void)run_ingest(io);
+    title = "gaitflow paper (after its ingest of " + std::to_string(paper_trials().size()) + " trials from " +
+            opt.data_dir + ")";
+  }
+  try {
+    const PaperJob job = plan_paper(store, opt, true);
+    print_stage_plan(*job.plan, title);
+  } catch (...) {
+    std::error_code ec;
+    if (!tmp.empty()) fs::remove_all(tmp, ec);
+    throw;
+  }
+  std::error_code ec;
+  if (!tmp.empty()) fs::remove_all(tmp, ec);
+  return 0;
+}
+
+}  // namespace cli
 
 std::string run_paper(const PaperOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   fs::create_directories(opt.out);
   const std::string store = (fs::path(opt.out) / "paper.h5").string();
   std::vector<std::pair<std::string, double>> stages;
-  auto stage = [&](const std::string& name, const std::function<void()>& fn) {
+  auto timed = [&](const std::string& name, const std::function<void()>& fn) {
     const auto t0 = std::chrono::steady_clock::now();
     {
       progress::Stage st(name);
@@ -44,7 +149,7 @@ std::string run_paper(const PaperOptions& opt) {
   const auto t_start = std::chrono::steady_clock::now();
 
   IngestSummary ing;
-  stage("ingest (67 trials: parse, joints, cycles, postures)", [&] {
+  timed("ingest (67 trials: parse, joints, cycles, postures)", [&] {
     IngestOptions io;
     io.store = store;
     io.data_dir = opt.data_dir;
@@ -52,51 +157,38 @@ std::string run_paper(const PaperOptions& opt) {
     for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, opt.data_dir, Format::Auto));
     ing = run_ingest(io);
   });
-  SyncParams sp;  // the defaults: b = 10, mu, D, F = longest cycle, cyclic
-  SyncSummary sync_all, sync_subj;
-  stage("sync, scope all (PCA, resampling, all pairs, median)", [&] {
-    sync_all = run_sync({store, sp, opt.threads, false});
-  });
-  stage("sync, scope subject", [&] {
-    SyncParams p = sp;
-    p.scope = SyncScope::Subject;
-    sync_subj = run_sync({store, p, opt.threads, false});
-  });
-  TrainSummary model_all, model_subj;
-  stage("action model and subject models", [&] {
-    TrainOptions to;
-    to.store = store;
-    to.sync = sp;
-    to.threads = opt.threads;
-    model_all = run_train(to);
-    to.sync.scope = SyncScope::Subject;
-    model_subj = run_train(to);
-  });
-  AnalyzeSummary an;
-  stage("gait analysis 02_01:0, 05_01:0, 07_02:0", [&] {
-    AnalyzeOptions ao;
-    ao.store = store;
-    ao.cycles = {"02_01:0", "05_01:0", "07_02:0"};
-    ao.limbs = {"hip", "shoulders", "right_arm", "right_thigh"};
-    ao.sync = sp;
-    ao.threads = opt.threads;
-    an = run_analyze(ao);
-  });
-  IdentifyResult full, sub;
-  std::vector<IdentifyResult> results;  // written to the store in one update
-  auto identify = [&](Protocol p, double alpha, Covariance c) {
-    IdentifyOptions o;
-    o.store = store;
-    o.sync = sp;
-    o.threads = opt.threads;
-    o.params.protocol = p;
-    o.params.alpha = alpha;
-    o.params.covariance = c;
-    results.push_back(run_identify(o, false));
-    return results.back();
+  // Everything after the ingest is one stage graph: the two syncs, the models, the analysis and
+  // the identification runs run concurrently where they can, and are stored in one commit.
+  const PaperJob job = plan_paper(store, opt);
+  StageRunOptions ro;
+  ro.threads = opt.threads;
+  ro.producer = producer_string();
+  StageRunner run(*job.plan, store, ro);
+  timed("stage graph: syncs, models, analysis, " + std::to_string(job.identify.size()) + " identification runs",
+        [&] { run.run(); });
+  for (std::size_t i = 0; i < job.plan->size(); ++i)
+    if (job.plan->status(i) == StageStatus::Compute) stages.emplace_back("  " + job.plan->stage(i).label, run.seconds(i));
+  timed("store the results (one commit)", [&] { run.commit(); });
+  // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
+  // them in OUT/report.html.
+  if (opt.figures) timed("figures and report.html", [&] { cli::run_report(store, opt.out, true); });
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+
+  const Pca& pca = run.get<Pca>(job.pca);
+  std::vector<double> explained;
+  double cum = 0;
+  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k) explained.push_back(cum += pca.explained_variance_ratio[k]);
+  auto medians = [&](std::size_t t) {
+    std::vector<std::pair<std::string, std::int64_t>> m;
+    for (const auto& [name, set] : run.get<SyncResult>(t).sets)
+      m.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
+    return m;
   };
-  stage("identification, full cycles (leave-one-out)", [&] { full = identify(Protocol::FullCycle, 1.0, Covariance::Pca); });
-  stage("identification, subsequences (R = 10)", [&] { sub = identify(Protocol::Subseq, 1.0, Covariance::Pca); });
+  const auto medians_all = medians(job.sync_all), medians_subject = medians(job.sync_subject);
+  const int F = run.get<SyncResult>(job.sync_all).params.F;
+  const AnalyzeSummary& an = analyze_summary(run, job.analyze);
+  const IdentifyResult& full = run.get<IdentifyResult>(job.identify[0]);
+  const IdentifyResult& sub = run.get<IdentifyResult>(job.identify[1]);
   struct Cell {
     Protocol p;
     double alpha;
@@ -104,20 +196,12 @@ std::string run_paper(const PaperOptions& opt) {
     double acc, mca;
   };
   std::vector<Cell> table;
-  if (opt.table)
-    stage("identification table: alpha x covariance, both protocols", [&] {
-      for (Protocol p : {Protocol::FullCycle, Protocol::Subseq})
-        for (Covariance c : {Covariance::Pca, Covariance::Model, Covariance::Action})
-          for (double a : {0.0, 1.0, 4.0}) {
-            const IdentifyResult r = identify(p, a, c);
-            table.push_back({p, a, c, r.accuracy, r.mean_class_accuracy});
-          }
-    });
-  stage("store identification results", [&] { write_identify_results(store, results); });
-  // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
-  // them in OUT/report.html.
-  if (opt.figures) stage("figures and report.html", [&] { cli::run_report(store, opt.out, true); });
-  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
+  const auto runs = paper_runs(opt.table);
+  for (std::size_t k = 2; k < runs.size(); ++k) {
+    const IdentifyResult& r = run.get<IdentifyResult>(job.identify[k]);
+    table.push_back({runs[k].protocol, runs[k].alpha, runs[k].covariance, r.accuracy, r.mean_class_accuracy});
+  }
+  const SyncParams sp;
 
   // summary.md
   const Store s = Store::open_read(store);
@@ -134,17 +218,17 @@ std::string run_paper(const PaperOptions& opt) {
   md << "\n| cumulative explained variance |";
   char buf[256];
   for (int b = 1; b <= 12; ++b) {
-    std::snprintf(buf, sizeof buf, " %.3f |", sync_all.explained[static_cast<std::size_t>(b - 1)]);
+    std::snprintf(buf, sizeof buf, " %.3f |", explained[static_cast<std::size_t>(b - 1)]);
     md << buf;
   }
   const auto trials = s.read_strings("/cycles/trial");
   const auto starts = s.read_i64("/cycles/start").data;
-  const std::int64_t med = sync_all.medians.at(0).second;
+  const std::int64_t med = medians_all.at(0).second;
   std::snprintf(buf, sizeof buf, "\n\n## Synchronisation (SPEC 5-7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
-                sp.b, sp.mu, sp.D, sync_all.F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
+                sp.b, sp.mu, sp.D, F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
                 static_cast<long long>(starts[static_cast<std::size_t>(med)]));
   md << buf << "Per-subject medians:";
-  for (const auto& [name, row] : sync_subj.medians)
+  for (const auto& [name, row] : medians_subject)
     md << " " << name << ": " << trials[static_cast<std::size_t>(row)] << "@" << starts[static_cast<std::size_t>(row)] << ";";
   md << "\n\n## Gait analysis (SPEC 9): 02_01:0, 05_01:0, 07_02:0\n\n"
      << "Angle between corresponding limbs (world frame) over the common time axis:\n\n"

@@ -1,6 +1,10 @@
 #pragma once
 // `gaitflow paper`: the paper's experiments end to end on the CMU data (the main job).
+#include <memory>
 #include <string>
+#include <vector>
+
+#include "engine/stage_graph.hpp"
 
 namespace gaitflow {
 
@@ -11,6 +15,14 @@ struct PaperOptions {
   bool figures = true;       ///< run scripts/plot.py
   bool table = true;         ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
 };
+
+/// The stage graph of `paper` after its ingest, planned against the ingested store.
+struct PaperJob {
+  std::unique_ptr<StagePlan> plan;
+  std::size_t pca = 0, sync_all = 0, sync_subject = 0, models_all = 0, models_subject = 0, analyze = 0;
+  std::vector<std::size_t> identify;  ///< fullcycle, subseq (alpha 1, pca), then the table's runs
+};
+PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool estimate = false);
 
 /// Ingest, sync (all, subject), action and subject models, the gait-analysis example, both
 /// identification protocols (b = 10, d = 10, R = 10), figures and out/summary.md with the tables

@@ -26,14 +26,15 @@
 // once per run. So sweeping alpha or d reuses every synchronisation, sweeping b reuses the PCA,
 // and a second identical sweep computes nothing.
 //
-// Execution is a oneTBB flow graph: an input_node emits the points in plan order (grouped by
-// sync key, so each distinct synchronisation is computed once and its points follow it), a
-// limiter_node bounds the points in flight, a serial `store` node does every HDF5 access
-// (checks stored stages, computes and writes missing syncs/models, loads a point's inputs,
-// commits finished results and reports progress), and an unlimited `compute` node runs the
-// points' identifications concurrently (each one parallel inside, over its test units). Peak
-// memory is bounded by the in-flight limit and one loaded input set per in-flight point (inputs
-// of the same syncs are shared), not by the grid's size.
+// Execution. Every point is planned through the stage graph (identify_stage(), pipelines/stages.hpp):
+// one StagePlan holds the union of the points' stages, each distinct key once, resolved against
+// the store (computed or reused), so `sweep --plan` prints what a grid would compute. The points
+// whose result is stored are read; the others run in waves of `max_in_flight` points in plan order
+// (grouped by the syncs they read), each wave on a oneTBB flow graph (engine/stage_graph.hpp): the
+// syncs and models a wave needs are computed first, its identifications concurrently (each one
+// parallel inside, over its test units). Values pass in memory and are released once no later
+// stage of the plan needs them, so peak memory is bounded by a wave and the stages shared with
+// later waves, not by the grid's size.
 //
 // Durability. Every store write is atomic (StoreWriter: temp copy + rename). Finished
 // identification results are committed in batches: a batch is committed once its compute time
@@ -210,6 +211,10 @@ struct SweepSummary {
 /// The /sweeps/<key> name of a sweep: "<protocol>_<16 hex digits>", a hash of its canonical
 /// description (grid, protocol and the protocol parameters that matter to it, model options).
 std::string sweep_key(const SweepOptions& opt);
+
+/// The stage plan of a sweep (every point's stages, computed or reused) with its estimate, as text
+/// or Graphviz DOT (`sweep --plan [--dot]`); no work, no writes.
+std::string sweep_plan(const SweepOptions& opt, bool dot);
 
 /// Validates every grid point against the store and estimates the sweep (no work, no writes).
 /// `ranks`: processes that will share the grid (the estimate divides by threads x ranks).

@@ -19,6 +19,7 @@
 #include "nodes/allpairs.hpp"
 #include "nodes/resample.hpp"
 #include "pipelines/producer.hpp"
+#include "pipelines/stages.hpp"
 
 namespace gaitflow {
 
@@ -257,63 +258,49 @@ void write_pca(StoreWriter& w, const Pca& pca) {
   w.set_attr("/pca", "description", "row i of components is eigenvector i+1 (descending eigenvalue)");
 }
 
+SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
+  SyncJob job;
+  job.plan = std::make_unique<StagePlan>();
+  const Store in = Store::open_read(opt.store);
+  job.params = resolve_sync_params(in, opt.params, opt.threads);
+  Stages st(*job.plan, in, estimate);
+  job.sync = st.sync(job.params, true);
+  job.pca = st.pca();
+  job.plan->target(job.pca);
+  job.plan->target(job.sync, opt.force);
+  job.plan->resolve(in);
+  return job;
+}
+
 SyncSummary run_sync(const SyncOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
+  const SyncJob job = plan_sync(opt);
   SyncSummary sum;
-  SyncParams p;
-  TrainingSet set;
-  {
-    const Store in = Store::open_read(opt.store);
-    p = resolve_sync_params(in, opt.params, opt.threads);
-    sum.key = sync_key(p);
-    sum.F = p.F;
-    set = read_training_set(in);
-    if (!opt.force && in.exists("/sync/" + sum.key) && in.exists("/pca/explained_variance_ratio")) {
-      sum.reused = true;
-      const auto r = in.read_f64("/pca/explained_variance_ratio").data;
-      double c = 0;
-      for (double v : r) sum.explained.push_back(c += v);
-      sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      return sum;
-    }
-  }
-  const Pca pca = fit_training_pca(set);
+  sum.key = sync_key(job.params);
+  sum.F = job.params.F;
+  sum.reused = job.plan->status(job.sync) == StageStatus::Reuse;
+  const AllPairsShare share{dist::rank(), dist::size()};
+  if (!sum.reused && share.count > 1)
+    progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
+                   std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
+  StageRunOptions ro;
+  ro.threads = opt.threads;
+  ro.producer = producer_string();
+  ro.write = dist::is_root();  // rank 0 alone writes the store
+  StageRunner run(*job.plan, opt.store, ro);
+  run.run();
+  const Pca& pca = run.get<Pca>(job.pca);
   double c = 0;
   for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
     sum.explained.push_back(c += pca.explained_variance_ratio[k]);
-  const RowMatrix resampled = resample_set(set, pca, p.b, p.F, opt.threads);
-  const DsiParams dsi = p.dsi();
-
-  std::vector<std::pair<std::string, SyncedSet>> synced;
-  const auto sets = sync_sets(set.subject, p.scope);
-  const AllPairsShare share{dist::rank(), dist::size()};
-  if (share.count > 1)
-    progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
-                   std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
-  std::vector<std::size_t> set_pairs;  // this rank's share of each set's pairs
-  for (const auto& [name, rows] : sets) set_pairs.push_back(all_pairs_share_pairs(static_cast<int>(rows.size()), share));
-  const std::size_t pairs = std::accumulate(set_pairs.begin(), set_pairs.end(), std::size_t{0});
-  progress::Stage stage(std::string("all-pairs DSI, scope ") + scope_name(p.scope), pairs, "pairs");
-  std::size_t before = 0;  // pairs of the sets already synchronised
-  for (const auto& [name, rows] : sets) {
-    RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
-    for (std::size_t k = 0; k < rows.size(); ++k) x.row(static_cast<Eigen::Index>(k)) = resampled.row(rows[k]);
-    synced.emplace_back(name, synchronize_set(x, rows, p.F, p.b, dsi, opt.threads,
-                                              [&](std::size_t done, std::size_t) { stage.set_done(before + done); },
-                                              true));
-    before += set_pairs[synced.size() - 1];
-    if (dist::is_root()) sum.medians.emplace_back(name, rows[static_cast<std::size_t>(synced.back().second.median)]);
+  if (!sum.reused && dist::is_root())
+    for (const auto& [name, set] : run.get<SyncResult>(job.sync).sets)
+      sum.medians.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
+  if (!sum.reused && dist::is_root()) {
+    progress::Stage write("write " + opt.store);
+    run.commit();
   }
-  if (!dist::is_root()) {  // rank 0 alone writes the store
-    sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return sum;
-  }
-  progress::Stage write("write " + opt.store);
-  StoreWriter w(opt.store, producer_string());
-  write_pca(w, pca);
-  write_sync_group(w, sum.key, p, synced);
-  w.commit();
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;
 }

@@ -5,8 +5,10 @@
 #include <vector>
 
 #include <map>
+#include <memory>
 
 #include "engine/messages.hpp"
+#include "engine/stage_graph.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/dsi.hpp"
 #include "nodes/pca.hpp"
@@ -118,6 +120,16 @@ struct SyncSummary {
 
 /// Replaces /pca with `pca` (mean, components, eigenvalues, explained_variance_ratio).
 void write_pca(StoreWriter& w, const Pca& pca);
+
+/// A synchronisation planned against its store (pipelines/stages.hpp): the plan (resolved), its
+/// sync and PCA stages, and the resolved parameters.
+struct SyncJob {
+  std::unique_ptr<StagePlan> plan;
+  std::size_t sync = 0, pca = 0;
+  SyncParams params;
+};
+/// Plans run_sync (no work): `estimate` times the kernels for the stages' costs.
+SyncJob plan_sync(const SyncOptions& opt, bool estimate = false);
 
 /// Runs (or reuses) the synchronisation and writes /pca and /sync/<key> atomically.
 SyncSummary run_sync(const SyncOptions& opt);

@@ -7,6 +7,7 @@
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/producer.hpp"
+#include "pipelines/stages.hpp"
 
 namespace gaitflow {
 
@@ -46,61 +47,36 @@ std::map<std::string, ActionModel> read_models(const Store& s, const std::string
   return out;
 }
 
+TrainJob plan_train(const TrainOptions& opt, bool estimate) {
+  TrainJob job;
+  job.plan = std::make_unique<StagePlan>();
+  const Store in = Store::open_read(opt.store);
+  job.params = resolve_sync_params(in, opt.sync, opt.threads);
+  opt.model.validate(job.params.F);  // before any work
+  Stages st(*job.plan, in, estimate);
+  job.models = st.models(job.params, opt.model);
+  job.sync = st.sync(job.params);
+  job.plan->target(job.models);
+  job.plan->resolve(in);
+  return job;
+}
+
 TrainSummary run_train(const TrainOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
+  const TrainJob job = plan_train(opt);
   TrainSummary sum;
-  SyncOptions so;
-  so.store = opt.store;
-  so.params = opt.sync;
-  so.threads = opt.threads;
-  {
-    const Store in = Store::open_read(opt.store);
-    const SyncParams p = resolve_sync_params(in, opt.sync, opt.threads);
-    opt.model.validate(p.F);  // before any work
-  }
-  const SyncSummary ss = run_sync(so);
-  sum.sync_key = ss.key;
-  sum.sync_reused = ss.reused;
-  sum.model_key = model_key(ss.key, opt.model);
-  const std::string root = "/models/" + sum.model_key;
-
-  const Store in = Store::open_read(opt.store);
-  const std::string sg = "/sync/" + ss.key;
-  const int F = static_cast<int>(in.read_attr_i64(sg, "F")), b = static_cast<int>(in.read_attr_i64(sg, "b"));
-  std::vector<std::string> sets;
-  if (opt.sync.scope == SyncScope::All) sets.push_back("");
-  else sets = in.list(sg);
-  if (in.exists(root)) {
-    sum.model_reused = true;
-    for (const auto& [name, m] : read_models(in, sum.model_key)) sum.n_cycles[name] = m.n_cycles;
-    sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    return sum;
-  }
-  struct Learnt {
-    std::string name;
-    ActionModel model;
-    std::vector<std::int64_t> cycles;
-  };
-  std::vector<Learnt> learnt;
-  progress::Stage stage("train " + ss.key, sets.size(), "models");
-  for (const auto& set : sets) {
-    const std::string g = set.empty() ? sg : sg + "/" + set;
-    const auto syn = in.read_f64(g + "/synchronized");
-    const auto N = static_cast<Eigen::Index>(syn.shape[0]);
-    const RowMatrix X = Eigen::Map<const RowMatrix>(syn.data.data(), N, static_cast<Eigen::Index>(F) * b);
-    learnt.push_back({set.empty() ? "all" : set, learn_model(X, F, b, opt.model), in.read_i64(g + "/cycles").data});
-    stage.advance();
-  }
-  StoreWriter w(opt.store, producer_string());
-  for (const auto& l : learnt) {
-    write_model(w, root + "/" + l.name, l.model, l.cycles, ss.key);
-    sum.n_cycles[l.name] = l.model.n_cycles;
-  }
-  w.set_attr(root, "sync", ss.key);
-  w.set_attr(root, "d", static_cast<std::int64_t>(opt.model.d));
-  w.set_attr(root, "ends", ends_name(opt.model.ends));
-  w.commit();
+  sum.sync_key = sync_key(job.params);
+  sum.model_key = model_key(sum.sync_key, opt.model);
+  sum.sync_reused = job.plan->status(job.sync) != StageStatus::Compute;
+  sum.model_reused = job.plan->status(job.models) == StageStatus::Reuse;
+  StageRunOptions ro;
+  ro.threads = opt.threads;
+  ro.producer = producer_string();
+  StageRunner run(*job.plan, opt.store, ro);
+  run.run();
+  run.commit();
+  for (const auto& [name, m] : run.get<SubjectModels>(job.models).models) sum.n_cycles[name] = m.n_cycles;
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;
 }

@@ -1,6 +1,7 @@
 #pragma once
 // The training pipeline (SPEC §8): action models learnt from synchronised sets.
 #include <map>
+#include <memory>
 #include <string>
 
 #include "nodes/model.hpp"
@@ -24,6 +25,15 @@ struct TrainSummary {
 
 /// `/models/<key>` name for a sync key and model options.
 std::string model_key(const std::string& sync_key, const ModelOptions& m);
+
+/// Training planned against its store: the plan (resolved), its models and sync stages.
+struct TrainJob {
+  std::unique_ptr<StagePlan> plan;
+  std::size_t models = 0, sync = 0;
+  SyncParams params;  ///< resolved
+};
+/// Plans run_train (no work): `estimate` times the kernels for the stages' costs.
+TrainJob plan_train(const TrainOptions& opt, bool estimate = false);
 
 /// Runs or reuses the sync it needs, learns one model per synchronised set and writes
 /// /models/<key>/<name>/{mean,sigma,direction,cycles} (name = "all" or the subject "SS").

@@ -1,0 +1,211 @@
+#pragma once
+// The stage graph: the one place where gaitflow's work is described, planned and run.
+//
+// Every command (sync, train, identify, analyze, paper), every point of a sweep grid and every
+// library call describes what it wants as *target stages* of a StagePlan. A stage is declared
+// once, by its family in pipelines/stages*.cpp: its key (made from its parameters and the keys of
+// its inputs, so a stored result is never reused against other inputs), its inputs, a pure
+// compute function on in-memory values, and how its result is read from and written to the store.
+//
+// Describing is separate from running (as in Taskflow): StagePlan::add() builds the DAG and
+// resolve() decides, against the store, which stages are computed and which are *reused* (read
+// from the store: the store is the cache); nothing runs. StageRunner then runs the stages that
+// are needed on a oneTBB flow graph, one continue_node per stage and one edge per input, so
+// independent stages (the scope-all and scope-subject syncs, the identification runs of `paper`)
+// run concurrently and results pass between stages in memory. Store reads are serialised (HDF5
+// is not thread-safe); computed results are written in one commit (commit(): one StoreWriter,
+// under the store's lock, with the integrity checks of docs/store.md).
+//
+//   StagePlan plan;                         // describe
+//   const auto t = plan.add(stage);         // (pipelines/stages.hpp adds whole families)
+//   plan.target(t);
+//   plan.resolve(store);                    // decide: compute or reuse
+//   std::cout << plan.text();               // `gaitflow plan ...` (or plan.dot())
+//   StageRunner run(plan, store_path, {threads});
+//   run.run();                              // execute
+//   run.commit();                           // one atomic store update
+//   const auto& r = run.get<Result>(t);
+#include <atomic>
+#include <cstddef>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace gaitflow {
+
+class Store;
+class StoreWriter;
+
+namespace progress {
+class Stage;
+}
+
+/// A stage's result in memory. Each family knows its type (value_as<T>).
+using StageValue = std::shared_ptr<const void>;
+
+template <class T>
+StageValue make_stage_value(T&& v) {
+  return std::make_shared<const std::decay_t<T>>(std::forward<T>(v));
+}
+template <class T>
+const T& value_as(const StageValue& v) {
+  return *static_cast<const T*>(v.get());
+}
+
+/// What a compute function gets: its inputs' values (in the order of Stage::inputs) and the run.
+struct StageContext {
+  const std::vector<StageValue>& inputs;
+  int threads = 0;                            ///< --threads of the run (0 = every core)
+  const std::atomic<bool>* cancel = nullptr;  ///< set: stop at the next task boundary (Interrupted)
+  progress::Stage* progress = nullptr;        ///< the stage's progress (Stage::progress_total > 0)
+  /// A short status for reporters (e.g. "sync <key> 45%"); may be called from any thread.
+  std::function<void(const std::string&)> status;
+  template <class T>
+  const T& input(std::size_t k) const {
+    return value_as<T>(inputs.at(k));
+  }
+};
+
+/// One stage of a plan.
+struct Stage {
+  std::string family;      ///< "pca", "resample", "sync", "models", "identify", "analyze", ...
+  std::string key;         ///< unique in a plan: family, parameters and the keys of its inputs
+  std::string label;       ///< shown in plans, e.g. "sync b10_mu0.05_D40_F167_cyclic_all"
+  std::string store_path;  ///< where the result lives in the store ("" = in memory only)
+  std::vector<std::size_t> inputs;  ///< indices of its input stages in the plan
+  /// True when the store holds this result (null: never stored, always computed).
+  std::function<bool(const Store&)> stored;
+  /// Reads the stored result (called only when stored() is true).
+  std::function<StageValue(const Store&)> load;
+  /// Computes the result from the inputs' values: a pure function, no store access.
+  std::function<StageValue(const StageContext&)> compute;
+  /// Writes a computed result into the commit's writer (null: the result is not stored).
+  std::function<void(StoreWriter&, const StageValue&)> write;
+  /// Estimated seconds of one thread's work to compute it (plans, sweep estimates).
+  double cost = 0;
+  /// > 0: the run opens a progress stage named progress_name with this many `progress_unit`s.
+  std::size_t progress_total = 0;
+  std::string progress_name, progress_unit;
+  /// Done outside the runner before it starts (ingest): planned and shown, never run.
+  bool external = false;
+};
+
+/// What resolve() decided for a stage.
+enum class StageStatus {
+  Unneeded,  ///< not needed by any target (or by a stage that is computed)
+  Reuse,     ///< read from the store
+  Compute,   ///< computed in this run
+  External,  ///< done before the run by its caller (e.g. ingest); shown in plans, never run
+};
+const char* stage_status_name(StageStatus s);
+
+class StagePlan {
+ public:
+  /// Adds a stage and returns its index; a stage whose key is already planned is not added again
+  /// (its index is returned), so the stages shared by targets are planned and run once.
+  std::size_t add(Stage s);
+  /// The index of a planned key, or nullopt.
+  std::optional<std::size_t> find(const std::string& key) const;
+  /// Marks a stage as a target: its value is wanted. `force`: compute it even when stored.
+  void target(std::size_t i, bool force = false);
+
+  /// Decides what is computed and what is reused: a target is reused when stored (and not
+  /// forced), else computed; a computed stage needs its inputs, recursively. No work is done.
+  void resolve(const Store& store);
+
+  const std::vector<Stage>& stages() const { return stages_; }
+  const Stage& stage(std::size_t i) const { return stages_.at(i); }
+  StageStatus status(std::size_t i) const { return status_.at(i); }
+  const std::vector<std::size_t>& targets() const { return targets_; }
+  bool is_target(std::size_t i) const { return is_target_.at(i) != 0; }
+  std::size_t size() const { return stages_.size(); }
+
+  /// Computed / reused stages per family.
+  std::map<std::string, std::pair<std::size_t, std::size_t>> counts() const;
+  /// Sum of the costs of the stages to compute.
+  double compute_cost() const;
+
+  /// The plan as text: one line per needed stage in run order, with its inputs, status and cost.
+  std::string text() const;
+  /// The plan as Graphviz DOT (`dot -Tpng`): computed stages filled, reused ones outlined.
+  std::string dot(const std::string& title = "gaitflow") const;
+
+ private:
+  void need(std::size_t i);
+  std::vector<Stage> stages_;
+  std::map<std::string, std::size_t> index_;
+  std::vector<std::size_t> targets_;
+  std::vector<char> is_target_, force_;
+  std::vector<StageStatus> status_;
+  const Store* resolving_ = nullptr;
+};
+
+struct StageRunOptions {
+  int threads = 0;                            ///< 0 = every core
+  const std::atomic<bool>* cancel = nullptr;  ///< stop at the next task boundary
+  bool write = true;                          ///< false: commit() writes nothing (MPI rank > 0)
+  std::string producer;                       ///< the producer attribute of the commit
+  /// Called (serially) after each stage has run, with its index, status and seconds.
+  std::function<void(std::size_t, StageStatus, double)> on_stage;
+  /// Forwarded to StageContext::status.
+  std::function<void(const std::string&)> status;
+  bool progress = true;  ///< open a progress stage for each computed stage with a total
+};
+
+/// Runs a resolved plan. Values of the stages that ran stay in memory until released (a value no
+/// later stage of the plan needs is released as soon as its last consumer has run, unless it is a
+/// target).
+class StageRunner {
+ public:
+  StageRunner(const StagePlan& plan, std::string store_path, StageRunOptions opt);
+  ~StageRunner();
+  StageRunner(const StageRunner&) = delete;
+  StageRunner& operator=(const StageRunner&) = delete;
+
+  /// Runs every needed stage that has not run yet (the targets' closure), or only those that
+  /// `targets` need (a sweep's wave). Exceptions of a stage come out here (Interrupted when
+  /// cancelled); stages that finished before stay done and their results pending for commit().
+  void run();
+  void run(const std::vector<std::size_t>& targets);
+
+  bool done(std::size_t i) const { return done_.at(i) != 0; }
+  StageValue value(std::size_t i) const;
+  template <class T>
+  const T& get(std::size_t i) const {
+    return value_as<T>(value(i));
+  }
+  /// Forgets a target's value (after the caller has used it).
+  void release(std::size_t i);
+  /// Seconds each stage took (load or compute), -1 for stages that did not run.
+  double seconds(std::size_t i) const { return seconds_.at(i); }
+
+  /// Computed results not yet written.
+  std::size_t pending() const { return pending_.size(); }
+  /// Writes every pending result (and whatever `extra` writes) in one atomic store update.
+  /// Closes the run's reader first; a later run() reopens it. Returns the seconds it took.
+  double commit(const std::function<void(StoreWriter&)>& extra = {});
+  /// The store as this run reads it (opened on first use).
+  const Store& reader();
+  /// Closes the reader (before another process or writer replaces the store).
+  void close_reader();
+
+ private:
+  void run_set(const std::vector<char>& want);
+  const StagePlan& plan_;
+  std::string store_path_;
+  StageRunOptions opt_;
+  std::vector<StageValue> values_;
+  std::vector<char> done_;
+  std::vector<double> seconds_;
+  std::vector<std::size_t> consumers_left_;  // computed consumers not yet run, per stage
+  std::vector<std::size_t> pending_;         // computed, with write(), not yet committed
+  std::unique_ptr<Store> reader_;
+  std::mutex store_mutex_;  // HDF5 access: one thread at a time
+  std::mutex state_mutex_;
+};
+
+}  // namespace gaitflow

@@ -1,0 +1,80 @@
+#pragma once
+// Private to pipelines/identify*.cpp and query.cpp (not installed): the in-memory pieces of a
+// protocol run. A Space holds a PCA space's resampled cycles, per-subject distance matrices and
+// 1/λ; a Context the parameters and the cycle labels; the functions score cycles against models.
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "nodes/dsi.hpp"
+#include "nodes/model.hpp"
+#include "pipelines/identify.hpp"
+#include "pipelines/stages.hpp"
+
+namespace gaitflow {
+
+namespace progress {
+class Stage;
+}
+
+namespace identify_detail {
+
+using Rows = std::vector<std::int64_t>;
+
+/// A PCA space with everything the tests need in it.
+struct Space {
+  int F = 0, b = 0;
+  RowMatrix resampled;            ///< [N, F*b], row = row of /cycles
+  Eigen::RowVectorXd inv_lambda;  ///< [b]
+  std::map<int, Rows> members;    ///< subject -> its rows
+  std::map<int, RowMatrix> dist;  ///< subject -> distances among its rows
+  RowMatrix action_dist;          ///< [N, N] when the covariance needs the action model
+};
+
+struct Context {
+  IdentifyParams params;
+  DsiParams dsi;
+  ModelOptions mopt;
+  std::vector<int> subject;        ///< per cycle
+  std::vector<std::string> trial;  ///< per cycle
+  std::vector<int> eligible;       ///< ascending
+  bool naive = false;              ///< relearn left-out models by a full re-synchronisation
+  bool need_action = false;
+};
+
+struct ScoredModel {
+  int subject;
+  const ActionModel* model;
+  RowMatrix inv_c;
+};
+
+/// The space of the paper (one global Ω) from the subject-scope sync (and the all-scope one when
+/// `all` is given: the action model's distances).
+Space space_from_syncs(std::size_t cycles, const SyncResult& subject, const SyncResult* all, const Pca& pca);
+/// The model of the cycles `rows` without those in `removed`.
+ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& dist, const Rows& rows,
+                          const std::set<std::int64_t>& removed);
+/// 1/c for scoring against `target` (method.md §10, covariance options).
+RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action);
+/// Full-cycle test of x [F*b] against every model; the best names the subject.
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models);
+std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp);
+
+}  // namespace identify_detail
+
+/// What a protocol run computes on (its stage inputs; parts are shared between runs).
+struct IdentifyInputs {
+  std::vector<int> subject;        ///< per cycle
+  std::vector<std::string> trial;  ///< per cycle
+  std::shared_ptr<const identify_detail::Space> space;                 ///< pca_scope global
+  std::shared_ptr<const std::map<std::string, ActionModel>> models;  ///< full subject models, or null
+  std::shared_ptr<const TrainingSet> training;                         ///< pca_scope fold
+};
+
+/// Runs the protocol's units on `in` (no store access). `naive`: left-out models by a full
+/// re-synchronisation. `bar` (may be null) counts the units.
+IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                                      const std::atomic<bool>* cancel, bool naive, progress::Stage* bar);
+
+}  // namespace gaitflow

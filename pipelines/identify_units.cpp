@@ -1,0 +1,422 @@
+// The units of a protocol run (method.md §10): the Space of the cycles, left-out models, full-cycle
+// and subsequence scoring, the k-fold deal, and the summary (confusion, accuracies). In memory
+// only: the identify stage (pipelines/identify.cpp) hands it its inputs.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <set>
+#include <stdexcept>
+
+#include "engine/config.hpp"
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "engine/progress.hpp"
+#include "nodes/allpairs.hpp"
+#include "nodes/loo_model.hpp"
+#include "nodes/resample.hpp"
+#include "pipelines/detail/identify_units.hpp"
+
+namespace gaitflow {
+namespace identify_detail {
+
+RowMatrix gather(const RowMatrix& X, const Rows& rows) {
+  RowMatrix out(static_cast<Eigen::Index>(rows.size()), X.cols());
+  for (std::size_t k = 0; k < rows.size(); ++k) out.row(static_cast<Eigen::Index>(k)) = X.row(rows[k]);
+  return out;
+}
+
+/// The model of the cycles `rows` without those in `removed`.
+ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& dist, const Rows& rows,
+                          const std::set<std::int64_t>& removed) {
+  std::vector<char> keep(rows.size());
+  for (std::size_t k = 0; k < rows.size(); ++k) keep[k] = removed.count(rows[k]) ? 0 : 1;
+  const RowMatrix X = gather(sp.resampled, rows);
+  if (!ctx.naive) return model_from_subset(X, dist, keep, sp.F, sp.b, ctx.dsi, ctx.mopt);
+  // Naive: synchronise the reduced set from scratch.
+  Rows kept;
+  for (std::size_t k = 0; k < rows.size(); ++k)
+    if (keep[k]) kept.push_back(static_cast<std::int64_t>(k));
+  const RowMatrix Xk = gather(X, kept);
+  const RowMatrix Dk = all_pairs_distance_serial(Xk, sp.F, sp.b, ctx.dsi);
+  return model_from_subset(Xk, Dk, std::vector<char>(kept.size(), 1), sp.F, sp.b, ctx.dsi, ctx.mopt);
+}
+
+/// 1/c for scoring against `target` (SPEC §10 covariance options).
+RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action) {
+  if (ctx.params.covariance == Covariance::Pca) return sp.inv_lambda;
+  const ActionModel& m =
+      ctx.params.covariance == Covariance::Action || target.n_cycles < 2 ? *action : target;
+  const double floor = sigma_floor(m);
+  return m.sigma.cwiseMax(floor).cwiseAbs2().cwiseInverse();
+}
+
+
+/// A score as the argmax compares it: NaN (never expected: validate() keeps the arithmetic
+/// finite) counts as -inf, the lowest score.
+double comparable(double score) { return std::isnan(score) ? -std::numeric_limits<double>::infinity() : score; }
+
+/// Full-cycle test: warp x onto each model's mean, score, best wins (ties: the first subject; the
+/// first model is taken whatever its score, so a test always names an eligible subject).
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models) {
+  TestOutcome o;
+  o.score = -std::numeric_limits<double>::infinity();
+  std::vector<int> path;
+  DsiWorkspace ws;
+  RowMatrix xs(sp.F, sp.b);
+  for (const auto& sm : models) {
+    dsi_path(sm.model->mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
+    synchronize(x, path, sp.F, sp.b, ctx.dsi.boundary, xs.data());
+    const RowMatrix v = direction_vectors(xs, ctx.params.d);
+    const double s =
+        comparable(sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha));
+    if (&sm == &models.front() || s > o.score) {
+      o.score = s;
+      o.predicted = sm.subject;
+    }
+  }
+  return o;
+}
+
+/// Subsequence test: every window of d postures of x against every cyclic window of every mean.
+/// Per model, the posture distances δ(p, t) = sqrt(Σ_k (x_pk − m_tk)² w_tk) come from two matrix
+/// products (Σ x²w − 2 Σ x m w + Σ m²w), and the window sums S(w, t) = Σ_j δ(w+j, t+j) slide
+/// along the diagonals: S(w, t) = S(w−1, t−1) − δ(w−1, t−1) + δ(w−1+d, t−1+d). The same
+/// similarity as window_log_similarity() up to rounding (tested), O(F²·b) per model instead of
+/// O(F²·d·b).
+std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
+                                       const std::vector<ScoredModel>& models) {
+  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
+  const double alpha = ctx.params.alpha;
+  std::vector<TestOutcome> out(static_cast<std::size_t>(W));
+  for (int w = 0; w < W; ++w) {
+    out[w].window = w;
+    out[w].score = -std::numeric_limits<double>::infinity();
+  }
+  const Eigen::Map<const RowMatrix> X(x, F, b);
+  const RowMatrix X2 = X.cwiseAbs2();
+  // Directions of the test windows: (last − first), normalised (zero stays zero).
+  RowMatrix u(W, b);
+  for (int w = 0; w < W; ++w) {
+    u.row(w) = X.row(w + d - 1) - X.row(w);
+    const double n = u.row(w).norm();
+    if (n > 0) u.row(w) /= n;
+  }
+  RowMatrix Wt(F, b), v(F, b), S(W, F);
+  for (const auto& sm : models) {
+    const RowMatrix& M = sm.model->mean;
+    for (int t = 0; t < F; ++t) Wt.row(t) = sm.inv_c.row(sm.inv_c.rows() == 1 ? 0 : t);
+    const RowMatrix MW = M.cwiseProduct(Wt);
+    const Eigen::VectorXd B = M.cwiseProduct(MW).rowwise().sum();
+    RowMatrix delta = X2 * Wt.transpose() - 2.0 * (X * MW.transpose());
+    delta.rowwise() += B.transpose();
+    delta = delta.cwiseMax(0.0).cwiseSqrt();
+    for (int t = 0; t < F; ++t) {
+      v.row(t) = M.row((t + d - 1) % F) - M.row(t);
+      const double n = v.row(t).norm();
+      if (n > 0) v.row(t) /= n;
+    }
+    for (int t = 0; t < F; ++t) {
+      double sum = 0;
+      for (int j = 0; j < d; ++j) sum += delta(j, (t + j) % F);
+      S(0, t) = sum;
+    }
+    for (int w = 1; w < W; ++w)
+      for (int t = 0; t < F; ++t) {
+        const int tp = (t + F - 1) % F;
+        S(w, t) = S(w - 1, tp) - delta(w - 1, tp) + delta(w - 1 + d, (tp + d) % F);
+      }
+    RowMatrix cosines;
+    if (alpha != 0) cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
+    for (int w = 0; w < W; ++w)
+      for (int t = 0; t < F; ++t) {
+        double score = -S(w, t);
+        if (alpha != 0) score += alpha * direction_log_term(cosines(w, t));
+        score = comparable(score);
+        if ((&sm == &models.front() && t == 0) || score > out[w].score) {
+          out[w].score = score;
+          out[w].predicted = sm.subject;
+        }
+      }
+  }
+  return out;
+}
+
+/// Runs one unit of a protocol: the test cycles `tests` are removed at once from their sets,
+/// the affected models relearnt, and every test cycle scored against every eligible subject.
+std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
+                                  const Rows& tests, const Rows& left_out, int repeat) {
+  const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
+  std::map<int, ActionModel> relearnt;
+  for (int s : ctx.eligible) {
+    const Rows& rows = sp.members.at(s);
+    bool hit = false;
+    for (auto r : rows) hit = hit || removed.count(r);
+    if (hit) relearnt.emplace(s, model_without(ctx, sp, sp.dist.at(s), rows, removed));
+  }
+  std::unique_ptr<ActionModel> action;
+  if (ctx.need_action) {
+    Rows all(static_cast<std::size_t>(sp.resampled.rows()));
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
+    action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, removed));
+  }
+  std::vector<ScoredModel> models;
+  for (int s : ctx.eligible) {
+    const ActionModel* m = relearnt.count(s) ? &relearnt.at(s) : &full.at(s);
+    models.push_back({s, m, inverse_variance(ctx, sp, *m, action.get())});
+  }
+  std::vector<TestOutcome> out;
+  for (auto row : tests) {
+    const double* x = sp.resampled.row(row).data();
+    std::vector<TestOutcome> got;
+    if (ctx.params.protocol == Protocol::FullCycle || ctx.params.protocol == Protocol::KFold)
+      got.push_back(score_full_cycle(ctx, sp, x, models));
+    else got = score_windows(ctx, sp, x, models);
+    for (auto& o : got) {
+      o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
+      o.cycle = row;
+      o.repeat = repeat;
+      out.push_back(o);
+    }
+  }
+  return out;
+}
+
+std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp) {
+  std::map<int, ActionModel> full;
+  for (int s : ctx.eligible) full.emplace(s, model_without(ctx, sp, sp.dist.at(s), sp.members.at(s), {}));
+  return full;
+}
+
+Space space_from_syncs(std::size_t cycles, const SyncResult& subj, const SyncResult* all, const Pca& pca) {
+  Space sp;
+  sp.F = subj.params.F;
+  sp.b = subj.params.b;
+  sp.resampled.resize(static_cast<Eigen::Index>(cycles), static_cast<Eigen::Index>(sp.F) * sp.b);
+  for (const auto& [name, set] : subj.sets) {
+    for (std::size_t k = 0; k < set.cycles.size(); ++k)
+      sp.resampled.row(set.cycles[k]) = set.resampled.row(static_cast<Eigen::Index>(k));
+    const int s = std::stoi(name);
+    sp.members[s] = set.cycles;  // every subject's set: which are tested is decided per run (ctx.eligible)
+    sp.dist[s] = set.distance;
+  }
+  sp.inv_lambda.resize(sp.b);
+  for (int k = 0; k < sp.b; ++k) sp.inv_lambda[k] = 1.0 / std::max(pca.eigenvalues[k], 1e-300);
+  if (all) sp.action_dist = all->sets.at(0).second.distance;
+  return sp;
+}
+
+/// A space whose Ω is fitted without the cycles `excluded` (pca-scope fold).
+Space fold_space(const Context& ctx, const TrainingSet& set, const SyncParams& p, const Rows& excluded) {
+  TrainingSet reduced;
+  const std::set<std::int64_t> ex(excluded.begin(), excluded.end());
+  for (std::size_t i = 0; i < set.postures.size(); ++i)
+    if (!ex.count(static_cast<std::int64_t>(i))) reduced.postures.push_back(set.postures[i]);
+  const Pca pca = fit_training_pca(reduced);
+  Space sp;
+  sp.F = p.F;
+  sp.b = p.b;
+  sp.resampled.resize(static_cast<Eigen::Index>(set.postures.size()), static_cast<Eigen::Index>(p.F) * p.b);
+  for (std::size_t i = 0; i < set.postures.size(); ++i) {
+    const RowMatrix r = resample_cycle(pca.project(set.postures[i], p.b), p.F);
+    sp.resampled.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+  }
+  sp.inv_lambda.resize(p.b);
+  for (int k = 0; k < p.b; ++k) sp.inv_lambda[k] = 1.0 / std::max(pca.eigenvalues[k], 1e-300);
+  for (int s : ctx.eligible) {
+    Rows rows;
+    for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+      if (ctx.subject[i] == s) rows.push_back(static_cast<std::int64_t>(i));
+    sp.dist[s] = all_pairs_distance_serial(gather(sp.resampled, rows), p.F, p.b, ctx.dsi);
+    sp.members[s] = std::move(rows);
+  }
+  if (ctx.need_action) sp.action_dist = all_pairs_distance_serial(sp.resampled, p.F, p.b, ctx.dsi);
+  return sp;
+}
+
+void summarise(IdentifyResult& r, const std::vector<int>& eligible) {
+  const std::size_t S = eligible.size();
+  r.subjects.assign(eligible.begin(), eligible.end());
+  std::map<int, std::size_t> index;
+  for (std::size_t k = 0; k < S; ++k) index[eligible[k]] = k;
+  RowMatrix counts = RowMatrix::Zero(static_cast<Eigen::Index>(S), static_cast<Eigen::Index>(S));
+  std::size_t correct = 0;
+  for (const auto& t : r.tests) {
+    const auto truth = index.find(t.true_subject), guess = index.find(t.predicted);
+    if (truth == index.end() || guess == index.end())
+      throw std::logic_error("identification: cycle " + std::to_string(t.cycle) + " of subject " +
+                             std::to_string(t.true_subject) + " was named " + std::to_string(t.predicted) +
+                             ", not an eligible subject");
+    counts(static_cast<Eigen::Index>(truth->second), static_cast<Eigen::Index>(guess->second)) += 1;
+    correct += t.true_subject == t.predicted;
+  }
+  r.confusion = counts;
+  double diag = 0;
+  for (Eigen::Index i = 0; i < counts.rows(); ++i) {
+    const double n = counts.row(i).sum();
+    if (n > 0) r.confusion.row(i) *= 100.0 / n;
+    diag += r.confusion(i, i);
+  }
+  r.accuracy = r.tests.empty() ? 0.0 : static_cast<double>(correct) / static_cast<double>(r.tests.size());
+  r.mean_class_accuracy = S ? diag / 100.0 / static_cast<double>(S) : 0.0;
+}
+
+/// The random test cycle of each eligible subject for repetition r (deterministic for a seed).
+Rows draw_tests(const Context& ctx, const Space& sp, std::uint64_t seed, int r) {
+  std::mt19937_64 rng(seed * 0x9E3779B97F4A7C15ull + static_cast<std::uint64_t>(r));
+  Rows tests;
+  for (int s : ctx.eligible) {
+    const Rows& rows = sp.members.at(s);
+    tests.push_back(rows[static_cast<std::size_t>(rng() % rows.size())]);
+  }
+  return tests;
+}
+
+/// The units of kfold: every eligible subject's cycles (holdout cycle) or trials (holdout trial)
+/// shuffled with the seed and dealt round-robin to K folds, the deal continuing across subjects so
+/// folds are balanced and a subject's units land in different folds. Returns the K folds' cycle
+/// rows (ascending; a fold may be empty when there are fewer units than folds).
+std::vector<Rows> kfold_folds(const Context& ctx) {
+  const auto K = static_cast<std::size_t>(ctx.params.folds);
+  std::mt19937_64 rng(ctx.params.seed * 0x9E3779B97F4A7C15ull + 0x6B666F6C64ull);  // "kfold"
+  std::vector<Rows> folds(K);
+  std::size_t next = 0;
+  for (int s : ctx.eligible) {
+    std::vector<Rows> units;  // in order of first appearance
+    std::map<std::string, std::size_t> unit_of_trial;
+    for (std::size_t i = 0; i < ctx.subject.size(); ++i) {
+      if (ctx.subject[i] != s) continue;
+      if (ctx.params.holdout == Holdout::Cycle) {
+        units.push_back({static_cast<std::int64_t>(i)});
+        continue;
+      }
+      auto [it, fresh] = unit_of_trial.emplace(ctx.trial[i], units.size());
+      if (fresh) units.emplace_back();
+      units[it->second].push_back(static_cast<std::int64_t>(i));
+    }
+    for (std::size_t i = units.size(); i > 1; --i) std::swap(units[i - 1], units[static_cast<std::size_t>(rng() % i)]);
+    for (const auto& u : units) {
+      Rows& f = folds[next++ % K];
+      f.insert(f.end(), u.begin(), u.end());
+    }
+  }
+  for (auto& f : folds) std::sort(f.begin(), f.end());
+  return folds;
+}
+
+
+}  // namespace identify_detail
+
+IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                                      const std::atomic<bool>* cancel, bool naive, progress::Stage* bar) {
+  using namespace identify_detail;
+  const auto t0 = std::chrono::steady_clock::now();
+  Context ctx;
+  ctx.params = opt.params;
+  ctx.naive = naive;
+  ctx.mopt = plan.model;
+  ctx.need_action = opt.params.covariance != Covariance::Pca;
+  ctx.subject = in.subject;
+  ctx.trial = in.trial;
+  ctx.eligible = plan.eligible;
+  ctx.dsi = plan.sync.dsi();
+  const bool fold = opt.params.pca_scope == PcaScope::Fold;
+  if (fold ? !in.training : !in.space) throw DataError("identification inputs not loaded for this plan");
+
+  IdentifyResult res;
+  res.key = plan.key;
+  std::map<int, ActionModel> global_full;
+  if (!fold) {
+    const std::vector<int>& el = ctx.eligible;
+    if (in.models && !naive) {
+      for (int s : el) {
+        char name[16];
+        std::snprintf(name, sizeof name, "%02d", s);
+        const auto it = in.models->find(name);
+        if (it == in.models->end()) throw DataError("/models/" + plan.model_key + " has no model " + name);
+        global_full.emplace(s, it->second);
+      }
+    } else {
+      std::vector<ActionModel> models(el.size());
+      run_in_arena(opt.threads, [&] {
+        graph_for_each(el.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
+          models[k] = model_without(ctx, *in.space, in.space->dist.at(el[k]), in.space->members.at(el[k]), {});
+        });
+      });
+      for (std::size_t k = 0; k < el.size(); ++k) global_full.emplace(el[k], std::move(models[k]));
+    }
+  }
+
+  // The units: one per test cycle (fullcycle, subseq-all), per repetition (subseq), per fold (kfold).
+  std::vector<Rows> units, left_out;
+  std::vector<int> unit_repeat;
+  // What a unit leaves out of the models: its test cycles, or (holdout trial) their whole trials.
+  auto leave_out = [&](const Rows& tests) {
+    if (opt.params.holdout == Holdout::Cycle) return tests;
+    Rows out;
+    for (std::size_t i = 0; i < ctx.trial.size(); ++i)
+      for (auto t : tests)
+        if (ctx.trial[i] == ctx.trial[static_cast<std::size_t>(t)]) {
+          out.push_back(static_cast<std::int64_t>(i));
+          break;
+        }
+    return out;
+  };
+  if (opt.params.protocol == Protocol::Subseq) {
+    // Draws use the member lists, which do not depend on the PCA space.
+    Space members_only;
+    for (int s : ctx.eligible)
+      for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+        if (ctx.subject[i] == s) members_only.members[s].push_back(static_cast<std::int64_t>(i));
+    for (int r = 0; r < opt.params.repeats; ++r) {
+      units.push_back(draw_tests(ctx, members_only, opt.params.seed, r));
+      left_out.push_back(leave_out(units.back()));
+      unit_repeat.push_back(r);
+    }
+  } else if (opt.params.protocol == Protocol::KFold) {
+    const std::vector<Rows> folds = kfold_folds(ctx);
+    for (std::size_t k = 0; k < folds.size(); ++k)
+      if (!folds[k].empty()) {
+        units.push_back(folds[k]);
+        left_out.push_back(leave_out(folds[k]));
+        unit_repeat.push_back(static_cast<int>(k));
+      }
+  } else {
+    for (int s : ctx.eligible)
+      for (std::size_t i = 0; i < ctx.subject.size(); ++i)
+        if (ctx.subject[i] == s) {
+          units.push_back({static_cast<std::int64_t>(i)});
+          left_out.push_back(leave_out(units.back()));
+          unit_repeat.push_back(0);
+        }
+  }
+  std::vector<std::vector<TestOutcome>> results(units.size());
+  std::atomic<bool> cancelled{false};
+  if (bar) bar->set_total(units.size());
+  run_in_arena(opt.threads, [&] {
+    graph_for_each(units.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t u) {
+      if (cancel && cancel->load()) {  // a task boundary: stop before starting a unit
+        cancelled = true;
+        return;
+      }
+      if (fold) {
+        const Space sp = fold_space(ctx, *in.training, plan.sync, left_out[u]);
+        results[u] = run_unit(ctx, sp, full_models(ctx, sp), units[u], left_out[u], unit_repeat[u]);
+      } else {
+        results[u] = run_unit(ctx, *in.space, global_full, units[u], left_out[u], unit_repeat[u]);
+      }
+      if (bar) bar->advance();
+    });
+  });
+  if (cancelled) throw Interrupted();
+  for (auto& r : results) res.tests.insert(res.tests.end(), r.begin(), r.end());
+  summarise(res, ctx.eligible);
+  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  res.params = opt.params;
+  res.sync = plan.sync;
+  res.sync_key = plan.sync_key;
+  return res;
+}
+
+}  // namespace gaitflow

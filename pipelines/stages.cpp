@@ -1,0 +1,393 @@
+#include "pipelines/stages.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <numeric>
+#include <random>
+
+#include "engine/distributed.hpp"
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "engine/progress.hpp"
+#include "engine/store.hpp"
+#include "nodes/dsi.hpp"
+#include "nodes/similarity.hpp"
+#include "pipelines/identify.hpp"
+#include "pipelines/train.hpp"
+
+namespace gaitflow {
+
+CycleLabels read_cycle_labels(const Store& st) {
+  if (!st.exists("/cycles/subject")) throw DataError(st.path() + ": no cycles (run `gaitflow ingest` first)");
+  CycleLabels l;
+  const auto s = st.read_i32("/cycles/subject").data;
+  l.subject.assign(s.begin(), s.end());
+  l.trial = st.read_strings("/cycles/trial");
+  l.start = st.read_i64("/cycles/start").data;
+  l.stop = st.read_i64("/cycles/stop").data;
+  if (l.trial.size() != l.subject.size() || l.start.size() != l.subject.size() || l.stop.size() != l.subject.size())
+    throw StoreError(st.path() + ": the datasets of /cycles differ in length (damaged store?)");
+  return l;
+}
+
+Pca read_pca(const Store& st) {
+  Pca p;
+  const auto mean = st.read_f64("/pca/mean").data;
+  const auto ev = st.read_f64("/pca/eigenvalues").data;
+  const auto ratio = st.read_f64("/pca/explained_variance_ratio").data;
+  p.mean = Eigen::Map<const Eigen::VectorXd>(mean.data(), static_cast<Eigen::Index>(mean.size()));
+  p.components = st.read_matrix("/pca/components");
+  p.eigenvalues = Eigen::Map<const Eigen::VectorXd>(ev.data(), static_cast<Eigen::Index>(ev.size()));
+  p.explained_variance_ratio = Eigen::Map<const Eigen::VectorXd>(ratio.data(), static_cast<Eigen::Index>(ratio.size()));
+  return p;
+}
+
+SyncResult read_sync_group(const Store& st, const std::string& key) {
+  const std::string g = "/sync/" + key;
+  SyncResult r;
+  r.key = key;
+  SyncParams& p = r.params;
+  p.b = static_cast<int>(st.read_attr_i64(g, "b"));
+  p.mu = st.read_attr_double(g, "mu");
+  p.D = static_cast<int>(st.read_attr_i64(g, "D"));
+  p.F = static_cast<int>(st.read_attr_i64(g, "F"));
+  p.boundary = parse_boundary(st.read_attr_string(g, "boundary"));
+  p.scope = parse_scope(st.read_attr_string(g, "scope"));
+  p.precision = st.has_attr(g, "precision") ? parse_precision(st.read_attr_string(g, "precision")) : Precision::Double;
+  const Eigen::Index cols = static_cast<Eigen::Index>(p.F) * p.b;
+  auto read_set = [&](const std::string& sg) {
+    SyncedSet s;
+    s.cycles = st.read_i64(sg + "/cycles").data;
+    const auto n = static_cast<Eigen::Index>(s.cycles.size());
+    const auto res = st.read_f64(sg + "/resampled").data;
+    const auto syn = st.read_f64(sg + "/synchronized").data;
+    if (res.size() != static_cast<std::size_t>(n * cols) || syn.size() != res.size())
+      throw StoreError(st.path() + ": " + sg + " does not match its F and b (damaged store?)");
+    s.resampled = Eigen::Map<const RowMatrix>(res.data(), n, cols);
+    s.synchronized = Eigen::Map<const RowMatrix>(syn.data(), n, cols);
+    s.distance = st.read_matrix(sg + "/distance");
+    s.median = st.read_scalar_i64(sg + "/median");
+    const auto disp = st.read_i32(sg + "/disparity").data;
+    s.disparity.assign(disp.begin(), disp.end());
+    return s;
+  };
+  if (p.scope == SyncScope::All) r.sets.emplace_back("all", read_set(g));
+  else
+    for (const auto& name : st.list(g)) r.sets.emplace_back(name, read_set(g + "/" + name));
+  return r;
+}
+
+KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
+  using Clock = std::chrono::steady_clock;
+  // Cost grows with the cells; time them at a small size (a few milliseconds in all).
+  const int Fc = std::min(F, 256), Dc = std::min({D, Fc - 1, 128});
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> nd(0.0, 1.0);
+  std::vector<double> x(static_cast<std::size_t>(Fc) * static_cast<std::size_t>(b)), y(x.size());
+  for (auto& v : x) v = nd(rng);
+  for (auto& v : y) v = nd(rng);
+  const DsiParams p{Dc, 0.05, boundary, Precision::Double};
+  DsiWorkspace ws;
+  std::vector<int> path;
+  const double cells = static_cast<double>(Fc) * (2.0 * Dc + 1) * b;
+  const auto per_cell = [&](const auto& fn) {
+    fn();  // warm-up (the workspace grows once)
+    int n = 0;
+    const auto t0 = Clock::now();
+    double elapsed = 0;
+    do {
+      fn();
+      ++n;
+      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+    } while (elapsed < 2e-3 && n < 1000);
+    return elapsed / n / cells;
+  };
+  KernelCost k;
+  k.dist = per_cell([&] { (void)dsi_distance(x.data(), y.data(), Fc, b, p, ws); });
+  k.path = per_cell([&] { (void)dsi_path(x.data(), y.data(), Fc, b, p, path, ws); });
+  const Eigen::Map<const RowMatrix> X(x.data(), Fc, b), M(y.data(), Fc, b);
+  RowMatrix P;
+  double sink = 0;
+  const double window_cells = static_cast<double>(Fc) * Fc;
+  k.window = per_cell([&] {
+    P = X * M.transpose() + X.cwiseAbs2() * M.transpose();
+    sink += P(0, 0);
+  }) * cells / window_cells;
+  k.window_direction = per_cell([&] {
+    for (Eigen::Index i = 0; i < P.size(); ++i) sink += direction_log_term(std::tanh(P.data()[i]));
+  }) * cells / window_cells;
+  if (sink == 42.4242) k.window += 1e-30;  // keeps the timed work from being optimised away
+  return k;
+}
+
+// --- the families ------------------------------------------------------------------------------
+
+Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs)
+    : plan_(plan), labels_(std::make_shared<const CycleLabels>(read_cycle_labels(store))), estimate_(estimate_costs) {}
+
+KernelCost Stages::kernel_cost(const SyncParams& p) {
+  if (!estimate_) return {};
+  const auto key = std::make_tuple(p.F, p.D, p.b, static_cast<int>(p.boundary));
+  if (auto it = kernels_.find(key); it != kernels_.end()) return it->second;
+  if (kernels_.size() < 16) return kernels_.emplace(key, time_kernels(p.F, p.D, p.b, p.boundary)).first->second;
+  KernelCost mean;  // beyond 16 distinct kernels, the mean of those timed
+  for (const auto& [k, c] : kernels_) {
+    mean.dist += c.dist / static_cast<double>(kernels_.size());
+    mean.path += c.path / static_cast<double>(kernels_.size());
+    mean.window += c.window / static_cast<double>(kernels_.size());
+    mean.window_direction += c.window_direction / static_cast<double>(kernels_.size());
+  }
+  return mean;
+}
+
+std::size_t Stages::ingest(const std::string& label) {
+  Stage s;
+  s.family = "ingest";
+  s.key = "ingest";
+  s.label = label;
+  s.store_path = "/trials, /cycles, /postures";
+  s.external = true;
+  ingest_ = plan_.add(std::move(s));
+  return *ingest_;
+}
+
+std::size_t Stages::labels_stage() {
+  Stage s;
+  if (ingest_) s.inputs = {*ingest_};
+  s.family = "labels";
+  s.key = "labels";
+  s.label = "labels (/cycles)";
+  s.store_path = "/cycles";
+  auto l = labels_;
+  s.stored = [](const Store&) { return true; };
+  s.load = [l](const Store&) { return StageValue(l); };
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::training() {
+  Stage s;
+  if (ingest_) s.inputs = {*ingest_};
+  s.family = "training";
+  s.key = "training";
+  s.label = "training set (/postures)";
+  s.store_path = "/postures";
+  s.stored = [](const Store&) { return true; };
+  s.load = [](const Store& st) { return make_stage_value(read_training_set(st)); };
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::pca() {
+  Stage s;
+  s.family = "pca";
+  s.key = "pca";
+  s.label = "pca";
+  s.store_path = "/pca";
+  s.inputs = {training()};
+  s.stored = [](const Store& st) {
+    return st.exists("/pca/mean") && st.exists("/pca/components") && st.exists("/pca/eigenvalues") &&
+           st.exists("/pca/explained_variance_ratio");
+  };
+  s.load = [](const Store& st) { return make_stage_value(read_pca(st)); };
+  s.compute = [](const StageContext& c) { return make_stage_value(fit_training_pca(c.input<TrainingSet>(0))); };
+  s.write = [](StoreWriter& w, const StageValue& v) { write_pca(w, value_as<Pca>(v)); };
+  s.cost = 1e-9 * static_cast<double>(labels_->subject.size()) * 150 * 36 * 36;  // covariance of the postures
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::resample(int b, int F) {
+  Stage s;
+  s.family = "resample";
+  s.key = "resample_b" + std::to_string(b) + "_F" + std::to_string(F);
+  s.label = "resample b=" + std::to_string(b) + " F=" + std::to_string(F);
+  s.inputs = {training(), pca()};
+  const auto N = static_cast<Eigen::Index>(labels_->subject.size());
+  // A stored sync of the same b and F holds exactly this resampling (same Ω, same spline).
+  auto gather = [b, F, N](const Store& st, RowMatrix* out) {
+    if (!st.exists("/sync") || !st.exists("/pca/mean")) return false;
+    const Eigen::Index cols = static_cast<Eigen::Index>(F) * b;
+    for (const auto& k : st.list("/sync")) {
+      const std::string g = "/sync/" + k;
+      if (!st.has_attr(g, "b") || st.read_attr_i64(g, "b") != b || st.read_attr_i64(g, "F") != F) continue;
+      std::vector<std::string> sets;
+      if (st.exists(g + "/resampled")) sets.push_back(g);
+      else
+        for (const auto& name : st.list(g)) sets.push_back(g + "/" + name);
+      std::vector<char> filled(static_cast<std::size_t>(N), 0);
+      for (const auto& set : sets) {
+        const auto rows = st.read_i64(set + "/cycles").data;
+        if (!out) {
+          for (auto r : rows)
+            if (r >= 0 && r < N) filled[static_cast<std::size_t>(r)] = 1;
+          continue;
+        }
+        const auto res = st.read_f64(set + "/resampled").data;
+        if (res.size() != rows.size() * static_cast<std::size_t>(cols)) continue;
+        for (std::size_t r = 0; r < rows.size(); ++r) {
+          if (rows[r] < 0 || rows[r] >= N) continue;
+          out->row(rows[r]) = Eigen::Map<const Eigen::RowVectorXd>(res.data() + r * static_cast<std::size_t>(cols), cols);
+          filled[static_cast<std::size_t>(rows[r])] = 1;
+        }
+      }
+      if (std::all_of(filled.begin(), filled.end(), [](char c) { return c != 0; })) return true;
+    }
+    return false;
+  };
+  s.stored = [gather](const Store& st) { return gather(st, nullptr); };
+  s.load = [gather, N, b, F](const Store& st) {
+    RowMatrix R(N, static_cast<Eigen::Index>(F) * b);
+    if (!gather(st, &R)) throw StoreError(st.path() + ": the stored resampling b=" + std::to_string(b) + " F=" +
+                                          std::to_string(F) + " is incomplete (damaged store?)");
+    return make_stage_value(std::move(R));
+  };
+  s.compute = [b, F](const StageContext& c) {
+    return make_stage_value(resample_set(c.input<TrainingSet>(0), c.input<Pca>(1), b, F, c.threads));
+  };
+  s.cost = 5e-8 * static_cast<double>(N) * F * kPostureDim;
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::sync(const SyncParams& p, bool distributed) {
+  const std::string key = sync_key(p);
+  if (auto i = plan_.find("sync:" + key)) return *i;
+  Stage s;
+  s.family = "sync";
+  s.key = "sync:" + key;
+  s.label = "sync " + key;
+  s.store_path = "/sync/" + key;
+  s.inputs = {labels_stage(), resample(p.b, p.F)};
+  s.stored = [key](const Store& st) { return st.exists("/sync/" + key) && st.exists("/pca/explained_variance_ratio"); };
+  s.load = [key](const Store& st) { return make_stage_value(read_sync_group(st, key)); };
+  // The pairs of its sets (this rank's share of them under MPI).
+  const AllPairsShare share{distributed ? dist::rank() : 0, distributed ? dist::size() : 1};
+  std::vector<std::size_t> set_pairs;
+  std::size_t pairs = 0, n = 0;
+  for (const auto& [name, rows] : sync_sets(labels_->subject, p.scope)) {
+    set_pairs.push_back(all_pairs_share_pairs(static_cast<int>(rows.size()), share));
+    pairs += set_pairs.back();
+    n += rows.size();
+  }
+  s.compute = [p, key, distributed, set_pairs](const StageContext& c) {
+    const CycleLabels& labels = c.input<CycleLabels>(0);
+    const RowMatrix& resampled = c.input<RowMatrix>(1);
+    SyncResult r;
+    r.params = p;
+    r.key = key;
+    const auto sets = sync_sets(labels.subject, p.scope);
+    std::size_t total = 0, before = 0, k = 0;
+    for (std::size_t sp : set_pairs) total += sp;
+    for (const auto& [name, rows] : sets) {
+      RowMatrix x(static_cast<Eigen::Index>(rows.size()), resampled.cols());
+      for (std::size_t i = 0; i < rows.size(); ++i) x.row(static_cast<Eigen::Index>(i)) = resampled.row(rows[i]);
+      const AllPairsProgress progress = [&](std::size_t done, std::size_t) {
+        if (c.cancel && c.cancel->load()) throw Interrupted();  // a task boundary inside the all-pairs pass
+        if (c.progress) c.progress->set_done(before + done);
+        if (c.status) {
+          char pct[32];
+          std::snprintf(pct, sizeof pct, " %.0f%%",
+                        total ? 100.0 * static_cast<double>(before + done) / static_cast<double>(total) : 100.0);
+          c.status("sync " + key + pct);
+        }
+      };
+      if (c.cancel && c.cancel->load()) throw Interrupted();
+      r.sets.emplace_back(name, synchronize_set(x, rows, p.F, p.b, p.dsi(), c.threads, progress, distributed));
+      before += set_pairs[k++];
+    }
+    if (c.progress) c.progress->set_done(total);
+    return make_stage_value(std::move(r));
+  };
+  s.write = [](StoreWriter& w, const StageValue& v) {
+    const SyncResult& r = value_as<SyncResult>(v);
+    write_sync_group(w, r.key, r.params, r.sets);
+  };
+  const KernelCost k = kernel_cost(p);
+  const double cells = static_cast<double>(p.F) * (2.0 * p.D + 1) * p.b;
+  s.cost = (static_cast<double>(pairs) * k.dist + static_cast<double>(n) * k.path) * cells;
+  s.progress_total = pairs;
+  s.progress_name = std::string("all-pairs DSI, scope ") + scope_name(p.scope);
+  s.progress_unit = "pairs";
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::models(const SyncParams& p, const ModelOptions& m) {
+  const std::string skey = sync_key(p), key = model_key(skey, m);
+  if (auto i = plan_.find("models:" + key)) return *i;
+  Stage s;
+  s.family = "models";
+  s.key = "models:" + key;
+  s.label = "models " + key;
+  s.store_path = "/models/" + key;
+  s.inputs = {sync(p)};
+  s.stored = [key](const Store& st) { return st.exists("/models/" + key); };
+  s.load = [key, skey, m](const Store& st) {
+    SubjectModels sm;
+    sm.key = key;
+    sm.sync_key = skey;
+    sm.options = m;
+    sm.models = read_models(st, key);
+    for (const auto& [name, model] : sm.models) {
+      const std::string g = "/models/" + key + "/" + name + "/cycles";
+      if (st.exists(g)) sm.cycles[name] = st.read_i64(g).data;
+    }
+    return make_stage_value(std::move(sm));
+  };
+  s.compute = [key, skey, m](const StageContext& c) {
+    const SyncResult& sync = c.input<SyncResult>(0);
+    SubjectModels sm;
+    sm.key = key;
+    sm.sync_key = skey;
+    sm.options = m;
+    std::vector<ActionModel> learnt(sync.sets.size());
+    run_in_arena(c.threads, [&] {
+      graph_for_each(learnt.size(), 2 * static_cast<std::size_t>(effective_threads(c.threads)), [&](std::size_t i) {
+        learnt[i] = learn_model(sync.sets[i].second.synchronized, sync.params.F, sync.params.b, m);
+      });
+    });
+    for (std::size_t i = 0; i < learnt.size(); ++i) {
+      sm.models.emplace(sync.sets[i].first, std::move(learnt[i]));
+      sm.cycles.emplace(sync.sets[i].first, sync.sets[i].second.cycles);
+    }
+    return make_stage_value(std::move(sm));
+  };
+  s.write = [](StoreWriter& w, const StageValue& v) {
+    const SubjectModels& sm = value_as<SubjectModels>(v);
+    const std::string root = "/models/" + sm.key;
+    if (w.exists(root)) w.remove(root);
+    for (const auto& [name, model] : sm.models) write_model(w, root + "/" + name, model, sm.cycles.at(name), sm.sync_key);
+    w.set_attr(root, "sync", sm.sync_key);
+    w.set_attr(root, "d", static_cast<std::int64_t>(sm.options.d));
+    w.set_attr(root, "ends", ends_name(sm.options.ends));
+  };
+  s.cost = 1e-8 * static_cast<double>(labels_->subject.size()) * p.F * p.b * 10;
+  return plan_.add(std::move(s));
+}
+
+std::size_t Stages::joints(const std::vector<std::string>& trials) {
+  std::string key = "joints";
+  for (const auto& t : trials) key += ":" + t;
+  Stage s;
+  s.family = "joints";
+  s.key = key;
+  s.label = "joints of " + std::to_string(trials.size()) + " trial(s)";
+  s.store_path = "/trials";
+  s.stored = [](const Store&) { return true; };
+  s.load = [trials](const Store& st) {
+    TrialJoints tj;
+    for (const auto& t : trials) {
+      const auto j = st.read_f64("/trials/" + t + "/joints");
+      Joints joints;
+      joints.xyz = Eigen::Map<const RowMatrix>(j.data.data(), static_cast<Eigen::Index>(j.shape.at(0)), 3 * kJoints);
+      tj.emplace(t, std::move(joints));
+    }
+    return make_stage_value(std::move(tj));
+  };
+  return plan_.add(std::move(s));
+}
+
+void print_plan(const StagePlan& plan, bool dot, const std::string& title) {
+  if (dot) std::cout << plan.dot(title);
+  else std::cout << title << "\n" << plan.text();
+}
+
+}  // namespace gaitflow

@@ -1,0 +1,113 @@
+#pragma once
+// The stage families of gaitflow's method, declared once for the stage graph (engine/stage_graph.hpp).
+// Every command, `paper`, every sweep point and (later) a Python call plans through these.
+//
+//   family     value (in memory)           stored at                     inputs
+//   labels     CycleLabels                 /cycles                       - (ingest)
+//   training   TrainingSet                 /postures                     - (ingest)
+//   pca        Pca                         /pca                          training
+//   resample   RowMatrix [N, F*b]          inside /sync/<key> groups      training, pca
+//   sync       SyncResult                  /sync/<sync_key>              labels, resample
+//   models     SubjectModels               /models/<model_key>           sync
+//   space      (identify.hpp)              - (in memory)                 labels, sync(subject), sync(all), pca
+//   identify   IdentifyResult              /identify/<identify_key>      labels, space, models | training
+//   analyze    (analyze.hpp)               /analysis/<key>               labels, training, pca, models(all), joints
+//   joints     TrialJoints                 /trials/<trial>/joints        - (ingest)
+//
+// Keys are made from a stage's parameters and the keys of its inputs (a sync key names b, mu, D,
+// F, boundary, scope and precision; a model key is its sync key plus d and ends; an identify key
+// holds its sync key, and every parameter of the protocol and the models), relative to the
+// store's training set, whose identity (its ingest id) every stored result carries
+// (docs/store.md).
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "engine/stage_graph.hpp"
+#include "nodes/body_model.hpp"
+#include "nodes/model.hpp"
+#include "pipelines/sync.hpp"
+
+namespace gaitflow {
+
+/// Per cycle: subject, trial and frames [start, stop) (the rows of /cycles).
+struct CycleLabels {
+  std::vector<int> subject;
+  std::vector<std::string> trial;
+  std::vector<std::int64_t> start, stop;
+};
+CycleLabels read_cycle_labels(const Store& store);
+
+/// A synchronisation: its parameters and its sets (one "all", or one per subject "SS").
+struct SyncResult {
+  SyncParams params;
+  std::string key;
+  std::vector<std::pair<std::string, SyncedSet>> sets;
+};
+/// Reads /sync/<key> (every dataset of every set).
+SyncResult read_sync_group(const Store& store, const std::string& key);
+
+/// The models of one synchronisation: one per set, with the rows of /cycles it was learnt from.
+struct SubjectModels {
+  std::string key, sync_key;
+  ModelOptions options;
+  std::map<std::string, ActionModel> models;
+  std::map<std::string, std::vector<std::int64_t>> cycles;
+};
+
+/// The joints of some trials (for analysis in the world frame).
+using TrialJoints = std::map<std::string, Joints>;
+
+/// Reads /pca.
+Pca read_pca(const Store& store);
+
+/// Seconds per cell of the DSI kernels and of the subsequence scoring, timed once per
+/// (F, D, b, boundary) at a small size (a few milliseconds): the stages' cost estimates.
+struct KernelCost {
+  double dist = 0, path = 0, window = 0, window_direction = 0;
+};
+KernelCost time_kernels(int F, int D, int b, Boundary boundary);
+
+/// Adds the stages of gaitflow's method to a plan. Stages shared by several targets (one PCA,
+/// one resampling per (b, F), one sync per key) are planned once. Reads the store's cycle labels
+/// (for costs and set sizes) when made; the stages themselves read and write only when run.
+class Stages {
+ public:
+  Stages(StagePlan& plan, const Store& store, bool estimate_costs = false);
+
+  StagePlan& plan() { return plan_; }
+  const CycleLabels& labels() const { return *labels_; }
+
+  /// Adds the ingest that made the store as an external stage (done before the run; `paper`):
+  /// labels and training then show it as their input.
+  std::size_t ingest(const std::string& label);
+  std::size_t labels_stage();
+  std::size_t training();
+  std::size_t pca();
+  std::size_t resample(int b, int F);
+  /// `p` resolved (resolve_sync_params). `distributed`: the all-pairs pass is shared by the MPI
+  /// ranks (only rank 0 then holds the result).
+  std::size_t sync(const SyncParams& p, bool distributed = false);
+  /// The models of sync(p): one per set.
+  std::size_t models(const SyncParams& p, const ModelOptions& m);
+  std::size_t joints(const std::vector<std::string>& trials);
+
+  /// Kernel costs for `p` (timed once; zero unless estimate_costs).
+  KernelCost kernel_cost(const SyncParams& p);
+  bool estimating() const { return estimate_; }
+
+ private:
+  StagePlan& plan_;
+  std::shared_ptr<const CycleLabels> labels_;
+  bool estimate_ = false;
+  std::optional<std::size_t> ingest_;
+  std::map<std::tuple<int, int, int, int>, KernelCost> kernels_;
+};
+
+/// Prints a plan: text, or Graphviz DOT when `dot`.
+void print_plan(const StagePlan& plan, bool dot, const std::string& title);
+
+}  // namespace gaitflow

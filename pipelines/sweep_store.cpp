@@ -1,0 +1,240 @@
+// Sweeps over several processes (MPI shards merged into the store) and stored sweep tables
+// (reading, the best row, CSV export).
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cerrno>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+
+#include "engine/config.hpp"
+#include "engine/distributed.hpp"
+#include "engine/errors.hpp"
+#include "engine/progress.hpp"
+#include "engine/store.hpp"
+#include "pipelines/producer.hpp"
+#include "pipelines/sweep.hpp"
+
+namespace fs = std::filesystem;
+
+namespace gaitflow {
+
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::size_t pos = 0;
+  while (true) {
+    const std::size_t at = s.find(sep, pos);
+    out.push_back(s.substr(pos, at == std::string::npos ? std::string::npos : at - pos));
+    if (at == std::string::npos) return out;
+    pos = at + 1;
+  }
+}
+
+}  // namespace
+
+SweepSummary run_sweep_distributed(const SweepOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
+  const int K = dist::size(), r = dist::rank();
+  if (K == 1) return run_sweep(opt);
+  const auto t0 = Clock::now();
+  if (opt.check_size) {  // once for the whole grid, on every rank (a rank that refuses ends them all)
+    const SweepEstimate e = estimate_sweep(opt, K);
+    if (r == 0) progress::note(describe_estimate(e));
+    check_sweep_size(e, opt.yes);
+  }
+  // 1. This rank's points, on its own shard (a copy of the store: the stages it already holds
+  //    are reused, the new ones stay in the shard).
+  // Not <store>.tmp.<pid> itself: that is the temp file of rank 0's own writer of the store.
+  const std::string shard = opt.store + ".tmp." + std::to_string(::getpid()) + ".shard";
+  dist::remove_on_abort(shard);
+  dist::remove_on_abort(shard + ".lock");
+  fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
+  SweepOptions so = opt;
+  so.check_size = false;
+  so.store = shard;
+  so.share_index = r;
+  so.share_count = K;
+  if (r != 0) so.progress = nullptr;
+  const std::size_t n = opt.grid.points();
+  dist::set_work("sweep points " + std::to_string(static_cast<std::size_t>(r) * n / static_cast<std::size_t>(K)) +
+                 ".." + std::to_string((static_cast<std::size_t>(r) + 1) * n / static_cast<std::size_t>(K)) +
+                 " of the plan order of " + std::to_string(n) + ", shard " + shard);
+  const SweepSummary mine = run_sweep(so);
+  dist::fault_point("sweep");
+  dist::set_work("");
+  // 2. Gather the shards' names (pids), statuses and stage counts on rank 0.
+  std::vector<double> info{static_cast<double>(::getpid()), mine.interrupted ? 1.0 : 0.0};
+  for (std::size_t k = 0; k < kSweepStages; ++k) {
+    info.push_back(static_cast<double>(mine.counts.computed[k]));
+    info.push_back(static_cast<double>(mine.counts.reused[k]));
+  }
+  const std::vector<double> all = dist::gather_to_root(info);
+  SweepSummary sum;
+  if (r == 0) {
+    bool interrupted = false;
+    StageCounts counts;
+    StoreWriter w(opt.store, producer_string());
+    for (int q = 0; q < K; ++q) {
+      const double* v = all.data() + static_cast<std::size_t>(q) * info.size();
+      interrupted = interrupted || v[1] != 0.0;
+      for (std::size_t k = 0; k < kSweepStages; ++k) {
+        counts.computed[k] += static_cast<std::size_t>(v[2 + 2 * k]);
+        counts.reused[k] += static_cast<std::size_t>(v[3 + 2 * k]);
+      }
+      const std::string path = opt.store + ".tmp." + std::to_string(static_cast<long>(v[0])) + ".shard";
+      const Store s = Store::open_read(path);
+      if (s.exists("/pca") && !w.exists("/pca")) w.copy_from(s, "/pca");
+      for (const char* top : {"/sync", "/models", "/identify"}) {
+        if (!s.exists(top)) continue;
+        for (const auto& name : s.list(top)) {
+          const std::string g = std::string(top) + "/" + name;
+          if (!w.exists(g)) w.copy_from(s, g);
+        }
+      }
+    }
+    w.commit();
+    // 3. The whole grid on the store: every stage is there now, so this only writes the table.
+    if (interrupted) {
+      sum = mine;
+      sum.interrupted = true;
+    } else {
+      SweepOptions whole = opt;
+      whole.check_size = false;
+      sum = run_sweep(whole);
+    }
+    sum.counts = counts;
+    sum.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  } else {
+    sum = mine;
+  }
+  dist::barrier();  // rank 0 has read every shard
+  std::error_code ec;
+  fs::remove(shard, ec);
+  fs::remove(shard + ".lock", ec);
+  dist::remove_on_abort("");
+  return sum;
+}
+
+// --- stored sweeps -----------------------------------------------------------------------------
+
+std::vector<SweepTable> read_sweep_tables(const Store& st) {
+  std::vector<SweepTable> out;
+  if (!st.exists("/sweeps")) return out;
+  for (const auto& key : st.list("/sweeps")) {
+    const std::string g = "/sweeps/" + key;
+    if (!st.exists(g + "/accuracy")) continue;
+    SweepTable t;
+    t.key = key;
+    t.protocol = st.has_attr(g, "protocol") ? st.read_attr_string(g, "protocol") : "?";
+    t.grid = st.has_attr(g, "grid") ? st.read_attr_string(g, "grid") : "";
+    std::vector<std::string> cols;
+    if (st.has_attr(g, "columns")) cols = split(st.read_attr_string(g, "columns"), ',');
+    else cols = st.list(g);
+    const std::size_t n = static_cast<std::size_t>(st.shape(g + "/accuracy")[0]);
+    t.cells.assign(n, {});
+    for (const auto& c : cols) {
+      const std::string ds = g + "/" + c;
+      if (!st.is_dataset(ds) || st.shape(ds).size() != 1 || st.shape(ds)[0] != n) continue;
+      t.columns.push_back(c);
+      std::vector<std::string> text(n);
+      try {
+        const auto v = st.read_f64(ds).data;
+        for (std::size_t i = 0; i < n; ++i) text[i] = key_number(v[i]);
+      } catch (const StoreError&) {
+        try {
+          const auto v = st.read_i64(ds).data;
+          for (std::size_t i = 0; i < n; ++i) text[i] = std::to_string(v[i]);
+        } catch (const StoreError&) {
+          text = st.read_strings(ds);
+        }
+      }
+      for (std::size_t i = 0; i < n; ++i) t.cells[i].push_back(text[i]);
+    }
+    t.accuracy = st.read_f64(g + "/accuracy").data;
+    t.mean_class_accuracy = st.exists(g + "/mean_class_accuracy") ? st.read_f64(g + "/mean_class_accuracy").data
+                                                                   : std::vector<double>(n, 0.0);
+    out.push_back(std::move(t));
+  }
+  return out;
+}
+
+std::ptrdiff_t best_row(const SweepTable& t) {
+  std::ptrdiff_t best = -1;
+  for (std::size_t i = 0; i < t.accuracy.size(); ++i) {
+    if (best < 0) {
+      best = static_cast<std::ptrdiff_t>(i);
+      continue;
+    }
+    const auto b = static_cast<std::size_t>(best);
+    if (t.accuracy[i] > t.accuracy[b] ||
+        (t.accuracy[i] == t.accuracy[b] && t.mean_class_accuracy[i] > t.mean_class_accuracy[b]))
+      best = static_cast<std::ptrdiff_t>(i);
+  }
+  return best;
+}
+
+std::vector<std::string> export_sweep_csv(const std::string& store, const std::string& dir) {
+  const Store st = Store::open_read(store);
+  const auto tables = read_sweep_tables(st);
+  if (tables.empty()) throw DataError(store + ": no stored sweeps (/sweeps)");
+  fs::create_directories(dir);
+  std::vector<std::string> files;
+  for (const auto& t : tables) {
+    const fs::path file = fs::path(dir) / ("sweep_" + t.key + ".csv");
+    std::ofstream f(file);
+    if (!f) throw DataError("cannot write " + file.string());
+    for (std::size_t c = 0; c < t.columns.size(); ++c) f << (c ? "," : "") << t.columns[c];
+    f << "\n";
+    for (const auto& row : t.cells) {
+      for (std::size_t c = 0; c < row.size(); ++c) f << (c ? "," : "") << row[c];
+      f << "\n";
+    }
+    if (!f) throw DataError("cannot write " + file.string());
+    files.push_back(file.string());
+  }
+  return files;
+}
+
+std::vector<std::string> remove_stale_temp_files(const std::string& store) {
+  std::vector<std::string> removed;
+  const fs::path target(store);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::string prefix = target.filename().string() + ".tmp.";
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    // <store>.tmp.<pid>, or a distributed sweep's shard <store>.tmp.<pid>.shard and what it
+    // leaves beside itself: <store>.tmp.<pid>.shard.lock, <store>.tmp.<pid>.shard.tmp.<pid2>
+    const std::string rest = name.substr(prefix.size());
+    const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
+    std::string tail = rest.substr(pid.size());
+    if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
+    // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
+    const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
+      return t.empty() || (t.size() == 9 && t[0] == '.' &&
+                           t.find_first_not_of("0123456789abcdefghijklmnopqrstuvwxyz", 1) == std::string::npos);
+    };
+    const bool temp = temp_tail(tail);
+    bool companion = tail == ".lock";
+    if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
+      const std::size_t end = tail.find_first_not_of("0123456789", 5);
+      companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
+    }
+    if (pid.empty() || pid.size() > 9 || !(temp || companion)) continue;
+    const long p = std::strtol(pid.c_str(), nullptr, 10);
+    if (p <= 0 || p == static_cast<long>(::getpid())) continue;
+    if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)
+    std::error_code rm;
+    if (fs::remove(e.path(), rm)) removed.push_back(e.path().string());
+  }
+  return removed;
+}
+
+}  // namespace gaitflow
