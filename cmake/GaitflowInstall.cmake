@@ -34,9 +34,12 @@ install(TARGETS gaitflow_engine gaitflow_nodes gaitflow_pipelines gaitflow_arch 
 # RPATH rewriting trips over (it expects the "dir:" it passed to the linker).
 install(PROGRAMS $<TARGET_FILE:gaitflow> DESTINATION ${CMAKE_INSTALL_BINDIR})
 
+# Public headers only: a detail/ folder holds private headers of the sources beside it (e.g.
+# engine/detail/store_internal.hpp) and is not installed.
 foreach(dir engine nodes pipelines)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/${dir}/ DESTINATION ${GAITFLOW_INSTALL_INCLUDEDIR}/${dir}
-    FILES_MATCHING PATTERN "*.hpp")
+    FILES_MATCHING PATTERN "*.hpp"
+    PATTERN "detail" EXCLUDE)
 endforeach()
 install(FILES ${PROJECT_BINARY_DIR}/engine/generated/gaitflow/version.hpp
   DESTINATION ${GAITFLOW_INSTALL_INCLUDEDIR}/gaitflow)

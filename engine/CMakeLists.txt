@@ -1,4 +1,8 @@
 configure_file(version.hpp.in ${CMAKE_CURRENT_BINARY_DIR}/generated/gaitflow/version.hpp @ONLY)
+# Every engine/*.cpp. The store is several files by job: store.cpp (reading), store_writer.cpp
+# (a writer's lifetime and commit), store_write.cpp (what it writes), store_files.cpp (lock, temp
+# files, links), store_provenance.cpp (ingest ids, ReadScope), store_hdf5.cpp (the HDF5 helpers);
+# their shared private declarations are in detail/store_internal.hpp (not installed).
 file(GLOB GAITFLOW_ENGINE_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
 add_library(gaitflow_engine ${GAITFLOW_ENGINE_SOURCES})
 add_library(gaitflow::engine ALIAS gaitflow_engine)

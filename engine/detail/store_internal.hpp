@@ -1,0 +1,148 @@
+#pragma once
+// Private helpers shared by the store's source files (engine/store*.cpp); not installed, not for
+// use outside engine/. Each is defined in the file named above its group:
+//   store_hdf5.cpp        checked HDF5 calls and their messages, object paths, property lists,
+//                         element types, dataspaces, string and attribute reading;
+//   store_files.cpp       the files beside a store: link resolution, claim, lock, temp file, fsync;
+//   store_provenance.cpp  ReadScope's pins of ingest ids.
+#include <hdf5.h>
+
+#include <cstddef>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <sys/types.h>
+
+#include "engine/store.hpp"
+
+namespace gaitflow::detail {
+
+// --- errors (store_hdf5.cpp) -------------------------------------------------------------------
+
+/// Turns off HDF5's printing of its error stack to stderr, once for the whole process.
+void silence_hdf5_errors();
+/// The description of the innermost entry of HDF5's error stack ("" when empty). Must be
+/// called right after the failing call: every HDF5 API call clears the stack.
+std::string hdf5_detail();
+/// "file: /obj: what" (the object part is left out when empty).
+std::string message(const std::string& file, const std::string& obj, const std::string& what);
+/// Throws StoreError for a failure of our own checks.
+[[noreturn]] void fail(const std::string& file, const std::string& obj, const std::string& what);
+/// Throws StoreError for a failed HDF5 call, with HDF5's innermost explanation appended (a full
+/// disk or quota said in words).
+[[noreturn]] void fail_h5(const std::string& file, const std::string& obj, const std::string& what);
+
+/// Where a call happens: the file named in messages and the object path.
+struct Where {
+  const std::string& file;
+  const std::string& obj;
+};
+
+/// Wraps a freshly returned identifier, or throws when the call failed.
+Handle checked(hid_t id, Handle::Closer closer, const Where& w, const char* what);
+void check(herr_t rc, const Where& w, const char* what);
+
+// --- object paths (store_hdf5.cpp) -------------------------------------------------------------
+
+/// Splits an object path into its names ("/a//b/" -> {"a", "b"}; "/" -> {}).
+std::vector<std::string> components(const std::string& obj);
+/// The canonical absolute form of an object path: "a/b/" -> "/a/b", "" or "/" -> "/".
+std::string normalize(const std::string& obj);
+
+// --- property lists, types, dataspaces (store_hdf5.cpp) ----------------------------------------
+
+/// File access list (lock-tolerant; `for_write` also fixes the format version bounds).
+Handle file_access(bool for_write, const Where& w);
+/// A creation property list of class `cls` that does not record object times.
+Handle untimed_creation(hid_t cls, const Where& w);
+/// Link/attribute creation list marking names as UTF-8.
+Handle utf8_names(hid_t cls, const Where& w);
+/// The variable-length UTF-8 string type (what h5py writes for `str`).
+Handle vlen_utf8(const Where& w);
+/// A short name of an element type for messages: "float64", "int32", "uint8", "string"...
+std::string describe_type(hid_t type);
+/// "[2, 3, 4]", or "scalar" for rank 0.
+std::string describe_shape(const std::vector<hsize_t>& shape);
+
+/// Element kinds the read functions accept; each maps to a check of the stored type.
+enum class Want { F64, I32, I64, String };
+const char* want_name(Want want);
+/// True when values of `type` convert to `want` without loss.
+bool type_fits(hid_t type, Want want);
+hid_t native_type(Want want);
+
+/// The extent of a dataspace: {} for scalar. A null dataspace (no elements at all) is refused.
+std::vector<hsize_t> extent(hid_t space, const Where& w);
+/// Number of elements of `shape` (1 for scalar), refusing overflow of size_t.
+std::size_t element_count(const std::vector<hsize_t>& shape, const Where& w);
+/// Dataspace for `shape`: scalar when empty, else fixed-size simple (a 0 extent is allowed).
+Handle make_space(const std::vector<hsize_t>& shape, const Where& w);
+/// Chunk shape for a large dataset (at most 1 MiB a chunk, whole rows when possible).
+std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t elem_size);
+
+// --- reading strings and attributes (store_hdf5.cpp) -------------------------------------------
+
+/// Reads the strings of a dataset (`attr` false) or attribute (`attr` true) `id` whose file
+/// type is `ftype` and dataspace `space` with `n` elements.
+std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space,
+                                          std::size_t n, const Where& w);
+
+/// An opened attribute with its type and element count (it must hold exactly one value).
+struct OpenedAttr {
+  Handle attr, type, space;
+  std::vector<hsize_t> shape;
+};
+
+/// Opens attribute `name` of object `p` (which `exists`), checking that it holds one `want`.
+OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, bool exists,
+                     const std::string& name, Want want);
+
+template <class T>
+T read_attr_number(hid_t f, const std::string& file, const std::string& p, bool exists,
+                   const std::string& name, Want want) {
+  OpenedAttr a = open_attr(f, file, p, exists, name, want);
+  T value{};
+  check(H5Aread(a.attr.get(), native_type(want), &value),
+        Where{file, p + ": attribute '" + name + "'"}, "cannot read attribute");
+  return value;
+}
+
+// --- the files beside a store (store_files.cpp) ------------------------------------------------
+
+/// fsync of a path (so the renamed file's data is on disk); `dir` opens a directory.
+bool sync_path(const std::string& path, bool dir);
+/// The file a store path names, symbolic links (the last component; a chain of them) followed.
+std::string resolve_target(const std::string& path);
+/// The key of a store in the process's tables: its resolved target, absolute and normalised.
+std::string store_key(const std::string& target);
+/// Registers `target` as written by a live writer of this process (throws StoreError if one
+/// holds it already); returns the key to release.
+std::string claim_temp(const std::string& target, const std::string& display);
+/// Releases a claim (no-op for an empty key) and clears the key.
+void release_temp(std::string& key) noexcept;
+/// strerror, with a full disk or quota said in words a user acts on.
+std::string describe_errno(int err);
+/// Takes an exclusive flock on `<target>.lock`, waiting if another process holds it.
+int lock_store(const std::string& target, const std::string& display);
+/// Releases the lock (closes `fd`; no-op for -1) and sets `fd` to -1.
+void unlock_store(int& fd);
+/// The mode a new file gets by default, 0666 less the umask.
+mode_t new_file_mode();
+/// Creates a new, empty temp file `<target>.tmp.<pid>.<random>` beside `target` (exclusively,
+/// mode 0600); returns its descriptor and sets `temp` to its name.
+int create_temp(const std::string& target, const std::string& display, std::string& temp);
+/// Copies the content of `from` into the descriptor `to`. Throws StoreError naming `display`.
+void copy_into(const std::string& from, int to, const std::string& temp, const std::string& display);
+
+// --- ReadScope's pins (store_provenance.cpp) ---------------------------------------------------
+
+/// Whether a ReadScope is open (outside one, nothing is pinned or checked).
+bool scope_open();
+/// Inside a ReadScope: pins `id` for `target` on first sight, else throws StoreConflict when it
+/// differs from the pinned one. Outside any scope: nothing.
+void check_pin(const std::string& target, const std::string& display, const std::string& id);
+/// After a commit that wrote new ingested data: the scope's reads now expect it.
+void move_pin(const std::string& target, const std::string& id);
+
+}  // namespace gaitflow::detail

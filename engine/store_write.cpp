@@ -1,0 +1,275 @@
+// What a StoreWriter writes (see store.hpp): groups, removal, copies from another store, datasets
+// (chunked and compressed when large) and attributes. Its lifetime and commit are in
+// store_writer.cpp.
+#include <algorithm>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "engine/detail/store_internal.hpp"
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+
+namespace gaitflow {
+
+using namespace detail;
+
+// ---------------------------------------------------------------------------------------------
+// StoreWriter: structure
+
+void StoreWriter::create_group(const std::string& obj) {
+  note_write(obj);
+  const hid_t f = file();
+  // Groups are created one level at a time (not with H5Pset_create_intermediate_group) so that
+  // every one gets the untimed creation list.
+  std::string prefix;
+  for (const std::string& part : components(obj)) {
+    prefix += "/" + part;
+    const Where w{path_, prefix};
+    if (exists(prefix)) {
+      if (!is_group(prefix)) fail(path_, prefix, "exists and is not a group");
+      continue;
+    }
+    Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
+    Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
+    Handle g = checked(H5Gcreate2(f, prefix.c_str(), lcpl.get(), gcpl.get(), H5P_DEFAULT), H5Gclose,
+                       w, "cannot create group");
+    check(g.close(), w, "cannot close group");
+  }
+}
+
+void StoreWriter::remove(const std::string& obj) {
+  note_write(obj);
+  const std::string p = normalize(obj);
+  if (p == "/") fail(path_, p, "cannot remove the root group");
+  if (!exists(p)) fail(path_, p, "cannot remove: no such object");
+  // Unlinks the object; its file space is not reclaimed (HDF5 has no garbage collection of
+  // freed space across closes; h5repack would compact). Fine for our sizes.
+  check(H5Ldelete(file(), p.c_str(), H5P_DEFAULT), Where{path_, p}, "cannot remove");
+}
+
+namespace {
+/// Class and size of a dataset's or attribute's element type.
+std::pair<H5T_class_t, std::size_t> type_of(hid_t type_id) {
+  const Handle t(type_id, H5Tclose);
+  return {H5Tget_class(t.get()), H5Tget_size(t.get())};
+}
+}  // namespace
+
+void StoreWriter::copy_from(const Store& src, const std::string& obj) {
+  note_write(obj);
+  // Through the typed reads and writes rather than H5Ocopy: libhdf5 1.10's H5Ocopy crashes on
+  // variable-length string attributes in dense storage (a NULL conversion callback), and this
+  // way the copy gets exactly the layout a direct write would (chunking, compression, no times).
+  const std::string p = normalize(obj);
+  if (p == "/") fail(path_, p, "cannot copy the root group");
+  if (!src.exists(p)) fail(src.path(), p, "cannot copy: no such object");
+  if (exists(p)) fail(path_, p, "cannot copy: exists already");
+  if (src.is_group(p)) {
+    create_group(p);
+    for (const auto& name : src.list(p)) copy_from(src, p + "/" + name);
+  } else {
+    const Handle d = checked(H5Dopen2(src.file(), p.c_str(), H5P_DEFAULT), H5Dclose, Where{src.path(), p},
+                             "cannot open dataset");
+    const auto [cls, size] = type_of(H5Dget_type(d.get()));
+    std::vector<hsize_t> shape = src.shape(p);
+    if (cls == H5T_FLOAT) {
+      write(p, src.read_f64(p).data, shape);
+    } else if (cls == H5T_INTEGER && size <= 4) {
+      write(p, src.read_i32(p).data, shape);
+    } else if (cls == H5T_INTEGER) {
+      write(p, src.read_i64(p).data, shape);
+    } else if (cls == H5T_STRING && shape.size() == 1) {
+      write(p, src.read_strings(p));
+    } else {
+      fail(src.path(), p, "cannot copy: unsupported dataset type");
+    }
+  }
+  for (const auto& name : src.list_attrs(p)) {
+    const Handle a = checked(H5Aopen_by_name(src.file(), p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT),
+                             H5Aclose, Where{src.path(), p}, "cannot open attribute");
+    const auto [cls, size] = type_of(H5Aget_type(a.get()));
+    (void)size;
+    if (cls == H5T_STRING) set_attr(p, name, src.read_attr_string(p, name));
+    else if (cls == H5T_FLOAT) set_attr(p, name, src.read_attr_double(p, name));
+    else if (cls == H5T_INTEGER) set_attr(p, name, src.read_attr_i64(p, name));
+    else fail(src.path(), p, "cannot copy attribute " + name + ": unsupported type");
+  }
+}
+
+// ---------------------------------------------------------------------------------------------
+// StoreWriter: datasets
+
+namespace {
+/// What a numeric write needs: the buffer, its element count and size, and the types.
+struct Payload {
+  const void* data;
+  std::size_t count;
+  std::size_t elem_size;
+  hid_t mem_type;   // e.g. H5T_NATIVE_DOUBLE
+  hid_t file_type;  // e.g. H5T_IEEE_F64LE (explicit little-endian: portable files)
+  bool compressible;
+};
+
+/// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
+/// chunked with shuffle + deflate(4); the rest is contiguous.
+void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj,
+                          const Payload& payload, const std::vector<hsize_t>& shape) {
+  const std::string p = normalize(obj);
+  const Where where{file, p};
+  if (p == "/") fail(file, p, "cannot write a dataset at the root");
+  const std::size_t n = element_count(shape, where);
+  if (n != payload.count) {
+    fail(file, p, "shape " + describe_shape(shape) + " holds " + std::to_string(n) +
+                      " elements but the data has " + std::to_string(payload.count));
+  }
+  if (w.exists(p)) fail(file, p, "already exists (remove it first)");
+  const std::size_t slash = p.find_last_of('/');
+  if (slash > 0) w.create_group(p.substr(0, slash));
+
+  Handle space = make_space(shape, where);
+  Handle dcpl = untimed_creation(H5P_DATASET_CREATE, where);
+  if (payload.compressible && !shape.empty() && n * payload.elem_size > kStoreChunkThreshold) {
+    const std::vector<hsize_t> chunk = chunk_shape(shape, payload.elem_size);
+    check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), where, "cannot set chunking");
+    check(H5Pset_shuffle(dcpl.get()), where, "cannot set shuffle filter");
+    check(H5Pset_deflate(dcpl.get(), 4), where, "cannot set deflate filter");
+  }
+  Handle lcpl = utf8_names(H5P_LINK_CREATE, where);
+  Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(),
+                                   H5P_DEFAULT),
+                        H5Dclose, where, "cannot create dataset");
+  if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
+    if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, payload.data) < 0) {
+      const std::string detail = hdf5_detail();
+      (void)dset.close();
+      (void)H5Ldelete(f, p.c_str(), H5P_DEFAULT);  // leave no half-written dataset behind
+      throw StoreError(message(file, p, "cannot write dataset") +
+                       (detail.empty() ? "" : " (HDF5: " + detail + ")"));
+    }
+  }
+  check(dset.close(), where, "cannot close dataset");
+}
+}  // namespace
+
+void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
+  note_write(obj);
+  // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.
+  write_dataset(*this, file(), path_, obj,
+                Payload{m.data(), static_cast<std::size_t>(m.size()), sizeof(double),
+                        H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, true},
+                {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())});
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
+                        std::vector<hsize_t> shape) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj,
+                Payload{data.data(), data.size(), sizeof(double), H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, true},
+                shape);
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data,
+                        std::vector<hsize_t> shape) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj,
+                Payload{data.data(), data.size(), sizeof(std::int32_t), H5T_NATIVE_INT32, H5T_STD_I32LE, true},
+                shape);
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data,
+                        std::vector<hsize_t> shape) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj,
+                Payload{data.data(), data.size(), sizeof(std::int64_t), H5T_NATIVE_INT64, H5T_STD_I64LE, true},
+                shape);
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<double>& data) {
+  write(obj, data, std::vector<hsize_t>{data.size()});
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data) {
+  write(obj, data, std::vector<hsize_t>{data.size()});
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data) {
+  write(obj, data, std::vector<hsize_t>{data.size()});
+}
+
+void StoreWriter::write(const std::string& obj, const std::vector<std::string>& strings) {
+  note_write(obj);
+  const std::string p = normalize(obj);
+  const Where where{path_, p};
+  std::vector<const char*> ptrs;
+  ptrs.reserve(strings.size());
+  for (std::size_t i = 0; i < strings.size(); ++i) {
+    if (strings[i].find('\0') != std::string::npos) {
+      fail(path_, p, "string " + std::to_string(i) + " contains a NUL character");
+    }
+    ptrs.push_back(strings[i].c_str());
+  }
+  // Variable-length strings live on HDF5's global heap; the dataset holds only references, so
+  // compressing it would gain nothing: always contiguous.
+  Handle type = vlen_utf8(where);
+  write_dataset(*this, file(), path_, p,
+                Payload{ptrs.data(), ptrs.size(), sizeof(const char*), type.get(), type.get(), false},
+                {static_cast<hsize_t>(strings.size())});
+}
+
+void StoreWriter::write_scalar(const std::string& obj, std::int64_t value) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj,
+                Payload{&value, 1, sizeof value, H5T_NATIVE_INT64, H5T_STD_I64LE, false}, {});
+}
+
+void StoreWriter::write_scalar(const std::string& obj, double value) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj,
+                Payload{&value, 1, sizeof value, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, false}, {});
+}
+
+// ---------------------------------------------------------------------------------------------
+// StoreWriter: attributes
+
+namespace {
+/// Writes (replacing) scalar attribute `name` on `p`.
+void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::string& p,
+                const std::string& name, hid_t file_type, hid_t mem_type, const void* value) {
+  const std::string where = p + ": attribute '" + name + "'";
+  const Where at{file, where};
+  if (name.empty()) fail(file, p, "empty attribute name");
+  if (!w.exists(p)) fail(file, p, "no such object");
+  Handle o = checked(H5Oopen(f, p.c_str(), H5P_DEFAULT), H5Oclose, at, "cannot open object");
+  const htri_t present = H5Aexists(o.get(), name.c_str());
+  if (present < 0) fail_h5(file, where, "cannot inspect attribute");
+  if (present > 0) check(H5Adelete(o.get(), name.c_str()), at, "cannot replace attribute");
+  Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, at, "cannot create dataspace");
+  Handle acpl = utf8_names(H5P_ATTRIBUTE_CREATE, at);
+  Handle a = checked(H5Acreate2(o.get(), name.c_str(), file_type, space.get(), acpl.get(), H5P_DEFAULT),
+                     H5Aclose, at, "cannot create attribute");
+  check(H5Awrite(a.get(), mem_type, value), at, "cannot write attribute");
+  check(a.close(), at, "cannot close attribute");
+}
+}  // namespace
+
+void StoreWriter::set_attr(const std::string& obj, const std::string& name, const std::string& value) {
+  const std::string p = normalize(obj);
+  const Where at{path_, p};
+  if (value.find('\0') != std::string::npos) {
+    fail(path_, p + ": attribute '" + name + "'", "value contains a NUL character");
+  }
+  Handle type = vlen_utf8(at);
+  const char* c = value.c_str();
+  write_attr(*this, file(), path_, p, name, type.get(), type.get(), &c);
+}
+
+void StoreWriter::set_attr(const std::string& obj, const std::string& name, std::int64_t value) {
+  write_attr(*this, file(), path_, normalize(obj), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
+}
+
+void StoreWriter::set_attr(const std::string& obj, const std::string& name, double value) {
+  write_attr(*this, file(), path_, normalize(obj), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
+}
+
+}  // namespace gaitflow
