@@ -295,6 +295,11 @@ class StoreWriter : public Store {
  private:
   void note_write(const std::string& obj);  // tracks what commit() must stamp
   void stamp_integrity();
+  /// The one clean-up of a writer that does not (or did not yet) commit: a failed construction
+  /// or commit, or destruction. Closes and deletes the temp file (unless it was renamed over the
+  /// target), releases the in-process claim and the lock. Idempotent: what a committed or
+  /// moved-from writer still holds (nothing, or only its lock) is released too.
+  void abandon() noexcept;
 
   std::string target_;     // the file replaced: path_ with symbolic links followed
   std::string temp_;       // "<target>.tmp.<pid>.<random>"; empty once moved from

@@ -3,6 +3,7 @@
 // store_writer.cpp.
 #include <algorithm>
 #include <string>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -111,6 +112,20 @@ struct Payload {
   bool compressible;
 };
 
+/// The payload of `count` numbers of type T (double, int32 or int64) at `data`: the native memory
+/// type and the explicit little-endian file type of T. Scalars are not compressible.
+template <class T>
+Payload numeric_payload(const T* data, std::size_t count, bool compressible = true) {
+  if constexpr (std::is_same_v<T, double>) {
+    return {data, count, sizeof(T), H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, compressible};
+  } else if constexpr (std::is_same_v<T, std::int32_t>) {
+    return {data, count, sizeof(T), H5T_NATIVE_INT32, H5T_STD_I32LE, compressible};
+  } else {
+    static_assert(std::is_same_v<T, std::int64_t>, "stored numbers are float64, int32 or int64");
+    return {data, count, sizeof(T), H5T_NATIVE_INT64, H5T_STD_I64LE, compressible};
+  }
+}
+
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
 /// chunked with shuffle + deflate(4); the rest is contiguous.
 void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj,
@@ -155,34 +170,26 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
 void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
   note_write(obj);
   // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.
-  write_dataset(*this, file(), path_, obj,
-                Payload{m.data(), static_cast<std::size_t>(m.size()), sizeof(double),
-                        H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, true},
+  write_dataset(*this, file(), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())),
                 {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())});
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
                         std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj,
-                Payload{data.data(), data.size(), sizeof(double), H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, true},
-                shape);
+  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data,
                         std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj,
-                Payload{data.data(), data.size(), sizeof(std::int32_t), H5T_NATIVE_INT32, H5T_STD_I32LE, true},
-                shape);
+  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data,
                         std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj,
-                Payload{data.data(), data.size(), sizeof(std::int64_t), H5T_NATIVE_INT64, H5T_STD_I64LE, true},
-                shape);
+  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data) {
@@ -219,14 +226,12 @@ void StoreWriter::write(const std::string& obj, const std::vector<std::string>& 
 
 void StoreWriter::write_scalar(const std::string& obj, std::int64_t value) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj,
-                Payload{&value, 1, sizeof value, H5T_NATIVE_INT64, H5T_STD_I64LE, false}, {});
+  write_dataset(*this, file(), path_, obj, numeric_payload(&value, 1, false), {});
 }
 
 void StoreWriter::write_scalar(const std::string& obj, double value) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj,
-                Payload{&value, 1, sizeof value, H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE, false}, {});
+  write_dataset(*this, file(), path_, obj, numeric_payload(&value, 1, false), {});
 }
 
 // ---------------------------------------------------------------------------------------------

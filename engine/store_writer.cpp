@@ -84,15 +84,10 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     if (seconds > 0 && seconds < 60) ::usleep(static_cast<useconds_t>(seconds * 1e6));
   }
   claim_ = claim_temp(target_, path_);  // before `try`: a refused claim must not release another's
-  // After the in-process claim (a second writer in this process is refused, not left waiting on
-  // its own lock), before anything reads the target.
   try {
+    // After the in-process claim (a second writer in this process is refused, not left waiting
+    // on its own lock), before anything reads the target.
     lock_fd_ = lock_store(target_, path_);
-  } catch (...) {
-    release_temp(claim_);
-    throw;
-  }
-  try {
     std::error_code ec;
     const fs::file_status st = fs::status(target_, ec);
     const bool existing = fs::exists(st);
@@ -147,10 +142,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
       set_attr("/", "producer", producer);
     }
   } catch (...) {
-    (void)file_.close();
-    if (!temp_.empty()) ::unlink(temp_.c_str());
-    release_temp(claim_);
-    unlock_store(lock_fd_);
+    abandon();
     throw;
   }
 }
@@ -171,13 +163,11 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
   o.lock_fd_ = -1;
 }
 
-StoreWriter::~StoreWriter() {
-  if (temp_.empty() || committed_) {  // moved from, or done
-    unlock_store(lock_fd_);
-    return;
-  }
+StoreWriter::~StoreWriter() { abandon(); }
+
+void StoreWriter::abandon() noexcept {
   (void)file_.close();
-  ::unlink(temp_.c_str());  // the target, if any, was never touched
+  if (!temp_.empty() && !committed_) ::unlink(temp_.c_str());  // the target, if any, was never touched
   release_temp(claim_);
   unlock_store(lock_fd_);
 }
@@ -217,10 +207,7 @@ void StoreWriter::commit() {
     (void)sync_path(dir.empty() ? "." : dir.string(), true);
     unlock_store(lock_fd_);
   } catch (...) {
-    (void)file_.close();
-    ::unlink(temp_.c_str());
-    release_temp(claim_);
-    unlock_store(lock_fd_);
+    abandon();
     throw;
   }
 }
