@@ -312,4 +312,12 @@ class StoreWriter : public Store {
   std::vector<std::string> new_groups_;  // result groups created by this writer
 };
 
+/// Removes the temp files that writers killed before commit left beside `store` (the path as
+/// given; a StoreWriter names them `<target>.tmp.<pid>.<8 of [0-9a-z]>`, gaitflow before that
+/// `<target>.tmp.<pid>`), and what a distributed sweep's shard `<store>.tmp.<pid>.shard` leaves
+/// (the shard itself, its `.lock`, its own writer's temp files), when process `<pid>` no longer
+/// exists on this host (never this process's own). Returns the paths removed. Meant for a store
+/// no writer of another host is writing.
+std::vector<std::string> remove_stale_store_temp_files(const std::string& store);
+
 }  // namespace gaitflow

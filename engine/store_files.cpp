@@ -1,7 +1,9 @@
 // The files of a store on disk (see store.hpp and docs/store.md, "Integrity"): symbolic-link
 // resolution, the in-process writer claim, the `<target>.lock` flock, the temp file
-// `<target>.tmp.<pid>.<random>` (its name, creation, copy and mode), and fsync.
+// `<target>.tmp.<pid>.<random>` (its name, creation, copy and mode), the removal of such files
+// left by killed processes, and fsync.
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -14,6 +16,8 @@
 #include <mutex>
 #include <random>
 #include <set>
+#include <string>
+#include <vector>
 
 #include "engine/detail/store_internal.hpp"
 #include "engine/errors.hpp"
@@ -124,13 +128,18 @@ void unlock_store(int& fd) {
 }
 
 namespace {
+/// A temp file's name is `<target>` + kTempInfix + `<pid>.<tag>`, the tag kTagLength characters of
+/// kTagChars: create_temp makes such names, remove_stale_store_temp_files recognises them.
+constexpr char kTempInfix[] = ".tmp.";
+constexpr char kTagChars[] = "0123456789abcdefghijklmnopqrstuvwxyz";
+constexpr std::size_t kTagLength = 8;
+
 /// Eight characters from [0-9a-z], from the system's entropy source: the temp file's name is not
 /// predictable from the pid.
 std::string random_tag() {
-  static constexpr char kChars[] = "0123456789abcdefghijklmnopqrstuvwxyz";
   std::random_device rd;
   std::string s;
-  for (int i = 0; i < 8; ++i) s += kChars[rd() % 36];
+  for (std::size_t i = 0; i < kTagLength; ++i) s += kTagChars[rd() % (sizeof kTagChars - 1)];
   return s;
 }
 }  // namespace
@@ -153,7 +162,7 @@ mode_t new_file_mode() {
 /// Returns its descriptor and sets `temp` to its name.
 int create_temp(const std::string& target, const std::string& display, std::string& temp) {
   for (int attempt = 0; attempt < 16; ++attempt) {
-    temp = target + ".tmp." + std::to_string(::getpid()) + "." + random_tag();
+    temp = target + kTempInfix + std::to_string(::getpid()) + "." + random_tag();
     const int fd = ::open(temp.c_str(), O_RDWR | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
     if (fd >= 0) return fd;
     if (errno != EEXIST) fail(display, "", "cannot create " + temp + ": " + describe_errno(errno));
@@ -192,4 +201,43 @@ void copy_into(const std::string& from, int to, const std::string& temp, const s
 }
 
 }  // namespace detail
+
+using namespace detail;
+
+std::vector<std::string> remove_stale_store_temp_files(const std::string& store) {
+  std::vector<std::string> removed;
+  const fs::path target(store);
+  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
+  const std::string prefix = target.filename().string() + kTempInfix;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind(prefix, 0) != 0) continue;
+    // <store>.tmp.<pid>, or a distributed sweep's shard <store>.tmp.<pid>.shard and what it
+    // leaves beside itself: <store>.tmp.<pid>.shard.lock, <store>.tmp.<pid>.shard.tmp.<pid2>
+    const std::string rest = name.substr(prefix.size());
+    const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
+    std::string tail = rest.substr(pid.size());
+    if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
+    // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
+    const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
+      return t.empty() || (t.size() == 1 + kTagLength && t[0] == '.' &&
+                           t.find_first_not_of(kTagChars, 1) == std::string::npos);
+    };
+    const bool temp = temp_tail(tail);
+    bool companion = tail == ".lock";
+    if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
+      const std::size_t end = tail.find_first_not_of("0123456789", 5);
+      companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
+    }
+    if (pid.empty() || pid.size() > 9 || !(temp || companion)) continue;
+    const long p = std::strtol(pid.c_str(), nullptr, 10);
+    if (p <= 0 || p == static_cast<long>(::getpid())) continue;
+    if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)
+    std::error_code rm;
+    if (fs::remove(e.path(), rm)) removed.push_back(e.path().string());
+  }
+  return removed;
+}
+
 }  // namespace gaitflow

@@ -848,3 +848,46 @@ TEST_CASE("A second process writing the same store waits for the first", "[store
   CHECK(s.exists("/cycles/start"));
   CHECK_FALSE(s.exists("/first"));
 }
+
+// ==========================================================================================
+// Stale temp files
+
+TEST_CASE("remove_stale_store_temp_files removes only what dead processes left", "[store][atomic]") {
+  TempDir tmp;
+  const std::string store = tmp / "store.h5";
+  write_sample(store);
+  // A pid that no longer exists: a child that has exited and been reaped.
+  const pid_t child = ::fork();
+  REQUIRE(child >= 0);
+  if (child == 0) ::_exit(0);
+  int status = 0;
+  REQUIRE(::waitpid(child, &status, 0) == child);
+  const std::string dead = std::to_string(child), mine = std::to_string(::getpid());
+  const std::vector<std::string> stale{
+      "store.h5.tmp." + dead + ".a1b2c3d4",                    // a writer's temp file
+      "store.h5.tmp." + dead,                                  // the older name
+      "store.h5.tmp." + dead + ".shard",                       // a sweep shard and what it leaves
+      "store.h5.tmp." + dead + ".shard.lock",
+      "store.h5.tmp." + dead + ".shard.tmp.12345.zzzz9999",
+  };
+  const std::vector<std::string> kept{
+      "store.h5.tmp." + mine + ".a1b2c3d4",  // this process's own
+      "store.h5.tmp." + dead + ".A1B2C3D4",  // not a tag of ours
+      "store.h5.tmp." + dead + ".abc",
+      "store.h5.tmp.x" + dead,
+      "other.h5.tmp." + dead + ".a1b2c3d4",  // another store's
+      "store.h5.lock",
+  };
+  for (const auto& n : stale) std::ofstream(tmp / n) << "x";
+  for (const auto& n : kept) std::ofstream(tmp / n) << "x";
+  std::vector<std::string> removed = gaitflow::remove_stale_store_temp_files(store);
+  std::sort(removed.begin(), removed.end());
+  std::vector<std::string> expected;
+  for (const auto& n : stale) expected.push_back(tmp / n);
+  std::sort(expected.begin(), expected.end());
+  CHECK(removed == expected);
+  for (const auto& n : stale) CHECK_FALSE(fs::exists(tmp / n));
+  for (const auto& n : kept) CHECK(fs::exists(tmp / n));
+  CHECK(Store::open_read(store).exists("/cycles/start"));
+  CHECK(gaitflow::remove_stale_store_temp_files(store).empty());
+}
