@@ -178,6 +178,23 @@ std::vector<hsize_t> Store::shape(const std::string& obj) const {
 // ---------------------------------------------------------------------------------------------
 // Store: reading datasets
 
+namespace {
+/// Reads the whole float dataset `o` into a new `rows` x `cols` Eigen matrix or vector M, whose
+/// storage order is HDF5's (row-major, or a vector); rows * cols is its element count.
+template <class M>
+M read_eigen(const Opened& o, hsize_t rows, hsize_t cols, const Where& w) {
+  const auto limit = static_cast<hsize_t>(std::numeric_limits<Eigen::Index>::max());
+  if (rows > limit || cols > limit) fail(w.file, w.obj, "dataset too large for a matrix");
+  (void)element_count(o.shape, w);
+  M m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
+  if (m.size() > 0) {
+    check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), w,
+          "cannot read dataset");
+  }
+  return m;
+}
+}  // namespace
+
 RowMatrix Store::read_matrix(const std::string& obj) const {
   const std::string p = normalize(obj);
   const Where w{path_, p};
@@ -185,15 +202,32 @@ RowMatrix Store::read_matrix(const std::string& obj) const {
   if (!type_fits(o.type.get(), Want::F64) || o.shape.size() != 2) {
     type_mismatch(path_, p, "a rank-2 float64 dataset", o);
   }
-  const auto limit = static_cast<hsize_t>(std::numeric_limits<Eigen::Index>::max());
-  if (o.shape[0] > limit || o.shape[1] > limit) fail(path_, p, "dataset too large for a matrix");
-  (void)element_count(o.shape, w);
-  RowMatrix m(static_cast<Eigen::Index>(o.shape[0]), static_cast<Eigen::Index>(o.shape[1]));
-  if (m.size() > 0) {
-    check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), w,
-          "cannot read dataset");
+  return read_eigen<RowMatrix>(o, o.shape[0], o.shape[1], w);
+}
+
+RowMatrix Store::read_rows(const std::string& obj, Eigen::Index cols) const {
+  const std::string p = normalize(obj);
+  const Where w{path_, p};
+  Opened o = open_dataset(file(), path_, p, exists(p));
+  if (!type_fits(o.type.get(), Want::F64) || o.shape.empty()) {
+    type_mismatch(path_, p, "a float64 dataset of rank 1 or more", o);
   }
-  return m;
+  const std::size_t per_row = element_count(std::vector<hsize_t>(o.shape.begin() + 1, o.shape.end()), w);
+  if (cols >= 0 && per_row != static_cast<std::size_t>(cols)) {
+    type_mismatch(path_, p, "a float64 dataset of " + std::to_string(cols) + " values per row", o);
+  }
+  return read_eigen<RowMatrix>(o, o.shape[0], per_row, w);
+}
+
+Eigen::VectorXd Store::read_vector(const std::string& obj, Eigen::Index size) const {
+  const std::string p = normalize(obj);
+  const Where w{path_, p};
+  Opened o = open_dataset(file(), path_, p, exists(p));
+  if (!type_fits(o.type.get(), Want::F64) || o.shape.size() != 1 ||
+      (size >= 0 && o.shape[0] != static_cast<hsize_t>(size))) {
+    type_mismatch(path_, p, size >= 0 ? "a [" + std::to_string(size) + "] float64 dataset" : "a rank-1 float64 dataset", o);
+  }
+  return read_eigen<Eigen::VectorXd>(o, o.shape[0], 1, w);
 }
 
 ArrayD Store::read_f64(const std::string& obj) const {

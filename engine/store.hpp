@@ -155,6 +155,13 @@ class Store {
   // Each read checks the element type and rank and throws StoreError naming what was found.
   /// A rank-2 float dataset as a row-major matrix.
   RowMatrix read_matrix(const std::string& obj) const;
+  /// A float dataset of rank >= 1 as a row-major matrix with one row per index of its first
+  /// axis, the other axes flattened into the columns ([N, F, b] -> N x F*b, [N] -> N x 1); when
+  /// `cols` >= 0 each row must hold exactly `cols` values.
+  RowMatrix read_rows(const std::string& obj, Eigen::Index cols = -1) const;
+  /// A rank-1 float dataset as a vector; when `size` >= 0 it must hold exactly `size` values
+  /// (e.g. read_vector("/pca/mean", kPostureDim)).
+  Eigen::VectorXd read_vector(const std::string& obj, Eigen::Index size = -1) const;
   ArrayD read_f64(const std::string& obj) const;    ///< any float dataset, any rank
   ArrayI32 read_i32(const std::string& obj) const;  ///< integer values that fit in int32
   ArrayI64 read_i64(const std::string& obj) const;  ///< integer values that fit in int64
@@ -254,6 +261,22 @@ class StoreWriter : public Store {
   // --- datasets ---------------------------------------------------------------------------
   /// float64 [rows, cols].
   void write(const std::string& obj, const RowMatrix& m);
+  /// The matrix's elements in row-major order with any `shape` whose product is m.size(), e.g. an
+  /// N x F*b matrix as [N, F, b] (the inverse of read_rows).
+  void write(const std::string& obj, const RowMatrix& m, std::vector<hsize_t> shape);
+  /// float64 [n].
+  void write(const std::string& obj, const Eigen::VectorXd& v);
+  /// Any other Eigen expression (a column-major matrix, a block, a Map, a product, ...) is
+  /// evaluated first: one with a single column at compile time (a vector expression such as
+  /// v.head(b) or m.col(j)) is written as float64 [n], any other as a RowMatrix [rows, cols].
+  template <class Derived>
+  void write(const std::string& obj, const Eigen::MatrixBase<Derived>& e) {
+    if constexpr (Derived::ColsAtCompileTime == 1) {
+      write(obj, Eigen::VectorXd(e));
+    } else {
+      write(obj, RowMatrix(e));
+    }
+  }
   /// Row-major `data` with any `shape` (e.g. {N, F, b}); the product of `shape` must equal
   /// data.size(). An empty shape writes a scalar (data.size() == 1); a 0 in the shape writes
   /// an empty dataset.

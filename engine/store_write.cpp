@@ -174,6 +174,17 @@ void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
                 {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())});
 }
 
+void StoreWriter::write(const std::string& obj, const RowMatrix& m, std::vector<hsize_t> shape) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())), shape);
+}
+
+void StoreWriter::write(const std::string& obj, const Eigen::VectorXd& v) {
+  note_write(obj);
+  write_dataset(*this, file(), path_, obj, numeric_payload(v.data(), static_cast<std::size_t>(v.size())),
+                {static_cast<hsize_t>(v.size())});
+}
+
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
                         std::vector<hsize_t> shape) {
   note_write(obj);

@@ -891,3 +891,84 @@ TEST_CASE("remove_stale_store_temp_files removes only what dead processes left",
   CHECK(Store::open_read(store).exists("/cycles/start"));
   CHECK(gaitflow::remove_stale_store_temp_files(store).empty());
 }
+
+// ==========================================================================================
+// Eigen vectors and matrices
+
+TEST_CASE("Eigen vectors and matrices round-trip without copies through std::vector", "[store][roundtrip][eigen]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  Eigen::VectorXd v(4);
+  v << 0.5, -1.25, 3.0, 1e-300;
+  RowMatrix cube(2, 12);  // [2, 3, 4] flattened: element [i][j][k] at column 4 j + k
+  for (int i = 0; i < 2; ++i)
+    for (int c = 0; c < 12; ++c) cube(i, c) = 100.0 * i + c + 0.5;
+  const RowMatrix m = sample_matrix();
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/pca/mean", v);
+    w.write("/empty", Eigen::VectorXd());
+    w.write("/sync/resampled", cube, {2, 3, 4});
+    w.write("/head", v.head(2));  // a vector expression: rank 1
+    w.write("/col", m.col(1));
+    w.write("/transposed", m.transpose());  // a matrix expression: rank 2, evaluated first
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.shape("/pca/mean") == std::vector<hsize_t>{4});
+  CHECK(s.read_vector("/pca/mean") == v);
+  CHECK(s.read_vector("/pca/mean", 4) == v);
+  CHECK(s.read_f64("/pca/mean").data == std::vector<double>{0.5, -1.25, 3.0, 1e-300});
+  CHECK(raw_type_is(path, "/pca/mean", H5T_IEEE_F64LE));
+  CHECK(s.read_vector("/empty").size() == 0);
+  CHECK(s.shape("/empty") == std::vector<hsize_t>{0});
+
+  CHECK(s.shape("/sync/resampled") == std::vector<hsize_t>{2, 3, 4});
+  const auto raw = raw_read<double>(path, "/sync/resampled", H5T_NATIVE_DOUBLE);
+  REQUIRE(raw.flat.size() == 24);
+  CHECK(raw.flat[static_cast<std::size_t>(1 * 12 + 2 * 4 + 3)] == 100.0 + 11 + 0.5);
+  CHECK(s.read_rows("/sync/resampled") == cube);
+  CHECK(s.read_rows("/sync/resampled", 12) == cube);
+  const RowMatrix as_column = s.read_rows("/pca/mean");  // [4] -> 4 x 1
+  REQUIRE(as_column.rows() == 4);
+  REQUIRE(as_column.cols() == 1);
+  CHECK(as_column.col(0) == v);
+  CHECK(s.read_rows("/transposed") == m.transpose());
+
+  CHECK(s.shape("/head") == std::vector<hsize_t>{2});
+  CHECK(s.read_vector("/head") == v.head(2));
+  CHECK(s.shape("/col") == std::vector<hsize_t>{3});
+  CHECK(s.read_vector("/col") == m.col(1));
+  CHECK(s.shape("/transposed") == std::vector<hsize_t>{5, 3});
+  CHECK(s.read_matrix("/transposed") == m.transpose());
+}
+
+TEST_CASE("Eigen reads and writes check the shape, naming file and object", "[store][errors][eigen]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/m", sample_matrix());
+    w.write("/v", Eigen::VectorXd::LinSpaced(3, 0.0, 1.0));
+    w.write("/i64", std::vector<std::int64_t>{1, 2, 3});
+    w.write_scalar("/fps", 120.0);
+    CHECK_THAT(store_error([&] { w.write("/x", sample_matrix(), {2, 2}); }),
+               Contains(path + ": /x: shape [2, 2] holds 4 elements but the data has 15"));
+    CHECK_FALSE(w.exists("/x"));
+    CHECK_THAT(store_error([&] { w.write("/v", Eigen::VectorXd(2)); }), Contains("/v: already exists"));
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  auto err = [&](auto f) { return store_error(f); };
+  CHECK_THAT(err([&] { (void)s.read_vector("/m"); }),
+             Contains(path + ": /m: expected a rank-1 float64 dataset, found float64 [3, 5]"));
+  CHECK_THAT(err([&] { (void)s.read_vector("/v", 36); }),
+             Contains(path + ": /v: expected a [36] float64 dataset, found float64 [3]"));
+  CHECK_THAT(err([&] { (void)s.read_vector("/i64"); }), Contains("/i64: expected a rank-1 float64 dataset, found int64 [3]"));
+  CHECK_THAT(err([&] { (void)s.read_vector("/nope"); }), Contains(path + ": /nope: no such dataset"));
+  CHECK_THAT(err([&] { (void)s.read_rows("/m", 4); }),
+             Contains(path + ": /m: expected a float64 dataset of 4 values per row, found float64 [3, 5]"));
+  CHECK_THAT(err([&] { (void)s.read_rows("/fps"); }),
+             Contains("/fps: expected a float64 dataset of rank 1 or more, found float64 scalar"));
+  CHECK_THAT(err([&] { (void)s.read_rows("/i64"); }), Contains("found int64 [3]"));
+}
