@@ -8,6 +8,8 @@
 #include <string>
 #include <vector>
 
+#include "engine/enum_names.hpp"
+
 namespace gaitflow {
 
 inline constexpr int kJoints = 15;   ///< SPEC §1 body model
@@ -38,10 +40,19 @@ struct Joints {
 };
 
 enum class Format { Auto, Amc, Bvh, C3d };
+/// "asfamc" and "asf" are accepted aliases of "amc".
+inline constexpr EnumTable<Format, 6> kFormatNames{{{Format::Auto, "auto"},
+                                                    {Format::Amc, "amc"},
+                                                    {Format::Bvh, "bvh"},
+                                                    {Format::C3d, "c3d"},
+                                                    {Format::Amc, "asfamc"},
+                                                    {Format::Amc, "asf"}}};
 const char* format_name(Format f);
 Format parse_format(const std::string& s);  // throws UsageError
 
 enum class PostureFrame { Heading, World };
+inline constexpr EnumTable<PostureFrame, 2> kPostureFrameNames{
+    {{PostureFrame::Heading, "heading"}, {PostureFrame::World, "world"}}};
 
 /// A trial to ingest: id "SS_TT", subject SS, and the files to read it from.
 struct TrialSpec {

@@ -319,21 +319,11 @@ int dsi_column_sample(std::ptrdiff_t j, int D, int F, Boundary boundary) {
   return other_index(static_cast<int>(j) - D, 0, F, boundary);
 }
 
-const char* precision_name(Precision p) { return p == Precision::Double ? "double" : "float"; }
+const char* precision_name(Precision p) { return name_of(kPrecisionNames, p); }
+Precision parse_precision(const std::string& s) { return parse_enum(kPrecisionNames, s, "--precision"); }
 
-Precision parse_precision(const std::string& s) {
-  if (s == "double") return Precision::Double;
-  if (s == "float") return Precision::Float;
-  throw UsageError("unknown precision '" + s + "' (known: double, float)");
-}
-
-const char* boundary_name(Boundary b) { return b == Boundary::Cyclic ? "cyclic" : "clamp"; }
-
-Boundary parse_boundary(const std::string& s) {
-  if (s == "cyclic") return Boundary::Cyclic;
-  if (s == "clamp") return Boundary::Clamp;
-  throw UsageError("unknown boundary '" + s + "' (known: cyclic, clamp)");
-}
+const char* boundary_name(Boundary b) { return name_of(kBoundaryNames, b); }
+Boundary parse_boundary(const std::string& s) { return parse_enum(kBoundaryNames, s, "--boundary"); }
 
 void validate(const DsiParams& params, int F) {
   if (F < 1) throw UsageError("DSI: F must be at least 1 (F = " + std::to_string(F) + ")");

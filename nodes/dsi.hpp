@@ -26,6 +26,8 @@
 #include <string>
 #include <vector>
 
+#include "engine/enum_names.hpp"
+
 namespace gaitflow {
 
 /// How p+d is mapped when it leaves [0, F).
@@ -34,11 +36,13 @@ enum class Boundary {
   Clamp,   ///< p+d outside [0, F) is forbidden (its cost is +inf).
 };
 
+inline constexpr EnumTable<Boundary, 2> kBoundaryNames{{{Boundary::Cyclic, "cyclic"}, {Boundary::Clamp, "clamp"}}};
 const char* boundary_name(Boundary b);          ///< "cyclic" / "clamp"
 Boundary parse_boundary(const std::string& s);  ///< inverse; throws UsageError
 
 /// Arithmetic of the all-pairs distances (nodes/dsi_float.hpp). Paths are always double.
 enum class Precision { Double, Float };
+inline constexpr EnumTable<Precision, 2> kPrecisionNames{{{Precision::Double, "double"}, {Precision::Float, "float"}}};
 const char* precision_name(Precision p);          ///< "double" / "float"
 Precision parse_precision(const std::string& s);  ///< inverse; throws UsageError
 

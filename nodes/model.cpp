@@ -8,13 +8,8 @@
 
 namespace gaitflow {
 
-const char* ends_name(ModelEnds e) { return e == ModelEnds::Periodic ? "periodic" : "splice"; }
-
-ModelEnds parse_ends(const std::string& s) {
-  if (s == "periodic") return ModelEnds::Periodic;
-  if (s == "splice") return ModelEnds::Splice;
-  throw UsageError("--ends must be periodic or splice, not '" + s + "'");
-}
+const char* ends_name(ModelEnds e) { return name_of(kEndsNames, e); }
+ModelEnds parse_ends(const std::string& s) { return parse_enum(kEndsNames, s, "--ends"); }
 
 void ModelOptions::validate(int F) const {
   if (d < 1 || d >= F)

@@ -14,6 +14,7 @@ enum class ModelEnds {
   Splice,    ///< the paper's variant: Ψ̄ is re-splined across the junction of the cycle's end and
              ///< start (window of `splice_window` frames each side), then treated as periodic
 };
+inline constexpr EnumTable<ModelEnds, 2> kEndsNames{{{ModelEnds::Periodic, "periodic"}, {ModelEnds::Splice, "splice"}}};
 const char* ends_name(ModelEnds e);
 ModelEnds parse_ends(const std::string& s);  // throws UsageError
 

@@ -7,21 +7,8 @@
 
 namespace gaitflow {
 
-const char* covariance_name(Covariance c) {
-  switch (c) {
-    case Covariance::Pca: return "pca";
-    case Covariance::Model: return "model";
-    case Covariance::Action: return "action";
-  }
-  return "?";
-}
-
-Covariance parse_covariance(const std::string& s) {
-  if (s == "pca") return Covariance::Pca;
-  if (s == "model") return Covariance::Model;
-  if (s == "action") return Covariance::Action;
-  throw UsageError("--covariance must be pca, model or action, not '" + s + "'");
-}
+const char* covariance_name(Covariance c) { return name_of(kCovarianceNames, c); }
+Covariance parse_covariance(const std::string& s) { return parse_enum(kCovarianceNames, s, "--covariance"); }
 
 double direction_log_term(double cos) { return std::log(std::max((cos + 1.0) / 2.0, kMinDirectionTerm)); }
 

@@ -18,6 +18,8 @@ enum class Covariance {
   Model,   ///< c = σ_t² of the model scored against, at b's time steps (floored)
   Action,  ///< c = σ_t² of the whole-action model
 };
+inline constexpr EnumTable<Covariance, 3> kCovarianceNames{
+    {{Covariance::Pca, "pca"}, {Covariance::Model, "model"}, {Covariance::Action, "action"}}};
 const char* covariance_name(Covariance c);
 Covariance parse_covariance(const std::string& s);  // throws UsageError
 

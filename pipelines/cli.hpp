@@ -5,6 +5,8 @@
 #include <string>
 #include <vector>
 
+#include "engine/enum_names.hpp"
+#include "engine/errors.hpp"
 #include "pipelines/sync.hpp"
 #include "nodes/model.hpp"
 
@@ -35,16 +37,36 @@ int run_plot(const std::string& store, const std::string& out, bool quiet);
 /// Runs scripts/report.py on a store: OUT/report.html and OUT/figures/ (used by `report` and `paper`).
 int run_report(const std::string& store, const std::string& out, bool quiet, bool link = false);
 
+/// An option naming one value of an enum's table (engine/enum_names.hpp): sets `value` when
+/// given, shows its current name as the default, and refuses any other name at parse time
+/// (exit 2) with parse_enum's message. `help` empty: the table's names, "a | b | c".
+template <class E, std::size_t N>
+CLI::Option* add_enum_option(CLI::App* cmd, const std::string& name, E& value, const EnumTable<E, N>& table,
+                             const std::string& help = "") {
+  return cmd
+      ->add_option_function<std::string>(
+          name,
+          [&value, &table, name](const std::string& s) {
+            try {
+              value = parse_enum(table, s, name);
+            } catch (const UsageError& e) {
+              throw CLI::ValidationError(e.what());
+            }
+          },
+          help.empty() ? enum_choices(table, " | ") : help)
+      ->default_str(name_of(table, value));
+}
 
 /// --threads of every parallel command: 0 = all cores; 1..kMaxThreads (engine/graph.hpp), more
 /// than the cores running as many as the cores; anything else is a usage error (exit 2).
 void add_threads_option(CLI::App* cmd, int& threads, const std::string& what = "worker threads");
 
-/// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope).
-void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope);
+/// The options every synchronising command shares (--b, --mu, --D, --frames, --boundary, --scope,
+/// --precision); the defaults shown are p's.
+void add_sync_options(CLI::App* cmd, SyncParams& p);
 
 /// The options of commands that learn models (--d, --ends, --splice-window).
-void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends);
+void add_model_options(CLI::App* cmd, ModelOptions& m);
 
 /// --exclude and --skip-ineligible of the identification protocols (identify, sweep).
 void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible);

@@ -78,13 +78,14 @@ std::vector<int> parse_exclude(const std::string& list) {
 void add_identify_commands(CLI::App& app, Action& action) {
   struct Opts {
     IdentifyOptions o;
-    std::string boundary = "cyclic", scope = "subject", ends = "periodic", protocol = "fullcycle",
-                covariance = "pca", pca_scope = "global", holdout = "cycle", format = "auto", exclude = "55";
+    Format format = Format::Auto;
+    std::string exclude = "55";
     std::vector<std::string> query;
     bool json = false, force = false;
     double reject = 0;
   };
   auto o = std::make_shared<Opts>();
+  o->o.sync.scope = SyncScope::Subject;  // the default shown; any other is refused
   CLI::App* cmd = app.add_subcommand(
       "identify",
       "Gait identification (SPEC 10). Leave-one-out protocols over the training set, or --query to\n"
@@ -92,41 +93,35 @@ void add_identify_commands(CLI::App& app, Action& action) {
       "Examples: gaitflow identify --store paper.h5 --protocol fullcycle --alpha 1\n"
       "          gaitflow identify --store paper.h5 --query new/07_12.amc --json");
   cmd->add_option("--store", o->o.store, "HDF5 store")->required();
-  cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all | kfold")->capture_default_str();
+  add_enum_option(cmd, "--protocol", o->o.params.protocol, kProtocolNames);
   cmd->add_option("--alpha", o->o.params.alpha, "direction weight alpha (0..1e300)")->capture_default_str();
   cmd->add_option("--repeats", o->o.params.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--folds", o->o.params.folds, "folds K (kfold: folds stratified by subject)")->capture_default_str();
   cmd->add_option("--seed", o->o.params.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
-  cmd->add_option("--covariance", o->covariance, "pca | model | action")->capture_default_str();
-  cmd->add_option("--pca-scope", o->pca_scope, "global (one PCA space, the paper) | fold (PCA relearnt without the tested cycles)")
-      ->capture_default_str();
-  cmd->add_option("--holdout", o->holdout,
-                  "cycle (the paper: the tested cycle leaves its model) | trial (its whole trial does)")
-      ->capture_default_str();
+  add_enum_option(cmd, "--covariance", o->o.params.covariance, kCovarianceNames);
+  add_enum_option(cmd, "--pca-scope", o->o.params.pca_scope, kPcaScopeNames,
+                  "global (one PCA space, the paper) | fold (PCA relearnt without the tested cycles)");
+  add_enum_option(cmd, "--holdout", o->o.params.holdout, kHoldoutNames,
+                  "cycle (the paper: the tested cycle leaves its model) | trial (its whole trial does)");
   add_subject_options(cmd, o->exclude, o->o.params.skip_ineligible);
-  add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
-  add_model_options(cmd, o->o.model, o->ends);
+  add_sync_options(cmd, o->o.sync);
+  add_model_options(cmd, o->o.model);
   cmd->add_option("--query", o->query, "trial files or directories to identify (query mode)");
-  cmd->add_option("--format", o->format, "query file format: auto | amc | bvh | c3d")->capture_default_str();
+  add_enum_option(cmd, "--format", o->format, kFormatNames, "query file format: " + enum_choices(kFormatNames, " | "));
   cmd->add_flag("--json", o->json, "query mode: print one JSON object");
   cmd->add_option("--reject-below", o->reject, "query mode: report `unknown` for cycles scoring below this");
   add_threads_option(cmd, o->o.threads);
   cmd->callback([o, cmd, &action] {
     action = [o, cmd] {
-      o->o.sync.boundary = parse_boundary(o->boundary);
-      if (o->scope != "subject") throw UsageError("identify uses per-subject models: --scope must be subject");
-      o->o.model.ends = parse_ends(o->ends);
+      if (o->o.sync.scope != SyncScope::Subject)
+        throw UsageError("identify uses per-subject models: --scope must be subject");
       o->o.params.d = o->o.model.d;  // --d: the direction window and the subsequence length
-      o->o.params.protocol = parse_protocol(o->protocol);
-      o->o.params.covariance = parse_covariance(o->covariance);
-      o->o.params.pca_scope = parse_pca_scope(o->pca_scope);
-      o->o.params.holdout = parse_holdout(o->holdout);
       o->o.params.exclude = parse_exclude(o->exclude);
       if (!o->query.empty()) {
         QueryOptions q;
         q.store = o->o.store;
         q.paths = o->query;
-        q.format = parse_format(o->format);
+        q.format = o->format;
         q.sync = o->o.sync;
         q.model = o->o.model;
         q.params = o->o.params;
@@ -137,7 +132,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
         return 0;
       }
       const IdentifyResult r = run_identify(o->o);
-      print_identify_result(r, std::string("identify ") + o->protocol + " -> /identify/" + r.key, std::cout);
+      print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key, std::cout);
       std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
       return 0;
     };

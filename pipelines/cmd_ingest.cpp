@@ -15,7 +15,9 @@ namespace gaitflow::cli {
 
 void add_ingest_commands(CLI::App& app, Action& action) {
   struct Opts {
-    std::string store, data, trials = "paper", format = "auto", frame = "heading";
+    std::string store, data, trials = "paper";
+    Format format = Format::Auto;
+    PostureFrame frame = PostureFrame::Heading;
     int threads = 0;
     bool force = false;
   };
@@ -27,18 +29,16 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   ing->add_option("--store", o->store, "HDF5 store to write (replaced atomically)")->required();
   ing->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
   ing->add_option("--trials", o->trials, "paper | all | SS_TT,SS_TT,...")->capture_default_str();
-  ing->add_option("--format", o->format, "auto | amc | bvh | c3d")->capture_default_str();
-  ing->add_option("--frame", o->frame, "posture frame: heading | world")->capture_default_str();
+  add_enum_option(ing, "--format", o->format, kFormatNames);
+  add_enum_option(ing, "--frame", o->frame, kPostureFrameNames, "posture frame: " + enum_choices(kPostureFrameNames, " | "));
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   ing->callback([o, &action] {
     action = [o] {
       IngestOptions opt;
       opt.store = o->store;
-      if (o->frame == "heading") opt.frame = PostureFrame::Heading;
-      else if (o->frame == "world") opt.frame = PostureFrame::World;
-      else throw UsageError("--frame must be heading or world, not '" + o->frame + "'");
-      const Format fmt = parse_format(o->format);
+      opt.frame = o->frame;
+      const Format fmt = o->format;
       opt.data_dir = resolve_data_dir(o->data);
       opt.threads = o->threads;
       opt.force = o->force;

@@ -24,10 +24,9 @@ std::vector<std::string> split_commas(const std::string& s) {
 }
 }  // namespace
 
-void add_model_options(CLI::App* cmd, ModelOptions& m, std::string& ends) {
+void add_model_options(CLI::App* cmd, ModelOptions& m) {
   cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
-  cmd->add_option("--ends", ends, "periodic | splice (the paper's splice-and-spline of the cycle ends)")
-      ->capture_default_str();
+  add_enum_option(cmd, "--ends", m.ends, kEndsNames, "periodic | splice (the paper's splice-and-spline of the cycle ends)");
   cmd->add_option("--splice-window", m.splice_window, "frames re-splined each side of the junction (splice)")
       ->capture_default_str();
 }
@@ -36,7 +35,6 @@ void add_model_commands(CLI::App& app, Action& action) {
   {
     struct Opts {
       TrainOptions o;
-      std::string boundary = "cyclic", scope = "all", ends = "periodic";
     };
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
@@ -45,14 +43,11 @@ void add_model_commands(CLI::App& app, Action& action) {
         "synchronised set, running or reusing the sync it needs.\n"
         "Example: gaitflow train --store paper.h5 --scope subject --d 10");
     cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
-    add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
-    add_model_options(cmd, o->o.model, o->ends);
+    add_sync_options(cmd, o->o.sync);
+    add_model_options(cmd, o->o.model);
     add_threads_option(cmd, o->o.threads);
     cmd->callback([o, &action] {
       action = [o] {
-        o->o.sync.boundary = parse_boundary(o->boundary);
-        o->o.sync.scope = parse_scope(o->scope);
-        o->o.model.ends = parse_ends(o->ends);
         const TrainSummary s = run_train(o->o);
         std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
                   << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
@@ -65,8 +60,7 @@ void add_model_commands(CLI::App& app, Action& action) {
   {
     struct Opts {
       AnalyzeOptions o;
-      std::string cycles, limbs = "hip,shoulders,right_arm,right_thigh", boundary = "cyclic", scope = "all",
-                          ends = "periodic";
+      std::string cycles, limbs = "hip,shoulders,right_arm,right_thigh";
     };
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
@@ -78,15 +72,12 @@ void add_model_commands(CLI::App& app, Action& action) {
     cmd->add_option("--store", o->o.store, "HDF5 store")->required();
     cmd->add_option("--cycles", o->cycles, "SS_TT:k,... (k-th kept cycle of trial SS_TT)")->required();
     cmd->add_option("--limbs", o->limbs, "limb names, comma separated")->capture_default_str();
-    std::string scope_unused;
-    add_sync_options(cmd, o->o.sync, o->boundary, o->scope);
-    add_model_options(cmd, o->o.model, o->ends);
+    add_sync_options(cmd, o->o.sync);
+    add_model_options(cmd, o->o.model);
     add_threads_option(cmd, o->o.threads);
     cmd->callback([o, &action] {
       action = [o] {
-        o->o.sync.boundary = parse_boundary(o->boundary);
-        o->o.model.ends = parse_ends(o->ends);
-        if (o->scope != "all") throw UsageError("analyze uses the action's time pattern: --scope must be all");
+        if (o->o.sync.scope != SyncScope::All) throw UsageError("analyze uses the action's time pattern: --scope must be all");
         o->o.cycles = parse_cycle_list(o->cycles);
         o->o.limbs = split_commas(o->limbs);
         const AnalyzeSummary s = run_analyze(o->o);

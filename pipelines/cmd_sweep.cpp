@@ -139,7 +139,7 @@ void print_best(const std::string& store, std::ostream& out) {
 void add_sweep_commands(CLI::App& app, Action& action) {
   struct Opts {
     SweepOptions o;
-    std::string grid, protocol = "fullcycle", exclude = "55", csv;
+    std::string grid, exclude = "55", csv;
     bool best = false;
   };
   auto o = std::make_shared<Opts>();
@@ -162,7 +162,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
                   "the grid, e.g. 'mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action' (at least one "
                   "parameter; to run the defaults alone give one, e.g. 'mu=0.05')");
   cmd->add_flag("--yes", o->o.yes, "run a sweep of more than 1000 points to compute or an estimated hour");
-  cmd->add_option("--protocol", o->protocol, "fullcycle | subseq | subseq-all | kfold")->capture_default_str();
+  add_enum_option(cmd, "--protocol", o->o.base.protocol, kProtocolNames);
   cmd->add_option("--folds", o->o.base.folds, "folds K (kfold)")->capture_default_str();
   cmd->add_option("--repeats", o->o.base.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--seed", o->o.base.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
@@ -186,7 +186,6 @@ void add_sweep_commands(CLI::App& app, Action& action) {
         so.grid = parse_grid(o->grid);
         if (so.grid.axes.empty())
           throw UsageError("--grid is empty: name at least one parameter (e.g. --grid 'mu=0.05' runs the defaults)");
-        so.base.protocol = parse_protocol(o->protocol);
         so.base.exclude = parse_exclude(o->exclude);
         for (const auto& f : remove_stale_temp_files(so.store))
           progress::note("sweep: removed " + f + " (left by a killed process)");
@@ -201,7 +200,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
                        "again to resume\n";
           return 130;
         }
-        std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << o->protocol << ", "
+        std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << protocol_name(so.base.protocol) << ", "
                   << std::fixed << std::setprecision(2) << s.seconds << " s\n";
         std::cout.unsetf(std::ios::fixed);
         std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()

@@ -9,7 +9,7 @@
 namespace gaitflow::cli {
 
 /// Adds the options shared by every command that synchronises (sync, train, identify, ...).
-void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::string& scope) {
+void add_sync_options(CLI::App* cmd, SyncParams& p) {
   cmd->add_option("--b", p.b, "PCA dimensions (1..36)")->capture_default_str();
   cmd->add_option("--mu", p.mu, "DSI penalty per unit change of disparity (>= 0)")->capture_default_str();
   cmd->add_option("--D", p.D, "DSI disparity range [-D, D] (< F)")->capture_default_str();
@@ -18,25 +18,15 @@ void add_sync_options(CLI::App* cmd, SyncParams& p, std::string& boundary, std::
                   "estimated memory (6 x cycles x F x b doubles, plus F x (F + 2D) per thread) exceeds 3/4 of "
                   "the machine's (GAITFLOW_MEMORY_LIMIT=bytes sets the limit)")
       ->capture_default_str();
-  cmd->add_option("--boundary", boundary, "cyclic | clamp")->capture_default_str();
-  cmd->add_option("--scope", scope, "all | subject")->capture_default_str();
-  cmd->add_option_function<std::string>(
-         "--precision",
-         [&p](const std::string& s) {
-           try {
-             p.precision = parse_precision(s);
-           } catch (const Error& e) {
-             throw CLI::ValidationError("--precision", e.what());
-           }
-         },
-         "double | float: arithmetic of the all-pairs distances (float: about 2x faster; paths stay double)")
-      ->default_str("double");
+  add_enum_option(cmd, "--boundary", p.boundary, kBoundaryNames);
+  add_enum_option(cmd, "--scope", p.scope, kScopeNames);
+  add_enum_option(cmd, "--precision", p.precision, kPrecisionNames,
+                  "double | float: arithmetic of the all-pairs distances (float: about 2x faster; paths stay double)");
 }
 
 void add_sync_commands(CLI::App& app, Action& action) {
   struct Opts {
     SyncOptions o;
-    std::string boundary = "cyclic", scope = "all";
   };
   auto o = std::make_shared<Opts>();
   CLI::App* cmd = app.add_subcommand(
@@ -45,13 +35,11 @@ void add_sync_commands(CLI::App& app, Action& action) {
       "cycle synchronised to it (SPEC 4-7). Reuses /sync/<key> when the parameters match.\n"
       "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
   cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
-  add_sync_options(cmd, o->o.params, o->boundary, o->scope);
+  add_sync_options(cmd, o->o.params);
   add_threads_option(cmd, o->o.threads);
   cmd->add_flag("--force", o->o.force, "recompute even if the same parameters were synchronised before");
   cmd->callback([o, &action] {
     action = [o] {
-      o->o.params.boundary = parse_boundary(o->boundary);
-      o->o.params.scope = parse_scope(o->scope);
       const SyncSummary s = run_sync(o->o);
       std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", "
                 << std::fixed << std::setprecision(3) << s.seconds << " s)\n";

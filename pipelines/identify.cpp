@@ -22,39 +22,14 @@
 
 namespace gaitflow {
 
-const char* protocol_name(Protocol p) {
-  switch (p) {
-    case Protocol::FullCycle: return "fullcycle";
-    case Protocol::Subseq: return "subseq";
-    case Protocol::SubseqAll: return "subseq-all";
-    case Protocol::KFold: return "kfold";
-  }
-  return "?";
-}
+const char* protocol_name(Protocol p) { return name_of(kProtocolNames, p); }
+Protocol parse_protocol(const std::string& s) { return parse_enum(kProtocolNames, s, "--protocol"); }
 
-Protocol parse_protocol(const std::string& s) {
-  if (s == "fullcycle") return Protocol::FullCycle;
-  if (s == "subseq") return Protocol::Subseq;
-  if (s == "subseq-all") return Protocol::SubseqAll;
-  if (s == "kfold") return Protocol::KFold;
-  throw UsageError("--protocol must be fullcycle, subseq, subseq-all or kfold, not '" + s + "'");
-}
+const char* holdout_name(Holdout h) { return name_of(kHoldoutNames, h); }
+Holdout parse_holdout(const std::string& s) { return parse_enum(kHoldoutNames, s, "--holdout"); }
 
-const char* holdout_name(Holdout h) { return h == Holdout::Cycle ? "cycle" : "trial"; }
-
-Holdout parse_holdout(const std::string& s) {
-  if (s == "cycle") return Holdout::Cycle;
-  if (s == "trial") return Holdout::Trial;
-  throw UsageError("--holdout must be cycle or trial, not '" + s + "'");
-}
-
-const char* pca_scope_name(PcaScope p) { return p == PcaScope::Global ? "global" : "fold"; }
-
-PcaScope parse_pca_scope(const std::string& s) {
-  if (s == "global") return PcaScope::Global;
-  if (s == "fold") return PcaScope::Fold;
-  throw UsageError("--pca-scope must be global or fold, not '" + s + "'");
-}
+const char* pca_scope_name(PcaScope p) { return name_of(kPcaScopeNames, p); }
+PcaScope parse_pca_scope(const std::string& s) { return parse_enum(kPcaScopeNames, s, "--pca-scope"); }
 
 void IdentifyParams::validate(int F) const {
   if (!std::isfinite(alpha) || alpha < 0 || alpha > kMaxAlpha)

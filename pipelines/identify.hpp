@@ -24,10 +24,15 @@ namespace gaitflow {
 /// every fold holds about 1/K of each subject; each fold is one unit: all its cycles are left out
 /// of every model at once and each is scored as a full cycle. Every cycle is tested exactly once.
 enum class Protocol { FullCycle, Subseq, SubseqAll, KFold };
+inline constexpr EnumTable<Protocol, 4> kProtocolNames{{{Protocol::FullCycle, "fullcycle"},
+                                                        {Protocol::Subseq, "subseq"},
+                                                        {Protocol::SubseqAll, "subseq-all"},
+                                                        {Protocol::KFold, "kfold"}}};
 const char* protocol_name(Protocol p);
 Protocol parse_protocol(const std::string& s);  // throws UsageError
 
 enum class PcaScope { Global, Fold };
+inline constexpr EnumTable<PcaScope, 2> kPcaScopeNames{{{PcaScope::Global, "global"}, {PcaScope::Fold, "fold"}}};
 
 /// What a test leaves out of the models it is scored against.
 enum class Holdout {
@@ -35,6 +40,7 @@ enum class Holdout {
   Trial,  ///< every cycle of the tested cycle's trial: sibling cycles of one recording are nearly
           ///< identical, so this estimates how well a *new recording* of the person is named
 };
+inline constexpr EnumTable<Holdout, 2> kHoldoutNames{{{Holdout::Cycle, "cycle"}, {Holdout::Trial, "trial"}}};
 const char* holdout_name(Holdout h);
 Holdout parse_holdout(const std::string& s);
 const char* pca_scope_name(PcaScope p);

@@ -71,17 +71,13 @@ double round12(double v) {
   return std::strtod(buf, nullptr);
 }
 
+/// Throws parse_enum's UsageError ("--grid: covariance must be pca, model or action, not 'x'").
 void check_category(const std::string& name, const std::string& v) {
-  static const std::map<std::string, std::vector<std::string>> allowed = {
-      {"boundary", {"cyclic", "clamp"}},
-      {"covariance", {"pca", "model", "action"}},
-      {"pca_scope", {"global", "fold"}},
-      {"holdout", {"cycle", "trial"}}};
-  const auto& ok = allowed.at(name);
-  if (std::find(ok.begin(), ok.end(), v) != ok.end()) return;
-  std::string list;
-  for (const auto& s : ok) list += (list.empty() ? "" : ", ") + s;
-  throw UsageError("--grid: " + name + ": unknown value '" + v + "' (one of " + list + ")");
+  const std::string what = "--grid: " + name;
+  if (name == "boundary") parse_enum(kBoundaryNames, v, what);
+  else if (name == "covariance") parse_enum(kCovarianceNames, v, what);
+  else if (name == "pca_scope") parse_enum(kPcaScopeNames, v, what);
+  else if (name == "holdout") parse_enum(kHoldoutNames, v, what);
 }
 
 std::vector<std::string> split(const std::string& s, char sep) {

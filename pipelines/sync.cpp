@@ -22,13 +22,8 @@
 
 namespace gaitflow {
 
-const char* scope_name(SyncScope s) { return s == SyncScope::All ? "all" : "subject"; }
-
-SyncScope parse_scope(const std::string& s) {
-  if (s == "all") return SyncScope::All;
-  if (s == "subject") return SyncScope::Subject;
-  throw UsageError("--scope must be all or subject, not '" + s + "'");
-}
+const char* scope_name(SyncScope s) { return name_of(kScopeNames, s); }
+SyncScope parse_scope(const std::string& s) { return parse_enum(kScopeNames, s, "--scope"); }
 
 void SyncParams::validate() const {
   if (b < 1 || b > kPostureDim) throw UsageError("--b must be in 1..36 (got " + std::to_string(b) + ")");

@@ -17,6 +17,7 @@ class Store;
 class StoreWriter;
 
 enum class SyncScope { All, Subject };
+inline constexpr EnumTable<SyncScope, 2> kScopeNames{{{SyncScope::All, "all"}, {SyncScope::Subject, "subject"}}};
 const char* scope_name(SyncScope s);
 SyncScope parse_scope(const std::string& s);  // throws UsageError
 

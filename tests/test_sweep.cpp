@@ -246,7 +246,7 @@ TEST_CASE("Grid parser rejects bad grids with a clear message", "[sweep][grid][e
       {"D=2.5", "not an integer"},
       {"mu=0 D=20 mu=1", "given twice"},
       {"alpha=1,1", "listed twice"},
-      {"covariance=pca,diag", "unknown value 'diag'"},
+      {"covariance=pca,diag", "covariance must be pca, model or action, not 'diag'"},
       {"boundary=", "empty list"},
       {"mu0.1", "not name=values"},
       {"=1", "not name=values"},
