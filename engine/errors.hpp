@@ -4,6 +4,7 @@
 //   InputError  -> 2 (a malformed input file; the message names the file and the line/frame)
 //   DataError   -> 3 (well-formed input that cannot be used: too few cycles, missing trial, ...)
 //   StoreError  -> 4 (HDF5 store could not be read or written)
+//   Interrupted -> 130 (a cancel flag was set: Ctrl-C or SIGTERM, as a shell reports SIGINT)
 #include <stdexcept>
 #include <string>
 
@@ -44,6 +45,12 @@ class DataError : public Error {
 class StoreError : public Error {
  public:
   explicit StoreError(const std::string& what) : Error(what, 4) {}
+};
+
+/// Thrown by work that checks a cancel flag once it is set (compute_identify, the sweep).
+class Interrupted : public Error {
+ public:
+  Interrupted() : Error("interrupted", 130) {}
 };
 
 }  // namespace gaitflow

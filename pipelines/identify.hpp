@@ -114,12 +114,6 @@ void write_identify_results(const std::string& store, const std::vector<Identify
 /// Writes one result as /identify/<key> into an open writer (replacing a group of the same key).
 void write_identify_group(StoreWriter& w, const IdentifyResult& r);
 
-/// Thrown by compute_identify() when its cancel flag is set (exit code 130, as for SIGINT).
-class Interrupted : public Error {
- public:
-  Interrupted() : Error("interrupted", 130) {}
-};
-
 /// What a protocol run is and which stored results it reads, decided before any work.
 struct IdentifyPlan {
   SyncParams sync;              ///< resolved (F set), scope subject
