@@ -3,13 +3,12 @@
 
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/flow_graph.h>
-#include <tbb/info.h>
-#include <tbb/task_arena.h>
 
 #include <algorithm>
 #include <string>
 
 #include "engine/errors.hpp"
+#include "engine/graph.hpp"
 #include "nodes/dsi_float.hpp"
 
 namespace gaitflow {
@@ -197,17 +196,10 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
     if (progress) progress(0, 0);
     return out;
   }
-  if (threads == 0) {
-    const int in_flight = 2 * tbb::this_task_arena::max_concurrency();
-    run_graph(X, F, b, params, in_flight, progress, share, out);
-  } else {
-    // More threads than the machine runs at once would only oversubscribe (and make oneTBB
-    // warn that it cannot add the workers), so the arena is capped at its concurrency.
-    threads = std::min(threads, tbb::info::default_concurrency());
-    tbb::task_arena arena(threads);
-    // The graph is built inside execute(), so it attaches to (and runs in) this arena.
-    arena.execute([&] { run_graph(X, F, b, params, 2 * threads, progress, share, out); });
-  }
+  // --threads' one meaning (engine/graph.hpp): 0 = every core, more than the cores = the cores.
+  // The graph is built inside the arena, so it attaches to (and runs in) it.
+  const int workers = effective_threads(threads);
+  run_in_arena(threads, [&] { run_graph(X, F, b, params, 2 * workers, progress, share, out); });
   return out;
 }
 

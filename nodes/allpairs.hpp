@@ -37,8 +37,8 @@ std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share);
 /// Each cell is written by exactly one task with the same deterministic kernel, so the result
 /// is bitwise identical for every thread count and equal to all_pairs_distance_serial().
 ///
-/// threads: worker threads (a task_arena of that size, capped at the machine's concurrency);
-/// 0 = the current arena's concurrency.
+/// threads: worker threads, as `--threads` everywhere (engine/graph.hpp effective_threads): a
+/// task_arena of that size capped at the machine's concurrency; 0 = every core.
 /// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
                              int threads = 0, const AllPairsProgress& progress = {},
