@@ -187,6 +187,24 @@ TrialSpec trial_from_path(const std::string& path, Format format) {
   return t;
 }
 
+std::vector<std::string> split(const std::string& s, char sep) {
+  std::vector<std::string> out;
+  std::size_t pos = 0;
+  while (true) {
+    const std::size_t c = s.find(sep, pos);
+    out.push_back(s.substr(pos, c == std::string::npos ? std::string::npos : c - pos));
+    if (c == std::string::npos) break;
+    pos = c + 1;
+  }
+  return out;
+}
+
+std::string subject_name(int subject) {
+  char name[16];
+  std::snprintf(name, sizeof name, "%02d", subject);
+  return name;
+}
+
 std::string key_number(double v) {
   char buf[40];
   if (v == std::floor(v) && std::fabs(v) < 1e15) {

@@ -17,6 +17,12 @@ std::string resolve_data_dir(const std::string& cli_value);
 /// values never share a key (and a result computed for one is never reused for the other).
 std::string key_number(double v);
 
+/// The items between the separators, empty ones kept: "a,,b" -> {"a", "", "b"}, "" -> {""}.
+std::vector<std::string> split(const std::string& s, char sep = ',');
+
+/// A subject's name in the store and in reports: its number with at least two digits ("07").
+std::string subject_name(int subject);
+
 /// The paper's training set (SPEC §0): 67 trial ids "SS_TT".
 const std::vector<std::string>& paper_trials();
 

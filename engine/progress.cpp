@@ -115,6 +115,8 @@ struct Sink {
     }
     std::string left = (s.command.empty() ? "" : s.command + ": ") + path(&st);
     const std::size_t width = static_cast<std::size_t>(terminal_width()) - 1;
+    if (!st.detail_.empty() && left.size() + right.size() + 2 < width)  // the detail as far as it fits
+      right += (", " + st.detail_).substr(0, width - left.size() - right.size());
     if (left.size() + right.size() > width) {
       const std::size_t keep = width > right.size() + 4 ? width - right.size() - 4 : 0;
       left = "..." + left.substr(left.size() - std::min(keep, left.size()));
@@ -240,5 +242,11 @@ Stage::~Stage() {
 }
 
 double Stage::elapsed() const { return seconds_since(start_); }
+
+void Stage::set_detail(std::string detail) {
+  Sink& k = sink();
+  std::lock_guard lock(k.m);
+  detail_ = std::move(detail);
+}
 
 }  // namespace gaitflow::progress

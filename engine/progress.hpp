@@ -64,6 +64,9 @@ class Stage {
   void advance(std::size_t n = 1) { done_.fetch_add(n, std::memory_order_relaxed); }
   void set_done(std::size_t done) { done_.store(done, std::memory_order_relaxed); }
   void set_total(std::size_t total) { total_.store(total, std::memory_order_relaxed); }
+  /// A short text the bar shows after the counts (e.g. sweep's "stages 3 computed / 1 reused");
+  /// from any thread.
+  void set_detail(std::string detail);
 
   const std::string& name() const { return name_; }
   std::size_t done() const { return done_.load(std::memory_order_relaxed); }
@@ -73,6 +76,7 @@ class Stage {
 
  private:
   std::string name_, unit_;
+  std::string detail_;  ///< guarded by the sink's mutex
   std::atomic<std::size_t> done_{0}, total_{0};
   std::chrono::steady_clock::time_point start_;
   Stage* parent_ = nullptr;

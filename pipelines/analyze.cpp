@@ -7,6 +7,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
+#include "engine/config.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/dsi.hpp"
 #include "nodes/postures.hpp"
@@ -17,16 +18,9 @@ namespace gaitflow {
 
 std::vector<std::string> parse_cycle_list(const std::string& s) {
   static const std::regex re("^[0-9]{2,3}_[0-9]{2,3}:[0-9]+$");
-  std::vector<std::string> out;
-  std::size_t pos = 0;
-  while (pos <= s.size()) {
-    const std::size_t comma = s.find(',', pos);
-    const std::string item = s.substr(pos, comma == std::string::npos ? std::string::npos : comma - pos);
+  std::vector<std::string> out = split(s);
+  for (const auto& item : out)
     if (!std::regex_match(item, re)) throw UsageError("--cycles: '" + item + "' is not SS_TT:k");
-    out.push_back(item);
-    if (comma == std::string::npos) break;
-    pos = comma + 1;
-  }
   if (out.size() < 1) throw UsageError("--cycles: need at least one cycle");
   return out;
 }

@@ -2,6 +2,7 @@
 #include <iomanip>
 #include <iostream>
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "pipelines/analyze.hpp"
 #include "pipelines/cli.hpp"
@@ -9,20 +10,6 @@
 #include "pipelines/train.hpp"
 
 namespace gaitflow::cli {
-
-namespace {
-std::vector<std::string> split_commas(const std::string& s) {
-  std::vector<std::string> out;
-  std::size_t pos = 0;
-  while (pos <= s.size()) {
-    const std::size_t c = s.find(',', pos);
-    out.push_back(s.substr(pos, c == std::string::npos ? std::string::npos : c - pos));
-    if (c == std::string::npos) break;
-    pos = c + 1;
-  }
-  return out;
-}
-}  // namespace
 
 void add_model_options(CLI::App* cmd, ModelOptions& m) {
   cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
@@ -79,7 +66,7 @@ void add_model_commands(CLI::App& app, Action& action) {
       action = [o] {
         if (o->o.sync.scope != SyncScope::All) throw UsageError("analyze uses the action's time pattern: --scope must be all");
         o->o.cycles = parse_cycle_list(o->cycles);
-        o->o.limbs = split_commas(o->limbs);
+        o->o.limbs = split(o->limbs);
         const AnalyzeSummary s = run_analyze(o->o);
         std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
         std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";

@@ -6,8 +6,10 @@
 #include <iomanip>
 #include <iostream>
 #include <map>
+#include <optional>
 #include <sstream>
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
 #include "pipelines/augment.hpp"
@@ -70,10 +72,12 @@ std::string stage_counts_text(const StageCounts& c) {
   return s;
 }
 
-/// The progress reporter: a status line on a terminal, or one JSON line per finished point.
+/// The progress reporter: on a terminal the engine's bar (engine/progress.hpp), one step per
+/// point, or one JSON line per finished point.
 struct Reporter {
   using Mode = progress::Mode;
   Mode mode = Mode::None;
+  progress::Stage* bar = nullptr;  ///< Tty
   std::string last_stage;
 
   void operator()(const SweepProgress& e) {
@@ -90,12 +94,13 @@ struct Reporter {
                 << ", \"eta\": " << num(e.eta, 4) << "}" << std::endl;
       return;
     }
-    if (mode != Mode::Tty) return;
+    if (mode != Mode::Tty || !bar) return;
     if (e.kind == SweepProgress::Kind::Stage) last_stage = e.stage;
     else last_stage.clear();
-    std::cerr << "\r\033[Ksweep: " << e.done << "/" << e.total << " points, stages " << e.counts.total_computed()
-              << " computed / " << e.counts.total_reused() << " reused, " << progress::clock_text(e.elapsed) << " elapsed, ETA "
-              << progress::clock_text(e.eta) << (last_stage.empty() ? "" : ", " + last_stage) << std::flush;
+    bar->set_total(e.total);
+    bar->set_done(e.done);
+    bar->set_detail("stages " + std::to_string(e.counts.total_computed()) + " computed / " +
+                    std::to_string(e.counts.total_reused()) + " reused" + (last_stage.empty() ? "" : ", " + last_stage));
   }
 };
 
@@ -176,11 +181,13 @@ void add_sweep_commands(CLI::App& app, Action& action) {
     action = [o, cmd]() -> int {
       const bool run = cmd->count("--grid") > 0;
       if (!run && !o->best && o->csv.empty()) throw UsageError("sweep: give --grid (run a sweep), --best or --csv");
-      // The sweep reports per point (its points run pipelines in parallel): the generic stage bars
-      // are off, the global --progress / --quiet choose this reporter's mode.
-      progress::set_stages(false);
+      // The sweep reports per point (its points run pipelines in parallel): the pipelines' stage
+      // bars are off, the global --progress / --quiet choose this reporter's mode.
       Reporter rep;
       rep.mode = progress::mode();
+      std::optional<progress::Stage> bar;
+      if (run && rep.mode == Reporter::Mode::Tty) rep.bar = &bar.emplace("points", 0, "points");
+      progress::set_stages(false);
       if (run) {
         SweepOptions& so = o->o;
         so.grid = parse_grid(o->grid);
@@ -193,7 +200,8 @@ void add_sweep_commands(CLI::App& app, Action& action) {
         so.cancel = &g_stop;
         so.progress = [&rep](const SweepProgress& e) { rep(e); };
         const SweepSummary s = run_sweep_distributed(so);  // run_sweep unless under mpirun
-        if (rep.mode == Reporter::Mode::Tty) std::cerr << "\n";
+        rep.bar = nullptr;
+        bar.reset();  // clears the bar's line
         if (s.interrupted) {
           std::cerr << "sweep: interrupted after " << s.finished << " of " << s.rows.size()
                     << " points; every finished stage is stored and the store is consistent; run the same command "
@@ -249,8 +257,7 @@ void add_augment_commands(CLI::App& app, Action& action) {
       std::cout << "augmented " << s.sources << " real cycles -> " << s.cycles << " synthetic cycles (" << s.postures
                 << " postures) -> " << o->out << " (" << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
       std::cout << "cycles per subject:";
-      for (const auto& [subject, n] : s.per_subject) std::cout << " " << std::setfill('0') << std::setw(2) << subject
-                                                                << std::setfill(' ') << "=" << n;
+      for (const auto& [subject, n] : s.per_subject) std::cout << " " << subject_name(subject) << "=" << n;
       std::cout << "\n";
       return 0;
     };

@@ -545,8 +545,7 @@ IdentifyResult compute_impl(const IdentifyInputs& in, const IdentifyPlan& plan, 
     const std::vector<int>& el = ctx.eligible;
     if (in.models && !naive) {
       for (int s : el) {
-        char name[16];
-        std::snprintf(name, sizeof name, "%02d", s);
+        const std::string name = subject_name(s);
         const auto it = in.models->find(name);
         if (it == in.models->end()) throw DataError("/models/" + plan.model_key + " has no model " + name);
         global_full.emplace(s, it->second);
@@ -764,9 +763,7 @@ QueryResult run_query(const QueryOptions& opt) {
       qc.start = tr.cycles[c].start;
       qc.stop = tr.cycles[c].stop;
       qc.score = o.score;
-      char name[16];
-      std::snprintf(name, sizeof name, "%02d", o.predicted);
-      qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : name;
+      qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : subject_name(o.predicted);
       if (qc.predicted != "unknown") qt.votes[qc.predicted]++;
       out.cycles.push_back(qc);
     }

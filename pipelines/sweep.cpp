@@ -80,18 +80,6 @@ void check_category(const std::string& name, const std::string& v) {
   else if (name == "holdout") parse_enum(kHoldoutNames, v, what);
 }
 
-std::vector<std::string> split(const std::string& s, char sep) {
-  std::vector<std::string> out;
-  std::size_t pos = 0;
-  while (true) {
-    const std::size_t c = s.find(sep, pos);
-    out.push_back(s.substr(pos, c == std::string::npos ? std::string::npos : c - pos));
-    if (c == std::string::npos) break;
-    pos = c + 1;
-  }
-  return out;
-}
-
 }  // namespace
 
 std::size_t Grid::points() const {

@@ -219,9 +219,7 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
 std::map<std::string, std::vector<std::int64_t>> sync_sets(const std::vector<int>& subject, SyncScope scope) {
   std::map<std::string, std::vector<std::int64_t>> sets;
   for (std::size_t i = 0; i < subject.size(); ++i) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%02d", subject[i]);
-    sets[scope == SyncScope::All ? std::string("all") : std::string(name)].push_back(static_cast<std::int64_t>(i));
+    sets[scope == SyncScope::All ? std::string("all") : subject_name(subject[i])].push_back(static_cast<std::int64_t>(i));
   }
   return sets;
 }
