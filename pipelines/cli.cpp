@@ -1,5 +1,6 @@
 #include "pipelines/cli.hpp"
 
+#include <algorithm>
 #include <cstdlib>
 #include <iostream>
 
@@ -24,6 +25,68 @@ void add_threads_option(CLI::App* cmd, int& threads, const std::string& what) {
              "; more than the cores run as many as the cores, results never depend on it)")
       ->type_name("INT")
       ->default_str("0");
+}
+
+CLI::Option* add_store_option(CLI::App* cmd, std::string& store, const std::string& help) {
+  return cmd->add_option("--store", store, help)->required();
+}
+
+void add_data_option(CLI::App* cmd, std::string& data) {
+  cmd->add_option("--data", data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
+}
+
+void on_run(CLI::App* cmd, Action& action, Action run) {
+  cmd->callback([&action, run = std::move(run)] { action = run; });
+}
+
+/// Adds the options shared by every command that synchronises (sync, train, identify, ...).
+void add_sync_options(CLI::App* cmd, SyncParams& p) {
+  cmd->add_option("--b", p.b, "PCA dimensions (1..36)")->capture_default_str();
+  cmd->add_option("--mu", p.mu, "DSI penalty per unit change of disparity (>= 0)")->capture_default_str();
+  cmd->add_option("--D", p.D, "DSI disparity range [-D, D] (< F)")->capture_default_str();
+  cmd->add_option("--frames", p.F,
+                  "resampled frames F: 3..10000, or 0 = the longest training cycle; refused (exit 2) when the "
+                  "estimated memory (6 x cycles x F x b doubles, plus F x (F + 2D) per thread) exceeds 3/4 of "
+                  "the machine's (GAITFLOW_MEMORY_LIMIT=bytes sets the limit)")
+      ->capture_default_str();
+  add_enum_option(cmd, "--boundary", p.boundary, kBoundaryNames);
+  add_enum_option(cmd, "--scope", p.scope, kScopeNames);
+  add_enum_option(cmd, "--precision", p.precision, kPrecisionNames,
+                  "double | float: arithmetic of the all-pairs distances (float: about 2x faster; paths stay double)");
+}
+
+void add_model_options(CLI::App* cmd, ModelOptions& m) {
+  cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
+  add_enum_option(cmd, "--ends", m.ends, kEndsNames, "periodic | splice (the paper's splice-and-spline of the cycle ends)");
+  cmd->add_option("--splice-window", m.splice_window, "frames re-splined each side of the junction (splice)")
+      ->capture_default_str();
+}
+
+void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible) {
+  cmd->add_option("--exclude", exclude, "subjects left out of the protocols, comma separated ('' = none)")
+      ->capture_default_str();
+  cmd->add_flag("--skip-ineligible", skip_ineligible,
+                "leave out subjects with a single cycle (holdout trial: a single trial) instead of stopping "
+                "with an error (SPEC 10 leaves them out silently)");
+}
+
+std::vector<int> parse_exclude(const std::string& list) {
+  std::vector<int> out;
+  for (std::size_t pos = 0; pos < list.size();) {
+    const std::size_t c = std::min(list.find(',', pos), list.size());
+    const std::string item = list.substr(pos, c - pos);
+    std::size_t used = 0;
+    int v = 0;
+    try {
+      v = std::stoi(item, &used);
+    } catch (const std::exception&) {
+      used = 0;
+    }
+    if (used == 0 || used != item.size()) throw UsageError("--exclude: '" + item + "' is not a subject number");
+    out.push_back(v);
+    pos = c + 1;
+  }
+  return out;
 }
 
 int main(int argc, char** argv) {

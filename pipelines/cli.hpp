@@ -57,6 +57,15 @@ CLI::Option* add_enum_option(CLI::App* cmd, const std::string& name, E& value, c
       ->default_str(name_of(table, value));
 }
 
+/// --store, required; `help` says which store the command wants.
+CLI::Option* add_store_option(CLI::App* cmd, std::string& store, const std::string& help = "HDF5 store");
+
+/// --data of the commands that read CMU trials (ingest, paper).
+void add_data_option(CLI::App* cmd, std::string& data);
+
+/// Makes `run` the action when `cmd` is the command given (CLI11 calls back after parsing).
+void on_run(CLI::App* cmd, Action& action, Action run);
+
 /// --threads of every parallel command: 0 = all cores; 1..kMaxThreads (engine/graph.hpp), more
 /// than the cores running as many as the cores; anything else is a usage error (exit 2).
 void add_threads_option(CLI::App* cmd, int& threads, const std::string& what = "worker threads");

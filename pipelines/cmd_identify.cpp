@@ -48,33 +48,6 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
 
 }  // namespace
 
-void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligible) {
-  cmd->add_option("--exclude", exclude, "subjects left out of the protocols, comma separated ('' = none)")
-      ->capture_default_str();
-  cmd->add_flag("--skip-ineligible", skip_ineligible,
-                "leave out subjects with a single cycle (holdout trial: a single trial) instead of stopping "
-                "with an error (SPEC 10 leaves them out silently)");
-}
-
-std::vector<int> parse_exclude(const std::string& list) {
-  std::vector<int> out;
-  for (std::size_t pos = 0; pos < list.size();) {
-    const std::size_t c = std::min(list.find(',', pos), list.size());
-    const std::string item = list.substr(pos, c - pos);
-    std::size_t used = 0;
-    int v = 0;
-    try {
-      v = std::stoi(item, &used);
-    } catch (const std::exception&) {
-      used = 0;
-    }
-    if (used == 0 || used != item.size()) throw UsageError("--exclude: '" + item + "' is not a subject number");
-    out.push_back(v);
-    pos = c + 1;
-  }
-  return out;
-}
-
 void add_identify_commands(CLI::App& app, Action& action) {
   struct Opts {
     IdentifyOptions o;
@@ -92,7 +65,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       "name the walker of new trials against the per-subject models.\n"
       "Examples: gaitflow identify --store paper.h5 --protocol fullcycle --alpha 1\n"
       "          gaitflow identify --store paper.h5 --query new/07_12.amc --json");
-  cmd->add_option("--store", o->o.store, "HDF5 store")->required();
+  add_store_option(cmd, o->o.store);
   add_enum_option(cmd, "--protocol", o->o.params.protocol, kProtocolNames);
   cmd->add_option("--alpha", o->o.params.alpha, "direction weight alpha (0..1e300)")->capture_default_str();
   cmd->add_option("--repeats", o->o.params.repeats, "repetitions R (subseq)")->capture_default_str();
@@ -111,31 +84,29 @@ void add_identify_commands(CLI::App& app, Action& action) {
   cmd->add_flag("--json", o->json, "query mode: print one JSON object");
   cmd->add_option("--reject-below", o->reject, "query mode: report `unknown` for cycles scoring below this");
   add_threads_option(cmd, o->o.threads);
-  cmd->callback([o, cmd, &action] {
-    action = [o, cmd] {
-      if (o->o.sync.scope != SyncScope::Subject)
-        throw UsageError("identify uses per-subject models: --scope must be subject");
-      o->o.params.d = o->o.model.d;  // --d: the direction window and the subsequence length
-      o->o.params.exclude = parse_exclude(o->exclude);
-      if (!o->query.empty()) {
-        QueryOptions q;
-        q.store = o->o.store;
-        q.paths = o->query;
-        q.format = o->format;
-        q.sync = o->o.sync;
-        q.model = o->o.model;
-        q.params = o->o.params;
-        q.has_reject = cmd->count("--reject-below") > 0;
-        q.reject_below = o->reject;
-        q.threads = o->o.threads;
-        print_query(run_query(q), o->json, std::cout);
-        return 0;
-      }
-      const IdentifyResult r = run_identify(o->o);
-      print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key, std::cout);
-      std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
+  on_run(cmd, action, [o, cmd] {
+    if (o->o.sync.scope != SyncScope::Subject)
+      throw UsageError("identify uses per-subject models: --scope must be subject");
+    o->o.params.d = o->o.model.d;  // --d: the direction window and the subsequence length
+    o->o.params.exclude = parse_exclude(o->exclude);
+    if (!o->query.empty()) {
+      QueryOptions q;
+      q.store = o->o.store;
+      q.paths = o->query;
+      q.format = o->format;
+      q.sync = o->o.sync;
+      q.model = o->o.model;
+      q.params = o->o.params;
+      q.has_reject = cmd->count("--reject-below") > 0;
+      q.reject_below = o->reject;
+      q.threads = o->o.threads;
+      print_query(run_query(q), o->json, std::cout);
       return 0;
-    };
+    }
+    const IdentifyResult r = run_identify(o->o);
+    print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key, std::cout);
+    std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
+    return 0;
   });
 }
 

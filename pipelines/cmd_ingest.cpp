@@ -26,40 +26,36 @@ void add_ingest_commands(CLI::App& app, Action& action) {
       "ingest",
       "Parse CMU trials, build the 15-joint body model, split walking cycles and write postures.\n"
       "Example: gaitflow ingest --store paper.h5 --trials paper --data ~/cmu");
-  ing->add_option("--store", o->store, "HDF5 store to write (replaced atomically)")->required();
-  ing->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
+  add_store_option(ing, o->store, "HDF5 store to write (replaced atomically)");
+  add_data_option(ing, o->data);
   ing->add_option("--trials", o->trials, "paper | all | SS_TT,SS_TT,...")->capture_default_str();
   add_enum_option(ing, "--format", o->format, kFormatNames);
   add_enum_option(ing, "--frame", o->frame, kPostureFrameNames, "posture frame: " + enum_choices(kPostureFrameNames, " | "));
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
-  ing->callback([o, &action] {
-    action = [o] {
-      IngestOptions opt;
-      opt.store = o->store;
-      opt.frame = o->frame;
-      const Format fmt = o->format;
-      opt.data_dir = resolve_data_dir(o->data);
-      opt.threads = o->threads;
-      opt.force = o->force;
-      for (const auto& id : select_trials(o->trials, opt.data_dir))
-        opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
-      const IngestSummary s = run_ingest(opt);
-      std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded
-                << " discarded, " << s.postures << " postures -> " << opt.store << " ("
-                << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
-      return 0;
-    };
+  on_run(ing, action, [o] {
+    IngestOptions opt;
+    opt.store = o->store;
+    opt.frame = o->frame;
+    const Format fmt = o->format;
+    opt.data_dir = resolve_data_dir(o->data);
+    opt.threads = o->threads;
+    opt.force = o->force;
+    for (const auto& id : select_trials(o->trials, opt.data_dir))
+      opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
+    const IngestSummary s = run_ingest(opt);
+    std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded
+              << " discarded, " << s.postures << " postures -> " << opt.store << " ("
+              << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+    return 0;
   });
 
   auto info_path = std::make_shared<std::string>();
   CLI::App* info = app.add_subcommand("info", "Print what a store holds.\nExample: gaitflow info paper.h5");
   info->add_option("store", *info_path, "HDF5 store")->required();
-  info->callback([info_path, &action] {
-    action = [info_path] {
-      print_store_info(*info_path, std::cout);
-      return 0;
-    };
+  on_run(info, action, [info_path] {
+    print_store_info(*info_path, std::cout);
+    return 0;
   });
 }
 

@@ -11,37 +11,25 @@
 
 namespace gaitflow::cli {
 
-void add_model_options(CLI::App* cmd, ModelOptions& m) {
-  cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
-  add_enum_option(cmd, "--ends", m.ends, kEndsNames, "periodic | splice (the paper's splice-and-spline of the cycle ends)");
-  cmd->add_option("--splice-window", m.splice_window, "frames re-splined each side of the junction (splice)")
-      ->capture_default_str();
-}
-
 void add_model_commands(CLI::App& app, Action& action) {
   {
-    struct Opts {
-      TrainOptions o;
-    };
-    auto o = std::make_shared<Opts>();
+    auto o = std::make_shared<TrainOptions>();
     CLI::App* cmd = app.add_subcommand(
         "train",
         "Learn action models (mean performance, sigma_t, direction vectors; SPEC 8) from a\n"
         "synchronised set, running or reusing the sync it needs.\n"
         "Example: gaitflow train --store paper.h5 --scope subject --d 10");
-    cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest`")->required();
-    add_sync_options(cmd, o->o.sync);
-    add_model_options(cmd, o->o.model);
-    add_threads_option(cmd, o->o.threads);
-    cmd->callback([o, &action] {
-      action = [o] {
-        const TrainSummary s = run_train(o->o);
-        std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
-                  << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
-                  << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
-        for (const auto& [name, n] : s.n_cycles) std::cout << "  " << name << ": " << n << " cycles\n";
-        return 0;
-      };
+    add_store_option(cmd, o->store, "HDF5 store written by `gaitflow ingest`");
+    add_sync_options(cmd, o->sync);
+    add_model_options(cmd, o->model);
+    add_threads_option(cmd, o->threads);
+    on_run(cmd, action, [o] {
+      const TrainSummary s = run_train(*o);
+      std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
+                << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
+                << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+      for (const auto& [name, n] : s.n_cycles) std::cout << "  " << name << ": " << n << " cycles\n";
+      return 0;
     });
   }
   {
@@ -56,30 +44,28 @@ void add_model_commands(CLI::App& app, Action& action) {
         "their limbs' world-frame direction cosines phase by phase.\n"
         "Example: gaitflow analyze --store paper.h5 --cycles 02_01:0,05_01:0,07_02:0 "
         "--limbs hip,shoulders,right_arm,right_thigh");
-    cmd->add_option("--store", o->o.store, "HDF5 store")->required();
+    add_store_option(cmd, o->o.store);
     cmd->add_option("--cycles", o->cycles, "SS_TT:k,... (k-th kept cycle of trial SS_TT)")->required();
     cmd->add_option("--limbs", o->limbs, "limb names, comma separated")->capture_default_str();
     add_sync_options(cmd, o->o.sync);
     add_model_options(cmd, o->o.model);
     add_threads_option(cmd, o->o.threads);
-    cmd->callback([o, &action] {
-      action = [o] {
-        if (o->o.sync.scope != SyncScope::All) throw UsageError("analyze uses the action's time pattern: --scope must be all");
-        o->o.cycles = parse_cycle_list(o->cycles);
-        o->o.limbs = split(o->limbs);
-        const AnalyzeSummary s = run_analyze(o->o);
-        std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
-        std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";
-        for (const auto& d : s.differences)
-          std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b
-                    << ": max " << std::fixed << std::setprecision(1) << d.max_deg << " at p=" << d.at_phase
-                    << ", mean " << d.mean_deg << "\n";
-        std::cout << "  mean deviation from the action model (sigma per dimension):";
-        for (std::size_t i = 0; i < s.mean_deviation_sigma.size(); ++i)
-          std::cout << " " << o->o.cycles[i] << "=" << std::setprecision(2) << s.mean_deviation_sigma[i];
-        std::cout << "\n";
-        return 0;
-      };
+    on_run(cmd, action, [o] {
+      if (o->o.sync.scope != SyncScope::All) throw UsageError("analyze uses the action's time pattern: --scope must be all");
+      o->o.cycles = parse_cycle_list(o->cycles);
+      o->o.limbs = split(o->limbs);
+      const AnalyzeSummary s = run_analyze(o->o);
+      std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
+      std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";
+      for (const auto& d : s.differences)
+        std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b
+                  << ": max " << std::fixed << std::setprecision(1) << d.max_deg << " at p=" << d.at_phase
+                  << ", mean " << d.mean_deg << "\n";
+      std::cout << "  mean deviation from the action model (sigma per dimension):";
+      for (std::size_t i = 0; i < s.mean_deviation_sigma.size(); ++i)
+        std::cout << " " << o->o.cycles[i] << "=" << std::setprecision(2) << s.mean_deviation_sigma[i];
+      std::cout << "\n";
+      return 0;
     });
   }
   {
@@ -89,16 +75,14 @@ void add_model_commands(CLI::App& app, Action& action) {
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
         "export", "Write store datasets as CSV.\nExample: gaitflow export --store paper.h5 --what models --csv out/csv");
-    cmd->add_option("--store", o->store, "HDF5 store")->required();
+    add_store_option(cmd, o->store);
     cmd->add_option("--what", o->what, "a store path or: cycles, pca, postures, sync, models, analysis, identify, sweeps")
         ->required();
     cmd->add_option("--csv", o->dir, "output directory")->required();
-    cmd->callback([o, &action] {
-      action = [o] {
-        const auto files = export_csv(o->store, o->what, o->dir);
-        std::cout << "wrote " << files.size() << " CSV files to " << o->dir << "\n";
-        return 0;
-      };
+    on_run(cmd, action, [o] {
+      const auto files = export_csv(o->store, o->what, o->dir);
+      std::cout << "wrote " << files.size() << " CSV files to " << o->dir << "\n";
+      return 0;
     });
   }
 }

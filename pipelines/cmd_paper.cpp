@@ -20,20 +20,18 @@ void add_paper_commands(CLI::App& app, Action& action) {
       "and subject models, the gait-analysis example, both identification protocols, figures and\n"
       "summary.md with the tables and per-stage times.\n"
       "Example: gaitflow paper --data ~/cmu --out out/paper");
-  cmd->add_option("--data", o->data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
+  add_data_option(cmd, o->data);
   cmd->add_option("--out", o->o.out, "output directory (store, figures, summary.md)")->capture_default_str();
   add_threads_option(cmd, o->o.threads);
   cmd->add_flag("--no-figures", o->no_figures, "skip the figures");
   cmd->add_flag("--no-table", o->no_table, "skip the alpha x covariance accuracy table");
-  cmd->callback([o, &action] {
-    action = [o] {
-      o->o.data_dir = resolve_data_dir(o->data);
-      o->o.figures = !o->no_figures;
-      o->o.table = !o->no_table;
-      const std::string summary = run_paper(o->o);
-      std::cout << "wrote " << summary << "\n";
-      return 0;
-    };
+  on_run(cmd, action, [o] {
+    o->o.data_dir = resolve_data_dir(o->data);
+    o->o.figures = !o->no_figures;
+    o->o.table = !o->no_table;
+    const std::string summary = run_paper(o->o);
+    std::cout << "wrote " << summary << "\n";
+    return 0;
   });
 }
 

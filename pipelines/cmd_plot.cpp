@@ -25,9 +25,9 @@ void add_plot_commands(CLI::App& app, Action& action) {
   CLI::App* cmd = app.add_subcommand(
       "plot", "Draw the figures (PNG) of a store: PCA before/after sync, the model, the analysis.\n"
               "Example: gaitflow plot --store paper.h5 --out figures");
-  cmd->add_option("--store", o->store, "HDF5 store")->required();
+  add_store_option(cmd, o->store);
   cmd->add_option("--out", o->out, "output directory")->capture_default_str();
-  cmd->callback([o, &action] { action = [o] { return run_plot(o->store, o->out, progress::quiet()); }; });
+  on_run(cmd, action, [o] { return run_plot(o->store, o->out, progress::quiet()); });
 }
 
 }  // namespace gaitflow::cli

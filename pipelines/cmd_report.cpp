@@ -71,13 +71,11 @@ void add_report_commands(CLI::App& app, Action& action) {
       "synchronisation before/after, the action model, the gait analysis, a confusion heatmap per\n"
       "identification run and the parameter sweeps of a store; the figures also go to DIR/figures/.\n"
       "Example: gaitflow report --store paper.h5 --out out/report");
-  cmd->add_option("--store", o->store, "HDF5 store")->required();
+  add_store_option(cmd, o->store);
   cmd->add_option("--out", o->out, "output directory (report.html, figures/)")->capture_default_str();
   cmd->add_flag("--link", o->link, "refer to figures/*.png beside the page instead of embedding them");
-  cmd->callback([o, &action] {
-    action = [o] {
-      return run_report(o->store, o->out, progress::quiet(), o->link);  // the script prints the page's path
-    };
+  on_run(cmd, action, [o] {
+    return run_report(o->store, o->out, progress::quiet(), o->link);  // the script prints the page's path
   });
 }
 

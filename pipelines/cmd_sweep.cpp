@@ -162,7 +162,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       "          gaitflow sweep --store paper.h5 --grid 'b=6:12:2 d=5,10' --protocol kfold --folds 5\n"
       "          gaitflow sweep --store paper.h5 --best\n"
       "          gaitflow sweep --store paper.h5 --csv out/sweeps");
-  cmd->add_option("--store", o->o.store, "HDF5 store written by `gaitflow ingest` (or augment)")->required();
+  add_store_option(cmd, o->o.store, "HDF5 store written by `gaitflow ingest` (or augment)");
   cmd->add_option("--grid", o->grid,
                   "the grid, e.g. 'mu=0,0.01,0.1 D=25,50 alpha=0:4:1 covariance=pca,action' (at least one "
                   "parameter; to run the defaults alone give one, e.g. 'mu=0.05')");
@@ -177,61 +177,59 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
   cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
-  cmd->callback([o, cmd, &action] {
-    action = [o, cmd]() -> int {
-      const bool run = cmd->count("--grid") > 0;
-      if (!run && !o->best && o->csv.empty()) throw UsageError("sweep: give --grid (run a sweep), --best or --csv");
-      // The sweep reports per point (its points run pipelines in parallel): the pipelines' stage
-      // bars are off, the global --progress / --quiet choose this reporter's mode.
-      Reporter rep;
-      rep.mode = progress::mode();
-      std::optional<progress::Stage> bar;
-      if (run && rep.mode == Reporter::Mode::Tty) rep.bar = &bar.emplace("points", 0, "points");
-      progress::set_stages(false);
-      if (run) {
-        SweepOptions& so = o->o;
-        so.grid = parse_grid(o->grid);
-        if (so.grid.axes.empty())
-          throw UsageError("--grid is empty: name at least one parameter (e.g. --grid 'mu=0.05' runs the defaults)");
-        so.base.exclude = parse_exclude(o->exclude);
-        for (const auto& f : remove_stale_temp_files(so.store))
-          progress::note("sweep: removed " + f + " (left by a killed process)");
-        StopSignals signals;
-        so.cancel = &g_stop;
-        so.progress = [&rep](const SweepProgress& e) { rep(e); };
-        const SweepSummary s = run_sweep_distributed(so);  // run_sweep unless under mpirun
-        rep.bar = nullptr;
-        bar.reset();  // clears the bar's line
-        if (s.interrupted) {
-          std::cerr << "sweep: interrupted after " << s.finished << " of " << s.rows.size()
-                    << " points; every finished stage is stored and the store is consistent; run the same command "
-                       "again to resume\n";
-          return 130;
-        }
-        std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << protocol_name(so.base.protocol) << ", "
-                  << std::fixed << std::setprecision(2) << s.seconds << " s\n";
-        std::cout.unsetf(std::ios::fixed);
-        std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()
-                  << " computed, " << s.counts.total_reused() << " reused)\n";
-        std::size_t best = 0;
-        for (std::size_t i = 1; i < s.rows.size(); ++i)
-          if (s.rows[i].accuracy > s.rows[best].accuracy ||
-              (s.rows[i].accuracy == s.rows[best].accuracy &&
-               s.rows[i].mean_class_accuracy > s.rows[best].mean_class_accuracy))
-            best = i;
-        if (!s.rows.empty())
-          std::cout << "best: accuracy " << std::fixed << std::setprecision(1) << 100 * s.rows[best].accuracy
-                    << "% (mean class " << 100 * s.rows[best].mean_class_accuracy << "%) at point " << best << ": "
-                    << describe_point(s.rows[best].point) << "\n";
-        std::cout.unsetf(std::ios::fixed);
+  on_run(cmd, action, [o, cmd]() -> int {
+    const bool run = cmd->count("--grid") > 0;
+    if (!run && !o->best && o->csv.empty()) throw UsageError("sweep: give --grid (run a sweep), --best or --csv");
+    // The sweep reports per point (its points run pipelines in parallel): the pipelines' stage
+    // bars are off, the global --progress / --quiet choose this reporter's mode.
+    Reporter rep;
+    rep.mode = progress::mode();
+    std::optional<progress::Stage> bar;
+    if (run && rep.mode == Reporter::Mode::Tty) rep.bar = &bar.emplace("points", 0, "points");
+    progress::set_stages(false);
+    if (run) {
+      SweepOptions& so = o->o;
+      so.grid = parse_grid(o->grid);
+      if (so.grid.axes.empty())
+        throw UsageError("--grid is empty: name at least one parameter (e.g. --grid 'mu=0.05' runs the defaults)");
+      so.base.exclude = parse_exclude(o->exclude);
+      for (const auto& f : remove_stale_temp_files(so.store))
+        progress::note("sweep: removed " + f + " (left by a killed process)");
+      StopSignals signals;
+      so.cancel = &g_stop;
+      so.progress = [&rep](const SweepProgress& e) { rep(e); };
+      const SweepSummary s = run_sweep_distributed(so);  // run_sweep unless under mpirun
+      rep.bar = nullptr;
+      bar.reset();  // clears the bar's line
+      if (s.interrupted) {
+        std::cerr << "sweep: interrupted after " << s.finished << " of " << s.rows.size()
+                  << " points; every finished stage is stored and the store is consistent; run the same command "
+                     "again to resume\n";
+        return 130;
       }
-      if (o->best) print_best(o->o.store, std::cout);
-      if (!o->csv.empty()) {
-        const auto files = export_sweep_csv(o->o.store, o->csv);
-        std::cout << "wrote " << files.size() << " CSV files to " << o->csv << "\n";
-      }
-      return 0;
-    };
+      std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << protocol_name(so.base.protocol) << ", "
+                << std::fixed << std::setprecision(2) << s.seconds << " s\n";
+      std::cout.unsetf(std::ios::fixed);
+      std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()
+                << " computed, " << s.counts.total_reused() << " reused)\n";
+      std::size_t best = 0;
+      for (std::size_t i = 1; i < s.rows.size(); ++i)
+        if (s.rows[i].accuracy > s.rows[best].accuracy ||
+            (s.rows[i].accuracy == s.rows[best].accuracy &&
+             s.rows[i].mean_class_accuracy > s.rows[best].mean_class_accuracy))
+          best = i;
+      if (!s.rows.empty())
+        std::cout << "best: accuracy " << std::fixed << std::setprecision(1) << 100 * s.rows[best].accuracy
+                  << "% (mean class " << 100 * s.rows[best].mean_class_accuracy << "%) at point " << best << ": "
+                  << describe_point(s.rows[best].point) << "\n";
+      std::cout.unsetf(std::ios::fixed);
+    }
+    if (o->best) print_best(o->o.store, std::cout);
+    if (!o->csv.empty()) {
+      const auto files = export_sweep_csv(o->o.store, o->csv);
+      std::cout << "wrote " << files.size() << " CSV files to " << o->csv << "\n";
+    }
+    return 0;
   });
 }
 
@@ -243,7 +241,7 @@ void add_augment_commands(CLI::App& app, Action& action) {
       "(random smooth time warps, small smooth posture noise, unit limb vectors, subject labels kept;\n"
       "deterministic for a seed), with the /cycles and /postures layout of ingest.\n"
       "Example: gaitflow augment --store paper.h5 --cycles 2000 --out scale2000.h5");
-  cmd->add_option("--store", o->store, "input store (ingested)")->required();
+  add_store_option(cmd, o->store, "input store (ingested)");
   cmd->add_option("--cycles", o->cycles, "number N of synthetic cycles")->required();
   cmd->add_option("--out", o->out, "output store (created)")->required();
   cmd->add_option("--seed", o->seed, "random seed")->capture_default_str();
@@ -251,16 +249,14 @@ void add_augment_commands(CLI::App& app, Action& action) {
   cmd->add_option("--tempo", o->tempo, "relative change of cycle length in [0, 0.5)")->capture_default_str();
   cmd->add_option("--noise", o->noise, "posture noise (standard deviation, about radians)")->capture_default_str();
   add_threads_option(cmd, o->threads);
-  cmd->callback([o, &action] {
-    action = [o] {
-      const AugmentSummary s = run_augment(*o);
-      std::cout << "augmented " << s.sources << " real cycles -> " << s.cycles << " synthetic cycles (" << s.postures
-                << " postures) -> " << o->out << " (" << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
-      std::cout << "cycles per subject:";
-      for (const auto& [subject, n] : s.per_subject) std::cout << " " << subject_name(subject) << "=" << n;
-      std::cout << "\n";
-      return 0;
-    };
+  on_run(cmd, action, [o] {
+    const AugmentSummary s = run_augment(*o);
+    std::cout << "augmented " << s.sources << " real cycles -> " << s.cycles << " synthetic cycles (" << s.postures
+              << " postures) -> " << o->out << " (" << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+    std::cout << "cycles per subject:";
+    for (const auto& [subject, n] : s.per_subject) std::cout << " " << subject_name(subject) << "=" << n;
+    std::cout << "\n";
+    return 0;
   });
 }
 
