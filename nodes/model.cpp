@@ -33,50 +33,23 @@ RowMatrix direction_vectors(const RowMatrix& X, int d) {
 namespace {
 
 /// Re-interpolates the w frames on each side of the wrap (F-w..F-1, 0..w-1) with a natural
-/// cubic spline through the 2w frames outside that window on each side, so the mean has no jump
-/// where the cycle's end meets its start.
+/// cubic spline (nodes/resample.hpp natural_spline) through the 2w frames outside that window on
+/// each side, so the mean has no jump where the cycle's end meets its start.
 RowMatrix splice_ends(const RowMatrix& M, int w) {
   const int F = static_cast<int>(M.rows());
-  // Knots: frames F-3w..F-w-1 (as -3w..-w-1) and w..3w-1, on a continuous axis.
-  std::vector<int> knots;
-  for (int t = -3 * w; t < -w; ++t) knots.push_back(t);
-  for (int t = w; t < 3 * w; ++t) knots.push_back(t);
-  RowMatrix out = M;
   const auto at = [&](int t) { return ((t % F) + F) % F; };
-  // Evaluate per dimension with the resampler's spline on a uniform grid: the knots are not
-  // uniform (a gap of 2w), so build the spline on the union and sample by linear index mapping.
-  for (Eigen::Index k = 0; k < M.cols(); ++k) {
-    // Simple natural cubic spline over non-uniform knots (Thomas algorithm).
-    const std::size_t n = knots.size();
-    std::vector<double> x(n), y(n), h(n - 1), alpha(n), l(n), mu(n), z(n), c(n), bq(n - 1), dq(n - 1);
-    for (std::size_t i = 0; i < n; ++i) {
-      x[i] = knots[i];
-      y[i] = M(at(knots[i]), k);
-    }
-    for (std::size_t i = 0; i + 1 < n; ++i) h[i] = x[i + 1] - x[i];
-    for (std::size_t i = 1; i + 1 < n; ++i)
-      alpha[i] = 3 / h[i] * (y[i + 1] - y[i]) - 3 / h[i - 1] * (y[i] - y[i - 1]);
-    l[0] = 1;
-    mu[0] = z[0] = 0;
-    for (std::size_t i = 1; i + 1 < n; ++i) {
-      l[i] = 2 * (x[i + 1] - x[i - 1]) - h[i - 1] * mu[i - 1];
-      mu[i] = h[i] / l[i];
-      z[i] = (alpha[i] - h[i - 1] * z[i - 1]) / l[i];
-    }
-    l[n - 1] = 1;
-    z[n - 1] = c[n - 1] = 0;
-    for (std::size_t jj = n - 1; jj-- > 0;) {
-      c[jj] = z[jj] - mu[jj] * c[jj + 1];
-      bq[jj] = (y[jj + 1] - y[jj]) / h[jj] - h[jj] * (c[jj + 1] + 2 * c[jj]) / 3;
-      dq[jj] = (c[jj + 1] - c[jj]) / (3 * h[jj]);
-    }
-    for (int t = -w; t < w; ++t) {
-      std::size_t i = 0;
-      while (i + 2 < n && x[i + 1] <= t) ++i;
-      const double dx = t - x[i];
-      out(at(t), k) = y[i] + bq[i] * dx + c[i] * dx * dx + dq[i] * dx * dx * dx;
-    }
+  // Knots: frames F-3w..F-w-1 (as -3w..-w-1) and w..3w-1, on a continuous axis (a gap of 2w).
+  std::vector<double> x, xs;
+  RowMatrix Y(4 * w, M.cols());
+  for (int t = -3 * w; t < 3 * w; ++t) {
+    if (t >= -w && t < w) continue;
+    Y.row(static_cast<Eigen::Index>(x.size())) = M.row(at(t));
+    x.push_back(t);
   }
+  for (int t = -w; t < w; ++t) xs.push_back(t);
+  const RowMatrix S = natural_spline(x, Y, xs);
+  RowMatrix out = M;
+  for (int t = -w; t < w; ++t) out.row(at(t)) = S.row(t + w);
   return out;
 }
 

@@ -62,35 +62,47 @@ RowMatrix resample_cycle(const RowMatrix& Y, int F) {
                           ", column " + std::to_string(c));
   }
 
+  // Knots x = 0..n (frames from a); samples x_p = p·n/F, all in [0, n).
+  const double n = static_cast<double>(knots - 1);
+  std::vector<double> x(static_cast<std::size_t>(knots));
+  for (Eigen::Index i = 0; i < knots; ++i) x[static_cast<std::size_t>(i)] = static_cast<double>(i);  // exact integers
+  std::vector<double> xs(static_cast<std::size_t>(F));
+  for (int p = 0; p < F; ++p) xs[static_cast<std::size_t>(p)] = static_cast<double>(p) * n / static_cast<double>(F);
+  return natural_spline(x, Y, xs);
+}
+
+RowMatrix natural_spline(const std::vector<double>& x, const RowMatrix& Y, const std::vector<double>& xs) {
+  const std::size_t size = x.size();
+  if (size < 3) throw DataError("spline: needs at least 3 knots, got " + std::to_string(size));
+  if (static_cast<std::size_t>(Y.rows()) != size)
+    throw DataError("spline: " + std::to_string(size) + " knots but " + std::to_string(Y.rows()) + " rows of values");
+  for (std::size_t i = 0; i + 1 < size; ++i)
+    if (!(x[i] < x[i + 1])) throw DataError("spline: knots must increase strictly");
+  for (double v : xs)
+    if (!(v >= x.front() && v <= x.back()))
+      throw DataError("spline: x = " + std::to_string(v) + " is outside the knots");
+
   const Eigen::Index cols = Y.cols();
-  RowMatrix out(F, cols);
+  RowMatrix out(static_cast<Eigen::Index>(xs.size()), cols);
   if (cols == 0) return out;
 
   gsl_errors_off();
-  const auto size = static_cast<std::size_t>(knots);
   std::unique_ptr<gsl_spline, SplineFree> spline(gsl_spline_alloc(gsl_interp_cspline, size));
   std::unique_ptr<gsl_interp_accel, AccelFree> accel(gsl_interp_accel_alloc());
   if (!spline || !accel) throw std::bad_alloc();
 
-  // Knots x = 0..n (frames from a); samples x_p = p·n/F, all in [0, n).
-  const double n = static_cast<double>(knots - 1);
-  Eigen::VectorXd x(knots);
-  for (Eigen::Index i = 0; i < knots; ++i) x(i) = static_cast<double>(i);  // exact integers
-  Eigen::VectorXd xs(F);
-  for (int p = 0; p < F; ++p) xs(p) = static_cast<double>(p) * n / static_cast<double>(F);
-
-  Eigen::VectorXd y(knots);  // one column, contiguous (Y is row-major)
+  Eigen::VectorXd y(static_cast<Eigen::Index>(size));  // one column, contiguous (Y is row-major)
   for (Eigen::Index c = 0; c < cols; ++c) {
     y = Y.col(c);
     if (int rc = gsl_spline_init(spline.get(), x.data(), y.data(), size); rc != GSL_SUCCESS)
       throw DataError(std::string("resample: gsl_spline_init failed: ") + gsl_strerror(rc));
-    gsl_interp_accel_reset(accel.get());  // samples ascend within a column; restart per column
-    for (int p = 0; p < F; ++p) {
+    gsl_interp_accel_reset(accel.get());  // restart the interval search per column
+    for (std::size_t p = 0; p < xs.size(); ++p) {
       double v = 0.0;
-      if (int rc = gsl_spline_eval_e(spline.get(), xs(p), accel.get(), &v); rc != GSL_SUCCESS)
+      if (int rc = gsl_spline_eval_e(spline.get(), xs[p], accel.get(), &v); rc != GSL_SUCCESS)
         throw DataError(std::string("resample: gsl_spline_eval failed at x = ") +
-                        std::to_string(xs(p)) + ": " + gsl_strerror(rc));
-      out(p, c) = v;
+                        std::to_string(xs[p]) + ": " + gsl_strerror(rc));
+      out(static_cast<Eigen::Index>(p), c) = v;
     }
   }
   return out;

@@ -19,6 +19,12 @@ namespace gaitflow {
 /// Y may have 0 columns (the result is then F x 0).
 RowMatrix resample_cycle(const RowMatrix& Y, int F);
 
+/// The natural cubic spline (GSL gsl_interp_cspline) through the knots (x[i], Y.row(i)), one per
+/// column, evaluated at `xs`: result row j = the splines at xs[j]. The one spline of gaitflow
+/// (resample_cycle, and the splice of a model's ends in nodes/model.cpp). x strictly increasing,
+/// at least 3 knots, every xs in [x.front(), x.back()]; otherwise throws DataError. Y finite.
+RowMatrix natural_spline(const std::vector<double>& x, const RowMatrix& Y, const std::vector<double>& xs);
+
 /// SPEC §5 default F: the frame count n = b − a of the longest cycle (frames a..b−1), given the
 /// cycles' frame counts. Throws DataError for an empty list, a count < 1, or a result < 2.
 int default_frames(const std::vector<int>& cycle_lengths);
