@@ -331,8 +331,7 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
     const std::vector<int>& el = ctx.eligible;
     if (in.models && !naive) {
       for (int s : el) {
-        char name[16];
-        std::snprintf(name, sizeof name, "%02d", s);
+        const std::string name = subject_name(s);
         const auto it = in.models->find(name);
         if (it == in.models->end()) throw DataError("/models/" + plan.model_key + " has no model " + name);
         global_full.emplace(s, it->second);

@@ -107,9 +107,7 @@ QueryResult run_query(const QueryOptions& opt) {
       qc.start = tr.cycles[c].start;
       qc.stop = tr.cycles[c].stop;
       qc.score = o.score;
-      char name[16];
-      std::snprintf(name, sizeof name, "%02d", o.predicted);
-      qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : name;
+      qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : subject_name(o.predicted);
       if (qc.predicted != "unknown") qt.votes[qc.predicted]++;
       out.cycles.push_back(qc);
     }

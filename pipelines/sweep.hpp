@@ -259,8 +259,4 @@ std::ptrdiff_t best_row(const SweepTable& t);
 /// Writes each stored sweep as DIR/sweep_<key>.csv (header + one line per point); returns the files.
 std::vector<std::string> export_sweep_csv(const std::string& store, const std::string& dir);
 
-/// Removes `<store>.tmp.<pid>` files left by killed processes (pid no longer running on this
-/// host); returns their names.
-std::vector<std::string> remove_stale_temp_files(const std::string& store);
-
 }  // namespace gaitflow

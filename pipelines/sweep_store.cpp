@@ -23,20 +23,6 @@ namespace gaitflow {
 
 using Clock = std::chrono::steady_clock;
 
-namespace {
-
-std::vector<std::string> split(const std::string& s, char sep) {
-  std::vector<std::string> out;
-  std::size_t pos = 0;
-  while (true) {
-    const std::size_t at = s.find(sep, pos);
-    out.push_back(s.substr(pos, at == std::string::npos ? std::string::npos : at - pos));
-    if (at == std::string::npos) return out;
-    pos = at + 1;
-  }
-}
-
-}  // namespace
 
 SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
@@ -199,42 +185,6 @@ std::vector<std::string> export_sweep_csv(const std::string& store, const std::s
     files.push_back(file.string());
   }
   return files;
-}
-
-std::vector<std::string> remove_stale_temp_files(const std::string& store) {
-  std::vector<std::string> removed;
-  const fs::path target(store);
-  const fs::path dir = target.has_parent_path() ? target.parent_path() : fs::path(".");
-  const std::string prefix = target.filename().string() + ".tmp.";
-  std::error_code ec;
-  for (const auto& e : fs::directory_iterator(dir, ec)) {
-    const std::string name = e.path().filename().string();
-    if (name.rfind(prefix, 0) != 0) continue;
-    // <store>.tmp.<pid>, or a distributed sweep's shard <store>.tmp.<pid>.shard and what it
-    // leaves beside itself: <store>.tmp.<pid>.shard.lock, <store>.tmp.<pid>.shard.tmp.<pid2>
-    const std::string rest = name.substr(prefix.size());
-    const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
-    std::string tail = rest.substr(pid.size());
-    if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
-    // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
-    const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
-      return t.empty() || (t.size() == 9 && t[0] == '.' &&
-                           t.find_first_not_of("0123456789abcdefghijklmnopqrstuvwxyz", 1) == std::string::npos);
-    };
-    const bool temp = temp_tail(tail);
-    bool companion = tail == ".lock";
-    if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
-      const std::size_t end = tail.find_first_not_of("0123456789", 5);
-      companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
-    }
-    if (pid.empty() || pid.size() > 9 || !(temp || companion)) continue;
-    const long p = std::strtol(pid.c_str(), nullptr, 10);
-    if (p <= 0 || p == static_cast<long>(::getpid())) continue;
-    if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)
-    std::error_code rm;
-    if (fs::remove(e.path(), rm)) removed.push_back(e.path().string());
-  }
-  return removed;
 }
 
 }  // namespace gaitflow

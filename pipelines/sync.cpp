@@ -23,13 +23,8 @@
 
 namespace gaitflow {
 
-const char* scope_name(SyncScope s) { return s == SyncScope::All ? "all" : "subject"; }
-
-SyncScope parse_scope(const std::string& s) {
-  if (s == "all") return SyncScope::All;
-  if (s == "subject") return SyncScope::Subject;
-  throw UsageError("--scope must be all or subject, not '" + s + "'");
-}
+const char* scope_name(SyncScope s) { return name_of(kScopeNames, s); }
+SyncScope parse_scope(const std::string& s) { return parse_enum(kScopeNames, s, "--scope"); }
 
 void SyncParams::validate() const {
   if (b < 1 || b > kPostureDim) throw UsageError("--b must be in 1..36 (got " + std::to_string(b) + ")");
@@ -225,9 +220,7 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
 std::map<std::string, std::vector<std::int64_t>> sync_sets(const std::vector<int>& subject, SyncScope scope) {
   std::map<std::string, std::vector<std::int64_t>> sets;
   for (std::size_t i = 0; i < subject.size(); ++i) {
-    char name[16];
-    std::snprintf(name, sizeof name, "%02d", subject[i]);
-    sets[scope == SyncScope::All ? std::string("all") : std::string(name)].push_back(static_cast<std::int64_t>(i));
+    sets[scope == SyncScope::All ? std::string("all") : subject_name(subject[i])].push_back(static_cast<std::int64_t>(i));
   }
   return sets;
 }
