@@ -10,7 +10,7 @@ if(NOT GAITFLOW_WITH_MPI)  # the mpirun tests exist only in MPI builds (scripts/
 endif()
 foreach(src ${GAITFLOW_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
-  add_executable(${name} ${src} tests_common.hpp synthetic_store.hpp)
+  add_executable(${name} ${src} tests_common.hpp synthetic_store.hpp figure_tests.hpp)
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_catch_main gaitflow_arch
     ${HDF5_C_LIBRARIES})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})

@@ -37,17 +37,6 @@ double max_unit_error(const RowMatrix& p) {
   return err;
 }
 
-/// One ingested paper-set store shared by the real-data tests of this file (ingest once).
-const std::string& paper_store() {
-  static test::TempDir dir;
-  static const std::string path = [] {
-    const std::string p = dir / "paper.h5";
-    REQUIRE(test::run_cli("ingest --store " + p + " --data " + test::data_dir() + " --trials paper") == 0);
-    return p;
-  }();
-  return path;
-}
-
 }  // namespace
 
 TEST_CASE("augment_cycle: identity without warp and noise, unit vectors, smooth, deterministic", "[augment]") {
@@ -79,7 +68,7 @@ TEST_CASE("augment writes N cycles with the ingest layout, labels kept, unit vec
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string out = tmp / "aug.h5", again = tmp / "again.h5", other = tmp / "other.h5";
-  const std::string src = paper_store();
+  const std::string src = test::paper_store();
   REQUIRE(test::run_cli("augment --store " + src + " --cycles 300 --out " + out + " --seed 7 --threads 2") == 0);
   REQUIRE(test::run_cli("augment --store " + src + " --cycles 300 --out " + again + " --seed 7 --threads 1") == 0);
   REQUIRE(test::run_cli("augment --store " + src + " --cycles 300 --out " + other + " --seed 8") == 0);
@@ -134,7 +123,7 @@ TEST_CASE("augment option checks", "[augment][errors]") {
   const std::string missing = tmp / "missing.h5";
   CHECK(test::run_cli("augment --store " + missing + " --cycles 10 --out " + (tmp / "o.h5")) == 4);
   GAITFLOW_REQUIRE_DATA();
-  const std::string src = paper_store();
+  const std::string src = test::paper_store();
   CHECK(test::run_cli("augment --store " + src + " --cycles 0 --out " + (tmp / "o.h5")) == 2);
   CHECK(test::run_cli("augment --store " + src + " --cycles 10 --out " + src) == 2);
   CHECK(test::run_cli("augment --store " + src + " --cycles 10 --warp 1 --out " + (tmp / "o.h5")) == 2);

@@ -360,8 +360,7 @@ TEST_CASE("Fast kernels equal the reference on the paper set's cycles", "[dsi][f
   GAITFLOW_REQUIRE_DATA();
   test::TempDir dir;
   const std::string store = dir / "paper.h5";
-  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() +
-                        " --trials paper") == 0);
+  REQUIRE(test::ingest(store, "paper") == 0);
   REQUIRE(test::run_cli("sync --store " + store + " --b 36 --D 30 --mu 0.05 --threads 2") == 0);
   const Store s = Store::open_read(store);
   const auto keys = s.list("/sync");

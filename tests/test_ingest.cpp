@@ -55,14 +55,34 @@ bool has_temp_files(const fs::path& dir) {
   return false;
 }
 
+/// The error tests' set-up: a store of 02_01 in a temp dir (and its bytes, which a failing
+/// ingest must leave unchanged) and fake data directories beside the real data. Without the
+/// data it does nothing (the test then skips).
+struct IngestedStore {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  const fs::path real{test::data_dir()};
+  std::string before;
+  IngestedStore() {
+    if (test::data_dir().empty()) return;
+    REQUIRE(test::ingest(store, "02_01") == 0);
+    before = slurp(store);
+  }
+  /// Fills `data` with the real asfamc/07/07.asf and `bytes` as `file`.
+  void fake_data(const test::TempDir& data, const std::string& file, const std::string& bytes) const {
+    fs::create_directories(data.path / "asfamc/07");
+    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
+    spit(data / file, bytes);
+  }
+};
+
 }  // namespace
 
 TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C API", "[ingest][store][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
-  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() +
-                        " --trials 02_01,07_01,35_01 --threads 2") == 0);
+  REQUIRE(test::ingest(store, "02_01,07_01,35_01", " --threads 2") == 0);
   // The reference: the same trial loaded directly.
   const TrialSpec spec = locate_trial("07_01", test::data_dir(), Format::Amc);
   const Joints j = load_amc(spec.path, parse_asf(spec.skeleton));
@@ -109,22 +129,17 @@ TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C 
 TEST_CASE("Ingest gives the same store bytes for --threads 1 and --threads 2", "[ingest][determinism][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
-  REQUIRE(test::run_cli("ingest --store " + tmp / "a.h5" + " --data " + test::data_dir() + " --threads 1") == 0);
-  REQUIRE(test::run_cli("ingest --store " + tmp / "b.h5" + " --data " + test::data_dir() + " --threads 2") == 0);
+  REQUIRE(test::ingest(tmp / "a.h5", "", " --threads 1") == 0);
+  REQUIRE(test::ingest(tmp / "b.h5", "", " --threads 2") == 0);
   const std::string a = slurp(tmp / "a.h5"), b = slurp(tmp / "b.h5");
   REQUIRE(a.size() > 100000);
   CHECK(a == b);
 }
 
-TEST_CASE("Broken input files: exit code 2, the file and place named, the store left unchanged",
-          "[ingest][errors][real]") {
+TEST_CASE_METHOD(IngestedStore,
+                 "Broken input files: exit code 2, the file and place named, the store left unchanged",
+                 "[ingest][errors][real]") {
   GAITFLOW_REQUIRE_DATA();
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5";
-  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() + " --trials 02_01") == 0);
-  const std::string before = slurp(store);
-
-  const fs::path real(test::data_dir());
   const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
   const std::string bvh = slurp((real / "bvh/07/07_01.bvh").string());
   const std::string c3d = slurp((real / "c3d/07/07_01.c3d").string());
@@ -163,9 +178,7 @@ TEST_CASE("Broken input files: exit code 2, the file and place named, the store 
   for (const auto& c : cases) {
     INFO(c.name);
     test::TempDir data;
-    fs::create_directories(data.path / "asfamc/07");
-    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
-    spit(data / c.file, c.bytes);
+    fake_data(data, c.file, c.bytes);
     const std::string log = tmp / "log.txt";
     const int rc = test::run_cli("ingest --store " + store + " --data " + data.path.string() +
                                      " --trials 07_01 --format " + c.format,
@@ -207,19 +220,13 @@ std::string reversed_amc(const std::string& amc) {
 
 }  // namespace
 
-TEST_CASE("Implausible motion ends ingest with exit 3; a backward walk is discarded", "[ingest][errors][real]") {
+TEST_CASE_METHOD(IngestedStore, "Implausible motion ends ingest with exit 3; a backward walk is discarded",
+                 "[ingest][errors][real]") {
   // Review D10 and D16 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
   GAITFLOW_REQUIRE_DATA();
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5";
-  REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir() + " --trials 02_01") == 0);
-  const std::string before = slurp(store);
-  const fs::path real(test::data_dir());
   const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
   auto data_dir_with = [&](const test::TempDir& data, const std::string& bytes) {
-    fs::create_directories(data.path / "asfamc/07");
-    fs::copy_file(real / "asfamc/07/07.asf", data.path / "asfamc/07/07.asf");
-    spit(data / "asfamc/07/07_01.amc", bytes);
+    fake_data(data, "asfamc/07/07_01.amc", bytes);
   };
   const std::string log = tmp / "log.txt";
   for (const auto& [bone, value] : {std::pair<std::string, std::string>{"root", "1e300"}, {"root", "1e6"},

@@ -33,13 +33,19 @@ const std::string kIdentify = kSync + " --d 6 --exclude ''";
 
 bool contains(const std::string& text, const std::string& needle) { return text.find(needle) != std::string::npos; }
 
-}  // namespace
-
-TEST_CASE("CLI: --threads outside 0..4096 is a usage error with a one-line message, on every command",
-          "[cli][threads][errors]") {
+/// Most tests' set-up: a temp dir with the synthetic store s.h5 (3 subjects x 3 cycles, noise
+/// 0.02) and a log file beside it.
+struct SyntheticStore {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5", log = tmp / "log";
-  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  SyntheticStore() { write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02); }
+};
+
+}  // namespace
+
+TEST_CASE_METHOD(SyntheticStore,
+                 "CLI: --threads outside 0..4096 is a usage error with a one-line message, on every command",
+                 "[cli][threads][errors]") {
   const std::string before = slurp(store);
   const std::vector<std::string> commands = {
       "sync --store " + store + kSync,
@@ -93,11 +99,9 @@ TEST_CASE("CLI: --threads above the cores runs as many as the cores: one note, n
   CHECK(effective_threads(1) == 1);
 }
 
-TEST_CASE("CLI: --frames above 10000 is a usage error before any work, on every command that takes it",
-          "[cli][frames][errors]") {
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5", log = tmp / "log";
-  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+TEST_CASE_METHOD(SyntheticStore,
+                 "CLI: --frames above 10000 is a usage error before any work, on every command that takes it",
+                 "[cli][frames][errors]") {
   const std::string before = slurp(store);
   for (const std::string cmd : {"sync --store " + store + kSync, "train --store " + store + kSync + " --d 6",
                                 "analyze --store " + store + kSync + " --d 6 --cycles 10_01:0,11_01:0",
@@ -112,11 +116,9 @@ TEST_CASE("CLI: --frames above 10000 is a usage error before any work, on every 
   CHECK(slurp(store) == before);
 }
 
-TEST_CASE("CLI: --frames whose estimated memory exceeds the limit is refused, naming the estimate and the limit",
-          "[cli][frames][errors]") {
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5", log = tmp / "log";
-  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+TEST_CASE_METHOD(SyntheticStore,
+                 "CLI: --frames whose estimated memory exceeds the limit is refused, naming the estimate and the limit",
+                 "[cli][frames][errors]") {
   const std::string before = slurp(store);
   // 9 cycles at F = 3000, b = 6 with one thread: 8 x (6 x 9 x 3000 x 6 + ...) + 8 x 3000 x 3056, about 81 MB.
   SyncParams p;
@@ -178,11 +180,8 @@ TEST_CASE("CLI: --alpha above 1e300 is a usage error; at 1e300 every test still 
   }
 }
 
-TEST_CASE("CLI: identify --reject-below needs a finite number", "[cli][query][errors]") {
+TEST_CASE_METHOD(SyntheticStore, "CLI: identify --reject-below needs a finite number", "[cli][query][errors]") {
   GAITFLOW_REQUIRE_DATA();
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5", log = tmp / "log";
-  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
   const std::string query = test::data_dir() + "/asfamc/07/07_01.amc";
   REQUIRE(fs::exists(query));
   const std::string before = slurp(store);
@@ -197,10 +196,8 @@ TEST_CASE("CLI: identify --reject-below needs a finite number", "[cli][query][er
   CHECK(contains(slurp(log), "trial 07_01: unknown"));
 }
 
-TEST_CASE("CLI: a sweep of more than 1000 points to compute needs --yes; --grid '' is refused", "[cli][sweep][errors]") {
-  test::TempDir tmp;
-  const std::string store = tmp / "s.h5", log = tmp / "log";
-  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compute needs --yes; --grid '' is refused",
+                 "[cli][sweep][errors]") {
   const std::string before = slurp(store);
   CHECK(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0:1:0.01 alpha=0:9:1' --exclude ''", log) ==
         2);

@@ -5,29 +5,13 @@
 #include <iterator>
 #include <vector>
 
-#include "tests_common.hpp"
+#include "figure_tests.hpp"
 
 using namespace gaitflow;
 namespace fs = std::filesystem;
 using test::slurp;
 
 namespace {
-
-
-/// Debian's python3 with matplotlib + h5py + numpy, which scripts/plot.py needs.
-bool plot_python_available() {
-  return std::system("/usr/bin/python3 -c 'import matplotlib, h5py, numpy' >/dev/null 2>&1") == 0;
-}
-
-#define GAITFLOW_REQUIRE_PLOT_PYTHON()                                                             \
-  do {                                                                                             \
-    if (!plot_python_available()) {                                                                \
-      if (std::getenv("CI")) FAIL("/usr/bin/python3 lacks matplotlib/h5py/numpy; CI is set");      \
-      WARN("/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy not found: "     \
-           "plot test not run");                                                                   \
-      return;                                                                                      \
-    }                                                                                              \
-  } while (0)
 
 const std::vector<std::string> kFigures = {
     "pca_variance.png",     "sync_before_after.png", "distance_matrix.png",
@@ -45,23 +29,17 @@ void require_png(const fs::path& p) {
 
 }  // namespace
 
-TEST_CASE("plot draws every figure of the paper store", "[plot][real]") {
+TEST_CASE_METHOD(test::FigureRun, "plot draws every figure of the paper store", "[plot][real]") {
   GAITFLOW_REQUIRE_DATA();
-  GAITFLOW_REQUIRE_PLOT_PYTHON();
-  test::TempDir dir;
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
   const std::string store = dir / "paper.h5";
-  const std::string log = dir / "log.txt";
-  const std::string s = " --store '" + store + "'";
-
-  REQUIRE(test::run_cli("ingest" + s + " --data '" + test::data_dir() + "'", log) == 0);
-  REQUIRE(test::run_cli("train" + s, log) == 0);
-  REQUIRE(test::run_cli("train" + s + " --scope subject", log) == 0);
-  REQUIRE(test::run_cli("analyze" + s +
-                            " --cycles 02_01:0,05_01:0,07_02:0 --limbs hip,shoulders,right_arm,right_thigh",
+  test::ingest_and_train(store, log);
+  REQUIRE(test::run_cli("analyze --store '" + store +
+                            "' --cycles 02_01:0,05_01:0,07_02:0 --limbs hip,shoulders,right_arm,right_thigh",
                         log) == 0);
 
   const fs::path out = dir.path / "figures";
-  const int rc = test::run_cli("plot" + s + " --out '" + out.string() + "'", log);
+  const int rc = test::run_into("plot", store, out, log);
   INFO(slurp(log));
   REQUIRE(rc == 0);
   const std::string printed = slurp(log);
@@ -71,15 +49,13 @@ TEST_CASE("plot draws every figure of the paper store", "[plot][real]") {
   }
 }
 
-TEST_CASE("plot skips the figures a store has no data for", "[plot][real]") {
+TEST_CASE_METHOD(test::FigureRun, "plot skips the figures a store has no data for", "[plot][real]") {
   GAITFLOW_REQUIRE_DATA();
-  GAITFLOW_REQUIRE_PLOT_PYTHON();
-  test::TempDir dir;
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
   const std::string store = dir / "ingested.h5";
-  const std::string log = dir / "log.txt";
-  REQUIRE(test::run_cli("ingest --store '" + store + "' --data '" + test::data_dir() + "'", log) == 0);
+  REQUIRE(test::ingest(store, "", "", log) == 0);
   const fs::path out = dir.path / "figures";
-  const int rc = test::run_cli("plot --store '" + store + "' --out '" + out.string() + "'", log);
+  const int rc = test::run_into("plot", store, out, log);
   const std::string printed = slurp(log);
   INFO(printed);
   REQUIRE(rc == 0);
@@ -89,21 +65,5 @@ TEST_CASE("plot skips the figures a store has no data for", "[plot][real]") {
 }
 
 TEST_CASE("plot fails on a missing or unreadable store", "[plot]") {
-  test::TempDir dir;
-  const std::string log = dir / "log.txt";
-  const fs::path out = dir.path / "figures";
-
-  const int missing = test::run_cli("plot --store '" + (dir / "no_such.h5") + "' --out '" + out.string() + "'", log);
-  INFO(slurp(log));
-  CHECK(missing != 0);
-  CHECK(slurp(log).find("no_such.h5") != std::string::npos);
-
-  if (!plot_python_available()) return;  // the junk file is read by the script itself
-  const std::string junk = dir / "junk.h5";
-  std::ofstream(junk) << "this is not an HDF5 file\n";
-  const int unreadable = test::run_cli("plot --store '" + junk + "' --out '" + out.string() + "'", log);
-  INFO(slurp(log));
-  CHECK(unreadable != 0);
-  CHECK(slurp(log).find("HDF5") != std::string::npos);
-  CHECK_FALSE(fs::exists(out / "pca_variance.png"));
+  test::check_refuses_bad_stores("plot", "pca_variance.png");
 }

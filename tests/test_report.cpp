@@ -13,37 +13,22 @@
 #include <vector>
 
 #include "engine/store.hpp"
-#include "tests_common.hpp"
+#include "figure_tests.hpp"
 
 using namespace gaitflow;
 namespace fs = std::filesystem;
 
 namespace {
 
-std::string read_text(const fs::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-
-bool report_python_available() {
-  return std::system("/usr/bin/python3 -c 'import matplotlib, h5py, numpy' >/dev/null 2>&1") == 0;
-}
+std::string read_text(const fs::path& path) { return test::slurp(path.string()); }
 
 bool chromium_available() { return std::system("command -v chromium >/dev/null 2>&1") == 0; }
 
-#define GAITFLOW_REQUIRE_REPORT_TOOLS()                                                              \
-  do {                                                                                               \
-    if (!report_python_available()) {                                                                \
-      if (std::getenv("CI")) FAIL("/usr/bin/python3 lacks matplotlib/h5py/numpy; CI is set");        \
-      WARN("/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy not found: "       \
-           "report test not run");                                                                   \
-      return;                                                                                        \
-    }                                                                                                \
-    if (!chromium_available()) {                                                                     \
-      if (std::getenv("CI")) FAIL("chromium not found (apt-get install chromium); CI is set");       \
-      WARN("chromium not found (apt-get install chromium): report rendering test not run");         \
-      return;                                                                                        \
-    }                                                                                                \
+#define GAITFLOW_REQUIRE_REPORT_TOOLS()                                                                     \
+  do {                                                                                                      \
+    GAITFLOW_REQUIRE_FIGURE_PYTHON("report");                                                               \
+    GAITFLOW_REQUIRE_TOOL(chromium_available(), "chromium not found (apt-get install chromium); CI is set", \
+                          "chromium not found (apt-get install chromium): report rendering test not run");  \
   } while (0)
 
 /// Headless Chromium on a local page: `extra` is --dump-dom or --screenshot=...; a fresh profile
@@ -144,31 +129,50 @@ void check_self_contained(const std::string& html) {
   CHECK(html.find("<link") == std::string::npos);
 }
 
+/// `page` rendered by Chromium (--dump-dom), with what every page must show: its own check ran,
+/// it counted `images` images and none broken, and no console message at all. The rendering is
+/// returned for further checks.
+Rendered check_rendered(const test::TempDir& dir, const fs::path& page, std::size_t images) {
+  const Rendered dom = chromium(dir, page, "--dump-dom", "dom");
+  INFO(dom.log.substr(0, 4000));
+  REQUIRE(dom.rc == 0);
+  CHECK(body_attr(dom.dom, "data-checked") == "1");
+  CHECK(body_attr(dom.dom, "data-images") == std::to_string(images));
+  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
+  CHECK(console_lines(dom.log).empty());
+  return dom;
+}
+
+/// `gaitflow report` of `store` into `out` (and `extra`) succeeds; the page's HTML, checked to be
+/// self-contained.
+std::string report_page(const std::string& store, const fs::path& out, const std::string& log,
+                        const std::string& extra = "") {
+  const int rc = test::run_into("report", store, out, log, extra);
+  INFO(read_text(log));
+  REQUIRE(rc == 0);
+  REQUIRE(fs::exists(out / "report.html"));
+  const std::string html = read_text(out / "report.html");
+  check_self_contained(html);
+  return html;
+}
+
 }  // namespace
 
-TEST_CASE("report: one self-contained page that Chromium renders with every figure", "[report][real]") {
+TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium renders with every figure",
+                 "[report][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
-  test::TempDir dir;
   const std::string store = dir / "paper.h5";
-  const std::string log = dir / "log.txt";
   const std::string s = " --store '" + store + "'";
-  REQUIRE(test::run_cli("ingest" + s + " --data '" + test::data_dir() + "'", log) == 0);
-  REQUIRE(test::run_cli("train" + s, log) == 0);
-  REQUIRE(test::run_cli("train" + s + " --scope subject", log) == 0);
+  test::ingest_and_train(store, log);
   REQUIRE(test::run_cli("analyze" + s + " --cycles 02_01:0,05_01:0,07_02:0", log) == 0);
   REQUIRE(test::run_cli("identify" + s + " --protocol fullcycle", log) == 0);
   REQUIRE(test::run_cli("identify" + s + " --protocol subseq --repeats 2", log) == 0);
   write_test_sweep(store);
 
   const fs::path out = dir.path / "report";
-  const int rc = test::run_cli("report" + s + " --out '" + out.string() + "'", log);
-  INFO(read_text(log));
-  REQUIRE(rc == 0);
   const fs::path page = out / "report.html";
-  REQUIRE(fs::exists(page));
-  const std::string html = read_text(page);
-  check_self_contained(html);
+  const std::string html = report_page(store, out, log);
   for (const char* id : {"glance", "data", "pca", "sync", "model", "analysis", "identify", "sweeps", "about"})
     CHECK(html.find(std::string("<section id=\"") + id + "\"") != std::string::npos);
   CHECK(html.find("class=\"missing\"") == std::string::npos);  // this store has everything
@@ -188,15 +192,9 @@ TEST_CASE("report: one self-contained page that Chromium renders with every figu
   CHECK(count(html, "<img src=\"data:image/png;base64,") == figures.size());
 
   // Chromium: every image decoded, no script error, no console message at all.
-  const Rendered dom = chromium(dir, page, "--dump-dom", "dom");
-  INFO(dom.log.substr(0, 4000));
-  REQUIRE(dom.rc == 0);
-  CHECK(body_attr(dom.dom, "data-checked") == "1");
-  CHECK(body_attr(dom.dom, "data-images") == std::to_string(figures.size()));
-  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
+  const Rendered dom = check_rendered(dir, page, figures.size());
   CHECK(body_attr(dom.dom, "data-broken-list").empty());
   CHECK(body_attr(dom.dom, "data-js-errors") == "0");
-  CHECK(console_lines(dom.log).empty());
 
   const fs::path shot = dir.path / "report.png";
   const Rendered sh = chromium(dir, page, "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot");
@@ -236,54 +234,31 @@ TEST_CASE("report: one self-contained page that Chromium renders with every figu
   CHECK_FALSE(console_lines(broken.log).empty());
 }
 
-TEST_CASE("report: figures beside the page with --link", "[report][real]") {
+TEST_CASE_METHOD(test::FigureRun, "report: figures beside the page with --link", "[report][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
-  test::TempDir dir;
   const std::string store = dir / "ingested.h5";
-  const std::string log = dir / "log.txt";
-  REQUIRE(test::run_cli("ingest --store '" + store + "' --data '" + test::data_dir() + "'", log) == 0);
+  REQUIRE(test::ingest(store, "", "", log) == 0);
   REQUIRE(test::run_cli("train --store '" + store + "'", log) == 0);
   const fs::path out = dir.path / "linked";
-  const int rc = test::run_cli("report --store '" + store + "' --out '" + out.string() + "' --link", log);
-  INFO(read_text(log));
-  REQUIRE(rc == 0);
-  const std::string html = read_text(out / "report.html");
-  check_self_contained(html);
+  const std::string html = report_page(store, out, log, " --link");
   CHECK(html.find("data:image/png;base64,") == std::string::npos);
   CHECK(html.find("<img src=\"figures/model_3d.png\"") != std::string::npos);
-  const Rendered dom = chromium(dir, out / "report.html", "--dump-dom", "dom");
-  REQUIRE(dom.rc == 0);
-  CHECK(body_attr(dom.dom, "data-checked") == "1");
-  CHECK(body_attr(dom.dom, "data-images") == std::to_string(pngs_in(out / "figures").size()));
-  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
-  CHECK(console_lines(dom.log).empty());
+  check_rendered(dir, out / "report.html", pngs_in(out / "figures").size());
 }
 
-TEST_CASE("report: a store with only ingested data still gives a page", "[report][real]") {
+TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still gives a page", "[report][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
-  test::TempDir dir;
   const std::string store = dir / "ingested.h5";
-  const std::string log = dir / "log.txt";
-  REQUIRE(test::run_cli("ingest --store '" + store + "' --data '" + test::data_dir() + "' --trials 07_01,07_02,35_01",
-                        log) == 0);
+  REQUIRE(test::ingest(store, "07_01,07_02,35_01", "", log) == 0);
   const fs::path out = dir.path / "report";
-  const int rc = test::run_cli("report --store '" + store + "' --out '" + out.string() + "'", log);
-  INFO(read_text(log));
-  REQUIRE(rc == 0);
-  const std::string html = read_text(out / "report.html");
-  check_self_contained(html);
+  const std::string html = report_page(store, out, log);
   // PCA, sync, models, analysis, identification and sweeps are missing; each says how to make it.
   CHECK(count(html, "class=\"missing\"") >= 6);
   CHECK(html.find("gaitflow train --store ingested.h5") != std::string::npos);
   CHECK(html.find("class=\"failed\"") == std::string::npos);
-  const Rendered dom = chromium(dir, out / "report.html", "--dump-dom", "dom");
-  REQUIRE(dom.rc == 0);
-  CHECK(body_attr(dom.dom, "data-checked") == "1");
-  CHECK(body_attr(dom.dom, "data-images") == "1");  // the cycles-per-subject chart
-  CHECK(body_attr(dom.dom, "data-broken-images") == "0");
-  CHECK(console_lines(dom.log).empty());
+  check_rendered(dir, out / "report.html", 1);  // one image: the cycles-per-subject chart
   if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
     const fs::path shot = dir.path / "ingest.png";
     REQUIRE(chromium(dir, out / "report.html", "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot")
@@ -294,18 +269,7 @@ TEST_CASE("report: a store with only ingested data still gives a page", "[report
 }
 
 TEST_CASE("report fails on a missing or unreadable store", "[report]") {
-  test::TempDir dir;
-  const std::string log = dir / "log.txt";
-  const fs::path out = dir.path / "report";
-  CHECK(test::run_cli("report --store '" + (dir / "no_such.h5") + "' --out '" + out.string() + "'", log) != 0);
-  CHECK(read_text(log).find("no_such.h5") != std::string::npos);
-  CHECK_FALSE(fs::exists(out / "report.html"));
-  if (!report_python_available()) return;  // the junk file is read by the script itself
-  const std::string junk = dir / "junk.h5";
-  std::ofstream(junk) << "this is not an HDF5 file\n";
-  CHECK(test::run_cli("report --store '" + junk + "' --out '" + out.string() + "'", log) != 0);
-  CHECK(read_text(log).find("HDF5") != std::string::npos);
-  CHECK_FALSE(fs::exists(out / "report.html"));
+  test::check_refuses_bad_stores("report", "report.html");
 }
 
 TEST_CASE("every subcommand's help has an example", "[cli]") {

@@ -194,6 +194,13 @@ void write_sample(const std::string& path) {
   w.commit();
 }
 
+/// The set-up of most writer tests: the sample store (write_sample) as store.h5 in a temp dir.
+struct SampleStore {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  SampleStore() { write_sample(path); }
+};
+
 }  // namespace
 
 // ==========================================================================================
@@ -478,26 +485,22 @@ TEST_CASE("a large dataset is chunked with shuffle + deflate(4) and a small one 
   }
 }
 
-TEST_CASE("no object records its modification time", "[store][layout][determinism]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "no object records its modification time", "[store][layout][determinism]") {
   Raw f{H5Fopen(path.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
-  for (const char* group : {"/", "/cycles"}) {
-    Raw g{H5Gopen2(f.id, group, H5P_DEFAULT), H5Gclose};
-    Raw gcpl{H5Gget_create_plist(g.id), H5Pclose};
+  const auto tracks_times = [](const Raw& create_plist) {
     hbool_t track = true;
-    REQUIRE(H5Pget_obj_track_times(gcpl.id, &track) >= 0);
+    REQUIRE(H5Pget_obj_track_times(create_plist.id, &track) >= 0);
+    return track;
+  };
+  for (const char* group : {"/", "/cycles"}) {
     INFO(group);
-    CHECK_FALSE(track);
+    Raw g{H5Gopen2(f.id, group, H5P_DEFAULT), H5Gclose};
+    CHECK_FALSE(tracks_times(Raw{H5Gget_create_plist(g.id), H5Pclose}));
   }
   for (const char* dset : {"/cycles/matrix", "/cycles/large", "/cycles/labels", "/cycles/fps"}) {
-    Raw d{H5Dopen2(f.id, dset, H5P_DEFAULT), H5Dclose};
-    Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
-    hbool_t track = true;
-    REQUIRE(H5Pget_obj_track_times(dcpl.id, &track) >= 0);
     INFO(dset);
-    CHECK_FALSE(track);
+    Raw d{H5Dopen2(f.id, dset, H5P_DEFAULT), H5Dclose};
+    CHECK_FALSE(tracks_times(Raw{H5Dget_create_plist(d.id), H5Pclose}));
   }
 }
 
@@ -535,10 +538,7 @@ TEST_CASE("a new store appears only on commit", "[store][atomic]") {
   CHECK(temp_files(tmp.path).empty());
 }
 
-TEST_CASE("an uncommitted writer leaves an existing store byte-identical", "[store][atomic]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "an uncommitted writer leaves an existing store byte-identical", "[store][atomic]") {
   const std::string before = slurp(path);
 
   SECTION("writer destroyed without commit") {
@@ -565,10 +565,7 @@ TEST_CASE("an uncommitted writer leaves an existing store byte-identical", "[sto
   CHECK(temp_files(tmp.path).empty());
 }
 
-TEST_CASE("commit replaces the target, keeping the old content", "[store][atomic]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "commit replaces the target, keeping the old content", "[store][atomic]") {
   {
     StoreWriter w(path, "gaitflow later (1111)");
     CHECK(w.read_matrix("/cycles/matrix") == sample_matrix());  // the copy is readable
@@ -589,10 +586,7 @@ TEST_CASE("commit replaces the target, keeping the old content", "[store][atomic
   CHECK(s.list("/") == std::vector<std::string>{"cycles", "empty", "pca"});
 }
 
-TEST_CASE("remove lets a command replace a group it rewrites", "[store][atomic]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "remove lets a command replace a group it rewrites", "[store][atomic]") {
   {
     StoreWriter w(path, kProducer);
     w.remove("/cycles");
@@ -620,10 +614,7 @@ TEST_CASE("a moved writer still commits once", "[store][atomic]") {
   CHECK(temp_files(tmp.path).empty());
 }
 
-TEST_CASE("Mode::Create starts empty and replaces only a gaitflow store", "[store][atomic]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "Mode::Create starts empty and replaces only a gaitflow store", "[store][atomic]") {
   const std::string before = slurp(path);
   {
     StoreWriter w(path, "gaitflow new (2222)", StoreWriter::Mode::Create);
@@ -665,10 +656,7 @@ TEST_CASE("Mode::Create starts empty and replaces only a gaitflow store", "[stor
   CHECK(temp_files(tmp.path).empty());
 }
 
-TEST_CASE("a second writer of the same store in one process is refused", "[store][atomic]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "a second writer of the same store in one process is refused", "[store][atomic]") {
   {
     StoreWriter first(path, kProducer);
     first.write("/pca/mean", std::vector<double>{1, 2});
@@ -788,10 +776,7 @@ TEST_CASE("writes check shape and existing objects", "[store][errors]") {
   CHECK_THAT(store_error([&] { w.set_attr("/nope", "a", 1.0); }), Contains("/nope: no such object"));
 }
 
-TEST_CASE("HDF5's own error stack is not printed", "[store][errors]") {
-  TempDir tmp;
-  const std::string path = tmp / "store.h5";
-  write_sample(path);
+TEST_CASE_METHOD(SampleStore, "HDF5's own error stack is not printed", "[store][errors]") {
   const Store s = Store::open_read(path);
   // exists() below makes HDF5 fail internally (a link lookup under a dataset). Capture stderr.
   const std::string log = tmp / "stderr.txt";

@@ -29,7 +29,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-
 /// A store with cycles and postures only (what identification needs): subject 10+s gets
 /// `per_subject` noisy cycles of gait style styles[s]; cycle c of a subject is in trial c / 2.
 void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise,
@@ -138,6 +137,20 @@ std::size_t count_lines(const std::string& text, const std::string& needle) {
   return n;
 }
 
+/// The arguments of a fullcycle sweep of `grid` on `store`, JSON progress, two threads.
+std::vector<std::string> sweep_args(const std::string& store, const std::string& grid) {
+  return {"sweep", "--store", store, "--grid", grid, "--protocol", "fullcycle", "--progress", "json", "--threads", "2"};
+}
+
+/// Runs gaitflow with `args` to its end (stderr to `log`); it must exit, not die of a signal.
+/// Returns its exit code.
+int run_to_exit(const std::vector<std::string>& args, const std::string& log) {
+  Child child(args, log);
+  const int st = child.wait();
+  REQUIRE(WIFEXITED(st));
+  return WEXITSTATUS(st);
+}
+
 /// Waits until `log` holds a finished point's JSON line (or `seconds` pass); true when it does.
 bool wait_for_point(const std::string& log, double seconds) {
   const auto t0 = std::chrono::steady_clock::now();
@@ -154,17 +167,6 @@ std::vector<std::string> temp_files(const std::string& store) {
   for (const auto& e : fs::directory_iterator(p.parent_path()))
     if (e.path().filename().string().rfind(p.filename().string() + ".tmp.", 0) == 0) out.push_back(e.path().string());
   return out;
-}
-
-/// One ingested paper-set store shared by the real-data tests of this file (ingest once).
-const std::string& paper_store() {
-  static test::TempDir dir;
-  static const std::string path = [] {
-    const std::string p = dir / "paper.h5";
-    REQUIRE(test::run_cli("ingest --store " + p + " --data " + test::data_dir() + " --trials paper") == 0);
-    return p;
-  }();
-  return path;
 }
 
 }  // namespace
@@ -506,10 +508,9 @@ TEST_CASE("kill -9 mid-sweep, then the same command finishes with the uninterrup
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "killed.h5", clean = tmp / "clean.h5";
-  copy_file(paper_store(), store);
-  copy_file(paper_store(), clean);
-  const std::vector<std::string> args = {"sweep", "--store", store, "--grid", "mu=0.01,0.03,0.06,0.1 D=20,30 alpha=0,1,4",
-                                         "--protocol", "fullcycle", "--progress", "json", "--threads", "2"};
+  copy_file(test::paper_store(), store);
+  copy_file(test::paper_store(), clean);
+  const std::vector<std::string> args = sweep_args(store, "mu=0.01,0.03,0.06,0.1 D=20,30 alpha=0,1,4");
   const std::string log1 = tmp / "run1.log";
   Child child(args, log1);
   REQUIRE(wait_for_point(log1, 120));
@@ -530,10 +531,7 @@ TEST_CASE("kill -9 mid-sweep, then the same command finishes with the uninterrup
   }
   // Run again to completion: every reported point is reused, nothing finished is recomputed.
   const std::string log2 = tmp / "run2.log";
-  Child again(args, log2);
-  const int st2 = again.wait();
-  REQUIRE(WIFEXITED(st2));
-  REQUIRE(WEXITSTATUS(st2) == 0);
+  REQUIRE(run_to_exit(args, log2) == 0);
   const std::string out2 = slurp(log2);
   CHECK(count_lines(out2, "\"event\": \"point\"") == 24);
   CHECK(count_lines(out2, "\"computed\": false") >= reported);
@@ -543,10 +541,7 @@ TEST_CASE("kill -9 mid-sweep, then the same command finishes with the uninterrup
   const std::string log3 = tmp / "run3.log";
   std::vector<std::string> clean_args = args;
   clean_args[2] = clean;
-  Child whole(clean_args, log3);
-  const int st3 = whole.wait();
-  REQUIRE(WIFEXITED(st3));
-  REQUIRE(WEXITSTATUS(st3) == 0);
+  REQUIRE(run_to_exit(clean_args, log3) == 0);
   {
     const Store s = Store::open_read(clean);
     REQUIRE(s.list("/sweeps").size() == 1);
@@ -566,9 +561,8 @@ TEST_CASE("SIGINT stops a sweep at a task boundary with a consistent store; reru
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "int.h5";
-  copy_file(paper_store(), store);
-  const std::vector<std::string> args = {"sweep", "--store", store, "--grid", "mu=0.015,0.04,0.08 D=25,35 alpha=0,2",
-                                         "--protocol", "fullcycle", "--progress", "json", "--threads", "2"};
+  copy_file(test::paper_store(), store);
+  const std::vector<std::string> args = sweep_args(store, "mu=0.015,0.04,0.08 D=25,35 alpha=0,2");
   const std::string log1 = tmp / "run1.log";
   Child child(args, log1);
   REQUIRE(wait_for_point(log1, 120));
@@ -585,9 +579,6 @@ TEST_CASE("SIGINT stops a sweep at a task boundary with a consistent store; reru
     for (const auto& k : s.list("/identify")) CHECK(s.exists("/identify/" + k + "/accuracy"));
   }
   const std::string log2 = tmp / "run2.log";
-  Child again(args, log2);
-  const int st2 = again.wait();
-  REQUIRE(WIFEXITED(st2));
-  CHECK(WEXITSTATUS(st2) == 0);
+  CHECK(run_to_exit(args, log2) == 0);
   CHECK(count_lines(slurp(log2), "\"event\": \"point\"") == 12);
 }

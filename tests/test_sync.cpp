@@ -15,18 +15,6 @@ using test::slurp;
 
 namespace {
 
-
-/// One ingested paper-set store shared by the tests of this file (ingest once).
-const std::string& paper_store() {
-  static test::TempDir dir;
-  static const std::string path = [] {
-    const std::string p = dir / "paper.h5";
-    REQUIRE(test::run_cli("ingest --store " + p + " --data " + test::data_dir() + " --trials paper") == 0);
-    return p;
-  }();
-  return path;
-}
-
 std::vector<hsize_t> h5_dims(hid_t f, const std::string& name) {
   hid_t d = H5Dopen2(f, name.c_str(), H5P_DEFAULT);
   REQUIRE(d >= 0);
@@ -42,7 +30,7 @@ std::vector<hsize_t> h5_dims(hid_t f, const std::string& name) {
 
 TEST_CASE("sync on the paper set satisfies the store contract (plain HDF5 C API)", "[sync][store][real]") {
   GAITFLOW_REQUIRE_DATA();
-  const std::string store = paper_store();
+  const std::string store = test::paper_store();
   REQUIRE(test::run_cli("sync --store " + store + " --b 10 --mu 0.05 --D 30 --threads 2") == 0);
   std::string key;
   hsize_t N = 0, F = 0;
@@ -124,7 +112,7 @@ TEST_CASE("sync on the paper set satisfies the store contract (plain HDF5 C API)
 
 TEST_CASE("sync --scope subject writes one synchronised set per subject", "[sync][real]") {
   GAITFLOW_REQUIRE_DATA();
-  const std::string store = paper_store();
+  const std::string store = test::paper_store();
   REQUIRE(test::run_cli("sync --store " + store + " --scope subject --D 25") == 0);
   const Store s = Store::open_read(store);
   std::string g;
@@ -149,8 +137,8 @@ TEST_CASE("sync gives the same distance matrix, bitwise, for --threads 1 and 2",
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string a = tmp / "a.h5", b = tmp / "b.h5";
-  fs::copy_file(paper_store(), a);
-  fs::copy_file(paper_store(), b);
+  fs::copy_file(test::paper_store(), a);
+  fs::copy_file(test::paper_store(), b);
   REQUIRE(test::run_cli("sync --store " + a + " --D 15 --threads 1 --force") == 0);
   REQUIRE(test::run_cli("sync --store " + b + " --D 15 --threads 2 --force") == 0);
   const Store sa = Store::open_read(a), sb = Store::open_read(b);
@@ -166,7 +154,7 @@ TEST_CASE("sync gives the same distance matrix, bitwise, for --threads 1 and 2",
 
 TEST_CASE("sync rejects bad parameters before any work and leaves the store unchanged", "[sync][errors][real]") {
   GAITFLOW_REQUIRE_DATA();
-  const std::string store = paper_store();
+  const std::string store = test::paper_store();
   const std::string before = slurp(store);
   for (const char* bad : {"--b 0", "--b 37", "--D 500", "--D -1", "--mu -0.1", "--frames 100 --D 100",
                           "--boundary wrap", "--scope everyone", "--mu nan"}) {
@@ -181,7 +169,7 @@ TEST_CASE("sync reuses a group whose parameters match", "[sync][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
-  fs::copy_file(paper_store(), store);
+  fs::copy_file(test::paper_store(), store);
   const std::string log = tmp / "log";
   REQUIRE(test::run_cli("sync --store " + store + " --D 12", log) == 0);
   CHECK(slurp(log).find("wrote") != std::string::npos);
