@@ -2,7 +2,7 @@
 # compiled with -fsanitize=fuzzer-no-link,address,undefined by the top-level CMakeLists.txt;
 # only these executables link the libFuzzer main.
 function(gaitflow_fuzz_target name src)
-  add_executable(${name} ${src} fuzz_common.hpp)
+  add_executable(${name} ${src} fuzz_common.hpp seed_store.hpp)
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_arch)
   target_compile_definitions(${name} PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}" ${ARGN})
   target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)

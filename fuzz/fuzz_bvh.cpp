@@ -3,10 +3,5 @@
 #include "nodes/bvh.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  gaitflow::fuzz::expect_only_gaitflow_errors(
-      [&] {
-        gaitflow::fuzz::check_joints(
-            gaitflow::load_bvh_bytes(gaitflow::fuzz::as_text(data, size), "fuzz.bvh"), false);
-      });
-  return 0;
+  return gaitflow::fuzz::load_and_check_joints(data, size, &gaitflow::load_bvh_bytes, "fuzz.bvh", false);
 }

@@ -1,12 +1,7 @@
-// libFuzzer target for the C3D reader (nodes/c3d.cpp).
+// libFuzzer target for the C3D reader (nodes/c3d.cpp); invalid markers load as NaN.
 #include "fuzz/fuzz_common.hpp"
 #include "nodes/c3d.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  gaitflow::fuzz::expect_only_gaitflow_errors(
-      [&] {
-        gaitflow::fuzz::check_joints(
-            gaitflow::load_c3d_bytes(gaitflow::fuzz::as_text(data, size), "fuzz.c3d"), true);
-      });
-  return 0;
+  return gaitflow::fuzz::load_and_check_joints(data, size, &gaitflow::load_c3d_bytes, "fuzz.c3d", true);
 }

@@ -59,4 +59,12 @@ void check_joints(const J& j, bool nan_ok) {
   }
 }
 
+/// The whole of a joints-parser target: `load(bytes, name)` on the input, then check_joints.
+/// Returns 0 (libFuzzer's "keep going").
+template <class Load>
+int load_and_check_joints(const std::uint8_t* data, std::size_t size, Load load, const char* name, bool nan_ok) {
+  expect_only_gaitflow_errors([&] { check_joints(load(as_text(data, size), name), nan_ok); });
+  return 0;
+}
+
 }  // namespace gaitflow::fuzz

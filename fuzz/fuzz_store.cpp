@@ -15,6 +15,7 @@
 
 #include "engine/store.hpp"
 #include "fuzz/fuzz_common.hpp"
+#include "fuzz/seed_store.hpp"
 
 using namespace gaitflow;
 
@@ -29,22 +30,7 @@ std::string temp_path() {
 
 void write_seeds(const std::string& dir) {
   std::filesystem::create_directories(dir);
-  {
-    StoreWriter w(dir + "/small.h5", "gaitflow fuzz seed", StoreWriter::Mode::Create);
-    RowMatrix m(4, 3);
-    for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = 0.25 * static_cast<double>(i);
-    w.write("/trials/07_01/joints", m);
-    w.write("/trials/07_01/start", std::vector<std::int32_t>{0, 120, 241});
-    w.write("/trials/07_01/frames", std::vector<std::int64_t>{316});
-    w.write("/trials/names", std::vector<std::string>{"07_01", "07_02", ""});
-    w.write_scalar("/model/k", std::int64_t{7});
-    w.write_scalar("/model/sigma", 0.5);
-    w.write("/model/cube", std::vector<double>(24, 1.5), {2, 3, 4});
-    w.set_attr("/trials/07_01", "subject", "07");
-    w.set_attr("/trials/07_01", "fps", 120.0);
-    w.set_attr("/model", "n", std::int64_t{3});
-    w.commit();
-  }
+  fuzz::write_small_seed_store(dir + "/small.h5");
   {
     // One chunked + deflated dataset (> kStoreChunkThreshold bytes, compressible).
     StoreWriter w(dir + "/chunked.h5", "gaitflow fuzz seed", StoreWriter::Mode::Create);

@@ -11,6 +11,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
+#include "fuzz/seed_store.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/bvh.hpp"
@@ -158,22 +159,7 @@ TEST_CASE("fuzz regression: a string dataset whose read fails part-way leaks not
   // vlen memory manager. The store is the fuzzer's seed, rebuilt here byte for byte.
   test::TempDir dir;
   const std::string path = dir / "seed.h5";
-  {
-    StoreWriter w(path, "gaitflow fuzz seed", StoreWriter::Mode::Create);
-    RowMatrix m(4, 3);
-    for (Eigen::Index i = 0; i < m.size(); ++i) m.data()[i] = 0.25 * static_cast<double>(i);
-    w.write("/trials/07_01/joints", m);
-    w.write("/trials/07_01/start", std::vector<std::int32_t>{0, 120, 241});
-    w.write("/trials/07_01/frames", std::vector<std::int64_t>{316});
-    w.write("/trials/names", std::vector<std::string>{"07_01", "07_02", ""});
-    w.write_scalar("/model/k", std::int64_t{7});
-    w.write_scalar("/model/sigma", 0.5);
-    w.write("/model/cube", std::vector<double>(24, 1.5), {2, 3, 4});
-    w.set_attr("/trials/07_01", "subject", "07");
-    w.set_attr("/trials/07_01", "fps", 120.0);
-    w.set_attr("/model", "n", std::int64_t{3});
-    w.commit();
-  }
+  fuzz::write_small_seed_store(path);
   REQUIRE(Store::open_read(path).read_strings("/trials/names") == std::vector<std::string>{"07_01", "07_02", ""});
   std::string bytes = test::slurp(path);
   // The fuzzer's change: byte 1931 0 -> 64, byte 6297 8 -> 63 (this HDF5 version's layout).
