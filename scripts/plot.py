@@ -671,23 +671,44 @@ FIGURES = [fig_pca_variance, fig_sync_before_after, fig_distance_matrix, fig_mod
            fig_model_3d, fig_subject_models, fig_analysis_cosines, fig_analysis_angles]
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description="Draw the figures (PNG) of a gaitflow store.")
+def store_parser(description):
+    """The command line of plot.py and report.py: --store, then what the caller adds."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--store", required=True, help="HDF5 store written by gaitflow")
+    return ap
+
+
+def no_store(prog, store):
+    """True, after saying so on stderr, when `store` is not a file (the caller exits with 2)."""
+    if os.path.isfile(store):
+        return False
+    print("%s: %s: no such store" % (prog, store), file=sys.stderr)
+    return True
+
+
+def make_dir(prog, path):
+    """Creates `path` (and its parents); False, after saying why on stderr, when it cannot."""
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as e:
+        print("%s: cannot create %s: %s" % (prog, path, e), file=sys.stderr)
+        return False
+    return True
+
+
+def main(argv=None):
+    ap = store_parser("Draw the figures (PNG) of a gaitflow store.")
     ap.add_argument("--out", default="figures", help="output directory (created)")
     args = ap.parse_args(argv)
-    if not os.path.isfile(args.store):
-        print("plot: %s: no such store" % args.store, file=sys.stderr)
+    if no_store("plot", args.store):
         return 2
     try:
         f = h5py.File(args.store, "r")
     except Exception as e:  # not HDF5, permissions, truncated...
         print("plot: %s: cannot read the store as HDF5 (%s)" % (args.store, e), file=sys.stderr)
         return 2
-    try:
-        os.makedirs(args.out, exist_ok=True)
-    except OSError as e:
-        print("plot: cannot create %s: %s" % (args.out, e), file=sys.stderr)
+    if not make_dir("plot", args.out):
+        f.close()
         return 2
     out = Out(args.out)
     failed = []

@@ -610,8 +610,19 @@ def build(f, store, out_dir, results, link):
         sections.append((sid, title))
         page.add('<section id="%s"><h2>%s%s</h2>' % (sid, esc(title), '<span class="spec">%s</span>' % esc(spec) if spec else ""))
 
-    def end():
+    def end(show_failures=True):
+        """Closes the section, after the figures of it that failed (unless shown already)."""
+        if show_failures:
+            page.add(failures(results, sections[-1][0]))
         page.add("</section>")
+
+    def figs_or_missing(figures, what, command):
+        """The figures ((fn, caption, alt) each); where the first drew nothing, says that `what`
+        is missing and the command that makes it."""
+        for fn, caption, alt in figures:
+            figs(fn, caption, alt)
+        if not figures_of(results, figures[0][0]):
+            page.add(missing(what, command))
 
     def figs(fn, caption, alt):
         for base, key, path in figures_of(results, fn):
@@ -673,7 +684,7 @@ def build(f, store, out_dir, results, link):
         drows = [[esc(t), a, b, b - a, esc(why)] for t, a, b, why in d["discarded"]]
         page.add("<details><summary>Every discarded cycle (%d)</summary>%s</details>" % (len(drows), table(
             ["trial", "first frame", "stop frame", "frames", "reason"], drows, scroll=True, align="lrrrl")))
-    end()
+    end(show_failures=False)  # shown under its figure
 
     # ---- PCA
     section("pca", "PCA space Ω", "SPEC 4")
@@ -692,7 +703,6 @@ def build(f, store, out_dir, results, link):
                        [["cumulative explained variance"] + ["%.1f%%" % (100 * r[i]) for i in range(k)]]))
     else:
         page.add(missing("This store has no PCA space yet.", g_store % "sync"))
-    page.add(failures(results, "pca"))
     end()
 
     # ---- Sync
@@ -725,17 +735,16 @@ def build(f, store, out_dir, results, link):
                          num(attr(g, "D", "?")), num(attr(g, "F", "?")), esc(attr(g, "boundary", "?")), n, esc(med)])
         page.add(table(["/sync/&lt;key&gt;", "scope", "b", "μ", "D", "F", "boundary", "cycles", "median (pattern)"], rows,
                        align="llrrrrlrl"))
-        figs("fig_sync_before_after", "The first PCA dimensions of every cycle over the normalised gait cycle, "
-             "before and after synchronisation to the median (black); colour = subject.", "synchronisation before and after")
-        figs("fig_distance_matrix", "Synchronisation distance D(n,m) of every ordered pair, grouped by subject: "
+        figs_or_missing([
+            ("fig_sync_before_after", "The first PCA dimensions of every cycle over the normalised gait cycle, "
+             "before and after synchronisation to the median (black); colour = subject.",
+             "synchronisation before and after"),
+            ("fig_distance_matrix", "Synchronisation distance D(n,m) of every ordered pair, grouped by subject: "
              "dark blocks on the diagonal mean a subject's cycles are closer to each other than to others'.",
-             "DSI distance matrix")
-        if not figures_of(results, "fig_sync_before_after"):
-            page.add(missing("No synchronisation of scope <i>all</i> (the before/after figure needs one).",
-                             g_store % "sync" + " --scope all"))
+             "DSI distance matrix"),
+        ], "No synchronisation of scope <i>all</i> (the before/after figure needs one).", g_store % "sync" + " --scope all")
     else:
         page.add(missing("This store has no synchronised sets.", g_store % "sync" + " --scope all"))
-    page.add(failures(results, "sync"))
     end()
 
     # ---- Model
@@ -756,16 +765,15 @@ def build(f, store, out_dir, results, link):
                          esc(attr(g, "ends", "?")), ", ".join(esc(s) for s in subs) if len(subs) <= 3 else "%d subjects" % len(subs),
                          sum(nc)])
         page.add(table(["/models/&lt;key&gt;", "sync", "d", "ends", "models", "cycles"], rows, align="llrllr"))
-        figs("fig_model_mean_sigma", "Mean performance Ψ̄<sub>t</sub> with ±1σ and ±3σ bands per PCA dimension.",
-             "action model mean and sigma")
-        figs("fig_model_3d", "The mean performance in PC1-3 with the direction vectors v̄<sub>t</sub>, and the "
-             "postures at six phases as stick figures.", "action model in 3D with stick figures")
-        figs("fig_subject_models", "Each subject's own mean performance against the action model.", "subject models")
-        if not figures_of(results, "fig_model_mean_sigma"):
-            page.add(missing("No whole-action model (scope all).", g_store % "train" + " --scope all"))
+        figs_or_missing([
+            ("fig_model_mean_sigma", "Mean performance Ψ̄<sub>t</sub> with ±1σ and ±3σ bands per PCA dimension.",
+             "action model mean and sigma"),
+            ("fig_model_3d", "The mean performance in PC1-3 with the direction vectors v̄<sub>t</sub>, and the "
+             "postures at six phases as stick figures.", "action model in 3D with stick figures"),
+            ("fig_subject_models", "Each subject's own mean performance against the action model.", "subject models"),
+        ], "No whole-action model (scope all).", g_store % "train" + " --scope all")
     else:
         page.add(missing("This store has no models.", g_store % "train" + " --scope all"))
-    page.add(failures(results, "model"))
     end()
 
     # ---- Analysis
@@ -808,7 +816,6 @@ def build(f, store, out_dir, results, link):
     else:
         page.add(missing("This store has no gait analysis.",
                          g_store % "analyze" + " --cycles 02_01:0,05_01:0,07_02:0"))
-    page.add(failures(results, "analysis"))
     end()
 
     # ---- Identification
@@ -880,7 +887,6 @@ def build(f, store, out_dir, results, link):
             page.add("</div>")
         if current is not None:
             page.add("</div>")
-    page.add(failures(results, "identify"))
     end()
 
     # ---- Sweeps
@@ -952,7 +958,6 @@ def build(f, store, out_dir, results, link):
                 page.add('<div id="%s">%s</div>' % (r["anchor"], page.img(heat[r["key"]], "confusion matrix " + r["key"],
                                                                           None, r["key"]) if r["key"] in heat else ""))
             page.add("</div></details>")
-    page.add(failures(results, "sweeps"))
     end()
 
     # ---- other figures (plot.py functions this report does not know yet)
@@ -962,7 +967,6 @@ def build(f, store, out_dir, results, link):
         for r in other:
             for base, key, path in r["records"]:
                 page.add(page.img(path, base, esc(base), key))
-        page.add(failures(results, "other"))
         end()
 
     # ---- about
@@ -981,7 +985,7 @@ def build(f, store, out_dir, results, link):
              '<code>docs/store.md</code>; <code>examples/read_store.py</code> reads the results with h5py. '
              'Remake this page with <code>gaitflow report --store %s --out DIR</code>; the figures are also in '
              '<code>DIR/figures/</code>.</p>' % esc(S))
-    end()
+    end(show_failures=False)
 
     intro = ('<section id="glance"><h2>At a glance</h2><p class="lead">How this page reads: walking trials become '
              'postures and cycles (1), postures are compressed to a few PCA dimensions (2), all cycles are aligned '
@@ -1021,15 +1025,13 @@ def render(store, out_dir, results, link):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description="Write a self-contained HTML report of a gaitflow store.")
-    ap.add_argument("--store", required=True, help="HDF5 store written by gaitflow")
+    ap = plot.store_parser("Write a self-contained HTML report of a gaitflow store.")
     ap.add_argument("--out", required=True, help="output directory (report.html, figures/)")
     ap.add_argument("--link", action="store_true", help="refer to figures/*.png instead of embedding them")
     ap.add_argument("--jobs", type=int, default=min(8, os.cpu_count() or 1), help="figure-drawing processes")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
     args = ap.parse_args(argv)
-    if not os.path.isfile(args.store):
-        print("report: %s: no such store" % args.store, file=sys.stderr)
+    if plot.no_store("report", args.store):
         return 2
     try:
         with h5py.File(args.store, "r") as f:
@@ -1042,10 +1044,7 @@ def main(argv=None):
         print("report: %s: cannot read the store as HDF5 (%s)" % (args.store, e), file=sys.stderr)
         return 2
     figdir = os.path.join(args.out, "figures")
-    try:
-        os.makedirs(figdir, exist_ok=True)
-    except OSError as e:
-        print("report: cannot create %s: %s" % (figdir, e), file=sys.stderr)
+    if not plot.make_dir("report", figdir):
         return 2
     store = os.path.abspath(args.store)
     tasks = [(store, figdir, "fig_dataset", None)]
