@@ -27,18 +27,12 @@ struct Limb {
 
 /// SPEC §1 limb order (limb l is posture columns 3l..3l+2).
 inline constexpr std::array<Limb, kLimbs> kLimbTable{{
-    {"hip", joint::LHip, joint::RHip},
-    {"torso", joint::Pelvis, joint::Neck},
-    {"shoulders", joint::LShoulder, joint::RShoulder},
-    {"neck", joint::Neck, joint::Head},
-    {"left_thigh", joint::LHip, joint::LKnee},
-    {"right_thigh", joint::RHip, joint::RKnee},
-    {"left_leg", joint::LKnee, joint::LAnkle},
-    {"right_leg", joint::RKnee, joint::RAnkle},
-    {"left_arm", joint::LShoulder, joint::LElbow},
-    {"right_arm", joint::RShoulder, joint::RElbow},
-    {"left_forearm", joint::LElbow, joint::LWrist},
-    {"right_forearm", joint::RElbow, joint::RWrist},
+    {"hip", joint::LHip, joint::RHip}, {"torso", joint::Pelvis, joint::Neck},                // 0, 1
+    {"shoulders", joint::LShoulder, joint::RShoulder}, {"neck", joint::Neck, joint::Head},    // 2, 3
+    {"left_thigh", joint::LHip, joint::LKnee}, {"right_thigh", joint::RHip, joint::RKnee},    // 4, 5
+    {"left_leg", joint::LKnee, joint::LAnkle}, {"right_leg", joint::RKnee, joint::RAnkle},    // 6, 7
+    {"left_arm", joint::LShoulder, joint::LElbow}, {"right_arm", joint::RShoulder, joint::RElbow},  // 8, 9
+    {"left_forearm", joint::LElbow, joint::LWrist}, {"right_forearm", joint::RElbow, joint::RWrist},  // 10, 11
 }};
 
 /// Index of a limb by name (throws UsageError for an unknown name).

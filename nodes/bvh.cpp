@@ -7,7 +7,6 @@
 #include <charconv>
 #include <cmath>
 #include <cstdint>
-#include <fstream>
 #include <limits>
 #include <numbers>
 #include <string_view>
@@ -46,18 +45,11 @@ struct JointMap {
   int joint;
 };
 constexpr std::array<JointMap, 12> kJointMap{{
-    {"LeftUpLeg", joint::LHip},
-    {"RightUpLeg", joint::RHip},
-    {"LeftLeg", joint::LKnee},
-    {"LeftFoot", joint::LAnkle},
-    {"RightLeg", joint::RKnee},
-    {"RightFoot", joint::RAnkle},
-    {"LeftArm", joint::LShoulder},
-    {"LeftForeArm", joint::LElbow},
-    {"LeftHand", joint::LWrist},
-    {"RightArm", joint::RShoulder},
-    {"RightForeArm", joint::RElbow},
-    {"RightHand", joint::RWrist},
+    {"LeftUpLeg", joint::LHip}, {"RightUpLeg", joint::RHip},                                  // hips
+    {"LeftLeg", joint::LKnee}, {"LeftFoot", joint::LAnkle},                                   // left leg
+    {"RightLeg", joint::RKnee}, {"RightFoot", joint::RAnkle},                                 // right leg
+    {"LeftArm", joint::LShoulder}, {"LeftForeArm", joint::LElbow}, {"LeftHand", joint::LWrist},  // left arm
+    {"RightArm", joint::RShoulder}, {"RightForeArm", joint::RElbow}, {"RightHand", joint::RWrist},
 }};
 
 constexpr bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
@@ -65,18 +57,6 @@ constexpr bool is_blank(char c) { return c == ' ' || c == '\t' || c == '\r'; }
 
 /// A token for an error message: quoted, cut and escaped (the helper every parser uses).
 using text::quoted;
-
-std::string read_whole_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw InputError(path, "", "cannot open file");
-  const std::streamoff size = in.tellg();
-  if (size < 0) throw InputError(path, "", "cannot determine the file size");
-  std::string text(static_cast<std::size_t>(size), '\0');
-  in.seekg(0);
-  if (!in.read(text.data(), static_cast<std::streamsize>(size)))
-    throw InputError(path, "", "cannot read file");
-  return text;
-}
 
 class BvhParser {
  public:
@@ -478,10 +458,7 @@ class BvhParser {
 
 }  // namespace
 
-Joints load_bvh(const std::string& path) {
-  const std::string text = read_whole_file(path);
-  return load_bvh_bytes(text, path);
-}
+Joints load_bvh(const std::string& path) { return load_bvh_bytes(text::read_file(path), path); }
 
 Joints load_bvh_bytes(std::string_view text, const std::string& name_for_errors) {
   return BvhParser(name_for_errors, text).parse();

@@ -7,7 +7,6 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
-#include <fstream>
 #include <limits>
 #include <optional>
 #include <string_view>
@@ -47,18 +46,6 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-std::string read_whole_file(const std::string& path) {
-  std::ifstream in(path, std::ios::binary | std::ios::ate);
-  if (!in) throw InputError(path, "", "cannot open file");
-  const std::streamoff size = in.tellg();
-  if (size < 0) throw InputError(path, "", "cannot determine the file size");
-  std::string bytes(static_cast<std::size_t>(size), '\0');
-  in.seekg(0);
-  if (!in.read(bytes.data(), static_cast<std::streamsize>(size)))
-    throw InputError(path, "", "cannot read file");
-  return bytes;
-}
-
 /// Markers the body model needs (SPEC §1), in the order of kMarkerNames.
 enum Marker : int {
   LFHD, RFHD, LSHO, RSHO, LELB, RELB, LWRA, LWRB, RWRA, RWRB,
@@ -74,19 +61,13 @@ struct JointFromMarkers {
   Marker a, b;
 };
 constexpr std::array<JointFromMarkers, 13> kJointMarkers{{
-    {joint::Head, LFHD, RFHD},
-    {joint::LShoulder, LSHO, LSHO},
-    {joint::RShoulder, RSHO, RSHO},
-    {joint::LElbow, LELB, LELB},
-    {joint::RElbow, RELB, RELB},
-    {joint::LWrist, LWRA, LWRB},
-    {joint::RWrist, RWRA, RWRB},
-    {joint::LHip, LFWT, LBWT},
-    {joint::RHip, RFWT, RBWT},
-    {joint::LKnee, LKNE, LKNE},
-    {joint::RKnee, RKNE, RKNE},
-    {joint::LAnkle, LANK, LANK},
-    {joint::RAnkle, RANK, RANK},
+    {joint::Head, LFHD, RFHD},  // left and right on one line:
+    {joint::LShoulder, LSHO, LSHO}, {joint::RShoulder, RSHO, RSHO},
+    {joint::LElbow, LELB, LELB}, {joint::RElbow, RELB, RELB},
+    {joint::LWrist, LWRA, LWRB}, {joint::RWrist, RWRA, RWRB},
+    {joint::LHip, LFWT, LBWT}, {joint::RHip, RFWT, RBWT},
+    {joint::LKnee, LKNE, LKNE}, {joint::RKnee, RKNE, RKNE},
+    {joint::LAnkle, LANK, LANK}, {joint::RAnkle, RANK, RANK},
 }};
 
 class C3dReader {
@@ -464,10 +445,7 @@ class C3dReader {
 
 }  // namespace
 
-Joints load_c3d(const std::string& path) {
-  const std::string bytes = read_whole_file(path);
-  return load_c3d_bytes(bytes, path);
-}
+Joints load_c3d(const std::string& path) { return load_c3d_bytes(text::read_file(path), path); }
 
 Joints load_c3d_bytes(std::string_view bytes, const std::string& name_for_errors) {
   return C3dReader(name_for_errors, bytes).read();

@@ -36,6 +36,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
+#include "nodes/detail/dsi_layout.hpp"
 #include "nodes/dsi_row_avx512.hpp"
 
 // GCC tunes most AVX-512 CPUs for 256-bit auto-vectorisation; the DP rows are long and
@@ -353,17 +354,8 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
   boundary_ = params.boundary;
   // Columns j = 0 .. F+2D-1 hold sample j - D; the row kernels may read up to 7 columns past
   // the band (and the AVX-512 one aligns its vectors down), so rows get slack and a length
-  // that keeps every row 64-byte aligned. Slack columns hold 0 (read only for lanes that are
-  // never used).
-  const std::ptrdiff_t L = F + 2 * D;
-  ld_ = (L + 8 + 7) / 8 * 8;
-  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0);
-  for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int qi = dsi_column_sample(j, D, F, params.boundary);
-    for (int k = 0; k < b; ++k)
-      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
-          qi < 0 ? kInf : xm[static_cast<std::ptrdiff_t>(qi) * b + k];
-  }
+  // that keeps every row 64-byte aligned.
+  ld_ = detail::layout_other<8>(xmt_, xm, F, b, D, params.boundary);
   // A row buffer serves either layout: disparity-indexed needs 2D+3 doubles, column-indexed
   // kPad + ld_ + 8 (vectors reach 7 past column F+2D-1, sentinels one before column 0).
   row_len_ = static_cast<std::ptrdiff_t>(kPad) + ld_ + 8;

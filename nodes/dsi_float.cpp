@@ -19,6 +19,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
+#include "nodes/detail/dsi_layout.hpp"
 #include "nodes/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
@@ -119,15 +120,7 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
   F_ = F;
   b_ = b;
   D_ = D;
-  const std::ptrdiff_t L = F + 2 * D;
-  ld_ = (L + 16 + 15) / 16 * 16;
-  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0f);
-  for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int q = dsi_column_sample(j, D, F, params.boundary);
-    for (int k = 0; k < b; ++k)
-      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
-          q < 0 ? kInfF : static_cast<float>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
-  }
+  ld_ = detail::layout_other<16>(xmt_, xm, F, b, D, params.boundary);  // as in dsi.cpp, 16 floats a vector
   // A row buffer serves either layout: disparity-indexed needs 2D+3 floats, column-indexed
   // a pad of 16 + ld_ + 16 (vectors reach 15 past column F+2D-1).
   row_len_ = (std::max<std::ptrdiff_t>(2 * D + 3, 16 + ld_ + 16) + 15) / 16 * 16;

@@ -53,54 +53,38 @@ constexpr int kOnFma = 2;
 template <class T>
 struct Vec;
 
-template <>
-struct Vec<double> {
-  using V = __m512d;
-  using M = __mmask8;
-  static constexpr int kW = 8;
-  static V load(const double* p) { return _mm512_load_pd(p); }
-  static void store(double* p, V v) { _mm512_store_pd(p, v); }
-  static V set1(double x) { return _mm512_set1_pd(x); }
-  static V zero() { return _mm512_setzero_pd(); }
-  static V sub(V a, V b) { return _mm512_sub_pd(a, b); }
-  static V add(V a, V b) { return _mm512_add_pd(a, b); }
-  static V fmadd(V a, V b, V c) { return _mm512_fmadd_pd(a, b, c); }
-  static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_pd(a, b, c); }
-  /// a < b ? a : b per lane (vminpd). Through the masked form: GCC 12's _mm512_min_pd trips
-  /// -Wmaybe-uninitialized (PR 105593).
-  static V min(V a, V b) { return _mm512_mask_min_pd(a, static_cast<M>(0xFF), a, b); }
-  static V blend_inf(M keep, V v) { return _mm512_mask_mov_pd(set1(kInfinity), keep, v); }
-  /// Lanes (hi:lo) shifted down by kW - s: s = 1 gives lo[kW-1], hi[0..kW-2].
-  template <int S>
-  static V shift_in(V lo, V hi) {
-    return _mm512_castsi512_pd(
-        _mm512_alignr_epi64(_mm512_castpd_si512(hi), _mm512_castpd_si512(lo), kW - S));
+// Vec<double> and Vec<float>: the same operations, spelled with the _pd / _ps intrinsics (T, its
+// vector V and mask M, W lanes; SFX = pd or ps; LANE = 64 or 32, the bits of a lane for valign).
+// min() goes through the masked form: GCC 12's _mm512_min_pd trips -Wmaybe-uninitialized (PR
+// 105593). shift_in<S>(lo, hi): the lanes of (hi:lo) shifted down by W - S, so S = 1 gives
+// lo[W-1], hi[0..W-2].
+#define GAITFLOW_DSI_VEC512(T, VT, MT, W, SFX, LANE)                                                    \
+  template <>                                                                                          \
+  struct Vec<T> {                                                                                      \
+    using V = VT;                                                                                      \
+    using M = MT;                                                                                      \
+    static constexpr int kW = W;                                                                       \
+    static constexpr T kInfinity = std::numeric_limits<T>::infinity();                                 \
+    static V load(const T* p) { return _mm512_load_##SFX(p); }                                         \
+    static void store(T* p, V v) { _mm512_store_##SFX(p, v); }                                         \
+    static V set1(T x) { return _mm512_set1_##SFX(x); }                                                \
+    static V zero() { return _mm512_setzero_##SFX(); }                                                 \
+    static V sub(V a, V b) { return _mm512_sub_##SFX(a, b); }                                          \
+    static V add(V a, V b) { return _mm512_add_##SFX(a, b); }                                          \
+    static V fmadd(V a, V b, V c) { return _mm512_fmadd_##SFX(a, b, c); }                              \
+    static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_##SFX(a, b, c); }                            \
+    static V min(V a, V b) { return _mm512_mask_min_##SFX(a, static_cast<M>(~M(0)), a, b); }          \
+    static V blend_inf(M keep, V v) { return _mm512_mask_mov_##SFX(set1(kInfinity), keep, v); }        \
+    template <int S>                                                                                   \
+    static V shift_in(V lo, V hi) {                                                                    \
+      return _mm512_castsi512_##SFX(                                                                   \
+          _mm512_alignr_epi##LANE(_mm512_cast##SFX##_si512(hi), _mm512_cast##SFX##_si512(lo), kW - S)); \
+    }                                                                                                  \
   }
-  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
-};
 
-template <>
-struct Vec<float> {
-  using V = __m512;
-  using M = __mmask16;
-  static constexpr int kW = 16;
-  static V load(const float* p) { return _mm512_load_ps(p); }
-  static void store(float* p, V v) { _mm512_store_ps(p, v); }
-  static V set1(float x) { return _mm512_set1_ps(x); }
-  static V zero() { return _mm512_setzero_ps(); }
-  static V sub(V a, V b) { return _mm512_sub_ps(a, b); }
-  static V add(V a, V b) { return _mm512_add_ps(a, b); }
-  static V fmadd(V a, V b, V c) { return _mm512_fmadd_ps(a, b, c); }
-  static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_ps(a, b, c); }
-  static V min(V a, V b) { return _mm512_mask_min_ps(a, static_cast<M>(0xFFFF), a, b); }
-  static V blend_inf(M keep, V v) { return _mm512_mask_mov_ps(set1(kInfinity), keep, v); }
-  template <int S>
-  static V shift_in(V lo, V hi) {
-    return _mm512_castsi512_ps(
-        _mm512_alignr_epi32(_mm512_castps_si512(hi), _mm512_castps_si512(lo), kW - S));
-  }
-  static constexpr float kInfinity = std::numeric_limits<float>::infinity();
-};
+GAITFLOW_DSI_VEC512(double, __m512d, __mmask8, 8, pd, 64);
+GAITFLOW_DSI_VEC512(float, __m512, __mmask16, 16, ps, 32);
+#undef GAITFLOW_DSI_VEC512
 
 /// Lanes of the vector at column j inside the band [lo, hi].
 template <class T>
