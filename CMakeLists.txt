@@ -48,8 +48,14 @@ target_compile_options(gaitflow_warnings INTERFACE -Wall -Wextra -Wpedantic -Wsh
   # g++ 12 false positives inside Eigen's AVX-512 intrinsics (avx512fintrin.h)
   $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>)
 add_library(gaitflow_arch INTERFACE)
+# Eigen's object layout (the alignment of its fixed-size types and of its heap blocks) follows the
+# SIMD flags unless pinned. Pinned to AVX-512's 64 bytes here (what -march=native gives on an
+# AVX-512 machine anyway), it is the same for every caller, so a project using the installed
+# package may compile with any flags. -march=native itself is for gaitflow's own targets only
+# ($<BUILD_INTERFACE>: not exported, never forced on consumers).
+target_compile_definitions(gaitflow_arch INTERFACE EIGEN_MAX_ALIGN_BYTES=64 EIGEN_MAX_STATIC_ALIGN_BYTES=64)
 if(GAITFLOW_NATIVE)
-  target_compile_options(gaitflow_arch INTERFACE -march=native)
+  target_compile_options(gaitflow_arch INTERFACE $<BUILD_INTERFACE:-march=native>)
 endif()
 if(GAITFLOW_SANITIZE OR GAITFLOW_FUZZ)
   # Whatever links the instrumented libraries (an installed package's users too) needs the runtime.

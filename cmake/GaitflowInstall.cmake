@@ -7,6 +7,8 @@ include(CMakePackageConfigHelpers)
 set(GAITFLOW_INSTALL_INCLUDEDIR ${CMAKE_INSTALL_INCLUDEDIR}/gaitflow)
 set(GAITFLOW_INSTALL_DATADIR ${CMAKE_INSTALL_DATADIR}/gaitflow)
 set(GAITFLOW_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/gaitflow)
+# Only recorded in gaitflowConfig.cmake (gaitflow_ARCH_FLAGS), for information: the exported
+# gaitflow::arch carries the Eigen alignment defines, not these flags (see CMakeLists.txt).
 if(GAITFLOW_NATIVE)
   set(GAITFLOW_ARCH_FLAGS "-march=native")
 else()
@@ -34,9 +36,10 @@ install(TARGETS gaitflow_engine gaitflow_nodes gaitflow_pipelines gaitflow_arch 
 # RPATH rewriting trips over (it expects the "dir:" it passed to the linker).
 install(PROGRAMS $<TARGET_FILE:gaitflow> DESTINATION ${CMAKE_INSTALL_BINDIR})
 
+# Every header but those under a detail/ folder (kernel internals, parser helpers: not API).
 foreach(dir engine nodes pipelines)
   install(DIRECTORY ${PROJECT_SOURCE_DIR}/${dir}/ DESTINATION ${GAITFLOW_INSTALL_INCLUDEDIR}/${dir}
-    FILES_MATCHING PATTERN "*.hpp")
+    FILES_MATCHING PATTERN "*.hpp" PATTERN "detail" EXCLUDE)
 endforeach()
 install(FILES ${PROJECT_BINARY_DIR}/engine/generated/gaitflow/version.hpp
   DESTINATION ${GAITFLOW_INSTALL_INCLUDEDIR}/gaitflow)

@@ -6,13 +6,15 @@ target_include_directories(gaitflow_engine PUBLIC
   $<BUILD_INTERFACE:${CMAKE_SOURCE_DIR}>
   $<BUILD_INTERFACE:${CMAKE_CURRENT_BINARY_DIR}/generated>)
 target_include_directories(gaitflow_engine SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
-# gaitflow_arch is PUBLIC: Eigen's object layout depends on -march (AVX-512 alignment), so
-# everything that shares Eigen types with the engine must be compiled with the same flags.
+# gaitflow_arch is PUBLIC: it pins Eigen's alignment (EIGEN_MAX_*ALIGN_BYTES), so everything that
+# shares Eigen types with the engine has the same layout; its -march=native is build-tree only.
 target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES} gaitflow_arch
   PRIVATE gaitflow_warnings)
 target_compile_definitions(gaitflow_engine PUBLIC ${HDF5_C_DEFINITIONS})
 if(GAITFLOW_WITH_MPI)
-  # Only engine/distributed.cpp calls MPI; the define is PUBLIC so tests can tell the build kind.
-  target_link_libraries(gaitflow_engine PUBLIC MPI::MPI_C)
-  target_compile_definitions(gaitflow_engine PUBLIC GAITFLOW_WITH_MPI=1)
+  # Only engine/distributed.cpp calls MPI and no header mentions it: PRIVATE, so users of the
+  # installed package link the MPI library ($<LINK_ONLY:MPI::MPI_C>: the archive needs it) but get
+  # neither its include paths and flags nor the define.
+  target_link_libraries(gaitflow_engine PRIVATE MPI::MPI_C)
+  target_compile_definitions(gaitflow_engine PRIVATE GAITFLOW_WITH_MPI=1)
 endif()

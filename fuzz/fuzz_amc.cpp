@@ -12,7 +12,7 @@
 
 #include "fuzz/fuzz_common.hpp"
 #include "nodes/asf_amc.hpp"
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 
 using namespace gaitflow;
 

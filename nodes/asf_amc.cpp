@@ -9,7 +9,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 
 namespace gaitflow {
 namespace {

@@ -15,7 +15,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 
 namespace gaitflow {
 namespace {

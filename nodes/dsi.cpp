@@ -11,7 +11,7 @@
 //   the band (d = ±(D+1)), so S(p-1, d±1) never needs a range check. Row 0 reads a
 //   "previous" row of zeros, which makes the recurrence S(0,d) = E(0,d) + 0 = E(0,d) exactly.
 // - Two row variants with identical arithmetic:
-//   row_avx512 (where the target has AVX-512): intrinsics, nodes/dsi_row_avx512.hpp (shared
+//   row_avx512 (where the target has AVX-512): intrinsics, nodes/detail/dsi_row_avx512.hpp (shared
 //     with the float kernel); rows indexed by xmt column so that every xmt load and row store
 //     is aligned; blocks of 4 interleaved vectors; all b dimensions summed in registers in one
 //     pass. When a row's slice of xmt overflows L1 (b (2D+1) doubles > 40 kB), rows_tiled runs
@@ -37,7 +37,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/detail/dsi_layout.hpp"
-#include "nodes/dsi_row_avx512.hpp"
+#include "nodes/detail/dsi_row_avx512.hpp"
 
 // GCC tunes most AVX-512 CPUs for 256-bit auto-vectorisation; the DP rows are long and
 // L1-resident, so the kernels ask for 512-bit vectors where the target has them.
@@ -122,7 +122,7 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
 }
 
 #if defined(__AVX512F__)
-/// AVX-512 variant (nodes/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
+/// AVX-512 variant (nodes/detail/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
 /// KC = b for b <= kChunk, KC = 0 for any b; acc is unused.
 template <int KC>
 void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld,

@@ -3,7 +3,7 @@
 // Layout as the double kernels of dsi.cpp: x_m dimension-major with F + 2D columns (column
 // j = sample j - D, modulo F for Cyclic, +inf outside [0, F) for Clamp). Two row variants with
 // the same operations per cell, as in dsi.cpp:
-// - AVX-512 (where the target has it): the double kernel's row (nodes/dsi_row_avx512.hpp) on
+// - AVX-512 (where the target has it): the double kernel's row (nodes/detail/dsi_row_avx512.hpp) on
 //   16 float lanes, rows column-indexed.
 // - portable (elsewhere, or DsiWorkspaceFloat::generic_kernel): rows disparity-indexed with
 //   +inf sentinels at both ends, one branch-free loop over the 2D+1 disparities that GCC
@@ -20,7 +20,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/detail/dsi_layout.hpp"
-#include "nodes/dsi_row_avx512.hpp"
+#include "nodes/detail/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
 #define GAITFLOW_DSI_FLOAT_KERNEL __attribute__((target("prefer-vector-width=512")))
@@ -143,7 +143,7 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 #if defined(__AVX512F__)
   if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
     const float* prev = zero + kPadF;
-    if (blocks) {  // blocks of rows, see dsi_row_avx512.hpp
+    if (blocks) {  // blocks of rows, see detail/dsi_row_avx512.hpp
       std::array<float*, kTileRows> cur{};
       for (int p = 0; p < F; p += kTileRows) {
         const int R = std::min(kTileRows, F - p);

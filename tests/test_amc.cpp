@@ -8,7 +8,7 @@
 #include "engine/errors.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/body_model.hpp"
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;

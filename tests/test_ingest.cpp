@@ -9,7 +9,7 @@
 #include "nodes/asf_amc.hpp"
 #include "nodes/cycles.hpp"
 #include "nodes/postures.hpp"
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;

@@ -1,8 +1,10 @@
 // gaitflow as a library: `cmake --install` of this build into a fresh prefix gives headers,
 // static libraries, the binary, its scripts and a CMake package; examples/consumer (a separate
 // CMake project) finds it with find_package(gaitflow), builds a flow graph of gaitflow's nodes,
-// is compiled with the same CPU flags as the library (-march=native, Eigen's layout depends on
-// it), runs its checks and writes and reads a store.
+// is compiled with its own CPU flags (the package forces no -march=native on it; gaitflow::arch
+// pins Eigen's alignment instead, so the Eigen types it shares with the library match), runs its
+// checks and writes and reads a store. Internal headers (nodes/detail/) are not installed, and
+// MPI (in an MPI build) is a link-only dependency.
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -54,7 +56,7 @@ TEST_CASE("cmake --install gives a package that a separate project builds agains
   REQUIRE_FALSE(build.empty());
   const auto cache = read_cache(build / "CMakeCache.txt");
   const std::string cmake = cache.count("CMAKE_COMMAND") ? cache.at("CMAKE_COMMAND") : "cmake";
-  const bool native = cache.count("GAITFLOW_NATIVE") && cache.at("GAITFLOW_NATIVE") == "ON";
+  const bool mpi = cache.count("GAITFLOW_WITH_MPI") && cache.at("GAITFLOW_WITH_MPI") == "ON";
   gaitflow::test::TempDir dir;
   const fs::path prefix = dir.path / "prefix";
   const std::string log = dir / "log.txt";
@@ -70,11 +72,28 @@ TEST_CASE("cmake --install gives a package that a separate project builds agains
     INFO(f);
     CHECK(fs::exists(prefix / f));
   }
-  // The exported targets carry the CPU flags the library was compiled with.
+  for (const char* f : {"include/gaitflow/nodes/detail", "include/gaitflow/nodes/detail/dsi_row_avx512.hpp",
+                        "include/gaitflow/nodes/detail/text_lines.hpp", "include/gaitflow/nodes/dsi_row_avx512.hpp",
+                        "include/gaitflow/nodes/text_lines.hpp"}) {
+    INFO(f << " is internal");
+    CHECK_FALSE(fs::exists(prefix / f));
+  }
+  // The exported targets force no CPU flags on their users (gaitflow::nodes, and what it brings
+  // along: gaitflow::engine, gaitflow::arch); gaitflow::arch pins Eigen's alignment instead.
   const std::string targets = read_text(prefix / "lib/cmake/gaitflow/gaitflowTargets.cmake");
   CHECK(targets.find("add_library(gaitflow::engine STATIC IMPORTED)") != std::string::npos);
+  CHECK(targets.find("add_library(gaitflow::nodes STATIC IMPORTED)") != std::string::npos);
   CHECK(targets.find("add_library(gaitflow::arch INTERFACE IMPORTED)") != std::string::npos);
-  if (native) CHECK(targets.find("-march=native") != std::string::npos);
+  CHECK(targets.find("-march") == std::string::npos);
+  CHECK(targets.find("EIGEN_MAX_ALIGN_BYTES=64") != std::string::npos);
+  CHECK(targets.find("EIGEN_MAX_STATIC_ALIGN_BYTES=64") != std::string::npos);
+  // MPI: link-only (the static engine needs its library), never its include paths or defines.
+  CHECK(targets.find("GAITFLOW_WITH_MPI") == std::string::npos);
+  std::string without_link_only = targets;
+  for (std::size_t at; (at = without_link_only.find("$<LINK_ONLY:MPI::")) != std::string::npos;)
+    without_link_only.erase(at, without_link_only.find('>', at) + 1 - at);
+  CHECK(without_link_only.find("MPI::") == std::string::npos);
+  if (mpi) CHECK(targets.find("$<LINK_ONLY:MPI::MPI_C>") != std::string::npos);
   CHECK(run(q(prefix / "bin/gaitflow") + " --version", log) == 0);
 
   // A fresh project, configured against the prefix only (no package registry, same compiler).
@@ -94,11 +113,12 @@ TEST_CASE("cmake --install gives a package that a separate project builds agains
   const int built = run("'" + cmake + "' --build " + q(consumer) + " -j2", log);
   INFO(read_text(log));
   REQUIRE(built == 0);
-  // Its Eigen-using code is compiled with the library's flags.
+  // Its Eigen-using code is compiled with its own flags and the library's Eigen alignment.
   const std::string commands = read_text(consumer / "compile_commands.json");
   CHECK(commands.find("main.cpp") != std::string::npos);
   CHECK(commands.find((prefix / "include/gaitflow").string()) != std::string::npos);
-  if (native) CHECK(commands.find("-march=native") != std::string::npos);
+  CHECK(commands.find("-march=native") == std::string::npos);
+  CHECK(commands.find("EIGEN_MAX_ALIGN_BYTES=64") != std::string::npos);
 
   const std::string out = dir / "consumer-out.txt";
   const int rc = run(q(consumer / "gaitflow_consumer") + " " + q(dir.path / "consumer.h5"), out);

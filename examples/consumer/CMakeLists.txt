@@ -11,6 +11,7 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 find_package(gaitflow 0.1 REQUIRED)
 
 add_executable(gaitflow_consumer main.cpp)
-# gaitflow::pipelines brings gaitflow::nodes, gaitflow::engine and gaitflow::arch (-march=native
-# when gaitflow was built with it), so this file's Eigen types match the library's.
+# gaitflow::pipelines brings gaitflow::nodes, gaitflow::engine and gaitflow::arch (Eigen's
+# alignment pinned), so this file's Eigen types match the library's with this project's own flags:
+# no -march=native is forced on it (gaitflow_ARCH_FLAGS names the library's, to opt in).
 target_link_libraries(gaitflow_consumer PRIVATE gaitflow::pipelines)

@@ -1,4 +1,4 @@
-#include "nodes/text_lines.hpp"
+#include "nodes/detail/text_lines.hpp"
 
 #include <algorithm>
 #include <fstream>

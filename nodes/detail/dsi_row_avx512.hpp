@@ -1,5 +1,5 @@
 #pragma once
-// Internal to nodes/dsi.cpp and nodes/dsi_float.cpp: the AVX-512 row of the DSI fast kernel,
+// Internal to nodes/dsi.cpp and nodes/dsi_float.cpp (not installed): the AVX-512 row of the DSI fast kernel,
 // for double (8 lanes) and float (16 lanes). Only defined where the target has AVX-512F.
 //
 // Rows are column-indexed: S(p, d) sits at index j = p + d + D of the row (the xmt column it

@@ -1,5 +1,6 @@
 #pragma once
-// Line/token scanning over an in-memory text file, shared by the text parsers (ASF, AMC).
+// Internal to nodes/ (not installed). Line/token scanning over an in-memory text file, shared by
+// the text parsers (ASF, AMC).
 // Accepts LF and CRLF. Numbers are parsed with std::from_chars (locale independent).
 // printable()/quoted() make any text taken from an input file safe to echo (all parsers).
 #include <charconv>
