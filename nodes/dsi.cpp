@@ -36,7 +36,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
-#include "nodes/detail/dsi_layout.hpp"
+#include "nodes/detail/dsi_common.hpp"
 #include "nodes/detail/dsi_row_avx512.hpp"
 
 // GCC tunes most AVX-512 CPUs for 256-bit auto-vectorisation; the DP rows are long and
@@ -60,14 +60,7 @@ constexpr int kPad = dsi_avx512::kPadBytes / static_cast<int>(sizeof(double));
 constexpr int kPad = 8;
 #endif
 
-/// e + t², the one cost step both kernels share (see the file comment).
-inline double sq_acc(double t, double e) {
-#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
-  return std::fma(t, t, e);
-#else
-  return t * t + e;
-#endif
-}
+using detail::sq_acc;  ///< e + t², the one cost step both kernels share (see the file comment)
 
 /// Cost of one cell as the reference computes it: Σ_k (xn[k] - xm[k])², k in order.
 inline double cost_ref(const double* xn, const double* xm, int b) {

@@ -19,7 +19,7 @@
 #include <utility>
 
 #include "engine/errors.hpp"
-#include "nodes/detail/dsi_layout.hpp"
+#include "nodes/detail/dsi_common.hpp"
 #include "nodes/detail/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
@@ -35,13 +35,7 @@ namespace {
 constexpr float kInfF = std::numeric_limits<float>::infinity();
 constexpr int kUnrolled = 16;  ///< b up to this is a compile-time constant (fully unrolled)
 
-inline float sq_acc(float t, float e) {
-#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
-  return std::fma(t, t, e);
-#else
-  return t * t + e;
-#endif
-}
+using detail::sq_acc;
 
 /// Row p for all disparities: cur[i+1] = E(p, i-D) + min(min(prev[i], prev[i+2]) + mu, prev[i+1]).
 /// KC = b when b <= kUnrolled, else 0 (run-time b).

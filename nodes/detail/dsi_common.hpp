@@ -1,6 +1,8 @@
 #pragma once
-// Internal to nodes/dsi.cpp and nodes/dsi_float.cpp (not installed): the layout of the other
-// cycle x_m that the fast row kernels read, shared by the double and the float kernel.
+// Internal to nodes/dsi.cpp and nodes/dsi_float.cpp (not installed): what the double and the
+// float kernel share: the cost step of a cell and the layout of the other cycle x_m that the fast
+// row kernels read.
+#include <cmath>
 #include <cstddef>
 #include <limits>
 #include <vector>
@@ -8,6 +10,17 @@
 #include "nodes/dsi.hpp"
 
 namespace gaitflow::detail {
+
+/// e + t², the one cost step of every kernel, double or float: one rounding (a fused
+/// multiply-add) where the target has FMA, else t * t + e.
+template <class T>
+inline T sq_acc(T t, T e) {
+#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
+  return std::fma(t, t, e);
+#else
+  return t * t + e;
+#endif
+}
 
 /// Lays x_m (F x b doubles, row-major) out in `xmt` as T: b rows (one per dimension) of `ld`
 /// columns; column j < F + 2D holds sample dsi_column_sample(j, D, F, boundary), +inf where that
