@@ -11,7 +11,7 @@
 //   the band (d = ±(D+1)), so S(p-1, d±1) never needs a range check. Row 0 reads a
 //   "previous" row of zeros, which makes the recurrence S(0,d) = E(0,d) + 0 = E(0,d) exactly.
 // - Two row variants with identical arithmetic:
-//   row_avx512 (where the target has AVX-512): intrinsics, nodes/dsi_row_avx512.hpp (shared
+//   row_avx512 (where the target has AVX-512): intrinsics, nodes/detail/dsi_row_avx512.hpp (shared
 //     with the float kernel); rows indexed by xmt column so that every xmt load and row store
 //     is aligned; blocks of 4 interleaved vectors; all b dimensions summed in registers in one
 //     pass. When a row's slice of xmt overflows L1 (b (2D+1) doubles > 40 kB), rows_tiled runs
@@ -36,7 +36,8 @@
 #include <utility>
 
 #include "engine/errors.hpp"
-#include "nodes/dsi_row_avx512.hpp"
+#include "nodes/detail/dsi_common.hpp"
+#include "nodes/detail/dsi_row_avx512.hpp"
 
 // GCC tunes most AVX-512 CPUs for 256-bit auto-vectorisation; the DP rows are long and
 // L1-resident, so the kernels ask for 512-bit vectors where the target has them.
@@ -59,14 +60,7 @@ constexpr int kPad = dsi_avx512::kPadBytes / static_cast<int>(sizeof(double));
 constexpr int kPad = 8;
 #endif
 
-/// e + t², the one cost step both kernels share (see the file comment).
-inline double sq_acc(double t, double e) {
-#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
-  return std::fma(t, t, e);
-#else
-  return t * t + e;
-#endif
-}
+using detail::sq_acc;  ///< e + t², the one cost step both kernels share (see the file comment)
 
 /// Cost of one cell as the reference computes it: Σ_k (xn[k] - xm[k])², k in order.
 inline double cost_ref(const double* xn, const double* xm, int b) {
@@ -121,7 +115,7 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
 }
 
 #if defined(__AVX512F__)
-/// AVX-512 variant (nodes/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
+/// AVX-512 variant (nodes/detail/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
 /// KC = b for b <= kChunk, KC = 0 for any b; acc is unused.
 template <int KC>
 void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld,
@@ -343,17 +337,8 @@ void DsiWorkspace::prepare_other(const double* xm, int F, int b, const DsiParams
   boundary_ = params.boundary;
   // Columns j = 0 .. F+2D-1 hold sample j - D; the row kernels may read up to 7 columns past
   // the band (and the AVX-512 one aligns its vectors down), so rows get slack and a length
-  // that keeps every row 64-byte aligned. Slack columns hold 0 (read only for lanes that are
-  // never used).
-  const std::ptrdiff_t L = F + 2 * D;
-  ld_ = (L + 8 + 7) / 8 * 8;
-  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0);
-  for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int qi = dsi_column_sample(j, D, F, params.boundary);
-    for (int k = 0; k < b; ++k)
-      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
-          qi < 0 ? kInf : xm[static_cast<std::ptrdiff_t>(qi) * b + k];
-  }
+  // that keeps every row 64-byte aligned.
+  ld_ = detail::layout_other<8>(xmt_, xm, F, b, D, params.boundary);
   // A row buffer serves either layout: disparity-indexed needs 2D+3 doubles, column-indexed
   // kPad + ld_ + 8 (vectors reach 7 past column F+2D-1, sentinels one before column 0).
   row_len_ = static_cast<std::ptrdiff_t>(kPad) + ld_ + 8;

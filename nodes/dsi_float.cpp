@@ -3,7 +3,7 @@
 // Layout as the double kernels of dsi.cpp: x_m dimension-major with F + 2D columns (column
 // j = sample j - D, modulo F for Cyclic, +inf outside [0, F) for Clamp). Two row variants with
 // the same operations per cell, as in dsi.cpp:
-// - AVX-512 (where the target has it): the double kernel's row (nodes/dsi_row_avx512.hpp) on
+// - AVX-512 (where the target has it): the double kernel's row (nodes/detail/dsi_row_avx512.hpp) on
 //   16 float lanes, rows column-indexed.
 // - portable (elsewhere, or DsiWorkspaceFloat::generic_kernel): rows disparity-indexed with
 //   +inf sentinels at both ends, one branch-free loop over the 2D+1 disparities that GCC
@@ -19,7 +19,8 @@
 #include <utility>
 
 #include "engine/errors.hpp"
-#include "nodes/dsi_row_avx512.hpp"
+#include "nodes/detail/dsi_common.hpp"
+#include "nodes/detail/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
 #define GAITFLOW_DSI_FLOAT_KERNEL __attribute__((target("prefer-vector-width=512")))
@@ -34,13 +35,7 @@ namespace {
 constexpr float kInfF = std::numeric_limits<float>::infinity();
 constexpr int kUnrolled = 16;  ///< b up to this is a compile-time constant (fully unrolled)
 
-inline float sq_acc(float t, float e) {
-#if defined(__FMA__) || defined(__ARM_FEATURE_FMA)
-  return std::fma(t, t, e);
-#else
-  return t * t + e;
-#endif
-}
+using detail::sq_acc;
 
 /// Row p for all disparities: cur[i+1] = E(p, i-D) + min(min(prev[i], prev[i+2]) + mu, prev[i+1]).
 /// KC = b when b <= kUnrolled, else 0 (run-time b).
@@ -119,15 +114,7 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
   F_ = F;
   b_ = b;
   D_ = D;
-  const std::ptrdiff_t L = F + 2 * D;
-  ld_ = (L + 16 + 15) / 16 * 16;
-  xmt_.assign(static_cast<std::size_t>(b) * static_cast<std::size_t>(ld_), 0.0f);
-  for (std::ptrdiff_t j = 0; j < L; ++j) {
-    const int q = dsi_column_sample(j, D, F, params.boundary);
-    for (int k = 0; k < b; ++k)
-      xmt_[static_cast<std::size_t>(k * ld_ + j)] =
-          q < 0 ? kInfF : static_cast<float>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
-  }
+  ld_ = detail::layout_other<16>(xmt_, xm, F, b, D, params.boundary);  // as in dsi.cpp, 16 floats a vector
   // A row buffer serves either layout: disparity-indexed needs 2D+3 floats, column-indexed
   // a pad of 16 + ld_ + 16 (vectors reach 15 past column F+2D-1).
   row_len_ = (std::max<std::ptrdiff_t>(2 * D + 3, 16 + ld_ + 16) + 15) / 16 * 16;
@@ -150,7 +137,7 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 #if defined(__AVX512F__)
   if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
     const float* prev = zero + kPadF;
-    if (blocks) {  // blocks of rows, see dsi_row_avx512.hpp
+    if (blocks) {  // blocks of rows, see detail/dsi_row_avx512.hpp
       std::array<float*, kTileRows> cur{};
       for (int p = 0; p < F; p += kTileRows) {
         const int R = std::min(kTileRows, F - p);
