@@ -208,12 +208,8 @@ AnalyzeJob plan_analyze(const AnalyzeOptions& opt, bool estimate) {
 AnalyzeSummary run_analyze(const AnalyzeOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const AnalyzeJob job = plan_analyze(opt);
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  StageRunner run(*job.plan, opt.store, ro);
-  run.run();
-  run.commit();
+  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads);
+  const StageRunner& run = *runner;
   return analyze_summary(run, job.target);
 }
 

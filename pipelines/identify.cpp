@@ -132,13 +132,8 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
     p.exclude.push_back(std::stoi(ex.substr(pos, comma - pos)));
     pos = comma + 1;
   }
-  SyncParams& sp = r.sync;
-  sp.b = static_cast<int>(st.read_attr_i64(g, "b"));
-  sp.mu = st.read_attr_double(g, "mu");
-  sp.D = static_cast<int>(st.read_attr_i64(g, "D"));
-  sp.F = static_cast<int>(st.read_attr_i64(g, "F"));
-  sp.boundary = parse_boundary(st.read_attr_string(g, "boundary"));
-  sp.scope = SyncScope::Subject;
+  r.sync = read_sync_params(st, g);
+  r.sync.scope = SyncScope::Subject;
   r.sync_key = st.read_attr_string(g, "sync");
   r.seconds = st.has_attr(g, "seconds") ? st.read_attr_double(g, "seconds") : 0.0;
   r.subjects = st.read_i32(g + "/subjects").data;
@@ -339,12 +334,8 @@ IdentifyResult identify_impl(const IdentifyOptions& opt, bool write, bool naive)
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   const IdentifyJob job = plan_identify_job(opt, write, naive);
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  StageRunner run(*job.plan, opt.store, ro);
-  run.run();
-  run.commit();
+  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads);
+  const StageRunner& run = *runner;
   IdentifyResult r = run.get<IdentifyResult>(job.target);
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return r;

@@ -160,10 +160,7 @@ std::string run_paper(const PaperOptions& opt) {
   // Everything after the ingest is one stage graph: the two syncs, the models, the analysis and
   // the identification runs run concurrently where they can, and are stored in one commit.
   const PaperJob job = plan_paper(store, opt);
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  StageRunner run(*job.plan, store, ro);
+  StageRunner run(*job.plan, store, command_run_options(opt.threads));
   timed("stage graph: syncs, models, analysis, " + std::to_string(job.identify.size()) + " identification runs",
         [&] { run.run(); });
   for (std::size_t i = 0; i < job.plan->size(); ++i)

@@ -65,12 +65,8 @@ QueryResult run_query(const QueryOptions& opt) {
     for (std::size_t t : {t_space, t_models, t_pca}) plan.target(t);
     plan.resolve(in);
   }
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  StageRunner run(plan, opt.store, ro);
-  run.run();
-  run.commit();  // the syncs and models it computed
+  const auto runner = run_and_commit(plan, opt.store, opt.threads);
+  const StageRunner& run = *runner;
   const Space& sp = run.get<Space>(t_space);
   const Pca& pca = run.get<Pca>(t_pca);
   Context ctx;

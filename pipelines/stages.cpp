@@ -15,6 +15,7 @@
 #include "nodes/dsi.hpp"
 #include "nodes/similarity.hpp"
 #include "pipelines/identify.hpp"
+#include "pipelines/producer.hpp"
 #include "pipelines/train.hpp"
 
 namespace gaitflow {
@@ -44,16 +45,22 @@ Pca read_pca(const Store& st) {
   return p;
 }
 
-SyncResult read_sync_group(const Store& st, const std::string& key) {
-  const std::string g = "/sync/" + key;
-  SyncResult r;
-  r.key = key;
-  SyncParams& p = r.params;
+SyncParams read_sync_params(const Store& st, const std::string& g) {
+  SyncParams p;
   p.b = static_cast<int>(st.read_attr_i64(g, "b"));
   p.mu = st.read_attr_double(g, "mu");
   p.D = static_cast<int>(st.read_attr_i64(g, "D"));
   p.F = static_cast<int>(st.read_attr_i64(g, "F"));
   p.boundary = parse_boundary(st.read_attr_string(g, "boundary"));
+  return p;
+}
+
+SyncResult read_sync_group(const Store& st, const std::string& key) {
+  const std::string g = "/sync/" + key;
+  SyncResult r;
+  r.key = key;
+  SyncParams& p = r.params;
+  p = read_sync_params(st, g);
   p.scope = parse_scope(st.read_attr_string(g, "scope"));
   p.precision = st.has_attr(g, "precision") ? parse_precision(st.read_attr_string(g, "precision")) : Precision::Double;
   const Eigen::Index cols = static_cast<Eigen::Index>(p.F) * p.b;
@@ -153,29 +160,26 @@ std::size_t Stages::ingest(const std::string& label) {
   return *ingest_;
 }
 
-std::size_t Stages::labels_stage() {
+std::size_t Stages::ingested(const std::string& family, const std::string& label, const std::string& path,
+                             std::function<StageValue(const Store&)> load) {
   Stage s;
   if (ingest_) s.inputs = {*ingest_};
-  s.family = "labels";
-  s.key = "labels";
-  s.label = "labels (/cycles)";
-  s.store_path = "/cycles";
-  auto l = labels_;
-  s.stored = [](const Store&) { return true; };
-  s.load = [l](const Store&) { return StageValue(l); };
+  s.family = s.key = family;
+  s.label = label;
+  s.store_path = path;
+  s.stored = [](const Store&) { return true; };  // what ingest wrote (read_* name a missing part)
+  s.load = std::move(load);
   return plan_.add(std::move(s));
 }
 
+std::size_t Stages::labels_stage() {
+  auto l = labels_;
+  return ingested("labels", "labels (/cycles)", "/cycles", [l](const Store&) { return StageValue(l); });
+}
+
 std::size_t Stages::training() {
-  Stage s;
-  if (ingest_) s.inputs = {*ingest_};
-  s.family = "training";
-  s.key = "training";
-  s.label = "training set (/postures)";
-  s.store_path = "/postures";
-  s.stored = [](const Store&) { return true; };
-  s.load = [](const Store& st) { return make_stage_value(read_training_set(st)); };
-  return plan_.add(std::move(s));
+  return ingested("training", "training set (/postures)", "/postures",
+                  [](const Store& st) { return make_stage_value(read_training_set(st)); });
 }
 
 std::size_t Stages::pca() {
@@ -383,6 +387,21 @@ std::size_t Stages::joints(const std::vector<std::string>& trials) {
     return make_stage_value(std::move(tj));
   };
   return plan_.add(std::move(s));
+}
+
+StageRunOptions command_run_options(int threads) {
+  StageRunOptions ro;
+  ro.threads = threads;
+  ro.producer = producer_string();
+  ro.write = dist::is_root();  // rank 0 alone writes the store
+  return ro;
+}
+
+std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads) {
+  auto run = std::make_unique<StageRunner>(plan, store, command_run_options(threads));
+  run->run();
+  run->commit();
+  return run;
 }
 
 void print_plan(const StagePlan& plan, bool dot, const std::string& title) {

@@ -47,6 +47,8 @@ struct SyncResult {
   std::string key;
   std::vector<std::pair<std::string, SyncedSet>> sets;
 };
+/// The sync parameters b, mu, D, F and boundary stored as attributes of `group`.
+SyncParams read_sync_params(const Store& store, const std::string& group);
 /// Reads /sync/<key> (every dataset of every set).
 SyncResult read_sync_group(const Store& store, const std::string& key);
 
@@ -100,12 +102,21 @@ class Stages {
   bool estimating() const { return estimate_; }
 
  private:
+  /// A stage of what ingest wrote (always stored).
+  std::size_t ingested(const std::string& family, const std::string& label, const std::string& path,
+                       std::function<StageValue(const Store&)> load);
   StagePlan& plan_;
   std::shared_ptr<const CycleLabels> labels_;
   bool estimate_ = false;
   std::optional<std::size_t> ingest_;
   std::map<std::tuple<int, int, int, int>, KernelCost> kernels_;
 };
+
+/// A command's runner options: its threads and producer; only MPI rank 0 writes the store.
+StageRunOptions command_run_options(int threads);
+/// Runs a command's resolved plan and commits what it computed in one store update; the runner
+/// holds the values of the targets.
+std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads);
 
 /// Prints a plan: text, or Graphviz DOT when `dot`.
 void print_plan(const StagePlan& plan, bool dot, const std::string& title);

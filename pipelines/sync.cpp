@@ -277,11 +277,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
   if (!sum.reused && share.count > 1)
     progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
                    std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  ro.write = dist::is_root();  // rank 0 alone writes the store
-  StageRunner run(*job.plan, opt.store, ro);
+  StageRunner run(*job.plan, opt.store, command_run_options(opt.threads));
   run.run();
   const Pca& pca = run.get<Pca>(job.pca);
   double c = 0;

@@ -70,12 +70,8 @@ TrainSummary run_train(const TrainOptions& opt) {
   sum.model_key = model_key(sum.sync_key, opt.model);
   sum.sync_reused = job.plan->status(job.sync) != StageStatus::Compute;
   sum.model_reused = job.plan->status(job.models) == StageStatus::Reuse;
-  StageRunOptions ro;
-  ro.threads = opt.threads;
-  ro.producer = producer_string();
-  StageRunner run(*job.plan, opt.store, ro);
-  run.run();
-  run.commit();
+  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads);
+  const StageRunner& run = *runner;
   for (const auto& [name, m] : run.get<SubjectModels>(job.models).models) sum.n_cycles[name] = m.n_cycles;
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;
