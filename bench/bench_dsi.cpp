@@ -1,4 +1,4 @@
-// Benchmark of the DSI kernels (SPEC §6) and the all-pairs flow graph (SPEC §7).
+// Benchmark of the DSI kernels (method.md §6) and the all-pairs flow graph (method.md §7).
 //
 //   bench_dsi --F 200 --b 10 --D 25,50,100 --N 96 --threads 1,2
 //

@@ -23,7 +23,7 @@ std::vector<std::string> split(const std::string& s, char sep = ',');
 /// A subject's name in the store and in reports: its number with at least two digits ("07").
 std::string subject_name(int subject);
 
-/// The paper's training set (SPEC §0): 67 trial ids "SS_TT".
+/// The paper's training set (method.md §1): 67 trial ids "SS_TT".
 const std::vector<std::string>& paper_trials();
 
 /// Trial ids for a `--trials` value: "paper", "all" (every trial found in `data_dir`) or a comma

@@ -12,7 +12,7 @@
 
 namespace gaitflow {
 
-inline constexpr int kJoints = 15;   ///< SPEC §1 body model
+inline constexpr int kJoints = 15;   ///< method.md §1 body model
 inline constexpr int kLimbs = 12;
 inline constexpr int kPostureDim = 3 * kLimbs;  ///< 36 direction cosines
 
@@ -28,7 +28,7 @@ std::string fps_out_of_range(double fps);
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 /// Joint positions of one trial: frames x (15 joints * 3 coords), metres, in a Y-up world
-/// (CMU convention; C3D's Z-up lab frame is rotated into it). Joint j (0-based, SPEC number j+1)
+/// (CMU convention; C3D's Z-up lab frame is rotated into it). Joint j (0-based, number j+1 in docs/method.md §1)
 /// of frame t is columns 3j..3j+2 of row t.
 struct Joints {
   RowMatrix xyz;  // [T, 45]

@@ -1,4 +1,4 @@
-// SPEC §6–§7: all ordered-pair DSI distances, as a oneTBB flow graph (see allpairs.hpp).
+// method.md §6–§7: all ordered-pair DSI distances, as a oneTBB flow graph (see allpairs.hpp).
 #include "nodes/allpairs.hpp"
 
 #include <tbb/enumerable_thread_specific.h>

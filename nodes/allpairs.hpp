@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §6–§7: the synchronisation distance D_{n,m} of every ordered pair of a set of cycles.
+// method.md §6–§7: the synchronisation distance D_{n,m} of every ordered pair of a set of cycles.
 #include <cstddef>
 #include <functional>
 

@@ -1,5 +1,5 @@
 #pragma once
-// Acclaim ASF (skeleton) + AMC (motion) parsers and forward kinematics (SPEC §0–§1).
+// Acclaim ASF (skeleton) + AMC (motion) parsers and forward kinematics (method.md §1).
 //
 // Conventions (Acclaim / CMU): a bone's `axis a1 a2 a3 ORDER` gives its local frame C
 // (rotations applied in ORDER, so "XYZ" is C = Rz·Ry·Rx); its motion rotation M is built from

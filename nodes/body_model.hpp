@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §1: the 15-joint, 12-limb body model shared by every source format.
+// method.md §1: the 15-joint, 12-limb body model shared by every source format.
 #include <array>
 #include <string_view>
 
@@ -7,14 +7,14 @@
 
 namespace gaitflow {
 
-/// 0-based joint indices (SPEC numbers minus one).
+/// 0-based joint indices (the numbers of docs/method.md §1 minus one).
 namespace joint {
 inline constexpr int Pelvis = 0, LHip = 1, RHip = 2, Neck = 3, Head = 4, LShoulder = 5,
                      LElbow = 6, LWrist = 7, RShoulder = 8, RElbow = 9, RWrist = 10, LKnee = 11,
                      LAnkle = 12, RKnee = 13, RAnkle = 14;
 }
 
-/// Joint names for messages, by 0-based index (SPEC §1 order).
+/// Joint names for messages, by 0-based index (method.md §1 order).
 inline constexpr std::array<std::string_view, kJoints> kJointNames{
     "pelvis",         "left_hip",    "right_hip",   "neck",       "head",
     "left_shoulder",  "left_elbow",  "left_wrist",  "right_shoulder", "right_elbow",
@@ -25,7 +25,7 @@ struct Limb {
   int parent, child;  // 0-based joints
 };
 
-/// SPEC §1 limb order (limb l is posture columns 3l..3l+2).
+/// method.md §1 limb order (limb l is posture columns 3l..3l+2).
 inline constexpr std::array<Limb, kLimbs> kLimbTable{{
     {"hip", joint::LHip, joint::RHip}, {"torso", joint::Pelvis, joint::Neck},                // 0, 1
     {"shoulders", joint::LShoulder, joint::RShoulder}, {"neck", joint::Neck, joint::Head},    // 2, 3

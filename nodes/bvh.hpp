@@ -2,7 +2,7 @@
 // BVH motion files of the cgspeed / B. Hahne "cmuconvert" MotionBuilder-friendly release of the
 // CMU database (ROOT Hips, LHipJoint, LeftUpLeg, ...; 31 joints, 96 channels, 120 fps).
 //
-// What load_bvh() does (SPEC §0, §1):
+// What load_bvh() does (method.md §1):
 //  - parses HIERARCHY (ROOT / JOINT / End Site, OFFSET, CHANNELS with any order of the six
 //    X/Y/Z position/rotation channels) and MOTION (Frames:, Frame Time:, one row per frame);
 //  - forward kinematics per standard BVH: a joint's local transform is
@@ -39,7 +39,7 @@
 
 namespace gaitflow {
 
-/// Loads a cgspeed MotionBuilder-friendly BVH file as SPEC §1 joints (metres, Y up), without
+/// Loads a cgspeed MotionBuilder-friendly BVH file as method.md §1 joints (metres, Y up), without
 /// its first (T-pose) frame. Throws InputError for any malformed or unsupported file.
 Joints load_bvh(const std::string& path);
 /// The same for a BVH file already in memory; `name_for_errors` is the file named in errors.

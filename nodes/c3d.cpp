@@ -46,7 +46,7 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-/// Markers the body model needs (SPEC §1), in the order of kMarkerNames.
+/// Markers the body model needs (method.md §1), in the order of kMarkerNames.
 enum Marker : int {
   LFHD, RFHD, LSHO, RSHO, LELB, RELB, LWRA, LWRB, RWRA, RWRB,
   LFWT, LBWT, RFWT, RBWT, LKNE, RKNE, LANK, RANK, kMarkers

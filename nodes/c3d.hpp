@@ -17,7 +17,7 @@
 //    coordinates are not finite) is invalid: NaN in that frame. The frame count is the
 //    header's last - first + 1.
 //
-// Joints (SPEC §1) from markers, the label prefix "xxx:" stripped: head = mean(LFHD, RFHD);
+// Joints (method.md §1) from markers, the label prefix "xxx:" stripped: head = mean(LFHD, RFHD);
 // shoulders LSHO/RSHO; elbows LELB/RELB; wrists mean(LWRA, LWRB)/mean(RWRA, RWRB);
 // hips mean(LFWT, LBWT)/mean(RFWT, RBWT); knees LKNE/RKNE; ankles LANK/RANK; pelvis and neck via
 // complete_derived_joints(). A joint is NaN in a frame where one of its markers is invalid.
@@ -37,7 +37,7 @@
 
 namespace gaitflow {
 
-/// Loads a C3D file as SPEC §1 joints (metres, Y up). Throws InputError for any malformed or
+/// Loads a C3D file as method.md §1 joints (metres, Y up). Throws InputError for any malformed or
 /// unsupported file.
 Joints load_c3d(const std::string& path);
 /// The same for a C3D file already in memory; `name_for_errors` is the file named in errors.

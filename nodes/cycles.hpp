@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §3: walking cycles from the angle between the legs.
+// method.md §3: walking cycles from the angle between the legs.
 #include <vector>
 
 #include "engine/messages.hpp"

@@ -1,4 +1,4 @@
-// SPEC §6: DSI synchronisation kernels. See dsi.hpp for the recurrence and the guarantees.
+// method.md §6: DSI synchronisation kernels. See dsi.hpp for the recurrence and the guarantees.
 //
 // Fast kernel layout
 // - x_m is copied once per pair (or once per other cycle, see prepare_other) into a

@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §6: DSI (dynamic-programming) synchronisation of two walking cycles.
+// method.md §6: DSI (dynamic-programming) synchronisation of two walking cycles.
 //
 // A cycle is F samples of b values, row-major and contiguous: sample p is x[p*b .. p*b+b).
 // For a base cycle x_n and another cycle x_m, with disparity d in [-D, D]:
@@ -32,7 +32,7 @@ namespace gaitflow {
 
 /// How p+d is mapped when it leaves [0, F).
 enum class Boundary {
-  Cyclic,  ///< p+d is taken modulo F (walking cycles are periodic). SPEC default.
+  Cyclic,  ///< p+d is taken modulo F (walking cycles are periodic). The default (method.md §6).
   Clamp,   ///< p+d outside [0, F) is forbidden (its cost is +inf).
 };
 

@@ -1,5 +1,5 @@
 #pragma once
-// Leave-one-out without waste (SPEC §10): a set's model relearnt without some of its cycles from
+// Leave-one-out without waste (method.md §10): a set's model relearnt without some of its cycles from
 // the set's cached all-pairs distance matrix. D_{n,m} of the remaining cycles does not depend on
 // the removed ones, so dropping rows and columns, re-picking the median and re-synchronising the
 // remaining cycles gives exactly what a full retrain on the reduced set would.

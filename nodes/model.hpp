@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §8: the action model Γ = {Ω, Ψ̄, σ_t, v̄_t} learnt from a synchronised set of cycles, and
+// method.md §8: the action model Γ = {Ω, Ψ̄, σ_t, v̄_t} learnt from a synchronised set of cycles, and
 // scoring of postures and cycles against it.
 #include <cstdint>
 #include <vector>
@@ -8,7 +8,7 @@
 
 namespace gaitflow {
 
-/// How the ends of the cycle are joined (SPEC §8).
+/// How the ends of the cycle are joined (method.md §8).
 enum class ModelEnds {
   Periodic,  ///< default: Ψ̄, σ and v̄ wrap modulo F, every t has σ_t and v̄_t
   Splice,    ///< the paper's variant: Ψ̄ is re-splined across the junction of the cycle's end and

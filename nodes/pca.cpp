@@ -1,4 +1,4 @@
-// SPEC §4: PCA space Ω. See pca.hpp for the conventions (1/P covariance, clamping, signs).
+// method.md §4: PCA space Ω. See pca.hpp for the conventions (1/P covariance, clamping, signs).
 #include "nodes/pca.hpp"
 
 #include <Eigen/Eigenvalues>

@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §4: the PCA space Ω shared by all subject models.
+// method.md §4: the PCA space Ω shared by all subject models.
 //
 // Ω is fitted once over all postures of the training cycles: mean ψ̄ and the eigenvectors
 // e_1..e_D of the posture covariance, sorted by descending eigenvalue. A posture ψ projects to b

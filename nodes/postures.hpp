@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §2: postures as the 36 direction cosines of the 12 limbs.
+// method.md §2: postures as the 36 direction cosines of the 12 limbs.
 #include <Eigen/Core>
 
 #include "engine/messages.hpp"
@@ -21,7 +21,7 @@ bool heading_frame(const Joints& j, int a, int b, Eigen::Matrix3d& frame, double
 Eigen::Matrix3d world_frame();
 
 /// Postures of frames `from..to` inclusive, expressed in `frame` (rows = axes): row t-from holds
-/// limb l's unit vector in columns 3l..3l+2 (SPEC §1 order). A zero-length or non-finite limb
+/// limb l's unit vector in columns 3l..3l+2 (method.md §1 order). A zero-length or non-finite limb
 /// gives NaNs in that row (the caller discards the cycle and says why).
 RowMatrix compute_postures(const Joints& j, int from, int to, const Eigen::Matrix3d& frame);
 

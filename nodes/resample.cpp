@@ -1,4 +1,4 @@
-// SPEC §5: cubic-spline resampling of a cycle to F frames at uniform phase.
+// method.md §5: cubic-spline resampling of a cycle to F frames at uniform phase.
 //
 // Why GSL: its spline code is a well-kept, widely used implementation; there is no point in
 // writing and testing our own tridiagonal solver.

@@ -1,5 +1,5 @@
 #pragma once
-// SPEC §5: resampling of one cycle's projected sequence to F frames at uniform phase.
+// method.md §5: resampling of one cycle's projected sequence to F frames at uniform phase.
 //
 // The knots are the cycle's frames a..b at x = 0..n (n = b − a); frame b closes the period. Each
 // column is interpolated by a natural cubic spline (GSL gsl_interp_cspline) and sampled at
@@ -25,7 +25,7 @@ RowMatrix resample_cycle(const RowMatrix& Y, int F);
 /// at least 3 knots, every xs in [x.front(), x.back()]; otherwise throws DataError. Y finite.
 RowMatrix natural_spline(const std::vector<double>& x, const RowMatrix& Y, const std::vector<double>& xs);
 
-/// SPEC §5 default F: the frame count n = b − a of the longest cycle (frames a..b−1), given the
+/// method.md §5 default F: the frame count n = b − a of the longest cycle (frames a..b−1), given the
 /// cycles' frame counts. Throws DataError for an empty list, a count < 1, or a result < 2.
 int default_frames(const std::vector<int>& cycle_lengths);
 

@@ -1,10 +1,10 @@
 #pragma once
-// SPEC §10: similarity of two sequences of postures in the PCA space, in log form:
+// method.md §10: similarity of two sequences of postures in the PCA space, in log form:
 //   log S(a, b) = −D_M(a, b) + α · T_dir(a, b)
 // D_M = Σ_j δ_j, δ_j = sqrt(Σ_k (a_jk − b_jk)² / c_jk) (a Mahalanobis distance per posture pair,
 // not squared). T_dir for a window of d postures is log((v̄_a·v̄_b + 1)/2) with v̄ = (last − first)
 // normalised; for longer sequences it is the mean over t of the per-step terms of the periodic
-// direction vectors with window d (SPEC §8). A zero direction counts as a cosine of 0; the
+// direction vectors with window d (method.md §8). A zero direction counts as a cosine of 0; the
 // argument of the log is floored at kMinDirectionTerm so opposite directions give a large finite
 // penalty instead of −inf.
 #include <vector>

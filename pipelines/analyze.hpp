@@ -1,5 +1,5 @@
 #pragma once
-// Gait analysis (SPEC §9): chosen performances on one time pattern, compared limb by limb.
+// Gait analysis (method.md §9): chosen performances on one time pattern, compared limb by limb.
 #include <memory>
 #include <string>
 #include <vector>

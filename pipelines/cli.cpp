@@ -103,7 +103,7 @@ void add_subject_options(CLI::App* cmd, std::string& exclude, bool& skip_ineligi
       ->capture_default_str();
   cmd->add_flag("--skip-ineligible", skip_ineligible,
                 "leave out subjects with a single cycle (holdout trial: a single trial) instead of stopping "
-                "with an error (SPEC 10 leaves them out silently)");
+                "with an error (method.md §10 leaves them out silently)");
 }
 
 std::vector<int> parse_exclude(const std::string& list) {

@@ -61,7 +61,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
   o->o.sync.scope = SyncScope::Subject;  // the default shown; any other is refused
   CLI::App* cmd = app.add_subcommand(
       "identify",
-      "Gait identification (SPEC 10). Leave-one-out protocols over the training set, or --query to\n"
+      "Gait identification (method.md §10). Leave-one-out protocols over the training set, or --query to\n"
       "name the walker of new trials against the per-subject models.\n"
       "Examples: gaitflow identify --store paper.h5 --protocol fullcycle --alpha 1\n"
       "          gaitflow identify --store paper.h5 --query new/07_12.amc --json");

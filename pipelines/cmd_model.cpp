@@ -16,7 +16,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     auto o = std::make_shared<TrainOptions>();
     CLI::App* cmd = app.add_subcommand(
         "train",
-        "Learn action models (mean performance, sigma_t, direction vectors; SPEC 8) from a\n"
+        "Learn action models (mean performance, sigma_t, direction vectors; method.md §8) from a\n"
         "synchronised set, running or reusing the sync it needs.\n"
         "Example: gaitflow train --store paper.h5 --scope subject --d 10");
     add_store_option(cmd, o->store, "HDF5 store written by `gaitflow ingest`");
@@ -41,7 +41,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
         "analyze",
-        "Gait analysis (SPEC 9): synchronise chosen cycles to the action's time pattern and compare\n"
+        "Gait analysis (method.md §9): synchronise chosen cycles to the action's time pattern and compare\n"
         "their limbs' world-frame direction cosines phase by phase.\n"
         "Example: gaitflow analyze --store paper.h5 --cycles 02_01:0,05_01:0,07_02:0 "
         "--limbs hip,shoulders,right_arm,right_thigh");

@@ -13,7 +13,7 @@ void add_sync_commands(CLI::App& app, Action& action) {
   CLI::App* cmd = app.add_subcommand(
       "sync",
       "PCA space, cubic-spline resampling, all-pairs DSI synchronisation, median cycle, and every\n"
-      "cycle synchronised to it (SPEC 4-7). Reuses /sync/<key> when the parameters match.\n"
+      "cycle synchronised to it (method.md §4-§7). Reuses /sync/<key> when the parameters match.\n"
       "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
   add_store_option(cmd, o->store, "HDF5 store written by `gaitflow ingest`");
   add_sync_options(cmd, o->params);

@@ -1,5 +1,5 @@
 #pragma once
-// Gait identification (SPEC §10): leave-one-out protocols over the training set, and query mode.
+// Gait identification (method.md §10): leave-one-out protocols over the training set, and query mode.
 //
 // A protocol run is one stage of the stage graph (pipelines/stages.hpp): plan_identify() resolves
 // and validates the options and names the keys it needs (no work); identify_stage() declares the
@@ -64,10 +64,10 @@ struct IdentifyParams {
   Covariance covariance = Covariance::Pca;
   PcaScope pca_scope = PcaScope::Global;
   Holdout holdout = Holdout::Cycle;
-  std::vector<int> exclude{55};  ///< subjects left out of the protocols (SPEC: S55)
+  std::vector<int> exclude{55};  ///< subjects left out of the protocols (method.md §10: S55)
   /// A subject that is not excluded but has fewer than 2 cycles (holdout trial: 2 trials) cannot be
   /// tested by leaving one out: false = a DataError naming it (the default), true = leave it out
-  /// silently, as SPEC §10 does. Does not change the results of a run that passes either way.
+  /// silently, as method.md §10 does. Does not change the results of a run that passes either way.
   bool skip_ineligible = false;
   void validate(int F) const;    ///< throws UsageError
 };

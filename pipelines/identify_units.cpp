@@ -43,7 +43,7 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
   return model_from_subset(Xk, Dk, std::vector<char>(kept.size(), 1), sp.F, sp.b, ctx.dsi, ctx.mopt);
 }
 
-/// 1/c for scoring against `target` (SPEC §10 covariance options).
+/// 1/c for scoring against `target` (method.md §10 covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action) {
   if (ctx.params.covariance == Covariance::Pca) return sp.inv_lambda;
   const ActionModel& m =

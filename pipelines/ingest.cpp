@@ -93,7 +93,7 @@ class IngestWriter {
     store_.write("/postures/closing", closing_, {N, static_cast<hsize_t>(kPostureDim)});
     store_.set_attr("/postures", "frame", frame_ == PostureFrame::Heading ? "heading" : "world");
     store_.set_attr("/postures", "layout",
-                    "limb l (SPEC 1 order) in columns 3l..3l+2, components x,y,z of the frame");
+                    "limb l (method.md §1 order) in columns 3l..3l+2, components x,y,z of the frame");
     summary_.postures = static_cast<std::size_t>(P);
     return summary_;
   }

@@ -205,10 +205,10 @@ std::string run_paper(const PaperOptions& opt) {
   std::ostringstream md;
   md << "# gaitflow: the paper's experiments on the CMU data\n\n"
      << "Produced by " << producer_string() << " from `" << opt.data_dir << "`; store `" << store << "`.\n\n"
-     << "## Data set (SPEC 0-3)\n\n";
+     << "## Data set (method.md §1-§3)\n\n";
   print_subject_table(summarize_subjects(s), md, true);
   md << "\n" << ing.trials << " trials, " << ing.cycles << " cycles kept, " << ing.discarded << " discarded, "
-     << ing.postures << " postures.\n\n## PCA space (SPEC 4)\n\n| b |";
+     << ing.postures << " postures.\n\n## PCA space (method.md §4)\n\n| b |";
   for (int b = 1; b <= 12; ++b) md << " " << b << " |";
   md << "\n|---|";
   for (int b = 1; b <= 12; ++b) md << "---|";
@@ -221,13 +221,13 @@ std::string run_paper(const PaperOptions& opt) {
   const auto trials = s.read_strings("/cycles/trial");
   const auto starts = s.read_i64("/cycles/start").data;
   const std::int64_t med = medians_all.at(0).second;
-  std::snprintf(buf, sizeof buf, "\n\n## Synchronisation (SPEC 5-7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
+  std::snprintf(buf, sizeof buf, "\n\n## Synchronisation (method.md §5-§7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
                 sp.b, sp.mu, sp.D, F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
                 static_cast<long long>(starts[static_cast<std::size_t>(med)]));
   md << buf << "Per-subject medians:";
   for (const auto& [name, row] : medians_subject)
     md << " " << name << ": " << trials[static_cast<std::size_t>(row)] << "@" << starts[static_cast<std::size_t>(row)] << ";";
-  md << "\n\n## Gait analysis (SPEC 9): 02_01:0, 05_01:0, 07_02:0\n\n"
+  md << "\n\n## Gait analysis (method.md §9): 02_01:0, 05_01:0, 07_02:0\n\n"
      << "Angle between corresponding limbs (world frame) over the common time axis:\n\n"
      << "| limb | pair | max (deg) | at phase p/F | mean (deg) |\n|---|---|---|---|---|\n";
   for (const auto& d : an.differences) {
@@ -240,7 +240,7 @@ std::string run_paper(const PaperOptions& opt) {
     std::snprintf(buf, sizeof buf, " %.2f", an.mean_deviation_sigma[i]);
     md << buf;
   }
-  md << " (02_01:0, 05_01:0, 07_02:0).\n\n## Gait identification (SPEC 10), alpha = 1, covariance pca\n\n";
+  md << " (02_01:0, 05_01:0, 07_02:0).\n\n## Gait identification (method.md §10), alpha = 1, covariance pca\n\n";
   print_identify_result(full, "Full cycles, leave-one-out (S55 excluded)", md, true);
   print_identify_result(sub, "Subsequences of d = 10 postures, R = 10 repetitions, seed 1", md, true);
   if (!table.empty()) {

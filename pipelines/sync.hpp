@@ -1,5 +1,5 @@
 #pragma once
-// The synchronisation pipeline (SPEC §4–§7): PCA space, resampling, all-pairs DSI distances,
+// The synchronisation pipeline (method.md §4–§7): PCA space, resampling, all-pairs DSI distances,
 // median selection and synchronisation of every cycle to the median, per set of cycles.
 #include <string>
 #include <vector>
@@ -72,7 +72,7 @@ Pca fit_training_pca(const TrainingSet& set);
 /// Projects each cycle to b dims and resamples it to F frames: result row i = cycle i, F*b values.
 RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int threads);
 
-/// One synchronised set of cycles (SPEC §7).
+/// One synchronised set of cycles (method.md §7).
 struct SyncedSet {
   std::vector<std::int64_t> cycles;  ///< rows of /cycles
   RowMatrix resampled;               ///< [N, F*b]

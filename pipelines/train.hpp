@@ -1,5 +1,5 @@
 #pragma once
-// The training pipeline (SPEC §8): action models learnt from synchronised sets.
+// The training pipeline (method.md §8): action models learnt from synchronised sets.
 #include <map>
 #include <memory>
 #include <string>

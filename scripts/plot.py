@@ -8,13 +8,13 @@ Every figure whose data the store lacks is skipped with a note; the path of ever
 printed. Exits 2 when the store is missing or unreadable, 1 when a figure failed to draw.
 
 Figures (the first group of a kind gets the plain name, further groups `NAME_<key>.png`):
-  pca_variance.png        explained variance ratio per PC and cumulative (SPEC 4)
-  sync_before_after.png   first 4 PCA dims of all cycles before/after DSI sync (SPEC 5-7)
-  distance_matrix.png     N x N synchronisation distances, ordered by subject (SPEC 6-7)
-  model_mean_sigma.png    action model mean performance +- 1/3 sigma per dimension (SPEC 8)
+  pca_variance.png        explained variance ratio per PC and cumulative (method.md §4)
+  sync_before_after.png   first 4 PCA dims of all cycles before/after DSI sync (method.md §5-§7)
+  distance_matrix.png     N x N synchronisation distances, ordered by subject (method.md §6-§7)
+  model_mean_sigma.png    action model mean performance +- 1/3 sigma per dimension (method.md §8)
   model_3d.png            mean performance in PC1-3 with direction vectors and stick figures
   subject_models.png      per-subject mean performances against the action model
-  analysis_cosines.png    direction cosines per limb and axis of the analysed performances (SPEC 9)
+  analysis_cosines.png    direction cosines per limb and axis of the analysed performances (method.md §9)
   analysis_angles.png     angle between corresponding limbs per pair, deviation from the model
 """
 import argparse
@@ -36,7 +36,7 @@ except ImportError:  # pragma: no cover
 
 DPI = 110
 
-# SPEC 1: limbs in store order, as (name, parent joint, child joint).
+# method.md §1: limbs in store order, as (name, parent joint, child joint).
 LIMBS = [
     ("hip", 2, 3), ("torso", 1, 4), ("shoulders", 6, 9), ("neck", 4, 5),
     ("left_thigh", 2, 12), ("right_thigh", 3, 14), ("left_leg", 12, 13), ("right_leg", 14, 15),

@@ -630,7 +630,7 @@ def build(f, store, out_dir, results, link):
 
     # ---- data set
     d = read_dataset(f)
-    section("data", "Data set", "SPEC 0-3")
+    section("data", "Data set", "method.md §1-§3")
     page.add('<p class="lead">CMU motion-capture walking trials are read, turned into the 15-joint body model and '
              'the 36 direction cosines of its 12 limbs per frame (a <i>posture</i>), and cut into walking cycles: '
              'from one maximum of the angle between the legs (left leg behind) to the next. The partial cycles '
@@ -687,7 +687,7 @@ def build(f, store, out_dir, results, link):
     end(show_failures=False)  # shown under its figure
 
     # ---- PCA
-    section("pca", "PCA space Ω", "SPEC 4")
+    section("pca", "PCA space Ω", "method.md §4")
     page.add('<p class="lead">One principal-component analysis over every posture of the training cycles gives the '
              'space Ω shared by all models. A posture ψ (36 cosines) is represented by its first <i>b</i> scores '
              'ψ̃ = [e<sub>1</sub>..e<sub>b</sub>]<sup>T</sup>(ψ − ψ̄). The curve shows how much of the postures\' '
@@ -706,7 +706,7 @@ def build(f, store, out_dir, results, link):
     end()
 
     # ---- Sync
-    section("sync", "Synchronisation", "SPEC 5-7")
+    section("sync", "Synchronisation", "method.md §5-§7")
     page.add('<p class="lead">Each cycle\'s PCA scores are resampled by cubic splines to <i>F</i> frames, so all '
              'cycles share one normalised time axis p/F. Cycles still differ in timing within the stride; the '
              'DSI dynamic-programming matcher finds, for every ordered pair of cycles, the disparity path '
@@ -748,7 +748,7 @@ def build(f, store, out_dir, results, link):
     end()
 
     # ---- Model
-    section("model", "Action model", "SPEC 8")
+    section("model", "Action model", "method.md §8")
     page.add('<p class="lead">From the synchronised cycles the action model Γ keeps, at every phase t of the cycle, '
              'the mean performance Ψ̄<sub>t</sub>, the standard deviation σ<sub>t</sub> of each PCA dimension '
              '(shaded: ±1σ and ±3σ; a walk outside ±3σ is unusual) and the unit direction of motion '
@@ -777,7 +777,7 @@ def build(f, store, out_dir, results, link):
     end()
 
     # ---- Analysis
-    section("analysis", "Gait analysis", "SPEC 9")
+    section("analysis", "Gait analysis", "method.md §9")
     page.add('<p class="lead">With every performance on the model\'s time pattern, walks can be compared phase by '
              'phase: the world-frame direction cosines of chosen limbs (x, y = up, z), the angle between '
              'corresponding limbs of two performances, and how far a performance is from the model in units of '
@@ -822,7 +822,7 @@ def build(f, store, out_dir, results, link):
     runs = read_identify(f)
     members = sweep_members(f)
     run_by_key = {r["key"]: r for r in runs}
-    section("identify", "Gait identification", "SPEC 10")
+    section("identify", "Gait identification", "method.md §10")
     page.add('<p class="lead">Who is walking? Every test cycle (or window of <i>d</i> postures) is scored against '
              'every subject\'s model by log S = −D<sub>M</sub> + α·log((v̄<sub>a</sub>·v̄<sub>b</sub>+1)/2): a '
              'Mahalanobis distance in Ω (covariance <i>pca</i>: the PCA eigenvalues; <i>model</i>/<i>action</i>: '

@@ -1,4 +1,4 @@
-// SPEC §6–§7: all ordered-pair DSI distances through the flow graph.
+// method.md §6–§7: all ordered-pair DSI distances through the flow graph.
 #include <atomic>
 #include <cstring>
 #include <random>

@@ -1,4 +1,4 @@
-// Walking cycles (SPEC §3) on a synthetic gait with known boundaries and on the paper set.
+// Walking cycles (method.md §3) on a synthetic gait with known boundaries and on the paper set.
 #include <cmath>
 #include <string>
 #include <tuple>

@@ -1,4 +1,4 @@
-// SPEC §6: DSI kernel — brute-force optimality, shift recovery, fast == reference, validation.
+// method.md §6: DSI kernel — brute-force optimality, shift recovery, fast == reference, validation.
 #include <algorithm>
 #include <cmath>
 #include <functional>
@@ -194,7 +194,7 @@ TEST_CASE("DP minimum equals brute force over every admissible path", "[dsi][bru
 }
 
 TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][shift]") {
-  // x_m(q) = x_n(q - s): then x_m(p + Δ) = x_n(p) for Δ = +s (SPEC: x_{n,m}(p) = x_m(p+Δ(p))).
+  // x_m(q) = x_n(q - s): then x_m(p + Δ) = x_n(p) for Δ = +s (method.md §6: x_{n,m}(p) = x_m(p+Δ(p))).
   const int F = 120, b = 4, D = 12;
   const int s = GENERATE(3, -5, 12, -12);
   INFO("shift " << s);

@@ -58,7 +58,7 @@ TEST_CASE("07_01 from AMC, BVH and C3D: same frames, knee and elbow angles corre
     const auto ka = joint_angle(a, ang.p, ang.m, ang.q), kb = joint_angle(b, ang.p, ang.m, ang.q),
                kc = joint_angle(c, ang.p, ang.m, ang.q);
     CHECK(correlation(ka, kb) > 0.9);
-    // The C3D hips are, per SPEC §1, the mean of the waist markers (LFWT/LBWT: front and back of
+    // The C3D hips are, per method.md §1, the mean of the waist markers (LFWT/LBWT: front and back of
     // the pelvis), about 10 cm above and lateral to the hip joint centre the skeleton uses. So
     // the marker knee angle never reaches the skeleton's full extension (AMC/BVH: 180°, C3D:
     // ~160-168°) and the extension phase differs; the flexion peaks agree in time and size.

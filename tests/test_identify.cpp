@@ -1,4 +1,4 @@
-// Gait identification (SPEC §10): similarity, protocols on synthetic subjects, leave-one-out
+// Gait identification (method.md §10): similarity, protocols on synthetic subjects, leave-one-out
 // without leaks and without waste, determinism, and the paper set.
 #include <cmath>
 #include <random>

@@ -1,4 +1,4 @@
-// Action models (SPEC §8) and model scoring on synthetic sets, and train/analyze/export on the
+// Action models (method.md §8) and model scoring on synthetic sets, and train/analyze/export on the
 // paper set.
 #include <cmath>
 #include <fstream>

@@ -1,4 +1,4 @@
-// SPEC §4: PCA space Ω (nodes/pca.hpp).
+// method.md §4: PCA space Ω (nodes/pca.hpp).
 #include <Eigen/Core>
 #include <Eigen/QR>
 #include <algorithm>
@@ -146,7 +146,7 @@ TEST_CASE("PCA of noise-free rank-3 data", "[pca]") {
           1e-10 * pca.eigenvalues(0));
     CHECK(max_abs(Y.colwise().mean()) < 1e-10);
   }
-  SECTION("project follows SPEC §4: psi~ = [e_1..e_b]^T (psi - mean)") {
+  SECTION("project follows method.md §4: psi~ = [e_1..e_b]^T (psi - mean)") {
     const RowMatrix Y = pca.project(X, 5);
     for (int r : {0, 17, 499})
       for (int i = 0; i < 5; ++i) {

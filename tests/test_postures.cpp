@@ -1,4 +1,4 @@
-// Postures (SPEC §2): unit direction cosines, heading frame invariant to the walking direction.
+// Postures (method.md §2): unit direction cosines, heading frame invariant to the walking direction.
 #include <Eigen/Geometry>
 
 #include "engine/config.hpp"

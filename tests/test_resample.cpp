@@ -1,4 +1,4 @@
-// SPEC §5: cubic-spline resampling (nodes/resample.hpp).
+// method.md §5: cubic-spline resampling (nodes/resample.hpp).
 //
 // Measured errors of the natural cubic spline (GCC 12, x86-64), recorded here so that the bounds
 // below are understood, not guessed:

@@ -1,4 +1,4 @@
-// The synchronisation pipeline (SPEC §4–§7) on the real paper set, through the CLI and the store.
+// The synchronisation pipeline (method.md §4–§7) on the real paper set, through the CLI and the store.
 #include <hdf5.h>
 
 #include <fstream>
