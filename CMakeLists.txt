@@ -29,7 +29,14 @@ if(GAITFLOW_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "GAITFLOW_FUZZ=ON needs clang with libFuzzer: configure with CC=clang CXX=clang++")
   endif()
-  add_compile_options(-fsanitize=fuzzer-no-link -g)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Line tables (file:line and inlined frames in sanitizer and libFuzzer reports) unless the
+  # build type's flags already choose the debug info (.ci/run's tree: -g1). Full -g here, after
+  # those flags, overrode them and made the sanitizer tree's compile and link slower.
+  string(TOUPPER "${CMAKE_BUILD_TYPE}" _gaitflow_bt)
+  if(NOT " ${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_gaitflow_bt}} " MATCHES " -g")
+    add_compile_options(-g1)
+  endif()
 endif()
 
 find_package(TBB REQUIRED COMPONENTS tbb)
