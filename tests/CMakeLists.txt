@@ -8,9 +8,27 @@ file(GLOB GAITFLOW_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/te
 if(NOT GAITFLOW_WITH_MPI)  # the mpirun tests exist only in MPI builds (scripts/setup.sh makes one)
   list(REMOVE_ITEM GAITFLOW_TEST_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/test_mpi.cpp)
 endif()
+# One precompiled header for every test executable (they all have the same compile flags): the
+# system headers each test used to parse on its own (Catch2, Eigen, oneTBB's flow graph, HDF5,
+# the standard library). The first test builds it, the others reuse it (REUSE_FROM), so it is
+# compiled once per tree. GAITFLOW_TEST_PCH=OFF compiles each test without it.
+option(GAITFLOW_TEST_PCH "Precompiled header for the test executables" ON)
+set(GAITFLOW_TEST_PCH_HEADERS <catch2/catch.hpp> <Eigen/Core> <oneapi/tbb/flow_graph.h> <hdf5.h>
+  <algorithm> <cmath> <cstdint> <filesystem> <fstream> <map> <random> <set> <sstream> <string>
+  <thread> <vector>)
+list(GET GAITFLOW_TEST_SOURCES 0 GAITFLOW_TEST_PCH_OWNER)
+get_filename_component(GAITFLOW_TEST_PCH_OWNER ${GAITFLOW_TEST_PCH_OWNER} NAME_WE)
 foreach(src ${GAITFLOW_TEST_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src} tests_common.hpp synthetic_store.hpp)
+  if(GAITFLOW_TEST_PCH AND name STREQUAL GAITFLOW_TEST_PCH_OWNER)
+    target_precompile_headers(${name} PRIVATE ${GAITFLOW_TEST_PCH_HEADERS})
+  elseif(GAITFLOW_TEST_PCH)
+    target_precompile_headers(${name} REUSE_FROM ${GAITFLOW_TEST_PCH_OWNER})
+  endif()
+  if(GAITFLOW_FUZZ)  # libFuzzer's coverage instrumentation is for the fuzz targets' code only
+    target_compile_options(${name} PRIVATE -fno-sanitize=fuzzer-no-link)
+  endif()
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_catch_main gaitflow_arch
     ${HDF5_C_LIBRARIES})
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
