@@ -39,6 +39,13 @@ if(GAITFLOW_FUZZ)
   endif()
 endif()
 
+# Extra compile options for the code whose run time does not matter to the tests (the command-line
+# glue in pipelines/, the test and fuzz executables' own code), after the build type's flags.
+# scripts/ci_hardening.sh sets -O0 for its sanitizer tree: ASan + UBSan at -O1 made that code
+# (CLI11's header-only parser instantiated in each command's file) most of the tree's compile
+# time; engine/ and nodes/, where the tests spend their time, keep the build type's -O1.
+set(GAITFLOW_GLUE_OPTIONS "" CACHE STRING "Extra compile options for pipelines/, tests/ and fuzz/ (e.g. -O0)")
+
 find_package(TBB REQUIRED COMPONENTS tbb)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)

@@ -6,6 +6,7 @@ function(gaitflow_fuzz_target name src)
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_arch)
   target_compile_definitions(${name} PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}" ${ARGN})
   target_link_options(${name} PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_compile_options(${name} PRIVATE ${GAITFLOW_GLUE_OPTIONS})
 endfunction()
 
 gaitflow_fuzz_target(fuzz_amc fuzz_amc.cpp)

@@ -48,7 +48,8 @@ done
 if ((clang_ok)); then
   tree=build-fuzz  # scripts/fuzz.sh's default tree: it finds the targets built and does not rebuild
   CC=clang CXX=clang++ cmake -S . -B "$tree" -DGAITFLOW_FUZZ=ON -DGAITFLOW_BUILD_TESTS=ON \
-    -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" >/dev/null
+    -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1 -g1 -DNDEBUG" \
+    -DGAITFLOW_GLUE_OPTIONS=-O0 >/dev/null
   targets+=(fuzz_all)
 else
   echo "ci: clang/libFuzzer not installable here: gcc sanitizer tree, fuzz runs skipped"

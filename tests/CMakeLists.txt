@@ -26,6 +26,7 @@ foreach(src ${GAITFLOW_TEST_SOURCES})
   elseif(GAITFLOW_TEST_PCH)
     target_precompile_headers(${name} REUSE_FROM ${GAITFLOW_TEST_PCH_OWNER})
   endif()
+  target_compile_options(${name} PRIVATE ${GAITFLOW_GLUE_OPTIONS})
   if(GAITFLOW_FUZZ)  # libFuzzer's coverage instrumentation is for the fuzz targets' code only
     target_compile_options(${name} PRIVATE -fno-sanitize=fuzzer-no-link)
   endif()
