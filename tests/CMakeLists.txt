@@ -2,6 +2,9 @@ find_package(Catch2 REQUIRED)
 include(Catch)
 add_library(gaitflow_catch_main OBJECT main.cpp)
 target_link_libraries(gaitflow_catch_main PUBLIC Catch2::Catch2)
+# Catch2's whole implementation is compiled here (CATCH_CONFIG_MAIN): harness code, like the tests.
+target_compile_options(gaitflow_catch_main PRIVATE ${GAITFLOW_GLUE_OPTIONS}
+  $<$<BOOL:${GAITFLOW_FUZZ}>:-fno-sanitize=fuzzer-no-link>)
 
 # One test executable per tests/test_*.cpp, all registered with ctest.
 file(GLOB GAITFLOW_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
