@@ -29,8 +29,22 @@ if(GAITFLOW_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
     message(FATAL_ERROR "GAITFLOW_FUZZ=ON needs clang with libFuzzer: configure with CC=clang CXX=clang++")
   endif()
-  add_compile_options(-fsanitize=fuzzer-no-link -g)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Line tables (file:line and inlined frames in sanitizer and libFuzzer reports) unless the
+  # build type's flags already choose the debug info (.ci/run's tree: -g1). Full -g here, after
+  # those flags, overrode them and made the sanitizer tree's compile and link slower.
+  string(TOUPPER "${CMAKE_BUILD_TYPE}" _gaitflow_bt)
+  if(NOT " ${CMAKE_CXX_FLAGS} ${CMAKE_CXX_FLAGS_${_gaitflow_bt}} " MATCHES " -g")
+    add_compile_options(-g1)
+  endif()
 endif()
+
+# Extra compile options for the code whose run time does not matter to the tests (the command-line
+# glue in pipelines/, the test and fuzz executables' own code), after the build type's flags.
+# scripts/ci_hardening.sh sets -O0 for its sanitizer tree: ASan + UBSan at -O1 made that code
+# (CLI11's header-only parser instantiated in each command's file) most of the tree's compile
+# time; engine/ and nodes/, where the tests spend their time, keep the build type's -O1.
+set(GAITFLOW_GLUE_OPTIONS "" CACHE STRING "Extra compile options for the CLI glue (pipelines/cmd_*.cpp, cli.cpp, main.cpp), Catch2's main and fuzz/ (e.g. -O0)")
 
 find_package(TBB REQUIRED COMPONENTS tbb)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -5,6 +5,11 @@ add_library(gaitflow::pipelines ALIAS gaitflow_pipelines)
 target_link_libraries(gaitflow_pipelines PUBLIC gaitflow::nodes CLI11::CLI11
   PRIVATE gaitflow_warnings gaitflow_arch)
 target_compile_definitions(gaitflow_pipelines PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# GAITFLOW_GLUE_OPTIONS (e.g. -O0 in the CI's sanitizer tree) only for the command-line glue, whose
+# compile time is CLI11's header: the stages' code keeps the tree's optimisation.
+file(GLOB GAITFLOW_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli.cpp)
+set_source_files_properties(${GAITFLOW_CLI_SOURCES} PROPERTIES COMPILE_OPTIONS "${GAITFLOW_GLUE_OPTIONS}")
 
 add_executable(gaitflow main.cpp)
 target_link_libraries(gaitflow PRIVATE gaitflow::pipelines gaitflow_warnings)
+target_compile_options(gaitflow PRIVATE ${GAITFLOW_GLUE_OPTIONS})
