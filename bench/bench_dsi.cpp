@@ -33,9 +33,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-double seconds_since(Clock::time_point t0) {
-  return std::chrono::duration<double>(Clock::now() - t0).count();
-}
+double seconds_since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
 /// N smooth periodic cycles (a few harmonics per dimension plus a little noise).
 RowMatrix smooth_cycles(int N, int F, int b, std::uint64_t seed) {
@@ -66,8 +64,7 @@ double best_time(int repeat, Fn&& f) {
 }
 
 /// The serial fast kernel over every ordered pair with a given row-kernel variant.
-double serial_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, bool generic,
-                          int repeat) {
+double serial_kernel_rate(const RowMatrix& X, int F, int b, const DsiParams& P, bool generic, int repeat) {
   const int N = static_cast<int>(X.rows());
   DsiWorkspace ws;
   ws.generic_kernel = generic;
@@ -145,19 +142,13 @@ int main(int argc, char** argv) {
   std::uint64_t seed = 1;
   app.add_option("--F", F, "frames per cycle")->capture_default_str();
   app.add_option("--b", b, "dimensions per sample")->capture_default_str();
-  app.add_option("--D", Ds, "disparity ranges, comma separated")
-      ->delimiter(',')
-      ->capture_default_str();
+  app.add_option("--D", Ds, "disparity ranges, comma separated")->delimiter(',')->capture_default_str();
   app.add_option("--N", N, "cycles (N(N-1) ordered pairs)")->capture_default_str();
-  app.add_option("--threads", threads, "thread counts, comma separated")
-      ->delimiter(',')
-      ->capture_default_str();
+  app.add_option("--threads", threads, "thread counts, comma separated")->delimiter(',')->capture_default_str();
   app.add_option("--mu", mu, "disparity-change penalty")->capture_default_str();
   app.add_option("--boundary", boundary, "cyclic or clamp")->capture_default_str();
-  app.add_option("--repeat", repeat, "runs per measurement (best is reported)")
-      ->capture_default_str();
-  app.add_option("--ref-pairs", ref_pairs, "pairs timed with the reference kernel")
-      ->capture_default_str();
+  app.add_option("--repeat", repeat, "runs per measurement (best is reported)")->capture_default_str();
+  app.add_option("--ref-pairs", ref_pairs, "pairs timed with the reference kernel")->capture_default_str();
   app.add_option("--seed", seed, "data seed")->capture_default_str();
   CLI11_PARSE(app, argc, argv);
 
@@ -169,12 +160,11 @@ int main(int argc, char** argv) {
 #else
   const char* kernel = "generic (compiler-vectorised)";
 #endif
-  std::printf("DSI bench: F=%d b=%d N=%d (%zu ordered pairs) mu=%g boundary=%s, fast kernel: %s\n",
-              F, b, N, pairs, mu, boundary_name(bd), kernel);
-  std::printf("cells/pair = F(2D+1); best of %d runs; reference timed on %d pairs\n\n", repeat,
-              ref_pairs);
-  std::printf("%5s %7s %7s %9s %12s %14s %8s | %12s %12s %9s\n", "D", "threads", "pairs", "seconds",
-              "cells/s", "cells/s/core", "speedup", "serial c/s", "ref c/s", "fast/ref");
+  std::printf("DSI bench: F=%d b=%d N=%d (%zu ordered pairs) mu=%g boundary=%s, fast kernel: %s\n", F, b, N, pairs, mu,
+              boundary_name(bd), kernel);
+  std::printf("cells/pair = F(2D+1); best of %d runs; reference timed on %d pairs\n\n", repeat, ref_pairs);
+  std::printf("%5s %7s %7s %9s %12s %14s %8s | %12s %12s %9s\n", "D", "threads", "pairs", "seconds", "cells/s",
+              "cells/s/core", "speedup", "serial c/s", "ref c/s", "fast/ref");
 
   bool all_ok = true;
   for (int D : Ds) {
@@ -215,8 +205,7 @@ int main(int argc, char** argv) {
         const RowMatrix out = all_pairs_distance(X, F, b, P, threads[ti]);
         t_threads[ti] = std::min(t_threads[ti], seconds_since(t0));
         same[ti] = same[ti] && out.size() == serial.size() &&
-                   std::memcmp(out.data(), serial.data(),
-                               sizeof(double) * static_cast<std::size_t>(out.size())) == 0;
+                   std::memcmp(out.data(), serial.data(), sizeof(double) * static_cast<std::size_t>(out.size())) == 0;
       }
     }
     const double serial_rate = cells_per_pair * static_cast<double>(pairs) / t_serial;
@@ -224,10 +213,9 @@ int main(int argc, char** argv) {
     for (std::size_t ti = 0; ti < threads.size(); ++ti) {
       all_ok = all_ok && same[ti];
       const double rate = cells_per_pair * static_cast<double>(pairs) / t_threads[ti];
-      std::printf("%5d %7d %7zu %9.4f %12.4g %14.4g %8.2f | %12.4g %12.4g %9.1f%s\n", D, threads[ti],
-                  pairs, t_threads[ti], rate, rate / threads[ti], t_threads[0] / t_threads[ti],
-                  serial_rate, ref_rate, serial_rate / ref_rate,
-                  same[ti] ? "" : "  MISMATCH vs serial");
+      std::printf("%5d %7d %7zu %9.4f %12.4g %14.4g %8.2f | %12.4g %12.4g %9.1f%s\n", D, threads[ti], pairs,
+                  t_threads[ti], rate, rate / threads[ti], t_threads[0] / t_threads[ti], serial_rate, ref_rate,
+                  serial_rate / ref_rate, same[ti] ? "" : "  MISMATCH vs serial");
     }
     const double generic_rate = serial_kernel_rate(X, F, b, P, true, repeat);
     const double best_rate = serial_kernel_rate(X, F, b, P, false, repeat);
@@ -250,8 +238,7 @@ int main(int argc, char** argv) {
 #endif
     if (mismatches != 0) {
       all_ok = false;
-      std::printf("      reference differs on %zu of %zu pairs (max rel %.3g)\n", mismatches,
-                  sample.size(), max_rel);
+      std::printf("      reference differs on %zu of %zu pairs (max rel %.3g)\n", mismatches, sample.size(), max_rel);
     }
   }
 #if defined(__linux__)

@@ -17,8 +17,7 @@ namespace {
 
 bool looks_like_data_dir(const fs::path& p) {
   std::error_code ec;
-  return fs::is_directory(p / "asfamc", ec) || fs::is_directory(p / "bvh", ec) ||
-         fs::is_directory(p / "c3d", ec);
+  return fs::is_directory(p / "asfamc", ec) || fs::is_directory(p / "bvh", ec) || fs::is_directory(p / "c3d", ec);
 }
 
 const std::regex& trial_id_re() {
@@ -39,8 +38,7 @@ std::string resolve_data_dir(const std::string& cli_value) {
   };
   if (!cli_value.empty()) {
     if (accept(cli_value)) return fs::absolute(cli_value).string();
-    throw UsageError("--data " + cli_value +
-                     ": not a CMU data directory (expected asfamc/, bvh/ or c3d/ inside)");
+    throw UsageError("--data " + cli_value + ": not a CMU data directory (expected asfamc/, bvh/ or c3d/ inside)");
   }
   if (const char* env = std::getenv("GAITFLOW_DATA"); env && *env) {
     if (accept(env)) return fs::absolute(env).string();
@@ -147,10 +145,9 @@ TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Forma
     case Format::C3d: found = try_file("c3d", ".c3d", Format::C3d); break;
   }
   if (!found)
-    throw DataError("trial " + id + ": no " +
-                    (format == Format::Auto ? std::string("motion") : format_name(format)) +
-                    " file under " + data_dir + " (expected e.g. asfamc/" + ss + "/" + id +
-                    ".amc with asfamc/" + ss + "/" + ss + ".asf)");
+    throw DataError("trial " + id + ": no " + (format == Format::Auto ? std::string("motion") : format_name(format)) +
+                    " file under " + data_dir + " (expected e.g. asfamc/" + ss + "/" + id + ".amc with asfamc/" + ss +
+                    "/" + ss + ".asf)");
   return t;
 }
 
@@ -178,8 +175,7 @@ TrialSpec trial_from_path(const std::string& path, Format format) {
       std::vector<fs::path> found;
       for (auto& e : fs::directory_iterator(p.parent_path().empty() ? "." : p.parent_path()))
         if (e.path().extension() == ".asf") found.push_back(e.path());
-      if (found.size() != 1)
-        throw DataError(path + ": no skeleton (.asf) beside it (looked for " + asf.string() + ")");
+      if (found.size() != 1) throw DataError(path + ": no skeleton (.asf) beside it (looked for " + asf.string() + ")");
       asf = found.front();
     }
     t.skeleton = asf.string();

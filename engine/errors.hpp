@@ -28,8 +28,7 @@ class UsageError : public Error {
 class InputError : public Error {
  public:
   InputError(const std::string& file, const std::string& where, const std::string& what)
-      : Error(file + (where.empty() ? "" : ":" + where) + ": " + what, 2),
-        file_(file), where_(where) {}
+      : Error(file + (where.empty() ? "" : ":" + where) + ": " + what, 2), file_(file), where_(where) {}
   const std::string& file() const noexcept { return file_; }
   const std::string& where() const noexcept { return where_; }
 

@@ -52,8 +52,7 @@ struct Indexed {
 /// Sequencer that releases Indexed<T> messages in index order (0, 1, 2, ...).
 template <class T>
 oneapi::tbb::flow::sequencer_node<Indexed<T>> make_sequencer(oneapi::tbb::flow::graph& g) {
-  return oneapi::tbb::flow::sequencer_node<Indexed<T>>(
-      g, [](const Indexed<T>& m) { return m.index; });
+  return oneapi::tbb::flow::sequencer_node<Indexed<T>>(g, [](const Indexed<T>& m) { return m.index; });
 }
 
 }  // namespace gaitflow

@@ -12,7 +12,7 @@
 
 namespace gaitflow {
 
-inline constexpr int kJoints = 15;   ///< method.md §1 body model
+inline constexpr int kJoints = 15;  ///< method.md §1 body model
 inline constexpr int kLimbs = 12;
 inline constexpr int kPostureDim = 3 * kLimbs;  ///< 36 direction cosines
 
@@ -34,9 +34,7 @@ struct Joints {
   RowMatrix xyz;  // [T, 45]
   double fps = 120.0;
   int frames() const { return static_cast<int>(xyz.rows()); }
-  Eigen::Vector3d at(int frame, int joint) const {
-    return xyz.row(frame).segment<3>(3 * joint).transpose();
-  }
+  Eigen::Vector3d at(int frame, int joint) const { return xyz.row(frame).segment<3>(3 * joint).transpose(); }
 };
 
 enum class Format { Auto, Amc, Bvh, C3d };

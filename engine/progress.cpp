@@ -223,8 +223,7 @@ Stage::Stage(std::string name, std::size_t total, std::string unit)
   active_ = true;
   parent_ = k.innermost;
   k.innermost = this;
-  if (k.s.mode == Mode::Json)
-    k.out() << k.json_head("stage_start", *this) << k.json_counts(*this) << "}" << std::endl;
+  if (k.s.mode == Mode::Json) k.out() << k.json_head("stage_start", *this) << k.json_counts(*this) << "}" << std::endl;
 }
 
 Stage::~Stage() {

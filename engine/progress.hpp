@@ -28,11 +28,11 @@ Mode parse_mode(const std::string& s);
 
 struct Settings {
   Mode mode = Mode::None;
-  bool quiet = false;         ///< silence note() too
-  std::string command;        ///< shown in front of the stages, e.g. "sync"
+  bool quiet = false;           ///< silence note() too
+  std::string command;          ///< shown in front of the stages, e.g. "sync"
   std::ostream* out = nullptr;  ///< nullptr = std::cerr
-  double tty_delay = 1.0;     ///< seconds before the first bar is drawn
-  double interval = 0.2;      ///< seconds between redraws (Json: 5x this between progress lines)
+  double tty_delay = 1.0;       ///< seconds before the first bar is drawn
+  double interval = 0.2;        ///< seconds between redraws (Json: 5x this between progress lines)
 };
 
 /// Sets the process-wide sink and starts the ticker (when mode != None). Call once per command.

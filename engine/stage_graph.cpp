@@ -28,7 +28,8 @@ const char* stage_status_name(StageStatus s) {
 std::size_t StagePlan::add(Stage s) {
   if (auto it = index_.find(s.key); it != index_.end()) return it->second;
   for (std::size_t in : s.inputs)
-    if (in >= stages_.size()) throw std::logic_error("stage " + s.key + ": input " + std::to_string(in) + " not planned");
+    if (in >= stages_.size())
+      throw std::logic_error("stage " + s.key + ": input " + std::to_string(in) + " not planned");
   const std::size_t i = stages_.size();
   index_.emplace(s.key, i);
   stages_.push_back(std::move(s));
@@ -135,7 +136,9 @@ std::string StagePlan::text() const {
       if (status_[in] != StageStatus::Unneeded) from += (from.empty() ? "<- " : ",") + std::to_string(id.at(in));
     char head[16];
     std::snprintf(head, sizeof head, "%4zu ", n);
-    const char* what = status_[i] == StageStatus::Compute ? "compute" : status_[i] == StageStatus::Reuse ? "reuse  " : "before ";
+    const char* what = status_[i] == StageStatus::Compute ? "compute"
+                       : status_[i] == StageStatus::Reuse ? "reuse  "
+                                                          : "before ";
     o << head << s.label << std::string(label_width + 2 - s.label.size(), ' ') << what;
     o << "  " << (status_[i] == StageStatus::Compute ? "~" + cost_text(s.cost) : std::string("-"));
     if (!from.empty()) o << "  " << from;
@@ -157,7 +160,10 @@ std::string StagePlan::dot(const std::string& title) const {
     const bool c = status_[i] == StageStatus::Compute, ext = status_[i] == StageStatus::External;
     o << "  s" << i << " [label=\"" << dot_escape(s.label) << "\\n"
       << (c ? "compute ~" + cost_text(s.cost) : std::string(ext ? "done before" : "reuse")) << "\", fillcolor=\""
-      << (c ? "lightsteelblue" : ext ? "khaki" : "white") << "\"" << (is_target_[i] ? ", penwidth=2" : "") << "];\n";
+      << (c     ? "lightsteelblue"
+          : ext ? "khaki"
+                : "white")
+      << "\"" << (is_target_[i] ? ", penwidth=2" : "") << "];\n";
   }
   for (std::size_t i = 0; i < stages_.size(); ++i)
     if (status_[i] != StageStatus::Unneeded)

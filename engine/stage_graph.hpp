@@ -72,10 +72,10 @@ struct StageContext {
 
 /// One stage of a plan.
 struct Stage {
-  std::string family;      ///< "pca", "resample", "sync", "models", "identify", "analyze", ...
-  std::string key;         ///< unique in a plan: family, parameters and the keys of its inputs
-  std::string label;       ///< shown in plans, e.g. "sync b10_mu0.05_D40_F167_cyclic_all"
-  std::string store_path;  ///< where the result lives in the store ("" = in memory only)
+  std::string family;               ///< "pca", "resample", "sync", "models", "identify", "analyze", ...
+  std::string key;                  ///< unique in a plan: family, parameters and the keys of its inputs
+  std::string label;                ///< shown in plans, e.g. "sync b10_mu0.05_D40_F167_cyclic_all"
+  std::string store_path;           ///< where the result lives in the store ("" = in memory only)
   std::vector<std::size_t> inputs;  ///< indices of its input stages in the plan
   /// True when the store holds this result (null: never stored, always computed).
   std::function<bool(const Store&)> stored;

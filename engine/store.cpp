@@ -40,8 +40,7 @@ Store Store::open_read(const std::string& path) {
   if (is_hdf5 < 0) fail_h5(path, "", "cannot read file");
   if (is_hdf5 == 0) fail(path, "", "not an HDF5 file");
   Handle fapl = file_access(false, w);
-  Store store(checked(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose,
-                      Where{path, ""}, "cannot open file"),
+  Store store(checked(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, Where{path, ""}, "cannot open file"),
               path);
   store.check_schema();
   if (scope_open()) check_pin(resolve_target(path), path, store.ingest_id());
@@ -62,8 +61,9 @@ void Store::check_schema() const {
   }
   const std::int64_t version = read_attr_i64("/", "schema_version");
   if (version > kStoreSchemaVersion) {
-    fail(path_, "", "store written by a newer gaitflow (schema_version " + std::to_string(version) +
-                        " > " + std::to_string(kStoreSchemaVersion) + ")");
+    fail(path_, "",
+         "store written by a newer gaitflow (schema_version " + std::to_string(version) + " > " +
+             std::to_string(kStoreSchemaVersion) + ")");
   }
   if (version < 1) fail(path_, "", "invalid schema_version " + std::to_string(version));
 }
@@ -133,8 +133,7 @@ Opened open_dataset(hid_t f, const std::string& file, const std::string& p, bool
   if (!exists) fail(file, p, "no such dataset");
   if (object_kind(f, p) != H5I_DATASET) fail(file, p, "is not a dataset");
   Opened o;
-  o.dset = checked(H5Dopen2(f, p.c_str(), H5P_DEFAULT), H5Dclose, w,
-                   "cannot open dataset");
+  o.dset = checked(H5Dopen2(f, p.c_str(), H5P_DEFAULT), H5Dclose, w, "cannot open dataset");
   o.type = checked(H5Dget_type(o.dset.get()), H5Tclose, w, "cannot read dataset type");
   o.space = checked(H5Dget_space(o.dset.get()), H5Sclose, w, "cannot read dataspace");
   o.shape = extent(o.space.get(), w);
@@ -143,17 +142,15 @@ Opened open_dataset(hid_t f, const std::string& file, const std::string& p, bool
 
 /// Throws "expected <what>, found <type> <shape>".
 [[noreturn]] void type_mismatch(const std::string& file, const std::string& obj, const std::string& what,
-                           const Opened& o) {
-  fail(file, obj, "expected " + what + ", found " + describe_type(o.type.get()) + " " +
-                      describe_shape(o.shape));
+                                const Opened& o) {
+  fail(file, obj, "expected " + what + ", found " + describe_type(o.type.get()) + " " + describe_shape(o.shape));
 }
 
 /// Reads a numeric dataset of any rank (or the given `rank` when >= 0).
 template <class T>
-Array<T> read_numeric(hid_t f, const std::string& file, const std::string& p, bool exists, Want want,
-                      int rank) {
+Array<T> read_numeric(hid_t f, const std::string& file, const std::string& p, bool exists, Want want, int rank) {
   Opened o = open_dataset(f, file, p, exists);
-  const std::string what = rank == 0 ? std::string("a scalar ") + want_name(want) + " dataset"
+  const std::string what = rank == 0  ? std::string("a scalar ") + want_name(want) + " dataset"
                            : rank > 0 ? "a rank-" + std::to_string(rank) + " " + want_name(want) + " dataset"
                                       : std::string("a ") + want_name(want) + " dataset";
   if (!type_fits(o.type.get(), want) || (rank >= 0 && o.shape.size() != static_cast<std::size_t>(rank))) {
@@ -163,8 +160,8 @@ Array<T> read_numeric(hid_t f, const std::string& file, const std::string& p, bo
   a.data.resize(element_count(o.shape, Where{file, p}));
   a.shape = o.shape;
   if (!a.data.empty()) {  // HDF5 refuses a null buffer even for zero elements
-    check(H5Dread(o.dset.get(), native_type(want), H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()),
-          Where{file, p}, "cannot read dataset");
+    check(H5Dread(o.dset.get(), native_type(want), H5S_ALL, H5S_ALL, H5P_DEFAULT, a.data.data()), Where{file, p},
+          "cannot read dataset");
   }
   return a;
 }
@@ -188,8 +185,7 @@ M read_eigen(const Opened& o, hsize_t rows, hsize_t cols, const Where& w) {
   (void)element_count(o.shape, w);
   M m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
   if (m.size() > 0) {
-    check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), w,
-          "cannot read dataset");
+    check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), w, "cannot read dataset");
   }
   return m;
 }
@@ -225,7 +221,8 @@ Eigen::VectorXd Store::read_vector(const std::string& obj, Eigen::Index size) co
   Opened o = open_dataset(file(), path_, p, exists(p));
   if (!type_fits(o.type.get(), Want::F64) || o.shape.size() != 1 ||
       (size >= 0 && o.shape[0] != static_cast<hsize_t>(size))) {
-    type_mismatch(path_, p, size >= 0 ? "a [" + std::to_string(size) + "] float64 dataset" : "a rank-1 float64 dataset", o);
+    type_mismatch(path_, p, size >= 0 ? "a [" + std::to_string(size) + "] float64 dataset" : "a rank-1 float64 dataset",
+                  o);
   }
   return read_eigen<Eigen::VectorXd>(o, o.shape[0], 1, w);
 }
@@ -262,8 +259,7 @@ std::vector<std::string> Store::read_strings(const std::string& obj) const {
   if (!type_fits(o.type.get(), Want::String) || o.shape.size() != 1) {
     type_mismatch(path_, p, "a rank-1 string dataset", o);
   }
-  return read_string_data(o.dset.get(), false, o.type.get(), o.space.get(),
-                          element_count(o.shape, w), w);
+  return read_string_data(o.dset.get(), false, o.type.get(), o.space.get(), element_count(o.shape, w), w);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -288,8 +284,7 @@ std::vector<std::string> Store::list_attrs(const std::string& obj) const {
       return -1;  // no exception may cross the C library
     }
   };
-  check(H5Aiterate2(o.get(), H5_INDEX_NAME, H5_ITER_INC, nullptr, collect, &names), w,
-        "cannot list attributes");
+  check(H5Aiterate2(o.get(), H5_INDEX_NAME, H5_ITER_INC, nullptr, collect, &names), w, "cannot list attributes");
   std::sort(names.begin(), names.end());
   return names;
 }

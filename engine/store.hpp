@@ -179,8 +179,7 @@ class Store {
 
  protected:
   friend class StoreWriter;  // copy_from reads another store's file id
-  Store(Handle file, std::string display_path) noexcept
-      : file_(std::move(file)), path_(std::move(display_path)) {}
+  Store(Handle file, std::string display_path) noexcept : file_(std::move(file)), path_(std::move(display_path)) {}
   /// The file id; throws StoreError when the store has been closed (e.g. after commit()).
   hid_t file() const;
   /// Checks the root's schema attributes (throws StoreError).
@@ -281,10 +280,8 @@ class StoreWriter : public Store {
   /// data.size(). An empty shape writes a scalar (data.size() == 1); a 0 in the shape writes
   /// an empty dataset.
   void write(const std::string& obj, const std::vector<double>& data, std::vector<hsize_t> shape);
-  void write(const std::string& obj, const std::vector<std::int32_t>& data,
-             std::vector<hsize_t> shape);
-  void write(const std::string& obj, const std::vector<std::int64_t>& data,
-             std::vector<hsize_t> shape);
+  void write(const std::string& obj, const std::vector<std::int32_t>& data, std::vector<hsize_t> shape);
+  void write(const std::string& obj, const std::vector<std::int64_t>& data, std::vector<hsize_t> shape);
   /// One-dimensional [N] convenience forms.
   void write(const std::string& obj, const std::vector<double>& data);
   void write(const std::string& obj, const std::vector<std::int32_t>& data);
@@ -296,8 +293,8 @@ class StoreWriter : public Store {
   void write_scalar(const std::string& obj, double value);
   /// Any other integer (int, std::size_t, ...) is stored as int64.
   template <class I>
-    requires(std::is_integral_v<I> && !std::is_same_v<I, bool> && !std::is_same_v<I, std::int64_t>)
-  void write_scalar(const std::string& obj, I value) {
+  requires(std::is_integral_v<I> && !std::is_same_v<I, bool> &&
+           !std::is_same_v<I, std::int64_t>) void write_scalar(const std::string& obj, I value) {
     write_scalar(obj, static_cast<std::int64_t>(value));
   }
 
@@ -310,8 +307,8 @@ class StoreWriter : public Store {
   void set_attr(const std::string& obj, const std::string& name, double value);
   /// Any other integer (int, std::size_t, ...) is stored as int64.
   template <class I>
-    requires(std::is_integral_v<I> && !std::is_same_v<I, bool> && !std::is_same_v<I, std::int64_t>)
-  void set_attr(const std::string& obj, const std::string& name, I value) {
+  requires(std::is_integral_v<I> && !std::is_same_v<I, bool> &&
+           !std::is_same_v<I, std::int64_t>) void set_attr(const std::string& obj, const std::string& name, I value) {
     set_attr(obj, name, static_cast<std::int64_t>(value));
   }
 
@@ -324,11 +321,11 @@ class StoreWriter : public Store {
   /// moved-from writer still holds (nothing, or only its lock) is released too.
   void abandon() noexcept;
 
-  std::string target_;     // the file replaced: path_ with symbolic links followed
-  std::string temp_;       // "<target>.tmp.<pid>.<random>"; empty once moved from
-  std::string claim_;      // key of target_ in the process-wide set of live writers
-  int lock_fd_ = -1;       // flock on "<target>.lock", held from construction to commit/destruction
-  unsigned mode_ = 0;      // permission bits of the existing target
+  std::string target_;      // the file replaced: path_ with symbolic links followed
+  std::string temp_;        // "<target>.tmp.<pid>.<random>"; empty once moved from
+  std::string claim_;       // key of target_ in the process-wide set of live writers
+  int lock_fd_ = -1;        // flock on "<target>.lock", held from construction to commit/destruction
+  unsigned mode_ = 0;       // permission bits of the existing target
   bool keep_mode_ = false;  // the target existed: the new file gets mode_
   bool committed_ = false;
   bool ingest_written_ = false;          // /cycles or /postures changed: re-stamp the root

@@ -106,15 +106,16 @@ int lock_store(const std::string& target, const std::string& display) {
   const int fd = ::open(lock.c_str(), O_RDWR | O_CREAT | O_CLOEXEC | O_NOFOLLOW, 0644);
   if (fd < 0) {
     const int err = errno;
-    throw StoreError(display + ": cannot open lock file " + lock + ": " +
-                     (err == ELOOP ? std::string("it is a symbolic link (refusing to follow it)") : describe_errno(err)));
+    throw StoreError(
+        display + ": cannot open lock file " + lock + ": " +
+        (err == ELOOP ? std::string("it is a symbolic link (refusing to follow it)") : describe_errno(err)));
   }
   if (::flock(fd, LOCK_EX | LOCK_NB) == 0) return fd;
   if (errno == EWOULDBLOCK) {
-    std::fprintf(stderr, "gaitflow: %s is being written by another gaitflow process; waiting for it\n", display.c_str());
+    std::fprintf(stderr, "gaitflow: %s is being written by another gaitflow process; waiting for it\n",
+                 display.c_str());
     int rc;
-    while ((rc = ::flock(fd, LOCK_EX)) != 0 && errno == EINTR) {
-    }
+    while ((rc = ::flock(fd, LOCK_EX)) != 0 && errno == EINTR) {}
     if (rc == 0) return fd;
   }
   const int err = errno;
@@ -221,8 +222,8 @@ std::vector<std::string> remove_stale_store_temp_files(const std::string& store)
     if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
     // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
     const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
-      return t.empty() || (t.size() == 1 + kTagLength && t[0] == '.' &&
-                           t.find_first_not_of(kTagChars, 1) == std::string::npos);
+      return t.empty() ||
+             (t.size() == 1 + kTagLength && t[0] == '.' && t.find_first_not_of(kTagChars, 1) == std::string::npos);
     };
     const bool temp = temp_tail(tail);
     bool companion = tail == ".lock";

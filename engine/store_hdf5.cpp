@@ -80,10 +80,12 @@ std::string message(const std::string& file, const std::string& obj, const std::
   const std::string detail = hdf5_detail();
   // A failed write's detail carries the errno; a full disk (or quota) is said first, in words.
   if (detail.find("errno = 28,") != std::string::npos || detail.find("errno = 122,") != std::string::npos) {
-    throw StoreError(message(file, obj, what + ": " + (detail.find("errno = 28,") != std::string::npos
-                                                          ? "the disk is full (No space left on device)"
-                                                          : "the disk quota is exceeded") +
-                                          "; the store is unchanged"));
+    throw StoreError(
+        message(file, obj,
+                what + ": " +
+                    (detail.find("errno = 28,") != std::string::npos ? "the disk is full (No space left on device)"
+                                                                     : "the disk quota is exceeded") +
+                    "; the store is unchanged"));
   }
   throw StoreError(message(file, obj, what) + (detail.empty() ? "" : " (HDF5: " + detail + ")"));
 }
@@ -138,8 +140,7 @@ Handle file_access(bool for_write, const Where& w) {
   check(H5Pset_file_locking(fapl.get(), true, true), w, "cannot set file locking");
 #endif
   if (for_write) {
-    check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V110), w,
-          "cannot set library version bounds");
+    check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V110), w, "cannot set library version bounds");
   }
   return fapl;
 }
@@ -171,8 +172,7 @@ Handle vlen_utf8(const Where& w) {
 std::string describe_type(hid_t type) {
   const std::string bits = std::to_string(8 * H5Tget_size(type));
   switch (H5Tget_class(type)) {
-    case H5T_INTEGER:
-      return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + bits;
+    case H5T_INTEGER: return (H5Tget_sign(type) == H5T_SGN_NONE ? "uint" : "int") + bits;
     case H5T_FLOAT: return "float" + bits;
     case H5T_STRING: return "string";
     case H5T_COMPOUND: return "compound";
@@ -260,8 +260,8 @@ std::size_t element_count(const std::vector<hsize_t>& shape, const Where& w) {
 Handle make_space(const std::vector<hsize_t>& shape, const Where& w) {
   if (shape.empty()) return checked(H5Screate(H5S_SCALAR), H5Sclose, w, "cannot create dataspace");
   if (shape.size() > H5S_MAX_RANK) fail(w.file, w.obj, "rank " + std::to_string(shape.size()) + " is too high");
-  return checked(H5Screate_simple(static_cast<int>(shape.size()), shape.data(), nullptr), H5Sclose,
-                 w, "cannot create dataspace");
+  return checked(H5Screate_simple(static_cast<int>(shape.size()), shape.data(), nullptr), H5Sclose, w,
+                 "cannot create dataspace");
 }
 
 /// Chunk shape for a large dataset: the whole array, halving the outermost axes first until a
@@ -342,8 +342,8 @@ std::string unpad(const char* p, std::size_t size, H5T_str_t pad) {
 
 /// Reads the strings of a dataset (`attr` false) or attribute (`attr` true) `id` whose file
 /// type is `ftype` and dataspace `space` with `n` elements.
-std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space,
-                                          std::size_t n, const Where& w) {
+std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space, std::size_t n,
+                                          const Where& w) {
   std::vector<std::string> out;
   // A damaged file can claim any extent; gaitflow never writes more than a few hundred thousand
   // strings in one dataset, so 16 Mi is a bound on memory (~0.5 GiB), not on real stores.
@@ -356,8 +356,9 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
     // the storage is a damaged file, and reading it would allocate for all of it.
     const hsize_t stored = H5Dget_storage_size(id);
     if (static_cast<double>(n) * 16.0 > 64.0 * static_cast<double>(stored) + 65536.0)
-      fail(w.file, w.obj, "claims " + std::to_string(n) + " strings in " + std::to_string(stored) +
-                              " bytes of storage (damaged file?)");
+      fail(w.file, w.obj,
+           "claims " + std::to_string(n) + " strings in " + std::to_string(stored) +
+               " bytes of storage (damaged file?)");
   }
   out.reserve(n);
   if (n == 0) return out;
@@ -366,8 +367,7 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
   Handle mtype = checked(H5Tcopy(H5T_C_S1), H5Tclose, w, "cannot create string type");
   check(H5Tset_cset(mtype.get(), H5Tget_cset(ftype)), w, "cannot create string type");
   auto read = [&](void* buf, hid_t dxpl) {
-    const herr_t rc = attr ? H5Aread(id, mtype.get(), buf)
-                           : H5Dread(id, mtype.get(), H5S_ALL, H5S_ALL, dxpl, buf);
+    const herr_t rc = attr ? H5Aread(id, mtype.get(), buf) : H5Dread(id, mtype.get(), H5S_ALL, H5S_ALL, dxpl, buf);
     check(rc, w, attr ? "cannot read attribute" : "cannot read dataset");
   };
   if (is_vlen > 0) {
@@ -392,8 +392,9 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
     const H5T_str_t pad = H5Tget_strpad(ftype);
     check(H5Tset_strpad(mtype.get(), pad), w, "cannot create string type");
     if (size > VlenArena::kMaxString || n * size > VlenArena::kMaxTotal)
-      fail(w.file, w.obj, "claims " + std::to_string(n) + " strings of " + std::to_string(size) +
-                              " bytes, more than any gaitflow store holds (damaged file?)");
+      fail(w.file, w.obj,
+           "claims " + std::to_string(n) + " strings of " + std::to_string(size) +
+               " bytes, more than any gaitflow store holds (damaged file?)");
     std::vector<char> buf(n * size);
     read(buf.data(), H5P_DEFAULT);
     for (std::size_t i = 0; i < n; ++i) out.push_back(unpad(buf.data() + i * size, size, pad));
@@ -401,23 +402,24 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
   return out;
 }
 
-OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, bool exists,
-                     const std::string& name, Want want) {
+OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, bool exists, const std::string& name,
+                     Want want) {
   const std::string where = p + ": attribute '" + name + "'";
   const Where w{file, where};
   if (!exists) fail(file, p, "no such object");
   if (H5Aexists_by_name(f, p.c_str(), name.c_str(), H5P_DEFAULT) <= 0) fail(file, where, "not found");
   OpenedAttr a;
-  a.attr = checked(H5Aopen_by_name(f, p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-                   w, "cannot open attribute");
+  a.attr = checked(H5Aopen_by_name(f, p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, w,
+                   "cannot open attribute");
   a.type = checked(H5Aget_type(a.attr.get()), H5Tclose, w, "cannot read attribute type");
   a.space = checked(H5Aget_space(a.attr.get()), H5Sclose, w, "cannot read attribute dataspace");
   a.shape = extent(a.space.get(), w);
   // One value: scalar, or a one-element array (some writers store scalars that way).
   const bool single = a.shape.empty() || (a.shape.size() == 1 && a.shape[0] == 1);
   if (!type_fits(a.type.get(), want) || !single) {
-    fail(file, where, std::string("expected one ") + want_name(want) + " value, found " +
-                          describe_type(a.type.get()) + " " + describe_shape(a.shape));
+    fail(file, where,
+         std::string("expected one ") + want_name(want) + " value, found " + describe_type(a.type.get()) + " " +
+             describe_shape(a.shape));
   }
   return a;
 }

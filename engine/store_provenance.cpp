@@ -94,7 +94,9 @@ std::string Store::compute_ingest_id() const {
   // (a missing one counts as empty): two stores have the same id exactly when they hold the same
   // cycles and postures.
   Fnv h;
-  const auto ints = [&](const char* obj) { h.add_values(exists(obj) ? read_i64(obj).data : std::vector<std::int64_t>{}); };
+  const auto ints = [&](const char* obj) {
+    h.add_values(exists(obj) ? read_i64(obj).data : std::vector<std::int64_t>{});
+  };
   const auto reals = [&](const char* obj) { h.add_values(exists(obj) ? read_f64(obj).data : std::vector<double>{}); };
   ints("/cycles/subject");
   for (const std::string& t : exists("/cycles/trial") ? read_strings("/cycles/trial") : std::vector<std::string>{}) {
@@ -106,7 +108,8 @@ std::string Store::compute_ingest_id() const {
   ints("/postures/offsets");
   reals("/postures/data");
   reals("/postures/closing");
-  const std::string frame = exists("/postures") && has_attr("/postures", "frame") ? read_attr_string("/postures", "frame") : "";
+  const std::string frame =
+      exists("/postures") && has_attr("/postures", "frame") ? read_attr_string("/postures", "frame") : "";
   h.add(frame.data(), frame.size());
   char hex[17];
   std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h.h));

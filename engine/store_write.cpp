@@ -33,8 +33,8 @@ void StoreWriter::create_group(const std::string& obj) {
     }
     Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
     Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
-    Handle g = checked(H5Gcreate2(f, prefix.c_str(), lcpl.get(), gcpl.get(), H5P_DEFAULT), H5Gclose,
-                       w, "cannot create group");
+    Handle g =
+        checked(H5Gcreate2(f, prefix.c_str(), lcpl.get(), gcpl.get(), H5P_DEFAULT), H5Gclose, w, "cannot create group");
     check(g.close(), w, "cannot close group");
   }
 }
@@ -70,8 +70,8 @@ void StoreWriter::copy_from(const Store& src, const std::string& obj) {
     create_group(p);
     for (const auto& name : src.list(p)) copy_from(src, p + "/" + name);
   } else {
-    const Handle d = checked(H5Dopen2(src.file(), p.c_str(), H5P_DEFAULT), H5Dclose, Where{src.path(), p},
-                             "cannot open dataset");
+    const Handle d =
+        checked(H5Dopen2(src.file(), p.c_str(), H5P_DEFAULT), H5Dclose, Where{src.path(), p}, "cannot open dataset");
     const auto [cls, size] = type_of(H5Dget_type(d.get()));
     std::vector<hsize_t> shape = src.shape(p);
     if (cls == H5T_FLOAT) {
@@ -87,8 +87,8 @@ void StoreWriter::copy_from(const Store& src, const std::string& obj) {
     }
   }
   for (const auto& name : src.list_attrs(p)) {
-    const Handle a = checked(H5Aopen_by_name(src.file(), p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT),
-                             H5Aclose, Where{src.path(), p}, "cannot open attribute");
+    const Handle a = checked(H5Aopen_by_name(src.file(), p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+                             Where{src.path(), p}, "cannot open attribute");
     const auto [cls, size] = type_of(H5Aget_type(a.get()));
     (void)size;
     if (cls == H5T_STRING) set_attr(p, name, src.read_attr_string(p, name));
@@ -128,15 +128,16 @@ Payload numeric_payload(const T* data, std::size_t count, bool compressible = tr
 
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
 /// chunked with shuffle + deflate(4); the rest is contiguous.
-void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj,
-                          const Payload& payload, const std::vector<hsize_t>& shape) {
+void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj, const Payload& payload,
+                   const std::vector<hsize_t>& shape) {
   const std::string p = normalize(obj);
   const Where where{file, p};
   if (p == "/") fail(file, p, "cannot write a dataset at the root");
   const std::size_t n = element_count(shape, where);
   if (n != payload.count) {
-    fail(file, p, "shape " + describe_shape(shape) + " holds " + std::to_string(n) +
-                      " elements but the data has " + std::to_string(payload.count));
+    fail(file, p,
+         "shape " + describe_shape(shape) + " holds " + std::to_string(n) + " elements but the data has " +
+             std::to_string(payload.count));
   }
   if (w.exists(p)) fail(file, p, "already exists (remove it first)");
   const std::size_t slash = p.find_last_of('/');
@@ -151,16 +152,14 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
     check(H5Pset_deflate(dcpl.get(), 4), where, "cannot set deflate filter");
   }
   Handle lcpl = utf8_names(H5P_LINK_CREATE, where);
-  Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(),
-                                   H5P_DEFAULT),
+  Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(), H5P_DEFAULT),
                         H5Dclose, where, "cannot create dataset");
   if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
     if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, payload.data) < 0) {
       const std::string detail = hdf5_detail();
       (void)dset.close();
       (void)H5Ldelete(f, p.c_str(), H5P_DEFAULT);  // leave no half-written dataset behind
-      throw StoreError(message(file, p, "cannot write dataset") +
-                       (detail.empty() ? "" : " (HDF5: " + detail + ")"));
+      throw StoreError(message(file, p, "cannot write dataset") + (detail.empty() ? "" : " (HDF5: " + detail + ")"));
     }
   }
   check(dset.close(), where, "cannot close dataset");
@@ -185,20 +184,17 @@ void StoreWriter::write(const std::string& obj, const Eigen::VectorXd& v) {
                 {static_cast<hsize_t>(v.size())});
 }
 
-void StoreWriter::write(const std::string& obj, const std::vector<double>& data,
-                        std::vector<hsize_t> shape) {
+void StoreWriter::write(const std::string& obj, const std::vector<double>& data, std::vector<hsize_t> shape) {
   note_write(obj);
   write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
-void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data,
-                        std::vector<hsize_t> shape) {
+void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data, std::vector<hsize_t> shape) {
   note_write(obj);
   write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
-void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data,
-                        std::vector<hsize_t> shape) {
+void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data, std::vector<hsize_t> shape) {
   note_write(obj);
   write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
@@ -250,8 +246,8 @@ void StoreWriter::write_scalar(const std::string& obj, double value) {
 
 namespace {
 /// Writes (replacing) scalar attribute `name` on `p`.
-void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::string& p,
-                const std::string& name, hid_t file_type, hid_t mem_type, const void* value) {
+void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::string& p, const std::string& name,
+                hid_t file_type, hid_t mem_type, const void* value) {
   const std::string where = p + ": attribute '" + name + "'";
   const Where at{file, where};
   if (name.empty()) fail(file, p, "empty attribute name");
@@ -262,8 +258,8 @@ void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::str
   if (present > 0) check(H5Adelete(o.get(), name.c_str()), at, "cannot replace attribute");
   Handle space = checked(H5Screate(H5S_SCALAR), H5Sclose, at, "cannot create dataspace");
   Handle acpl = utf8_names(H5P_ATTRIBUTE_CREATE, at);
-  Handle a = checked(H5Acreate2(o.get(), name.c_str(), file_type, space.get(), acpl.get(), H5P_DEFAULT),
-                     H5Aclose, at, "cannot create attribute");
+  Handle a = checked(H5Acreate2(o.get(), name.c_str(), file_type, space.get(), acpl.get(), H5P_DEFAULT), H5Aclose, at,
+                     "cannot create attribute");
   check(H5Awrite(a.get(), mem_type, value), at, "cannot write attribute");
   check(a.close(), at, "cannot close attribute");
 }

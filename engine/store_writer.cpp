@@ -58,8 +58,7 @@ std::pair<std::string, std::int64_t> root_schema_of(const std::string& path) {
   Handle file(f, H5Fclose);
   try {
     out.second = read_attr_number<std::int64_t>(f, path, "/", true, "schema_version", Want::I64);
-  } catch (const StoreError&) {
-  }
+  } catch (const StoreError&) {}
   return out;
 }
 }  // namespace
@@ -107,9 +106,9 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
       const auto [schema, version] = root_schema_of(target_);
       if (schema != kStoreSchema) fail(path_, "", "exists but is not a gaitflow store (not overwriting it)");
       if (version > kStoreSchemaVersion && mode != Mode::CreateReplacingNewer) {
-        fail(path_, "", "exists and was written by a newer gaitflow (schema_version " + std::to_string(version) +
-                            " > " + std::to_string(kStoreSchemaVersion) +
-                            "); not replacing it (ingest --force replaces it anyway)");
+        fail(path_, "",
+             "exists and was written by a newer gaitflow (schema_version " + std::to_string(version) + " > " +
+                 std::to_string(kStoreSchemaVersion) + "); not replacing it (ingest --force replaces it anyway)");
       }
     }
     const int fd = create_temp(target_, path_, temp_);
@@ -135,8 +134,8 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
       Handle fapl = file_access(true, w);
       Handle fcpl = untimed_creation(H5P_FILE_CREATE, w);
       const std::string what = "cannot create " + temp_;
-      file_ = checked(H5Fcreate(temp_.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose,
-                      Where{path_, ""}, what.c_str());
+      file_ = checked(H5Fcreate(temp_.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose, Where{path_, ""},
+                      what.c_str());
       set_attr("/", "schema", std::string(kStoreSchema));
       set_attr("/", "schema_version", kStoreSchemaVersion);
       set_attr("/", "producer", producer);

@@ -40,7 +40,8 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 }
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  fuzz::expect_only_gaitflow_errors([&] { fuzz::check_joints(load_amc_text(fuzz::as_text(data, size), skeleton(), "fuzz.amc"), false); });
+  fuzz::expect_only_gaitflow_errors(
+      [&] { fuzz::check_joints(load_amc_text(fuzz::as_text(data, size), skeleton(), "fuzz.amc"), false); });
   return 0;
 }
 

@@ -24,8 +24,7 @@ inline std::string_view as_text(const std::uint8_t* data, std::size_t size) {
 /// The real CMU data: $GAITFLOW_DATA, else <source>/../shared/data/cmu ("" when absent).
 inline std::string data_dir() {
   if (const char* e = std::getenv("GAITFLOW_DATA"); e && *e) return e;
-  const std::filesystem::path p =
-      std::filesystem::path(GAITFLOW_SOURCE_DIR) / ".." / "shared" / "data" / "cmu";
+  const std::filesystem::path p = std::filesystem::path(GAITFLOW_SOURCE_DIR) / ".." / "shared" / "data" / "cmu";
   std::error_code ec;
   if (std::filesystem::exists(p / "asfamc", ec)) return p.string();
   return "";
@@ -53,8 +52,7 @@ template <class J>
 void check_joints(const J& j, bool nan_ok) {
   const bool bad = nan_ok ? j.xyz.array().isInf().any() : !j.xyz.allFinite();
   if (bad) {
-    std::fprintf(stderr, "fuzz: a successful load returned %s joint coordinates\n",
-                 nan_ok ? "infinite" : "non-finite");
+    std::fprintf(stderr, "fuzz: a successful load returned %s joint coordinates\n", nan_ok ? "infinite" : "non-finite");
     std::abort();
   }
 }

@@ -22,9 +22,8 @@ using namespace gaitflow;
 namespace {
 
 std::string temp_path() {
-  static const std::string p = (std::filesystem::temp_directory_path() /
-                                ("gaitflow-fuzz-store-" + std::to_string(::getpid()) + ".h5"))
-                                   .string();
+  static const std::string p =
+      (std::filesystem::temp_directory_path() / ("gaitflow-fuzz-store-" + std::to_string(::getpid()) + ".h5")).string();
   return p;
 }
 

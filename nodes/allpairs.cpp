@@ -41,8 +41,8 @@ struct Workspaces {
   DsiWorkspaceFloat flt;
 };
 
-std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params,
-                      Workspaces& ws, RowMatrix& out) {
+std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params, Workspaces& ws,
+                      RowMatrix& out) {
   const bool single = params.precision == Precision::Float;
   if (single) ws.flt.prepare_other(X.row(blk.m).data(), F, b, params);
   else ws.dbl.prepare_other(X.row(blk.m).data(), F, b, params);
@@ -156,10 +156,10 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
   tbb::flow::graph g;  // declared before its nodes: destroyed after them
   tbb::flow::input_node<Block> source(g, BlockSource(N, share));
   tbb::flow::limiter_node<Block> limiter(g, static_cast<std::size_t>(in_flight));
-  tbb::flow::function_node<Block, std::size_t> compute(
-      g, tbb::flow::unlimited, ComputeBlock(X, F, b, params, workspaces, out));
-  tbb::flow::function_node<std::size_t, tbb::flow::continue_msg> report(
-      g, tbb::flow::serial, ReportProgress(total, progress, done));
+  tbb::flow::function_node<Block, std::size_t> compute(g, tbb::flow::unlimited,
+                                                       ComputeBlock(X, F, b, params, workspaces, out));
+  tbb::flow::function_node<std::size_t, tbb::flow::continue_msg> report(g, tbb::flow::serial,
+                                                                        ReportProgress(total, progress, done));
 
   tbb::flow::make_edge(source, limiter);
   tbb::flow::make_edge(limiter, compute);
@@ -185,11 +185,10 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
                              const AllPairsProgress& progress, const AllPairsShare& share) {
   check_inputs(X, F, b, params);
   if (share.count < 1 || share.index < 0 || share.index >= share.count)
-    throw UsageError("all_pairs_distance: share " + std::to_string(share.index) + " of " +
-                     std::to_string(share.count) + " does not exist");
+    throw UsageError("all_pairs_distance: share " + std::to_string(share.index) + " of " + std::to_string(share.count) +
+                     " does not exist");
   if (threads < 0)
-    throw UsageError(
-        "all_pairs_distance: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
+    throw UsageError("all_pairs_distance: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
   const Eigen::Index N = X.rows();
   RowMatrix out = RowMatrix::Zero(N, N);
   if (N < 2) {

@@ -40,9 +40,8 @@ std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share);
 /// threads: worker threads, as `--threads` everywhere (engine/graph.hpp effective_threads): a
 /// task_arena of that size capped at the machine's concurrency; 0 = every core.
 /// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
-RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params,
-                             int threads = 0, const AllPairsProgress& progress = {},
-                             const AllPairsShare& share = {});
+RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
+                             const AllPairsProgress& progress = {}, const AllPairsShare& share = {});
 
 /// The same matrix from a plain serial loop (tests, and a baseline for the benchmark).
 RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params);

@@ -217,8 +217,14 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       // id, limits (and their continuation lines), bodymass, cofmass: not needed
     } else if (section == ":hierarchy") {
       const std::string key = lower(tok);
-      if (key == "begin") { in_hierarchy = true; continue; }
-      if (key == "end") { in_hierarchy = false; continue; }
+      if (key == "begin") {
+        in_hierarchy = true;
+        continue;
+      }
+      if (key == "end") {
+        in_hierarchy = false;
+        continue;
+      }
       if (!in_hierarchy) continue;
       std::vector<std::string> children;
       std::string_view c;
@@ -227,10 +233,15 @@ Skeleton parse_asf_text(std::string_view txt, const std::string& file) {
       hierarchy_lines.push_back(r.lines.number());
     }
   }
-  if (in_bone) throw InputError(file, "line " + std::to_string(raw.back().line), "bone block without 'end' (truncated file?)");
+  if (in_bone)
+    throw InputError(file, "line " + std::to_string(raw.back().line), "bone block without 'end' (truncated file?)");
   if (!saw_root || !saw_bonedata || !saw_hierarchy)
-    throw InputError(file, "", std::string("not an ASF skeleton: missing ") +
-                                   (!saw_root ? ":root" : !saw_bonedata ? ":bonedata" : ":hierarchy") + " section");
+    throw InputError(file, "",
+                     std::string("not an ASF skeleton: missing ") +
+                         (!saw_root       ? ":root"
+                          : !saw_bonedata ? ":bonedata"
+                                          : ":hierarchy") +
+                         " section");
   if (!have_root_order) skel.root_order = {3, 4, 5, 0, 1, 2};
 
   const double to_rad = skel.degrees ? kPi / 180.0 : 1.0;
@@ -295,21 +306,30 @@ Joints load_amc(const std::string& amc_path, const Skeleton& skel) {
 
 Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::string& file) {
   // The bones the body model needs (joint = start of bone, head = end of `head`).
-  struct Need { const char* bone; int joint; bool at_end; };
-  static constexpr Need kNeeds[] = {
-      {"lfemur", joint::LHip, false},     {"rfemur", joint::RHip, false},
-      {"ltibia", joint::LKnee, false},    {"lfoot", joint::LAnkle, false},
-      {"rtibia", joint::RKnee, false},    {"rfoot", joint::RAnkle, false},
-      {"lhumerus", joint::LShoulder, false}, {"lradius", joint::LElbow, false},
-      {"lwrist", joint::LWrist, false},   {"rhumerus", joint::RShoulder, false},
-      {"rradius", joint::RElbow, false},  {"rwrist", joint::RWrist, false},
-      {"head", joint::Head, true}};
+  struct Need {
+    const char* bone;
+    int joint;
+    bool at_end;
+  };
+  static constexpr Need kNeeds[] = {{"lfemur", joint::LHip, false},
+                                    {"rfemur", joint::RHip, false},
+                                    {"ltibia", joint::LKnee, false},
+                                    {"lfoot", joint::LAnkle, false},
+                                    {"rtibia", joint::RKnee, false},
+                                    {"rfoot", joint::RAnkle, false},
+                                    {"lhumerus", joint::LShoulder, false},
+                                    {"lradius", joint::LElbow, false},
+                                    {"lwrist", joint::LWrist, false},
+                                    {"rhumerus", joint::RShoulder, false},
+                                    {"rradius", joint::RElbow, false},
+                                    {"rwrist", joint::RWrist, false},
+                                    {"head", joint::Head, true}};
   std::array<int, std::size(kNeeds)> need_bone{};
   for (std::size_t k = 0; k < std::size(kNeeds); ++k) {
     need_bone[k] = skel.find(kNeeds[k].bone);
     if (need_bone[k] < 0)
-      throw InputError(skel.file, "", std::string("skeleton has no bone '") + kNeeds[k].bone +
-                                          "' needed by the body model");
+      throw InputError(skel.file, "",
+                       std::string("skeleton has no bone '") + kNeeds[k].bone + "' needed by the body model");
   }
   std::map<std::string, int, std::less<>> bone_index;
   for (std::size_t i = 0; i < skel.bones.size(); ++i) bone_index.emplace(skel.bones[i].name, static_cast<int>(i));
@@ -339,8 +359,9 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
     if (!root_seen) throw InputError(file, fwhere, "frame has no root line (truncated file?)");
     for (std::size_t i = 0; i < nb; ++i)
       if (!skel.bones[i].dof.empty() && !seen[i])
-        throw InputError(file, fwhere, "frame is missing bone " + text::quoted(skel.bones[i].name) +
-                                           " (truncated file?) before line " + std::to_string(line_no));
+        throw InputError(file, fwhere,
+                         "frame is missing bone " + text::quoted(skel.bones[i].name) +
+                             " (truncated file?) before line " + std::to_string(line_no));
     // Forward kinematics.
     Eigen::Vector3d trans = skel.root_position, rot = Eigen::Vector3d::Zero();
     std::array<int, 3> rot_order{};
@@ -348,7 +369,10 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
     for (std::size_t k = 0; k < skel.root_order.size(); ++k) {
       const int ch = skel.root_order[k];
       if (ch >= 3) trans[ch - 3] += root_vals[k] * skel.length_to_m;
-      else { rot[ch] = root_vals[k] * (degrees ? kPi / 180.0 : 1.0); if (nrot < 3) rot_order[nrot++] = ch; }
+      else {
+        rot[ch] = root_vals[k] * (degrees ? kPi / 180.0 : 1.0);
+        if (nrot < 3) rot_order[nrot++] = ch;
+      }
     }
     Eigen::Matrix3d M = Eigen::Matrix3d::Identity();
     for (int k = 0; k < nrot; ++k) M = axis_rotation(rot_order[k], rot[rot_order[k]]) * M;
@@ -369,8 +393,8 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
       const AsfBone& b = skel.bones[bi];
       const Eigen::Vector3d p = kNeeds[k].at_end ? end[bi] : (b.parent < 0 ? trans : end[b.parent]);
       if (!p.allFinite())
-        throw InputError(file, fwhere, std::string("non-finite position of joint '") + kNeeds[k].bone +
-                                           "' (values too large)");
+        throw InputError(file, fwhere,
+                         std::string("non-finite position of joint '") + kNeeds[k].bone + "' (values too large)");
       for (int c = 0; c < 3; ++c) row[3 * kNeeds[k].joint + c] = p[c];
     }
     rows.push_back(row);
@@ -396,8 +420,8 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
         expected_frame = fnum;
         have_frame = true;
       } else if (expected_frame == std::numeric_limits<long long>::max() || fnum != expected_frame + 1) {
-        throw InputError(file, where(), "frame number " + std::to_string(fnum) + " follows frame " +
-                                            std::to_string(expected_frame));
+        throw InputError(file, where(),
+                         "frame number " + std::to_string(fnum) + " follows frame " + std::to_string(expected_frame));
       } else {
         expected_frame = fnum;
       }
@@ -414,12 +438,14 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
       std::string_view v;
       while (t.next(v)) {
         if (k >= root_vals.size() || k >= skel.root_order.size())
-          throw InputError(file, where(), "root line has more than " + std::to_string(skel.root_order.size()) + " values");
+          throw InputError(file, where(),
+                           "root line has more than " + std::to_string(skel.root_order.size()) + " values");
         root_vals[k++] = text::number_or_throw(v, file, lines.number(), "root");
       }
       if (k != skel.root_order.size())
-        throw InputError(file, where(), "root line has " + std::to_string(k) + " values, expected " +
-                                            std::to_string(skel.root_order.size()));
+        throw InputError(
+            file, where(),
+            "root line has " + std::to_string(k) + " values, expected " + std::to_string(skel.root_order.size()));
       root_seen = true;
       continue;
     }
@@ -433,14 +459,16 @@ Joints load_amc_text(std::string_view txt, const Skeleton& skel, const std::stri
     std::string_view v;
     while (t.next(v)) {
       if (k >= b.dof.size())
-        throw InputError(file, where(), "bone " + text::quoted(b.name) + " has more than " + std::to_string(b.dof.size()) + " values");
+        throw InputError(file, where(),
+                         "bone " + text::quoted(b.name) + " has more than " + std::to_string(b.dof.size()) + " values");
       const double val = text::number_or_throw(v, file, lines.number(), b.name);
       if (b.dof[k] < 3) bone_rot[bi][b.dof[k]] = val * (degrees ? kPi / 180.0 : 1.0);
       ++k;
     }
     if (k != b.dof.size())
-      throw InputError(file, where(), "bone " + text::quoted(b.name) + " has " + std::to_string(k) + " values, expected " +
-                                          std::to_string(b.dof.size()));
+      throw InputError(file, where(),
+                       "bone " + text::quoted(b.name) + " has " + std::to_string(k) + " values, expected " +
+                           std::to_string(b.dof.size()));
     seen[bi] = 1;
   }
   if (in_frame) finish_frame(lines.number() + 1);

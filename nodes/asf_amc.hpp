@@ -23,19 +23,19 @@ struct AsfBone {
   Eigen::Vector3d direction = Eigen::Vector3d::Zero();  // unit, in the bone's parent-global frame
   double length = 0;                                    // metres
   Eigen::Matrix3d C = Eigen::Matrix3d::Identity();      // local frame (from `axis`)
-  std::vector<int> dof;   // rotation/translation channels in AMC order: 0..2 = rx,ry,rz; 3..5 = tx,ty,tz
-  int parent = -1;        // index into Skeleton::bones, -1 = root
+  std::vector<int> dof;  // rotation/translation channels in AMC order: 0..2 = rx,ry,rz; 3..5 = tx,ty,tz
+  int parent = -1;       // index into Skeleton::bones, -1 = root
 };
 
 struct Skeleton {
   std::string file;
   double length_to_m = 0.0254 / 0.45;
   bool degrees = true;
-  std::vector<int> root_order;   // channels of the AMC root line (0..2 rx..rz, 3..5 tx..tz)
+  std::vector<int> root_order;  // channels of the AMC root line (0..2 rx..rz, 3..5 tx..tz)
   Eigen::Matrix3d root_C = Eigen::Matrix3d::Identity();
   Eigen::Vector3d root_position = Eigen::Vector3d::Zero();  // metres
-  std::vector<AsfBone> bones;    // in an order where every parent precedes its children
-  int find(std::string_view name) const;  // -1 when absent
+  std::vector<AsfBone> bones;                               // in an order where every parent precedes its children
+  int find(std::string_view name) const;                    // -1 when absent
 };
 
 /// Parses an ASF file. Throws InputError naming the file and line.

@@ -16,8 +16,7 @@ void complete_derived_joints(Joints& j) {
   auto& x = j.xyz;
   for (int c = 0; c < 3; ++c) {
     x.col(3 * joint::Pelvis + c) = 0.5 * (x.col(3 * joint::LHip + c) + x.col(3 * joint::RHip + c));
-    x.col(3 * joint::Neck + c) =
-        0.5 * (x.col(3 * joint::LShoulder + c) + x.col(3 * joint::RShoulder + c));
+    x.col(3 * joint::Neck + c) = 0.5 * (x.col(3 * joint::LShoulder + c) + x.col(3 * joint::RShoulder + c));
   }
 }
 

@@ -28,9 +28,9 @@ constexpr double kDegToRad = std::numbers::pi / 180.0;
 enum class Channel : std::uint8_t { Xpos, Ypos, Zpos, Xrot, Yrot, Zrot };
 
 struct BvhJoint {
-  std::string name;       ///< joint name; "<parent> End Site" for end sites
-  int parent = -1;        ///< index into the joint list, -1 for the root
-  std::size_t line = 0;   ///< line of its ROOT/JOINT/End keyword
+  std::string name;      ///< joint name; "<parent> End Site" for end sites
+  int parent = -1;       ///< index into the joint list, -1 for the root
+  std::size_t line = 0;  ///< line of its ROOT/JOINT/End keyword
   bool end_site = false;
   bool has_offset = false;
   Eigen::Vector3d offset = Eigen::Vector3d::Zero();
@@ -45,11 +45,18 @@ struct JointMap {
   int joint;
 };
 constexpr std::array<JointMap, 12> kJointMap{{
-    {"LeftUpLeg", joint::LHip}, {"RightUpLeg", joint::RHip},                                  // hips
-    {"LeftLeg", joint::LKnee}, {"LeftFoot", joint::LAnkle},                                   // left leg
-    {"RightLeg", joint::RKnee}, {"RightFoot", joint::RAnkle},                                 // right leg
-    {"LeftArm", joint::LShoulder}, {"LeftForeArm", joint::LElbow}, {"LeftHand", joint::LWrist},  // left arm
-    {"RightArm", joint::RShoulder}, {"RightForeArm", joint::RElbow}, {"RightHand", joint::RWrist},
+    {"LeftUpLeg", joint::LHip},
+    {"RightUpLeg", joint::RHip},  // hips
+    {"LeftLeg", joint::LKnee},
+    {"LeftFoot", joint::LAnkle},  // left leg
+    {"RightLeg", joint::RKnee},
+    {"RightFoot", joint::RAnkle},  // right leg
+    {"LeftArm", joint::LShoulder},
+    {"LeftForeArm", joint::LElbow},
+    {"LeftHand", joint::LWrist},  // left arm
+    {"RightArm", joint::RShoulder},
+    {"RightForeArm", joint::RElbow},
+    {"RightHand", joint::RWrist},
 }};
 
 constexpr bool is_space(char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; }
@@ -91,8 +98,8 @@ class BvhParser {
   void expect(std::string_view want, std::string_view context) {
     const std::string_view t = next();
     if (t != want)
-      fail(token_line_, "expected '" + std::string(want) + "' " + std::string(context) +
-                            ", found " + (t.empty() ? std::string("end of file") : quoted(t)));
+      fail(token_line_, "expected '" + std::string(want) + "' " + std::string(context) + ", found " +
+                            (t.empty() ? std::string("end of file") : quoted(t)));
   }
 
   /// Next token as a name (not a brace, not the end of the file).
@@ -130,8 +137,7 @@ class BvhParser {
     double v = 0;
     const auto [ptr, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
     if (ec == std::errc::result_out_of_range) fail(line, "number out of range: " + quoted(t));
-    if (ec != std::errc() || ptr != s.data() + s.size() || s.empty())
-      fail(line, "not a number: " + quoted(t));
+    if (ec != std::errc() || ptr != s.data() + s.size() || s.empty()) fail(line, "not a number: " + quoted(t));
     if (!std::isfinite(v)) fail(line, "non-finite value " + quoted(t));
     return v;
   }
@@ -156,8 +162,7 @@ class BvhParser {
       const auto [it, fresh] = by_name_.emplace(j.name, static_cast<int>(joints_.size()));
       if (!fresh)
         fail(token_line_, "joint name " + quoted(name) + " used twice (first at line " +
-                              std::to_string(joints_[static_cast<std::size_t>(it->second)].line) +
-                              ")");
+                              std::to_string(joints_[static_cast<std::size_t>(it->second)].line) + ")");
     }
     expect("{", "after " + std::string(end_site ? "End Site" : "joint " + quoted(j.name)));
     joints_.push_back(std::move(j));
@@ -182,8 +187,7 @@ class BvhParser {
       else if (t == "Yrotation") c = Channel::Yrot;
       else if (t == "Zrotation") c = Channel::Zrot;
       else
-        fail(token_line_, "unknown channel " +
-                              (t.empty() ? std::string("(end of file)") : quoted(t)) +
+        fail(token_line_, "unknown channel " + (t.empty() ? std::string("(end of file)") : quoted(t)) +
                               " (CHANNELS declares " + std::to_string(n) + ")");
       const unsigned bit = 1u << static_cast<unsigned>(c);
       if (seen & bit) fail(token_line_, "channel " + quoted(t) + " listed twice");
@@ -240,8 +244,8 @@ class BvhParser {
     t = next();
     if (t == "ROOT") fail(token_line_, "more than one ROOT is not supported");
     if (t != "MOTION")
-      fail(token_line_, "expected 'MOTION' after the hierarchy, found " +
-                            (t.empty() ? std::string("end of file") : quoted(t)));
+      fail(token_line_,
+           "expected 'MOTION' after the hierarchy, found " + (t.empty() ? std::string("end of file") : quoted(t)));
     motion_line_ = token_line_;
   }
 
@@ -250,25 +254,25 @@ class BvhParser {
     // The Daz-friendly cgspeed release is a different skeleton: say so instead of "missing".
     if (!by_name_.count("LeftUpLeg") &&
         (by_name_.count("abdomen") || by_name_.count("lThigh") || by_name_.count("lShin")))
-      fail(root_line_,
-           "this is the cgspeed Daz-friendly BVH skeleton (ROOT " + quoted(joints_[0].name) +
-               ", abdomen, lThigh, lShin, ...), which is retargeted onto a generic Daz figure "
-               "whose bone lengths are not the subject's; it is not supported: load the AMC "
-               "file of this trial instead");
+      fail(root_line_, "this is the cgspeed Daz-friendly BVH skeleton (ROOT " + quoted(joints_[0].name) +
+                           ", abdomen, lThigh, lShin, ...), which is retargeted onto a generic Daz figure "
+                           "whose bone lengths are not the subject's; it is not supported: load the AMC "
+                           "file of this trial instead");
 
     std::array<int, kJoints> source;
     source.fill(-1);
     for (const JointMap& m : kJointMap) {
       const auto it = by_name_.find(std::string(m.bvh));
       if (it == by_name_.end())
-        fail(root_line_, "hierarchy has no joint " + quoted(m.bvh) +
-                             " (expected the cgspeed MotionBuilder-friendly CMU skeleton)");
+        fail(root_line_,
+             "hierarchy has no joint " + quoted(m.bvh) + " (expected the cgspeed MotionBuilder-friendly CMU skeleton)");
       source[static_cast<std::size_t>(m.joint)] = it->second;
     }
     const auto head = by_name_.find("Head");
     if (head == by_name_.end())
-      fail(root_line_, "hierarchy has no joint 'Head' (expected the cgspeed "
-                       "MotionBuilder-friendly CMU skeleton)");
+      fail(root_line_,
+           "hierarchy has no joint 'Head' (expected the cgspeed "
+           "MotionBuilder-friendly CMU skeleton)");
     for (std::size_t k = 0; k < joints_.size(); ++k)
       if (joints_[k].end_site && joints_[k].parent == head->second) {
         source[joint::Head] = static_cast<int>(k);
@@ -296,8 +300,8 @@ class BvhParser {
       ++n;  // keep counting past the end to report the real count
     }
     if (n != out.size())
-      fail(line, "row has " + std::to_string(n) + " values, the hierarchy declares " +
-                     std::to_string(out.size()) + " channels");
+      fail(line, "row has " + std::to_string(n) + " values, the hierarchy declares " + std::to_string(out.size()) +
+                     " channels");
   }
 
   Joints parse_motion(const std::array<int, kJoints>& source) {
@@ -305,8 +309,8 @@ class BvhParser {
     std::string_view t = next();
     if (t == "Frames") expect(":", "after Frames");
     else if (t != "Frames:")
-      fail(token_line_, "expected 'Frames:' after MOTION, found " +
-                            (t.empty() ? std::string("end of file") : quoted(t)));
+      fail(token_line_,
+           "expected 'Frames:' after MOTION, found " + (t.empty() ? std::string("end of file") : quoted(t)));
     const long long frames = integer(next(), token_line_, "Frames:");
     const std::size_t frames_line = token_line_;
     expect("Frame", "after the Frames: line");
@@ -320,30 +324,27 @@ class BvhParser {
     // A tiny Frame Time is a huge rate: every window of the cycle detector (seconds x fps
     // frames) would be huge too (1e-12 overflowed an int and crashed, 1e-9 took 28 s).
     const double fps = fps_from_frame_time(frame_time);
-    if (!plausible_fps(fps))
-      fail(time_line, "Frame Time " + quoted(time_token) + ": " + fps_out_of_range(fps));
+    if (!plausible_fps(fps)) fail(time_line, "Frame Time " + quoted(time_token) + ": " + fps_out_of_range(fps));
     {
       std::string_view rest;
       std::size_t l = 0;
-      if (next_line(rest, l) && !blank(rest))
-        fail(time_line, "unexpected text after Frame Time: " + quoted(rest));
+      if (next_line(rest, l) && !blank(rest)) fail(time_line, "unexpected text after Frame Time: " + quoted(rest));
     }
 
     const std::size_t nch = total_channels_;
     if (nch == 0) fail(motion_line_, "the hierarchy declares no channels");
     if (frames < 0) fail(frames_line, "negative Frames: " + std::to_string(frames));
     if (frames < 2)
-      fail(frames_line, "Frames: " + std::to_string(frames) +
-                            ": no motion after the T-pose frame (frame 1) that cgspeed adds");
+      fail(frames_line,
+           "Frames: " + std::to_string(frames) + ": no motion after the T-pose frame (frame 1) that cgspeed adds");
     // Every row holds nch numbers of >= 1 character, each followed by a separator (the last one
     // of the file may lack it): reject absurd counts before allocating anything for them.
     const std::size_t remaining = text_.size() - pos_;
     const std::size_t max_frames = (remaining + 1) / (2 * nch);
     if (static_cast<unsigned long long>(frames) > max_frames)
-      fail(frames_line, "Frames: " + std::to_string(frames) + " cannot fit in the " +
-                            std::to_string(remaining) + " bytes of MOTION data that follow (at most " +
-                            std::to_string(max_frames) + " rows of " + std::to_string(nch) +
-                            " channels)");
+      fail(frames_line, "Frames: " + std::to_string(frames) + " cannot fit in the " + std::to_string(remaining) +
+                            " bytes of MOTION data that follow (at most " + std::to_string(max_frames) + " rows of " +
+                            std::to_string(nch) + " channels)");
 
     // Rows are stored as they are read, not allocated from Frames: up front: the check above
     // allows 1 row per 2 bytes of a 1-channel file, and each row is 45 doubles (360 bytes), so
@@ -361,9 +362,8 @@ class BvhParser {
     std::size_t line = 0;
     while (row < frames) {
       if (!next_line(text_row, line))
-        fail(line_, "file ends after " + std::to_string(row) + " of the " +
-                        std::to_string(frames) + " rows declared by Frames: (line " +
-                        std::to_string(frames_line) + ")");
+        fail(line_, "file ends after " + std::to_string(row) + " of the " + std::to_string(frames) +
+                        " rows declared by Frames: (line " + std::to_string(frames_line) + ")");
       if (blank(text_row)) continue;
       parse_row(text_row, line, values);
       if (row > 0) {  // row 0 is the T-pose cgspeed adds: validated, not kept
@@ -376,8 +376,8 @@ class BvhParser {
           const Eigen::Vector3d p = kToMetres * pos[static_cast<std::size_t>(s)];
           // Finite but huge OFFSET/channel values can overflow in the sums: no inf/NaN joints.
           if (!p.allFinite())
-            fail(line, "non-finite position of joint " +
-                           quoted(joints_[static_cast<std::size_t>(s)].name) + " (values too large)");
+            fail(line, "non-finite position of joint " + quoted(joints_[static_cast<std::size_t>(s)].name) +
+                           " (values too large)");
           for (int c = 0; c < 3; ++c) xyz[r + static_cast<std::size_t>(3 * jt + c)] = p[c];
         }
       }
@@ -451,7 +451,7 @@ class BvhParser {
   std::size_t line_ = 1;        ///< line of text_[pos_]
   std::size_t token_line_ = 1;  ///< line of the last token from next()
   std::size_t root_line_ = 1, motion_line_ = 1;
-  std::vector<BvhJoint> joints_;  ///< file order: a parent precedes its children
+  std::vector<BvhJoint> joints_;                  ///< file order: a parent precedes its children
   std::unordered_map<std::string, int> by_name_;  ///< named joints (not End Sites)
   std::size_t total_channels_ = 0;
 };

@@ -29,8 +29,8 @@ struct Param {
   std::string group, name;  ///< upper case
   int type = 0;             ///< -1 char, 1 byte, 2 int16, 4 float
   std::vector<std::size_t> dims;
-  std::size_t offset = 0;   ///< file offset of the data
-  std::size_t count = 0;    ///< number of elements (product of dims; 1 for a scalar)
+  std::size_t offset = 0;  ///< file offset of the data
+  std::size_t count = 0;   ///< number of elements (product of dims; 1 for a scalar)
 };
 
 std::string upper(std::string_view s) {
@@ -48,12 +48,29 @@ std::string_view trim(std::string_view s) {
 
 /// Markers the body model needs (method.md §1), in the order of kMarkerNames.
 enum Marker : int {
-  LFHD, RFHD, LSHO, RSHO, LELB, RELB, LWRA, LWRB, RWRA, RWRB,
-  LFWT, LBWT, RFWT, RBWT, LKNE, RKNE, LANK, RANK, kMarkers
+  LFHD,
+  RFHD,
+  LSHO,
+  RSHO,
+  LELB,
+  RELB,
+  LWRA,
+  LWRB,
+  RWRA,
+  RWRB,
+  LFWT,
+  LBWT,
+  RFWT,
+  RBWT,
+  LKNE,
+  RKNE,
+  LANK,
+  RANK,
+  kMarkers
 };
-constexpr std::array<std::string_view, kMarkers> kMarkerNames{
-    "LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB", "LWRA", "LWRB", "RWRA",
-    "RWRB", "LFWT", "LBWT", "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
+constexpr std::array<std::string_view, kMarkers> kMarkerNames{"LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB",
+                                                              "LWRA", "LWRB", "RWRA", "RWRB", "LFWT", "LBWT",
+                                                              "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
 
 /// Joint = mean of markers a and b (a == b: the marker itself).
 struct JointFromMarkers {
@@ -62,12 +79,18 @@ struct JointFromMarkers {
 };
 constexpr std::array<JointFromMarkers, 13> kJointMarkers{{
     {joint::Head, LFHD, RFHD},  // left and right on one line:
-    {joint::LShoulder, LSHO, LSHO}, {joint::RShoulder, RSHO, RSHO},
-    {joint::LElbow, LELB, LELB}, {joint::RElbow, RELB, RELB},
-    {joint::LWrist, LWRA, LWRB}, {joint::RWrist, RWRA, RWRB},
-    {joint::LHip, LFWT, LBWT}, {joint::RHip, RFWT, RBWT},
-    {joint::LKnee, LKNE, LKNE}, {joint::RKnee, RKNE, RKNE},
-    {joint::LAnkle, LANK, LANK}, {joint::RAnkle, RANK, RANK},
+    {joint::LShoulder, LSHO, LSHO},
+    {joint::RShoulder, RSHO, RSHO},
+    {joint::LElbow, LELB, LELB},
+    {joint::RElbow, RELB, RELB},
+    {joint::LWrist, LWRA, LWRB},
+    {joint::RWrist, RWRA, RWRB},
+    {joint::LHip, LFWT, LBWT},
+    {joint::RHip, RFWT, RBWT},
+    {joint::LKnee, LKNE, LKNE},
+    {joint::RKnee, RKNE, RKNE},
+    {joint::LAnkle, LANK, LANK},
+    {joint::RAnkle, RANK, RANK},
 }};
 
 class C3dReader {
@@ -89,8 +112,7 @@ class C3dReader {
 
   void need(std::size_t offset, std::size_t n, std::string_view what) const {
     if (offset > bytes_.size() || n > bytes_.size() - offset)
-      fail(offset, std::string(what) + " runs past the end of the file (" +
-                       std::to_string(bytes_.size()) + " bytes)");
+      fail(offset, std::string(what) + " runs past the end of the file (" + std::to_string(bytes_.size()) + " bytes)");
   }
   std::uint8_t u8(std::size_t off) const {
     need(off, 1, "a byte");
@@ -111,10 +133,8 @@ class C3dReader {
     std::array<std::uint32_t, 4> b{};
     for (std::size_t k = 0; k < 4; ++k) b[k] = static_cast<std::uint8_t>(bytes_[off + k]);
     switch (proc_) {
-      case Processor::Intel:
-        return std::bit_cast<float>(b[0] | b[1] << 8 | b[2] << 16 | b[3] << 24);
-      case Processor::Mips:
-        return std::bit_cast<float>(b[3] | b[2] << 8 | b[1] << 16 | b[0] << 24);
+      case Processor::Intel: return std::bit_cast<float>(b[0] | b[1] << 8 | b[2] << 16 | b[3] << 24);
+      case Processor::Mips: return std::bit_cast<float>(b[3] | b[2] << 8 | b[1] << 16 | b[0] << 24);
       case Processor::Dec: {
         // VAX F: two little-endian 16-bit words, the first holding sign, 8-bit exponent
         // (bias 128) and the top 7 fraction bits; value = 0.1fff... * 2^(e - 128).
@@ -135,10 +155,9 @@ class C3dReader {
   void read_header_and_preamble() {
     if (bytes_.empty()) fail(0, "empty file");
     if (bytes_.size() < kBlock)
-      fail(bytes_.size(), "file ends after " + std::to_string(bytes_.size()) +
-                              " bytes, inside the 512-byte C3D header");
-    if (u8(1) != 0x50)
-      fail(1, "not a C3D file: header byte 1 is " + std::to_string(u8(1)) + ", expected 80 (0x50)");
+      fail(bytes_.size(),
+           "file ends after " + std::to_string(bytes_.size()) + " bytes, inside the 512-byte C3D header");
+    if (u8(1) != 0x50) fail(1, "not a C3D file: header byte 1 is " + std::to_string(u8(1)) + ", expected 80 (0x50)");
     const std::size_t pblock = u8(0);
     if (pblock < 2) fail(0, "parameter section block " + std::to_string(pblock) + " is invalid");
     param_start_ = (pblock - 1) * kBlock;
@@ -148,16 +167,13 @@ class C3dReader {
     if (proc == 84) proc_ = Processor::Intel;
     else if (proc == 85) proc_ = Processor::Dec;
     else if (proc == 86) proc_ = Processor::Mips;
-    else
-      fail(param_start_ + 3, "unknown processor type " + std::to_string(proc) +
-                                 " (84 Intel, 85 DEC, 86 MIPS)");
+    else fail(param_start_ + 3, "unknown processor type " + std::to_string(proc) + " (84 Intel, 85 DEC, 86 MIPS)");
     if (nblocks == 0) fail(param_start_ + 2, "the parameter section declares 0 blocks");
     param_end_ = param_start_ + nblocks * kBlock;
     if (param_end_ > bytes_.size())
-      fail(param_start_ + 2, "the parameter section (" + std::to_string(nblocks) +
-                                 " blocks, bytes " + std::to_string(param_start_) + ".." +
-                                 std::to_string(param_end_) + ") runs past the end of the file (" +
-                                 std::to_string(bytes_.size()) + " bytes)");
+      fail(param_start_ + 2, "the parameter section (" + std::to_string(nblocks) + " blocks, bytes " +
+                                 std::to_string(param_start_) + ".." + std::to_string(param_end_) +
+                                 ") runs past the end of the file (" + std::to_string(bytes_.size()) + " bytes)");
 
     hdr_points_ = u16(2);
     hdr_analog_ = u16(4);
@@ -306,11 +322,9 @@ class C3dReader {
       rate_where = "POINT:RATE";
     }
     // Also bounds the cycle detector's windows (seconds x rate frames): 1e12 crashed it.
-    if (!plausible_fps(rate))
-      throw InputError(path_, rate_where, "frame rate: " + fps_out_of_range(rate));
+    if (!plausible_fps(rate)) throw InputError(path_, rate_where, "frame rate: " + fps_out_of_range(rate));
     if (hdr_last_ < hdr_first_)
-      fail(8, "last frame " + std::to_string(hdr_last_) + " is before the first frame " +
-                  std::to_string(hdr_first_));
+      fail(8, "last frame " + std::to_string(hdr_last_) + " is before the first frame " + std::to_string(hdr_first_));
     const std::size_t frames = static_cast<std::size_t>(hdr_last_) - hdr_first_ + 1;
 
     // Analog samples interleaved after each frame's points (skipped).
@@ -321,8 +335,8 @@ class C3dReader {
       if (aused && *aused > 0 && arate && std::isfinite(*arate) && *arate > 0) {
         const double per_frame = std::max(1.0, std::round(*arate / rate));
         if (per_frame > 65535)
-          fail(find("ANALOG", "RATE")->offset, "ANALOG:RATE " + std::to_string(*arate) +
-                                                   " is absurd for a point rate of " + std::to_string(rate));
+          fail(find("ANALOG", "RATE")->offset,
+               "ANALOG:RATE " + std::to_string(*arate) + " is absurd for a point rate of " + std::to_string(rate));
         analog = *aused * static_cast<std::size_t>(per_frame);
       }
     }
@@ -337,11 +351,11 @@ class C3dReader {
     const std::size_t data_off = (data_start - 1) * kBlock;
     const std::size_t available = bytes_.size() > data_off ? bytes_.size() - data_off : 0;
     if (frames > available / frame_bytes)
-      fail(bytes_.size(), "point data truncated: " + std::to_string(frames) + " frames of " +
-                              std::to_string(points) + " points" +
-                              (analog ? " + " + std::to_string(analog) + " analog samples" : std::string()) +
-                              " need " + std::to_string(frames * frame_bytes) + " bytes from byte " +
-                              std::to_string(data_off) + ", the file has " + std::to_string(available));
+      fail(bytes_.size(), "point data truncated: " + std::to_string(frames) + " frames of " + std::to_string(points) +
+                              " points" +
+                              (analog ? " + " + std::to_string(analog) + " analog samples" : std::string()) + " need " +
+                              std::to_string(frames * frame_bytes) + " bytes from byte " + std::to_string(data_off) +
+                              ", the file has " + std::to_string(available));
 
     // Bounded by the file: frames <= 65535 and each frame's bytes are in the file; a frame holds
     // >= 18 points (the markers found above) of >= 8 bytes, so the joints (360 bytes a frame)

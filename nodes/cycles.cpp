@@ -106,19 +106,18 @@ std::string implausible_motion(const Joints& j, int a, int b, double fps, const 
     for (int k = 0; k < kJoints; ++k) {
       const double r = j.at(t, k).cwiseAbs().maxCoeff();
       if (!(r <= opt.max_position_m))
-        return "implausible position (joint " + joint_name(k) + " has a coordinate of " + shown_m(r) +
-               " m at frame " + std::to_string(t) + ")";
+        return "implausible position (joint " + joint_name(k) + " has a coordinate of " + shown_m(r) + " m at frame " +
+               std::to_string(t) + ")";
     }
   std::vector<double> len(static_cast<std::size_t>(b - a + 1));
   for (const Limb& l : kLimbTable) {
-    for (int t = a; t <= b; ++t)
-      len[static_cast<std::size_t>(t - a)] = (j.at(t, l.child) - j.at(t, l.parent)).norm();
+    for (int t = a; t <= b; ++t) len[static_cast<std::size_t>(t - a)] = (j.at(t, l.child) - j.at(t, l.parent)).norm();
     const double m = median(len);
     for (int t = a; t <= b; ++t) {
       const double x = len[static_cast<std::size_t>(t - a)];
       if (!(std::abs(x - m) <= opt.max_limb_deviation * m))
-        return "limb length not constant (limb " + quoted(l.name) + " is " + shown_m(x) +
-               " m at frame " + std::to_string(t) + ", its cycle median " + shown_m(m) + " m)";
+        return "limb length not constant (limb " + quoted(l.name) + " is " + shown_m(x) + " m at frame " +
+               std::to_string(t) + ", its cycle median " + shown_m(m) + " m)";
     }
   }
   return "";
@@ -166,8 +165,8 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   // 1. Local maxima (plateaus: first sample), then greedy by height with a minimum separation.
   std::vector<int> cand;
   for (int t = 1; t + 1 < T; ++t)
-    if (std::isfinite(th[t]) && std::isfinite(th[t - 1]) && std::isfinite(th[t + 1]) &&
-        th[t] > th[t - 1] && th[t] >= th[t + 1])
+    if (std::isfinite(th[t]) && std::isfinite(th[t - 1]) && std::isfinite(th[t + 1]) && th[t] > th[t - 1] &&
+        th[t] >= th[t + 1])
       cand.push_back(t);
   std::vector<int> by_height = cand;
   std::stable_sort(by_height.begin(), by_height.end(), [&](int a, int b) { return th[a] > th[b]; });
@@ -176,7 +175,10 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   for (int t : by_height) {
     bool ok = true;
     for (int p : peaks)
-      if (std::abs(p - t) < min_sep) { ok = false; break; }
+      if (std::abs(p - t) < min_sep) {
+        ok = false;
+        break;
+      }
     if (ok) peaks.push_back(t);
   }
   std::sort(peaks.begin(), peaks.end());
@@ -211,8 +213,8 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
     const int a = L[i], b = L[i + 1];
     const double len = b - a, secs = len / fps;
     std::string why;
-    const bool has_right = std::any_of(out.right_behind.begin(), out.right_behind.end(),
-                                       [&](int r) { return r > a && r < b; });
+    const bool has_right =
+        std::any_of(out.right_behind.begin(), out.right_behind.end(), [&](int r) { return r > a && r < b; });
     bool finite = true;
     for (int t = a; t <= b && finite; ++t) finite = frame_finite(j, t);
     ++out.candidates;

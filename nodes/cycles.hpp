@@ -8,17 +8,17 @@ namespace gaitflow {
 
 /// Settings of the cycle detector (times in seconds, converted with the trial's fps).
 struct CycleOptions {
-  double smooth_sigma_s = 0.025;       ///< Gaussian smoothing of the leg angle (3 frames at 120 fps)
-  double min_peak_separation_s = 0.25; ///< maxima closer than this are one step (keep the higher)
-  double min_peak_ratio = 0.5;         ///< maxima below ratio × median maximum are spurious (standing)
-  double travel_window_s = 0.1;        ///< half-window for the direction of travel at a maximum
-  double min_cycle_s = 0.6;            ///< plausible cycle duration, absolute bounds
+  double smooth_sigma_s = 0.025;        ///< Gaussian smoothing of the leg angle (3 frames at 120 fps)
+  double min_peak_separation_s = 0.25;  ///< maxima closer than this are one step (keep the higher)
+  double min_peak_ratio = 0.5;          ///< maxima below ratio × median maximum are spurious (standing)
+  double travel_window_s = 0.1;         ///< half-window for the direction of travel at a maximum
+  double min_cycle_s = 0.6;             ///< plausible cycle duration, absolute bounds
   double max_cycle_s = 2.0;
-  double max_cycle_ratio = 1.4;        ///< and relative to the trial's median cycle (both ways)
-  double min_displacement_m = 0.2;     ///< a cycle must travel (horizontal pelvis displacement)
+  double max_cycle_ratio = 1.4;     ///< and relative to the trial's median cycle (both ways)
+  double min_displacement_m = 0.2;  ///< a cycle must travel (horizontal pelvis displacement)
   // Implausible motion (finite values no body makes, e.g. a corrupt file): checked per cycle.
-  double max_position_m = 1e4;         ///< no joint farther than this from the origin
-  double max_joint_speed_mps = 20.0;   ///< no joint faster than this between two frames (real: <= 7)
+  double max_position_m = 1e4;        ///< no joint farther than this from the origin
+  double max_joint_speed_mps = 20.0;  ///< no joint faster than this between two frames (real: <= 7)
   /// Limb length within this fraction of its cycle median. The AMC skeleton's neck limb (from
   /// the mean of the shoulders, which the clavicles move) varies by up to 28% in one real cycle
   /// (03_03), other cycles up to 8%; every other limb of every real cycle stays within 4%.
@@ -26,9 +26,9 @@ struct CycleOptions {
 };
 
 struct CycleDetection {
-  std::vector<double> angle;           ///< smoothed angle between the legs, radians, per frame
-  std::vector<int> left_behind;        ///< accepted maxima with the left leg behind
-  std::vector<int> right_behind;       ///< accepted maxima with the right leg behind
+  std::vector<double> angle;      ///< smoothed angle between the legs, radians, per frame
+  std::vector<int> left_behind;   ///< accepted maxima with the left leg behind
+  std::vector<int> right_behind;  ///< accepted maxima with the right leg behind
   std::vector<Cycle> kept;
   std::vector<DiscardedCycle> discarded;
   std::size_t candidates = 0;  ///< complete cycles (between two left-behind maxima) checked

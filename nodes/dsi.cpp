@@ -92,9 +92,8 @@ inline int other_index(int p, int d, int F, Boundary boundary) {
 /// locals), so the loop needs no run-time alias checks, which it would otherwise exceed for
 /// KC > 8 and leave the loop scalar.
 template <int KC, bool First, bool Last>
-GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
-                                     const double* __restrict xmt, std::ptrdiff_t ld,
-                                     double* __restrict acc, const double* __restrict prev,
+GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/, const double* __restrict xmt,
+                                     std::ptrdiff_t ld, double* __restrict acc, const double* __restrict prev,
                                      double* __restrict cur, int p, int D, double mu) {
   double xv[KC];
   for (int k = 0; k < KC; ++k) xv[k] = xnp[k];
@@ -118,14 +117,13 @@ GAITFLOW_DSI_KERNEL void row_generic(const double* __restrict xnp, int /*b*/,
 /// AVX-512 variant (nodes/detail/dsi_row_avx512.hpp): one full row, all b dimensions in one pass.
 /// KC = b for b <= kChunk, KC = 0 for any b; acc is unused.
 template <int KC>
-void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld,
-                double* /*acc*/, const double* __restrict prev, double* __restrict cur, int p,
-                int D, double mu) {
+void row_avx512(const double* __restrict xnp, int b, const double* __restrict xm, std::ptrdiff_t ld, double* /*acc*/,
+                const double* __restrict prev, double* __restrict cur, int p, int D, double mu) {
   dsi_avx512::row<double, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
 }
 template <int KC>
-void rows_tiled_avx512(const double* xn, int b, const double* xm, std::ptrdiff_t ld,
-                       const double* prev, double* const* cur, int p, int R, int D, double mu) {
+void rows_tiled_avx512(const double* xn, int b, const double* xm, std::ptrdiff_t ld, const double* prev,
+                       double* const* cur, int p, int R, int D, double mu) {
   dsi_avx512::rows_tiled<double, KC>(xn, b, xm, ld, prev, cur, p, R, D, mu);
 }
 constexpr int kTileRows = dsi_avx512::kTileRows;
@@ -133,11 +131,11 @@ constexpr int kTileRows = dsi_avx512::kTileRows;
 constexpr int kTileRows = 1;
 #endif
 
-using RowFn = void (*)(const double*, int, const double*, std::ptrdiff_t, double*, const double*,
-                       double*, int, int, double);
+using RowFn = void (*)(const double*, int, const double*, std::ptrdiff_t, double*, const double*, double*, int, int,
+                       double);
 /// Rows p .. p+R-1 at once, R <= kTileRows: (x_n(p) .., b, xmt, ld, row p-1, rows, p, R, D, mu).
-using TiledFn = void (*)(const double*, int, const double*, std::ptrdiff_t, const double*,
-                         double* const*, int, int, int, double);
+using TiledFn = void (*)(const double*, int, const double*, std::ptrdiff_t, const double*, double* const*, int, int,
+                         int, double);
 
 /// The row functions and row layout of one variant. fused[KC-1]: b = KC <= kChunk in one pass.
 /// Larger b: `wide` if the variant has one (any b in one pass), else first (kChunk dims),
@@ -172,13 +170,9 @@ template <std::size_t... I>
 constexpr std::array<TiledFn, sizeof...(I) + 1> tiled_table(std::index_sequence<I...>) {
   return {&rows_tiled_avx512<0>, &rows_tiled_avx512<static_cast<int>(I) + 1>...};
 }
-constexpr RowKernels kAvx512Kernels{avx512_table(std::make_index_sequence<kChunk>{}),
-                                    {},
-                                    nullptr,
-                                    nullptr,
-                                    &row_avx512<0>,
-                                    true,
-                                    tiled_table(std::make_index_sequence<kChunk>{})};
+constexpr RowKernels kAvx512Kernels{
+    avx512_table(std::make_index_sequence<kChunk>{}), {}, nullptr, nullptr, &row_avx512<0>, true,
+    tiled_table(std::make_index_sequence<kChunk>{})};
 constexpr const RowKernels& kBestKernels = kAvx512Kernels;
 #else
 constexpr const RowKernels& kBestKernels = kGenericKernels;
@@ -193,9 +187,7 @@ struct RowLayout {
   double* kernel_ptr(double* row) const { return column_indexed ? row + kPad : row; }
   /// Pointer to S(p, 0) in the buffer holding row p; S(p, d) is at [d], including the +inf
   /// cells at d = ±(D+1).
-  const double* center(const double* row, int p) const {
-    return column_indexed ? row + kPad + p + D : row + D + 1;
-  }
+  const double* center(const double* row, int p) const { return column_indexed ? row + kPad + p + D : row + D + 1; }
 };
 
 /// The variant's blocked-rows kernel for b, if it has one and it pays for this b and D.
@@ -216,7 +208,7 @@ RowLayout layout_of(const RowKernels& kern, int D) { return RowLayout{kern.colum
 /// frame was realigned and the loop's values moved to the stack).
 template <class RowOut>
 [[gnu::noinline]] double forward_tiled(const double* xn, const DsiParams& params, DsiWorkspace& ws,
-                     const RowKernels& kern, TiledFn tiled, RowOut row_out) {
+                                       const RowKernels& kern, TiledFn tiled, RowOut row_out) {
   const int F = ws.F_, b = ws.b_, D = ws.D_;
   const RowLayout lay = layout_of(kern, D);
   const double* prev = lay.kernel_ptr(ws.rows_.data() + kRolling * ws.row_len_);  // zero row
@@ -225,8 +217,7 @@ template <class RowOut>
   for (int p = 0; p < F; p += kTileRows) {
     const int R = std::min(kTileRows, F - p);
     for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = lay.kernel_ptr(row_out(p + r));
-    tiled(xn + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p,
-          R, D, params.mu);
+    tiled(xn + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p, R, D, params.mu);
     last_row = row_out(p + R - 1);
     prev = cur[static_cast<std::size_t>(R - 1)];
   }
@@ -237,8 +228,7 @@ template <class RowOut>
 /// to the buffer `row_out(p)` (ws.row_len_ doubles, aligned; must not be the zero row).
 /// Returns S(F-1, 0).
 template <class RowOut>
-double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, const RowKernels& kern,
-               RowOut row_out) {
+double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, const RowKernels& kern, RowOut row_out) {
   const int F = ws.F_, b = ws.b_, D = ws.D_;
   const RowLayout lay = layout_of(kern, D);
   const std::ptrdiff_t ld = ws.ld_;
@@ -264,9 +254,7 @@ double forward(const double* xn, const DsiParams& params, DsiWorkspace& ws, cons
       // Chunks of kChunk dimensions, in order; the cost stays in acc between chunks.
       for (int k0 = 0; k0 < b; k0 += kChunk) {
         const int kc = std::min(kChunk, b - k0);
-        const RowFn fn = k0 == 0       ? kern.first
-                         : k0 + kc < b ? kern.mid
-                                       : kern.last[static_cast<std::size_t>(kc - 1)];
+        const RowFn fn = k0 == 0 ? kern.first : k0 + kc < b ? kern.mid : kern.last[static_cast<std::size_t>(kc - 1)];
         fn(xnp + k0, kc, xmt + static_cast<std::ptrdiff_t>(k0) * ld, ld, acc, prev, cur, p, D, mu);
       }
     }
@@ -291,15 +279,11 @@ inline int choose_k(const double* prev_center, int d, double mu) {
   return k;
 }
 
-const RowKernels& kernels_for(const DsiWorkspace& ws) {
-  return ws.generic_kernel ? kGenericKernels : kBestKernels;
-}
+const RowKernels& kernels_for(const DsiWorkspace& ws) { return ws.generic_kernel ? kGenericKernels : kBestKernels; }
 
 void check_shape(int F, int b) {
-  if (F < 1)
-    throw UsageError("DSI: a cycle needs at least one frame (F = " + std::to_string(F) + ")");
-  if (b < 1)
-    throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
+  if (F < 1) throw UsageError("DSI: a cycle needs at least one frame (F = " + std::to_string(F) + ")");
+  if (b < 1) throw UsageError("DSI: a sample needs at least one dimension (b = " + std::to_string(b) + ")");
 }
 
 }  // namespace
@@ -323,8 +307,7 @@ void validate(const DsiParams& params, int F) {
   if (F < 1) throw UsageError("DSI: F must be at least 1 (F = " + std::to_string(F) + ")");
   if (params.D < 0) throw UsageError("DSI: D must be >= 0 (D = " + std::to_string(params.D) + ")");
   if (params.D >= F)
-    throw UsageError("DSI: D must be < F (D = " + std::to_string(params.D) +
-                     ", F = " + std::to_string(F) + ")");
+    throw UsageError("DSI: D must be < F (D = " + std::to_string(params.D) + ", F = " + std::to_string(F) + ")");
   if (!std::isfinite(params.mu) || params.mu < 0.0)
     throw UsageError("DSI: mu must be finite and >= 0 (mu = " + std::to_string(params.mu) + ")");
 }
@@ -353,21 +336,19 @@ double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorks
   double* const base = ws.rows_.data();
   const std::ptrdiff_t len = ws.row_len_;
   if (const TiledFn tiled = tiled_rows(kern, ws.b_, ws.D_))
-    return forward_tiled(xn, params, ws, kern, tiled,
-                         [=](int p) { return base + (p % kRolling) * len; });
+    return forward_tiled(xn, params, ws, kern, tiled, [=](int p) { return base + (p % kRolling) * len; });
   return forward(xn, params, ws, kern, [=](int p) { return base + (p & 1) * len; });
 }
 
-double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
-                    DsiWorkspace& ws) {
+double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params, DsiWorkspace& ws) {
   check_shape(F, b);
   validate(params, F);
   ws.prepare_other(xm, F, b, params);
   return dsi_distance_prepared(xn, params, ws);
 }
 
-double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
-                std::vector<int>& disparity, DsiWorkspace& ws) {
+double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params, std::vector<int>& disparity,
+                DsiWorkspace& ws) {
   check_shape(F, b);
   validate(params, F);
   ws.prepare_other(xm, F, b, params);
@@ -378,8 +359,7 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
   double* full = ws.full_.data();
   const auto row = [&](int p) { return full + static_cast<std::size_t>(p) * len; };
   const TiledFn tiled = tiled_rows(kern, b, params.D);
-  const double dist = tiled ? forward_tiled(xn, params, ws, kern, tiled, row)
-                            : forward(xn, params, ws, kern, row);
+  const double dist = tiled ? forward_tiled(xn, params, ws, kern, tiled, row) : forward(xn, params, ws, kern, row);
   disparity.assign(static_cast<std::size_t>(F), 0);
   int d = 0;  // end constraint d(F-1) = 0
   for (int p = F - 1; p > 0; --p) {
@@ -399,8 +379,7 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
 // ---------------------------------------------------------------------------------------------
 // Reference kernels: the recurrence written out literally.
 
-double dsi_distance_reference(const double* xn, const double* xm, int F, int b,
-                              const DsiParams& params) {
+double dsi_distance_reference(const double* xn, const double* xm, int F, int b, const DsiParams& params) {
   check_shape(F, b);
   validate(params, F);
   const int D = params.D;
@@ -433,8 +412,7 @@ double dsi_path_reference(const double* xn, const double* xm, int F, int b, cons
   const int D = params.D;
   const int W = 2 * D + 1;
   const auto at = [W, D](int p, int d) {
-    return static_cast<std::size_t>(p) * static_cast<std::size_t>(W) +
-           static_cast<std::size_t>(d + D);
+    return static_cast<std::size_t>(p) * static_cast<std::size_t>(W) + static_cast<std::size_t>(d + D);
   };
   std::vector<double> S(static_cast<std::size_t>(F) * static_cast<std::size_t>(W));
   std::vector<std::int8_t> K(S.size(), 0);  // argmin k per cell
@@ -470,8 +448,7 @@ double dsi_path_reference(const double* xn, const double* xm, int F, int b, cons
   return S[at(F - 1, 0)];
 }
 
-void synchronize(const double* xm, const std::vector<int>& disparity, int F, int b,
-                 Boundary boundary, double* out) {
+void synchronize(const double* xm, const std::vector<int>& disparity, int F, int b, Boundary boundary, double* out) {
   check_shape(F, b);
   if (disparity.size() != static_cast<std::size_t>(F))
     throw UsageError("synchronize: the path has " + std::to_string(disparity.size()) +
@@ -479,19 +456,16 @@ void synchronize(const double* xm, const std::vector<int>& disparity, int F, int
   for (int p = 0; p < F; ++p) {
     const int q = other_index(p, disparity[static_cast<std::size_t>(p)], F, boundary);
     if (q < 0)
-      throw UsageError(
-          "synchronize: p + d(p) = " + std::to_string(p + disparity[static_cast<std::size_t>(p)]) +
-          " is outside [0, F) under the clamp boundary");
-    std::copy_n(xm + static_cast<std::ptrdiff_t>(q) * b, b,
-                out + static_cast<std::ptrdiff_t>(p) * b);
+      throw UsageError("synchronize: p + d(p) = " + std::to_string(p + disparity[static_cast<std::size_t>(p)]) +
+                       " is outside [0, F) under the clamp boundary");
+    std::copy_n(xm + static_cast<std::ptrdiff_t>(q) * b, b, out + static_cast<std::ptrdiff_t>(p) * b);
   }
 }
 
 double dsi_objective(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                      const std::vector<int>& disparity) {
   check_shape(F, b);
-  if (disparity.size() != static_cast<std::size_t>(F))
-    throw UsageError("dsi_objective: the path must have F entries");
+  if (disparity.size() != static_cast<std::size_t>(F)) throw UsageError("dsi_objective: the path must have F entries");
   double s = 0.0;
   for (int p = 0; p < F; ++p) {
     const int d = disparity[static_cast<std::size_t>(p)];

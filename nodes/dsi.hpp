@@ -47,9 +47,9 @@ const char* precision_name(Precision p);          ///< "double" / "float"
 Precision parse_precision(const std::string& s);  ///< inverse; throws UsageError
 
 struct DsiParams {
-  int D = 10;                            ///< disparity range [-D, D]; 0 <= D < F
-  double mu = 0.0;                       ///< penalty per unit disparity change; finite, >= 0
-  Boundary boundary = Boundary::Cyclic;  ///< see Boundary
+  int D = 10;                               ///< disparity range [-D, D]; 0 <= D < F
+  double mu = 0.0;                          ///< penalty per unit disparity change; finite, >= 0
+  Boundary boundary = Boundary::Cyclic;     ///< see Boundary
   Precision precision = Precision::Double;  ///< all_pairs_distance only
 };
 
@@ -86,9 +86,7 @@ class DsiWorkspace {
     CacheAligned() = default;
     template <class U>
     CacheAligned(const CacheAligned<U>&) noexcept {}
-    T* allocate(std::size_t n) {
-      return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{64}));
-    }
+    T* allocate(std::size_t n) { return static_cast<T*>(::operator new (n * sizeof(T), std::align_val_t{64})); }
     void deallocate(T* p, std::size_t) noexcept { ::operator delete (p, std::align_val_t{64}); }
     template <class U>
     bool operator==(const CacheAligned<U>&) const noexcept {
@@ -110,8 +108,7 @@ class DsiWorkspace {
 /// D_{n,m}: cost only, a few rolling DP rows (O(F + D) scratch), no path. Fast kernel
 /// (vectorised across disparities; rows in blocks of 8 when a row's x_m slice overflows L1).
 /// xn, xm: F x b row-major. Validates params (UsageError) and b >= 1.
-double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params,
-                    DsiWorkspace& ws);
+double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiParams& params, DsiWorkspace& ws);
 
 /// D_{n,m} against the cycle last given to ws.prepare_other() (same F, b, params); no
 /// validation. The all-pairs driver uses it to lay out each x_m once for many bases.
@@ -119,23 +116,20 @@ double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorks
 
 /// D_{n,m} and the disparity path (resized to F; disparity[F-1] == 0). Fast kernel: keeps every
 /// DP row (F x O(F + D) doubles) and backtracks with the tie-breaking rule above.
-double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
-                std::vector<int>& disparity);
-double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
-                std::vector<int>& disparity, DsiWorkspace& ws);
+double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params, std::vector<int>& disparity);
+double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params, std::vector<int>& disparity,
+                DsiWorkspace& ws);
 
 /// Straightforward reference implementations of the same recurrence (modulo and branches per
 /// cell, argmin stored per cell), for tests and benchmarks. Same results as the fast kernels.
-double dsi_distance_reference(const double* xn, const double* xm, int F, int b,
-                              const DsiParams& params);
+double dsi_distance_reference(const double* xn, const double* xm, int F, int b, const DsiParams& params);
 double dsi_path_reference(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                           std::vector<int>& disparity);
 
 /// Synchronised cycle: out(p) = xm(p + disparity[p]) (modulo F for Cyclic; for Clamp an index
 /// outside [0, F) throws UsageError, as it can never come from dsi_path). out: F x b, must not
 /// alias xm.
-void synchronize(const double* xm, const std::vector<int>& disparity, int F, int b,
-                 Boundary boundary, double* out);
+void synchronize(const double* xm, const std::vector<int>& disparity, int F, int b, Boundary boundary, double* out);
 
 /// The objective Σ_p E(p, d(p)) + mu Σ_p |d(p+1) - d(p)| of a given path, in the same order as
 /// the DP (for tests). Does not check the path's constraints; +inf for a forbidden Clamp cell.

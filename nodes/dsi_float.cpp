@@ -41,8 +41,8 @@ using detail::sq_acc;
 /// KC = b when b <= kUnrolled, else 0 (run-time b).
 template <int KC>
 GAITFLOW_DSI_FLOAT_KERNEL void row_float(const float* __restrict xnp, int b, const float* __restrict xmt,
-                                         std::ptrdiff_t ld, const float* __restrict prev, float* __restrict cur,
-                                         int p, int D, float mu) {
+                                         std::ptrdiff_t ld, const float* __restrict prev, float* __restrict cur, int p,
+                                         int D, float mu) {
   const float* __restrict xm = xmt + p;
   const int W = 2 * D + 1;
   if constexpr (KC > 0) {
@@ -84,12 +84,12 @@ void row_avx512(const float* __restrict xnp, int b, const float* __restrict xm, 
   dsi_avx512::row<float, KC>(xnp, b, xm, ld, prev, cur, p, D, mu);
 }
 template <int KC>
-void rows_tiled_avx512(const float* xn, int b, const float* xm, std::ptrdiff_t ld, const float* prev,
-                       float* const* cur, int p, int R, int D, float mu) {
+void rows_tiled_avx512(const float* xn, int b, const float* xm, std::ptrdiff_t ld, const float* prev, float* const* cur,
+                       int p, int R, int D, float mu) {
   dsi_avx512::rows_tiled<float, KC>(xn, b, xm, ld, prev, cur, p, R, D, mu);
 }
-using TiledFloatFn = void (*)(const float*, int, const float*, std::ptrdiff_t, const float*, float* const*, int,
-                              int, int, float);
+using TiledFloatFn = void (*)(const float*, int, const float*, std::ptrdiff_t, const float*, float* const*, int, int,
+                              int, float);
 template <std::size_t... I>
 constexpr std::array<RowFloatFn, sizeof...(I) + 1> avx512_table(std::index_sequence<I...>) {
   return {&row_avx512<0>, &row_avx512<static_cast<int>(I) + 1>...};
@@ -142,8 +142,8 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
       for (int p = 0; p < F; p += kTileRows) {
         const int R = std::min(kTileRows, F - p);
         for (int r = 0; r < R; ++r) cur[static_cast<std::size_t>(r)] = row_buf(p + r) + kPadF;
-        kTiledAvx512[fn](xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p,
-                         R, D, mu);
+        kTiledAvx512[fn](xnf + static_cast<std::ptrdiff_t>(p) * b, b, ws.xmt_.data(), ws.ld_, prev, cur.data(), p, R, D,
+                         mu);
         prev = cur[static_cast<std::size_t>(R - 1)];
       }
       return static_cast<double>(prev[F - 1 + D]);  // S(F-1, 0)

@@ -32,9 +32,9 @@ class DsiWorkspaceFloat {
   int F_ = 0, b_ = 0, D_ = -1;
   std::ptrdiff_t ld_ = 0;       ///< xmt_ row length (multiple of 16)
   std::ptrdiff_t row_len_ = 0;  ///< one DP row buffer (multiple of 16)
-  Buffer xmt_;   ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
-  Buffer xn_;    ///< the base cycle in float
-  Buffer rows_;  ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
+  Buffer xmt_;                  ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
+  Buffer xn_;                   ///< the base cycle in float
+  Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().

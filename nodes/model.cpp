@@ -59,7 +59,8 @@ ActionModel learn_model(const RowMatrix& synchronized, int F, int b, const Model
   opt.validate(F);
   const Eigen::Index I = synchronized.rows();
   if (I < 1) throw DataError("cannot learn a model from an empty set of cycles");
-  if (synchronized.cols() != static_cast<Eigen::Index>(F) * b) throw DataError("model: synchronised set has the wrong width");
+  if (synchronized.cols() != static_cast<Eigen::Index>(F) * b)
+    throw DataError("model: synchronised set has the wrong width");
   ActionModel m;
   m.F = F;
   m.b = b;

@@ -19,10 +19,10 @@ const char* ends_name(ModelEnds e);
 ModelEnds parse_ends(const std::string& s);  // throws UsageError
 
 struct ModelOptions {
-  int d = 10;                 ///< direction window (postures); 1 <= d < F
+  int d = 10;  ///< direction window (postures); 1 <= d < F
   ModelEnds ends = ModelEnds::Periodic;
-  int splice_window = 5;      ///< frames each side of the junction re-interpolated (Splice)
-  void validate(int F) const; ///< throws UsageError
+  int splice_window = 5;       ///< frames each side of the junction re-interpolated (Splice)
+  void validate(int F) const;  ///< throws UsageError
 };
 
 struct ActionModel {

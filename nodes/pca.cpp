@@ -27,11 +27,11 @@ void check_finite(const RowMatrix& block, std::size_t k, Eigen::Index row0, bool
   for (Eigen::Index r = 0; r < block.rows(); ++r)
     for (Eigen::Index c = 0; c < block.cols(); ++c)
       if (!std::isfinite(block(r, c))) {
-        std::string where = several ? "block " + std::to_string(k) + " row " + std::to_string(r) +
-                                          " (posture row " + std::to_string(row0 + r) + ")"
+        std::string where = several ? "block " + std::to_string(k) + " row " + std::to_string(r) + " (posture row " +
+                                          std::to_string(row0 + r) + ")"
                                     : "posture row " + std::to_string(r);
-        throw DataError("PCA: non-finite value (" + std::to_string(block(r, c)) + ") in " +
-                        where + ", column " + std::to_string(c));
+        throw DataError("PCA: non-finite value (" + std::to_string(block(r, c)) + ") in " + where + ", column " +
+                        std::to_string(c));
       }
 }
 
@@ -45,16 +45,16 @@ double Pca::explained_variance(int b) const {
 RowMatrix Pca::project(const RowMatrix& X, int b) const {
   check_b(b, dim(), "projection");
   if (X.cols() != mean.size())
-    throw DataError("PCA projection: postures have " + std::to_string(X.cols()) +
-                    " columns, the space has " + std::to_string(mean.size()));
+    throw DataError("PCA projection: postures have " + std::to_string(X.cols()) + " columns, the space has " +
+                    std::to_string(mean.size()));
   RowMatrix Y = (X.rowwise() - mean.transpose()) * components.topRows(b).transpose();
   return Y;
 }
 
 RowMatrix Pca::reconstruct(const RowMatrix& Y) const {
   if (Y.cols() > mean.size())
-    throw DataError("PCA reconstruction: " + std::to_string(Y.cols()) +
-                    " coordinates given, the space has " + std::to_string(mean.size()));
+    throw DataError("PCA reconstruction: " + std::to_string(Y.cols()) + " coordinates given, the space has " +
+                    std::to_string(mean.size()));
   RowMatrix X = Y * components.topRows(Y.cols());
   X.rowwise() += mean.transpose();
   return X;
@@ -68,8 +68,7 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
   // Validate: shapes, finiteness, total row count.
   Eigen::Index P = 0, D = -1;
   for (std::size_t k = 0; k < blocks.size(); ++k) {
-    if (blocks[k] == nullptr)
-      throw std::invalid_argument("fit_pca: block " + std::to_string(k) + " is a null pointer");
+    if (blocks[k] == nullptr) throw std::invalid_argument("fit_pca: block " + std::to_string(k) + " is a null pointer");
     const RowMatrix& B = *blocks[k];
     if (B.rows() == 0) continue;  // an empty block contributes nothing, whatever its width
     if (D < 0) {
@@ -132,8 +131,7 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
   }
 
   const double total = pca.eigenvalues.sum();
-  pca.explained_variance_ratio =
-      total > 0 ? Eigen::VectorXd(pca.eigenvalues / total) : Eigen::VectorXd::Zero(D);
+  pca.explained_variance_ratio = total > 0 ? Eigen::VectorXd(pca.eigenvalues / total) : Eigen::VectorXd::Zero(D);
   return pca;
 }
 

@@ -51,15 +51,17 @@ struct AccelFree {
 RowMatrix resample_cycle(const RowMatrix& Y, int F) {
   const Eigen::Index knots = Y.rows();
   if (knots < 3)
-    throw DataError("resample: a cycle needs at least 3 frames a..b (2 frames plus the closing "
-                    "frame) for a cubic spline, got " + std::to_string(knots));
+    throw DataError(
+        "resample: a cycle needs at least 3 frames a..b (2 frames plus the closing "
+        "frame) for a cubic spline, got " +
+        std::to_string(knots));
   if (F < 2) throw DataError("resample: F must be >= 2 frames, got " + std::to_string(F));
   if (!Y.allFinite()) {
     for (Eigen::Index r = 0; r < Y.rows(); ++r)
       for (Eigen::Index c = 0; c < Y.cols(); ++c)
         if (!std::isfinite(Y(r, c)))
-          throw DataError("resample: non-finite value in cycle frame " + std::to_string(r) +
-                          ", column " + std::to_string(c));
+          throw DataError("resample: non-finite value in cycle frame " + std::to_string(r) + ", column " +
+                          std::to_string(c));
   }
 
   // Knots x = 0..n (frames from a); samples x_p = p·n/F, all in [0, n).
@@ -100,8 +102,8 @@ RowMatrix natural_spline(const std::vector<double>& x, const RowMatrix& Y, const
     for (std::size_t p = 0; p < xs.size(); ++p) {
       double v = 0.0;
       if (int rc = gsl_spline_eval_e(spline.get(), xs[p], accel.get(), &v); rc != GSL_SUCCESS)
-        throw DataError(std::string("resample: gsl_spline_eval failed at x = ") +
-                        std::to_string(xs[p]) + ": " + gsl_strerror(rc));
+        throw DataError(std::string("resample: gsl_spline_eval failed at x = ") + std::to_string(xs[p]) + ": " +
+                        gsl_strerror(rc));
       out(static_cast<Eigen::Index>(p), c) = v;
     }
   }
@@ -112,12 +114,9 @@ int default_frames(const std::vector<int>& cycle_lengths) {
   if (cycle_lengths.empty()) throw DataError("resample: no cycles to take the default F from");
   for (std::size_t i = 0; i < cycle_lengths.size(); ++i)
     if (cycle_lengths[i] < 1)
-      throw DataError("resample: cycle " + std::to_string(i) + " has " +
-                      std::to_string(cycle_lengths[i]) + " frames");
+      throw DataError("resample: cycle " + std::to_string(i) + " has " + std::to_string(cycle_lengths[i]) + " frames");
   const int F = *std::max_element(cycle_lengths.begin(), cycle_lengths.end());
-  if (F < 2)
-    throw DataError("resample: the longest cycle has " + std::to_string(F) +
-                    " frame(s); F must be >= 2");
+  if (F < 2) throw DataError("resample: the longest cycle has " + std::to_string(F) + " frame(s); F must be >= 2");
   return F;
 }
 

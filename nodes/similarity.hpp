@@ -33,8 +33,7 @@ double direction_cosine(const double* u, const double* v, int dims);
 
 /// D_M over `rows` posture pairs. a, b, inv_c: row-major [rows, dims] (inv_c = 1 / c). `inv_c_stride`
 /// is 0 when one row of inverse variances serves every posture (c_k = λ_k), dims otherwise.
-double mahalanobis_sum(const double* a, const double* b, const double* inv_c, int rows, int dims,
-                       int inv_c_stride);
+double mahalanobis_sum(const double* a, const double* b, const double* inv_c, int rows, int dims, int inv_c_stride);
 
 /// log S of two windows of d postures (rows of a and b, row stride `dims`; b's rows taken
 /// cyclically from row `b_start` of an F-row sequence). inv_c as in mahalanobis_sum, but for the

@@ -142,7 +142,8 @@ void write_analysis(StoreWriter& w, const AnalyzeResult& r) {
   w.set_attr(g, "model", r.model_key);
   w.set_attr(g, "sync", r.sync_key);
   w.set_attr(g, "frame", "world");
-  w.set_attr(g, "units", "cosines: direction cosines in CMU world axes (x, y up, z); angles: degrees; deviation: sigma units");
+  w.set_attr(g, "units",
+             "cosines: direction cosines in CMU world axes (x, y up, z); angles: degrees; deviation: sigma units");
 }
 
 }  // namespace

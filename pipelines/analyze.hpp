@@ -20,7 +20,7 @@ struct AnalyzeOptions {
 struct LimbDifference {
   std::string limb, a, b;  ///< performances a and b
   double max_deg = 0, mean_deg = 0;
-  int at_phase = 0;        ///< sample p of F where the angle is largest
+  int at_phase = 0;  ///< sample p of F where the angle is largest
 };
 
 struct AnalyzeSummary {

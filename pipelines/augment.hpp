@@ -24,15 +24,15 @@
 namespace gaitflow {
 
 struct AugmentOptions {
-  std::string store;        ///< input store (ingested)
-  std::string out;          ///< output store (created; replaced if it is a gaitflow store)
-  std::size_t cycles = 0;   ///< N >= 1
+  std::string store;       ///< input store (ingested)
+  std::string out;         ///< output store (created; replaced if it is a gaitflow store)
+  std::size_t cycles = 0;  ///< N >= 1
   std::uint64_t seed = 1;
-  double warp = 0.2;        ///< time-warp strength, 0 <= warp < 1
-  double tempo = 0.05;      ///< relative length change, 0 <= tempo < 0.5
-  double noise = 0.01;      ///< posture noise (about radians), >= 0
+  double warp = 0.2;    ///< time-warp strength, 0 <= warp < 1
+  double tempo = 0.05;  ///< relative length change, 0 <= tempo < 0.5
+  double noise = 0.01;  ///< posture noise (about radians), >= 0
   int threads = 0;
-  void validate() const;    ///< throws UsageError
+  void validate() const;  ///< throws UsageError
 };
 
 struct AugmentSummary {

@@ -44,8 +44,9 @@ std::vector<std::string> rewrite_plan_command(int argc, char** argv) {
     if (!a.empty() && a[0] == '-') continue;
     if (a != "plan") break;
     if (k + 1 >= args.size() || args[k + 1].empty() || args[k + 1][0] == '-')
-      throw UsageError("plan: name the command to plan: sync, train, analyze, identify, sweep or paper "
-                       "(e.g. gaitflow plan identify --store S --protocol subseq)");
+      throw UsageError(
+          "plan: name the command to plan: sync, train, analyze, identify, sweep or paper "
+          "(e.g. gaitflow plan identify --store S --protocol subseq)");
     args.erase(args.begin() + static_cast<std::ptrdiff_t>(k));
     args.insert(args.begin() + static_cast<std::ptrdiff_t>(k) + 1, "--plan");
     break;
@@ -93,7 +94,8 @@ void add_sync_options(CLI::App* cmd, SyncParams& p) {
 
 void add_model_options(CLI::App* cmd, ModelOptions& m) {
   cmd->add_option("--d", m.d, "direction window (postures)")->capture_default_str();
-  add_enum_option(cmd, "--ends", m.ends, kEndsNames, "periodic | splice (the paper's splice-and-spline of the cycle ends)");
+  add_enum_option(cmd, "--ends", m.ends, kEndsNames,
+                  "periodic | splice (the paper's splice-and-spline of the cycle ends)");
   cmd->add_option("--splice-window", m.splice_window, "frames re-splined each side of the junction (splice)")
       ->capture_default_str();
 }
@@ -138,13 +140,14 @@ int main(int argc, char** argv) {
   for (auto& a : args) argp.push_back(a.data());
   argc = static_cast<int>(argp.size());
   argv = argp.data();
-  CLI::App app{"gaitflow: gait analysis and identification from 3D motion capture "
-               "(parallel dataflow engine)\n\n"
-               "Examples:\n"
-               "  gaitflow paper --out out/paper             # the paper's experiments end to end\n"
-               "  gaitflow ingest --store paper.h5 --trials paper\n"
-               "  gaitflow sync --store paper.h5 --scope subject\n"
-               "  gaitflow identify --store paper.h5 --protocol subseq\n"};
+  CLI::App app{
+      "gaitflow: gait analysis and identification from 3D motion capture "
+      "(parallel dataflow engine)\n\n"
+      "Examples:\n"
+      "  gaitflow paper --out out/paper             # the paper's experiments end to end\n"
+      "  gaitflow ingest --store paper.h5 --trials paper\n"
+      "  gaitflow sync --store paper.h5 --scope subject\n"
+      "  gaitflow identify --store paper.h5 --protocol subseq\n"};
   app.set_version_flag("--version", producer_string());
   app.require_subcommand(1);
   app.fallthrough();  // the global options below may also follow the command's name
@@ -170,8 +173,9 @@ int main(int argc, char** argv) {
   add_augment_commands(app, action);
   add_report_commands(app, action);
   for (CLI::App* sub : app.get_subcommands([](CLI::App*) { return true; }))
-    sub->footer("Global options (before or after the command): --progress auto|tty|json|none, -q/--quiet, --plan [--dot]; "
-                "see `gaitflow --help`.");
+    sub->footer(
+        "Global options (before or after the command): --progress auto|tty|json|none, -q/--quiet, --plan [--dot]; "
+        "see `gaitflow --help`.");
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

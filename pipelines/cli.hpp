@@ -17,15 +17,15 @@ namespace gaitflow::cli {
 using Action = std::function<int()>;
 
 /// Each command family adds its subcommands to `app` and sets `action` when chosen.
-void add_ingest_commands(CLI::App& app, Action& action);  // ingest, info
-void add_sync_commands(CLI::App& app, Action& action);    // sync
-void add_model_commands(CLI::App& app, Action& action);   // train, analyze, export
-void add_plot_commands(CLI::App& app, Action& action);    // plot
+void add_ingest_commands(CLI::App& app, Action& action);    // ingest, info
+void add_sync_commands(CLI::App& app, Action& action);      // sync
+void add_model_commands(CLI::App& app, Action& action);     // train, analyze, export
+void add_plot_commands(CLI::App& app, Action& action);      // plot
 void add_identify_commands(CLI::App& app, Action& action);  // identify
-void add_paper_commands(CLI::App& app, Action& action);   // paper
-void add_sweep_commands(CLI::App& app, Action& action);   // sweep
-void add_augment_commands(CLI::App& app, Action& action); // augment
-void add_report_commands(CLI::App& app, Action& action);  // report
+void add_paper_commands(CLI::App& app, Action& action);     // paper
+void add_sweep_commands(CLI::App& app, Action& action);     // sweep
+void add_augment_commands(CLI::App& app, Action& action);   // augment
+void add_report_commands(CLI::App& app, Action& action);    // report
 
 /// A script of scripts/ (plot.py, report.py): $`env`, else the source tree's, else the installed
 /// copy (<prefix>/share/gaitflow/scripts/NAME beside <prefix>/bin/gaitflow).

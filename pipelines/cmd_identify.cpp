@@ -107,7 +107,8 @@ void add_identify_commands(CLI::App& app, Action& action) {
       return print_stage_plan(*plan_identify_job(o->o, true, false, true).plan,
                               std::string("gaitflow identify ") + protocol_name(o->o.params.protocol));
     const IdentifyResult r = run_identify(o->o);
-    print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key, std::cout);
+    print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key,
+                          std::cout);
     std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
     return 0;
   });

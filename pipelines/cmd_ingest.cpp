@@ -22,15 +22,16 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     bool force = false;
   };
   auto o = std::make_shared<Opts>();
-  CLI::App* ing = app.add_subcommand(
-      "ingest",
-      "Parse CMU trials, build the 15-joint body model, split walking cycles and write postures.\n"
-      "Example: gaitflow ingest --store paper.h5 --trials paper --data ~/cmu");
+  CLI::App* ing =
+      app.add_subcommand("ingest",
+                         "Parse CMU trials, build the 15-joint body model, split walking cycles and write postures.\n"
+                         "Example: gaitflow ingest --store paper.h5 --trials paper --data ~/cmu");
   add_store_option(ing, o->store, "HDF5 store to write (replaced atomically)");
   add_data_option(ing, o->data);
   ing->add_option("--trials", o->trials, "paper | all | SS_TT,SS_TT,...")->capture_default_str();
   add_enum_option(ing, "--format", o->format, kFormatNames);
-  add_enum_option(ing, "--frame", o->frame, kPostureFrameNames, "posture frame: " + enum_choices(kPostureFrameNames, " | "));
+  add_enum_option(ing, "--frame", o->frame, kPostureFrameNames,
+                  "posture frame: " + enum_choices(kPostureFrameNames, " | "));
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   on_run(ing, action, [o] {
@@ -44,9 +45,9 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     for (const auto& id : select_trials(o->trials, opt.data_dir))
       opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
     const IngestSummary s = run_ingest(opt);
-    std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded
-              << " discarded, " << s.postures << " postures -> " << opt.store << " ("
-              << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+    std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded << " discarded, "
+              << s.postures << " postures -> " << opt.store << " (" << std::fixed << std::setprecision(3) << s.seconds
+              << " s)\n";
     return 0;
   });
 

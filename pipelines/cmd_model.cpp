@@ -14,11 +14,11 @@ namespace gaitflow::cli {
 void add_model_commands(CLI::App& app, Action& action) {
   {
     auto o = std::make_shared<TrainOptions>();
-    CLI::App* cmd = app.add_subcommand(
-        "train",
-        "Learn action models (mean performance, sigma_t, direction vectors; method.md §8) from a\n"
-        "synchronised set, running or reusing the sync it needs.\n"
-        "Example: gaitflow train --store paper.h5 --scope subject --d 10");
+    CLI::App* cmd =
+        app.add_subcommand("train",
+                           "Learn action models (mean performance, sigma_t, direction vectors; method.md §8) from a\n"
+                           "synchronised set, running or reusing the sync it needs.\n"
+                           "Example: gaitflow train --store paper.h5 --scope subject --d 10");
     add_store_option(cmd, o->store, "HDF5 store written by `gaitflow ingest`");
     add_sync_options(cmd, o->sync);
     add_model_options(cmd, o->model);
@@ -26,9 +26,9 @@ void add_model_commands(CLI::App& app, Action& action) {
     on_run(cmd, action, [o] {
       if (plan_requested()) return print_stage_plan(*plan_train(*o, true).plan, "gaitflow train");
       const TrainSummary s = run_train(*o);
-      std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " ("
-                << s.n_cycles.size() << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", "
-                << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+      std::cout << (s.model_reused ? "reused " : "wrote ") << "/models/" << s.model_key << " (" << s.n_cycles.size()
+                << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", " << std::fixed
+                << std::setprecision(3) << s.seconds << " s)\n";
       for (const auto& [name, n] : s.n_cycles) std::cout << "  " << name << ": " << n << " cycles\n";
       return 0;
     });
@@ -52,7 +52,8 @@ void add_model_commands(CLI::App& app, Action& action) {
     add_model_options(cmd, o->o.model);
     add_threads_option(cmd, o->o.threads);
     on_run(cmd, action, [o] {
-      if (o->o.sync.scope != SyncScope::All) throw UsageError("analyze uses the action's time pattern: --scope must be all");
+      if (o->o.sync.scope != SyncScope::All)
+        throw UsageError("analyze uses the action's time pattern: --scope must be all");
       o->o.cycles = parse_cycle_list(o->cycles);
       o->o.limbs = split(o->limbs);
       if (plan_requested()) return print_stage_plan(*plan_analyze(o->o, true).plan, "gaitflow analyze");
@@ -60,9 +61,9 @@ void add_model_commands(CLI::App& app, Action& action) {
       std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
       std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";
       for (const auto& d : s.differences)
-        std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b
-                  << ": max " << std::fixed << std::setprecision(1) << d.max_deg << " at p=" << d.at_phase
-                  << ", mean " << d.mean_deg << "\n";
+        std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b << ": max "
+                  << std::fixed << std::setprecision(1) << d.max_deg << " at p=" << d.at_phase << ", mean "
+                  << d.mean_deg << "\n";
       std::cout << "  mean deviation from the action model (sigma per dimension):";
       for (std::size_t i = 0; i < s.mean_deviation_sigma.size(); ++i)
         std::cout << " " << o->o.cycles[i] << "=" << std::setprecision(2) << s.mean_deviation_sigma[i];
@@ -76,9 +77,11 @@ void add_model_commands(CLI::App& app, Action& action) {
     };
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
-        "export", "Write store datasets as CSV.\nExample: gaitflow export --store paper.h5 --what models --csv out/csv");
+        "export",
+        "Write store datasets as CSV.\nExample: gaitflow export --store paper.h5 --what models --csv out/csv");
     add_store_option(cmd, o->store);
-    cmd->add_option("--what", o->what, "a store path or: cycles, pca, postures, sync, models, analysis, identify, sweeps")
+    cmd->add_option("--what", o->what,
+                    "a store path or: cycles, pca, postures, sync, models, analysis, identify, sweeps")
         ->required();
     cmd->add_option("--csv", o->dir, "output directory")->required();
     on_run(cmd, action, [o] {

@@ -14,12 +14,12 @@ void add_paper_commands(CLI::App& app, Action& action) {
     bool no_figures = false, no_table = false;
   };
   auto o = std::make_shared<Opts>();
-  CLI::App* cmd = app.add_subcommand(
-      "paper",
-      "The paper's experiments end to end: ingest the training set, synchronise, learn the action\n"
-      "and subject models, the gait-analysis example, both identification protocols, figures and\n"
-      "summary.md with the tables and per-stage times.\n"
-      "Example: gaitflow paper --data ~/cmu --out out/paper");
+  CLI::App* cmd =
+      app.add_subcommand("paper",
+                         "The paper's experiments end to end: ingest the training set, synchronise, learn the action\n"
+                         "and subject models, the gait-analysis example, both identification protocols, figures and\n"
+                         "summary.md with the tables and per-stage times.\n"
+                         "Example: gaitflow paper --data ~/cmu --out out/paper");
   add_data_option(cmd, o->data);
   cmd->add_option("--out", o->o.out, "output directory (store, figures, summary.md)")->capture_default_str();
   add_threads_option(cmd, o->o.threads);

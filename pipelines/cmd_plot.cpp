@@ -22,9 +22,10 @@ void add_plot_commands(CLI::App& app, Action& action) {
     std::string store, out = "figures";
   };
   auto o = std::make_shared<Opts>();
-  CLI::App* cmd = app.add_subcommand(
-      "plot", "Draw the figures (PNG) of a store: PCA before/after sync, the model, the analysis.\n"
-              "Example: gaitflow plot --store paper.h5 --out figures");
+  CLI::App* cmd =
+      app.add_subcommand("plot",
+                         "Draw the figures (PNG) of a store: PCA before/after sync, the model, the analysis.\n"
+                         "Example: gaitflow plot --store paper.h5 --out figures");
   add_store_option(cmd, o->store);
   cmd->add_option("--out", o->out, "output directory")->capture_default_str();
   on_run(cmd, action, [o] { return run_plot(o->store, o->out, progress::quiet()); });

@@ -36,10 +36,12 @@ std::string script_path(const std::string& name, const char* env) {
 }
 
 int run_python_script(const std::string& script, const std::vector<std::string>& args, bool quiet) {
-  if (!fs::exists(script)) throw UsageError("script not found: " + script + " (see `gaitflow " +
-                                            fs::path(script).stem().string() + " --help`)");
+  if (!fs::exists(script))
+    throw UsageError("script not found: " + script + " (see `gaitflow " + fs::path(script).stem().string() +
+                     " --help`)");
   // Debian's python3 has python3-matplotlib and python3-h5py; a pyenv python on PATH may not.
-  std::string cmd = (fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3") + std::string(" ") + quoted(script);
+  std::string cmd =
+      (fs::exists("/usr/bin/python3") ? "/usr/bin/python3" : "python3") + std::string(" ") + quoted(script);
   for (const auto& a : args) cmd += " " + quoted(a);
   if (quiet) cmd += " >/dev/null";
   progress::Stage stage(fs::path(script).filename().string());

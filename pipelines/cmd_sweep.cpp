@@ -32,7 +32,8 @@ extern "C" void on_stop_signal(int sig) {
 
 /// Installs the handlers for SIGINT and SIGTERM for its lifetime.
 struct StopSignals {
-  struct sigaction old_int {}, old_term {};
+  struct sigaction old_int {
+  }, old_term{};
   StopSignals() {
     g_stop.store(false);
     struct sigaction sa {};
@@ -55,13 +56,13 @@ std::string num(double v, int prec = 10) {
   return s.str();
 }
 
-
 std::string point_json(const SweepPoint& p) {
-  return "{\"mu\": " + num(p.sync.mu) + ", \"D\": " + std::to_string(p.sync.D) + ", \"b\": " + std::to_string(p.sync.b) +
-         ", \"F\": " + std::to_string(p.sync.F) + ", \"boundary\": \"" + boundary_name(p.sync.boundary) +
-         "\", \"alpha\": " + num(p.params.alpha) + ", \"d\": " + std::to_string(p.params.d) + ", \"covariance\": \"" +
-         covariance_name(p.params.covariance) + "\", \"pca_scope\": \"" + pca_scope_name(p.params.pca_scope) +
-         "\", \"holdout\": \"" + holdout_name(p.params.holdout) + "\"}";
+  return "{\"mu\": " + num(p.sync.mu) + ", \"D\": " + std::to_string(p.sync.D) +
+         ", \"b\": " + std::to_string(p.sync.b) + ", \"F\": " + std::to_string(p.sync.F) + ", \"boundary\": \"" +
+         boundary_name(p.sync.boundary) + "\", \"alpha\": " + num(p.params.alpha) +
+         ", \"d\": " + std::to_string(p.params.d) + ", \"covariance\": \"" + covariance_name(p.params.covariance) +
+         "\", \"pca_scope\": \"" + pca_scope_name(p.params.pca_scope) + "\", \"holdout\": \"" +
+         holdout_name(p.params.holdout) + "\"}";
 }
 
 std::string stage_counts_text(const StageCounts& c) {
@@ -84,11 +85,11 @@ struct Reporter {
     if (mode == Mode::Json) {
       if (e.kind != SweepProgress::Kind::Point) return;
       const SweepRow& r = *e.row;
-      std::cerr << "{\"event\": \"point\", \"point\": " << e.index << ", \"done\": " << e.done << ", \"total\": " << e.total
-                << ", \"accuracy\": " << num(r.accuracy) << ", \"mean_class_accuracy\": " << num(r.mean_class_accuracy)
-                << ", \"seconds\": " << num(r.seconds, 4) << ", \"tests\": " << r.tests
-                << ", \"computed\": " << (r.computed ? "true" : "false") << ", \"identify\": \""
-                << json_escape(r.identify_key) << "\", \"params\": " << point_json(r.point)
+      std::cerr << "{\"event\": \"point\", \"point\": " << e.index << ", \"done\": " << e.done
+                << ", \"total\": " << e.total << ", \"accuracy\": " << num(r.accuracy)
+                << ", \"mean_class_accuracy\": " << num(r.mean_class_accuracy) << ", \"seconds\": " << num(r.seconds, 4)
+                << ", \"tests\": " << r.tests << ", \"computed\": " << (r.computed ? "true" : "false")
+                << ", \"identify\": \"" << json_escape(r.identify_key) << "\", \"params\": " << point_json(r.point)
                 << ", \"stages_computed\": " << e.counts.total_computed()
                 << ", \"stages_reused\": " << e.counts.total_reused() << ", \"elapsed\": " << num(e.elapsed, 4)
                 << ", \"eta\": " << num(e.eta, 4) << "}" << std::endl;
@@ -100,7 +101,8 @@ struct Reporter {
     bar->set_total(e.total);
     bar->set_done(e.done);
     bar->set_detail("stages " + std::to_string(e.counts.total_computed()) + " computed / " +
-                    std::to_string(e.counts.total_reused()) + " reused" + (last_stage.empty() ? "" : ", " + last_stage));
+                    std::to_string(e.counts.total_reused()) + " reused" +
+                    (last_stage.empty() ? "" : ", " + last_stage));
   }
 };
 
@@ -119,7 +121,8 @@ void print_best(const std::string& store, std::ostream& out) {
     const auto row = static_cast<std::size_t>(r);
     Best& b = best[t.protocol];
     if (!b.table || t.accuracy[row] > b.table->accuracy[b.row] ||
-        (t.accuracy[row] == b.table->accuracy[b.row] && t.mean_class_accuracy[row] > b.table->mean_class_accuracy[b.row]))
+        (t.accuracy[row] == b.table->accuracy[b.row] &&
+         t.mean_class_accuracy[row] > b.table->mean_class_accuracy[b.row]))
       b = {&t, row};
   }
   out << "best point per protocol (" << tables.size() << " stored sweeps):\n";
@@ -128,7 +131,8 @@ void print_best(const std::string& store, std::ostream& out) {
     std::string params;
     for (std::size_t c = 0; c < t.columns.size(); ++c) {
       const std::string& col = t.columns[c];
-      if (col == "accuracy" || col == "mean_class_accuracy" || col == "identify_key" || col == "seconds" || col == "tests")
+      if (col == "accuracy" || col == "mean_class_accuracy" || col == "identify_key" || col == "seconds" ||
+          col == "tests")
         continue;
       params += (params.empty() ? "" : " ") + col + "=" + t.cells[b.row][c];
     }
@@ -211,8 +215,8 @@ void add_sweep_commands(CLI::App& app, Action& action) {
                      "again to resume\n";
         return 130;
       }
-      std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol " << protocol_name(so.base.protocol) << ", "
-                << std::fixed << std::setprecision(2) << s.seconds << " s\n";
+      std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol "
+                << protocol_name(so.base.protocol) << ", " << std::fixed << std::setprecision(2) << s.seconds << " s\n";
       std::cout.unsetf(std::ios::fixed);
       std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()
                 << " computed, " << s.counts.total_reused() << " reused)\n";

@@ -10,11 +10,11 @@ namespace gaitflow::cli {
 
 void add_sync_commands(CLI::App& app, Action& action) {
   auto o = std::make_shared<SyncOptions>();
-  CLI::App* cmd = app.add_subcommand(
-      "sync",
-      "PCA space, cubic-spline resampling, all-pairs DSI synchronisation, median cycle, and every\n"
-      "cycle synchronised to it (method.md §4-§7). Reuses /sync/<key> when the parameters match.\n"
-      "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
+  CLI::App* cmd =
+      app.add_subcommand("sync",
+                         "PCA space, cubic-spline resampling, all-pairs DSI synchronisation, median cycle, and every\n"
+                         "cycle synchronised to it (method.md §4-§7). Reuses /sync/<key> when the parameters match.\n"
+                         "Example: gaitflow sync --store paper.h5 --b 10 --mu 0.05 --D 20 --scope subject");
   add_store_option(cmd, o->store, "HDF5 store written by `gaitflow ingest`");
   add_sync_options(cmd, o->params);
   add_threads_option(cmd, o->threads);
@@ -22,8 +22,8 @@ void add_sync_commands(CLI::App& app, Action& action) {
   on_run(cmd, action, [o] {
     if (plan_requested()) return print_stage_plan(*plan_sync(*o, true).plan, "gaitflow sync");
     const SyncSummary s = run_sync(*o);
-    std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", "
-              << std::fixed << std::setprecision(3) << s.seconds << " s)\n";
+    std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", " << std::fixed
+              << std::setprecision(3) << s.seconds << " s)\n";
     std::cout << "explained variance (cumulative) b=1..12:";
     for (std::size_t k = 0; k < 12 && k < s.explained.size(); ++k)
       std::cout << " " << std::setprecision(3) << s.explained[k];

@@ -32,7 +32,8 @@ PcaScope parse_pca_scope(const std::string& s) { return parse_enum(kPcaScopeName
 void IdentifyParams::validate(int F) const {
   if (!std::isfinite(alpha) || alpha < 0 || alpha > kMaxAlpha)
     throw UsageError("--alpha must be a finite number in 0..1e300 (got " + key_number(alpha) + ")");
-  if (d < 1 || d >= F) throw UsageError("--d must be in 1.." + std::to_string(F - 1) + " (got " + std::to_string(d) + ")");
+  if (d < 1 || d >= F)
+    throw UsageError("--d must be in 1.." + std::to_string(F - 1) + " (got " + std::to_string(d) + ")");
   if (protocol == Protocol::Subseq && repeats < 1) throw UsageError("--repeats must be >= 1");
   if (protocol == Protocol::KFold && folds < 2)
     throw UsageError("--folds must be >= 2 (got " + std::to_string(folds) + ")");
@@ -108,7 +109,6 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
   w.write(g + "/window", win);
 }
 
-
 }  // namespace
 
 IdentifyResult read_identify_result(const Store& st, const std::string& key) {
@@ -148,8 +148,7 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
       sc.size() != tr.size())
     throw StoreError(st.path() + ": the test datasets of " + g + " differ in length (damaged store?)");
   r.tests.resize(tr.size());
-  for (std::size_t i = 0; i < tr.size(); ++i)
-    r.tests[i] = TestOutcome{tr[i], pr[i], cyc[i], rep[i], win[i], sc[i]};
+  for (std::size_t i = 0; i < tr.size(); ++i) r.tests[i] = TestOutcome{tr[i], pr[i], cyc[i], rep[i], win[i], sc[i]};
   return r;
 }
 
@@ -198,7 +197,6 @@ IdentifyPlan plan_identify(const Store& in, const IdentifyOptions& opt) {
                     std::to_string(plan.eligible.size()) + ")");
   return plan;
 }
-
 
 // --- the stages --------------------------------------------------------------------------------
 
@@ -297,8 +295,8 @@ std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyO
     if (global) {
       in.space = std::shared_ptr<const identify_detail::Space>(c.inputs[1], &c.input<identify_detail::Space>(1));
       if (!naive)
-        in.models = std::shared_ptr<const std::map<std::string, ActionModel>>(c.inputs[2],
-                                                                              &c.input<SubjectModels>(2).models);
+        in.models =
+            std::shared_ptr<const std::map<std::string, ActionModel>>(c.inputs[2], &c.input<SubjectModels>(2).models);
     } else {
       in.training = std::shared_ptr<const TrainingSet>(c.inputs[1], &c.input<TrainingSet>(1));
     }

@@ -56,11 +56,11 @@ inline constexpr double kMaxAlpha = 1e300;
 
 struct IdentifyParams {
   Protocol protocol = Protocol::FullCycle;
-  double alpha = 1.0;       ///< direction weight, 0..kMaxAlpha
-  int d = 10;               ///< subsequence / direction window
-  int repeats = 10;         ///< R (subseq)
-  int folds = 10;           ///< K (kfold), >= 2
-  std::uint64_t seed = 1;   ///< subseq draws, kfold fold assignment
+  double alpha = 1.0;      ///< direction weight, 0..kMaxAlpha
+  int d = 10;              ///< subsequence / direction window
+  int repeats = 10;        ///< R (subseq)
+  int folds = 10;          ///< K (kfold), >= 2
+  std::uint64_t seed = 1;  ///< subseq draws, kfold fold assignment
   Covariance covariance = Covariance::Pca;
   PcaScope pca_scope = PcaScope::Global;
   Holdout holdout = Holdout::Cycle;
@@ -69,13 +69,13 @@ struct IdentifyParams {
   /// tested by leaving one out: false = a DataError naming it (the default), true = leave it out
   /// silently, as method.md §10 does. Does not change the results of a run that passes either way.
   bool skip_ineligible = false;
-  void validate(int F) const;    ///< throws UsageError
+  void validate(int F) const;  ///< throws UsageError
 };
 
 struct IdentifyOptions {
   std::string store;
-  SyncParams sync;      ///< scope is forced to `subject`
-  ModelOptions model;   ///< model.d is set from params.d
+  SyncParams sync;     ///< scope is forced to `subject`
+  ModelOptions model;  ///< model.d is set from params.d
   IdentifyParams params;
   int threads = 0;
 };
@@ -97,8 +97,8 @@ struct IdentifyResult {
   double mean_class_accuracy = 0;      ///< mean of the confusion's diagonal / 100
   std::vector<TestOutcome> tests;
   double seconds = 0;
-  IdentifyParams params;   ///< what made it
-  SyncParams sync;         ///< resolved (F set)
+  IdentifyParams params;  ///< what made it
+  SyncParams sync;        ///< resolved (F set)
   std::string sync_key;
 };
 
@@ -164,7 +164,7 @@ struct QueryOptions {
   Format format = Format::Auto;
   SyncParams sync;
   ModelOptions model;
-  IdentifyParams params;           ///< alpha, d, covariance are used
+  IdentifyParams params;  ///< alpha, d, covariance are used
   bool has_reject = false;
   double reject_below = 0;
   int threads = 0;

@@ -46,12 +46,10 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
 /// 1/c for scoring against `target` (method.md §10 covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action) {
   if (ctx.params.covariance == Covariance::Pca) return sp.inv_lambda;
-  const ActionModel& m =
-      ctx.params.covariance == Covariance::Action || target.n_cycles < 2 ? *action : target;
+  const ActionModel& m = ctx.params.covariance == Covariance::Action || target.n_cycles < 2 ? *action : target;
   const double floor = sigma_floor(m);
   return m.sigma.cwiseMax(floor).cwiseAbs2().cwiseInverse();
 }
-
 
 /// A score as the argmax compares it: NaN (never expected: validate() keeps the arithmetic
 /// finite) counts as -inf, the lowest score.
@@ -59,7 +57,8 @@ double comparable(double score) { return std::isnan(score) ? -std::numeric_limit
 
 /// Full-cycle test: warp x onto each model's mean, score, best wins (ties: the first subject; the
 /// first model is taken whatever its score, so a test always names an eligible subject).
-TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models) {
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
+                             const std::vector<ScoredModel>& models) {
   TestOutcome o;
   o.score = -std::numeric_limits<double>::infinity();
   std::vector<int> path;
@@ -304,7 +303,6 @@ std::vector<Rows> kfold_folds(const Context& ctx) {
   for (auto& f : folds) std::sort(f.begin(), f.end());
   return folds;
 }
-
 
 }  // namespace identify_detail
 

@@ -30,15 +30,16 @@ std::map<int, SubjectSummary> summarize_subjects(const Store& s) {
 
 void print_subject_table(const std::map<int, SubjectSummary>& rows, std::ostream& out, bool markdown) {
   char buf[160];
-  if (markdown) out << "| subject | trials | cycles kept | postures | mean cycle length (frames) | discarded (why) |\n"
-                       "|---|---|---|---|---|---|\n";
+  if (markdown)
+    out << "| subject | trials | cycles kept | postures | mean cycle length (frames) | discarded (why) |\n"
+           "|---|---|---|---|---|---|\n";
   else out << "  subject  trials  kept  postures  mean_len  discarded\n";
   SubjectSummary total;
   for (const auto& [sub, r] : rows) {
     std::string why;
     for (const auto& [reason, n] : r.discarded) why += (why.empty() ? "" : "; ") + std::to_string(n) + " " + reason;
-    std::snprintf(buf, sizeof buf, markdown ? "| %02d | %d | %d | %lld | %.1f | " : "  %02d %13d %5d %9lld %9.1f  ", sub,
-                  r.trials, r.kept, r.postures, r.mean_length());
+    std::snprintf(buf, sizeof buf, markdown ? "| %02d | %d | %d | %lld | %.1f | " : "  %02d %13d %5d %9lld %9.1f  ",
+                  sub, r.trials, r.kept, r.postures, r.mean_length());
     out << buf << why << (markdown ? " |\n" : "\n");
     total.trials += r.trials;
     total.kept += r.kept;
@@ -47,16 +48,15 @@ void print_subject_table(const std::map<int, SubjectSummary>& rows, std::ostream
   }
   std::string why;
   for (const auto& [reason, n] : total.discarded) why += (why.empty() ? "" : "; ") + std::to_string(n) + " " + reason;
-  std::snprintf(buf, sizeof buf, markdown ? "| all | %d | %d | %lld | %.1f | " : "  all %12d %5d %9lld %9.1f  ", total.trials,
-                total.kept, total.postures, total.mean_length());
+  std::snprintf(buf, sizeof buf, markdown ? "| all | %d | %d | %lld | %.1f | " : "  all %12d %5d %9lld %9.1f  ",
+                total.trials, total.kept, total.postures, total.mean_length());
   out << buf << why << (markdown ? " |\n" : "\n");
 }
 
 void print_store_info(const std::string& path, std::ostream& out) {
   const Store s = Store::open_read(path);
   out << path << ": " << s.read_attr_string("/", "schema") << " schema_version "
-      << s.read_attr_i64("/", "schema_version") << ", produced by " << s.read_attr_string("/", "producer")
-      << "\n";
+      << s.read_attr_i64("/", "schema_version") << ", produced by " << s.read_attr_string("/", "producer") << "\n";
   if (!s.ingest_id().empty()) out << "  ingest_id " << s.ingest_id() << "\n";
   if (!s.exists("/cycles")) {
     out << "  (no ingested cycles)\n";

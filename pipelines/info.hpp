@@ -10,8 +10,8 @@ class Store;
 /// Per-subject figures of an ingested store.
 struct SubjectSummary {
   int trials = 0, kept = 0;
-  long long postures = 0;                  ///< frames of the kept cycles
-  std::map<std::string, int> discarded;    ///< reason (without its details) -> count
+  long long postures = 0;                ///< frames of the kept cycles
+  std::map<std::string, int> discarded;  ///< reason (without its details) -> count
   double mean_length() const { return kept ? static_cast<double>(postures) / kept : 0.0; }
 };
 std::map<int, SubjectSummary> summarize_subjects(const Store& s);

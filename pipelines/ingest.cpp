@@ -197,12 +197,12 @@ IngestSummary run_ingest(const IngestOptions& opt) {
           return Indexed<TrialResult>{m.index, std::move(r)};
         });
     auto order = make_sequencer<TrialResult>(g);
-    flow::function_node<Indexed<TrialResult>, flow::continue_msg> write(
-        g, flow::serial, [&](const Indexed<TrialResult>& m) {
-          writer.consume(*m.value);
-          stage.advance();
-          return flow::continue_msg{};
-        });
+    flow::function_node<Indexed<TrialResult>, flow::continue_msg> write(g, flow::serial,
+                                                                        [&](const Indexed<TrialResult>& m) {
+                                                                          writer.consume(*m.value);
+                                                                          stage.advance();
+                                                                          return flow::continue_msg{};
+                                                                        });
     flow::make_edge(source, limit);
     flow::make_edge(limit, process);
     flow::make_edge(process, order);

@@ -8,12 +8,12 @@
 namespace gaitflow {
 
 struct IngestOptions {
-  std::string store;                 ///< output HDF5 file
-  std::string data_dir;              ///< resolved CMU data directory
-  std::vector<TrialSpec> trials;     ///< in the order they are written
+  std::string store;              ///< output HDF5 file
+  std::string data_dir;           ///< resolved CMU data directory
+  std::vector<TrialSpec> trials;  ///< in the order they are written
   PostureFrame frame = PostureFrame::Heading;
-  int threads = 0;                   ///< 0: all cores
-  bool force = false;                ///< also replace a store written by a newer gaitflow
+  int threads = 0;     ///< 0: all cores
+  bool force = false;  ///< also replace a store written by a newer gaitflow
 };
 
 struct IngestSummary {

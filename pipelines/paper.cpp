@@ -102,7 +102,8 @@ int print_paper_plan(const PaperOptions& opt) {
   if (!fs::exists(store)) {
     // Nothing ingested yet: the trials are parsed into a temporary store to size the plan.
     char dir[] = "/tmp/gaitflow-plan-XXXXXX";
-    if (!::mkdtemp(dir)) throw StoreError(std::string("paper --plan: cannot make a temporary directory: ") + std::strerror(errno));
+    if (!::mkdtemp(dir))
+      throw StoreError(std::string("paper --plan: cannot make a temporary directory: ") + std::strerror(errno));
     tmp = dir;
     store = (tmp / "paper.h5").string();
     IngestOptions io;
@@ -164,7 +165,8 @@ std::string run_paper(const PaperOptions& opt) {
   timed("stage graph: syncs, models, analysis, " + std::to_string(job.identify.size()) + " identification runs",
         [&] { run.run(); });
   for (std::size_t i = 0; i < job.plan->size(); ++i)
-    if (job.plan->status(i) == StageStatus::Compute) stages.emplace_back("  " + job.plan->stage(i).label, run.seconds(i));
+    if (job.plan->status(i) == StageStatus::Compute)
+      stages.emplace_back("  " + job.plan->stage(i).label, run.seconds(i));
   timed("store the results (one commit)", [&] { run.commit(); });
   // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
   // them in OUT/report.html.
@@ -174,7 +176,8 @@ std::string run_paper(const PaperOptions& opt) {
   const Pca& pca = run.get<Pca>(job.pca);
   std::vector<double> explained;
   double cum = 0;
-  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k) explained.push_back(cum += pca.explained_variance_ratio[k]);
+  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
+    explained.push_back(cum += pca.explained_variance_ratio[k]);
   auto medians = [&](std::size_t t) {
     std::vector<std::pair<std::string, std::int64_t>> m;
     for (const auto& [name, set] : run.get<SyncResult>(t).sets)
@@ -207,8 +210,9 @@ std::string run_paper(const PaperOptions& opt) {
      << "Produced by " << producer_string() << " from `" << opt.data_dir << "`; store `" << store << "`.\n\n"
      << "## Data set (method.md §1-§3)\n\n";
   print_subject_table(summarize_subjects(s), md, true);
-  md << "\n" << ing.trials << " trials, " << ing.cycles << " cycles kept, " << ing.discarded << " discarded, "
-     << ing.postures << " postures.\n\n## PCA space (method.md §4)\n\n| b |";
+  md << "\n"
+     << ing.trials << " trials, " << ing.cycles << " cycles kept, " << ing.discarded << " discarded, " << ing.postures
+     << " postures.\n\n## PCA space (method.md §4)\n\n| b |";
   for (int b = 1; b <= 12; ++b) md << " " << b << " |";
   md << "\n|---|";
   for (int b = 1; b <= 12; ++b) md << "---|";
@@ -221,12 +225,16 @@ std::string run_paper(const PaperOptions& opt) {
   const auto trials = s.read_strings("/cycles/trial");
   const auto starts = s.read_i64("/cycles/start").data;
   const std::int64_t med = medians_all.at(0).second;
-  std::snprintf(buf, sizeof buf, "\n\n## Synchronisation (method.md §5-§7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
-                sp.b, sp.mu, sp.D, F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
-                static_cast<long long>(starts[static_cast<std::size_t>(med)]));
+  std::snprintf(
+      buf, sizeof buf,
+      "\n\n## Synchronisation (method.md §5-§7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary "
+      "cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
+      sp.b, sp.mu, sp.D, F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
+      static_cast<long long>(starts[static_cast<std::size_t>(med)]));
   md << buf << "Per-subject medians:";
   for (const auto& [name, row] : medians_subject)
-    md << " " << name << ": " << trials[static_cast<std::size_t>(row)] << "@" << starts[static_cast<std::size_t>(row)] << ";";
+    md << " " << name << ": " << trials[static_cast<std::size_t>(row)] << "@" << starts[static_cast<std::size_t>(row)]
+       << ";";
   md << "\n\n## Gait analysis (method.md §9): 02_01:0, 05_01:0, 07_02:0\n\n"
      << "Angle between corresponding limbs (world frame) over the common time axis:\n\n"
      << "| limb | pair | max (deg) | at phase p/F | mean (deg) |\n|---|---|---|---|---|\n";

@@ -9,11 +9,11 @@
 namespace gaitflow {
 
 struct PaperOptions {
-  std::string data_dir;      ///< resolved CMU data directory
+  std::string data_dir;  ///< resolved CMU data directory
   std::string out = "out/paper";
   int threads = 0;
-  bool figures = true;       ///< run scripts/plot.py
-  bool table = true;         ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
+  bool figures = true;  ///< run scripts/plot.py
+  bool table = true;    ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
 };
 
 /// The stage graph of `paper` after its ingest, planned against the ingested store.

@@ -5,7 +5,5 @@
 
 namespace gaitflow {
 /// The store's `producer` attribute: "gaitflow <version> (<git sha>)".
-inline std::string producer_string() {
-  return std::string("gaitflow ") + kVersion + " (" + kGitSha + ")";
-}
+inline std::string producer_string() { return std::string("gaitflow ") + kVersion + " (" + kGitSha + ")"; }
 }  // namespace gaitflow

@@ -119,5 +119,4 @@ QueryResult run_query(const QueryOptions& opt) {
   return out;
 }
 
-
 }  // namespace gaitflow

@@ -119,12 +119,14 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
   double sink = 0;
   const double window_cells = static_cast<double>(Fc) * Fc;
   k.window = per_cell([&] {
-    P = X * M.transpose() + X.cwiseAbs2() * M.transpose();
-    sink += P(0, 0);
-  }) * cells / window_cells;
+               P = X * M.transpose() + X.cwiseAbs2() * M.transpose();
+               sink += P(0, 0);
+             }) *
+             cells / window_cells;
   k.window_direction = per_cell([&] {
-    for (Eigen::Index i = 0; i < P.size(); ++i) sink += direction_log_term(std::tanh(P.data()[i]));
-  }) * cells / window_cells;
+                         for (Eigen::Index i = 0; i < P.size(); ++i) sink += direction_log_term(std::tanh(P.data()[i]));
+                       }) *
+                       cells / window_cells;
   if (sink == 42.4242) k.window += 1e-30;  // keeps the timed work from being optimised away
   return k;
 }
@@ -230,7 +232,8 @@ std::size_t Stages::resample(int b, int F) {
         if (res.size() != rows.size() * static_cast<std::size_t>(cols)) continue;
         for (std::size_t r = 0; r < rows.size(); ++r) {
           if (rows[r] < 0 || rows[r] >= N) continue;
-          out->row(rows[r]) = Eigen::Map<const Eigen::RowVectorXd>(res.data() + r * static_cast<std::size_t>(cols), cols);
+          out->row(rows[r]) =
+              Eigen::Map<const Eigen::RowVectorXd>(res.data() + r * static_cast<std::size_t>(cols), cols);
           filled[static_cast<std::size_t>(rows[r])] = 1;
         }
       }
@@ -241,8 +244,9 @@ std::size_t Stages::resample(int b, int F) {
   s.stored = [gather](const Store& st) { return gather(st, nullptr); };
   s.load = [gather, N, b, F](const Store& st) {
     RowMatrix R(N, static_cast<Eigen::Index>(F) * b);
-    if (!gather(st, &R)) throw StoreError(st.path() + ": the stored resampling b=" + std::to_string(b) + " F=" +
-                                          std::to_string(F) + " is incomplete (damaged store?)");
+    if (!gather(st, &R))
+      throw StoreError(st.path() + ": the stored resampling b=" + std::to_string(b) + " F=" + std::to_string(F) +
+                       " is incomplete (damaged store?)");
     return make_stage_value(std::move(R));
   };
   s.compute = [b, F](const StageContext& c) {
@@ -358,7 +362,8 @@ std::size_t Stages::models(const SyncParams& p, const ModelOptions& m) {
     const SubjectModels& sm = value_as<SubjectModels>(v);
     const std::string root = "/models/" + sm.key;
     if (w.exists(root)) w.remove(root);
-    for (const auto& [name, model] : sm.models) write_model(w, root + "/" + name, model, sm.cycles.at(name), sm.sync_key);
+    for (const auto& [name, model] : sm.models)
+      write_model(w, root + "/" + name, model, sm.cycles.at(name), sm.sync_key);
     w.set_attr(root, "sync", sm.sync_key);
     w.set_attr(root, "d", static_cast<std::int64_t>(sm.options.d));
     w.set_attr(root, "ends", ends_name(sm.options.ends));

@@ -74,7 +74,6 @@ std::string sweep_key(const SweepOptions& opt) {
 
 // --- the run -----------------------------------------------------------------------------------
 
-
 namespace {
 
 using Clock = std::chrono::steady_clock;
@@ -184,7 +183,7 @@ class SweepRun {
   std::vector<std::size_t> target_;  // grid order -> identify stage
   std::vector<std::size_t> order_;   // plan order -> grid index
   SweepSummary sum_;
-  std::vector<char> have_;           // grid order: row finished
+  std::vector<char> have_;  // grid order: row finished
   std::size_t syncs_to_compute_ = 0;
   std::mutex report_mutex_;
   Clock::time_point last_stage_report_{};
@@ -225,8 +224,8 @@ void SweepRun::plan() {
     row.point = pt;
     if (auto [it, fresh] = point_of.emplace(ip.key, i); !fresh)
       throw UsageError("--grid: points " + std::to_string(it->second) + " and " + std::to_string(i) +
-                       " are the same computation (/identify/" + ip.key + "; F=0 means F=" +
-                       std::to_string(pt.sync.F) + ")");
+                       " are the same computation (/identify/" + ip.key + "; F=0 means F=" + std::to_string(pt.sync.F) +
+                       ")");
     target_[i] = identify_stage(st, ip, io);
     plan_.target(target_[i]);
   }
@@ -260,7 +259,8 @@ SweepEstimate SweepRun::estimate(int ranks) const {
   // about 0.05 s of loading and committing.
   std::error_code ec;
   const double store_bytes = static_cast<double>(fs::file_size(opt_.store, ec));
-  const double serial = static_cast<double>(e.syncs) * (0.1 + store_bytes / 4e7) + static_cast<double>(e.to_compute) * 0.05;
+  const double serial =
+      static_cast<double>(e.syncs) * (0.1 + store_bytes / 4e7) + static_cast<double>(e.to_compute) * 0.05;
   e.seconds = serial + plan_.compute_cost() / e.workers;
   return e;
 }
@@ -381,8 +381,7 @@ SweepSummary SweepRun::run() {
       std::size_t before = runner.pending();
       try {
         runner.run(wave);
-      } catch (const Interrupted&) {
-      }
+      } catch (const Interrupted&) {}
       for (std::size_t j = k; j < end; ++j) {
         const std::size_t g = computed[j];
         if (!runner.done(target_[g])) continue;
@@ -444,8 +443,7 @@ std::string duration_text(double seconds) {
 std::string describe_estimate(const SweepEstimate& e) {
   return "sweep: " + std::to_string(e.points) + " points: " + std::to_string(e.to_compute) + " to compute (" +
          std::to_string(e.points - e.to_compute) + " stored), " + std::to_string(e.syncs) +
-         " synchronisations; estimated " + duration_text(e.seconds) + " with " + std::to_string(e.workers) +
-         " threads";
+         " synchronisations; estimated " + duration_text(e.seconds) + " with " + std::to_string(e.workers) + " threads";
 }
 
 void check_sweep_size(const SweepEstimate& e, bool yes) {

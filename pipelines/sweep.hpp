@@ -77,8 +77,8 @@ struct GridAxis {
 };
 
 /// The parameters a grid may name, in canonical order (the table's column order).
-inline constexpr std::array<const char*, 10> kGridParameters = {
-    "mu", "D", "b", "F", "boundary", "alpha", "d", "covariance", "pca_scope", "holdout"};
+inline constexpr std::array<const char*, 10> kGridParameters = {"mu",    "D", "b",          "F",         "boundary",
+                                                                "alpha", "d", "covariance", "pca_scope", "holdout"};
 
 struct Grid {
   std::vector<GridAxis> axes;  ///< in canonical order; parameters not named keep their defaults
@@ -135,9 +135,9 @@ struct SweepRow {
   SweepPoint point;          ///< F resolved
   std::string identify_key;  ///< the point's /identify/<key>
   double accuracy = 0, mean_class_accuracy = 0;
-  double seconds = 0;        ///< the identify stage's compute time (as stored with it)
+  double seconds = 0;  ///< the identify stage's compute time (as stored with it)
   std::size_t tests = 0;
-  bool computed = false;     ///< computed in this run (false: read from the store)
+  bool computed = false;  ///< computed in this run (false: read from the store)
 };
 
 /// A progress event, reported from one serial place (never concurrently).
@@ -181,11 +181,11 @@ inline constexpr double kConfirmSeconds = 3600;
 struct SweepOptions {
   std::string store;
   Grid grid;
-  SyncParams base_sync;     ///< defaults of the sync parameters not on the grid
-  IdentifyParams base;      ///< protocol, repeats, folds, seed, exclude; defaults of the rest
-  ModelOptions model;       ///< ends, splice_window (d comes from the grid)
-  int threads = 0;          ///< worker threads in all (0 = every core)
-  std::size_t max_in_flight = 0;  ///< grid points in flight (0: max(2, threads / 4))
+  SyncParams base_sync;                       ///< defaults of the sync parameters not on the grid
+  IdentifyParams base;                        ///< protocol, repeats, folds, seed, exclude; defaults of the rest
+  ModelOptions model;                         ///< ends, splice_window (d comes from the grid)
+  int threads = 0;                            ///< worker threads in all (0 = every core)
+  std::size_t max_in_flight = 0;              ///< grid points in flight (0: max(2, threads / 4))
   const std::atomic<bool>* cancel = nullptr;  ///< set (e.g. by SIGINT) to stop at the next task boundary
   std::function<void(const SweepProgress&)> progress;  ///< optional
   /// Distributed runs: only slice share_index of share_count equal contiguous slices of the plan
@@ -200,11 +200,11 @@ struct SweepOptions {
 };
 
 struct SweepSummary {
-  std::string key;               ///< /sweeps/<key>
-  std::vector<SweepRow> rows;    ///< grid order; complete unless interrupted
+  std::string key;             ///< /sweeps/<key>
+  std::vector<SweepRow> rows;  ///< grid order; complete unless interrupted
   StageCounts counts;
-  std::size_t finished = 0;      ///< points finished in this run (computed or reused)
-  bool interrupted = false;      ///< stopped by `cancel`: no table written
+  std::size_t finished = 0;  ///< points finished in this run (computed or reused)
+  bool interrupted = false;  ///< stopped by `cancel`: no table written
   double seconds = 0;
 };
 
@@ -246,7 +246,7 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt);
 /// A stored sweep table (columns of equal length).
 struct SweepTable {
   std::string key, protocol, grid;
-  std::vector<std::string> columns;  ///< in order
+  std::vector<std::string> columns;             ///< in order
   std::vector<std::vector<std::string>> cells;  ///< [row][column], as text (numbers %.17g)
   std::vector<double> accuracy, mean_class_accuracy;
 };

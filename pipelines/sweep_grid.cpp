@@ -131,8 +131,7 @@ Grid parse_grid(const std::string& text) {
       for (double v : vals) {
         if (is_integer(name) && (v != std::floor(v) || std::fabs(v) > 1e9))
           throw UsageError("--grid: " + name + ": " + key_number(v) + " is not an integer");
-        if (!seen.insert(v).second)
-          throw UsageError("--grid: " + name + ": value " + key_number(v) + " listed twice");
+        if (!seen.insert(v).second) throw UsageError("--grid: " + name + ": value " + key_number(v) + " listed twice");
         axis.numbers.push_back(v);
         if (axis.numbers.size() > kMaxAxisValues)
           throw UsageError("--grid: " + name + ": more than " + std::to_string(kMaxAxisValues) + " values");

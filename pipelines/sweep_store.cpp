@@ -23,7 +23,6 @@ namespace gaitflow {
 
 using Clock = std::chrono::steady_clock;
 
-
 SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const int K = dist::size(), r = dist::rank();
@@ -144,7 +143,7 @@ std::vector<SweepTable> read_sweep_tables(const Store& st) {
     }
     t.accuracy = st.read_f64(g + "/accuracy").data;
     t.mean_class_accuracy = st.exists(g + "/mean_class_accuracy") ? st.read_f64(g + "/mean_class_accuracy").data
-                                                                   : std::vector<double>(n, 0.0);
+                                                                  : std::vector<double>(n, 0.0);
     out.push_back(std::move(t));
   }
   return out;

@@ -37,14 +37,12 @@ void SyncParams::validate() const {
 std::string sync_key(const SyncParams& p) {
   char buf[160];
   std::snprintf(buf, sizeof buf, "b%d_mu%s_D%d_F%d_%s_%s%s", p.b, key_number(p.mu).c_str(), p.D, p.F,
-                boundary_name(p.boundary),
-                scope_name(p.scope), p.precision == Precision::Float ? "_f32" : "");
+                boundary_name(p.boundary), scope_name(p.scope), p.precision == Precision::Float ? "_f32" : "");
   return buf;
 }
 
 TrainingSet read_training_set(const Store& store) {
-  if (!store.exists("/postures/data"))
-    throw DataError(store.path() + ": no postures (run `gaitflow ingest` first)");
+  if (!store.exists("/postures/data")) throw DataError(store.path() + ": no postures (run `gaitflow ingest` first)");
   TrainingSet s;
   s.subject = store.read_i32("/cycles/subject").data;
   s.trial = store.read_strings("/cycles/trial");
@@ -59,7 +57,8 @@ TrainingSet read_training_set(const Store& store) {
   s.postures.resize(N);
   for (std::size_t i = 0; i < N; ++i) {
     const Eigen::Index a = offsets[i], n = offsets[i + 1] - offsets[i];
-    if (n < 2 || a < 0) throw StoreError(store.path() + ": /postures/offsets not increasing at cycle " + std::to_string(i));
+    if (n < 2 || a < 0)
+      throw StoreError(store.path() + ": /postures/offsets not increasing at cycle " + std::to_string(i));
     RowMatrix p(n + 1, kPostureDim);
     p.topRows(n) = data.middleRows(a, n);
     p.row(n) = closing.row(static_cast<Eigen::Index>(i));
@@ -144,8 +143,7 @@ SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> 
 
 double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads) {
   const double n = static_cast<double>(N), F = p.F, b = p.b, D = p.D;
-  return 8.0 * (6.0 * n * F * b + 0.5 * n * F + n * n) +
-         8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
+  return 8.0 * (6.0 * n * F * b + 0.5 * n * F + n * n) + 8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
 }
 
 double memory_limit() {
@@ -220,7 +218,8 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
 std::map<std::string, std::vector<std::int64_t>> sync_sets(const std::vector<int>& subject, SyncScope scope) {
   std::map<std::string, std::vector<std::int64_t>> sets;
   for (std::size_t i = 0; i < subject.size(); ++i) {
-    sets[scope == SyncScope::All ? std::string("all") : subject_name(subject[i])].push_back(static_cast<std::int64_t>(i));
+    sets[scope == SyncScope::All ? std::string("all") : subject_name(subject[i])].push_back(
+        static_cast<std::int64_t>(i));
   }
   return sets;
 }
@@ -244,7 +243,8 @@ void write_pca(StoreWriter& w, const Pca& pca) {
   if (w.exists("/pca")) w.remove("/pca");
   w.write("/pca/mean", std::vector<double>(pca.mean.data(), pca.mean.data() + pca.mean.size()));
   w.write("/pca/components", pca.components);
-  w.write("/pca/eigenvalues", std::vector<double>(pca.eigenvalues.data(), pca.eigenvalues.data() + pca.eigenvalues.size()));
+  w.write("/pca/eigenvalues",
+          std::vector<double>(pca.eigenvalues.data(), pca.eigenvalues.data() + pca.eigenvalues.size()));
   w.write("/pca/explained_variance_ratio",
           std::vector<double>(pca.explained_variance_ratio.data(),
                               pca.explained_variance_ratio.data() + pca.explained_variance_ratio.size()));

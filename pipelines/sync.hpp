@@ -31,10 +31,10 @@ inline constexpr int kMaxFrames = 10000;
 
 /// Parameters of a synchronisation. Defaults are justified in the README ("Choosing μ and D").
 struct SyncParams {
-  int b = 10;             ///< PCA dimensions, 1..36
-  double mu = 0.05;       ///< penalty per unit change of disparity (README: Choosing mu and D)
-  int D = 40;             ///< disparity range [-D, D], < F
-  int F = 0;              ///< resampled frames; 0 = the longest training cycle's length
+  int b = 10;        ///< PCA dimensions, 1..36
+  double mu = 0.05;  ///< penalty per unit change of disparity (README: Choosing mu and D)
+  int D = 40;        ///< disparity range [-D, D], < F
+  int F = 0;         ///< resampled frames; 0 = the longest training cycle's length
   Boundary boundary = Boundary::Cyclic;
   SyncScope scope = SyncScope::All;
   /// Arithmetic of the all-pairs distances (median choice, leave-one-out medians); the
@@ -59,10 +59,10 @@ double memory_limit();
 
 /// The store's training set as the sync needs it.
 struct TrainingSet {
-  std::vector<int> subject;      ///< per cycle
+  std::vector<int> subject;  ///< per cycle
   std::vector<std::string> trial;
   std::vector<RowMatrix> postures;  ///< per cycle: its frames [a, b) then the closing frame b
-  int longest = 0;               ///< longest cycle (frames a..b-1)
+  int longest = 0;                  ///< longest cycle (frames a..b-1)
 };
 TrainingSet read_training_set(const Store& store);
 
@@ -74,12 +74,12 @@ RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int
 
 /// One synchronised set of cycles (method.md §7).
 struct SyncedSet {
-  std::vector<std::int64_t> cycles;  ///< rows of /cycles
-  RowMatrix resampled;               ///< [N, F*b]
-  RowMatrix distance;                ///< [N, N]
-  std::int64_t median = 0;           ///< index into cycles
+  std::vector<std::int64_t> cycles;     ///< rows of /cycles
+  RowMatrix resampled;                  ///< [N, F*b]
+  RowMatrix distance;                   ///< [N, N]
+  std::int64_t median = 0;              ///< index into cycles
   std::vector<std::int32_t> disparity;  ///< [N, F]
-  RowMatrix synchronized;            ///< [N, F*b]
+  RowMatrix synchronized;               ///< [N, F*b]
 };
 
 /// Median = argmin of the distance matrix's row sums (ties: lowest index).
@@ -114,7 +114,7 @@ struct SyncSummary {
   std::string key;
   bool reused = false;
   int F = 0;
-  std::vector<double> explained;          ///< cumulative explained variance, b = 1..36
+  std::vector<double> explained;                              ///< cumulative explained variance, b = 1..36
   std::vector<std::pair<std::string, std::int64_t>> medians;  ///< set name -> median cycle row
   double seconds = 0;
 };

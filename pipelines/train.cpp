@@ -17,8 +17,8 @@ std::string model_key(const std::string& sync_key, const ModelOptions& m) {
   return k;
 }
 
-void write_model(StoreWriter& w, const std::string& g, const ActionModel& m,
-                 const std::vector<std::int64_t>& cycles, const std::string& sync_key) {
+void write_model(StoreWriter& w, const std::string& g, const ActionModel& m, const std::vector<std::int64_t>& cycles,
+                 const std::string& sync_key) {
   w.write(g + "/mean", m.mean);
   w.write(g + "/sigma", m.sigma);
   w.write(g + "/direction", m.direction);

@@ -17,9 +17,9 @@ inline bool figure_python_available() {
 
 /// Tests that run the figure scripts: fail under CI without their python, else skip loudly.
 /// `what` names the test in the message ("plot", "report").
-#define GAITFLOW_REQUIRE_FIGURE_PYTHON(what)                                                \
-  GAITFLOW_REQUIRE_TOOL(::gaitflow::test::figure_python_available(),                       \
-                        "/usr/bin/python3 lacks matplotlib/h5py/numpy; CI is set",          \
+#define GAITFLOW_REQUIRE_FIGURE_PYTHON(what)                                                     \
+  GAITFLOW_REQUIRE_TOOL(::gaitflow::test::figure_python_available(),                             \
+                        "/usr/bin/python3 lacks matplotlib/h5py/numpy; CI is set",               \
                         "/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy " \
                         "not found: " what " test not run")
 

@@ -48,8 +48,8 @@ inline void write_cycles_store(const std::string& path, const std::vector<Synthe
 
 /// `per_subject` noisy cycles of gait style styles[s] for subject 10+s (a sine pattern per
 /// posture coordinate, shifted by the style); `cycles_per_trial` consecutive cycles share a trial.
-inline void write_styled_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise,
-                               unsigned seed, int cycles_per_trial) {
+inline void write_styled_store(const std::string& path, const std::vector<double>& styles, int per_subject,
+                               double noise, unsigned seed, int cycles_per_trial) {
   constexpr double kTwoPi = 6.283185307179586476925;
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> nd(0.0, 1.0);

@@ -83,13 +83,12 @@ TEST_CASE("all_pairs_distance reports progress serially", "[allpairs][progress]"
   std::atomic<int> inside{0};
   bool overlapped = false;
   std::size_t total_seen = 0;
-  all_pairs_distance(X, F, b, DsiParams{3, 0.0, Boundary::Cyclic}, 2,
-                     [&](std::size_t done, std::size_t total) {
-                       if (inside.fetch_add(1) != 0) overlapped = true;
-                       seen.push_back(done);
-                       total_seen = total;
-                       inside.fetch_sub(1);
-                     });
+  all_pairs_distance(X, F, b, DsiParams{3, 0.0, Boundary::Cyclic}, 2, [&](std::size_t done, std::size_t total) {
+    if (inside.fetch_add(1) != 0) overlapped = true;
+    seen.push_back(done);
+    total_seen = total;
+    inside.fetch_sub(1);
+  });
   CHECK_FALSE(overlapped);
   REQUIRE(!seen.empty());
   CHECK(total_seen == static_cast<std::size_t>(N * (N - 1)));

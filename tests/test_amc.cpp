@@ -28,11 +28,10 @@ TEST_CASE("AMC forward kinematics keeps every bone's length over a real trial", 
   GAITFLOW_REQUIRE_DATA();
   const Joints j = load_trial("07_01");
   REQUIRE(j.frames() == 316);
-  const std::pair<int, int> bones[] = {{joint::LHip, joint::LKnee},          {joint::LKnee, joint::LAnkle},
-                                       {joint::RHip, joint::RKnee},          {joint::RKnee, joint::RAnkle},
-                                       {joint::LShoulder, joint::LElbow},    {joint::LElbow, joint::LWrist},
-                                       {joint::RShoulder, joint::RElbow},    {joint::RElbow, joint::RWrist},
-                                       {joint::LHip, joint::RHip}};
+  const std::pair<int, int> bones[] = {
+      {joint::LHip, joint::LKnee},       {joint::LKnee, joint::LAnkle},     {joint::RHip, joint::RKnee},
+      {joint::RKnee, joint::RAnkle},     {joint::LShoulder, joint::LElbow}, {joint::LElbow, joint::LWrist},
+      {joint::RShoulder, joint::RElbow}, {joint::RElbow, joint::RWrist},    {joint::LHip, joint::RHip}};
   for (auto [a, b] : bones) {
     const double l0 = dist(j, 0, a, b);
     CHECK(l0 > 0.05);
@@ -126,9 +125,9 @@ TEST_CASE("Broken AMC input gives an InputError naming the file and line", "[amc
 
 TEST_CASE("Broken ASF input gives an InputError naming the file and line", "[asf][errors]") {
   CHECK_THROWS_AS(parse_asf_text("", "e.asf"), InputError);
-  CHECK_THROWS_WITH(parse_asf_text(":root\n order TX TY TZ RX RY RZ\n:bonedata\n begin\n name a\n direction 1 x 0\n",
-                                   "e.asf"),
-                    Catch::Contains("e.asf:line 6") && Catch::Contains("non-numeric"));
+  CHECK_THROWS_WITH(
+      parse_asf_text(":root\n order TX TY TZ RX RY RZ\n:bonedata\n begin\n name a\n direction 1 x 0\n", "e.asf"),
+      Catch::Contains("e.asf:line 6") && Catch::Contains("non-numeric"));
   CHECK_THROWS_WITH(parse_asf_text(":root\n:bonedata\n begin\n name a\n direction 1 0 0\n length 1\n end\n"
                                    ":hierarchy\n begin\n root b\n end\n",
                                    "e.asf"),

@@ -64,7 +64,8 @@ TEST_CASE("augment_cycle: identity without warp and noise, unit vectors, smooth,
   CHECK((noisy - p).cwiseAbs().maxCoeff() < 0.1);
 }
 
-TEST_CASE("augment writes N cycles with the ingest layout, labels kept, unit vectors, deterministic", "[augment][real]") {
+TEST_CASE("augment writes N cycles with the ingest layout, labels kept, unit vectors, deterministic",
+          "[augment][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string out = tmp / "aug.h5", again = tmp / "again.h5", other = tmp / "other.h5";
@@ -115,7 +116,8 @@ TEST_CASE("augment writes N cycles with the ingest layout, labels kept, unit vec
   // The rest of gaitflow works on it.
   CHECK(test::run_cli("info " + out) == 0);
   CHECK(test::run_cli("sync --store " + out + " --scope subject --threads 2") == 0);
-  CHECK(test::run_cli("sweep --store " + out + " --grid 'mu=0.05 alpha=1' --protocol kfold --folds 5 --threads 2") == 0);
+  CHECK(test::run_cli("sweep --store " + out + " --grid 'mu=0.05 alpha=1' --protocol kfold --folds 5 --threads 2") ==
+        0);
 }
 
 TEST_CASE("augment option checks", "[augment][errors]") {

@@ -24,9 +24,7 @@ std::string bvh_path(const std::string& trial) {
   return test::data_dir() + "/bvh/" + trial.substr(0, 2) + "/" + trial + ".bvh";
 }
 
-void write_file(const std::string& path, const std::string& text) {
-  std::ofstream(path, std::ios::binary) << text;
-}
+void write_file(const std::string& path, const std::string& text) { std::ofstream(path, std::ios::binary) << text; }
 
 Eigen::Vector3d v3(double x, double y, double z) { return {x, y, z}; }
 
@@ -153,8 +151,7 @@ std::string replace_all(std::string s, const std::string& from, const std::strin
   return s;
 }
 
-std::string hierarchy(const std::string& root_channels =
-                          "Xposition Yposition Zposition Zrotation Yrotation Xrotation",
+std::string hierarchy(const std::string& root_channels = "Xposition Yposition Zposition Zrotation Yrotation Xrotation",
                       const std::string& left_foot = "LeftFoot") {
   return replace_all(replace_all(kSynthHierarchy, "@ROOT@", root_channels), "@LFOOT@", left_foot);
 }
@@ -183,8 +180,7 @@ std::string bad_row(int index, const std::string& token) {
 }
 
 /// MOTION section: declared frame count, frame time, rows (row 1 is the T-pose).
-std::string motion(long long frames, const std::vector<std::string>& rows,
-                   const std::string& frame_time = ".0083333") {
+std::string motion(long long frames, const std::vector<std::string>& rows, const std::string& frame_time = ".0083333") {
   std::string m = "MOTION\nFrames: " + std::to_string(frames) + "\nFrame Time: " + frame_time + "\n";
   for (const std::string& r : rows) m += r + "\n";
   return m;
@@ -226,8 +222,7 @@ TEST_CASE("07_01.bvh: frame count without the T-pose, 120 fps, finite", "[bvh][d
   REQUIRE(j.xyz.allFinite());
 }
 
-TEST_CASE("07_01.bvh: joints equal forward kinematics of 07_01.amc, frame for frame",
-          "[bvh][data]") {
+TEST_CASE("07_01.bvh: joints equal forward kinematics of 07_01.amc, frame for frame", "[bvh][data]") {
   GAITFLOW_REQUIRE_DATA();
   const Joints j = load_bvh(bvh_path("07_01"));
   // Reference: an independent Python FK of 07.asf + 07_01.amc (AMC frames 1 and 316), metres.
@@ -255,10 +250,14 @@ TEST_CASE("07_01.bvh: bone lengths are rigid and equal the ASF's", "[bvh][data]"
     int a, b;
     double asf;  // 07.asf length (units), -1 = not a single ASF bone
   };
-  const Bone bones[] = {{joint::LHip, joint::LKnee, 6.92462},     {joint::LKnee, joint::LAnkle, 7.40507},
-                        {joint::LShoulder, joint::LElbow, 4.96755}, {joint::LElbow, joint::LWrist, 3.35751},
-                        {joint::RHip, joint::RKnee, -1},           {joint::RKnee, joint::RAnkle, -1},
-                        {joint::RShoulder, joint::RElbow, -1},     {joint::RElbow, joint::RWrist, -1}};
+  const Bone bones[] = {{joint::LHip, joint::LKnee, 6.92462},
+                        {joint::LKnee, joint::LAnkle, 7.40507},
+                        {joint::LShoulder, joint::LElbow, 4.96755},
+                        {joint::LElbow, joint::LWrist, 3.35751},
+                        {joint::RHip, joint::RKnee, -1},
+                        {joint::RKnee, joint::RAnkle, -1},
+                        {joint::RShoulder, joint::RElbow, -1},
+                        {joint::RElbow, joint::RWrist, -1}};
   for (const Bone& b : bones) {
     const auto [mean, sd] = bone_length(j, b.a, b.b);
     INFO("joints " << b.a + 1 << "-" << b.b + 1 << ": mean " << mean << " sd " << sd);
@@ -363,16 +362,15 @@ TEST_CASE("rotations compose in the order the CHANNELS line lists them", "[bvh]"
     v[8] = 90;
     v[9] = 90;
     const Joints j = load_text(dir, hierarchy() + motion(2, {row(), row(v)}));
-    require_near(j.at(0, joint::LKnee), v3(1, 0, -4) * kUnit, 1e-9);   // hip + Rx(90)(0,-4,0)
-    require_near(j.at(0, joint::LAnkle), v3(5, 0, -4) * kUnit, 1e-9);  // knee + Rx Rz (0,-4,0)
+    require_near(j.at(0, joint::LKnee), v3(1, 0, -4) * kUnit, 1e-9);    // hip + Rx(90)(0,-4,0)
+    require_near(j.at(0, joint::LAnkle), v3(5, 0, -4) * kUnit, 1e-9);   // knee + Rx Rz (0,-4,0)
     require_near(j.at(0, joint::RAnkle), v3(-1, -8, 0) * kUnit, 1e-9);  // other leg untouched
   }
 }
 
 TEST_CASE("frame 1 (T-pose) is dropped; CRLF equals LF; fps from Frame Time", "[bvh]") {
   test::TempDir dir;
-  const std::string text =
-      hierarchy() + motion(3, {row({100, 0, 0}), row({1, 0, 0}), row({2, 0, 0})}, "0.04");
+  const std::string text = hierarchy() + motion(3, {row({100, 0, 0}), row({1, 0, 0}), row({2, 0, 0})}, "0.04");
   const Joints lf = load_text(dir, text, "lf.bvh");
   REQUIRE(lf.frames() == 2);
   REQUIRE(lf.at(0, joint::Pelvis).x() == Approx(1 * kUnit));
@@ -384,8 +382,7 @@ TEST_CASE("frame 1 (T-pose) is dropped; CRLF equals LF; fps from Frame Time", "[
   REQUIRE(crlf.fps == 25.0);
   // cgspeed's rounded ".0083333" is 120 fps exactly; an odd frame time is kept as it is.
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}), "a.bvh").fps == 120.0);
-  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0123"), "b.bvh").fps ==
-          Approx(1 / 0.0123));
+  REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0123"), "b.bvh").fps == Approx(1 / 0.0123));
   // The plausible rates' bounds themselves: 10000 Hz and 1 Hz.
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "0.0001"), "fast.bvh").fps == 10000.0);
   REQUIRE(load_text(dir, hierarchy() + motion(2, {row(), row()}, "1"), "slow.bvh").fps == 1.0);
@@ -408,18 +405,12 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
                       {line(H + 6), "47 values", "48 channels"});
   require_input_error(dir, "count_more.bvh", h + motion(3, {r, row({}, kSynthChannels + 2), r}),
                       {line(H + 5), "50 values"});
-  require_input_error(dir, "token.bvh", h + motion(3, {r, r, bad_row(2, "abc")}),
-                      {line(H + 6), "not a number", "abc"});
-  require_input_error(dir, "trail.bvh", h + motion(2, {r, bad_row(7, "1.5x")}),
-                      {line(H + 5), "1.5x"});
-  require_input_error(dir, "nan.bvh", h + motion(3, {r, bad_row(0, "nan"), r}),
-                      {line(H + 5), "non-finite"});
-  require_input_error(dir, "inf.bvh", h + motion(3, {r, r, bad_row(47, "-inf")}),
-                      {line(H + 6), "non-finite"});
-  require_input_error(dir, "truncated.bvh", h + motion(5, {r, r, r}),
-                      {line(H + 7), "3 of the 5 rows"});
-  require_input_error(dir, "absurd.bvh", h + motion(999999999, {r, r, r}),
-                      {line(H + 2), "Frames: 999999999"});
+  require_input_error(dir, "token.bvh", h + motion(3, {r, r, bad_row(2, "abc")}), {line(H + 6), "not a number", "abc"});
+  require_input_error(dir, "trail.bvh", h + motion(2, {r, bad_row(7, "1.5x")}), {line(H + 5), "1.5x"});
+  require_input_error(dir, "nan.bvh", h + motion(3, {r, bad_row(0, "nan"), r}), {line(H + 5), "non-finite"});
+  require_input_error(dir, "inf.bvh", h + motion(3, {r, r, bad_row(47, "-inf")}), {line(H + 6), "non-finite"});
+  require_input_error(dir, "truncated.bvh", h + motion(5, {r, r, r}), {line(H + 7), "3 of the 5 rows"});
+  require_input_error(dir, "absurd.bvh", h + motion(999999999, {r, r, r}), {line(H + 2), "Frames: 999999999"});
   require_input_error(dir, "negative.bvh", h + motion(-4, {r, r}), {line(H + 2)});
   require_input_error(dir, "tpose_only.bvh", h + motion(1, {r}), {line(H + 2), "T-pose"});
   require_input_error(dir, "extra.bvh", h + motion(2, {r, r, r}), {line(H + 6), "Frames:"});
@@ -429,9 +420,10 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
     require_input_error(dir, "rate.bvh", h + motion(2, {r, r}, dt),
                         {line(H + 3), "Frame Time '" + std::string(dt) + "'", "1..10000 Hz"});
   require_input_error(dir, "nomotion.bvh", h, {line(H + 1), "MOTION"});
-  require_input_error(dir, "missing.bvh", hierarchy("Xposition Yposition Zposition Zrotation Yrotation Xrotation",
-                                                    "LeftToe") + motion(2, {r, r}),
-                      {line(2), "LeftFoot"});
+  require_input_error(
+      dir, "missing.bvh",
+      hierarchy("Xposition Yposition Zposition Zrotation Yrotation Xrotation", "LeftToe") + motion(2, {r, r}),
+      {line(2), "LeftFoot"});
   require_input_error(dir, "channel.bvh",
                       hierarchy("Xposition Yposition Zposition Zrotation Wrotation Xrotation") + motion(2, {r, r}),
                       {line(5), "Wrotation"});
@@ -443,11 +435,15 @@ TEST_CASE("malformed BVH files throw InputError naming the file and the line", "
                       {line(8), "zero"});
   require_input_error(dir, "duplicate.bvh", replace_all(h, "JOINT Spine", "JOINT LeftLeg") + motion(2, {r, r}),
                       {"LeftLeg", "twice"});
-  require_input_error(dir, "garbage.bvh", "\x7f" "ELF\x01\x02 binary\n", {line(1), "HIERARCHY", "'\\x7fELF\\x01\\x02'"});
+  require_input_error(dir, "garbage.bvh",
+                      "\x7f"
+                      "ELF\x01\x02 binary\n",
+                      {line(1), "HIERARCHY", "'\\x7fELF\\x01\\x02'"});
   // Tokens are echoed cut to 40 characters and with control bytes escaped (no terminal escapes).
   require_input_error(dir, "escape.bvh", "\x1b]0;PWNED\x07\x1b[31mRED\n",
                       {line(1), "found '\\x1b]0;PWNED\\x07\\x1b[31mRED'"});
-  require_input_error(dir, "long.bvh", replace_all(h, "JOINT Spine\n  {", "JOINT " + std::string(1000000, 'S') + "\n  ["),
+  require_input_error(dir, "long.bvh",
+                      replace_all(h, "JOINT Spine\n  {", "JOINT " + std::string(1000000, 'S') + "\n  ["),
                       {"after joint '" + std::string(40, 'S') + "...', found '['"});
   const std::string daz =
       "HIERARCHY\nROOT hip\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"

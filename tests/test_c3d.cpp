@@ -31,9 +31,7 @@ std::string read_bytes(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
 }
 
-void write_bytes(const std::string& path, const std::string& bytes) {
-  std::ofstream(path, std::ios::binary) << bytes;
-}
+void write_bytes(const std::string& path, const std::string& bytes) { std::ofstream(path, std::ios::binary) << bytes; }
 
 /// Horizontal pelvis speed over the trial (first and last finite frames), m/s.
 double walking_speed(const Joints& j) {
@@ -46,9 +44,8 @@ double walking_speed(const Joints& j) {
 
 // ---- a small C3D writer for synthetic files ------------------------------------------------
 
-constexpr std::array<const char*, 18> kMarkers{"LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB",
-                                               "LWRA", "LWRB", "RWRA", "RWRB", "LFWT", "LBWT",
-                                               "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
+constexpr std::array<const char*, 18> kMarkers{"LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB", "LWRA", "LWRB", "RWRA",
+                                               "RWRB", "LFWT", "LBWT", "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
 
 enum class Proc : std::uint8_t { Intel = 84, Dec = 85, Mips = 86 };
 
@@ -57,8 +54,8 @@ struct Synth {
   float scale = -0.1f;  // negative: float data; positive: int16 * scale
   std::string units = "mm";
   std::string y_screen = "+Z";
-  float rate = 120.0f;       // POINT:RATE and the header's rate
-  int analog_per_frame = 0;  // analog samples after each frame's points
+  float rate = 120.0f;           // POINT:RATE and the header's rate
+  int analog_per_frame = 0;      // analog samples after each frame's points
   bool analog_in_header = true;  // false: header word 3 = 0, only ANALOG:USED/RATE tell
   std::vector<std::string> labels;
   /// data[frame][point] = x, y, z, residual (lab units)
@@ -159,9 +156,9 @@ std::string encode(const Synth& s) {
   w.u8(0x50);
   w.i16(static_cast<int>(s.labels.size()));
   w.i16(s.analog_in_header ? s.analog_per_frame : 0);
-  w.i16(1);                                   // first frame
-  w.i16(static_cast<int>(s.data.size()));     // last frame
-  w.i16(0);                                   // max interpolation gap
+  w.i16(1);                                // first frame
+  w.i16(static_cast<int>(s.data.size()));  // last frame
+  w.i16(0);                                // max interpolation gap
   w.f32(s.scale);
   w.i16(data_start);
   w.i16(s.analog_per_frame);
@@ -273,8 +270,7 @@ TEST_CASE("07_01.c3d: Z-up lab rotated to Y-up, metres, not mirrored", "[c3d][da
   // (forward x up) . (left - right) < 0 since forward x up points to the subject's right.
   const Eigen::Vector3d fwd = j.at(j.frames() - 1, joint::Pelvis) - j.at(0, joint::Pelvis);
   const Eigen::Vector3d right = Eigen::Vector3d(fwd.x(), 0, fwd.z()).cross(Eigen::Vector3d::UnitY());
-  for (int f = 0; f < j.frames(); f += 20)
-    REQUIRE(right.dot(j.at(f, joint::LHip) - j.at(f, joint::RHip)) < 0);
+  for (int f = 0; f < j.frames(); f += 20) REQUIRE(right.dot(j.at(f, joint::LHip) - j.at(f, joint::RHip)) < 0);
 }
 
 TEST_CASE("07_01.c3d: walking speed", "[c3d][data]") {
@@ -356,8 +352,7 @@ TEST_CASE("synthetic C3D: markers to joints, Y-up metres, prefix stripped", "[c3
   REQUIRE((j.at(2, joint::LKnee) - Eigen::Vector3d(1.420, 1.014, -0.064)).norm() < 1e-6);
 }
 
-TEST_CASE("synthetic C3D: int16 data, DEC and MIPS encodings, analog samples, units, Y-up",
-          "[c3d]") {
+TEST_CASE("synthetic C3D: int16 data, DEC and MIPS encodings, analog samples, units, Y-up", "[c3d]") {
   test::TempDir dir;
   const Joints ref = load_synth(dir, synth(), "ref.c3d");
   SECTION("scaled int16 data") {

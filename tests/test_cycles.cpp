@@ -142,7 +142,7 @@ TEST_CASE("Cycles with implausible motion are discarded with their reason", "[cy
     }
     Joints j = synthetic_gait(500, 120, 10);
     shift_frame(j, 250, Eigen::Vector3d(5.6e4 / 120, 0, 0));  // 56 km/s for one frame
-    CHECK(reason_of(detect_cycles(j), 220, 340) ==  // + the walk's own 1.2 m/s
+    CHECK(reason_of(detect_cycles(j), 220, 340) ==            // + the walk's own 1.2 m/s
           "implausible joint speed (joint 'pelvis' moves 56001 m/s at frame 250)");
   }
   SECTION("a shank that stretches slowly (no fast joint) to three times its length") {
@@ -205,8 +205,7 @@ TEST_CASE("Frame rates outside 1..10000 Hz are refused, not overflowed", "[cycle
   }
 }
 
-TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behind maximum",
-          "[cycles][real]") {
+TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behind maximum", "[cycles][real]") {
   GAITFLOW_REQUIRE_DATA();
   int kept = 0;
   for (const auto& id : paper_trials()) {
@@ -240,7 +239,8 @@ TEST_CASE("On the paper set every kept cycle starts and ends at a left-leg-behin
       const double secs = static_cast<double>(c.stop - c.start) / j.fps;
       CHECK(secs > 0.8);
       CHECK(secs < 1.5);
-      const Eigen::Vector3d d = j.at(static_cast<int>(c.stop), joint::Pelvis) - j.at(static_cast<int>(c.start), joint::Pelvis);
+      const Eigen::Vector3d d =
+          j.at(static_cast<int>(c.stop), joint::Pelvis) - j.at(static_cast<int>(c.start), joint::Pelvis);
       const double speed = (d - d.dot(kWorldUp) * kWorldUp).norm() / secs;
       CHECK(speed > 0.7);
       CHECK(speed < 2.0);

@@ -39,8 +39,7 @@ Samples smooth_cycle(int F, int b, std::mt19937_64& rng) {
   for (int k = 0; k < b; ++k)
     for (int h = 1; h <= 3; ++h) {
       const double a = nd(rng) / h, ph = nd(rng);
-      for (int p = 0; p < F; ++p)
-        x[static_cast<std::size_t>(p * b + k)] += a * std::sin(2.0 * M_PI * h * p / F + ph);
+      for (int p = 0; p < F; ++p) x[static_cast<std::size_t>(p * b + k)] += a * std::sin(2.0 * M_PI * h * p / F + ph);
     }
   return x;
 }
@@ -53,17 +52,13 @@ double objective_plain(const Samples& xn, const Samples& xm, int F, int b, const
   double cost = 0.0, changes = 0.0;
   for (int p = 0; p < F; ++p) {
     const int q = p + path[static_cast<std::size_t>(p)];
-    if (P.boundary == Boundary::Clamp && (q < 0 || q >= F))
-      return std::numeric_limits<double>::infinity();
+    if (P.boundary == Boundary::Clamp && (q < 0 || q >= F)) return std::numeric_limits<double>::infinity();
     const int qq = wrap(q, F);
     for (int k = 0; k < b; ++k) {
-      const double t =
-          xn[static_cast<std::size_t>(p * b + k)] - xm[static_cast<std::size_t>(qq * b + k)];
+      const double t = xn[static_cast<std::size_t>(p * b + k)] - xm[static_cast<std::size_t>(qq * b + k)];
       cost += t * t;
     }
-    if (p > 0)
-      changes +=
-          std::abs(path[static_cast<std::size_t>(p)] - path[static_cast<std::size_t>(p - 1)]);
+    if (p > 0) changes += std::abs(path[static_cast<std::size_t>(p)] - path[static_cast<std::size_t>(p - 1)]);
   }
   return cost + P.mu * changes;
 }
@@ -103,8 +98,8 @@ void check_path_constraints(const std::vector<int>& path, int F, const DsiParams
 
 /// Runs all four kernels (fast with both row variants, reference) and checks they agree.
 /// Returns the reference distance and path.
-double check_fast_equals_reference(const Samples& xn, const Samples& xm, int F, int b,
-                                   const DsiParams& P, std::vector<int>* path_out = nullptr) {
+double check_fast_equals_reference(const Samples& xn, const Samples& xm, int F, int b, const DsiParams& P,
+                                   std::vector<int>* path_out = nullptr) {
   std::vector<int> ref_path;
   const double ref_path_dist = dsi_path_reference(xn.data(), xm.data(), F, b, P, ref_path);
   const double ref_dist = dsi_distance_reference(xn.data(), xm.data(), F, b, P);
@@ -136,9 +131,7 @@ TEST_CASE("validate rejects bad parameters", "[dsi][validate]") {
   CHECK_THROWS_AS(validate(DsiParams{11, 0.0, Boundary::Cyclic}, 10), UsageError);
   CHECK_THROWS_AS(validate(DsiParams{2, -0.1, Boundary::Cyclic}, 10), UsageError);
   CHECK_THROWS_AS(validate(DsiParams{2, std::nan(""), Boundary::Cyclic}, 10), UsageError);
-  CHECK_THROWS_AS(
-      validate(DsiParams{2, std::numeric_limits<double>::infinity(), Boundary::Cyclic}, 10),
-      UsageError);
+  CHECK_THROWS_AS(validate(DsiParams{2, std::numeric_limits<double>::infinity(), Boundary::Cyclic}, 10), UsageError);
   CHECK_THROWS_AS(validate(DsiParams{0, 0.0, Boundary::Cyclic}, 0), UsageError);
 
   // Every entry point validates.
@@ -202,8 +195,7 @@ TEST_CASE("A cyclically shifted copy is recovered with the right sign", "[dsi][s
   const Samples xn = smooth_cycle(F, b, rng);
   Samples xm(xn.size());
   for (int q = 0; q < F; ++q)
-    std::copy_n(&xn[static_cast<std::size_t>(wrap(q - s, F) * b)], b,
-                &xm[static_cast<std::size_t>(q * b)]);
+    std::copy_n(&xn[static_cast<std::size_t>(wrap(q - s, F) * b)], b, &xm[static_cast<std::size_t>(q * b)]);
   const DsiParams P{D, 1e-3, Boundary::Cyclic};
 
   std::vector<int> path;
@@ -251,14 +243,12 @@ TEST_CASE("Fast kernels equal the reference on random inputs", "[dsi][fast]") {
   // that every vector-tail length occurs, and the bench size F = 200, b = 10, D = 100. The last
   // three read more x_m per row than L1 holds (b (2D+1) 8 bytes > 40 kB), so the AVX-512 kernel
   // runs them in blocks of 8 rows: run-time b and compiled-in b, F not a multiple of 8, D = F-1.
-  const auto c = GENERATE(Case{1, 3, 0}, Case{8, 1, 0}, Case{16, 1, 15}, Case{30, 36, 29},
-                          Case{50, 10, 25}, Case{37, 17, 10}, Case{40, 33, 12}, Case{23, 16, 7},
-                          Case{64, 2, 63}, Case{200, 10, 100}, Case{90, 36, 20},
-                          Case{203, 36, 100}, Case{301, 10, 300}, Case{61, 100, 30});
+  const auto c = GENERATE(Case{1, 3, 0}, Case{8, 1, 0}, Case{16, 1, 15}, Case{30, 36, 29}, Case{50, 10, 25},
+                          Case{37, 17, 10}, Case{40, 33, 12}, Case{23, 16, 7}, Case{64, 2, 63}, Case{200, 10, 100},
+                          Case{90, 36, 20}, Case{203, 36, 100}, Case{301, 10, 300}, Case{61, 100, 30});
   const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
   const double mu = GENERATE(0.0, 0.05, 3.0);
-  INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " "
-            << boundary_name(boundary));
+  INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " " << boundary_name(boundary));
   std::mt19937_64 rng(static_cast<std::uint64_t>(c.F * 7919 + c.b * 31 + c.D));
   const DsiParams P{c.D, mu, boundary};
   for (int trial = 0; trial < 2; ++trial) {
@@ -287,18 +277,15 @@ TEST_CASE("Every disparity width gives the reference result", "[dsi][fast]") {
 TEST_CASE("A workspace is reusable across problem sizes", "[dsi][workspace]") {
   std::mt19937_64 rng(5);
   DsiWorkspace ws;
-  for (auto [F, b, D] : {std::tuple{100, 20, 60}, std::tuple{10, 3, 2}, std::tuple{60, 7, 59},
-                         std::tuple{5, 1, 0}}) {
+  for (auto [F, b, D] : {std::tuple{100, 20, 60}, std::tuple{10, 3, 2}, std::tuple{60, 7, 59}, std::tuple{5, 1, 0}}) {
     const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
     const DsiParams P{D, 0.1, Boundary::Cyclic};
-    CHECK(dsi_distance(xn.data(), xm.data(), F, b, P, ws) ==
-          dsi_distance_reference(xn.data(), xm.data(), F, b, P));
+    CHECK(dsi_distance(xn.data(), xm.data(), F, b, P, ws) == dsi_distance_reference(xn.data(), xm.data(), F, b, P));
     // prepare_other once, many bases.
     ws.prepare_other(xm.data(), F, b, P);
     for (int t = 0; t < 3; ++t) {
       const Samples base = random_cycle(F, b, rng);
-      CHECK(dsi_distance_prepared(base.data(), P, ws) ==
-            dsi_distance_reference(base.data(), xm.data(), F, b, P));
+      CHECK(dsi_distance_prepared(base.data(), P, ws) == dsi_distance_reference(base.data(), xm.data(), F, b, P));
     }
   }
 }
@@ -326,10 +313,8 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
   std::vector<int> path(static_cast<std::size_t>(F), 0);
   std::uniform_int_distribution<int> step(-1, 1);
   for (int p = F - 2; p >= 0; --p)
-    path[static_cast<std::size_t>(p)] =
-        std::clamp(path[static_cast<std::size_t>(p + 1)] + step(rng), -D, D);
-  path[0] =
-      -D;  // wraps below 0 under Cyclic (path[1] may differ by more; synchronize doesn't care)
+    path[static_cast<std::size_t>(p)] = std::clamp(path[static_cast<std::size_t>(p + 1)] + step(rng), -D, D);
+  path[0] = -D;  // wraps below 0 under Cyclic (path[1] may differ by more; synchronize doesn't care)
   Samples out(xm.size(), std::nan(""));
   synchronize(xm.data(), path, F, b, Boundary::Cyclic, out.data());
   for (int p = 0; p < F; ++p) {
@@ -338,9 +323,7 @@ TEST_CASE("synchronize samples x_m along the path", "[dsi][synchronize]") {
       CHECK(out[static_cast<std::size_t>(p * b + k)] == xm[static_cast<std::size_t>(q * b + k)]);
   }
   CHECK_THROWS_AS(synchronize(xm.data(), path, F, b, Boundary::Clamp, out.data()), UsageError);
-  CHECK_THROWS_AS(
-      synchronize(xm.data(), std::vector<int>(3, 0), F, b, Boundary::Cyclic, out.data()),
-      UsageError);
+  CHECK_THROWS_AS(synchronize(xm.data(), std::vector<int>(3, 0), F, b, Boundary::Cyclic, out.data()), UsageError);
 
   // The synchronised cycle of a DSI path: its cost against x_n is the E part of the objective.
   const Samples xn = random_cycle(F, b, rng);
@@ -392,8 +375,7 @@ TEST_CASE("Fast kernels equal the reference on the paper set's cycles", "[dsi][f
         for (Boundary boundary : {Boundary::Cyclic, Boundary::Clamp})
           for (double mu : {0.0, 0.05}) {
             INFO("b=" << b << " D=" << D << " mu=" << mu << " " << boundary_name(boundary));
-            const double d =
-                check_fast_equals_reference(cycle(n, b), cycle(m, b), F, b, DsiParams{D, mu, boundary});
+            const double d = check_fast_equals_reference(cycle(n, b), cycle(m, b), F, b, DsiParams{D, mu, boundary});
             CHECK(std::isfinite(d));
           }
   }

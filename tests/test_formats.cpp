@@ -26,7 +26,10 @@ double correlation(const std::vector<double>& x, const std::vector<double>& y) {
   REQUIRE(x.size() == y.size());
   const double n = static_cast<double>(x.size());
   double mx = 0, my = 0;
-  for (std::size_t i = 0; i < x.size(); ++i) { mx += x[i] / n; my += y[i] / n; }
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    mx += x[i] / n;
+    my += y[i] / n;
+  }
   double sxy = 0, sxx = 0, syy = 0;
   for (std::size_t i = 0; i < x.size(); ++i) {
     sxy += (x[i] - mx) * (y[i] - my);
@@ -48,7 +51,10 @@ TEST_CASE("07_01 from AMC, BVH and C3D: same frames, knee and elbow angles corre
   REQUIRE(a.frames() == 316);
   REQUIRE(b.frames() == a.frames());
   REQUIRE(c.frames() == a.frames());
-  struct Angle { const char* name; int p, m, q; };
+  struct Angle {
+    const char* name;
+    int p, m, q;
+  };
   const Angle angles[] = {{"left knee", joint::LHip, joint::LKnee, joint::LAnkle},
                           {"right knee", joint::RHip, joint::RKnee, joint::RAnkle},
                           {"left elbow", joint::LShoulder, joint::LElbow, joint::LWrist},

@@ -30,7 +30,7 @@ std::string body_asf(const std::string& units_length = "0.45") {
   std::string s = ":version 1.10\n:name t\n:units\n  mass 1.0\n  length " + units_length +
                   "\n  angle deg\n:root\n  order TX TY TZ RX RY RZ\n  axis XYZ\n  position 0 0 0\n"
                   "  orientation 0 0 0\n:bonedata\n";
-  const char* bones[] = {"lfemur", "rfemur", "ltibia", "lfoot", "rtibia", "rfoot", "lhumerus",
+  const char* bones[] = {"lfemur",  "rfemur", "ltibia",   "lfoot",   "rtibia", "rfoot", "lhumerus",
                          "lradius", "lwrist", "rhumerus", "rradius", "rwrist", "head"};
   int id = 1;
   for (const char* b : bones)
@@ -44,11 +44,11 @@ std::string body_asf(const std::string& units_length = "0.45") {
 /// A BVH with every joint load_bvh maps (a chain; the shape does not matter), 2 frames after
 /// the T-pose; `root_x` is the root's Xposition in the frames, `hip_offset` LeftUpLeg's OFFSET x.
 std::string chain_bvh(const std::string& root_x, const std::string& hip_offset) {
-  const char* joints[] = {"LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot",
-                          "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm",
-                          "RightHand", "Head"};
-  std::string s = "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
-                  "Zrotation Yrotation Xrotation\n";
+  const char* joints[] = {"LeftUpLeg",   "LeftLeg",  "LeftFoot", "RightUpLeg",   "RightLeg",  "RightFoot", "LeftArm",
+                          "LeftForeArm", "LeftHand", "RightArm", "RightForeArm", "RightHand", "Head"};
+  std::string s =
+      "HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+      "Zrotation Yrotation Xrotation\n";
   for (const char* j : joints)
     s += std::string(" JOINT ") + j + "\n {\n OFFSET " + (j == joints[0] ? hip_offset : "1") +
          " 0 0\n CHANNELS 3 Zrotation Yrotation Xrotation\n";
@@ -69,8 +69,9 @@ std::string chain_bvh(const std::string& root_x, const std::string& hip_offset) 
 TEST_CASE("fuzz regression: an ASF bone named 'root' is refused, not walked forever", "[fuzz][asf]") {
   // Before: the hierarchy walk was keyed by name, so "root root" made the bone its own child:
   // an endless loop growing the bone list until memory ran out.
-  const std::string asf = body_asf() + ":bonedata\n  begin\n    name root\n    direction 0 1 0\n"
-                                       "    length 1\n  end\n:hierarchy\n  begin\n    root root\n  end\n";
+  const std::string asf = body_asf() +
+                          ":bonedata\n  begin\n    name root\n    direction 0 1 0\n"
+                          "    length 1\n  end\n:hierarchy\n  begin\n    root root\n  end\n";
   REQUIRE_THROWS_AS(parse_asf_text(asf, "rootbone.asf"), InputError);
   REQUIRE_THROWS_WITH(parse_asf_text(asf, "rootbone.asf"),
                       Contains("rootbone.asf:line") && Contains("reserved for the root"));
@@ -81,9 +82,10 @@ TEST_CASE("fuzz regression: an ASF bone named 'root' is refused, not walked fore
 
 TEST_CASE("fuzz regression: the ASF hierarchy walk still orders parents before children", "[fuzz][asf]") {
   // The index-keyed walk that replaced the name-keyed one: a chain declared child-first.
-  const std::string asf = body_asf() + ":bonedata\n  begin\n    name a\n    direction 0 1 0\n    length 1\n"
-                                       "  end\n  begin\n    name b\n    direction 1 0 0\n    length 2\n  end\n"
-                                       ":hierarchy\n  begin\n    a b\n    head a\n  end\n";
+  const std::string asf = body_asf() +
+                          ":bonedata\n  begin\n    name a\n    direction 0 1 0\n    length 1\n"
+                          "  end\n  begin\n    name b\n    direction 1 0 0\n    length 2\n  end\n"
+                          ":hierarchy\n  begin\n    a b\n    head a\n  end\n";
   const Skeleton s = parse_asf_text(asf, "chain.asf");
   REQUIRE(s.bones.size() == 15);
   const int a = s.find("a"), b = s.find("b"), head = s.find("head");
@@ -128,7 +130,8 @@ TEST_CASE("fuzz regression: BVH values whose positions overflow are an InputErro
   REQUIRE_THROWS_WITH(load_bvh_bytes(bvh, "huge.bvh"), Contains("huge.bvh:line") && Contains("non-finite"));
 }
 
-TEST_CASE("fuzz regression: an infinite C3D coordinate makes the marker invalid (NaN), never inf", "[fuzz][c3d][data]") {
+TEST_CASE("fuzz regression: an infinite C3D coordinate makes the marker invalid (NaN), never inf",
+          "[fuzz][c3d][data]") {
   GAITFLOW_REQUIRE_DATA();
   std::string bytes = test::slurp(test::data_dir() + "/c3d/07/07_01.c3d");
   REQUIRE(bytes.size() > 512);

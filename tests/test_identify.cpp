@@ -34,14 +34,15 @@ RowMatrix gait_cycle(int frames, double style, double noise, std::mt19937_64& rn
 /// Writes a store holding only cycles and postures (what identification needs), from
 /// per-subject styles: subject s gets `per_subject` cycles of style styles[s]. Each cycle is its
 /// own trial unless `trials_per_subject` > 0.
-void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject,
-                           double noise, unsigned seed = 3, const std::vector<std::vector<RowMatrix>>* custom = nullptr) {
+void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise,
+                           unsigned seed = 3, const std::vector<std::vector<RowMatrix>>* custom = nullptr) {
   std::mt19937_64 rng(seed);
   std::vector<test::SyntheticCycle> cycles;
   for (std::size_t s = 0; s < styles.size(); ++s)
     for (int c = 0; c < per_subject; ++c) {
       const int frames = 50 + static_cast<int>(rng() % 8);
-      const RowMatrix p = custom ? (*custom)[s][static_cast<std::size_t>(c)] : gait_cycle(frames, styles[s], noise, rng);
+      const RowMatrix p =
+          custom ? (*custom)[s][static_cast<std::size_t>(c)] : gait_cycle(frames, styles[s], noise, rng);
       char buf[16];
       std::snprintf(buf, sizeof buf, "%02d_%02d", static_cast<int>(10 + s), c + 1);
       cycles.push_back({static_cast<std::int32_t>(10 + s), buf, p});

@@ -116,7 +116,8 @@ TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C 
   REQUIRE(stops[idx] == det.kept[0].stop);
   Eigen::Matrix3d axes;
   REQUIRE(heading_frame(j, static_cast<int>(det.kept[0].start), static_cast<int>(det.kept[0].stop), axes));
-  const RowMatrix ref = compute_postures(j, static_cast<int>(det.kept[0].start), static_cast<int>(det.kept[0].stop), axes);
+  const RowMatrix ref =
+      compute_postures(j, static_cast<int>(det.kept[0].start), static_cast<int>(det.kept[0].stop), axes);
   for (long long r = 0; r < stops[idx] - starts[idx]; r += 7)
     for (int c = 0; c < 36; ++c)
       CHECK(postures[static_cast<std::size_t>((offsets[idx] + r) * 36 + c)] == Approx(ref(r, c)).margin(1e-15));
@@ -136,8 +137,7 @@ TEST_CASE("Ingest gives the same store bytes for --threads 1 and --threads 2", "
   CHECK(a == b);
 }
 
-TEST_CASE_METHOD(IngestedStore,
-                 "Broken input files: exit code 2, the file and place named, the store left unchanged",
+TEST_CASE_METHOD(IngestedStore, "Broken input files: exit code 2, the file and place named, the store left unchanged",
                  "[ingest][errors][real]") {
   GAITFLOW_REQUIRE_DATA();
   const std::string amc = slurp((real / "asfamc/07/07_01.amc").string());
@@ -146,7 +146,7 @@ TEST_CASE_METHOD(IngestedStore,
   struct Case {
     const char* name;
     const char* format;
-    std::string file;   // relative to the fake data dir
+    std::string file;  // relative to the fake data dir
     std::string bytes;
     const char* where;  // expected in the message ("" = just the file)
   };
@@ -180,9 +180,8 @@ TEST_CASE_METHOD(IngestedStore,
     test::TempDir data;
     fake_data(data, c.file, c.bytes);
     const std::string log = tmp / "log.txt";
-    const int rc = test::run_cli("ingest --store " + store + " --data " + data.path.string() +
-                                     " --trials 07_01 --format " + c.format,
-                                 log);
+    const int rc = test::run_cli(
+        "ingest --store " + store + " --data " + data.path.string() + " --trials 07_01 --format " + c.format, log);
     const std::string msg = slurp(log);
     INFO(msg);
     CHECK(rc == 2);
@@ -229,8 +228,8 @@ TEST_CASE_METHOD(IngestedStore, "Implausible motion ends ingest with exit 3; a b
     fake_data(data, "asfamc/07/07_01.amc", bytes);
   };
   const std::string log = tmp / "log.txt";
-  for (const auto& [bone, value] : {std::pair<std::string, std::string>{"root", "1e300"}, {"root", "1e6"},
-                                    {"rtibia", "1e300"}}) {
+  for (const auto& [bone, value] :
+       {std::pair<std::string, std::string>{"root", "1e300"}, {"root", "1e6"}, {"rtibia", "1e300"}}) {
     INFO(bone << " = " << value << " in frame 200");
     std::string bad = amc;
     const std::size_t at = bad.find("\n" + bone + " ", bad.find("\n200\n")) + bone.size() + 2;

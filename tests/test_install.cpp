@@ -63,12 +63,12 @@ TEST_CASE("cmake --install gives a package that a separate project builds agains
 
   REQUIRE(run("'" + cmake + "' --install " + q(build) + " --prefix " + q(prefix), log) == 0);
   INFO(read_text(log));
-  for (const char* f : {"include/gaitflow/engine/store.hpp", "include/gaitflow/engine/graph.hpp",
-                        "include/gaitflow/nodes/dsi.hpp", "include/gaitflow/pipelines/sync.hpp",
-                        "include/gaitflow/gaitflow/version.hpp", "lib/libgaitflow_engine.a", "lib/libgaitflow_nodes.a",
-                        "lib/libgaitflow_pipelines.a", "lib/cmake/gaitflow/gaitflowConfig.cmake",
-                        "lib/cmake/gaitflow/gaitflowConfigVersion.cmake", "lib/cmake/gaitflow/gaitflowTargets.cmake",
-                        "bin/gaitflow", "share/gaitflow/scripts/plot.py", "share/gaitflow/scripts/report.py"}) {
+  for (const char* f :
+       {"include/gaitflow/engine/store.hpp", "include/gaitflow/engine/graph.hpp", "include/gaitflow/nodes/dsi.hpp",
+        "include/gaitflow/pipelines/sync.hpp", "include/gaitflow/gaitflow/version.hpp", "lib/libgaitflow_engine.a",
+        "lib/libgaitflow_nodes.a", "lib/libgaitflow_pipelines.a", "lib/cmake/gaitflow/gaitflowConfig.cmake",
+        "lib/cmake/gaitflow/gaitflowConfigVersion.cmake", "lib/cmake/gaitflow/gaitflowTargets.cmake", "bin/gaitflow",
+        "share/gaitflow/scripts/plot.py", "share/gaitflow/scripts/report.py"}) {
     INFO(f);
     CHECK(fs::exists(prefix / f));
   }

@@ -79,8 +79,7 @@ std::pair<int, int> race(const std::string& cmd, const std::string& ingest, doub
 
 }  // namespace
 
-TEST_CASE("a command racing a re-ingest never commits results of the old cycles (20 races each)",
-          "[integrity][race]") {
+TEST_CASE("a command racing a re-ingest never commits results of the old cycles (20 races each)", "[integrity][race]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string base = tmp / "base.h5", store = tmp / "r.h5";
@@ -172,8 +171,8 @@ TEST_CASE("a symbolic link at a temp file name is never followed", "[integrity][
   SECTION("the CLI, with a link planted at the pid-named temp file") {
     GAITFLOW_REQUIRE_DATA();
     const std::string s2 = tmp / "sy.h5";
-    const std::string sh = "sh -c 'ln -s " + victim + " " + s2 + ".tmp.$$; exec " + GAITFLOW_BINARY + " ingest -q --store " +
-                           s2 + data_arg() + " --trials 07_01 >/dev/null 2>&1'";
+    const std::string sh = "sh -c 'ln -s " + victim + " " + s2 + ".tmp.$$; exec " + GAITFLOW_BINARY +
+                           " ingest -q --store " + s2 + data_arg() + " --trials 07_01 >/dev/null 2>&1'";
     CHECK(std::system(sh.c_str()) == 0);
     CHECK(test::slurp(victim) == "precious\n");
     CHECK_FALSE(fs::is_symlink(s2));

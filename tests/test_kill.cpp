@@ -26,8 +26,8 @@ int run_and_kill(const std::string& args, double delay, const std::string& dir) 
   const std::string rc_file = (fs::path(dir) / "rc").string();
   char d[32];
   std::snprintf(d, sizeof d, "%.3f", delay);
-  const std::string cmd = "sh -c '" + std::string(GAITFLOW_BINARY) + " " + args + " >/dev/null 2>&1 & p=$!; sleep " + d +
-                          "; kill -9 $p 2>/dev/null; wait $p; echo $? >" + rc_file + "'";
+  const std::string cmd = "sh -c '" + std::string(GAITFLOW_BINARY) + " " + args + " >/dev/null 2>&1 & p=$!; sleep " +
+                          d + "; kill -9 $p 2>/dev/null; wait $p; echo $? >" + rc_file + "'";
   REQUIRE(std::system(cmd.c_str()) == 0);
   return std::stoi(test::slurp(rc_file));
 }
@@ -83,8 +83,8 @@ TEST_CASE("kill -9 at several points of ingest and sync never leaves a damaged s
   REQUIRE(test::run_cli("ingest --store " + small + data + " --trials 07_01,07_02,35_01") == 0);
   REQUIRE(test::run_cli("ingest --store " + ingested + data + " --trials paper") == 0);
 
-  const KillCount ingest = kill_points(store, small, "ingest --store " + store + data + " --trials paper --threads 1",
-                                       dir.path.string());
+  const KillCount ingest =
+      kill_points(store, small, "ingest --store " + store + data + " --trials paper --threads 1", dir.path.string());
   const KillCount sync = kill_points(store, ingested, "sync --store " + store + " --threads 1", dir.path.string());
   WARN("kill points: ingest " << ingest.points << " (" << ingest.killed << " killed mid-run), sync " << sync.points
                               << " (" << sync.killed << " killed); readable " << ingest.readable + sync.readable);

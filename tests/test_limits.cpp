@@ -21,7 +21,6 @@ using test::slurp;
 
 namespace {
 
-
 /// Subject 10+s gets `per_subject` noisy cycles of gait style styles[s] (one trial per cycle).
 void write_synthetic_store(const std::string& path, const std::vector<double>& styles, int per_subject, double noise) {
   test::write_styled_store(path, styles, per_subject, noise, 11, 1);
@@ -90,9 +89,9 @@ TEST_CASE("CLI: --threads above the cores runs as many as the cores: one note, n
   CHECK(sa.read_f64(key + "/distance").data == sb.read_f64(key + "/distance").data);
   CHECK(sa.read_f64(key + "/synchronized").data == sb.read_f64(key + "/synchronized").data);
   // The sweep and identification (nested arenas, a global_control) are as quiet.
-  REQUIRE(test::run_cli("sweep --store " + b + " --grid 'b=6 D=8 d=6 alpha=0,1' --exclude '' --threads " +
-                            std::to_string(more),
-                        log) == 0);
+  REQUIRE(test::run_cli(
+              "sweep --store " + b + " --grid 'b=6 D=8 d=6 alpha=0,1' --exclude '' --threads " + std::to_string(more),
+              log) == 0);
   CHECK(!contains(slurp(log), "TBB"));
   CHECK(effective_threads(0) == hardware_threads());
   CHECK(effective_threads(more) == hardware_threads());
@@ -187,12 +186,13 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: identify --reject-below needs a finite nu
   const std::string before = slurp(store);
   for (const char* bad : {"nan", "inf", "-inf", "NaN"}) {
     INFO(bad);
-    CHECK(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below " + bad, log) ==
-          2);
+    CHECK(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below " + bad,
+                        log) == 2);
     CHECK(contains(slurp(log), "--reject-below must be a finite number"));
   }
   CHECK(slurp(store) == before);
-  REQUIRE(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below 1e9", log) == 0);
+  REQUIRE(test::run_cli("identify --store " + store + kIdentify + " --query " + query + " --reject-below 1e9", log) ==
+          0);
   CHECK(contains(slurp(log), "trial 07_01: unknown"));
 }
 
@@ -211,8 +211,8 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compu
   }
   CHECK(slurp(store) == before);
   // A small sweep prints its size and estimate first, and --yes is accepted.
-  REQUIRE(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0,0.05 alpha=0,1' --exclude '' --yes", log) ==
-          0);
+  REQUIRE(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0,0.05 alpha=0,1' --exclude '' --yes",
+                        log) == 0);
   out = slurp(log);
   CHECK(contains(out, "sweep: 4 points: 4 to compute (0 stored), 2 synchronisations; estimated "));
   CHECK(out.find("sweep: 4 points:") < out.find("sweep /sweeps/"));

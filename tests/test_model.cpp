@@ -23,8 +23,7 @@ RowMatrix synthetic_set(int I, int F, int b, double noise, unsigned seed = 7) {
   RowMatrix X(I, F * b);
   for (int i = 0; i < I; ++i)
     for (int t = 0; t < F; ++t)
-      for (int k = 0; k < b; ++k)
-        X(i, t * b + k) = std::sin(2 * kPi * (k + 1) * t / F + k) + noise * n(rng);
+      for (int k = 0; k < b; ++k) X(i, t * b + k) = std::sin(2 * kPi * (k + 1) * t / F + k) + noise * n(rng);
   return X;
 }
 }  // namespace
@@ -132,7 +131,8 @@ TEST_CASE("train, analyze and export on the paper set", "[model][analyze][real]"
   const std::string store = tmp / "p.h5";
   REQUIRE(test::run_cli("ingest --store " + store + " --data " + test::data_dir()) == 0);
   REQUIRE(test::run_cli("train --store " + store + " --scope subject --D 30") == 0);
-  REQUIRE(test::run_cli("analyze --store " + store + " --D 30 --cycles 02_01:0,05_01:0,07_02:0,02_01:0 "
+  REQUIRE(test::run_cli("analyze --store " + store +
+                        " --D 30 --cycles 02_01:0,05_01:0,07_02:0,02_01:0 "
                         "--limbs hip,shoulders,right_arm,right_thigh") == 0);
   const Store s = Store::open_read(store);
   const auto models = s.list("/models");

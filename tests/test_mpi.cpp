@@ -16,10 +16,12 @@ namespace {
 
 /// Runs `mpirun -np K gaitflow args` (with `env` in front); returns its exit status.
 int run_mpi(int K, const std::string& args, const std::string& log, const std::string& env = "") {
-  const std::string cmd = "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 " +
-                          env + " " + GAITFLOW_MPIEXEC + " --oversubscribe --mca btl self,vader,tcp --mca btl_tcp_if_include lo "
-                          "--mca oob_tcp_if_include lo -np " + std::to_string(K) + " " + GAITFLOW_BINARY + " " + args +
-                          " >" + log + " 2>&1";
+  const std::string cmd =
+      "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 OMPI_MCA_rmaps_base_oversubscribe=1 " + env + " " +
+      GAITFLOW_MPIEXEC +
+      " --oversubscribe --mca btl self,vader,tcp --mca btl_tcp_if_include lo "
+      "--mca oob_tcp_if_include lo -np " +
+      std::to_string(K) + " " + GAITFLOW_BINARY + " " + args + " >" + log + " 2>&1";
   const int rc = std::system(cmd.c_str());
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
 }

@@ -103,9 +103,7 @@ TEST_CASE("PCA of noise-free rank-3 data", "[pca]") {
   REQUIRE(pca.eigenvalues.size() == kD);
   REQUIRE(pca.explained_variance_ratio.size() == kD);
 
-  SECTION("mean equals the column means") {
-    CHECK(max_abs(pca.mean - X.colwise().mean().transpose()) < 1e-12);
-  }
+  SECTION("mean equals the column means") { CHECK(max_abs(pca.mean - X.colwise().mean().transpose()) < 1e-12); }
   SECTION("three components explain everything") {
     CHECK(pca.explained_variance_ratio.head(3).sum() > 1.0 - 1e-9);
     CHECK(pca.explained_variance(3) > 1.0 - 1e-9);
@@ -142,8 +140,7 @@ TEST_CASE("PCA of noise-free rank-3 data", "[pca]") {
     CHECK(max_abs(pca.reconstruct(pca.project(X, 2)) - X) > 1e-2);
     // Projected coordinates are centred, uncorrelated, with variances = eigenvalues.
     const Eigen::MatrixXd CY = covariance(Y);
-    CHECK(max_abs(CY - Eigen::MatrixXd(pca.eigenvalues.head(3).asDiagonal())) <
-          1e-10 * pca.eigenvalues(0));
+    CHECK(max_abs(CY - Eigen::MatrixXd(pca.eigenvalues.head(3).asDiagonal())) < 1e-10 * pca.eigenvalues(0));
     CHECK(max_abs(Y.colwise().mean()) < 1e-10);
   }
   SECTION("project follows method.md §4: psi~ = [e_1..e_b]^T (psi - mean)") {
@@ -272,8 +269,7 @@ TEST_CASE("PCA edge cases: one dimension, constant data", "[pca]") {
     CHECK(pca.eigenvalues.maxCoeff() == 0.0);
     CHECK(pca.explained_variance_ratio.maxCoeff() == 0.0);
     CHECK(pca.explained_variance_ratio.minCoeff() == 0.0);
-    CHECK(max_abs(pca.components * pca.components.transpose() -
-                  Eigen::MatrixXd::Identity(kD, kD)) < 1e-12);
+    CHECK(max_abs(pca.components * pca.components.transpose() - Eigen::MatrixXd::Identity(kD, kD)) < 1e-12);
     CHECK(max_abs(pca.reconstruct(pca.project(X, 0)) - X) == 0.0);
   }
   SECTION("a single posture") {

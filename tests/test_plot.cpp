@@ -14,9 +14,8 @@ using test::slurp;
 namespace {
 
 const std::vector<std::string> kFigures = {
-    "pca_variance.png",     "sync_before_after.png", "distance_matrix.png",
-    "model_mean_sigma.png", "model_3d.png",          "subject_models.png",
-    "analysis_cosines.png", "analysis_angles.png",
+    "pca_variance.png", "sync_before_after.png", "distance_matrix.png",  "model_mean_sigma.png",
+    "model_3d.png",     "subject_models.png",    "analysis_cosines.png", "analysis_angles.png",
 };
 
 void require_png(const fs::path& p) {

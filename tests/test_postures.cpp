@@ -19,8 +19,7 @@ Joints rotate_about_vertical(const Joints& j, double radians, const Eigen::Vecto
   const Eigen::Matrix3d R = Eigen::AngleAxisd(radians, kWorldUp).toRotationMatrix();
   Joints out = j;
   for (int t = 0; t < j.frames(); ++t)
-    for (int k = 0; k < kJoints; ++k)
-      out.xyz.row(t).segment<3>(3 * k) = (R * j.at(t, k) + shift).transpose();
+    for (int k = 0; k < kJoints; ++k) out.xyz.row(t).segment<3>(3 * k) = (R * j.at(t, k) + shift).transpose();
   return out;
 }
 }  // namespace
@@ -41,8 +40,7 @@ TEST_CASE("Every limb vector of a posture has unit norm", "[postures][real]") {
   CHECK((axes.row(2).transpose() - kWorldUp).norm() < 1e-15);
 }
 
-TEST_CASE("Heading-frame postures are unchanged when the trial is rotated about the vertical",
-          "[postures][real]") {
+TEST_CASE("Heading-frame postures are unchanged when the trial is rotated about the vertical", "[postures][real]") {
   GAITFLOW_REQUIRE_DATA();
   const Joints j = load_trial("07_02");
   const CycleDetection det = detect_cycles(j);

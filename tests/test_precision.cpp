@@ -43,8 +43,7 @@ double max_relative_error(const RowMatrix& a, const RowMatrix& b) {
 
 /// The recurrence of dsi.hpp written out in float, with the float kernels' operations per cell
 /// (t = x_n - x_m, e = fma(t, t, e) for k in order, e + min(min(S(d+1), S(d-1)) + mu, S(d))).
-double float_reference(const std::vector<double>& xn, const std::vector<double>& xm, int F, int b,
-                       const DsiParams& P) {
+double float_reference(const std::vector<double>& xn, const std::vector<double>& xm, int F, int b, const DsiParams& P) {
   const int D = P.D, W = 2 * D + 1;
   const float inf = std::numeric_limits<float>::infinity(), mu = static_cast<float>(P.mu);
   std::vector<float> prev(static_cast<std::size_t>(W + 2), 0.0f), cur(prev.size());

@@ -150,7 +150,8 @@ TEST_CASE("progress: CLI --progress json, --quiet and the non-terminal default",
   // The option may also come before the command; the pairs count is N(N-1) of the cycles kept.
   REQUIRE(test::run_cli("--progress json sync --store " + store + " --D 20", log) == 0);
   out = test::slurp(log);
-  const std::size_t at = out.find("\"event\": \"stage_end\", \"command\": \"sync\", \"stage\": \"all-pairs DSI, scope all\"");
+  const std::size_t at =
+      out.find("\"event\": \"stage_end\", \"command\": \"sync\", \"stage\": \"all-pairs DSI, scope all\"");
   REQUIRE(at != std::string::npos);
   const std::size_t d = out.find("\"done\": ", at), t = out.find("\"total\": ", at);
   const long done = std::stol(out.substr(d + 8)), total = std::stol(out.substr(t + 9));
@@ -163,8 +164,8 @@ TEST_CASE("progress: CLI --progress json, --quiet and the non-terminal default",
   CHECK(out.find("\"event\"") == std::string::npos);
   CHECK(out.find('\r') == std::string::npos);
   CHECK(out.find("wrote /sync/") != std::string::npos);  // results still print
-  const std::string cmd = std::string(GAITFLOW_BINARY) + " sync -q --progress tty --store " + store + " --D 22 2>" +
-                          log + " >/dev/null";
+  const std::string cmd =
+      std::string(GAITFLOW_BINARY) + " sync -q --progress tty --store " + store + " --D 22 2>" + log + " >/dev/null";
   REQUIRE(std::system(cmd.c_str()) == 0);
   CHECK(test::slurp(log).empty());
   CHECK(test::run_cli("sync --store " + store + " --progress sometimes", log) == 2);

@@ -44,8 +44,8 @@ Rendered chromium(const test::TempDir& dir, const fs::path& page, const std::str
   const std::string out = dir / (tag + ".stdout"), err = dir / (tag + ".stderr");
   const std::string cmd =
       "timeout 120 chromium --headless --no-sandbox --disable-gpu --no-first-run --disable-background-networking "
-      "--disable-component-update --disable-sync --hide-scrollbars --user-data-dir='" + profile +
-      "' --enable-logging=stderr --v=0 " + extra + " 'file://" + fs::absolute(page).string() + "' >'" + out +
+      "--disable-component-update --disable-sync --hide-scrollbars --user-data-dir='" +
+      profile + "' --enable-logging=stderr --v=0 " + extra + " 'file://" + fs::absolute(page).string() + "' >'" + out +
       "' 2>'" + err + "'";
   Rendered r;
   const int rc = std::system(cmd.c_str());
@@ -261,8 +261,9 @@ TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still
   check_rendered(dir, out / "report.html", 1);  // one image: the cycles-per-subject chart
   if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
     const fs::path shot = dir.path / "ingest.png";
-    REQUIRE(chromium(dir, out / "report.html", "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot")
-                .rc == 0);
+    REQUIRE(
+        chromium(dir, out / "report.html", "--screenshot='" + shot.string() + "' --window-size=1280,4000", "shot").rc ==
+        0);
     fs::create_directories(keep);
     fs::copy_file(shot, fs::path(keep) / "report_ingest_only.png", fs::copy_options::overwrite_existing);
   }

@@ -80,10 +80,8 @@ TEST_CASE("resample interpolates the knots exactly", "[resample]") {
     const RowMatrix R = resample_cycle(Y, 2 * n);
     double at_knots = 0, midpoints_moved = 0;
     for (int p = 0; p < 2 * n; ++p) {
-      if (p % 2 == 0)
-        at_knots = std::max(at_knots, (R.row(p) - Y.row(p / 2)).cwiseAbs().maxCoeff());
-      else
-        midpoints_moved = std::max(midpoints_moved, (R.row(p) - Y.row(p / 2)).cwiseAbs().maxCoeff());
+      if (p % 2 == 0) at_knots = std::max(at_knots, (R.row(p) - Y.row(p / 2)).cwiseAbs().maxCoeff());
+      else midpoints_moved = std::max(midpoints_moved, (R.row(p) - Y.row(p / 2)).cwiseAbs().maxCoeff());
     }
     CHECK(at_knots < 1e-12);
     CHECK(midpoints_moved > 0.1);
@@ -92,9 +90,9 @@ TEST_CASE("resample interpolates the knots exactly", "[resample]") {
     RowMatrix Y2 = Y;
     Y2(n, 0) += 1.0;
     const RowMatrix R1 = resample_cycle(Y, 4 * n), R2 = resample_cycle(Y2, 4 * n);
-    CHECK(std::abs(R2(4 * n - 1, 0) - R1(4 * n - 1, 0)) > 0.1);  // x = n - 1/4
-    CHECK(R2.row(0) == R1.row(0));                                 // x = 0 is a knot
-    CHECK((R2.col(1) - R1.col(1)).cwiseAbs().maxCoeff() == 0.0);   // other columns untouched
+    CHECK(std::abs(R2(4 * n - 1, 0) - R1(4 * n - 1, 0)) > 0.1);   // x = n - 1/4
+    CHECK(R2.row(0) == R1.row(0));                                // x = 0 is a knot
+    CHECK((R2.col(1) - R1.col(1)).cwiseAbs().maxCoeff() == 0.0);  // other columns untouched
   }
 }
 
@@ -114,8 +112,8 @@ TEST_CASE("resample of a smooth periodic function", "[resample]") {
     es = std::max(es, std::abs(R(p, 0) - f(x, 0)));
     ec = std::max(ec, std::abs(R(p, 1) - f(x, 1)));
   }
-  INFO("sin interior " << sin_interior << ", ends " << sin_ends << "; cos interior "
-                       << cos_interior << ", ends " << cos_ends);
+  INFO("sin interior " << sin_interior << ", ends " << sin_ends << "; cos interior " << cos_interior << ", ends "
+                       << cos_ends);
   CHECK(sin_interior < 1e-5);
   CHECK(sin_ends < 1e-5);
   CHECK(sin_interior < 1e-7);  // measured 4.0e-8: O(h^4) accuracy

@@ -137,8 +137,7 @@ TEST_CASE("stage runner: independent stages run concurrently, inputs before cons
     s.compute = [&running, &most](const StageContext& c) {
       const int now = ++running;
       int m = most.load();
-      while (now > m && !most.compare_exchange_weak(m, now)) {
-      }
+      while (now > m && !most.compare_exchange_weak(m, now)) {}
       std::this_thread::sleep_for(std::chrono::milliseconds(150));
       double v = 1;
       for (std::size_t k = 0; k < c.inputs.size(); ++k) v += c.input<double>(k);
@@ -166,7 +165,7 @@ TEST_CASE("stage runner: independent stages run concurrently, inputs before cons
   REQUIRE(order.size() == 3);
   CHECK(order.back() == z);
   if (std::thread::hardware_concurrency() >= 2) CHECK(most.load() == 2);  // x and y together
-  CHECK(run.pending() == 0);  // nothing to write
+  CHECK(run.pending() == 0);                                              // nothing to write
 }
 
 TEST_CASE("identify plans its syncs, space and models once and commits them with the result", "[stages][identify]") {
@@ -183,7 +182,7 @@ TEST_CASE("identify plans its syncs, space and models once and commits them with
   {
     const IdentifyJob job = plan_identify_job(o);
     const auto counts = job.plan->counts();
-    CHECK(counts.at("sync").first == 2);  // scope subject and scope all
+    CHECK(counts.at("sync").first == 2);      // scope subject and scope all
     CHECK(counts.at("resample").first == 1);  // shared by both syncs
     CHECK(counts.at("pca").first == 1);
     CHECK(counts.at("models").first == 1);

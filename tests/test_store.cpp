@@ -104,8 +104,7 @@ std::vector<std::string> raw_read_vlen_strings(const std::string& file, const st
 
 /// Reads a scalar attribute of `obj` with the C API into `mem_type`; checks the file type.
 template <class T>
-T raw_attr(const std::string& file, const std::string& obj, const std::string& name, hid_t mem_type,
-           hid_t file_type) {
+T raw_attr(const std::string& file, const std::string& obj, const std::string& name, hid_t mem_type, hid_t file_type) {
   Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
   Raw a{H5Aopen_by_name(f.id, obj.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose};
   REQUIRE(a.id >= 0);
@@ -262,17 +261,16 @@ TEST_CASE("a rank-3 float64 array keeps its shape [2,3,4]", "[store][roundtrip]"
   REQUIRE(raw.dims == std::vector<hsize_t>{2, 3, 4});
   for (int i = 0; i < 2; ++i)
     for (int j = 0; j < 3; ++j)
-      for (int k = 0; k < 4; ++k)
-        CHECK(raw.flat[static_cast<std::size_t>(i * 12 + j * 4 + k)] == value(i, j, k));
+      for (int k = 0; k < 4; ++k) CHECK(raw.flat[static_cast<std::size_t>(i * 12 + j * 4 + k)] == value(i, j, k));
 }
 
 TEST_CASE("int32 and int64 arrays round-trip with their full range", "[store][roundtrip]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";
-  const std::vector<std::int32_t> i32 = {std::numeric_limits<std::int32_t>::min(), -7, 0,
-                                         1, 65536, std::numeric_limits<std::int32_t>::max()};
-  const std::vector<std::int64_t> i64 = {std::numeric_limits<std::int64_t>::min(), -1,
-                                         (std::int64_t{1} << 40) + 3, std::numeric_limits<std::int64_t>::max()};
+  const std::vector<std::int32_t> i32 = {std::numeric_limits<std::int32_t>::min(), -7, 0, 1, 65536,
+                                         std::numeric_limits<std::int32_t>::max()};
+  const std::vector<std::int64_t> i64 = {std::numeric_limits<std::int64_t>::min(), -1, (std::int64_t{1} << 40) + 3,
+                                         std::numeric_limits<std::int64_t>::max()};
   {
     StoreWriter w(path, kProducer);
     w.write("/i32", i32, {2, 3});
@@ -442,8 +440,7 @@ TEST_CASE("zero-size datasets", "[store][roundtrip]") {
 // ==========================================================================================
 // Layout: chunking, compression, no timestamps
 
-TEST_CASE("a large dataset is chunked with shuffle + deflate(4) and a small one is contiguous",
-          "[store][layout]") {
+TEST_CASE("a large dataset is chunked with shuffle + deflate(4) and a small one is contiguous", "[store][layout]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";
   const RowMatrix big = large_matrix();
@@ -752,7 +749,8 @@ TEST_CASE("reads check type and rank, naming file and object", "[store][errors]"
   CHECK_THAT(err([&] { (void)s.read_i32("/i64"); }), Contains("/i64: expected a int32 dataset, found int64"));
   CHECK_THAT(err([&] { (void)s.read_f64("/i32"); }), Contains("found int32"));
   CHECK_THAT(err([&] { (void)s.read_scalar_double("/cube"); }), Contains("expected a scalar float64 dataset"));
-  CHECK_THAT(err([&] { (void)s.read_scalar_i64("/fps"); }), Contains("expected a scalar int64 dataset, found float64 scalar"));
+  CHECK_THAT(err([&] { (void)s.read_scalar_i64("/fps"); }),
+             Contains("expected a scalar int64 dataset, found float64 scalar"));
   CHECK_THAT(err([&] { (void)s.read_f64("/cycles/start"); }), Contains(path + ": /cycles/start: no such dataset"));
   CHECK_THAT(err([&] { (void)s.read_f64("/g"); }), Contains("/g: is not a dataset"));
   CHECK_THAT(err([&] { (void)s.read_attr_string("/", "n"); }),
@@ -765,14 +763,15 @@ TEST_CASE("writes check shape and existing objects", "[store][errors]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";
   StoreWriter w(path, kProducer);
-  CHECK_THAT(store_error([&] { w.write("/x", std::vector<double>{1, 2, 3}, {2, 2}); }),
+  CHECK_THAT(store_error([&] {
+               w.write("/x", std::vector<double>{1, 2, 3}, {2, 2});
+             }),
              Contains("/x: shape [2, 2] holds 4 elements but the data has 3"));
   CHECK_FALSE(w.exists("/x"));
   w.write("/x", std::vector<double>{1, 2, 3, 4}, {2, 2});
   CHECK_THAT(store_error([&] { w.write("/x", RowMatrix::Zero(1, 1)); }), Contains("/x: already exists"));
   CHECK_THAT(store_error([&] { w.write("/x/y", std::vector<double>{1}); }), Contains("/x: exists and is not a group"));
-  CHECK_THAT(store_error([&] { w.write("/s", std::vector<std::string>{std::string("a\0b", 3)}); }),
-             Contains("NUL"));
+  CHECK_THAT(store_error([&] { w.write("/s", std::vector<std::string>{std::string("a\0b", 3)}); }), Contains("NUL"));
   CHECK_THAT(store_error([&] { w.set_attr("/nope", "a", 1.0); }), Contains("/nope: no such object"));
 }
 
@@ -849,9 +848,9 @@ TEST_CASE("remove_stale_store_temp_files removes only what dead processes left",
   REQUIRE(::waitpid(child, &status, 0) == child);
   const std::string dead = std::to_string(child), mine = std::to_string(::getpid());
   const std::vector<std::string> stale{
-      "store.h5.tmp." + dead + ".a1b2c3d4",                    // a writer's temp file
-      "store.h5.tmp." + dead,                                  // the older name
-      "store.h5.tmp." + dead + ".shard",                       // a sweep shard and what it leaves
+      "store.h5.tmp." + dead + ".a1b2c3d4",  // a writer's temp file
+      "store.h5.tmp." + dead,                // the older name
+      "store.h5.tmp." + dead + ".shard",     // a sweep shard and what it leaves
       "store.h5.tmp." + dead + ".shard.lock",
       "store.h5.tmp." + dead + ".shard.tmp.12345.zzzz9999",
   };
@@ -937,7 +936,9 @@ TEST_CASE("Eigen reads and writes check the shape, naming file and object", "[st
     w.write("/v", Eigen::VectorXd::LinSpaced(3, 0.0, 1.0));
     w.write("/i64", std::vector<std::int64_t>{1, 2, 3});
     w.write_scalar("/fps", 120.0);
-    CHECK_THAT(store_error([&] { w.write("/x", sample_matrix(), {2, 2}); }),
+    CHECK_THAT(store_error([&] {
+                 w.write("/x", sample_matrix(), {2, 2});
+               }),
                Contains(path + ": /x: shape [2, 2] holds 4 elements but the data has 15"));
     CHECK_FALSE(w.exists("/x"));
     CHECK_THAT(store_error([&] { w.write("/v", Eigen::VectorXd(2)); }), Contains("/v: already exists"));
@@ -949,7 +950,8 @@ TEST_CASE("Eigen reads and writes check the shape, naming file and object", "[st
              Contains(path + ": /m: expected a rank-1 float64 dataset, found float64 [3, 5]"));
   CHECK_THAT(err([&] { (void)s.read_vector("/v", 36); }),
              Contains(path + ": /v: expected a [36] float64 dataset, found float64 [3]"));
-  CHECK_THAT(err([&] { (void)s.read_vector("/i64"); }), Contains("/i64: expected a rank-1 float64 dataset, found int64 [3]"));
+  CHECK_THAT(err([&] { (void)s.read_vector("/i64"); }),
+             Contains("/i64: expected a rank-1 float64 dataset, found int64 [3]"));
   CHECK_THAT(err([&] { (void)s.read_vector("/nope"); }), Contains(path + ": /nope: no such dataset"));
   CHECK_THAT(err([&] { (void)s.read_rows("/m", 4); }),
              Contains(path + ": /m: expected a float64 dataset of 4 values per row, found float64 [3, 5]"));

@@ -252,7 +252,8 @@ TEST_CASE("Grid parser rejects bad grids with a clear message", "[sweep][grid][e
       {"boundary=", "empty list"},
       {"mu0.1", "not name=values"},
       {"=1", "not name=values"},
-      {"mu=0:1:0.001 D=0:1000:1", "points; at most"}, {"D=0:10000:1", "too many values"},
+      {"mu=0:1:0.001 D=0:1000:1", "points; at most"},
+      {"D=0:10000:1", "too many values"},
       {"alpha=0:1e9:1", "too many values"},
   };
   for (const auto& [grid, message] : bad) {
@@ -271,8 +272,8 @@ TEST_CASE("Bad grids and bad points exit 2 before any work, leaving the store un
   const std::string store = tmp / "s.h5";
   write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
   const std::string before = slurp(store);
-  for (const std::string grid : {"nu=1", "mu=", "D=1:0:1", "mu=0:1:0", "b=x", "mu=0 mu=1", "D=500", "b=40", "d=0",
-                                 "alpha=-1", "F=0,41,45"}) {
+  for (const std::string grid :
+       {"nu=1", "mu=", "D=1:0:1", "mu=0:1:0", "b=x", "mu=0 mu=1", "D=500", "b=40", "d=0", "alpha=-1", "F=0,41,45"}) {
     INFO(grid);
     CHECK(test::run_cli("sweep --store " + store + " --grid '" + grid + "' --exclude ''") == 2);
   }
@@ -363,7 +364,7 @@ TEST_CASE("Stage reuse: nothing recomputed, alpha only identifies, b reuses the 
   CHECK(more.counts.reused[idx(SweepStage::Identify)] == 16);
 
   const SweepSummary bs = run_sweep(sweep_options(store, "mu=0.02 D=5 b=4,6,8 alpha=1 d=4"));
-  CHECK(bs.counts.reused[idx(SweepStage::Pca)] == 1);        // one Ω whatever b is
+  CHECK(bs.counts.reused[idx(SweepStage::Pca)] == 1);  // one Ω whatever b is
   CHECK(bs.counts.computed[idx(SweepStage::Pca)] == 0);
   CHECK(bs.counts.computed[idx(SweepStage::Resample)] == 2);  // b = 4 and 8 (b = 6 is stored)
   CHECK(bs.counts.reused[idx(SweepStage::Resample)] == 0);    // (b = 6's sync is stored: not needed)
@@ -443,8 +444,8 @@ TEST_CASE("kfold: folds stratified by subject, every cycle tested once, determin
   const Store st = Store::open_read(store);
   const auto trials = st.read_strings("/cycles/trial");
   std::map<std::string, std::set<int>> folds_of_trial;
-  for (const auto& t : tr.tests) folds_of_trial[trials[static_cast<std::size_t>(t.cycle)] + "/" +
-                                                std::to_string(t.true_subject)].insert(t.repeat);
+  for (const auto& t : tr.tests)
+    folds_of_trial[trials[static_cast<std::size_t>(t.cycle)] + "/" + std::to_string(t.true_subject)].insert(t.repeat);
   for (const auto& [trial, f] : folds_of_trial) CHECK(f.size() == 1);
   CHECK(test::run_cli("identify --store " + store + " --protocol kfold --folds 3 --exclude '' --b 6 --D 8 --d 6") == 0);
   CHECK(test::run_cli("identify --store " + store + " --protocol kfold --folds 1 --exclude ''") == 2);
@@ -455,15 +456,17 @@ TEST_CASE("Stored sweeps: --best, sweep --csv and export --what sweeps", "[sweep
   const std::string store = tmp / "s.h5";
   write_synthetic_store(store, {0.0, 0.05, 0.1}, 4, 0.25);
   const std::string log = tmp / "out.txt";
-  REQUIRE(test::run_cli("sweep --store " + store +
-                            " --grid 'mu=0.02,0.2 D=6 alpha=0,2 d=5' --b 6 --exclude '' --progress json",
-                        log) != 0);  // --b is not a sweep option: the grid carries the parameters
-  REQUIRE(test::run_cli("sweep --store " + store + " --grid 'mu=0.02,0.2 D=6 b=6 alpha=0,2 d=5' --exclude '' --progress json",
-                        log) == 0);
+  REQUIRE(test::run_cli(
+              "sweep --store " + store + " --grid 'mu=0.02,0.2 D=6 alpha=0,2 d=5' --b 6 --exclude '' --progress json",
+              log) != 0);  // --b is not a sweep option: the grid carries the parameters
+  REQUIRE(test::run_cli(
+              "sweep --store " + store + " --grid 'mu=0.02,0.2 D=6 b=6 alpha=0,2 d=5' --exclude '' --progress json",
+              log) == 0);
   const std::string out = slurp(log);
   CHECK(count_lines(out, "\"event\": \"point\"") == 4);
   CHECK(out.find("stages computed/reused:") != std::string::npos);
-  REQUIRE(test::run_cli("sweep --store " + store + " --grid 'mu=0.02 D=6 b=6 alpha=0:2:1 d=5' --exclude '' --protocol kfold --folds 2",
+  REQUIRE(test::run_cli("sweep --store " + store +
+                            " --grid 'mu=0.02 D=6 b=6 alpha=0:2:1 d=5' --exclude '' --protocol kfold --folds 2",
                         log) == 0);
   REQUIRE(test::run_cli("sweep --store " + store + " --best", log) == 0);
   const std::string best = slurp(log);
@@ -489,8 +492,9 @@ TEST_CASE("Stored sweeps: --best, sweep --csv and export --what sweeps", "[sweep
     std::ifstream in(e.path());
     std::string header, line;
     std::getline(in, header);
-    CHECK(header == "mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
-                    "identify_key");
+    CHECK(header ==
+          "mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
+          "identify_key");
     std::size_t rows = 0;
     while (std::getline(in, line)) ++rows;
     CHECK((rows == 4 || rows == 3));

@@ -73,7 +73,10 @@ TEST_CASE("sync on the paper set satisfies the store contract (plain HDF5 C API)
     for (Eigen::Index n = 0; n < dist.rows(); ++n) {
       CHECK(dist(n, n) == 0.0);
       const double r = dist.row(n).sum();
-      if (r < best) { best = r; arg = n; }
+      if (r < best) {
+        best = r;
+        arg = n;
+      }
     }
     CHECK(arg == med);
     CHECK(dist.minCoeff() >= 0.0);
@@ -117,7 +120,8 @@ TEST_CASE("sync --scope subject writes one synchronised set per subject", "[sync
   const Store s = Store::open_read(store);
   std::string g;
   for (const auto& k : s.list("/sync"))
-    if (s.read_attr_string("/sync/" + k, "scope") == "subject" && s.read_attr_i64("/sync/" + k, "D") == 25) g = "/sync/" + k;
+    if (s.read_attr_string("/sync/" + k, "scope") == "subject" && s.read_attr_i64("/sync/" + k, "D") == 25)
+      g = "/sync/" + k;
   REQUIRE(!g.empty());
   const auto subjects = s.list(g);
   CHECK(subjects == std::vector<std::string>{"02", "05", "07", "08", "12", "16", "35", "38", "39", "43", "49", "55"});

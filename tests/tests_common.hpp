@@ -31,7 +31,7 @@ inline std::string data_dir() {
   } while (0)
 
 /// Real-data tests: fail under CI when the data is missing, otherwise skip loudly.
-#define GAITFLOW_REQUIRE_DATA()                                                                   \
+#define GAITFLOW_REQUIRE_DATA()                                                                                     \
   GAITFLOW_REQUIRE_TOOL(!::gaitflow::test::data_dir().empty(), "CMU data not found (set GAITFLOW_DATA); CI is set", \
                         "CMU data not found: real-data test not run")
 
@@ -40,8 +40,7 @@ struct TempDir {
   std::filesystem::path path;
   TempDir() {
     std::random_device rd;
-    path = std::filesystem::temp_directory_path() /
-           ("gaitflow-test-" + std::to_string(rd()) + std::to_string(rd()));
+    path = std::filesystem::temp_directory_path() / ("gaitflow-test-" + std::to_string(rd()) + std::to_string(rd()));
     std::filesystem::create_directories(path);
   }
   ~TempDir() {

@@ -85,8 +85,7 @@ std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t 
 
 /// Reads the strings of a dataset (`attr` false) or attribute (`attr` true) `id` whose file
 /// type is `ftype` and dataspace `space` with `n` elements.
-std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space,
-                                          std::size_t n, const Where& w);
+std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_t space, std::size_t n, const Where& w);
 
 /// An opened attribute with its type and element count (it must hold exactly one value).
 struct OpenedAttr {
@@ -95,16 +94,16 @@ struct OpenedAttr {
 };
 
 /// Opens attribute `name` of object `p` (which `exists`), checking that it holds one `want`.
-OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, bool exists,
-                     const std::string& name, Want want);
+OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, bool exists, const std::string& name,
+                     Want want);
 
 template <class T>
-T read_attr_number(hid_t f, const std::string& file, const std::string& p, bool exists,
-                   const std::string& name, Want want) {
+T read_attr_number(hid_t f, const std::string& file, const std::string& p, bool exists, const std::string& name,
+                   Want want) {
   OpenedAttr a = open_attr(f, file, p, exists, name, want);
   T value{};
-  check(H5Aread(a.attr.get(), native_type(want), &value),
-        Where{file, p + ": attribute '" + name + "'"}, "cannot read attribute");
+  check(H5Aread(a.attr.get(), native_type(want), &value), Where{file, p + ": attribute '" + name + "'"},
+        "cannot read attribute");
   return value;
 }
 

@@ -107,8 +107,8 @@ int main(int argc, char** argv) {
     before += (X.row(i) - X.row(s.median)).squaredNorm();
     after += (s.synchronized.row(i) - s.synchronized.row(s.median)).squaredNorm();
   }
-  std::printf("  median cycle %lld; spread before %.4f, after synchronisation %.4f\n",
-              static_cast<long long>(s.median), before, after);
+  std::printf("  median cycle %lld; spread before %.4f, after synchronisation %.4f\n", static_cast<long long>(s.median),
+              before, after);
   check(after < 0.25 * before, "synchronisation removes most of the time shifts");
 
   const gaitflow::ActionModel m = gaitflow::learn_model(s.synchronized, F, b, gaitflow::ModelOptions{});

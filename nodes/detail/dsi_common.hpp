@@ -36,8 +36,8 @@ std::ptrdiff_t layout_other(std::vector<T, Alloc>& xmt, const double* xm, int F,
   for (std::ptrdiff_t j = 0; j < L; ++j) {
     const int q = dsi_column_sample(j, D, F, boundary);
     for (int k = 0; k < b; ++k)
-      xmt[static_cast<std::size_t>(k * ld + j)] = q < 0 ? std::numeric_limits<T>::infinity()
-                                                        : static_cast<T>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
+      xmt[static_cast<std::size_t>(k * ld + j)] =
+          q < 0 ? std::numeric_limits<T>::infinity() : static_cast<T>(xm[static_cast<std::ptrdiff_t>(q) * b + k]);
   }
   return ld;
 }

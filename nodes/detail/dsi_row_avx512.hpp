@@ -26,8 +26,7 @@ namespace gaitflow {
 /// 37 kB 0.96x, 38 kB 0.95x, 45 kB 1.12x, 51 kB 1.39x, 58 kB 1.73x, 62 kB 1.78x.
 inline bool dsi_tiled_rows_pay(int b, int D, std::size_t bytes) {
   constexpr std::size_t kRowSliceL1Bytes = 40 * 1024;
-  return static_cast<std::size_t>(b) * static_cast<std::size_t>(2 * D + 1) * bytes >
-         kRowSliceL1Bytes;
+  return static_cast<std::size_t>(b) * static_cast<std::size_t>(2 * D + 1) * bytes > kRowSliceL1Bytes;
 }
 
 }  // namespace gaitflow
@@ -59,27 +58,27 @@ struct Vec;
 // 105593). shift_in<S>(lo, hi): the lanes of (hi:lo) shifted down by W - S, so S = 1 gives
 // lo[W-1], hi[0..W-2].
 #define GAITFLOW_DSI_VEC512(T, VT, MT, W, SFX, LANE)                                                    \
-  template <>                                                                                          \
-  struct Vec<T> {                                                                                      \
-    using V = VT;                                                                                      \
-    using M = MT;                                                                                      \
-    static constexpr int kW = W;                                                                       \
-    static constexpr T kInfinity = std::numeric_limits<T>::infinity();                                 \
-    static V load(const T* p) { return _mm512_load_##SFX(p); }                                         \
-    static void store(T* p, V v) { _mm512_store_##SFX(p, v); }                                         \
-    static V set1(T x) { return _mm512_set1_##SFX(x); }                                                \
-    static V zero() { return _mm512_setzero_##SFX(); }                                                 \
-    static V sub(V a, V b) { return _mm512_sub_##SFX(a, b); }                                          \
-    static V add(V a, V b) { return _mm512_add_##SFX(a, b); }                                          \
-    static V fmadd(V a, V b, V c) { return _mm512_fmadd_##SFX(a, b, c); }                              \
-    static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_##SFX(a, b, c); }                            \
-    static V min(V a, V b) { return _mm512_mask_min_##SFX(a, static_cast<M>(~M(0)), a, b); }          \
-    static V blend_inf(M keep, V v) { return _mm512_mask_mov_##SFX(set1(kInfinity), keep, v); }        \
-    template <int S>                                                                                   \
-    static V shift_in(V lo, V hi) {                                                                    \
-      return _mm512_castsi512_##SFX(                                                                   \
+  template <>                                                                                           \
+  struct Vec<T> {                                                                                       \
+    using V = VT;                                                                                       \
+    using M = MT;                                                                                       \
+    static constexpr int kW = W;                                                                        \
+    static constexpr T kInfinity = std::numeric_limits<T>::infinity();                                  \
+    static V load(const T* p) { return _mm512_load_##SFX(p); }                                          \
+    static void store(T* p, V v) { _mm512_store_##SFX(p, v); }                                          \
+    static V set1(T x) { return _mm512_set1_##SFX(x); }                                                 \
+    static V zero() { return _mm512_setzero_##SFX(); }                                                  \
+    static V sub(V a, V b) { return _mm512_sub_##SFX(a, b); }                                           \
+    static V add(V a, V b) { return _mm512_add_##SFX(a, b); }                                           \
+    static V fmadd(V a, V b, V c) { return _mm512_fmadd_##SFX(a, b, c); }                               \
+    static V fnmadd(V a, V b, V c) { return _mm512_fnmadd_##SFX(a, b, c); }                             \
+    static V min(V a, V b) { return _mm512_mask_min_##SFX(a, static_cast<M>(~M(0)), a, b); }            \
+    static V blend_inf(M keep, V v) { return _mm512_mask_mov_##SFX(set1(kInfinity), keep, v); }         \
+    template <int S>                                                                                    \
+    static V shift_in(V lo, V hi) {                                                                     \
+      return _mm512_castsi512_##SFX(                                                                    \
           _mm512_alignr_epi##LANE(_mm512_cast##SFX##_si512(hi), _mm512_cast##SFX##_si512(lo), kW - S)); \
-    }                                                                                                  \
+    }                                                                                                   \
   }
 
 GAITFLOW_DSI_VEC512(double, __m512d, __mmask8, 8, pd, 64);
@@ -112,8 +111,7 @@ struct RowCtx {
 
 /// x_n - x_m for dimension k (see kOnFma).
 template <class T>
-inline typename Vec<T>::V diff(int k, typename Vec<T>::V xv, typename Vec<T>::V xm,
-                               typename Vec<T>::V one) {
+inline typename Vec<T>::V diff(int k, typename Vec<T>::V xv, typename Vec<T>::V xm, typename Vec<T>::V one) {
   return k < kOnFma ? Vec<T>::fnmadd(xm, one, xv) : Vec<T>::sub(xv, xm);
 }
 
@@ -121,7 +119,7 @@ inline typename Vec<T>::V diff(int k, typename Vec<T>::V xv, typename Vec<T>::V 
 /// of m_first and the last one those of m_last (the band's ends); the others are stored +inf.
 template <class T, int KC, int NV, bool Edge>
 [[gnu::always_inline]] inline void row_block(const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
-                      typename Vec<T>::M m_last) {
+                                             typename Vec<T>::M m_last) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
@@ -164,7 +162,7 @@ template <class T, int KC, int NV, bool Edge>
 /// as a call (which GCC chose once rows_tiled also used it) the row ran 20-30% slower at b = 10.
 template <class T, int KC, int NV = kLanes>
 [[gnu::always_inline]] inline void edge_block(int nv, const RowCtx<T, KC>& c, int j, typename Vec<T>::M m_first,
-                       typename Vec<T>::M m_last) {
+                                              typename Vec<T>::M m_last) {
   if constexpr (NV > 1) {
     if (nv < NV) return edge_block<T, KC, NV - 1>(nv, c, j, m_first, m_last);
   }
@@ -175,8 +173,8 @@ template <class T, int KC, int NV = kLanes>
 /// KC = 0 for any b. prev/cur point at column 0 of rows p-1 and p (kPadBytes into buffers
 /// that are 64-byte aligned); xm at column 0 of dimension 0 of xmt (ld a multiple of kW).
 template <class T, int KC>
-void row(const T* __restrict xnp, int b, const T* __restrict xm, std::ptrdiff_t ld,
-         const T* __restrict prev, T* __restrict cur, int p, int D, T mu) {
+void row(const T* __restrict xnp, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* __restrict prev,
+         T* __restrict cur, int p, int D, T mu) {
   using O = Vec<T>;
   constexpr int W = O::kW;
   RowCtx<T, KC> c;
@@ -223,8 +221,8 @@ void row(const T* __restrict xnp, int b, const T* __restrict xm, std::ptrdiff_t 
 constexpr int kTileRows = 8;
 
 template <class T, int KC>
-void rows_tiled(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld,
-                const T* __restrict prev, T* const* cur, int p, int R, int D, T mu) {
+void rows_tiled(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* __restrict prev,
+                T* const* cur, int p, int R, int D, T mu) {
   using O = Vec<T>;
   using M = typename O::M;
   constexpr int W = O::kW;
@@ -260,8 +258,7 @@ void rows_tiled(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
     for (int r = 0; r < R; ++r) {
       const int ja = std::max(J, j0[r]), jb = std::min(J + kBlock - W, jl[r]);  // vector starts
       if (ja > jb) continue;
-      edge_block<T, KC>((jb - ja) / W + 1, c[r], ja, ja == j0[r] ? m_lo[r] : all,
-                       jb == jl[r] ? m_hi[r] : all);
+      edge_block<T, KC>((jb - ja) / W + 1, c[r], ja, ja == j0[r] ? m_lo[r] : all, jb == jl[r] ? m_hi[r] : all);
     }
 }
 

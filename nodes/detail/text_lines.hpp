@@ -89,8 +89,7 @@ inline bool parse_int(std::string_view tok, long long& v) {
 }
 
 /// A number or an InputError naming the file, line and the offending token.
-inline double number_or_throw(std::string_view tok, const std::string& file, int line,
-                              std::string_view what) {
+inline double number_or_throw(std::string_view tok, const std::string& file, int line, std::string_view what) {
   double v;
   if (parse_double(tok, v)) return v;
   const bool non_finite = tok == "NaN" || tok == "Inf" || tok.find("nan") != std::string_view::npos ||

@@ -58,18 +58,19 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
 /// 1/c for scoring against `target` (method.md §10, covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action);
 /// Full-cycle test of x [F*b] against every model; the best names the subject.
-TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x, const std::vector<ScoredModel>& models);
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
+                             const std::vector<ScoredModel>& models);
 std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp);
 
 }  // namespace identify_detail
 
 /// What a protocol run computes on (its stage inputs; parts are shared between runs).
 struct IdentifyInputs {
-  std::vector<int> subject;        ///< per cycle
-  std::vector<std::string> trial;  ///< per cycle
-  std::shared_ptr<const identify_detail::Space> space;                 ///< pca_scope global
+  std::vector<int> subject;                                          ///< per cycle
+  std::vector<std::string> trial;                                    ///< per cycle
+  std::shared_ptr<const identify_detail::Space> space;               ///< pca_scope global
   std::shared_ptr<const std::map<std::string, ActionModel>> models;  ///< full subject models, or null
-  std::shared_ptr<const TrainingSet> training;                         ///< pca_scope fold
+  std::shared_ptr<const TrainingSet> training;                       ///< pca_scope fold
 };
 
 /// Runs the protocol's units on `in` (no store access). `naive`: left-out models by a full
