@@ -10,6 +10,7 @@
 #include <functional>
 #include <iomanip>
 #include <iostream>
+#include <set>
 #include <sstream>
 
 #include "engine/config.hpp"
@@ -162,7 +163,9 @@ std::string run_paper(const PaperOptions& opt) {
   // the identification runs run concurrently where they can, and are stored in one commit.
   const PaperJob job = plan_paper(store, opt);
   StageRunner run(*job.plan, store, command_run_options(opt.threads));
-  timed("stage graph: syncs, models, analysis, " + std::to_string(job.identify.size()) + " identification runs",
+  timed("stage graph: syncs, models, analysis, " +
+            std::to_string(std::set<std::size_t>(job.identify.begin(), job.identify.end()).size()) +
+            " identification runs",
         [&] { run.run(); });
   for (std::size_t i = 0; i < job.plan->size(); ++i)
     if (job.plan->status(i) == StageStatus::Compute)
