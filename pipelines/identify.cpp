@@ -274,11 +274,8 @@ double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams&
 std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyOptions& opt, bool write, bool naive) {
   const std::string key = "identify:" + plan.key + (naive ? "#naive" : "") + (write ? "" : "#unwritten");
   if (auto i = st.plan().find(key)) return *i;
-  Stage s;
-  s.family = "identify";
+  Stage s = keyed_stage("identify", plan.key, "/identify/" + plan.key);
   s.key = key;
-  s.label = "identify " + plan.key;
-  s.store_path = "/identify/" + plan.key;
   const bool global = plan.uses_syncs;
   if (global) s.inputs = {st.labels_stage(), space_stage(st, plan), st.models(plan.sync, plan.model)};
   else s.inputs = {st.labels_stage(), st.training()};

@@ -133,6 +133,15 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
 
 // --- the families ------------------------------------------------------------------------------
 
+Stage keyed_stage(const std::string& family, const std::string& key, const std::string& path) {
+  Stage s;
+  s.family = family;
+  s.key = family + ":" + key;
+  s.label = family + " " + key;
+  s.store_path = path;
+  return s;
+}
+
 Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs)
     : plan_(plan), labels_(std::make_shared<const CycleLabels>(read_cycle_labels(store))), estimate_(estimate_costs) {}
 
@@ -259,11 +268,7 @@ std::size_t Stages::resample(int b, int F) {
 std::size_t Stages::sync(const SyncParams& p, bool distributed) {
   const std::string key = sync_key(p);
   if (auto i = plan_.find("sync:" + key)) return *i;
-  Stage s;
-  s.family = "sync";
-  s.key = "sync:" + key;
-  s.label = "sync " + key;
-  s.store_path = "/sync/" + key;
+  Stage s = keyed_stage("sync", key, "/sync/" + key);
   s.inputs = {labels_stage(), resample(p.b, p.F)};
   s.stored = [key](const Store& st) { return st.exists("/sync/" + key) && st.exists("/pca/explained_variance_ratio"); };
   s.load = [key](const Store& st) { return make_stage_value(read_sync_group(st, key)); };
@@ -321,11 +326,7 @@ std::size_t Stages::sync(const SyncParams& p, bool distributed) {
 std::size_t Stages::models(const SyncParams& p, const ModelOptions& m) {
   const std::string skey = sync_key(p), key = model_key(skey, m);
   if (auto i = plan_.find("models:" + key)) return *i;
-  Stage s;
-  s.family = "models";
-  s.key = "models:" + key;
-  s.label = "models " + key;
-  s.store_path = "/models/" + key;
+  Stage s = keyed_stage("models", key, "/models/" + key);
   s.inputs = {sync(p)};
   s.stored = [key](const Store& st) { return st.exists("/models/" + key); };
   s.load = [key, skey, m](const Store& st) {

@@ -73,6 +73,10 @@ struct KernelCost {
 };
 KernelCost time_kernels(int F, int D, int b, Boundary boundary);
 
+/// A stage of `family` whose result is named `key` and stored at `path`: plan key "family:key",
+/// label "family key".
+Stage keyed_stage(const std::string& family, const std::string& key, const std::string& path);
+
 /// Adds the stages of gaitflow's method to a plan. Stages shared by several targets (one PCA,
 /// one resampling per (b, F), one sync per key) are planned once. Reads the store's cycle labels
 /// (for costs and set sizes) when made; the stages themselves read and write only when run.
