@@ -14,6 +14,8 @@
 // measured errors.
 #include "nodes/resample.hpp"
 
+#include "nodes/pca.hpp"
+
 #include <gsl/gsl_errno.h>
 #include <gsl/gsl_spline.h>
 
@@ -118,6 +120,10 @@ int default_frames(const std::vector<int>& cycle_lengths) {
   const int F = *std::max_element(cycle_lengths.begin(), cycle_lengths.end());
   if (F < 2) throw DataError("resample: the longest cycle has " + std::to_string(F) + " frame(s); F must be >= 2");
   return F;
+}
+
+RowMatrix project_and_resample(const Pca& pca, const RowMatrix& postures, int b, int F) {
+  return resample_cycle(pca.project(postures, b), F);
 }
 
 }  // namespace gaitflow

@@ -13,11 +13,17 @@
 
 namespace gaitflow {
 
+struct Pca;
+
 /// Resamples Y ((n+1) x b: frames a..b inclusive, the last row the closing frame b) to F x b.
 /// Row p is the spline of each column evaluated at x = p·n/F. Needs n+1 >= 3 rows (a cubic
 /// spline needs 3 knots) and F >= 2; otherwise, or for a non-finite value in Y, throws DataError.
 /// Y may have 0 columns (the result is then F x 0).
 RowMatrix resample_cycle(const RowMatrix& Y, int F);
+
+/// A cycle's postures (frames a..b, the closing frame last) projected to the first b dimensions
+/// of `pca` and resampled to F frames (method.md §4-§5): the one place these two steps are chained.
+RowMatrix project_and_resample(const Pca& pca, const RowMatrix& postures, int b, int F);
 
 /// The natural cubic spline (GSL gsl_interp_cspline) through the knots (x[i], Y.row(i)), one per
 /// column, evaluated at `xs`: result row j = the splines at xs[j]. The one spline of gaitflow

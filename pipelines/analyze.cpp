@@ -73,7 +73,7 @@ AnalyzeResult analyze(const AnalyzeOptions& opt, const std::vector<int>& limbs, 
   for (std::size_t i = 0; i < P; ++i) {
     const std::int64_t row = rows[i];
     // Synchronise the cycle onto the action's mean performance (the mean is the base, §6).
-    const RowMatrix x = resample_cycle(pca.project(set.postures[static_cast<std::size_t>(row)], b), F);
+    const RowMatrix x = project_and_resample(pca, set.postures[static_cast<std::size_t>(row)], b, F);
     std::vector<int> path;
     dsi_path(action.mean.data(), x.data(), F, b, dsi, path);
     RowMatrix xs(F, b);

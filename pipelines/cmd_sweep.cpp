@@ -120,9 +120,8 @@ void print_best(const std::string& store, std::ostream& out) {
     if (r < 0) continue;
     const auto row = static_cast<std::size_t>(r);
     Best& b = best[t.protocol];
-    if (!b.table || t.accuracy[row] > b.table->accuracy[b.row] ||
-        (t.accuracy[row] == b.table->accuracy[b.row] &&
-         t.mean_class_accuracy[row] > b.table->mean_class_accuracy[b.row]))
+    if (!b.table || better_point(t.accuracy[row], t.mean_class_accuracy[row], b.table->accuracy[b.row],
+                                 b.table->mean_class_accuracy[b.row]))
       b = {&t, row};
   }
   out << "best point per protocol (" << tables.size() << " stored sweeps):\n";

@@ -218,7 +218,7 @@ Space fold_space(const Context& ctx, const TrainingSet& set, const SyncParams& p
   sp.b = p.b;
   sp.resampled.resize(static_cast<Eigen::Index>(set.postures.size()), static_cast<Eigen::Index>(p.F) * p.b);
   for (std::size_t i = 0; i < set.postures.size(); ++i) {
-    const RowMatrix r = resample_cycle(pca.project(set.postures[i], p.b), p.F);
+    const RowMatrix r = project_and_resample(pca, set.postures[i], p.b, p.F);
     sp.resampled.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
   }
   sp.inv_lambda.resize(p.b);

@@ -96,7 +96,7 @@ QueryResult run_query(const QueryOptions& opt) {
     QueryTrial qt;
     qt.trial = tr.spec.id;
     for (std::size_t c = 0; c < tr.cycles.size(); ++c) {
-      const RowMatrix x = resample_cycle(pca.project(tr.postures[c], sp.b), sp.F);
+      const RowMatrix x = project_and_resample(pca, tr.postures[c], sp.b, sp.F);
       const TestOutcome o = score_full_cycle(ctx, sp, x.data(), models);
       QueryCycle qc;
       qc.trial = tr.spec.id;

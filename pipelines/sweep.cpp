@@ -106,8 +106,7 @@ void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSumma
     tests[i] = static_cast<std::int64_t>(r.tests);
     key[i] = r.identify_key;
     const SweepRow& bb = sum.rows[best];
-    if (r.accuracy > bb.accuracy || (r.accuracy == bb.accuracy && r.mean_class_accuracy > bb.mean_class_accuracy))
-      best = i;
+    if (better_point(r.accuracy, r.mean_class_accuracy, bb.accuracy, bb.mean_class_accuracy)) best = i;
   }
   w.write(g + "/mu", mu);
   w.write(g + "/D", D);

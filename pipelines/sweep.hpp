@@ -252,6 +252,13 @@ struct SweepTable {
 };
 std::vector<SweepTable> read_sweep_tables(const Store& store);
 
+/// The one "best point" rule of sweeps: a point (accuracy, mean class accuracy) beats the best so
+/// far when its accuracy is higher, or equal with a higher mean class accuracy (so ties keep the
+/// earlier point).
+inline bool better_point(double accuracy, double mean_class, double best_accuracy, double best_mean_class) {
+  return accuracy > best_accuracy || (accuracy == best_accuracy && mean_class > best_mean_class);
+}
+
 /// The best row of a table: highest accuracy, then mean class accuracy, then lowest index
 /// (-1 for an empty table).
 std::ptrdiff_t best_row(const SweepTable& t);

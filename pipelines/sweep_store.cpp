@@ -157,8 +157,7 @@ std::ptrdiff_t best_row(const SweepTable& t) {
       continue;
     }
     const auto b = static_cast<std::size_t>(best);
-    if (t.accuracy[i] > t.accuracy[b] ||
-        (t.accuracy[i] == t.accuracy[b] && t.mean_class_accuracy[i] > t.mean_class_accuracy[b]))
+    if (better_point(t.accuracy[i], t.mean_class_accuracy[i], t.accuracy[b], t.mean_class_accuracy[b]))
       best = static_cast<std::ptrdiff_t>(i);
   }
   return best;

@@ -82,7 +82,7 @@ RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int
   RowMatrix out(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(F) * b);
   run_in_arena(threads, [&] {
     graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t i) {
-      const RowMatrix r = resample_cycle(pca.project(set.postures[i], b), F);
+      const RowMatrix r = project_and_resample(pca, set.postures[i], b, F);
       out.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
     });
   });

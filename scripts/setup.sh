@@ -9,7 +9,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev
+packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev graphviz
           libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy chromium)
 mpi=${GAITFLOW_MPI:-ON}
 [[ $mpi == ON ]] && packages+=(libopenmpi-dev openmpi-bin)
