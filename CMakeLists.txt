@@ -39,6 +39,12 @@ if(GAITFLOW_FUZZ)
   endif()
 endif()
 
+# libFuzzer's coverage instrumentation (counters and comparison tracing at every branch) is for
+# the code the fuzz targets reach: engine/ (the store reader), the parsers in nodes/ and the sweep
+# grid parser. The kernels, the maths and the pipelines' stages are not fuzzed; without it they
+# compile and run faster in the CI's sanitizer tree, under the same ASan + UBSan checks.
+set(GAITFLOW_NO_FUZZ_COVERAGE $<$<BOOL:${GAITFLOW_FUZZ}>:-fno-sanitize=fuzzer-no-link>)
+
 # Extra compile options for the code whose run time does not matter to the tests (the command-line
 # glue in pipelines/, the test and fuzz executables' own code), after the build type's flags.
 # scripts/ci_hardening.sh sets -O0 for its sanitizer tree: ASan + UBSan at -O1 made that code

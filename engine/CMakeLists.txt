@@ -22,3 +22,7 @@ if(GAITFLOW_WITH_MPI)
   target_link_libraries(gaitflow_engine PRIVATE MPI::MPI_C)
   target_compile_definitions(gaitflow_engine PRIVATE GAITFLOW_WITH_MPI=1)
 endif()
+# The fuzz targets reach the store and config code; the stage graph, progress, messages and MPI
+# glue go without libFuzzer's coverage instrumentation (see GAITFLOW_NO_FUZZ_COVERAGE).
+set_source_files_properties(stage_graph.cpp progress.cpp messages.cpp distributed.cpp
+  PROPERTIES COMPILE_OPTIONS "${GAITFLOW_NO_FUZZ_COVERAGE}")

@@ -5,6 +5,10 @@ add_library(gaitflow::pipelines ALIAS gaitflow_pipelines)
 target_link_libraries(gaitflow_pipelines PUBLIC gaitflow::nodes CLI11::CLI11
   PRIVATE gaitflow_warnings gaitflow_arch)
 target_compile_definitions(gaitflow_pipelines PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+# Only the sweep grid parser is fuzzed here (fuzz/fuzz_grid.cpp): the rest of pipelines/ goes
+# without libFuzzer's coverage instrumentation (see GAITFLOW_NO_FUZZ_COVERAGE).
+target_compile_options(gaitflow_pipelines PRIVATE ${GAITFLOW_NO_FUZZ_COVERAGE})
+set_source_files_properties(sweep_grid.cpp PROPERTIES COMPILE_OPTIONS $<$<BOOL:${GAITFLOW_FUZZ}>:-fsanitize=fuzzer-no-link>)
 # GAITFLOW_GLUE_OPTIONS (e.g. -O0 in the CI's sanitizer tree) only for the command-line glue, whose
 # compile time is CLI11's header: the stages' code keeps the tree's optimisation.
 file(GLOB GAITFLOW_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli.cpp)
@@ -12,4 +16,4 @@ set_source_files_properties(${GAITFLOW_CLI_SOURCES} PROPERTIES COMPILE_OPTIONS "
 
 add_executable(gaitflow main.cpp)
 target_link_libraries(gaitflow PRIVATE gaitflow::pipelines gaitflow_warnings)
-target_compile_options(gaitflow PRIVATE ${GAITFLOW_GLUE_OPTIONS})
+target_compile_options(gaitflow PRIVATE ${GAITFLOW_GLUE_OPTIONS} ${GAITFLOW_NO_FUZZ_COVERAGE})
