@@ -15,6 +15,10 @@ option(GAITFLOW_BUILD_BENCH "Build the benchmarks in bench/" OFF)
 option(GAITFLOW_NATIVE "Compile for the build machine's CPU (-march=native)" ON)
 option(GAITFLOW_SANITIZE "Build everything with ASan + UBSan (any undefined behaviour aborts)" OFF)
 option(GAITFLOW_FUZZ "Build the libFuzzer targets in fuzz/ (clang only: CC=clang CXX=clang++)" OFF)
+# The Python package (python/, docs/python.md): ON when Debian's python3 with its headers and
+# pybind11 are found; never in the sanitizer and fuzz trees (an instrumented extension module
+# cannot be loaded into an uninstrumented interpreter).
+option(GAITFLOW_PYTHON "Build the Python package gaitflow (pybind11, Debian's /usr/bin/python3)" ON)
 option(GAITFLOW_WITH_MPI "Run sync and sweep over MPI ranks (mpirun -np K gaitflow ...; Debian libopenmpi-dev)" OFF)
 
 # Sanitizers (issue 9): GAITFLOW_SANITIZE for the test suite (gcc or clang), GAITFLOW_FUZZ for
@@ -87,6 +91,10 @@ add_subdirectory(engine)
 add_subdirectory(nodes)
 add_subdirectory(pipelines)
 include(cmake/GaitflowInstall.cmake)  # cmake --install: headers, libraries, find_package(gaitflow)
+if(GAITFLOW_PYTHON AND NOT GAITFLOW_SANITIZE AND NOT GAITFLOW_FUZZ)
+  add_subdirectory(python)
+endif()
+
 if(GAITFLOW_FUZZ)
   add_subdirectory(fuzz)
 endif()

@@ -248,6 +248,10 @@ void StageRunner::run_set(const std::vector<char>& want) {
       if (want[i] && plan_.status(i) == StageStatus::Compute && s.progress_total > 0)
         bars[i] = std::make_unique<progress::Stage>(s.progress_name, s.progress_total, s.progress_unit);
     }
+  std::vector<const progress::Stage*> open;
+  for (const auto& b : bars)
+    if (b) open.push_back(b.get());
+  const WatchedStages watching(opt_.watch, open);
   auto body = [&](std::size_t i) {
     if (opt_.cancel && opt_.cancel->load()) return;  // a task boundary: start nothing new
     const Stage& s = plan_.stage(i);

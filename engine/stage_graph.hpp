@@ -154,6 +154,36 @@ struct StageRunOptions {
   /// Forwarded to StageContext::status.
   std::function<void(const std::string&)> status;
   bool progress = true;  ///< open a progress stage for each computed stage with a total
+  /// A watcher of the run's progress stages (the Python package's progress callback and tqdm bar):
+  /// called on the run's thread with the stages it opened before any runs, and with an empty list
+  /// before they are closed. Their counters may be read from any thread in between.
+  std::function<void(const std::vector<const progress::Stage*>&)> watch;
+};
+
+/// Shows `stages` to `watch` for its lifetime (the empty list when it ends, also on a throw).
+class WatchedStages {
+ public:
+  using Watch = std::function<void(const std::vector<const progress::Stage*>&)>;
+  WatchedStages(const Watch& watch, const std::vector<const progress::Stage*>& stages) : watch_(watch) {
+    if (watch_) watch_(stages);
+  }
+  ~WatchedStages() {
+    if (watch_) watch_({});
+  }
+  WatchedStages(const WatchedStages&) = delete;
+  WatchedStages& operator=(const WatchedStages&) = delete;
+
+ private:
+  const Watch& watch_;
+};
+
+/// What a caller outside the CLI (the Python package) hands a command: a cancel flag (checked at
+/// the task boundaries; a cancelled command throws Interrupted and writes nothing) and a watcher
+/// of its progress stages (StageRunOptions::watch).
+struct RunHooks {
+  const std::atomic<bool>* cancel = nullptr;
+  std::function<void(const std::vector<const progress::Stage*>&)> watch;
+  bool cancelled() const { return cancel && cancel->load(); }
 };
 
 /// Runs a resolved plan. Values of the stages that ran stay in memory until released (a value no

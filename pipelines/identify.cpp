@@ -329,7 +329,7 @@ IdentifyResult identify_impl(const IdentifyOptions& opt, bool write, bool naive)
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
   const IdentifyJob job = plan_identify_job(opt, write, naive);
-  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads);
+  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads, opt.hooks);
   const StageRunner& run = *runner;
   IdentifyResult r = run.get<IdentifyResult>(job.target);
   r.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -78,6 +78,7 @@ struct IdentifyOptions {
   ModelOptions model;  ///< model.d is set from params.d
   IdentifyParams params;
   int threads = 0;
+  RunHooks hooks;  ///< cancel flag and progress watcher (the Python package)
 };
 
 /// One test: a full cycle, or one window of a test cycle (subseq).

@@ -23,16 +23,6 @@ namespace flow = oneapi::tbb::flow;
 
 namespace {
 
-Joints load_joints(const TrialSpec& spec) {
-  switch (spec.format) {
-    case Format::Amc: return load_amc(spec.path, parse_asf(spec.skeleton));
-    case Format::Bvh: return load_bvh(spec.path);
-    case Format::C3d: return load_c3d(spec.path);
-    case Format::Auto: break;
-  }
-  throw UsageError(spec.path + ": format not resolved");
-}
-
 /// The serial end of the ingest graph: writes each trial's joints as it arrives (in trial
 /// order) and gathers cycles and postures, written by finish().
 class IngestWriter {
@@ -110,10 +100,18 @@ class IngestWriter {
 
 }  // namespace
 
-TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
-  TrialResult r;
-  r.spec = spec;
-  r.joints = load_joints(spec);
+Joints load_joints(const TrialSpec& spec) {
+  switch (spec.format) {
+    case Format::Amc: return load_amc(spec.path, parse_asf(spec.skeleton));
+    case Format::Bvh: return load_bvh(spec.path);
+    case Format::C3d: return load_c3d(spec.path);
+    case Format::Auto: break;
+  }
+  throw UsageError(spec.path + ": format not resolved");
+}
+
+void split_cycles(TrialResult& r, PostureFrame frame) {
+  const TrialSpec& spec = r.spec;
   CycleDetection det = detect_cycles(r.joints);
   // Every cycle impossible for a body (a jump of kilometres, limbs that stretch): the file is
   // corrupt, not a trial without walking (standing still stays "0 cycles kept", exit 0).
@@ -139,6 +137,13 @@ TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
   }
   std::sort(r.discarded.begin(), r.discarded.end(),
             [](const DiscardedCycle& x, const DiscardedCycle& y) { return x.start < y.start; });
+}
+
+TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
+  TrialResult r;
+  r.spec = spec;
+  r.joints = load_joints(spec);
+  split_cycles(r, frame);
   return r;
 }
 
@@ -175,12 +180,13 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   store.set_attr("/", "data_dir", opt.data_dir);
   IngestWriter writer(store, opt.frame);
   progress::Stage stage("ingest", opt.trials.size(), "trials");
+  const WatchedStages watching(opt.hooks.watch, {&stage});
 
   run_in_arena(opt.threads, [&] {
     flow::graph g;
     std::size_t next = 0;
     flow::input_node<Indexed<TrialSpec>> source(g, [&](oneapi::tbb::flow_control& fc) {
-      if (next >= opt.trials.size()) {
+      if (next >= opt.trials.size() || opt.hooks.cancelled()) {
         fc.stop();
         return Indexed<TrialSpec>{};
       }
@@ -212,6 +218,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
     g.wait_for_all();
   });
 
+  if (opt.hooks.cancelled()) throw Interrupted();  // the writer's temporary file is dropped
   IngestSummary s = writer.finish();
   {
     progress::Stage write("write " + opt.store);

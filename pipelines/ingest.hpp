@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "engine/messages.hpp"
+#include "engine/stage_graph.hpp"
 
 namespace gaitflow {
 
@@ -14,12 +15,22 @@ struct IngestOptions {
   PostureFrame frame = PostureFrame::Heading;
   int threads = 0;     ///< 0: all cores
   bool force = false;  ///< also replace a store written by a newer gaitflow
+  RunHooks hooks;      ///< cancel flag (no trial is started once set; nothing is written) and watcher
 };
 
 struct IngestSummary {
   std::size_t trials = 0, cycles = 0, discarded = 0, postures = 0;
   double seconds = 0;
 };
+
+/// Parses one trial's motion file (spec.format resolved, spec.skeleton for AMC). Throws InputError.
+Joints load_joints(const TrialSpec& spec);
+
+/// Ingest's cycle rule on r.joints (r.spec named): the detected cycles (nodes/cycles.hpp), less
+/// those without forward displacement (heading frame) or with a degenerate limb, and the postures
+/// of each kept cycle (its frames and the closing frame); fills r.cycles, r.discarded (sorted by
+/// start) and r.postures. Throws DataError when every candidate is implausible motion.
+void split_cycles(TrialResult& r, PostureFrame frame);
 
 /// Loads one trial: parse, joints, cycles, postures (no store I/O). Throws InputError.
 TrialResult process_trial(const TrialSpec& spec, PostureFrame frame);

@@ -395,17 +395,21 @@ std::size_t Stages::joints(const std::vector<std::string>& trials) {
   return plan_.add(std::move(s));
 }
 
-StageRunOptions command_run_options(int threads) {
+StageRunOptions command_run_options(int threads, const RunHooks& hooks) {
   StageRunOptions ro;
   ro.threads = threads;
+  ro.cancel = hooks.cancel;
+  ro.watch = hooks.watch;
   ro.producer = producer_string();
   ro.write = dist::is_root();  // rank 0 alone writes the store
   return ro;
 }
 
-std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads) {
-  auto run = std::make_unique<StageRunner>(plan, store, command_run_options(threads));
+std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads,
+                                            const RunHooks& hooks) {
+  auto run = std::make_unique<StageRunner>(plan, store, command_run_options(threads, hooks));
   run->run();
+  if (hooks.cancelled()) throw Interrupted();  // stopped at a stage boundary: nothing is written
   run->commit();
   return run;
 }

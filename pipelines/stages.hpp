@@ -116,11 +116,13 @@ class Stages {
   std::map<std::tuple<int, int, int, int>, KernelCost> kernels_;
 };
 
-/// A command's runner options: its threads and producer; only MPI rank 0 writes the store.
-StageRunOptions command_run_options(int threads);
+/// A command's runner options: its threads and producer, and the caller's hooks (cancel flag,
+/// progress watcher); only MPI rank 0 writes the store.
+StageRunOptions command_run_options(int threads, const RunHooks& hooks = {});
 /// Runs a command's resolved plan and commits what it computed in one store update; the runner
-/// holds the values of the targets.
-std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads);
+/// holds the values of the targets. Cancelled (hooks.cancel): throws Interrupted, commits nothing.
+std::unique_ptr<StageRunner> run_and_commit(const StagePlan& plan, const std::string& store, int threads,
+                                            const RunHooks& hooks = {});
 
 /// Prints a plan: text, or Graphviz DOT when `dot`.
 void print_plan(const StagePlan& plan, bool dot, const std::string& title);

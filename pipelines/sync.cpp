@@ -277,8 +277,9 @@ SyncSummary run_sync(const SyncOptions& opt) {
   if (!sum.reused && share.count > 1)
     progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
                    std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
-  StageRunner run(*job.plan, opt.store, command_run_options(opt.threads));
+  StageRunner run(*job.plan, opt.store, command_run_options(opt.threads, opt.hooks));
   run.run();
+  if (opt.hooks.cancelled()) throw Interrupted();  // stopped at a stage boundary: nothing is written
   const Pca& pca = run.get<Pca>(job.pca);
   double c = 0;
   for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)

@@ -108,6 +108,7 @@ struct SyncOptions {
   SyncParams params;
   int threads = 0;
   bool force = false;  ///< recompute even when /sync/<key> exists
+  RunHooks hooks;      ///< cancel flag and progress watcher (the Python package)
 };
 
 struct SyncSummary {

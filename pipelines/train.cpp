@@ -70,7 +70,7 @@ TrainSummary run_train(const TrainOptions& opt) {
   sum.model_key = model_key(sum.sync_key, opt.model);
   sum.sync_reused = job.plan->status(job.sync) != StageStatus::Compute;
   sum.model_reused = job.plan->status(job.models) == StageStatus::Reuse;
-  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads);
+  const auto runner = run_and_commit(*job.plan, opt.store, opt.threads, opt.hooks);
   const StageRunner& run = *runner;
   for (const auto& [name, m] : run.get<SubjectModels>(job.models).models) sum.n_cycles[name] = m.n_cycles;
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

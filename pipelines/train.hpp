@@ -14,6 +14,7 @@ struct TrainOptions {
   SyncParams sync;
   ModelOptions model;
   int threads = 0;
+  RunHooks hooks;  ///< cancel flag and progress watcher (the Python package)
 };
 
 struct TrainSummary {

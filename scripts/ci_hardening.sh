@@ -23,9 +23,10 @@ substep() {  # substep NAME COMMAND...
 }
 # The slow end-to-end tests run once, in the plain build: the Chromium/matplotlib report and plot
 # tests (their time is Python's), the install test (a CMake project of its own), the kill -9
-# loops and the store race loop (their time is sleeps and process starts). Their code paths are
+# loops and the store race loop (their time is sleeps and process starts), and the Python package's
+# tests (the sanitizer trees do not build it: GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^test_(report|plot|install|kill|mpi):|^test_integrity:a command racing|^test_sweep:kill -9'
+slow_tests='^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:kill -9'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)

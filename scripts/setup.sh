@@ -4,13 +4,16 @@
 #   scripts/setup.sh            # packages + build
 #   GAITFLOW_BUILD_DIR=dir      # build somewhere else
 #   GAITFLOW_CMAKE_ARGS="..."   # extra CMake arguments (e.g. -DGAITFLOW_BUILD_BENCH=ON)
+#   GAITFLOW_PTH=0              # do not drop gaitflow.pth (the Python package) into Debian python's
+#                               # user site dir
 #   GAITFLOW_MPI=OFF            # build without MPI (default ON: Open MPI, `mpirun -np K gaitflow
 #                               # sync|sweep`; the binary behaves the same when not under mpirun)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 packages=(build-essential cmake pkg-config libtbb-dev libeigen3-dev libhdf5-dev catch2 libcli11-dev graphviz
-          libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy chromium)
+          libgsl-dev python3 python3-matplotlib python3-h5py python3-numpy chromium
+          pybind11-dev python3-pybind11 python3-dev python3-pandas python3-pytest)
 mpi=${GAITFLOW_MPI:-ON}
 [[ $mpi == ON ]] && packages+=(libopenmpi-dev openmpi-bin)
 missing=()
@@ -30,3 +33,14 @@ build=${GAITFLOW_BUILD_DIR:-build}
 # shellcheck disable=SC2086
 cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DGAITFLOW_WITH_MPI="$mpi" ${GAITFLOW_CMAKE_ARGS:-} >/dev/null
 cmake --build "$build" -j"$(nproc)"
+
+# The Python package (docs/python.md): the build laid it out in $build/python/gaitflow; a
+# gaitflow.pth in Debian python's user site directory puts $build/python on its sys.path, so
+# `/usr/bin/python3 -c "import gaitflow"` works from anywhere (`cmake --install` installs it into
+# the prefix's dist-packages instead).
+if [[ ${GAITFLOW_PTH:-1} != 0 && -d "$build/python/gaitflow" ]]; then
+  site=$(/usr/bin/python3 -m site --user-site)
+  mkdir -p "$site"
+  (cd "$build/python" && pwd) >"$site/gaitflow.pth"
+  echo "setup: /usr/bin/python3 imports gaitflow from $(cat "$site/gaitflow.pth") ($site/gaitflow.pth)"
+fi
