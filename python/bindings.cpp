@@ -154,12 +154,6 @@ DsiParams dsi_params(int D, double mu, const std::string& boundary, const std::s
   return p;
 }
 
-void check_threads(int threads) {
-  if (threads < 0 || threads > kMaxThreads)
-    throw UsageError("threads: " + std::to_string(threads) + " is outside 0.." + std::to_string(kMaxThreads) +
-                     " (0 = every core)");
-}
-
 py::tuple dsi(const DoubleArray& xn, const DoubleArray& xm, int D, double mu, const std::string& boundary) {
   require_ndim(xn, 2, "xn (F, b)");
   require_ndim(xm, 2, "xm (F, b)");

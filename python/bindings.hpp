@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "engine/errors.hpp"
+#include "engine/graph.hpp"
 #include "engine/messages.hpp"
 #include "engine/progress.hpp"
 #include "engine/stage_graph.hpp"
@@ -154,6 +155,13 @@ inline void require_ndim(const DoubleArray& a, py::ssize_t ndim, const std::stri
     throw UsageError(what + ": expected " + std::to_string(ndim) + " dimensions, got shape " + shape +
                      (a.ndim() == 1 ? ",)" : ")"));
   }
+}
+
+/// Throws UsageError unless 0 <= threads <= kMaxThreads (the CLI's --threads rule).
+inline void check_threads(int threads) {
+  if (threads < 0 || threads > kMaxThreads)
+    throw UsageError("threads: " + std::to_string(threads) + " is outside 0.." + std::to_string(kMaxThreads) +
+                     " (0 = every core)");
 }
 
 /// Joints (T, 15, 3) from numpy.

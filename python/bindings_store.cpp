@@ -88,12 +88,6 @@ IdentifyParams identify_params(Kw& kw, int d) {
   return p;
 }
 
-void check_threads(int threads) {
-  if (threads < 0 || threads > kMaxThreads)
-    throw UsageError("threads: " + std::to_string(threads) + " is outside 0.." + std::to_string(kMaxThreads) +
-                     " (0 = every core)");
-}
-
 IdentifyOptions identify_options(const std::string& store, const py::dict& d, int threads) {
   Kw kw(d, "identify");
   IdentifyOptions o;
@@ -398,7 +392,7 @@ std::string plan(const std::string& command, const std::string& store, const py:
   if (command == "identify")
     return show(*plan_identify_job(identify_options(store, params, threads), true, false, true).plan);
   if (command == "sweep") {
-    py::dict p(params);
+    py::dict p = params.attr("copy")();
     if (!p.contains("grid")) throw UsageError("plan sweep: give grid=");
     const std::string grid = p["grid"].cast<std::string>();
     p.attr("pop")("grid");
