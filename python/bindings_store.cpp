@@ -430,7 +430,8 @@ py::list results(const std::string& store) {
       py::dict attrs;
       for (const std::string& a : st.list_attrs(g)) attrs[py::str(a)] = attr_value(st, g, a);
       for (const char* ds : {"accuracy", "mean_class_accuracy"})
-        if (st.is_dataset(g + "/" + ds)) attrs[ds] = st.read_scalar_double(g + "/" + ds);
+        if (st.is_dataset(g + "/" + ds) && st.shape(g + "/" + ds).empty())
+          attrs[ds] = st.read_scalar_double(g + "/" + ds);
       e["attrs"] = attrs;
       out.append(e);
     }

@@ -1,6 +1,7 @@
 """The store level (Store) against the CLI's stored results: same planner, same results."""
 import hashlib
 import os
+import re
 import shutil
 
 import numpy as np
@@ -91,8 +92,10 @@ def test_plan_is_the_clis(py_store, cli_store):
     assert text.startswith("gaitflow identify") and "identify" in text.splitlines()[-1]
     cli_text = cli("plan", "sync", "--store", py_store.path, "--b", 4, "--D", 10).stdout
     mine = py_store.plan("sync", b=4, D=10)
-    strip = lambda s: [l.split("  ")[0] for l in s.splitlines() if l.strip()]  # costs are timed: drop them
-    assert strip(mine) == strip(cli_text)
+    def strip(text):  # the costs are timed kernels: drop them
+        return [re.sub(r"~?<?[0-9.]+ s\b", "T", line) for line in text.splitlines()]
+
+    assert strip(mine) == strip(cli_text) and len(strip(mine)) == 7
     assert "digraph" in py_store.plan("sync", b=4, D=10, dot=True)
 
 
@@ -104,26 +107,33 @@ def test_sweep(py_store):
     assert (py_store.results()["kind"] == "sweeps").any()
 
 
-def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path):
+def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
     path = tmp_path / "copy.h5"
     shutil.copy(py_store.path, path)
     before = digest(path)
     st = gaitflow.Store(path)
     calls = []
 
-    def stop(p):
+    def stop(p):  # raises once the all-pairs pass is under way
         calls.append(p)
+        if p.stages and p.stages[-1][0].startswith("all-pairs") and p.stages[-1][1] > 0:
+            raise KeyboardInterrupt
+
+    slow = dict(b=10, mu=0.01, D=400, F=1000, scope="all")  # seconds of all-pairs work (12 cycles here)
+    with pytest.raises(KeyboardInterrupt):
+        st.sync(progress=stop, **slow)
+    assert calls[-1].stages[-1][1] < calls[-1].stages[-1][2]  # stopped before the end
+    assert digest(path) == before
+    assert not [f for f in os.listdir(tmp_path) if f not in ("copy.h5", "copy.h5.lock")]  # no temp file left
+    def stop_now(p):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        st.sync(b=5, mu=0.01, D=30, scope="all", progress=stop)
-    assert calls and digest(path) == before
-    assert not [f for f in os.listdir(tmp_path) if f != "copy.h5"]  # no temporary file left
-    with pytest.raises(KeyboardInterrupt):
-        st.ingest(data=os.environ.get("GAITFLOW_DATA") or None, trials=TRIALS, progress=stop)
+        st.ingest(data=cmu, trials="paper", progress=stop_now)
     assert digest(path) == before
+    assert not [f for f in os.listdir(tmp_path) if f not in ("copy.h5", "copy.h5.lock")]
     # and the store still works: the same sync then runs to the end
-    s = st.sync(b=5, mu=0.01, D=30, scope="all", progress=False)
+    s = st.sync(progress=False, **slow)
     assert not s.reused and digest(path) != before
 
 
