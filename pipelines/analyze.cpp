@@ -13,6 +13,7 @@
 #include "nodes/dsi.hpp"
 #include "nodes/postures.hpp"
 #include "nodes/resample.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/stages.hpp"
 
@@ -87,6 +88,7 @@ AnalyzeResult analyze(const AnalyzeOptions& opt, const std::vector<int>& limbs, 
       for (int k = 0; k < b; ++k) r.deviation[(i * F + t) * b + k] = z(t, k);
     }
     sum.mean_deviation_sigma.push_back(mean_norm);
+    sum.cycle_names.push_back(cycle_name(labels, row));
     // World-frame direction cosines of the same frames, resampled and warped the same way.
     const std::size_t c = static_cast<std::size_t>(row);
     const RowMatrix world = compute_postures(joints.at(labels.trial[c]), static_cast<int>(labels.start[c]),

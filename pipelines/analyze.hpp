@@ -28,6 +28,7 @@ struct AnalyzeSummary {
   int F = 0;
   std::vector<LimbDifference> differences;
   std::vector<double> mean_deviation_sigma;  ///< per performance: mean over t of ‖z_t‖/sqrt(b)
+  std::vector<std::string> cycle_names;      ///< per performance: cycle_name ("02_01 cycle 0 (frames 5–131)")
 };
 
 /// Parses "02_01:0,05_01:0" (throws UsageError).

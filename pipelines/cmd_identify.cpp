@@ -17,8 +17,9 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
     out << std::setprecision(10) << "{\"cycles\": [";
     for (std::size_t i = 0; i < q.cycles.size(); ++i) {
       const auto& c = q.cycles[i];
-      out << (i ? ", " : "") << "{\"trial\": \"" << json_escape(c.trial) << "\", \"start\": " << c.start
-          << ", \"stop\": " << c.stop << ", \"predicted\": \"" << c.predicted << "\", \"score\": " << c.score << "}";
+      out << (i ? ", " : "") << "{\"trial\": \"" << json_escape(c.trial) << "\", \"cycle\": " << c.index
+          << ", \"name\": \"" << json_escape(c.name) << "\", \"start\": " << c.start << ", \"stop\": " << c.stop
+          << ", \"predicted\": \"" << c.predicted << "\", \"score\": " << c.score << "}";
     }
     out << "], \"trials\": [";
     for (std::size_t i = 0; i < q.trials.size(); ++i) {
@@ -35,10 +36,13 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
     out << "]}\n";
     return;
   }
-  out << "trial      start   stop  predicted      score\n";
-  for (const auto& c : q.cycles)
-    out << std::left << std::setw(9) << c.trial << std::right << std::setw(7) << c.start << std::setw(7) << c.stop
-        << std::setw(11) << c.predicted << std::setw(11) << std::fixed << std::setprecision(2) << c.score << "\n";
+  out << "cycle                              predicted      score\n";
+  for (const auto& c : q.cycles) {
+    // cycle_name holds one 3-byte en dash: pad by characters, not bytes
+    const std::size_t width = c.name.size() - 2;
+    out << c.name << std::string(width < 34 ? 34 - width : 1, ' ') << std::setw(10) << c.predicted << std::setw(11)
+        << std::fixed << std::setprecision(2) << c.score << "\n";
+  }
   for (const auto& t : q.trials) {
     out << "trial " << t.trial << ": " << t.predicted << " (votes:";
     for (const auto& [name, n] : t.votes) out << " " << name << "=" << n;
@@ -107,8 +111,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       return print_stage_plan(*plan_identify_job(o->o, true, false, true).plan,
                               std::string("gaitflow identify ") + protocol_name(o->o.params.protocol));
     const IdentifyResult r = run_identify(o->o);
-    print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol) + " -> /identify/" + r.key,
-                          std::cout);
+    print_identify_result(r, std::string("identify ") + protocol_name(o->o.params.protocol), std::cout);
     std::cout << "(" << std::fixed << std::setprecision(2) << r.seconds << " s)\n";
     return 0;
   });

@@ -28,7 +28,8 @@ void add_sync_commands(CLI::App& app, Action& action) {
     for (std::size_t k = 0; k < 12 && k < s.explained.size(); ++k)
       std::cout << " " << std::setprecision(3) << s.explained[k];
     std::cout << "\n";
-    for (const auto& [name, row] : s.medians) std::cout << "median of " << name << ": cycle " << row << "\n";
+    for (std::size_t i = 0; i < s.median_names.size(); ++i)
+      std::cout << "median of " << s.medians[i].first << ": " << s.median_names[i] << "\n";
     return 0;
   });
 }

@@ -171,7 +171,9 @@ struct QueryOptions {
 };
 struct QueryCycle {
   std::string trial;
+  int index = 0;  ///< the cycle's index within its trial
   std::int64_t start = 0, stop = 0;
+  std::string name;       ///< cycle_name: "35_14 cycle 0 (frames 16–149)"
   std::string predicted;  ///< "SS" or "unknown"
   double score = 0;
 };

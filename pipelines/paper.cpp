@@ -21,6 +21,7 @@
 #include "pipelines/cli.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/info.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/ingest.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/report_text.hpp"
@@ -220,24 +221,19 @@ std::string run_paper(const PaperOptions& opt) {
   md << "\n|---|";
   for (int b = 1; b <= 12; ++b) md << "---|";
   md << "\n| cumulative explained variance |";
-  char buf[256];
+  char buf[512];
   for (int b = 1; b <= 12; ++b) {
     std::snprintf(buf, sizeof buf, " %.3f |", explained[static_cast<std::size_t>(b - 1)]);
     md << buf;
   }
-  const auto trials = s.read_strings("/cycles/trial");
-  const auto starts = s.read_i64("/cycles/start").data;
+  const CycleLabels labels = read_cycle_labels(s);
   const std::int64_t med = medians_all.at(0).second;
-  std::snprintf(
-      buf, sizeof buf,
-      "\n\n## Synchronisation (method.md §5-§7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), boundary "
-      "cyclic.\nMedian (pattern) cycle of the action: row %lld, trial %s starting at frame %lld.\n\n",
-      sp.b, sp.mu, sp.D, F, static_cast<long long>(med), trials[static_cast<std::size_t>(med)].c_str(),
-      static_cast<long long>(starts[static_cast<std::size_t>(med)]));
+  std::snprintf(buf, sizeof buf,
+                "\n\n## Synchronisation (method.md §5-§7)\n\nb = %d, mu = %g, D = %d, F = %d (longest training cycle), "
+                "boundary cyclic.\nMedian (pattern) cycle of the action: %s (row %lld of /cycles).\n\n",
+                sp.b, sp.mu, sp.D, F, cycle_name(labels, med).c_str(), static_cast<long long>(med));
   md << buf << "Per-subject medians:";
-  for (const auto& [name, row] : medians_subject)
-    md << " " << name << ": " << trials[static_cast<std::size_t>(row)] << "@" << starts[static_cast<std::size_t>(row)]
-       << ";";
+  for (const auto& [name, row] : medians_subject) md << " " << name << ": " << cycle_name(labels, row) << ";";
   md << "\n\n## Gait analysis (method.md §9): 02_01:0, 05_01:0, 07_02:0\n\n"
      << "Angle between corresponding limbs (world frame) over the common time axis:\n\n"
      << "| limb | pair | max (deg) | at phase p/F | mean (deg) |\n|---|---|---|---|---|\n";

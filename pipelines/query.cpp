@@ -11,6 +11,7 @@
 #include "nodes/resample.hpp"
 #include "pipelines/detail/identify_units.hpp"
 #include "pipelines/ingest.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/producer.hpp"
 
 namespace gaitflow {
@@ -102,6 +103,8 @@ QueryResult run_query(const QueryOptions& opt) {
       qc.trial = tr.spec.id;
       qc.start = tr.cycles[c].start;
       qc.stop = tr.cycles[c].stop;
+      qc.index = static_cast<int>(c);
+      qc.name = cycle_name(qc.trial, qc.index, qc.start, qc.stop);
       qc.score = o.score;
       qc.predicted = opt.has_reject && o.score < opt.reject_below ? "unknown" : subject_name(o.predicted);
       if (qc.predicted != "unknown") qt.votes[qc.predicted]++;

@@ -2,6 +2,8 @@
 
 #include <cstdio>
 
+#include "pipelines/naming.hpp"
+
 namespace gaitflow {
 
 void print_identify_result(const IdentifyResult& r, const std::string& title, std::ostream& out, bool markdown) {
@@ -9,6 +11,9 @@ void print_identify_result(const IdentifyResult& r, const std::string& title, st
   const std::size_t S = r.subjects.size();
   out << (markdown ? "#### " : "") << title << "\n";
   if (markdown) out << "\n";
+  // The result by its parameters; the store key only as its id.
+  out << (markdown ? "Result `" : "result ") << result_name(r) << (markdown ? "`, id `/identify/" : ", id /identify/")
+      << r.key << (markdown ? "`.\n\n" : "\n");
   out << (markdown ? "| true \\ predicted |" : "true\\pred");
   for (auto s : r.subjects) {
     std::snprintf(buf, sizeof buf, markdown ? " %02d |" : " %5.2d", s);

@@ -18,6 +18,7 @@
 #include "engine/store.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/resample.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/stages.hpp"
 
@@ -283,9 +284,28 @@ SyncSummary run_sync(const SyncOptions& opt) {
   double c = 0;
   for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
     sum.explained.push_back(c += pca.explained_variance_ratio[k]);
-  if (!sum.reused && dist::is_root())
-    for (const auto& [name, set] : run.get<SyncResult>(job.sync).sets)
-      sum.medians.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
+  if (dist::is_root()) {
+    const Store in = Store::open_read(opt.store);
+    const CycleLabels labels = read_cycle_labels(in);
+    if (!sum.reused) {
+      for (const auto& [name, set] : run.get<SyncResult>(job.sync).sets)
+        sum.medians.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
+    } else {  // the stored medians (two small reads per set, not the whole group)
+      const std::string g = "/sync/" + sum.key;
+      std::vector<std::pair<std::string, std::string>> sets;  // name, group
+      if (in.exists(g + "/median")) sets.emplace_back("all", g);
+      else
+        for (const auto& n : in.list(g))
+          if (in.is_group(g + "/" + n)) sets.emplace_back(n, g + "/" + n);
+      for (const auto& [name, sg] : sets) {
+        const auto cycles = in.read_i64(sg + "/cycles").data;
+        const std::int64_t m = in.read_scalar_i64(sg + "/median");
+        if (m >= 0 && static_cast<std::size_t>(m) < cycles.size())
+          sum.medians.emplace_back(name, cycles[static_cast<std::size_t>(m)]);
+      }
+    }
+    for (const auto& [name, row] : sum.medians) sum.median_names.push_back(cycle_name(labels, row));
+  }
   if (!sum.reused && dist::is_root()) {
     progress::Stage write("write " + opt.store);
     run.commit();

@@ -116,6 +116,7 @@ struct SyncSummary {
   int F = 0;
   std::vector<double> explained;                              ///< cumulative explained variance, b = 1..36
   std::vector<std::pair<std::string, std::int64_t>> medians;  ///< set name -> median cycle row
+  std::vector<std::string> median_names;  ///< per set: its median's cycle_name ("35_14 cycle 0 (frames 16–149)")
   double seconds = 0;
 };
 
