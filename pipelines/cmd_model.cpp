@@ -59,6 +59,10 @@ void add_model_commands(CLI::App& app, Action& action) {
       if (plan_requested()) return print_stage_plan(*plan_analyze(o->o, true).plan, "gaitflow analyze");
       const AnalyzeSummary s = run_analyze(o->o);
       std::cout << "wrote /analysis/" << s.key << " (F = " << s.F << ")\n";
+      std::cout << "  cycles:";
+      for (std::size_t i = 0; i < s.cycle_names.size(); ++i)
+        std::cout << (i ? "," : "") << " " << o->o.cycles[i] << " = " << s.cycle_names[i];
+      std::cout << "\n";
       std::cout << "  largest angle between corresponding limbs (degrees, phase p of F):\n";
       for (const auto& d : s.differences)
         std::cout << "    " << std::left << std::setw(14) << d.limb << std::right << d.a << " vs " << d.b << ": max "
@@ -73,19 +77,26 @@ void add_model_commands(CLI::App& app, Action& action) {
   }
   {
     struct Opts {
-      std::string store, what, dir;
+      std::string store, what = "/", dir;
+      bool raw = false;
     };
     auto o = std::make_shared<Opts>();
     CLI::App* cmd = app.add_subcommand(
         "export",
-        "Write store datasets as CSV.\nExample: gaitflow export --store paper.h5 --what models --csv out/csv");
+        "Write the store as tidy CSV tables, one per table, with named columns (trial, cycle within the\n"
+        "trial, subject, frame or phase, hip_x ... right_forearm_z, pc1 ...) and subject and trial names\n"
+        "(docs/outputs.md lists every table and column). --raw writes each dataset as it is stored.\n"
+        "Examples: gaitflow export --store paper.h5 --what identify --csv out/csv\n"
+        "          gaitflow export --store paper.h5 --what /sync --raw --csv out/raw");
     add_store_option(cmd, o->store);
     cmd->add_option("--what", o->what,
-                    "a store path or: cycles, pca, postures, sync, models, analysis, identify, sweeps")
-        ->required();
+                    "a store path or: cycles, postures, pca, trials, sync, models, analysis, identify, sweeps, "
+                    "augment (/ = everything)")
+        ->capture_default_str();
     cmd->add_option("--csv", o->dir, "output directory")->required();
+    cmd->add_flag("--raw", o->raw, "one CSV per dataset, as stored (columns c0.., leading indices i0..)");
     on_run(cmd, action, [o] {
-      const auto files = export_csv(o->store, o->what, o->dir);
+      const auto files = o->raw ? export_raw(o->store, o->what, o->dir) : export_tables(o->store, o->what, o->dir);
       std::cout << "wrote " << files.size() << " CSV files to " << o->dir << "\n";
       return 0;
     });

@@ -7,6 +7,7 @@
 #include <iostream>
 #include <map>
 #include <optional>
+#include <set>
 #include <sstream>
 
 #include "engine/config.hpp"
@@ -16,6 +17,7 @@
 #include "pipelines/cli.hpp"
 #include "engine/json.hpp"
 #include "engine/progress.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/sweep.hpp"
 
 namespace gaitflow::cli {
@@ -106,6 +108,14 @@ struct Reporter {
   }
 };
 
+/// A point's result_name, showing every parameter the grid varies.
+std::string point_name(const SweepOptions& so, const SweepPoint& p) {
+  std::set<std::string> varies;
+  for (const auto& a : so.grid.axes)
+    if (a.size() > 1) varies.insert(a.name);
+  return result_name(p.params, p.sync, so.model.ends, varies);
+}
+
 void print_best(const std::string& store, std::ostream& out) {
   const Store st = Store::open_read(store);
   const auto tables = read_sweep_tables(st);
@@ -127,17 +137,10 @@ void print_best(const std::string& store, std::ostream& out) {
   out << "best point per protocol (" << tables.size() << " stored sweeps):\n";
   for (const auto& [protocol, b] : best) {
     const SweepTable& t = *b.table;
-    std::string params;
-    for (std::size_t c = 0; c < t.columns.size(); ++c) {
-      const std::string& col = t.columns[c];
-      if (col == "accuracy" || col == "mean_class_accuracy" || col == "identify_key" || col == "seconds" ||
-          col == "tests")
-        continue;
-      params += (params.empty() ? "" : " ") + col + "=" + t.cells[b.row][c];
-    }
     out << "  " << std::left << std::setw(11) << protocol << std::right << " accuracy " << std::fixed
         << std::setprecision(1) << 100 * t.accuracy[b.row] << "% (mean class " << 100 * t.mean_class_accuracy[b.row]
-        << "%)  " << params << "  [/sweeps/" << t.key << " row " << b.row << "]\n";
+        << "%)  " << sweep_row_names(st, t)[b.row] << "  [" << sweep_name(t.protocol, t.grid) << ", id /sweeps/"
+        << t.key << " row " << b.row << "]\n";
     out.unsetf(std::ios::fixed);
   }
 }
@@ -214,8 +217,9 @@ void add_sweep_commands(CLI::App& app, Action& action) {
                      "again to resume\n";
         return 130;
       }
-      std::cout << "sweep /sweeps/" << s.key << ": " << s.rows.size() << " points, protocol "
-                << protocol_name(so.base.protocol) << ", " << std::fixed << std::setprecision(2) << s.seconds << " s\n";
+      std::cout << sweep_name(protocol_name(so.base.protocol), so.grid.canonical()) << ": " << s.rows.size()
+                << " points, " << std::fixed << std::setprecision(2) << s.seconds << " s (id /sweeps/" << s.key
+                << ")\n";
       std::cout.unsetf(std::ios::fixed);
       std::cout << "stages computed/reused: " << stage_counts_text(s.counts) << " (total " << s.counts.total_computed()
                 << " computed, " << s.counts.total_reused() << " reused)\n";
@@ -228,7 +232,7 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       if (!s.rows.empty())
         std::cout << "best: accuracy " << std::fixed << std::setprecision(1) << 100 * s.rows[best].accuracy
                   << "% (mean class " << 100 * s.rows[best].mean_class_accuracy << "%) at point " << best << ": "
-                  << describe_point(s.rows[best].point) << "\n";
+                  << point_name(so, s.rows[best].point) << "\n";
       std::cout.unsetf(std::ios::fixed);
     }
     if (o->best) print_best(o->o.store, std::cout);

@@ -18,7 +18,7 @@ void export_dataset(const Store& s, const std::string& path, const fs::path& dir
   const fs::path file = dir / (name + ".csv");
   std::ofstream f(file);
   if (!f) throw DataError("cannot write " + file.string());
-  f << std::setprecision(17);
+  f << std::setprecision(17);  // round-trips every double (the tidy tables write the shortest such text)
   const auto shape = s.shape(path);
   std::vector<std::string> strings;
   std::vector<double> values;
@@ -75,11 +75,16 @@ void walk(const Store& s, const std::string& path, const fs::path& dir, std::vec
 
 }  // namespace
 
-std::vector<std::string> export_csv(const std::string& store, const std::string& what, const std::string& dir) {
-  const Store s = Store::open_read(store);
+std::string export_path(const Store& s, const std::string& what) {
   std::string path = what.empty() || what[0] != '/' ? "/" + what : what;
   while (path.size() > 1 && path.back() == '/') path.pop_back();
-  if (!s.exists(path)) throw UsageError("--what " + what + ": " + store + " has no " + path);
+  if (!s.exists(path)) throw UsageError("--what " + what + ": " + s.path() + " has no " + path);
+  return path;
+}
+
+std::vector<std::string> export_raw(const std::string& store, const std::string& what, const std::string& dir) {
+  const Store s = Store::open_read(store);
+  const std::string path = export_path(s, what);
   fs::create_directories(dir);
   std::vector<std::string> out;
   walk(s, path, dir, out);

@@ -1,11 +1,33 @@
 #pragma once
+#include <filesystem>
 #include <string>
 #include <vector>
 
 namespace gaitflow {
-/// Writes every dataset under store path `what` (a group or a dataset; shortcuts: cycles, pca,
-/// postures, sync, models, analysis, identify) as CSV files in `dir`, one per dataset, named after
-/// its path. Rank-1 datasets are one column; rank-2 are a table; higher ranks are flattened to
-/// rows with their leading indices as the first columns. Returns the files written.
-std::vector<std::string> export_csv(const std::string& store, const std::string& what, const std::string& dir);
+
+class Store;
+struct SweepTable;
+
+/// `gaitflow export --csv DIR`: tidy tables (docs/outputs.md), one CSV per table, for store path
+/// `what` ("/" or "" = everything; a group such as cycles, postures, pca, trials, sync, models,
+/// analysis, identify, sweeps, augment; or a result group /sync/<key>, ... or anything inside it,
+/// which exports that result's tables). Columns are named (trial, cycle, subject, frame or phase,
+/// hip_x ... right_forearm_z, pc1 ...), cycles are named by trial and index within the trial,
+/// subjects by name; numbers round-trip exactly. Returns the files written.
+std::vector<std::string> export_tables(const std::string& store, const std::string& what, const std::string& dir);
+
+/// `gaitflow export --raw`: every dataset under store path `what` as it is stored, one CSV per
+/// dataset named after its path. Rank-1 datasets are one column; rank-2 are a table (columns
+/// c0, c1, ...); higher ranks are flattened to rows with their leading indices as the first
+/// columns (i0, i1, ...). Returns the files written.
+std::vector<std::string> export_raw(const std::string& store, const std::string& what, const std::string& dir);
+
+/// `what` ("cycles", "/sync/", "" = "/") as an absolute store path without a trailing '/';
+/// throws UsageError when the store has nothing there.
+std::string export_path(const Store& store, const std::string& what);
+
+/// Writes one stored sweep table as `file`: a `name` column (sweep_row_names), then its columns
+/// (the point's parameters, accuracies, ..., identify_key as the id). Returns the file.
+std::string write_sweep_table(const Store& store, const SweepTable& table, const std::filesystem::path& file);
+
 }  // namespace gaitflow

@@ -14,6 +14,9 @@
 #include "engine/errors.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
+#include "pipelines/detail/csv.hpp"
+#include "pipelines/export.hpp"
+#include "pipelines/naming.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/sweep.hpp"
 
@@ -163,25 +166,28 @@ std::ptrdiff_t best_row(const SweepTable& t) {
   return best;
 }
 
+std::string write_sweep_table(const Store& st, const SweepTable& t, const fs::path& file) {
+  const std::vector<std::string> names = sweep_row_names(st, t);
+  csv::Table f(file, [&] {
+    std::vector<std::string> cols{"name"};
+    cols.insert(cols.end(), t.columns.begin(), t.columns.end());
+    return cols;
+  }());
+  for (std::size_t r = 0; r < t.cells.size(); ++r) {
+    f.text(names[r]);
+    for (const auto& cell : t.cells[r]) f.text(cell);  // numbers already as their shortest round-trip text
+    f.row();
+  }
+  return f.close();
+}
+
 std::vector<std::string> export_sweep_csv(const std::string& store, const std::string& dir) {
   const Store st = Store::open_read(store);
   const auto tables = read_sweep_tables(st);
   if (tables.empty()) throw DataError(store + ": no stored sweeps (/sweeps)");
   fs::create_directories(dir);
   std::vector<std::string> files;
-  for (const auto& t : tables) {
-    const fs::path file = fs::path(dir) / ("sweep_" + t.key + ".csv");
-    std::ofstream f(file);
-    if (!f) throw DataError("cannot write " + file.string());
-    for (std::size_t c = 0; c < t.columns.size(); ++c) f << (c ? "," : "") << t.columns[c];
-    f << "\n";
-    for (const auto& row : t.cells) {
-      for (std::size_t c = 0; c < row.size(); ++c) f << (c ? "," : "") << row[c];
-      f << "\n";
-    }
-    if (!f) throw DataError("cannot write " + file.string());
-    files.push_back(file.string());
-  }
+  for (const auto& t : tables) files.push_back(write_sweep_table(st, t, fs::path(dir) / ("sweep_" + t.key + ".csv")));
   return files;
 }
 

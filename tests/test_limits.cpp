@@ -215,7 +215,7 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compu
                         log) == 0);
   out = slurp(log);
   CHECK(contains(out, "sweep: 4 points: 4 to compute (0 stored), 2 synchronisations; estimated "));
-  CHECK(out.find("sweep: 4 points:") < out.find("sweep /sweeps/"));
+  CHECK(out.find("sweep: 4 points:") < out.find("(id /sweeps/"));
 }
 
 TEST_CASE("The sweep estimate leaves out what the store holds; over an hour needs --yes", "[sweep][estimate]") {

@@ -175,9 +175,9 @@ TEST_CASE("train, analyze and export on the paper set", "[model][analyze][real]"
   }
   for (std::size_t i = 0; i + 2 < cos.size(); i += 3)
     CHECK(std::sqrt(cos[i] * cos[i] + cos[i + 1] * cos[i + 1] + cos[i + 2] * cos[i + 2]) == Approx(1.0).epsilon(1e-12));
-  // Export to CSV: one file per dataset, with the right number of rows.
+  // Raw export to CSV: one file per dataset, with the right number of rows.
   const std::string csv = tmp / "csv";
-  REQUIRE(test::run_cli("export --store " + store + " --what cycles --csv " + csv) == 0);
+  REQUIRE(test::run_cli("export --store " + store + " --what cycles --raw --csv " + csv) == 0);
   std::ifstream f(csv + "/cycles.start.csv");
   REQUIRE(f);
   std::size_t lines = 0;

@@ -101,7 +101,7 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results; a kill
   REQUIRE(run_mpi(2, "sweep --store " + two + grid + " --progress json", ps.log) == 0);
   const std::string out = test::slurp(ps.log);
   INFO(out);
-  CHECK(out.find("sweep /sweeps/") != std::string::npos);
+  CHECK(out.find("(id /sweeps/") != std::string::npos);
   // Rank 0's final pass over the whole grid finds every point's result merged from the shards:
   // its 8 point events (the last 8) all say computed false.
   std::vector<std::string> points;

@@ -492,17 +492,25 @@ TEST_CASE("Stored sweeps: --best, sweep --csv and export --what sweeps", "[sweep
     std::ifstream in(e.path());
     std::string header, line;
     std::getline(in, header);
+    // Each point named by its parameters (those the grid varies always shown); the key only an id.
     CHECK(header ==
-          "mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
+          "name,mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
           "identify_key");
     std::size_t rows = 0;
-    while (std::getline(in, line)) ++rows;
+    std::set<std::string> names;
+    while (std::getline(in, line)) {
+      ++rows;
+      const std::string name = line.substr(0, line.find(','));
+      CHECK((name.rfind("fullcycle b6 D6 mu0.", 0) == 0 || name.rfind("kfold b6 D6 mu0.02 alpha", 0) == 0));
+      names.insert(name);
+    }
+    CHECK(names.size() == rows);  // the names of one table differ
     CHECK((rows == 4 || rows == 3));
   }
   CHECK(files == 2);
-  // The generic export works for the table's group too (one CSV per column).
+  // The raw export works for the table's group too (one CSV per column).
   const std::string dir2 = tmp / "csv2";
-  REQUIRE(test::run_cli("export --store " + store + " --what sweeps --csv " + dir2) == 0);
+  REQUIRE(test::run_cli("export --store " + store + " --what sweeps --raw --csv " + dir2) == 0);
   const std::string key = tables[0].key;
   const std::string acc = slurp(dir2 + "/sweeps." + key + ".accuracy.csv");
   CHECK(count_lines(acc, "\n") == tables[0].accuracy.size() + 1);
