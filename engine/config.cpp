@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <optional>
 #include <regex>
 #include <set>
 
@@ -113,7 +114,20 @@ std::vector<std::string> select_trials(const std::string& value, const std::stri
   return out;
 }
 
-TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Format format) {
+std::vector<std::string> trial_paths_tried(const std::string& id, const std::string& data_dir, Format format) {
+  const std::string ss = subject_dir(id);
+  const fs::path root(data_dir);
+  std::vector<std::string> out;
+  if (format == Format::Auto || format == Format::Amc) {
+    out.push_back((root / "asfamc" / ss / (id + ".amc")).string());
+    out.push_back((root / "asfamc" / ss / (ss + ".asf")).string());
+  }
+  if (format == Format::Auto || format == Format::Bvh) out.push_back((root / "bvh" / ss / (id + ".bvh")).string());
+  if (format == Format::Auto || format == Format::C3d) out.push_back((root / "c3d" / ss / (id + ".c3d")).string());
+  return out;
+}
+
+std::optional<TrialSpec> find_trial(const std::string& id, const std::string& data_dir, Format format) {
   TrialSpec t;
   t.id = id;
   t.subject = subject_of(id);
@@ -144,11 +158,40 @@ TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Forma
     case Format::Bvh: found = try_file("bvh", ".bvh", Format::Bvh); break;
     case Format::C3d: found = try_file("c3d", ".c3d", Format::C3d); break;
   }
-  if (!found)
-    throw DataError("trial " + id + ": no " + (format == Format::Auto ? std::string("motion") : format_name(format)) +
-                    " file under " + data_dir + " (expected e.g. asfamc/" + ss + "/" + id + ".amc with asfamc/" + ss +
-                    "/" + ss + ".asf)");
+  if (!found) return std::nullopt;
   return t;
+}
+
+TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Format format) {
+  if (auto t = find_trial(id, data_dir, format)) return *t;
+  const std::string ss = subject_dir(id);
+  throw DataError("trial " + id + ": no " + (format == Format::Auto ? std::string("motion") : format_name(format)) +
+                  " file under " + data_dir + " (expected e.g. asfamc/" + ss + "/" + id + ".amc with asfamc/" + ss +
+                  "/" + ss + ".asf)");
+}
+
+std::vector<TrialSpec> locate_trials(const std::vector<std::string>& ids, const std::string& data_dir, Format format,
+                                     bool skip_missing, std::vector<std::string>* skipped) {
+  std::vector<TrialSpec> found;
+  std::vector<std::string> missing;
+  for (const auto& id : ids) {
+    if (auto t = find_trial(id, data_dir, format)) found.push_back(*t);
+    else missing.push_back(id);
+  }
+  if (skipped) *skipped = missing;
+  if (missing.empty() || (skip_missing && !found.empty())) return found;
+  const std::string what = format == Format::Auto ? std::string("motion") : format_name(format);
+  std::string msg = std::to_string(missing.size()) + " of " + std::to_string(ids.size()) + " trials have no " + what +
+                    " file under " + data_dir + ":";
+  for (const auto& id : missing) {
+    msg += "\n  " + id + ": tried";
+    const auto tried = trial_paths_tried(id, data_dir, format);
+    for (std::size_t k = 0; k < tried.size(); ++k) msg += (k ? ", " : " ") + tried[k];
+  }
+  msg += format == Format::Amc || format == Format::Auto ? "\n(an AMC trial needs both its .amc and its subject's .asf)"
+                                                         : "";
+  msg += skip_missing ? "\nnone of the trials was found" : "\n--skip-missing ingests the others without them";
+  throw DataError(msg);
 }
 
 TrialSpec trial_from_path(const std::string& path, Format format) {

@@ -1,5 +1,6 @@
 #pragma once
 // Configuration shared by the commands: where the CMU data is, which trials make a set.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,15 @@ std::vector<std::string> select_trials(const std::string& value, const std::stri
 /// bvh/SS/SS_TT.bvh, c3d/SS/SS_TT.c3d). Format::Auto prefers AMC, then BVH, then C3D.
 /// Throws DataError when no file of the requested format exists.
 TrialSpec locate_trial(const std::string& id, const std::string& data_dir, Format format);
+/// The same, or nothing when no file of the requested format exists.
+std::optional<TrialSpec> find_trial(const std::string& id, const std::string& data_dir, Format format);
+/// The paths find_trial looks at for `id` (AMC: the .amc and its subject's .asf).
+std::vector<std::string> trial_paths_tried(const std::string& id, const std::string& data_dir, Format format);
+/// Every trial of `ids` at once. When some are missing: a DataError listing all of them with the
+/// paths tried, or, with `skip_missing` (and at least one found), the trials found; `skipped` (if
+/// given) receives the missing ids either way.
+std::vector<TrialSpec> locate_trials(const std::vector<std::string>& ids, const std::string& data_dir, Format format,
+                                     bool skip_missing, std::vector<std::string>* skipped = nullptr);
 
 /// A trial given as a path to a file (query mode): format from the extension unless `format`
 /// says otherwise; AMC takes the ASF beside it (SS.asf from "SS_TT.amc", else the only .asf).

@@ -19,7 +19,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     Format format = Format::Auto;
     PostureFrame frame = PostureFrame::Heading;
     int threads = 0;
-    bool force = false;
+    bool force = false, skip_missing = false;
   };
   auto o = std::make_shared<Opts>();
   CLI::App* ing =
@@ -34,6 +34,9 @@ void add_ingest_commands(CLI::App& app, Action& action) {
                   "posture frame: " + enum_choices(kPostureFrameNames, " | "));
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
+  ing->add_flag("--skip-missing", o->skip_missing,
+                "ingest the trials found and skip those without files (listed on stderr and in the store's "
+                "root attribute skipped_trials); without it a missing trial stops ingest, naming every one");
   on_run(ing, action, [o] {
     IngestOptions opt;
     opt.store = o->store;
@@ -42,8 +45,15 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     opt.data_dir = resolve_data_dir(o->data);
     opt.threads = o->threads;
     opt.force = o->force;
-    for (const auto& id : select_trials(o->trials, opt.data_dir))
-      opt.trials.push_back(locate_trial(id, opt.data_dir, fmt));
+    opt.trials =
+        locate_trials(select_trials(o->trials, opt.data_dir), opt.data_dir, fmt, o->skip_missing, &opt.skipped);
+    if (!opt.skipped.empty()) {
+      std::string list;
+      for (const auto& id : opt.skipped) list += (list.empty() ? "" : ",") + id;
+      std::cerr << "ingest: skipped " << opt.skipped.size() << " trials without "
+                << (fmt == Format::Auto ? "motion" : format_name(fmt)) << " files under " << opt.data_dir << ": "
+                << list << "\n";
+    }
     const IngestSummary s = run_ingest(opt);
     std::cout << "ingested " << s.trials << " trials: " << s.cycles << " cycles kept, " << s.discarded << " discarded, "
               << s.postures << " postures -> " << opt.store << " (" << std::fixed << std::setprecision(3) << s.seconds

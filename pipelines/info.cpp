@@ -1,9 +1,14 @@
 #include "pipelines/info.hpp"
 
+#include <algorithm>
 #include <cstdio>
 #include <iomanip>
 
 #include "engine/store.hpp"
+#include "pipelines/ingest.hpp"
+#include "pipelines/naming.hpp"
+#include "pipelines/stages.hpp"
+#include "pipelines/sweep.hpp"
 
 namespace gaitflow {
 
@@ -53,6 +58,37 @@ void print_subject_table(const std::map<int, SubjectSummary>& rows, std::ostream
   out << buf << why << (markdown ? " |\n" : "\n");
 }
 
+void print_cycles_per_trial(const Store& s, std::ostream& out) {
+  const CycleLabels l = read_cycle_labels(s);
+  std::map<std::string, int> per_trial;  // every ingested trial, also those without kept cycles
+  if (s.exists("/trials"))
+    for (const auto& t : s.list("/trials")) per_trial[t] = 0;
+  for (const auto& t : l.trial) per_trial[t]++;
+  if (per_trial.size() > 200) {  // a synthetic (augment) store: one trial per cycle
+    int lo = l.trial.empty() ? 0 : 1 << 30, hi = 0;
+    for (const auto& [t, n] : per_trial) lo = std::min(lo, n), hi = std::max(hi, n);
+    out << "  cycles per trial: " << per_trial.size() << " trials, " << lo << "-" << hi
+        << " each (`gaitflow export --what cycles` lists them)\n";
+    return;
+  }
+  out << "  cycles kept per trial:\n";
+  std::string subject, line;
+  for (const auto& [t, n] : per_trial) {
+    const std::string sub = t.substr(0, t.find('_'));
+    if (sub != subject && !line.empty()) {
+      out << line << "\n";
+      line.clear();
+    }
+    subject = sub;
+    if (line.size() > 96) {  // wrap a subject of many trials
+      out << line << ",\n";
+      line.clear();
+    }
+    line += (line.empty() ? "    " : ", ") + t + " " + std::to_string(n);
+  }
+  if (!line.empty()) out << line << "\n";
+}
+
 void print_store_info(const std::string& path, std::ostream& out) {
   const Store s = Store::open_read(path);
   out << path << ": " << s.read_attr_string("/", "schema") << " schema_version "
@@ -65,15 +101,48 @@ void print_store_info(const std::string& path, std::ostream& out) {
   out << "  postures: frame " << s.read_attr_string("/postures", "frame") << ", " << s.shape("/postures/data")[0]
       << " rows\n";
   print_subject_table(summarize_subjects(s), out, false);
-  // Every result group, flagged when it was not computed from the cycles the store holds now.
+  print_cycles_per_trial(s, out);
+  if (s.has_attr("/", kSkippedTrialsAttr))
+    out << "  trials skipped at ingest (missing files): " << s.read_attr_string("/", kSkippedTrialsAttr) << "\n";
+  // Every result group, flagged when it was not computed from the cycles the store holds now;
+  // identifications and sweeps by name, with their accuracies.
   if (s.is_group("/pca"))
     if (const std::string why = s.stale_reason("/pca"); !why.empty()) out << "  /pca  [" << why << "]\n";
+  std::vector<SweepTable> sweeps;
+  try {
+    sweeps = read_sweep_tables(s);
+  } catch (const std::exception&) {  // a damaged table: listed by key below
+  }
+  char buf[160];
   for (const char* group : {"sync", "models", "analysis", "identify", "sweeps"})
     if (s.exists(std::string("/") + group))
       for (const auto& k : s.list(std::string("/") + group)) {
         const std::string g = std::string("/") + group + "/" + k;
         const std::string why = s.stale_reason(g);
-        out << "  " << g << (why.empty() ? "" : "  [" + why + "]") << "\n";
+        const std::string flag = why.empty() ? "" : "  [" + why + "]";
+        std::string line = g;
+        try {
+          if (std::string(group) == "identify") {
+            const IdentifyResult r = read_identify_result(s, k);
+            std::snprintf(buf, sizeof buf, ": accuracy %.1f%%, mean per-subject %.1f%% (%zu tests)", 100 * r.accuracy,
+                          100 * r.mean_class_accuracy, r.tests.size());
+            line = result_name(r) + buf + "  id " + g;
+          } else if (std::string(group) == "sweeps") {
+            for (const auto& t : sweeps)
+              if (t.key == k) {
+                line = sweep_name(t.protocol, t.grid) + ": " + std::to_string(t.accuracy.size()) + " points";
+                if (const auto b = best_row(t); b >= 0) {
+                  std::snprintf(buf, sizeof buf, ", best accuracy %.1f%% at ",
+                                100 * t.accuracy[static_cast<std::size_t>(b)]);
+                  line += buf + sweep_row_names(s, t)[static_cast<std::size_t>(b)];
+                }
+                line += "  id " + g;
+              }
+          }
+        } catch (const std::exception&) {  // an old or damaged group: listed by its key
+          line = g;
+        }
+        out << "  " << line << flag << "\n";
       }
 }
 

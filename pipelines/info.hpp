@@ -20,6 +20,9 @@ std::map<int, SubjectSummary> summarize_subjects(const Store& s);
 /// reason, postures, mean cycle length) and the results groups it holds. `markdown` prints the
 /// per-subject table as a Markdown table.
 void print_store_info(const std::string& path, std::ostream& out);
+/// The kept cycles of every ingested trial, one line per subject ("02_01 2, 02_02 2, ..."); a
+/// store of more than 200 trials (augment) gets one line with the range.
+void print_cycles_per_trial(const Store& s, std::ostream& out);
 void print_subject_table(const std::map<int, SubjectSummary>& rows, std::ostream& out, bool markdown);
 
 }  // namespace gaitflow

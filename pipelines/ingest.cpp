@@ -213,6 +213,11 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   });
 
   IngestSummary s = writer.finish();
+  if (!opt.skipped.empty()) {
+    std::string list;
+    for (const auto& id : opt.skipped) list += (list.empty() ? "" : ",") + id;
+    store.set_attr("/", kSkippedTrialsAttr, list);
+  }
   {
     progress::Stage write("write " + opt.store);
     keep_results_of_same_cycles(store, opt.store);

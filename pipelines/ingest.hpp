@@ -7,6 +7,9 @@
 
 namespace gaitflow {
 
+/// Root attribute listing the trials `ingest --skip-missing` left out (comma-separated ids; absent when none).
+inline constexpr const char* kSkippedTrialsAttr = "skipped_trials";
+
 struct IngestOptions {
   std::string store;              ///< output HDF5 file
   std::string data_dir;           ///< resolved CMU data directory
@@ -14,6 +17,8 @@ struct IngestOptions {
   PostureFrame frame = PostureFrame::Heading;
   int threads = 0;     ///< 0: all cores
   bool force = false;  ///< also replace a store written by a newer gaitflow
+  std::vector<std::string>
+      skipped;  ///< trial ids left out for missing files (--skip-missing): root attr skipped_trials
 };
 
 struct IngestSummary {
