@@ -42,3 +42,10 @@ foreach(src ${GAITFLOW_TEST_SOURCES})
   add_dependencies(${name} gaitflow)
   catch_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} TEST_PREFIX "${name}:")
 endforeach()
+
+# The tidy CSV export read with pandas (Debian's /usr/bin/python3 and python3-pandas, python3-h5py).
+if(EXISTS /usr/bin/python3)
+  add_test(NAME outputs_pandas COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/outputs_pandas.py
+    $<TARGET_FILE:gaitflow> ${CMAKE_SOURCE_DIR})
+  set_tests_properties(outputs_pandas PROPERTIES SKIP_RETURN_CODE 77 LABELS "python;real")
+endif()
