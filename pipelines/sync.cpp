@@ -59,7 +59,7 @@ TrainingSet read_training_set(const Store& store) {
   for (std::size_t i = 0; i < N; ++i) {
     const Eigen::Index a = offsets[i], n = offsets[i + 1] - offsets[i];
     if (n < 2 || a < 0)
-      throw StoreError(store.path() + ": /postures/offsets not increasing at cycle " + std::to_string(i));
+      throw StoreError(store.path() + ": /postures/offsets not increasing at row " + std::to_string(i) + " of /cycles");
     RowMatrix p(n + 1, kPostureDim);
     p.topRows(n) = data.middleRows(a, n);
     p.row(n) = closing.row(static_cast<Eigen::Index>(i));
