@@ -220,6 +220,11 @@ IngestSummary run_ingest(const IngestOptions& opt) {
 
   if (opt.hooks.cancelled()) throw Interrupted();  // the writer's temporary file is dropped
   IngestSummary s = writer.finish();
+  if (!opt.skipped.empty()) {
+    std::string list;
+    for (const auto& id : opt.skipped) list += (list.empty() ? "" : ",") + id;
+    store.set_attr("/", kSkippedTrialsAttr, list);
+  }
   {
     progress::Stage write("write " + opt.store);
     keep_results_of_same_cycles(store, opt.store);

@@ -8,6 +8,9 @@
 
 namespace gaitflow {
 
+/// Root attribute listing the trials `ingest --skip-missing` left out (comma-separated ids; absent when none).
+inline constexpr const char* kSkippedTrialsAttr = "skipped_trials";
+
 struct IngestOptions {
   std::string store;              ///< output HDF5 file
   std::string data_dir;           ///< resolved CMU data directory
@@ -16,6 +19,8 @@ struct IngestOptions {
   int threads = 0;     ///< 0: all cores
   bool force = false;  ///< also replace a store written by a newer gaitflow
   RunHooks hooks;      ///< cancel flag (no trial is started once set; nothing is written) and watcher
+  std::vector<std::string>
+      skipped;  ///< trial ids left out for missing files (--skip-missing): root attr skipped_trials
 };
 
 struct IngestSummary {
