@@ -40,7 +40,10 @@ foreach(src ${GAITFLOW_TEST_SOURCES})
     GAITFLOW_BINARY="$<TARGET_FILE:gaitflow>"
     $<$<BOOL:${GAITFLOW_WITH_MPI}>:GAITFLOW_MPIEXEC="${MPIEXEC_EXECUTABLE}">)
   add_dependencies(${name} gaitflow)
-  catch_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} TEST_PREFIX "${name}:")
+  # --warn NoTests: a registered name that matches no test case fails instead of passing empty
+  # (a `;` in a TEST_CASE name once split it into two names that ran nothing).
+  catch_discover_tests(${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR} TEST_PREFIX "${name}:"
+    EXTRA_ARGS --warn NoTests)
 endforeach()
 
 # The tidy CSV export read with pandas (Debian's /usr/bin/python3 and python3-pandas, python3-h5py).

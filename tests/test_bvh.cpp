@@ -368,7 +368,7 @@ TEST_CASE("rotations compose in the order the CHANNELS line lists them", "[bvh]"
   }
 }
 
-TEST_CASE("frame 1 (T-pose) is dropped; CRLF equals LF; fps from Frame Time", "[bvh]") {
+TEST_CASE("frame 1 (T-pose) is dropped, CRLF equals LF, fps from Frame Time", "[bvh]") {
   test::TempDir dir;
   const std::string text = hierarchy() + motion(3, {row({100, 0, 0}), row({1, 0, 0}), row({2, 0, 0})}, "0.04");
   const Joints lf = load_text(dir, text, "lf.bvh");

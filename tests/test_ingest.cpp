@@ -78,7 +78,7 @@ struct IngestedStore {
 
 }  // namespace
 
-TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C API", "[ingest][store][real]") {
+TEST_CASE("Ingest writes the store contract, read back through the plain HDF5 C API", "[ingest][store][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";

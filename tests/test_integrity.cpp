@@ -223,7 +223,7 @@ TEST_CASE("a store path that is a symbolic link updates the file it points to", 
   }
 }
 
-TEST_CASE("the temp file gets the store's mode; a failed command leaves no lock beside a directory",
+TEST_CASE("the temp file gets the store's mode, a failed command leaves no lock beside a directory",
           "[integrity][files]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";

@@ -148,7 +148,7 @@ TEST_CASE_METHOD(SyntheticStore,
   CHECK(memory_limit() > 1e8);  // 3/4 of this machine's memory
 }
 
-TEST_CASE("CLI: --alpha above 1e300 is a usage error; at 1e300 every test still names an eligible subject",
+TEST_CASE("CLI: --alpha above 1e300 is a usage error, at 1e300 every test still names an eligible subject",
           "[cli][alpha][errors]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5", log = tmp / "log";
@@ -218,7 +218,7 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compu
   CHECK(out.find("sweep: 4 points:") < out.find("(id /sweeps/"));
 }
 
-TEST_CASE("The sweep estimate leaves out what the store holds; over an hour needs --yes", "[sweep][estimate]") {
+TEST_CASE("The sweep estimate leaves out what the store holds, over an hour needs --yes", "[sweep][estimate]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
   write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);

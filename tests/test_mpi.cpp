@@ -58,7 +58,7 @@ TEST_CASE("mpirun -np 2 sync writes the single-process store bit for bit", "[mpi
   CHECK(test::slurp(one) == test::slurp(three));
 }
 
-TEST_CASE("A rank that throws or is killed ends the job; the store is unchanged and a rerun works", "[mpi]") {
+TEST_CASE("A rank that throws or is killed ends the job, the store is unchanged and a rerun works", "[mpi]") {
   GAITFLOW_REQUIRE_DATA();
   PaperStore ps;
   const std::string store = ps.copy("s.h5"), before = test::slurp(store);
@@ -79,7 +79,7 @@ TEST_CASE("A rank that throws or is killed ends the job; the store is unchanged 
   CHECK(test::slurp(store) == test::slurp(one));
 }
 
-TEST_CASE("mpirun -np 2 sweep gives the single-process table and results; a killed rank changes nothing",
+TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a killed rank changes nothing",
           "[mpi][sweep]") {
   GAITFLOW_REQUIRE_DATA();
   PaperStore ps;

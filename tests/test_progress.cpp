@@ -109,7 +109,7 @@ TEST_CASE("progress: the terminal bar shows done/total and an ETA, after the del
   }
 }
 
-TEST_CASE("progress: quiet silences notes and stages; other threads' stages are silent", "[progress]") {
+TEST_CASE("progress: quiet silences notes and stages, other threads' stages are silent", "[progress]") {
   std::ostringstream os;
   progress::Settings s = settings(progress::Mode::Json, os);
   s.quiet = true;

@@ -569,7 +569,7 @@ TEST_CASE("kill -9 mid-sweep, then the same command finishes with the uninterrup
   CHECK(run_sweep(so).counts.total_computed() == 0);
 }
 
-TEST_CASE("SIGINT stops a sweep at a task boundary with a consistent store; rerun completes", "[sweep][resume][real]") {
+TEST_CASE("SIGINT stops a sweep at a task boundary with a consistent store, rerun completes", "[sweep][resume][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "int.h5";
