@@ -81,6 +81,11 @@ struct TrialResult {
   /// Per kept cycle: (stop - start) postures of frames [start, stop), then one more row: the
   /// closing posture at frame `stop`, in the same frame of reference (needed by resampling).
   std::vector<RowMatrix> postures;
+  /// The cycle detector's signal (method.md §3), stored for the segmentation figure: the
+  /// smoothed leg angle per frame (radians) and its candidate maxima with what became of each.
+  std::vector<double> leg_angle;
+  std::vector<std::int64_t> maxima;
+  std::vector<std::string> maxima_kind;
 };
 
 }  // namespace gaitflow

@@ -182,6 +182,8 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
     if (ok) peaks.push_back(t);
   }
   std::sort(peaks.begin(), peaks.end());
+  out.maxima = peaks;
+  out.maxima_kind.assign(peaks.size(), "too low");
   // 2. Reject maxima far lower than the trial's typical maximum (standing, turning).
   std::vector<double> heights;
   for (int p : peaks) heights.push_back(th[p]);
@@ -192,11 +194,20 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   const int half = frames_of(opt.travel_window_s, fps, 1, std::max(T, 1));
   for (int p : peaks) {
     const Eigen::Vector3d dir = travel_direction(j, p, half);
+    std::string& kind =
+        out.maxima_kind[static_cast<std::size_t>(std::lower_bound(out.maxima.begin(), out.maxima.end(), p) -
+                                                 out.maxima.begin())];
+    kind = "neither leg behind";
     if (dir.squaredNorm() == 0) continue;  // not travelling: neither
     const double left = (j.at(p, joint::LAnkle) - j.at(p, joint::Pelvis)).dot(dir);
     const double right = (j.at(p, joint::RAnkle) - j.at(p, joint::Pelvis)).dot(dir);
-    if (left < 0 && left < right) out.left_behind.push_back(p);
-    else if (right < 0 && right < left) out.right_behind.push_back(p);
+    if (left < 0 && left < right) {
+      out.left_behind.push_back(p);
+      kind = "left behind";
+    } else if (right < 0 && right < left) {
+      out.right_behind.push_back(p);
+      kind = "right behind";
+    }
   }
 
   // 4. Candidate cycles between consecutive left-behind maxima, then plausibility checks.

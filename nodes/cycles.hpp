@@ -1,5 +1,6 @@
 #pragma once
 // method.md §3: walking cycles from the angle between the legs.
+#include <string>
 #include <vector>
 
 #include "engine/messages.hpp"
@@ -27,6 +28,12 @@ struct CycleOptions {
 
 struct CycleDetection {
   std::vector<double> angle;      ///< smoothed angle between the legs, radians, per frame
+  /// Candidate maxima of `angle` (local maxima at least min_peak_separation_s apart), in frame
+  /// order, and what became of each (`maxima_kind`, same length): "left behind" (a cycle
+  /// boundary), "right behind", "too low" (below min_peak_ratio x the median maximum) or
+  /// "neither leg behind" (not travelling, or neither ankle behind the pelvis).
+  std::vector<int> maxima;
+  std::vector<std::string> maxima_kind;
   std::vector<int> left_behind;   ///< accepted maxima with the left leg behind
   std::vector<int> right_behind;  ///< accepted maxima with the right leg behind
   std::vector<Cycle> kept;

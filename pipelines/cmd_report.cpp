@@ -49,10 +49,10 @@ int run_python_script(const std::string& script, const std::vector<std::string>&
   return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
 }
 
-int run_report(const std::string& store, const std::string& out, bool quiet, bool link) {
+int run_report(const std::string& store, const std::string& out, bool quiet, bool link, const FigureFormat& fmt) {
   const std::string script = script_path("report.py", "GAITFLOW_REPORT_SCRIPT");
   if (!fs::exists(store)) throw DataError(store + ": no such store");
-  std::vector<std::string> args{"--store", store, "--out", out};
+  std::vector<std::string> args{"--store", store, "--out", out, "--format", fmt.format, "--dpi", std::to_string(fmt.dpi)};
   if (link) args.emplace_back("--link");
   if (quiet) args.emplace_back("--quiet");
   const int status = run_python_script(script, args, quiet);
@@ -65,6 +65,7 @@ void add_report_commands(CLI::App& app, Action& action) {
   struct Opts {
     std::string store, out = "report";
     bool link = false;
+    FigureFormat fmt;
   };
   auto o = std::make_shared<Opts>();
   CLI::App* cmd = app.add_subcommand(
@@ -75,9 +76,10 @@ void add_report_commands(CLI::App& app, Action& action) {
       "Example: gaitflow report --store paper.h5 --out out/report");
   add_store_option(cmd, o->store);
   cmd->add_option("--out", o->out, "output directory (report.html, figures/)")->capture_default_str();
-  cmd->add_flag("--link", o->link, "refer to figures/*.png beside the page instead of embedding them");
+  cmd->add_flag("--link", o->link, "refer to the figures in DIR/figures/ instead of embedding them");
+  add_figure_format_options(cmd, o->fmt, {"png", "svg"});  // what the page embeds
   on_run(cmd, action, [o] {
-    return run_report(o->store, o->out, progress::quiet(), o->link);  // the script prints the page's path
+    return run_report(o->store, o->out, progress::quiet(), o->link, o->fmt);  // the script prints the page's path
   });
 }
 

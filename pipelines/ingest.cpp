@@ -53,6 +53,7 @@ class IngestWriter {
     store_.set_attr(g, "fps", r.joints.fps);
     store_.set_attr(g, "subject", static_cast<std::int64_t>(r.spec.subject));
     store_.set_attr(g, "frames", static_cast<std::int64_t>(T));
+    write_cycle_signal(g, r);
     for (std::size_t c = 0; c < r.cycles.size(); ++c) {
       subject_.push_back(r.spec.subject);
       trial_.push_back(r.spec.id);
@@ -73,6 +74,16 @@ class IngestWriter {
     summary_.trials++;
     summary_.cycles += r.cycles.size();
     summary_.discarded += r.discarded.size();
+  }
+
+  /// /trials/<t>/leg_angle and its candidate maxima (docs/store.md): the segmentation figure's data.
+  void write_cycle_signal(const std::string& g, const TrialResult& r) {
+    store_.write(g + "/leg_angle", r.leg_angle);
+    store_.set_attr(g + "/leg_angle", "units", "rad");
+    store_.set_attr(g + "/leg_angle", "description",
+                    "angle between the hip-ankle vectors of the legs, Gaussian-smoothed; NaN where a joint is missing");
+    store_.write(g + "/maxima", r.maxima);
+    store_.write(g + "/maxima_kind", r.maxima_kind);
   }
 
   IngestSummary finish() {
@@ -122,6 +133,9 @@ TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
                     " cycles discarded as implausible motion (corrupt file?), the first: " +
                     det.discarded[det.implausible.front()].reason);
   r.discarded = std::move(det.discarded);
+  r.leg_angle = std::move(det.angle);
+  r.maxima.assign(det.maxima.begin(), det.maxima.end());
+  r.maxima_kind = std::move(det.maxima_kind);
   for (const Cycle& c : det.kept) {
     const int a = static_cast<int>(c.start), b = static_cast<int>(c.stop);
     Eigen::Matrix3d axes = world_frame();

@@ -78,26 +78,272 @@ def safe(key):
     return re.sub(r"[^A-Za-z0-9._+-]", "_", key)
 
 
-class Out:
-    """Writes figures; the first of a kind gets the plain name, later ones a key suffix."""
+FORMATS = ("png", "svg", "pdf")
+DPI_RANGE = (20, 1200)
+plt.rcParams["svg.hashsalt"] = "gaitflow"  # SVG ids from a fixed salt: the same store, the same file
+SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
+FOOTNOTE_IN = 0.24  # inches added below a figure for its footnote (the store key)
 
-    def __init__(self, directory):
+
+# ----------------------------------------------------------------------------------------------
+# Readable parameters: titles and file names say what differs, store keys go in the footnote.
+
+DEFAULTS = {"b": 10, "mu": 0.05, "D": 40, "boundary": "cyclic", "d": 10, "ends": "periodic",
+            "covariance": "pca", "alpha": 1.0, "pca_scope": "global", "holdout": "cycle",
+            "repeats": 10, "seed": 1, "excluded_subjects": "55"}
+
+
+def num_text(v):
+    """A parameter value as short text: 10, 0.05, 1e-07."""
+    if isinstance(v, (bytes, np.bytes_)):
+        return v.decode()
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else repr(v)
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    return str(v)
+
+
+def is_default(name, v, f=None):
+    if name == "F":
+        return f is not None and longest_cycle(f) == int(v)
+    if name not in DEFAULTS:
+        return False
+    dv = DEFAULTS[name]
+    try:
+        return float(v) == float(dv) if not isinstance(dv, str) else str(v) == dv
+    except (TypeError, ValueError):
+        return False
+
+
+def longest_cycle(f):
+    """The default F: the longest training cycle, in frames (None without /cycles)."""
+    if "cycles/start" not in f:
+        return None
+    a, z = f["cycles/start"][:], f["cycles/stop"][:]
+    return int(np.max(z - a)) if len(a) else None
+
+
+SYNC_PARAMS = ("b", "mu", "D", "F", "boundary")
+GREEK = {"mu": "μ", "alpha": "α"}
+
+
+def sync_of(f, g):
+    """The /sync group a model, analysis or identify group was made from (None when not stored)."""
+    key = attr(g, "sync")
+    if key and "sync" in f and str(key) in f["sync"]:
+        return f["sync"][str(key)]
+    return None
+
+
+def params_of(f, g, names):
+    """{name: value} of the attributes `names` found on g (sync parameters also from its /sync group)."""
+    out = {}
+    src = sync_of(f, g)
+    for n in names:
+        v = attr(g, n)
+        if v is None and src is not None and n in SYNC_PARAMS:
+            v = attr(src, n)
+        if v is not None:
+            out[n] = v
+    return out
+
+
+def tag_parts(f, params):
+    """File-name parts of the parameters that differ from the CLI defaults: mu0.1, D20, clamp."""
+    parts = []
+    for n, v in params.items():
+        if is_default(n, v, f):
+            continue
+        if n in ("boundary", "ends", "covariance", "protocol"):
+            parts.append(num_text(v))
+        elif n == "pca_scope":
+            parts.append("pca-" + num_text(v))
+        elif n == "holdout":
+            parts.append("hold-" + num_text(v))
+        elif n == "excluded_subjects":
+            parts.append("x" + (num_text(v).replace(",", "-") or "none"))
+        else:
+            parts.append(n + num_text(v))
+    return parts
+
+
+def describe(f, params, skip_defaults=False):
+    """Parameters as a readable line: b = 10, μ = 0.05, D = 40, F = 167, cyclic boundary."""
+    out = []
+    for n, v in params.items():
+        if skip_defaults and is_default(n, v, f):
+            continue
+        if n == "boundary":
+            out.append("%s boundary" % num_text(v))
+        elif n == "ends":
+            out.append("%s ends" % num_text(v))
+        elif n == "covariance":
+            out.append("covariance %s" % num_text(v))
+        elif n == "pca_scope":
+            out.append("%s PCA" % num_text(v))
+        elif n == "holdout":
+            out.append("held out: %s" % num_text(v))
+        elif n == "excluded_subjects":
+            out.append("excluding %s" % (num_text(v) or "none"))
+        else:
+            out.append("%s = %s" % (GREEK.get(n, n), num_text(v)))
+    return ", ".join(out)
+
+
+def sync_params(f, g):
+    return params_of(f, g, SYNC_PARAMS)
+
+
+def model_params(f, g):
+    """Parameters of /models/<key> (the group, not its <name> subgroups)."""
+    p = params_of(f, g, ("d", "ends"))
+    if "ends" in p and p["ends"] == "splice" and attr(g, "window") is not None:
+        p["window"] = attr(g, "window")
+    first = next((g[n] for n in g if isinstance(g[n], h5py.Group)), None)
+    src = sync_of(f, g) or (sync_of(f, first) if first is not None else None)
+    sp = sync_params(f, src) if src is not None else {}
+    return dict(sp, **p)
+
+
+IDENTIFY_PARAMS = ("covariance", "alpha", "d", "pca_scope", "holdout", "repeats", "folds", "seed",
+                   "excluded_subjects", "ends") + SYNC_PARAMS
+
+
+def identify_params(f, g):
+    p = params_of(f, g, IDENTIFY_PARAMS)
+    proto = str(attr(g, "protocol", "?"))
+    if proto not in ("subseq", "subseq-all"):
+        p.pop("repeats", None)
+    if proto not in ("subseq", "subseq-all", "kfold"):
+        p.pop("seed", None)
+    return p
+
+
+def file_tags(f, collection, tag_of, same_kind=None):
+    """{key: file-name tag} of every group of /<collection>: `tag_of(key, group)` (parts joined by
+    `_`); tags two keys share get `_k` + 6 hex digits of the key's SHA-1, so every name is unique
+    and a key's name depends only on the store's keys, not on the order figures are drawn in."""
+    import hashlib
+    if collection not in f:
+        return {}
+    tags = {}
+    for k in f[collection]:
+        if same_kind is not None and not same_kind(f[collection][k]):
+            continue
+        try:
+            tags[k] = "_".join(p for p in tag_of(k, f[collection][k]) if p)
+        except Exception:  # an odd group still gets a name
+            tags[k] = ""
+    seen = {}
+    for k, t in tags.items():
+        seen.setdefault(t, []).append(k)
+    return {k: (t + ("_" if t else "") + "k" + hashlib.sha1(k.encode()).hexdigest()[:6]) if len(seen[t]) > 1 else t
+            for k, t in tags.items()}
+
+
+def sync_tag(f, key):
+    return file_tags(f, "sync", lambda k, g: tag_parts(f, sync_params(f, g)) +
+                     ([] if attr(g, "scope", "all") == "all" else [str(attr(g, "scope"))])).get(key, "")
+
+
+def model_tag(f, key):
+    """Tags among the models of the same scope (whole action or per subject): they draw different figures."""
+    scope = "all" in f["models"][key]
+    return file_tags(f, "models", lambda k, g: tag_parts(f, model_params(f, g)),
+                     lambda g: ("all" in g) == scope).get(key, "")
+
+
+def cycle_spec_tag(spec):
+    """02_01:0,05_01:0,07_02:0 -> 02_01c0-05_01c0-07_02c0 (more than 3 cycles: the first 3 and a count)."""
+    cs = [c.strip().replace(":", "c") for c in str(spec).split(",") if c.strip()]
+    return "-".join(cs) if len(cs) <= 3 else "-".join(cs[:3]) + "-and%d" % (len(cs) - 3)
+
+
+def analysis_tag(f, key):
+    def tag(k, g):
+        m = attr(g, "model")
+        mg = f["models"][str(m)] if m and "models" in f and str(m) in f["models"] else None
+        return [cycle_spec_tag(attr(g, "cycles_spec", ""))] + (tag_parts(f, model_params(f, mg)) if mg is not None else [])
+    return file_tags(f, "analysis", tag).get(key, "")
+
+
+def identify_tag(f, key):
+    return file_tags(f, "identify", lambda k, g: [str(attr(g, "protocol", "run"))] +
+                     tag_parts(f, identify_params(f, g))).get(key, "")
+
+
+def sweep_tag(f, key):
+    def tag(k, g):
+        grid = str(attr(g, "grid", ""))
+        swept_names = [t.split("=")[0] for t in grid.split() if "=" in t]
+        if not swept_names and isinstance(g, h5py.Group):  # no grid attribute: the columns that vary
+            swept_names = list(swept(sweep_columns(g)[1], str(attr(g, "columns", "")).split(",")))
+        return [str(attr(g, "protocol", "sweep"))] + ["-".join(swept_names) if swept_names else "grid"]
+    return file_tags(f, "sweeps", tag).get(key, "")
+
+
+class Out:
+    """Writes figures as NAME[_TAG].FMT (TAG: the parameters that differ from the defaults, see
+    docs/figures.md) and records each one's title and caption for the manifest (figures.json).
+    A figure's store key is drawn as a footnote below it, never in a title."""
+
+    def __init__(self, directory, fmt="png", dpi=DPI, quiet=False):
         self.dir = directory
+        self.fmt = fmt
+        self.dpi = dpi
+        self.quiet = quiet
         self.used = set()
         self.written = []
+        self.records = []  # (base, key, path)
+        self.manifest = []
 
-    def name(self, base, key=None):
-        if base not in self.used or key is None:
-            self.used.add(base)
-            return base + ".png"
-        return "%s_%s.png" % (base, safe(key))
+    def name(self, base, tag=""):
+        n = base + ("_" + safe(tag) if tag else "")
+        if n in self.used:  # cannot happen with file_tags; never overwrite a figure all the same
+            i = 2
+            while "%s_%d" % (n, i) in self.used:
+                i += 1
+            n = "%s_%d" % (n, i)
+        self.used.add(n)
+        return n + "." + self.fmt
 
-    def save(self, fig, base, key=None):
-        path = os.path.join(self.dir, self.name(base, key))
-        fig.savefig(path, dpi=DPI)
+    def save(self, fig, base, key=None, tag="", caption="", store_path=None):
+        """Saves `fig` as base[_tag].fmt; `caption` says what it shows (manifest), `store_path`
+        (e.g. /sync/<key>) is drawn as the footnote."""
+        foot = store_path or (key and ("key " + key)) or ""
+        if foot:
+            add_footnote(fig, "data: " + foot)
+        path = os.path.join(self.dir, self.name(base, tag))
+        fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt])
+        titles = [t.get_text() for t in ([fig._suptitle] if fig._suptitle is not None else []) if t.get_text()]
+        axes_titles = [a.get_title() for a in fig.axes if a.get_visible() and a.get_title()]
         plt.close(fig)
         self.written.append(path)
-        print(path)
+        self.records.append((base, key, path))
+        self.manifest.append({"file": os.path.basename(path), "figure": base, "key": key or "",
+                              "title": (titles or axes_titles or [""])[0], "axes_titles": axes_titles,
+                              "caption": caption, "footnote": foot})
+        if not self.quiet:
+            print(path)
+
+
+def add_footnote(fig, text_):
+    """Grows the figure by FOOTNOTE_IN at the bottom, moves everything up, writes `text_` there."""
+    w, h = fig.get_size_inches()
+    H = h + FOOTNOTE_IN
+    k, d = h / H, FOOTNOTE_IN / H
+    for ax in fig.axes:
+        p = ax.get_position()
+        ax.set_position([p.x0, p.y0 * k + d, p.width, p.height * k])
+    for t in fig.texts + ([fig._suptitle] if fig._suptitle is not None else []):
+        x, y = t.get_position()
+        t.set_y(y * k + d)
+    for lg in fig.legends:
+        lg.set_bbox_to_anchor((0, d, 1, k), transform=fig.transFigure)
+    fig.set_size_inches(w, H)
+    fig.text(0.006, 0.25 * d, text_, ha="left", va="bottom", fontsize=6.5, color="0.45")
 
 
 def phase(F):
@@ -197,7 +443,8 @@ def fig_pca_variance(f, out):
         sub += "; total variance Σλ = %.3f" % float(np.sum(ev))
     fig.suptitle(sub, y=0.995, fontsize=9, color="0.3")
     fig.tight_layout()
-    out.save(fig, "pca_variance")
+    out.save(fig, "pca_variance", caption="Explained variance ratio per principal component and cumulative; "
+             "the dashed line marks the b used by the first synchronisation.", store_path="/pca")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -251,10 +498,11 @@ def fig_sync_before_after(f, out):
             names.insert(0, "median (pattern): " + mt)
         fig.legend(handles, names, loc="lower center", ncol=min(len(names), 7), frameon=False)
         fig.suptitle("%d walking cycles in the first %d PCA dimensions, before and after DSI "
-                     "synchronisation to the median\n(b=%s, μ=%s, D=%s, F=%d, boundary=%s; colour = subject)"
-                     % (N, nd, attr(g, "b"), attr(g, "mu"), attr(g, "D"), F, attr(g, "boundary")))
+                     "synchronisation to the median\n(%s; colour = subject)" % (N, nd, describe(f, sync_params(f, g))))
         fig.tight_layout(rect=(0, 0.07 if len(names) > 7 else 0.045, 1, 1))
-        out.save(fig, "sync_before_after", key)
+        out.save(fig, "sync_before_after", key, sync_tag(f, key),
+                 "The first PCA dimensions of every cycle over the normalised gait cycle, before and after "
+                 "synchronisation to the median (black); colour = subject.", "/sync/" + key)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -309,10 +557,11 @@ def fig_distance_matrix(f, out):
         same = (s[:, None] == s[None, :]) & off
         w = np.median(M[same]) if same.any() else float("nan")
         bt = np.median(M[~same & off]) if (~same & off).any() else float("nan")
-        ax.set_title("DSI distance matrix, %d cycles (b=%s, μ=%s, D=%s)\nmedian within-subject %.1f, "
-                     "between-subject %.1f" % (N, attr(g, "b"), attr(g, "mu"), attr(g, "D"), w, bt))
+        ax.set_title("DSI distance matrix, %d cycles (%s)\nmedian within-subject %.1f, "
+                     "between-subject %.1f" % (N, describe(f, sync_params(f, g)), w, bt))
         fig.tight_layout()
-        out.save(fig, "distance_matrix", key)
+        out.save(fig, "distance_matrix", key, sync_tag(f, key),
+                 "Synchronisation distance D(n,m) of every ordered pair of cycles, grouped by subject.", "/sync/" + key)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -360,9 +609,10 @@ def fig_model_mean_sigma(f, out):
                 axes[nrow - 2, c].set_xlabel("phase p/F")
                 axes[nrow - 2, c].tick_params(labelbottom=True)
         fig.suptitle(r"Action model $\Gamma$ (all subjects): mean performance $\bar{\Psi}_t$ $\pm$ $\sigma_t$ (1 and 3) per PCA dimension" "\n"
-                     "%s cycles, model %s" % (attr(m, "n_cycles", "?"), key))
+                     "%s cycles; %s" % (attr(m, "n_cycles", "?"), describe(f, model_params(f, f["models"][key]))))
         fig.tight_layout()
-        out.save(fig, "model_mean_sigma", key)
+        out.save(fig, "model_mean_sigma", key, model_tag(f, key),
+                 "Mean performance with ±1σ and ±3σ bands per PCA dimension.", "/models/%s/all" % key)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -482,7 +732,9 @@ def fig_model_3d(f, out):
                  "sagittal view (heading frame: forward → right, up ↑); left limbs blue, right limbs red, "
                  "canonical limb lengths" % b, ha="center", fontsize=8, color="0.3")
         fig.subplots_adjust(left=0.02, right=0.98, top=0.96, bottom=0.06)
-        out.save(fig, "model_3d", key)
+        out.save(fig, "model_3d", key, model_tag(f, key),
+                 "Mean performance in PC1-3 with direction vectors and the postures at six phases.",
+                 "/models/%s/all" % key)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -530,13 +782,21 @@ def fig_subject_models(f, out):
         h, lab = axes.flat[0].get_legend_handles_labels()
         fig.legend(h, lab, loc="center right", frameon=False)
         fig.suptitle("Per-subject mean performances (each synchronised to its own median) vs the action model\n"
-                     "model %s" % key)
+                     "%s" % describe(f, model_params(f, g)))
         fig.tight_layout(rect=(0, 0, 0.83, 1))
-        out.save(fig, "subject_models", key)
+        out.save(fig, "subject_models", key, model_tag(f, key),
+                 "Each subject's own mean performance against the action model.", "/models/" + key)
 
 
 # ----------------------------------------------------------------------------------------------
 # 5./6. Analysis
+
+
+def analysis_model_text(f, g):
+    m = str(attr(g, "model", ""))
+    if "models" in f and m in f["models"]:
+        return describe(f, model_params(f, f["models"][m]))
+    return "not in this store"
 
 
 def analysis_groups(f):
@@ -605,9 +865,10 @@ def fig_analysis_cosines(f, out):
         h, lab = axes[0, 0].get_legend_handles_labels()
         fig.legend(h, lab, loc="lower center", ncol=P, frameon=False)
         fig.suptitle("Gait analysis: limb direction cosines (%s) of %d synchronised performances\n"
-                     "model %s" % (frame, P, attr(g, "model", key)))
+                     "action model: %s" % (frame, P, analysis_model_text(f, g)))
         fig.tight_layout(rect=(0, 0.035, 1, 1))
-        out.save(fig, "analysis_cosines", key)
+        out.save(fig, "analysis_cosines", key, analysis_tag(f, key),
+                 "Direction cosines of each analysed limb and axis over the synchronised cycle.", "/analysis/" + key)
 
 
 def fig_analysis_angles(f, out):
@@ -658,17 +919,558 @@ def fig_analysis_angles(f, out):
             ax.set_xlim(0, 1)
             ax.set_ylim(bottom=0)
             ax.legend(loc="upper left", fontsize=7)
-        fig.suptitle("Gait analysis: differences between synchronised performances\nmodel %s"
-                     % attr(g, "model", key))
+        fig.suptitle("Gait analysis: differences between synchronised performances\naction model: %s"
+                     % analysis_model_text(f, g))
         fig.tight_layout()
-        out.save(fig, "analysis_angles", key)
+        out.save(fig, "analysis_angles", key, analysis_tag(f, key),
+                 "Angle between corresponding limbs per pair, and each performance's deviation from the model.",
+                 "/analysis/" + key)
 
 
 # ----------------------------------------------------------------------------------------------
 
 
-FIGURES = [fig_pca_variance, fig_sync_before_after, fig_distance_matrix, fig_model_mean_sigma,
-           fig_model_3d, fig_subject_models, fig_analysis_cosines, fig_analysis_angles]
+# ----------------------------------------------------------------------------------------------
+# Checks: cycle segmentation per trial, the disparity path of a pair, the synchronised pair
+
+
+def cycle_name(f, row):
+    """A /cycles row as people read it: 35_14 cycle 0 (frames 16–183)."""
+    labels = cycle_labels(f)
+    if not labels:
+        return "row %d" % row
+    t, _, k = labels[row]
+    a, z = int(f["cycles/start"][row]), int(f["cycles/stop"][row])
+    return "%s cycle %d (frames %d–%d)" % (t, k, a, z - 1)
+
+
+def segmentation_keys(f):
+    """Two-digit subjects with at least one trial holding the stored leg-angle signal."""
+    if "trials" not in f:
+        return []
+    subs = {"%02d" % int(attr(f["trials"][t], "subject", int(t.split("_")[0]) if t[:2].isdigit() else 0))
+            for t in f["trials"] if "leg_angle" in f["trials"][t]}
+    return sorted(subs)
+
+
+MAXIMUM_STYLE = {  # kind -> (marker, colour, legend)
+    "left behind": ("v", "tab:blue", "maximum, left leg behind (cycle boundary)"),
+    "right behind": ("o", "tab:red", "maximum, right leg behind"),
+    "too low": ("x", "0.45", "maximum rejected: too low"),
+    "neither leg behind": ("x", "tab:orange", "maximum rejected: neither leg behind"),
+}
+
+
+def fig_segmentation(f, out, key=None):
+    """Per subject: each trial's leg-angle signal with its maxima and the kept/discarded cycles."""
+    if "trials" not in f or not len(f["trials"]):
+        return note("no /trials: segmentation figures skipped")
+    keys = segmentation_keys(f)
+    if not keys:
+        return note("/trials/<t> hold no leg_angle (a store ingested before gaitflow stored it; "
+                    "re-ingest to get it): segmentation figures skipped")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    kept = {}
+    if "cycles/trial" in f:
+        for t, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:], f["cycles/stop"][:]):
+            kept.setdefault(text(t), []).append((int(a), int(z)))
+    disc = {}
+    if "cycles/discarded/trial" in f:
+        for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
+                                f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
+            disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+    for sub in ([key] if key is not None else keys):
+        trials = [t for t in f["trials"] if "leg_angle" in f["trials"][t]
+                  and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
+        if not trials:
+            continue
+        fig, axes = plt.subplots(len(trials), 1, figsize=(12, 1.9 * len(trials) + 0.9), squeeze=False)
+        nk = nd = 0
+        reasons = {}
+        for ax, t in zip(axes[:, 0], trials):
+            g = f["trials"][t]
+            th = np.degrees(np.asarray(g["leg_angle"][:], dtype=float))
+            fps = float(attr(g, "fps", 120.0))
+            x = np.arange(len(th))
+            for a, z in kept.get(t, []):
+                ax.axvspan(a, z, color="tab:green", alpha=0.13, lw=0)
+            for a, z, why in disc.get(t, []):
+                r = short_reason(why)
+                c = "0.82" if r.startswith("incomplete cycle") else "tab:red"
+                ax.axvspan(a, z, color=c, alpha=0.25 if c != "0.82" else 0.35, lw=0)
+                reasons[r] = reasons.get(r, 0) + 1
+                if not r.startswith("incomplete cycle"):
+                    ax.text(0.5 * (a + z), 0.96, r, transform=ax.get_xaxis_transform(), ha="center", va="top",
+                            fontsize=7, color="darkred")
+            ax.plot(x, th, color="0.15", lw=1.0)
+            mx = np.asarray(g["maxima"][:], dtype=int) if "maxima" in g else np.zeros(0, int)
+            kinds = [text(k) for k in g["maxima_kind"][:]] if "maxima_kind" in g else ["?"] * len(mx)
+            for kind, (m, c, _) in MAXIMUM_STYLE.items():
+                sel = np.array([k == kind for k in kinds], dtype=bool)
+                if sel.any():
+                    ax.plot(mx[sel], th[mx[sel]], m, color=c, ms=6, mew=1.5, ls="none",
+                            mfc=c if m != "o" else "none")
+            k1, d1 = len(kept.get(t, [])), len(disc.get(t, []))
+            nk, nd = nk + k1, nd + d1
+            ax.set_xlim(0, max(len(th) - 1, 1))
+            ax.set_ylabel("leg angle (°)")
+            ax.set_title("%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
+                         % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), fontsize=9, loc="left")
+        axes[-1, 0].set_xlabel("frame")
+        handles = [Line2D([], [], color="0.15", lw=1, label="smoothed angle between the legs")]
+        handles += [Line2D([], [], marker=m, color=c, mfc=c if m != "o" else "none", ls="none", label=lab)
+                    for m, c, lab in MAXIMUM_STYLE.values()]
+        handles += [Patch(color="tab:green", alpha=0.3, label="kept cycle"),
+                    Patch(color="0.82", label="discarded: incomplete at a trial's end"),
+                    Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
+        fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
+        fig.suptitle("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
+                     % (sub, len(trials), "" if len(trials) == 1 else "s", nk, nd))
+        fig.tight_layout(rect=(0, 0.75 / (1.9 * len(trials) + 0.9), 1, 1))
+        out.save(fig, "segmentation", sub, "S" + sub,
+                 "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
+                 "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
+
+
+def pair_of(g):
+    """(median index, the other cycle's index) in a scope-all sync set: the cycle whose distance
+    from the median is the median distance, a typical pair; None when fewer than 2 cycles."""
+    if "median" not in g or "distance" not in g:
+        return None
+    med = int(g["median"][()])
+    d = np.asarray(g["distance"][med], dtype=float)
+    others = [i for i in range(len(d)) if i != med]
+    if not others:
+        return None
+    o = sorted(others, key=lambda i: (d[i], i))
+    return med, o[len(o) // 2]
+
+
+def warped(p, delta, F, boundary):
+    q = p + delta
+    return np.mod(q, F) if boundary == "cyclic" else np.clip(q, 0, F - 1)
+
+
+def sync_pair_groups(f):
+    return [(k, g) for k, g in sync_groups(f, "all")
+            if all(n in g for n in ("resampled", "synchronized", "disparity", "median", "distance"))]
+
+
+def fig_disparity_path(f, out):
+    groups = sync_pair_groups(f)
+    if not groups:
+        return note("no /sync/<key>/disparity of scope all: disparity_path.png skipped")
+    for key, g in groups:
+        pr = pair_of(g)
+        if pr is None:
+            continue
+        med, m = pr
+        rows = g["cycles"][:]
+        disp = np.asarray(g["disparity"][:], dtype=int)
+        N, F = disp.shape
+        D = int(attr(g, "D", 0))
+        bnd = str(attr(g, "boundary", "cyclic"))
+        X = g["resampled"]
+        xn, xm = np.asarray(X[med], dtype=float), np.asarray(X[m], dtype=float)
+        p = np.arange(F)
+        fig, (ax, ay) = plt.subplots(1, 2, figsize=(12, 4.9), gridspec_kw={"width_ratios": [3, 2]})
+        for i in range(N):
+            if i != med and i != m:
+                ax.plot(p / F, disp[i], color="0.7", lw=0.5, alpha=0.35)
+        ax.plot(p / F, disp[m], color="tab:red", lw=2, label="Δ(p) of the pair")
+        ax.axhline(0, color="0.3", lw=0.8)
+        for s_ in (-D, D):
+            ax.axhline(s_, color="0.4", ls="--", lw=0.8)
+        ax.plot([], [], color="0.7", lw=0.8, label="Δ(p) of every other cycle")
+        ax.plot([], [], color="0.4", ls="--", lw=0.8, label="disparity range ±D = ±%d" % D)
+        ax.set_xlim(0, 1)
+        ax.set_xlabel("phase p/F of the median (pattern) cycle")
+        ax.set_ylabel("disparity Δ(p) (resampled frames)")
+        ax.set_title("Disparity path: frame p of the pattern matches frame p + Δ(p)", fontsize=9.5)
+        ax.legend(loc="upper right", fontsize=7.5)
+        C = ((xn[:, None, :] - xm[None, :, :]) ** 2).sum(axis=2)
+        im = ay.imshow(C, origin="lower", cmap="magma_r", aspect="auto", interpolation="nearest",
+                       extent=(-0.5, F - 0.5, -0.5, F - 0.5))
+        q = warped(p, disp[m], F, bnd)
+        ay.plot(q, p, ".", color="tab:cyan", ms=2.5, label="DSI path (p, p + Δ(p))")
+        ay.plot([0, F - 1], [0, F - 1], color="0.35", ls=":", lw=1, label="no time shift")
+        ay.set_xlabel("frame of the other cycle")
+        ay.set_ylabel("frame p of the pattern")
+        ay.set_title("Path over the frame-to-frame distance", fontsize=9.5)
+        ay.grid(False)
+        ay.legend(loc="upper left", fontsize=7)
+        cb = fig.colorbar(im, ax=ay, fraction=0.046, pad=0.03)
+        cb.set_label("squared distance in %d PCA dims" % xn.shape[1])
+        fig.suptitle("Disparity path of %s against the median %s\n(%s; D(n,m) = %.2f)"
+                     % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])),
+                        describe(f, sync_params(f, g)), float(g["distance"][med, m])), fontsize=10.5)
+        fig.tight_layout()
+        out.save(fig, "disparity_path", key, sync_tag(f, key),
+                 "The disparity path Δ(p) of one typical cycle (the median distance from the pattern) against the "
+                 "median cycle, among every cycle's path, and the same path over the frame-to-frame distance matrix.",
+                 "/sync/%s/disparity" % key)
+
+
+def fig_sync_pair(f, out):
+    groups = sync_pair_groups(f)
+    if not groups:
+        return note("no /sync/<key>/disparity of scope all: sync_pair.png skipped")
+    for key, g in groups:
+        pr = pair_of(g)
+        if pr is None:
+            continue
+        med, m = pr
+        rows = g["cycles"][:]
+        R, S = g["resampled"], g["synchronized"]
+        F, b = R.shape[1], R.shape[2]
+        disp = np.asarray(g["disparity"][m], dtype=int)
+        q = warped(np.arange(F), disp, F, str(attr(g, "boundary", "cyclic")))
+        t = phase(F)
+        nd = min(2, b)
+        fig, axes = plt.subplots(nd, 2, figsize=(12, 2.9 * nd + 1.0), sharex=True, squeeze=False)
+        for d in range(nd):
+            for c, (data, what) in enumerate(((R, "before"), (S, "after"))):
+                ax = axes[d, c]
+                ax.plot(t, R[med, :, d], color="black", lw=2, label="median (pattern)")
+                ax.plot(t, data[m, :, d], color="tab:red", lw=1.6, label="other cycle")
+                if c == 0:
+                    for i in range(0, F, max(1, F // 24)):
+                        ax.plot([t[i], t[q[i]]], [R[med, i, d], R[m, q[i], d]], color="tab:cyan", lw=0.6, alpha=0.8)
+                ax.set_xlim(0, 1)
+                ax.set_title("PC%d %s synchronisation" % (d + 1, what), fontsize=9.5)
+                if c == 0:
+                    ax.set_ylabel(PSI % (d + 1))
+        for ax in axes[-1]:
+            ax.set_xlabel("phase p/F")
+        axes[0, 0].plot([], [], color="tab:cyan", lw=0.8, label="matched frames p → p + Δ(p)")
+        axes[0, 0].legend(loc="best", fontsize=7.5)
+        fig.suptitle("Synchronised pair: %s onto the median %s\n(%s)"
+                     % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])), describe(f, sync_params(f, g))),
+                     fontsize=10.5)
+        fig.tight_layout()
+        out.save(fig, "sync_pair", key, sync_tag(f, key),
+                 "PC1 and PC2 of the pair of the disparity-path figure over phase, before and after warping the "
+                 "other cycle onto the median by its disparity path.", "/sync/" + key)
+
+# ----------------------------------------------------------------------------------------------
+# Data set, identification and sweeps (also in the report)
+
+
+RESULT_COLUMNS = ("accuracy", "mean_class_accuracy", "seconds", "tests")
+LABEL_COLUMNS = ("identify_key",)  # a sweep row's /identify/<key>: a link, not a parameter
+
+
+def pct(x, digits=1):
+    try:
+        return ("%." + str(digits) + "f%%") % (100.0 * float(x))
+    except (TypeError, ValueError):
+        return "–"
+
+
+def num(v):
+    """A number as a short string (ints without decimals, floats with up to 6 significant)."""
+    if isinstance(v, (bytes, np.bytes_)):
+        return v.decode()
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else "%.6g" % v
+    return str(v)
+
+
+def scalar(ds):
+    v = ds[()]
+    return v.item() if hasattr(v, "item") else v
+
+
+def short_reason(r):
+    p = r.find(" (")
+    return r[:p] if p >= 0 else r
+
+
+def fig_dataset(f, out):
+    """Cycles per subject: kept and discarded (stacked by reason)."""
+    if "cycles/subject" not in f:
+        return note("no /cycles: dataset_cycles.png skipped")
+    subj = np.asarray(f["cycles/subject"][:], dtype=int)
+    dtrial = [text(t) for t in f["cycles/discarded/trial"][:]] if "cycles/discarded/trial" in f else []
+    dreason = [short_reason(text(r)) for r in f["cycles/discarded/reason"][:]] if dtrial else []
+    tsub = {t: int(attr(f["trials"][t], "subject", int(t.split("_")[0]))) for t in f["trials"]} if "trials" in f else {}
+    dsub = [tsub.get(t, int(t.split("_")[0])) for t in dtrial]
+    subjects = sorted(set(subj.tolist()) | set(dsub))
+    reasons = sorted(set(dreason))
+    x = np.arange(len(subjects))
+    fig, ax = plt.subplots(figsize=(12, 3.9))
+    kept = np.array([np.sum(subj == s) for s in subjects])
+    ax.bar(x - 0.2, kept, width=0.4, color="tab:green", label="kept cycles")
+    bottom = np.zeros(len(subjects))
+    cmap = plt.get_cmap("Set2")
+    for i, r in enumerate(reasons):
+        n = np.array([sum(1 for s2, r2 in zip(dsub, dreason) if s2 == s and r2 == r) for s in subjects])
+        ax.bar(x + 0.2, n, width=0.4, bottom=bottom, color=cmap(i % 8), label="discarded: " + r)
+        bottom += n
+    for xi, k in zip(x, kept):
+        ax.text(xi - 0.2, k + 0.4, str(k), ha="center", va="bottom", fontsize=8)
+    ax.set_xticks(x)
+    ax.set_xticklabels(["S%02d" % s for s in subjects])
+    ax.set_ylabel("walking cycles")
+    ax.set_xlabel("subject")
+    top = max(kept.max() if len(kept) else 1, bottom.max() if len(bottom) else 1)
+    ax.set_ylim(0, top * 1.15 + 1)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title("Walking cycles per subject: %d kept, %d discarded" % (len(subj), len(dtrial)))
+    fig.tight_layout()
+    out.save(fig, "dataset_cycles", caption="Kept cycles and discarded ones by reason, per subject.",
+             store_path="/cycles")
+
+
+def fig_confusion(f, out, key=None):
+    """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent."""
+    if key is None:
+        return note("no /identify/<key> with a confusion matrix: confusion figures skipped")
+    g = f["identify"][key]
+    C = np.asarray(g["confusion"][:], dtype=float)
+    subjects = [int(s) for s in g["subjects"][:]]
+    S = len(subjects)
+    counts = {}
+    if "true" in g:
+        t, c = np.unique(np.asarray(g["true"][:]), return_counts=True)
+        counts = dict(zip(t.tolist(), c.tolist()))
+    side = 2.6 + 0.16 * S
+    fig, ax = plt.subplots(figsize=(side + 0.9, side))
+    eye = np.eye(S, dtype=bool)
+    ax.imshow(np.ma.masked_where(~eye, C), cmap="Blues", vmin=-15, vmax=100, interpolation="nearest")
+    ax.imshow(np.ma.masked_where(eye | (C <= 0), C), cmap="Reds", vmin=-15, vmax=100, interpolation="nearest")
+    fs = 8 if S <= 12 else (6.5 if S <= 20 else 0)
+    if fs:
+        for i in range(S):
+            for j in range(S):
+                v = C[i, j]
+                if v < 0.05 and i != j:
+                    continue
+                s = "%.0f" % v if v >= 9.95 or v == 0 else "%.1f" % v
+                ax.text(j, i, s, ha="center", va="center", fontsize=fs,
+                        color="white" if v > 50 else "0.1")
+    ax.set_xticks(range(S))
+    ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
+    ax.set_yticks(range(S))
+    ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
+    ax.set_xticks(np.arange(-0.5, S, 1), minor=True)
+    ax.set_yticks(np.arange(-0.5, S, 1), minor=True)
+    ax.tick_params(which="minor", length=0)
+    ax.grid(which="minor", color="white", lw=0.8)
+    ax.grid(which="major", visible=False)
+    ax.set_xlabel("predicted subject")
+    ax.set_ylabel("true subject (tests)")
+    acc = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
+    mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
+    extra = [("PCA " + str(attr(g, "pca_scope"))) if attr(g, "pca_scope", "global") != "global" else "",
+             ("holdout " + str(attr(g, "holdout"))) if attr(g, "holdout", "cycle") != "cycle" else ""]
+    ax.set_title("%s · cov %s · α = %s%s\naccuracy %s · per-subject %s"
+                 % (attr(g, "protocol", "?"), attr(g, "covariance", "?"), num(attr(g, "alpha", "?")),
+                    "".join(" · " + e for e in extra if e), pct(acc), pct(mca)), fontsize=9.5)
+    fig.tight_layout()
+    out.save(fig, "confusion", key, identify_tag(f, key),
+             "Confusion matrix in percent of each true subject's tests; the diagonal is the per-subject accuracy.",
+             "/identify/" + key)
+
+
+def sweep_columns(g):
+    """(n, parameters {name: values}, results {name: values}) of a /sweeps/<key> group."""
+    cols = {}
+    for name in g:
+        ds = g[name]
+        if isinstance(ds, h5py.Dataset) and ds.ndim == 1:
+            cols[name] = ds[:]
+    lengths = {len(v) for v in cols.values()}
+    n = max(lengths) if lengths else 0
+    cols = {k: v for k, v in cols.items() if len(v) == n}
+    params, results = {}, {}
+    for k, v in cols.items():
+        if v.dtype.kind in "OSU":
+            v = np.array([text(x) for x in v], dtype=object)
+        (results if k in RESULT_COLUMNS or k in LABEL_COLUMNS else params)[k] = v
+    return n, params, results
+
+
+def sweep_members(f):
+    """{sweep key: [its rows' /identify keys]} for sweeps that name them."""
+    out = {}
+    for k in (f["sweeps"] if "sweeps" in f else []):
+        g = f["sweeps"][k]
+        if isinstance(g, h5py.Group) and "identify_key" in g:
+            out[k] = [text(x) for x in g["identify_key"][:]]
+    return out
+
+
+def swept(params, order=None):
+    """The parameters taking more than one value (label-like columns, all distinct strings, left out),
+    in `order` (e.g. the sweep's `columns` attribute) where given."""
+    out = {}
+    names = [k for k in (order or []) if k in params] + sorted(k for k in params if k not in (order or []))
+    for k in names:
+        v = params[k]
+        u = list(dict.fromkeys(v.tolist()))
+        if len(u) < 2:
+            continue
+        if v.dtype == object and len(u) == len(v) and len(v) > 3:
+            continue
+        out[k] = v
+    return out
+
+
+def fig_sweep(f, out, key=None):
+    if key is None:
+        return note("no /sweeps: sweep figures skipped")
+    g = f["sweeps"][key]
+    n, params, results = sweep_columns(g)
+    sw = swept(params, str(attr(g, "columns", "")).split(","))
+    ys = [r for r in ("accuracy", "mean_class_accuracy") if r in results]
+    if n == 0 or not sw or not ys:
+        return note("/sweeps/%s has no swept parameter with accuracy: sweep figure skipped" % key)
+    names = list(sw)
+    ncol = min(3, len(names))
+    nrow = int(np.ceil(len(names) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.3 * ncol + 0.6, 3.3 * nrow + 0.5), squeeze=False)
+    errbars = False
+    styles = {"accuracy": ("tab:blue", "o", "accuracy"),
+              "mean_class_accuracy": ("tab:orange", "s", "mean per-subject accuracy")}
+    for i, p in enumerate(names):
+        ax = axes.flat[i]
+        x = sw[p]
+        numeric = x.dtype != object
+        values = sorted(set(x.tolist())) if numeric else list(dict.fromkeys(x.tolist()))
+        pos = {v: j for j, v in enumerate(values)}
+        for r in ys:
+            color, marker, label = styles[r]
+            y = 100 * np.asarray(results[r], dtype=float)
+            xs = np.asarray(x, dtype=float) if numeric else np.array([pos[v] for v in x], dtype=float)
+            ax.scatter(xs, y, s=14, color=color, alpha=0.35, lw=0)
+            if r == "accuracy" and "tests" in results:
+                lo_, hi_ = wilson(np.asarray(results[r], dtype=float), np.asarray(results["tests"], dtype=float))
+                ax.errorbar(xs, y, yerr=[y - 100 * lo_, 100 * hi_ - y], fmt="none", ecolor=color, alpha=0.35,
+                            lw=0.8, capsize=2)
+                errbars = True
+            means = [np.nanmean(y[x == v]) for v in values]
+            xm = np.asarray(values, dtype=float) if numeric else np.arange(len(values), dtype=float)
+            ax.plot(xm, means, marker=marker, ms=4.5, lw=1.5, color=color,
+                    label=label + (" (mean over the other parameters)" if len(names) > 1 else ""))
+        if not numeric:
+            ax.set_xticks(range(len(values)))
+            ax.set_xticklabels([str(v) for v in values])
+        elif len(values) > 2 and min(values) > 0 and max(values) / min(values) >= 50:
+            ax.set_xscale("log")
+        lo = min(np.nanmin(100 * np.asarray(results[r], dtype=float)) for r in ys)
+        hi = max(np.nanmax(100 * np.asarray(results[r], dtype=float)) for r in ys)
+        if errbars:
+            lo_, hi_ = wilson(np.asarray(results["accuracy"], dtype=float), np.asarray(results["tests"], dtype=float))
+            lo, hi = min(lo, 100 * np.nanmin(lo_)), max(hi, 100 * np.nanmax(hi_))
+        pad = max(2.0, 0.08 * (hi - lo))
+        ax.set_ylim(max(0.0, lo - pad), min(100.0, hi + pad) + (1.5 if hi + pad > 100 else 0))
+        ax.set_xlabel(p)
+        ax.set_ylabel("accuracy (%)")
+        ax.set_title("accuracy against %s" % p)
+        if i == 0:
+            ax.legend(loc="best", fontsize=7)
+    for j in range(len(names), nrow * ncol):
+        axes.flat[j].set_visible(False)
+    fixed = {p: v[0] for p, v in params.items() if p not in sw and len(v) and p in IDENTIFY_PARAMS}
+    fig.suptitle("Sweep (%s) over %s: %d runs%s" % (attr(g, "protocol", "?"), ", ".join(GREEK.get(p, p) for p in names), n,
+                                                  ("\nfixed: " + describe(f, fixed)) if fixed else ""))
+    fig.tight_layout()
+    caption = "Accuracy against each swept parameter: dots are single runs, lines the mean over the other parameters."
+    if errbars:
+        caption += (" Error bars: 95% Wilson score interval of each run's accuracy over its number of tests "
+                    "(tests treated as independent, which subseq windows of one cycle are not).")
+    out.save(fig, "sweep", key, sweep_tag(f, key), caption, "/sweeps/" + key)
+
+
+def wilson(p, n, z=1.959964):
+    """95% Wilson score interval (lo, hi) of proportions p over n trials (arrays); NaN where n = 0."""
+    p, n = np.asarray(p, dtype=float), np.asarray(n, dtype=float)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = p + z * z / (2 * n)
+        h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        d = 1 + z * z / n
+        return np.where(n > 0, (c - h) / d, np.nan), np.where(n > 0, (c + h) / d, np.nan)
+
+
+
+class Figure:
+    """One kind of figure: its function, report section, file name, what it shows, method.md section.
+    `keys(f)` lists the groups it is drawn for one by one (report: one drawing task each)."""
+
+    def __init__(self, fn, section, files, shows, method, keys=None):
+        self.fn, self.section, self.files, self.shows, self.method, self.keys = fn, section, files, shows, method, keys
+
+    @property
+    def name(self):
+        return self.fn.__name__
+
+
+def identify_keys(f):
+    return [k for k in f["identify"] if "confusion" in f["identify"][k]] if "identify" in f else []
+
+
+def sweep_keys(f):
+    return [k for k in f["sweeps"] if isinstance(f["sweeps"][k], h5py.Group)] if "sweeps" in f else []
+
+
+# The one list of figures: `gaitflow plot` draws them all, `gaitflow report` draws them all and
+# places each in its section; docs/figures.md describes each (keep the three in step).
+FIGURES = [
+    Figure(fig_dataset, "data", "dataset_cycles", "kept and discarded cycles per subject", "§3"),
+    Figure(fig_segmentation, "data", "segmentation_S<SS>", "per trial of subject SS: the leg-angle signal, "
+           "its maxima and the kept/discarded cycles", "§3", segmentation_keys),
+    Figure(fig_pca_variance, "pca", "pca_variance", "explained variance per PC and cumulative", "§4"),
+    Figure(fig_sync_before_after, "sync", "sync_before_after[_TAG]", "PC1-4 of every cycle before/after sync", "§5-§7"),
+    Figure(fig_sync_pair, "sync", "sync_pair[_TAG]", "one typical cycle and the median before/after sync", "§6-§7"),
+    Figure(fig_disparity_path, "sync", "disparity_path[_TAG]", "the disparity path Δ(p) of that pair", "§5-§6"),
+    Figure(fig_distance_matrix, "sync", "distance_matrix[_TAG]", "N x N synchronisation distances", "§6-§7"),
+    Figure(fig_model_mean_sigma, "model", "model_mean_sigma[_TAG]", "action model mean ± 1σ, 3σ", "§8"),
+    Figure(fig_model_3d, "model", "model_3d[_TAG]", "model mean in PC1-3, directions, stick figures", "§8"),
+    Figure(fig_subject_models, "model", "subject_models[_TAG]", "per-subject means against the action model", "§8"),
+    Figure(fig_analysis_cosines, "analysis", "analysis_cosines[_TAG]", "limb direction cosines", "§9"),
+    Figure(fig_analysis_angles, "analysis", "analysis_angles[_TAG]", "angles between limbs, deviation", "§9"),
+    Figure(fig_confusion, "identify", "confusion_<PROTOCOL>[_TAG]", "confusion heatmap of a run", "§10", identify_keys),
+    Figure(fig_sweep, "sweeps", "sweep_<PROTOCOL>_<SWEPT>", "accuracy against each swept parameter", "§10",
+           sweep_keys),
+]
+FIGURE_BY_NAME = {fg.name: fg for fg in FIGURES}
+
+
+def draw(fg, f, out, key=None):
+    """Draws figure kind `fg` into `out`: for `key` only, or for every key it has."""
+    if fg.keys is None:
+        return fg.fn(f, out)
+    keys = [key] if key is not None else fg.keys(f)
+    for k in keys or [None]:  # no keys: the function notes why it draws nothing
+        fg.fn(f, out, k)
+
+
+def write_manifest(path, entries):
+    """figures.json: one object per figure (file, figure, key, title, axes_titles, caption, footnote)."""
+    import json
+    tmp = path + ".tmp.%d" % os.getpid()
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(entries, fh, indent=1, ensure_ascii=False)
+        fh.write("\n")
+    os.replace(tmp, path)
+
+
+def add_format_options(ap, formats=FORMATS):
+    ap.add_argument("--format", default="png", choices=formats, help="file format of the figures")
+    ap.add_argument("--dpi", type=int, default=DPI, help="resolution, %d..%d (default %d)" % (DPI_RANGE + (DPI,)))
+
+
+def bad_dpi(prog, dpi):
+    """True, after saying why on stderr, when --dpi is out of range (the caller exits with 2)."""
+    if DPI_RANGE[0] <= dpi <= DPI_RANGE[1]:
+        return False
+    print("%s: --dpi %d: must be %d..%d" % ((prog, dpi) + DPI_RANGE), file=sys.stderr)
+    return True
 
 
 def store_parser(description):
@@ -697,10 +1499,12 @@ def make_dir(prog, path):
 
 
 def main(argv=None):
-    ap = store_parser("Draw the figures (PNG) of a gaitflow store.")
+    ap = store_parser("Draw the figures (PNG, SVG or PDF) of a gaitflow store; DIR/figures.json lists each "
+                      "figure's file, title and caption.")
     ap.add_argument("--out", default="figures", help="output directory (created)")
+    add_format_options(ap)
     args = ap.parse_args(argv)
-    if no_store("plot", args.store):
+    if bad_dpi("plot", args.dpi) or no_store("plot", args.store):
         return 2
     try:
         f = h5py.File(args.store, "r")
@@ -710,16 +1514,17 @@ def main(argv=None):
     if not make_dir("plot", args.out):
         f.close()
         return 2
-    out = Out(args.out)
+    out = Out(args.out, args.format, args.dpi)
     failed = []
     with f:
-        for fn in FIGURES:
+        for fg in FIGURES:
             try:
-                fn(f, out)
+                draw(fg, f, out)
             except Exception:
                 plt.close("all")
-                failed.append(fn.__name__)
-                print("plot: %s failed:\n%s" % (fn.__name__, traceback.format_exc()), file=sys.stderr)
+                failed.append(fg.name)
+                print("plot: %s failed:\n%s" % (fg.name, traceback.format_exc()), file=sys.stderr)
+    write_manifest(os.path.join(args.out, "figures.json"), out.manifest)
     if failed:
         print("plot: %d figure(s) failed: %s" % (len(failed), ", ".join(failed)), file=sys.stderr)
         return 1

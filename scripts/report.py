@@ -22,7 +22,6 @@ data-broken-images, data-js-errors), so a headless browser can verify the page.
 Exit status: 0; 2 when the store is missing or unreadable; 1 when a figure failed (the page is
 still written, with the failure shown in its section).
 """
-import argparse
 import base64
 import datetime
 import html
@@ -34,280 +33,33 @@ import traceback
 sys.dont_write_bytecode = True  # no __pycache__ beside the scripts (source tree or install prefix)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import plot  # noqa: E402  (sets the Agg backend and the figures' style)
-from plot import attr, np, plt, text  # noqa: E402
+from plot import (RESULT_COLUMNS, attr, np, num, pct, plt, scalar, short_reason,  # noqa: E402
+                  sweep_columns, sweep_members, swept, text)
 
 try:
     import h5py  # noqa: E402
 except ImportError:  # pragma: no cover
     sys.exit("report: h5py is missing (run with Debian's /usr/bin/python3, apt install python3-h5py)")
 
-# plot.py's figure functions by section; any function it gains later lands in "other".
-PLOT_SECTION = {
-    "fig_pca_variance": "pca",
-    "fig_sync_before_after": "sync",
-    "fig_distance_matrix": "sync",
-    "fig_model_mean_sigma": "model",
-    "fig_model_3d": "model",
-    "fig_subject_models": "model",
-    "fig_analysis_cosines": "analysis",
-    "fig_analysis_angles": "analysis",
-}
-RESULT_COLUMNS = ("accuracy", "mean_class_accuracy", "seconds", "tests")
-LABEL_COLUMNS = ("identify_key",)  # a sweep row's /identify/<key>: a link, not a parameter
-
-
 def esc(v):
     return html.escape(str(v), quote=True)
 
 
-def pct(x, digits=1):
-    try:
-        return ("%." + str(digits) + "f%%") % (100.0 * float(x))
-    except (TypeError, ValueError):
-        return "–"
-
-
-def num(v):
-    """A number as a short string (ints without decimals, floats with up to 6 significant)."""
-    if isinstance(v, (bytes, np.bytes_)):
-        return v.decode()
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return str(int(v)) if v.is_integer() and abs(v) < 1e15 else "%.6g" % v
-    return str(v)
-
-
-def scalar(ds):
-    v = ds[()]
-    return v.item() if hasattr(v, "item") else v
-
-
-# ----------------------------------------------------------------------------------------------
-# Figures of the report's own (plot.py draws the rest)
-
-
-class RecordingOut(plot.Out):
-    """plot.Out that records (base, key, path) of every figure and prints nothing."""
-
-    def __init__(self, directory):
-        super().__init__(directory)
-        self.records = []
-
-    def save(self, fig, base, key=None):
-        path = os.path.join(self.dir, self.name(base, key))
-        fig.savefig(path, dpi=plot.DPI)
-        plt.close(fig)
-        self.written.append(path)
-        self.records.append((base, key, path))
-
-    def save_keyed(self, fig, base, key):
-        """Always `base_<key>.png`: each key is drawn by its own task (its own Out)."""
-        self.used.add(base)
-        path = os.path.join(self.dir, "%s_%s.png" % (base, plot.safe(key)))
-        fig.savefig(path, dpi=plot.DPI, bbox_inches="tight", pad_inches=0.08)
-        plt.close(fig)
-        self.written.append(path)
-        self.records.append((base, key, path))
-
-
-def fig_dataset(f, out):
-    """Cycles per subject: kept and discarded (stacked by reason)."""
-    if "cycles/subject" not in f:
-        return plot.note("no /cycles: dataset_cycles.png skipped")
-    subj = np.asarray(f["cycles/subject"][:], dtype=int)
-    dtrial = [text(t) for t in f["cycles/discarded/trial"][:]] if "cycles/discarded/trial" in f else []
-    dreason = [short_reason(text(r)) for r in f["cycles/discarded/reason"][:]] if dtrial else []
-    tsub = {t: int(attr(f["trials"][t], "subject", int(t.split("_")[0]))) for t in f["trials"]} if "trials" in f else {}
-    dsub = [tsub.get(t, int(t.split("_")[0])) for t in dtrial]
-    subjects = sorted(set(subj.tolist()) | set(dsub))
-    reasons = sorted(set(dreason))
-    x = np.arange(len(subjects))
-    fig, ax = plt.subplots(figsize=(12, 3.9))
-    kept = np.array([np.sum(subj == s) for s in subjects])
-    ax.bar(x - 0.2, kept, width=0.4, color="tab:green", label="kept cycles")
-    bottom = np.zeros(len(subjects))
-    cmap = plt.get_cmap("Set2")
-    for i, r in enumerate(reasons):
-        n = np.array([sum(1 for s2, r2 in zip(dsub, dreason) if s2 == s and r2 == r) for s in subjects])
-        ax.bar(x + 0.2, n, width=0.4, bottom=bottom, color=cmap(i % 8), label="discarded: " + r)
-        bottom += n
-    for xi, k in zip(x, kept):
-        ax.text(xi - 0.2, k + 0.4, str(k), ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x)
-    ax.set_xticklabels(["S%02d" % s for s in subjects])
-    ax.set_ylabel("walking cycles")
-    ax.set_xlabel("subject")
-    top = max(kept.max() if len(kept) else 1, bottom.max() if len(bottom) else 1)
-    ax.set_ylim(0, top * 1.15 + 1)
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title("Walking cycles per subject: %d kept, %d discarded" % (len(subj), len(dtrial)))
-    fig.tight_layout()
-    out.save(fig, "dataset_cycles")
-
-
-def fig_confusion(f, out, key):
-    """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent."""
-    g = f["identify"][key]
-    C = np.asarray(g["confusion"][:], dtype=float)
-    subjects = [int(s) for s in g["subjects"][:]]
-    S = len(subjects)
-    counts = {}
-    if "true" in g:
-        t, c = np.unique(np.asarray(g["true"][:]), return_counts=True)
-        counts = dict(zip(t.tolist(), c.tolist()))
-    side = 2.6 + 0.16 * S
-    fig, ax = plt.subplots(figsize=(side + 0.9, side))
-    eye = np.eye(S, dtype=bool)
-    ax.imshow(np.ma.masked_where(~eye, C), cmap="Blues", vmin=-15, vmax=100, interpolation="nearest")
-    ax.imshow(np.ma.masked_where(eye | (C <= 0), C), cmap="Reds", vmin=-15, vmax=100, interpolation="nearest")
-    fs = 8 if S <= 12 else (6.5 if S <= 20 else 0)
-    if fs:
-        for i in range(S):
-            for j in range(S):
-                v = C[i, j]
-                if v < 0.05 and i != j:
-                    continue
-                s = "%.0f" % v if v >= 9.95 or v == 0 else "%.1f" % v
-                ax.text(j, i, s, ha="center", va="center", fontsize=fs,
-                        color="white" if v > 50 else "0.1")
-    ax.set_xticks(range(S))
-    ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
-    ax.set_yticks(range(S))
-    ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
-    ax.set_xticks(np.arange(-0.5, S, 1), minor=True)
-    ax.set_yticks(np.arange(-0.5, S, 1), minor=True)
-    ax.tick_params(which="minor", length=0)
-    ax.grid(which="minor", color="white", lw=0.8)
-    ax.grid(which="major", visible=False)
-    ax.set_xlabel("predicted subject")
-    ax.set_ylabel("true subject (tests)")
-    acc = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
-    mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
-    extra = [("PCA " + str(attr(g, "pca_scope"))) if attr(g, "pca_scope", "global") != "global" else "",
-             ("holdout " + str(attr(g, "holdout"))) if attr(g, "holdout", "cycle") != "cycle" else ""]
-    ax.set_title("%s · cov %s · α = %s%s\naccuracy %s · per-subject %s"
-                 % (attr(g, "protocol", "?"), attr(g, "covariance", "?"), num(attr(g, "alpha", "?")),
-                    "".join(" · " + e for e in extra if e), pct(acc), pct(mca)), fontsize=9.5)
-    fig.tight_layout()
-    out.save_keyed(fig, "confusion", key)
-
-
-def sweep_columns(g):
-    """(n, parameters {name: values}, results {name: values}) of a /sweeps/<key> group."""
-    cols = {}
-    for name in g:
-        ds = g[name]
-        if isinstance(ds, h5py.Dataset) and ds.ndim == 1:
-            cols[name] = ds[:]
-    lengths = {len(v) for v in cols.values()}
-    n = max(lengths) if lengths else 0
-    cols = {k: v for k, v in cols.items() if len(v) == n}
-    params, results = {}, {}
-    for k, v in cols.items():
-        if v.dtype.kind in "OSU":
-            v = np.array([text(x) for x in v], dtype=object)
-        (results if k in RESULT_COLUMNS or k in LABEL_COLUMNS else params)[k] = v
-    return n, params, results
-
-
-def sweep_members(f):
-    """{sweep key: [its rows' /identify keys]} for sweeps that name them."""
-    out = {}
-    for k in (f["sweeps"] if "sweeps" in f else []):
-        g = f["sweeps"][k]
-        if isinstance(g, h5py.Group) and "identify_key" in g:
-            out[k] = [text(x) for x in g["identify_key"][:]]
-    return out
-
-
-def swept(params, order=None):
-    """The parameters taking more than one value (label-like columns, all distinct strings, left out),
-    in `order` (e.g. the sweep's `columns` attribute) where given."""
-    out = {}
-    names = [k for k in (order or []) if k in params] + sorted(k for k in params if k not in (order or []))
-    for k in names:
-        v = params[k]
-        u = list(dict.fromkeys(v.tolist()))
-        if len(u) < 2:
-            continue
-        if v.dtype == object and len(u) == len(v) and len(v) > 3:
-            continue
-        out[k] = v
-    return out
-
-
-def fig_sweep(f, out, key):
-    g = f["sweeps"][key]
-    n, params, results = sweep_columns(g)
-    sw = swept(params, str(attr(g, "columns", "")).split(","))
-    ys = [r for r in ("accuracy", "mean_class_accuracy") if r in results]
-    if n == 0 or not sw or not ys:
-        return plot.note("/sweeps/%s has no swept parameter with accuracy: sweep figure skipped" % key)
-    names = list(sw)
-    ncol = min(3, len(names))
-    nrow = int(np.ceil(len(names) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.3 * ncol + 0.6, 3.3 * nrow + 0.5), squeeze=False)
-    styles = {"accuracy": ("tab:blue", "o", "accuracy"),
-              "mean_class_accuracy": ("tab:orange", "s", "mean per-subject accuracy")}
-    for i, p in enumerate(names):
-        ax = axes.flat[i]
-        x = sw[p]
-        numeric = x.dtype != object
-        values = sorted(set(x.tolist())) if numeric else list(dict.fromkeys(x.tolist()))
-        pos = {v: j for j, v in enumerate(values)}
-        for r in ys:
-            color, marker, label = styles[r]
-            y = 100 * np.asarray(results[r], dtype=float)
-            xs = np.asarray(x, dtype=float) if numeric else np.array([pos[v] for v in x], dtype=float)
-            ax.scatter(xs, y, s=14, color=color, alpha=0.35, lw=0)
-            means = [np.nanmean(y[x == v]) for v in values]
-            xm = np.asarray(values, dtype=float) if numeric else np.arange(len(values), dtype=float)
-            ax.plot(xm, means, marker=marker, ms=4.5, lw=1.5, color=color,
-                    label=label + (" (mean over the other parameters)" if len(names) > 1 else ""))
-        if not numeric:
-            ax.set_xticks(range(len(values)))
-            ax.set_xticklabels([str(v) for v in values])
-        elif len(values) > 2 and min(values) > 0 and max(values) / min(values) >= 50:
-            ax.set_xscale("log")
-        lo = min(np.nanmin(100 * np.asarray(results[r], dtype=float)) for r in ys)
-        hi = max(np.nanmax(100 * np.asarray(results[r], dtype=float)) for r in ys)
-        pad = max(2.0, 0.08 * (hi - lo))
-        ax.set_ylim(max(0.0, lo - pad), min(100.0, hi + pad) + (1.5 if hi + pad > 100 else 0))
-        ax.set_xlabel(p)
-        ax.set_ylabel("accuracy (%)")
-        ax.set_title("accuracy against %s" % p)
-        if i == 0:
-            ax.legend(loc="best", fontsize=7)
-    for j in range(len(names), nrow * ncol):
-        axes.flat[j].set_visible(False)
-    fig.suptitle("Sweep %s: %d runs" % (key, n))
-    fig.tight_layout()
-    out.save_keyed(fig, "sweep", key)
-
-
-OWN = {"fig_dataset": fig_dataset, "fig_confusion": fig_confusion, "fig_sweep": fig_sweep}
-
-
 def draw_task(task):
     """Runs one figure function (in a worker process): returns its records, notes and failure."""
-    store, figdir, fn_name, key = task
+    store, figdir, fn_name, key, fmt, dpi = task
     notes = []
     plot.note = notes.append  # plot.py's functions report what they skip through note()
-    out = RecordingOut(figdir)
+    out = plot.Out(figdir, fmt, dpi, quiet=True)
     error = None
     try:
         with h5py.File(store, "r") as f:
-            fn = OWN.get(fn_name) or getattr(plot, fn_name)
-            if key is None:
-                fn(f, out)
-            else:
-                fn(f, out, key)
+            plot.draw(plot.FIGURE_BY_NAME[fn_name], f, out, key)
     except Exception:
         plt.close("all")
         error = traceback.format_exc()
-    return {"fn": fn_name, "key": key, "records": out.records, "notes": notes, "error": error}
+    return {"fn": fn_name, "key": key, "records": out.records, "manifest": out.manifest, "notes": notes,
+            "error": error}
 
 
 def draw_all(store, figdir, tasks, jobs):
@@ -321,11 +73,6 @@ def draw_all(store, figdir, tasks, jobs):
 
 # ----------------------------------------------------------------------------------------------
 # Reading the store
-
-
-def short_reason(r):
-    p = r.find(" (")
-    return r[:p] if p >= 0 else r
 
 
 def read_dataset(f):
@@ -546,7 +293,8 @@ class Page:
             src = esc(os.path.relpath(path, self.out_dir).replace(os.sep, "/"))
         else:
             with open(path, "rb") as fh:
-                src = "data:image/png;base64," + base64.b64encode(fh.read()).decode("ascii")
+                mime = "image/svg+xml" if name.endswith(".svg") else "image/png"
+                src = "data:%s;base64,%s" % (mime, base64.b64encode(fh.read()).decode("ascii"))
         cap = ""
         if caption or key:
             cap = "<figcaption>%s%s</figcaption>" % (
@@ -650,6 +398,17 @@ def build(f, store, out_dir, results, link):
                 ("%.0f fps" % d["fps"] if d["fps"] else "mixed", "frame rate"),
                 (d.get("frame", "?"), "posture frame")]))
         figs("fig_dataset", "Kept cycles (green) and discarded ones by reason, per subject.", "cycles per subject")
+        seg = figures_of(results, "fig_segmentation")
+        if seg:
+            page.add('<details><summary>Cycle segmentation of every trial (%d figures, one per subject)</summary>'
+                     '<p class="note">The leg-angle signal cycle detection works on, its candidate maxima and the '
+                     'kept (green) and discarded (grey: incomplete at an end; red: other reason, named) cycles.</p>'
+                     % len(seg))
+            figs("fig_segmentation", None, "cycle segmentation")
+            page.add("</details>")
+        elif "trials" in f and len(f["trials"]):
+            page.add('<p class="note">No cycle-segmentation figures: this store was ingested before gaitflow '
+                     'stored the leg-angle signal; re-ingest to get them.</p>')
         page.add(failures(results, "data"))
         rows, tot = [], {"trials": 0, "kept": 0, "frames": 0, "discarded": {}}
         fps = d["fps"] or 120.0
@@ -739,6 +498,11 @@ def build(f, store, out_dir, results, link):
             ("fig_sync_before_after", "The first PCA dimensions of every cycle over the normalised gait cycle, "
              "before and after synchronisation to the median (black); colour = subject.",
              "synchronisation before and after"),
+            ("fig_sync_pair", "One typical cycle (its distance from the pattern is the median distance) and the "
+             "median cycle in PC1 and PC2, before and after synchronisation; thin lines join matched frames.",
+             "synchronised pair"),
+            ("fig_disparity_path", "The disparity path Δ(p) of that pair among every cycle's path, and the same "
+             "path over the frame-to-frame distance of the two cycles.", "disparity path"),
             ("fig_distance_matrix", "Synchronisation distance D(n,m) of every ordered pair, grouped by subject: "
              "dark blocks on the diagonal mean a subject's cycles are closer to each other than to others'.",
              "DSI distance matrix"),
@@ -1027,19 +791,20 @@ def render(store, out_dir, results, link):
 def main(argv=None):
     ap = plot.store_parser("Write a self-contained HTML report of a gaitflow store.")
     ap.add_argument("--out", required=True, help="output directory (report.html, figures/)")
-    ap.add_argument("--link", action="store_true", help="refer to figures/*.png instead of embedding them")
+    ap.add_argument("--link", action="store_true", help="refer to the files in DIR/figures/ instead of embedding them")
     ap.add_argument("--jobs", type=int, default=min(8, os.cpu_count() or 1), help="figure-drawing processes")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    plot.add_format_options(ap, ("png", "svg"))  # what a browser shows inline
     args = ap.parse_args(argv)
-    if plot.no_store("report", args.store):
+    if plot.bad_dpi("report", args.dpi) or plot.no_store("report", args.store):
         return 2
     try:
         with h5py.File(args.store, "r") as f:
             if text(attr(f, "schema", "")) != "gaitflow":
                 print("report: %s: not a gaitflow store (no schema = \"gaitflow\")" % args.store, file=sys.stderr)
                 return 2
-            ids = [k for k in f["identify"] if "confusion" in f["identify"][k]] if "identify" in f else []
-            sweeps = list(f["sweeps"]) if "sweeps" in f else []
+            # One task per figure kind, or per key for the kinds drawn key by key.
+            kinds = [(fg.name, (fg.keys(f) if fg.keys else None) or [None]) for fg in plot.FIGURES]
     except OSError as e:
         print("report: %s: cannot read the store as HDF5 (%s)" % (args.store, e), file=sys.stderr)
         return 2
@@ -1047,14 +812,11 @@ def main(argv=None):
     if not plot.make_dir("report", figdir):
         return 2
     store = os.path.abspath(args.store)
-    tasks = [(store, figdir, "fig_dataset", None)]
-    tasks += [(store, figdir, fn.__name__, None) for fn in plot.FIGURES]
-    tasks += [(store, figdir, "fig_confusion", k) for k in ids]
-    tasks += [(store, figdir, "fig_sweep", k) for k in sweeps]
-    section = dict(PLOT_SECTION, fig_dataset="data", fig_confusion="identify", fig_sweep="sweeps")
+    tasks = [(store, figdir, name, k, args.format, args.dpi) for name, keys in kinds for k in keys]
     results = draw_all(store, figdir, tasks, args.jobs)
     for r in results:
-        r["section"] = section.get(r["fn"], "other")
+        r["section"] = plot.FIGURE_BY_NAME[r["fn"]].section
+    plot.write_manifest(os.path.join(figdir, "figures.json"), [e for r in results for e in r["manifest"]])
     doc = render(store, args.out, results, args.link)
     path = os.path.join(args.out, "report.html")
     tmp = path + ".tmp.%d" % os.getpid()

@@ -4,7 +4,11 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <string>
+#include <vector>
+
+#include "engine/store.hpp"
 
 #include "tests_common.hpp"
 
@@ -63,6 +67,54 @@ inline void check_refuses_bad_stores(const std::string& command, const std::stri
   CHECK(unreadable != 0);
   CHECK(slurp(log).find("HDF5") != std::string::npos);
   CHECK_FALSE(std::filesystem::exists(out / product));
+}
+
+/// Every result key of `store` (/sync, /models, /analysis, /identify, /sweeps members).
+inline std::vector<std::string> result_keys(const std::string& store) {
+  const Store st = Store::open_read(store);
+  std::vector<std::string> keys;
+  for (const char* c : {"/sync", "/models", "/analysis", "/identify", "/sweeps"})
+    if (st.is_group(c))
+      for (const auto& k : st.list(c)) keys.push_back(k);
+  return keys;
+}
+
+/// Checks the figures.json manifest in `dir` (written by plot.py with one field per line): it
+/// lists `min_figures` or more figures, each file exists, is non-empty and starts with the magic
+/// bytes of `format`; no title, caption or file name holds a store key (only the `key` and
+/// `footnote` fields may). Returns the manifest's text.
+inline std::string check_manifest(const std::filesystem::path& dir, const std::string& format,
+                                  const std::vector<std::string>& keys, std::size_t min_figures) {
+  const std::string manifest = slurp((dir / "figures.json").string());
+  REQUIRE(!manifest.empty());
+  std::istringstream in(manifest);
+  std::size_t files = 0;
+  for (std::string line; std::getline(in, line);) {
+    const auto field = line.find_first_not_of(' ');
+    if (field == std::string::npos) continue;
+    const std::string rest = line.substr(field);
+    if (rest.rfind("\"key\":", 0) == 0 || rest.rfind("\"footnote\":", 0) == 0) continue;
+    for (const auto& k : keys) {
+      INFO("manifest line: " << line << "\nkey: " << k);
+      CHECK(line.find(k) == std::string::npos);
+    }
+    if (rest.rfind("\"file\": \"", 0) != 0) continue;
+    const std::string name = rest.substr(9, rest.rfind('"') - 9);
+    INFO(name);
+    CHECK(std::filesystem::path(name).extension() == "." + format);
+    const std::string bytes = slurp((dir / name).string());
+    REQUIRE(bytes.size() > 2000);
+    if (format == "png") CHECK(bytes.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) == 0);
+    if (format == "pdf") CHECK(bytes.compare(0, 5, "%PDF-") == 0);
+    if (format == "svg") {
+      CHECK(bytes.compare(0, 5, "<?xml") == 0);
+      CHECK(bytes.find("<svg") != std::string::npos);
+      CHECK(bytes.find("</svg>") != std::string::npos);
+    }
+    ++files;
+  }
+  CHECK(files >= min_figures);
+  return manifest;
 }
 
 }  // namespace gaitflow::test

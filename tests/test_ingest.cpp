@@ -2,10 +2,14 @@
 // HDF5 C API, determinism across thread counts, and broken inputs leaving a store untouched.
 #include <hdf5.h>
 
+#include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <iterator>
+#include <set>
 
 #include "engine/config.hpp"
+#include "engine/store.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/cycles.hpp"
 #include "nodes/postures.hpp"
@@ -125,6 +129,78 @@ TEST_CASE("Ingest writes the store contract; read back through the plain HDF5 C 
   REQUIRE(dims == std::vector<hsize_t>{starts.size(), 36});
   for (int c = 0; c < 36; ++c) CHECK(closing[idx * 36 + c] == Approx(ref(ref.rows() - 1, c)).margin(1e-15));
   H5Fclose(f);
+}
+
+TEST_CASE("Ingest stores the leg-angle signal; its left-behind maxima are exactly the cycle boundaries",
+          "[ingest][cycles][store][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  REQUIRE(test::ingest(store, "02_01,07_01,35_01,35_14", " --threads 2") == 0);
+  const Store st = Store::open_read(store);
+  const auto c_trial = st.read_strings("/cycles/trial");
+  const auto c_start = st.read_i64("/cycles/start").data, c_stop = st.read_i64("/cycles/stop").data;
+  const auto d_trial = st.read_strings("/cycles/discarded/trial");
+  const auto d_start = st.read_i64("/cycles/discarded/start").data, d_stop = st.read_i64("/cycles/discarded/stop").data;
+  std::size_t boundaries = 0;
+  for (const std::string& t : st.list("/trials")) {
+    INFO("trial " << t);
+    const std::string g = "/trials/" + t;
+    const auto angle = st.read_f64(g + "/leg_angle").data;
+    const auto maxima = st.read_i64(g + "/maxima").data;
+    const auto kind = st.read_strings(g + "/maxima_kind");
+    const auto T = static_cast<std::int64_t>(angle.size());
+    REQUIRE(st.shape(g + "/joints").front() == static_cast<hsize_t>(T));
+    REQUIRE(kind.size() == maxima.size());
+    // Each candidate is a local maximum of the stored signal, in frame order.
+    std::set<std::int64_t> left;
+    for (std::size_t i = 0; i < maxima.size(); ++i) {
+      const std::int64_t m = maxima[i];
+      REQUIRE(m > 0);
+      REQUIRE(m + 1 < T);
+      if (i) CHECK(maxima[i - 1] < m);
+      CHECK(angle[m] > angle[m - 1]);
+      CHECK(angle[m] >= angle[m + 1]);
+      CHECK((kind[i] == "left behind" || kind[i] == "right behind" || kind[i] == "too low" ||
+             kind[i] == "neither leg behind"));
+      if (kind[i] == "left behind") left.insert(m);
+    }
+    // The kept and discarded cycles of the trial tile [0, T) and their boundaries, the trial's
+    // ends aside, are exactly the left-behind maxima.
+    std::vector<std::pair<std::int64_t, std::int64_t>> spans;
+    for (std::size_t i = 0; i < c_trial.size(); ++i)
+      if (c_trial[i] == t) spans.emplace_back(c_start[i], c_stop[i]);
+    const std::size_t kept = spans.size();
+    for (std::size_t i = 0; i < d_trial.size(); ++i)
+      if (d_trial[i] == t) spans.emplace_back(d_start[i], d_stop[i]);
+    std::sort(spans.begin(), spans.end());
+    REQUIRE(!spans.empty());
+    CHECK(spans.front().first == 0);
+    CHECK(spans.back().second == T);
+    for (std::size_t i = 0; i + 1 < spans.size(); ++i) CHECK(spans[i].second == spans[i + 1].first);
+    std::set<std::int64_t> ends;
+    for (const auto& [a, b] : spans) ends.insert({a, b});
+    std::set<std::int64_t> expected = left;
+    expected.insert({0, T});
+    CHECK(ends == expected);
+    for (std::size_t i = 0; i < c_trial.size(); ++i)
+      if (c_trial[i] == t) {
+        CHECK(left.count(c_start[i]) == 1);
+        CHECK(left.count(c_stop[i]) == 1);
+      }
+    boundaries += left.size();
+    CHECK(kept > 0);
+  }
+  CHECK(boundaries >= 8);
+  // The stored signal is the detector's own, for an independent load of one trial.
+  const TrialSpec spec = locate_trial("07_01", test::data_dir(), Format::Amc);
+  const CycleDetection det = detect_cycles(load_amc(spec.path, parse_asf(spec.skeleton)));
+  const auto angle = st.read_f64("/trials/07_01/leg_angle").data;
+  REQUIRE(angle.size() == det.angle.size());
+  for (std::size_t t = 0; t < angle.size(); ++t)
+    if (std::isfinite(det.angle[t])) CHECK(angle[t] == det.angle[t]);
+  const auto maxima = st.read_i64("/trials/07_01/maxima").data;
+  CHECK(std::vector<std::int64_t>(det.maxima.begin(), det.maxima.end()) == maxima);
 }
 
 TEST_CASE("Ingest gives the same store bytes for --threads 1 and --threads 2", "[ingest][determinism][real]") {

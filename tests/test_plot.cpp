@@ -1,6 +1,7 @@
 // `gaitflow plot` end to end: the paper store (ingest, train all + subject, the analyze example)
 // drawn by scripts/plot.py; every figure is a real PNG of some size. A missing or non-HDF5 store
 // fails; a store holding nothing to draw is skipped figure by figure, not an error.
+#include <cstdint>
 #include <fstream>
 #include <iterator>
 #include <vector>
@@ -14,8 +15,10 @@ using test::slurp;
 namespace {
 
 const std::vector<std::string> kFigures = {
-    "pca_variance.png", "sync_before_after.png", "distance_matrix.png",  "model_mean_sigma.png",
-    "model_3d.png",     "subject_models.png",    "analysis_cosines.png", "analysis_angles.png",
+    "dataset_cycles.png",   "segmentation_S07.png", "segmentation_S35.png", "pca_variance.png",
+    "sync_before_after.png", "sync_pair.png",       "disparity_path.png",  "distance_matrix.png",
+    "model_mean_sigma.png", "model_3d.png",         "subject_models.png",  "analysis_cosines_02_01c0-05_01c0-07_02c0.png",
+    "analysis_angles_02_01c0-05_01c0-07_02c0.png",
 };
 
 void require_png(const fs::path& p) {
@@ -46,6 +49,87 @@ TEST_CASE_METHOD(test::FigureRun, "plot draws every figure of the paper store", 
     require_png(out / name);
     CHECK(printed.find((out / name).string()) != std::string::npos);  // each path is printed
   }
+  // Titles and file names free of store keys; every figure in the manifest is a real PNG.
+  const std::string manifest = test::check_manifest(out, "png", test::result_keys(store), kFigures.size());
+  CHECK(manifest.find("\"footnote\": \"data: /sync/b10_mu0.05_D40_") != std::string::npos);  // the key, as a footnote
+  CHECK(manifest.find("Disparity path of ") != std::string::npos);
+  CHECK(manifest.find("Cycle segmentation, subject 07") != std::string::npos);
+}
+
+/// A small store with a sync (PCA, the sync set and its disparity paths) and the segmentation signal.
+std::string small_synced_store(const test::TempDir& dir, const std::string& log) {
+  const std::string store = dir / "small.h5";
+  REQUIRE(test::ingest(store, "07_01,07_02,35_01,35_02", "", log) == 0);
+  REQUIRE(test::run_cli("sync --store '" + store + "'", log) == 0);
+  return store;
+}
+
+std::uint32_t png_width(const fs::path& p) {
+  const std::string b = slurp(p.string());
+  REQUIRE(b.size() > 24);
+  std::uint32_t w = 0;
+  for (int i = 16; i < 20; ++i) w = (w << 8) | static_cast<unsigned char>(b[static_cast<std::size_t>(i)]);
+  return w;
+}
+
+TEST_CASE_METHOD(test::FigureRun, "plot --format svg|pdf and --dpi: every figure in that format", "[plot][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
+  const std::string store = small_synced_store(dir, log);
+  const auto keys = test::result_keys(store);
+  REQUIRE(!keys.empty());
+  for (const std::string format : {"svg", "pdf"}) {
+    const fs::path out = dir.path / format;
+    REQUIRE(test::run_into("plot", store, out, log, " --format " + format) == 0);
+    INFO(slurp(log));
+    const std::string manifest = test::check_manifest(out, format, keys, 7);
+    for (const char* f : {"segmentation_S07.", "sync_pair.", "disparity_path.", "pca_variance."})
+      CHECK(fs::exists(out / (f + format)));
+  }
+  // --dpi scales the pixels: half the dpi, half the width (the default is 110).
+  const fs::path lo = dir.path / "dpi55", hi = dir.path / "dpi110";
+  REQUIRE(test::run_into("plot", store, lo, log, " --dpi 55") == 0);
+  REQUIRE(test::run_into("plot", store, hi, log) == 0);
+  test::check_manifest(lo, "png", keys, 7);
+  const auto wl = png_width(lo / "pca_variance.png"), wh = png_width(hi / "pca_variance.png");
+  CHECK(wh == 1320);  // 12 in at 110 dpi
+  CHECK(wl == 660);
+}
+
+TEST_CASE("plot and report refuse a bad --format or --dpi with exit 2", "[plot][report][cli]") {
+  test::TempDir dir;
+  const std::string log = dir / "log.txt";
+  const std::string store = dir / "none.h5";
+  for (const std::string& bad : {std::string("plot --format jpg"), std::string("plot --dpi 5"),
+                                 std::string("plot --dpi 5000"), std::string("report --format pdf"),
+                                 std::string("report --dpi 0")}) {
+    INFO(bad);
+    CHECK(test::run_cli(bad + " --store '" + store + "' --out '" + (dir / "o") + "'", log) == 2);
+    const std::string msg = slurp(log);
+    INFO(msg);
+    CHECK(msg.find(bad.find("format") != std::string::npos ? "--format" : "--dpi") != std::string::npos);
+    CHECK_FALSE(fs::exists(dir.path / "o"));
+  }
+}
+
+TEST_CASE_METHOD(test::FigureRun, "plot on a store ingested without the leg-angle signal skips segmentation",
+                 "[plot][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
+  const std::string store = dir / "old.h5";
+  REQUIRE(test::ingest(store, "07_01,07_02", "", log) == 0);
+  // An older store: the same, less the datasets gaitflow added later.
+  const std::string strip = "/usr/bin/python3 -c \"import h5py,sys\nf=h5py.File(sys.argv[1],'r+')\n"
+                            "[f['trials'][t].pop(n) for t in f['trials'] for n in ('leg_angle','maxima','maxima_kind')]\" '" +
+                            store + "'";
+  REQUIRE(std::system(strip.c_str()) == 0);
+  const fs::path out = dir.path / "figures";
+  REQUIRE(test::run_into("plot", store, out, log) == 0);
+  const std::string printed = slurp(log);
+  INFO(printed);
+  CHECK(printed.find("re-ingest") != std::string::npos);
+  CHECK(fs::exists(out / "dataset_cycles.png"));
+  CHECK_FALSE(fs::exists(out / "segmentation_S07.png"));
 }
 
 TEST_CASE_METHOD(test::FigureRun, "plot skips the figures a store has no data for", "[plot][real]") {

@@ -182,14 +182,19 @@ TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium
   // Every figure drawn is on the page, embedded.
   const auto figures = pngs_in(out / "figures");
   for (const char* f : {"dataset_cycles.png", "pca_variance.png", "sync_before_after.png", "distance_matrix.png",
-                        "model_mean_sigma.png", "model_3d.png", "subject_models.png", "analysis_cosines.png",
-                        "analysis_angles.png", "sweep_test_mu_D.png"})
+                        "model_mean_sigma.png", "model_3d.png", "subject_models.png", "analysis_cosines_02_01c0-05_01c0-07_02c0.png",
+                        "sync_pair.png", "disparity_path.png", "segmentation_S07.png",
+                        "analysis_angles_02_01c0-05_01c0-07_02c0.png", "sweep_fullcycle_mu-D.png"})
     CHECK(figures.count(f) == 1);
   std::size_t confusions = 0;
   for (const auto& f : figures) confusions += f.rfind("confusion_", 0) == 0;
   CHECK(confusions == 2);  // one heatmap per /identify/<key>
   for (const auto& f : figures) CHECK(html.find("data-name=\"" + f + "\"") != std::string::npos);
   CHECK(count(html, "<img src=\"data:image/png;base64,") == figures.size());
+  // The same figure set as `plot`, titles free of store keys (figures/figures.json).
+  const std::string manifest =
+      test::check_manifest(out / "figures", "png", test::result_keys(store), figures.size());
+  CHECK(manifest.find("95% Wilson score interval") != std::string::npos);  // the sweep's error bars
 
   // Chromium: every image decoded, no script error, no console message at all.
   const Rendered dom = check_rendered(dir, page, figures.size());
@@ -258,7 +263,9 @@ TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still
   CHECK(count(html, "class=\"missing\"") >= 6);
   CHECK(html.find("gaitflow train --store ingested.h5") != std::string::npos);
   CHECK(html.find("class=\"failed\"") == std::string::npos);
-  check_rendered(dir, out / "report.html", 1);  // one image: the cycles-per-subject chart
+  // Three images: the cycles-per-subject chart and the segmentation of subjects 07 and 35.
+  check_rendered(dir, out / "report.html", 3);
+  CHECK(html.find("Cycle segmentation of every trial") != std::string::npos);
   if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
     const fs::path shot = dir.path / "ingest.png";
     REQUIRE(
@@ -267,6 +274,21 @@ TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still
     fs::create_directories(keep);
     fs::copy_file(shot, fs::path(keep) / "report_ingest_only.png", fs::copy_options::overwrite_existing);
   }
+}
+
+TEST_CASE_METHOD(test::FigureRun, "report --format svg embeds SVG figures that Chromium decodes", "[report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_REPORT_TOOLS();
+  const std::string store = dir / "synced.h5";
+  REQUIRE(test::ingest(store, "07_01,07_02,35_01", "", log) == 0);
+  REQUIRE(test::run_cli("sync --store '" + store + "'", log) == 0);
+  const fs::path out = dir.path / "report";
+  const std::string html = report_page(store, out, log, " --format svg --dpi 80");
+  CHECK(html.find("data:image/png;base64,") == std::string::npos);
+  const std::size_t svgs = count(html, "<img src=\"data:image/svg+xml;base64,");
+  CHECK(svgs >= 7);  // data set, 2 segmentations, PCA, before/after, pair, disparity path, distances
+  test::check_manifest(out / "figures", "svg", test::result_keys(store), svgs);
+  check_rendered(dir, out / "report.html", svgs);
 }
 
 TEST_CASE("report fails on a missing or unreadable store", "[report]") {
