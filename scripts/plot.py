@@ -1,21 +1,19 @@
 #!/usr/bin/python3
-"""Figures (PNG) of a gaitflow store: PCA space, DSI synchronisation, action model, gait analysis.
+"""Figures of a gaitflow store: data set and cycle segmentation, PCA space, DSI synchronisation
+(before/after, a synchronised pair and its disparity path, distances), action model, gait
+analysis, identification (confusion matrices) and sweeps.
 
-Usage: /usr/bin/python3 scripts/plot.py --store FILE.h5 --out DIR
+Usage: /usr/bin/python3 scripts/plot.py --store FILE.h5 --out DIR [--format png|svg|pdf] [--dpi N]
 
-Run by `gaitflow plot`. Needs Debian's python3-matplotlib, python3-h5py and python3-numpy.
-Every figure whose data the store lacks is skipped with a note; the path of every PNG written is
-printed. Exits 2 when the store is missing or unreadable, 1 when a figure failed to draw.
+Run by `gaitflow plot`; scripts/report.py draws the same list (FIGURES, below) for its page. Needs
+Debian's python3-matplotlib, python3-h5py and python3-numpy. Every figure whose data the store
+lacks is skipped with a note; the path of every figure written is printed, and DIR/figures.json
+lists each one's file, title, caption and store key. Exits 2 on a bad --dpi or when the store is
+missing or unreadable, 1 when a figure failed to draw.
 
-Figures (the first group of a kind gets the plain name, further groups `NAME_<key>.png`):
-  pca_variance.png        explained variance ratio per PC and cumulative (method.md §4)
-  sync_before_after.png   first 4 PCA dims of all cycles before/after DSI sync (method.md §5-§7)
-  distance_matrix.png     N x N synchronisation distances, ordered by subject (method.md §6-§7)
-  model_mean_sigma.png    action model mean performance +- 1/3 sigma per dimension (method.md §8)
-  model_3d.png            mean performance in PC1-3 with direction vectors and stick figures
-  subject_models.png      per-subject mean performances against the action model
-  analysis_cosines.png    direction cosines per limb and axis of the analysed performances (method.md §9)
-  analysis_angles.png     angle between corresponding limbs per pair, deviation from the model
+Titles carry readable parameters, never store keys (the key is a footnote); file names are
+NAME[_TAG].FMT with TAG the non-default parameters. docs/figures.md describes every figure and
+the naming rule.
 """
 import argparse
 import os
@@ -27,6 +25,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.collections import LineCollection  # noqa: E402
 import numpy as np  # noqa: E402
 
 try:
@@ -476,9 +475,10 @@ def fig_sync_before_after(f, out):
             pad = 0.05 * (hi - lo)
             for c, (data, what) in enumerate(((before, "before"), (after, "after"))):
                 ax = axes[d, c]
-                for i in range(N):
-                    if i != med:
-                        ax.plot(t, data[i, :, d], lw=0.6, alpha=0.35, color=colors[subj[i]])
+                others = [i for i in range(N) if i != med]  # one collection: fast to draw
+                ax.add_collection(LineCollection([np.column_stack([t, data[i, :, d]]) for i in others],
+                                                 colors=[colors[subj[i]] for i in others], linewidths=0.6,
+                                                 alpha=0.35))
                 if med is not None:
                     ax.plot(t, data[med, :, d], lw=2.2, color="black")
                 spread = data[:, :, d].std(axis=0).mean()
@@ -681,7 +681,7 @@ def fig_model_3d(f, out):
         return note("no /models/<key>/all: model_3d.png skipped")
     if "pca/mean" not in f or "pca/components" not in f:
         return note("no /pca/mean or /pca/components: model_3d.png skipped")
-    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401
+    from mpl_toolkits.mplot3d import Axes3D  # noqa: F401  (registers the 3d projection)
     from matplotlib.lines import Line2D
     for key, m in models:
         mean = m["mean"][:]
@@ -1075,9 +1075,8 @@ def fig_disparity_path(f, out):
         xn, xm = np.asarray(X[med], dtype=float), np.asarray(X[m], dtype=float)
         p = np.arange(F)
         fig, (ax, ay) = plt.subplots(1, 2, figsize=(12, 4.9), gridspec_kw={"width_ratios": [3, 2]})
-        for i in range(N):
-            if i != med and i != m:
-                ax.plot(p / F, disp[i], color="0.7", lw=0.5, alpha=0.35)
+        ax.add_collection(LineCollection([np.column_stack([p / F, disp[i]]) for i in range(N) if i not in (med, m)],
+                                         colors="0.7", linewidths=0.5, alpha=0.35))
         ax.plot(p / F, disp[m], color="tab:red", lw=2, label="Δ(p) of the pair")
         ax.axhline(0, color="0.3", lw=0.8)
         for s_ in (-D, D):

@@ -2,13 +2,14 @@
 """One self-contained static HTML report of a gaitflow store.
 
 Usage: /usr/bin/python3 scripts/report.py --store FILE.h5 --out DIR [--link] [--jobs N] [--quiet]
+                                          [--format png|svg] [--dpi N]
 
 Run by `gaitflow report` (and `gaitflow paper`). Needs Debian's python3-matplotlib, python3-h5py
 and python3-numpy. Writes
-  DIR/report.html     the page: every figure embedded as a base64 PNG (no network, no other file
-                      needed; `--link` refers to DIR/figures/*.png instead of embedding them)
-  DIR/figures/*.png   the figures, drawn by scripts/plot.py's functions plus the report's own
-                      (data set, confusion heatmaps, sweeps)
+  DIR/report.html     the page: every figure embedded as a base64 PNG or SVG (no network, no other
+                      file needed; `--link` refers to DIR/figures/ instead of embedding them)
+  DIR/figures/        the figures: scripts/plot.py's list (FIGURES), the same set `gaitflow plot`
+                      draws, and figures.json (each file's title, caption and store key)
 Sections: data set (trials, cycles per subject, discards and why), PCA space, synchronisation
 before/after, the action model (mean ± 3σ, direction vectors, stick-figure postures), gait
 analysis, gait identification (a confusion heatmap per /identify/<key> run) and parameter sweeps
