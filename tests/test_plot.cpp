@@ -51,7 +51,7 @@ TEST_CASE_METHOD(test::FigureRun, "plot draws every figure of the paper store", 
   }
   // Titles and file names free of store keys; every figure in the manifest is a real PNG.
   const std::string manifest = test::check_manifest(out, "png", test::result_keys(store), kFigures.size());
-  CHECK(manifest.find("\"footnote\": \"data: /sync/b10_mu0.05_D40_") != std::string::npos);  // the key, as a footnote
+  CHECK(manifest.find("\"footnote\": \"/sync/b10_mu0.05_D40_") != std::string::npos);  // the key, as a footnote
   CHECK(manifest.find("Disparity path of ") != std::string::npos);
   CHECK(manifest.find("Cycle segmentation, subject 07") != std::string::npos);
 }
