@@ -985,7 +985,7 @@ def fig_segmentation(f, out, key=None):
                   and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
         if not trials:
             continue
-        fig, axes = plt.subplots(len(trials), 1, figsize=(12, 1.9 * len(trials) + 0.9), squeeze=False)
+        fig, axes = plt.subplots(len(trials), 1, figsize=(12, 1.9 * len(trials) + 1.1), squeeze=False)
         nk = nd = 0
         reasons = {}
         for ax, t in zip(axes[:, 0], trials):
@@ -1026,8 +1026,10 @@ def fig_segmentation(f, out, key=None):
                     Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
         fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
         fig.suptitle("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
-                     % (sub, len(trials), "" if len(trials) == 1 else "s", nk, nd))
-        fig.tight_layout(rect=(0, 0.75 / (1.9 * len(trials) + 0.9), 1, 1))
+                     % (sub, len(trials), "" if len(trials) == 1 else "s", nk, nd),
+                     y=1 - 0.12 / (1.9 * len(trials) + 1.1), va="top")
+        H = 1.9 * len(trials) + 1.1  # fixed margins (in inches): no tight_layout pass, half the drawing time
+        fig.subplots_adjust(left=0.06, right=0.99, top=1 - 0.8 / H, bottom=1.2 / H, hspace=0.62)
         out.save(fig, "segmentation", sub, "S" + sub,
                  "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
                  "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
