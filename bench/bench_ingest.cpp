@@ -38,7 +38,11 @@ int main(int argc, char** argv) {
                        [&](std::size_t i) { out[i] = process_trial(specs[i], PostureFrame::Heading); });
       });
       best_proc = std::min(best_proc, std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
-      IngestOptions opt{store, dir, specs, PostureFrame::Heading, threads};
+      IngestOptions opt;
+      opt.store = store;
+      opt.data_dir = dir;
+      opt.trials = specs;
+      opt.threads = threads;
       best_full = std::min(best_full, run_ingest(opt).seconds);
     }
     if (threads == 1) t1 = best_proc;

@@ -26,6 +26,10 @@ set(GAITFLOW_PYTHON_BUILT ON PARENT_SCOPE)
 message(STATUS "gaitflow: Python package for ${Python3_EXECUTABLE} (${Python3_VERSION}), pybind11 ${pybind11_VERSION}")
 
 set(GAITFLOW_PY_DIR ${CMAKE_BINARY_DIR}/python/gaitflow)
+# No link-time optimisation (pybind11_add_module's default in Release builds when this is unset):
+# the module is thin glue over the engine's already-optimised static libraries, and LTO's serial
+# LTRANS jobs only lengthened the build.
+set(CMAKE_INTERPROCEDURAL_OPTIMIZATION OFF)
 pybind11_add_module(gaitflow_python MODULE bindings.cpp bindings_store.cpp bindings.hpp)
 set_target_properties(gaitflow_python PROPERTIES OUTPUT_NAME _core LIBRARY_OUTPUT_DIRECTORY ${GAITFLOW_PY_DIR})
 target_link_libraries(gaitflow_python PRIVATE gaitflow::pipelines gaitflow_arch)

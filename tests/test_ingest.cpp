@@ -131,7 +131,7 @@ TEST_CASE("Ingest writes the store contract, read back through the plain HDF5 C 
   H5Fclose(f);
 }
 
-TEST_CASE("Ingest stores the leg-angle signal; its left-behind maxima are exactly the cycle boundaries",
+TEST_CASE("Ingest stores the leg-angle signal, its left-behind maxima are exactly the cycle boundaries",
           "[ingest][cycles][store][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
@@ -295,7 +295,7 @@ std::string reversed_amc(const std::string& amc) {
 
 }  // namespace
 
-TEST_CASE_METHOD(IngestedStore, "Implausible motion ends ingest with exit 3; a backward walk is discarded",
+TEST_CASE_METHOD(IngestedStore, "Implausible motion ends ingest with exit 3, a backward walk is discarded",
                  "[ingest][errors][real]") {
   // Review D10 and D16 through the CLI. Frame 200 of 07_01.amc lies inside its one kept cycle.
   GAITFLOW_REQUIRE_DATA();

@@ -196,7 +196,7 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: identify --reject-below needs a finite nu
   CHECK(contains(slurp(log), "trial 07_01: unknown"));
 }
 
-TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compute needs --yes; --grid '' is refused",
+TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compute needs --yes, --grid '' is refused",
                  "[cli][sweep][errors]") {
   const std::string before = slurp(store);
   CHECK(test::run_cli("sweep --store " + store + " --grid 'b=6 D=8 d=6 mu=0:1:0.01 alpha=0:9:1' --exclude ''", log) ==
