@@ -10,7 +10,11 @@
 # leak on corrupt files), scripts/ubsan.supp (oneTBB headers; see that file).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:fast_unwind_on_malloc=0}
+# The frame-pointer unwinder on malloc (ASan's default, fast): the suite passes with it, and the
+# slow unwinder made ASan's malloc 15-60% of the tests' CPU (test_identify 2.41 s against 6.46 s
+# user, test_model 18.7 against 22.2). Only the store fuzzer needs the slow one (below): its
+# suppression names a libhdf5 frame, and libhdf5 has no frame pointers.
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1}
 export LSAN_OPTIONS=${LSAN_OPTIONS:-suppressions=$PWD/scripts/lsan.supp:print_suppressions=0}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1:suppressions=$PWD/scripts/ubsan.supp}
 # Sub-step times go to $GAITFLOW_CI_STEP_LOG when set (.ci/run prints them).
@@ -24,9 +28,10 @@ substep() {  # substep NAME COMMAND...
 # The slow end-to-end tests run once, in the plain build: the Chromium/matplotlib report and plot
 # tests (their time is Python's), the install test (a CMake project of its own), the kill -9
 # loops and the store race loop (their time is sleeps and process starts), and the Python package's
-# tests (the sanitizer trees do not build it: GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
+# tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
+# GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:kill -9'
+slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:kill -9'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)
@@ -68,5 +73,5 @@ if ((clang_ok)); then
   # libhdf5 1.10.8 itself within seconds (a hang and an out-of-bounds memcpy in its global-heap
   # code H5HG_*, not fixable in gaitflow), which would fail every run; fuzz it locally with
   # `scripts/fuzz.sh store SECONDS`.
-  substep "fuzz store (replay)" env FUZZ_ARGS=-runs=0 scripts/fuzz.sh store 30
+  substep "fuzz store (replay)" env FUZZ_ARGS=-runs=0 ASAN_OPTIONS="$ASAN_OPTIONS:fast_unwind_on_malloc=0" scripts/fuzz.sh store 30
 fi

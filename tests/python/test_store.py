@@ -119,7 +119,10 @@ def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
         if p.stages and p.stages[-1][0].startswith("all-pairs") and p.stages[-1][1] > 0:
             raise KeyboardInterrupt
 
-    slow = dict(b=10, mu=0.01, D=400, F=1000, scope="all")  # seconds of all-pairs work (12 cycles here)
+    # About 5e9 DP cells (12 cycles, 132 pairs of F x (2D+1)): ~1 s of all-pairs work on 2 cores, so
+    # the 0.1 s progress polls see it under way. F = 1000, D = 400 finished before the first poll on
+    # a quiet machine. The paths stage (F x (F+2D) per thread) is never reached.
+    slow = dict(b=10, mu=0.01, D=2000, F=10000, scope="all")
     with pytest.raises(KeyboardInterrupt):
         st.sync(progress=stop, **slow)
     assert calls[-1].stages[-1][1] < calls[-1].stages[-1][2]  # stopped before the end
@@ -133,7 +136,7 @@ def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
     assert digest(path) == before
     assert not [f for f in os.listdir(tmp_path) if f not in ("copy.h5", "copy.h5.lock")]
     # and the store still works: the same sync then runs to the end
-    s = st.sync(progress=False, **slow)
+    s = st.sync(progress=False, b=3, mu=0.02, D=7, scope="all")
     assert not s.reused and digest(path) != before
 
 
