@@ -54,7 +54,7 @@ set(GAITFLOW_NO_FUZZ_COVERAGE $<$<BOOL:${GAITFLOW_FUZZ}>:-fno-sanitize=fuzzer-no
 # scripts/ci_hardening.sh sets -O0 for its sanitizer tree: ASan + UBSan at -O1 made that code
 # (CLI11's header-only parser instantiated in each command's file) most of the tree's compile
 # time; engine/ and nodes/, where the tests spend their time, keep the build type's -O1.
-set(GAITFLOW_GLUE_OPTIONS "" CACHE STRING "Extra compile options for the CLI glue (pipelines/cmd_*.cpp, cli.cpp, main.cpp), Catch2's main and fuzz/ (e.g. -O0)")
+set(GAITFLOW_GLUE_OPTIONS "" CACHE STRING "Extra compile options for the CLI glue and the pipelines' orchestration (pipelines/ but identify_units.cpp and augment.cpp), Catch2's main and fuzz/ (e.g. -O0)")
 
 find_package(TBB REQUIRED COMPONENTS tbb)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -9,10 +9,16 @@ target_compile_definitions(gaitflow_pipelines PRIVATE GAITFLOW_SOURCE_DIR="${CMA
 # without libFuzzer's coverage instrumentation (see GAITFLOW_NO_FUZZ_COVERAGE).
 target_compile_options(gaitflow_pipelines PRIVATE ${GAITFLOW_NO_FUZZ_COVERAGE})
 set_source_files_properties(sweep_grid.cpp PROPERTIES COMPILE_OPTIONS $<$<BOOL:${GAITFLOW_FUZZ}>:-fsanitize=fuzzer-no-link>)
-# GAITFLOW_GLUE_OPTIONS (e.g. -O0 in the CI's sanitizer tree) only for the command-line glue, whose
-# compile time is CLI11's header: the stages' code keeps the tree's optimisation.
-file(GLOB GAITFLOW_CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cmd_*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/cli.cpp)
-set_source_files_properties(${GAITFLOW_CLI_SOURCES} PROPERTIES COMPILE_OPTIONS "${GAITFLOW_GLUE_OPTIONS}")
+# GAITFLOW_GLUE_OPTIONS (e.g. -O0 in the CI's sanitizer tree) for the code whose run time the
+# tests do not wait on: the command-line glue (cmd_*.cpp, cli.cpp: CLI11's header-only parser) and
+# the pipelines' orchestration (plans, store reads and writes, naming, export, reports), where ASan
+# + UBSan at -O1 cost twice the compile time of -O0 (stages.cpp 23.5 s against 10.8 s). The maths
+# stays at the tree's optimisation: nodes/, identify_units.cpp (identification scoring) and
+# augment.cpp (synthetic cycles); sweep_grid.cpp keeps its own options (fuzzed, above).
+set(GAITFLOW_GLUE_SOURCES ${GAITFLOW_PIPELINES_SOURCES})
+list(REMOVE_ITEM GAITFLOW_GLUE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/identify_units.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/augment.cpp ${CMAKE_CURRENT_SOURCE_DIR}/sweep_grid.cpp)
+set_source_files_properties(${GAITFLOW_GLUE_SOURCES} PROPERTIES COMPILE_OPTIONS "${GAITFLOW_GLUE_OPTIONS}")
 
 add_executable(gaitflow main.cpp)
 target_link_libraries(gaitflow PRIVATE gaitflow::pipelines gaitflow_warnings)

@@ -90,26 +90,29 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
   w.write(g + "/confusion", res.confusion);
   w.write_scalar(g + "/accuracy", res.accuracy);
   w.write_scalar(g + "/mean_class_accuracy", res.mean_class_accuracy);
-  std::vector<std::int32_t> tr, pr, rep, win;
-  std::vector<std::int64_t> cyc;
-  std::vector<double> sc;
-  for (const auto& t : res.tests) {
-    tr.push_back(t.true_subject);
-    pr.push_back(t.predicted);
-    cyc.push_back(t.cycle);
-    sc.push_back(t.score);
-    rep.push_back(t.repeat);
-    win.push_back(t.window);
-  }
-  w.write(g + "/true", tr);
-  w.write(g + "/predicted", pr);
-  w.write(g + "/cycle", cyc);
-  w.write(g + "/score", sc);
-  w.write(g + "/repeat", rep);
-  w.write(g + "/window", win);
+  const TestColumns c = test_columns(res.tests);
+  w.write(g + "/true", c.true_subject);
+  w.write(g + "/predicted", c.predicted);
+  w.write(g + "/cycle", c.cycle);
+  w.write(g + "/score", c.score);
+  w.write(g + "/repeat", c.repeat);
+  w.write(g + "/window", c.window);
 }
 
 }  // namespace
+
+TestColumns test_columns(const std::vector<TestOutcome>& tests) {
+  TestColumns c;
+  for (const TestOutcome& t : tests) {
+    c.true_subject.push_back(t.true_subject);
+    c.predicted.push_back(t.predicted);
+    c.cycle.push_back(t.cycle);
+    c.repeat.push_back(t.repeat);
+    c.window.push_back(t.window);
+    c.score.push_back(t.score);
+  }
+  return c;
+}
 
 IdentifyResult read_identify_result(const Store& st, const std::string& key) {
   const std::string g = "/identify/" + key;

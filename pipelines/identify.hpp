@@ -90,6 +90,15 @@ struct TestOutcome {
   double score = 0;          ///< best log similarity
 };
 
+/// The tests as columns, as /identify/<key> stores them (true, predicted, cycle, repeat, window,
+/// score) and the Python package returns them.
+struct TestColumns {
+  std::vector<std::int32_t> true_subject, predicted, repeat, window;
+  std::vector<std::int64_t> cycle;
+  std::vector<double> score;
+};
+TestColumns test_columns(const std::vector<TestOutcome>& tests);
+
 struct IdentifyResult {
   std::string key;
   std::vector<std::int32_t> subjects;  ///< eligible subjects (rows/columns of the confusion)

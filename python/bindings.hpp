@@ -127,6 +127,18 @@ auto run_interruptible(Work&& work, const py::object& progress) -> decltype(work
   return std::move(*result);
 }
 
+/// run_interruptible for a command whose options carry RunHooks (sync, train, identify): the
+/// hooks get the cancel flag and the progress watcher, then `command(opt)` runs.
+template <class Options, class Command>
+auto run_command(Options& opt, Command&& command, const py::object& progress) {
+  return run_interruptible(
+      [&](const std::atomic<bool>& cancel, Watch& w) {
+        opt.hooks = w.hooks(cancel);
+        return command(opt);
+      },
+      progress);
+}
+
 /// A row-major matrix as a new numpy array of `shape` (default: rows x cols).
 inline py::array_t<double> to_numpy(const RowMatrix& m, std::vector<py::ssize_t> shape = {}) {
   if (shape.empty()) shape = {static_cast<py::ssize_t>(m.rows()), static_cast<py::ssize_t>(m.cols())};

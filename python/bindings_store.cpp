@@ -171,12 +171,7 @@ py::dict sync(const std::string& store, const py::dict& params, int threads, boo
   check_threads(threads);
   opt.threads = threads;
   opt.force = force;
-  const SyncSummary s = run_interruptible(
-      [&](const std::atomic<bool>& cancel, Watch& w) {
-        opt.hooks = w.hooks(cancel);
-        return run_sync(opt);
-      },
-      progress);
+  const SyncSummary s = run_command(opt, [](const auto& o) { return run_sync(o); }, progress);
   py::dict d;
   d["key"] = s.key;
   d["reused"] = s.reused;
@@ -237,12 +232,7 @@ py::dict train(const std::string& store, const py::dict& params, int threads, co
   kw.done();
   check_threads(threads);
   opt.threads = threads;
-  const TrainSummary s = run_interruptible(
-      [&](const std::atomic<bool>& cancel, Watch& w) {
-        opt.hooks = w.hooks(cancel);
-        return run_train(opt);
-      },
-      progress);
+  const TrainSummary s = run_command(opt, [](const auto& o) { return run_train(o); }, progress);
   py::dict d;
   d["sync_key"] = s.sync_key;
   d["model_key"] = s.model_key;
@@ -274,23 +264,13 @@ py::dict identify_dict(const IdentifyResult& r) {
   d["mean_class_accuracy"] = r.mean_class_accuracy;
   d["seconds"] = r.seconds;
   d["sync"] = sync_dict(r.sync);
-  std::vector<std::int32_t> truth, pred, rep, win;
-  std::vector<std::int64_t> cycle;
-  std::vector<double> score;
-  for (const TestOutcome& t : r.tests) {
-    truth.push_back(t.true_subject);
-    pred.push_back(t.predicted);
-    cycle.push_back(t.cycle);
-    rep.push_back(t.repeat);
-    win.push_back(t.window);
-    score.push_back(t.score);
-  }
-  d["true"] = to_numpy(truth);
-  d["predicted"] = to_numpy(pred);
-  d["cycle"] = to_numpy(cycle);
-  d["repeat"] = to_numpy(rep);
-  d["window"] = to_numpy(win);
-  d["score"] = to_numpy(score);
+  const TestColumns c = test_columns(r.tests);
+  d["true"] = to_numpy(c.true_subject);
+  d["predicted"] = to_numpy(c.predicted);
+  d["cycle"] = to_numpy(c.cycle);
+  d["repeat"] = to_numpy(c.repeat);
+  d["window"] = to_numpy(c.window);
+  d["score"] = to_numpy(c.score);
   py::dict p;
   p["protocol"] = protocol_name(r.params.protocol);
   p["alpha"] = r.params.alpha;
@@ -308,12 +288,7 @@ py::dict identify_dict(const IdentifyResult& r) {
 
 py::dict identify(const std::string& store, const py::dict& params, int threads, const py::object& progress) {
   IdentifyOptions opt = identify_options(store, params, threads);
-  const IdentifyResult r = run_interruptible(
-      [&](const std::atomic<bool>& cancel, Watch& w) {
-        opt.hooks = w.hooks(cancel);
-        return run_identify(opt);
-      },
-      progress);
+  const IdentifyResult r = run_command(opt, [](const auto& o) { return run_identify(o); }, progress);
   return identify_dict(r);
 }
 

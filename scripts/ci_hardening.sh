@@ -27,11 +27,11 @@ substep() {  # substep NAME COMMAND...
 }
 # The slow end-to-end tests run once, in the plain build: the Chromium/matplotlib report and plot
 # tests (their time is Python's), the install test (a CMake project of its own), the kill -9
-# loops and the store race loop (their time is sleeps and process starts), and the Python package's
+# and SIGINT loops and the store race loop (their time is sleeps and process starts), and the Python package's
 # tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
 # GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:kill -9'
+slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)

@@ -242,8 +242,10 @@ TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium
 TEST_CASE_METHOD(test::FigureRun, "report: figures beside the page with --link", "[report][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
+  // Four trials of two subjects: the linking is what is tested, the whole paper set's figures are
+  // drawn by the self-contained page test above.
   const std::string store = dir / "ingested.h5";
-  REQUIRE(test::ingest(store, "", "", log) == 0);
+  REQUIRE(test::ingest(store, "07_01,07_02,35_01,35_02", "", log) == 0);
   REQUIRE(test::run_cli("train --store '" + store + "'", log) == 0);
   const fs::path out = dir.path / "linked";
   const std::string html = report_page(store, out, log, " --link");
