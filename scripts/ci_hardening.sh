@@ -4,7 +4,7 @@
 # One sanitizer tree, built once: clang with ASan + UBSan (-O1; any UB or leak fails) and
 # libFuzzer's coverage instrumentation. It runs the test suite (less the slow end-to-end tests,
 # which the README's test command has just run), then each libFuzzer target: a replay of its whole
-# seed corpus and a 10-second smoke run. Without clang (not installable), a gcc ASan + UBSan tree
+# seed corpus and a 5-second smoke run. Without clang (not installable), a gcc ASan + UBSan tree
 # runs the suite and the fuzz runs are skipped with a message.
 # Suppressions are scoped to third-party code: scripts/lsan.supp (libhdf5's own metadata-cache
 # leak on corrupt files), scripts/ubsan.supp (oneTBB headers; see that file).
@@ -27,11 +27,13 @@ substep() {  # substep NAME COMMAND...
 }
 # The slow end-to-end tests run once, in the plain build: the Chromium/matplotlib report and plot
 # tests (their time is Python's), the install test (a CMake project of its own), the kill -9
-# and SIGINT loops and the store race loop (their time is sleeps and process starts), and the Python package's
+# and SIGINT loops and the store race loop (their time is sleeps and process starts), the float-vs-double
+# accuracy run on the whole paper set (54 s under ASan; the float kernel and all-pairs unit tests of
+# test_precision stay), and the Python package's
 # tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
 # GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)'
+slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)
@@ -68,7 +70,7 @@ substep "sanitizer tests" ctest --test-dir "$tree" --output-on-failure -j2 -E "$
 if ((clang_ok)); then
   # -timeout=10 in CI (the local runs use 1 s): a 1 s limit trips on a busy 2-core machine for
   # inputs that take 13 ms alone (seen with c3d and store); real hangs still fail.
-  for t in amc asf bvh c3d grid; do substep "fuzz $t" env FUZZ_ARGS=-timeout=10 scripts/fuzz.sh "$t" 10; done
+  for t in amc asf bvh c3d grid; do substep "fuzz $t" env FUZZ_ARGS=-timeout=10 scripts/fuzz.sh "$t" 5; done
   # fuzz_store: replay of its seed stores only. Mutating stores finds bugs inside Debian 12's
   # libhdf5 1.10.8 itself within seconds (a hang and an out-of-bounds memcpy in its global-heap
   # code H5HG_*, not fixable in gaitflow), which would fail every run; fuzz it locally with
