@@ -1059,16 +1059,20 @@ def sync_pair_groups(f):
             if all(n in g for n in ("resampled", "synchronized", "disparity", "median", "distance"))]
 
 
-def fig_disparity_path(f, out):
+def sync_pairs(f, name):
+    """(key, group, median row, other row, cycle rows) of each scope-all sync with a pair to show;
+    notes that figure `name` is skipped when the store has none."""
     groups = sync_pair_groups(f)
     if not groups:
-        return note("no /sync/<key>/disparity of scope all: disparity_path.png skipped")
+        note("no /sync/<key>/disparity of scope all: %s.png skipped" % name)
     for key, g in groups:
         pr = pair_of(g)
-        if pr is None:
-            continue
-        med, m = pr
-        rows = g["cycles"][:]
+        if pr is not None:
+            yield key, g, pr[0], pr[1], g["cycles"][:]
+
+
+def fig_disparity_path(f, out):
+    for key, g, med, m, rows in sync_pairs(f, "disparity_path"):
         disp = np.asarray(g["disparity"][:], dtype=int)
         N, F = disp.shape
         D = int(attr(g, "D", 0))
@@ -1114,15 +1118,7 @@ def fig_disparity_path(f, out):
 
 
 def fig_sync_pair(f, out):
-    groups = sync_pair_groups(f)
-    if not groups:
-        return note("no /sync/<key>/disparity of scope all: sync_pair.png skipped")
-    for key, g in groups:
-        pr = pair_of(g)
-        if pr is None:
-            continue
-        med, m = pr
-        rows = g["cycles"][:]
+    for key, g, med, m, rows in sync_pairs(f, "sync_pair"):
         R, S = g["resampled"], g["synchronized"]
         F, b = R.shape[1], R.shape[2]
         disp = np.asarray(g["disparity"][m], dtype=int)
