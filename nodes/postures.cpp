@@ -42,4 +42,11 @@ RowMatrix compute_postures(const Joints& j, int from, int to, const Eigen::Matri
   return out;
 }
 
+std::vector<std::string> posture_column_names() {
+  std::vector<std::string> c;
+  for (const auto& l : kLimbTable)
+    for (const char* x : {"_x", "_y", "_z"}) c.push_back(std::string(l.name) + x);
+  return c;
+}
+
 }  // namespace gaitflow

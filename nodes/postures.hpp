@@ -1,6 +1,8 @@
 #pragma once
 // method.md §2: postures as the 36 direction cosines of the 12 limbs.
 #include <Eigen/Core>
+#include <string>
+#include <vector>
 
 #include "engine/messages.hpp"
 
@@ -24,5 +26,9 @@ Eigen::Matrix3d world_frame();
 /// limb l's unit vector in columns 3l..3l+2 (method.md §1 order). A zero-length or non-finite limb
 /// gives NaNs in that row (the caller discards the cycle and says why).
 RowMatrix compute_postures(const Joints& j, int from, int to, const Eigen::Matrix3d& frame);
+
+/// The 36 posture columns by name, in store order: limb l's x, y, z in columns 3l..3l+2 ("hip_x"
+/// ... "right_forearm_z"; the CSV export's headers and the Python package's POSTURE_COLUMNS).
+std::vector<std::string> posture_column_names();
 
 }  // namespace gaitflow

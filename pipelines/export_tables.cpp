@@ -8,6 +8,7 @@
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/postures.hpp"
 #include "pipelines/detail/csv.hpp"
 #include "pipelines/export.hpp"
 #include "pipelines/naming.hpp"
@@ -61,13 +62,6 @@ struct Exporter {
     t.text(labels.trial[r]).num(k[r]).text(subject_name(labels.subject[r]));
   }
 
-  static Strings posture_columns() {
-    Strings c;
-    for (const auto& l : kLimbTable)
-      for (const char* x : {"_x", "_y", "_z"}) c.push_back(std::string(l.name) + x);
-    return c;
-  }
-
   void cycles() {
     auto t = table("cycles", {"trial", "cycle", "subject", "start", "stop", "frames", "row"});
     for (std::size_t i = 0; i < labels.trial.size(); ++i) {
@@ -98,8 +92,8 @@ struct Exporter {
     const auto off = st.read_i64("/postures/offsets").data;
     if (off.size() != labels.trial.size() + 1 || static_cast<std::size_t>(closing.rows()) != labels.trial.size())
       throw StoreError(st.path() + ": /postures does not match /cycles (damaged store?)");
-    auto t = table("postures", with({"trial", "cycle", "subject", "frame"}, posture_columns()));
-    auto c = table("postures_closing", with({"trial", "cycle", "subject", "frame"}, posture_columns()));
+    auto t = table("postures", with({"trial", "cycle", "subject", "frame"}, posture_column_names()));
+    auto c = table("postures_closing", with({"trial", "cycle", "subject", "frame"}, posture_column_names()));
     for (std::size_t i = 0; i < labels.trial.size(); ++i) {
       for (std::int64_t r = off[i]; r < off[i + 1]; ++r) {
         cycle_cells(t, static_cast<std::int64_t>(i));
@@ -118,7 +112,7 @@ struct Exporter {
 
   void pca() {
     const Pca p = read_pca(st);
-    auto t = table("pca", with({"component", "eigenvalue", "explained_variance_ratio"}, posture_columns()));
+    auto t = table("pca", with({"component", "eigenvalue", "explained_variance_ratio"}, posture_column_names()));
     t.text("mean").empty().empty();
     for (int j = 0; j < kPostureDim; ++j) t.num(p.mean[j]);
     t.row();

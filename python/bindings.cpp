@@ -212,12 +212,10 @@ PYBIND11_MODULE(_core, m) {
   m.attr("git_sha") = kGitSha;
   m.attr("producer") = producer_string();
   m.attr("paper_trials") = paper_trials();
-  std::vector<std::string> joints, columns;
+  std::vector<std::string> joints;
   for (const auto& n : kJointNames) joints.emplace_back(n);
-  for (const auto& l : kLimbTable)
-    for (const char* c : {"_x", "_y", "_z"}) columns.push_back(std::string(l.name) + c);
   m.attr("joint_names") = joints;
-  m.attr("posture_columns") = columns;
+  m.attr("posture_columns") = posture_column_names();
   m.def("hardware_threads", &hardware_threads);
   m.def("resolve_data_dir", &resolve_data_dir, py::arg("value"));
   m.def("read_trial", &read_trial, py::arg("path"), py::arg("asf"), py::arg("format"));
