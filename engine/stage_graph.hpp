@@ -144,6 +144,9 @@ class StagePlan {
   const Store* resolving_ = nullptr;
 };
 
+/// A watcher of a run's progress stages (the Python package's progress callback and tqdm bar).
+using StageWatch = std::function<void(const std::vector<const progress::Stage*>&)>;
+
 struct StageRunOptions {
   int threads = 0;                            ///< 0 = every core
   const std::atomic<bool>* cancel = nullptr;  ///< stop at the next task boundary
@@ -157,14 +160,13 @@ struct StageRunOptions {
   /// A watcher of the run's progress stages (the Python package's progress callback and tqdm bar):
   /// called on the run's thread with the stages it opened before any runs, and with an empty list
   /// before they are closed. Their counters may be read from any thread in between.
-  std::function<void(const std::vector<const progress::Stage*>&)> watch;
+  StageWatch watch;
 };
 
 /// Shows `stages` to `watch` for its lifetime (the empty list when it ends, also on a throw).
 class WatchedStages {
  public:
-  using Watch = std::function<void(const std::vector<const progress::Stage*>&)>;
-  WatchedStages(const Watch& watch, const std::vector<const progress::Stage*>& stages) : watch_(watch) {
+  WatchedStages(const StageWatch& watch, const std::vector<const progress::Stage*>& stages) : watch_(watch) {
     if (watch_) watch_(stages);
   }
   ~WatchedStages() {
@@ -174,7 +176,7 @@ class WatchedStages {
   WatchedStages& operator=(const WatchedStages&) = delete;
 
  private:
-  const Watch& watch_;
+  const StageWatch& watch_;
 };
 
 /// What a caller outside the CLI (the Python package) hands a command: a cancel flag (checked at
@@ -182,7 +184,7 @@ class WatchedStages {
 /// of its progress stages (StageRunOptions::watch).
 struct RunHooks {
   const std::atomic<bool>* cancel = nullptr;
-  std::function<void(const std::vector<const progress::Stage*>&)> watch;
+  StageWatch watch;
   bool cancelled() const { return cancel && cancel->load(); }
 };
 
