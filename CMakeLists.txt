@@ -59,6 +59,7 @@ set(GAITFLOW_GLUE_OPTIONS "" CACHE STRING "Extra compile options for the CLI glu
 find_package(TBB REQUIRED COMPONENTS tbb)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(HDF5 REQUIRED COMPONENTS C)
+find_package(ZLIB REQUIRED)  # the store deflates its chunks itself, in parallel (engine/store_chunks.cpp)
 find_package(CLI11 REQUIRED)
 find_package(GSL REQUIRED)
 if(GAITFLOW_WITH_MPI)

@@ -12,7 +12,7 @@ target_include_directories(gaitflow_engine PUBLIC
 target_include_directories(gaitflow_engine SYSTEM PUBLIC ${HDF5_C_INCLUDE_DIRS})
 # gaitflow_arch is PUBLIC: it pins Eigen's alignment (EIGEN_MAX_*ALIGN_BYTES), so everything that
 # shares Eigen types with the engine has the same layout; its -march=native is build-tree only.
-target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES} gaitflow_arch
+target_link_libraries(gaitflow_engine PUBLIC TBB::tbb Eigen3::Eigen ${HDF5_C_LIBRARIES} ZLIB::ZLIB gaitflow_arch
   PRIVATE gaitflow_warnings)
 target_compile_definitions(gaitflow_engine PUBLIC ${HDF5_C_DEFINITIONS})
 if(GAITFLOW_WITH_MPI)

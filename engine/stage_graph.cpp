@@ -324,10 +324,13 @@ double StageRunner::commit(const std::function<void(StoreWriter&)>& extra) {
     pending.swap(pending_);
   }
   if (!opt_.write || (pending.empty() && !extra)) return 0;
-  StoreWriter w(store_path_, opt_.producer);
-  for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
-  if (extra) extra(w);
-  w.commit();
+  // In the run's arena: the store's parallel chunk filters use --threads threads.
+  run_in_arena(opt_.threads, [&] {
+    StoreWriter w(store_path_, opt_.producer);
+    for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
+    if (extra) extra(w);
+    w.commit();
+  });
   std::lock_guard lock(state_mutex_);
   for (std::size_t i : pending)
     if (consumers_left_[i] == 0 && !plan_.is_target(i)) values_[i].reset();

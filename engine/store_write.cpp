@@ -126,8 +126,12 @@ Payload numeric_payload(const T* data, std::size_t count, bool compressible = tr
   }
 }
 
+/// deflate level of the compressed datasets
+constexpr int kDeflateLevel = 4;
+
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
-/// chunked with shuffle + deflate(4); the rest is contiguous.
+/// chunked with shuffle + deflate(4), their chunks filtered in parallel on the calling task
+/// arena's threads; the rest is contiguous.
 void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj, const Payload& payload,
                    const std::vector<hsize_t>& shape) {
   const std::string p = normalize(obj);
@@ -145,20 +149,32 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
 
   Handle space = make_space(shape, where);
   Handle dcpl = untimed_creation(H5P_DATASET_CREATE, where);
-  if (payload.compressible && !shape.empty() && n * payload.elem_size > kStoreChunkThreshold) {
-    const std::vector<hsize_t> chunk = chunk_shape(shape, payload.elem_size);
+  const bool compressed = payload.compressible && !shape.empty() && n * payload.elem_size > kStoreChunkThreshold;
+  std::vector<hsize_t> chunk;
+  if (compressed) {
+    chunk = chunk_shape(shape, payload.elem_size);
     check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), where, "cannot set chunking");
     check(H5Pset_shuffle(dcpl.get()), where, "cannot set shuffle filter");
-    check(H5Pset_deflate(dcpl.get(), 4), where, "cannot set deflate filter");
+    check(H5Pset_deflate(dcpl.get(), kDeflateLevel), where, "cannot set deflate filter");
   }
   Handle lcpl = utf8_names(H5P_LINK_CREATE, where);
   Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(), H5P_DEFAULT),
                         H5Dclose, where, "cannot create dataset");
-  if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
+  const auto drop = [&] {  // leave no half-written dataset behind
+    (void)dset.close();
+    (void)H5Ldelete(f, p.c_str(), H5P_DEFAULT);
+  };
+  if (compressed) {  // the filters in parallel (store_chunks.cpp), the same file as H5Dwrite's
+    try {
+      write_chunks_deflated(dset.get(), file, p, payload.data, payload.elem_size, shape, chunk, kDeflateLevel);
+    } catch (...) {
+      drop();
+      throw;
+    }
+  } else if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
     if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, H5P_DEFAULT, payload.data) < 0) {
       const std::string detail = hdf5_detail();
-      (void)dset.close();
-      (void)H5Ldelete(f, p.c_str(), H5P_DEFAULT);  // leave no half-written dataset behind
+      drop();
       throw StoreError(message(file, p, "cannot write dataset") + (detail.empty() ? "" : " (HDF5: " + detail + ")"));
     }
   }

@@ -8,14 +8,17 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdint>
 #include <fstream>
 #include <iterator>
 #include <limits>
 #include <sstream>
+#include <random>
 #include <thread>
 
 #include "engine/errors.hpp"
+#include "engine/graph.hpp"
 #include "engine/store.hpp"
 #include "tests_common.hpp"
 
@@ -480,6 +483,112 @@ TEST_CASE("a large dataset is chunked with shuffle + deflate(4) and a small one 
     CHECK(H5Pget_layout(dcpl.id) == H5D_CONTIGUOUS);
     CHECK(H5Pget_nfilters(dcpl.id) == 0);
   }
+}
+
+namespace {
+
+/// Datasets of several ranks, types and edge chunks: compressible, random (shuffle + deflate
+/// still gains) and incompressible (random bits: larger after deflate).
+void write_chunk_cases(StoreWriter& w) {
+  std::mt19937_64 rng(7);
+  std::vector<double> smooth(603 * 174 * 10), noisy(70001);
+  for (std::size_t i = 0; i < smooth.size(); ++i) smooth[i] = std::sin(0.001 * static_cast<double>(i));
+  std::normal_distribution<double> normal;
+  for (auto& v : noisy) v = normal(rng);
+  std::vector<std::int64_t> bits(300001);
+  for (auto& v : bits) v = static_cast<std::int64_t>(rng());
+  std::vector<std::int32_t> small(20000);
+  for (std::size_t i = 0; i < small.size(); ++i) small[i] = static_cast<std::int32_t>(i % 97);
+  w.write("/c/smooth3d", smooth, {603, 174, 10});
+  w.write("/c/noisy", noisy, {70001});
+  w.write("/c/bits", bits, {300001});
+  w.write("/c/small", small, {20000});  // 80 kB: chunked, one chunk
+  w.write("/c/big2d", large_matrix());
+}
+
+/// Every chunk of dataset `name` of `file`: its offset, filter mask and stored bytes.
+std::vector<std::string> raw_chunks(const std::string& file, const std::string& name) {
+  Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+  Raw d{H5Dopen2(f.id, name.c_str(), H5P_DEFAULT), H5Dclose};
+  REQUIRE(d.id >= 0);
+  Raw sp{H5Dget_space(d.id), H5Sclose};
+  hsize_t n = 0;
+  REQUIRE(H5Dget_num_chunks(d.id, sp.id, &n) >= 0);
+  std::vector<std::string> out;
+  for (hsize_t i = 0; i < n; ++i) {
+    hsize_t offset[3] = {0, 0, 0}, size = 0;
+    unsigned mask = 0;
+    haddr_t addr = 0;
+    REQUIRE(H5Dget_chunk_info(d.id, sp.id, i, offset, &mask, &addr, &size) >= 0);
+    std::string bytes(static_cast<std::size_t>(size), '\0');
+    std::uint32_t read_mask = 0;
+    REQUIRE(H5Dread_chunk(d.id, H5P_DEFAULT, offset, &read_mask, bytes.data()) >= 0);
+    // A short description (offset, mask, size, hash of the bytes) so that a failure prints legibly.
+    out.push_back(std::to_string(offset[0]) + "," + std::to_string(offset[1]) + "," + std::to_string(offset[2]) +
+                  " mask " + std::to_string(read_mask) + " size " + std::to_string(size) + " hash " +
+                  std::to_string(std::hash<std::string>{}(bytes)));
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("compressed chunks filtered in parallel: byte-identical for any thread count and to HDF5's own filters",
+          "[store][layout][determinism]") {
+  TempDir tmp;
+  for (int threads : {1, 2, 4}) {
+    gaitflow::run_in_arena(threads, [&] {
+      StoreWriter w(tmp / ("t" + std::to_string(threads) + ".h5"), kProducer);
+      write_chunk_cases(w);
+      w.commit();
+    });
+  }
+  const std::string one = slurp(tmp / "t1.h5");
+  CHECK(one == slurp(tmp / "t2.h5"));
+  CHECK(one == slurp(tmp / "t4.h5"));
+
+  // The same datasets written by HDF5's filter pipeline (H5Dwrite, the same creation lists):
+  // every chunk's stored bytes and filter mask are the same, and the values read back equal.
+  const std::string ours = tmp / "t1.h5", theirs = tmp / "hdf5.h5";
+  const std::vector<std::pair<std::string, hid_t>> names{{"/c/smooth3d", H5T_NATIVE_DOUBLE},
+                                                         {"/c/noisy", H5T_NATIVE_DOUBLE},
+                                                         {"/c/bits", H5T_NATIVE_INT64},
+                                                         {"/c/small", H5T_NATIVE_INT32},
+                                                         {"/c/big2d", H5T_NATIVE_DOUBLE}};
+  {
+    Raw in{H5Fopen(ours.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+    Raw out{H5Fcreate(theirs.c_str(), H5F_ACC_TRUNC, H5P_DEFAULT, H5P_DEFAULT), H5Fclose};
+    Raw grp{H5Gcreate2(out.id, "/c", H5P_DEFAULT, H5P_DEFAULT, H5P_DEFAULT), H5Gclose};
+    for (const auto& [name, mem] : names) {
+      Raw d{H5Dopen2(in.id, name.c_str(), H5P_DEFAULT), H5Dclose};
+      Raw type{H5Dget_type(d.id), H5Tclose};
+      Raw space{H5Dget_space(d.id), H5Sclose};
+      Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
+      REQUIRE(H5Pget_layout(dcpl.id) == H5D_CHUNKED);
+      std::vector<unsigned char> buf(static_cast<std::size_t>(H5Sget_simple_extent_npoints(space.id)) * H5Tget_size(type.id));
+      REQUIRE(H5Dread(d.id, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) >= 0);
+      Raw copy{H5Dcreate2(out.id, name.c_str(), type.id, space.id, H5P_DEFAULT, dcpl.id, H5P_DEFAULT), H5Dclose};
+      REQUIRE(H5Dwrite(copy.id, mem, H5S_ALL, H5S_ALL, H5P_DEFAULT, buf.data()) >= 0);
+    }
+  }
+  for (const auto& [name, mem] : names) {
+    INFO(name);
+    const auto a = raw_chunks(ours, name), b = raw_chunks(theirs, name);
+    CHECK(a.size() == b.size());
+    CHECK(a == b);
+  }
+  // Even the incompressible chunks (random bits, larger after deflate) are stored deflated, as
+  // HDF5 stores them, and every chunk of a multi-chunk dataset is there.
+  for (const char* name : {"/c/bits", "/c/smooth3d"}) {
+    const auto chunks = raw_chunks(ours, name);
+    CHECK(chunks.size() > 2);
+    CHECK(std::all_of(chunks.begin(), chunks.end(),
+                      [](const std::string& c) { return c.find(" mask 0 ") != std::string::npos; }));
+  }
+  // And gaitflow reads back what it wrote.
+  const Store s = Store::open_read(ours);
+  CHECK(s.read_i64("/c/bits").data.size() == 300001);
+  CHECK(s.read_matrix("/c/big2d") == large_matrix());
 }
 
 TEST_CASE_METHOD(SampleStore, "no object records its modification time", "[store][layout][determinism]") {

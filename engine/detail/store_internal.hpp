@@ -4,7 +4,8 @@
 //   store_hdf5.cpp        checked HDF5 calls and their messages, object paths, property lists,
 //                         element types, dataspaces, string and attribute reading;
 //   store_files.cpp       the files beside a store: link resolution, claim, lock, temp file, fsync;
-//   store_provenance.cpp  ReadScope's pins of ingest ids.
+//   store_provenance.cpp  ReadScope's pins of ingest ids;
+//   store_chunks.cpp      compressed datasets written chunk by chunk, the filters in parallel.
 #include <hdf5.h>
 
 #include <cstddef>
@@ -80,6 +81,17 @@ std::size_t element_count(const std::vector<hsize_t>& shape, const Where& w);
 Handle make_space(const std::vector<hsize_t>& shape, const Where& w);
 /// Chunk shape for a large dataset (at most 1 MiB a chunk, whole rows when possible).
 std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t elem_size);
+
+// --- compressed chunks (store_chunks.cpp) -------------------------------------------------------
+
+/// Writes every chunk of the chunked dataset `dset` (created with shuffle + deflate(`level`)
+/// and chunk shape `chunk`) from the row-major buffer `data` of `shape` elements of `elem_size`
+/// bytes: the filters run in parallel on the calling task arena's threads, the chunks go to
+/// H5Dwrite_chunk in order. The same file as H5Dwrite through HDF5's filters, for every thread
+/// count. Throws StoreError (naming `file` and `obj`) when a write fails.
+void write_chunks_deflated(hid_t dset, const std::string& file, const std::string& obj, const void* data,
+                           std::size_t elem_size, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
+                           int level);
 
 // --- reading strings and attributes (store_hdf5.cpp) -------------------------------------------
 
