@@ -76,9 +76,29 @@ int main(int argc, char** argv) {
   so.force = true;
 
   double best_cmd = 1e300, best_pass = 1e300;
+  // The command's steps one by one, as its stages run them (best of the repetitions each).
+  double best_read = 1e300, best_pca = 1e300, best_resample = 1e300, best_sync_set = 1e300;
   int F = 0;
   bool equal = true;
   for (int r = 0; r < repeat; ++r) {
+    {
+      const Store in = Store::open_read(base);
+      const SyncParams p = resolve_sync_params(in, so.params, threads);
+      auto t = std::chrono::steady_clock::now();
+      const TrainingSet set = read_training_set(in);
+      best_read = std::min(best_read, since(t));
+      t = std::chrono::steady_clock::now();
+      const Pca pca = fit_training_pca(set);
+      best_pca = std::min(best_pca, since(t));
+      t = std::chrono::steady_clock::now();
+      const RowMatrix X = resample_set(set, pca, p.b, p.F, threads);
+      best_resample = std::min(best_resample, since(t));
+      std::vector<std::int64_t> rows(set.subject.size());
+      for (std::size_t i = 0; i < rows.size(); ++i) rows[i] = static_cast<std::int64_t>(i);
+      t = std::chrono::steady_clock::now();
+      (void)synchronize_set(X, rows, p.F, p.b, p.dsi(), threads, {}, false);
+      best_sync_set = std::min(best_sync_set, since(t));
+    }
     fs::copy_file(base, work, fs::copy_options::overwrite_existing);
     const auto t0 = std::chrono::steady_clock::now();
     const SyncSummary sum = run_sync(so);
@@ -104,11 +124,17 @@ int main(int argc, char** argv) {
   std::printf("%-34s %10.3f %14.3e %16.3e\n", "all_pairs_distance (the pass)", best_pass, pass_rate, pass_rate / cores);
   std::printf("%-34s %10.3f %14.3e %16.3e\n", "gaitflow sync (whole command)", best_cmd, cmd_rate, cmd_rate / cores);
   std::printf("whole command / pass throughput: %.3f (the rest: %.3f s)\n", cmd_rate / pass_rate, best_cmd - best_pass);
+  std::printf("steps: read postures %.3f s, PCA %.3f s, resample %.3f s, all pairs + median + paths %.3f s "
+              "(median + paths %.3f s), the rest of the command (plan, store commit) %.3f s\n",
+              best_read, best_pca, best_resample, best_sync_set, best_sync_set - best_pass,
+              best_cmd - best_read - best_pca - best_resample - best_sync_set);
   std::printf("checks: the pass's matrix equals the stored /distance bit for bit: %s\n", equal ? "ok" : "FAILED");
 
   bench::JsonRow params;
   params.set("N", static_cast<double>(N)).set("F", F).set("b", b).set("D", D).set("threads", cores).set("repeat", repeat);
-  std::vector<bench::JsonRow> rows(2);
+  std::vector<bench::JsonRow> rows(3);
+  rows[2].set("what", "steps").set("read_s", best_read).set("pca_s", best_pca).set("resample_s", best_resample).set(
+      "median_paths_s", best_sync_set - best_pass).set("commit_s", best_cmd - best_read - best_pca - best_resample - best_sync_set);
   rows[0].set("what", "all_pairs_distance").set("seconds", best_pass).set("cells_per_s", pass_rate).set(
       "cells_per_s_per_core", pass_rate / cores);
   rows[1].set("what", "gaitflow sync").set("seconds", best_cmd).set("cells_per_s", cmd_rate).set(
