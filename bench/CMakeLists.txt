@@ -4,3 +4,6 @@ foreach(src ${GAITFLOW_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_warnings gaitflow_arch)
 endforeach()
+# bench/bench_json.hpp reads the commit of this tree at run time.
+target_compile_definitions(bench_dsi PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+target_include_directories(bench_dsi PRIVATE ${CMAKE_SOURCE_DIR})

@@ -19,7 +19,8 @@ namespace {
 /// (~1 ms at F = 200, D = 100), small enough to balance, large enough to amortise the layout.
 constexpr int kBasesPerBlock = 32;
 
-/// A unit of work: other cycle m against base cycles [n0, n1).
+/// A unit of work: other cycle m against base cycles [n0, n1); with the pair kernel the block
+/// computes both directions of each pair {n, m} (n > m).
 struct Block {
   int m = 0;
   int n0 = 0, n1 = 0;
@@ -33,59 +34,83 @@ void check_inputs(const RowMatrix& X, int F, int b, const DsiParams& params) {
                      " columns, expected F*b = " + std::to_string(F) + "*" + std::to_string(b));
 }
 
-/// Runs one block: column m of the result for rows [n0, n1), diagonal excluded (left 0).
-/// Returns the number of pairs computed.
 /// Both precisions' scratch memory (one per thread; the unused one stays empty).
 struct Workspaces {
   DsiWorkspace dbl;
   DsiWorkspaceFloat flt;
 };
 
-std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params, Workspaces& ws,
-                      RowMatrix& out) {
+/// Runs one block: out(n, m) for n in [n0, n1), n != m (the diagonal is left 0), and with the
+/// pair kernel out(m, n) too. Returns the number of ordered pairs computed.
+std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const DsiParams& params, AllPairsKernel kernel,
+                      Workspaces& ws, RowMatrix& out) {
   const bool single = params.precision == Precision::Float;
-  if (single) ws.flt.prepare_other(X.row(blk.m).data(), F, b, params);
-  else ws.dbl.prepare_other(X.row(blk.m).data(), F, b, params);
+  const double* xm = X.row(blk.m).data();
+  if (single) ws.flt.prepare_other(xm, F, b, params);
+  else ws.dbl.prepare_other(xm, F, b, params);
   std::size_t pairs = 0;
   for (int n = blk.n0; n < blk.n1; ++n) {
     if (n == blk.m) continue;
-    out(n, blk.m) = single ? dsi_distance_float_prepared(X.row(n).data(), params, ws.flt)
-                           : dsi_distance_prepared(X.row(n).data(), params, ws.dbl);
-    ++pairs;
+    const double* xn = X.row(n).data();
+    if (kernel == AllPairsKernel::Pair) {
+      const DsiPairDistances d = single ? dsi_distance_float_both_prepared(xn, xm, params, ws.flt)
+                                        : dsi_distance_both_prepared(xn, xm, params, ws.dbl);
+      out(n, blk.m) = d.nm;
+      out(blk.m, n) = d.mn;
+      pairs += 2;
+    } else {
+      out(n, blk.m) =
+          single ? dsi_distance_float_prepared(xn, params, ws.flt) : dsi_distance_prepared(xn, params, ws.dbl);
+      ++pairs;
+    }
   }
   return pairs;
 }
 
-/// The blocks in order, column by column (m); `next` advances and returns false at the end.
+/// The blocks in order. PerDirection: column by column (m), bases [0, N) in chunks of
+/// kBasesPerBlock. Pair: the upper triangle, column m with bases (m, N) in the fewest chunks of
+/// at most kBasesPerBlock, of equal size (+-1), so that no block is a small remainder unless its
+/// whole column is small. `next` advances and returns false at the end.
 class BlockList {
  public:
-  explicit BlockList(int N) : N_(N) {}
+  BlockList(int N, AllPairsKernel kernel) : N_(N), pair_(kernel == AllPairsKernel::Pair) { start_column(); }
   bool next(Block& blk) {
-    if (m_ >= N_) return false;
-    blk = Block{m_, n0_, std::min(N_, n0_ + kBasesPerBlock)};
-    n0_ = blk.n1;
-    if (n0_ >= N_) {
-      n0_ = 0;
+    if (m_ >= (pair_ ? N_ - 1 : N_)) return false;
+    const int first = pair_ ? m_ + 1 : 0, count = N_ - first;
+    const int i = chunk_++;
+    // chunk i of `chunks_` near-equal chunks of [first, N)
+    const int n0 = first + static_cast<int>(static_cast<long long>(count) * i / chunks_);
+    const int n1 = first + static_cast<int>(static_cast<long long>(count) * (i + 1) / chunks_);
+    blk = Block{m_, n0, n1};
+    if (chunk_ >= chunks_) {
       ++m_;
+      start_column();
     }
     return true;
   }
 
  private:
+  void start_column() {
+    const int count = N_ - (pair_ ? m_ + 1 : 0);
+    chunk_ = 0;
+    chunks_ = std::max(1, (count + kBasesPerBlock - 1) / kBasesPerBlock);
+  }
   int N_;
-  int m_ = 0, n0_ = 0;
+  bool pair_;
+  int m_ = 0, chunk_ = 0, chunks_ = 1;
 };
 
-/// Pairs (n != m) of a block.
-std::size_t block_pairs(const Block& blk) {
+/// Ordered pairs (n != m) of a block.
+std::size_t block_pairs(const Block& blk, AllPairsKernel kernel) {
   const auto n = static_cast<std::size_t>(blk.n1 - blk.n0);
+  if (kernel == AllPairsKernel::Pair) return 2 * n;
   return blk.m >= blk.n0 && blk.m < blk.n1 ? n - 1 : n;
 }
 
 /// input_node body: emits this share's blocks, then stops.
 class BlockSource {
  public:
-  BlockSource(int N, const AllPairsShare& share) : list_(N), share_(share) {}
+  BlockSource(int N, const AllPairsShare& share, AllPairsKernel kernel) : list_(N, kernel), share_(share) {}
   Block operator()(tbb::flow_control& fc) {
     Block blk;
     while (list_.next(blk))
@@ -101,29 +126,31 @@ class BlockSource {
 };
 
 /// Ordered pairs (n != m) in this share's blocks.
-std::size_t share_pairs(int N, const AllPairsShare& share) {
-  BlockList list(N);
+std::size_t share_pairs(int N, const AllPairsShare& share, AllPairsKernel kernel) {
+  BlockList list(N, kernel);
   Block blk;
   std::size_t i = 0, pairs = 0;
   while (list.next(blk))
-    if (static_cast<int>(i++ % static_cast<std::size_t>(share.count)) == share.index) pairs += block_pairs(blk);
+    if (static_cast<int>(i++ % static_cast<std::size_t>(share.count)) == share.index)
+      pairs += block_pairs(blk, kernel);
   return pairs;
 }
 
 /// function_node body: one block with this thread's workspace. Writes distinct cells of `out`.
 class ComputeBlock {
  public:
-  ComputeBlock(const RowMatrix& X, int F, int b, const DsiParams& params,
+  ComputeBlock(const RowMatrix& X, int F, int b, const DsiParams& params, AllPairsKernel kernel,
                tbb::enumerable_thread_specific<Workspaces>& workspaces, RowMatrix& out)
-      : X_(&X), F_(F), b_(b), params_(params), workspaces_(&workspaces), out_(&out) {}
+      : X_(&X), F_(F), b_(b), params_(params), kernel_(kernel), workspaces_(&workspaces), out_(&out) {}
   std::size_t operator()(const Block& blk) const {
-    return run_block(blk, *X_, F_, b_, params_, workspaces_->local(), *out_);
+    return run_block(blk, *X_, F_, b_, params_, kernel_, workspaces_->local(), *out_);
   }
 
  private:
   const RowMatrix* X_;
   int F_, b_;
   DsiParams params_;
+  AllPairsKernel kernel_;
   tbb::enumerable_thread_specific<Workspaces>* workspaces_;
   RowMatrix* out_;
 };
@@ -147,17 +174,17 @@ class ReportProgress {
 
 /// Builds and runs the graph in the calling arena.
 void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in_flight,
-               const AllPairsProgress& progress, const AllPairsShare& share, RowMatrix& out) {
+               const AllPairsProgress& progress, const AllPairsShare& share, AllPairsKernel kernel, RowMatrix& out) {
   const int N = static_cast<int>(X.rows());
-  const std::size_t total = share_pairs(N, share);
+  const std::size_t total = share_pairs(N, share, kernel);
   std::size_t done = 0;
   tbb::enumerable_thread_specific<Workspaces> workspaces;
 
   tbb::flow::graph g;  // declared before its nodes: destroyed after them
-  tbb::flow::input_node<Block> source(g, BlockSource(N, share));
+  tbb::flow::input_node<Block> source(g, BlockSource(N, share, kernel));
   tbb::flow::limiter_node<Block> limiter(g, static_cast<std::size_t>(in_flight));
   tbb::flow::function_node<Block, std::size_t> compute(g, tbb::flow::unlimited,
-                                                       ComputeBlock(X, F, b, params, workspaces, out));
+                                                       ComputeBlock(X, F, b, params, kernel, workspaces, out));
   tbb::flow::function_node<std::size_t, tbb::flow::continue_msg> report(g, tbb::flow::serial,
                                                                         ReportProgress(total, progress, done));
 
@@ -171,18 +198,20 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
 
 }  // namespace
 
-std::size_t all_pairs_blocks(int N) {
-  BlockList list(N);
+std::size_t all_pairs_blocks(int N, AllPairsKernel kernel) {
+  BlockList list(N, kernel);
   Block blk;
   std::size_t n = 0;
   while (list.next(blk)) ++n;
   return n;
 }
 
-std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share) { return share_pairs(N, share); }
+std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share, AllPairsKernel kernel) {
+  return share_pairs(N, share, kernel);
+}
 
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                             const AllPairsProgress& progress, const AllPairsShare& share) {
+                             const AllPairsProgress& progress, const AllPairsShare& share, AllPairsKernel kernel) {
   check_inputs(X, F, b, params);
   if (share.count < 1 || share.index < 0 || share.index >= share.count)
     throw UsageError("all_pairs_distance: share " + std::to_string(share.index) + " of " + std::to_string(share.count) +
@@ -198,7 +227,7 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
   // --threads' one meaning (engine/graph.hpp): 0 = every core, more than the cores = the cores.
   // The graph is built inside the arena, so it attaches to (and runs in) it.
   const int workers = effective_threads(threads);
-  run_in_arena(threads, [&] { run_graph(X, F, b, params, 2 * workers, progress, share, out); });
+  run_in_arena(threads, [&] { run_graph(X, F, b, params, 2 * workers, progress, share, kernel, out); });
   return out;
 }
 
@@ -207,7 +236,7 @@ RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiP
   const int N = static_cast<int>(X.rows());
   RowMatrix out = RowMatrix::Zero(N, N);
   Workspaces ws;
-  for (int m = 0; m < N; ++m) run_block(Block{m, 0, N}, X, F, b, params, ws, out);
+  for (int m = 0; m < N; ++m) run_block(Block{m, 0, N}, X, F, b, params, AllPairsKernel::PerDirection, ws, out);
   return out;
 }
 

@@ -20,30 +20,43 @@ struct AllPairsShare {
   int index = 0, count = 1;
 };
 
+/// How the all-pairs pass runs the kernel.
+/// PerDirection is the default: the pair kernel is bitwise equal but, as built so far, not yet
+/// faster (bench_dsi prints both side by side; docs/performance.md has the figures).
+enum class AllPairsKernel {
+  PerDirection,  ///< every ordered pair on its own (dsi_distance_prepared); blocks per column
+  Pair,          ///< each unordered pair {n, m} once, both directions from one cost band
+                 ///< (dsi_distance_both); blocks over the upper triangle
+};
+
 /// Number of blocks of an N-cycle set (the unit the shares are made of).
-std::size_t all_pairs_blocks(int N);
+std::size_t all_pairs_blocks(int N, AllPairsKernel kernel = AllPairsKernel::PerDirection);
 /// Ordered pairs (n != m) in a share's blocks (N(N-1) for the whole set).
-std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share);
+std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share, AllPairsKernel kernel = AllPairsKernel::PerDirection);
 
 /// out(n, m) = D_{n,m} (n = base cycle, m = the cycle synchronised onto it), out(n, n) = 0.
 /// X: N x (F*b), row i = cycle i, F samples of b values (row-major, as dsi.hpp expects).
 /// Not symmetric in general, so all N(N-1) ordered pairs are computed.
 ///
 /// Runs as a oneTBB flow graph: an input_node emits blocks (one other cycle m, up to 32 base
-/// cycles n), a limiter_node keeps at most 2 x threads blocks in flight, a function_node
-/// (unlimited concurrency, bounded by the limiter) lays x_m out once and runs the DSI kernel
-/// against each base with a thread-local workspace, and a serial node reports progress and
-/// releases the limiter. Memory: O(threads · b · (F + 2D)) scratch + the N x N result.
+/// cycles n; with the pair kernel only n > m, both directions of each pair), a
+/// limiter_node keeps at most 2 x threads blocks in flight, a function_node (unlimited
+/// concurrency, bounded by the limiter) lays x_m out once and runs the DSI kernel against each
+/// base with a thread-local workspace, and a serial node reports progress and releases the
+/// limiter. Memory: O(threads · b · (F + 2D)) scratch + the N x N result.
 /// Each cell is written by exactly one task with the same deterministic kernel, so the result
 /// is bitwise identical for every thread count and equal to all_pairs_distance_serial().
 ///
 /// threads: worker threads, as `--threads` everywhere (engine/graph.hpp effective_threads): a
 /// task_arena of that size capped at the machine's concurrency; 0 = every core.
 /// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
+/// Both kernels give the same matrix bit for bit (each equals dsi_distance_reference per cell).
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
-                             const AllPairsProgress& progress = {}, const AllPairsShare& share = {});
+                             const AllPairsProgress& progress = {}, const AllPairsShare& share = {},
+                             AllPairsKernel kernel = AllPairsKernel::PerDirection);
 
-/// The same matrix from a plain serial loop (tests, and a baseline for the benchmark).
+/// The same matrix from a plain serial loop over every ordered pair with the per-direction
+/// kernel (tests, and a baseline for the benchmark).
 RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params);
 
 }  // namespace gaitflow

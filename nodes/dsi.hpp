@@ -103,6 +103,18 @@ class DsiWorkspace {
   Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row
   Buffer acc_;                  ///< partial costs of a row for b > 16
   Buffer full_;                 ///< F DP rows, dsi_path only
+
+  /// The pair kernel's cost band laid out for the (m, n) DP (dsi_distance_both; see
+  /// nodes/detail/dsi_pair_avx512.hpp), for F and D; T = double here, float in DsiWorkspaceFloat.
+  template <class T>
+  struct PairBand {
+    int F = 0, D = -1;
+    int Dr = 0;                       ///< D rounded up to a multiple of the vector lanes
+    std::ptrdiff_t stride = 0;        ///< B row length
+    std::vector<std::ptrdiff_t> off;  ///< where a tile column goes in B (per absolute column)
+    std::vector<T, CacheAligned<T>> band;
+  };
+  PairBand<double> pair_;
 };
 
 /// D_{n,m}: cost only, a few rolling DP rows (O(F + D) scratch), no path. Fast kernel
@@ -113,6 +125,24 @@ double dsi_distance(const double* xn, const double* xm, int F, int b, const DsiP
 /// D_{n,m} against the cycle last given to ws.prepare_other() (same F, b, params); no
 /// validation. The all-pairs driver uses it to lay out each x_m once for many bases.
 double dsi_distance_prepared(const double* xn, const DsiParams& params, DsiWorkspace& ws);
+
+/// Both directions of an unordered pair: D_{n,m} (base x_n, x_m synchronised onto it) and D_{m,n}.
+struct DsiPairDistances {
+  double nm = 0.0, mn = 0.0;
+};
+
+/// D_{n,m} and D_{m,n} from one cost band (nodes/dsi_pair.cpp): the cost band of (m, n) is the
+/// band of (n, m) read along its diagonals, E_{m,n}((p+d) mod F, -d) = E_{n,m}(p, d) bitwise, so
+/// each cost is computed once for both DPs. Bitwise equal to dsi_distance_reference() in each
+/// direction (and so to dsi_distance()). Validates like dsi_distance.
+DsiPairDistances dsi_distance_both(const double* xn, const double* xm, int F, int b, const DsiParams& params,
+                                   DsiWorkspace& ws);
+
+/// The same against the cycle xm last given to ws.prepare_other() (same F, b, params; xm is
+/// read only where the target has no AVX-512 or ws.generic_kernel is set: there the two
+/// directions run as two dsi_distance_prepared() calls). No validation.
+DsiPairDistances dsi_distance_both_prepared(const double* xn, const double* xm, const DsiParams& params,
+                                            DsiWorkspace& ws);
 
 /// D_{n,m} and the disparity path (resized to F; disparity[F-1] == 0). Fast kernel: keeps every
 /// DP row (F x O(F + D) doubles) and backtracks with the tie-breaking rule above.

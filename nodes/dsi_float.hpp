@@ -35,10 +35,17 @@ class DsiWorkspaceFloat {
   Buffer xmt_;                  ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
   Buffer xn_;                   ///< the base cycle in float
   Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
+  DsiWorkspace::PairBand<float> pair_;  ///< the pair kernel's band (dsi_distance_float_both_prepared)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().
 double dsi_distance_float_prepared(const double* xn, const DsiParams& params, DsiWorkspaceFloat& ws);
+
+/// D_{n,m} and D_{m,n} in single precision from one cost band (as dsi_distance_both), against the
+/// cycle xm last given to ws.prepare_other(); each equals dsi_distance_float_prepared() of its
+/// direction bit for bit.
+DsiPairDistances dsi_distance_float_both_prepared(const double* xn, const double* xm, const DsiParams& params,
+                                                  DsiWorkspaceFloat& ws);
 
 /// D_{n,m} in single precision (validates like dsi_distance).
 double dsi_distance_float(const double* xn, const double* xm, int F, int b, const DsiParams& params,

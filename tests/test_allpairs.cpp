@@ -109,3 +109,51 @@ TEST_CASE("all_pairs_distance edge cases and errors", "[allpairs][errors]") {
   CHECK_THROWS_AS(all_pairs_distance(X, 10, 2, P, -1), UsageError);
   CHECK_THROWS_AS(all_pairs_distance_serial(X, 10, 2, DsiParams{1, -1.0}), UsageError);
 }
+
+TEST_CASE("the pair kernel gives the per-direction kernel's matrix, and shares sum to it", "[allpairs][pair]") {
+  const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
+  // N = 2: one pair; N = 33: columns of 32 and fewer bases; N = 70: columns split in 3, 2, 1 chunks.
+  const int N = GENERATE(2, 3, 33, 70);
+  const auto precision = GENERATE(Precision::Double, Precision::Float);
+  const int F = 24, b = 4;
+  DsiParams P{9, 0.05, boundary};
+  P.precision = precision;
+  INFO("N=" << N << " " << boundary_name(boundary) << " " << precision_name(precision));
+  const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(N) + 7);
+  const RowMatrix pair = all_pairs_distance(X, F, b, P, 2, {}, {}, AllPairsKernel::Pair);
+  const RowMatrix per = all_pairs_distance(X, F, b, P, 2, {}, {}, AllPairsKernel::PerDirection);
+  CHECK(bitwise_equal(pair, per));
+  CHECK(bitwise_equal(pair, all_pairs_distance_serial(X, F, b, P)));
+  CHECK(bitwise_equal(all_pairs_distance(X, F, b, P, 1, {}, {}, AllPairsKernel::Pair), pair));
+  if (precision == Precision::Double) CHECK(bitwise_equal(pair, pairwise_loop(X, F, b, P)));
+
+  // Static shares (engine/distributed.cpp), for either kernel: disjoint, element-wise sum = the
+  // full matrix bit for bit, all_pairs_share_pairs() = the cells each share wrote; with as many
+  // shares as blocks every share has exactly one block.
+  for (AllPairsKernel kernel : {AllPairsKernel::Pair, AllPairsKernel::PerDirection}) {
+    const std::size_t blocks = all_pairs_blocks(N, kernel);
+    CHECK(blocks >= 1);
+    for (int count : {1, 3, static_cast<int>(blocks)}) {
+      INFO("shares " << count << (kernel == AllPairsKernel::Pair ? " pair" : " per-direction"));
+      RowMatrix sum = RowMatrix::Zero(N, N);
+      std::size_t total = 0;
+      for (int index = 0; index < count; ++index) {
+        const AllPairsShare share{index, count};
+        const RowMatrix part = all_pairs_distance(X, F, b, P, 2, {}, share, kernel);
+        std::size_t written = 0;
+        for (int n = 0; n < N; ++n)
+          for (int m = 0; m < N; ++m)
+            if (part(n, m) != 0.0) {
+              ++written;
+              CHECK(sum(n, m) == 0.0);  // no cell in two shares
+            }
+        CHECK(written == all_pairs_share_pairs(N, share, kernel));
+        if (count == static_cast<int>(blocks)) CHECK(written > 0);
+        total += written;
+        sum += part;
+      }
+      CHECK(total == static_cast<std::size_t>(N) * static_cast<std::size_t>(N - 1));
+      CHECK(bitwise_equal(sum, pair));
+    }
+  }
+}

@@ -66,6 +66,8 @@ struct Vec;
     static constexpr T kInfinity = std::numeric_limits<T>::infinity();                                  \
     static V load(const T* p) { return _mm512_load_##SFX(p); }                                          \
     static void store(T* p, V v) { _mm512_store_##SFX(p, v); }                                          \
+    static void storeu(T* p, V v) { _mm512_storeu_##SFX(p, v); }                                        \
+    static void mask_storeu(T* p, M m, V v) { _mm512_mask_storeu_##SFX(p, m, v); }                      \
     static V set1(T x) { return _mm512_set1_##SFX(x); }                                                 \
     static V zero() { return _mm512_setzero_##SFX(); }                                                  \
     static V sub(V a, V b) { return _mm512_sub_##SFX(a, b); }                                           \

@@ -1,0 +1,317 @@
+#pragma once
+// Internal to nodes/dsi_pair.cpp and nodes/dsi_float.cpp (not installed): the AVX-512 pair kernel,
+// both directions of an unordered pair {n, m} from one cost band, for double (8 lanes) and float
+// (16 lanes). Only defined where the target has AVX-512F.
+//
+// The cost band of (m, n) is the band of (n, m) read along its diagonals: with q = p + d,
+// E_{m,n}(q mod F, -d) = E_{n,m}(p, d) bitwise, since (a - b)² = (b - a)² exactly (negation is
+// exact and round-to-nearest is symmetric). So the kernel computes every cost once:
+// - Phase 1, the (n, m) DP in blocks of W rows (W = lanes of a vector). For each W-column vector
+//   J of the xmt layout (dsi_common.hpp: column j = sample j - D of x_m), the tile's W rows get
+//   their cost vectors E[r] (x_m's column vector loaded once per dimension for all W rows, x_n(p)
+//   broadcast from memory; t = x_m - x_n, e = fma(t, t, e), k = 0..b-1: the reference's
+//   operations up to the sign of t); the rows' DP updates follow in registers (only a block's last
+//   row is stored: the next block's first row reads it); then the W x W tile is transposed in
+//   registers and its columns stored into the band buffer B laid out for the (m, n) DP: column
+//   qabs = J + c - D of the tile is (m, n)'s row q' = qabs mod F, and the tile's rows p0 .. p0+W-1
+//   are that row's cells p_ext = p + q' - qabs (disparity d' = p_ext - q').
+// - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B).
+// Both DPs are column-indexed exactly as dsi_row_avx512.hpp's rows: (n, m) row p at columns
+// p + d + D, (m, n) row q' at columns q' + d' + Dr with Dr = D rounded up to a multiple of W (so
+// that the tile's rows p0 = 0 mod W land on aligned vectors of B). Each DP performs per cell the
+// operations of row<T, KC> (E + min(min(S(d+1), S(d-1)) + mu, S(d)), +inf just outside the band,
+// row 0 against zeros), so both distances equal the reference's bitwise, for Cyclic and Clamp (a
+// Clamp-forbidden cell has a +inf sample of x_m in xmt; the same cell, seen from (m, n), is the one
+// the wrap maps onto, so it is +inf there too).
+#if defined(__AVX512F__)
+#include <immintrin.h>
+
+#include <algorithm>
+#include <cstddef>
+#include <vector>
+
+#include "nodes/detail/dsi_row_avx512.hpp"
+#include "nodes/dsi.hpp"
+
+namespace gaitflow::dsi_avx512 {
+
+/// In-register transpose of a W x W tile: out[c] lane r = in[r] lane c.
+template <class T>
+struct Transpose;
+
+template <>
+struct Transpose<double> {
+  [[gnu::always_inline]] static inline void run(const __m512d* in, __m512d* out) {
+    __m512d t[8], u[8];
+    for (int i = 0; i < 4; ++i) {
+      t[2 * i] = _mm512_unpacklo_pd(in[2 * i], in[2 * i + 1]);      // r0[0] r1[0] r0[2] r1[2] ..
+      t[2 * i + 1] = _mm512_unpackhi_pd(in[2 * i], in[2 * i + 1]);  // r0[1] r1[1] r0[3] r1[3] ..
+    }
+    const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13), hi = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+    for (int h = 0; h < 2; ++h) {  // rows 0-3, rows 4-7
+      const int o = 4 * h;
+      u[o + 0] = _mm512_permutex2var_pd(t[o + 0], lo, t[o + 2]);  // r0..r3 [0] | [4]
+      u[o + 1] = _mm512_permutex2var_pd(t[o + 1], lo, t[o + 3]);  // [1] | [5]
+      u[o + 2] = _mm512_permutex2var_pd(t[o + 0], hi, t[o + 2]);  // [2] | [6]
+      u[o + 3] = _mm512_permutex2var_pd(t[o + 1], hi, t[o + 3]);  // [3] | [7]
+    }
+    for (int c = 0; c < 4; ++c) {
+      out[c] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0x44);      // r0..r7 [c]
+      out[c + 4] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0xEE);  // r0..r7 [c + 4]
+    }
+  }
+};
+
+template <>
+struct Transpose<float> {
+  [[gnu::always_inline]] static inline void run(const __m512* in, __m512* out) {
+    __m512 t[16], u[16], v[16];
+    for (int i = 0; i < 8; ++i) {
+      t[2 * i] = _mm512_unpacklo_ps(in[2 * i], in[2 * i + 1]);      // r0[0] r1[0] r0[1] r1[1] | [4] ..
+      t[2 * i + 1] = _mm512_unpackhi_ps(in[2 * i], in[2 * i + 1]);  // r0[2] r1[2] r0[3] r1[3] | ..
+    }
+    for (int i = 0; i < 4; ++i) {  // groups of 4 rows
+      const int o = 4 * i;
+      const __m512d a0 = _mm512_castps_pd(t[o]), a1 = _mm512_castps_pd(t[o + 1]);
+      const __m512d b0 = _mm512_castps_pd(t[o + 2]), b1 = _mm512_castps_pd(t[o + 3]);
+      u[o + 0] = _mm512_castpd_ps(_mm512_unpacklo_pd(a0, b0));  // r0..r3 [0] | [4] | [8] | [12]
+      u[o + 1] = _mm512_castpd_ps(_mm512_unpackhi_pd(a0, b0));  // [1] | [5] ..
+      u[o + 2] = _mm512_castpd_ps(_mm512_unpacklo_pd(a1, b1));  // [2] ..
+      u[o + 3] = _mm512_castpd_ps(_mm512_unpackhi_pd(a1, b1));  // [3] ..
+    }
+    // 128-bit lanes: u[4i + c] lane L holds rows 4i..4i+3 of column c + 4L.
+    for (int c = 0; c < 4; ++c) {
+      v[c] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0x88);            // rows 0-3 L0, L2 | rows 4-7 L0, L2
+      v[c + 4] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0xDD);        // L1, L3
+      v[c + 8] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0x88);   // rows 8-11, 12-15
+      v[c + 12] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0xDD);  //
+    }
+    for (int c = 0; c < 4; ++c) {
+      // v[c]: [r0-3 col c, r0-3 col c+8, r4-7 col c, r4-7 col c+8]; v[c+8] the same for rows 8-15.
+      out[c] = _mm512_shuffle_f32x4(v[c], v[c + 8], 0x88);            // col c: r0-3 r4-7 r8-11 r12-15
+      out[c + 8] = _mm512_shuffle_f32x4(v[c], v[c + 8], 0xDD);        // col c + 8
+      out[c + 4] = _mm512_shuffle_f32x4(v[c + 4], v[c + 12], 0x88);   // col c + 4
+      out[c + 12] = _mm512_shuffle_f32x4(v[c + 4], v[c + 12], 0xDD);  // col c + 12
+    }
+  }
+};
+
+/// B row q' starts at its first vector's column: max(0, (q' + s - 1) rounded down to W), s = Dr - D.
+inline int band_row_base(int qq, int s, int W) { return std::max(0, (qq + s - 1) & ~(W - 1)); }
+
+/// Sizes the band buffer B for F, D (a no-op when it already has them). B: W of slack, F rows
+/// of `stride`, W of slack; B row q' holds the (m, n) costs of columns base(q') onwards.
+template <class T>
+void prepare_band(DsiWorkspace::PairBand<T>& pb, int F, int D) {
+  constexpr int W = Vec<T>::kW;
+  if (F == pb.F && D == pb.D) return;
+  pb.F = F;
+  pb.D = D;
+  pb.Dr = (D + W - 1) / W * W;
+  const int s = pb.Dr - D;
+  // A row's vectors span at most 2D + 2 + W columns from its first; + W lanes.
+  pb.stride = (2 * static_cast<std::ptrdiff_t>(D) + 2 * W + 1 + W - 1) / W * W;
+  pb.band.assign(static_cast<std::size_t>(F) * static_cast<std::size_t>(pb.stride) + 2 * W, T(0));
+  // off[qabs + D + W] for the tile columns qabs = -D - W .. F + D + 2W - 1: the B offset of
+  // lane 0 (p = p0) minus p0, i.e. of row q' = qabs mod F at p_ext = q' - qabs + p0. Columns
+  // beyond the band are never stored (0).
+  pb.off.assign(static_cast<std::size_t>(F + 2 * D + 3 * W), 0);
+  for (int qabs = -D - W; qabs < F + D + 2 * W; ++qabs) {
+    const int qq = qabs < 0 ? qabs + F : qabs >= F ? qabs - F : qabs;
+    if (qq < 0 || qq >= F) continue;
+    pb.off[static_cast<std::size_t>(qabs + D + W)] =
+        W + static_cast<std::ptrdiff_t>(qq) * pb.stride - band_row_base(qq, s, W) + (qq - qabs) + pb.Dr;
+  }
+}
+
+/// What a tile column needs.
+template <class T, int KC>
+struct PairCtx {
+  using V = typename Vec<T>::V;
+  static constexpr int W = Vec<T>::kW;
+  const T* xr[W];  ///< x_n(p0 + r), r < W (rows past the cycle repeat its last row)
+  int b;
+  const T* xm;  ///< xmt, column 0 of dimension 0
+  std::ptrdiff_t ld;
+  V vmu, one, inf;
+};
+
+/// Cost vectors of the tile's W rows at column vector J (the operations of row_block per cell).
+template <class T, int KC>
+[[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, int J, typename Vec<T>::V* e) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  constexpr int W = O::kW;
+  for (int r = 0; r < W; ++r) e[r] = O::zero();
+  if constexpr (KC > 0) {
+#pragma GCC unroll 16
+    for (int k = 0; k < KC; ++k) {
+      const V xm = O::load(c.xm + k * c.ld + J);
+#pragma GCC unroll 16
+      for (int r = 0; r < W; ++r) {
+        const V xn = O::set1(c.xr[r][k]);
+        const V t = k < kOnFma ? O::fnmadd(xn, c.one, xm) : O::sub(xm, xn);  // x_m - x_n, rounded once
+        e[r] = O::fmadd(t, t, e[r]);
+      }
+    }
+  } else {
+    const T* x = c.xm + J;
+    for (int k = 0; k < c.b; ++k, x += c.ld) {
+      const V xm = O::load(x);
+#pragma GCC unroll 16
+      for (int r = 0; r < W; ++r) {
+        const V t = O::sub(xm, O::set1(c.xr[r][k]));
+        e[r] = O::fmadd(t, t, e[r]);
+      }
+    }
+  }
+}
+
+/// One DP vector: E + min(min(S(d+1), S(d-1)) + mu, S(d)) from row p-1's vectors a (J - W) and
+/// r (J), as row_block computes it.
+template <class T>
+[[gnu::always_inline]] inline typename Vec<T>::V dp_step(typename Vec<T>::V e, typename Vec<T>::V a,
+                                                         typename Vec<T>::V r, typename Vec<T>::V vmu) {
+  using O = Vec<T>;
+  const auto l = O::template shift_in<2>(a, r), s = O::template shift_in<1>(a, r);
+  return O::add(e, O::min(O::add(O::min(r, l), vmu), s));
+}
+
+/// Phase 1 for rows p0 .. p0+R-1 (R <= W, p0 a multiple of W). prev: column 0 of row p0-1 (or of
+/// the zero row); last: column 0 of the buffer that receives row p0+R-1.
+template <class T, int KC>
+void pair_rows(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* __restrict prev,
+               T* __restrict last, int p0, int R, int F, int D, T mu, const DsiWorkspace::PairBand<T>& pb, T* __restrict band) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  using M = typename O::M;
+  constexpr int W = O::kW;
+  PairCtx<T, KC> c;
+  for (int r = 0; r < W; ++r) c.xr[r] = xn + static_cast<std::ptrdiff_t>(std::min(p0 + r, F - 1)) * b;
+  c.b = b;
+  c.xm = xm;
+  c.ld = ld;
+  c.vmu = O::set1(mu);
+  c.one = O::set1(T(1));
+  asm("" : "+v"(c.one));
+  c.inf = O::set1(O::kInfinity);
+  int j0[W], jl[W];
+  M m_lo[W], m_hi[W];
+  for (int r = 0; r < R; ++r) {
+    const int lo = p0 + r, hi = lo + 2 * D;
+    j0[r] = (lo - 1) & ~(W - 1);
+    if (j0[r] < 0) j0[r] = 0;  // p = 0: column -1 is +inf (sold below)
+    jl[r] = (hi + 1) & ~(W - 1);
+    m_lo[r] = band_mask<T>(j0[r], lo, hi);
+    m_hi[r] = band_mask<T>(jl[r], lo, hi);
+  }
+  V sold[W];  // row r at J - W (+inf where not computed)
+  for (int r = 0; r < W; ++r) sold[r] = c.inf;
+  V pa = O::load(prev + j0[0] - W);  // row p0-1 at J - W
+  const std::ptrdiff_t* off = pb.off.data() + D + W;
+  const int Jend = jl[R - 1];
+  // Full tile columns: every row in range and unmasked, every B column unmasked (see the top).
+  const bool full_block = R == W;
+  const int Jin0 = j0[R - 1] + W, Jin1 = jl[0] - W;
+  for (int J = j0[0]; J <= Jend; J += W) {
+    V e[W];
+    tile_costs<T, KC>(c, J, e);
+    const V pr = O::load(prev + J);
+    const bool inner = full_block && J >= Jin0 && J <= Jin1;
+    V a = pa, rr = pr;
+    if (inner) {
+#pragma GCC unroll 16
+      for (int r = 0; r < W; ++r) {
+        const V out = dp_step<T>(e[r], a, rr, c.vmu);
+        a = sold[r];
+        rr = out;
+        sold[r] = out;
+      }
+    } else {
+      // Unrolled too (with compile-time indices e[] and sold[] stay in registers; a run-time
+      // index put them on the stack for every column).
+#pragma GCC unroll 16
+      for (int r = 0; r < W; ++r) {
+        if (r >= R) break;
+        V out = c.inf;
+        if (J >= j0[r] && J <= jl[r]) {
+          out = dp_step<T>(e[r], a, rr, c.vmu);
+          if (J == j0[r]) out = O::blend_inf(m_lo[r], out);
+          if (J == jl[r]) out = O::blend_inf(m_hi[r], out);
+        }
+        a = sold[r];
+        rr = out;
+        sold[r] = out;
+      }
+    }
+    if (J >= j0[R - 1]) O::store(last + J, sold[R - 1]);
+    pa = pr;
+    // The tile's columns into B.
+    V col[W];
+    Transpose<T>::run(e, col);
+    if (inner) {
+#pragma GCC unroll 16
+      for (int cc = 0; cc < W; ++cc) {
+        const int qabs = J + cc - D;
+        O::storeu(band + off[qabs] + p0, col[cc]);
+      }
+    } else {
+#pragma GCC unroll 16
+      for (int cc = 0; cc < W; ++cc) {
+        const int qabs = J + cc - D;
+        // Rows r < R with |qabs - (p0 + r)| <= D.
+        const int from = std::max(qabs - D - p0, 0), to = std::min(qabs + D - p0, R - 1);
+        if (from > to) continue;
+        const M m = static_cast<M>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
+        O::mask_storeu(band + off[qabs] + p0, m, col[cc]);
+      }
+    }
+  }
+}
+
+/// Phase 2: the (m, n) DP over B, row by row (rows buffers: rows[0], rows[1] in turn; zero: the
+/// zero row; all column 0 pointers). Returns S(F-1, 0).
+template <class T>
+T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T* const* rows, T mu) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  using M = typename O::M;
+  constexpr int W = O::kW;
+  const int F = pb.F, D = pb.D, s = pb.Dr - pb.D;
+  const V vmu = O::set1(mu);
+  const T* prev = zero;
+  T* cur = rows[0];
+  for (int q = 0; q < F; ++q) {
+    cur = rows[q & 1];
+    const int lo = q + s, hi = lo + 2 * D;
+    int j0 = (lo - 1) & ~(W - 1);
+    if (j0 < 0) {
+      O::store(cur - W, O::set1(O::kInfinity));
+      j0 = 0;
+    }
+    const int jl = (hi + 1) & ~(W - 1);
+    const M m_lo = band_mask<T>(j0, lo, hi), m_hi = band_mask<T>(jl, lo, hi);
+    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride - j0;  // column J at e + J
+    V a = O::load(prev + j0 - W);
+    {
+      const V r = O::load(prev + j0);
+      V out = O::blend_inf(m_lo, dp_step<T>(O::load(e + j0), a, r, vmu));
+      if (j0 == jl) out = O::blend_inf(m_hi, out);
+      O::store(cur + j0, out);
+      a = r;
+    }
+    int J = j0 + W;
+#pragma GCC unroll 4
+    for (; J < jl; J += W) {
+      const V r = O::load(prev + J);
+      O::store(cur + J, dp_step<T>(O::load(e + J), a, r, vmu));
+      a = r;
+    }
+    if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu)));
+    prev = cur;
+  }
+  return cur[F - 1 + s + D];
+}
+
+}  // namespace gaitflow::dsi_avx512
+#endif
