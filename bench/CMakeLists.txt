@@ -3,5 +3,6 @@ foreach(src ${GAITFLOW_BENCH_SOURCES})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_warnings gaitflow_arch)
+  # bench/bench_json.hpp reads the commit of this tree at run time.
   target_compile_definitions(${name} PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 endforeach()

@@ -139,7 +139,8 @@ int main(int argc, char** argv) {
       "cells_per_s_per_core", pass_rate / cores);
   rows[1].set("what", "gaitflow sync").set("seconds", best_cmd).set("cells_per_s", cmd_rate).set(
       "cells_per_s_per_core", cmd_rate / cores).set("share_of_pass", cmd_rate / pass_rate);
-  if (!bench::write_json(json, "sync", params, rows, equal ? "ok" : "distance matrix differs")) {
+  if (!json.empty() &&
+      !bench::write_bench_json(json, "bench_sync", GAITFLOW_SOURCE_DIR, params, rows, equal ? "ok" : "distance matrix differs")) {
     std::fprintf(stderr, "cannot write %s\n", json.c_str());
     return 1;
   }
