@@ -13,10 +13,11 @@ set_source_files_properties(sweep_grid.cpp PROPERTIES COMPILE_OPTIONS $<$<BOOL:$
 # tests do not wait on: the command-line glue (cmd_*.cpp, cli.cpp: CLI11's header-only parser) and
 # the pipelines' orchestration (plans, store reads and writes, naming, export, reports), where ASan
 # + UBSan at -O1 cost twice the compile time of -O0 (stages.cpp 23.5 s against 10.8 s). The maths
-# stays at the tree's optimisation: nodes/, identify_units.cpp (identification scoring) and
+# stays at the tree's optimisation: nodes/, identify_units.cpp and identify_scoring.cpp (identification) and
 # augment.cpp (synthetic cycles); sweep_grid.cpp keeps its own options (fuzzed, above).
 set(GAITFLOW_GLUE_SOURCES ${GAITFLOW_PIPELINES_SOURCES})
 list(REMOVE_ITEM GAITFLOW_GLUE_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/identify_units.cpp
+  ${CMAKE_CURRENT_SOURCE_DIR}/identify_scoring.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/augment.cpp ${CMAKE_CURRENT_SOURCE_DIR}/sweep_grid.cpp)
 set_source_files_properties(${GAITFLOW_GLUE_SOURCES} PROPERTIES COMPILE_OPTIONS "${GAITFLOW_GLUE_OPTIONS}")
 

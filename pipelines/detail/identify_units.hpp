@@ -57,9 +57,30 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
                           const std::set<std::int64_t>& removed);
 /// 1/c for scoring against `target` (method.md §10, covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action);
-/// Full-cycle test of x [F*b] against every model; the best names the subject.
+/// A score as the argmax compares it: NaN (never expected: validate() keeps the arithmetic
+/// finite) counts as -inf, the lowest score.
+double comparable(double score);
+/// Full-cycle test of x [F*b] against every model: warp x onto each model's mean, score, best
+/// wins (ties: the first subject; the first model is taken whatever its score, so a test always
+/// names an eligible subject). pipelines/identify_scoring.cpp.
 TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
                              const std::vector<ScoredModel>& models);
+/// Subsequence test of x [F*b]: every window of d postures of x against every cyclic window of
+/// every model's mean; one outcome per window w (0..F−d), the best (model, phase) names it (ties
+/// and the first model as in score_full_cycle). Per model the posture distances
+/// δ(p, t) = sqrt(Σ_k (x_pk − m_tk)² w_tk) come from two matrix products, and the window sums
+/// S(w, t) = Σ_j δ(w+j, t+j) slide along the diagonals; the same similarity as
+/// window_log_similarity() up to rounding, O(F²·b) per model instead of O(F²·d·b).
+/// The fast version: bitwise the scores and predictions of score_windows_reference(), which it
+/// runs instead when the environment has GAITFLOW_SCORING=reference (bench/bench_sweep's
+/// before/after in one run).
+std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
+                                       const std::vector<ScoredModel>& models);
+/// The subsequence scoring as it was before issue 20 (every cell scored, a log per cell).
+std::vector<TestOutcome> score_windows_reference(const Context& ctx, const Space& sp, const double* x,
+                                                 const std::vector<ScoredModel>& models);
+/// Whether GAITFLOW_SCORING=reference is set (read once).
+bool reference_scoring_selected();
 std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp);
 
 }  // namespace identify_detail

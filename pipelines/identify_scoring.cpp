@@ -1,0 +1,233 @@
+// Scoring a test cycle against the models of a protocol unit (method.md §10): the full-cycle test
+// (warp onto each mean, score) and the subsequence test (every window of d postures against every
+// cyclic window of every mean). score_windows_reference() is the subsequence scoring as it was
+// before issue 20, kept as the reference the fast one is tested (and benchmarked) against.
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+
+#include "nodes/similarity.hpp"
+#include "pipelines/detail/identify_units.hpp"
+
+namespace gaitflow {
+namespace identify_detail {
+
+double comparable(double score) { return std::isnan(score) ? -std::numeric_limits<double>::infinity() : score; }
+
+bool reference_scoring_selected() {
+  static const bool on = [] {
+    const char* e = std::getenv("GAITFLOW_SCORING");
+    return e && std::strcmp(e, "reference") == 0;
+  }();
+  return on;
+}
+
+TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
+                             const std::vector<ScoredModel>& models) {
+  TestOutcome o;
+  o.score = -std::numeric_limits<double>::infinity();
+  std::vector<int> path;
+  DsiWorkspace ws;
+  RowMatrix xs(sp.F, sp.b);
+  for (const auto& sm : models) {
+    dsi_path(sm.model->mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
+    synchronize(x, path, sp.F, sp.b, ctx.dsi.boundary, xs.data());
+    const RowMatrix v = direction_vectors(xs, ctx.params.d);
+    const double s =
+        comparable(sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha));
+    if (&sm == &models.front() || s > o.score) {
+      o.score = s;
+      o.predicted = sm.subject;
+    }
+  }
+  return o;
+}
+
+namespace {
+
+/// The W outcomes of a test cycle before any model is scored (score -inf).
+std::vector<TestOutcome> fresh_outcomes(int W) {
+  std::vector<TestOutcome> out(static_cast<std::size_t>(W));
+  for (int w = 0; w < W; ++w) {
+    out[w].window = w;
+    out[w].score = -std::numeric_limits<double>::infinity();
+  }
+  return out;
+}
+
+/// Directions of the test windows: (last − first), normalised (zero stays zero).
+RowMatrix window_directions(const Eigen::Map<const RowMatrix>& X, int W, int d) {
+  RowMatrix u(W, X.cols());
+  for (int w = 0; w < W; ++w) {
+    u.row(w) = X.row(w + d - 1) - X.row(w);
+    const double n = u.row(w).norm();
+    if (n > 0) u.row(w) /= n;
+  }
+  return u;
+}
+
+/// The inverse variances of the model per time step [F, b].
+void per_step_weights(const ScoredModel& sm, int F, RowMatrix& Wt) {
+  for (int t = 0; t < F; ++t) Wt.row(t) = sm.inv_c.row(sm.inv_c.rows() == 1 ? 0 : t);
+}
+
+/// Directions of the model's cyclic windows: (M_{t+d−1 mod F} − M_t), normalised.
+void mean_directions(const RowMatrix& M, int d, RowMatrix& v) {
+  const int F = static_cast<int>(M.rows());
+  for (int t = 0; t < F; ++t) {
+    v.row(t) = M.row((t + d - 1) % F) - M.row(t);
+    const double n = v.row(t).norm();
+    if (n > 0) v.row(t) /= n;
+  }
+}
+
+/// δ(p, t) = sqrt(Σ_k (x_pk − m_tk)² w_tk) through two matrix products (the expression, and so
+/// the rounding, of the reference).
+RowMatrix posture_distances(const Eigen::Map<const RowMatrix>& X, const RowMatrix& X2, const RowMatrix& M,
+                            const RowMatrix& Wt) {
+  const RowMatrix MW = M.cwiseProduct(Wt);
+  const Eigen::VectorXd B = M.cwiseProduct(MW).rowwise().sum();
+  RowMatrix delta = X2 * Wt.transpose() - 2.0 * (X * MW.transpose());
+  delta.rowwise() += B.transpose();
+  return delta.cwiseMax(0.0).cwiseSqrt();
+}
+
+}  // namespace
+
+std::vector<TestOutcome> score_windows_reference(const Context& ctx, const Space& sp, const double* x,
+                                                 const std::vector<ScoredModel>& models) {
+  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
+  const double alpha = ctx.params.alpha;
+  std::vector<TestOutcome> out = fresh_outcomes(W);
+  const Eigen::Map<const RowMatrix> X(x, F, b);
+  const RowMatrix X2 = X.cwiseAbs2();
+  const RowMatrix u = window_directions(X, W, d);
+  RowMatrix Wt(F, b), v(F, b), S(W, F);
+  for (const auto& sm : models) {
+    per_step_weights(sm, F, Wt);
+    const RowMatrix delta = posture_distances(X, X2, sm.model->mean, Wt);
+    mean_directions(sm.model->mean, d, v);
+    for (int t = 0; t < F; ++t) {
+      double sum = 0;
+      for (int j = 0; j < d; ++j) sum += delta(j, (t + j) % F);
+      S(0, t) = sum;
+    }
+    for (int w = 1; w < W; ++w)
+      for (int t = 0; t < F; ++t) {
+        const int tp = (t + F - 1) % F;
+        S(w, t) = S(w - 1, tp) - delta(w - 1, tp) + delta(w - 1 + d, (tp + d) % F);
+      }
+    RowMatrix cosines;
+    if (alpha != 0) cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
+    for (int w = 0; w < W; ++w)
+      for (int t = 0; t < F; ++t) {
+        double score = -S(w, t);
+        if (alpha != 0) score += alpha * direction_log_term(cosines(w, t));
+        score = comparable(score);
+        if ((&sm == &models.front() && t == 0) || score > out[w].score) {
+          out[w].score = score;
+          out[w].predicted = sm.subject;
+        }
+      }
+  }
+  return out;
+}
+
+namespace {
+
+/// The window sums of one model, S(w, t) = Σ_j δ(w+j, t+j mod F), as the reference forms them
+/// (the first row summed in j order, the others slid along the diagonals: S(w, t) = S(w−1, t−1)
+/// − δ(w−1, t−1) + δ(w−1+d, t−1+d)), so bitwise equal to it; but from δ laid out cyclically
+/// extended (columns F..F+d−1 repeat 0..d−1), so the inner loops have no modulo and vectorise.
+/// Also returns per row w the smallest S (NaN ignored), in `row_min`.
+void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Eigen::VectorXd& row_min) {
+  const int F = static_cast<int>(delta.rows()), W = F - d + 1, E = F + d;
+  ext.resize(F, E);
+  for (int p = 0; p < F; ++p) {
+    ext.row(p).head(F) = delta.row(p);
+    ext.row(p).segment(F, d) = delta.row(p).head(d);
+  }
+  S.resize(W, F);
+  row_min.resize(W);
+  for (int t = 0; t < F; ++t) S(0, t) = 0;
+  for (int j = 0; j < d; ++j) {
+    const double* __restrict e = ext.row(j).data() + j;
+    double* __restrict s = S.row(0).data();
+    for (int t = 0; t < F; ++t) s[t] += e[t];
+  }
+  for (int w = 1; w < W; ++w) {
+    const double* __restrict prev = S.row(w - 1).data();
+    const double* __restrict out_ = ext.row(w - 1).data();
+    const double* __restrict in_ = ext.row(w - 1 + d).data() + d;
+    double* __restrict s = S.row(w).data();
+    s[0] = prev[F - 1] - out_[F - 1] + in_[F - 1];
+    for (int t = 1; t < F; ++t) s[t] = prev[t - 1] - out_[t - 1] + in_[t - 1];
+  }
+  for (int w = 0; w < W; ++w) row_min[w] = S.row(w).minCoeff<Eigen::PropagateNumbers>();
+}
+
+}  // namespace
+
+/// The reference's scores and argmax, faster: S as window_sums() forms it, and since the
+/// direction term is never positive (log of at most 1, times alpha >= 0) a cell scores at most
+/// −S(w, t): a window's cells are looked at only where −S can still beat the window's best so
+/// far, and the log is taken only there (at alpha 0: the row's smallest S alone decides). The
+/// cells that are looked at are scored by the reference's expression, in the reference's order,
+/// so every score and prediction is bitwise the reference's (tests/test_scoring.cpp).
+std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
+                                       const std::vector<ScoredModel>& models) {
+  if (reference_scoring_selected()) return score_windows_reference(ctx, sp, x, models);
+  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
+  const double alpha = ctx.params.alpha;
+  std::vector<TestOutcome> out = fresh_outcomes(W);
+  const Eigen::Map<const RowMatrix> X(x, F, b);
+  const RowMatrix X2 = X.cwiseAbs2();
+  const RowMatrix u = window_directions(X, W, d);
+  RowMatrix Wt(F, b), v(F, b), S, ext, cosines;
+  Eigen::VectorXd row_min;
+  // The bound −S >= score needs alpha >= 0 (validate() keeps it so; else every cell is scored).
+  const bool bounded = alpha >= 0;
+  for (const auto& sm : models) {
+    const bool first = &sm == &models.front();
+    per_step_weights(sm, F, Wt);
+    window_sums(posture_distances(X, X2, sm.model->mean, Wt), d, ext, S, row_min);
+    if (alpha == 0) {
+      for (int w = 0; w < W; ++w) {
+        TestOutcome& o = out[w];
+        if (first) {
+          o.score = comparable(-S(w, 0));
+          o.predicted = sm.subject;
+        }
+        if (-row_min[w] > o.score) {  // NaN (no number in the row) never wins
+          o.score = -row_min[w];
+          o.predicted = sm.subject;
+        }
+      }
+      continue;
+    }
+    mean_directions(sm.model->mean, d, v);
+    cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
+    for (int w = 0; w < W; ++w) {
+      TestOutcome& o = out[w];
+      if (!first && bounded && !(-row_min[w] > o.score)) continue;
+      const double* s = S.row(w).data();
+      const double* c = cosines.row(w).data();
+      for (int t = 0; t < F; ++t) {
+        const bool forced = first && t == 0;
+        if (!forced && bounded && !(-s[t] > o.score)) continue;
+        double score = -s[t];
+        score += alpha * direction_log_term(c[t]);
+        score = comparable(score);
+        if (forced || score > o.score) {
+          o.score = score;
+          o.predicted = sm.subject;
+        }
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace identify_detail
+}  // namespace gaitflow
