@@ -4,3 +4,9 @@ foreach(src ${GAITFLOW_BENCH_SOURCES})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE gaitflow::pipelines gaitflow_warnings gaitflow_arch)
 endforeach()
+# bench_sweep runs the gaitflow command (and reads the commit of the source tree for its JSON).
+if(TARGET bench_sweep)
+  target_compile_definitions(bench_sweep PRIVATE GAITFLOW_BINARY="$<TARGET_FILE:gaitflow>"
+    GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  add_dependencies(bench_sweep gaitflow)
+endif()

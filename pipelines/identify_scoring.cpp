@@ -2,6 +2,7 @@
 // (warp onto each mean, score) and the subsequence test (every window of d postures against every
 // cyclic window of every mean). score_windows_reference() is the subsequence scoring as it was
 // before issue 20, kept as the reference the fast one is tested (and benchmarked) against.
+#include <atomic>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -15,13 +16,18 @@ namespace identify_detail {
 
 double comparable(double score) { return std::isnan(score) ? -std::numeric_limits<double>::infinity() : score; }
 
-bool reference_scoring_selected() {
-  static const bool on = [] {
+namespace {
+std::atomic<bool>& reference_flag() {
+  static std::atomic<bool> on = [] {
     const char* e = std::getenv("GAITFLOW_SCORING");
     return e && std::strcmp(e, "reference") == 0;
   }();
   return on;
 }
+}  // namespace
+
+bool reference_scoring_selected() { return reference_flag().load(std::memory_order_relaxed); }
+void select_reference_scoring(bool on) { reference_flag().store(on, std::memory_order_relaxed); }
 
 TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
                              const std::vector<ScoredModel>& models) {

@@ -77,6 +77,8 @@ std::string sweep_key(const SweepOptions& opt) {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+/// The most computed points held for a commit (each holds its tests in memory until committed).
+constexpr std::size_t kMaxPendingPoints = 64;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds) {
@@ -186,6 +188,7 @@ class SweepRun {
   std::size_t syncs_to_compute_ = 0;
   std::mutex report_mutex_;
   Clock::time_point last_stage_report_{};
+  double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
 };
 
 void SweepRun::plan() {
@@ -330,11 +333,12 @@ SweepSummary SweepRun::run() {
   ro.producer = producer_string();
   ro.progress = false;  // the sweep reports points and stages itself
   ro.status = [this](const std::string& what) { report_stage(what); };
-  ro.on_stage = [this](std::size_t i, StageStatus status, double) {
+  ro.on_stage = [this](std::size_t i, StageStatus status, double seconds) {
     if (const auto k = sweep_stage_of(plan_.stage(i).family)) {
       std::lock_guard lock(report_mutex_);
       auto& c = status == StageStatus::Compute ? sum_.counts.computed : sum_.counts.reused;
       c[static_cast<std::size_t>(*k)]++;
+      if (status == StageStatus::Compute && *k != SweepStage::Identify) stage_seconds_ += seconds;
     }
   };
   StageRunner runner(plan_, opt_.store, ro);
@@ -343,7 +347,11 @@ SweepSummary SweepRun::run() {
   for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = 0;
-  bool pending_stages = false;  // a sync or models in the batch: committed at once
+  // A commit rewrites the whole store (StoreWriter: a copy, fsync, rename), so its time grows
+  // with the store: a batch (points, syncs, models) is committed once its compute time reaches
+  // 4x the last commit's time, which keeps commits at most 20% of the compute however large the
+  // store grows, or once it holds kMaxPendingPoints results (memory; a kill loses at most that).
+  const std::size_t max_pending = std::max(L, kMaxPendingPoints);
   std::exception_ptr failure;
   auto commit = [&](bool with_table) {
     std::function<void(StoreWriter&)> extra;
@@ -352,7 +360,6 @@ SweepSummary SweepRun::run() {
     std::vector<std::size_t> done;
     done.swap(pending);
     pending_seconds = 0;
-    pending_stages = false;
     for (std::size_t g : done) {
       runner.release(target_[g]);
       finish_point(g, true);
@@ -377,7 +384,6 @@ SweepSummary SweepRun::run() {
       std::vector<std::size_t> wave;
       const std::size_t end = std::min(computed.size(), k + L);
       for (std::size_t j = k; j < end; ++j) wave.push_back(target_[computed[j]]);
-      std::size_t before = runner.pending();
       try {
         runner.run(wave);
       } catch (const Interrupted&) {}
@@ -389,9 +395,13 @@ SweepSummary SweepRun::run() {
         pending.push_back(g);
         pending_seconds += r.seconds;
       }
-      pending_stages = pending_stages || runner.pending() - before > end - k;
+      {
+        std::lock_guard lock(report_mutex_);
+        pending_seconds += stage_seconds_;
+        stage_seconds_ = 0;
+      }
       if (cancelled()) break;
-      if (pending_stages || pending.size() >= L || pending_seconds >= 4 * last_commit_seconds) commit(false);
+      if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit(false);
     }
   } catch (...) {
     failure = std::current_exception();

@@ -37,10 +37,10 @@
 // later waves, not by the grid's size.
 //
 // Durability. Every store write is atomic (StoreWriter: temp copy + rename). Finished
-// identification results are committed in batches: a batch is committed once its compute time
-// reaches 4x the last commit's time (so commit overhead stays <= 20% even for large stores) or it
-// holds `max_in_flight` results; syncs and models are committed as soon as they are computed,
-// together with the pending batch. A point is reported finished (progress line) only once
+// results are committed in batches: a commit rewrites the whole store, so a batch (identification
+// results and the syncs and models computed with them) is committed once its compute time reaches
+// 4x the last commit's time (so commit overhead stays <= 20% even for large stores; the first
+// wave is committed at once) or it holds 64 results (or `max_in_flight`, if more). A point is reported finished (progress line) only once
 // committed. After kill -9 the store is the last commit; running the same sweep again reuses
 // every committed stage and yields the same table. SIGINT/SIGTERM (`cancel`) stops at the next
 // task boundary (no new point, no new identification unit; a running all-pairs pass is

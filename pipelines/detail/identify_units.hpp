@@ -79,8 +79,10 @@ std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, cons
 /// The subsequence scoring as it was before issue 20 (every cell scored, a log per cell).
 std::vector<TestOutcome> score_windows_reference(const Context& ctx, const Space& sp, const double* x,
                                                  const std::vector<ScoredModel>& models);
-/// Whether GAITFLOW_SCORING=reference is set (read once).
+/// Whether score_windows() runs the reference: GAITFLOW_SCORING=reference in the environment
+/// (read once), or select_reference_scoring(true) (tests).
 bool reference_scoring_selected();
+void select_reference_scoring(bool on);
 std::map<int, ActionModel> full_models(const Context& ctx, const Space& sp);
 
 }  // namespace identify_detail
