@@ -1,8 +1,9 @@
 // Sweep throughput (issue 20): a grid run by the `gaitflow sweep` command on a fresh copy of a
 // store, with the fast subsequence scoring and the reference one (GAITFLOW_SCORING=reference)
-// in one run, so the before/after is on the same machine under the same load.
+// in one run, so the before/after is on the same machine under the same load (and, with
+// --baseline, another build of the command, e.g. main's, as a third run).
 //   build/bench/bench_sweep [--store paper.h5 | --data DIR] [--small | --grid '...'] [--threads 2]
-//                           [--scoring fast,reference] [--rounds 1] [--json FILE]
+//                           [--scoring fast,reference] [--baseline BINARY] [--rounds 1] [--json FILE]
 // Default grid: the 480-point subseq grid of issue 20; --small: its 6 points of one sync
 // (alpha x d). Prints per run: wall time, points/s, CPU time (user, sys) and the utilisation
 // (user + sys) / (wall x threads). Checks that every run's /sweeps/<key> table (all columns but
@@ -48,6 +49,8 @@ struct Run {
 Run run_child(const std::vector<std::string>& args, const std::string& scoring, const std::string& log) {
   Run r;
   r.scoring = scoring;
+  std::fflush(stdout);  // the child must not print this process's buffered output again
+  std::fflush(stderr);
   const auto t0 = std::chrono::steady_clock::now();
   const pid_t pid = fork();
   if (pid == 0) {
@@ -139,6 +142,9 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--rounds", rounds, "runs of each scoring (each on a fresh copy)")->capture_default_str();
   app.add_option("--gaitflow", gaitflow, "the gaitflow binary")->capture_default_str();
+  std::string baseline;
+  app.add_option("--baseline", baseline,
+                 "another gaitflow binary (e.g. main's build) run as scoring `baseline` after the others");
   app.add_option("--json", json, "also write the results as JSON to FILE");
   CLI11_PARSE(app, argc, argv);
   if (grid.empty()) grid = small ? kSmallGrid : kFullGrid;
@@ -159,13 +165,15 @@ int main(int argc, char** argv) {
               grid.c_str(), threads, store.c_str());
   std::printf("%-10s %5s %10s %10s %10s %10s %12s\n", "scoring", "round", "wall (s)", "points/s", "user (s)",
               "sys (s)", "CPU util");
+  if (!baseline.empty()) scorings.push_back("baseline");
   std::vector<Run> runs;
   std::string checks;
   for (int round = 0; round < rounds; ++round)
     for (const auto& scoring : scorings) {
       const std::string copy = (tmp / (scoring + "_" + std::to_string(round) + ".h5")).string();
       fs::copy_file(store, copy, fs::copy_options::overwrite_existing);
-      std::vector<std::string> args{gaitflow, "sweep", "--store", copy, "--protocol", protocol,
+      const std::string& binary = scoring == "baseline" ? baseline : gaitflow;
+      std::vector<std::string> args{binary, "sweep", "--store", copy, "--protocol", protocol,
                                     "--grid", grid, "--threads", std::to_string(threads), "--yes",
                                     "--max-in-flight", std::to_string(max_in_flight), "--progress", "none"};
       Run r = run_child(args, scoring, copy + ".log");

@@ -79,6 +79,13 @@ namespace {
 using Clock = std::chrono::steady_clock;
 /// The most computed points held for a commit (each holds its tests in memory until committed).
 constexpr std::size_t kMaxPendingPoints = 64;
+/// A commit's time as estimated before the first one (measured on the paper set, 12 MB, 2 cores):
+/// about 0.1 s plus a copy of the store and the compressed writes at about 40 MB/s.
+double commit_seconds_estimate(const std::string& store) {
+  std::error_code ec;
+  const auto bytes = std::filesystem::file_size(store, ec);
+  return 0.1 + (ec ? 0.0 : static_cast<double>(bytes)) / 4e7;
+}
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
 void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds) {
@@ -257,12 +264,9 @@ SweepEstimate SweepRun::estimate(int ranks) const {
   for (std::size_t t : target_) e.to_compute += plan_.status(t) == StageStatus::Compute;
   e.syncs = syncs_to_compute_;
   // Serial work, measured on the paper set (12 MB, 2 cores): a new synchronisation costs about
-  // 0.1 s plus its commit (a copy of the store, the compressed writes: about 40 MB/s); a point
-  // about 0.05 s of loading and committing.
-  std::error_code ec;
-  const double store_bytes = static_cast<double>(fs::file_size(opt_.store, ec));
-  const double serial =
-      static_cast<double>(e.syncs) * (0.1 + store_bytes / 4e7) + static_cast<double>(e.to_compute) * 0.05;
+  // a commit (commit_seconds_estimate); a point about 0.05 s of loading and committing.
+  const double serial = static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) +
+                        static_cast<double>(e.to_compute) * 0.05;
   e.seconds = serial + plan_.compute_cost() / e.workers;
   return e;
 }
@@ -346,11 +350,12 @@ SweepSummary SweepRun::run() {
   std::vector<std::size_t> stored, computed;
   for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
   std::vector<std::size_t> pending;  // computed points not yet committed
-  double pending_seconds = 0, last_commit_seconds = 0;
+  double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
   // A commit rewrites the whole store (StoreWriter: a copy, fsync, rename), so its time grows
   // with the store: a batch (points, syncs, models) is committed once its compute time reaches
-  // 4x the last commit's time, which keeps commits at most 20% of the compute however large the
-  // store grows, or once it holds kMaxPendingPoints results (memory; a kill loses at most that).
+  // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
+  // of the compute however large the store grows, or once it holds kMaxPendingPoints results
+  // (memory; a kill loses at most that).
   const std::size_t max_pending = std::max(L, kMaxPendingPoints);
   std::exception_ptr failure;
   auto commit = [&](bool with_table) {

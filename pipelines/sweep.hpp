@@ -39,8 +39,9 @@
 // Durability. Every store write is atomic (StoreWriter: temp copy + rename). Finished
 // results are committed in batches: a commit rewrites the whole store, so a batch (identification
 // results and the syncs and models computed with them) is committed once its compute time reaches
-// 4x the last commit's time (so commit overhead stays <= 20% even for large stores; the first
-// wave is committed at once) or it holds 64 results (or `max_in_flight`, if more). A point is reported finished (progress line) only once
+// 4x the last commit's time (so commit overhead stays <= 20% even for large stores; before the
+// first commit its time is estimated from the store's size) or it holds 64 results (or
+// `max_in_flight`, if more). A point is reported finished (progress line) only once
 // committed. After kill -9 the store is the last commit; running the same sweep again reuses
 // every committed stage and yields the same table. SIGINT/SIGTERM (`cancel`) stops at the next
 // task boundary (no new point, no new identification unit; a running all-pairs pass is
