@@ -119,3 +119,37 @@ TEST_CASE("Fast subsequence scoring equals the reference bitwise on the paper se
     CHECK(fast.accuracy > 0.3);  // far above chance (1/9): the real protocol, not a degenerate one
   }
 }
+
+TEST_CASE("Subsequence scores equal the direct window_log_similarity maximum up to rounding", "[identify][scoring]") {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.0, 1.0);
+  const int F = 23, b = 4, S = 3;
+  for (int d : {3, 8})
+    for (double alpha : {0.0, 2.0})
+      for (bool per_step : {false, true}) {
+        INFO("d " << d << " alpha " << alpha << " per-step c " << per_step);
+        Context ctx;
+        ctx.params.d = d;
+        ctx.params.alpha = alpha;
+        Space sp;
+        sp.F = F;
+        sp.b = b;
+        std::vector<ActionModel> means(S);
+        std::vector<ScoredModel> models;
+        for (int s = 0; s < S; ++s) {
+          means[static_cast<std::size_t>(s)].mean = RowMatrix::NullaryExpr(F, b, [&] { return n(rng); });
+          models.push_back({s, &means[static_cast<std::size_t>(s)],
+                            RowMatrix::NullaryExpr(per_step ? F : 1, b, [&] { return 0.5 + std::abs(n(rng)); })});
+        }
+        const RowMatrix x = RowMatrix::NullaryExpr(F, b, [&] { return n(rng); });
+        const std::vector<TestOutcome> got = score_windows(ctx, sp, x.data(), models);
+        for (int w = 0; w + d <= F; ++w) {
+          double best = -1e300;
+          for (const auto& sm : models)
+            for (int t = 0; t < F; ++t)
+              best = std::max(best, window_log_similarity(x.row(w).data(), sm.model->mean.data(), F, t, d, b,
+                                                          sm.inv_c.data(), per_step ? b : 0, alpha));
+          CHECK(got[static_cast<std::size_t>(w)].score == Approx(best).epsilon(1e-10));
+        }
+      }
+}
