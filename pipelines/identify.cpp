@@ -238,7 +238,9 @@ double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams&
   const KernelCost k = st.kernel_cost(sp);
   const double F = sp.F, cells = F * (2.0 * sp.D + 1) * sp.b;
   const double dist = k.dist * cells, path = k.path * cells;
-  const double window = F * F * (k.window + (ip.alpha != 0 ? k.window_direction : 0));
+  // A window scoring: the distances' two products; at alpha != 0 also the cosines' product (about
+  // half of that) and the direction term's log for the few cells that can still win (negligible).
+  const double window = F * F * k.window * (ip.alpha != 0 ? 1.5 : 1.0);
   double Nel = 0, sq = 0;  // eligible cycles; sum of n (n - 1) over the eligible subjects
   for (int s : plan.eligible) {
     Nel += n_of[s];

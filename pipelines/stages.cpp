@@ -123,10 +123,6 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
                sink += P(0, 0);
              }) *
              cells / window_cells;
-  k.window_direction = per_cell([&] {
-                         for (Eigen::Index i = 0; i < P.size(); ++i) sink += direction_log_term(std::tanh(P.data()[i]));
-                       }) *
-                       cells / window_cells;
   if (sink == 42.4242) k.window += 1e-30;  // keeps the timed work from being optimised away
   return k;
 }
@@ -155,7 +151,6 @@ KernelCost Stages::kernel_cost(const SyncParams& p) {
     mean.dist += c.dist / static_cast<double>(kernels_.size());
     mean.path += c.path / static_cast<double>(kernels_.size());
     mean.window += c.window / static_cast<double>(kernels_.size());
-    mean.window_direction += c.window_direction / static_cast<double>(kernels_.size());
   }
   return mean;
 }

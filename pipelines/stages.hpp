@@ -69,7 +69,7 @@ Pca read_pca(const Store& store);
 /// Seconds per cell of the DSI kernels and of the subsequence scoring, timed once per
 /// (F, D, b, boundary) at a small size (a few milliseconds): the stages' cost estimates.
 struct KernelCost {
-  double dist = 0, path = 0, window = 0, window_direction = 0;
+  double dist = 0, path = 0, window = 0;
 };
 KernelCost time_kernels(int F, int D, int b, Boundary boundary);
 
