@@ -6,9 +6,8 @@ foreach(src ${GAITFLOW_BENCH_SOURCES})
   # bench/bench_json.hpp reads the commit of this tree at run time.
   target_compile_definitions(${name} PRIVATE GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 endforeach()
-# bench_sweep runs the gaitflow command (and reads the commit of the source tree for its JSON).
+# bench_sweep runs the gaitflow command.
 if(TARGET bench_sweep)
-  target_compile_definitions(bench_sweep PRIVATE GAITFLOW_BINARY="$<TARGET_FILE:gaitflow>"
-    GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+  target_compile_definitions(bench_sweep PRIVATE GAITFLOW_BINARY="$<TARGET_FILE:gaitflow>")
   add_dependencies(bench_sweep gaitflow)
 endif()

@@ -25,7 +25,7 @@
 #include <thread>
 #include <vector>
 
-#include "engine/json.hpp"
+#include "bench/bench_json.hpp"
 #include "engine/store.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/sweep.hpp"
@@ -70,24 +70,6 @@ Run run_child(const std::vector<std::string>& args, const std::string& scoring, 
   r.sys = static_cast<double>(ru.ru_stime.tv_sec) + 1e-6 * static_cast<double>(ru.ru_stime.tv_usec);
   r.rc = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
   return r;
-}
-
-std::string command_output(const std::string& cmd) {
-  std::string out;
-  if (FILE* p = popen(cmd.c_str(), "r")) {
-    char buf[256];
-    while (std::fgets(buf, sizeof buf, p)) out += buf;
-    pclose(p);
-  }
-  while (!out.empty() && (out.back() == '\n' || out.back() == '\r')) out.pop_back();
-  return out.empty() ? "unknown" : out;
-}
-
-std::string cpu_model() {
-  std::ifstream in("/proc/cpuinfo");
-  for (std::string line; std::getline(in, line);)
-    if (line.rfind("model name", 0) == 0) return line.substr(line.find(':') + 2);
-  return "unknown";
 }
 
 bool same_bits(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
@@ -205,32 +187,20 @@ int main(int argc, char** argv) {
                   best_wall(scorings[k]) / best_wall(scorings[0]));
   std::printf("checks: %s\n", checks.empty() ? "ok (every table and identify result bitwise equal)" : checks.c_str());
   if (!json.empty()) {
-    char date[32];
-    const std::time_t now = std::time(nullptr);
-    std::strftime(date, sizeof date, "%Y-%m-%dT%H:%M:%SZ", std::gmtime(&now));
-    const std::string src = fs::path(GAITFLOW_SOURCE_DIR).string();
-    std::ostringstream o;
-    o << "{\"bench\": \"bench_sweep\", \"commit\": \""
-      << json_escape(command_output("git -C '" + src + "' rev-parse --short HEAD 2>/dev/null")) << "\", \"date\": \""
-      << date << "\", \"machine\": {\"cpu\": \"" << json_escape(cpu_model())
-      << "\", \"cores\": " << std::thread::hardware_concurrency() << "}, \"params\": {\"grid\": \"" << json_escape(grid)
-      << "\", \"points\": " << points << ", \"protocol\": \"" << json_escape(protocol) << "\", \"threads\": " << threads
-      << ", \"max_in_flight\": " << max_in_flight << ", \"rounds\": " << rounds << "}, \"results\": [";
-    bool first = true;
+    bench::JsonRow params;
+    params.set("grid", grid).set("points", static_cast<double>(points)).set("protocol", protocol).set("threads", threads);
+    params.set("max_in_flight", static_cast<double>(max_in_flight)).set("rounds", rounds);
+    std::vector<bench::JsonRow> rows;
     for (const auto& r : runs) {
       if (r.rc != 0) continue;
-      char buf[512];
-      std::snprintf(buf, sizeof buf,
-                    "%s{\"scoring\": \"%s\", \"round\": %d, \"wall_s\": %.4f, \"points_per_s\": %.4f, \"user_s\": "
-                    "%.3f, \"sys_s\": %.3f, \"cpu_utilisation\": %.4f, \"vs_first_scoring\": %.4f}",
-                    first ? "" : ", ", json_escape(r.scoring).c_str(), r.round, r.wall,
-                    static_cast<double>(points) / r.wall, r.user, r.sys, (r.user + r.sys) / (r.wall * threads),
-                    best_wall(scorings[0]) > 0 ? r.wall / best_wall(scorings[0]) : 0.0);
-      o << buf;
-      first = false;
+      rows.emplace_back();
+      rows.back().set("scoring", r.scoring).set("round", r.round).set("wall_s", r.wall);
+      rows.back().set("points_per_s", static_cast<double>(points) / r.wall).set("user_s", r.user).set("sys_s", r.sys);
+      rows.back().set("cpu_utilisation", (r.user + r.sys) / (r.wall * threads));
+      rows.back().set("vs_first_scoring", best_wall(scorings[0]) > 0 ? r.wall / best_wall(scorings[0]) : 0.0);
     }
-    o << "], \"checks\": \"" << json_escape(checks.empty() ? "ok" : checks) << "\"}\n";
-    std::ofstream(json) << o.str();
+    if (!bench::write_bench_json(json, "bench_sweep", GAITFLOW_SOURCE_DIR, params, rows, checks.empty() ? "ok" : checks))
+      std::fprintf(stderr, "cannot write %s\n", json.c_str());
   }
   std::error_code ec;
   if (checks.empty()) fs::remove_all(tmp, ec);
