@@ -19,6 +19,7 @@ import argparse
 import os
 import re
 import sys
+import time
 import traceback
 
 import matplotlib
@@ -77,10 +78,33 @@ def safe(key):
     return re.sub(r"[^A-Za-z0-9._+-]", "_", key)
 
 
+_MEMO = {}
+
+
+def memo(f, what, compute):
+    """compute(), once per open store file and `what`: the file tags and the longest cycle are
+    asked for by every figure (and per key), and each asking read every group of a collection.
+    The file is told apart by its inode and mtime, so a store replaced by a commit (`gaitflow
+    paper` draws while it runs) is read afresh."""
+    try:
+        st = os.fstat(f.id.get_vfd_handle())
+        fid = (f.filename, st.st_ino, st.st_mtime_ns)
+    except Exception:  # not a plain file driver: no memo
+        return compute()
+    k = (fid, what)
+    if k not in _MEMO:
+        _MEMO[k] = compute()
+    return _MEMO[k]
+
+
 FORMATS = ("png", "svg", "pdf")
 DPI_RANGE = (20, 1200)
 plt.rcParams["svg.hashsalt"] = "gaitflow"  # SVG ids from a fixed salt: the same store, the same file
 SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
+# zlib level 1 instead of Pillow's 6: the same pixels, files about 5% larger, and the encoding,
+# up to a fifth of a tall figure's time (segmentation_S35: 1320 x 5300 pixels), several times
+# faster (docs/performance.md).
+PNG_OPTIONS = {"compress_level": 1}
 FOOTNOTE_IN = 0.24  # inches added below a figure for its footnote (the store key)
 
 
@@ -118,10 +142,12 @@ def is_default(name, v, f=None):
 
 def longest_cycle(f):
     """The default F: the longest training cycle, in frames (None without /cycles)."""
-    if "cycles/start" not in f:
-        return None
-    a, z = f["cycles/start"][:], f["cycles/stop"][:]
-    return int(np.max(z - a)) if len(a) else None
+    def longest():
+        if "cycles/start" not in f:
+            return None
+        a, z = f["cycles/start"][:], f["cycles/stop"][:]
+        return int(np.max(z - a)) if len(a) else None
+    return memo(f, "longest_cycle", longest)
 
 
 SYNC_PARAMS = ("b", "mu", "D", "F", "boundary")
@@ -220,10 +246,12 @@ def identify_params(f, g):
     return p
 
 
-def file_tags(f, collection, tag_of, same_kind=None):
+def file_tags(f, collection, tag_of, same_kind=None, memo_as=None):
     """{key: file-name tag} of every group of /<collection>: `tag_of(key, group)` (parts joined by
     `_`); tags two keys share get `_k` + 6 hex digits of the key's SHA-1, so every name is unique
     and a key's name depends only on the store's keys, not on the order figures are drawn in."""
+    if memo_as is not None:
+        return memo(f, ("file_tags", collection, memo_as), lambda: file_tags(f, collection, tag_of, same_kind))
     import hashlib
     if collection not in f:
         return {}
@@ -270,7 +298,7 @@ def analysis_tag(f, key):
 
 def identify_tag(f, key):
     return file_tags(f, "identify", lambda k, g: [str(attr(g, "protocol", "run"))] +
-                     tag_parts(f, identify_params(f, g))).get(key, "")
+                     tag_parts(f, identify_params(f, g)), memo_as="identify").get(key, "")
 
 
 def sweep_tag(f, key):
@@ -296,6 +324,8 @@ class Out:
         self.used = set()
         self.written = []
         self.records = []  # (base, key, path)
+        self.save_seconds = 0.0  # CPU seconds in savefig (render and encode), for the timings `gaitflow paper` prints
+        self.shown = {}  # store key -> path of the figure showing it (several keys may share one)
         self.manifest = []
 
     def name(self, base, tag=""):
@@ -308,22 +338,29 @@ class Out:
         self.used.add(n)
         return n + "." + self.fmt
 
-    def save(self, fig, base, key=None, tag="", caption="", store_path=None):
+    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None):
         """Saves `fig` as base[_tag].fmt; `caption` says what it shows (manifest), `store_path`
-        (e.g. /sync/<key>) is drawn as the footnote."""
+        (e.g. /sync/<key>) is drawn as the footnote; `keys`: every store key the figure shows
+        (several runs sharing one confusion figure), `key` first."""
         foot = store_path or (key and ("key " + key)) or ""
         if foot:
             add_footnote(fig, "data: " + foot)
         path = os.path.join(self.dir, self.name(base, tag))
-        fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt])
+        t0 = time.process_time()
+        fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
+                    **({"pil_kwargs": PNG_OPTIONS} if self.fmt == "png" else {}))
         titles = [t.get_text() for t in ([fig._suptitle] if fig._suptitle is not None else []) if t.get_text()]
         axes_titles = [a.get_title() for a in fig.axes if a.get_visible() and a.get_title()]
         plt.close(fig)
+        self.save_seconds += time.process_time() - t0
         self.written.append(path)
+        keys = list(keys) if keys else ([key] if key else [])
         self.records.append((base, key, path))
+        for k in keys:
+            self.shown[k] = path
         self.manifest.append({"file": os.path.basename(path), "figure": base, "key": key or "",
-                              "title": (titles or axes_titles or [""])[0], "axes_titles": axes_titles,
-                              "caption": caption, "footnote": foot})
+                              "keys": keys, "title": (titles or axes_titles or [""])[0],
+                              "axes_titles": axes_titles, "caption": caption, "footnote": foot})
         if not self.quiet:
             print(path)
 
@@ -1223,10 +1260,89 @@ def fig_dataset(f, out):
              store_path="/cycles")
 
 
+def confusion_drawn(f, key):
+    """What a confusion figure of /identify/<key> shows besides its title's parameters: the
+    protocol, subjects, matrix, tests per true subject, accuracy and mean per-subject accuracy."""
+    g = f["identify"][key]
+    true = np.asarray(g["true"][:]) if "true" in g else None
+    counts = np.unique(true, return_counts=True) if true is not None else None
+    return (str(attr(g, "protocol", "?")), np.asarray(g["subjects"][:]), np.asarray(g["confusion"][:]), counts,
+            scalar(g["accuracy"]) if "accuracy" in g else None,
+            scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else None)
+
+
+def same_drawn(a, b):
+    """Exact equality (no tolerance) of two confusion_drawn() tuples; NaN equals NaN."""
+    def eq(x, y):
+        if x is None or y is None:
+            return x is None and y is None
+        if isinstance(x, tuple):
+            return len(x) == len(y) and all(eq(u, v) for u, v in zip(x, y))
+        if isinstance(x, np.ndarray):
+            return x.shape == y.shape and x.dtype == y.dtype and np.array_equal(x, y, equal_nan=x.dtype.kind == "f")
+        return x == y or (x != x and y != y)
+    return all(eq(x, y) for x, y in zip(a, b))
+
+
+def confusion_groups(f):
+    """/identify runs (with a confusion matrix) grouped by the figure they draw: runs whose
+    protocol, subjects, stored confusion matrix, tests per subject, accuracy and mean per-subject
+    accuracy are exactly equal (bitwise; e.g. `gaitflow paper`'s full-cycle runs at alpha 0, 1 and
+    4) differ only in the parameters the title names, so they share one figure. Each group is a
+    list of keys in store order, its figure's key (and file name) first: the member with the
+    shortest file tag (the one nearest the defaults), the first of those in store order."""
+    def groups():
+        keys = [k for k in f["identify"] if "confusion" in f["identify"][k]] if "identify" in f else []
+        out = []  # [(drawn, [keys])]
+        for k in keys:
+            d = confusion_drawn(f, k)
+            for drawn, members in out:
+                if same_drawn(drawn, d):
+                    members.append(k)
+                    break
+            else:
+                out.append((d, [k]))
+        result = []
+        for _, members in out:
+            first = min(members, key=lambda k: (len(identify_tag(f, k)), members.index(k)))
+            result.append([first] + [k for k in members if k != first])
+        return result
+    return memo(f, "confusion_groups", groups)
+
+
+def run_extras(g):
+    """ · PCA fold · holdout trial: the title's parameters of a run beyond covariance and α."""
+    extra = [("PCA " + str(attr(g, "pca_scope"))) if attr(g, "pca_scope", "global") != "global" else "",
+             ("holdout " + str(attr(g, "holdout"))) if attr(g, "holdout", "cycle") != "cycle" else ""]
+    return "".join(" · " + e for e in extra if e)
+
+
+def run_parameters(f, g):
+    """The title's parameters of one run: cov pca · α = 1 (· PCA fold · holdout trial)."""
+    return "cov %s · α = %s%s" % (attr(g, "covariance", "?"), num(attr(g, "alpha", "?")), run_extras(g))
+
+
+def group_parameters(f, keys):
+    """The title's parameters of the runs that share a figure: `cov action, pca · α = 0, 1, 4` when
+    they are every combination of those values (and agree on the rest), else each run's, joined."""
+    gs = [f["identify"][k] for k in keys]
+    if len(gs) == 1:
+        return run_parameters(f, gs[0])
+    covs = sorted({str(attr(g, "covariance", "?")) for g in gs})
+    alphas = sorted({float(attr(g, "alpha", float("nan"))) for g in gs})
+    rest = {run_extras(g) for g in gs}
+    combos = {(str(attr(g, "covariance", "?")), float(attr(g, "alpha", float("nan")))) for g in gs}
+    if len(rest) == 1 and len(combos) == len(gs) == len(covs) * len(alphas):
+        return "cov %s · α = %s%s" % (", ".join(covs), ", ".join(num(a) for a in alphas), rest.pop())
+    return "; ".join(run_parameters(f, g) for g in gs)
+
+
 def fig_confusion(f, out, key=None):
-    """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent."""
+    """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent. One
+    figure per group of runs that draw the same (confusion_groups), `key` its first."""
     if key is None:
         return note("no /identify/<key> with a confusion matrix: confusion figures skipped")
+    members = next((m for m in confusion_groups(f) if key in m), [key])
     g = f["identify"][key]
     C = np.asarray(g["confusion"][:], dtype=float)
     subjects = [int(s) for s in g["subjects"][:]]
@@ -1263,15 +1379,15 @@ def fig_confusion(f, out, key=None):
     ax.set_ylabel("true subject (tests)")
     acc = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
     mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
-    extra = [("PCA " + str(attr(g, "pca_scope"))) if attr(g, "pca_scope", "global") != "global" else "",
-             ("holdout " + str(attr(g, "holdout"))) if attr(g, "holdout", "cycle") != "cycle" else ""]
-    ax.set_title("%s · cov %s · α = %s%s\naccuracy %s · per-subject %s"
-                 % (attr(g, "protocol", "?"), attr(g, "covariance", "?"), num(attr(g, "alpha", "?")),
-                    "".join(" · " + e for e in extra if e), pct(acc), pct(mca)), fontsize=9.5)
+    ax.set_title("%s · %s\naccuracy %s · per-subject %s"
+                 % (attr(g, "protocol", "?"), group_parameters(f, members), pct(acc), pct(mca)), fontsize=9.5)
     fig.tight_layout()
+    same = (" The %d runs named in the title have exactly this matrix (and accuracy): one figure for them all."
+            % len(members)) if len(members) > 1 else ""
     out.save(fig, "confusion", key, identify_tag(f, key),
-             "Confusion matrix in percent of each true subject's tests; the diagonal is the per-subject accuracy.",
-             "/identify/" + key)
+             "Confusion matrix in percent of each true subject's tests; the diagonal is the per-subject accuracy."
+             + same, "/identify/" + key + (" (+ %d more)" % (len(members) - 1) if len(members) > 1 else ""),
+             keys=members)
 
 
 def sweep_columns(g):
@@ -1408,7 +1524,8 @@ class Figure:
 
 
 def identify_keys(f):
-    return [k for k in f["identify"] if "confusion" in f["identify"][k]] if "identify" in f else []
+    """The keys confusion figures are drawn for: one per group of runs drawing the same."""
+    return [m[0] for m in confusion_groups(f)]
 
 
 def sweep_keys(f):

@@ -23,13 +23,16 @@ data-broken-images, data-js-errors), so a headless browser can verify the page.
 Exit status: 0; 2 when the store is missing or unreadable; 1 when a figure failed (the page is
 still written, with the failure shown in its section).
 """
-import base64
-import datetime
-import html
-import multiprocessing
-import os
-import sys
-import traceback
+import time
+
+T_SCRIPT = time.monotonic()  # before the imports (matplotlib's is most of the start)
+import base64  # noqa: E402
+import datetime  # noqa: E402
+import html  # noqa: E402
+import multiprocessing  # noqa: E402
+import os  # noqa: E402
+import sys  # noqa: E402
+import traceback  # noqa: E402
 
 sys.dont_write_bytecode = True  # no __pycache__ beside the scripts (source tree or install prefix)
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -46,9 +49,43 @@ def esc(v):
     return html.escape(str(v), quote=True)
 
 
+class Clock:
+    """CPU seconds a drawing task spends reading the store (h5py calls): the split `gaitflow
+    paper` prints (with savefig's, plot.Out.save_seconds). The h5py entry points are wrapped once
+    per process."""
+    reads = 0.0
+    depth = 0
+
+    @classmethod
+    def wrap_h5py(cls):
+        if getattr(h5py, "_gaitflow_timed", False):
+            return
+        def timed(fn):
+            def run(*a, **k):
+                if cls.depth:
+                    return fn(*a, **k)
+                cls.depth += 1
+                t = time.process_time()
+                try:
+                    return fn(*a, **k)
+                finally:
+                    cls.reads += time.process_time() - t
+                    cls.depth -= 1
+            return run
+        for klass, names in ((h5py.Dataset, ("__getitem__", "__len__")),
+                             (h5py.Group, ("__getitem__", "__contains__", "__iter__", "__len__")),
+                             (h5py.AttributeManager, ("__getitem__", "__contains__", "__iter__"))):
+            for n in names:
+                setattr(klass, n, timed(getattr(klass, n)))
+        h5py._gaitflow_timed = True
+
+
 def draw_task(task):
-    """Runs one figure function (in a worker process): returns its records, notes and failure."""
+    """Runs one figure function (in a worker process): returns its records, notes, failure and
+    the seconds it took (all, reading the store, savefig)."""
     store, figdir, fn_name, key, fmt, dpi = task
+    Clock.wrap_h5py()
+    t0, r0 = time.process_time(), Clock.reads
     notes = []
     plot.note = notes.append  # plot.py's functions report what they skip through note()
     out = plot.Out(figdir, fmt, dpi, quiet=True)
@@ -59,17 +96,53 @@ def draw_task(task):
     except Exception:
         plt.close("all")
         error = traceback.format_exc()
-    return {"fn": fn_name, "key": key, "records": out.records, "manifest": out.manifest, "notes": notes,
-            "error": error}
+    return {"fn": fn_name, "key": key, "records": out.records, "shown": out.shown, "manifest": out.manifest,
+            "notes": notes, "error": error, "seconds": time.process_time() - t0, "reads": Clock.reads - r0,
+            "savefig": out.save_seconds}
 
 
-def draw_all(store, figdir, tasks, jobs):
-    if jobs <= 1 or len(tasks) <= 1:
-        return [draw_task(t) for t in tasks]
-    # fork: the workers inherit the imported modules; no HDF5 file is open in the parent now.
-    ctx = multiprocessing.get_context("fork")
-    with ctx.Pool(min(jobs, len(tasks))) as pool:
-        return pool.map(draw_task, tasks, chunksize=1)
+class Drawer:
+    """Draws tasks in `jobs` forked processes (jobs <= 1: here, at once), in the order given;
+    results() waits for them all and returns them in figure order (plot.FIGURES, then key order
+    as listed), whatever order they were drawn in. Fork: the workers inherit the imported
+    modules; no HDF5 file is open in the parent when they start."""
+
+    def __init__(self, jobs):
+        self.pool = multiprocessing.get_context("fork").Pool(jobs) if jobs > 1 else None
+        self.pending = []  # (order, AsyncResult or result)
+
+    def submit(self, tasks):
+        for order, task in tasks:
+            self.pending.append((order, self.pool.apply_async(draw_task, (task,)) if self.pool else draw_task(task)))
+
+    def results(self):
+        out = [(o, r.get() if self.pool else r) for o, r in self.pending]
+        if self.pool:
+            self.pool.close()
+            self.pool.join()
+        return [r for _, r in sorted(out, key=lambda x: x[0])]
+
+    def abort(self):
+        if self.pool:
+            self.pool.terminate()
+            self.pool.join()
+
+
+def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
+    """(order, task) per figure to draw, of the kinds in `sections` (None: all): one task per figure
+    kind, or per key for the kinds drawn key by key; the biggest figures (the segmentation of the
+    subjects with the most trials) first, so that two workers end together."""
+    tasks = []
+    for i, fg in enumerate(plot.FIGURES):
+        if sections is not None and fg.section not in sections:
+            continue
+        for j, k in enumerate((fg.keys(f) if fg.keys else None) or [None]):
+            tasks.append(((i, j), (store, figdir, fg.name, k, fmt, dpi)))
+    def cost(t):
+        if t[1][2] == "fig_segmentation" and t[1][3] is not None:
+            return -sum(1 for x in f["trials"] if "%02d" % int(attr(f["trials"][x], "subject", 0)) == t[1][3])
+        return 0
+    return sorted(tasks, key=cost)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -283,12 +356,22 @@ class Page:
         self.link = link
         self.parts = []
         self.nfig = 0
+        self.placed = {}  # path -> number of the figure that embeds it
 
     def add(self, s):
         self.parts.append(s)
 
+    def img_once(self, path, alt, key):
+        """The figure at `path` the first time, then a link to it: several runs share a confusion
+        figure when their matrices are the same (plot.confusion_groups), and the page embeds it once."""
+        if path in self.placed:
+            return ('<p class="note same">%s: the same confusion matrix as <a href="#fig-%d">the figure above</a> '
+                    '(one figure for the runs its title names).</p>' % (esc(key), self.placed[path]))
+        return self.img(path, alt, None, key)
+
     def img(self, path, alt, caption=None, key=None):
         self.nfig += 1
+        self.placed.setdefault(path, self.nfig)
         name = os.path.basename(path)
         if self.link:
             src = esc(os.path.relpath(path, self.out_dir).replace(os.sep, "/"))
@@ -346,6 +429,12 @@ def failures(results, section):
 
 def figures_of(results, fn):
     return [rec for r in results if r["fn"] == fn for rec in r["records"]]
+
+
+def shown_by(results, fn):
+    """{store key: figure path} of figure kind `fn`: every key a figure shows (runs with the same
+    confusion matrix share one figure)."""
+    return {key: path for r in results if r["fn"] == fn for key, path in r["shown"].items()}
 
 
 def build(f, store, out_dir, results, link):
@@ -601,7 +690,7 @@ def build(f, store, out_dir, results, link):
     if not runs:
         page.add(missing("This store has no identification results.", g_store % "identify" + " --protocol fullcycle"))
     else:
-        heat = {key: path for _, key, path in figures_of(results, "fig_confusion")}
+        heat = shown_by(results, "fig_confusion")
         for r in runs:
             if r["default"]:
                 glance.append((pct(r["accuracy"]), "identified correctly, %s (default parameters; mean per subject %s)"
@@ -646,7 +735,7 @@ def build(f, store, out_dir, results, link):
                 current = proto
             page.add('<div id="%s">' % r["anchor"])
             if r["key"] in heat:
-                page.add(page.img(heat[r["key"]], "confusion matrix " + r["key"], None, r["key"]))
+                page.add(page.img_once(heat[r["key"]], "confusion matrix " + r["key"], r["key"]))
             else:
                 page.add('<div class="missing">No heatmap for %s.</div>' % esc(r["key"]))
             page.add("</div>")
@@ -663,7 +752,7 @@ def build(f, store, out_dir, results, link):
     if not keys:
         page.add(missing("This store has no sweeps.", g_store % "sweep"))
     sweep_figs = {key: path for _, key, path in figures_of(results, "fig_sweep")}
-    heat = {key: path for _, key, path in figures_of(results, "fig_confusion")}
+    heat = shown_by(results, "fig_confusion")
     shown = {"protocol", "grid", "points", "best_point", "description"}
     for k in keys:
         g = f["sweeps"][k]
@@ -720,8 +809,8 @@ def build(f, store, out_dir, results, link):
         if mine:
             page.add('<details><summary>Confusion matrices of this sweep\'s %d runs</summary><div class="grid3">' % len(mine))
             for r in mine:
-                page.add('<div id="%s">%s</div>' % (r["anchor"], page.img(heat[r["key"]], "confusion matrix " + r["key"],
-                                                                          None, r["key"]) if r["key"] in heat else ""))
+                page.add('<div id="%s">%s</div>' % (r["anchor"], page.img_once(heat[r["key"]], "confusion matrix " + r["key"],
+                                                                               r["key"]) if r["key"] in heat else ""))
             page.add("</div></details>")
     end()
 
@@ -789,32 +878,98 @@ def render(store, out_dir, results, link):
     return head + top + "".join(page.parts) + tail
 
 
+def open_checked(store):
+    """The store opened for reading, or None after saying on stderr why it is not a gaitflow store."""
+    try:
+        f = h5py.File(store, "r")
+    except OSError as e:
+        print("report: %s: cannot read the store as HDF5 (%s)" % (store, e), file=sys.stderr)
+        return None
+    if text(attr(f, "schema", "")) != "gaitflow":
+        print("report: %s: not a gaitflow store (no schema = \"gaitflow\")" % store, file=sys.stderr)
+        f.close()
+        return None
+    return f
+
+
+def serve(args, store, figdir, drawer):
+    """--serve (`gaitflow paper`): the figures are drawn while the caller still computes. Each line
+    on stdin `draw SECTION[,SECTION...]` says that the store now holds what those report sections
+    show: their figures are drawn from it at once (in the background). `finish` draws the rest and
+    ends the drawing; an end of input before it (the caller failed) draws nothing more and writes
+    no page (exit 3). Returns the results, or the exit status."""
+    drawn = set()
+
+    def draw(sections):
+        f = open_checked(args.store)
+        if f is None:
+            return False
+        with f:
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections))
+        drawn.update(sections)
+        return True
+
+    for line in sys.stdin:
+        cmd, _, rest = line.strip().partition(" ")
+        if cmd == "draw":
+            todo = set(x for x in rest.split(",") if x) - drawn
+            if todo and not draw(todo):
+                return 2
+        elif cmd == "finish":
+            break
+    else:
+        return 3
+    if not draw({fg.section for fg in plot.FIGURES} - drawn):
+        return 2
+    return None
+
+
+def write_timings(path, timings):
+    """NAME SECONDS per line (`gaitflow paper` reads them)."""
+    tmp = path + ".tmp.%d" % os.getpid()
+    with open(tmp, "w", encoding="utf-8") as fh:
+        for k, v in timings.items():
+            fh.write("%s %.6f\n" % (k, v))
+    os.replace(tmp, path)
+
+
 def main(argv=None):
     ap = plot.store_parser("Write a self-contained HTML report of a gaitflow store.")
     ap.add_argument("--out", required=True, help="output directory (report.html, figures/)")
     ap.add_argument("--link", action="store_true", help="refer to the files in DIR/figures/ instead of embedding them")
     ap.add_argument("--jobs", type=int, default=min(8, os.cpu_count() or 1), help="figure-drawing processes")
     ap.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    ap.add_argument("--serve", action="store_true",
+                    help="draw while the caller computes: read `draw SECTIONS` and `finish` lines on stdin "
+                         "(gaitflow paper; the store need not exist yet)")
+    ap.add_argument("--timings", help="write NAME SECONDS lines here: start, reads, drawing, savefig, report")
+    ap.add_argument("--started", type=float, help="CLOCK_MONOTONIC seconds at which the caller started this script")
     plot.add_format_options(ap, ("png", "svg"))  # what a browser shows inline
     args = ap.parse_args(argv)
-    if plot.bad_dpi("report", args.dpi) or plot.no_store("report", args.store):
+    if plot.bad_dpi("report", args.dpi) or (not args.serve and plot.no_store("report", args.store)):
         return 2
-    try:
-        with h5py.File(args.store, "r") as f:
-            if text(attr(f, "schema", "")) != "gaitflow":
-                print("report: %s: not a gaitflow store (no schema = \"gaitflow\")" % args.store, file=sys.stderr)
-                return 2
-            # One task per figure kind, or per key for the kinds drawn key by key.
-            kinds = [(fg.name, (fg.keys(f) if fg.keys else None) or [None]) for fg in plot.FIGURES]
-    except OSError as e:
-        print("report: %s: cannot read the store as HDF5 (%s)" % (args.store, e), file=sys.stderr)
-        return 2
+    if not args.serve:
+        f = open_checked(args.store)
+        if f is None:
+            return 2
+        f.close()
     figdir = os.path.join(args.out, "figures")
     if not plot.make_dir("report", figdir):
         return 2
     store = os.path.abspath(args.store)
-    tasks = [(store, figdir, name, k, args.format, args.dpi) for name, keys in kinds for k in keys]
-    results = draw_all(store, figdir, tasks, args.jobs)
+    drawer = Drawer(args.jobs)
+    t_ready = time.monotonic()
+    if args.serve:
+        status = serve(args, store, figdir, drawer)
+        if status is not None:
+            drawer.abort()
+            return status
+    else:
+        with h5py.File(store, "r") as f:
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi))
+    t_finish = time.monotonic()
+    results = drawer.results()
+    t_drawn = time.monotonic()
     for r in results:
         r["section"] = plot.FIGURE_BY_NAME[r["fn"]].section
     plot.write_manifest(os.path.join(figdir, "figures.json"), [e for r in results for e in r["manifest"]])
@@ -824,6 +979,16 @@ def main(argv=None):
     with open(tmp, "w", encoding="utf-8") as fh:
         fh.write(doc)
     os.replace(tmp, path)
+    if args.timings:
+        t_end = time.monotonic()
+        task_s = sum(r["seconds"] for r in results)
+        reads = sum(r["reads"] for r in results)
+        save = sum(r["savefig"] for r in results)
+        write_timings(args.timings, {
+            "start": t_ready - (args.started if args.started is not None else T_SCRIPT),
+            "figures": sum(len(r["manifest"]) for r in results), "processes": max(1, args.jobs),
+            "reads": reads, "drawing": task_s - reads - save, "savefig": save,
+            "after_finish": t_drawn - t_finish, "report": t_end - t_drawn})
     failed = [r for r in results if r["error"]]
     for r in failed:
         print("report: figure %s%s failed:\n%s" % (r["fn"], " (%s)" % r["key"] if r["key"] else "", r["error"]),

@@ -81,18 +81,27 @@ inline std::vector<std::string> result_keys(const std::string& store) {
 
 /// Checks the figures.json manifest in `dir` (written by plot.py with one field per line): it
 /// lists `min_figures` or more figures, each file exists, is non-empty and starts with the magic
-/// bytes of `format`; no title, caption or file name holds a store key (only the `key` and
-/// `footnote` fields may). Returns the manifest's text.
+/// bytes of `format`; no title, caption or file name holds a store key (only the `key`, `keys`
+/// and `footnote` fields may). Returns the manifest's text.
 inline std::string check_manifest(const std::filesystem::path& dir, const std::string& format,
                                   const std::vector<std::string>& keys, std::size_t min_figures) {
   const std::string manifest = slurp((dir / "figures.json").string());
   REQUIRE(!manifest.empty());
   std::istringstream in(manifest);
   std::size_t files = 0;
+  bool in_keys = false;  // inside the "keys": [ ... ] list (one key per line)
   for (std::string line; std::getline(in, line);) {
     const auto field = line.find_first_not_of(' ');
     if (field == std::string::npos) continue;
     const std::string rest = line.substr(field);
+    if (in_keys) {
+      in_keys = rest.rfind("]", 0) != 0;
+      continue;
+    }
+    if (rest.rfind("\"keys\": [", 0) == 0) {
+      in_keys = rest.find(']') == std::string::npos;
+      continue;
+    }
     if (rest.rfind("\"key\":", 0) == 0 || rest.rfind("\"footnote\":", 0) == 0) continue;
     for (const auto& k : keys) {
       INFO("manifest line: " << line << "\nkey: " << k);
