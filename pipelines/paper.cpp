@@ -10,6 +10,7 @@
 #include <functional>
 #include <iomanip>
 #include <iostream>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -19,6 +20,7 @@
 #include "engine/store.hpp"
 #include "pipelines/analyze.hpp"
 #include "pipelines/cli.hpp"
+#include "pipelines/figure_server.hpp"
 #include "pipelines/identify.hpp"
 #include "pipelines/info.hpp"
 #include "pipelines/naming.hpp"
@@ -56,6 +58,25 @@ AnalyzeOptions paper_analysis(const std::string& store, const SyncParams& all) {
   ao.limbs = {"hip", "shoulders", "right_arm", "right_thigh"};
   ao.sync = all;
   return ao;
+}
+
+/// The figure step's split, printed and put into summary.md under its stage.
+void add_figure_split(const cli::FigureTimings& t, std::vector<std::pair<std::string, double>>& stages) {
+  const int n = static_cast<int>(t.figures), p = static_cast<int>(t.processes);
+  const std::pair<std::string, double> split[] = {
+      {"figures: Python start (imports; from the start of paper, overlapping the ingest)", t.start},
+      {"figures: " + std::to_string(n) + " figures in " + std::to_string(p) +
+           " processes, CPU seconds: store reads", t.reads},
+      {"figures: CPU seconds: drawing", t.drawing},
+      {"figures: CPU seconds: savefig (render, PNG)", t.savefig},
+      {"figures: drawing after the commit (wall)", t.after_finish},
+      {"figures: report.html and figures.json (wall)", t.report}};
+  for (const auto& [name, s] : split) {
+    char secs[32];
+    std::snprintf(secs, sizeof secs, "%.2f s", s);
+    progress::note("paper:   " + name + ": " + secs);
+    stages.emplace_back("  " + name, s);
+  }
 }
 
 }  // namespace
@@ -150,6 +171,11 @@ std::string run_paper(const PaperOptions& opt) {
     stages.emplace_back(name, s);
   };
   const auto t_start = std::chrono::steady_clock::now();
+  // The figures are drawn while the rest runs: scripts/report.py starts now (its imports overlap
+  // the ingest), draws the data set's figures from the ingested store during the stage graph and
+  // the rest after the commit (docs/performance.md, "gaitflow paper").
+  std::optional<cli::FigureServer> figures;
+  if (opt.figures) figures.emplace(store, opt.out, true);
 
   IngestSummary ing;
   timed("ingest (67 trials: parse, joints, cycles, postures)", [&] {
@@ -160,6 +186,7 @@ std::string run_paper(const PaperOptions& opt) {
     for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, opt.data_dir, Format::Auto));
     ing = run_ingest(io);
   });
+  if (figures) figures->draw({"data"});  // the ingest is committed: trials, cycles, leg angles
   // Everything after the ingest is one stage graph: the two syncs, the models, the analysis and
   // the identification runs run concurrently where they can, and are stored in one commit.
   const PaperJob job = plan_paper(store, opt);
@@ -174,7 +201,11 @@ std::string run_paper(const PaperOptions& opt) {
   timed("store the results (one commit)", [&] { run.commit(); });
   // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
   // them in OUT/report.html.
-  if (opt.figures) timed("figures and report.html", [&] { cli::run_report(store, opt.out, true); });
+  if (figures) {
+    cli::FigureTimings ft;
+    timed("figures and report.html", [&] { ft = figures->finish(); });  // what is left after the commit
+    add_figure_split(ft, stages);
+  }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
   const Pca& pca = run.get<Pca>(job.pca);
