@@ -150,3 +150,63 @@ TEST_CASE_METHOD(test::FigureRun, "plot skips the figures a store has no data fo
 TEST_CASE("plot fails on a missing or unreadable store", "[plot]") {
   test::check_refuses_bad_stores("plot", "pca_variance.png");
 }
+
+/// Copies of /identify/<from> as /identify/<to_k>, each with `alpha` set to alphas[k] and, where
+/// bump[k], one confusion cell moved to the next double up (a matrix that differs by one ulp).
+void copy_runs(const std::string& store, const std::string& from, const std::vector<std::string>& to,
+               const std::vector<double>& alphas, const std::vector<bool>& bump) {
+  std::string py = "import h5py,numpy as np,sys\nf=h5py.File(sys.argv[1],'r+')\ng=f['identify']\n";
+  for (std::size_t k = 0; k < to.size(); ++k) {
+    // Dataset by dataset (h5py's Group.copy crashed on these files).
+    py += "s=g['" + from + "']\nd=g.create_group('" + to[k] + "')\nfor n in s: d.create_dataset(n,data=s[n][()])\n" +
+          "for a in s.attrs: d.attrs[a]=s.attrs[a]\nd.attrs['alpha']=" + std::to_string(alphas[k]) + "\n";
+    if (bump[k])
+      py += "c=g['" + to[k] + "/confusion'][:]\nc[0,0]=np.nextafter(c[0,0],np.inf)\ng['" + to[k] +
+            "/confusion'][...]=c\n";
+  }
+  const std::string cmd = "/usr/bin/python3 -c \"" + py + "\" '" + store + "'";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+}
+
+std::size_t confusion_files(const fs::path& dir) {
+  std::size_t n = 0;
+  for (const auto& e : fs::directory_iterator(dir)) n += e.path().filename().string().rfind("confusion_", 0) == 0;
+  return n;
+}
+
+TEST_CASE_METHOD(test::FigureRun, "runs with exactly equal confusion matrices share one figure", "[plot][report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
+  const std::string store = dir / "two.h5";
+  REQUIRE(test::ingest(store, "07_01,07_02,35_01,35_02", "", log) == 0);
+  REQUIRE(test::run_cli("identify --store '" + store + "' --protocol fullcycle", log) == 0);
+  const auto runs = Store::open_read(store).list("/identify");
+  REQUIRE(runs.size() == 1);
+  // The run at alpha 1 and a copy at alpha 0: the same matrix. A copy at alpha 4 one ulp away: its own.
+  copy_runs(store, runs[0], {"fullcycle_same_alpha0", "fullcycle_ulp_alpha4"}, {0.0, 4.0}, {false, true});
+
+  const fs::path out = dir.path / "figures";
+  REQUIRE(test::run_into("plot", store, out, log) == 0);
+  INFO(slurp(log));
+  CHECK(confusion_files(out) == 2);
+  CHECK(fs::exists(out / "confusion_fullcycle.png"));         // the alpha-1 run (the defaults) names the pair
+  CHECK(fs::exists(out / "confusion_fullcycle_alpha4.png"));  // one ulp apart: drawn on its own
+  CHECK_FALSE(fs::exists(out / "confusion_fullcycle_alpha0.png"));
+  const std::string manifest = test::check_manifest(out, "png", test::result_keys(store), 2);
+  CHECK(manifest.find("α = 0, 1\\n") != std::string::npos);  // the shared figure's title names both runs
+  CHECK(manifest.find("\"fullcycle_same_alpha0\"") != std::string::npos);  // in its keys
+  CHECK(manifest.find("(+ 1 more)") != std::string::npos);  // and its footnote
+
+  // The report embeds each figure once; the second run of the pair links to it.
+  const fs::path rep = dir.path / "report";
+  REQUIRE(test::run_into("report", store, rep, log) == 0);
+  const std::string html = slurp((rep / "report.html").string());
+  CHECK(confusion_files(rep / "figures") == 2);
+  std::size_t images = 0, files = 0;
+  for (std::size_t p = html.find("<img src=\"data:image/png;base64,"); p != std::string::npos;
+       p = html.find("<img src=\"data:image/png;base64,", p + 1))
+    ++images;
+  for (const auto& e : fs::directory_iterator(rep / "figures")) files += e.path().extension() == ".png";
+  CHECK(images == files);
+  CHECK(html.find("fullcycle_same_alpha0: the same confusion matrix as <a href=\"#fig-") != std::string::npos);
+}

@@ -326,3 +326,43 @@ TEST_CASE("every subcommand's help has an example", "[cli]") {
     CHECK(help.find("gaitflow " + name) != std::string::npos);  // the example runs this command
   }
 }
+
+TEST_CASE_METHOD(test::FigureRun, "report.py --serve draws what `report` draws, from a store made while it starts",
+                 "[report][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("report");
+  const std::string made = dir / "made.h5";
+  REQUIRE(test::ingest(made, "07_01,07_02,35_01", "", log) == 0);
+  REQUIRE(test::run_cli("train --store '" + made + "'", log) == 0);
+  const fs::path plain = dir.path / "plain";
+  (void)report_page(made, plain, log);
+
+  // `gaitflow paper`'s way: the script is started before the store exists; `draw data` once the
+  // ingest is there, `finish` for the rest. The same files and manifest as the plain run.
+  const std::string script = std::string(GAITFLOW_SOURCE_DIR) + "/scripts/report.py";
+  const std::string store = dir / "later.h5";
+  const fs::path served = dir.path / "served";
+  auto serve = [&](const std::string& lines, const fs::path& out) {
+    const std::string cmd = "(sleep 0.2; cp '" + made + "' '" + store + "'; " + lines + ") | /usr/bin/python3 '" +
+                            script + "' --serve --quiet --store '" + store + "' --out '" + out.string() +
+                            "' --timings '" + (dir / "timings.txt") + "' >>'" + log + "' 2>&1";
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  };
+  REQUIRE(serve("echo draw data; echo finish", served) == 0);
+  INFO(read_text(log));
+  CHECK(pngs_in(served / "figures") == pngs_in(plain / "figures"));
+  CHECK(read_text(served / "figures" / "figures.json") == read_text(plain / "figures" / "figures.json"));
+  CHECK(count(read_text(served / "report.html"), "<img src=\"data:image/png;base64,") ==
+        pngs_in(plain / "figures").size());
+  const std::string timings = read_text(dir / "timings.txt");
+  for (const char* name : {"start ", "reads ", "drawing ", "savefig ", "after_finish ", "report "})
+    CHECK(timings.find(name) != std::string::npos);
+  CHECK(timings.find("figures " + std::to_string(pngs_in(plain / "figures").size()) + ".") != std::string::npos);
+
+  // The caller failed (its input ends before `finish`): no page, exit 3.
+  fs::remove(store);
+  const fs::path aborted = dir.path / "aborted";
+  CHECK(serve("echo draw data", aborted) == 3);
+  CHECK_FALSE(fs::exists(aborted / "report.html"));
+}
