@@ -2,10 +2,13 @@
 // Helpers shared by the tests of `gaitflow plot` and `gaitflow report` (scripts/plot.py and
 // scripts/report.py, run by Debian's python3).
 #include <cstdlib>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <sys/file.h>
+#include <unistd.h>
 #include <vector>
 
 #include "engine/store.hpp"
@@ -27,6 +30,43 @@ inline bool figure_python_available() {
                         "/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy " \
                         "not found: " what " test not run")
 
+/// `gaitflow paper --no-table` on the CMU data, run once for all the figure tests (test_plot and
+/// test_report share it, across processes): the paper store (ingest, syncs, models, the analysis,
+/// both identification protocols) with every figure drawn once (by the paper's figure server) into
+/// DIR/figures and DIR/report.html. It lives in the build tree (BUILD/test-fixtures/paper) and is
+/// made again when the gaitflow binary, scripts/plot.py, scripts/report.py or the data directory
+/// changed (their sizes and modification times, in DIR/fixture.key); a lock file keeps two test
+/// processes from making it at once. Tests read it and must not change it. Returns DIR.
+inline std::filesystem::path paper_figures() {
+  namespace fs = std::filesystem;
+  static fs::path made;
+  if (!made.empty()) return made;
+  const fs::path root = fs::path(GAITFLOW_BINARY).parent_path().parent_path() / "test-fixtures";
+  fs::create_directories(root);
+  std::string key = data_dir() + "\n";
+  for (const fs::path p : {fs::path(GAITFLOW_BINARY), fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "plot.py",
+                           fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "report.py"})
+    key += p.string() + " " + std::to_string(fs::file_size(p)) + " " +
+           std::to_string(fs::last_write_time(p).time_since_epoch().count()) + "\n";
+  const fs::path out = root / "paper";
+  const int lock = ::open((root / "paper.lock").c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644);
+  REQUIRE(lock >= 0);
+  REQUIRE(::flock(lock, LOCK_EX) == 0);
+  if (slurp((out / "fixture.key").string()) != key) {
+    std::error_code ec;
+    fs::remove_all(out, ec);
+    fs::create_directories(out);
+    const std::string log = (root / "paper.log").string();
+    const int rc = run_cli("paper --no-table --data '" + data_dir() + "' --out '" + out.string() + "'", log);
+    INFO(slurp(log));
+    if (rc != 0) ::close(lock);
+    REQUIRE(rc == 0);
+    std::ofstream((out / "fixture.key").string()) << key;
+  }
+  ::close(lock);  // releases the lock
+  return made = out;
+}
+
 /// The set-up of a figure test (TEST_CASE_METHOD): a temp dir, and the log the commands write.
 struct FigureRun {
   TempDir dir;
@@ -37,14 +77,6 @@ struct FigureRun {
 inline int run_into(const std::string& command, const std::string& store, const std::filesystem::path& out,
                     const std::string& log, const std::string& extra = "") {
   return run_cli(command + " --store '" + store + "' --out '" + out.string() + "'" + extra, log);
-}
-
-/// A store with the models the figures draw: every trial ingested, then `train` for the whole
-/// action and per subject (output to `log`).
-inline void ingest_and_train(const std::string& store, const std::string& log) {
-  REQUIRE(ingest(store, "", "", log) == 0);
-  REQUIRE(run_cli("train --store '" + store + "'", log) == 0);
-  REQUIRE(run_cli("train --store '" + store + "' --scope subject", log) == 0);
 }
 
 /// `command` (plot, report) on a missing store and, where the figure python is there (the

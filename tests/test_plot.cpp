@@ -1,6 +1,7 @@
-// `gaitflow plot` end to end: the paper store (ingest, train all + subject, the analyze example)
-// drawn by scripts/plot.py; every figure is a real PNG of some size. A missing or non-HDF5 store
-// fails; a store holding nothing to draw is skipped figure by figure, not an error.
+// `gaitflow plot` end to end: the paper store's figures (drawn once by `gaitflow paper` for the
+// figure tests) are every one a real PNG of some size; plot.py itself on small stores: every
+// format, --dpi, every path printed, runs with the same confusion matrix drawn once. A missing or
+// non-HDF5 store fails; a store holding nothing to draw is skipped figure by figure, not an error.
 #include <cstdint>
 #include <fstream>
 #include <iterator>
@@ -31,26 +32,17 @@ void require_png(const fs::path& p) {
 
 }  // namespace
 
-TEST_CASE_METHOD(test::FigureRun, "plot draws every figure of the paper store", "[plot][real]") {
+TEST_CASE("every figure of the paper store, drawn once for the figure tests", "[plot][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
-  const std::string store = dir / "paper.h5";
-  test::ingest_and_train(store, log);
-  REQUIRE(test::run_cli("analyze --store '" + store +
-                            "' --cycles 02_01:0,05_01:0,07_02:0 --limbs hip,shoulders,right_arm,right_thigh",
-                        log) == 0);
-
-  const fs::path out = dir.path / "figures";
-  const int rc = test::run_into("plot", store, out, log);
-  INFO(slurp(log));
-  REQUIRE(rc == 0);
-  const std::string printed = slurp(log);
-  for (const auto& name : kFigures) {
-    require_png(out / name);
-    CHECK(printed.find((out / name).string()) != std::string::npos);  // each path is printed
-  }
+  // `gaitflow paper`'s figures (the FIGURES list plot.py draws, drawn by the report's workers),
+  // shared with test_report; plot.py's own main (every path printed) is checked on a small store.
+  const fs::path paper = test::paper_figures();
+  const fs::path out = paper / "figures";
+  for (const auto& name : kFigures) require_png(out / name);
   // Titles and file names free of store keys; every figure in the manifest is a real PNG.
-  const std::string manifest = test::check_manifest(out, "png", test::result_keys(store), kFigures.size());
+  const std::string manifest =
+      test::check_manifest(out, "png", test::result_keys((paper / "paper.h5").string()), kFigures.size());
   CHECK(manifest.find("\"footnote\": \"/sync/b10_mu0.05_D40_") != std::string::npos);  // the key, as a footnote
   CHECK(manifest.find("Disparity path of ") != std::string::npos);
   CHECK(manifest.find("Cycle segmentation, subject 07") != std::string::npos);
@@ -81,10 +73,13 @@ TEST_CASE_METHOD(test::FigureRun, "plot --format svg|pdf and --dpi: every figure
   for (const std::string format : {"svg", "pdf"}) {
     const fs::path out = dir.path / format;
     REQUIRE(test::run_into("plot", store, out, log, " --format " + format) == 0);
-    INFO(slurp(log));
+    const std::string printed = slurp(log);
+    INFO(printed);
     const std::string manifest = test::check_manifest(out, format, keys, 7);
-    for (const char* f : {"segmentation_S07.", "sync_pair.", "disparity_path.", "pca_variance."})
+    for (const char* f : {"segmentation_S07.", "sync_pair.", "disparity_path.", "pca_variance."}) {
       CHECK(fs::exists(out / (f + format)));
+      CHECK(printed.find((out / (f + format)).string()) != std::string::npos);  // each path is printed
+    }
   }
   // --dpi scales the pixels: half the dpi, half the width (the default is 110).
   const fs::path lo = dir.path / "dpi55", hi = dir.path / "dpi110";

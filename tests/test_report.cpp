@@ -1,5 +1,5 @@
-// `gaitflow report` end to end: a store with every kind of result (ingest, models, analysis, two
-// identification runs, a sweep group written here) becomes one self-contained HTML page that
+// `gaitflow report` end to end: the paper store (`gaitflow paper`'s page, made once for the figure
+// tests) and a small store with a sweep group written here become self-contained HTML pages that
 // headless Chromium renders with every figure decoded and no console output. A deliberately
 // broken copy of the page proves the check sees broken images and script errors. A store with
 // only ingested data still gives a page (sections say what is missing); a missing or non-HDF5
@@ -159,42 +159,37 @@ std::string report_page(const std::string& store, const fs::path& out, const std
 }  // namespace
 
 TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium renders with every figure",
-                 "[report][real]") {
+                 "[report][real][paper]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
-  const std::string store = dir / "paper.h5";
-  const std::string s = " --store '" + store + "'";
-  test::ingest_and_train(store, log);
-  REQUIRE(test::run_cli("analyze" + s + " --cycles 02_01:0,05_01:0,07_02:0", log) == 0);
-  REQUIRE(test::run_cli("identify" + s + " --protocol fullcycle", log) == 0);
-  REQUIRE(test::run_cli("identify" + s + " --protocol subseq --repeats 2", log) == 0);
-  write_test_sweep(store);
-
-  const fs::path out = dir.path / "report";
+  // The page `gaitflow paper` writes (its figures drawn while it computes), made once for the
+  // figure tests (test::paper_figures); the sweeps section is checked on the small store below.
+  const fs::path out = test::paper_figures();
+  const std::string store = (out / "paper.h5").string();
   const fs::path page = out / "report.html";
-  const std::string html = report_page(store, out, log);
+  const std::string html = read_text(page);
+  check_self_contained(html);
   for (const char* id : {"glance", "data", "pca", "sync", "model", "analysis", "identify", "sweeps", "about"})
     CHECK(html.find(std::string("<section id=\"") + id + "\"") != std::string::npos);
-  CHECK(html.find("class=\"missing\"") == std::string::npos);  // this store has everything
+  // This store has everything but sweeps (the paper makes none).
+  CHECK(count(html, "class=\"missing\"") == 1);
+  CHECK(html.find("This store has no sweeps.") != std::string::npos);
   CHECK(html.find("class=\"failed\"") == std::string::npos);
-  CHECK(html.find(">heatmap</a>") != std::string::npos);  // sweep rows link to their run's heatmap
 
   // Every figure drawn is on the page, embedded.
   const auto figures = pngs_in(out / "figures");
   for (const char* f : {"dataset_cycles.png", "pca_variance.png", "sync_before_after.png", "distance_matrix.png",
                         "model_mean_sigma.png", "model_3d.png", "subject_models.png", "analysis_cosines_02_01c0-05_01c0-07_02c0.png",
                         "sync_pair.png", "disparity_path.png", "segmentation_S07.png",
-                        "analysis_angles_02_01c0-05_01c0-07_02c0.png", "sweep_fullcycle_mu-D.png"})
+                        "analysis_angles_02_01c0-05_01c0-07_02c0.png"})
     CHECK(figures.count(f) == 1);
   std::size_t confusions = 0;
   for (const auto& f : figures) confusions += f.rfind("confusion_", 0) == 0;
-  CHECK(confusions == 2);  // one heatmap per /identify/<key>
+  CHECK(confusions == 2);  // one heatmap per /identify/<key> (their matrices differ)
   for (const auto& f : figures) CHECK(html.find("data-name=\"" + f + "\"") != std::string::npos);
   CHECK(count(html, "<img src=\"data:image/png;base64,") == figures.size());
   // The same figure set as `plot`, titles free of store keys (figures/figures.json).
-  const std::string manifest =
-      test::check_manifest(out / "figures", "png", test::result_keys(store), figures.size());
-  CHECK(manifest.find("95% Wilson score interval") != std::string::npos);  // the sweep's error bars
+  test::check_manifest(out / "figures", "png", test::result_keys(store), figures.size());
 
   // Chromium: every image decoded, no script error, no console message at all.
   const Rendered dom = check_rendered(dir, page, figures.size());
@@ -213,23 +208,13 @@ TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium
     fs::copy_file(shot, fs::path(keep) / "report_full_store.png", fs::copy_options::overwrite_existing);
   }
 
-  // examples/read_store.py reads this store.
-  const std::string example_log = dir / "read_store.txt";
-  const std::string example = "/usr/bin/python3 '" + std::string(GAITFLOW_SOURCE_DIR) + "/examples/read_store.py' '" +
-                              store + "' >'" + example_log + "' 2>&1";
-  CHECK(std::system(example.c_str()) == 0);
-  const std::string example_out = read_text(example_log);
-  INFO(example_out);
-  CHECK(example_out.find("fullcycle") != std::string::npos);
-  CHECK(example_out.find("sweep test_mu_D: best accuracy 98.0%") != std::string::npos);
-
   // The check itself: a copy with one undecodable image and a script error is caught.
   std::string bad = html;
   const std::size_t at = bad.find("base64,");
   REQUIRE(at != std::string::npos);
   bad.insert(at + 7, "!!not-base64!!");
   bad.insert(bad.rfind("</body>"), "<script>no_such_function_in_the_report();</script>");
-  const fs::path bad_page = out / "broken.html";
+  const fs::path bad_page = dir.path / "broken.html";  // the page embeds its figures: it can live anywhere
   std::ofstream(bad_page) << bad;
   const Rendered broken = chromium(dir, bad_page, "--dump-dom", "broken");
   REQUIRE(broken.rc == 0);
@@ -239,19 +224,39 @@ TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium
   CHECK_FALSE(console_lines(broken.log).empty());
 }
 
-TEST_CASE_METHOD(test::FigureRun, "report: figures beside the page with --link", "[report][real]") {
+TEST_CASE_METHOD(test::FigureRun, "report: figures beside the page with --link and a sweep section", "[report][real]") {
   GAITFLOW_REQUIRE_DATA();
   GAITFLOW_REQUIRE_REPORT_TOOLS();
-  // Four trials of two subjects: the linking is what is tested, the whole paper set's figures are
-  // drawn by the self-contained page test above.
+  // Four trials of two subjects, an analysis, a full-cycle identification and a sweep group
+  // written here: the linking and the sweeps section are what is tested; the whole paper set's
+  // figures are checked by the self-contained page test above.
   const std::string store = dir / "ingested.h5";
   REQUIRE(test::ingest(store, "07_01,07_02,35_01,35_02", "", log) == 0);
   REQUIRE(test::run_cli("train --store '" + store + "'", log) == 0);
+  REQUIRE(test::run_cli("analyze --store '" + store + "' --cycles 07_01:0,35_01:0", log) == 0);
+  REQUIRE(test::run_cli("identify --store '" + store + "' --protocol fullcycle", log) == 0);
+  write_test_sweep(store);
   const fs::path out = dir.path / "linked";
   const std::string html = report_page(store, out, log, " --link");
   CHECK(html.find("data:image/png;base64,") == std::string::npos);
   CHECK(html.find("<img src=\"figures/model_3d.png\"") != std::string::npos);
-  check_rendered(dir, out / "report.html", pngs_in(out / "figures").size());
+  CHECK(html.find("class=\"missing\"") == std::string::npos);  // this store has everything
+  CHECK(html.find(">heatmap</a>") != std::string::npos);       // sweep rows link to their run's heatmap
+  const auto figures = pngs_in(out / "figures");
+  CHECK(figures.count("sweep_fullcycle_mu-D.png") == 1);
+  const std::string manifest = test::check_manifest(out / "figures", "png", test::result_keys(store), figures.size());
+  CHECK(manifest.find("95% Wilson score interval") != std::string::npos);  // the sweep's error bars
+  check_rendered(dir, out / "report.html", figures.size());
+
+  // examples/read_store.py reads this store.
+  const std::string example_log = dir / "read_store.txt";
+  const std::string example = "/usr/bin/python3 '" + std::string(GAITFLOW_SOURCE_DIR) + "/examples/read_store.py' '" +
+                              store + "' >'" + example_log + "' 2>&1";
+  CHECK(std::system(example.c_str()) == 0);
+  const std::string example_out = read_text(example_log);
+  INFO(example_out);
+  CHECK(example_out.find("fullcycle") != std::string::npos);
+  CHECK(example_out.find("sweep test_mu_D: best accuracy 98.0%") != std::string::npos);
 }
 
 TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still gives a page", "[report][real]") {
