@@ -130,19 +130,27 @@ class Drawer:
 
 def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
     """(order, task) per figure to draw, of the kinds in `sections` (None: all): one task per figure
-    kind, or per key for the kinds drawn key by key; the biggest figures (the segmentation of the
-    subjects with the most trials) first, so that two workers end together."""
+    kind, or per key for the kinds drawn key by key; the costliest first, so that the workers end
+    together. Cost in panels of about 70 ms (measured, docs/performance.md): a segmentation figure
+    one per trial, a confusion heatmap 2, a sweep 5, any other figure (several panels) 10."""
     tasks = []
     for i, fg in enumerate(plot.FIGURES):
         if sections is not None and fg.section not in sections:
             continue
         for j, k in enumerate((fg.keys(f) if fg.keys else None) or [None]):
             tasks.append(((i, j), (store, figdir, fg.name, k, fmt, dpi)))
+    trials = {}
+    if "trials" in f:
+        for x in f["trials"]:
+            sub = "%02d" % int(attr(f["trials"][x], "subject", 0))
+            trials[sub] = trials.get(sub, 0) + 1
+
     def cost(t):
-        if t[1][2] == "fig_segmentation" and t[1][3] is not None:
-            return -sum(1 for x in f["trials"] if "%02d" % int(attr(f["trials"][x], "subject", 0)) == t[1][3])
-        return 0
-    return sorted(tasks, key=cost)
+        fn, key = t[1][2], t[1][3]
+        if fn == "fig_segmentation":
+            return trials.get(key, 1)
+        return {"fig_confusion": 2, "fig_sweep": 5}.get(fn, 10)
+    return sorted(tasks, key=lambda t: -cost(t))
 
 
 # ----------------------------------------------------------------------------------------------
