@@ -19,7 +19,8 @@ namespace fs = std::filesystem;
 
 namespace gaitflow::cli {
 
-FigureServer::FigureServer(const std::string& store, const std::string& out, bool quiet, const FigureFormat& fmt)
+FigureServer::FigureServer(const std::string& store, const std::string& out, bool quiet, int jobs,
+                           const FigureFormat& fmt)
     : script_(script_path("report.py", "GAITFLOW_REPORT_SCRIPT")) {
   if (!fs::exists(script_))
     throw UsageError("script not found: " + script_ + " (see `gaitflow report --help`)");
@@ -33,6 +34,10 @@ FigureServer::FigureServer(const std::string& store, const std::string& out, boo
                                 out,     "--format", fmt.format, "--dpi", std::to_string(fmt.dpi),
                                 "--timings", timings_, "--started", std::to_string(started)};
   if (quiet) args.emplace_back("--quiet");
+  if (jobs > 0) {
+    args.emplace_back("--jobs");
+    args.push_back(std::to_string(jobs));
+  }
   int sv[2];
   if (::socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) != 0)
     throw DataError(std::string("report: cannot make a socket pair: ") + std::strerror(errno));

@@ -25,8 +25,10 @@ struct FigureTimings {
 
 class FigureServer {
  public:
-  /// Starts scripts/report.py --serve for `store` (which need not exist yet) into `out`.
-  FigureServer(const std::string& store, const std::string& out, bool quiet, const FigureFormat& fmt = {});
+  /// Starts scripts/report.py --serve for `store` (which need not exist yet) into `out`, with
+  /// `jobs` drawing processes (0: the script's default, one per core up to 8).
+  FigureServer(const std::string& store, const std::string& out, bool quiet, int jobs = 0,
+               const FigureFormat& fmt = {});
   ~FigureServer();
   FigureServer(const FigureServer&) = delete;
   FigureServer& operator=(const FigureServer&) = delete;

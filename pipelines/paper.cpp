@@ -175,7 +175,7 @@ std::string run_paper(const PaperOptions& opt) {
   // the ingest), draws the data set's figures from the ingested store during the stage graph and
   // the rest after the commit (docs/performance.md, "gaitflow paper").
   std::optional<cli::FigureServer> figures;
-  if (opt.figures) figures.emplace(store, opt.out, true);
+  if (opt.figures) figures.emplace(store, opt.out, true, opt.threads);  // --threads N: N drawing processes
 
   IngestSummary ing;
   timed("ingest (67 trials: parse, joints, cycles, postures)", [&] {
@@ -203,7 +203,7 @@ std::string run_paper(const PaperOptions& opt) {
   // them in OUT/report.html.
   if (figures) {
     cli::FigureTimings ft;
-    timed("figures and report.html", [&] { ft = figures->finish(); });  // what is left after the commit
+    timed("figures and report.html (what is left after the commit)", [&] { ft = figures->finish(); });
     add_figure_split(ft, stages);
   }
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();

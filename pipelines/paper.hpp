@@ -12,7 +12,7 @@ struct PaperOptions {
   std::string data_dir;  ///< resolved CMU data directory
   std::string out = "out/paper";
   int threads = 0;
-  bool figures = true;  ///< run scripts/plot.py
+  bool figures = true;  ///< draw the figures and report.html (scripts/report.py --serve, while the rest runs)
   bool table = true;    ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
 };
 
