@@ -199,8 +199,8 @@ std::string run_paper(const PaperOptions& opt) {
     if (job.plan->status(i) == StageStatus::Compute)
       stages.emplace_back("  " + job.plan->stage(i).label, run.seconds(i));
   timed("store the results (one commit)", [&] { run.commit(); });
-  // The report draws every figure (scripts/plot.py's and its own) into OUT/figures and embeds
-  // them in OUT/report.html.
+  // The figure server draws the rest of the figures (scripts/plot.py's list) into OUT/figures and
+  // embeds them all in OUT/report.html.
   if (figures) {
     cli::FigureTimings ft;
     timed("figures and report.html (what is left after the commit)", [&] { ft = figures->finish(); });
