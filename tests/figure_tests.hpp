@@ -2,10 +2,13 @@
 // Helpers shared by the tests of `gaitflow plot` and `gaitflow report` (scripts/plot.py and
 // scripts/report.py, run by Debian's python3).
 #include <cstdlib>
+#include <fcntl.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <sys/file.h>
+#include <unistd.h>
 #include <vector>
 
 #include "engine/store.hpp"
@@ -27,6 +30,43 @@ inline bool figure_python_available() {
                         "/usr/bin/python3 with python3-matplotlib, python3-h5py, python3-numpy " \
                         "not found: " what " test not run")
 
+/// `gaitflow paper --no-table` on the CMU data, run once for all the figure tests (test_plot and
+/// test_report share it, across processes): the paper store (ingest, syncs, models, the analysis,
+/// both identification protocols) with every figure drawn once (by the paper's figure server) into
+/// DIR/figures and DIR/report.html. It lives in the build tree (BUILD/test-fixtures/paper) and is
+/// made again when the gaitflow binary, scripts/plot.py, scripts/report.py or the data directory
+/// changed (their sizes and modification times, in DIR/fixture.key); a lock file keeps two test
+/// processes from making it at once. Tests read it and must not change it. Returns DIR.
+inline std::filesystem::path paper_figures() {
+  namespace fs = std::filesystem;
+  static fs::path made;
+  if (!made.empty()) return made;
+  const fs::path root = fs::path(GAITFLOW_BINARY).parent_path().parent_path() / "test-fixtures";
+  fs::create_directories(root);
+  std::string key = data_dir() + "\n";
+  for (const fs::path p : {fs::path(GAITFLOW_BINARY), fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "plot.py",
+                           fs::path(GAITFLOW_SOURCE_DIR) / "scripts" / "report.py"})
+    key += p.string() + " " + std::to_string(fs::file_size(p)) + " " +
+           std::to_string(fs::last_write_time(p).time_since_epoch().count()) + "\n";
+  const fs::path out = root / "paper";
+  const int lock = ::open((root / "paper.lock").c_str(), O_CREAT | O_RDWR | O_CLOEXEC, 0644);
+  REQUIRE(lock >= 0);
+  REQUIRE(::flock(lock, LOCK_EX) == 0);
+  if (slurp((out / "fixture.key").string()) != key) {
+    std::error_code ec;
+    fs::remove_all(out, ec);
+    fs::create_directories(out);
+    const std::string log = (root / "paper.log").string();
+    const int rc = run_cli("paper --no-table --data '" + data_dir() + "' --out '" + out.string() + "'", log);
+    INFO(slurp(log));
+    if (rc != 0) ::close(lock);
+    REQUIRE(rc == 0);
+    std::ofstream((out / "fixture.key").string()) << key;
+  }
+  ::close(lock);  // releases the lock
+  return made = out;
+}
+
 /// The set-up of a figure test (TEST_CASE_METHOD): a temp dir, and the log the commands write.
 struct FigureRun {
   TempDir dir;
@@ -37,14 +77,6 @@ struct FigureRun {
 inline int run_into(const std::string& command, const std::string& store, const std::filesystem::path& out,
                     const std::string& log, const std::string& extra = "") {
   return run_cli(command + " --store '" + store + "' --out '" + out.string() + "'" + extra, log);
-}
-
-/// A store with the models the figures draw: every trial ingested, then `train` for the whole
-/// action and per subject (output to `log`).
-inline void ingest_and_train(const std::string& store, const std::string& log) {
-  REQUIRE(ingest(store, "", "", log) == 0);
-  REQUIRE(run_cli("train --store '" + store + "'", log) == 0);
-  REQUIRE(run_cli("train --store '" + store + "' --scope subject", log) == 0);
 }
 
 /// `command` (plot, report) on a missing store and, where the figure python is there (the
@@ -81,18 +113,27 @@ inline std::vector<std::string> result_keys(const std::string& store) {
 
 /// Checks the figures.json manifest in `dir` (written by plot.py with one field per line): it
 /// lists `min_figures` or more figures, each file exists, is non-empty and starts with the magic
-/// bytes of `format`; no title, caption or file name holds a store key (only the `key` and
-/// `footnote` fields may). Returns the manifest's text.
+/// bytes of `format`; no title, caption or file name holds a store key (only the `key`, `keys`
+/// and `footnote` fields may). Returns the manifest's text.
 inline std::string check_manifest(const std::filesystem::path& dir, const std::string& format,
                                   const std::vector<std::string>& keys, std::size_t min_figures) {
   const std::string manifest = slurp((dir / "figures.json").string());
   REQUIRE(!manifest.empty());
   std::istringstream in(manifest);
   std::size_t files = 0;
+  bool in_keys = false;  // inside the "keys": [ ... ] list (one key per line)
   for (std::string line; std::getline(in, line);) {
     const auto field = line.find_first_not_of(' ');
     if (field == std::string::npos) continue;
     const std::string rest = line.substr(field);
+    if (in_keys) {
+      in_keys = rest.rfind("]", 0) != 0;
+      continue;
+    }
+    if (rest.rfind("\"keys\": [", 0) == 0) {
+      in_keys = rest.find(']') == std::string::npos;
+      continue;
+    }
     if (rest.rfind("\"key\":", 0) == 0 || rest.rfind("\"footnote\":", 0) == 0) continue;
     for (const auto& k : keys) {
       INFO("manifest line: " << line << "\nkey: " << k);
