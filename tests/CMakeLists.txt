@@ -52,3 +52,11 @@ if(EXISTS /usr/bin/python3)
     $<TARGET_FILE:gaitflow> ${CMAKE_SOURCE_DIR})
   set_tests_properties(outputs_pandas PROPERTIES SKIP_RETURN_CODE 77 LABELS "python;real")
 endif()
+
+# The docs' benchmark tables are the ones scripts/bench_tables.py makes from bench/results/*.json
+# (issue 20: tables made by a script, not by hand): fails when a table was edited by hand or a
+# JSON file changed without regenerating them.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME bench_tables_current COMMAND /usr/bin/python3 ${CMAKE_SOURCE_DIR}/scripts/bench_tables.py --check
+    ${CMAKE_SOURCE_DIR}/docs/performance.md ${CMAKE_SOURCE_DIR}/README.md)
+endif()
