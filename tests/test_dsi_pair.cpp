@@ -10,6 +10,7 @@
 #include "engine/store.hpp"
 #include "nodes/dsi.hpp"
 #include "nodes/dsi_float.hpp"
+#include "paper_cycles.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -137,31 +138,14 @@ TEST_CASE("dsi_distance_both equals the reference on the paper set's cycles", "[
   // D = 0, the sync's D, D = F - 1, both boundaries, mu = 0 and > 0.
   GAITFLOW_REQUIRE_DATA();
   test::TempDir dir;
-  const std::string store = dir / "paper.h5";
-  REQUIRE(test::ingest(store, "paper") == 0);
-  REQUIRE(test::run_cli("sync --store " + store + " --b 36 --D 30 --mu 0.05 --threads 2") == 0);
-  const Store s = Store::open_read(store);
-  const auto keys = s.list("/sync");
-  REQUIRE(keys.size() == 1);
-  const std::string g = "/sync/" + keys[0];
-  const int F = static_cast<int>(s.read_attr_i64(g, "F"));
-  const auto res = s.read_f64(g + "/resampled");
-  const RowMatrix dist = s.read_matrix(g + "/distance");
-  const int N = static_cast<int>(dist.rows());
-  REQUIRE(N > 10);
-  REQUIRE(res.data.size() == static_cast<std::size_t>(N) * static_cast<std::size_t>(F) * 36);
-  const auto cycle = [&](int n, int b) {
-    Samples x(static_cast<std::size_t>(F) * static_cast<std::size_t>(b));
-    for (int p = 0; p < F; ++p)
-      for (int k = 0; k < b; ++k)
-        x[static_cast<std::size_t>(p * b + k)] =
-            res.data[(static_cast<std::size_t>(n) * F + static_cast<std::size_t>(p)) * 36 + k];
-    return x;
-  };
-  const std::vector<std::pair<int, int>> pairs{{0, 1}, {N - 1, 0}, {N / 2, N / 3}, {7, N - 5}};
+  const test::PaperCycles paper(dir);
+  const int F = paper.F;
+  const RowMatrix& dist = paper.dist;
+  const auto cycle = [&](int n, int b) { return paper.cycle(n, b); };
+  const auto pairs = paper.pairs();
   for (auto [n, m] : pairs) {
     INFO("pair " << n << ", " << m);
-    // The stored all-pairs entries (flow graph, pair kernel) are the reference's, both ways.
+    // The stored all-pairs entries (sync's flow graph) are the reference's, both ways.
     const DsiParams sync_params{30, 0.05, Boundary::Cyclic};
     CHECK(same_bits(dist(n, m), dsi_distance_reference(cycle(n, 36).data(), cycle(m, 36).data(), F, 36, sync_params)));
     CHECK(same_bits(dist(m, n), dsi_distance_reference(cycle(m, 36).data(), cycle(n, 36).data(), F, 36, sync_params)));
