@@ -181,6 +181,10 @@ void add_sweep_commands(CLI::App& app, Action& action) {
   add_threads_option(cmd, o->o.threads, "worker threads in all");
   cmd->add_option("--max-in-flight", o->o.max_in_flight, "grid points in flight (0 = max(2, threads/4))")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--commit-points", o->o.commit_points,
+                  "commit at the latest every N finished points (what a kill can lose; 0 = 64, or --max-in-flight if "
+                  "more; commits also come by time, at most about a fifth of the compute)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
   cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
   on_run(cmd, action, [o, cmd]() -> int {

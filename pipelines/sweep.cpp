@@ -354,9 +354,10 @@ SweepSummary SweepRun::run() {
   // A commit rewrites the whole store (StoreWriter: a copy, fsync, rename), so its time grows
   // with the store: a batch (points, syncs, models) is committed once its compute time reaches
   // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
-  // of the compute however large the store grows, or once it holds kMaxPendingPoints results
+  // of the compute however large the store grows, or once it holds commit_points results
+  // (default kMaxPendingPoints)
   // (memory; a kill loses at most that).
-  const std::size_t max_pending = std::max(L, kMaxPendingPoints);
+  const std::size_t max_pending = opt_.commit_points ? opt_.commit_points : std::max(L, kMaxPendingPoints);
   std::exception_ptr failure;
   auto commit = [&](bool with_table) {
     std::function<void(StoreWriter&)> extra;

@@ -40,8 +40,8 @@
 // results are committed in batches: a commit rewrites the whole store, so a batch (identification
 // results and the syncs and models computed with them) is committed once its compute time reaches
 // 4x the last commit's time (so commit overhead stays <= 20% even for large stores; before the
-// first commit its time is estimated from the store's size) or it holds 64 results (or
-// `max_in_flight`, if more). A point is reported finished (progress line) only once
+// first commit its time is estimated from the store's size) or it holds `commit_points` results
+// (default 64, or `max_in_flight` if more: what a kill -9 can lose at most). A point is reported finished (progress line) only once
 // committed. After kill -9 the store is the last commit; running the same sweep again reuses
 // every committed stage and yields the same table. SIGINT/SIGTERM (`cancel`) stops at the next
 // task boundary (no new point, no new identification unit; a running all-pairs pass is
@@ -187,6 +187,7 @@ struct SweepOptions {
   ModelOptions model;                         ///< ends, splice_window (d comes from the grid)
   int threads = 0;                            ///< worker threads in all (0 = every core)
   std::size_t max_in_flight = 0;              ///< grid points in flight (0: max(2, threads / 4))
+  std::size_t commit_points = 0;              ///< most points a commit waits for (0: 64, or max_in_flight if more)
   const std::atomic<bool>* cancel = nullptr;  ///< set (e.g. by SIGINT) to stop at the next task boundary
   std::function<void(const SweepProgress&)> progress;  ///< optional
   /// Distributed runs: only slice share_index of share_count equal contiguous slices of the plan

@@ -117,6 +117,7 @@ SweepOptions sweep_options(const std::string& store, const std::string& grid, co
   o.base = identify_params(kw, o.model.d);
   kw.get("yes", o.yes);
   kw.get("max_in_flight", o.max_in_flight);
+  kw.get("commit_points", o.commit_points);
   kw.done();
   check_threads(threads);
   o.threads = threads;

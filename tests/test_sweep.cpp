@@ -138,8 +138,11 @@ std::size_t count_lines(const std::string& text, const std::string& needle) {
 }
 
 /// The arguments of a fullcycle sweep of `grid` on `store`, JSON progress, two threads.
+/// The interrupt tests' sweep: commits every wave of 2 points (--commit-points 2), so that points
+/// are stored, and reported, while the sweep runs (by default a quick sweep is one batch).
 std::vector<std::string> sweep_args(const std::string& store, const std::string& grid) {
-  return {"sweep", "--store", store, "--grid", grid, "--protocol", "fullcycle", "--progress", "json", "--threads", "2"};
+  return {"sweep", "--store", store, "--grid", grid, "--protocol", "fullcycle", "--progress", "json", "--threads", "2",
+          "--commit-points", "2"};
 }
 
 /// Runs gaitflow with `args` to its end (stderr to `log`); it must exit, not die of a signal.

@@ -191,7 +191,7 @@ class Store:
     def sweep(self, grid, threads=0, progress=None, **params):
         """``gaitflow sweep``: identification over a grid ("mu=0,0.05 D=20,40 alpha=0:2:1"; or a
         dict {"mu": [0, 0.05], ...}). Other parameters as :meth:`identify` (the base of the points)
-        plus ``yes`` (allow a long sweep) and ``max_in_flight``. Returns a :class:`SweepResult`.
+        plus ``yes`` (allow a long sweep), ``max_in_flight`` and ``commit_points``. Returns a :class:`SweepResult`.
         Interrupted, it keeps the stages it finished (as the CLI) and raises KeyboardInterrupt."""
         grid = _grid_text(grid)
         return SweepResult(_run(_core.sweep, progress, self.path, grid, _params(**params), int(threads)))
