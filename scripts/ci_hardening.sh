@@ -29,11 +29,13 @@ substep() {  # substep NAME COMMAND...
 # tests (their time is Python's), the install test (a CMake project of its own), the kill -9
 # and SIGINT loops and the store race loop (their time is sleeps and process starts), the float-vs-double
 # accuracy run on the whole paper set (54 s under ASan; the float kernel and all-pairs unit tests of
-# test_precision stay), and the Python package's
+# test_precision stay), the paper-set comparison of the fast and reference subsequence scorings
+# (67 s under ASan, the last test to end; the 288 random-data cases of test_scoring stay), and
+# the Python package's
 # tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
 # GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set'
+slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set|^test_scoring:Fast subsequence scoring equals the reference bitwise on the paper set'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)
