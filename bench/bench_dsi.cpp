@@ -3,13 +3,14 @@
 //   bench_dsi --F 200 --b 10 --D 25,50,100 --N 96 --threads 1,2 [--json FILE]
 //
 // For each D: N random smooth cycles; the all-pairs matrix with every thread count and both
-// kernels (the pair kernel, the default: both directions of a pair from one cost band; and the
-// per-direction kernel it replaced), best of --repeat runs, interleaved; and on the same data
+// kernels (the pair kernel: both directions of a pair from one cost band; and the per-direction
+// kernel, the all-pairs default), best of --repeat runs, interleaved; and on the same data
 // the reference kernel over --ref-pairs pairs. One DP cell is one directed (p, d) entry
 // including its cost: an ordered pair has F (2D+1) cells, for either kernel.
 // It also checks that every thread count and both kernels give the serial matrix bit for bit,
-// that the fast and reference kernels agree on the sampled pairs, and that the float pair
-// kernel equals the float per-direction kernel bit for bit. --json FILE writes every figure
+// that the fast and reference kernels agree on the sampled pairs, and that float's pair path
+// (since 2026-12-17 the float per-direction kernel run both ways) equals the float
+// per-direction matrix bit for bit. --json FILE writes every figure
 // (bench/bench_json.hpp: one results row per D, threads and kernel).
 #include <CLI/CLI.hpp>
 #if defined(__linux__)

@@ -8,14 +8,16 @@ target_link_libraries(gaitflow_nodes PUBLIC gaitflow::engine GSL::gsl
   PRIVATE gaitflow_warnings gaitflow_arch)
 # Not reached by the fuzz targets (fuzz/: the ASF/AMC, BVH and C3D parsers, text_lines): no
 # libFuzzer coverage instrumentation (see GAITFLOW_NO_FUZZ_COVERAGE).
-set(GAITFLOW_NODES_UNFUZZED allpairs dsi dsi_float pca resample model loo_model similarity cycles postures)
+set(GAITFLOW_NODES_UNFUZZED allpairs dsi dsi_float dsi_pair pca resample model loo_model similarity cycles postures)
 list(TRANSFORM GAITFLOW_NODES_UNFUZZED PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 list(TRANSFORM GAITFLOW_NODES_UNFUZZED APPEND .cpp)
 set_source_files_properties(${GAITFLOW_NODES_UNFUZZED} PROPERTIES COMPILE_OPTIONS "${GAITFLOW_NO_FUZZ_COVERAGE}")
 # UBSan's pointer-overflow check (pointer arithmetic that wraps around the address space) off for the
 # DSI kernels only, in the sanitizer trees: on their unrolled, vectorised row loops it was most of
-# the compile time (clang 14, ASan + UBSan at -O1: dsi.cpp 73 s with it, 30 s without), and every
-# access those pointers make is still bounds-checked by ASan; every other UBSan check stays.
+# the compile time (clang 14, ASan + UBSan at -O1: dsi.cpp 73 s with it, 30 s without; the pair
+# kernel dsi_pair.cpp, which had neither exemption, was the slowest file of the CI's sanitizer
+# tree), and every access those pointers make is still bounds-checked by ASan; every other UBSan
+# check stays.
 if(GAITFLOW_SANITIZE OR GAITFLOW_FUZZ)
-  set_property(SOURCE dsi.cpp dsi_float.cpp APPEND PROPERTY COMPILE_OPTIONS -fno-sanitize=pointer-overflow)
+  set_property(SOURCE dsi.cpp dsi_float.cpp dsi_pair.cpp APPEND PROPERTY COMPILE_OPTIONS -fno-sanitize=pointer-overflow)
 endif()

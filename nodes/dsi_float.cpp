@@ -20,7 +20,6 @@
 
 #include "engine/errors.hpp"
 #include "nodes/detail/dsi_common.hpp"
-#include "nodes/detail/dsi_pair_avx512.hpp"
 #include "nodes/detail/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
@@ -100,18 +99,6 @@ constexpr std::array<TiledFloatFn, sizeof...(I) + 1> tiled_table(std::index_sequ
   return {&rows_tiled_avx512<0>, &rows_tiled_avx512<static_cast<int>(I) + 1>...};
 }
 constexpr auto kRowsAvx512 = avx512_table(std::make_index_sequence<kUnrolled>{});
-using PairFloatFn = void (*)(const float*, int, const float*, std::ptrdiff_t, const float*, float*, int, int, int, int,
-                             float, const DsiWorkspace::PairBand<float>&, float*);
-template <int KC>
-void pair_rows_avx512(const float* xn, int b, const float* xm, std::ptrdiff_t ld, const float* prev, float* last,
-                      int p0, int R, int F, int D, float mu, const DsiWorkspace::PairBand<float>& pb, float* band) {
-  dsi_avx512::pair_rows<float, KC>(xn, b, xm, ld, prev, last, p0, R, F, D, mu, pb, band);
-}
-template <std::size_t... I>
-constexpr std::array<PairFloatFn, sizeof...(I) + 1> pair_table(std::index_sequence<I...>) {
-  return {&pair_rows_avx512<0>, &pair_rows_avx512<static_cast<int>(I) + 1>...};
-}
-constexpr auto kPairAvx512 = pair_table(std::make_index_sequence<kUnrolled>{});
 constexpr auto kTiledAvx512 = tiled_table(std::make_index_sequence<kUnrolled>{});
 constexpr int kTileRows = dsi_avx512::kTileRows;
 #else
@@ -185,32 +172,11 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 
 DsiPairDistances dsi_distance_float_both_prepared(const double* xn, const double* xm, const DsiParams& params,
                                                   DsiWorkspaceFloat& ws) {
-  const int F = ws.F_, b = ws.b_, D = ws.D_;
-#if defined(__AVX512F__)
-  if (!ws.generic_kernel) {  // nodes/detail/dsi_pair_avx512.hpp, as dsi_distance_both_prepared
-    constexpr int W = 16;
-    const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
-    for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
-    auto& pb = ws.pair_;
-    dsi_avx512::prepare_band(pb, F, D);
-    const std::ptrdiff_t len = ws.row_len_;
-    float* rows = ws.rows_.data();
-    const float* zero = rows + kRolling * len + kPadF;
-    float* const mn_rows[2] = {rows + 2 * len + kPadF, rows + 3 * len + kPadF};
-    const PairFloatFn fn = kPairAvx512[b <= kUnrolled ? static_cast<std::size_t>(b) : 0];
-    const float mu = static_cast<float>(params.mu);
-    const float* prev = zero;
-    float* last = nullptr;
-    for (int p0 = 0, blk = 0; p0 < F; p0 += W, ++blk) {
-      last = rows + (blk & 1) * len + kPadF;
-      fn(ws.xn_.data(), b, ws.xmt_.data(), ws.ld_, prev, last, p0, std::min(W, F - p0), F, D, mu, pb, pb.band.data());
-      prev = last;
-    }
-    const double nm = static_cast<double>(last[F - 1 + D]);
-    return {nm, static_cast<double>(dsi_avx512::pair_mn_rows<float>(pb, zero, mn_rows, mu))};
-  }
-#endif
-  DsiPairDistances out;  // portable: the two directions in turn (see dsi_distance_both_prepared)
+  // The two directions in turn with the per-direction kernel. (A float pair kernel, one cost band
+  // for both directions as dsi_distance_both_prepared, was 0.74-0.75x of this in bench_dsi and
+  // 17 more unrolled instantiations to compile in every tree: removed, docs/performance.md.)
+  const int F = ws.F_, b = ws.b_;
+  DsiPairDistances out;
   out.nm = dsi_distance_float_prepared(xn, params, ws);
   ws.prepare_other(xn, F, b, params);
   out.mn = dsi_distance_float_prepared(xm, params, ws);

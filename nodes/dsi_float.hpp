@@ -35,7 +35,6 @@ class DsiWorkspaceFloat {
   Buffer xmt_;                  ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
   Buffer xn_;                   ///< the base cycle in float
   Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
-  DsiWorkspace::PairBand<float> pair_;  ///< the pair kernel's band (dsi_distance_float_both_prepared)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().

@@ -30,12 +30,16 @@ substep() {  # substep NAME COMMAND...
 # and SIGINT loops and the store race loop (their time is sleeps and process starts), the float-vs-double
 # accuracy run on the whole paper set (54 s under ASan; the float kernel and all-pairs unit tests of
 # test_precision stay), the paper-set comparison of the fast and reference subsequence scorings
-# (67 s under ASan, the last test to end; the 288 random-data cases of test_scoring stay), and
+# (67 s under ASan, the last test to end; the 288 random-data cases of test_scoring stay), the
+# two kernels' paper-set comparisons with the reference kernel (20 s each under ASan; their
+# random-shape cases, every b, D and boundary, stay), `gaitflow paper` end to end (34 s; each of
+# its commands has its own CLI tests that stay), the byte comparison of two paper-set ingests at
+# 1 and 2 threads (26 s; a determinism check, not a memory one; ingest's own tests stay), and
 # the Python package's
 # tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
 # GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set|^test_scoring:Fast subsequence scoring equals the reference bitwise on the paper set'
+slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set|^test_scoring:Fast subsequence scoring equals the reference bitwise on the paper set|^test_dsi:Fast kernels equal the reference on the paper set|^test_dsi_pair:dsi_distance_both equals the reference on the paper set|^test_query:gaitflow paper runs the experiments end to end|^test_ingest:Ingest gives the same store bytes for --threads 1 and --threads 2'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)

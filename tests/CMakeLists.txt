@@ -38,6 +38,7 @@ foreach(src ${GAITFLOW_TEST_SOURCES})
   target_compile_definitions(${name} PRIVATE
     GAITFLOW_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
     GAITFLOW_BINARY="$<TARGET_FILE:gaitflow>"
+    GAITFLOW_TEST_CACHE_DIR="${CMAKE_BINARY_DIR}/test-cache"
     $<$<BOOL:${GAITFLOW_WITH_MPI}>:GAITFLOW_MPIEXEC="${MPIEXEC_EXECUTABLE}">)
   add_dependencies(${name} gaitflow)
   # --warn NoTests: a registered name that matches no test case fails instead of passing empty

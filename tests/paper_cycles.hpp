@@ -16,10 +16,10 @@ struct PaperCycles {
   RowMatrix dist;                 ///< the distances `sync` stored
   std::vector<double> resampled;  ///< N x F x 36
 
-  /// Ingests the paper set into `dir`, syncs it at b = 36 and reads the result back.
+  /// Copies the ingested paper set into `dir`, syncs it at b = 36 and reads the result back.
   explicit PaperCycles(const TempDir& dir) {
     const std::string store = dir / "paper.h5";
-    REQUIRE(ingest(store, "paper") == 0);
+    std::filesystem::copy_file(shared_paper_store(), store);
     REQUIRE(run_cli("sync --store " + store + " --b 36 --D 30 --mu 0.05 --threads 2") == 0);
     const Store s = Store::open_read(store);
     const auto keys = s.list("/sync");

@@ -81,7 +81,7 @@ TEST_CASE("kill -9 at several points of ingest and sync never leaves a damaged s
   const std::string data = " --data " + test::data_dir();
   // Baselines: a store of 3 trials (what ingest replaces) and one of the paper set (what sync updates).
   REQUIRE(test::run_cli("ingest --store " + small + data + " --trials 07_01,07_02,35_01") == 0);
-  REQUIRE(test::run_cli("ingest --store " + ingested + data + " --trials paper") == 0);
+  std::filesystem::copy_file(test::shared_paper_store(), ingested);
 
   const KillCount ingest =
       kill_points(store, small, "ingest --store " + store + data + " --trials paper --threads 1", dir.path.string());

@@ -30,7 +30,7 @@ struct PaperStore {
   test::TempDir dir;
   std::string ingested = dir / "ingested.h5", log = dir / "log";
   PaperStore() {
-    REQUIRE(test::run_cli("ingest --store " + ingested + " --data " + test::data_dir() + " --trials paper") == 0);
+    std::filesystem::copy_file(test::shared_paper_store(), ingested);
   }
   std::string copy(const std::string& name) const {
     const std::string p = dir / name;

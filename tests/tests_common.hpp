@@ -1,9 +1,14 @@
 #pragma once
 // Helpers shared by the tests: where the real CMU data is, temp dirs, running the CLI.
 #include <catch2/catch.hpp>
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iterator>
 #include <random>
 #include <string>
@@ -73,13 +78,46 @@ inline int ingest(const std::string& store, const std::string& trials, const std
                  log);
 }
 
-/// One store ingested from the real paper set, shared by the real-data tests of an executable
-/// (ingested once, on first use; removed at exit). Tests that change it work on a copy.
+/// The paper set ingested once for every test process of a build: GAITFLOW_TEST_CACHE_DIR
+/// (build/test-cache)/paper-<key>.h5, key = the gaitflow binary's size and mtime and the data
+/// folder, so a rebuilt binary or other data ingests anew. The first process that needs it
+/// ingests under an flock (into a temp name, then renamed); the others wait and reuse it. One
+/// ingest under ASan costs ~15 CPU-s and a dozen test processes needed one each. Never written
+/// to after the rename: callers copy it (paper_store()).
+inline std::string shared_paper_store() {
+  namespace fs = std::filesystem;
+  const fs::path dir = GAITFLOW_TEST_CACHE_DIR;
+  fs::create_directories(dir);
+  std::error_code ec;
+  const auto size = fs::file_size(GAITFLOW_BINARY, ec);
+  const auto mtime = fs::last_write_time(GAITFLOW_BINARY, ec).time_since_epoch().count();
+  const std::string key =
+      std::to_string(std::hash<std::string>{}(std::to_string(size) + ":" + std::to_string(mtime) + ":" + data_dir()));
+  const std::string path = (dir / ("paper-" + key + ".h5")).string();
+  const int fd = ::open((dir / "paper.lock").c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+  REQUIRE(fd >= 0);
+  REQUIRE(::flock(fd, LOCK_EX) == 0);
+  if (!fs::exists(path)) {
+    const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+    const int rc = ingest(tmp, "paper");
+    if (rc == 0) fs::rename(tmp, path);
+    else fs::remove(tmp, ec);
+    fs::remove(tmp + ".lock", ec);  // the store lock ingest took on the temp name
+    ::close(fd);  // releases the lock
+    REQUIRE(rc == 0);
+  } else {
+    ::close(fd);
+  }
+  return path;
+}
+
+/// The paper store for one test process: a private copy of shared_paper_store() (made on first
+/// use, removed at exit), so tests may write into it.
 inline const std::string& paper_store() {
   static TempDir dir;
   static const std::string path = [] {
     const std::string p = dir / "paper.h5";
-    REQUIRE(ingest(p, "paper") == 0);
+    std::filesystem::copy_file(shared_paper_store(), p);
     return p;
   }();
   return path;
