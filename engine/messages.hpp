@@ -27,12 +27,19 @@ std::string fps_out_of_range(double fps);
 /// Row-major matrix, the layout of every dataset in the store.
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+struct FileEvent { std::string side; std::string kind; double time_s = 0; };  // side "left"|"right", kind "heel_strike"|"toe_off"
+
 /// Joint positions of one trial: frames x (15 joints * 3 coords), metres, in a Y-up world
 /// (CMU convention; C3D's Z-up lab frame is rotated into it). Joint j (0-based, number j+1 in docs/method.md §1)
 /// of frame t is columns 3j..3j+2 of row t.
 struct Joints {
   RowMatrix xyz;  // [T, 45]
   double fps = 120.0;
+  /// Heel and toe positions per frame where the format has them, else empty: [T, 12] =
+  /// left heel, left toe, right heel, right toe (xyz each), same frame and units as xyz.
+  RowMatrix feet;
+  /// Gait events read from the file (C3D EVENT group), empty for other formats.
+  std::vector<FileEvent> file_events;
   int frames() const { return static_cast<int>(xyz.rows()); }
   Eigen::Vector3d at(int frame, int joint) const { return xyz.row(frame).segment<3>(3 * joint).transpose(); }
 };
@@ -61,6 +68,31 @@ struct TrialSpec {
   Format format = Format::Auto;
 };
 
+/// How ingest delimits walking cycles (`--cycles`): the paper's leg-angle maxima (method.md §3)
+/// or one heel strike of a chosen foot to the next (method.md "Gait events").
+enum class CycleRule { LegAngle, HeelStrike };
+inline constexpr EnumTable<CycleRule, 2> kCycleRuleNames{
+    {{CycleRule::LegAngle, "leg-angle"}, {CycleRule::HeelStrike, "heel-strike"}}};
+
+/// Gait events of one trial by one kinematic method (nodes/gait_events.hpp): frames, ascending,
+/// per side (0 = left, 1 = right), with the signals they were picked from (for the figure).
+struct GaitEvents {
+  std::string method;  ///< "zeni" | "oconnor"
+  std::array<std::vector<std::int64_t>, 2> heel_strike, toe_off;
+  /// [T, 4]: the heel-strike signal left, right, then the toe-off signal left, right (Zeni:
+  /// heel / toe minus pelvis along the direction of travel, m; O'Connor: the foot centre's
+  /// vertical velocity, m/s, the same signal twice).
+  RowMatrix signal;
+};
+
+/// Spatio-temporal parameters of one stride (heel strike to the next heel strike of one foot).
+/// Names and units: kGaitParameters (nodes/gait_params.hpp).
+struct Stride {
+  int side = 0;  ///< 0 left, 1 right
+  std::int64_t start = 0, stop = 0;
+  std::vector<double> values;  ///< one per kGaitParameters entry; NaN where undefined
+};
+
 /// One detected walking cycle: frames [start, stop) of its trial; `stop` closes the period.
 struct Cycle {
   std::int64_t start = 0, stop = 0;
@@ -86,6 +118,12 @@ struct TrialResult {
   std::vector<double> leg_angle;
   std::vector<std::int64_t> maxima;
   std::vector<std::string> maxima_kind;
+  /// Gait events by each kinematic method (Zeni first, then O'Connor) and the strides of the
+  /// first, with their parameters (method.md "Gait events and spatio-temporal parameters").
+  std::vector<GaitEvents> events;
+  std::vector<Stride> strides;
+  /// Where the heel and toe came from: "feet" (Joints::feet) or "ankles" (no feet in the file).
+  std::string feet_source;
 };
 
 }  // namespace gaitflow

@@ -42,7 +42,10 @@ struct Skeleton {
 Skeleton parse_asf(const std::string& path);
 Skeleton parse_asf_text(std::string_view text, const std::string& name_for_errors);
 
-/// Parses an AMC file against `skel` and runs forward kinematics into the 15-joint body model.
+/// Parses an AMC file against `skel` and runs forward kinematics into the 15-joint body model,
+/// and Joints::feet when the skeleton has lfoot and rfoot: toe = end of ltoes/rtoes (of the foot
+/// bone without toes), heel = the ankle dropped by the foot bone's rest-pose vertical extent,
+/// rigidly with the foot (method.md "Gait events").
 /// Throws InputError naming the file and line (or frame) for truncated frames, unknown bones,
 /// wrong value counts, non-numeric or non-finite values.
 Joints load_amc(const std::string& amc_path, const Skeleton& skel);

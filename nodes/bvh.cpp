@@ -72,6 +72,7 @@ class BvhParser {
   Joints parse() {
     parse_hierarchy();
     const std::array<int, kJoints> source = map_joints();
+    map_feet();
     return parse_motion(source);
   }
 
@@ -284,6 +285,28 @@ class BvhParser {
     return source;
   }
 
+  /// Feet (Joints::feet) when the hierarchy has LeftFoot/RightFoot with a LeftToeBase/
+  /// RightToeBase child (the cgspeed skeleton): heel = the foot joint dropped, rigidly with the
+  /// foot, by the toe base's vertical OFFSET (to the height of the ball, as for AMC: the
+  /// skeleton has no heel joint); toe = the toe base's End Site (the toe base without one).
+  void map_feet() {
+    static constexpr std::array<std::pair<std::string_view, std::string_view>, 2> kFeet{
+        {{"LeftFoot", "LeftToeBase"}, {"RightFoot", "RightToeBase"}}};
+    for (std::size_t s = 0; s < 2; ++s) {
+      const auto foot = by_name_.find(std::string(kFeet[s].first));
+      const auto toes = by_name_.find(std::string(kFeet[s].second));
+      if (foot == by_name_.end() || toes == by_name_.end() ||
+          joints_[static_cast<std::size_t>(toes->second)].parent != foot->second)
+        return;  // no feet
+      feet_[s].foot = foot->second;
+      feet_[s].toe = toes->second;
+      for (std::size_t k = 0; k < joints_.size(); ++k)
+        if (joints_[k].end_site && joints_[k].parent == toes->second) feet_[s].toe = static_cast<int>(k);
+      feet_[s].heel_offset = Eigen::Vector3d(0, std::min(0.0, joints_[static_cast<std::size_t>(toes->second)].offset.y()), 0);
+    }
+    have_feet_ = true;
+  }
+
   // ---- MOTION --------------------------------------------------------------------------
 
   /// Parses one MOTION row into `out` (exactly out.size() finite numbers).
@@ -353,6 +376,7 @@ class BvhParser {
     constexpr std::size_t kReserveRows = 1024;  // a typical trial; more grow geometrically
     std::vector<double> xyz;
     xyz.reserve(std::min(static_cast<std::size_t>(frames - 1), kReserveRows) * kRowValues);
+    std::vector<double> feet;  // 12 per kept row when have_feet_
 
     std::vector<double> values(nch);
     std::vector<Eigen::Matrix3d> rot(joints_.size());
@@ -380,6 +404,14 @@ class BvhParser {
                            " (values too large)");
           for (int c = 0; c < 3; ++c) xyz[r + static_cast<std::size_t>(3 * jt + c)] = p[c];
         }
+        if (have_feet_)
+          for (const Foot& f : feet_) {
+            const auto k = static_cast<std::size_t>(f.foot);
+            const Eigen::Vector3d heel = kToMetres * (pos[k] + rot[k] * f.heel_offset);
+            const Eigen::Vector3d toe = kToMetres * pos[static_cast<std::size_t>(f.toe)];
+            if (!heel.allFinite() || !toe.allFinite()) fail(line, "non-finite position of a foot (values too large)");
+            feet.insert(feet.end(), {heel.x(), heel.y(), heel.z(), toe.x(), toe.y(), toe.z()});
+          }
       }
       ++row;
     }
@@ -391,6 +423,7 @@ class BvhParser {
     out.fps = fps;
     out.xyz = Eigen::Map<const RowMatrix>(xyz.data(), static_cast<Eigen::Index>(xyz.size() / kRowValues),
                                           static_cast<Eigen::Index>(kRowValues));
+    if (have_feet_) out.feet = Eigen::Map<const RowMatrix>(feet.data(), out.xyz.rows(), 12);
     complete_derived_joints(out);
     return out;
   }
@@ -454,6 +487,12 @@ class BvhParser {
   std::vector<BvhJoint> joints_;                  ///< file order: a parent precedes its children
   std::unordered_map<std::string, int> by_name_;  ///< named joints (not End Sites)
   std::size_t total_channels_ = 0;
+  struct Foot {
+    int foot = -1, toe = -1;  ///< joint indices: the foot joint (ankle) and the toe point
+    Eigen::Vector3d heel_offset = Eigen::Vector3d::Zero();  ///< in the foot joint's frame
+  };
+  std::array<Foot, 2> feet_{};
+  bool have_feet_ = false;
 };
 
 }  // namespace

@@ -16,7 +16,10 @@
 //    LeftUpLeg -> left hip, RightUpLeg -> right hip, LeftLeg/RightLeg -> knees,
 //    LeftFoot/RightFoot -> ankles, LeftArm/RightArm -> shoulders, LeftForeArm/RightForeArm ->
 //    elbows, LeftHand/RightHand -> wrists, head = the End Site of Head; pelvis and neck via
-//    complete_derived_joints().
+//    complete_derived_joints();
+//  - fills Joints::feet when the hierarchy has LeftFoot -> LeftToeBase (and the right side): toe
+//    = the toe base's End Site, heel = the foot joint dropped by the toe base's vertical OFFSET,
+//    rigidly with the foot (method.md "Gait events": the skeleton has no heel joint).
 //
 // Known property of the data (every cgspeed MotionBuilder file here): the skeleton has no
 // thorax bone — JOINT Neck has OFFSET 0 0 0 where the ASF's thorax is ~2.2 units (07: 2.21314 =

@@ -211,10 +211,23 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
   }
 
   // 4. Candidate cycles between consecutive left-behind maxima, then plausibility checks.
-  const auto& L = out.left_behind;
+  split_cycles_at(j, out.left_behind, out.right_behind, kLegAngleBoundaries, out, opt);
+  return out;
+}
+
+std::vector<double> smooth_signal(const std::vector<double>& x, double sigma_frames) { return smooth(x, sigma_frames); }
+
+void split_cycles_at(const Joints& j, const std::vector<int>& L, const std::vector<int>& inside,
+                     const CycleBoundaryNames& names, CycleDetection& out, const CycleOptions& opt) {
+  const int T = j.frames();
+  const double fps = j.fps;
+  out.kept.clear();
+  out.discarded.clear();
+  out.implausible.clear();
+  out.candidates = 0;
   if (L.empty()) {
-    if (T > 0) out.discarded.push_back({0, T, "no left-leg-behind maximum in the trial"});
-    return out;
+    if (T > 0) out.discarded.push_back({0, T, names.none_in_trial});
+    return;
   }
   if (L.front() > 0) out.discarded.push_back({0, L.front(), "incomplete cycle at the trial's start"});
   std::vector<double> lengths;
@@ -224,8 +237,7 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
     const int a = L[i], b = L[i + 1];
     const double len = b - a, secs = len / fps;
     std::string why;
-    const bool has_right =
-        std::any_of(out.right_behind.begin(), out.right_behind.end(), [&](int r) { return r > a && r < b; });
+    const bool has_right = std::any_of(inside.begin(), inside.end(), [&](int r) { return r > a && r < b; });
     bool finite = true;
     for (int t = a; t <= b && finite; ++t) finite = frame_finite(j, t);
     ++out.candidates;
@@ -238,14 +250,13 @@ CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt) {
     else if (len > opt.max_cycle_ratio * typical_len || len * opt.max_cycle_ratio < typical_len)
       why = "implausible length (" + std::to_string(b - a) + " frames vs trial median " +
             std::to_string(static_cast<int>(typical_len)) + ")";
-    else if (!has_right) why = "no right-leg-behind maximum inside";
+    else if (!has_right) why = names.none_inside;
     else if (!heading_frame(j, a, b, frame, opt.min_displacement_m)) why = "no forward displacement";
     else if (!faces_travel(j, a, b)) why = "walking backwards (facing opposite to the direction of travel)";
     if (why.empty()) out.kept.push_back({a, b});
     else out.discarded.push_back({a, b, why});
   }
   if (L.back() < T) out.discarded.push_back({L.back(), T, "incomplete cycle at the trial's end"});
-  return out;
 }
 
 }  // namespace gaitflow

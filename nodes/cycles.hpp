@@ -51,4 +51,25 @@ std::vector<double> leg_angle(const Joints& j);
 /// Splits a trial into full cycles [a, b) between consecutive left-leg-behind maxima.
 CycleDetection detect_cycles(const Joints& j, const CycleOptions& opt = {});
 
+/// The discard reasons that name a rule's boundaries (method.md §3: no boundary in the trial,
+/// rule 7: no opposite boundary inside a candidate).
+struct CycleBoundaryNames {
+  const char* none_in_trial;
+  const char* none_inside;
+};
+inline constexpr CycleBoundaryNames kLegAngleBoundaries{"no left-leg-behind maximum in the trial",
+                                                        "no right-leg-behind maximum inside"};
+
+/// Step 4 of detect_cycles on any boundaries: candidates [L_i, L_{i+1}) (L ascending) checked by
+/// method.md §3's rules 1-9, rule 7 requiring a frame of `inside` strictly inside; replaces
+/// out.kept, discarded, candidates and implausible (detect_cycles calls it with the left- and
+/// right-behind maxima; ingest's `--cycles heel-strike` with one foot's heel strikes and the
+/// other's).
+void split_cycles_at(const Joints& j, const std::vector<int>& L, const std::vector<int>& inside,
+                     const CycleBoundaryNames& names, CycleDetection& out, const CycleOptions& opt = {});
+
+/// The cycle detector's Gaussian smoothing (σ in frames), which ignores NaN samples and
+/// renormalises over the finite ones; the gait-event signals use it too.
+std::vector<double> smooth_signal(const std::vector<double>& x, double sigma_frames);
+
 }  // namespace gaitflow

@@ -18,6 +18,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     std::string store, data, trials = "paper";
     Format format = Format::Auto;
     PostureFrame frame = PostureFrame::Heading;
+    CycleChoice cycles;
     int threads = 0;
     bool force = false, skip_missing = false;
   };
@@ -32,6 +33,11 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   add_enum_option(ing, "--format", o->format, kFormatNames);
   add_enum_option(ing, "--frame", o->frame, kPostureFrameNames,
                   "posture frame: " + enum_choices(kPostureFrameNames, " | "));
+  add_enum_option(ing, "--cycles", o->cycles.rule, kCycleRuleNames,
+                  "cycle boundaries: leg-angle (the paper's: maxima of the angle between the legs, left leg behind) "
+                  "| heel-strike (one heel strike of --cycle-foot to the next, Zeni et al. 2008 events)");
+  add_enum_option(ing, "--cycle-foot", o->cycles.foot, kFootNames,
+                  "the foot whose heel strikes delimit --cycles heel-strike cycles: left | right");
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   ing->add_flag("--skip-missing", o->skip_missing,
@@ -41,6 +47,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     IngestOptions opt;
     opt.store = o->store;
     opt.frame = o->frame;
+    opt.cycles = o->cycles;
     const Format fmt = o->format;
     opt.data_dir = resolve_data_dir(o->data);
     opt.threads = o->threads;

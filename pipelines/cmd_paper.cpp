@@ -23,6 +23,10 @@ void add_paper_commands(CLI::App& app, Action& action) {
   add_data_option(cmd, o->data);
   cmd->add_option("--out", o->o.out, "output directory (store, figures, summary.md)")->capture_default_str();
   add_threads_option(cmd, o->o.threads);
+  add_enum_option(cmd, "--cycles", o->o.cycles.rule, kCycleRuleNames,
+                  "cycle boundaries of the ingest: leg-angle (the paper's) | heel-strike (method.md, Gait events)");
+  add_enum_option(cmd, "--cycle-foot", o->o.cycles.foot, kFootNames,
+                  "the foot whose heel strikes delimit --cycles heel-strike cycles: left | right");
   cmd->add_flag("--no-figures", o->no_figures, "skip the figures");
   cmd->add_flag("--no-table", o->no_table, "skip the alpha x covariance accuracy table");
   on_run(cmd, action, [o] {

@@ -16,6 +16,11 @@ struct SweepTable;
 /// subjects by name; numbers round-trip exactly. Returns the files written.
 std::vector<std::string> export_tables(const std::string& store, const std::string& what, const std::string& dir);
 
+/// The gait tables (`--what gait`, part of everything): gait_events, gait_strides, gait_trials,
+/// gait_agreement and, when some trial has file events, gait_file_events (docs/outputs.md).
+/// Returns the files written under `dir`.
+std::vector<std::string> export_gait_tables(const Store& store, const std::filesystem::path& dir);
+
 /// `gaitflow export --raw`: every dataset under store path `what` as it is stored, one CSV per
 /// dataset named after its path. Rank-1 datasets are one column; rank-2 are a table (columns
 /// c0, c1, ...); higher ranks are flattened to rows with their leading indices as the first

@@ -342,12 +342,12 @@ std::vector<std::string> export_tables(const std::string& store, const std::stri
   const std::string path = export_path(st, what);
   const Strings parts = split(path.substr(1), '/');
   const std::string top = path == "/" ? "" : parts[0], key = parts.size() > 1 ? parts[1] : "";
-  static const Strings kTops{"cycles", "postures", "pca",      "trials", "sync",
-                             "models", "analysis", "identify", "sweeps", "augment"};
+  static const Strings kTops{"cycles", "postures", "pca",    "trials",  "sync", "models",
+                             "analysis", "identify", "sweeps", "augment", "gait"};
   if (!top.empty() && std::find(kTops.begin(), kTops.end(), top) == kTops.end())
     throw UsageError("--what " + what + ": no table is made from /" + top +
                      " (tables: cycles, postures, pca, trials, "
-                     "sync, models, analysis, identify, sweeps, augment); --raw writes its datasets as they are");
+                     "sync, models, analysis, identify, sweeps, augment, gait); --raw writes its datasets as they are");
   fs::create_directories(dir);
   Strings files;
   Exporter ex(st, dir, files);
@@ -369,6 +369,8 @@ std::vector<std::string> export_tables(const std::string& store, const std::stri
   }
   if (all || top == "sweeps") ex.sweeps(top == "sweeps" ? key : "");
   if (all || top == "augment") ex.augment();
+  if ((all && st.exists("/gait")) || top == "gait")
+    for (const auto& f : export_gait_tables(st, dir)) files.push_back(f);
   return files;
 }
 

@@ -5,6 +5,7 @@
 #include <iomanip>
 
 #include "engine/store.hpp"
+#include "pipelines/gait_store.hpp"
 #include "pipelines/ingest.hpp"
 #include "pipelines/naming.hpp"
 #include "pipelines/stages.hpp"
@@ -102,6 +103,10 @@ void print_store_info(const std::string& path, std::ostream& out) {
       << " rows\n";
   print_subject_table(summarize_subjects(s), out, false);
   print_cycles_per_trial(s, out);
+  if (s.has_attr("/cycles", "rule") && s.read_attr_string("/cycles", "rule") != "leg-angle")
+    out << "  cycles: " << s.read_attr_string("/cycles", "rule") << " ("
+        << (s.has_attr("/cycles", "foot") ? s.read_attr_string("/cycles", "foot") : std::string("?")) << " foot)\n";
+  print_gait_info(s, out);
   if (s.has_attr("/", kSkippedTrialsAttr))
     out << "  trials skipped at ingest (missing files): " << s.read_attr_string("/", kSkippedTrialsAttr) << "\n";
   // Every result group, flagged when it was not computed from the cycles the store holds now;

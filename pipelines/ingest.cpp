@@ -15,7 +15,10 @@
 #include "nodes/bvh.hpp"
 #include "nodes/c3d.hpp"
 #include "nodes/cycles.hpp"
+#include "nodes/gait_events.hpp"
+#include "nodes/gait_params.hpp"
 #include "nodes/postures.hpp"
+#include "pipelines/gait_store.hpp"
 #include "pipelines/producer.hpp"
 
 namespace gaitflow {
@@ -27,7 +30,8 @@ namespace {
 /// order) and gathers cycles and postures, written by finish().
 class IngestWriter {
  public:
-  IngestWriter(StoreWriter& store, PostureFrame frame) : store_(store), frame_(frame) {}
+  IngestWriter(StoreWriter& store, PostureFrame frame, CycleChoice cycles)
+      : store_(store), frame_(frame), cycles_(cycles) {}
 
   void consume(const TrialResult& r) {
     const std::string g = "/trials/" + r.spec.id;
@@ -44,6 +48,8 @@ class IngestWriter {
     store_.set_attr(g, "subject", static_cast<std::int64_t>(r.spec.subject));
     store_.set_attr(g, "frames", static_cast<std::int64_t>(T));
     write_cycle_signal(g, r);
+    write_trial_gait(store_, g, r);
+    agreement_.add(r);
     for (std::size_t c = 0; c < r.cycles.size(); ++c) {
       subject_.push_back(r.spec.subject);
       trial_.push_back(r.spec.id);
@@ -84,6 +90,9 @@ class IngestWriter {
     store_.write("/cycles/stop", stop_);
     store_.set_attr("/cycles", "description",
                     "kept walking cycles: frames [start, stop) of their trial, stop closes the period");
+    store_.set_attr("/cycles", "rule", name_of(kCycleRuleNames, cycles_.rule));
+    if (cycles_.rule == CycleRule::HeelStrike) store_.set_attr("/cycles", "foot", name_of(kFootNames, cycles_.foot));
+    agreement_.write(store_);
     store_.write("/cycles/discarded/trial", d_trial_);
     store_.write("/cycles/discarded/start", d_start_);
     store_.write("/cycles/discarded/stop", d_stop_);
@@ -102,6 +111,8 @@ class IngestWriter {
  private:
   StoreWriter& store_;
   PostureFrame frame_;
+  CycleChoice cycles_;
+  EventAgreementWriter agreement_;
   std::vector<std::int32_t> subject_;
   std::vector<std::string> trial_, d_trial_, d_reason_;
   std::vector<std::int64_t> start_, stop_, d_start_, d_stop_, offsets_{0};
@@ -121,9 +132,22 @@ Joints load_joints(const TrialSpec& spec) {
   throw UsageError(spec.path + ": format not resolved");
 }
 
-void split_cycles(TrialResult& r, PostureFrame frame) {
+void split_cycles(TrialResult& r, PostureFrame frame, const CycleChoice& cycles) {
   const TrialSpec& spec = r.spec;
+  r.events = {detect_events(r.joints, EventMethod::Zeni), detect_events(r.joints, EventMethod::OConnor)};
+  r.strides = compute_strides(r.joints, heel_and_toe(r.joints, &r.feet_source), r.events.front());
   CycleDetection det = detect_cycles(r.joints);
+  if (cycles.rule == CycleRule::HeelStrike) {
+    // One heel strike of the chosen foot to the next; rule 7 wants the other foot's inside.
+    static constexpr CycleBoundaryNames kNames[2] = {{"no left heel strike in the trial", "no right heel strike inside"},
+                                                     {"no right heel strike in the trial", "no left heel strike inside"}};
+    const int s = cycles.foot == Foot::Left ? 0 : 1;
+    const auto frames = [&](int side) {
+      const auto& hs = r.events.front().heel_strike[static_cast<std::size_t>(side)];
+      return std::vector<int>(hs.begin(), hs.end());
+    };
+    split_cycles_at(r.joints, frames(s), frames(1 - s), kNames[s], det);
+  }
   // Every cycle impossible for a body (a jump of kilometres, limbs that stretch): the file is
   // corrupt, not a trial without walking (standing still stays "0 cycles kept", exit 0).
   if (det.kept.empty() && det.candidates > 0 && det.implausible.size() == det.candidates)
@@ -153,11 +177,11 @@ void split_cycles(TrialResult& r, PostureFrame frame) {
             [](const DiscardedCycle& x, const DiscardedCycle& y) { return x.start < y.start; });
 }
 
-TrialResult process_trial(const TrialSpec& spec, PostureFrame frame) {
+TrialResult process_trial(const TrialSpec& spec, PostureFrame frame, const CycleChoice& cycles) {
   TrialResult r;
   r.spec = spec;
   r.joints = load_joints(spec);
-  split_cycles(r, frame);
+  split_cycles(r, frame, cycles);
   return r;
 }
 
@@ -192,7 +216,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
   StoreWriter store(opt.store, producer_string(),
                     opt.force ? StoreWriter::Mode::CreateReplacingNewer : StoreWriter::Mode::Create);
   store.set_attr("/", "data_dir", opt.data_dir);
-  IngestWriter writer(store, opt.frame);
+  IngestWriter writer(store, opt.frame, opt.cycles);
   progress::Stage stage("ingest", opt.trials.size(), "trials");
   const WatchedStages watching(opt.hooks.watch, {&stage});
 
@@ -212,7 +236,7 @@ IngestSummary run_ingest(const IngestOptions& opt) {
     flow::limiter_node<Indexed<TrialSpec>> limit(g, 2 * static_cast<std::size_t>(effective_threads(opt.threads)));
     flow::function_node<Indexed<TrialSpec>, Indexed<TrialResult>> process(
         g, flow::unlimited, [&](const Indexed<TrialSpec>& m) {
-          auto r = std::make_shared<TrialResult>(process_trial(*m.value, opt.frame));
+          auto r = std::make_shared<TrialResult>(process_trial(*m.value, opt.frame, opt.cycles));
           r->index = m.index;
           return Indexed<TrialResult>{m.index, std::move(r)};
         });

@@ -11,11 +11,25 @@ namespace gaitflow {
 /// Root attribute listing the trials `ingest --skip-missing` left out (comma-separated ids; absent when none).
 inline constexpr const char* kSkippedTrialsAttr = "skipped_trials";
 
+/// Which foot's heel strikes delimit `--cycles heel-strike` cycles (`--cycle-foot`).
+enum class Foot { Left, Right };
+inline constexpr EnumTable<Foot, 2> kFootNames{{{Foot::Left, "left"}, {Foot::Right, "right"}}};
+
+/// How ingest delimits cycles (`--cycles`, `--cycle-foot`); stored as /cycles attributes
+/// `rule` and `foot`.
+struct CycleChoice {
+  CycleRule rule = CycleRule::LegAngle;
+  /// Right by default: a left-leg-behind maximum of the leg angle (the paper's cycle start) is
+  /// where the right foot is ahead, i.e. near the right heel strike.
+  Foot foot = Foot::Right;
+};
+
 struct IngestOptions {
   std::string store;              ///< output HDF5 file
   std::string data_dir;           ///< resolved CMU data directory
   std::vector<TrialSpec> trials;  ///< in the order they are written
   PostureFrame frame = PostureFrame::Heading;
+  CycleChoice cycles;
   int threads = 0;     ///< 0: all cores
   bool force = false;  ///< also replace a store written by a newer gaitflow
   RunHooks hooks;      ///< cancel flag (no trial is started once set; nothing is written) and watcher
@@ -31,14 +45,17 @@ struct IngestSummary {
 /// Parses one trial's motion file (spec.format resolved, spec.skeleton for AMC). Throws InputError.
 Joints load_joints(const TrialSpec& spec);
 
-/// Ingest's cycle rule on r.joints (r.spec named): the detected cycles (nodes/cycles.hpp), less
-/// those without forward displacement (heading frame) or with a degenerate limb, and the postures
-/// of each kept cycle (its frames and the closing frame); fills r.cycles, r.discarded (sorted by
-/// start) and r.postures. Throws DataError when every candidate is implausible motion.
-void split_cycles(TrialResult& r, PostureFrame frame);
+/// Ingest's cycle rule on r.joints (r.spec named): the gait events of both methods and the
+/// strides of the first (nodes/gait_events.hpp, gait_params.hpp; r.events, r.strides,
+/// r.feet_source), the detected cycles (nodes/cycles.hpp; with `cycles.rule` heel-strike, split
+/// at the chosen foot's Zeni heel strikes instead of the leg-angle maxima), less those without
+/// forward displacement (heading frame) or with a degenerate limb, and the postures of each kept
+/// cycle (its frames and the closing frame); fills r.cycles, r.discarded (sorted by start) and
+/// r.postures. Throws DataError when every candidate is implausible motion.
+void split_cycles(TrialResult& r, PostureFrame frame, const CycleChoice& cycles = {});
 
-/// Loads one trial: parse, joints, cycles, postures (no store I/O). Throws InputError.
-TrialResult process_trial(const TrialSpec& spec, PostureFrame frame);
+/// Loads one trial: parse, joints, events, cycles, postures (no store I/O). Throws InputError.
+TrialResult process_trial(const TrialSpec& spec, PostureFrame frame, const CycleChoice& cycles = {});
 
 /// Parses and processes every trial in parallel (oneTBB flow graph) and writes the store
 /// atomically from one serial writer in trial-list order.

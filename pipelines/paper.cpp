@@ -133,6 +133,7 @@ int print_paper_plan(const PaperOptions& opt) {
     io.store = store;
     io.data_dir = opt.data_dir;
     io.threads = opt.threads;
+    io.cycles = opt.cycles;
     for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, opt.data_dir, Format::Auto));
     (void)run_ingest(io);
     title = "gaitflow paper (after its ingest of " + std::to_string(paper_trials().size()) + " trials from " +
@@ -183,10 +184,11 @@ std::string run_paper(const PaperOptions& opt) {
     io.store = store;
     io.data_dir = opt.data_dir;
     io.threads = opt.threads;
+    io.cycles = opt.cycles;
     for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, opt.data_dir, Format::Auto));
     ing = run_ingest(io);
   });
-  if (figures) figures->draw({"data"});  // the ingest is committed: trials, cycles, leg angles
+  if (figures) figures->draw({"data", "gait"});  // the ingest is committed: trials, cycles, leg angles
   // Everything after the ingest is one stage graph: the two syncs, the models, the analysis and
   // the identification runs run concurrently where they can, and are stored in one commit.
   const PaperJob job = plan_paper(store, opt);

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "engine/stage_graph.hpp"
+#include "pipelines/ingest.hpp"
 
 namespace gaitflow {
 
@@ -14,6 +15,7 @@ struct PaperOptions {
   int threads = 0;
   bool figures = true;  ///< draw the figures and report.html (scripts/report.py --serve, while the rest runs)
   bool table = true;    ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
+  CycleChoice cycles;   ///< `--cycles`, `--cycle-foot` of the ingest (default: the paper's leg-angle cycles)
 };
 
 /// The stage graph of `paper` after its ingest, planned against the ingested store.

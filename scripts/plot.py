@@ -1072,6 +1072,106 @@ def fig_segmentation(f, out, key=None):
                  "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
 
 
+def gait_event_keys(f):
+    """The trials a gait-events figure is drawn for: the first trial (by name) of each subject
+    that holds stored events (one per subject keeps the report's drawing time bounded)."""
+    if "trials" not in f:
+        return []
+    first = {}
+    for t in sorted(f["trials"]):
+        if "events" in f["trials"][t] and "zeni" in f["trials"][t]["events"]:
+            first.setdefault(t.split("_")[0], t)
+    return sorted(first.values())
+
+
+EVENT_STYLE = {"heel_strike": ("v", "heel strike"), "toe_off": ("^", "toe off")}
+SIDE_COLOR = {"left": "tab:blue", "right": "tab:red"}
+
+
+def fig_gait_events(f, out, key=None):
+    """One trial: the Zeni and O'Connor signals with their events, and the kept/discarded cycles."""
+    keys = gait_event_keys(f)
+    if not keys:
+        return note("/trials/<t> hold no events (a store ingested before gaitflow detected gait events; "
+                    "re-ingest to get them): gait-event figures skipped")
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    for t in ([key] if key is not None else keys):
+        g = f["trials"][t]
+        ev = g["events"]
+        fps = float(attr(g, "fps", 120.0))
+        fig, axes = plt.subplots(3, 1, figsize=(12, 7.4), sharex=True,
+                                 gridspec_kw={"height_ratios": [3, 3, 1.2]})
+        panels = [("zeni", "position relative to the pelvis\nalong the direction of travel (m)",
+                   "Zeni et al. 2008: heel − pelvis (maxima: heel strike), toe − pelvis (minima: toe off)"),
+                  ("oconnor", "foot-centre vertical\nvelocity (m/s)",
+                   "O'Connor et al. 2007: foot-centre vertical velocity (minima: heel strike, maxima: toe off)")]
+        for ax, (m, ylab, title) in zip(axes[:2], panels):
+            if m not in ev:
+                ax.set_visible(False)
+                continue
+            sig = np.asarray(ev[m]["signal"][:], dtype=float)
+            x = np.arange(sig.shape[0])
+            for s, side in enumerate(("left", "right")):
+                c = SIDE_COLOR[side]
+                ax.plot(x, sig[:, s], color=c, lw=1.0)
+                if m == "zeni":
+                    ax.plot(x, sig[:, 2 + s], color=c, lw=1.0, ls="--")
+                for kind, (mk, _) in EVENT_STYLE.items():
+                    name = "%s_%s" % (side, kind)
+                    if name not in ev[m]:
+                        continue
+                    fr = np.asarray(ev[m][name][:], dtype=int)
+                    col = s if kind == "heel_strike" or m != "zeni" else 2 + s
+                    ax.plot(fr, sig[fr, col], mk, color=c, ms=6, ls="none")
+            ax.axhline(0, color="0.6", lw=0.6)
+            ax.set_ylabel(ylab, fontsize=8)
+            ax.set_title(title, fontsize=9, loc="left")
+        ax = axes[2]
+        kept = []
+        if "cycles/trial" in f:
+            kept = [(int(a), int(z)) for tt, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:],
+                                                        f["cycles/stop"][:]) if text(tt) == t]
+        disc = []
+        if "cycles/discarded/trial" in f:
+            disc = [(int(a), int(z), short_reason(text(w))) for tt, a, z, w in
+                    zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
+                        f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]) if text(tt) == t]
+        for a, z in kept:
+            ax.axvspan(a, z, color="tab:green", alpha=0.25, lw=0)
+        for a, z, why in disc:
+            ax.axvspan(a, z, color="0.82" if why.startswith("incomplete") else "tab:red", alpha=0.35, lw=0)
+        for row, m in enumerate(("zeni", "oconnor")):
+            if m not in ev:
+                continue
+            for side in ("left", "right"):
+                name = side + "_heel_strike"
+                if name in ev[m]:
+                    fr = np.asarray(ev[m][name][:], dtype=int)
+                    ax.plot(fr, np.full(len(fr), 1 - row + (0.15 if side == "right" else -0.15)), "|",
+                            color=SIDE_COLOR[side], ms=9, mew=1.6)
+        ax.set_yticks([1, 0])
+        ax.set_yticklabels(["Zeni HS", "O'Connor HS"], fontsize=8)
+        ax.set_ylim(-0.6, 1.6)
+        rule = text(attr(f["cycles"], "rule", "leg-angle")) if "cycles" in f else "leg-angle"
+        ax.set_title("cycles (%s rule): kept green, discarded grey (incomplete) / red (other)" % rule,
+                     fontsize=9, loc="left")
+        ax.set_xlabel("frame (%g fps)" % fps)
+        ax.set_xlim(0, max(int(attr(g, "frames", 1)) - 1, 1))
+        handles = [Line2D([], [], color="tab:blue", label="left"), Line2D([], [], color="tab:red", label="right"),
+                   Line2D([], [], color="0.3", ls="--", label="toe (Zeni)"),
+                   Line2D([], [], marker="v", color="0.3", ls="none", label="heel strike"),
+                   Line2D([], [], marker="^", color="0.3", ls="none", label="toe off"),
+                   Patch(color="tab:green", alpha=0.4, label="kept cycle")]
+        fig.legend(handles=handles, loc="lower center", ncol=6, frameon=False, fontsize=8)
+        fig.suptitle("Gait events, %s: %s" % (t, "heel strike and toe off per foot by two methods"))
+        fig.subplots_adjust(left=0.09, right=0.99, top=0.92, bottom=0.12, hspace=0.35)
+        out.save(fig, "gait_events", t, t,
+                 "Gait-event signals of trial %s by Zeni et al. 2008 and O'Connor et al. 2007, their heel strikes "
+                 "and toe offs per foot, and the kept and discarded cycles (method.md, Gait events)." % t,
+                 "/trials/%s/events" % t)
+
+
 def pair_of(g):
     """(median index, the other cycle's index) in a scope-all sync set: the cycle whose distance
     from the median is the median distance, a typical pair; None when fewer than 2 cycles."""
@@ -1538,6 +1638,8 @@ FIGURES = [
     Figure(fig_dataset, "data", "dataset_cycles", "kept and discarded cycles per subject", "§3"),
     Figure(fig_segmentation, "data", "segmentation_S<SS>", "per trial of subject SS: the leg-angle signal, "
            "its maxima and the kept/discarded cycles", "§3", segmentation_keys),
+    Figure(fig_gait_events, "gait", "gait_events_<SS_TT>", "one trial per subject: the gait-event signals of both "
+           "methods, their heel strikes and toe offs, the kept/discarded cycles", "Gait events", gait_event_keys),
     Figure(fig_pca_variance, "pca", "pca_variance", "explained variance per PC and cumulative", "§4"),
     Figure(fig_sync_before_after, "sync", "sync_before_after[_TAG]", "PC1-4 of every cycle before/after sync", "§5-§7"),
     Figure(fig_sync_pair, "sync", "sync_pair[_TAG]", "one typical cycle and the median before/after sync", "§6-§7"),

@@ -264,6 +264,7 @@ main { padding:22px 0 40px; }
 section { background:var(--card); border:1px solid var(--line); border-radius:10px; padding:18px 26px 22px;
           margin:0 0 22px; }
 section > h2 { margin:0 0 4px; font-size:21px; }
+span.bad { color:#b00020; font-weight:600; }
 section > h2 .spec { font-size:13px; color:var(--muted); font-weight:normal; margin-left:8px; }
 h3 { font-size:16.5px; margin:22px 0 6px; }
 p.lead { color:#39444c; margin:6px 0 12px; max-width:980px; }
@@ -393,6 +394,54 @@ class Page:
                 caption or "", ("<br><span class=\"keyline\">%s</span>" % esc(key)) if key else "")
         return ('<figure id="fig-%d"><img src="%s" alt="%s" data-name="%s" loading="eager" decoding="sync">%s</figure>'
                 % (self.nfig, src, esc(alt), esc(name), cap))
+
+
+GAIT_COLUMNS = ["cadence", "stride_length", "speed", "stance", "double_support"]
+GAIT_LABEL = {"cadence": "cadence", "stride_length": "stride length", "speed": "speed", "stance": "stance",
+              "double_support": "double support"}
+GAIT_FORMAT = {"cadence": "%.1f", "stride_length": "%.2f", "speed": "%.2f", "stance": "%.1f",
+               "double_support": "%.1f"}
+
+
+def read_gait(f):
+    """Per subject the mean over all strides of each parameter, the flags per trial, the stored
+    limits and normal ranges (/gait/parameters) and the methods' agreement (/gait/agreement)."""
+    g = {"trials": 0, "subjects": {}, "flags": [], "limits": {}, "agreement": [], "method": "", "difference": ""}
+    if "gait/parameters/name" in f:
+        p = f["gait/parameters"]
+        for i, n in enumerate(p["name"][:]):
+            g["limits"][text(n)] = (float(p["limit_low"][i]), float(p["limit_high"][i]), float(p["normal_low"][i]),
+                                    float(p["normal_high"][i]), text(p["normal_source"][i]), text(p["unit"][i]))
+    if "gait/agreement/side" in f:
+        a = f["gait/agreement"]
+        g["difference"] = text(attr(a, "difference", ""))
+        for i in range(len(a["side"])):
+            g["agreement"].append((text(a["side"][i]), text(a["kind"][i]), int(a["matched"][i]), int(a["unmatched"][i]),
+                                   float(a["mean_ms"][i]), float(a["sd_ms"][i]), float(a["max_abs_ms"][i])))
+    if "trials" not in f:
+        return g
+    sums = {}
+    for t in sorted(f["trials"]):
+        tg = f["trials"][t]
+        if "gait" not in tg or "strides" not in tg["gait"]:
+            continue
+        st = tg["gait"]["strides"]
+        g["trials"] += 1
+        g["method"] = text(attr(tg["gait"], "events", ""))
+        g["flags"].append((t, text(attr(tg["gait"], "flags", ""))))
+        sub = int(attr(tg, "subject", 0))
+        r = g["subjects"].setdefault(sub, {"trials": 0, "strides": 0, "mean": {}})
+        r["trials"] += 1
+        r["strides"] += len(st["side"])
+        for name in GAIT_COLUMNS:
+            if name in st:
+                v = np.asarray(st[name][:], dtype=float)
+                v = v[np.isfinite(v)]
+                s_, n_ = sums.get((sub, name), (0.0, 0))
+                sums[(sub, name)] = (s_ + float(v.sum()), n_ + len(v))
+    for (sub, name), (s_, n_) in sums.items():
+        g["subjects"][sub]["mean"][name] = s_ / n_ if n_ else float("nan")
+    return g
 
 
 def table(head, rows, cls=None, left=1, scroll=False, row_classes=None, align=None):
@@ -542,6 +591,56 @@ def build(f, store, out_dir, results, link):
         page.add("<details><summary>Every discarded cycle (%d)</summary>%s</details>" % (len(drows), table(
             ["trial", "first frame", "stop frame", "frames", "reason"], drows, scroll=True, align="lrrrl")))
     end(show_failures=False)  # shown under its figure
+
+    # ---- gait parameters (method.md "Gait events and spatio-temporal parameters")
+    gait = read_gait(f)
+    if gait["trials"] or figures_of(results, "fig_gait_events"):
+        section("gait", "Gait parameters", "method.md, Gait events and spatio-temporal parameters")
+        page.add('<p class="lead">Heel strikes and toe offs per foot from the kinematics by two published methods '
+                 '(Zeni et al. 2008: heel and toe relative to the pelvis along the direction of travel; O\'Connor '
+                 'et al. 2007: the foot centre\'s vertical velocity), and the spatio-temporal parameters of every '
+                 'stride from the %s events, beside published normal ranges of healthy adults.</p>'
+                 % esc(gait["method"] or "first method's"))
+        lim = gait["limits"]
+        head = ["subject", "trials", "strides"]
+        rows = []
+        for sub in sorted(gait["subjects"]):
+            r = gait["subjects"][sub]
+            cells = ["S%02d" % sub, r["trials"], r["strides"]]
+            for name in GAIT_COLUMNS:
+                v = r["mean"].get(name, float("nan"))
+                lo, hi = lim.get(name, (None, None, None, None))[:2]
+                bad = lo is not None and v == v and (v < lo or v > hi)
+                cells.append(('<span class="bad">%s ⚑</span>' if bad else "%s") % GAIT_FORMAT[name] % v
+                             if v == v else "–")
+            rows.append(cells)
+        normal = ["normal adult range", "", ""]
+        for name in GAIT_COLUMNS:
+            n = lim.get(name)
+            normal.append("%s–%s (%s)" % (GAIT_FORMAT[name] % n[2], GAIT_FORMAT[name] % n[3], esc(n[4]))
+                          if n and n[2] == n[2] else "–")
+        rows.append(normal)
+        head += ["%s (%s)" % (GAIT_LABEL[n], esc(lim[n][5])) if n in lim else GAIT_LABEL[n] for n in GAIT_COLUMNS]
+        page.add("<h3>Per subject (mean over strides)</h3>")
+        page.add(table(head, rows, row_classes=[""] * (len(rows) - 1) + ["total"], align="lrr" + "r" * len(GAIT_COLUMNS)))
+        page.add('<p class="note">Normal ranges: Perry &amp; Burnfield, <i>Gait Analysis: Normal and Pathological '
+                 'Function</i>, 2nd ed., SLACK 2010 (adult free walking: cadence ≈ 113 steps/min, stride ≈ 1.41 m, '
+                 'stance ≈ 60%% and swing ≈ 40%% of the cycle); Bohannon &amp; Andrews 2011, Physiotherapy '
+                 '97:182–189 (comfortable speed of adults under 60: about 1.2–1.5 m/s). ⚑ marks a value outside '
+                 'the physiological limits (method.md).</p>')
+        flagged = [(t, fl) for t, fl in gait["flags"] if fl]
+        page.add('<p class="note">Trials flagged outside physiological limits: %s.</p>'
+                 % (esc("; ".join("%s: %s" % x for x in flagged)) if flagged else "none"))
+        if gait["agreement"]:
+            arows = [[esc(a[0]), esc(a[1].replace("_", " ")), a[2], a[3]] +
+                     ["%.1f" % v if v == v else "–" for v in a[4:]] for a in gait["agreement"]]
+            page.add("<h3>Agreement of the two event methods (%s)</h3>" % esc(gait["difference"]))
+            page.add(table(["side", "event", "matched", "unmatched", "mean (ms)", "s.d. (ms)", "max |d| (ms)"],
+                           arows, align="llrrrrr"))
+        figs("fig_gait_events", None, "gait events")
+        page.add('<!-- joint-angle figure (issue 21 item 4) goes here -->'
+                 '<div id="gait-joint-angles"></div>')
+        end()
 
     # ---- PCA
     section("pca", "PCA space Ω", "method.md §4")
