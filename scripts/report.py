@@ -625,7 +625,7 @@ def build(f, store, out_dir, results, link):
         page.add(table(head, rows, row_classes=[""] * (len(rows) - 1) + ["total"], align="lrr" + "r" * len(GAIT_COLUMNS)))
         page.add('<p class="note">Normal ranges: Perry &amp; Burnfield, <i>Gait Analysis: Normal and Pathological '
                  'Function</i>, 2nd ed., SLACK 2010 (adult free walking: cadence ≈ 113 steps/min, stride ≈ 1.41 m, '
-                 'stance ≈ 60%% and swing ≈ 40%% of the cycle); Bohannon &amp; Andrews 2011, Physiotherapy '
+                 'stance ≈ 60% and swing ≈ 40% of the cycle); Bohannon &amp; Andrews 2011, Physiotherapy '
                  '97:182–189 (comfortable speed of adults under 60: about 1.2–1.5 m/s). ⚑ marks a value outside '
                  'the physiological limits (method.md).</p>')
         flagged = [(t, fl) for t, fl in gait["flags"] if fl]
