@@ -169,7 +169,7 @@ TEST_CASE_METHOD(test::FigureRun, "report: one self-contained page that Chromium
   const fs::path page = out / "report.html";
   const std::string html = read_text(page);
   check_self_contained(html);
-  for (const char* id : {"glance", "data", "pca", "sync", "model", "analysis", "identify", "sweeps", "about"})
+  for (const char* id : {"glance", "data", "gait", "pca", "sync", "model", "analysis", "identify", "sweeps", "about"})
     CHECK(html.find(std::string("<section id=\"") + id + "\"") != std::string::npos);
   // This store has everything but sweeps (the paper makes none).
   CHECK(count(html, "class=\"missing\"") == 1);
