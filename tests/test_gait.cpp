@@ -239,7 +239,7 @@ TEST_CASE("heel-strike cycles run from one heel strike of the chosen foot to the
   CHECK(r.feet_source == "feet");
 }
 
-TEST_CASE("paper set: feet, events of both methods, their agreement, 07_01's parameters; joints and postures unchanged",
+TEST_CASE("paper set: feet, events of both methods, their agreement, 07_01's parameters, joints and postures unchanged",
           "[gait][real]") {
   GAITFLOW_REQUIRE_DATA();
   const Store s = Store::open_read(test::paper_store());
@@ -323,7 +323,7 @@ TEST_CASE("feet: AMC and cgspeed BVH give the same heels and toes for 07_01", "[
   }
 }
 
-TEST_CASE("export --what gait: the tidy gait tables read back as stored; info shows the gait section",
+TEST_CASE("export --what gait: the tidy gait tables read back as stored, and info shows the gait section",
           "[gait][real]") {
   GAITFLOW_REQUIRE_DATA();
   const std::string& store = test::paper_store();

@@ -270,8 +270,10 @@ TEST_CASE_METHOD(test::FigureRun, "report: a store with only ingested data still
   CHECK(count(html, "class=\"missing\"") >= 6);
   CHECK(html.find("gaitflow train --store ingested.h5") != std::string::npos);
   CHECK(html.find("class=\"failed\"") == std::string::npos);
-  // Three images: the cycles-per-subject chart and the segmentation of subjects 07 and 35.
-  check_rendered(dir, out / "report.html", 3);
+  // Five images: the cycles-per-subject chart, the segmentation of subjects 07 and 35 and the
+  // gait events of 07_01 and 35_01.
+  check_rendered(dir, out / "report.html", 5);
+  CHECK(html.find("<section id=\"gait\"") != std::string::npos);
   CHECK(html.find("Cycle segmentation of every trial") != std::string::npos);
   if (const char* keep = std::getenv("GAITFLOW_KEEP_SCREENSHOTS"); keep && *keep) {
     const fs::path shot = dir.path / "ingest.png";
