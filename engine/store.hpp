@@ -110,6 +110,7 @@ using ArrayI32 = Array<std::int32_t>;
 using ArrayI64 = Array<std::int64_t>;
 
 class StoreWriter;
+class MatrixSpill;
 
 /// An open store, read side. Object paths are absolute ("/cycles/start") or relative to the
 /// root ("cycles/start"); "/" is the root group. Not for concurrent use (see the top).
@@ -263,6 +264,9 @@ class StoreWriter : public Store {
   /// The matrix's elements in row-major order with any `shape` whose product is m.size(), e.g. an
   /// N x F*b matrix as [N, F, b] (the inverse of read_rows).
   void write(const std::string& obj, const RowMatrix& m, std::vector<hsize_t> shape);
+  /// float64 [rows, cols] from a MatrixSpill (engine/store_spill.hpp), every band added: the
+  /// dataset write(obj, matrix) makes, byte for byte, without the matrix in memory.
+  void write(const std::string& obj, const MatrixSpill& spill);
   /// float64 [n].
   void write(const std::string& obj, const Eigen::VectorXd& v);
   /// Any other Eigen expression (a column-major matrix, a block, a Map, a product, ...) is

@@ -112,6 +112,18 @@ void deflate_chunk(ChunkJob& job, std::vector<unsigned char>& shuffled, int leve
 
 }  // namespace
 
+FilteredChunk filter_chunk(const void* data, std::size_t elem_size, const std::vector<hsize_t>& shape,
+                           const std::vector<hsize_t>& chunk, std::size_t index, int level) {
+  const ChunkGrid grid(shape, chunk);
+  ChunkJob job;
+  job.index = index;
+  std::vector<unsigned char> raw, shuffled;
+  gather(grid, grid.origin(index), static_cast<const unsigned char*>(data), elem_size, raw);
+  shuffle(raw, elem_size, shuffled);
+  deflate_chunk(job, shuffled, level);
+  return FilteredChunk{std::move(job.bytes), job.mask};
+}
+
 void write_chunks_deflated(hid_t dset, const std::string& file, const std::string& obj, const void* data,
                            std::size_t elem_size, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
                            int level) {
@@ -133,10 +145,10 @@ void write_chunks_deflated(hid_t dset, const std::string& file, const std::strin
                                                }) &
           oneapi::tbb::make_filter<ChunkJob, ChunkJob>(oneapi::tbb::filter_mode::parallel,
                                                        [&](ChunkJob job) {
-                                                         std::vector<unsigned char> raw, shuffled;
-                                                         gather(grid, grid.origin(job.index), bytes, elem_size, raw);
-                                                         shuffle(raw, elem_size, shuffled);
-                                                         deflate_chunk(job, shuffled, level);
+                                                         FilteredChunk c =
+                                                             filter_chunk(bytes, elem_size, shape, chunk, job.index, level);
+                                                         job.bytes = std::move(c.bytes);
+                                                         job.mask = c.mask;
                                                          return job;
                                                        }) &
           oneapi::tbb::make_filter<ChunkJob, void>(oneapi::tbb::filter_mode::serial_in_order, [&](const ChunkJob& job) {

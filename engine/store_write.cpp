@@ -10,6 +10,7 @@
 #include "engine/detail/store_internal.hpp"
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
+#include "engine/store_spill.hpp"
 
 namespace gaitflow {
 
@@ -126,14 +127,12 @@ Payload numeric_payload(const T* data, std::size_t count, bool compressible = tr
   }
 }
 
-/// deflate level of the compressed datasets
-constexpr int kDeflateLevel = 4;
-
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
 /// chunked with shuffle + deflate(4), their chunks filtered in parallel on the calling task
 /// arena's threads; the rest is contiguous.
+/// `spill`: the data come from its filtered chunks (payload.data then unused when chunked).
 void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj, const Payload& payload,
-                   const std::vector<hsize_t>& shape) {
+                   const std::vector<hsize_t>& shape, const MatrixSpill* spill = nullptr) {
   const std::string p = normalize(obj);
   const Where where{file, p};
   if (p == "/") fail(file, p, "cannot write a dataset at the root");
@@ -153,6 +152,7 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
   std::vector<hsize_t> chunk;
   if (compressed) {
     chunk = chunk_shape(shape, payload.elem_size);
+    if (spill && (!spill->chunked() || spill->chunk() != chunk)) fail(file, p, "the spill's chunking is not the store's");
     check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), where, "cannot set chunking");
     check(H5Pset_shuffle(dcpl.get()), where, "cannot set shuffle filter");
     check(H5Pset_deflate(dcpl.get(), kDeflateLevel), where, "cannot set deflate filter");
@@ -166,7 +166,8 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
   };
   if (compressed) {  // the filters in parallel (store_chunks.cpp), the same file as H5Dwrite's
     try {
-      write_chunks_deflated(dset.get(), file, p, payload.data, payload.elem_size, shape, chunk, kDeflateLevel);
+      if (spill) spill->write_chunks(dset.get(), file, p);
+      else write_chunks_deflated(dset.get(), file, p, payload.data, payload.elem_size, shape, chunk, kDeflateLevel);
     } catch (...) {
       drop();
       throw;
@@ -187,6 +188,14 @@ void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
   // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.
   write_dataset(*this, file(), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())),
                 {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())});
+}
+
+void StoreWriter::write(const std::string& obj, const MatrixSpill& spill) {
+  note_write(obj);
+  const std::vector<hsize_t> shape{static_cast<hsize_t>(spill.rows()), static_cast<hsize_t>(spill.cols())};
+  if (!spill.chunked() && !spill.complete()) fail(path_, normalize(obj), "the spilled matrix is incomplete");
+  const double* data = spill.chunked() ? nullptr : spill.small_data().data();
+  write_dataset(*this, file(), path_, obj, numeric_payload(data, spill.rows() * spill.cols()), shape, &spill);
 }
 
 void StoreWriter::write(const std::string& obj, const RowMatrix& m, std::vector<hsize_t> shape) {

@@ -9,6 +9,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "nodes/detail/pair_workspace.hpp"
 #include "nodes/dsi_float.hpp"
 
 namespace gaitflow {
@@ -27,18 +28,10 @@ struct Block {
 };
 
 void check_inputs(const RowMatrix& X, int F, int b, const DsiParams& params) {
-  validate(params, F);
-  if (b < 1) throw UsageError("all_pairs_distance: b must be >= 1 (b = " + std::to_string(b) + ")");
-  if (X.cols() != static_cast<Eigen::Index>(F) * b)
-    throw UsageError("all_pairs_distance: X has " + std::to_string(X.cols()) +
-                     " columns, expected F*b = " + std::to_string(F) + "*" + std::to_string(b));
+  detail::check_pair_inputs(X, F, b, params, "all_pairs_distance");
 }
 
-/// Both precisions' scratch memory (one per thread; the unused one stays empty).
-struct Workspaces {
-  DsiWorkspace dbl;
-  DsiWorkspaceFloat flt;
-};
+using Workspaces = detail::PairWorkspaces;
 
 /// Runs one block: out(n, m) for n in [n0, n1), n != m (the diagonal is left 0), and with the
 /// pair kernel out(m, n) too. Returns the number of ordered pairs computed.
@@ -46,8 +39,7 @@ std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const 
                       Workspaces& ws, RowMatrix& out) {
   const bool single = params.precision == Precision::Float;
   const double* xm = X.row(blk.m).data();
-  if (single) ws.flt.prepare_other(xm, F, b, params);
-  else ws.dbl.prepare_other(xm, F, b, params);
+  ws.prepare(xm, F, b, params);
   std::size_t pairs = 0;
   for (int n = blk.n0; n < blk.n1; ++n) {
     if (n == blk.m) continue;
@@ -59,8 +51,7 @@ std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const 
       out(blk.m, n) = d.mn;
       pairs += 2;
     } else {
-      out(n, blk.m) =
-          single ? dsi_distance_float_prepared(xn, params, ws.flt) : dsi_distance_prepared(xn, params, ws.dbl);
+      out(n, blk.m) = ws.distance(xn, params);
       ++pairs;
     }
   }

@@ -2,6 +2,7 @@
 // method.md §6–§7: the synchronisation distance D_{n,m} of every ordered pair of a set of cycles.
 #include <cstddef>
 #include <functional>
+#include <vector>
 
 #include "engine/messages.hpp"
 #include "nodes/dsi.hpp"
@@ -54,6 +55,30 @@ std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share, AllPairsKer
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
                              const AllPairsProgress& progress = {}, const AllPairsShare& share = {},
                              AllPairsKernel kernel = AllPairsKernel::PerDirection);
+
+/// A finished band of rows of the distance matrix: rows [row0, row0 + rows), all N columns,
+/// row-major (rows x N values, out(n, n) = 0), valid during the call only.
+using DistanceBandSink = std::function<void(int row0, int rows, const double* data)>;
+
+/// The row sums D_n = sum_{m != n} D_{n,m} of the matrix all_pairs_distance() computes, without
+/// holding it (nodes/allpairs_stream.cpp, issue 19): the blocks (one other cycle m, up to 32
+/// base cycles n) go band by band (`band_rows` rows of bases, all m in order), a sequencer_node
+/// hands their values in block order to a serial node that adds them to the row sums, so each
+/// D_n is summed in the order m = 0..N-1: bitwise what select_median() sums from the matrix,
+/// for every thread count. With a `sink`, each band, once all its blocks are in, is passed to
+/// it as a whole (from a parallel node: different bands may be sunk concurrently, each once).
+/// Memory: N sums, one open band (band_rows x N doubles, only with a sink) and the bands being
+/// sunk, plus the per-thread DP scratch. band_rows <= 0: 32. Per-direction kernel; precision and
+/// errors as all_pairs_distance().
+std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
+                                       const AllPairsProgress& progress = {}, int band_rows = 0,
+                                       const DistanceBandSink& sink = {});
+
+/// out(i, j) = D_{rows[i], cols[j]} (0 where rows[i] == cols[j]), the per-direction kernel of
+/// all_pairs_distance() in parallel blocks (one column, up to 32 rows): each cell bitwise equal to
+/// the full matrix's. The sampled median's rounds (nodes/median.cpp).
+RowMatrix pair_distances(const RowMatrix& X, int F, int b, const DsiParams& params, const std::vector<int>& rows,
+                         const std::vector<int>& cols, int threads = 0);
 
 /// The same matrix from a plain serial loop over every ordered pair with the per-direction
 /// kernel (tests, and a baseline for the benchmark).

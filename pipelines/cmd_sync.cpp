@@ -19,6 +19,20 @@ void add_sync_commands(CLI::App& app, Action& action) {
   add_sync_options(cmd, o->params);
   add_threads_option(cmd, o->threads);
   cmd->add_flag("--force", o->force, "recompute even if the same parameters were synchronised before");
+  add_enum_option(cmd, "--distances", o->distances, kDistancesNames,
+                  "all | none | auto: store the N x N distance matrix of each set (auto: only for sets of at most " +
+                      std::to_string(kAutoKeepDistances) +
+                      " cycles, 128 MB of float64). The matrix is never held in memory: row sums accumulate as the "
+                      "blocks finish and a kept matrix is compressed band by band into a temp file beside the "
+                      "store; `identify` recomputes a sync stored without it");
+  add_enum_option(cmd, "--median", o->median.method, kMedianMethodNames,
+                  "exact | sampled: exact = all N(N-1) pairs; sampled = successive elimination on sampled columns "
+                  "with empirical-Bernstein bounds, then the exact row sums of the survivors (docs/method.md §7); "
+                  "it keeps no matrix");
+  cmd->add_option("--confidence", o->median.confidence,
+                  "--median sampled: probability that every bound holds, so that the winner is the exact median")
+      ->capture_default_str();
+  cmd->add_option("--seed", o->median.seed, "--median sampled: seed of the sampled columns")->capture_default_str();
   on_run(cmd, action, [o] {
     if (plan_requested()) return print_stage_plan(*plan_sync(*o, true).plan, "gaitflow sync");
     const SyncSummary s = run_sync(*o);
@@ -30,6 +44,7 @@ void add_sync_commands(CLI::App& app, Action& action) {
     std::cout << "\n";
     for (std::size_t i = 0; i < s.median_names.size(); ++i)
       std::cout << "median of " << s.medians[i].first << ": " << s.median_names[i] << "\n";
+    if (!s.reused) std::cout << "median (" << s.median_method << "): " << s.pairs << " ordered pairs computed\n";
     return 0;
   });
 }

@@ -74,7 +74,7 @@ SyncResult read_sync_group(const Store& st, const std::string& key) {
       throw StoreError(st.path() + ": " + sg + " does not match its F and b (damaged store?)");
     s.resampled = Eigen::Map<const RowMatrix>(res.data(), n, cols);
     s.synchronized = Eigen::Map<const RowMatrix>(syn.data(), n, cols);
-    s.distance = st.read_matrix(sg + "/distance");
+    if (st.exists(sg + "/distance")) s.distance = st.read_matrix(sg + "/distance");  // --distances none: absent
     s.median = st.read_scalar_i64(sg + "/median");
     const auto disp = st.read_i32(sg + "/disparity").data;
     s.disparity.assign(disp.begin(), disp.end());
@@ -260,12 +260,14 @@ std::size_t Stages::resample(int b, int F) {
   return plan_.add(std::move(s));
 }
 
-std::size_t Stages::sync(const SyncParams& p, bool distributed) {
+std::size_t Stages::sync(const SyncParams& p, bool distributed, const SyncMedian& how) {
   const std::string key = sync_key(p);
   if (auto i = plan_.find("sync:" + key)) return *i;
   Stage s = keyed_stage("sync", key, "/sync/" + key);
   s.inputs = {labels_stage(), resample(p.b, p.F)};
-  s.stored = [key](const Store& st) { return st.exists("/sync/" + key) && st.exists("/pca/explained_variance_ratio"); };
+  s.stored = [key, how](const Store& st) {
+    return sync_group_serves(st, key, how) && st.exists("/pca/explained_variance_ratio");
+  };
   s.load = [key](const Store& st) { return make_stage_value(read_sync_group(st, key)); };
   // The pairs of its sets (this rank's share of them under MPI).
   const AllPairsShare share{distributed ? dist::rank() : 0, distributed ? dist::size() : 1};
@@ -276,7 +278,7 @@ std::size_t Stages::sync(const SyncParams& p, bool distributed) {
     pairs += set_pairs.back();
     n += rows.size();
   }
-  s.compute = [p, key, distributed, set_pairs](const StageContext& c) {
+  s.compute = [p, key, distributed, set_pairs, how](const StageContext& c) {
     const CycleLabels& labels = c.input<CycleLabels>(0);
     const RowMatrix& resampled = c.input<RowMatrix>(1);
     SyncResult r;
@@ -299,7 +301,8 @@ std::size_t Stages::sync(const SyncParams& p, bool distributed) {
         }
       };
       if (c.cancel && c.cancel->load()) throw Interrupted();
-      r.sets.emplace_back(name, synchronize_set(x, rows, p.F, p.b, p.dsi(), c.threads, progress, distributed));
+      r.sets.emplace_back(name,
+                          synchronize_set(std::move(x), rows, p.F, p.b, p.dsi(), c.threads, progress, distributed, how));
       before += set_pairs[k++];
     }
     if (c.progress) c.progress->set_done(total);

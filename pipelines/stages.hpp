@@ -95,8 +95,10 @@ class Stages {
   std::size_t pca();
   std::size_t resample(int b, int F);
   /// `p` resolved (resolve_sync_params). `distributed`: the all-pairs pass is shared by the MPI
-  /// ranks (only rank 0 then holds the result).
-  std::size_t sync(const SyncParams& p, bool distributed = false);
+  /// ranks (only rank 0 then holds the result). `how`: the median search and what is kept of
+  /// the matrix (the default: exact, the matrix in memory, as identification needs it); a
+  /// stored group is reused only when it serves `how` (sync_group_serves).
+  std::size_t sync(const SyncParams& p, bool distributed = false, const SyncMedian& how = {});
   /// The models of sync(p): one per set.
   std::size_t models(const SyncParams& p, const ModelOptions& m);
   std::size_t joints(const std::vector<std::string>& trials);

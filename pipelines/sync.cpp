@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <map>
 #include <numeric>
 
@@ -16,6 +17,7 @@
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
+#include "engine/store_spill.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/resample.hpp"
 #include "pipelines/naming.hpp"
@@ -90,13 +92,18 @@ RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int
   return out;
 }
 
+double matrix_row_sum(const RowMatrix& distance, Eigen::Index n) {
+  double sum = 0;  // fixed order: m = 0..N-1, so the choice never depends on threads
+  for (Eigen::Index m = 0; m < distance.cols(); ++m)
+    if (m != n) sum += distance(n, m);
+  return sum;
+}
+
 std::int64_t select_median(const RowMatrix& distance) {
   std::int64_t best = 0;
   double best_sum = 0;
   for (Eigen::Index n = 0; n < distance.rows(); ++n) {
-    double sum = 0;  // fixed order: m = 0..N-1, so the choice never depends on threads
-    for (Eigen::Index m = 0; m < distance.cols(); ++m)
-      if (m != n) sum += distance(n, m);
+    const double sum = matrix_row_sum(distance, n);
     if (n == 0 || sum < best_sum) {
       best = n;
       best_sum = sum;
@@ -105,13 +112,67 @@ std::int64_t select_median(const RowMatrix& distance) {
   return best;
 }
 
-SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
-                          const DsiParams& dsi, int threads, const AllPairsProgress& progress, bool distributed) {
+void SyncMedian::validate() const {
+  median.validate();
+  if (median.method == MedianMethod::Sampled && distances == DistancesMode::All)
+    throw UsageError("--median sampled computes only some of the pairs: it cannot keep the matrix (--distances all)");
+}
+
+namespace {
+
+/// The exact median from the whole matrix, held in memory (today's path; MPI shares it).
+void median_from_matrix(SyncedSet& s) {
+  s.median = select_median(s.distance);
+  const auto N = static_cast<std::size_t>(s.distance.rows());
+  s.median_info.median = s.median;
+  s.median_info.row_sum = N ? matrix_row_sum(s.distance, s.median) : 0.0;
+  s.median_info.pairs = N > 1 ? N * (N - 1) : 0;
+  s.median_info.row_sums.resize(N);
+  for (std::size_t n = 0; n < N; ++n) s.median_info.row_sums[n] = matrix_row_sum(s.distance, static_cast<Eigen::Index>(n));
+}
+
+/// The exact median from streamed row sums; a kept matrix goes to a MatrixSpill in bands of its
+/// chunk rows (the stream's bands are a multiple of them, at least 32 rows).
+void median_streamed(SyncedSet& s, const RowMatrix& x, int F, int b, const DsiParams& dsi, int threads,
+                     const AllPairsProgress& progress, const SyncMedian& how) {
+  const std::size_t N = static_cast<std::size_t>(x.rows());
+  if (!how.keep(N)) {
+    s.median_info = exact_median(x, F, b, dsi, threads, progress);
+  } else {
+    auto spill = std::make_shared<MatrixSpill>(N, N, how.spill_dir);
+    const int chunk = static_cast<int>(spill->band_rows());
+    const int band = chunk >= 32 ? chunk : chunk * ((32 + chunk - 1) / chunk);
+    MatrixSpill* sp = spill.get();
+    const DistanceBandSink sink = [sp, chunk, N](int row0, int rows, const double* data) {
+      for (int r = row0; r < row0 + rows; r += chunk) {
+        const std::size_t count = std::min<std::size_t>(static_cast<std::size_t>(chunk), N - static_cast<std::size_t>(r));
+        sp->add_band(static_cast<std::size_t>(r), count, data + static_cast<std::size_t>(r - row0) * N);
+      }
+    };
+    s.median_info = exact_median(x, F, b, dsi, threads, progress, band, sink);
+    s.distance_spill = std::move(spill);
+  }
+  s.median = s.median_info.median;
+}
+
+}  // namespace
+
+SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycles, int F, int b,
+                          const DsiParams& dsi, int threads, const AllPairsProgress& progress, bool distributed,
+                          const SyncMedian& how) {
+  how.validate();
   SyncedSet s;
   s.cycles = std::move(cycles);
-  s.resampled = resampled;
+  s.resampled = std::move(resampled_in);
+  const RowMatrix& resampled = s.resampled;
+  s.median_options = how.median;
   const std::size_t N = static_cast<std::size_t>(resampled.rows());
-  if (distributed && dist::size() > 1) {
+  const bool shared = distributed && dist::size() > 1;
+  if (how.median.method == MedianMethod::Sampled) {
+    if (shared && !dist::is_root()) return s;  // the sampled search runs on rank 0 alone
+    s.median_info = sampled_median(resampled, F, b, dsi, threads, how.median, progress);
+    s.median = s.median_info.median;
+  } else if (shared) {
     // Each rank computes its round-robin share of the blocks; rank 0 sums the shares (each cell
     // is one rank's value plus zeros: the single-process matrix bit for bit) and goes on alone.
     const AllPairsShare share{dist::rank(), dist::size()};
@@ -123,10 +184,14 @@ SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> 
     dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
     dist::set_work("");
     if (!dist::is_root()) return s;
-  } else {
+    median_from_matrix(s);
+    if (!how.in_memory && !how.keep(N)) s.distance.resize(0, 0);
+  } else if (how.in_memory) {
     s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
+    median_from_matrix(s);
+  } else {
+    median_streamed(s, resampled, F, b, dsi, threads, progress, how);
   }
-  s.median = select_median(s.distance);
   s.disparity.assign(N * static_cast<std::size_t>(F), 0);
   s.synchronized.resize(resampled.rows(), resampled.cols());
   const double* base = resampled.row(s.median).data();
@@ -142,9 +207,10 @@ SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> 
   return s;
 }
 
-double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads) {
+double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool matrix) {
   const double n = static_cast<double>(N), F = p.F, b = p.b, D = p.D;
-  return 8.0 * (6.0 * n * F * b + 0.5 * n * F + n * n) + 8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
+  return 8.0 * (6.0 * n * F * b + 0.5 * n * F + (matrix ? n * n : 0.0)) +
+         8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
 }
 
 double memory_limit() {
@@ -172,7 +238,7 @@ std::string megabytes(double bytes) {
 
 }  // namespace
 
-SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads) {
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads, bool matrix) {
   const bool longest = p.F == 0;
   if (longest) {
     if (!store.exists("/cycles/start")) throw DataError(store.path() + ": no cycles (run `gaitflow ingest` first)");
@@ -188,7 +254,7 @@ SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads) {
   p.validate();
   const std::size_t N =
       store.exists("/cycles/subject") ? static_cast<std::size_t>(store.shape("/cycles/subject").at(0)) : 0;
-  const double need = sync_memory_estimate(p, N, threads), limit = memory_limit();
+  const double need = sync_memory_estimate(p, N, threads, matrix), limit = memory_limit();
   if (need > limit)
     throw UsageError("--frames " + std::to_string(p.F) + (longest ? " (the longest cycle)" : "") + " needs about " +
                      megabytes(need) + " of memory (" + std::to_string(N) + " cycles x F x b = " + std::to_string(p.b) +
@@ -205,13 +271,30 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
   const auto N = static_cast<hsize_t>(s.cycles.size());
   const auto hF = static_cast<hsize_t>(F), hb = static_cast<hsize_t>(b);
   w.write(g + "/cycles", s.cycles);
-  w.write(g + "/resampled", std::vector<double>(s.resampled.data(), s.resampled.data() + s.resampled.size()),
-          {N, hF, hb});
-  w.write(g + "/distance", s.distance);
+  w.write(g + "/resampled", s.resampled, {N, hF, hb});
+  const bool kept = s.distance_spill || s.distance.size() > 0 || N == 0;
+  if (s.distance_spill) w.write(g + "/distance", *s.distance_spill);
+  else if (kept) w.write(g + "/distance", s.distance);
   w.write_scalar(g + "/median", s.median);
   w.write(g + "/disparity", s.disparity, {N, hF});
-  w.write(g + "/synchronized",
-          std::vector<double>(s.synchronized.data(), s.synchronized.data() + s.synchronized.size()), {N, hF, hb});
+  w.write(g + "/synchronized", s.synchronized, {N, hF, hb});
+  // How the median was found (docs/store.md): the method, its cost and the winner's exact D_n.
+  const MedianResult& m = s.median_info;
+  const bool sampled = s.median_options.method == MedianMethod::Sampled;
+  w.create_group(g);
+  w.set_attr(g, "distances", kept ? "all" : "none");
+  w.set_attr(g, "median_method", name_of(kMedianMethodNames, s.median_options.method));
+  w.set_attr(g, "median_pairs", static_cast<std::int64_t>(m.pairs));
+  w.set_attr(g, "median_row_sum", m.row_sum);
+  if (sampled) {
+    w.set_attr(g, "median_confidence", s.median_options.confidence);
+    w.set_attr(g, "median_seed", static_cast<std::int64_t>(s.median_options.seed));
+    w.set_attr(g, "median_bound", kSampledBound);
+    w.set_attr(g, "median_rounds", static_cast<std::int64_t>(m.rounds));
+    w.set_attr(g, "median_survivors", static_cast<std::int64_t>(m.survivors));
+  } else if (m.row_sums.size() == s.cycles.size()) {
+    w.write(g + "/row_sums", m.row_sums);
+  }
 }
 
 }  // namespace
@@ -252,13 +335,46 @@ void write_pca(StoreWriter& w, const Pca& pca) {
   w.set_attr("/pca", "description", "row i of components is eigenvector i+1 (descending eigenvalue)");
 }
 
+SyncMedian sync_median_of(const SyncOptions& opt) {
+  SyncMedian how;
+  how.median = opt.median;
+  how.distances = opt.distances;
+  if (opt.median.method == MedianMethod::Sampled && opt.distances == DistancesMode::Auto)
+    how.distances = DistancesMode::None;
+  how.in_memory = false;
+  const std::string dir = std::filesystem::path(opt.store).parent_path().string();
+  how.spill_dir = dir.empty() ? "." : dir;
+  how.validate();
+  return how;
+}
+
+bool sync_group_serves(const Store& st, const std::string& key, const SyncMedian& how) {
+  const std::string g = "/sync/" + key;
+  if (!st.exists(g)) return false;
+  std::vector<std::string> sets;
+  if (st.exists(g + "/median")) sets.push_back(g);
+  else
+    for (const auto& n : st.list(g))
+      if (st.is_group(g + "/" + n)) sets.push_back(g + "/" + n);
+  for (const auto& sg : sets) {
+    // --distances auto takes what is stored: the matrix is a by-product, not part of the result.
+    if ((how.in_memory || how.distances == DistancesMode::All) && !st.exists(sg + "/distance")) return false;
+    // Groups written before the median was recorded are exact.
+    if (how.median.method == MedianMethod::Exact && st.has_attr(sg, "median_method") &&
+        st.read_attr_string(sg, "median_method") != "exact")
+      return false;
+  }
+  return true;
+}
+
 SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
   SyncJob job;
   job.plan = std::make_unique<StagePlan>();
   const Store in = Store::open_read(opt.store);
-  job.params = resolve_sync_params(in, opt.params, opt.threads);
+  const SyncMedian how = sync_median_of(opt);
+  job.params = resolve_sync_params(in, opt.params, opt.threads, dist::size() > 1 && how.median.method == MedianMethod::Exact);
   Stages st(*job.plan, in, estimate);
-  job.sync = st.sync(job.params, true);
+  job.sync = st.sync(job.params, true, how);
   job.pca = st.pca();
   job.plan->target(job.pca);
   job.plan->target(job.sync, opt.force);
@@ -274,6 +390,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
   sum.key = sync_key(job.params);
   sum.F = job.params.F;
   sum.reused = job.plan->status(job.sync) == StageStatus::Reuse;
+  sum.median_method = name_of(kMedianMethodNames, opt.median.method);
   const AllPairsShare share{dist::rank(), dist::size()};
   if (!sum.reused && share.count > 1)
     progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
@@ -289,8 +406,10 @@ SyncSummary run_sync(const SyncOptions& opt) {
     const Store in = Store::open_read(opt.store);
     const CycleLabels labels = read_cycle_labels(in);
     if (!sum.reused) {
-      for (const auto& [name, set] : run.get<SyncResult>(job.sync).sets)
+      for (const auto& [name, set] : run.get<SyncResult>(job.sync).sets) {
         sum.medians.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
+        sum.pairs += set.median_info.pairs;
+      }
     } else {  // the stored medians (two small reads per set, not the whole group)
       const std::string g = "/sync/" + sum.key;
       std::vector<std::pair<std::string, std::string>> sets;  // name, group

@@ -11,12 +11,14 @@
 #include "engine/stage_graph.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/dsi.hpp"
+#include "nodes/median.hpp"
 #include "nodes/pca.hpp"
 
 namespace gaitflow {
 
 class Store;
 class StoreWriter;
+class MatrixSpill;
 
 enum class SyncScope { All, Subject };
 inline constexpr EnumTable<SyncScope, 2> kScopeNames{{{SyncScope::All, "all"}, {SyncScope::Subject, "subject"}}};
@@ -49,9 +51,10 @@ struct SyncParams {
 
 /// Bytes a synchronisation of N cycles with these parameters needs at its peak, about: the
 /// resampled and synchronised cycles and their copies (6 x N x F x b doubles), the disparities
-/// (N x F ints) and the distance matrix (N x N doubles), plus, per worker thread, the rows of
-/// the backtracking DP (F x (F + 2D + 40) doubles). Identification and training need no more.
-double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads);
+/// (N x F ints) and, with `matrix`, the distance matrix (N x N doubles; `sync` streams it and
+/// never holds it), plus, per worker thread, the rows of the backtracking DP (F x (F + 2D + 40)
+/// doubles). Identification and training need no more.
+double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool matrix = true);
 
 /// The memory a command may plan for: GAITFLOW_MEMORY_LIMIT (bytes) when set, else 3/4 of the
 /// smaller of the physical memory and the address-space limit (ulimit -v).
@@ -72,24 +75,60 @@ Pca fit_training_pca(const TrainingSet& set);
 /// Projects each cycle to b dims and resamples it to F frames: result row i = cycle i, F*b values.
 RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int threads);
 
+/// `sync --distances`: whether the N x N distance matrix is kept in the store. The median and
+/// the synchronised set never depend on it.
+enum class DistancesMode { All, None, Auto };
+inline constexpr EnumTable<DistancesMode, 3> kDistancesNames{
+    {{DistancesMode::All, "all"}, {DistancesMode::None, "none"}, {DistancesMode::Auto, "auto"}}};
+/// `--distances auto` keeps the matrix of a set of at most this many cycles (128 MB of float64,
+/// about 100 MB compressed in the store); larger sets store only the median and its row sums.
+inline constexpr std::size_t kAutoKeepDistances = 4000;
+
+/// How a synchronisation finds its median and what it keeps of the distances (not part of the
+/// key: the median is the same either way, the sampled one with probability >= its confidence).
+/// The default is what every stage but `gaitflow sync` asks for: the exact median from the whole
+/// matrix, held in memory (identification's leave-one-out models need it) and stored.
+struct SyncMedian {
+  MedianOptions median;
+  DistancesMode distances = DistancesMode::All;
+  /// The matrix as a RowMatrix in the result (SyncedSet::distance); else it is streamed: row
+  /// sums accumulate as blocks finish and a kept matrix goes to a MatrixSpill band by band.
+  bool in_memory = true;
+  /// Where a spilled matrix waits for the commit (the store's directory; "" = the temp dir).
+  std::string spill_dir;
+  /// Whether a set of N cycles keeps its matrix.
+  bool keep(std::size_t N) const {
+    return distances == DistancesMode::All || (distances == DistancesMode::Auto && N <= kAutoKeepDistances);
+  }
+  /// UsageError for a bad confidence, or --median sampled with --distances all.
+  void validate() const;
+};
+
 /// One synchronised set of cycles (method.md §7).
 struct SyncedSet {
   std::vector<std::int64_t> cycles;     ///< rows of /cycles
   RowMatrix resampled;                  ///< [N, F*b]
-  RowMatrix distance;                   ///< [N, N]
+  RowMatrix distance;                   ///< [N, N] when held in memory; else empty
+  std::shared_ptr<const MatrixSpill> distance_spill;  ///< the kept matrix, streamed (else null)
   std::int64_t median = 0;              ///< index into cycles
   std::vector<std::int32_t> disparity;  ///< [N, F]
   RowMatrix synchronized;               ///< [N, F*b]
+  /// How the median was found: method, confidence and seed (sampled), and what it cost.
+  MedianOptions median_options;
+  MedianResult median_info;  ///< pairs, the winner's exact row sum, the row sums (exact)
 };
 
+/// D_n of row n of a distance matrix, summed in the order m = 0..N-1 (m != n).
+double matrix_row_sum(const RowMatrix& distance, Eigen::Index n);
 /// Median = argmin of the distance matrix's row sums (ties: lowest index).
 std::int64_t select_median(const RowMatrix& distance);
 
 /// All-pairs distances, the median, and every cycle synchronised to the median. `progress` is
-/// passed to all_pairs_distance() (an exception it throws cancels the pass and comes out here).
-SyncedSet synchronize_set(const RowMatrix& resampled, std::vector<std::int64_t> cycles, int F, int b,
+/// passed to the all-pairs pass (an exception it throws cancels the pass and comes out here).
+/// `how` picks the median search and what is kept of the matrix (SyncMedian).
+SyncedSet synchronize_set(RowMatrix resampled, std::vector<std::int64_t> cycles, int F, int b,
                           const DsiParams& dsi, int threads, const AllPairsProgress& progress = {},
-                          bool distributed = false);
+                          bool distributed = false, const SyncMedian& how = {});
 
 /// The sets a scope synchronises, name -> rows of /cycles: "all" -> every row, or one set per
 /// subject named "SS" (in subject order).
@@ -109,6 +148,9 @@ struct SyncOptions {
   int threads = 0;
   bool force = false;  ///< recompute even when /sync/<key> exists
   RunHooks hooks;      ///< cancel flag and progress watcher (the Python package)
+  /// --median, --confidence, --seed and --distances (SyncMedian: `sync` streams the matrix).
+  MedianOptions median;
+  DistancesMode distances = DistancesMode::Auto;
 };
 
 struct SyncSummary {
@@ -118,6 +160,8 @@ struct SyncSummary {
   std::vector<double> explained;                              ///< cumulative explained variance, b = 1..36
   std::vector<std::pair<std::string, std::int64_t>> medians;  ///< set name -> median cycle row
   std::vector<std::string> median_names;  ///< per set: its median's cycle_name ("35_14 cycle 0 (frames 16–149)")
+  std::string median_method;  ///< "exact" or "sampled"
+  std::size_t pairs = 0;      ///< ordered pairs the median searches computed (0 when reused)
   double seconds = 0;
 };
 
@@ -140,6 +184,15 @@ SyncSummary run_sync(const SyncOptions& opt);
 /// Resolves F (0 -> longest cycle of the store) and validates, including that the memory the
 /// store's N cycles need at this F (sync_memory_estimate, with `threads` workers; 0 = all cores)
 /// is within memory_limit(): UsageError otherwise. Used before any work starts.
-SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads = 0);
+/// `matrix`: the run holds the N x N matrix in memory (sync_memory_estimate).
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads = 0, bool matrix = true);
+
+/// The SyncMedian of a `gaitflow sync` run (streamed; under MPI, with more than one rank, the
+/// shared all-pairs pass still holds the matrix).
+SyncMedian sync_median_of(const SyncOptions& opt);
+/// Whether the stored group /sync/<key> serves `how`: every set has /distance when the matrix
+/// is wanted (in memory, or --distances all), and an exact request is not served by a sampled
+/// median.
+bool sync_group_serves(const Store& store, const std::string& key, const SyncMedian& how);
 
 }  // namespace gaitflow

@@ -84,6 +84,19 @@ std::vector<hsize_t> chunk_shape(const std::vector<hsize_t>& shape, std::size_t 
 
 // --- compressed chunks (store_chunks.cpp) -------------------------------------------------------
 
+/// deflate level of the store's compressed datasets
+inline constexpr int kDeflateLevel = 4;
+
+/// One chunk as the filters leave it: its bytes and filter mask (bit i: filter i skipped).
+struct FilteredChunk {
+  std::vector<unsigned char> bytes;
+  std::uint32_t mask = 0;
+};
+/// Chunk `index` (row-major over the chunk grid) of the row-major `data` of `shape`, gathered,
+/// shuffled and deflated exactly as write_chunks_deflated does it (no HDF5 call: thread-safe).
+FilteredChunk filter_chunk(const void* data, std::size_t elem_size, const std::vector<hsize_t>& shape,
+                           const std::vector<hsize_t>& chunk, std::size_t index, int level);
+
 /// Writes every chunk of the chunked dataset `dset` (created with shuffle + deflate(`level`)
 /// and chunk shape `chunk`) from the row-major buffer `data` of `shape` elements of `elem_size`
 /// bytes: the filters run in parallel on the calling task arena's threads, the chunks go to

@@ -1,0 +1,213 @@
+// The median of large sets (issue 19 items 1-2): the exact streamed median (row sums, no matrix)
+// and the sampled median, with their time, ordered pairs computed and peak RSS.
+//
+// The cycles are those `gaitflow augment --seed S` makes from the paper set (the same
+// augment_cycle() and per-cycle seeds), projected into the paper set's PCA space and resampled
+// to F frames in memory (no store: a 100,000-cycle store of postures would take 4 GB), so N is
+// limited by X = N x F x b doubles only. Each measurement resets the peak RSS first
+// (/proc/self/clear_refs), so it counts X, the search's own memory and the process.
+//   build/bench/bench_median [--exact-N 1000] [--sampled-N 5000,20000] [--seeds-N 2000]
+//       [--seeds 100] [--F 174] [--D 40] [--b 10] [--threads 2] [--json FILE]
+// Rows: "exact" (time, pairs/s, the projection to N = 10,000 by N(N-1)), "sampled" (pairs, their
+// share of N(N-1), rounds, survivors; `exact_median` is the exact one where this run knows it),
+// "seeds" (how many of --seeds seeds gave the exact median at --seeds-N).
+#include <CLI/CLI.hpp>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "bench/bench_json.hpp"
+#include "engine/config.hpp"
+#include "engine/graph.hpp"
+#include "engine/progress.hpp"
+#include "engine/store.hpp"
+#include "nodes/median.hpp"
+#include "nodes/resample.hpp"
+#include "pipelines/augment.hpp"
+#include "pipelines/ingest.hpp"
+#include "pipelines/sync.hpp"
+
+using namespace gaitflow;
+
+namespace {
+
+double since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// Resets the peak RSS (Linux: "5" to clear_refs) so that the next peak_rss_mb() is this step's.
+void reset_peak() {
+  std::ofstream f("/proc/self/clear_refs");
+  f << "5";
+}
+double peak_rss_mb() {
+  std::ifstream f("/proc/self/status");
+  std::string line;
+  while (std::getline(f, line))
+    if (line.rfind("VmHWM:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+  return -1;
+}
+
+/// splitmix64 as pipelines/augment.cpp seeds its cycles.
+std::uint64_t cycle_seed(std::uint64_t seed, std::size_t i) {
+  std::uint64_t z = (seed ^ (0xD1B54A32D192ED03ull * (i + 1))) + 0x9E3779B97F4A7C15ull;
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+/// N augmented cycles of the paper set, in its PCA space, resampled to F frames: [N, F*b].
+RowMatrix augmented_set(const TrainingSet& set, const Pca& pca, std::size_t N, int b, int F, int threads) {
+  const AugmentOptions ao;  // the command's defaults: warp, tempo, noise
+  const std::size_t M = set.postures.size();
+  RowMatrix X(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(F) * b);
+  run_in_arena(threads, [&] {
+    graph_for_each(N, 64, [&](std::size_t i) {
+      const RowMatrix p = augment_cycle(set.postures[i * M / N], cycle_seed(1, i), ao.warp, ao.tempo, ao.noise);
+      const RowMatrix r = project_and_resample(pca, p, b, F);
+      X.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+    });
+  });
+  return X;
+}
+
+std::vector<std::size_t> parse_list(const std::string& s) {
+  std::vector<std::size_t> v;
+  std::stringstream in(s);
+  for (std::string item; std::getline(in, item, ',');)
+    if (!item.empty()) v.push_back(std::stoull(item));
+  return v;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"bench_median: exact streamed and sampled medians of augmented sets"};
+  std::string data, json, sampled_list = "5000,20000";
+  std::size_t exact_N = 1000, seeds_N = 2000;
+  int D = 40, b = 10, F = 174, threads = 2, seeds = 100;
+  double confidence = MedianOptions{}.confidence;
+  app.add_option("--data", data, "CMU data directory (else GAITFLOW_DATA)");
+  app.add_option("--exact-N", exact_N, "cycles of the exact streamed median (0: none)");
+  app.add_option("--sampled-N", sampled_list, "cycle counts of the sampled median, comma separated");
+  app.add_option("--seeds-N", seeds_N, "cycles of the seeds check (0: none)");
+  app.add_option("--seeds", seeds, "seeds of the seeds check");
+  app.add_option("--confidence", confidence, "the sampled median's confidence");
+  app.add_option("--F", F, "resampled frames");
+  app.add_option("--D", D, "disparity range");
+  app.add_option("--b", b, "PCA dimensions");
+  app.add_option("--threads", threads, "worker threads");
+  app.add_option("--json", json, "also write the figures as JSON to this file");
+  CLI11_PARSE(app, argc, argv);
+  progress::Settings quiet;
+  quiet.quiet = true;
+  progress::configure(quiet);
+  const std::vector<std::size_t> sampled_N = parse_list(sampled_list);
+
+  const std::string paper = "/tmp/gaitflow_bench_median_" + std::to_string(::getpid()) + ".h5";
+  TrainingSet set;
+  Pca pca;
+  {
+    IngestOptions io;
+    io.store = paper;
+    io.data_dir = resolve_data_dir(data);
+    for (const auto& id : paper_trials()) io.trials.push_back(locate_trial(id, io.data_dir, Format::Auto));
+    run_ingest(io);
+    set = read_training_set(Store::open_read(paper));
+    pca = fit_training_pca(set);
+    std::remove(paper.c_str());
+  }
+  const DsiParams P{D, 0.05, Boundary::Cyclic, Precision::Double};
+  const int cores = effective_threads(threads);
+  std::vector<bench::JsonRow> rows;
+  std::map<std::size_t, std::int64_t> exact_of;  // N -> exact median, where computed
+  std::string checks = "ok";
+  std::printf("median bench: augmented paper set, F=%d b=%d D=%d mu=0.05 cyclic, %d threads\n", F, b, D, cores);
+
+  auto exact_row = [&](std::size_t N) {
+    RowMatrix X = augmented_set(set, pca, N, b, F, threads);
+    reset_peak();
+    const auto t0 = std::chrono::steady_clock::now();
+    const MedianResult r = exact_median(X, F, b, P, threads);
+    const double s = since(t0), rss = peak_rss_mb();
+    exact_of[N] = r.median;
+    const double pairs = static_cast<double>(r.pairs), rate = pairs / s;
+    const double projected = 1e4 * 9999 / rate;
+    std::printf("exact   N=%-7zu %9.1f s  %12.0f pairs  %9.0f pairs/s  peak RSS %7.1f MB (X %6.1f MB)  "
+                "projected N=10000: %.0f s\n",
+                N, s, pairs, rate, rss, 8e-6 * static_cast<double>(X.size()), projected);
+    bench::JsonRow row;
+    row.set("what", "exact").set("N", N).set("seconds", s).set("pairs", pairs).set("pairs_per_s", rate).set(
+        "peak_rss_mb", rss).set("x_mb", 8e-6 * static_cast<double>(X.size())).set("projected_s_N10000", projected);
+    rows.push_back(row);
+    return rate;
+  };
+  double exact_rate = 0;
+  if (exact_N > 1) exact_rate = exact_row(exact_N);
+
+  if (seeds_N > 1 && seeds > 0) {
+    const RowMatrix X = augmented_set(set, pca, seeds_N, b, F, threads);
+    const MedianResult e = exact_median(X, F, b, P, threads);
+    int equal = 0;
+    double pairs = 0, secs = 0;
+    for (int k = 1; k <= seeds; ++k) {
+      MedianOptions o;
+      o.method = MedianMethod::Sampled;
+      o.confidence = confidence;
+      o.seed = static_cast<std::uint64_t>(k);
+      const auto t0 = std::chrono::steady_clock::now();
+      const MedianResult r = sampled_median(X, F, b, P, threads, o);
+      secs += since(t0);
+      pairs += static_cast<double>(r.pairs);
+      equal += r.median == e.median && r.row_sum == e.row_sum;
+    }
+    std::printf("seeds   N=%-7zu %d of %d seeds gave the exact median; mean %.0f pairs (%.4f of N(N-1)), %.2f s\n",
+                seeds_N, equal, seeds, pairs / seeds, pairs / seeds / static_cast<double>(e.pairs), secs / seeds);
+    bench::JsonRow row;
+    row.set("what", "seeds").set("N", seeds_N).set("seeds", seeds).set("equal", equal).set("pairs", pairs / seeds).set(
+        "pair_share", pairs / seeds / static_cast<double>(e.pairs)).set("seconds", secs / seeds);
+    rows.push_back(row);
+    if (equal < seeds - seeds / 100) checks = "sampled median differs from the exact one on more than 1% of seeds";
+  }
+
+  for (std::size_t N : sampled_N) {
+    RowMatrix X = augmented_set(set, pca, N, b, F, threads);
+    MedianOptions o;
+    o.method = MedianMethod::Sampled;
+    o.confidence = confidence;
+    reset_peak();
+    const auto t0 = std::chrono::steady_clock::now();
+    const MedianResult r = sampled_median(X, F, b, P, threads, o);
+    const double s = since(t0), rss = peak_rss_mb();
+    const double all = static_cast<double>(N) * static_cast<double>(N - 1);
+    const auto known = exact_of.find(N);
+    const std::string same = known == exact_of.end() ? "unknown" : known->second == r.median ? "yes" : "NO";
+    if (same == "NO") checks = "sampled median differs from the exact one at N = " + std::to_string(N);
+    std::printf("sampled N=%-7zu %9.1f s  %12zu pairs (%.5f of N(N-1)), %d rounds, %zu survivors, peak RSS %7.1f MB "
+                "(X %6.1f MB), exact median: %s\n",
+                N, s, r.pairs, static_cast<double>(r.pairs) / all, r.rounds, r.survivors, rss,
+                8e-6 * static_cast<double>(X.size()), same.c_str());
+    bench::JsonRow row;
+    row.set("what", "sampled").set("N", N).set("seconds", s).set("pairs", r.pairs).set(
+        "pair_share", static_cast<double>(r.pairs) / all).set("rounds", r.rounds).set("survivors", r.survivors).set(
+        "peak_rss_mb", rss).set("x_mb", 8e-6 * static_cast<double>(X.size())).set("exact_median", same);
+    if (exact_rate > 0) row.set("projected_s_at_exact_rate", static_cast<double>(r.pairs) / exact_rate);
+    rows.push_back(row);
+  }
+  std::printf("checks: %s\n", checks.c_str());
+
+  bench::JsonRow params;
+  params.set("exact_N", exact_N).set("sampled_N", sampled_list).set("seeds_N", seeds_N).set("seeds", seeds).set(
+      "confidence", confidence).set("F", F).set("b", b).set("D", D).set("threads", cores);
+  if (!json.empty() && !bench::write_bench_json(json, "bench_median", GAITFLOW_SOURCE_DIR, params, rows, checks)) {
+    std::fprintf(stderr, "cannot write %s\n", json.c_str());
+    return 1;
+  }
+  return checks == "ok" ? 0 : 1;
+}

@@ -1,0 +1,203 @@
+// method.md §7: the all-pairs row sums without the matrix, and distances of chosen pairs (see
+// allpairs.hpp: all_pairs_row_sums, pair_distances).
+#include <tbb/enumerable_thread_specific.h>
+#include <tbb/flow_graph.h>
+
+#include <algorithm>
+#include <array>
+#include <memory>
+#include <string>
+#include <tuple>
+
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "nodes/allpairs.hpp"
+#include "nodes/detail/pair_workspace.hpp"
+
+namespace gaitflow {
+
+namespace {
+
+namespace flow = tbb::flow;
+using detail::PairWorkspaces;
+
+/// Base cycles per block, as in allpairs.cpp.
+constexpr int kBases = 32;
+
+/// Other cycle m against bases [n0, n1); `seq` is its place in the block order.
+struct Block {
+  std::size_t seq = 0;
+  int m = 0, n0 = 0, n1 = 0;
+};
+/// A block's distances D_{n,m}, n in [n0, n1) (0 for n == m).
+struct Values {
+  Block blk;
+  std::array<double, kBases> d{};
+};
+/// A finished band of rows.
+struct Band {
+  int row0 = 0, rows = 0;
+  std::vector<double> data;
+};
+using BandPtr = std::shared_ptr<Band>;
+
+/// The blocks band by band: bands of `band` base rows, in each all m = 0..N-1, in each the
+/// band's rows in the fewest near-equal chunks of at most kBases.
+class BandBlocks {
+ public:
+  BandBlocks(int N, int band) : N_(N), band_(band) { start_band(); }
+  bool next(Block& b) {
+    if (r0_ >= N_) return false;
+    const long long count = r1_ - r0_;
+    b = Block{seq_++, m_, r0_ + static_cast<int>(count * sub_ / subs_), r0_ + static_cast<int>(count * (sub_ + 1) / subs_)};
+    if (++sub_ == subs_) {
+      sub_ = 0;
+      if (++m_ == N_) {
+        m_ = 0;
+        r0_ = r1_;
+        start_band();
+      }
+    }
+    return true;
+  }
+  /// Blocks of the band that starts at row0.
+  std::size_t band_blocks(int row0) const {
+    const int rows = std::min(N_, row0 + band_) - row0;
+    return static_cast<std::size_t>(N_) * static_cast<std::size_t>(std::max(1, (rows + kBases - 1) / kBases));
+  }
+
+ private:
+  void start_band() {
+    r1_ = std::min(N_, r0_ + band_);
+    subs_ = std::max(1, (r1_ - r0_ + kBases - 1) / kBases);
+  }
+  int N_, band_;
+  int r0_ = 0, r1_ = 0, m_ = 0, sub_ = 0, subs_ = 1;
+  std::size_t seq_ = 0;
+};
+
+/// The serial node's state: row sums, progress, and the open band (with a sink).
+class Accumulate {
+ public:
+  using Out = flow::multifunction_node<Values, std::tuple<flow::continue_msg, BandPtr>>;
+  Accumulate(int N, int band, bool keep, std::vector<double>& sums, const AllPairsProgress& progress)
+      : N_(N), band_(band), keep_(keep), blocks_(N, band), sums_(&sums), progress_(&progress) {}
+  void operator()(const Values& v, Out::output_ports_type& ports) {
+    const Block& b = v.blk;
+    const int row0 = b.n0 - b.n0 % band_;
+    if (!open_) {
+      open_ = std::make_shared<Band>();
+      open_->row0 = row0;
+      open_->rows = std::min(N_, row0 + band_) - row0;
+      if (keep_) open_->data.assign(static_cast<std::size_t>(open_->rows) * static_cast<std::size_t>(N_), 0.0);
+      left_ = blocks_.band_blocks(row0);
+    }
+    for (int n = b.n0; n < b.n1; ++n) {
+      if (n == b.m) continue;
+      const double d = v.d[static_cast<std::size_t>(n - b.n0)];
+      (*sums_)[static_cast<std::size_t>(n)] += d;  // block order: m = 0..N-1 for every row
+      if (keep_) open_->data[static_cast<std::size_t>(n - row0) * static_cast<std::size_t>(N_) + static_cast<std::size_t>(b.m)] = d;
+      ++done_;
+    }
+    if (--left_ == 0) {
+      if (keep_) std::get<1>(ports).try_put(std::move(open_));
+      open_.reset();
+    }
+    if (*progress_) (*progress_)(done_, total());
+    std::get<0>(ports).try_put(flow::continue_msg{});
+  }
+  std::size_t total() const { return static_cast<std::size_t>(N_) * static_cast<std::size_t>(N_ - 1); }
+
+ private:
+  int N_, band_;
+  bool keep_;
+  BandBlocks blocks_;  // for the blocks per band only
+  std::vector<double>* sums_;
+  const AllPairsProgress* progress_;
+  BandPtr open_;
+  std::size_t left_ = 0, done_ = 0;
+};
+
+}  // namespace
+
+std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
+                                       const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink) {
+  detail::check_pair_inputs(X, F, b, params, "all_pairs_row_sums");
+  if (threads < 0)
+    throw UsageError("all_pairs_row_sums: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
+  const int N = static_cast<int>(X.rows());
+  std::vector<double> sums(static_cast<std::size_t>(N), 0.0);
+  if (N < 2) {
+    if (sink && N == 1) {
+      const double zero = 0.0;
+      sink(0, 1, &zero);
+    }
+    if (progress) progress(0, 0);
+    return sums;
+  }
+  const int band = band_rows > 0 ? std::min(band_rows, N) : std::min(kBases, N);
+  const int workers = effective_threads(threads);
+  run_in_arena(threads, [&] {
+    tbb::enumerable_thread_specific<PairWorkspaces> workspaces;
+    BandBlocks list(N, band);
+    flow::graph g;  // declared before its nodes: destroyed after them
+    flow::input_node<Block> source(g, [&](tbb::flow_control& fc) {
+      Block blk;
+      if (!list.next(blk)) fc.stop();
+      return blk;
+    });
+    flow::limiter_node<Block> limiter(g, 4 * static_cast<std::size_t>(workers));
+    flow::function_node<Block, Values> compute(g, flow::unlimited, [&](const Block& blk) {
+      PairWorkspaces& ws = workspaces.local();
+      ws.prepare(X.row(blk.m).data(), F, b, params);
+      Values v;
+      v.blk = blk;
+      for (int n = blk.n0; n < blk.n1; ++n)
+        if (n != blk.m) v.d[static_cast<std::size_t>(n - blk.n0)] = ws.distance(X.row(n).data(), params);
+      return v;
+    });
+    flow::sequencer_node<Values> order(g, [](const Values& v) { return v.blk.seq; });
+    Accumulate::Out accumulate(g, flow::serial, Accumulate(N, band, static_cast<bool>(sink), sums, progress));
+    flow::function_node<BandPtr, flow::continue_msg> sink_band(g, flow::unlimited, [&](const BandPtr& p) {
+      sink(p->row0, p->rows, p->data.data());
+      return flow::continue_msg{};
+    });
+    flow::make_edge(source, limiter);
+    flow::make_edge(limiter, compute);
+    flow::make_edge(compute, order);
+    flow::make_edge(order, accumulate);
+    flow::make_edge(flow::output_port<0>(accumulate), limiter.decrementer());
+    flow::make_edge(flow::output_port<1>(accumulate), sink_band);
+    source.activate();
+    g.wait_for_all();
+  });
+  return sums;
+}
+
+RowMatrix pair_distances(const RowMatrix& X, int F, int b, const DsiParams& params, const std::vector<int>& rows,
+                         const std::vector<int>& cols, int threads) {
+  detail::check_pair_inputs(X, F, b, params, "pair_distances");
+  const int N = static_cast<int>(X.rows());
+  for (const auto* list : {&rows, &cols})
+    for (int i : *list)
+      if (i < 0 || i >= N)
+        throw UsageError("pair_distances: cycle " + std::to_string(i) + " of " + std::to_string(N) + " does not exist");
+  RowMatrix out = RowMatrix::Zero(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols.size()));
+  if (rows.empty() || cols.empty()) return out;
+  const std::size_t chunks = (rows.size() + kBases - 1) / kBases, blocks = chunks * cols.size();
+  run_in_arena(threads, [&] {
+    tbb::enumerable_thread_specific<PairWorkspaces> workspaces;
+    graph_for_each(blocks, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t k) {
+      const std::size_t j = k / chunks, i0 = (k % chunks) * kBases, i1 = std::min(rows.size(), i0 + kBases);
+      PairWorkspaces& ws = workspaces.local();
+      const int m = cols[j];
+      ws.prepare(X.row(m).data(), F, b, params);
+      for (std::size_t i = i0; i < i1; ++i)
+        if (rows[i] != m)
+          out(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) = ws.distance(X.row(rows[i]).data(), params);
+    });
+  });
+  return out;
+}
+
+}  // namespace gaitflow

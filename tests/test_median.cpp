@@ -1,0 +1,274 @@
+// method.md §7, issue 19: the streamed median (row sums without the matrix, the matrix kept in
+// bands), the sampled median, and `sync --distances/--median` on the real paper set.
+#include <atomic>
+#include <cstring>
+#include <filesystem>
+#include <mutex>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
+#include "engine/store_spill.hpp"
+#include "nodes/allpairs.hpp"
+#include "nodes/median.hpp"
+#include "pipelines/sync.hpp"
+#include "tests_common.hpp"
+
+using namespace gaitflow;
+namespace fs = std::filesystem;
+
+namespace {
+
+RowMatrix random_cycles(int N, int F, int b, std::uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> nd;
+  RowMatrix X(N, static_cast<Eigen::Index>(F) * b);
+  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
+  return X;
+}
+
+bool same_bits(const double* a, const double* b, std::size_t n) { return std::memcmp(a, b, n * sizeof(double)) == 0; }
+
+/// The old code's row sums: select_median's, from the whole matrix.
+std::vector<double> matrix_sums(const RowMatrix& M) {
+  std::vector<double> s(static_cast<std::size_t>(M.rows()));
+  for (Eigen::Index n = 0; n < M.rows(); ++n) s[static_cast<std::size_t>(n)] = matrix_row_sum(M, n);
+  return s;
+}
+
+/// The set `sync` stored: resampled [N, F*b] and its F, b.
+struct StoredSet {
+  RowMatrix X;
+  int F = 0, b = 0;
+  std::string group;
+};
+StoredSet read_set(const std::string& store) {
+  const Store s = Store::open_read(store);
+  const auto keys = s.list("/sync");
+  REQUIRE(keys.size() == 1);
+  StoredSet r;
+  r.group = "/sync/" + keys[0];
+  r.F = static_cast<int>(s.read_attr_i64(r.group, "F"));
+  r.b = static_cast<int>(s.read_attr_i64(r.group, "b"));
+  r.X = s.read_rows(r.group + "/resampled", static_cast<Eigen::Index>(r.F) * r.b);
+  return r;
+}
+
+}  // namespace
+
+TEST_CASE("all_pairs_row_sums: the matrix's row sums bit for bit, any threads and band; bands rebuild the matrix",
+          "[median][allpairs]") {
+  const int N = 37, F = 16, b = 3;
+  const RowMatrix X = random_cycles(N, F, b, 5);
+  for (Precision prec : {Precision::Double, Precision::Float}) {
+    const DsiParams P{4, 0.05, Boundary::Cyclic, prec};
+    const RowMatrix M = all_pairs_distance(X, F, b, P, 2);
+    const std::vector<double> ref = matrix_sums(M);
+    for (int threads : {1, 2})
+      for (int band : {0, 1, 7, 32, 40}) {
+        CAPTURE(threads, band, prec == Precision::Float);
+        RowMatrix got = RowMatrix::Constant(N, N, -1.0);
+        std::vector<int> seen(N, 0);
+        std::mutex mu;
+        std::size_t last_done = 0, calls = 0;
+        const auto sums = all_pairs_row_sums(
+            X, F, b, P, threads, [&](std::size_t done, std::size_t total) {
+              CHECK(total == static_cast<std::size_t>(N * (N - 1)));
+              CHECK(done >= last_done);
+              last_done = done;
+              ++calls;
+            },
+            band, [&](int row0, int rows, const double* data) {
+              std::lock_guard lock(mu);
+              for (int r = 0; r < rows; ++r) {
+                ++seen[static_cast<std::size_t>(row0 + r)];
+                std::memcpy(got.row(row0 + r).data(), data + static_cast<std::size_t>(r) * N, N * sizeof(double));
+              }
+            });
+        REQUIRE(sums.size() == ref.size());
+        CHECK(same_bits(sums.data(), ref.data(), ref.size()));
+        CHECK(same_bits(got.data(), M.data(), static_cast<std::size_t>(M.size())));
+        CHECK(std::all_of(seen.begin(), seen.end(), [](int k) { return k == 1; }));
+        CHECK(last_done == static_cast<std::size_t>(N * (N - 1)));
+        CHECK(calls > 1);
+        const MedianResult e = exact_median(X, F, b, P, threads);
+        CHECK(e.median == select_median(M));
+        CHECK(e.row_sum == matrix_row_sum(M, e.median));
+        CHECK(e.pairs == static_cast<std::size_t>(N * (N - 1)));
+      }
+  }
+  // Edge cases: 0 and 1 cycles; bad input as all_pairs_distance.
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  CHECK(all_pairs_row_sums(RowMatrix(0, F * b), F, b, P).empty());
+  CHECK(all_pairs_row_sums(random_cycles(1, F, b, 1), F, b, P) == std::vector<double>{0.0});
+  CHECK_THROWS_AS(all_pairs_row_sums(random_cycles(3, F, b, 1), F, b + 1, P), UsageError);
+  CHECK_THROWS_AS(all_pairs_row_sums(random_cycles(3, F, b, 1), F, b, P, -1), UsageError);
+}
+
+TEST_CASE("pair_distances gives the matrix's cells, 0 on the diagonal", "[median][allpairs]") {
+  const int N = 41, F = 12, b = 2;
+  const RowMatrix X = random_cycles(N, F, b, 9);
+  const DsiParams P{3, 0.1, Boundary::Clamp, Precision::Double};
+  const RowMatrix M = all_pairs_distance(X, F, b, P, 1);
+  std::vector<int> rows, cols{0, 5, 5, 40, 17};
+  for (int n = 0; n < N; n += 1) rows.push_back((n * 7) % N);  // every row, shuffled, > 32 of them
+  for (int threads : {1, 2}) {
+    const RowMatrix d = pair_distances(X, F, b, P, rows, cols, threads);
+    REQUIRE(d.rows() == static_cast<Eigen::Index>(rows.size()));
+    for (std::size_t i = 0; i < rows.size(); ++i)
+      for (std::size_t j = 0; j < cols.size(); ++j)
+        CHECK(d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)) == M(rows[i], cols[j]));
+  }
+  CHECK_THROWS_AS(pair_distances(X, F, b, P, {N}, {0}), UsageError);
+}
+
+TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix), bands in any order",
+          "[median][store]") {
+  const test::TempDir dir;
+  struct Shape {
+    std::size_t rows, cols;
+  };
+  // contiguous (<= 64 KiB); one chunk; 4 bands of 150 rows with a short last one; 2 column chunks.
+  for (const Shape sh : {Shape{5, 5}, Shape{200, 40}, Shape{590, 600}, Shape{3, 140000}}) {
+    CAPTURE(sh.rows, sh.cols);
+    RowMatrix M(static_cast<Eigen::Index>(sh.rows), static_cast<Eigen::Index>(sh.cols));
+    std::mt19937_64 rng(sh.rows);
+    std::uniform_real_distribution<double> u(0, 100);
+    for (Eigen::Index i = 0; i < M.size(); ++i) M.data()[i] = i % 3 ? u(rng) : std::round(u(rng));
+    MatrixSpill spill(sh.rows, sh.cols, dir.path.string());
+    std::vector<std::size_t> starts;
+    for (std::size_t r = 0; r < sh.rows; r += spill.band_rows()) starts.push_back(r);
+    CHECK(!spill.complete());
+    std::atomic<std::size_t> next{0};
+    auto add = [&] {  // from two threads, last band first
+      for (std::size_t k; (k = next++) < starts.size();) {
+        const std::size_t r0 = starts[starts.size() - 1 - k];
+        spill.add_band(r0, std::min(spill.band_rows(), sh.rows - r0), M.row(static_cast<Eigen::Index>(r0)).data());
+      }
+    };
+    std::thread t(add);
+    add();
+    t.join();
+    CHECK(spill.complete());
+    CHECK_THROWS(spill.add_band(1, 1, M.data()));  // not a band start
+    const std::string a = dir / "a.h5", c = dir / "c.h5";
+    {
+      StoreWriter w(a, "test", StoreWriter::Mode::Create);
+      w.write("/m", spill);
+      w.commit();
+    }
+    {
+      StoreWriter w(c, "test", StoreWriter::Mode::Create);
+      w.write("/m", M);
+      w.commit();
+    }
+    const RowMatrix back = Store::open_read(a).read_matrix("/m");
+    CHECK(same_bits(back.data(), M.data(), static_cast<std::size_t>(M.size())));
+    CHECK(test::slurp(a) == test::slurp(c));
+    fs::remove(a);
+    fs::remove(c);
+  }
+  // Nothing is left in the directory (the temp file was unlinked at once).
+  CHECK(fs::is_empty(dir.path));
+  MatrixSpill incomplete(600, 600, dir.path.string());
+  StoreWriter w(dir / "x.h5", "test", StoreWriter::Mode::Create);
+  CHECK_THROWS_AS(w.write("/m", incomplete), StoreError);
+}
+
+TEST_CASE("sampled_median: the exact median on random sets, deterministic for any threads", "[median][sampled]") {
+  const int N = 160, F = 16, b = 3;
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  for (std::uint64_t set : {1, 2, 3}) {
+    const RowMatrix X = random_cycles(N, F, b, 100 + set);
+    const MedianResult e = exact_median(X, F, b, P, 2);
+    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+      CAPTURE(set, seed);
+      MedianOptions o;
+      o.method = MedianMethod::Sampled;
+      o.seed = seed;
+      const MedianResult s1 = sampled_median(X, F, b, P, 1, o), s2 = sampled_median(X, F, b, P, 2, o);
+      CHECK(s1.median == e.median);
+      CHECK(s1.row_sum == e.row_sum);  // the winner's exact row sum, bit for bit
+      CHECK(s1.median == s2.median);
+      CHECK(s1.pairs == s2.pairs);
+      CHECK(s1.rounds == s2.rounds);
+      CHECK(s1.survivors >= 1);
+      CHECK(s1.pairs < e.pairs);
+    }
+  }
+  MedianOptions bad;
+  bad.confidence = 1;
+  CHECK_THROWS_AS(bad.validate(), UsageError);
+  bad.confidence = 0;
+  CHECK_THROWS_AS(sampled_median(random_cycles(4, F, b, 1), F, b, P, 1, bad), UsageError);
+}
+
+TEST_CASE("sync --distances all|none and --median sampled on the paper set: today's median and paths",
+          "[median][sync][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  const test::TempDir dir;
+  const std::string all = dir / "all.h5", none = dir / "none.h5", sampled = dir / "sampled.h5";
+  for (const auto& s : {all, none, sampled}) fs::copy_file(test::paper_store(), s);
+  const std::string params = " --b 10 --D 30 --mu 0.05 --threads 2";
+  REQUIRE(test::run_cli("sync --store " + all + params + " --distances all") == 0);
+  REQUIRE(test::run_cli("sync --store " + none + params + " --distances none") == 0);
+  REQUIRE(test::run_cli("sync --store " + sampled + params + " --median sampled --seed 3 --confidence 0.99") == 0);
+  const StoredSet set = read_set(all);
+  const int N = static_cast<int>(set.X.rows());
+  // The old code: the whole matrix in memory, select_median.
+  const DsiParams P{30, 0.05, Boundary::Cyclic, Precision::Double};
+  const RowMatrix M = all_pairs_distance(set.X, set.F, set.b, P, 2);
+  const std::int64_t med = select_median(M);
+  const std::vector<double> ref = matrix_sums(M);
+  const Store sa = Store::open_read(all), sn = Store::open_read(none), ss = Store::open_read(sampled);
+  const std::string g = set.group;
+  const RowMatrix stored = sa.read_matrix(g + "/distance");
+  CHECK(same_bits(stored.data(), M.data(), static_cast<std::size_t>(M.size())));
+  const auto sums = sa.read_f64(g + "/row_sums").data;
+  REQUIRE(sums.size() == ref.size());
+  CHECK(same_bits(sums.data(), ref.data(), ref.size()));
+  CHECK(!sn.exists(g + "/distance"));
+  CHECK(!ss.exists(g + "/distance"));
+  CHECK(sa.read_attr_string(g, "distances") == "all");
+  CHECK(sn.read_attr_string(g, "distances") == "none");
+  for (const Store* s : {&sa, &sn, &ss}) {
+    CHECK(s->read_scalar_i64(g + "/median") == med);
+    CHECK(s->read_attr_double(g, "median_row_sum") == ref[static_cast<std::size_t>(med)]);
+    CHECK(s->read_i32(g + "/disparity").data == sa.read_i32(g + "/disparity").data);
+    CHECK(s->read_f64(g + "/synchronized").data == sa.read_f64(g + "/synchronized").data);
+  }
+  CHECK(sa.read_attr_string(g, "median_method") == "exact");
+  CHECK(sa.read_attr_i64(g, "median_pairs") == static_cast<std::int64_t>(N) * (N - 1));
+  CHECK(ss.read_attr_string(g, "median_method") == "sampled");
+  CHECK(ss.read_attr_double(g, "median_confidence") == 0.99);
+  CHECK(ss.read_attr_i64(g, "median_seed") == 3);
+  CHECK(ss.read_attr_i64(g, "median_pairs") > 0);
+  CHECK(ss.read_attr_i64(g, "median_pairs") < static_cast<std::int64_t>(N) * (N - 1));
+  CHECK(!ss.read_attr_string(g, "median_bound").empty());
+  // What a later stage may reuse: identification needs the matrix, an exact request no sampled median.
+  const std::string key = g.substr(std::string("/sync/").size());
+  SyncMedian streamed;
+  streamed.in_memory = false;
+  streamed.distances = DistancesMode::Auto;
+  CHECK(sync_group_serves(sa, key, SyncMedian{}));
+  CHECK(!sync_group_serves(sn, key, SyncMedian{}));
+  CHECK(sync_group_serves(sn, key, streamed));
+  CHECK(!sync_group_serves(ss, key, streamed));
+  streamed.median.method = MedianMethod::Sampled;
+  CHECK(sync_group_serves(ss, key, streamed));
+  CHECK(sync_group_serves(sa, key, streamed));
+  // Ten seeds of the sampled search on the paper set: the exact median every time.
+  MedianOptions o;
+  o.method = MedianMethod::Sampled;
+  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+    o.seed = seed;
+    const MedianResult r = sampled_median(set.X, set.F, set.b, P, 2, o);
+    CHECK(r.median == med);
+    CHECK(r.row_sum == ref[static_cast<std::size_t>(med)]);
+  }
+  // A bad combination is a usage error before any work.
+  CHECK(test::run_cli("sync --store " + none + params + " --median sampled --distances all --force") == 2);
+  CHECK(test::run_cli("sync --store " + none + params + " --median sampled --confidence 1.5 --force") == 2);
+}
