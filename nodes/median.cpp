@@ -53,12 +53,12 @@ struct Sample {
     mean += d / static_cast<double>(t);
     m2 += d * (x - mean);
   }
-  /// Maurer & Pontil (2009), Theorem 4, both sides: |mean - mu| <= this with probability
-  /// >= 1 - delta for values in [0, range] (the sample variance is the unbiased one).
-  double radius(double log_term, double range) const {
+  /// The sub-Gaussian bound with the sample's own standard deviation, as BanditPAM uses it
+  /// (Tiwari et al., NeurIPS 2020): |mean - mu| <= sigma_hat sqrt(2 ln(2/delta) / t).
+  double radius(double log_term) const {
     if (t < 2) return INFINITY;
-    const double tt = static_cast<double>(t), var = m2 / (tt - 1);
-    return std::sqrt(2 * var * log_term / tt) + 7 * range * log_term / (3 * (tt - 1));
+    const double tt = static_cast<double>(t);
+    return std::sqrt(m2 / (tt - 1)) * std::sqrt(2 * log_term / tt);
   }
 };
 
@@ -73,23 +73,25 @@ MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& p
     if (progress) progress(0, 0);
     return r;
   }
-  // The rounds that can run: batch 32 * 2^r while it is below N - 1 (then the full rows are cheaper).
-  int K = 1;
-  for (std::size_t batch = kFirstBatch; batch < N - 1; batch *= 2) ++K;
+  // The rounds that can run: batch 32 * 2^r while it is at most (N - 1) / 4, so that the rounds
+  // cost at most half of the candidates' full rows (when nothing is eliminated: 1.5 N(N-1) in all).
+  const auto worth = [N](std::size_t batch) { return 4 * batch <= N - 1; };
+  int K = 0;
+  for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
+  K = std::max(K, 1);
   const double delta = (1 - opt.confidence) / (static_cast<double>(N) * K);
-  const double log_term = std::log(4 / delta);
+  const double log_term = std::log(2 / delta);
 
   std::vector<int> alive(N);
   std::iota(alive.begin(), alive.end(), 0);
   std::vector<Sample> stats(N);
   std::mt19937_64 rng(opt.seed);
   std::uniform_int_distribution<int> column(0, static_cast<int>(N) - 1);
-  double range = 0;
   std::size_t batch = kFirstBatch;
   auto report = [&](std::size_t next) {
     if (progress) progress(r.pairs, r.pairs + next);
   };
-  while (alive.size() > kFewSurvivors && batch < N - 1) {
+  while (alive.size() > kFewSurvivors && worth(batch)) {
     std::vector<int> cols(batch);
     for (auto& c : cols) c = column(rng);
     report(alive.size() * batch);
@@ -104,7 +106,6 @@ MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& p
           if (slice[j] == alive[i]) continue;  // a candidate's own column: D_{n,n} is not a term of D_n
           const double v = d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
           stats[static_cast<std::size_t>(alive[i])].add(v);
-          range = std::max(range, v);
           ++r.pairs;
         }
       report(0);
@@ -113,12 +114,12 @@ MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& p
     double best_upper = INFINITY;
     for (int n : alive) {
       const Sample& s = stats[static_cast<std::size_t>(n)];
-      best_upper = std::min(best_upper, s.mean + s.radius(log_term, range));
+      best_upper = std::min(best_upper, s.mean + s.radius(log_term));
     }
     std::vector<int> kept;
     for (int n : alive) {
       const Sample& s = stats[static_cast<std::size_t>(n)];
-      if (s.mean - s.radius(log_term, range) <= best_upper) kept.push_back(n);
+      if (s.mean - s.radius(log_term) <= best_upper) kept.push_back(n);
     }
     alive = std::move(kept);
     batch *= 2;

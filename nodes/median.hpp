@@ -29,7 +29,8 @@ struct MedianOptions {
 
 /// The bound the sampled search uses, as the store records it (`median_bound`).
 inline constexpr const char* kSampledBound =
-    "empirical Bernstein (Maurer & Pontil 2009), range = largest sampled distance, union over candidates and rounds";
+    "sub-Gaussian with the sample standard deviation, s sqrt(2 ln(2/delta) / t), delta = (1 - confidence) / (N K), "
+    "union over candidates and rounds (BanditPAM)";
 
 /// What a median search found and what it cost.
 struct MedianResult {
@@ -55,18 +56,18 @@ MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& par
 /// Sampled median (successive elimination, Bagaria et al., AISTATS 2018). Round r draws
 /// B_r = 32 * 2^r columns uniformly with replacement (std::mt19937_64 seeded with `seed`), the same
 /// for every surviving candidate (a candidate skips its own index), and adds D_{n,m} of each to
-/// the candidate's sample mean and variance. With R the largest distance sampled so far and t_n
-/// candidate n's samples, mean_n - mu_n is bounded by
-///   eps_n = sqrt(2 V_n ln(4/delta) / t_n) + 7 R ln(4/delta) / (3 (t_n - 1)),   delta = (1 - confidence) / (N K)
-/// (Maurer & Pontil 2009, Theorem 4, applied to both sides; V_n the unbiased sample variance; K
-/// the most rounds there can be), so that
-/// every bound of every candidate and round holds together with probability >= confidence. A
+/// the candidate's sample mean and variance. With t_n candidate n's samples and s_n their
+/// standard deviation, mean_n - mu_n is bounded by
+///   eps_n = s_n sqrt(2 ln(2/delta) / t_n),   delta = (1 - confidence) / (N K)
+/// (the sub-Gaussian bound with the sample's own deviation, as BanditPAM, Tiwari et al. NeurIPS
+/// 2020, uses it; K the most rounds there can be), union-bounded over candidates and rounds. A
 /// candidate is dropped when mean_n - eps_n > min_k (mean_k + eps_k). The search stops sampling
-/// when at most 4 candidates are left, or the next round would cost more than the survivors'
-/// full rows; the survivors' exact row sums (summed in the order m = 0..N-1) then pick the median
-/// (ties: lowest index). So the winner is the exact median whenever the true median survived,
-/// which happens with probability >= confidence (R being the range). Deterministic for a seed,
-/// whatever the thread count. `progress` gets pairs done of an estimate that grows.
+/// when at most 4 candidates are left, or when the next round's B_r would exceed (N - 1) / 4 (so
+/// the rounds cost at most half the candidates' full rows: never more than 1.5 N(N-1) pairs in
+/// all, and N(N-1) when N <= 128: no round at all); the survivors' exact row sums (summed in the
+/// order m = 0..N-1) then pick the median (ties: lowest index). So the winner is the exact
+/// median whenever the true median survived. Deterministic for a seed, whatever the thread
+/// count. `progress` gets pairs done of an estimate that grows.
 MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
                             const MedianOptions& opt, const AllPairsProgress& progress = {});
 

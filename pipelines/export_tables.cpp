@@ -161,7 +161,8 @@ struct Exporter {
         cy.text(name);
         cycle_cells(cy, s.cycles[n]);
         cy.flag(static_cast<std::int64_t>(n) == s.median).row();
-        for (std::size_t m = 0; m < N; ++m) {
+        const bool kept = static_cast<std::size_t>(s.distance.rows()) == N;  // sync --distances none: no rows
+        for (std::size_t m = 0; kept && m < N; ++m) {
           di.text(name);
           cycle_cells(di, s.cycles[n]);
           cycle_cells(di, s.cycles[m]);

@@ -152,7 +152,8 @@ TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix),
     add();
     t.join();
     CHECK(spill.complete());
-    CHECK_THROWS(spill.add_band(1, 1, M.data()));  // not a band start
+    CHECK_THROWS(spill.add_band(0, spill.band_rows() + 1, M.data()));  // not a band
+    if (spill.band_rows() > 1) CHECK_THROWS(spill.add_band(1, 1, M.data()));  // not a band start
     const std::string a = dir / "a.h5", c = dir / "c.h5";
     {
       StoreWriter w(a, "test", StoreWriter::Mode::Create);
@@ -170,8 +171,9 @@ TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix),
     fs::remove(a);
     fs::remove(c);
   }
-  // Nothing is left in the directory (the temp file was unlinked at once).
-  CHECK(fs::is_empty(dir.path));
+  // No spill file is left in the directory (it was unlinked at once; the stores' .lock files stay).
+  for (const auto& e : fs::directory_iterator(dir.path))
+    CHECK(e.path().filename().string().rfind(".gaitflow-spill", 0) == std::string::npos);
   MatrixSpill incomplete(600, 600, dir.path.string());
   StoreWriter w(dir / "x.h5", "test", StoreWriter::Mode::Create);
   CHECK_THROWS_AS(w.write("/m", incomplete), StoreError);
@@ -195,7 +197,7 @@ TEST_CASE("sampled_median: the exact median on random sets, deterministic for an
       CHECK(s1.pairs == s2.pairs);
       CHECK(s1.rounds == s2.rounds);
       CHECK(s1.survivors >= 1);
-      CHECK(s1.pairs < e.pairs);
+      CHECK(s1.pairs <= e.pairs + e.pairs / 2);  // sampling rounds of at most (N-1)/4 columns in all
     }
   }
   MedianOptions bad;
@@ -245,7 +247,8 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   CHECK(ss.read_attr_double(g, "median_confidence") == 0.99);
   CHECK(ss.read_attr_i64(g, "median_seed") == 3);
   CHECK(ss.read_attr_i64(g, "median_pairs") > 0);
-  CHECK(ss.read_attr_i64(g, "median_pairs") < static_cast<std::int64_t>(N) * (N - 1));
+  // N = 124: a round of 32 columns is more than (N-1)/4, so the search goes straight to full rows.
+  CHECK(ss.read_attr_i64(g, "median_pairs") <= static_cast<std::int64_t>(N) * (N - 1));
   CHECK(!ss.read_attr_string(g, "median_bound").empty());
   // What a later stage may reuse: identification needs the matrix, an exact request no sampled median.
   const std::string key = g.substr(std::string("/sync/").size());
@@ -271,4 +274,34 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   // A bad combination is a usage error before any work.
   CHECK(test::run_cli("sync --store " + none + params + " --median sampled --distances all --force") == 2);
   CHECK(test::run_cli("sync --store " + none + params + " --median sampled --confidence 1.5 --force") == 2);
+}
+
+TEST_CASE("sampled median of an augmented set (N = 600): the exact median on >= 99 of 100 seeds", "[median][sampled][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  const test::TempDir dir;
+  const std::string big = dir / "big.h5";
+  REQUIRE(test::run_cli("augment --store " + test::paper_store() + " --cycles 600 --seed 7 --out " + big) == 0);
+  // Small F, b and D keep 100 searches cheap (a fraction of a microsecond a pair).
+  REQUIRE(test::run_cli("sync --store " + big + " --b 2 --frames 16 --D 4 --distances none --threads 2") == 0);
+  const StoredSet set = read_set(big);
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  const MedianResult e = exact_median(set.X, set.F, set.b, P, 2);
+  CHECK(Store::open_read(big).read_scalar_i64(set.group + "/median") == e.median);
+  MedianOptions o;
+  o.method = MedianMethod::Sampled;
+  int equal = 0;
+  std::size_t most_survivors = 0, pairs = 0;
+  for (std::uint64_t seed = 1; seed <= 100; ++seed) {
+    o.seed = seed;
+    const MedianResult r = sampled_median(set.X, set.F, set.b, P, 2, o);
+    equal += r.median == e.median && r.row_sum == e.row_sum;
+    most_survivors = std::max(most_survivors, r.survivors);
+    pairs += r.pairs;
+  }
+  CHECK(equal >= 99);
+  // The rounds did eliminate: fewer pairs than the exact search, fewer full rows than N.
+  CHECK(pairs / 100 < e.pairs);
+  CHECK(most_survivors < static_cast<std::size_t>(set.X.rows()));
+  WARN("N = 600: " << equal << " of 100 seeds exact; mean pairs " << pairs / 100 << " of " << e.pairs
+                   << "; at most " << most_survivors << " survivors");
 }
