@@ -24,3 +24,28 @@ inline std::string json_escape(const std::string& s) {
 }
 
 }  // namespace gaitflow
+
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace gaitflow {
+
+/// A parsed JSON value (RFC 8259): small configuration files such as a C3D marker map.
+struct JsonValue {
+  enum class Kind { Null, Bool, Number, String, Array, Object };
+  Kind kind = Kind::Null;
+  bool boolean = false;
+  double number = 0;
+  std::string string;
+  std::vector<JsonValue> items;                             ///< Array
+  std::vector<std::pair<std::string, JsonValue>> members;  ///< Object, in file order
+  /// The member named `key` of an object, or nullptr (also for a value that is not an object).
+  const JsonValue* get(std::string_view key) const;
+};
+
+/// Parses one JSON document. Throws std::invalid_argument "line L, column C: what" for
+/// malformed text (the caller names the file); nesting deeper than 64 is refused.
+JsonValue parse_json(std::string_view text);
+
+}  // namespace gaitflow

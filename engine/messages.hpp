@@ -27,12 +27,20 @@ std::string fps_out_of_range(double fps);
 /// Row-major matrix, the layout of every dataset in the store.
 using RowMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
+/// A gait event read from a motion file (C3D EVENT group).
+struct FileEvent { std::string side; std::string kind; double time_s = 0; };  // side "left"|"right", kind "heel_strike"|"toe_off"
+
 /// Joint positions of one trial: frames x (15 joints * 3 coords), metres, in a Y-up world
 /// (CMU convention; C3D's Z-up lab frame is rotated into it). Joint j (0-based, number j+1 in docs/method.md §1)
 /// of frame t is columns 3j..3j+2 of row t.
 struct Joints {
   RowMatrix xyz;  // [T, 45]
   double fps = 120.0;
+  /// Heel and toe positions per frame where the format has them, else empty: [T, 12] =
+  /// left heel, left toe, right heel, right toe (xyz each), same frame and units as xyz.
+  RowMatrix feet;
+  /// Gait events read from the file (C3D EVENT group), empty for other formats.
+  std::vector<FileEvent> file_events;
   int frames() const { return static_cast<int>(xyz.rows()); }
   Eigen::Vector3d at(int frame, int joint) const { return xyz.row(frame).segment<3>(3 * joint).transpose(); }
 };
@@ -59,6 +67,7 @@ struct TrialSpec {
   std::string path;      // motion file (.amc/.bvh/.c3d)
   std::string skeleton;  // .asf for AMC, empty otherwise
   Format format = Format::Auto;
+  std::string markers;  ///< C3D marker map file (`ingest --markers`, docs/data.md); empty = auto-detect
 };
 
 /// One detected walking cycle: frames [start, stop) of its trial; `stop` closes the period.

@@ -15,6 +15,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/c3d_markers.hpp"
 #include "nodes/detail/text_lines.hpp"
 
 namespace gaitflow {
@@ -46,61 +47,40 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-/// Markers the body model needs (method.md §1), in the order of kMarkerNames.
-enum Marker : int {
-  LFHD,
-  RFHD,
-  LSHO,
-  RSHO,
-  LELB,
-  RELB,
-  LWRA,
-  LWRB,
-  RWRA,
-  RWRB,
-  LFWT,
-  LBWT,
-  RFWT,
-  RBWT,
-  LKNE,
-  RKNE,
-  LANK,
-  RANK,
-  kMarkers
-};
-constexpr std::array<std::string_view, kMarkers> kMarkerNames{"LFHD", "RFHD", "LSHO", "RSHO", "LELB", "RELB",
-                                                              "LWRA", "LWRB", "RWRA", "RWRB", "LFWT", "LBWT",
-                                                              "RFWT", "RBWT", "LKNE", "RKNE", "LANK", "RANK"};
-
-/// Joint = mean of markers a and b (a == b: the marker itself).
-struct JointFromMarkers {
-  int joint;
-  Marker a, b;
-};
-constexpr std::array<JointFromMarkers, 13> kJointMarkers{{
-    {joint::Head, LFHD, RFHD},  // left and right on one line:
-    {joint::LShoulder, LSHO, LSHO},
-    {joint::RShoulder, RSHO, RSHO},
-    {joint::LElbow, LELB, LELB},
-    {joint::RElbow, RELB, RELB},
-    {joint::LWrist, LWRA, LWRB},
-    {joint::RWrist, RWRA, RWRB},
-    {joint::LHip, LFWT, LBWT},
-    {joint::RHip, RFWT, RBWT},
-    {joint::LKnee, LKNE, LKNE},
-    {joint::RKnee, RKNE, RKNE},
-    {joint::LAnkle, LANK, LANK},
-    {joint::RAnkle, RANK, RANK},
-}};
-
 class C3dReader {
  public:
   C3dReader(const std::string& path, std::string_view bytes) : path_(path), bytes_(bytes) {}
 
-  Joints read() {
+  Joints read(const MarkerSet* set) {
     read_header_and_preamble();
     read_parameters();
-    return read_points();
+    const Layout l = layout();
+    Joints j = read_points(l, resolve_markers(labels(l.points), set, path_));
+    j.file_events = events(l);
+    return j;
+  }
+
+  C3dInfo info(const MarkerSet* set) {
+    read_header_and_preamble();
+    read_parameters();
+    const Layout l = layout();
+    C3dInfo i;
+    i.points = l.points;
+    i.frames = l.frames;
+    i.first_frame = hdr_first_;
+    i.rate = l.rate;
+    i.units = units_name();
+    i.labels = labels(l.points);
+    i.analog_channels = count("ANALOG", "USED").value_or(0);
+    i.analog_rate = number("ANALOG", "RATE").value_or(0);
+    i.analog_per_frame = l.analog;
+    i.events = events(l);
+    try {
+      i.marker_set = resolve_markers(i.labels, set, path_).set->name;
+    } catch (const DataError& e) {
+      i.marker_set_error = e.what();
+    }
+    return i;
   }
 
  private:
@@ -293,8 +273,12 @@ class C3dReader {
 
   // ---- point data ------------------------------------------------------------------------
 
-  Joints read_points() {
-    // Layout: header words, checked against the POINT parameters where those exist.
+  /// Where and how the point data lie: header words, checked against the POINT parameters.
+  struct Layout {
+    std::size_t points = 0, frames = 0, analog = 0, data_start = 0;
+    double scale = 0, rate = 0;
+  };
+  Layout layout() const {
     const std::size_t points = hdr_points_;
     if (const auto used = count("POINT", "USED"); used && *used != points)
       fail(2, "header has " + std::to_string(points) + " points but POINT:USED is " + std::to_string(*used));
@@ -341,9 +325,18 @@ class C3dReader {
       }
     }
 
+    return {points, frames, analog, data_start, scale, rate};
+  }
+
+  Joints read_points(const Layout& l, const ResolvedMarkers& rm) {
+    const std::size_t points = l.points, frames = l.frames, analog = l.analog, data_start = l.data_start;
+    const double scale = l.scale, rate = l.rate;
     const double to_m = units_to_metres();
     const bool z_up = read_up_axis();
-    const std::array<std::size_t, kMarkers> marker = find_markers(points);
+    const std::vector<std::size_t> used = rm.used();  // ascending point indices
+    const auto slot = [&](std::size_t point) {
+      return static_cast<std::size_t>(std::lower_bound(used.begin(), used.end(), point) - used.begin());
+    };
 
     const bool is_float = scale < 0;
     const std::size_t word = is_float ? 4 : 2;
@@ -358,18 +351,19 @@ class C3dReader {
                               ", the file has " + std::to_string(available));
 
     // Bounded by the file: frames <= 65535 and each frame's bytes are in the file; a frame holds
-    // >= 18 points (the markers found above) of >= 8 bytes, so the joints (360 bytes a frame)
-    // take at most 2.5x the file's size.
+    // >= 7 points (a map may make every joint of one marker; the built-in sets need 18) of >= 8
+    // bytes, so the joints and feet (456 bytes a frame) take at most 8.2x the file's size.
     Joints out;
     out.fps = rate;
     out.xyz.setZero(static_cast<Eigen::Index>(frames), 3 * kJoints);
+    if (rm.has_feet) out.feet.setZero(static_cast<Eigen::Index>(frames), 12);
     constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
     const double int_scale = std::abs(scale);
-    std::array<Eigen::Vector3d, kMarkers> m;
+    std::vector<Eigen::Vector3d> m(used.size());
     for (std::size_t f = 0; f < frames; ++f) {
       const std::size_t frame_at = data_off + f * frame_bytes;
-      for (int k = 0; k < kMarkers; ++k) {
-        const std::size_t at = frame_at + marker[static_cast<std::size_t>(k)] * 4 * word;
+      for (std::size_t k = 0; k < used.size(); ++k) {
+        const std::size_t at = frame_at + used[k] * 4 * word;
         double x, y, z, residual;
         if (is_float) {
           x = f32(at), y = f32(at + 4), z = f32(at + 8), residual = f32(at + 12);
@@ -377,7 +371,7 @@ class C3dReader {
           x = i16(at) * int_scale, y = i16(at + 2) * int_scale, z = i16(at + 4) * int_scale;
           residual = i16(at + 6);
         }
-        auto& v = m[static_cast<std::size_t>(k)];
+        auto& v = m[k];
         // Negative (or NaN) residual word: invalid in this frame; so is a non-finite float
         // coordinate (an inf bit pattern), which must not reach the joints as inf.
         if (!(residual >= 0) || !std::isfinite(x) || !std::isfinite(y) || !std::isfinite(z)) {
@@ -389,9 +383,24 @@ class C3dReader {
         }
       }
       const auto r = static_cast<Eigen::Index>(f);
-      for (const JointFromMarkers& j : kJointMarkers)
-        out.xyz.row(r).segment<3>(3 * j.joint) =
-            (0.5 * (m[static_cast<std::size_t>(j.a)] + m[static_cast<std::size_t>(j.b)])).transpose();
+      for (int j = 0; j < kJoints; ++j) {
+        const auto& pts = rm.joints[static_cast<std::size_t>(j)];
+        if (pts.empty()) continue;  // derived (pelvis, neck) or by regression (hips)
+        Eigen::Vector3d sum = m[slot(pts[0])];
+        for (std::size_t k = 1; k < pts.size(); ++k) sum += m[slot(pts[k])];
+        // One marker: itself; two: 0.5 * (a + b), bit for bit as before the marker sets.
+        out.xyz.row(r).segment<3>(3 * j) = (pts.size() == 1 ? sum : sum / static_cast<double>(pts.size())).transpose();
+      }
+      if (rm.set->hip_regression) {
+        Eigen::Vector3d back = Eigen::Vector3d::Zero();
+        for (std::size_t p : rm.posterior) back += m[slot(p)];
+        back /= static_cast<double>(rm.posterior.size());
+        const auto hips = hip_joint_centres(m[slot(rm.lasi)], m[slot(rm.rasi)], back);
+        out.xyz.row(r).segment<3>(3 * joint::LHip) = hips[0].transpose();
+        out.xyz.row(r).segment<3>(3 * joint::RHip) = hips[1].transpose();
+      }
+      if (rm.has_feet)
+        for (std::size_t k = 0; k < 4; ++k) out.feet.row(r).segment<3>(3 * static_cast<Eigen::Index>(k)) = m[slot(rm.feet[k])].transpose();
     }
     complete_derived_joints(out);
     return out;
@@ -419,8 +428,8 @@ class C3dReader {
     fail(p->offset, "unsupported POINT:Y_SCREEN " + text::quoted(v) + " (up axis must be +Z or +Y)");
   }
 
-  /// Point index of each required marker, from POINT:LABELS (+ LABELS2), prefix stripped.
-  std::array<std::size_t, kMarkers> find_markers(std::size_t points) const {
+  /// POINT:LABELS (+ LABELS2) as stored, one per point (at most `points`).
+  std::vector<std::string> labels(std::size_t points) const {
     std::vector<std::string> labels;
     for (std::string_view name : {"LABELS", "LABELS2"})
       if (const Param* p = find("POINT", name)) {
@@ -428,24 +437,48 @@ class C3dReader {
         labels.insert(labels.end(), s.begin(), s.end());
       }
     if (labels.empty()) throw InputError(path_, "POINT:LABELS", "no POINT:LABELS parameter");
-    std::array<std::size_t, kMarkers> index{};
-    for (int k = 0; k < kMarkers; ++k) {
-      const std::string_view want = kMarkerNames[static_cast<std::size_t>(k)];
-      bool found = false;
-      for (std::size_t i = 0; i < labels.size() && i < points && !found; ++i) {
-        std::string_view l = labels[i];
-        if (const std::size_t colon = l.rfind(':'); colon != std::string_view::npos) l.remove_prefix(colon + 1);
-        if (upper(trim(l)) == want) {
-          index[static_cast<std::size_t>(k)] = i;
-          found = true;
-        }
-      }
-      if (!found)
-        throw InputError(path_, "POINT:LABELS",
-                         "missing marker " + std::string(want) + " (needed for the body model; the file labels " +
-                             std::to_string(std::min(labels.size(), points)) + " points)");
+    if (labels.size() > points) labels.resize(points);
+    return labels;
+  }
+
+  std::string units_name() const {
+    const Param* p = find("POINT", "UNITS");
+    if (!p) return "mm";
+    const std::vector<std::string> s = strings(*p);
+    return s.empty() ? std::string() : s[0];
+  }
+
+  /// EVENT:CONTEXTS / LABELS / TIMES: the foot strikes and foot offs (Vicon's labels "Foot
+  /// Strike" / "Foot Off", also "Heel Strike" / "Toe Off") of the Left and Right contexts; other
+  /// events are skipped. TIMES is [2, n] (minutes, seconds) from the capture's frame 1; the
+  /// result is relative to this file's first frame (Joints frame 0), i.e. frame = time_s x rate.
+  std::vector<FileEvent> events(const Layout& l) const {
+    std::vector<FileEvent> out;
+    const Param* ctx = find("EVENT", "CONTEXTS");
+    const Param* lab = find("EVENT", "LABELS");
+    const Param* tim = find("EVENT", "TIMES");
+    if (!ctx || !lab || !tim) return out;
+    const std::vector<std::string> c = strings(*ctx), k = strings(*lab);
+    if (tim->type != 4) fail(tim->offset, "EVENT:TIMES is not a float parameter");
+    std::size_t n = std::min({c.size(), k.size(), tim->count / 2});
+    if (const auto used = count("EVENT", "USED")) n = std::min(n, *used);
+    const double t0 = (static_cast<double>(hdr_first_) - 1.0) / l.rate;
+    for (std::size_t e = 0; e < n; ++e) {
+      const std::string side = upper(c[e]), what = upper(k[e]);
+      FileEvent ev;
+      if (side == "LEFT") ev.side = "left";
+      else if (side == "RIGHT") ev.side = "right";
+      else continue;
+      if (what == "FOOT STRIKE" || what == "HEEL STRIKE") ev.kind = "heel_strike";
+      else if (what == "FOOT OFF" || what == "TOE OFF") ev.kind = "toe_off";
+      else continue;
+      const double t = 60.0 * f32(tim->offset + 8 * e) + f32(tim->offset + 8 * e + 4);
+      if (!std::isfinite(t)) fail(tim->offset + 8 * e, "EVENT:TIMES holds a non-finite time");
+      ev.time_s = t - t0;
+      out.push_back(std::move(ev));
     }
-    return index;
+    std::stable_sort(out.begin(), out.end(), [](const FileEvent& a, const FileEvent& b) { return a.time_s < b.time_s; });
+    return out;
   }
 
   const std::string& path_;
@@ -459,10 +492,25 @@ class C3dReader {
 
 }  // namespace
 
-Joints load_c3d(const std::string& path) { return load_c3d_bytes(text::read_file(path), path); }
+Joints load_c3d(const std::string& path, const std::string& marker_map) {
+  if (marker_map.empty()) return load_c3d_bytes(text::read_file(path), path);
+  const MarkerSet set = read_marker_map(marker_map);
+  return load_c3d_bytes_as(text::read_file(path), path, &set);
+}
 
 Joints load_c3d_bytes(std::string_view bytes, const std::string& name_for_errors) {
-  return C3dReader(name_for_errors, bytes).read();
+  return C3dReader(name_for_errors, bytes).read(nullptr);
+}
+
+Joints load_c3d_bytes_as(std::string_view bytes, const std::string& name_for_errors, const MarkerSet* set) {
+  return C3dReader(name_for_errors, bytes).read(set);
+}
+
+C3dInfo read_c3d_info(const std::string& path, const std::string& marker_map) {
+  std::optional<MarkerSet> set;
+  if (!marker_map.empty()) set = read_marker_map(marker_map);
+  const std::string bytes = text::read_file(path);
+  return C3dReader(path, bytes).info(set ? &*set : nullptr);
 }
 
 }  // namespace gaitflow

@@ -17,10 +17,15 @@
 //    coordinates are not finite) is invalid: NaN in that frame. The frame count is the
 //    header's last - first + 1.
 //
-// Joints (method.md §1) from markers, the label prefix "xxx:" stripped: head = mean(LFHD, RFHD);
-// shoulders LSHO/RSHO; elbows LELB/RELB; wrists mean(LWRA, LWRB)/mean(RWRA, RWRB);
-// hips mean(LFWT, LBWT)/mean(RFWT, RBWT); knees LKNE/RKNE; ankles LANK/RANK; pelvis and neck via
+// Joints (method.md §1) from markers, the label prefix "xxx:" stripped, by a marker set
+// (nodes/c3d_markers.hpp): the CMU set (head = mean(LFHD, RFHD); shoulders LSHO/RSHO; elbows
+// LELB/RELB; wrists mean(LWRA, LWRB)/mean(RWRA, RWRB); hips mean(LFWT, LBWT)/mean(RFWT, RBWT);
+// knees LKNE/RKNE; ankles LANK/RANK), Plug-in Gait (the same but hips by regression from
+// LASI/RASI/LPSI/RPSI), auto-detected, or a user map; pelvis and neck via
 // complete_derived_joints(). A joint is NaN in a frame where one of its markers is invalid.
+// Joints::feet from LHEE/LTOE/RHEE/RTOE where the file has them. Joints::file_events from the
+// EVENT group (CONTEXTS Left/Right, LABELS Foot Strike/Foot Off, TIMES), in seconds from the
+// file's first frame. A file without the markers of any set: DataError listing its markers.
 //
 // Units and axes: coordinates are scaled to metres by POINT:UNITS. The CMU lab frame is Z-up
 // (POINT:Y_SCREEN = "+Z", and the data agree: the head markers are ~1.6 m up Z, the ankles
@@ -32,15 +37,35 @@
 // against the file size before anything is allocated for it.
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "engine/messages.hpp"
 
 namespace gaitflow {
 
+struct MarkerSet;
+
 /// Loads a C3D file as method.md §1 joints (metres, Y up). Throws InputError for any malformed or
-/// unsupported file.
-Joints load_c3d(const std::string& path);
+/// unsupported file, DataError for one whose markers fit no set. `marker_map`: a user map file
+/// (docs/data.md); empty = auto-detect the built-in sets.
+Joints load_c3d(const std::string& path, const std::string& marker_map = {});
 /// The same for a C3D file already in memory; `name_for_errors` is the file named in errors.
 Joints load_c3d_bytes(std::string_view bytes, const std::string& name_for_errors);
+/// The same with a given marker set (nullptr: auto-detect).
+Joints load_c3d_bytes_as(std::string_view bytes, const std::string& name_for_errors, const MarkerSet* set);
+
+/// What `gaitflow info FILE.c3d` prints: the file's layout, analog channels (not used), labels,
+/// the marker set that fits (or why none does) and the events.
+struct C3dInfo {
+  std::size_t points = 0, frames = 0, first_frame = 0;
+  double rate = 0;
+  std::string units;
+  std::size_t analog_channels = 0, analog_per_frame = 0;
+  double analog_rate = 0;
+  std::vector<std::string> labels;
+  std::string marker_set, marker_set_error;
+  std::vector<FileEvent> events;
+};
+C3dInfo read_c3d_info(const std::string& path, const std::string& marker_map = {});
 
 }  // namespace gaitflow

@@ -7,6 +7,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
+#include "nodes/c3d.hpp"
 #include "pipelines/cli.hpp"
 #include "pipelines/info.hpp"
 #include "pipelines/ingest.hpp"
@@ -15,7 +16,7 @@ namespace gaitflow::cli {
 
 void add_ingest_commands(CLI::App& app, Action& action) {
   struct Opts {
-    std::string store, data, trials = "paper";
+    std::string store, data, trials = "paper", markers;
     Format format = Format::Auto;
     PostureFrame frame = PostureFrame::Heading;
     int threads = 0;
@@ -32,6 +33,10 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   add_enum_option(ing, "--format", o->format, kFormatNames);
   add_enum_option(ing, "--frame", o->frame, kPostureFrameNames,
                   "posture frame: " + enum_choices(kPostureFrameNames, " | "));
+  ing->add_option("--markers", o->markers,
+                  "C3D marker map (JSON, docs/data.md): the markers of each joint; default: detect the CMU or "
+                  "Plug-in Gait set")
+      ->check(CLI::ExistingFile);
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   ing->add_flag("--skip-missing", o->skip_missing,
@@ -47,6 +52,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     opt.force = o->force;
     opt.trials =
         locate_trials(select_trials(o->trials, opt.data_dir), opt.data_dir, fmt, o->skip_missing, &opt.skipped);
+    for (TrialSpec& t : opt.trials) t.markers = o->markers;
     if (!opt.skipped.empty()) {
       std::string list;
       for (const auto& id : opt.skipped) list += (list.empty() ? "" : ",") + id;
@@ -61,11 +67,19 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     return 0;
   });
 
-  auto info_path = std::make_shared<std::string>();
-  CLI::App* info = app.add_subcommand("info", "Print what a store holds.\nExample: gaitflow info paper.h5");
-  info->add_option("store", *info_path, "HDF5 store")->required();
-  on_run(info, action, [info_path] {
-    print_store_info(*info_path, std::cout);
+  auto info_path = std::make_shared<std::string>(), info_markers = std::make_shared<std::string>();
+  CLI::App* info = app.add_subcommand("info",
+                                      "Print what a store holds, or what a C3D file holds (points, rate, units, "
+                                      "analog channels, labels, marker set, events).\n"
+                                      "Examples: gaitflow info paper.h5\n          gaitflow info trial.c3d");
+  info->add_option("store", *info_path, "HDF5 store, or a .c3d file")->required();
+  info->add_option("--markers", *info_markers, "C3D marker map (JSON) to check the file against")
+      ->check(CLI::ExistingFile);
+  on_run(info, action, [info_path, info_markers] {
+    const std::string& p = *info_path;
+    const bool c3d = p.size() > 4 && (p.substr(p.size() - 4) == ".c3d" || p.substr(p.size() - 4) == ".C3D");
+    if (c3d) print_c3d_info(read_c3d_info(p, *info_markers), p, std::cout);
+    else print_store_info(p, std::cout);
     return 0;
   });
 }

@@ -5,6 +5,8 @@
 #include <iomanip>
 
 #include "engine/store.hpp"
+#include "nodes/c3d.hpp"
+#include "nodes/detail/text_lines.hpp"
 #include "pipelines/ingest.hpp"
 #include "pipelines/naming.hpp"
 #include "pipelines/stages.hpp"
@@ -144,6 +146,20 @@ void print_store_info(const std::string& path, std::ostream& out) {
         }
         out << "  " << line << flag << "\n";
       }
+}
+
+void print_c3d_info(const C3dInfo& i, const std::string& path, std::ostream& out) {
+  out << path << ": C3D, " << i.points << " points, " << i.frames << " frames (from frame " << i.first_frame
+      << ") at " << i.rate << " Hz, units " << text::quoted(i.units) << "\n";
+  out << "  analog: " << i.analog_channels << " channels at " << i.analog_rate << " Hz (" << i.analog_per_frame
+      << " samples per frame; not used)\n";
+  if (!i.marker_set.empty()) out << "  marker set: " << i.marker_set << "\n";
+  else out << "  marker set: none fits (" << i.marker_set_error << ")\n";
+  std::string labels;
+  for (const auto& l : i.labels) labels += (labels.empty() ? "" : " ") + text::printable(l, 32);
+  out << "  labels: " << labels << "\n";
+  out << "  events: " << i.events.size() << (i.events.empty() ? "" : " (side kind time_s)") << "\n";
+  for (const auto& e : i.events) out << "    " << e.side << " " << e.kind << " " << e.time_s << "\n";
 }
 
 }  // namespace gaitflow

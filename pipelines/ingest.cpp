@@ -115,7 +115,7 @@ Joints load_joints(const TrialSpec& spec) {
   switch (spec.format) {
     case Format::Amc: return load_amc(spec.path, parse_asf(spec.skeleton));
     case Format::Bvh: return load_bvh(spec.path);
-    case Format::C3d: return load_c3d(spec.path);
+    case Format::C3d: return load_c3d(spec.path, spec.markers);
     case Format::Auto: break;
   }
   throw UsageError(spec.path + ": format not resolved");

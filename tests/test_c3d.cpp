@@ -15,6 +15,7 @@
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/c3d.hpp"
+#include "nodes/c3d_markers.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -58,6 +59,13 @@ struct Synth {
   int analog_per_frame = 0;      // analog samples after each frame's points
   bool analog_in_header = true;  // false: header word 3 = 0, only ANALOG:USED/RATE tell
   std::vector<std::string> labels;
+  int first_frame = 1;
+  /// EVENT group (written when not empty): context, label, time (minutes, seconds).
+  struct Event {
+    std::string context, label;
+    float minutes = 0, seconds = 0;
+  };
+  std::vector<Event> events;
   /// data[frame][point] = x, y, z, residual (lab units)
   std::vector<std::vector<std::array<float, 4>>> data;
 };
@@ -130,6 +138,20 @@ std::string parameter_records(const Synth& s, int data_start) {
   };
   group(1, "POINT");
   group(2, "ANALOG");
+  if (!s.events.empty()) {
+    group(3, "EVENT");
+    const int n = static_cast<int>(s.events.size());
+    param(3, "USED", 2, {}, i16_data(n));
+    std::string ctx, lab, times;
+    for (const auto& e : s.events) {
+      ctx += e.context + std::string(16 - e.context.size(), ' ');
+      lab += e.label + std::string(16 - e.label.size(), ' ');
+      times += f32_data(e.minutes) + f32_data(e.seconds);
+    }
+    param(3, "CONTEXTS", -1, {16, n}, ctx);
+    param(3, "LABELS", -1, {16, n}, lab);
+    param(3, "TIMES", 4, {2, n}, times);
+  }
   param(1, "USED", 2, {}, i16_data(static_cast<int>(s.labels.size())));
   param(1, "SCALE", 4, {}, f32_data(s.scale));
   param(1, "RATE", 4, {}, f32_data(s.rate));
@@ -156,8 +178,8 @@ std::string encode(const Synth& s) {
   w.u8(0x50);
   w.i16(static_cast<int>(s.labels.size()));
   w.i16(s.analog_in_header ? s.analog_per_frame : 0);
-  w.i16(1);                                // first frame
-  w.i16(static_cast<int>(s.data.size()));  // last frame
+  w.i16(s.first_frame);                                             // first frame
+  w.i16(s.first_frame - 1 + static_cast<int>(s.data.size()));  // last frame
   w.i16(0);                                // max interpolation gap
   w.f32(s.scale);
   w.i16(data_start);
@@ -416,9 +438,20 @@ TEST_CASE("synthetic C3D: malformed files throw InputError", "[c3d][errors]") {
     return dir / name;
   };
   {
+    // LANK missing: a DataError (exit 3) listing the file's markers and what each set lacks.
     Synth s = synth();
-    s.labels[16] = "sub:LANX";  // LANK missing
-    require_input_error(write("missing.c3d", encode(s)), {"missing marker LANK", "POINT:LABELS"});
+    s.labels[16] = "sub:LANX";
+    const std::string p = write("missing.c3d", encode(s));
+    REQUIRE_THROWS_AS(load_c3d(p), DataError);
+    for (const char* needle : {"POINT:LABELS", "LFHD RFHD LSHO", "LANX", "EXTRA", "the CMU set needs LANK (missing)",
+                               "the Plug-in Gait set needs LANK, LASI, RASI, LPSI+RPSI or SACR (missing)",
+                               "--markers"})
+      REQUIRE_THROWS_WITH(load_c3d(p), Contains(p) && Contains(needle));
+    try {
+      load_c3d(p);
+    } catch (const DataError& e) {
+      REQUIRE(e.exit_code() == 3);
+    }
   }
   {
     Synth s = synth();
@@ -468,4 +501,239 @@ TEST_CASE("synthetic C3D: malformed files throw InputError", "[c3d][errors]") {
     b[at + 6 + 2 + 3] = static_cast<char>(255);  // dims[1] = 255 (was 19)
     require_input_error(write("dims.c3d", b), {"LABELS", "past the parameter section"});
   }
+}
+
+// ---- marker sets, units, events, feet (issue 21) -------------------------------------------
+
+namespace {
+
+/// `bytes` with every label "...:FROM" of POINT:LABELS renamed "...:TO" (same length).
+std::string relabel(std::string bytes, const std::vector<std::pair<std::string, std::string>>& renames) {
+  const std::size_t data_at = static_cast<std::size_t>(static_cast<std::uint8_t>(bytes[16]) |
+                                                       static_cast<std::uint8_t>(bytes[17]) << 8) * 512 - 512;
+  for (const auto& [from, to] : renames) {
+    REQUIRE(from.size() == to.size());
+    const std::string needle = ":" + from + " ";
+    std::size_t at = bytes.find(needle, 512);
+    REQUIRE(at != std::string::npos);
+    REQUIRE(at < data_at);  // in the parameter section
+    bytes.replace(at + 1, from.size(), to);
+    REQUIRE(bytes.find(needle, 512) > data_at);  // one label each
+  }
+  return bytes;
+}
+
+const std::vector<std::pair<std::string, std::string>> kCmuToPig{
+    {"LFWT", "LASI"}, {"RFWT", "RASI"}, {"LBWT", "LPSI"}, {"RBWT", "RPSI"}};
+
+/// The test's own Harrington et al. (2007) hip centres, written from the paper's equations.
+std::array<Eigen::Vector3d, 2> harrington(const Eigen::Vector3d& lasi, const Eigen::Vector3d& rasi,
+                                          const Eigen::Vector3d& lpsi, const Eigen::Vector3d& rpsi) {
+  const Eigen::Vector3d o = (lasi + rasi) / 2, psis = (lpsi + rpsi) / 2;
+  const Eigen::Vector3d z = (rasi - lasi) / (rasi - lasi).norm();
+  const Eigen::Vector3d y = z.cross(o - psis).normalized();  // superior: normal of the ASIS-PSIS plane
+  const Eigen::Vector3d x = y.cross(z);                      // anterior
+  const double pw = (rasi - lasi).norm() * 1000, pd = x.dot(o - psis) * 1000;  // mm
+  const Eigen::Vector3d l(-0.24 * pd - 9.9, -0.30 * pw - 10.9, -(0.33 * pw + 7.3));
+  const Eigen::Vector3d r(l.x(), l.y(), -l.z());
+  const auto world = [&](const Eigen::Vector3d& v) -> Eigen::Vector3d {
+    return o + (v.x() * x + v.y() * y + v.z() * z) / 1000;
+  };
+  return {world(l), world(r)};
+}
+
+std::string write_map(const test::TempDir& dir, const std::string& name, const std::string& json) {
+  const std::string p = dir / name;
+  std::ofstream(p) << json;
+  return p;
+}
+
+const char* const kCmuMap = R"({
+  "name": "CMU by hand",
+  "joints": {
+    "head": ["LFHD", "RFHD"], "left_shoulder": "LSHO", "right_shoulder": "RSHO",
+    "left_elbow": "LELB", "right_elbow": "RELB", "left_wrist": ["LWRA", "LWRB"], "right_wrist": ["RWRA", "RWRB"],
+    "left_hip": ["LFWT", "LBWT"], "right_hip": ["RFWT", "RBWT"], "left_knee": "LKNE", "right_knee": "RKNE",
+    "left_ankle": "LANK", "right_ankle": "RANK"
+  },
+  "feet": {"left_heel": "LHEE", "left_toe": "LTOE", "right_heel": "RHEE", "right_toe": "RTOE"}
+})";
+
+}  // namespace
+
+TEST_CASE("07_01.c3d relabelled Plug-in Gait: the same joints, hips by the Harrington regression",
+          "[c3d][data][markers]") {
+  GAITFLOW_REQUIRE_DATA();
+  const std::string bytes = read_bytes(c3d_path("07_01"));
+  const Joints cmu = load_c3d_bytes(bytes, "cmu.c3d");
+  const Joints pig = load_c3d_bytes(relabel(bytes, kCmuToPig), "pig.c3d");
+  REQUIRE(pig.frames() == cmu.frames());
+  // Every joint but the hips and the joint made from them (pelvis): bit for bit.
+  for (int k = 0; k < kJoints; ++k) {
+    if (k == joint::LHip || k == joint::RHip || k == joint::Pelvis) continue;
+    INFO("joint " << kJointNames[k]);
+    REQUIRE(pig.xyz.middleCols(3 * k, 3) == cmu.xyz.middleCols(3 * k, 3));
+  }
+  REQUIRE(pig.feet == cmu.feet);
+  REQUIRE(cmu.feet.rows() == cmu.frames());  // the CMU set has LHEE/LTOE/RHEE/RTOE
+  // The hips: the test's own reading of Harrington et al. (2007) from the four pelvis markers
+  // (loaded as "joints" through a map that puts each marker on a joint of its own).
+  test::TempDir dir;
+  const std::string map = write_map(dir, "pelvis.json", R"({"joints": {
+      "head": "LFHD", "left_shoulder": "LSHO", "right_shoulder": "RSHO", "left_elbow": "LELB", "right_elbow": "RELB",
+      "left_wrist": "LFWT", "right_wrist": "RFWT", "left_hip": "LBWT", "right_hip": "RBWT",
+      "left_knee": "LKNE", "right_knee": "RKNE", "left_ankle": "LANK", "right_ankle": "RANK"}})");
+  write_bytes(dir / "cmu.c3d", bytes);
+  const Joints markers = load_c3d(dir / "cmu.c3d", map);
+  double max_formula = 0, mean_dist = 0, max_dist = 0, mean_down = 0;
+  for (int f = 0; f < cmu.frames(); ++f) {
+    const auto h = harrington(markers.at(f, joint::LWrist), markers.at(f, joint::RWrist), markers.at(f, joint::LHip),
+                              markers.at(f, joint::RHip));
+    max_formula = std::max({max_formula, (pig.at(f, joint::LHip) - h[0]).norm(), (pig.at(f, joint::RHip) - h[1]).norm()});
+    for (int side : {joint::LHip, joint::RHip}) {
+      const Eigen::Vector3d d = pig.at(f, side) - cmu.at(f, side);
+      mean_dist += d.norm() / (2 * cmu.frames());
+      max_dist = std::max(max_dist, d.norm());
+      mean_down += -d.y() / (2 * cmu.frames());
+    }
+  }
+  REQUIRE(max_formula < 1e-12);  // the same equations, computed two ways
+  // Against the CMU hips (the mean of the front and back waist markers of a side): the predicted
+  // centre lies 0.30 PW + 10.9 mm below the ASIS plane (PW ~ 0.25 m: ~86 mm), medial by
+  // PW/2 - (0.33 PW + 7.3 mm) (~35 mm) and near the waist markers' mean front-to-back (-0.24 PD -
+  // 9.9 mm from mid-ASIS against PD/2), so 60..130 mm apart and mostly downwards. Measured:
+  // mean 102 mm (max 109 mm), 96 mm of it down.
+  INFO("mean " << mean_dist << " max " << max_dist << " down " << mean_down);
+  REQUIRE(mean_dist > 0.06);
+  REQUIRE(max_dist < 0.13);
+  REQUIRE(mean_down > 0.06);
+  REQUIRE(mean_down < 0.11);
+  // The pelvis is still the mean of the hips.
+  for (int f = 0; f < pig.frames(); f += 37)
+    REQUIRE((pig.at(f, joint::Pelvis) - 0.5 * (pig.at(f, joint::LHip) + pig.at(f, joint::RHip))).norm() < 1e-15);
+  // A Plug-in Gait file with SACR instead of LPSI/RPSI: hips from SACR.
+  const Joints sacr = load_c3d_bytes(relabel(bytes, {{"LFWT", "LASI"}, {"RFWT", "RASI"}, {"LBWT", "SACR"}}), "s.c3d");
+  REQUIRE(sacr.xyz.allFinite());
+  REQUIRE((sacr.at(0, joint::LHip) - pig.at(0, joint::LHip)).norm() > 1e-4);  // another posterior point
+  REQUIRE((sacr.at(0, joint::LHip) - pig.at(0, joint::LHip)).norm() < 0.05);
+}
+
+TEST_CASE("07_01.c3d with a user marker map: exactly the same joints and feet", "[c3d][data][markers]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir dir;
+  const std::string bytes = read_bytes(c3d_path("07_01"));
+  write_bytes(dir / "cmu.c3d", bytes);
+  const Joints cmu = load_c3d(dir / "cmu.c3d");
+  const Joints by_map = load_c3d(dir / "cmu.c3d", write_map(dir, "cmu.json", kCmuMap));
+  REQUIRE(by_map.xyz == cmu.xyz);
+  REQUIRE(by_map.feet == cmu.feet);
+  // A lab's own names: the CMU hips as the mean of that lab's LASI+LPSI (no regression).
+  write_bytes(dir / "pig.c3d", relabel(bytes, kCmuToPig));
+  std::string lab = kCmuMap;
+  lab.replace(lab.find(R"(["LFWT", "LBWT"])"), 16, R"(["LASI", "LPSI"])");
+  lab.replace(lab.find(R"(["RFWT", "RBWT"])"), 16, R"(["RASI", "RPSI"])");
+  REQUIRE(load_c3d(dir / "pig.c3d", write_map(dir, "lab.json", lab)).xyz == cmu.xyz);
+  // The same map on the file of CMU names: the error lists what the map expected.
+  REQUIRE_THROWS_AS(load_c3d(dir / "cmu.c3d", dir / "lab.json"), DataError);
+  REQUIRE_THROWS_WITH(load_c3d(dir / "cmu.c3d", dir / "lab.json"),
+                      Contains("the CMU by hand set needs LASI, LPSI, RASI, RPSI (missing)") &&
+                          !Contains("--markers"));
+}
+
+TEST_CASE("marker maps: malformed maps are InputErrors naming the file and the member", "[c3d][markers][errors]") {
+  const auto err = [](const std::string& json, const std::string& needle) {
+    INFO(json);
+    REQUIRE_THROWS_AS(parse_marker_map(json, "m.json"), InputError);
+    REQUIRE_THROWS_WITH(parse_marker_map(json, "m.json"), Contains("m.json") && Contains(needle));
+  };
+  err("{", "line 1, column 2");
+  err("[]", "a marker map is a JSON object");
+  err(R"({"joints": {"left_foot": "LTOE"}})", "unknown joint 'left_foot'");
+  err(R"({"joints": {"pelvis": "SACR"}})", "unknown joint 'pelvis'");
+  err(R"({"joints": {"head": []}})", "joints.head: no markers");
+  err(R"({"joints": {"head": 3}})", "joints.head: give a marker name");
+  err(R"({"joints": {"head": "LFHD"}})", "joints.left_hip: missing");
+  err(R"({"jionts": {}})", "unknown member 'jionts'");
+  err(R"({"hip_regression": {"left_asis": "LASI"}})", "needs left_asis, right_asis and posterior");
+  err(R"({"hip_regression": {"method": "davis"}})", "only \"harrington2007\"");
+  err(R"({"feet": {"left_heel": "LHEE"}})", "name all four");
+  // A valid map with the regression, prefixes and case ignored.
+  const MarkerSet m = parse_marker_map(R"({"name": "lab", "joints": {"head": "s:lfhd", "left_shoulder": "LSHO",
+      "right_shoulder": "RSHO", "left_elbow": "LELB", "right_elbow": "RELB", "left_wrist": "LWRA",
+      "right_wrist": "RWRA", "left_knee": "LKNE", "right_knee": "RKNE", "left_ankle": "LANK", "right_ankle": "RANK"},
+      "hip_regression": {"method": "harrington2007", "left_asis": "L_ASIS", "right_asis": "R_ASIS",
+                         "posterior": ["SACRUM"]}})", "m.json");
+  REQUIRE(m.name == "lab");
+  REQUIRE(m.hip_regression);
+  REQUIRE(m.joints[joint::Head] == std::vector<std::string>{"LFHD"});
+  REQUIRE(m.posterior == std::vector<std::vector<std::string>>{{"SACRUM"}});
+  REQUIRE(m.left_asis == "L_ASIS");
+}
+
+TEST_CASE("synthetic C3D: POINT:UNITS m and mm give the same joints", "[c3d][markers]") {
+  test::TempDir dir;
+  Synth mm = synth(), m = synth();
+  m.units = "m";
+  for (auto& fr : m.data)
+    for (auto& p : fr)
+      for (int c = 0; c < 3; ++c) p[static_cast<std::size_t>(c)] /= 1000.0f;
+  const Joints a = load_synth(dir, mm, "mm.c3d"), b = load_synth(dir, m, "m.c3d");
+  // float data: the metres are the millimetres / 1000 rounded to float (relative 6e-8)
+  REQUIRE((a.xyz - b.xyz).cwiseAbs().maxCoeff() < 1e-6);
+  REQUIRE((a.at(2, joint::LKnee) - Eigen::Vector3d(1.420, 1.014, -0.064)).norm() < 1e-6);
+  REQUIRE(a.feet.size() == 0);  // no heel/toe markers: no feet
+}
+
+TEST_CASE("synthetic C3D: EVENT group read back, relative to the first frame", "[c3d][markers]") {
+  test::TempDir dir;
+  Synth s = synth(20);
+  s.first_frame = 13;  // frame 13 of the capture is Joints frame 0, 0.1 s after frame 1 at 120 Hz
+  s.events = {{"Right", "Foot Off", 0, 0.5f},    {"Left", "Foot Strike", 0, 0.25f},
+              {"General", "Foot Strike", 0, 0.3f},  // not a foot: skipped
+              {"Left", "Event", 0, 0.3f},           // not a gait event: skipped
+              {"right", "Foot Strike", 1, 2.0f}};   // 1 min 2 s
+  const Joints j = load_synth(dir, s, "events.c3d");
+  REQUIRE(j.file_events.size() == 3);
+  const auto& e = j.file_events;
+  REQUIRE(e[0].side == "left");
+  REQUIRE(e[0].kind == "heel_strike");
+  REQUIRE(e[0].time_s == Approx(0.25 - 0.1).margin(1e-12));
+  REQUIRE(e[1].side == "right");
+  REQUIRE(e[1].kind == "toe_off");
+  REQUIRE(e[1].time_s == Approx(0.4).margin(1e-12));
+  REQUIRE(e[2].kind == "heel_strike");
+  REQUIRE(e[2].time_s == Approx(61.9).margin(1e-9));
+  REQUIRE(load_synth(dir, synth(), "none.c3d").file_events.empty());
+  const C3dInfo info = read_c3d_info(dir / "events.c3d");
+  REQUIRE(info.events.size() == 3);
+  REQUIRE(info.marker_set == "CMU");
+  REQUIRE(info.first_frame == 13);
+  REQUIRE(info.frames == 20);
+}
+
+TEST_CASE("synthetic C3D: heel and toe markers fill Joints::feet; info reports analog channels", "[c3d][markers]") {
+  test::TempDir dir;
+  Synth s = synth();
+  for (const char* m : {"LHEE", "LTOE", "RHEE", "RTOE"}) {
+    s.labels.push_back(std::string("sub:") + m);
+    for (int f = 0; f < 3; ++f) s.data[static_cast<std::size_t>(f)].push_back(synth_marker(static_cast<int>(s.labels.size()) - 1, f));
+  }
+  s.analog_per_frame = 4;
+  const Joints j = load_synth(dir, s, "feet.c3d");
+  REQUIRE(j.feet.rows() == 3);
+  REQUIRE(j.feet.cols() == 12);
+  for (int f = 0; f < 3; ++f)
+    for (int k = 0; k < 4; ++k)
+      REQUIRE((j.feet.row(f).segment<3>(3 * k).transpose() - synth_yup(19 + k, f)).norm() < 1e-6);
+  const C3dInfo info = read_c3d_info(dir / "feet.c3d");
+  REQUIRE(info.analog_channels == 1);
+  REQUIRE(info.analog_rate == 480.0);
+  REQUIRE(info.analog_per_frame == 4);
+  REQUIRE(info.units == "mm");
+  REQUIRE(info.labels.size() == 23);
+  // A map that requires feet on a file without them.
+  Synth nofeet = synth();
+  write_bytes(dir / "nofeet.c3d", encode(nofeet));
+  REQUIRE_THROWS_WITH(load_c3d(dir / "nofeet.c3d", write_map(dir, "cmu.json", kCmuMap)),
+                      Contains("LHEE, LTOE, RHEE, RTOE (missing)"));
 }

@@ -1,0 +1,76 @@
+#pragma once
+// Marker sets of C3D files: which markers make each joint of the body model (method.md §1).
+//
+// Built in (auto-detected in this order, the first whose markers the file has all of):
+//  - "CMU" (the CMU database's 41-marker Vicon set): head = mean(LFHD, RFHD), shoulders
+//    LSHO/RSHO, elbows LELB/RELB, wrists mean(LWRA, LWRB) / mean(RWRA, RWRB), hips
+//    mean(LFWT, LBWT) / mean(RFWT, RBWT), knees LKNE/RKNE, ankles LANK/RANK;
+//  - "Plug-in Gait" (Vicon's lower/full-body model): the same markers except the hips, which
+//    are hip joint centres predicted from the pelvis markers LASI, RASI and LPSI + RPSI (or SACR)
+//    by the Harrington et al. (2007) regression (hip_joint_centres() below).
+// Both sets take the feet (Joints::feet) from LHEE, LTOE, RHEE, RTOE where the file has all
+// four; a file without them has no feet. A user map (read_marker_map, `ingest --markers FILE`;
+// format in docs/data.md) names the markers of every joint instead.
+//
+// Labels are compared in upper case with any "subject:" prefix stripped.
+#include <Eigen/Core>
+#include <array>
+#include <string>
+#include <vector>
+
+#include "engine/messages.hpp"
+
+namespace gaitflow {
+
+struct MarkerSet {
+  std::string name;  ///< "CMU", "Plug-in Gait", or the map file's "name" (else its path)
+  /// Per joint (0-based body-model index): the markers whose mean it is. Empty for the pelvis
+  /// and the neck (derived) and, with hip_regression, for both hips.
+  std::array<std::vector<std::string>, kJoints> joints;
+  /// Hips by hip_joint_centres() from left/right ASIS and the posterior pelvis markers (the first
+  /// of `posterior` whose markers the file has all of; their mean is the mid-PSIS point).
+  bool hip_regression = false;
+  std::string left_asis = "LASI", right_asis = "RASI";
+  std::vector<std::vector<std::string>> posterior{{"LPSI", "RPSI"}, {"SACR"}};
+  /// Left heel, left toe, right heel, right toe (one marker each); used when all four exist
+  /// (`feet_required`: a file without them is an error, as a user map asks).
+  std::array<std::string, 4> feet{"LHEE", "LTOE", "RHEE", "RTOE"};
+  bool feet_required = false;
+};
+
+const MarkerSet& cmu_marker_set();
+const MarkerSet& plugin_gait_marker_set();
+
+/// Reads a user marker map (JSON, docs/data.md). Throws InputError (exit 2) naming the file for a
+/// malformed map, an unknown joint name or a joint without markers.
+MarkerSet read_marker_map(const std::string& path);
+/// The same for map text already in memory (`name` is the file named in errors).
+MarkerSet parse_marker_map(const std::string& text, const std::string& name);
+
+/// Point indices of a marker set in one file.
+struct ResolvedMarkers {
+  const MarkerSet* set = nullptr;
+  std::array<std::vector<std::size_t>, kJoints> joints;  ///< points averaged per joint
+  std::size_t lasi = 0, rasi = 0;                         ///< hip_regression only
+  std::vector<std::size_t> posterior;                     ///< hip_regression only
+  bool has_feet = false;
+  std::array<std::size_t, 4> feet{};
+  /// Every point used, ascending, without repeats.
+  std::vector<std::size_t> used() const;
+};
+
+/// Finds the markers of `set` (nullptr: auto-detect CMU, then Plug-in Gait) among the file's
+/// `labels` (as stored). Throws DataError (exit 3) naming the file, the markers it has, and for
+/// each candidate set the markers it lacks.
+ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const MarkerSet* set, const std::string& file);
+
+/// Left and right hip joint centres by Harrington et al. (2007), J Biomech 40:595-602, the
+/// regression on pelvic width PW = |RASI − LASI| and depth PD (mid-ASIS to mid-PSIS along the
+/// pelvis's anterior axis), in the pelvis frame of the ISB (origin mid-ASIS; z from LASI to RASI;
+/// x anterior, in the plane of the ASISs and mid-PSIS; y = z × x, superior):
+///   x = −0.24 PD − 9.9 mm, y = −0.30 PW − 10.9 mm, z = ±(0.33 PW + 7.3) mm (+ right).
+/// Inputs and outputs in metres, any proper world frame. NaN in, NaN out.
+std::array<Eigen::Vector3d, 2> hip_joint_centres(const Eigen::Vector3d& lasi, const Eigen::Vector3d& rasi,
+                                                 const Eigen::Vector3d& mid_psis);
+
+}  // namespace gaitflow
