@@ -5,6 +5,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "pipelines/analyze.hpp"
+#include "pipelines/angles.hpp"
 #include "pipelines/cli.hpp"
 #include "pipelines/export.hpp"
 #include "pipelines/train.hpp"
@@ -77,7 +78,43 @@ void add_model_commands(CLI::App& app, Action& action) {
   }
   {
     struct Opts {
-      std::string store, what = "/", dir;
+      AnglesOptions o;
+      std::string compare;
+    };
+    auto o = std::make_shared<Opts>();
+    CLI::App* cmd = app.add_subcommand(
+        "angles",
+        "Sagittal joint angles (method.md §9): hip and knee flexion, ankle dorsiflexion where the trials have\n"
+        "feet, of every kept cycle over the synchronised phase (the median cycle's, scope all); per subject\n"
+        "mean +- s.d., peak knee flexion in swing, range of motion, and where two walkers differ most.\n"
+        "Example: gaitflow angles --store paper.h5 --compare 02,05");
+    add_store_option(cmd, o->o.store);
+    cmd->add_option("--compare", o->compare, "two subjects SS,SS whose mean curves are compared (default: the first two)");
+    add_sync_options(cmd, o->o.sync);
+    add_threads_option(cmd, o->o.threads);
+    on_run(cmd, action, [o] {
+      if (o->o.sync.scope != SyncScope::All)
+        throw UsageError("angles uses the phase of the scope-all synchronisation: --scope must be all");
+      std::vector<int> pick;
+      if (!o->compare.empty()) {
+        for (const auto& s : split(o->compare)) {
+          try {
+            pick.push_back(std::stoi(s));
+          } catch (const std::exception&) {
+            throw UsageError("--compare: '" + s + "' is not a subject number");
+          }
+        }
+        if (pick.size() != 2) throw UsageError("--compare: give two subjects, e.g. 02,05");
+      }
+      if (plan_requested()) return print_stage_plan(*plan_angles(o->o, true).plan, "gaitflow angles");
+      const AnglesResult r = run_angles(o->o);
+      print_angles_summary(r, pick, std::cout);
+      return 0;
+    });
+  }
+  {
+    struct Opts {
+      std::string store, what = "/", dir, format = "csv", trials;
       bool raw = false;
     };
     auto o = std::make_shared<Opts>();
@@ -93,9 +130,22 @@ void add_model_commands(CLI::App& app, Action& action) {
                     "a store path or: cycles, postures, pca, trials, sync, models, analysis, identify, sweeps, "
                     "augment (/ = everything)")
         ->capture_default_str();
-    cmd->add_option("--csv", o->dir, "output directory")->required();
+    cmd->add_option("--csv,--out", o->dir, "output directory")->required();
     cmd->add_flag("--raw", o->raw, "one CSV per dataset, as stored (columns c0.., leading indices i0..)");
+    cmd->add_option("--format", o->format,
+                    "csv | trc (OpenSim markers: the 15 joints, and heels/toes where stored, per trial) | mot "
+                    "(OpenSim motion: sagittal joint angles per frame, per trial)")
+        ->check(CLI::IsMember({"csv", "trc", "mot"}))
+        ->capture_default_str();
+    cmd->add_option("--trials", o->trials, "trc/mot: trials SS_TT,... (default: every trial of the store)");
     on_run(cmd, action, [o] {
+      if (o->format != "csv") {
+        if (o->raw) throw UsageError("--raw is for --format csv");
+        const std::vector<std::string> trials = o->trials.empty() ? std::vector<std::string>{} : split(o->trials);
+        const auto files = o->format == "trc" ? export_trc(o->store, trials, o->dir) : export_mot(o->store, trials, o->dir);
+        std::cout << "wrote " << files.size() << " " << o->format << " files to " << o->dir << "\n";
+        return 0;
+      }
       const auto files = o->raw ? export_raw(o->store, o->what, o->dir) : export_tables(o->store, o->what, o->dir);
       std::cout << "wrote " << files.size() << " CSV files to " << o->dir << "\n";
       return 0;

@@ -22,6 +22,20 @@ std::vector<std::string> export_tables(const std::string& store, const std::stri
 /// columns (i0, i1, ...). Returns the files written.
 std::vector<std::string> export_raw(const std::string& store, const std::string& what, const std::string& dir);
 
+/// `gaitflow export --format trc`: one OpenSim TRC marker file per trial (`trials`, empty = all),
+/// the 15 joints (and left/right heel and toe where the store has feet) in metres, Y up, as
+/// stored: header PathFileType 4, DataRate, CameraRate, NumFrames, NumMarkers, Units m,
+/// OrigDataRate, OrigDataStartFrame, OrigNumFrames; then Frame# (from 1), Time, X/Y/Z per
+/// marker; a missing value is an empty field. Returns the files written.
+std::vector<std::string> export_trc(const std::string& store, const std::vector<std::string>& trials,
+                                    const std::string& dir);
+/// `gaitflow export --format mot`: one OpenSim motion file per trial: the sagittal joint angles
+/// of every frame (nodes/joint_angles.hpp, the heading of the whole trial), header name,
+/// version=1, nRows, nColumns, inDegrees=yes, endheader; columns time and the angles (ankles only
+/// where the trial has feet); a missing value is NaN. Returns the files written.
+std::vector<std::string> export_mot(const std::string& store, const std::vector<std::string>& trials,
+                                    const std::string& dir);
+
 /// `what` ("cycles", "/sync/", "" = "/") as an absolute store path without a trailing '/';
 /// throws UsageError when the store has nothing there.
 std::string export_path(const Store& store, const std::string& what);

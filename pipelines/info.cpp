@@ -116,7 +116,7 @@ void print_store_info(const std::string& path, std::ostream& out) {
   } catch (const std::exception&) {  // a damaged table: listed by key below
   }
   char buf[160];
-  for (const char* group : {"sync", "models", "analysis", "identify", "sweeps"})
+  for (const char* group : {"sync", "models", "analysis", "angles", "identify", "sweeps"})
     if (s.exists(std::string("/") + group))
       for (const auto& k : s.list(std::string("/") + group)) {
         const std::string g = std::string("/") + group + "/" + k;

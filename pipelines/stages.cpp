@@ -383,6 +383,12 @@ std::size_t Stages::joints(const std::vector<std::string>& trials) {
       const auto j = st.read_f64("/trials/" + t + "/joints");
       Joints joints;
       joints.xyz = Eigen::Map<const RowMatrix>(j.data.data(), static_cast<Eigen::Index>(j.shape.at(0)), 3 * kJoints);
+      // Heel and toe positions where ingest stored them ([T, 4, 3] or [T, 12]; the ankle angles).
+      if (st.exists("/trials/" + t + "/feet")) {
+        const auto f = st.read_f64("/trials/" + t + "/feet");
+        if (f.data.size() == static_cast<std::size_t>(joints.xyz.rows()) * 12)
+          joints.feet = Eigen::Map<const RowMatrix>(f.data.data(), joints.xyz.rows(), 12);
+      }
       tj.emplace(t, std::move(joints));
     }
     return make_stage_value(std::move(tj));
