@@ -1528,6 +1528,63 @@ def identify_keys(f):
     return [m[0] for m in confusion_groups(f)]
 
 
+def angles_keys(f):
+    return [k for k in f["angles"] if isinstance(f["angles"][k], h5py.Group)] if "angles" in f else []
+
+
+def angles_tag(f, key):
+    def tag(k, g):
+        sk = str(attr(g, "sync", ""))
+        sg = f["sync"][sk] if "sync" in f and sk in f["sync"] else None
+        return tag_parts(f, sync_params(f, sg)) if sg is not None else []
+    return file_tags(f, "angles", tag).get(key, "")
+
+
+def fig_joint_angles(f, out):
+    keys = angles_keys(f)
+    if not keys:
+        return note("no /angles/<key>: joint_angles.png skipped (gaitflow angles --store S makes it)")
+    for key in keys:
+        g = f["angles"][key]
+        mean, sd, subjects = g["mean"][:], g["sd"][:], [int(s) for s in g["subjects"][:]]
+        n = g["n"][:] if "n" in g else np.ones(len(subjects))
+        S, J, F = mean.shape
+        rows = [("hip flexion", 0), ("knee flexion", 2)]
+        if np.isfinite(mean[:, 4, :]).any():
+            rows.append(("ankle dorsiflexion", 4))
+        t = phase(F)
+        colors = subject_colors(subjects)
+        fig, axes = plt.subplots(len(rows), 2, figsize=(11, 2.6 * len(rows) + 1.2), sharex=True, squeeze=False)
+        for r, (name, k0) in enumerate(rows):
+            for side in range(2):
+                ax = axes[r, side]
+                k = k0 + side
+                for i, s in enumerate(subjects):
+                    m, d = mean[i, k], sd[i, k]
+                    if not np.isfinite(m).any():
+                        continue
+                    ax.plot(t, m, lw=1.4, color=colors[s], label="%02d (%d)" % (s, n[i]))
+                    ax.fill_between(t, m - d, m + d, color=colors[s], alpha=0.12, lw=0)
+                ax.set_xlim(0, 1)
+                if r == 0:
+                    ax.set_title(("left" if side == 0 else "right") + " side")
+                if side == 0:
+                    ax.set_ylabel(name + " (deg)")
+        for ax in axes[-1]:
+            ax.set_xlabel("phase p/F (synchronised to the median cycle)")
+        h, lab = axes[0, 0].get_legend_handles_labels()
+        fig.legend(h, lab, loc="lower center", ncol=min(len(lab), 12), frameon=False, fontsize=8,
+                   title="subject (cycles)", title_fontsize=8)
+        sk = str(attr(g, "sync", ""))
+        sg = f["sync"][sk] if "sync" in f and sk in f["sync"] else None
+        fig.suptitle("Sagittal joint angles, mean ± 1 s.d. per subject over the synchronised cycle\n%s" %
+                     (describe(f, sync_params(f, sg)) if sg is not None else sk))
+        fig.tight_layout(rect=(0, 0.09, 1, 1))
+        out.save(fig, "joint_angles", key, angles_tag(f, key),
+                 "Hip and knee flexion (and ankle dorsiflexion where the trials have feet) per subject, "
+                 "mean ± 1 s.d. of its cycles, over the phase of the median cycle.", "/angles/" + key)
+
+
 def sweep_keys(f):
     return [k for k in f["sweeps"] if isinstance(f["sweeps"][k], h5py.Group)] if "sweeps" in f else []
 
@@ -1548,6 +1605,8 @@ FIGURES = [
     Figure(fig_subject_models, "model", "subject_models[_TAG]", "per-subject means against the action model", "§8"),
     Figure(fig_analysis_cosines, "analysis", "analysis_cosines[_TAG]", "limb direction cosines", "§9"),
     Figure(fig_analysis_angles, "analysis", "analysis_angles[_TAG]", "angles between limbs, deviation", "§9"),
+    Figure(fig_joint_angles, "analysis", "joint_angles[_TAG]", "hip, knee (ankle) flexion per subject, mean ± s.d.",
+           "§9"),
     Figure(fig_confusion, "identify", "confusion_<PROTOCOL>[_TAG]", "confusion heatmap of a run", "§10", identify_keys),
     Figure(fig_sweep, "sweeps", "sweep_<PROTOCOL>_<SWEPT>", "accuracy against each swept parameter", "§10",
            sweep_keys),
