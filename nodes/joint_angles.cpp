@@ -5,6 +5,7 @@
 #include <limits>
 
 #include "nodes/body_model.hpp"
+#include "nodes/postures.hpp"
 
 namespace gaitflow {
 namespace {
@@ -33,6 +34,12 @@ double knee_flexion_deg(const Eigen::Vector3d& thigh, const Eigen::Vector3d& sha
 double ankle_dorsiflexion_deg(const Eigen::Vector3d& shank, const Eigen::Vector3d& foot,
                               const Eigen::Vector3d& forward, const Eigen::Vector3d& up) {
   return planar_angle(shank, foot, forward, up) - 90.0;
+}
+
+Eigen::Matrix3d sagittal_axes(const Joints& j, int a, int b) {
+  Eigen::Matrix3d axes;
+  if (!heading_frame(j, a, b, axes)) axes << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  return axes;
 }
 
 RowMatrix sagittal_angles(const Joints& j, int from, int to, const Eigen::Matrix3d& heading) {

@@ -41,6 +41,10 @@ double knee_flexion_deg(const Eigen::Vector3d& thigh, const Eigen::Vector3d& sha
 double ankle_dorsiflexion_deg(const Eigen::Vector3d& shank, const Eigen::Vector3d& foot,
                               const Eigen::Vector3d& forward, const Eigen::Vector3d& up);
 
+/// The axes sagittal_angles() takes for frames a..b: heading_frame() (rows forward, left, up),
+/// or, where the walker did not travel, the world's x forward, −z left, y up.
+Eigen::Matrix3d sagittal_axes(const Joints& j, int a, int b);
+
 /// The angles of frames from..to inclusive: [to − from + 1, 6] in kJointAngleNames order, in the
 /// sagittal plane of `heading` (rows forward, left, up). The ankle columns are NaN when the trial
 /// has no feet; any angle is NaN in a frame where one of its joints is.

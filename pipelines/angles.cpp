@@ -9,7 +9,6 @@
 #include "engine/store.hpp"
 #include "nodes/dsi.hpp"
 #include "nodes/joint_angles.hpp"
-#include "nodes/postures.hpp"
 #include "nodes/resample.hpp"
 #include "pipelines/stages.hpp"
 
@@ -23,10 +22,7 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 std::vector<double> cycle_angles(const Joints& j, std::int64_t start, std::int64_t stop, int F,
                                  const std::int32_t* disparity, Boundary boundary) {
   const int a = static_cast<int>(start), b = static_cast<int>(stop);
-  Eigen::Matrix3d axes = world_frame();
-  if (!heading_frame(j, a, b, axes))  // a world-frame store's cycle without travel: world axes
-    axes = Eigen::Matrix3d{{1, 0, 0}, {0, 0, -1}, {0, 1, 0}};
-  const RowMatrix raw = sagittal_angles(j, a, b, axes);
+  const RowMatrix raw = sagittal_angles(j, a, b, sagittal_axes(j, a, b));
   std::vector<int> cols;  // the angles this trial has (no feet: no ankles)
   for (int k = 0; k < kJointAngles; ++k)
     if (raw.col(k).allFinite()) cols.push_back(k);

@@ -9,7 +9,7 @@
 #include "engine/store.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/joint_angles.hpp"
-#include "nodes/postures.hpp"
+#include "pipelines/stages.hpp"
 #include "pipelines/export.hpp"
 
 namespace fs = std::filesystem;
@@ -17,26 +17,27 @@ namespace fs = std::filesystem;
 namespace gaitflow {
 namespace {
 
-/// A trial's joints (and feet where stored) and rate from the store.
-Joints stored_joints(const Store& s, const std::string& trial) {
-  const std::string g = "/trials/" + trial;
-  if (!s.exists(g + "/joints")) throw UsageError("--trials: " + s.path() + " has no trial " + trial);
-  Joints j;
-  const auto x = s.read_f64(g + "/joints");
-  j.xyz = Eigen::Map<const RowMatrix>(x.data.data(), static_cast<Eigen::Index>(x.shape.at(0)), 3 * kJoints);
-  j.fps = s.read_attr_double(g, "fps");
-  if (s.exists(g + "/feet")) {
-    const auto f = s.read_f64(g + "/feet");
-    if (f.data.size() == static_cast<std::size_t>(j.xyz.rows()) * 12)
-      j.feet = Eigen::Map<const RowMatrix>(f.data.data(), j.xyz.rows(), 12);
+/// Opens the store and the output directory, then writes one file per trial (`trials`, empty =
+/// all) with `write(joints, file)`; returns the files.
+template <class Write>
+std::vector<std::string> per_trial(const std::string& store, const std::vector<std::string>& trials,
+                                   const std::string& dir, const std::string& ext, Write write) {
+  const Store s = Store::open_read(store);
+  std::vector<std::string> list = trials;
+  if (list.empty()) {
+    if (!s.exists("/trials")) throw UsageError(s.path() + " has no /trials");
+    list = s.list("/trials");
   }
-  return j;
-}
-
-std::vector<std::string> trials_of(const Store& s, const std::vector<std::string>& trials) {
-  if (!trials.empty()) return trials;
-  if (!s.exists("/trials")) throw UsageError(s.path() + " has no /trials");
-  return s.list("/trials");
+  for (const std::string& t : list)
+    if (!s.exists("/trials/" + t + "/joints")) throw UsageError("--trials: " + s.path() + " has no trial " + t);
+  fs::create_directories(dir);
+  std::vector<std::string> out;
+  for (const std::string& t : list) {
+    const fs::path file = fs::path(dir) / (t + ext);
+    write(t, read_trial_joints(s, t), file);
+    out.push_back(file.string());
+  }
+  return out;
 }
 
 std::ofstream open_out(const fs::path& file) {
@@ -56,15 +57,10 @@ void put(std::ofstream& f, double v, bool empty_if_nan) {
 
 std::vector<std::string> export_trc(const std::string& store, const std::vector<std::string>& trials,
                                     const std::string& dir) {
-  const Store s = Store::open_read(store);
-  fs::create_directories(dir);
-  std::vector<std::string> out;
-  for (const std::string& t : trials_of(s, trials)) {
-    const Joints j = stored_joints(s, t);
+  return per_trial(store, trials, dir, ".trc", [](const std::string&, const Joints& j, const fs::path& file) {
     std::vector<std::string> names(kJointNames.begin(), kJointNames.end());
     const bool feet = j.feet.rows() == j.xyz.rows();
     if (feet) names.insert(names.end(), {"left_heel", "left_toe", "right_heel", "right_toe"});
-    const fs::path file = fs::path(dir) / (t + ".trc");
     std::ofstream f = open_out(file);
     const int T = j.frames();
     f << "PathFileType\t4\t(X/Y/Z)\t" << file.filename().string() << "\n";
@@ -82,26 +78,17 @@ std::vector<std::string> export_trc(const std::string& store, const std::vector<
         for (int c = 0; c < 12; ++c) f << "\t", put(f, j.feet(r, c), true);
       f << "\n";
     }
-    out.push_back(file.string());
-  }
-  return out;
+  });
 }
 
 std::vector<std::string> export_mot(const std::string& store, const std::vector<std::string>& trials,
                                     const std::string& dir) {
-  const Store s = Store::open_read(store);
-  fs::create_directories(dir);
-  std::vector<std::string> out;
-  for (const std::string& t : trials_of(s, trials)) {
-    const Joints j = stored_joints(s, t);
+  return per_trial(store, trials, dir, ".mot", [](const std::string& t, const Joints& j, const fs::path& file) {
     const int T = j.frames();
     if (T < 2) throw DataError("trial " + t + " has " + std::to_string(T) + " frames: no motion to export");
-    Eigen::Matrix3d axes = world_frame();
-    if (!heading_frame(j, 0, T - 1, axes)) axes = Eigen::Matrix3d{{1, 0, 0}, {0, 0, -1}, {0, 1, 0}};
-    const RowMatrix a = sagittal_angles(j, 0, T - 1, axes);
+    const RowMatrix a = sagittal_angles(j, 0, T - 1, sagittal_axes(j, 0, T - 1));
     const bool ankle = j.feet.rows() == j.xyz.rows();
     const int cols = ankle ? kJointAngles : angle::LAnkle;
-    const fs::path file = fs::path(dir) / (t + ".mot");
     std::ofstream f = open_out(file);
     f << t << "\nversion=1\nnRows=" << T << "\nnColumns=" << cols + 1 << "\ninDegrees=yes\nendheader\ntime";
     for (int k = 0; k < cols; ++k) f << "\t" << kJointAngleNames[k];
@@ -111,9 +98,7 @@ std::vector<std::string> export_mot(const std::string& store, const std::vector<
       for (int k = 0; k < cols; ++k) f << "\t", put(f, a(r, k), false);
       f << "\n";
     }
-    out.push_back(file.string());
-  }
-  return out;
+  });
 }
 
 }  // namespace gaitflow

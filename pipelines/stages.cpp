@@ -368,6 +368,21 @@ std::size_t Stages::models(const SyncParams& p, const ModelOptions& m) {
   return plan_.add(std::move(s));
 }
 
+Joints read_trial_joints(const Store& st, const std::string& trial) {
+  const std::string g = "/trials/" + trial;
+  const auto j = st.read_f64(g + "/joints");
+  Joints joints;
+  joints.xyz = Eigen::Map<const RowMatrix>(j.data.data(), static_cast<Eigen::Index>(j.shape.at(0)), 3 * kJoints);
+  if (st.has_attr(g, "fps")) joints.fps = st.read_attr_double(g, "fps");
+  // Heel and toe positions where ingest stored them ([T, 4, 3] or [T, 12]; the ankle angles).
+  if (st.exists(g + "/feet")) {
+    const auto f = st.read_f64(g + "/feet");
+    if (f.data.size() == static_cast<std::size_t>(joints.xyz.rows()) * 12)
+      joints.feet = Eigen::Map<const RowMatrix>(f.data.data(), joints.xyz.rows(), 12);
+  }
+  return joints;
+}
+
 std::size_t Stages::joints(const std::vector<std::string>& trials) {
   std::string key = "joints";
   for (const auto& t : trials) key += ":" + t;
@@ -379,18 +394,7 @@ std::size_t Stages::joints(const std::vector<std::string>& trials) {
   s.stored = [](const Store&) { return true; };
   s.load = [trials](const Store& st) {
     TrialJoints tj;
-    for (const auto& t : trials) {
-      const auto j = st.read_f64("/trials/" + t + "/joints");
-      Joints joints;
-      joints.xyz = Eigen::Map<const RowMatrix>(j.data.data(), static_cast<Eigen::Index>(j.shape.at(0)), 3 * kJoints);
-      // Heel and toe positions where ingest stored them ([T, 4, 3] or [T, 12]; the ankle angles).
-      if (st.exists("/trials/" + t + "/feet")) {
-        const auto f = st.read_f64("/trials/" + t + "/feet");
-        if (f.data.size() == static_cast<std::size_t>(joints.xyz.rows()) * 12)
-          joints.feet = Eigen::Map<const RowMatrix>(f.data.data(), joints.xyz.rows(), 12);
-      }
-      tj.emplace(t, std::move(joints));
-    }
+    for (const auto& t : trials) tj.emplace(t, read_trial_joints(st, t));
     return make_stage_value(std::move(tj));
   };
   return plan_.add(std::move(s));

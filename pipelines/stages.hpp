@@ -63,6 +63,9 @@ struct SubjectModels {
 /// The joints of some trials (for analysis in the world frame).
 using TrialJoints = std::map<std::string, Joints>;
 
+/// A trial's stored joints, rate and (where ingest stored /trials/<t>/feet) feet.
+Joints read_trial_joints(const Store& store, const std::string& trial);
+
 /// Reads /pca.
 Pca read_pca(const Store& store);
 
