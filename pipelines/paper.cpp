@@ -19,6 +19,7 @@
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "pipelines/analyze.hpp"
+#include "pipelines/angles.hpp"
 #include "pipelines/cli.hpp"
 #include "pipelines/figure_server.hpp"
 #include "pipelines/identify.hpp"
@@ -97,7 +98,8 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
   job.models_all = st.models(all, ModelOptions{});
   job.models_subject = st.models(subject, ModelOptions{});
   job.analyze = analyze_stage(st, paper_analysis(store, all), store);
-  for (std::size_t t : {job.pca, job.sync_all, job.sync_subject, job.models_all, job.models_subject})
+  job.angles = angles_stage(st, all);
+  for (std::size_t t : {job.pca, job.sync_all, job.sync_subject, job.models_all, job.models_subject, job.angles})
     job.plan->target(t);
   job.plan->target(job.analyze, true);
   for (const PaperRun& r : paper_runs(opt.table)) {

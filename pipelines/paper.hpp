@@ -19,12 +19,13 @@ struct PaperOptions {
 /// The stage graph of `paper` after its ingest, planned against the ingested store.
 struct PaperJob {
   std::unique_ptr<StagePlan> plan;
-  std::size_t pca = 0, sync_all = 0, sync_subject = 0, models_all = 0, models_subject = 0, analyze = 0;
+  std::size_t pca = 0, sync_all = 0, sync_subject = 0, models_all = 0, models_subject = 0, analyze = 0, angles = 0;
   std::vector<std::size_t> identify;  ///< fullcycle, subseq (alpha 1, pca), then the table's runs
 };
 PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool estimate = false);
 
-/// Ingest, sync (all, subject), action and subject models, the gait-analysis example, both
+/// Ingest, sync (all, subject), action and subject models, the gait-analysis example, the joint
+/// angles (/angles/<sync all key>), both
 /// identification protocols (b = 10, d = 10, R = 10), figures and out/summary.md with the tables
 /// and per-stage times. Returns the path of summary.md.
 std::string run_paper(const PaperOptions& opt);

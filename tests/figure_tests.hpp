@@ -105,7 +105,7 @@ inline void check_refuses_bad_stores(const std::string& command, const std::stri
 inline std::vector<std::string> result_keys(const std::string& store) {
   const Store st = Store::open_read(store);
   std::vector<std::string> keys;
-  for (const char* c : {"/sync", "/models", "/analysis", "/identify", "/sweeps"})
+  for (const char* c : {"/sync", "/models", "/analysis", "/angles", "/identify", "/sweeps"})
     if (st.is_group(c))
       for (const auto& k : st.list(c)) keys.push_back(k);
   return keys;

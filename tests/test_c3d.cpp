@@ -5,6 +5,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
@@ -13,6 +14,7 @@
 #include <Eigen/Geometry>
 
 #include "engine/errors.hpp"
+#include "engine/store.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/c3d.hpp"
 #include "nodes/c3d_markers.hpp"
@@ -627,6 +629,23 @@ TEST_CASE("07_01.c3d with a user marker map: exactly the same joints and feet", 
   const Joints by_map = load_c3d(dir / "cmu.c3d", write_map(dir, "cmu.json", kCmuMap));
   REQUIRE(by_map.xyz == cmu.xyz);
   REQUIRE(by_map.feet == cmu.feet);
+  // The reference: the joints as load_c3d made them before the marker sets, 0.5 * (a + b) of the
+  // two markers of the head, wrists and hips (the other joints are one marker each), bit for bit.
+  const Joints raw = load_c3d(dir / "cmu.c3d", write_map(dir, "raw.json", R"({"joints": {
+      "head": "LFHD", "left_shoulder": "RFHD", "right_shoulder": "LWRA", "left_elbow": "LWRB", "right_elbow": "RWRA",
+      "left_wrist": "RWRB", "right_wrist": "LFWT", "left_hip": "LBWT", "right_hip": "RFWT", "left_knee": "RBWT",
+      "right_knee": "LSHO", "left_ankle": "RSHO", "right_ankle": "LKNE"}})"));
+  const auto m = [&](int f, int slot) -> Eigen::Vector3d { return raw.at(f, slot); };
+  for (int f = 0; f < cmu.frames(); ++f) {
+    REQUIRE(cmu.at(f, joint::Head) == 0.5 * (m(f, joint::Head) + m(f, joint::LShoulder)));
+    REQUIRE(cmu.at(f, joint::LWrist) == 0.5 * (m(f, joint::RShoulder) + m(f, joint::LElbow)));
+    REQUIRE(cmu.at(f, joint::RWrist) == 0.5 * (m(f, joint::RElbow) + m(f, joint::LWrist)));
+    REQUIRE(cmu.at(f, joint::LHip) == 0.5 * (m(f, joint::RWrist) + m(f, joint::LHip)));
+    REQUIRE(cmu.at(f, joint::RHip) == 0.5 * (m(f, joint::RHip) + m(f, joint::LKnee)));
+    REQUIRE(cmu.at(f, joint::LShoulder) == m(f, joint::RKnee));
+    REQUIRE(cmu.at(f, joint::RShoulder) == m(f, joint::LAnkle));
+    REQUIRE(cmu.at(f, joint::LKnee) == m(f, joint::RAnkle));
+  }
   // A lab's own names: the CMU hips as the mean of that lab's LASI+LPSI (no regression).
   write_bytes(dir / "pig.c3d", relabel(bytes, kCmuToPig));
   std::string lab = kCmuMap;
@@ -711,7 +730,7 @@ TEST_CASE("synthetic C3D: EVENT group read back, relative to the first frame", "
   REQUIRE(info.frames == 20);
 }
 
-TEST_CASE("synthetic C3D: heel and toe markers fill Joints::feet; info reports analog channels", "[c3d][markers]") {
+TEST_CASE("synthetic C3D: heel and toe markers fill Joints::feet, info reports analog channels", "[c3d][markers]") {
   test::TempDir dir;
   Synth s = synth();
   for (const char* m : {"LHEE", "LTOE", "RHEE", "RTOE"}) {
@@ -736,4 +755,29 @@ TEST_CASE("synthetic C3D: heel and toe markers fill Joints::feet; info reports a
   write_bytes(dir / "nofeet.c3d", encode(nofeet));
   REQUIRE_THROWS_WITH(load_c3d(dir / "nofeet.c3d", write_map(dir, "cmu.json", kCmuMap)),
                       Contains("LHEE, LTOE, RHEE, RTOE (missing)"));
+}
+
+TEST_CASE("ingest and info of lab C3D files: Plug-in Gait detected, --markers, exit codes", "[c3d][data][markers]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir dir;
+  std::filesystem::create_directories(dir / "data/c3d/07");
+  write_bytes(dir / "data/c3d/07/07_01.c3d", relabel(read_bytes(c3d_path("07_01")), kCmuToPig));
+  const std::string base = "ingest --data '" + (dir / "data") + "' --trials 07_01 --format c3d --store ";
+  REQUIRE(test::run_cli(base + (dir / "pig.h5"), dir / "pig.log") == 0);
+  REQUIRE(test::run_cli("info " + (dir / "data/c3d/07/07_01.c3d"), dir / "info.log") == 0);
+  const std::string info = test::slurp(dir / "info.log");
+  INFO(info);
+  for (const char* needle : {"41 points, 316 frames (from frame 235) at 120 Hz", "analog: 0 channels at 600 Hz",
+                             "marker set: Plug-in Gait", "liu:LASI", "events: 0"})
+    REQUIRE(info.find(needle) != std::string::npos);
+  // A map the file does not fit: exit 3, naming the missing markers; a malformed map: exit 2.
+  const std::string cmu_map = write_map(dir, "cmu.json", kCmuMap);
+  REQUIRE(test::run_cli(base + (dir / "x.h5") + " --markers " + cmu_map, dir / "x.log") == 3);
+  REQUIRE(test::slurp(dir / "x.log").find("the CMU by hand set needs LFWT, LBWT, RFWT, RBWT (missing)") != std::string::npos);
+  REQUIRE(test::run_cli(base + (dir / "y.h5") + " --markers " + write_map(dir, "bad.json", "{\"joints\": 3}")) == 2);
+  REQUIRE(test::run_cli(base + (dir / "z.h5") + " --markers " + (dir / "none.json")) == 2);  // no such file
+  // The store's hips are the regression's: the same as load_c3d of the file.
+  const Joints j = load_c3d(dir / "data/c3d/07/07_01.c3d");
+  const auto stored = Store::open_read(dir / "pig.h5").read_f64("/trials/07_01/joints").data;
+  REQUIRE(stored == std::vector<double>(j.xyz.data(), j.xyz.data() + j.xyz.size()));
 }

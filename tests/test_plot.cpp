@@ -19,7 +19,7 @@ const std::vector<std::string> kFigures = {
     "dataset_cycles.png",   "segmentation_S07.png", "segmentation_S35.png", "pca_variance.png",
     "sync_before_after.png", "sync_pair.png",       "disparity_path.png",  "distance_matrix.png",
     "model_mean_sigma.png", "model_3d.png",         "subject_models.png",  "analysis_cosines_02_01c0-05_01c0-07_02c0.png",
-    "analysis_angles_02_01c0-05_01c0-07_02c0.png",
+    "analysis_angles_02_01c0-05_01c0-07_02c0.png", "joint_angles.png",
 };
 
 void require_png(const fs::path& p) {
