@@ -234,6 +234,7 @@ TEST_CASE_METHOD(test::FigureRun, "report: figures beside the page with --link a
   REQUIRE(test::ingest(store, "07_01,07_02,35_01,35_02", "", log) == 0);
   REQUIRE(test::run_cli("train --store '" + store + "'", log) == 0);
   REQUIRE(test::run_cli("analyze --store '" + store + "' --cycles 07_01:0,35_01:0", log) == 0);
+  REQUIRE(test::run_cli("angles --store '" + store + "'", log) == 0);
   REQUIRE(test::run_cli("identify --store '" + store + "' --protocol fullcycle", log) == 0);
   write_test_sweep(store);
   const fs::path out = dir.path / "linked";
