@@ -15,7 +15,6 @@
 #include "nodes/joint_angles.hpp"
 #include "nodes/postures.hpp"
 #include "pipelines/angles.hpp"
-#include "figure_tests.hpp"
 #include "tests_common.hpp"
 
 using namespace gaitflow;
@@ -162,17 +161,7 @@ TEST_CASE("gaitflow angles on the paper set: stored, physiological, read back as
   REQUIRE(test::run_cli("angles --store " + store + " --compare 35,39 --threads 1", dir / "again.log") == 0);
   REQUIRE(test::slurp(dir / "again.log") == text);
   REQUIRE(same_bits(Store::open_read(store).read_f64("/angles/" + keys[0] + "/mean").data, r.mean));
-  // The figure: plot.py's joint_angles of this store, a PNG with one panel per side and angle.
-  GAITFLOW_REQUIRE_FIGURE_PYTHON("joint-angle figure");
-  const std::string py = "/usr/bin/python3 -c \"import sys; sys.path.insert(0, '" GAITFLOW_SOURCE_DIR
-                         "/scripts'); import plot, h5py; o = plot.Out('" + (dir / "fig") +
-                         "', 'png', 40, quiet=True); import os; os.makedirs(o.dir, exist_ok=True); "
-                         "plot.fig_joint_angles(h5py.File('" + store + "', 'r'), o); "
-                         "print(o.manifest[0]['title'], len(o.manifest[0]['axes_titles']))\" > '" + (dir / "fig.log") + "' 2>&1";
-  REQUIRE(std::system(py.c_str()) == 0);
-  INFO(test::slurp(dir / "fig.log"));
-  REQUIRE(test::slurp(dir / "fig/joint_angles.png").compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) == 0);
-  REQUIRE(test::slurp(dir / "fig.log").find("Sagittal joint angles, mean") != std::string::npos);
+  // (The figure, plot.py's joint_angles, is drawn from `gaitflow paper`'s store in test_plot.)
   // Errors: a subject not in the set (exit 3), a scope other than all (exit 2).
   REQUIRE(test::run_cli("angles --store " + store + " --compare 35,98") == 3);
   REQUIRE(test::run_cli("angles --store " + store + " --scope subject") == 2);
@@ -181,7 +170,8 @@ TEST_CASE("gaitflow angles on the paper set: stored, physiological, read back as
 TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir dir;
-  const std::string& store = test::paper_store();
+  const std::string store = dir / "two.h5";  // two trials: cheaper than the paper set
+  REQUIRE(test::ingest(store, "07_01,35_01") == 0);
   REQUIRE(test::run_cli("export --store " + store + " --format trc --trials 07_01,35_01 --out " + (dir / "os")) == 0);
   REQUIRE(test::run_cli("export --store " + store + " --format mot --trials 07_01 --out " + (dir / "os")) == 0);
   const Store s = Store::open_read(store);
