@@ -127,6 +127,7 @@ TEST_CASE("gaitflow angles on the paper set: stored, physiological, read back as
   REQUIRE(keys.size() == 1);
   REQUIRE(s.stale_reason("/angles/" + keys[0]).empty());
   const AnglesResult r = read_angles(s, keys[0]);
+  const bool feet = s.exists("/trials/35_01/feet");
   const std::size_t N = r.cycles.size();
   REQUIRE(N == 124);  // every kept cycle of the paper set
   REQUIRE(r.angles.size() == N * kJointAngles * static_cast<std::size_t>(r.F));
@@ -141,7 +142,13 @@ TEST_CASE("gaitflow angles on the paper set: stored, physiological, read back as
     REQUIRE(sa.peak_knee_mean < 85);
     REQUIRE(sa.rom_mean[angle::LHip] > 35);
     REQUIRE(sa.rom_mean[angle::LHip] < 75);
-    REQUIRE(!sa.has_ankle);  // AMC trials: no feet stored by this branch's ingest
+    // Ankles exactly where ingest stored the feet (/trials/<t>/feet, issue 21 item 1); normal
+    // adult ankle ROM in walking is ~25-30 deg (Perry & Burnfield 2010).
+    REQUIRE(sa.has_ankle == feet);
+    if (sa.has_ankle) {
+      REQUIRE(sa.rom_mean[angle::LAnkle] > 10);
+      REQUIRE(sa.rom_mean[angle::LAnkle] < 60);
+    }
   }
   const auto s35 = std::find_if(r.summary.begin(), r.summary.end(), [](const SubjectAngles& a) { return a.subject == 35; });
   REQUIRE(s35 != r.summary.end());
@@ -178,6 +185,9 @@ TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
   const auto x = s.read_f64("/trials/07_01/joints");
   const double fps = s.read_attr_double("/trials/07_01", "fps");
   const std::size_t T = x.shape.at(0);
+  const bool feet = s.exists("/trials/07_01/feet");  // heels and toes: 4 more markers, 2 more angles
+  const std::size_t markers = feet ? 19 : 15, angles = feet ? 6 : 4;
+  const std::vector<double> fxyz = feet ? s.read_f64("/trials/07_01/feet").data : std::vector<double>{};
   {  // TRC: OpenSim's header, then every joint coordinate exactly as stored
     std::ifstream in(dir / "os/07_01.trc");
     std::string line;
@@ -191,11 +201,11 @@ TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
     REQUIRE(h.size() == 8);
     REQUIRE(std::stod(h[0]) == fps);
     REQUIRE(std::stoul(h[2]) == T);
-    REQUIRE(h[3] == "15");
+    REQUIRE(h[3] == std::to_string(markers));
     REQUIRE(h[4] == "m");
     std::getline(in, line);
     const auto names = fields(line);
-    REQUIRE(names.size() == 2 + 3 * 15);
+    REQUIRE(names.size() == 2 + 3 * markers);
     REQUIRE(names[2] == "pelvis");
     REQUIRE(names[2 + 3 * 14] == "right_ankle");
     std::getline(in, line);
@@ -205,10 +215,11 @@ TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
     std::size_t rows = 0;
     while (std::getline(in, line)) {
       const auto v = fields(line);
-      REQUIRE(v.size() == 2 + 45);
+      REQUIRE(v.size() == 2 + 3 * markers);
       REQUIRE(std::stoul(v[0]) == rows + 1);
       REQUIRE(std::stod(v[1]) == Approx(static_cast<double>(rows) / fps).margin(1e-12));
       for (std::size_t c = 0; c < 45; ++c) REQUIRE(std::stod(v[2 + c]) == x.data[rows * 45 + c]);  // exact
+      for (std::size_t c = 0; c < 3 * markers - 45; ++c) REQUIRE(std::stod(v[47 + c]) == fxyz[rows * 12 + c]);
       ++rows;
     }
     REQUIRE(rows == T);
@@ -220,14 +231,16 @@ TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
     REQUIRE(head[0] == "07_01");
     REQUIRE(head[1] == "version=1");
     REQUIRE(head[2] == "nRows=" + std::to_string(T));
-    REQUIRE(head[3] == "nColumns=5");
+    REQUIRE(head[3] == "nColumns=" + std::to_string(angles + 1));
     REQUIRE(head[4] == "inDegrees=yes");
     REQUIRE(head[5] == "endheader");
-    REQUIRE(fields(head[6]) == std::vector<std::string>{"time", "left_hip_flexion", "right_hip_flexion",
-                                                        "left_knee_flexion", "right_knee_flexion"});
+    std::vector<std::string> cols{"time"};
+    for (std::size_t k = 0; k < angles; ++k) cols.emplace_back(kJointAngleNames[k]);
+    REQUIRE(fields(head[6]) == cols);
     Joints j;
     j.xyz = Eigen::Map<const RowMatrix>(x.data.data(), static_cast<Eigen::Index>(T), 45);
     j.fps = fps;
+    if (feet) j.feet = Eigen::Map<const RowMatrix>(fxyz.data(), static_cast<Eigen::Index>(T), 12);
     Eigen::Matrix3d axes;
     REQUIRE(heading_frame(j, 0, static_cast<int>(T) - 1, axes));
     const RowMatrix a = sagittal_angles(j, 0, static_cast<int>(T) - 1, axes);
@@ -236,8 +249,8 @@ TEST_CASE("OpenSim TRC and MOT exports read back", "[angles][export][data]") {
     double knee_max = -1e9;
     while (std::getline(in, line)) {
       const auto v = fields(line);
-      REQUIRE(v.size() == 5);
-      for (int k = 0; k < 4; ++k) REQUIRE(std::stod(v[static_cast<std::size_t>(k) + 1]) == a(static_cast<Eigen::Index>(rows), k));
+      REQUIRE(v.size() == angles + 1);
+      for (int k = 0; k < static_cast<int>(angles); ++k) REQUIRE(std::stod(v[static_cast<std::size_t>(k) + 1]) == a(static_cast<Eigen::Index>(rows), k));
       knee_max = std::max(knee_max, std::stod(v[3]));
       ++rows;
     }
