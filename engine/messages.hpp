@@ -66,6 +66,7 @@ struct TrialSpec {
   std::string path;      // motion file (.amc/.bvh/.c3d)
   std::string skeleton;  // .asf for AMC, empty otherwise
   Format format = Format::Auto;
+  std::string markers;  ///< C3D marker map file (`ingest --markers`, docs/data.md); empty = auto-detect
 };
 
 /// How ingest delimits walking cycles (`--cycles`): the paper's leg-angle maxima (method.md §3)
