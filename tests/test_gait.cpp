@@ -121,7 +121,7 @@ void check_events(const std::vector<std::int64_t>& got, const std::vector<std::i
 }
 
 /// 64-bit FNV-1a over the bytes of `v`.
-void fnv(std::uint64_t& h, const std::vector<double>& v) {
+[[maybe_unused]] void fnv(std::uint64_t& h, const std::vector<double>& v) {
   const auto* p = reinterpret_cast<const unsigned char*>(v.data());
   for (std::size_t i = 0; i < v.size() * sizeof(double); ++i) h = (h ^ p[i]) * 0x100000001b3ULL;
 }
@@ -245,10 +245,14 @@ TEST_CASE("paper set: feet, events of both methods, their agreement, 07_01's par
   const Store s = Store::open_read(test::paper_store());
   // The 15 joints, cycles and postures are bitwise those of the build before feet and events
   // (main at 86d782d): the ingest id hashes /cycles and /postures; the joints hash likewise.
+  // Both values were recorded from the g++ 12 Release build; another compiler or optimisation
+  // level (the CI's clang sanitizer tree) rounds differently, so the pin holds for g++ only.
+#if defined(__GNUC__) && !defined(__clang__)
   CHECK(s.ingest_id() == "d4bce19797538654");
   std::uint64_t h = 0xcbf29ce484222325ULL;
   for (const auto& t : s.list("/trials")) fnv(h, s.read_f64("/trials/" + t + "/joints").data);
   CHECK(h == 0x65e5abaa39c54b34ULL);
+#endif
 
   const std::vector<TrialGait> trials = read_trial_gaits(s);
   REQUIRE(trials.size() == paper_trials().size());
