@@ -4,6 +4,7 @@
 #include <random>
 #include <vector>
 
+#include "random_cycles.hpp"
 #include "engine/errors.hpp"
 #include "nodes/allpairs.hpp"
 #include "tests_common.hpp"
@@ -12,13 +13,7 @@ using namespace gaitflow;
 
 namespace {
 
-RowMatrix random_cycles(int N, int F, int b, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> nd;
-  RowMatrix X(N, static_cast<Eigen::Index>(F) * b);
-  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
-  return X;
-}
+using test::random_cycles;
 
 /// The plain pairwise loop the graph must reproduce.
 RowMatrix pairwise_loop(const RowMatrix& X, int F, int b, const DsiParams& P) {

@@ -8,6 +8,7 @@
 #include <thread>
 #include <vector>
 
+#include "random_cycles.hpp"
 #include "engine/errors.hpp"
 #include "engine/store.hpp"
 #include "engine/store_spill.hpp"
@@ -21,13 +22,7 @@ namespace fs = std::filesystem;
 
 namespace {
 
-RowMatrix random_cycles(int N, int F, int b, std::uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> nd;
-  RowMatrix X(N, static_cast<Eigen::Index>(F) * b);
-  for (Eigen::Index i = 0; i < X.size(); ++i) X.data()[i] = nd(rng);
-  return X;
-}
+using test::random_cycles;
 
 bool same_bits(const double* a, const double* b, std::size_t n) { return std::memcmp(a, b, n * sizeof(double)) == 0; }
 
