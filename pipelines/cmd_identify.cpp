@@ -134,6 +134,10 @@ void add_identify_commands(CLI::App& app, Action& action) {
                   "mean (the paper's mean-performance models) | lda (MMC projection of whole cycles, nearest subject "
                   "mean) | lda-nn (the same projection, nearest training cycle) | nn (nearest training cycle, PCA "
                   "metric); all but mean: full cycles only");
+  add_enum_option(cmd, "--fusion", o->o.params.fusion, kFusionNames,
+                  "none (one decision per test) | sum (a query trial's tests' score vectors added: one decision per "
+                  "trial) | vote (the majority of its tests' names, ties to the larger sum); honest holdouts only "
+                  "(trial, speed, xformat), with --compare the paper's holdout runs without");
   add_subject_options(cmd, o->exclude, o->o.params.skip_ineligible);
   cmd->add_flag("--compare", o->compare,
                 "run the protocol under the paper's holdout and every honest one (trial, speed, and xformat when "

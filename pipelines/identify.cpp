@@ -31,6 +31,8 @@ const char* pca_scope_name(PcaScope p) { return name_of(kPcaScopeNames, p); }
 PcaScope parse_pca_scope(const std::string& s) { return parse_enum(kPcaScopeNames, s, "--pca-scope"); }
 const char* method_name(Method m) { return name_of(kMethodNames, m); }
 Method parse_method(const std::string& s) { return parse_enum(kMethodNames, s, "--method"); }
+const char* fusion_name(Fusion f) { return name_of(kFusionNames, f); }
+Fusion parse_fusion(const std::string& s) { return parse_enum(kFusionNames, s, "--fusion"); }
 
 void IdentifyParams::validate(int F) const {
   if (!std::isfinite(alpha) || alpha < 0 || alpha > kMaxAlpha)
@@ -43,6 +45,11 @@ void IdentifyParams::validate(int F) const {
   if (method != Method::Mean && protocol != Protocol::FullCycle && protocol != Protocol::KFold)
     throw UsageError(std::string("--method ") + method_name(method) +
                      " names full cycles: use --protocol fullcycle or kfold (got " + protocol_name(protocol) + ")");
+  if (fusion != Fusion::None && !honest_holdout(holdout))
+    throw UsageError(std::string("--fusion ") + fusion_name(fusion) +
+                     " fuses the tests of a query trial, which needs a holdout that leaves the whole trial out: "
+                     "under --holdout cycle the trial's other cycles are in the models; use --holdout trial, "
+                     "speed or xformat");
 }
 
 std::string identify_key(const std::string& sync_key, const IdentifyParams& p, const ModelOptions& m) {
@@ -54,6 +61,7 @@ std::string identify_key(const std::string& sync_key, const IdentifyParams& p, c
   if (p.protocol == Protocol::KFold) k += "_K" + std::to_string(p.folds) + "_s" + std::to_string(p.seed);
   if (p.holdout != Holdout::Cycle) k += std::string("_hold") + holdout_name(p.holdout);
   if (p.method != Method::Mean) k += std::string("_m") + method_name(p.method);
+  if (p.fusion != Fusion::None) k += std::string("_f") + fusion_name(p.fusion);
   if (p.exclude != std::vector<int>{55}) {
     k += "_x";
     for (int s : p.exclude) k += std::to_string(s) + ".";
@@ -112,6 +120,32 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
     w.write(g + "/not_testable_reason", res.not_testable_reason);
     w.set_attr(g, "test_cycles", res.test_cycles);
   }
+  if (p.fusion != Fusion::None) {  // the fused decisions, one per query trial (repetition)
+    w.set_attr(g, "fusion", fusion_name(p.fusion));
+    std::vector<std::string> id;
+    std::vector<std::int32_t> tr, pr, rep, n, votes;
+    std::vector<double> sc;
+    for (const TrialOutcome& t : res.trials) {
+      id.push_back(t.trial);
+      tr.push_back(t.true_subject);
+      pr.push_back(t.predicted);
+      rep.push_back(t.repeat);
+      n.push_back(t.tests);
+      sc.insert(sc.end(), t.scores.begin(), t.scores.end());
+      votes.insert(votes.end(), t.votes.begin(), t.votes.end());
+    }
+    const std::vector<hsize_t> dims{static_cast<hsize_t>(res.trials.size()), static_cast<hsize_t>(res.subjects.size())};
+    w.write(g + "/trial_id", id);
+    w.write(g + "/trial_true", tr);
+    w.write(g + "/trial_predicted", pr);
+    w.write(g + "/trial_repeat", rep);
+    w.write(g + "/trial_tests", n);
+    w.write(g + "/trial_scores", sc, dims);
+    w.write(g + "/trial_votes", votes, dims);
+    w.write(g + "/trial_confusion", res.trial_confusion);
+    w.write_scalar(g + "/trial_accuracy", res.trial_accuracy);
+    w.write_scalar(g + "/trial_mean_class_accuracy", res.trial_mean_class_accuracy);
+  }
 }
 
 }  // namespace
@@ -149,6 +183,7 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
   p.pca_scope = parse_pca_scope(st.read_attr_string(g, "pca_scope"));
   p.holdout = parse_holdout(st.read_attr_string(g, "holdout"));
   if (st.has_attr(g, "method")) p.method = parse_method(st.read_attr_string(g, "method"));
+  if (st.has_attr(g, "fusion")) p.fusion = parse_fusion(st.read_attr_string(g, "fusion"));
   p.exclude.clear();
   const std::string ex = st.read_attr_string(g, "excluded_subjects");
   for (std::size_t pos = 0; pos < ex.size();) {
@@ -184,6 +219,32 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
       throw StoreError(st.path() + ": " + g + "/scores is not [tests, subjects] (damaged store?)");
     for (std::size_t i = 0; i < tr.size(); ++i)
       r.tests[i].scores.assign(m.row(static_cast<Eigen::Index>(i)).data(), m.row(static_cast<Eigen::Index>(i)).data() + m.cols());
+  }
+  if (p.fusion != Fusion::None) {
+    const auto id = st.read_strings(g + "/trial_id");
+    const auto ttr = st.read_i32(g + "/trial_true").data, tpr = st.read_i32(g + "/trial_predicted").data;
+    const auto trep = st.read_i32(g + "/trial_repeat").data, tn = st.read_i32(g + "/trial_tests").data;
+    const RowMatrix tsc = st.read_matrix(g + "/trial_scores");
+    const auto tv = st.read_i32(g + "/trial_votes").data;
+    const std::size_t T = id.size(), S = r.subjects.size();
+    if (ttr.size() != T || tpr.size() != T || trep.size() != T || tn.size() != T ||
+        static_cast<std::size_t>(tsc.rows()) != T || (T && static_cast<std::size_t>(tsc.cols()) != S) ||
+        tv.size() != T * S)
+      throw StoreError(st.path() + ": the trial datasets of " + g + " differ in shape (damaged store?)");
+    r.trials.resize(T);
+    for (std::size_t i = 0; i < T; ++i) {
+      TrialOutcome& t = r.trials[i];
+      t.trial = id[i];
+      t.true_subject = ttr[i];
+      t.predicted = tpr[i];
+      t.repeat = trep[i];
+      t.tests = tn[i];
+      t.scores.assign(tsc.row(static_cast<Eigen::Index>(i)).data(), tsc.row(static_cast<Eigen::Index>(i)).data() + S);
+      t.votes.assign(tv.begin() + static_cast<std::ptrdiff_t>(i * S), tv.begin() + static_cast<std::ptrdiff_t>((i + 1) * S));
+    }
+    r.trial_confusion = st.read_matrix(g + "/trial_confusion");
+    r.trial_accuracy = st.read_scalar_double(g + "/trial_accuracy");
+    r.trial_mean_class_accuracy = st.read_scalar_double(g + "/trial_mean_class_accuracy");
   }
   return r;
 }

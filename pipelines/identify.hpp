@@ -71,6 +71,19 @@ inline constexpr EnumTable<Method, 4> kMethodNames{
 const char* method_name(Method m);
 Method parse_method(const std::string& s);
 
+/// Fusion of a query trial's tests into one decision (issue 17 item 3c, method.md §10 "Fusion
+/// over a trial"). None: per-test results only (the default; results and keys as before). Sum:
+/// the tests' score vectors (log similarities per candidate) added, the largest sum names the
+/// trial: the sum of log similarities is the log of the product of the per-test similarities, so
+/// this is the decision of a naive-Bayes product of likelihoods (treating the tests as
+/// independent, which windows of one cycle are not). Vote: the majority of the tests' names, ties
+/// to the larger summed score (then the first subject). Honest holdouts only (trial, speed,
+/// xformat): under the paper's holdout a trial's other cycles are in the models.
+enum class Fusion { None, Sum, Vote };
+inline constexpr EnumTable<Fusion, 3> kFusionNames{{{Fusion::None, "none"}, {Fusion::Sum, "sum"}, {Fusion::Vote, "vote"}}};
+const char* fusion_name(Fusion f);
+Fusion parse_fusion(const std::string& s);
+
 /// The largest direction weight accepted (--alpha, the grid's alpha). A score adds alpha times
 /// the direction term, which is at least log(kMinDirectionTerm) = -27.6 per posture and is summed
 /// over up to kMaxFrames postures before it is divided by F: at alpha <= 1e300 that stays below
@@ -89,6 +102,7 @@ struct IdentifyParams {
   PcaScope pca_scope = PcaScope::Global;
   Holdout holdout = Holdout::Cycle;
   Method method = Method::Mean;
+  Fusion fusion = Fusion::None;
   std::vector<int> exclude{55};  ///< subjects left out of the protocols (method.md §10: S55)
   /// A subject that is not excluded but has fewer than 2 cycles (holdout trial: 2 trials) cannot be
   /// tested by leaving one out: false = a DataError naming it (the default), true = leave it out
@@ -130,6 +144,22 @@ struct TestColumns {
 };
 TestColumns test_columns(const std::vector<TestOutcome>& tests);
 
+/// One fused decision: every test of one query trial (within one repetition of subseq).
+struct TrialOutcome {
+  std::string trial;  ///< the trial id ("07_03"; holdout xformat: "07_03:bvh", the reading)
+  std::int32_t repeat = 0;  ///< repetition (subseq), 0 otherwise
+  std::int32_t true_subject = 0, predicted = 0;
+  std::int32_t tests = 0;      ///< tests fused
+  std::vector<double> scores;  ///< mean of the tests' score vectors (IdentifyResult::subjects order)
+  std::vector<std::int32_t> votes;  ///< tests naming each subject (subjects order)
+};
+
+/// Fuses tests into one decision per (repeat, trial), in order of first appearance. `trial_of`:
+/// per test, its trial id; every test needs a score vector of subjects.size(). Throws
+/// std::logic_error when one does not, or a trial's tests disagree on the true subject.
+std::vector<TrialOutcome> fuse_trials(const std::vector<TestOutcome>& tests, const std::vector<std::string>& trial_of,
+                                      const std::vector<std::int32_t>& subjects, Fusion f);
+
 struct IdentifyResult {
   std::string key;
   std::vector<std::int32_t> subjects;  ///< eligible subjects (rows/columns of the confusion)
@@ -148,6 +178,11 @@ struct IdentifyResult {
   std::vector<std::string> not_testable_reason;
   /// Where the tests' `cycle` rows point: "/cycles", or "/xformat" (holdout xformat).
   std::string test_cycles = "/cycles";
+  /// --fusion sum|vote: one decision per query trial (params.fusion names how), its confusion
+  /// ([S, S] percent, rows = true subject), fraction correct and mean per tested subject.
+  std::vector<TrialOutcome> trials;
+  RowMatrix trial_confusion;
+  double trial_accuracy = 0, trial_mean_class_accuracy = 0;
 };
 
 /// `/identify/<key>` of a parameter set: the protocol's parameters, the models' ends when not

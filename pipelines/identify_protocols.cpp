@@ -167,6 +167,7 @@ std::vector<IdentifyResult> run_protocol_comparison(const IdentifyOptions& opt) 
   for (Holdout h : holdouts) {
     IdentifyOptions o = opt;
     o.params.holdout = h;
+    if (!honest_holdout(h)) o.params.fusion = Fusion::None;  // a trial's other cycles are in the models
     out.push_back(run_identify(o));
   }
   return out;
@@ -337,11 +338,24 @@ void print_protocol_table(const std::vector<IdentifyResult>& results, std::ostre
     }
     return "?";
   };
+  bool fused = false;  // a trial-level column pair when any row fused its trials
+  for (const IdentifyResult& r : results) fused = fused || r.params.fusion != Fusion::None;
+  auto trial_cells = [&](const IdentifyResult& r) {
+    if (!fused) return std::string();
+    char cell[128];
+    if (r.params.fusion == Fusion::None) return std::string(markdown ? " – | – |" : "         –            –");
+    std::snprintf(cell, sizeof cell, markdown ? " %zu, %s: %.1f%% | %.1f%% |" : " %5zu %-4s %6.1f%% %10.1f%%",
+                  r.trials.size(), fusion_name(r.params.fusion), 100 * r.trial_accuracy,
+                  100 * r.trial_mean_class_accuracy);
+    return std::string(cell);
+  };
   if (markdown)
-    out << "| protocol | holdout | tests | subjects tested / gallery | accuracy | mean per subject | not testable |\n"
-           "|---|---|---|---|---|---|---|\n";
+    out << "| protocol | holdout | tests | subjects tested / gallery | accuracy | mean per subject |"
+        << (fused ? " trials, fusion: accuracy | trials, per subject |" : "") << " not testable |\n"
+        << "|---|---|---|---|---|---|" << (fused ? "---|---|" : "") << "---|\n";
   else
-    out << "protocol                     identify     holdout   tests  tested/gallery  accuracy  per subject\n";
+    out << "protocol                     identify     holdout   tests  tested/gallery  accuracy  per subject"
+        << (fused ? "  trials fuse accuracy per subject" : "") << "\n";
   for (const IdentifyResult& r : results) {
     std::string nt;
     for (std::size_t i = 0; i < r.not_testable.size(); ++i)
@@ -351,14 +365,15 @@ void print_protocol_table(const std::vector<IdentifyResult>& results, std::ostre
     for (int sub : r.subjects)
       tested += std::find(r.not_testable.begin(), r.not_testable.end(), sub) == r.not_testable.end();
     if (markdown) {
-      std::snprintf(buf, sizeof buf, "| %s, %s | %s | %zu | %zu / %zu | %.1f%% | %.1f%% | %s |\n", label(r),
+      std::snprintf(buf, sizeof buf, "| %s, %s | %s | %zu | %zu / %zu | %.1f%% | %.1f%% |%s %s |\n", label(r),
                     protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.tests.size(), tested,
-                    r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy, nt.empty() ? "–" : nt.c_str());
+                    r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy, trial_cells(r).c_str(),
+                    nt.empty() ? "–" : nt.c_str());
       out << buf;
     } else {
-      std::snprintf(buf, sizeof buf, "%-28s %-12s %-8s %6zu  %6zu/%-7zu %8.1f%% %10.1f%%\n", label(r),
+      std::snprintf(buf, sizeof buf, "%-28s %-12s %-8s %6zu  %6zu/%-7zu %8.1f%% %10.1f%%%s\n", label(r),
                     protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.tests.size(), tested,
-                    r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy);
+                    r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy, trial_cells(r).c_str());
       out << buf;
       if (!nt.empty()) out << "    not testable: " << nt << "\n";
     }

@@ -238,6 +238,52 @@ std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, cons
   return out;
 }
 
+std::vector<TestOutcome> score_windows_all(const Context& ctx, const Space& sp, const double* x,
+                                           const std::vector<ScoredModel>& models) {
+  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
+  const double alpha = ctx.params.alpha;
+  std::vector<TestOutcome> out = fresh_outcomes(W);
+  for (auto& o : out) o.scores.reserve(models.size());
+  const Eigen::Map<const RowMatrix> X(x, F, b);
+  const RowMatrix X2 = X.cwiseAbs2();
+  const RowMatrix u = window_directions(X, W, d);
+  RowMatrix Wt(F, b), v(F, b), S, ext, cosines;
+  Eigen::VectorXd row_min;
+  const bool bounded = alpha >= 0;
+  for (const auto& sm : models) {
+    per_step_weights(sm, F, Wt);
+    window_sums(posture_distances(X, X2, sm.model->mean, Wt), d, ext, S, row_min);
+    if (alpha != 0) {
+      mean_directions(sm.model->mean, d, v);
+      cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
+    }
+    for (int w = 0; w < W; ++w) {
+      // This model's best over the phases t, as score_windows() scores a cell (t = 0 taken first).
+      double best = comparable(alpha == 0 ? -S(w, 0) : -S(w, 0) + alpha * direction_log_term(cosines(w, 0)));
+      if (alpha == 0) {
+        if (-row_min[w] > best) best = -row_min[w];
+      } else {
+        const double* s = S.row(w).data();
+        const double* c = cosines.row(w).data();
+        for (int t = 1; t < F; ++t) {
+          if (bounded && !(-s[t] > best)) continue;
+          double score = -s[t];
+          score += alpha * direction_log_term(c[t]);
+          score = comparable(score);
+          if (score > best) best = score;
+        }
+      }
+      TestOutcome& o = out[w];
+      if (&sm == &models.front() || best > o.score) {
+        o.score = best;
+        o.predicted = sm.subject;
+      }
+      o.scores.push_back(best);
+    }
+  }
+  return out;
+}
+
 namespace {
 /// A row of the space in the PCA metric: coordinate k of every frame times 1/sqrt(λ_k).
 Eigen::RowVectorXd pca_metric(const Space& sp, std::int64_t row) {

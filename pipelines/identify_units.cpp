@@ -82,6 +82,7 @@ std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std
     std::vector<TestOutcome> got;
     if (ctx.params.protocol == Protocol::FullCycle || ctx.params.protocol == Protocol::KFold)
       got.push_back(score_full_cycle(ctx, sp, x, models));
+    else if (ctx.params.fusion != Fusion::None) got = score_windows_all(ctx, sp, x, models);  // every model's score
     else got = score_windows(ctx, sp, x, models);
     for (auto& o : got) {
       o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
@@ -366,12 +367,25 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
   });
   if (cancelled) throw Interrupted();
   for (auto& r : results) res.tests.insert(res.tests.end(), r.begin(), r.end());
+  std::vector<std::string> trial_of;  // --fusion: each test's trial (xformat: the reading, trial:format)
+  if (opt.params.fusion != Fusion::None)
+    for (const auto& t : res.tests) {
+      const auto c = static_cast<std::size_t>(t.cycle);
+      trial_of.push_back(c < n_store ? ctx.trial[c] : ctx.trial[c] + ":" + plan.xformat->format.at(c - n_store));
+    }
   if (holdout == Holdout::Xformat) {  // the tests' rows point into /xformat
     for (auto& t : res.tests)
       t.cycle = plan.xformat->row.at(static_cast<std::size_t>(t.cycle - static_cast<std::int64_t>(n_store)));
     res.test_cycles = "/xformat";
   }
   summarise(res, ctx.candidates());
+  if (opt.params.fusion != Fusion::None) {
+    res.trials = fuse_trials(res.tests, trial_of, res.subjects, opt.params.fusion);
+    summarise_trials(res);
+    // Windows keep only their best, as without fusion: the per-trial vectors are what is stored.
+    for (auto& t : res.tests)
+      if (t.window >= 0) t.scores.clear();
+  }
   res.not_testable = plan.not_testable;
   res.not_testable_reason = plan.not_testable_reason;
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

@@ -2,6 +2,7 @@
 // without leaks and without waste, determinism, and the paper set.
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <random>
 #include <tuple>
 #include <set>
@@ -605,4 +606,103 @@ TEST_CASE("Honest protocols on the paper set: who is testable, and cross-format 
   }
   CHECK(tested == std::set<std::int32_t>{2, 7, 8});  // S05, S12: one trial; S16 and the rest: no BVH/C3D
   CHECK(xf.accuracy > 0.5);                          // far above chance (1/11)
+}
+
+TEST_CASE("Fusion: one decision per query trial, no test trial in its model, under every honest holdout",
+          "[identify][fusion][leak][honest]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_leak_store(store, true);
+  auto tally = [](const IdentifyResult& r) {
+    std::map<std::string, std::pair<int, int>> out;  // trial -> (tests, predicted)
+    for (const auto& t : r.trials) out[t.trial] = {t.tests, t.predicted};
+    return out;
+  };
+  for (Fusion f : {Fusion::Sum, Fusion::Vote}) {
+    INFO(fusion_name(f));
+    auto o = leak_options(store, Holdout::Trial);
+    o.params.fusion = f;
+    const IdentifyResult r = run_identify(o);
+    CHECK(r.key.find(std::string("_f") + fusion_name(f)) != std::string::npos);
+    const auto t = tally(r);
+    REQUIRE(t.size() == 4);  // 10_01 (two cycles), 10_02, 11_01, 11_02; 12 is not testable
+    CHECK(t.at("10_01") == std::pair<int, int>{2, 11});  // 10 if the sibling had stayed in 10's model
+    CHECK(t.at("10_02").first == 1);
+    // The per-test results are those of --fusion none, whose key has no fusion part.
+    auto none = leak_options(store, Holdout::Trial);
+    const IdentifyResult n = run_identify(none);
+    CHECK(n.key.find("_f") == std::string::npos);
+    CHECK(n.trials.empty());
+    REQUIRE(n.tests.size() == r.tests.size());
+    for (std::size_t i = 0; i < n.tests.size(); ++i) CHECK(n.tests[i].predicted == r.tests[i].predicted);
+    double correct = 0;
+    for (const auto& tr : r.trials) correct += tr.predicted == tr.true_subject;
+    CHECK(r.trial_accuracy == Approx(correct / static_cast<double>(r.trials.size())));
+    // Stored and read back.
+    const IdentifyResult back = read_identify_result(Store::open_read(store), r.key);
+    CHECK(back.params.fusion == f);
+    REQUIRE(back.trials.size() == r.trials.size());
+    for (std::size_t i = 0; i < r.trials.size(); ++i) {
+      CHECK(back.trials[i].trial == r.trials[i].trial);
+      CHECK(back.trials[i].predicted == r.trials[i].predicted);
+      CHECK(back.trials[i].scores == r.trials[i].scores);
+      CHECK(back.trials[i].votes == r.trials[i].votes);
+    }
+    CHECK(back.trial_confusion == r.trial_confusion);
+    CHECK(back.trial_mean_class_accuracy == r.trial_mean_class_accuracy);
+
+    o.params.holdout = Holdout::Speed;  // the slower trials only
+    const auto sp = tally(run_identify(o));
+    CHECK(sp.size() == 2);
+    CHECK(sp.at("10_01") == std::pair<int, int>{2, 11});  // 10 if 10_01 had stayed in 10's model
+    CHECK(sp.count("11_01") == 1);
+    o.params.holdout = Holdout::Xformat;  // readings: trial:format
+    const auto xf = tally(run_identify(o));
+    CHECK(xf.size() == 2);
+    CHECK(xf.at("10_01:bvh") == std::pair<int, int>{1, 11});  // 10 if 10_01's AMC cycles were in 10's model
+    CHECK(xf.at("11_02:bvh").second == 11);
+
+    // Windows: every window of every cycle of the trial is one test of its trial.
+    auto w = leak_options(store, Holdout::Trial);
+    w.params.protocol = Protocol::SubseqAll;
+    w.params.fusion = f;
+    const IdentifyResult rw = run_identify(w);
+    const auto tw = tally(rw);
+    const int W = rw.sync.F - w.params.d + 1;
+    CHECK(tw.at("10_01").first == 2 * W);
+    CHECK(tw.at("10_01").second == 11);
+    for (const auto& test : rw.tests) CHECK(test.scores.empty());  // only the trials' vectors are kept
+    for (const auto& tr : rw.trials) CHECK(tr.scores.size() == 3);
+
+    // The paper's holdout keeps a trial's other cycles in the models: refused.
+    auto paper = leak_options(store, Holdout::Cycle);
+    paper.params.fusion = f;
+    CHECK_THROWS_AS(run_identify(paper), UsageError);
+  }
+}
+
+TEST_CASE("Fusion gives bitwise the same trial decisions for --threads 1 and 2", "[identify][fusion][determinism]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.2, 0.4}, 5, 0.1);
+  for (Protocol p : {Protocol::FullCycle, Protocol::Subseq, Protocol::SubseqAll})
+    for (Fusion f : {Fusion::Sum, Fusion::Vote}) {
+      INFO(protocol_name(p) << " " << fusion_name(f));
+      auto o = options(store, p);
+      o.params.holdout = Holdout::Trial;
+      o.params.fusion = f;
+      o.threads = 1;
+      const IdentifyResult a = run_identify(o);
+      o.threads = 2;
+      const IdentifyResult b = run_identify(o);
+      REQUIRE(a.trials.size() == b.trials.size());
+      REQUIRE(!a.trials.empty());
+      for (std::size_t i = 0; i < a.trials.size(); ++i) {
+        CHECK(a.trials[i].trial == b.trials[i].trial);
+        CHECK(a.trials[i].predicted == b.trials[i].predicted);
+        CHECK(a.trials[i].scores == b.trials[i].scores);
+        CHECK(a.trials[i].votes == b.trials[i].votes);
+      }
+      CHECK(a.trial_confusion == b.trial_confusion);
+    }
 }

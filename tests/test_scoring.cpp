@@ -30,6 +30,19 @@ std::size_t check_equal(const Context& ctx, const Space& sp, const double* x, co
                            << ref[w].predicted << " " << ref[w].score);
   }
   CHECK(bad == 0);
+  // --fusion's scorer: the same outcomes bitwise, and per model its own best over the phases (the
+  // fast scorer against that model alone).
+  const std::vector<TestOutcome> all = score_windows_all(ctx, sp, x, models);
+  REQUIRE(all.size() == fast.size());
+  std::size_t bad_all = 0;
+  for (std::size_t w = 0; w < all.size(); ++w)
+    bad_all += !(all[w].predicted == fast[w].predicted && same_bits(all[w].score, fast[w].score) &&
+                 all[w].scores.size() == models.size());
+  for (std::size_t k = 0; k < models.size(); ++k) {
+    const std::vector<TestOutcome> one = score_windows(ctx, sp, x, {models[k]});
+    for (std::size_t w = 0; w < all.size(); ++w) bad_all += !same_bits(all[w].scores.at(k), one[w].score);
+  }
+  CHECK(bad_all == 0);
   return fast.size();
 }
 
@@ -152,4 +165,63 @@ TEST_CASE("Subsequence scores equal the direct window_log_similarity maximum up 
           CHECK(got[static_cast<std::size_t>(w)].score == Approx(best).epsilon(1e-10));
         }
       }
+}
+
+namespace {
+TestOutcome scored(std::int32_t truth, std::vector<double> scores, std::int32_t repeat = 0) {
+  TestOutcome t;
+  t.true_subject = truth;
+  t.repeat = repeat;
+  t.scores = std::move(scores);
+  t.predicted = 0;
+  for (std::size_t k = 1; k < t.scores.size(); ++k)
+    if (t.scores[k] > t.scores[static_cast<std::size_t>(t.predicted)]) t.predicted = static_cast<std::int32_t>(k);
+  t.score = t.scores[static_cast<std::size_t>(t.predicted)];
+  t.predicted += 10;  // subjects 10, 11, 12
+  return t;
+}
+}  // namespace
+
+TEST_CASE("Fusion of a trial's tests: sum, vote, ties, grouping by repetition and trial", "[identify][fusion]") {
+  const std::vector<std::int32_t> subjects{10, 11, 12};
+  // Trial A (subject 10): two tests narrowly for 11, one strongly for 10: the sum names 10
+  // (-3 + -3 + 0 = -6 against -2.9 - 2.9 - 20 = -25.8), the vote 11 (2 of 3).
+  // Trial B (subject 11): one vote each for 11 and 12, 12's sum larger: vote tie -> 12.
+  // Trial C (subject 12), repetitions 0 and 1: separate decisions; in r1 sum and vote tie exactly
+  // between 10 and 11: the first subject.
+  std::vector<TestOutcome> t{scored(10, {-3, -2.9, -9}),  scored(11, {-9, -1, -2}),
+                             scored(10, {-3, -2.9, -9}),  scored(11, {-9, -5, -0.5}),
+                             scored(10, {0, -20, -9}),    scored(12, {-5, -5, -1}),
+                             scored(12, {-1, -1, -5}, 1), scored(11, {0, -1, -9}),
+                             scored(11, {-1, 0, -9})};
+  // Trial D (subject 11): one vote each for 10 and 11 with equal sums: the first subject, 10.
+  const std::vector<std::string> trial{"A", "B", "A", "B", "A", "C", "C", "D", "D"};
+  const auto sum = fuse_trials(t, trial, subjects, Fusion::Sum);
+  const auto vote = fuse_trials(t, trial, subjects, Fusion::Vote);
+  REQUIRE(sum.size() == 5);  // A, B, C r0, C r1, D in order of first appearance
+  REQUIRE(vote.size() == 5);
+  CHECK(vote[4].votes == std::vector<std::int32_t>{1, 1, 0});
+  CHECK(vote[4].predicted == 10);
+  CHECK(sum[4].predicted == 10);
+  CHECK(sum[0].trial == "A");
+  CHECK(sum[0].tests == 3);
+  CHECK(sum[0].predicted == 10);
+  CHECK(vote[0].predicted == 11);
+  CHECK(vote[0].votes == std::vector<std::int32_t>{1, 2, 0});
+  CHECK(sum[0].scores[0] == Approx(-2.0));  // the mean of the tests' scores
+  CHECK(sum[0].scores[1] == Approx(-25.8 / 3));
+  CHECK(sum[1].predicted == 12);   // sums 10: -18, 11: -6, 12: -2.5
+  CHECK(vote[1].predicted == 12);  // 1 : 1, the larger sum
+  CHECK(sum[2].trial == "C");
+  CHECK(sum[2].repeat == 0);
+  CHECK(sum[2].predicted == 12);
+  CHECK(sum[3].repeat == 1);
+  CHECK(sum[3].tests == 1);
+  CHECK(sum[3].predicted == 10);   // tie -1, -1: the first subject
+  CHECK(vote[3].predicted == 10);  // the test itself named 10 (ties in a test: the first)
+  for (const auto& o : sum) CHECK(o.true_subject == (o.trial == "A" ? 10 : o.trial == "C" ? 12 : 11));
+  // A trial holding two subjects' tests, or a test without a score per subject, is a bug.
+  CHECK_THROWS_AS(fuse_trials({scored(10, {0, -1, -2}), scored(11, {0, -1, -2})}, {"A", "A"}, subjects, Fusion::Sum),
+                  std::logic_error);
+  CHECK_THROWS_AS(fuse_trials({scored(10, {0, -1})}, {"A"}, subjects, Fusion::Vote), std::logic_error);
 }

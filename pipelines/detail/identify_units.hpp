@@ -79,6 +79,14 @@ TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* 
 /// before/after in one run).
 std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
                                        const std::vector<ScoredModel>& models);
+/// score_windows() with every model's score per window (--fusion): each outcome's `scores` holds
+/// every model's best over its phases t, in `models` order; score and predicted are bitwise
+/// score_windows()'s (the same cells scored by the same expression; tests/test_scoring.cpp).
+/// Slower: a model's cells are pruned against its own best, not the window's best over models.
+std::vector<TestOutcome> score_windows_all(const Context& ctx, const Space& sp, const double* x,
+                                           const std::vector<ScoredModel>& models);
+/// The trial-level confusion and accuracies of r.trials (fused decisions) over r.subjects.
+void summarise_trials(IdentifyResult& r);
 /// The subsequence scoring as it was before issue 20 (every cell scored, a log per cell).
 std::vector<TestOutcome> score_windows_reference(const Context& ctx, const Space& sp, const double* x,
                                                  const std::vector<ScoredModel>& models);
