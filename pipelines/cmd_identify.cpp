@@ -138,6 +138,9 @@ void add_identify_commands(CLI::App& app, Action& action) {
                   "none (one decision per test) | sum (a query trial's tests' score vectors added: one decision per "
                   "trial) | vote (the majority of its tests' names, ties to the larger sum); honest holdouts only "
                   "(trial, speed, xformat), with --compare the paper's holdout runs without");
+  add_enum_option(cmd, "--fusion-unit", o->o.params.fusion_unit, kFusionUnitNames,
+                  "what --fusion fuses: trial (every test of a query trial) | cycle (the windows of one test cycle: "
+                  "subseq, subseq-all; any holdout)");
   add_subject_options(cmd, o->exclude, o->o.params.skip_ineligible);
   cmd->add_flag("--compare", o->compare,
                 "run the protocol under the paper's holdout and every honest one (trial, speed, and xformat when "

@@ -33,6 +33,8 @@ const char* method_name(Method m) { return name_of(kMethodNames, m); }
 Method parse_method(const std::string& s) { return parse_enum(kMethodNames, s, "--method"); }
 const char* fusion_name(Fusion f) { return name_of(kFusionNames, f); }
 Fusion parse_fusion(const std::string& s) { return parse_enum(kFusionNames, s, "--fusion"); }
+const char* fusion_unit_name(FusionUnit u) { return name_of(kFusionUnitNames, u); }
+FusionUnit parse_fusion_unit(const std::string& s) { return parse_enum(kFusionUnitNames, s, "--fusion-unit"); }
 
 void IdentifyParams::validate(int F) const {
   if (!std::isfinite(alpha) || alpha < 0 || alpha > kMaxAlpha)
@@ -45,11 +47,16 @@ void IdentifyParams::validate(int F) const {
   if (method != Method::Mean && protocol != Protocol::FullCycle && protocol != Protocol::KFold)
     throw UsageError(std::string("--method ") + method_name(method) +
                      " names full cycles: use --protocol fullcycle or kfold (got " + protocol_name(protocol) + ")");
-  if (fusion != Fusion::None && !honest_holdout(holdout))
+  if (fusion != Fusion::None && fusion_unit == FusionUnit::Cycle && protocol != Protocol::Subseq &&
+      protocol != Protocol::SubseqAll)
+    throw UsageError(std::string("--fusion-unit cycle fuses the windows of a test cycle: use --protocol subseq or "
+                                 "subseq-all (got ") +
+                     protocol_name(protocol) + ")");
+  if (fusion != Fusion::None && fusion_unit == FusionUnit::Trial && !honest_holdout(holdout))
     throw UsageError(std::string("--fusion ") + fusion_name(fusion) +
                      " fuses the tests of a query trial, which needs a holdout that leaves the whole trial out: "
                      "under --holdout cycle the trial's other cycles are in the models; use --holdout trial, "
-                     "speed or xformat");
+                     "speed or xformat (or fuse a cycle's windows: --fusion-unit cycle)");
 }
 
 std::string identify_key(const std::string& sync_key, const IdentifyParams& p, const ModelOptions& m) {
@@ -61,7 +68,8 @@ std::string identify_key(const std::string& sync_key, const IdentifyParams& p, c
   if (p.protocol == Protocol::KFold) k += "_K" + std::to_string(p.folds) + "_s" + std::to_string(p.seed);
   if (p.holdout != Holdout::Cycle) k += std::string("_hold") + holdout_name(p.holdout);
   if (p.method != Method::Mean) k += std::string("_m") + method_name(p.method);
-  if (p.fusion != Fusion::None) k += std::string("_f") + fusion_name(p.fusion);
+  if (p.fusion != Fusion::None)
+    k += std::string("_f") + fusion_name(p.fusion) + (p.fusion_unit == FusionUnit::Cycle ? "cycle" : "");
   if (p.exclude != std::vector<int>{55}) {
     k += "_x";
     for (int s : p.exclude) k += std::to_string(s) + ".";
@@ -122,6 +130,7 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
   }
   if (p.fusion != Fusion::None) {  // the fused decisions, one per query trial (repetition)
     w.set_attr(g, "fusion", fusion_name(p.fusion));
+    w.set_attr(g, "fusion_unit", fusion_unit_name(p.fusion_unit));
     std::vector<std::string> id;
     std::vector<std::int32_t> tr, pr, rep, n, votes;
     std::vector<double> sc;
@@ -184,6 +193,7 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
   p.holdout = parse_holdout(st.read_attr_string(g, "holdout"));
   if (st.has_attr(g, "method")) p.method = parse_method(st.read_attr_string(g, "method"));
   if (st.has_attr(g, "fusion")) p.fusion = parse_fusion(st.read_attr_string(g, "fusion"));
+  if (st.has_attr(g, "fusion_unit")) p.fusion_unit = parse_fusion_unit(st.read_attr_string(g, "fusion_unit"));
   p.exclude.clear();
   const std::string ex = st.read_attr_string(g, "excluded_subjects");
   for (std::size_t pos = 0; pos < ex.size();) {

@@ -83,6 +83,13 @@ enum class Fusion { None, Sum, Vote };
 inline constexpr EnumTable<Fusion, 3> kFusionNames{{{Fusion::None, "none"}, {Fusion::Sum, "sum"}, {Fusion::Vote, "vote"}}};
 const char* fusion_name(Fusion f);
 Fusion parse_fusion(const std::string& s);
+/// What --fusion fuses (method.md §10): Trial, every test of a query trial (honest holdouts
+/// only); Cycle, the windows of one test cycle (subseq, subseq-all; any holdout: the tested cycle
+/// is out of its model under each), a full-cycle decision from its windows.
+enum class FusionUnit { Trial, Cycle };
+inline constexpr EnumTable<FusionUnit, 2> kFusionUnitNames{{{FusionUnit::Trial, "trial"}, {FusionUnit::Cycle, "cycle"}}};
+const char* fusion_unit_name(FusionUnit u);
+FusionUnit parse_fusion_unit(const std::string& s);
 
 /// The largest direction weight accepted (--alpha, the grid's alpha). A score adds alpha times
 /// the direction term, which is at least log(kMinDirectionTerm) = -27.6 per posture and is summed
@@ -103,6 +110,7 @@ struct IdentifyParams {
   Holdout holdout = Holdout::Cycle;
   Method method = Method::Mean;
   Fusion fusion = Fusion::None;
+  FusionUnit fusion_unit = FusionUnit::Trial;  ///< used when fusion is not none
   std::vector<int> exclude{55};  ///< subjects left out of the protocols (method.md §10: S55)
   /// A subject that is not excluded but has fewer than 2 cycles (holdout trial: 2 trials) cannot be
   /// tested by leaving one out: false = a DataError naming it (the default), true = leave it out
@@ -146,7 +154,9 @@ TestColumns test_columns(const std::vector<TestOutcome>& tests);
 
 /// One fused decision: every test of one query trial (within one repetition of subseq).
 struct TrialOutcome {
-  std::string trial;  ///< the trial id ("07_03"; holdout xformat: "07_03:bvh", the reading)
+  /// The trial id ("07_03"; holdout xformat: "07_03:bvh", the reading); --fusion-unit cycle:
+  /// the cycle, "07_03@12" (its row of /cycles, or of /xformat: "07_03:bvh@4").
+  std::string trial;
   std::int32_t repeat = 0;  ///< repetition (subseq), 0 otherwise
   std::int32_t true_subject = 0, predicted = 0;
   std::int32_t tests = 0;      ///< tests fused

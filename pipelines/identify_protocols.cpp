@@ -167,7 +167,8 @@ std::vector<IdentifyResult> run_protocol_comparison(const IdentifyOptions& opt) 
   for (Holdout h : holdouts) {
     IdentifyOptions o = opt;
     o.params.holdout = h;
-    if (!honest_holdout(h)) o.params.fusion = Fusion::None;  // a trial's other cycles are in the models
+    if (!honest_holdout(h) && o.params.fusion_unit == FusionUnit::Trial)
+      o.params.fusion = Fusion::None;  // a trial's other cycles are in the models
     out.push_back(run_identify(o));
   }
   return out;
@@ -343,10 +344,11 @@ void print_protocol_table(const std::vector<IdentifyResult>& results, std::ostre
   auto trial_cells = [&](const IdentifyResult& r) {
     if (!fused) return std::string();
     char cell[128];
-    if (r.params.fusion == Fusion::None) return std::string(markdown ? " – | – |" : "         –            –");
-    std::snprintf(cell, sizeof cell, markdown ? " %zu, %s: %.1f%% | %.1f%% |" : " %5zu %-4s %6.1f%% %10.1f%%",
-                  r.trials.size(), fusion_name(r.params.fusion), 100 * r.trial_accuracy,
-                  100 * r.trial_mean_class_accuracy);
+    if (r.params.fusion == Fusion::None) return std::string(markdown ? " – | – |" : "      –                   –           –");
+    const std::string how =
+        std::string(fusion_name(r.params.fusion)) + (r.params.fusion_unit == FusionUnit::Cycle ? " per cycle" : "");
+    std::snprintf(cell, sizeof cell, markdown ? " %zu, %s: %.1f%% | %.1f%% |" : " %5zu %-14s %6.1f%% %10.1f%%",
+                  r.trials.size(), how.c_str(), 100 * r.trial_accuracy, 100 * r.trial_mean_class_accuracy);
     return std::string(cell);
   };
   if (markdown)
@@ -355,7 +357,7 @@ void print_protocol_table(const std::vector<IdentifyResult>& results, std::ostre
         << "|---|---|---|---|---|---|" << (fused ? "---|---|" : "") << "---|\n";
   else
     out << "protocol                     identify     holdout   tests  tested/gallery  accuracy  per subject"
-        << (fused ? "  trials fuse accuracy per subject" : "") << "\n";
+        << (fused ? "  fused fusion         accuracy per subject" : "") << "\n";
   for (const IdentifyResult& r : results) {
     std::string nt;
     for (std::size_t i = 0; i < r.not_testable.size(); ++i)

@@ -371,7 +371,10 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
   if (opt.params.fusion != Fusion::None)
     for (const auto& t : res.tests) {
       const auto c = static_cast<std::size_t>(t.cycle);
-      trial_of.push_back(c < n_store ? ctx.trial[c] : ctx.trial[c] + ":" + plan.xformat->format.at(c - n_store));
+      std::string id = c < n_store ? ctx.trial[c] : ctx.trial[c] + ":" + plan.xformat->format.at(c - n_store);
+      if (opt.params.fusion_unit == FusionUnit::Cycle)
+        id += "@" + std::to_string(c < n_store ? t.cycle : plan.xformat->row.at(c - n_store));
+      trial_of.push_back(std::move(id));
     }
   if (holdout == Holdout::Xformat) {  // the tests' rows point into /xformat
     for (auto& t : res.tests)

@@ -43,7 +43,8 @@ std::string result_name(const IdentifyParams& p, const SyncParams& s, ModelEnds 
   if (show("covariance", p.covariance != dp.covariance)) n += std::string(" cov-") + covariance_name(p.covariance);
   if (show("pca_scope", p.pca_scope != dp.pca_scope)) n += std::string(" pca-") + pca_scope_name(p.pca_scope);
   if (show("holdout", p.holdout != dp.holdout)) n += std::string(" holdout-") + holdout_name(p.holdout);
-  if (show("fusion", p.fusion != dp.fusion)) n += std::string(" fusion-") + fusion_name(p.fusion);
+  if (show("fusion", p.fusion != dp.fusion))
+    n += std::string(" fusion-") + fusion_name(p.fusion) + (p.fusion_unit == FusionUnit::Cycle ? "-cycle" : "");
   if (p.protocol == Protocol::Subseq && show("repeats", p.repeats != dp.repeats)) n += " R" + std::to_string(p.repeats);
   if (p.protocol == Protocol::KFold && show("folds", p.folds != dp.folds)) n += " K" + std::to_string(p.folds);
   if ((p.protocol == Protocol::Subseq || p.protocol == Protocol::KFold) && show("seed", p.seed != dp.seed))

@@ -67,20 +67,23 @@ void print_identify_result(const IdentifyResult& r, const std::string& title, st
   }
   if (r.test_cycles != "/cycles") out << "test cycles: the second-format readings in " << r.test_cycles << "\n";
   if (r.params.fusion != Fusion::None) {  // one decision per query trial
-    out << (markdown ? "\n" : "") << "fused over each trial's tests (--fusion " << fusion_name(r.params.fusion)
-        << "), one decision per trial" << (r.params.protocol == Protocol::Subseq ? " and repetition" : "")
-        << ":\n" << (markdown ? "\n" : "");
+    const bool per_cycle = r.params.fusion_unit == FusionUnit::Cycle;
+    const char* unit = per_cycle ? "cycle" : "trial";
+    out << (markdown ? "\n" : "") << "fused over each " << (per_cycle ? "test cycle's windows" : "trial's tests")
+        << " (--fusion " << fusion_name(r.params.fusion) << "), one decision per " << unit
+        << (r.params.protocol == Protocol::Subseq && !per_cycle ? " and repetition" : "") << ":\n"
+        << (markdown ? "\n" : "");
     print_confusion(r, r.trial_confusion, out, markdown);
     std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.trial_accuracy);
-    out << (markdown ? "\n" : "") << "trial accuracy " << buf;
+    out << (markdown ? "\n" : "") << unit << " accuracy " << buf;
     std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.trial_mean_class_accuracy);
-    out << ", mean per-subject trial accuracy " << buf << " (" << r.trials.size() << " trials)\n";
+    out << ", mean per-subject " << unit << " accuracy " << buf << " (" << r.trials.size() << " " << unit << "s)\n";
     if (!markdown) {
-      out << "trial      true  predicted  tests\n";
+      out << (per_cycle ? "cycle         " : "trial         ") << " true  predicted  tests\n";
       for (const TrialOutcome& t : r.trials) {
         std::string id = t.trial;
         if (r.params.protocol == Protocol::Subseq) id += " r" + std::to_string(t.repeat);
-        std::snprintf(buf, sizeof buf, "%-10s %4.2d %10.2d %6d%s\n", id.c_str(), t.true_subject, t.predicted, t.tests,
+        std::snprintf(buf, sizeof buf, "%-14s %4.2d %10.2d %6d%s\n", id.c_str(), t.true_subject, t.predicted, t.tests,
                       t.true_subject == t.predicted ? "" : "  wrong");
         out << buf;
       }

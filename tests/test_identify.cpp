@@ -134,6 +134,14 @@ TEST_CASE("With identical gaits identification is at chance level", "[identify]"
   CHECK(r.accuracy < 0.40);
   const IdentifyResult f = run_identify(options(store, Protocol::FullCycle));
   CHECK(f.accuracy < 0.5);
+  // A cycle named by the vote of its windows has no information to pool either (24 cycles).
+  auto v = options(store, Protocol::SubseqAll);
+  v.params.fusion = Fusion::Vote;
+  v.params.fusion_unit = FusionUnit::Cycle;
+  const IdentifyResult fv = run_identify(v);
+  INFO("window vote per cycle " << fv.trial_accuracy);
+  CHECK(fv.trials.size() == 24);
+  CHECK(fv.trial_accuracy < 0.5);
 }
 
 TEST_CASE("The tested cycle never contributes to the model it is scored against", "[identify][leak]") {
@@ -673,6 +681,21 @@ TEST_CASE("Fusion: one decision per query trial, no test trial in its model, und
     CHECK(tw.at("10_01").second == 11);
     for (const auto& test : rw.tests) CHECK(test.scores.empty());  // only the trials' vectors are kept
     for (const auto& tr : rw.trials) CHECK(tr.scores.size() == 3);
+
+    // Per cycle: one decision per test cycle from its windows, under the paper's holdout too.
+    w.params.fusion_unit = FusionUnit::Cycle;
+    const IdentifyResult rc = run_identify(w);
+    CHECK(rc.trials.size() == 5);
+    for (const auto& tr : rc.trials) CHECK(tr.tests == W);
+    CHECK(tally(rc).at("10_01@0").second == 11);
+    CHECK(rc.key.find(std::string("_f") + fusion_name(f) + "cycle") != std::string::npos);
+    w.params.holdout = Holdout::Cycle;
+    w.params.exclude = {12};
+    const IdentifyResult pc = run_identify(w);
+    CHECK(pc.trials.size() == 5);
+    CHECK(tally(pc).at("10_01@0").second == 10);  // its sibling is in 10's model here
+    w.params.protocol = Protocol::FullCycle;  // a full cycle has no windows to fuse
+    CHECK_THROWS_AS(run_identify(w), UsageError);
 
     // The paper's holdout keeps a trial's other cycles in the models: refused.
     auto paper = leak_options(store, Holdout::Cycle);
