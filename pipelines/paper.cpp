@@ -133,6 +133,9 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
       o.threads = opt.threads;
       o.params.protocol = p;
       o.params.holdout = h;
+      // Also one decision per query trial, the majority of its tests (issue 17 item 3c): the
+      // per-test results are those without fusion; the windows' score vectors cost little.
+      o.params.fusion = Fusion::Vote;
       job.honest.push_back(identify_stage(st, plan_identify(in, o), o));
       job.plan->target(job.honest.back(), true);
     }
@@ -298,7 +301,9 @@ std::string run_paper(const PaperOptions& opt) {
           "*speed-stratified*: each subject's slower trials are tested against a model of its faster ones; "
           "*cross-format*: the cgspeed BVH / C3D readings of a trial are tested against models without that "
           "trial's AMC cycles. The gallery is every subject but S55 in every protocol; subjects that cannot be "
-          "tested stay candidates and are named. Mean per subject: over the tested subjects.\n\n";
+          "tested stay candidates and are named. Mean per subject: over the tested subjects. *Trials, vote*: "
+          "one decision per query trial (per repetition for subseq), the majority of its tests' names "
+          "(`identify --fusion vote`).\n\n";
     std::vector<IdentifyResult> rows = {full};
     const std::size_t H = job.honest_holdouts.size();
     for (std::size_t k = 0; k < H; ++k) rows.push_back(run.get<IdentifyResult>(job.honest[k]));

@@ -210,6 +210,11 @@ def read_identify(f):
         r["key"] = k
         r["accuracy"] = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
         r["mean_class_accuracy"] = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
+        # --fusion (issue 17 item 3c): one decision per query trial (or per cycle from its windows).
+        r["trial_accuracy"] = scalar(g["trial_accuracy"]) if "trial_accuracy" in g else None
+        r["trial_mean_class_accuracy"] = (scalar(g["trial_mean_class_accuracy"])
+                                          if "trial_mean_class_accuracy" in g else None)
+        r["trials"] = g["trial_true"].shape[0] if "trial_true" in g else None
         r["tests"] = g["true"].shape[0] if "true" in g else None
         r["subjects"] = len(g["subjects"]) if "subjects" in g else None
         # Honest protocols (issue 17): gallery subjects never tested, and why.
@@ -252,6 +257,7 @@ def is_default_run(r):
             and fnum("b", 10) == 10 and fnum("mu", 0.05) == 0.05 and fnum("D", 40) == 40
             and str(r.get("boundary", "cyclic")) == "cyclic" and str(r.get("pca_scope", "global")) == "global"
             and str(r.get("holdout", "cycle")) == "cycle" and str(r.get("excluded_subjects", "55")) == "55"
+            and str(r.get("method", "mean")) == "mean" and str(r.get("fusion_unit", "trial")) == "trial"
             and (str(r.get("protocol")) != "subseq" or fnum("repeats", 10) == 10))
 
 
@@ -901,11 +907,17 @@ def build(f, store, out_dir, results, link):
         side.sort(key=lambda r: (order_of_protocol(r), hold_order.get(str(r.get("holdout", "cycle")), 9)))
         if any(str(r.get("holdout", "cycle")) != "cycle" for r in side):
             page.add("<h3>Honest protocols, side by side with the paper's</h3>")
-            page.add(table(["protocol", "holdout", "tests", "accuracy", "per subject", "not testable (candidates only)"],
+            def fused(r):
+                if r.get("trial_accuracy") is None:
+                    return "–"
+                return "%s, %s: %s / %s" % (r["trials"], esc(r.get("fusion", "?")), pct(r["trial_accuracy"]),
+                                            pct(r["trial_mean_class_accuracy"]))
+            page.add(table(["protocol", "holdout", "tests", "accuracy", "per subject",
+                            "trials, fusion: accuracy / per subject", "not testable (candidates only)"],
                            [[esc(r.get("protocol", "?")), esc(hold_label.get(str(r.get("holdout")), r.get("holdout"))),
                              format(r["tests"], ",") if r["tests"] is not None else "?", bar(r["accuracy"]),
-                             bar(r["mean_class_accuracy"], "mca"), esc("; ".join(r["not_testable"])) or "–"]
-                            for r in side], align="llrrrl"))
+                             bar(r["mean_class_accuracy"], "mca"), fused(r), esc("; ".join(r["not_testable"])) or "–"]
+                            for r in side], align="llrrrrl"))
             page.add('<p class="note">Default parameters. <i>trial-disjoint</i>: the tested cycle\'s whole trial '
                      'leaves its model; <i>speed-stratified</i>: each subject\'s slower trials are tested against a '
                      'model of its faster ones; <i>cross-format</i>: the BVH/C3D readings of a trial are tested '
