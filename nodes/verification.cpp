@@ -19,6 +19,11 @@ double finite_or_lowest(double v) { return std::isfinite(v) ? v : std::numeric_l
 
 NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm norm, int frames,
                                  const CohortStats* cohort) {
+  return normalise_scores(scores, norm, frames, cohort, std::numeric_limits<double>::quiet_NaN());
+}
+
+NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm norm, int frames,
+                                 const CohortStats* cohort, double world) {
   NormalisedScore out;
   const std::size_t S = scores.size();
   if (S == 0) return out;
@@ -64,6 +69,21 @@ NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm no
     case ScoreNorm::GNorm:
       out.statistic = (top - cohort->mean[b]) / std::max(cohort->sd[b], 1e-12);
       break;
+    case ScoreNorm::World:
+      if (!std::isfinite(world)) throw std::invalid_argument("world: the query's world-model score is missing");
+      out.statistic = top - world;
+      break;
+    case ScoreNorm::Cohort: {
+      if (S < 2) {
+        out.statistic = 0;
+        break;
+      }
+      double mean = 0;
+      for (std::size_t k = 0; k < S; ++k)
+        if (k != b) mean += finite_or_lowest(scores[k]);
+      out.statistic = top - mean / static_cast<double>(S - 1);
+      break;
+    }
   }
   return out;
 }

@@ -21,13 +21,20 @@ enum class ScoreNorm {
   TNorm,   ///< the best score standardised by the query's scores against the other models
   GNorm,   ///< (s_b - mu_b) / sd_b of the best model b: mu_b, sd_b of its own subject's genuine
            ///< (trial-disjoint) scores, i.e. how typical the query is of that model's genuine queries
+  World,   ///< s_b - s_W: the best score minus the query's score against a world (background)
+           ///< model W of all training subjects' cycles, as in speaker verification's UBM
+           ///< log-likelihood ratio: the query's own "typicality" cancels
+  Cohort,  ///< s_b - mean_{k != b} s_k: the world model's score replaced by the mean of the query's
+           ///< scores against the other (cohort) models, the log of their likelihoods' geometric mean
 };
-inline constexpr EnumTable<ScoreNorm, 6> kScoreNormNames{{{ScoreNorm::Raw, "raw"},
+inline constexpr EnumTable<ScoreNorm, 8> kScoreNormNames{{{ScoreNorm::Raw, "raw"},
                                                           {ScoreNorm::Frame, "frame"},
                                                           {ScoreNorm::Margin, "margin"},
                                                           {ScoreNorm::ZNorm, "znorm"},
                                                           {ScoreNorm::TNorm, "tnorm"},
-                                                          {ScoreNorm::GNorm, "gnorm"}}};
+                                                          {ScoreNorm::GNorm, "gnorm"},
+                                                          {ScoreNorm::World, "world"},
+                                                          {ScoreNorm::Cohort, "cohort"}}};
 const char* score_norm_name(ScoreNorm n);
 ScoreNorm parse_score_norm(const std::string& s);  // throws UsageError
 
@@ -48,6 +55,10 @@ struct NormalisedScore {
 /// ZNorm and GNorm (their statistics; sd floored at 1e-12). Margin and TNorm need S >= 2 (S = 1: margin 0, tnorm 0).
 NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm norm, int frames,
                                  const CohortStats* cohort = nullptr);
+/// The same with the query's score against the world model, `world` (ScoreNorm::World; a
+/// non-finite `world` there throws std::invalid_argument). Cohort needs S >= 2 (S = 1: 0).
+NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm norm, int frames,
+                                 const CohortStats* cohort, double world);
 
 /// The rank (1 = best) of the score at index `truth` among `scores`; ties count against it.
 int rank_of(const std::vector<double>& scores, std::size_t truth);

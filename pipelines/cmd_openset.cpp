@@ -32,10 +32,16 @@ void add_openset_command(CLI::App& app, Action& action) {
   add_sync_options(cmd, o->sync);
   add_model_options(cmd, o->model);
   add_threads_option(cmd, o->threads);
-  on_run(cmd, action, [o] {
+  auto per_subject = std::make_shared<ScoreNorm>(ScoreNorm::Raw);
+  add_enum_option(cmd, "--per-subject", *per_subject, kScoreNormNames,
+                  "also print, for this normalisation, every subject's genuine and leave-one-subject-out queries "
+                  "(counts, medians, rejected / accepted at the threshold)");
+  on_run(cmd, action, [o, cmd, per_subject] {
     if (o->sync.scope != SyncScope::Subject) throw UsageError("openset uses per-subject models: --scope must be subject");
     o->params.d = o->model.d;
-    print_openset(run_openset(*o), std::cout);
+    const OpensetResult r = run_openset(*o);
+    print_openset(r, std::cout);
+    if (cmd->count("--per-subject")) print_openset_subjects(r, *per_subject, std::cout);
     return 0;
   });
 }

@@ -11,7 +11,7 @@ namespace gaitflow {
 namespace identify_detail {
 
 Gallery load_gallery(const std::string& store, const SyncParams& sync, const ModelOptions& model,
-                     const IdentifyParams& params, int threads) {
+                     const IdentifyParams& params, int threads, bool with_world) {
   Gallery g;
   IdentifyOptions io;
   io.store = store;
@@ -35,6 +35,11 @@ Gallery load_gallery(const std::string& store, const SyncParams& sync, const Mod
     const Store in = Store::open_read(store);
     g.plan = plan_identify(in, io);
     g.plan.uses_syncs = true;
+    if (with_world && g.plan.action_sync_key.empty()) {  // the all-scope distances of the world model
+      SyncParams all = g.plan.sync;
+      all.scope = SyncScope::All;
+      g.plan.action_sync_key = sync_key(all);
+    }
     Stages st(plan, in);
     t_space = space_stage(st, g.plan);
     t_models = st.models(g.plan.sync, g.plan.model);
@@ -79,7 +84,23 @@ Gallery load_gallery(const std::string& store, const SyncParams& sync, const Mod
   }
   for (int s : ctx.eligible)
     g.models.push_back({s, &g.full.at(s), inverse_variance(ctx, *g.space, g.full.at(s), g.action.get())});
+  if (with_world) {
+    g.world = std::make_unique<ActionModel>(world_without(g, {}));
+    g.world_inv_c = inverse_variance(ctx, *g.space, *g.world, g.world.get());
+  }
   return g;
+}
+
+ActionModel world_without(const Gallery& g, const std::set<std::int64_t>& removed) {
+  Rows all(static_cast<std::size_t>(g.space->resampled.rows()));
+  for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
+  return model_without(g.ctx, *g.space, g.space->action_dist, all, removed);
+}
+
+double world_score(const Gallery& g, const ActionModel& w, const double* x) {
+  // 1/c as for a subject's model: 1/λ (pca), the world model's own σ_t (model, action).
+  const RowMatrix inv_c = inverse_variance(g.ctx, *g.space, w, &w);
+  return score_full_cycle(g.ctx, *g.space, x, {ScoredModel{0, &w, inv_c}}).score;
 }
 
 std::vector<double> gallery_scores(const Gallery& g, const double* x) {

@@ -38,6 +38,7 @@ struct Query {
   int subject = 0;  ///< true subject (0: stranger)
   std::vector<double> scores;
   std::string format;  ///< of the query file
+  double world = kNaN;  ///< score against the world model without the query's trial (genuine) or subject
 };
 
 /// Sum, sum of squares and count of the scores of subject j's cycles against model k.
@@ -134,7 +135,7 @@ Decision decide(const Query& q, ScoreNorm norm, int F, const CohortSums& sums, c
     v.push_back(q.scores[k]);
     who.push_back(eligible[k]);
   }
-  const NormalisedScore n = normalise_scores(v, norm, F, &cohort);
+  const NormalisedScore n = normalise_scores(v, norm, F, &cohort, q.world);
   Decision d;
   d.statistic = n.statistic;
   d.named = n.best >= 0 ? who[static_cast<std::size_t>(n.best)] : 0;
@@ -150,14 +151,17 @@ std::vector<Query> fuse_trials(const std::vector<Query>& cycles) {
   for (const auto& c : cycles) {
     auto [it, fresh] = at.emplace(c.trial, out.size());
     if (fresh) {
-      out.push_back({c.trial, c.trial, c.subject, std::vector<double>(c.scores.size(), 0.0), c.format});
+      out.push_back({c.trial, c.trial, c.subject, std::vector<double>(c.scores.size(), 0.0), c.format, 0.0});
       n.push_back(0);
     }
     for (std::size_t k = 0; k < c.scores.size(); ++k) out[it->second].scores[k] += c.scores[k];
+    out[it->second].world += c.world;
     n[it->second] += 1;
   }
-  for (std::size_t t = 0; t < out.size(); ++t)
+  for (std::size_t t = 0; t < out.size(); ++t) {
     for (auto& s : out[t].scores) s /= n[t];
+    out[t].world /= n[t];
+  }
   return out;
 }
 
@@ -230,12 +234,24 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   OpensetResult res;
   std::vector<TrialSpec> stranger_specs = collect_motion_files(opt.strangers, opt.format, res.skipped);
   const ReadScope scope;
-  Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads);
+  Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads, true);
   const Space& sp = *g.space;
   const Context& ctx = g.ctx;
   const std::vector<int>& el = ctx.eligible;
   const std::size_t S = el.size();
   res.key = g.plan.key;
+  // The world model without each enrolled subject (its leave-one-subject-out queries' background:
+  // an impostor must not be in the world model it is normalised by, as a stranger is not).
+  std::vector<ActionModel> world_minus(S);
+  run_in_arena(opt.threads, [&] {
+    graph_for_each(S, 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
+      std::set<std::int64_t> removed(sp.members.at(el[k]).begin(), sp.members.at(el[k]).end());
+      world_minus[k] = world_without(g, removed);
+    });
+  });
+  auto world_minus_subject = [&](int s) -> const ActionModel& {
+    return world_minus[static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin())];
+  };
   res.subjects.assign(el.begin(), el.end());
   res.formats = g.formats;
   for (const auto& spec : stranger_specs)
@@ -308,13 +324,16 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   // trials, its cycles (and its cross-format copies') against the models with that subject's
   // model relearnt without the trial; strangers and cross-format cycles against the full models.
   std::vector<std::vector<double>> full_scores(enrolled.size());
+  std::vector<double> enrolled_world(enrolled.size(), kNaN), cross_world(cross_cycles.size(), kNaN);
   std::vector<std::vector<Query>> genuine_units(held.size()), cross_genuine_units(held.size());
   std::vector<std::vector<double>> cross_full(cross_cycles.size());
   const std::size_t jobs = enrolled.size() + held.size() + strangers.size() + cross_cycles.size();
   run_in_arena(opt.threads, [&] {
     graph_for_each(jobs, 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t j) {
       if (j < enrolled.size()) {
-        full_scores[j] = gallery_scores(g, sp.resampled.row(enrolled[j]).data());
+        const double* x = sp.resampled.row(enrolled[j]).data();
+        full_scores[j] = gallery_scores(g, x);
+        enrolled_world[j] = world_score(g, world_minus_subject(ctx.subject[static_cast<std::size_t>(enrolled[j])]), x);
         return;
       }
       j -= enrolled.size();
@@ -328,16 +347,19 @@ OpensetResult run_openset(const OpensetOptions& opt) {
         std::vector<ScoredModel> models = g.models;
         for (auto& sm : models)
           if (sm.subject == s) sm = {s, &m, inverse_variance(ctx, sp, m, g.action.get())};
+        const ActionModel world = world_without(g, removed);  // nor in the world model
         int k = 0;
         for (auto r : removed) {
-          const TestOutcome o = score_full_cycle(ctx, sp, sp.resampled.row(r).data(), models);
-          genuine_units[j].push_back(
-              {trial + " cycle " + std::to_string(k++), trial, s, o.scores, g.cycle_format[static_cast<std::size_t>(r)]});
+          const double* x = sp.resampled.row(r).data();
+          const TestOutcome o = score_full_cycle(ctx, sp, x, models);
+          genuine_units[j].push_back({trial + " cycle " + std::to_string(k++), trial, s, o.scores,
+                                      g.cycle_format[static_cast<std::size_t>(r)], world_score(g, world, x)});
         }
         for (std::size_t c = 0; c < cross_cycles.size(); ++c)
           if (cross_cycles[c].trial == trial) {
             Query q = cross_cycles[c];
             q.scores = score_full_cycle(ctx, sp, cross_x[c].data(), models).scores;
+            q.world = world_score(g, world, cross_x[c].data());
             cross_genuine_units[j].push_back(std::move(q));
           }
         return;
@@ -345,10 +367,12 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       j -= held.size();
       if (j < strangers.size()) {
         strangers[j].scores = gallery_scores(g, stranger_x[j].data());
+        strangers[j].world = world_score(g, *g.world, stranger_x[j].data());
         return;
       }
       j -= strangers.size();
       cross_full[j] = gallery_scores(g, cross_x[j].data());
+      cross_world[j] = world_score(g, world_minus_subject(cross_cycles[j].subject), cross_x[j].data());
     });
   });
   std::vector<Query> genuine, loso;
@@ -361,7 +385,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     const auto i = static_cast<std::size_t>(enrolled[j]);
     const int s = ctx.subject[i];
     Query q{ctx.trial[i] + " cycle " + std::to_string(cycle_in_trial[ctx.trial[i]]++), ctx.trial[i], s,
-            full_scores[j], g.cycle_format[i]};
+            full_scores[j], g.cycle_format[i], enrolled_world[j]};
     for (std::size_t k = 0; k < S; ++k) {
       if (el[k] == s) {
         q.scores[k] = kNaN;  // leave the subject out of the gallery
@@ -381,6 +405,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   for (std::size_t c = 0; c < cross_cycles.size(); ++c) {
     Query q = cross_cycles[c];
     q.scores = cross_full[c];
+    q.world = cross_world[c];
     for (std::size_t k = 0; k < S; ++k)
       if (el[k] == q.subject) q.scores[k] = kNaN;
     cross_loso[cross_fmt[c]].push_back(std::move(q));

@@ -108,4 +108,9 @@ void print_calibration(const OpensetResult& r, std::ostream& out);
 /// Prints the table of every normalisation (EER, CMC, rates at the threshold).
 void print_openset(const OpensetResult& r, std::ostream& out);
 
+/// Per enrolled subject, at both levels of `norm`: its genuine queries (count, median statistic,
+/// rejected at the threshold, named wrongly) and its leave-one-subject-out queries (count, median,
+/// accepted at the threshold): who makes genuine and impostor scores overlap.
+void print_openset_subjects(const OpensetResult& r, ScoreNorm norm, std::ostream& out);
+
 }  // namespace gaitflow

@@ -1,8 +1,12 @@
 // The open-set result's side: `identify --query`'s motion files, the calibration it reads,
 // `train`'s calibration and the printed tables (pipelines/openset.hpp).
 #include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <limits>
 #include <filesystem>
 #include <iomanip>
+#include <map>
 #include <ostream>
 
 #include "engine/config.hpp"
@@ -149,6 +153,55 @@ void print_openset(const OpensetResult& r, std::ostream& out) {
     for (const auto& s : r.skipped) out << "  " << s << "\n";
   }
   out << "(" << std::setprecision(2) << r.seconds << " s)\n";
+}
+
+namespace {
+
+double median_of(std::vector<double> v) {
+  if (v.empty()) return std::numeric_limits<double>::quiet_NaN();
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
+
+int subject_of_id(const std::string& id) {  // "SS_TT ..." (a query's trial id first)
+  const std::size_t u = id.find('_');
+  return u == std::string::npos ? 0 : std::atoi(id.substr(0, u).c_str());
+}
+
+}  // namespace
+
+void print_openset_subjects(const OpensetResult& r, ScoreNorm norm, std::ostream& out) {
+  const OpensetNorm* n = nullptr;
+  for (const auto& x : r.norms)
+    if (x.norm == norm) n = &x;
+  if (!n) return;
+  for (const auto& [label, L] : {std::pair<const char*, const OpensetLevel*>{"cycle", &n->cycle}, {"trial", &n->trial}}) {
+    out << "\nper subject, " << score_norm_name(norm) << ", " << label << " level (threshold " << std::fixed
+        << std::setprecision(3) << L->threshold << "): genuine (trial-disjoint) and leave-one-subject-out queries\n"
+        << "subject  genuine  median   rejected  wrong-named    loso   median   accepted\n";
+    std::map<int, std::vector<double>> gen, imp;
+    std::map<int, int> rejected, wrong, accepted;
+    for (std::size_t i = 0; i < L->genuine.size(); ++i) {
+      const int s = subject_of_id(L->genuine_id[i]);
+      gen[s].push_back(L->genuine[i]);
+      rejected[s] += L->genuine[i] < L->threshold;
+      wrong[s] += !L->genuine_correct[i];
+    }
+    for (std::size_t i = 0; i < L->loso.size(); ++i) {
+      const int s = subject_of_id(L->loso_id[i]);
+      imp[s].push_back(L->loso[i]);
+      accepted[s] += L->loso[i] >= L->threshold;
+    }
+    for (int s : r.subjects) {
+      const auto& g = gen[s];
+      const auto& im = imp[s];
+      char buf[256];
+      std::snprintf(buf, sizeof buf, "%7s %8zu %8.1f %10d %12d %7zu %8.1f %10d\n", subject_name(s).c_str(), g.size(),
+                    median_of(g), rejected[s], wrong[s], im.size(), median_of(im), accepted[s]);
+      out << buf;
+    }
+  }
 }
 
 }  // namespace gaitflow

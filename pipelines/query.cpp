@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <sstream>
 
 #include "engine/config.hpp"
@@ -27,8 +28,8 @@ namespace {
 
 /// Statistic, best subject and margin of one score vector.
 void decide(const std::vector<double>& scores, ScoreNorm norm, int F, const CohortStats& cohort,
-            const std::vector<int>& subjects, double& statistic, std::string& best, double& margin) {
-  const NormalisedScore n = normalise_scores(scores, norm, F, &cohort);
+            const std::vector<int>& subjects, double& statistic, std::string& best, double& margin, double world) {
+  const NormalisedScore n = normalise_scores(scores, norm, F, &cohort, world);
   statistic = n.statistic;
   best = n.best >= 0 ? subject_name(subjects[static_cast<std::size_t>(n.best)]) : "";
   margin = normalise_scores(scores, ScoreNorm::Margin, F).statistic;
@@ -50,6 +51,10 @@ QueryResult run_query(const QueryOptions& opt) {
 
   const ReadScope scope;  // what this command reads must still hold when it writes
   Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads);
+  if (opt.norm == static_cast<int>(ScoreNorm::World) ||
+      (opt.norm < 0 && read_calibration(Store::open_read(opt.store), g.plan.key, kDefaultScoreNorm, false).norm ==
+                           ScoreNorm::World))  // the world model too (the all-scope sync's distances)
+    g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads, true);
   const Space& sp = *g.space;
   out.subjects.assign(g.ctx.eligible.begin(), g.ctx.eligible.end());
   out.training_formats = g.formats;
@@ -159,6 +164,7 @@ QueryResult run_query(const QueryOptions& opt) {
       continue;
     }
     std::vector<double> fused(subjects.size(), 0.0);
+    double fused_world = 0;
     for (std::size_t c = 0; c < tr.cycles.size(); ++c) {
       const RowMatrix x = project_and_resample(*g.pca, tr.postures[c], sp.b, sp.F);
       QueryCycle qc;
@@ -169,14 +175,16 @@ QueryResult run_query(const QueryOptions& opt) {
       qc.name = cycle_name(qc.trial, qc.index, qc.start, qc.stop);
       qc.scores = gallery_scores(g, x.data());
       qc.score = normalise_scores(qc.scores, ScoreNorm::Raw, sp.F).statistic;
-      decide(qc.scores, norm, sp.F, cohort, subjects, qc.statistic, qc.best, qc.margin);
+      const double world = g.world ? world_score(g, *g.world, x.data()) : std::numeric_limits<double>::quiet_NaN();
+      fused_world += world / static_cast<double>(tr.cycles.size());
+      decide(qc.scores, norm, sp.F, cohort, subjects, qc.statistic, qc.best, qc.margin, world);
       qc.predicted = out.has_threshold && qc.statistic < cycle_threshold ? "unknown" : qc.best;
       qt.votes[qc.predicted]++;
       for (std::size_t k = 0; k < fused.size(); ++k) fused[k] += qc.scores[k] / static_cast<double>(tr.cycles.size());
       out.cycles.push_back(qc);
     }
     qt.scores = fused;
-    decide(fused, norm, sp.F, cohort, subjects, qt.statistic, qt.best, qt.margin);
+    decide(fused, norm, sp.F, cohort, subjects, qt.statistic, qt.best, qt.margin, fused_world);
     if (out.has_threshold && qt.statistic < trial_threshold) {
       qt.predicted = "unknown";
       std::ostringstream why;

@@ -12,6 +12,7 @@
 #include "nodes/similarity.hpp"
 #include "nodes/verification.hpp"
 #include "pipelines/identify.hpp"
+#include "pipelines/detail/gallery.hpp"
 #include "pipelines/openset.hpp"
 #include "pipelines/producer.hpp"
 #include "synthetic_store.hpp"
@@ -332,6 +333,14 @@ TEST_CASE("Open-set maths: ROC and EER, threshold at a FAR, CMC, score normalisa
   CHECK_THROWS(normalise_scores(s, ScoreNorm::ZNorm, 2));
   CHECK(parse_score_norm("tnorm") == ScoreNorm::TNorm);
   CHECK_THROWS_AS(parse_score_norm("cnorm"), UsageError);
+  // World: the best score minus the query's world-model score; cohort: minus the others' mean.
+  const NormalisedScore w = normalise_scores(s, ScoreNorm::World, 2, nullptr, -7.0);
+  CHECK(w.best == 1);
+  CHECK(w.statistic == 5.0);
+  CHECK_THROWS(normalise_scores(s, ScoreNorm::World, 2));  // no world score given
+  CHECK(normalise_scores(s, ScoreNorm::Cohort, 2).statistic == 5.5);  // -2 - (-10 - 5) / 2
+  CHECK(normalise_scores({-3.0}, ScoreNorm::Cohort, 2).statistic == 0.0);
+  CHECK(parse_score_norm("world") == ScoreNorm::World);
 }
 
 TEST_CASE("Full-cycle tests keep every subject's score, stored as [tests x subjects]", "[identify][openset]") {
@@ -392,6 +401,53 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
     const bool first = L.genuine_id[i].rfind("10_", 0) == 0;
     CHECK(L.genuine_correct[i] == (first ? 0 : 1));
     CHECK(L.genuine_rank[i] == (first ? 2 : 1));
+  }
+  // The world model of a query leaves out what its subject's model does: a genuine query's trial,
+  // a leave-one-subject-out query's whole subject (a stranger is in no world model either).
+  const auto gal = identify_detail::load_gallery(store, o.sync, o.model, o.params, 1, true);
+  const Store st = Store::open_read(store);
+  const auto trial = st.read_strings("/cycles/trial");
+  auto row_of = [&](const std::string& id) {  // "TT_TT cycle k": the k-th cycle of the trial
+    const std::string t = id.substr(0, id.find(' '));
+    int k = std::stoi(id.substr(id.rfind(' ') + 1));
+    for (std::size_t i = 0; i < trial.size(); ++i)
+      if (trial[i] == t && k-- == 0) return static_cast<std::int64_t>(i);
+    return std::int64_t{-1};
+  };
+  auto rows_where = [&](auto pred) {
+    std::set<std::int64_t> out;
+    for (std::size_t i = 0; i < trial.size(); ++i)
+      if (pred(trial[i])) out.insert(static_cast<std::int64_t>(i));
+    return out;
+  };
+  const OpensetLevel* raw = nullptr;
+  const OpensetLevel* world = nullptr;
+  for (const auto& n : r.norms) {
+    if (n.norm == ScoreNorm::Raw) raw = &n.cycle;
+    if (n.norm == ScoreNorm::World) world = &n.cycle;
+  }
+  REQUIRE(raw);
+  REQUIRE(world);
+  for (std::size_t i = 0; i < world->loso.size(); ++i) {
+    INFO(world->loso_id[i]);
+    const std::int64_t row = row_of(world->loso_id[i]);
+    REQUIRE(row >= 0);
+    const std::string subj = world->loso_id[i].substr(0, 2);
+    const double* x = gal.space->resampled.row(row).data();
+    const double without = identify_detail::world_score(
+        gal, identify_detail::world_without(gal, rows_where([&](const std::string& t) { return t.rfind(subj, 0) == 0; })), x);
+    CHECK(world->loso[i] == Approx(raw->loso[i] - without).epsilon(1e-12));
+    CHECK(without != Approx(identify_detail::world_score(gal, *gal.world, x)));  // the leak would differ
+  }
+  for (std::size_t i = 0; i < world->genuine.size(); ++i) {
+    INFO(world->genuine_id[i]);
+    const std::int64_t row = row_of(world->genuine_id[i]);
+    REQUIRE(row >= 0);
+    const std::string t = trial[static_cast<std::size_t>(row)];
+    const double without = identify_detail::world_score(
+        gal, identify_detail::world_without(gal, rows_where([&](const std::string& u) { return u == t; })),
+        gal.space->resampled.row(row).data());
+    CHECK(world->genuine[i] == Approx(raw->genuine[i] - without).epsilon(1e-12));
   }
 }
 // --- the honest protocols (issue 17) -----------------------------------------------------------
