@@ -323,6 +323,23 @@ std::string xformat_breakdown(const Store& st, const IdentifyResult& r) {
                   right, f.votes.size(), 100.0 * static_cast<double>(right) / static_cast<double>(f.votes.size()));
     out += buf;
   }
+  if (!r.trials.empty()) {  // --fusion: the fused decisions per format (ids "SS_TT:fmt", "SS_TT:fmt@row")
+    std::map<std::string, std::pair<std::size_t, std::size_t>> fused;  // format -> (correct, decisions)
+    for (const TrialOutcome& t : r.trials) {
+      const std::size_t colon = t.trial.find(':');
+      std::string fmt = colon == std::string::npos ? "?" : t.trial.substr(colon + 1);
+      fmt = fmt.substr(0, fmt.find('@'));
+      fused[fmt].first += t.predicted == t.true_subject;
+      ++fused[fmt].second;
+    }
+    out += std::string("; fused (") + fusion_name(r.params.fusion) + " per " +
+           fusion_unit_name(r.params.fusion_unit) + "):";
+    for (const auto& [fmt, n] : fused) {
+      std::snprintf(buf, sizeof buf, " %s %zu/%zu (%.1f%%)", fmt.c_str(), n.first, n.second,
+                    100.0 * static_cast<double>(n.first) / static_cast<double>(n.second));
+      out += buf;
+    }
+  }
   return out;
 }
 
