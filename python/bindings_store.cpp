@@ -83,6 +83,9 @@ IdentifyParams identify_params(Kw& kw, int d) {
   kw.get_enum("covariance", p.covariance, kCovarianceNames);
   kw.get_enum("pca_scope", p.pca_scope, kPcaScopeNames);
   kw.get_enum("holdout", p.holdout, kHoldoutNames);
+  kw.get_enum("method", p.method, kMethodNames);
+  kw.get_enum("fusion", p.fusion, kFusionNames);
+  kw.get_enum("fusion_unit", p.fusion_unit, kFusionUnitNames);
   kw.get("exclude", p.exclude);
   kw.get("skip_ineligible", p.skip_ineligible);
   return p;
@@ -280,6 +283,24 @@ py::dict identify_dict(const IdentifyResult& r) {
   d["test_cycles"] = r.test_cycles;  // "/xformat": the cycle rows point into /xformat, not /cycles
   d["not_testable"] = r.not_testable;
   d["not_testable_reason"] = r.not_testable_reason;
+  if (r.params.fusion != Fusion::None) {  // the fused decisions (one per query trial, or per cycle)
+    std::vector<std::string> id;
+    std::vector<std::int32_t> tr, pr, rep, n;
+    for (const TrialOutcome& t : r.trials) {
+      id.push_back(t.trial);
+      tr.push_back(t.true_subject);
+      pr.push_back(t.predicted);
+      rep.push_back(t.repeat);
+      n.push_back(t.tests);
+    }
+    d["trial_id"] = id;
+    d["trial_true"] = to_numpy(tr);
+    d["trial_predicted"] = to_numpy(pr);
+    d["trial_repeat"] = to_numpy(rep);
+    d["trial_tests"] = to_numpy(n);
+    d["trial_accuracy"] = r.trial_accuracy;
+    d["trial_mean_class_accuracy"] = r.trial_mean_class_accuracy;
+  }
   py::dict p;
   p["protocol"] = protocol_name(r.params.protocol);
   p["alpha"] = r.params.alpha;
@@ -290,6 +311,9 @@ py::dict identify_dict(const IdentifyResult& r) {
   p["covariance"] = name_of(kCovarianceNames, r.params.covariance);
   p["pca_scope"] = pca_scope_name(r.params.pca_scope);
   p["holdout"] = holdout_name(r.params.holdout);
+  p["method"] = method_name(r.params.method);
+  p["fusion"] = fusion_name(r.params.fusion);
+  p["fusion_unit"] = fusion_unit_name(r.params.fusion_unit);
   p["exclude"] = r.params.exclude;
   d["params"] = p;
   return d;

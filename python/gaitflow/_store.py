@@ -92,7 +92,10 @@ class IdentifyResult:
     """An identification /identify/<key>: ``accuracy``, ``mean_class_accuracy``, ``confusion``
     (DataFrame, percent, rows = true subject "SS", columns = predicted), ``confusion_counts``
     (the same in tests), ``tests`` (DataFrame: true, predicted, correct, trial, cycle within the
-    trial, start, stop, cycle name, repeat, window, score), ``params``, ``sync`` and ``key``."""
+    trial, start, stop, cycle name, repeat, window, score), ``params``, ``sync`` and ``key``.
+    With ``fusion`` "sum" or "vote": ``trials`` (DataFrame, one fused decision per query trial or
+    cycle: trial, repeat, true, predicted, correct, tests), ``trial_accuracy`` and
+    ``trial_mean_class_accuracy``; else ``trials`` is None."""
 
     def __init__(self, store, d):
         names = ["%02d" % s for s in d["subjects"]]
@@ -121,6 +124,15 @@ class IdentifyResult:
                              dropna=False)
         counts.index.name, counts.columns.name = "true", "predicted"
         self.confusion_counts = counts
+        self.trials, self.trial_accuracy, self.trial_mean_class_accuracy = None, None, None
+        if "trial_id" in d:
+            t_true = ["%02d" % s for s in d["trial_true"]]
+            t_pred = ["%02d" % s for s in d["trial_predicted"]]
+            self.trials = pd.DataFrame({"trial": list(d["trial_id"]), "repeat": d["trial_repeat"], "true": t_true,
+                                        "predicted": t_pred, "correct": np.asarray(t_true) == np.asarray(t_pred),
+                                        "tests": d["trial_tests"]})
+            self.trial_accuracy = d["trial_accuracy"]
+            self.trial_mean_class_accuracy = d["trial_mean_class_accuracy"]
 
     def __repr__(self):
         return "IdentifyResult(%s, accuracy %.4f over %d tests)" % (self.params["protocol"], self.accuracy,
@@ -190,7 +202,7 @@ class Store:
     def identify(self, protocol=None, threads=0, progress=None, **params):
         """``gaitflow identify``: a leave-one-out protocol ("fullcycle", "subseq", "subseq-all",
         "kfold"). Parameters as the CLI's options: alpha, d, repeats, folds, seed, covariance,
-        pca_scope, holdout, exclude (list of subjects, default [55]), skip_ineligible, and the sync
+        pca_scope, holdout, method, fusion, fusion_unit, exclude (list of subjects, default [55]), skip_ineligible, and the sync
         parameters b, mu, D, F, boundary, precision. Returns an :class:`IdentifyResult`."""
         p = _params(protocol=protocol, **params)
         return IdentifyResult(self, _run(_core.identify, progress, self.path, p, int(threads)))

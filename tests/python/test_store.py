@@ -76,6 +76,20 @@ def test_train_and_identify_equal_the_clis(py_store, cli_store):
     assert r.key in out
 
 
+def test_identify_fusion_gives_one_decision_per_trial(py_store, cli_store):
+    r = py_store.identify(holdout="trial", fusion="vote", **SYNC)
+    assert r.params["fusion"] == "vote" and r.params["fusion_unit"] == "trial" and "_fvote" in r.key
+    t = r.trials
+    assert t is not None and set(t["trial"]) == set(r.tests["trial"])  # every tested trial, once
+    assert t["trial"].is_unique and t["tests"].sum() == len(r.tests)
+    assert r.trial_accuracy == pytest.approx(t["correct"].mean())
+    cli("identify", "--store", cli_store, "--b", SYNC["b"], "--mu", SYNC["mu"], "--D", SYNC["D"],
+        "--holdout", "trial", "--fusion", "vote")
+    theirs = gaitflow.Store(cli_store).get_identify(r.key)
+    assert theirs.trials.equals(t) and theirs.trial_accuracy == r.trial_accuracy
+    assert py_store.identify(**SYNC).trials is None  # no fusion: per-test results only
+
+
 def test_results_lists_every_stored_result(py_store):
     py_store.identify(**SYNC)
     t = py_store.results()
