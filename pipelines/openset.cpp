@@ -234,7 +234,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   OpensetResult res;
   std::vector<TrialSpec> stranger_specs = collect_motion_files(opt.strangers, opt.format, res.skipped);
   const ReadScope scope;
-  Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads, true);
+  Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads, opt.world);
   const Space& sp = *g.space;
   const Context& ctx = g.ctx;
   const std::vector<int>& el = ctx.eligible;
@@ -242,9 +242,9 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   res.key = g.plan.key;
   // The world model without each enrolled subject (its leave-one-subject-out queries' background:
   // an impostor must not be in the world model it is normalised by, as a stranger is not).
-  std::vector<ActionModel> world_minus(S);
+  std::vector<ActionModel> world_minus(opt.world ? S : 0);
   run_in_arena(opt.threads, [&] {
-    graph_for_each(S, 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
+    graph_for_each(world_minus.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
       std::set<std::int64_t> removed(sp.members.at(el[k]).begin(), sp.members.at(el[k]).end());
       world_minus[k] = world_without(g, removed);
     });
@@ -333,7 +333,8 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       if (j < enrolled.size()) {
         const double* x = sp.resampled.row(enrolled[j]).data();
         full_scores[j] = gallery_scores(g, x);
-        enrolled_world[j] = world_score(g, world_minus_subject(ctx.subject[static_cast<std::size_t>(enrolled[j])]), x);
+        if (opt.world)
+          enrolled_world[j] = world_score(g, world_minus_subject(ctx.subject[static_cast<std::size_t>(enrolled[j])]), x);
         return;
       }
       j -= enrolled.size();
@@ -347,19 +348,20 @@ OpensetResult run_openset(const OpensetOptions& opt) {
         std::vector<ScoredModel> models = g.models;
         for (auto& sm : models)
           if (sm.subject == s) sm = {s, &m, inverse_variance(ctx, sp, m, g.action.get())};
-        const ActionModel world = world_without(g, removed);  // nor in the world model
+        const ActionModel world = opt.world ? world_without(g, removed) : ActionModel{};  // nor in the world model
         int k = 0;
         for (auto r : removed) {
           const double* x = sp.resampled.row(r).data();
           const TestOutcome o = score_full_cycle(ctx, sp, x, models);
           genuine_units[j].push_back({trial + " cycle " + std::to_string(k++), trial, s, o.scores,
-                                      g.cycle_format[static_cast<std::size_t>(r)], world_score(g, world, x)});
+                                      g.cycle_format[static_cast<std::size_t>(r)],
+                                      opt.world ? world_score(g, world, x) : kNaN});
         }
         for (std::size_t c = 0; c < cross_cycles.size(); ++c)
           if (cross_cycles[c].trial == trial) {
             Query q = cross_cycles[c];
             q.scores = score_full_cycle(ctx, sp, cross_x[c].data(), models).scores;
-            q.world = world_score(g, world, cross_x[c].data());
+            if (opt.world) q.world = world_score(g, world, cross_x[c].data());
             cross_genuine_units[j].push_back(std::move(q));
           }
         return;
@@ -367,12 +369,12 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       j -= held.size();
       if (j < strangers.size()) {
         strangers[j].scores = gallery_scores(g, stranger_x[j].data());
-        strangers[j].world = world_score(g, *g.world, stranger_x[j].data());
+        if (opt.world) strangers[j].world = world_score(g, *g.world, stranger_x[j].data());
         return;
       }
       j -= strangers.size();
       cross_full[j] = gallery_scores(g, cross_x[j].data());
-      cross_world[j] = world_score(g, world_minus_subject(cross_cycles[j].subject), cross_x[j].data());
+      if (opt.world) cross_world[j] = world_score(g, world_minus_subject(cross_cycles[j].subject), cross_x[j].data());
     });
   });
   std::vector<Query> genuine, loso;
@@ -436,6 +438,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   const std::vector<Query> genuine_t = fuse_trials(genuine), loso_t = fuse_trials(loso),
                            strangers_t = fuse_trials(strangers_same);
   for (const auto& e : kScoreNormNames) {
+    if (e.value == ScoreNorm::World && !opt.world) continue;
     OpensetNorm n;
     n.norm = e.value;
     n.cycle = evaluate(genuine, loso, strangers_same, e.value, sp.F, sums, gsums, el, opt.far);

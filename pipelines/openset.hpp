@@ -37,6 +37,10 @@ struct OpensetOptions {
   /// trials): cross-format genuine (trial left out) and leave-one-subject-out queries, which
   /// calibrate a threshold per format for queries in that format.
   std::vector<std::string> cross_format;
+  /// Evaluate (and store) ScoreNorm::World too: needs the all-scope sync (computed if missing) and
+  /// a world model relearnt per genuine trial and per left-out subject. `train`'s calibration
+  /// leaves it out (so `train` costs what it did); `openset` evaluates it.
+  bool world = true;
 };
 
 /// One decision level (single cycles, or trials: the mean of their cycles' score vectors).

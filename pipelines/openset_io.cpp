@@ -96,6 +96,7 @@ OpensetResult calibrate_open_set(const std::string& store, const SyncParams& syn
   o.params.d = model.d;
   o.far = far;
   o.threads = threads;
+  o.world = false;  // `openset` evaluates and stores the world norm
   try {
     return run_openset(o);
   } catch (const DataError& e) {
