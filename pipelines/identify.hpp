@@ -77,8 +77,9 @@ Method parse_method(const std::string& s);
 /// trial: the sum of log similarities is the log of the product of the per-test similarities, so
 /// this is the decision of a naive-Bayes product of likelihoods (treating the tests as
 /// independent, which windows of one cycle are not). Vote: the majority of the tests' names, ties
-/// to the larger summed score (then the first subject). Honest holdouts only (trial, speed,
-/// xformat): under the paper's holdout a trial's other cycles are in the models.
+/// to the larger summed score (then the first subject). Per trial (FusionUnit::Trial): honest
+/// holdouts only (trial, speed, xformat), since under the paper's holdout a trial's other cycles
+/// are in the models; per cycle (the windows of one test cycle): any holdout.
 enum class Fusion { None, Sum, Vote };
 inline constexpr EnumTable<Fusion, 3> kFusionNames{{{Fusion::None, "none"}, {Fusion::Sum, "sum"}, {Fusion::Vote, "vote"}}};
 const char* fusion_name(Fusion f);
