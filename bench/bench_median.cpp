@@ -7,7 +7,7 @@
 // limited by X = N x F x b doubles only. Each measurement resets the peak RSS first
 // (/proc/self/clear_refs), so it counts X, the search's own memory and the process.
 //   build/bench/bench_median [--exact-N 1000] [--sampled-N 5000,20000] [--seeds-N 2000]
-//       [--seeds 100] [--F 174] [--D 40] [--b 10] [--threads 2] [--json FILE]
+//       [--seeds 100] [--bounds paired,independent] [--F 174] [--D 40] [--b 10] [--threads 2] [--json FILE]
 // Rows: "exact" (time, pairs/s, the projection to N = 10,000 by N(N-1)), "sampled" (pairs, their
 // share of N(N-1), rounds, survivors; `exact_median` is the exact one where this run knows it),
 // "seeds" (how many of --seeds seeds gave the exact median at --seeds-N).
@@ -89,7 +89,7 @@ std::vector<std::size_t> parse_list(const std::string& s) {
 
 int main(int argc, char** argv) {
   CLI::App app{"bench_median: exact streamed and sampled medians of augmented sets"};
-  std::string data, json, sampled_list = "5000,20000";
+  std::string data, json, sampled_list = "5000,20000", bounds_list = "paired";
   std::size_t exact_N = 1000, seeds_N = 2000;
   int D = 40, b = 10, F = 174, threads = 2, seeds = 100;
   double confidence = MedianOptions{}.confidence;
@@ -98,6 +98,7 @@ int main(int argc, char** argv) {
   app.add_option("--sampled-N", sampled_list, "cycle counts of the sampled median, comma separated");
   app.add_option("--seeds-N", seeds_N, "cycles of the seeds check (0: none)");
   app.add_option("--seeds", seeds, "seeds of the seeds check");
+  app.add_option("--bounds", bounds_list, "bounds of the sampled median, comma separated: paired, independent");
   app.add_option("--confidence", confidence, "the sampled median's confidence");
   app.add_option("--F", F, "resampled frames");
   app.add_option("--D", D, "disparity range");
@@ -109,6 +110,12 @@ int main(int argc, char** argv) {
   quiet.quiet = true;
   progress::configure(quiet);
   const std::vector<std::size_t> sampled_N = parse_list(sampled_list);
+  std::vector<MedianBound> bounds;
+  {
+    std::stringstream in(bounds_list);
+    for (std::string item; std::getline(in, item, ',');)
+      if (!item.empty()) bounds.push_back(parse_enum(kMedianBoundNames, item, "--bounds"));
+  }
 
   const std::string paper = "/tmp/gaitflow_bench_median_" + std::to_string(::getpid()) + ".h5";
   TrainingSet set;
@@ -154,57 +161,72 @@ int main(int argc, char** argv) {
   if (seeds_N > 1 && seeds > 0) {
     const RowMatrix X = augmented_set(set, pca, seeds_N, b, F, threads);
     const MedianResult e = exact_median(X, F, b, P, threads);
-    int equal = 0;
-    double pairs = 0, secs = 0;
-    for (int k = 1; k <= seeds; ++k) {
-      MedianOptions o;
-      o.method = MedianMethod::Sampled;
-      o.confidence = confidence;
-      o.seed = static_cast<std::uint64_t>(k);
-      const auto t0 = std::chrono::steady_clock::now();
-      const MedianResult r = sampled_median(X, F, b, P, threads, o);
-      secs += since(t0);
-      pairs += static_cast<double>(r.pairs);
-      equal += r.median == e.median && r.row_sum == e.row_sum;
+    for (MedianBound bound : bounds) {
+      int equal = 0;
+      double pairs = 0, secs = 0, survivors = 0;
+      for (int k = 1; k <= seeds; ++k) {
+        MedianOptions o;
+        o.method = MedianMethod::Sampled;
+        o.confidence = confidence;
+        o.bound = bound;
+        o.seed = static_cast<std::uint64_t>(k);
+        const auto t0 = std::chrono::steady_clock::now();
+        const MedianResult r = sampled_median(X, F, b, P, threads, o);
+        secs += since(t0);
+        pairs += static_cast<double>(r.pairs);
+        survivors += static_cast<double>(r.survivors);
+        equal += r.median == e.median && r.row_sum == e.row_sum;
+      }
+      const char* bn = name_of(kMedianBoundNames, bound);
+      std::printf("seeds   N=%-7zu %-11s %d of %d seeds gave the exact median; mean %.0f pairs (%.4f of N(N-1)), "
+                  "%.1f survivors, %.2f s\n",
+                  seeds_N, bn, equal, seeds, pairs / seeds, pairs / seeds / static_cast<double>(e.pairs),
+                  survivors / seeds, secs / seeds);
+      bench::JsonRow row;
+      row.set("what", "seeds").set("bound", bn).set("N", seeds_N).set("seeds", seeds).set("equal", equal).set(
+          "pairs", pairs / seeds).set("pair_share", pairs / seeds / static_cast<double>(e.pairs)).set(
+          "survivors", survivors / seeds).set("seconds", secs / seeds);
+      rows.push_back(row);
+      if (equal < seeds - seeds / 100)
+        checks = std::string("sampled median (") + bn + ") differs from the exact one on more than 1% of seeds";
     }
-    std::printf("seeds   N=%-7zu %d of %d seeds gave the exact median; mean %.0f pairs (%.4f of N(N-1)), %.2f s\n",
-                seeds_N, equal, seeds, pairs / seeds, pairs / seeds / static_cast<double>(e.pairs), secs / seeds);
-    bench::JsonRow row;
-    row.set("what", "seeds").set("N", seeds_N).set("seeds", seeds).set("equal", equal).set("pairs", pairs / seeds).set(
-        "pair_share", pairs / seeds / static_cast<double>(e.pairs)).set("seconds", secs / seeds);
-    rows.push_back(row);
-    if (equal < seeds - seeds / 100) checks = "sampled median differs from the exact one on more than 1% of seeds";
   }
 
   for (std::size_t N : sampled_N) {
     RowMatrix X = augmented_set(set, pca, N, b, F, threads);
-    MedianOptions o;
-    o.method = MedianMethod::Sampled;
-    o.confidence = confidence;
-    reset_peak();
-    const auto t0 = std::chrono::steady_clock::now();
-    const MedianResult r = sampled_median(X, F, b, P, threads, o);
-    const double s = since(t0), rss = peak_rss_mb();
-    const double all = static_cast<double>(N) * static_cast<double>(N - 1);
-    const auto known = exact_of.find(N);
-    const std::string same = known == exact_of.end() ? "unknown" : known->second == r.median ? "yes" : "NO";
-    if (same == "NO") checks = "sampled median differs from the exact one at N = " + std::to_string(N);
-    std::printf("sampled N=%-7zu %9.1f s  %12zu pairs (%.5f of N(N-1)), %d rounds, %zu survivors, peak RSS %7.1f MB "
-                "(X %6.1f MB), exact median: %s\n",
-                N, s, r.pairs, static_cast<double>(r.pairs) / all, r.rounds, r.survivors, rss,
-                8e-6 * static_cast<double>(X.size()), same.c_str());
-    bench::JsonRow row;
-    row.set("what", "sampled").set("N", N).set("seconds", s).set("pairs", r.pairs).set(
-        "pair_share", static_cast<double>(r.pairs) / all).set("rounds", r.rounds).set("survivors", r.survivors).set(
-        "peak_rss_mb", rss).set("x_mb", 8e-6 * static_cast<double>(X.size())).set("exact_median", same);
-    if (exact_rate > 0) row.set("projected_s_at_exact_rate", static_cast<double>(r.pairs) / exact_rate);
-    rows.push_back(row);
+    for (MedianBound bound : bounds) {
+      MedianOptions o;
+      o.method = MedianMethod::Sampled;
+      o.confidence = confidence;
+      o.bound = bound;
+      reset_peak();
+      const auto t0 = std::chrono::steady_clock::now();
+      const MedianResult r = sampled_median(X, F, b, P, threads, o);
+      const double s = since(t0), rss = peak_rss_mb();
+      const double all = static_cast<double>(N) * static_cast<double>(N - 1);
+      const auto known = exact_of.find(N);
+      const std::string same = known == exact_of.end() ? "unknown" : known->second == r.median ? "yes" : "NO";
+      const char* bn = name_of(kMedianBoundNames, bound);
+      if (same == "NO") checks = std::string("sampled median (") + bn + ") differs from the exact one at N = " + std::to_string(N);
+      std::printf("sampled N=%-7zu %-11s %9.1f s  %12zu pairs (%.5f of N(N-1)), %d rounds, %zu survivors, peak RSS "
+                  "%7.1f MB (X %6.1f MB), exact median: %s\n",
+                  N, bn, s, r.pairs, static_cast<double>(r.pairs) / all, r.rounds, r.survivors, rss,
+                  8e-6 * static_cast<double>(X.size()), same.c_str());
+      std::fflush(stdout);
+      bench::JsonRow row;
+      row.set("what", "sampled").set("bound", bn).set("N", N).set("seconds", s).set("pairs", r.pairs).set(
+          "pair_share", static_cast<double>(r.pairs) / all).set("rounds", r.rounds).set("survivors", r.survivors).set(
+          "median", static_cast<long long>(r.median)).set("row_sum", r.row_sum).set("peak_rss_mb", rss).set(
+          "x_mb", 8e-6 * static_cast<double>(X.size())).set("exact_median", same);
+      if (exact_rate > 0) row.set("projected_s_at_exact_rate", static_cast<double>(r.pairs) / exact_rate);
+      rows.push_back(row);
+    }
   }
   std::printf("checks: %s\n", checks.c_str());
 
   bench::JsonRow params;
   params.set("exact_N", exact_N).set("sampled_N", sampled_list).set("seeds_N", seeds_N).set("seeds", seeds).set(
-      "confidence", confidence).set("F", F).set("b", b).set("D", D).set("threads", cores);
+      "confidence", confidence).set("bounds", bounds_list).set("F", F).set("b", b).set("D", D).set("threads", cores);
   if (!json.empty() && !bench::write_bench_json(json, "bench_median", GAITFLOW_SOURCE_DIR, params, rows, checks)) {
     std::fprintf(stderr, "cannot write %s\n", json.c_str());
     return 1;

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <numeric>
 #include <random>
 #include <string>
@@ -43,7 +44,7 @@ constexpr std::size_t kMaxCells = std::size_t{1} << 22;
 constexpr std::size_t kFirstBatch = 32;
 constexpr std::size_t kFewSurvivors = 4;
 
-/// A candidate's running sample (Welford's mean and sum of squared deviations).
+/// A running sample (Welford's mean and sum of squared deviations).
 struct Sample {
   std::size_t t = 0;
   double mean = 0, m2 = 0;
@@ -54,13 +55,162 @@ struct Sample {
     m2 += d * (x - mean);
   }
   /// The sub-Gaussian bound with the sample's own standard deviation, as BanditPAM uses it
-  /// (Tiwari et al., NeurIPS 2020): |mean - mu| <= sigma_hat sqrt(2 ln(2/delta) / t).
+  /// (Tiwari et al., NeurIPS 2020): |mean - mu| <= sigma_hat sqrt(2 log_term / t).
   double radius(double log_term) const {
     if (t < 2) return INFINITY;
     const double tt = static_cast<double>(t);
     return std::sqrt(m2 / (tt - 1)) * std::sqrt(2 * log_term / tt);
   }
 };
+
+std::vector<int> sub(const std::vector<int>& v, std::size_t a, std::size_t b) {
+  return {v.begin() + static_cast<std::ptrdiff_t>(a), v.begin() + static_cast<std::ptrdiff_t>(std::min(v.size(), b))};
+}
+
+/// The survivors' exact rows, in slices of rows; each row summed in the order m = 0..N-1; the
+/// least (ties: lowest index, `alive` is in index order) is the median.
+void finish(const RowMatrix& X, int F, int b, const DsiParams& params, int threads, const std::vector<int>& alive,
+            MedianResult& r, const std::function<void(std::size_t)>& report) {
+  const std::size_t N = static_cast<std::size_t>(X.rows());
+  r.survivors = alive.size();
+  std::vector<int> all(N);
+  std::iota(all.begin(), all.end(), 0);
+  std::vector<double> sums(alive.size(), 0.0);
+  const std::size_t rows_step = std::max<std::size_t>(1, kMaxCells / N);
+  for (std::size_t i0 = 0; i0 < alive.size(); i0 += rows_step) {
+    const std::vector<int> rows = sub(alive, i0, i0 + rows_step);
+    report(rows.size() * (N - 1));
+    const RowMatrix d = pair_distances(X, F, b, params, rows, all, threads);
+    for (std::size_t i = 0; i < rows.size(); ++i) {
+      double sum = 0;
+      for (std::size_t m = 0; m < N; ++m)
+        if (static_cast<int>(m) != rows[i]) sum += d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(m));
+      sums[i0 + i] = sum;
+    }
+    r.pairs += rows.size() * (N - 1);
+  }
+  report(0);
+  const std::int64_t k = argmin_row_sum(sums);
+  r.median = alive[static_cast<std::size_t>(k)];
+  r.row_sum = sums[static_cast<std::size_t>(k)];
+}
+
+/// Cells of d that are pairs (rows[i] != cols[j]).
+std::size_t pairs_of(const std::vector<int>& rows, const std::vector<int>& cols) {
+  std::size_t self = 0;
+  for (int n : rows) self += static_cast<std::size_t>(std::count(cols.begin(), cols.end(), n));
+  return rows.size() * cols.size() - self;
+}
+
+/// The first version: independent bounds on each candidate's mean (median.hpp).
+void independent_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
+                        const MedianOptions& opt, std::vector<int>& alive, MedianResult& r,
+                        const std::function<void(std::size_t)>& report) {
+  const std::size_t N = static_cast<std::size_t>(X.rows());
+  const auto worth = [N](std::size_t batch) { return 4 * batch <= N - 1; };
+  int K = 0;
+  for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
+  K = std::max(K, 1);
+  const double delta = (1 - opt.confidence) / (static_cast<double>(N) * K);
+  const double log_term = std::log(2 / delta);
+  std::vector<Sample> stats(N);
+  std::mt19937_64 rng(opt.seed);
+  std::uniform_int_distribution<int> column(0, static_cast<int>(N) - 1);
+  for (std::size_t batch = kFirstBatch; alive.size() > kFewSurvivors && worth(batch); batch *= 2) {
+    std::vector<int> cols(batch);
+    for (auto& c : cols) c = column(rng);
+    report(alive.size() * batch);
+    const std::size_t step = std::max<std::size_t>(1, kMaxCells / alive.size());
+    for (std::size_t c0 = 0; c0 < cols.size(); c0 += step) {
+      const std::vector<int> slice = sub(cols, c0, c0 + step);
+      const RowMatrix d = pair_distances(X, F, b, params, alive, slice, threads);
+      for (std::size_t i = 0; i < alive.size(); ++i)
+        for (std::size_t j = 0; j < slice.size(); ++j) {
+          if (slice[j] == alive[i]) continue;  // a candidate's own column: D_{n,n} is not a term of D_n
+          stats[static_cast<std::size_t>(alive[i])].add(d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j)));
+          ++r.pairs;
+        }
+      report(0);
+    }
+    ++r.rounds;
+    r.samples += batch;
+    double best_upper = INFINITY;
+    for (int n : alive) {
+      const Sample& s = stats[static_cast<std::size_t>(n)];
+      best_upper = std::min(best_upper, s.mean + s.radius(log_term));
+    }
+    std::vector<int> kept;
+    for (int n : alive) {
+      const Sample& s = stats[static_cast<std::size_t>(n)];
+      if (s.mean - s.radius(log_term) <= best_upper) kept.push_back(n);
+    }
+    alive = std::move(kept);
+  }
+}
+
+/// Paired bounds on the differences to an anchor (median.hpp).
+void paired_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, int threads, const MedianOptions& opt,
+                   std::vector<int>& alive, MedianResult& r, const std::function<void(std::size_t)>& report) {
+  const std::size_t N = static_cast<std::size_t>(X.rows());
+  const auto worth = [N](std::size_t batch) { return 2 * batch <= N - 1; };
+  int K = 0;
+  for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
+  K = std::max(K, 1);
+  const double delta = (1 - opt.confidence) / (static_cast<double>(N) * K);
+  const double log_term = std::log(2 / delta);
+  std::vector<Sample> diff(N);  // x = D_{n,m} - D_{anchor,m}, every column drawn
+  std::mt19937_64 rng(opt.seed);
+  std::uniform_int_distribution<int> column(0, static_cast<int>(N) - 1);
+  int anchor = -1;
+  for (std::size_t batch = kFirstBatch; alive.size() > kFewSurvivors && worth(batch); batch *= 2) {
+    std::vector<int> cols(batch);
+    for (auto& c : cols) c = column(rng);
+    report(alive.size() * batch);
+    // The rows of the round: the survivors, and the anchor after it was dropped (last row).
+    std::vector<int> rows = alive;
+    if (anchor >= 0 && !std::binary_search(alive.begin(), alive.end(), anchor)) rows.push_back(anchor);
+    const auto add = [&](const RowMatrix& d, std::size_t ia) {
+      for (std::size_t i = 0; i < alive.size(); ++i) {
+        Sample& s = diff[static_cast<std::size_t>(alive[i])];
+        for (Eigen::Index j = 0; j < d.cols(); ++j)
+          s.add(d(static_cast<Eigen::Index>(i), j) - d(static_cast<Eigen::Index>(ia), j));
+      }
+    };
+    if (anchor < 0) {
+      // Round 0 whole (N x B_0 distances): its least row mean is the anchor.
+      const RowMatrix d = pair_distances(X, F, b, params, rows, cols, threads);
+      r.pairs += pairs_of(rows, cols);
+      Eigen::Index ia = 0;
+      d.rowwise().sum().minCoeff(&ia);  // ties: the first, the lowest index
+      anchor = rows[static_cast<std::size_t>(ia)];
+      add(d, static_cast<std::size_t>(ia));
+      report(0);
+    } else {
+      const std::size_t ia = static_cast<std::size_t>(std::find(rows.begin(), rows.end(), anchor) - rows.begin());
+      const std::size_t step = std::max<std::size_t>(1, kMaxCells / rows.size());
+      for (std::size_t c0 = 0; c0 < cols.size(); c0 += step) {
+        const std::vector<int> slice = sub(cols, c0, c0 + step);
+        const RowMatrix d = pair_distances(X, F, b, params, rows, slice, threads);
+        r.pairs += pairs_of(rows, slice);
+        add(d, ia);
+        report(0);
+      }
+    }
+    ++r.rounds;
+    r.samples += batch;
+    double best_upper = INFINITY;
+    for (int n : alive) {
+      const Sample& s = diff[static_cast<std::size_t>(n)];
+      best_upper = std::min(best_upper, s.mean + s.radius(log_term));
+    }
+    std::vector<int> kept;
+    for (int n : alive) {
+      const Sample& s = diff[static_cast<std::size_t>(n)];
+      if (s.mean - s.radius(log_term) <= best_upper) kept.push_back(n);
+    }
+    alive = std::move(kept);
+  }
+}
 
 }  // namespace
 
@@ -73,81 +223,14 @@ MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& p
     if (progress) progress(0, 0);
     return r;
   }
-  // The rounds that can run: batch 32 * 2^r while it is at most (N - 1) / 4, so that the rounds
-  // cost at most half of the candidates' full rows (when nothing is eliminated: 1.5 N(N-1) in all).
-  const auto worth = [N](std::size_t batch) { return 4 * batch <= N - 1; };
-  int K = 0;
-  for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
-  K = std::max(K, 1);
-  const double delta = (1 - opt.confidence) / (static_cast<double>(N) * K);
-  const double log_term = std::log(2 / delta);
-
-  std::vector<int> alive(N);
-  std::iota(alive.begin(), alive.end(), 0);
-  std::vector<Sample> stats(N);
-  std::mt19937_64 rng(opt.seed);
-  std::uniform_int_distribution<int> column(0, static_cast<int>(N) - 1);
-  std::size_t batch = kFirstBatch;
-  auto report = [&](std::size_t next) {
+  const std::function<void(std::size_t)> report = [&](std::size_t next) {
     if (progress) progress(r.pairs, r.pairs + next);
   };
-  while (alive.size() > kFewSurvivors && worth(batch)) {
-    std::vector<int> cols(batch);
-    for (auto& c : cols) c = column(rng);
-    report(alive.size() * batch);
-    // The round in slices of columns, each one pair_distances() call of at most kMaxCells.
-    const std::size_t step = std::max<std::size_t>(1, kMaxCells / alive.size());
-    for (std::size_t c0 = 0; c0 < cols.size(); c0 += step) {
-      const std::vector<int> slice(cols.begin() + static_cast<std::ptrdiff_t>(c0),
-                                   cols.begin() + static_cast<std::ptrdiff_t>(std::min(cols.size(), c0 + step)));
-      const RowMatrix d = pair_distances(X, F, b, params, alive, slice, threads);
-      for (std::size_t i = 0; i < alive.size(); ++i)
-        for (std::size_t j = 0; j < slice.size(); ++j) {
-          if (slice[j] == alive[i]) continue;  // a candidate's own column: D_{n,n} is not a term of D_n
-          const double v = d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j));
-          stats[static_cast<std::size_t>(alive[i])].add(v);
-          ++r.pairs;
-        }
-      report(0);
-    }
-    ++r.rounds;
-    double best_upper = INFINITY;
-    for (int n : alive) {
-      const Sample& s = stats[static_cast<std::size_t>(n)];
-      best_upper = std::min(best_upper, s.mean + s.radius(log_term));
-    }
-    std::vector<int> kept;
-    for (int n : alive) {
-      const Sample& s = stats[static_cast<std::size_t>(n)];
-      if (s.mean - s.radius(log_term) <= best_upper) kept.push_back(n);
-    }
-    alive = std::move(kept);
-    batch *= 2;
-  }
-  for (int n : alive) r.samples = std::max(r.samples, stats[static_cast<std::size_t>(n)].t);
-  // The survivors' exact rows, in slices of rows; each row summed in the order m = 0..N-1.
-  r.survivors = alive.size();
-  std::vector<int> all(N);
-  std::iota(all.begin(), all.end(), 0);
-  std::vector<double> sums(alive.size(), 0.0);
-  const std::size_t rows_step = std::max<std::size_t>(1, kMaxCells / N);
-  for (std::size_t i0 = 0; i0 < alive.size(); i0 += rows_step) {
-    const std::vector<int> rows(alive.begin() + static_cast<std::ptrdiff_t>(i0),
-                                alive.begin() + static_cast<std::ptrdiff_t>(std::min(alive.size(), i0 + rows_step)));
-    report(rows.size() * (N - 1));
-    const RowMatrix d = pair_distances(X, F, b, params, rows, all, threads);
-    for (std::size_t i = 0; i < rows.size(); ++i) {
-      double sum = 0;
-      for (std::size_t m = 0; m < N; ++m)
-        if (static_cast<int>(m) != rows[i]) sum += d(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(m));
-      sums[i0 + i] = sum;
-    }
-    r.pairs += rows.size() * (N - 1);
-  }
-  report(0);
-  const std::int64_t k = argmin_row_sum(sums);  // alive is in index order: ties go to the lowest index
-  r.median = alive[static_cast<std::size_t>(k)];
-  r.row_sum = sums[static_cast<std::size_t>(k)];
+  std::vector<int> alive(N);
+  std::iota(alive.begin(), alive.end(), 0);
+  if (opt.bound == MedianBound::Paired) paired_rounds(X, F, b, params, threads, opt, alive, r, report);
+  else independent_rounds(X, F, b, params, threads, opt, alive, r, report);
+  finish(X, F, b, params, threads, alive, r, report);
   return r;
 }
 

@@ -27,8 +27,12 @@ void add_sync_commands(CLI::App& app, Action& action) {
                       "store; `identify` recomputes a sync stored without it");
   add_enum_option(cmd, "--median", o->median.method, kMedianMethodNames,
                   "exact | sampled: exact = all N(N-1) pairs; sampled = successive elimination on sampled columns "
-                  "with empirical-Bernstein bounds, then the exact row sums of the survivors (docs/method.md §7); "
+                  "with confidence bounds, then the exact row sums of the survivors (docs/method.md §7); "
                   "it keeps no matrix");
+  add_enum_option(cmd, "--median-bound", o->median.bound, kMedianBoundNames,
+                  "paired | independent: --median sampled eliminates a candidate by the paired differences of its "
+                  "distances to a reference's on the same columns (paired, the default) or by its own mean's bound "
+                  "against the best upper bound (independent, the first version)");
   cmd->add_option("--confidence", o->median.confidence,
                   "--median sampled: probability that every bound holds, so that the winner is the exact median")
       ->capture_default_str();

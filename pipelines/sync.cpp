@@ -289,7 +289,7 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
   if (sampled) {
     w.set_attr(g, "median_confidence", s.median_options.confidence);
     w.set_attr(g, "median_seed", static_cast<std::int64_t>(s.median_options.seed));
-    w.set_attr(g, "median_bound", kSampledBound);
+    w.set_attr(g, "median_bound", median_bound_text(s.median_options.bound));
     w.set_attr(g, "median_rounds", static_cast<std::int64_t>(m.rounds));
     w.set_attr(g, "median_survivors", static_cast<std::int64_t>(m.survivors));
   } else if (m.row_sums.size() == s.cycles.size()) {

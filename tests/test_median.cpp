@@ -177,29 +177,82 @@ TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix),
 TEST_CASE("sampled_median: the exact median on random sets, deterministic for any threads", "[median][sampled]") {
   const int N = 160, F = 16, b = 3;
   const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
-  for (std::uint64_t set : {1, 2, 3}) {
-    const RowMatrix X = random_cycles(N, F, b, 100 + set);
-    const MedianResult e = exact_median(X, F, b, P, 2);
-    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
-      CAPTURE(set, seed);
-      MedianOptions o;
-      o.method = MedianMethod::Sampled;
-      o.seed = seed;
-      const MedianResult s1 = sampled_median(X, F, b, P, 1, o), s2 = sampled_median(X, F, b, P, 2, o);
-      CHECK(s1.median == e.median);
-      CHECK(s1.row_sum == e.row_sum);  // the winner's exact row sum, bit for bit
-      CHECK(s1.median == s2.median);
-      CHECK(s1.pairs == s2.pairs);
-      CHECK(s1.rounds == s2.rounds);
-      CHECK(s1.survivors >= 1);
-      CHECK(s1.pairs <= e.pairs + e.pairs / 2);  // sampling rounds of at most (N-1)/4 columns in all
+  for (MedianBound bound : {MedianBound::Paired, MedianBound::Independent})
+    for (std::uint64_t set : {1, 2, 3}) {
+      const RowMatrix X = random_cycles(N, F, b, 100 + set);
+      const MedianResult e = exact_median(X, F, b, P, 2);
+      for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+        CAPTURE(name_of(kMedianBoundNames, bound), set, seed);
+        MedianOptions o;
+        o.method = MedianMethod::Sampled;
+        o.bound = bound;
+        o.seed = seed;
+        const MedianResult s1 = sampled_median(X, F, b, P, 1, o), s2 = sampled_median(X, F, b, P, 2, o);
+        CHECK(s1.median == e.median);
+        CHECK(s1.row_sum == e.row_sum);  // the winner's exact row sum, bit for bit
+        CHECK(s1.median == s2.median);
+        CHECK(s1.pairs == s2.pairs);
+        CHECK(s1.rounds == s2.rounds);
+        CHECK(s1.survivors == s2.survivors);
+        CHECK(s1.survivors >= 1);
+        // Rounds of at most (N-1)/4 columns (independent: 1.5 N(N-1) at most) or (N-1)/2 (paired:
+        // 2 N(N-1) at most), and at N = 160 a round of 32 columns runs (paired: 64 more).
+        CHECK(s1.rounds == (bound == MedianBound::Paired ? 2 : 1));
+        CHECK(s1.samples == (bound == MedianBound::Paired ? 96u : 32u));
+        CHECK(s1.pairs <= (bound == MedianBound::Paired ? 2 * e.pairs : e.pairs + e.pairs / 2));
+      }
     }
-  }
   MedianOptions bad;
   bad.confidence = 1;
   CHECK_THROWS_AS(bad.validate(), UsageError);
   bad.confidence = 0;
   CHECK_THROWS_AS(sampled_median(random_cycles(4, F, b, 1), F, b, P, 1, bad), UsageError);
+}
+
+TEST_CASE("sampled_median, paired bound: eliminates more than the independent one, keeps the median, ties to the lowest index",
+          "[median][sampled]") {
+  // A set whose median is known: cycle c_i = a_i * w + noise, w one fixed random cycle and a_i
+  // spread over [0.5, 1.5] (so the cycles are far apart along w and the middle a is the median),
+  // with the median's cycle copied to three later indices. The copies' row sums are equal bit for
+  // bit (their distance is 0), so the exact median is the first of them and the search must keep
+  // all four to return it.
+  const int N = 400, F = 16, b = 3;
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  const RowMatrix w = random_cycles(1, F, b, 77), noise = random_cycles(N, F, b, 78);
+  RowMatrix X(N, F * b);
+  for (int i = 0; i < N; ++i) {
+    const double a = 0.5 + static_cast<double>((i * 151) % N) / N;  // a permutation of i/N
+    X.row(i) = a * w.row(0) + 0.05 * noise.row(i);
+  }
+  const MedianResult e0 = exact_median(X, F, b, P, 2);
+  for (int k : {150, 250, 399}) X.row(k) = X.row(e0.median);
+  const MedianResult e = exact_median(X, F, b, P, 2);
+  const int first = static_cast<int>(std::min<std::int64_t>(e0.median, 150));
+  REQUIRE(e.median == first);
+  REQUIRE(e.row_sums[150] == e.row_sums[399]);  // the copies tie
+  int equal = 0;
+  std::size_t pairs[2] = {0, 0}, survivors[2] = {0, 0};
+  for (std::uint64_t seed = 1; seed <= 20; ++seed)
+    for (MedianBound bound : {MedianBound::Paired, MedianBound::Independent}) {
+      MedianOptions o;
+      o.method = MedianMethod::Sampled;
+      o.bound = bound;
+      o.seed = seed;
+      const MedianResult r = sampled_median(X, F, b, P, 2, o);
+      const int k = bound == MedianBound::Paired ? 0 : 1;
+      equal += r.median == e.median && r.row_sum == e.row_sum;
+      pairs[k] += r.pairs;
+      survivors[k] += r.survivors;
+      CHECK(r.survivors >= 4);  // the four copies tie: none can be dropped without all
+    }
+  CHECK(equal == 40);
+  // The paired bound eliminates more candidates than the independent one on the same columns
+  // (the differences to the anchor spread less than the distances), and saves pairs.
+  WARN("paired: " << pairs[0] / 20 << " pairs, " << survivors[0] / 20.0 << " survivors; independent: " << pairs[1] / 20
+                  << " pairs, " << survivors[1] / 20.0 << " survivors; exact " << e.pairs);
+  CHECK(survivors[0] * 2 < survivors[1]);
+  CHECK(pairs[0] < pairs[1]);
+  CHECK(pairs[0] / 20 < e.pairs);
 }
 
 TEST_CASE("sync --distances all|none and --median sampled on the paper set: today's median and paths",
@@ -242,9 +295,10 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   CHECK(ss.read_attr_double(g, "median_confidence") == 0.99);
   CHECK(ss.read_attr_i64(g, "median_seed") == 3);
   CHECK(ss.read_attr_i64(g, "median_pairs") > 0);
-  // N = 124: a round of 32 columns is more than (N-1)/4, so the search goes straight to full rows.
-  CHECK(ss.read_attr_i64(g, "median_pairs") <= static_cast<std::int64_t>(N) * (N - 1));
-  CHECK(!ss.read_attr_string(g, "median_bound").empty());
+  // N = 124: one paired round of 32 columns ((N-1)/2 = 61), then the survivors' rows.
+  CHECK(ss.read_attr_i64(g, "median_pairs") <= static_cast<std::int64_t>(N) * (N - 1 + 32));
+  CHECK(ss.read_attr_i64(g, "median_rounds") == 1);
+  CHECK(ss.read_attr_string(g, "median_bound") == kPairedBound);
   // What a later stage may reuse: identification needs the matrix, an exact request no sampled median.
   const std::string key = g.substr(std::string("/sync/").size());
   SyncMedian streamed;
@@ -257,15 +311,17 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   streamed.median.method = MedianMethod::Sampled;
   CHECK(sync_group_serves(ss, key, streamed));
   CHECK(sync_group_serves(sa, key, streamed));
-  // Ten seeds of the sampled search on the paper set: the exact median every time.
+  // Ten seeds of the sampled search on the paper set, each bound: the exact median every time.
   MedianOptions o;
   o.method = MedianMethod::Sampled;
-  for (std::uint64_t seed = 1; seed <= 10; ++seed) {
-    o.seed = seed;
-    const MedianResult r = sampled_median(set.X, set.F, set.b, P, 2, o);
-    CHECK(r.median == med);
-    CHECK(r.row_sum == ref[static_cast<std::size_t>(med)]);
-  }
+  for (MedianBound bound : {MedianBound::Paired, MedianBound::Independent})
+    for (std::uint64_t seed = 1; seed <= 10; ++seed) {
+      o.bound = bound;
+      o.seed = seed;
+      const MedianResult r = sampled_median(set.X, set.F, set.b, P, 2, o);
+      CHECK(r.median == med);
+      CHECK(r.row_sum == ref[static_cast<std::size_t>(med)]);
+    }
   // A bad combination is a usage error before any work.
   CHECK(test::run_cli("sync --store " + none + params + " --median sampled --distances all --force") == 2);
   CHECK(test::run_cli("sync --store " + none + params + " --median sampled --confidence 1.5 --force") == 2);
@@ -294,9 +350,9 @@ TEST_CASE("sampled median of an augmented set (N = 300): the exact median on >= 
     pairs += r.pairs;
   }
   CHECK(equal >= 99);
-  // The rounds eliminated candidates (fewer full rows than N) and stayed within their budget;
-  // at N = 300 they save no pairs (1.02 N(N-1) on average: docs/scaling.md).
-  CHECK(pairs / 100 <= e.pairs + e.pairs / 2);
+  // The paired rounds eliminated candidates and saved pairs even at N = 300 (0.90 N(N-1); the
+  // independent bound of the first version used 1.02 N(N-1) here).
+  CHECK(pairs / 100 < e.pairs);
   CHECK(most_survivors < static_cast<std::size_t>(set.X.rows()));
   WARN("N = 300: " << equal << " of 100 seeds exact; mean pairs " << pairs / 100 << " of " << e.pairs
                    << "; at most " << most_survivors << " survivors");
