@@ -201,6 +201,26 @@ RowMatrix Store::read_matrix(const std::string& obj) const {
   return read_eigen<RowMatrix>(o, o.shape[0], o.shape[1], w);
 }
 
+RowMatrix Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count) const {
+  const std::string p = normalize(obj);
+  const Where w{path_, p};
+  Opened o = open_dataset(file(), path_, p, exists(p));
+  if (!type_fits(o.type.get(), Want::F64) || o.shape.size() != 2) {
+    type_mismatch(path_, p, "a rank-2 float64 dataset", o);
+  }
+  if (row0 > o.shape[0] || count > o.shape[0] - row0)
+    fail(path_, p, "rows " + std::to_string(row0) + ".." + std::to_string(row0 + count) + " asked of " +
+                       std::to_string(o.shape[0]));
+  RowMatrix m(static_cast<Eigen::Index>(count), static_cast<Eigen::Index>(o.shape[1]));
+  if (m.size() == 0) return m;
+  const hsize_t start[2] = {row0, 0}, size[2] = {count, o.shape[1]};
+  check(H5Sselect_hyperslab(o.space.get(), H5S_SELECT_SET, start, nullptr, size, nullptr), w, "cannot select rows");
+  const Handle mem = checked(H5Screate_simple(2, size, nullptr), H5Sclose, w, "cannot make a dataspace");
+  check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, mem.get(), o.space.get(), H5P_DEFAULT, m.data()), w,
+        "cannot read dataset");
+  return m;
+}
+
 RowMatrix Store::read_rows(const std::string& obj, Eigen::Index cols) const {
   const std::string p = normalize(obj);
   const Where w{path_, p};

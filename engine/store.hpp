@@ -156,6 +156,9 @@ class Store {
   // Each read checks the element type and rank and throws StoreError naming what was found.
   /// A rank-2 float dataset as a row-major matrix.
   RowMatrix read_matrix(const std::string& obj) const;
+  /// Rows [row0, row0 + count) of a rank-2 float dataset (a hyperslab: only those rows are read),
+  /// bitwise the same rows as read_matrix(); StoreError when they are not all there.
+  RowMatrix read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count) const;
   /// A float dataset of rank >= 1 as a row-major matrix with one row per index of its first
   /// axis, the other axes flattened into the columns ([N, F, b] -> N x F*b, [N] -> N x 1); when
   /// `cols` >= 0 each row must hold exactly `cols` values.

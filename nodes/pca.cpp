@@ -22,7 +22,8 @@ void check_b(int b, int dim, const char* what) {
 
 /// Throws DataError at the first non-finite value of `block` (block `k`, first stacked row
 /// `row0`). `several` selects whether the message names the block.
-void check_finite(const RowMatrix& block, std::size_t k, Eigen::Index row0, bool several) {
+template <class Block>
+void check_finite(const Block& block, std::size_t k, Eigen::Index row0, bool several) {
   if (block.allFinite()) return;  // fast path; locate the culprit only on failure
   for (Eigen::Index r = 0; r < block.rows(); ++r)
     for (Eigen::Index c = 0; c < block.cols(); ++c)
@@ -62,15 +63,21 @@ RowMatrix Pca::reconstruct(const RowMatrix& Y) const {
 
 Pca fit_pca(const RowMatrix& X) { return fit_pca(std::vector<const RowMatrix*>{&X}); }
 
-Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
+namespace {
+
+/// fit_pca over view(*block) of every block (the block itself, or its top rows).
+template <class View>
+Pca fit_pca_of(const std::vector<const RowMatrix*>& blocks, const View& view) {
   const bool several = blocks.size() > 1;
+  const auto rows_of = [&view](const RowMatrix& B) { return view(B).rows(); };
 
   // Validate: shapes, finiteness, total row count.
   Eigen::Index P = 0, D = -1;
   for (std::size_t k = 0; k < blocks.size(); ++k) {
     if (blocks[k] == nullptr) throw std::invalid_argument("fit_pca: block " + std::to_string(k) + " is a null pointer");
     const RowMatrix& B = *blocks[k];
-    if (B.rows() == 0) continue;  // an empty block contributes nothing, whatever its width
+    const Eigen::Index rows = rows_of(B);
+    if (rows == 0) continue;  // an empty block contributes nothing, whatever its width
     if (D < 0) {
       D = B.cols();
       if (D == 0) throw DataError("PCA: postures have no columns");
@@ -78,8 +85,8 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
       throw DataError("PCA: block " + std::to_string(k) + " has " + std::to_string(B.cols()) +
                       " columns, earlier blocks have " + std::to_string(D));
     }
-    check_finite(B, k, P, several);
-    P += B.rows();
+    check_finite(view(B), k, P, several);
+    P += rows;
   }
   if (P == 0) throw DataError("PCA: no postures to fit");
   const double inv_p = 1.0 / static_cast<double>(P);
@@ -87,7 +94,7 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
   // Pass 1: the mean.
   Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
   for (const RowMatrix* B : blocks)
-    if (B->rows() > 0) mean += B->colwise().sum().transpose();
+    if (rows_of(*B) > 0) mean += view(*B).colwise().sum().transpose();
   mean *= inv_p;
 
   // Pass 2: scatter of the centred rows, C = Σ (x−m)(x−m)^T, plus the residual sum s = Σ (x−m)
@@ -96,8 +103,8 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(D, D);
   Eigen::VectorXd s = Eigen::VectorXd::Zero(D);
   for (const RowMatrix* B : blocks) {
-    if (B->rows() == 0) continue;
-    RowMatrix Xc = B->rowwise() - mean.transpose();
+    if (rows_of(*B) == 0) continue;
+    RowMatrix Xc = view(*B).rowwise() - mean.transpose();
     C.selfadjointView<Eigen::Lower>().rankUpdate(Xc.transpose());  // lower triangle += Xc^T Xc
     s += Xc.colwise().sum().transpose();
   }
@@ -133,6 +140,17 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
   const double total = pca.eigenvalues.sum();
   pca.explained_variance_ratio = total > 0 ? Eigen::VectorXd(pca.eigenvalues / total) : Eigen::VectorXd::Zero(D);
   return pca;
+}
+
+}  // namespace
+
+Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
+  return fit_pca_of(blocks, [](const RowMatrix& B) -> const RowMatrix& { return B; });
+}
+
+Pca fit_pca(const std::vector<const RowMatrix*>& blocks, Eigen::Index skip_last) {
+  if (skip_last <= 0) return fit_pca(blocks);
+  return fit_pca_of(blocks, [skip_last](const RowMatrix& B) { return B.topRows(std::max<Eigen::Index>(0, B.rows() - skip_last)); });
 }
 
 }  // namespace gaitflow

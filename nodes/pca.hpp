@@ -59,5 +59,10 @@ Pca fit_pca(const RowMatrix& X);
 /// block and the row, both 0-based, and the row's index in the stack); std::invalid_argument for
 /// a null pointer.
 Pca fit_pca(const std::vector<const RowMatrix*>& blocks);
+/// The same fit of every block without its last `skip_last` rows (for training cycles, whose
+/// last row closes the period and is not a posture of the cycle), without copying the blocks:
+/// bitwise fit_pca() of the blocks' topRows(rows - skip_last) copies. A block with fewer rows
+/// counts as empty.
+Pca fit_pca(const std::vector<const RowMatrix*>& blocks, Eigen::Index skip_last);
 
 }  // namespace gaitflow

@@ -44,40 +44,51 @@ std::string sync_key(const SyncParams& p) {
   return buf;
 }
 
-TrainingSet read_training_set(const Store& store) {
+TrainingSet read_training_set(const Store& store) { return read_training_set(store, std::int64_t{1} << 20); }
+
+TrainingSet read_training_set(const Store& store, std::int64_t slice_rows) {
   if (!store.exists("/postures/data")) throw DataError(store.path() + ": no postures (run `gaitflow ingest` first)");
   TrainingSet s;
   s.subject = store.read_i32("/cycles/subject").data;
   s.trial = store.read_strings("/cycles/trial");
-  const RowMatrix data = store.read_matrix("/postures/data");
   const RowMatrix closing = store.read_matrix("/postures/closing");
   const auto offsets = store.read_i64("/postures/offsets").data;
+  const std::vector<hsize_t> shape = store.shape("/postures/data");
   const std::size_t N = s.subject.size();
-  if (offsets.size() != N + 1 || static_cast<std::size_t>(closing.rows()) != N || data.cols() != kPostureDim ||
-      offsets.back() != data.rows())
+  if (offsets.size() != N + 1 || static_cast<std::size_t>(closing.rows()) != N || shape.size() != 2 ||
+      shape[1] != static_cast<hsize_t>(kPostureDim) || offsets.back() != static_cast<std::int64_t>(shape[0]))
     throw StoreError(store.path() + ": /postures and /cycles disagree in size (damaged store?)");
   if (N == 0) throw DataError(store.path() + ": the training set has no cycles");
-  s.postures.resize(N);
-  for (std::size_t i = 0; i < N; ++i) {
-    const Eigen::Index a = offsets[i], n = offsets[i + 1] - offsets[i];
-    if (n < 2 || a < 0)
+  for (std::size_t i = 0; i < N; ++i)
+    if (offsets[i + 1] - offsets[i] < 2 || offsets[i] < 0)
       throw StoreError(store.path() + ": /postures/offsets not increasing at row " + std::to_string(i) + " of /cycles");
-    RowMatrix p(n + 1, kPostureDim);
-    p.topRows(n) = data.middleRows(a, n);
-    p.row(n) = closing.row(static_cast<Eigen::Index>(i));
-    s.postures[i] = std::move(p);
-    s.longest = std::max(s.longest, static_cast<int>(n));
+  s.postures.resize(N);
+  // /postures/data in slices of whole cycles (2^20 rows are 300 MB), so that the command never
+  // holds the postures twice (issue 19: 100,000 cycles are about 4 GB of them).
+  for (std::size_t i0 = 0; i0 < N;) {
+    std::size_t i1 = i0 + 1;
+    while (i1 < N && offsets[i1 + 1] - offsets[i0] <= slice_rows) ++i1;
+    const RowMatrix data = store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]),
+                                                  static_cast<hsize_t>(offsets[i1] - offsets[i0]));
+    for (std::size_t i = i0; i < i1; ++i) {
+      const Eigen::Index a = offsets[i] - offsets[i0], n = offsets[i + 1] - offsets[i];
+      RowMatrix p(n + 1, kPostureDim);
+      p.topRows(n) = data.middleRows(a, n);
+      p.row(n) = closing.row(static_cast<Eigen::Index>(i));
+      s.postures[i] = std::move(p);
+      s.longest = std::max(s.longest, static_cast<int>(n));
+    }
+    i0 = i1;
   }
   return s;
 }
 
 Pca fit_training_pca(const TrainingSet& set) {
-  std::vector<RowMatrix> frames;
-  frames.reserve(set.postures.size());
-  for (const auto& p : set.postures) frames.push_back(p.topRows(p.rows() - 1));
+  // Each cycle without its closing row, in place (no copy of the postures).
   std::vector<const RowMatrix*> blocks;
-  for (const auto& f : frames) blocks.push_back(&f);
-  return fit_pca(blocks);
+  blocks.reserve(set.postures.size());
+  for (const auto& p : set.postures) blocks.push_back(&p);
+  return fit_pca(blocks, 1);
 }
 
 RowMatrix resample_set(const TrainingSet& set, const Pca& pca, int b, int F, int threads) {

@@ -68,6 +68,9 @@ struct TrainingSet {
   int longest = 0;                  ///< longest cycle (frames a..b-1)
 };
 TrainingSet read_training_set(const Store& store);
+/// The same, reading /postures/data in slices of whole cycles of about `slice_rows` rows (the
+/// one above: 2^20), so that the postures are never held twice.
+TrainingSet read_training_set(const Store& store, std::int64_t slice_rows);
 
 /// PCA over all postures of the training cycles (closing frames excluded).
 Pca fit_training_pca(const TrainingSet& set);

@@ -238,6 +238,37 @@ TEST_CASE("PCA fitted from blocks equals the fit of the stacked blocks", "[pca][
   CHECK(one.eigenvalues == whole.eigenvalues);
 }
 
+TEST_CASE("PCA of blocks without their last rows is bitwise the fit of their copies", "[pca][blocks]") {
+  // fit_training_pca drops each cycle's closing row in place (no copy of the postures).
+  const RowMatrix X = full_rank(400, 6);
+  const std::vector<Eigen::Index> sizes{2, 120, 1, 57, 0, 220};
+  std::vector<RowMatrix> blocks, copies;
+  Eigen::Index r0 = 0;
+  for (Eigen::Index n : sizes) {
+    blocks.emplace_back(X.middleRows(r0, n));
+    copies.emplace_back(X.middleRows(r0, std::max<Eigen::Index>(0, n - 1)));
+    r0 += n;
+  }
+  std::vector<const RowMatrix*> pb, pc;
+  for (std::size_t k = 0; k < blocks.size(); ++k) {
+    pb.push_back(&blocks[k]);
+    pc.push_back(&copies[k]);
+  }
+  const Pca a = gaitflow::fit_pca(pb, 1), b = fit_pca(pc);
+  CHECK(a.samples == 400 - 5);
+  CHECK(a.mean == b.mean);
+  CHECK(a.eigenvalues == b.eigenvalues);
+  CHECK(a.components == b.components);
+  CHECK(a.explained_variance_ratio == b.explained_variance_ratio);
+  const Pca z = gaitflow::fit_pca(pb, 0), w = fit_pca(pb);
+  CHECK(z.components == w.components);
+  // A non-finite value in a dropped row is not looked at; one in a kept row is named.
+  blocks[1](119, 2) = std::numeric_limits<double>::quiet_NaN();
+  CHECK_NOTHROW(gaitflow::fit_pca(pb, 1));
+  blocks[1](118, 2) = std::numeric_limits<double>::infinity();
+  CHECK_THROWS_AS(gaitflow::fit_pca(pb, 1), DataError);
+}
+
 TEST_CASE("PCA is accurate far from the origin (two-pass covariance)", "[pca][numerics]") {
   // Unit-scale spread around a mean of 1e6: the one-pass formula E[xx^T] - E[x]E[x]^T would lose
   // about 12 of 16 digits here (relative error ~1e-4); the two-pass fit keeps ~1e-10.

@@ -242,6 +242,31 @@ TEST_CASE("a non-square RowMatrix keeps its shape and row-major order", "[store]
   CHECK(rawc.flat == std::vector<double>{1, 2, 3, 4, 5, 6});
 }
 
+TEST_CASE("read_matrix_rows reads a range of rows, chunked or not, as read_matrix does", "[store][roundtrip]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  RowMatrix big(5000, 36);  // chunked and compressed (> 64 KiB)
+  for (Eigen::Index i = 0; i < big.size(); ++i) big.data()[i] = std::sin(0.001 * static_cast<double>(i)) * 1e3;
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/big", big);
+    w.write("/small", sample_matrix());
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  for (const auto& [r0, n] : std::vector<std::pair<hsize_t, hsize_t>>{{0, 5000}, {0, 1}, {1234, 2000}, {4999, 1}, {5000, 0}}) {
+    CAPTURE(r0, n);
+    const RowMatrix part = s.read_matrix_rows("/big", r0, n);
+    REQUIRE(part.rows() == static_cast<Eigen::Index>(n));
+    REQUIRE(part.cols() == 36);
+    CHECK(part == big.middleRows(static_cast<Eigen::Index>(r0), static_cast<Eigen::Index>(n)));
+  }
+  CHECK(s.read_matrix_rows("/small", 1, 2) == sample_matrix().middleRows(1, 2));
+  CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001), gaitflow::StoreError);
+  CHECK_THROWS_AS(s.read_matrix_rows("/big", 5001, 0), gaitflow::StoreError);
+  CHECK_THROWS_AS(s.read_matrix_rows("/nothing", 0, 1), gaitflow::StoreError);
+}
+
 TEST_CASE("a rank-3 float64 array keeps its shape [2,3,4]", "[store][roundtrip]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";

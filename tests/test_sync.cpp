@@ -113,6 +113,29 @@ TEST_CASE("sync on the paper set satisfies the store contract (plain HDF5 C API)
   H5Fclose(f);
 }
 
+TEST_CASE("read_training_set in slices of cycles gives the postures of the whole read", "[sync][store][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  const Store st = Store::open_read(test::paper_store());
+  const RowMatrix data = st.read_matrix("/postures/data"), closing = st.read_matrix("/postures/closing");
+  const auto offsets = st.read_i64("/postures/offsets").data;
+  // 1 row: a slice per cycle; 1000 rows: several cycles a slice; the default: one slice.
+  for (std::int64_t slice : {std::int64_t{1}, std::int64_t{1000}, std::int64_t{1} << 20}) {
+    CAPTURE(slice);
+    const TrainingSet t = read_training_set(st, slice);
+    REQUIRE(t.postures.size() + 1 == offsets.size());
+    int longest = 0;
+    for (std::size_t i = 0; i < t.postures.size(); ++i) {
+      const Eigen::Index a = offsets[i], n = offsets[i + 1] - offsets[i];
+      REQUIRE(t.postures[i].rows() == n + 1);
+      CHECK(t.postures[i].topRows(n) == data.middleRows(a, n));
+      CHECK(t.postures[i].row(n) == closing.row(static_cast<Eigen::Index>(i)));
+      longest = std::max(longest, static_cast<int>(n));
+    }
+    CHECK(t.longest == longest);
+    CHECK(t.subject == st.read_i32("/cycles/subject").data);
+  }
+}
+
 TEST_CASE("sync --scope subject writes one synchronised set per subject", "[sync][real]") {
   GAITFLOW_REQUIRE_DATA();
   const std::string store = test::paper_store();
