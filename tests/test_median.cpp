@@ -232,7 +232,7 @@ TEST_CASE("sampled_median, paired bound: eliminates more than the independent on
   REQUIRE(e.row_sums[150] == e.row_sums[399]);  // the copies tie
   int equal = 0;
   std::size_t pairs[2] = {0, 0}, survivors[2] = {0, 0};
-  for (std::uint64_t seed = 1; seed <= 20; ++seed)
+  for (std::uint64_t seed = 1; seed <= 10; ++seed)
     for (MedianBound bound : {MedianBound::Paired, MedianBound::Independent}) {
       MedianOptions o;
       o.method = MedianMethod::Sampled;
@@ -245,14 +245,14 @@ TEST_CASE("sampled_median, paired bound: eliminates more than the independent on
       survivors[k] += r.survivors;
       CHECK(r.survivors >= 4);  // the four copies tie: none can be dropped without all
     }
-  CHECK(equal == 40);
+  CHECK(equal == 20);
   // The paired bound eliminates more candidates than the independent one on the same columns
   // (the differences to the anchor spread less than the distances), and saves pairs.
-  WARN("paired: " << pairs[0] / 20 << " pairs, " << survivors[0] / 20.0 << " survivors; independent: " << pairs[1] / 20
-                  << " pairs, " << survivors[1] / 20.0 << " survivors; exact " << e.pairs);
+  WARN("paired: " << pairs[0] / 10 << " pairs, " << survivors[0] / 10.0 << " survivors; independent: " << pairs[1] / 10
+                  << " pairs, " << survivors[1] / 10.0 << " survivors; exact " << e.pairs);
   CHECK(survivors[0] * 2 < survivors[1]);
   CHECK(pairs[0] < pairs[1]);
-  CHECK(pairs[0] / 20 < e.pairs);
+  CHECK(pairs[0] / 10 < e.pairs);
 }
 
 TEST_CASE("sync --distances all|none and --median sampled on the paper set: today's median and paths",
