@@ -30,6 +30,35 @@ void json_strings(std::ostream& out, const std::vector<std::string>& v) {
   out << "]";
 }
 
+/// The windows' decision of a query cycle or trial (--fusion sum|vote), as a JSON member.
+void json_windows(std::ostream& out, const std::vector<std::int32_t>& subjects, const std::string& named, int windows,
+                  const std::vector<int>& votes, const std::vector<double>& scores) {
+  out << ", \"windows\": {\"named\": \"" << named << "\", \"count\": " << windows << ", \"votes\": {";
+  for (std::size_t k = 0; k < votes.size() && k < subjects.size(); ++k)
+    out << (k ? ", " : "") << "\"" << subject_name(subjects[k]) << "\": " << votes[k];
+  out << "}, \"scores\": ";
+  json_scores(out, subjects, scores);
+  out << "}";
+}
+
+/// How a query is named and accepted (stated in the text and the JSON output).
+std::string query_decision(const QueryResult& q) {
+  if (q.fusion == "none")
+    return "named by the best full-cycle score (a trial: its cycles' mean score vector); accepted when the full-cycle "
+           "statistic reaches the threshold";
+  return "named by the " + q.fusion + " of the windows of d = " + std::to_string(q.d) +
+         " postures (a cycle: its windows, --fusion-unit cycle; a trial: every window of its cycles, --fusion-unit "
+         "trial); accepted only when the full-cycle statistic reaches the threshold (else unknown, whatever the " +
+         q.fusion + ")";
+}
+
+/// The windows that voted for `named` (under sum it need not be the most voted).
+int votes_for(const std::vector<std::int32_t>& subjects, const std::vector<int>& votes, const std::string& named) {
+  for (std::size_t k = 0; k < votes.size() && k < subjects.size(); ++k)
+    if (subject_name(subjects[k]) == named) return votes[k];
+  return 0;
+}
+
 void print_query(const QueryResult& q, bool json, std::ostream& out) {
   for (const auto& w : q.warnings) std::cerr << "warning: " << w << "\n";
   for (const auto& s : q.skipped) std::cerr << "skipped " << s << "\n";
@@ -42,6 +71,7 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
           << ", \"predicted\": \"" << c.predicted << "\", \"score\": " << c.score << ", \"best\": \"" << c.best
           << "\", \"statistic\": " << c.statistic << ", \"margin\": " << c.margin << ", \"scores\": ";
       json_scores(out, q.subjects, c.scores);
+      if (c.windows > 0) json_windows(out, q.subjects, c.fused, c.windows, c.window_votes, c.window_scores);
       out << "}";
     }
     out << "], \"trials\": [";
@@ -59,10 +89,13 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
         out << ", \"best\": \"" << t.best << "\", \"statistic\": " << t.statistic << ", \"margin\": " << t.margin
             << ", \"scores\": ";
         json_scores(out, q.subjects, t.scores);
+        if (t.windows > 0) json_windows(out, q.subjects, t.fused, t.windows, t.window_votes, t.window_scores);
       }
       out << "}";
     }
-    out << "], \"norm\": \"" << q.norm << "\", \"threshold\": ";
+    out << "], \"fusion\": \"" << q.fusion << "\", \"d\": " << q.d << ", \"decision\": \""
+        << json_escape(query_decision(q)) << "\", \"accept_on\": \"full-cycle statistic\", \"norm\": \"" << q.norm
+        << "\", \"threshold\": ";
     if (q.has_threshold)
       out << "{\"cycle\": " << q.cycle_threshold << ", \"trial\": " << q.trial_threshold << ", \"source\": \""
           << json_escape(q.threshold_source) << "\"}";
@@ -77,20 +110,28 @@ void print_query(const QueryResult& q, bool json, std::ostream& out) {
     out << "}\n";
     return;
   }
-  out << "cycle                              predicted      score  " << std::setw(9) << q.norm << "   best\n";
+  const bool fused = q.fusion != "none";
+  out << "cycle                              predicted      score  " << std::setw(9) << q.norm << "   best"
+      << (fused ? "   windows' " + q.fusion : "") << "\n";
   for (const auto& c : q.cycles) {
     // cycle_name holds one 3-byte en dash: pad by characters, not bytes
     const std::size_t width = c.name.size() - 2;
     out << c.name << std::string(width < 34 ? 34 - width : 1, ' ') << std::setw(10) << c.predicted << std::setw(11)
-        << std::fixed << std::setprecision(2) << c.score << std::setw(11) << c.statistic << "   " << c.best << "\n";
+        << std::fixed << std::setprecision(2) << c.score << std::setw(11) << c.statistic << "   " << c.best;
+    if (c.windows > 0) out << "     " << c.fused << " (" << votes_for(q.subjects, c.window_votes, c.fused) << "/" << c.windows << ")";
+    out << "\n";
   }
   for (const auto& t : q.trials) {
-    out << "trial " << t.trial << ": " << t.predicted << " (votes:";
+    out << "trial " << t.trial << ": " << t.predicted << " (cycles' votes:";
     for (const auto& [name, n] : t.votes) out << " " << name << "=" << n;
     out << ")";
+    if (t.windows > 0)
+      out << " (windows' " << q.fusion << ": " << t.fused << ", " << votes_for(q.subjects, t.window_votes, t.fused)
+          << "/" << t.windows << " windows)";
     if (!t.reason.empty()) out << ": " << t.reason;
     out << "\n";
   }
+  out << "decision: " << query_decision(q) << "\n";
   if (q.has_threshold)
     out << "threshold (" << q.norm << "): cycles " << std::setprecision(3) << q.cycle_threshold << ", trials "
         << q.trial_threshold << "; " << q.threshold_source << "\n";
@@ -137,7 +178,8 @@ void add_identify_commands(CLI::App& app, Action& action) {
   add_enum_option(cmd, "--fusion", o->o.params.fusion, kFusionNames,
                   "none (one decision per test) | sum (a query trial's tests' score vectors added: one decision per "
                   "trial) | vote (the majority of its tests' names, ties to the larger sum); honest holdouts only "
-                  "(trial, speed, xformat), with --compare the paper's holdout runs without");
+                  "(trial, speed, xformat), with --compare the paper's holdout runs without; with --query and --protocol "
+                  "subseq-all: each query cycle and trial named by its windows (accepted on the full-cycle statistic)");
   add_enum_option(cmd, "--fusion-unit", o->o.params.fusion_unit, kFusionUnitNames,
                   "what --fusion fuses: trial (every test of a query trial) | cycle (the windows of one test cycle: "
                   "subseq, subseq-all; any holdout)");

@@ -270,7 +270,10 @@ struct QueryOptions {
   Format format = Format::Auto;
   SyncParams sync;
   ModelOptions model;
-  IdentifyParams params;  ///< alpha, d, covariance are used
+  /// alpha, d, covariance are used; protocol subseq-all with fusion sum|vote names each cycle by
+  /// its windows (fusion unit cycle) and each trial by every window of its cycles (unit trial);
+  /// accept/reject stays on the full-cycle statistic (method.md "Open-set identification").
+  IdentifyParams params;
   bool has_reject = false;
   double reject_below = 0;  ///< overrides the calibrated threshold (on the statistic of `norm`)
   int threads = 0;
@@ -287,6 +290,12 @@ struct QueryCycle {
   double margin = 0;           ///< best minus second best score
   double statistic = 0;        ///< the normalised statistic compared with the threshold
   std::string best;            ///< the best-scoring subject "SS" (also when `unknown`)
+  /// --fusion sum|vote: the windows' decision ("SS", also when `unknown`), each subject's votes
+  /// (windows it names; QueryResult::subjects order), the mean window score per subject.
+  std::string fused;
+  std::vector<int> window_votes;
+  std::vector<double> window_scores;
+  int windows = 0;
 };
 struct QueryTrial {
   std::string trial, predicted;
@@ -296,12 +305,19 @@ struct QueryTrial {
   std::vector<double> scores;  ///< mean of its cycles' scores per subject
   double margin = 0, statistic = 0;
   std::string best;
+  /// --fusion sum|vote: the decision of every window of its cycles (as QueryCycle's).
+  std::string fused;
+  std::vector<int> window_votes;
+  std::vector<double> window_scores;
+  int windows = 0;
 };
 struct QueryResult {
   std::vector<QueryCycle> cycles;
   std::vector<QueryTrial> trials;
   std::vector<std::int32_t> subjects;  ///< enrolled, ascending
   std::string norm;                    ///< the normalisation of `statistic`
+  std::string fusion = "none";         ///< none (named by the full-cycle score) | sum | vote
+  int d = 0;                           ///< window length when fusion is not none
   bool has_threshold = false;
   double cycle_threshold = 0, trial_threshold = 0;
   std::string threshold_source;        ///< "--reject-below", or how it was calibrated, or why none

@@ -3,6 +3,9 @@
 // every other command. A cycle (and a trial: the mean of its cycles' scores) is named by its best
 // model when its normalised statistic reaches the threshold `train` calibrated (or
 // --reject-below), and `unknown` otherwise; a trial without a usable cycle is `none`, with why.
+// With --protocol subseq-all --fusion vote|sum an accepted cycle is named instead by its windows
+// of d postures (score_windows_all, as identify scores them), a trial by every window of its
+// cycles; accept/reject stays on the calibrated full-cycle statistic.
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -15,6 +18,7 @@
 #include "engine/store.hpp"
 #include "nodes/resample.hpp"
 #include "pipelines/detail/gallery.hpp"
+#include "pipelines/detail/identify_units.hpp"
 #include "pipelines/ingest.hpp"
 #include "pipelines/naming.hpp"
 #include "pipelines/openset.hpp"
@@ -40,12 +44,35 @@ std::string upper(std::string s) {
   return s;
 }
 
+/// The fused decision of windows `w` (every one scored against every model): the named subject,
+/// the votes and mean window score per subject.
+void fuse_windows(const std::vector<TestOutcome>& w, const std::vector<std::int32_t>& subjects, Fusion f,
+                  std::string& named, std::vector<int>& votes, std::vector<double>& scores, int& windows) {
+  const std::vector<TrialOutcome> o = fuse_trials(w, std::vector<std::string>(w.size(), "q"), subjects, f);
+  if (o.size() != 1) throw std::logic_error("fuse_windows: one decision expected");
+  named = subject_name(o.front().predicted);
+  votes = o.front().votes;
+  scores = o.front().scores;
+  windows = static_cast<int>(w.size());
+}
+
 }  // namespace
 
 QueryResult run_query(const QueryOptions& opt) {
   if (opt.has_reject && !std::isfinite(opt.reject_below))
     throw UsageError("--reject-below must be a finite number (a score; got " + key_number(opt.reject_below) + ")");
+  const Protocol protocol = opt.params.protocol;
+  const Fusion fusion = opt.params.fusion;
+  if (fusion != Fusion::None && protocol != Protocol::SubseqAll)
+    throw UsageError(std::string("--query --fusion ") + fusion_name(fusion) + " fuses the windows of each query cycle: " +
+                     "it needs --protocol subseq-all (got " + protocol_name(protocol) + ")");
+  if (fusion == Fusion::None && protocol != Protocol::FullCycle)
+    throw UsageError(std::string("--query --protocol ") + protocol_name(protocol) +
+                     ": a query is named by its full cycles (the default), or by the vote or sum of its windows "
+                     "with --protocol subseq-all --fusion vote|sum");
   QueryResult out;
+  out.fusion = fusion_name(fusion);
+  if (fusion != Fusion::None) out.d = opt.params.d;
   const std::vector<TrialSpec> specs = collect_motion_files(opt.paths, opt.format, out.skipped);
   if (specs.empty()) throw DataError("--query: no motion files found" + std::string(out.skipped.empty() ? "" : " (every file was skipped)"));
 
@@ -105,7 +132,8 @@ QueryResult run_query(const QueryOptions& opt) {
     out.threshold_source = cal.source;
   } else {
     out.threshold_source = "none: no threshold is calibrated for these models (run `gaitflow train` or "
-                           "`gaitflow openset` on this store), so every query is named by its best model" + norm_note;
+                           "`gaitflow openset` on this store), so every query is named by its " +
+                           std::string(fusion != Fusion::None ? "windows' " + out.fusion : "best model") + norm_note;
   }
 
   std::vector<TrialResult> trials(specs.size());
@@ -122,6 +150,7 @@ QueryResult run_query(const QueryOptions& opt) {
     });
   });
   const std::vector<int>& subjects = g.ctx.eligible;
+  const std::vector<std::int32_t> subjects32(subjects.begin(), subjects.end());
   for (std::size_t t = 0; t < trials.size(); ++t) {
     const TrialResult& tr = trials[t];
     QueryTrial qt;
@@ -164,6 +193,7 @@ QueryResult run_query(const QueryOptions& opt) {
       continue;
     }
     std::vector<double> fused(subjects.size(), 0.0);
+    std::vector<TestOutcome> trial_windows;  // every window of the trial's cycles (--fusion)
     double fused_world = 0;
     for (std::size_t c = 0; c < tr.cycles.size(); ++c) {
       const RowMatrix x = project_and_resample(*g.pca, tr.postures[c], sp.b, sp.F);
@@ -178,21 +208,30 @@ QueryResult run_query(const QueryOptions& opt) {
       const double world = g.world ? world_score(g, *g.world, x.data()) : std::numeric_limits<double>::quiet_NaN();
       fused_world += world / static_cast<double>(tr.cycles.size());
       decide(qc.scores, norm, sp.F, cohort, subjects, qc.statistic, qc.best, qc.margin, world);
-      qc.predicted = out.has_threshold && qc.statistic < cycle_threshold ? "unknown" : qc.best;
+      if (fusion != Fusion::None) {
+        const std::vector<TestOutcome> w = score_windows_all(g.ctx, sp, x.data(), g.models);
+        fuse_windows(w, subjects32, fusion, qc.fused, qc.window_votes, qc.window_scores, qc.windows);
+        trial_windows.insert(trial_windows.end(), w.begin(), w.end());
+      }
+      const std::string& named = fusion != Fusion::None ? qc.fused : qc.best;
+      qc.predicted = out.has_threshold && qc.statistic < cycle_threshold ? "unknown" : named;
       qt.votes[qc.predicted]++;
       for (std::size_t k = 0; k < fused.size(); ++k) fused[k] += qc.scores[k] / static_cast<double>(tr.cycles.size());
       out.cycles.push_back(qc);
     }
     qt.scores = fused;
     decide(fused, norm, sp.F, cohort, subjects, qt.statistic, qt.best, qt.margin, fused_world);
+    if (fusion != Fusion::None)
+      fuse_windows(trial_windows, subjects32, fusion, qt.fused, qt.window_votes, qt.window_scores, qt.windows);
     if (out.has_threshold && qt.statistic < trial_threshold) {
       qt.predicted = "unknown";
       std::ostringstream why;
-      why << "best model " << qt.best << " scores " << qt.statistic << " (" << out.norm << "), below the threshold "
-          << trial_threshold;
+      why << "best model " << qt.best << " scores " << qt.statistic << " (" << out.norm << ", full cycles), below "
+          << "the threshold " << trial_threshold;
+      if (fusion != Fusion::None) why << " (the windows' " << out.fusion << " names " << qt.fused << ")";
       qt.reason = why.str();
     } else {
-      qt.predicted = qt.best;
+      qt.predicted = fusion != Fusion::None ? qt.fused : qt.best;
     }
     out.trials.push_back(qt);
   }

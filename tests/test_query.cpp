@@ -1,7 +1,9 @@
 // Query mode (identify --query) and the main job (gaitflow paper) end to end on real data.
 #include <fstream>
 #include <iterator>
+#include <map>
 
+#include "engine/json.hpp"
 #include "engine/store.hpp"
 #include "pipelines/openset.hpp"
 #include "tests_common.hpp"
@@ -193,4 +195,103 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
                         json_log) == 0);
   CHECK(slurp(json_log).find("the cross-format threshold calibrated on BVH copies of training trials") !=
         std::string::npos);
+}
+
+namespace {
+/// The JSON object of an `identify --query --json` log (stderr's warnings are in the same log).
+JsonValue query_json(const std::string& log) {
+  const std::string text = slurp(log);
+  const std::size_t at = text.find("{\"cycles\": [");
+  REQUIRE(at != std::string::npos);
+  return parse_json(text.substr(at, text.find('\n', at) - at));
+}
+std::string str(const JsonValue& v, const char* key) {
+  const JsonValue* m = v.get(key);
+  REQUIRE(m != nullptr);
+  return m->string;
+}
+}  // namespace
+
+TEST_CASE("identify --query --fusion vote names each query cycle and trial by its windows, accepts on the full cycle",
+          "[identify][query][fusion][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "paper.h5";
+  fs::copy_file(test::paper_store(), store);
+  const fs::path d(test::data_dir());
+  // The BVH readings of enrolled paper trials (S02: the subject the full-cycle score misses most).
+  const std::string files = " --query " + (d / "bvh/02/02_01.bvh").string() + " " + (d / "bvh/07/07_01.bvh").string() +
+                            " " + (d / "bvh/08/08_01.bvh").string();
+  const std::string vote = "identify --store " + store + " --json --protocol subseq-all --fusion vote" + files;
+  const std::string log1 = tmp / "t1.json", log2 = tmp / "t2.json";
+  REQUIRE(test::run_cli(vote + " --threads 1", log1) == 0);
+  REQUIRE(test::run_cli(vote + " --threads 2", log2) == 0);
+  INFO(slurp(log1));
+  const JsonValue q = query_json(log1);
+  CHECK(str(q, "fusion") == "vote");
+  CHECK(str(q, "accept_on") == "full-cycle statistic");
+  CHECK(str(q, "decision").find("named by the vote of the windows of d = 10 postures") != std::string::npos);
+  REQUIRE(q.get("threshold")->kind == JsonValue::Kind::Null);  // this store has no calibration: named by the vote
+  // Deterministic whatever the thread count: the same bytes.
+  {
+    const std::string a = slurp(log1), b = slurp(log2);
+    CHECK(a.substr(a.find("{\"cycles\"")) == b.substr(b.find("{\"cycles\"")));
+  }
+  const std::vector<JsonValue>& cycles = q.get("cycles")->items;
+  const std::vector<JsonValue>& trials = q.get("trials")->items;
+  REQUIRE(trials.size() == 3);
+  std::map<std::string, double> cycles_of;
+  for (const JsonValue& c : cycles) {
+    const JsonValue* w = c.get("windows");
+    REQUIRE(w != nullptr);
+    // One vote per window: F − d + 1 = 158 windows of the 167 postures.
+    CHECK(w->get("count")->number == 158);
+    double votes = 0, most = 0;
+    std::string most_named;
+    for (const auto& [name, n] : w->get("votes")->members) {
+      votes += n.number;
+      if (n.number > most) most = n.number, most_named = name;
+    }
+    CHECK(votes == 158);
+    CHECK(str(*w, "named") == most_named);      // the vote: the most voted subject
+    CHECK(str(c, "predicted") == str(*w, "named"));  // no threshold: named by the vote
+    cycles_of[str(c, "trial")] += 1;
+  }
+  for (const JsonValue& t : trials) {
+    const std::string id = str(t, "trial");
+    INFO(id);
+    const JsonValue* w = t.get("windows");
+    REQUIRE(w != nullptr);
+    CHECK(w->get("count")->number == 158 * cycles_of[id]);  // every window of the trial's cycles
+    CHECK(str(t, "predicted") == id.substr(0, 2));        // the enrolled walker of the trial
+    CHECK(str(t, "predicted") == str(*w, "named"));
+  }
+
+  // Sum: the largest mean window score names the query.
+  REQUIRE(test::run_cli("identify --store " + store + " --json --protocol subseq-all --fusion sum" + files, log1) == 0);
+  const JsonValue sum = query_json(log1);
+  for (const JsonValue& c : sum.get("cycles")->items) {
+    const JsonValue* w = c.get("windows");
+    REQUIRE(w != nullptr);
+    double best = -1e300;
+    std::string named;
+    for (const auto& [name, s] : w->get("scores")->members)
+      if (s.number > best) best = s.number, named = name;
+    CHECK(str(*w, "named") == named);
+  }
+
+  // A forced threshold above every full-cycle statistic: unknown whatever the windows' vote.
+  REQUIRE(test::run_cli(vote + " --reject-below 1e9", log1) == 0);
+  const JsonValue r = query_json(log1);
+  for (const JsonValue& c : r.get("cycles")->items) CHECK(str(c, "predicted") == "unknown");
+  for (const JsonValue& t : r.get("trials")->items) {
+    CHECK(str(t, "predicted") == "unknown");
+    CHECK(str(*t.get("windows"), "named") == str(t, "trial").substr(0, 2));  // the vote is still reported
+    CHECK(str(t, "reason").find("(raw, full cycles), below the threshold") != std::string::npos);
+    CHECK(str(t, "reason").find("the windows' vote names") != std::string::npos);
+  }
+  // The windows' fusion needs subseq-all; subseq-all alone is no query decision.
+  CHECK(test::run_cli("identify --store " + store + " --fusion vote" + files, log1) == 2);
+  CHECK(slurp(log1).find("needs --protocol subseq-all") != std::string::npos);
+  CHECK(test::run_cli("identify --store " + store + " --protocol subseq-all" + files, log1) == 2);
 }
