@@ -8,12 +8,14 @@
 // (alpha x d). Prints per run: wall time, points/s, CPU time (user, sys) and the utilisation
 // (user + sys) / (wall x threads). Checks that every run's /sweeps/<key> table (all columns but
 // `seconds`) and every /identify/<key> test (true, predicted, cycle, repeat, window, score) are
-// bitwise equal to the first run's.
+// bitwise equal to the first run's. Prints the store's size after each run (issue 19: < 50 MB for the
+// 480 points without --keep-tests).
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
@@ -43,7 +45,21 @@ struct Run {
   double wall = 0, user = 0, sys = 0;
   int rc = -1;
   std::string store;
+  std::uintmax_t bytes = 0;  // the store's size on disk after the run
 };
+
+/// Bytes of a store on disk: the file, plus its parts directory `<store>.parts/` when it has one.
+std::uintmax_t store_bytes(const std::string& store) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  std::uintmax_t n = fs::file_size(store, ec);
+  if (ec) n = 0;
+  const fs::path parts = store + ".parts";
+  if (fs::is_directory(parts, ec))
+    for (const auto& e : fs::recursive_directory_iterator(parts, ec))
+      if (e.is_regular_file(ec)) n += e.file_size(ec);
+  return n;
+}
 
 /// Runs argv with GAITFLOW_SCORING=`scoring` (stdout/stderr to `log`); wall and CPU of the child.
 Run run_child(const std::vector<std::string>& args, const std::string& scoring, const std::string& log) {
@@ -93,7 +109,8 @@ std::string compare_stores(const std::string& a, const std::string& b) {
   for (std::size_t r = 0; r < x.cells.size(); ++r) {
     const std::string& key = x.cells[r][key_col];
     const IdentifyResult p = read_identify_result(sa, key), q = read_identify_result(sb, key);
-    if (p.tests.size() != q.tests.size()) return "/identify/" + key + ": test counts";
+    if (p.test_count() != q.test_count() || p.tests.size() != q.tests.size()) return "/identify/" + key + ": test counts";
+    if (p.confusion != q.confusion) return "/identify/" + key + ": confusion";
     for (std::size_t i = 0; i < p.tests.size(); ++i) {
       const TestOutcome &s = p.tests[i], &t = q.tests[i];
       if (s.true_subject != t.true_subject || s.predicted != t.predicted || s.cycle != t.cycle ||
@@ -124,6 +141,8 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--rounds", rounds, "runs of each scoring (each on a fresh copy)")->capture_default_str();
   app.add_option("--gaitflow", gaitflow, "the gaitflow binary")->capture_default_str();
+  bool keep_tests = false;
+  app.add_flag("--keep-tests", keep_tests, "pass --keep-tests to the sweep (per-test arrays stored)");
   std::string baseline;
   app.add_option("--baseline", baseline,
                  "another gaitflow binary (e.g. main's build) run as scoring `baseline` after the others");
@@ -145,8 +164,10 @@ int main(int argc, char** argv) {
   }
   std::printf("bench_sweep: %s sweep of %zu points (%s), %d threads, store %s\n", protocol.c_str(), points,
               grid.c_str(), threads, store.c_str());
-  std::printf("%-10s %5s %10s %10s %10s %10s %12s\n", "scoring", "round", "wall (s)", "points/s", "user (s)",
-              "sys (s)", "CPU util");
+  const std::uintmax_t input_bytes = store_bytes(store);
+  std::printf("input store: %.1f MB\n", static_cast<double>(input_bytes) / 1e6);
+  std::printf("%-10s %5s %10s %10s %10s %10s %12s %12s\n", "scoring", "round", "wall (s)", "points/s", "user (s)",
+              "sys (s)", "CPU util", "store (MB)");
   if (!baseline.empty()) scorings.push_back("baseline");
   std::vector<Run> runs;
   std::string checks;
@@ -158,6 +179,7 @@ int main(int argc, char** argv) {
       std::vector<std::string> args{binary, "sweep", "--store", copy, "--protocol", protocol,
                                     "--grid", grid, "--threads", std::to_string(threads), "--yes",
                                     "--max-in-flight", std::to_string(max_in_flight), "--progress", "none"};
+      if (keep_tests) args.push_back("--keep-tests");
       Run r = run_child(args, scoring, copy + ".log");
       r.round = round;
       r.store = copy;
@@ -166,8 +188,10 @@ int main(int argc, char** argv) {
         runs.push_back(r);
         continue;
       }
-      std::printf("%-10s %5d %10.2f %10.2f %10.2f %10.2f %11.1f%%\n", scoring.c_str(), round, r.wall,
-                  static_cast<double>(points) / r.wall, r.user, r.sys, 100 * (r.user + r.sys) / (r.wall * threads));
+      r.bytes = store_bytes(copy);
+      std::printf("%-10s %5d %10.2f %10.2f %10.2f %10.2f %11.1f%% %12.1f\n", scoring.c_str(), round, r.wall,
+                  static_cast<double>(points) / r.wall, r.user, r.sys, 100 * (r.user + r.sys) / (r.wall * threads),
+                  static_cast<double>(r.bytes) / 1e6);
       std::fflush(stdout);
       if (!runs.empty() && runs.front().rc == 0)
         if (const std::string d = compare_stores(runs.front().store, copy); !d.empty())
@@ -190,6 +214,7 @@ int main(int argc, char** argv) {
     bench::JsonRow params;
     params.set("grid", grid).set("points", static_cast<double>(points)).set("protocol", protocol).set("threads", threads);
     params.set("max_in_flight", static_cast<double>(max_in_flight)).set("rounds", rounds);
+    params.set("keep_tests", keep_tests ? 1 : 0).set("input_store_mb", static_cast<double>(input_bytes) / 1e6);
     std::vector<bench::JsonRow> rows;
     for (const auto& r : runs) {
       if (r.rc != 0) continue;
@@ -197,6 +222,8 @@ int main(int argc, char** argv) {
       rows.back().set("scoring", r.scoring).set("round", r.round).set("wall_s", r.wall);
       rows.back().set("points_per_s", static_cast<double>(points) / r.wall).set("user_s", r.user).set("sys_s", r.sys);
       rows.back().set("cpu_utilisation", (r.user + r.sys) / (r.wall * threads));
+      rows.back().set("store_mb", static_cast<double>(r.bytes) / 1e6);
+      rows.back().set("store_mb_per_point", static_cast<double>(r.bytes - std::min(r.bytes, input_bytes)) / 1e6 / static_cast<double>(points));
       rows.back().set("vs_first_scoring", best_wall(scorings[0]) > 0 ? r.wall / best_wall(scorings[0]) : 0.0);
     }
     if (!bench::write_bench_json(json, "bench_sweep", GAITFLOW_SOURCE_DIR, params, rows, checks.empty() ? "ok" : checks))

@@ -138,6 +138,9 @@ void add_identify_commands(CLI::App& app, Action& action) {
   cmd->add_flag("--compare", o->compare,
                 "run the protocol under the paper's holdout and every honest one (trial, speed, and xformat when "
                 "the store has /xformat) and print them side by side");
+  cmd->add_flag("--keep-tests,!--no-keep-tests", o->o.keep_tests,
+                "store the per-test arrays (true, predicted, cycle, score, repeat, window, scores) in /identify/<key> "
+                "(default; --no-keep-tests: summaries and confusion only)");
   add_sync_options(cmd, o->o.sync);
   add_model_options(cmd, o->o.model);
   cmd->add_option("--query", o->query, "trial files or directories to identify (query mode)");

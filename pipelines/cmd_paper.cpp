@@ -70,6 +70,8 @@ void add_paper_commands(CLI::App& app, Action& action) {
                   "the events the strides (gait parameters) and heel-strike cycles use: zeni (default) | oconnor");
   cmd->add_flag("--no-figures", o->no_figures, "skip the figures");
   cmd->add_flag("--no-table", o->no_table, "skip the alpha x covariance accuracy table");
+  cmd->add_flag("--keep-tests,!--no-keep-tests", o->o.keep_tests,
+                "store the identifications' per-test arrays (default; the confusion figures' test counts read them)");
   on_run(cmd, action, [o] {
     o->o.data_dir = resolve_data_dir(o->data);
     o->o.figures = !o->no_figures;

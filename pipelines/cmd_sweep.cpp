@@ -185,6 +185,8 @@ void add_sweep_commands(CLI::App& app, Action& action) {
                   "commit at the latest every N finished points (what a kill can lose; 0 = 64, or --max-in-flight if "
                   "more; commits also come by time, at most about a fifth of the compute)")
       ->check(CLI::NonNegativeNumber);
+  cmd->add_flag("--keep-tests,!--no-keep-tests", o->o.keep_tests,
+                "also store each point's per-test arrays in /identify/<key> (default: summaries and confusion only)");
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
   cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
   on_run(cmd, action, [o, cmd]() -> int {

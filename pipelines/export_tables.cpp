@@ -276,6 +276,16 @@ struct Exporter {
     std::optional<XformatCycles> xf;
     if (r.test_cycles == "/xformat") xf = read_xformat(st);
     const std::string base = "identify." + key + ".";
+    if (!r.tests_kept) {  // stored without its per-test arrays: no tests table, counts unknown
+      auto c = table(base + "confusion", {"true", "predicted", "count", "percent"});
+      for (std::size_t i = 0; i < r.subjects.size(); ++i)
+        for (std::size_t j = 0; j < r.subjects.size(); ++j) {
+          c.text(subject_name(r.subjects[i])).text(subject_name(r.subjects[j])).empty();
+          c.num(r.confusion(static_cast<Eigen::Index>(i), static_cast<Eigen::Index>(j))).row();
+        }
+      done(c);
+      return;
+    }
     auto t =
         table(base + "tests", {"test", "trial", "cycle", "true", "predicted", "correct", "score", "repeat", "window"});
     std::map<std::pair<int, int>, std::int64_t> count;
@@ -318,7 +328,7 @@ struct Exporter {
       t.text(result_name(r)).text(protocol_name(r.params.protocol)).num(r.sync.b).num(r.sync.mu).num(r.sync.D);
       t.num(r.sync.F).text(boundary_name(r.sync.boundary)).num(r.params.alpha).num(r.params.d);
       t.text(covariance_name(r.params.covariance)).text(pca_scope_name(r.params.pca_scope));
-      t.text(holdout_name(r.params.holdout)).text(ex).num(static_cast<std::int64_t>(r.tests.size()));
+      t.text(holdout_name(r.params.holdout)).text(ex).num(static_cast<std::int64_t>(r.test_count()));
       t.num(r.accuracy).num(r.mean_class_accuracy).num(r.seconds).text(key).row();
     }
     done(t);

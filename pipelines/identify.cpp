@@ -68,7 +68,7 @@ std::string identify_key(const std::string& sync_key, const IdentifyParams& p, c
 
 namespace {
 
-void write_group(StoreWriter& w, const IdentifyResult& res) {
+void write_group(StoreWriter& w, const IdentifyResult& res, bool keep_tests) {
   const IdentifyParams& p = res.params;
   const SyncParams& sp = res.sync;
   const std::string g = "/identify/" + res.key;
@@ -98,6 +98,16 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
   w.write(g + "/confusion", res.confusion);
   w.write_scalar(g + "/accuracy", res.accuracy);
   w.write_scalar(g + "/mean_class_accuracy", res.mean_class_accuracy);
+  // A result read back without its tests cannot write them again.
+  const bool kept = keep_tests && res.tests_kept;
+  w.set_attr(g, "tests_kept", static_cast<std::int64_t>(kept ? 1 : 0));
+  w.set_attr(g, "n_tests", static_cast<std::int64_t>(res.test_count()));
+  if (honest_holdout(p.holdout)) {
+    w.write(g + "/not_testable", res.not_testable);
+    w.write(g + "/not_testable_reason", res.not_testable_reason);
+    w.set_attr(g, "test_cycles", res.test_cycles);
+  }
+  if (!kept) return;
   const TestColumns c = test_columns(res.tests);
   w.write(g + "/true", c.true_subject);
   w.write(g + "/predicted", c.predicted);
@@ -107,11 +117,6 @@ void write_group(StoreWriter& w, const IdentifyResult& res) {
   w.write(g + "/window", c.window);
   if (!c.scores.empty())
     w.write(g + "/scores", c.scores, {static_cast<hsize_t>(c.cycle.size()), static_cast<hsize_t>(res.subjects.size())});
-  if (honest_holdout(p.holdout)) {
-    w.write(g + "/not_testable", res.not_testable);
-    w.write(g + "/not_testable_reason", res.not_testable_reason);
-    w.set_attr(g, "test_cycles", res.test_cycles);
-  }
 }
 
 }  // namespace
@@ -132,6 +137,11 @@ TestColumns test_columns(const std::vector<TestOutcome>& tests) {
   if (all)
     for (const TestOutcome& t : tests) c.scores.insert(c.scores.end(), t.scores.begin(), t.scores.end());
   return c;
+}
+
+bool identify_tests_stored(const Store& st, const std::string& key) {
+  const std::string g = "/identify/" + key;
+  return !st.has_attr(g, "tests_kept") || st.read_attr_i64(g, "tests_kept") != 0;
 }
 
 IdentifyResult read_identify_result(const Store& st, const std::string& key) {
@@ -164,6 +174,17 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
   r.confusion = st.read_matrix(g + "/confusion");
   r.accuracy = st.read_scalar_double(g + "/accuracy");
   r.mean_class_accuracy = st.read_scalar_double(g + "/mean_class_accuracy");
+  if (st.exists(g + "/not_testable")) {
+    r.not_testable = st.read_i32(g + "/not_testable").data;
+    r.not_testable_reason = st.read_strings(g + "/not_testable_reason");
+  }
+  if (st.has_attr(g, "test_cycles")) r.test_cycles = st.read_attr_string(g, "test_cycles");
+  if (!identify_tests_stored(st, key)) {
+    r.tests_kept = false;
+    r.n_tests = st.read_attr_i64(g, "n_tests");
+    if (r.n_tests < 0) throw StoreError(st.path() + ": " + g + ": attribute n_tests is negative (damaged store?)");
+    return r;
+  }
   const auto tr = st.read_i32(g + "/true").data, pr = st.read_i32(g + "/predicted").data;
   const auto rep = st.read_i32(g + "/repeat").data, win = st.read_i32(g + "/window").data;
   const auto cyc = st.read_i64(g + "/cycle").data;
@@ -171,11 +192,6 @@ IdentifyResult read_identify_result(const Store& st, const std::string& key) {
   if (pr.size() != tr.size() || rep.size() != tr.size() || win.size() != tr.size() || cyc.size() != tr.size() ||
       sc.size() != tr.size())
     throw StoreError(st.path() + ": the test datasets of " + g + " differ in length (damaged store?)");
-  if (st.exists(g + "/not_testable")) {
-    r.not_testable = st.read_i32(g + "/not_testable").data;
-    r.not_testable_reason = st.read_strings(g + "/not_testable_reason");
-  }
-  if (st.has_attr(g, "test_cycles")) r.test_cycles = st.read_attr_string(g, "test_cycles");
   r.tests.resize(tr.size());
   for (std::size_t i = 0; i < tr.size(); ++i) r.tests[i] = TestOutcome{tr[i], pr[i], cyc[i], rep[i], win[i], sc[i], {}};
   if (st.exists(g + "/scores")) {  // every subject's score per test (full cycles; stores before issue 17 lack it)
@@ -324,7 +340,11 @@ std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyO
   else s.inputs = {st.labels_stage(), st.training()};
   if (global && plan.xformat) s.inputs.push_back(st.pca());  // projects the second-format test cycles
   const std::string gkey = plan.key;
-  s.stored = [gkey](const Store& store) { return store.exists("/identify/" + gkey + "/accuracy"); };
+  // A consumer that keeps the per-test arrays does not reuse a group stored without them.
+  const bool keep = opt.keep_tests;
+  s.stored = [gkey, keep](const Store& store) {
+    return store.exists("/identify/" + gkey + "/accuracy") && (!keep || identify_tests_stored(store, gkey));
+  };
   s.load = [gkey](const Store& store) { return make_stage_value(read_identify_result(store, gkey)); };
   auto shared_plan = std::make_shared<const IdentifyPlan>(plan);
   IdentifyOptions o = opt;
@@ -346,7 +366,8 @@ std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyO
     run.threads = c.threads;
     return make_stage_value(compute_identify_units(in, *shared_plan, run, c.cancel, naive, c.progress));
   };
-  if (write) s.write = [](StoreWriter& w, const StageValue& v) { write_group(w, value_as<IdentifyResult>(v)); };
+  if (write)
+    s.write = [keep](StoreWriter& w, const StageValue& v) { write_group(w, value_as<IdentifyResult>(v), keep); };
   s.cost = identify_cost(st, plan, opt.params);
   s.progress_total = 1;  // set to the units when the run starts
   s.progress_name = std::string("identify ") + protocol_name(opt.params.protocol);
@@ -354,7 +375,9 @@ std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyO
   return st.plan().add(std::move(s));
 }
 
-void write_identify_group(StoreWriter& w, const IdentifyResult& r) { write_group(w, r); }
+void write_identify_group(StoreWriter& w, const IdentifyResult& r, bool keep_tests) {
+  write_group(w, r, keep_tests);
+}
 
 IdentifyJob plan_identify_job(const IdentifyOptions& opt, bool write, bool naive, bool estimate) {
   IdentifyJob job;

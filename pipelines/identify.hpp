@@ -104,6 +104,12 @@ struct IdentifyOptions {
   IdentifyParams params;
   int threads = 0;
   RunHooks hooks;  ///< cancel flag and progress watcher (the Python package)
+  /// Store the per-test arrays (`true`, `predicted`, `cycle`, `score`, `repeat`, `window`,
+  /// `scores`) of /identify/<key>. Summaries, `subjects`, `confusion`, the accuracies and
+  /// `not_testable` are always stored. With true, a stored group without them is not reused
+  /// (it is recomputed, same key, same results); `identify` and `paper` keep them by default,
+  /// `sweep` does not (docs/store.md).
+  bool keep_tests = true;
 };
 
 /// One test: a full cycle, or one window of a test cycle (subseq).
@@ -148,6 +154,12 @@ struct IdentifyResult {
   std::vector<std::string> not_testable_reason;
   /// Where the tests' `cycle` rows point: "/cycles", or "/xformat" (holdout xformat).
   std::string test_cycles = "/cycles";
+  /// False for a result read from a group stored without its per-test arrays (`tests` is then
+  /// empty and `n_tests` says how many there were).
+  bool tests_kept = true;
+  std::int64_t n_tests = 0;  ///< the number of tests when !tests_kept
+  /// The number of tests, whether their arrays are at hand or not.
+  std::size_t test_count() const { return tests_kept ? tests.size() : static_cast<std::size_t>(n_tests); }
 };
 
 /// `/identify/<key>` of a parameter set: the protocol's parameters, the models' ends when not
@@ -160,10 +172,15 @@ std::string identify_key(const std::string& sync_key, const IdentifyParams& p, c
 IdentifyResult run_identify(const IdentifyOptions& opt, bool write = true);
 
 /// Writes one result as /identify/<key> into an open writer (replacing a group of the same key).
-void write_identify_group(StoreWriter& w, const IdentifyResult& r);
+void write_identify_group(StoreWriter& w, const IdentifyResult& r, bool keep_tests = true);
 
-/// Reads a stored /identify/<key> group back (every test).
+/// Reads a stored /identify/<key> group back (every test, when they were kept: else
+/// `tests_kept` is false, `tests` empty and `n_tests` the stored count).
 IdentifyResult read_identify_result(const Store& store, const std::string& key);
+
+/// Whether /identify/<key> holds its per-test arrays (attribute `tests_kept`; groups written
+/// before it existed always hold them).
+bool identify_tests_stored(const Store& store, const std::string& key);
 
 /// The second-format test cycles of holdout xformat (pipelines/identify_protocols.hpp).
 struct XformatCycles;

@@ -352,12 +352,12 @@ void print_protocol_table(const std::vector<IdentifyResult>& results, std::ostre
       tested += std::find(r.not_testable.begin(), r.not_testable.end(), sub) == r.not_testable.end();
     if (markdown) {
       std::snprintf(buf, sizeof buf, "| %s, %s | %s | %zu | %zu / %zu | %.1f%% | %.1f%% | %s |\n", label(r),
-                    protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.tests.size(), tested,
+                    protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.test_count(), tested,
                     r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy, nt.empty() ? "–" : nt.c_str());
       out << buf;
     } else {
       std::snprintf(buf, sizeof buf, "%-28s %-12s %-8s %6zu  %6zu/%-7zu %8.1f%% %10.1f%%\n", label(r),
-                    protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.tests.size(), tested,
+                    protocol_name(r.params.protocol), holdout_name(r.params.holdout), r.test_count(), tested,
                     r.subjects.size(), 100 * r.accuracy, 100 * r.mean_class_accuracy);
       out << buf;
       if (!nt.empty()) out << "    not testable: " << nt << "\n";

@@ -132,7 +132,7 @@ void print_store_info(const std::string& path, std::ostream& out) {
           if (std::string(group) == "identify") {
             const IdentifyResult r = read_identify_result(s, k);
             std::snprintf(buf, sizeof buf, ": accuracy %.1f%%, mean per-subject %.1f%% (%zu tests)", 100 * r.accuracy,
-                          100 * r.mean_class_accuracy, r.tests.size());
+                          100 * r.mean_class_accuracy, r.test_count());
             line = result_name(r) + buf + "  id " + g;
           } else if (std::string(group) == "openset") {
             const std::string def = s.read_attr_string(g, "default_norm");

@@ -120,6 +120,7 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
     o.params.protocol = r.protocol;
     o.params.alpha = r.alpha;
     o.params.covariance = r.covariance;
+    o.keep_tests = opt.keep_tests;
     job.identify.push_back(identify_stage(st, plan_identify(in, o), o));
     job.plan->target(job.identify.back(), true);  // recomputed, as `gaitflow identify` does
   }
@@ -133,6 +134,7 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
       o.threads = opt.threads;
       o.params.protocol = p;
       o.params.holdout = h;
+      o.keep_tests = opt.keep_tests;
       job.honest.push_back(identify_stage(st, plan_identify(in, o), o));
       job.plan->target(job.honest.back(), true);
     }

@@ -17,6 +17,7 @@ struct PaperOptions {
   bool figures = true;  ///< draw the figures and report.html (scripts/report.py --serve, while the rest runs)
   bool table = true;    ///< accuracy for alpha in {0,1,4} x covariance in {pca,model,action}
   CycleChoice cycles;   ///< `--cycles`, `--cycle-foot` of the ingest (default: the paper's leg-angle cycles)
+  bool keep_tests = true;  ///< store the identifications' per-test arrays (`--no-keep-tests`: not)
 };
 
 /// The ingest of `paper` (its 67 trials from opt.data_dir, opt's cycles and threads) into `store`;

@@ -46,7 +46,7 @@ void print_identify_result(const IdentifyResult& r, const std::string& title, st
   std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.accuracy);
   out << (markdown ? "\n" : "") << "overall accuracy " << buf;
   std::snprintf(buf, sizeof buf, "%.1f%%", 100 * r.mean_class_accuracy);
-  out << ", mean per-subject accuracy " << buf << " (" << r.tests.size() << " tests"
+  out << ", mean per-subject accuracy " << buf << " (" << r.test_count() << " tests"
       << (r.not_testable.empty() ? "" : ", mean over the tested subjects") << ")\n";
   if (!r.not_testable.empty()) {
     out << (markdown ? "\n" : "") << "not testable (candidates only, never tested):";

@@ -214,6 +214,7 @@ void SweepRun::plan() {
     io.model = opt_.model;
     io.params = pt.params;
     io.threads = opt_.threads;
+    io.keep_tests = opt_.keep_tests;
     IdentifyPlan ip;
     try {
       SweepPoint no_alpha = pt;
@@ -276,7 +277,7 @@ void SweepRun::take_row(std::size_t g, const IdentifyResult& r, bool computed) {
   row.accuracy = r.accuracy;
   row.mean_class_accuracy = r.mean_class_accuracy;
   row.seconds = r.seconds;
-  row.tests = r.tests.size();
+  row.tests = r.test_count();
   row.computed = computed;
 }
 

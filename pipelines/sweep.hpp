@@ -199,6 +199,9 @@ struct SweepOptions {
   /// Print the estimate (progress::note) and check it against the limits before the run. The
   /// runs of run_sweep_distributed turn it off: it checks once, for the whole grid.
   bool check_size = true;
+  /// Store each point's per-test arrays in /identify/<key> (`--keep-tests`); off by default: a
+  /// point then costs its summary and confusion (docs/store.md, /identify).
+  bool keep_tests = false;
 };
 
 struct SweepSummary {

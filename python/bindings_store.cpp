@@ -98,6 +98,7 @@ IdentifyOptions identify_options(const std::string& store, const py::dict& d, in
   if (o.sync.scope != SyncScope::Subject) throw UsageError("identify uses per-subject models: scope must be subject");
   o.model = model_options(kw);
   o.params = identify_params(kw, o.model.d);
+  kw.get("keep_tests", o.keep_tests);
   kw.done();
   check_threads(threads);
   o.threads = threads;
@@ -118,6 +119,7 @@ SweepOptions sweep_options(const std::string& store, const std::string& grid, co
   kw.get("yes", o.yes);
   kw.get("max_in_flight", o.max_in_flight);
   kw.get("commit_points", o.commit_points);
+  kw.get("keep_tests", o.keep_tests);
   kw.done();
   check_threads(threads);
   o.threads = threads;
@@ -277,6 +279,8 @@ py::dict identify_dict(const IdentifyResult& r) {
                                                     static_cast<Eigen::Index>(r.subjects.size()));
     d["scores"] = to_numpy(m);
   }
+  d["tests_kept"] = r.tests_kept;  // false: stored without its per-test arrays (the arrays above are empty)
+  d["n_tests"] = static_cast<std::int64_t>(r.test_count());
   d["test_cycles"] = r.test_cycles;  // "/xformat": the cycle rows point into /xformat, not /cycles
   d["not_testable"] = r.not_testable;
   d["not_testable_reason"] = r.not_testable_reason;

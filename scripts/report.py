@@ -210,7 +210,7 @@ def read_identify(f):
         r["key"] = k
         r["accuracy"] = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
         r["mean_class_accuracy"] = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
-        r["tests"] = g["true"].shape[0] if "true" in g else None
+        r["tests"] = g["true"].shape[0] if "true" in g else (int(g.attrs["n_tests"]) if "n_tests" in g.attrs else None)
         r["subjects"] = len(g["subjects"]) if "subjects" in g else None
         # Honest protocols (issue 17): gallery subjects never tested, and why.
         r["not_testable"] = ["%02d (%s)" % (int(s), text(w)) for s, w in

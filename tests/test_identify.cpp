@@ -346,6 +346,38 @@ TEST_CASE("Full-cycle tests keep every subject's score, stored as [tests x subje
   CHECK_FALSE(Store::open_read(store).exists("/identify/" + w.key + "/scores"));
 }
 
+TEST_CASE("identify --no-keep-tests stores summaries only and export still reads the group", "[identify][tests]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.4, 0.8}, 4, 0.2);
+  IdentifyOptions o = options(store, Protocol::FullCycle);
+  o.keep_tests = false;
+  const IdentifyResult r = run_identify(o);
+  REQUIRE(r.tests.size() == 12);  // computed in memory as ever
+  {
+    const Store st = Store::open_read(store);
+    const std::string g = "/identify/" + r.key;
+    CHECK(st.read_attr_i64(g, "tests_kept") == 0);
+    CHECK(st.read_attr_i64(g, "n_tests") == 12);
+    CHECK_FALSE(st.exists(g + "/true"));
+    CHECK_FALSE(st.exists(g + "/scores"));
+    CHECK(st.read_f64(g + "/confusion").data == std::vector<double>(r.confusion.data(), r.confusion.data() + 9));
+    const IdentifyResult back = read_identify_result(st, r.key);
+    CHECK(back.test_count() == 12);
+    CHECK(back.accuracy == r.accuracy);
+  }
+  const std::string out = tmp / "csv";
+  REQUIRE(test::run_cli("export --store '" + store + "' --out '" + out + "' --what identify") == 0);
+  CHECK(std::filesystem::exists(out + "/identify." + r.key + ".confusion.csv"));
+  CHECK_FALSE(std::filesystem::exists(out + "/identify." + r.key + ".tests.csv"));
+  // The default keeps them, and recomputes the group (identify always does) with them.
+  const IdentifyResult again = run_identify(options(store, Protocol::FullCycle));
+  const Store st = Store::open_read(store);
+  CHECK(st.read_attr_i64("/identify/" + r.key, "tests_kept") == 1);
+  CHECK(st.read_i32("/identify/" + r.key + "/predicted").data.size() == 12);
+  CHECK(again.accuracy == r.accuracy);
+}
+
 TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's model", "[identify][openset][leak]") {
   // Subject 10: trial 10_01 walks like X (2 cycles), 10_02 like X + 1; subject 11 (two trials) like
   // X + 0.8. Trial-disjoint, 10_01's cycles meet a model of 10_02 alone (1 away) and are nearer 11

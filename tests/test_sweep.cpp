@@ -307,7 +307,8 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
     INFO(protocol_name(c.protocol) << " " << c.grid);
     const std::string store = tmp / "sweep.h5";
     copy_file(base, store);
-    const SweepOptions so = sweep_options(store, c.grid, c.protocol);
+    SweepOptions so = sweep_options(store, c.grid, c.protocol);
+    so.keep_tests = true;  // the stored tests are compared below
     const SweepSummary s = run_sweep(so);
     REQUIRE(!s.interrupted);
     REQUIRE(s.rows.size() == so.grid.points());
@@ -397,6 +398,61 @@ TEST_CASE("Stage reuse: nothing recomputed, alpha only identifies, b reuses the 
   o.store = copy;
   const SweepSummary serial = run_sweep(o);
   for (std::size_t i = 0; i < first.rows.size(); ++i) CHECK(serial.rows[i].accuracy == first.rows[i].accuracy);
+}
+
+TEST_CASE("Per-test arrays: a sweep keeps none by default and a consumer that needs them recomputes", "[sweep][reuse][tests]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.3, 0.6}, 4, 0.1);
+  auto idx = [](SweepStage s) { return static_cast<std::size_t>(s); };
+  const char* grid = "mu=0.02 D=5,8 alpha=0,1 d=4";
+  const std::vector<std::string> arrays{"true", "predicted", "cycle", "score", "repeat", "window", "scores"};
+  const SweepSummary lean = run_sweep(sweep_options(store, grid));
+  REQUIRE(lean.rows.size() == 4);
+  CHECK(lean.counts.computed[idx(SweepStage::Identify)] == 4);
+  std::vector<std::vector<double>> confusion;
+  {
+    const Store st = Store::open_read(store);
+    for (const SweepRow& r : lean.rows) {
+      confusion.push_back(st.read_f64("/identify/" + r.identify_key + "/confusion").data);
+      const std::string g = "/identify/" + r.identify_key;
+      INFO(g);
+      CHECK(st.read_attr_i64(g, "tests_kept") == 0);
+      CHECK(st.read_attr_i64(g, "n_tests") == static_cast<std::int64_t>(r.tests));
+      CHECK(r.tests == 12);  // fullcycle: every cycle of the 3 x 4 tested once
+      for (const auto& a : arrays) CHECK_FALSE(st.exists(g + "/" + a));
+      for (const char* a : {"subjects", "confusion", "accuracy", "mean_class_accuracy"}) CHECK(st.exists(g + "/" + a));
+      const IdentifyResult back = read_identify_result(st, r.identify_key);
+      CHECK_FALSE(back.tests_kept);
+      CHECK(back.tests.empty());
+      CHECK(back.test_count() == r.tests);
+      CHECK(back.accuracy == r.accuracy);
+      CHECK_FALSE(identify_tests_stored(st, r.identify_key));
+    }
+  }
+  // Asked again without tests: every point reused.
+  CHECK(run_sweep(sweep_options(store, grid)).counts.total_computed() == 0);
+  // With --keep-tests the stored groups do not do: recomputed (same keys, same numbers), now with tests.
+  SweepOptions keep = sweep_options(store, grid);
+  keep.keep_tests = true;
+  const SweepSummary full = run_sweep(keep);
+  CHECK(full.key == lean.key);
+  CHECK(full.counts.computed[idx(SweepStage::Identify)] == 4);
+  CHECK(full.counts.reused[idx(SweepStage::Sync)] == 2);  // only the identifications are redone
+  CHECK(full.counts.computed[idx(SweepStage::Sync)] == 0);
+  const Store st = Store::open_read(store);
+  for (std::size_t i = 0; i < full.rows.size(); ++i) {
+    const std::string g = "/identify/" + full.rows[i].identify_key;
+    CHECK(full.rows[i].identify_key == lean.rows[i].identify_key);
+    CHECK(full.rows[i].accuracy == lean.rows[i].accuracy);
+    CHECK(st.read_attr_i64(g, "tests_kept") == 1);
+    CHECK(st.read_i32(g + "/predicted").data.size() == lean.rows[i].tests);
+    CHECK(st.read_f64(g + "/confusion").data == confusion[i]);
+  }
+  // A group with tests serves a consumer without: reused.
+  const SweepSummary again = run_sweep(sweep_options(store, grid));
+  CHECK(again.counts.total_computed() == 0);
+  CHECK(again.counts.reused[idx(SweepStage::Identify)] == 4);
 }
 
 TEST_CASE("kfold: folds stratified by subject, every cycle tested once, deterministic for a seed", "[sweep][kfold]") {

@@ -102,6 +102,10 @@ class IdentifyResult:
         self.confusion = pd.DataFrame(d["confusion"], index=pd.Index(names, name="true"),
                                       columns=pd.Index(names, name="predicted"))
         self.test_cycles = d.get("test_cycles", "/cycles")
+        # False for a group stored without its per-test arrays (sweep's default): `tests` and
+        # `confusion_counts` are then empty and `n_tests` says how many tests there were.
+        self.tests_kept = bool(d.get("tests_kept", True))
+        self.n_tests = int(d.get("n_tests", len(d["true"])))
         self.not_testable = dict(zip(["%02d" % s for s in d.get("not_testable", [])],
                                      d.get("not_testable_reason", [])))
         if self.test_cycles == "/cycles":
