@@ -141,8 +141,9 @@ int main(int argc, char** argv) {
       ->delimiter(',');
   app.add_option("--rounds", rounds, "runs of each scoring (each on a fresh copy)")->capture_default_str();
   app.add_option("--gaitflow", gaitflow, "the gaitflow binary")->capture_default_str();
-  bool keep_tests = false;
+  bool keep_tests = false, keep_syncs = false;
   app.add_flag("--keep-tests", keep_tests, "pass --keep-tests to the sweep (per-test arrays stored)");
+  app.add_flag("--keep-syncs", keep_syncs, "pass --keep-syncs to the sweep (its syncs and models stored)");
   std::string baseline;
   app.add_option("--baseline", baseline,
                  "another gaitflow binary (e.g. main's build) run as scoring `baseline` after the others");
@@ -180,6 +181,7 @@ int main(int argc, char** argv) {
                                     "--grid", grid, "--threads", std::to_string(threads), "--yes",
                                     "--max-in-flight", std::to_string(max_in_flight), "--progress", "none"};
       if (keep_tests) args.push_back("--keep-tests");
+      if (keep_syncs) args.push_back("--keep-syncs");
       Run r = run_child(args, scoring, copy + ".log");
       r.round = round;
       r.store = copy;
@@ -214,7 +216,7 @@ int main(int argc, char** argv) {
     bench::JsonRow params;
     params.set("grid", grid).set("points", static_cast<double>(points)).set("protocol", protocol).set("threads", threads);
     params.set("max_in_flight", static_cast<double>(max_in_flight)).set("rounds", rounds);
-    params.set("keep_tests", keep_tests ? 1 : 0).set("input_store_mb", static_cast<double>(input_bytes) / 1e6);
+    params.set("keep_tests", keep_tests ? 1 : 0).set("keep_syncs", keep_syncs ? 1 : 0).set("input_store_mb", static_cast<double>(input_bytes) / 1e6);
     std::vector<bench::JsonRow> rows;
     for (const auto& r : runs) {
       if (r.rc != 0) continue;

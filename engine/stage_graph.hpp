@@ -119,6 +119,9 @@ class StagePlan {
 
   const std::vector<Stage>& stages() const { return stages_; }
   const Stage& stage(std::size_t i) const { return stages_.at(i); }
+  /// Makes stage `i` one whose value is never written (computed in memory for its consumers,
+  /// released after them), e.g. a sweep's syncs and models without `--keep-syncs`.
+  void drop_write(std::size_t i) { stages_.at(i).write = nullptr; }
   StageStatus status(std::size_t i) const { return status_.at(i); }
   const std::vector<std::size_t>& targets() const { return targets_; }
   bool is_target(std::size_t i) const { return is_target_.at(i) != 0; }

@@ -187,6 +187,9 @@ void add_sweep_commands(CLI::App& app, Action& action) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--keep-tests,!--no-keep-tests", o->o.keep_tests,
                 "also store each point's per-test arrays in /identify/<key> (default: summaries and confusion only)");
+  cmd->add_flag("--keep-syncs,!--no-keep-syncs", o->o.keep_syncs,
+                "also store the synchronisations and models the points compute (/sync, /models; default: not, a "
+                "later command recomputes those it needs)");
   cmd->add_flag("--best", o->best, "print the best point per protocol of the stored sweeps");
   cmd->add_option("--csv", o->csv, "write every stored sweep table as DIR/sweep_<key>.csv");
   on_run(cmd, action, [o, cmd]() -> int {

@@ -239,6 +239,9 @@ void SweepRun::plan() {
     target_[i] = identify_stage(st, ip, io);
     plan_.target(target_[i]);
   }
+  if (!opt_.keep_syncs)
+    for (std::size_t i = 0; i < plan_.size(); ++i)
+      if (plan_.stage(i).family == "sync" || plan_.stage(i).family == "models") plan_.drop_write(i);
   plan_.resolve(in);
   // Plan order: grouped by the first input stage a point reads that is computed here (its sync's
   // space, or its models), so each distinct synchronisation is computed once, early, and the

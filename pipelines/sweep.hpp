@@ -202,6 +202,11 @@ struct SweepOptions {
   /// Store each point's per-test arrays in /identify/<key> (`--keep-tests`); off by default: a
   /// point then costs its summary and confusion (docs/store.md, /identify).
   bool keep_tests = false;
+  /// Store the synchronisations and models the points compute (/sync/<key>, /models/<key>;
+  /// `--keep-syncs`); off by default: on the paper set they are about 2.9 MB a sync and 0.5 MB a
+  /// model set, most of a sweep's store, and cost well under a second each to recompute. Without
+  /// them a later sweep or identify recomputes the syncs its new points need.
+  bool keep_syncs = false;
 };
 
 struct SweepSummary {

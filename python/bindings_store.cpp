@@ -120,6 +120,7 @@ SweepOptions sweep_options(const std::string& store, const std::string& grid, co
   kw.get("max_in_flight", o.max_in_flight);
   kw.get("commit_points", o.commit_points);
   kw.get("keep_tests", o.keep_tests);
+  kw.get("keep_syncs", o.keep_syncs);
   kw.done();
   check_threads(threads);
   o.threads = threads;

@@ -83,7 +83,7 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a kill
           "[mpi][sweep]") {
   GAITFLOW_REQUIRE_DATA();
   PaperStore ps;
-  const std::string grid = " --grid 'mu=0.02,0.05 D=20,30 alpha=0,1 d=5' --threads 1 --keep-tests";
+  const std::string grid = " --grid 'mu=0.02,0.05 D=20,30 alpha=0,1 d=5' --threads 1 --keep-tests --keep-syncs";
   const std::string one = ps.copy("one.h5"), two = ps.copy("two.h5");
   REQUIRE(test::run_cli("sweep --store " + one + grid) == 0);
 

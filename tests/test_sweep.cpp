@@ -48,6 +48,7 @@ SweepOptions sweep_options(const std::string& store, const std::string& grid, Pr
   o.base.folds = 3;
   o.base.exclude = {};
   o.threads = 2;
+  o.keep_syncs = true;  // the reuse tests below count the stored syncs and models
   return o;
 }
 
@@ -453,6 +454,41 @@ TEST_CASE("Per-test arrays: a sweep keeps none by default and a consumer that ne
   const SweepSummary again = run_sweep(sweep_options(store, grid));
   CHECK(again.counts.total_computed() == 0);
   CHECK(again.counts.reused[idx(SweepStage::Identify)] == 4);
+}
+
+TEST_CASE("A sweep stores no syncs or models unless --keep-syncs: same table and later points recompute them", "[sweep][reuse][size]") {
+  test::TempDir tmp;
+  const std::string lean_store = tmp / "lean.h5", full_store = tmp / "full.h5";
+  write_synthetic_store(lean_store, {0.0, 0.3, 0.6}, 4, 0.1);
+  copy_file(lean_store, full_store);
+  auto idx = [](SweepStage s) { return static_cast<std::size_t>(s); };
+  const char* grid = "mu=0.02 D=5,8 alpha=0,1 d=4";
+  SweepOptions lean_opt = sweep_options(lean_store, grid);
+  lean_opt.keep_syncs = false;  // the default
+  CHECK_FALSE(SweepOptions{}.keep_syncs);
+  const SweepSummary lean = run_sweep(lean_opt);
+  const SweepSummary full = run_sweep(sweep_options(full_store, grid));
+  REQUIRE(lean.rows.size() == full.rows.size());
+  CHECK(lean.key == full.key);
+  for (std::size_t i = 0; i < lean.rows.size(); ++i) CHECK(lean.rows[i].accuracy == full.rows[i].accuracy);
+  check_same_table(read_table(lean_store, lean.key), read_table(full_store, full.key));
+  {
+    const Store a = Store::open_read(lean_store), b = Store::open_read(full_store);
+    CHECK_FALSE(a.exists("/sync"));
+    CHECK_FALSE(a.exists("/models"));
+    CHECK(b.list("/sync").size() == 2);
+    CHECK(a.exists("/pca"));  // one small PCA space, shared by every point: stored
+    CHECK(a.list("/identify") == b.list("/identify"));
+    CHECK(std::filesystem::file_size(lean_store) < std::filesystem::file_size(full_store));
+  }
+  // The same grid again: every point reused, nothing recomputed.
+  CHECK(run_sweep(lean_opt).counts.total_computed() == 0);
+  // A new alpha recomputes the syncs and models its points need (the stored ones would be reused).
+  lean_opt.grid = parse_grid("mu=0.02 D=5,8 alpha=0,1,3 d=4");
+  const SweepSummary more = run_sweep(lean_opt);
+  CHECK(more.counts.computed[idx(SweepStage::Identify)] == 2);
+  CHECK(more.counts.computed[idx(SweepStage::Sync)] == 2);
+  CHECK(more.counts.reused[idx(SweepStage::Identify)] == 4);
 }
 
 TEST_CASE("kfold: folds stratified by subject, every cycle tested once, deterministic for a seed", "[sweep][kfold]") {
