@@ -1,12 +1,14 @@
-// Commit cost of a store (issue 19 item 3): builds a store of about --store-mb MB of synthetic
-// result groups (random float64 datasets, which deflate hardly at all, so the file is as large
-// as its content), then times StoreWriter commits that add one result of --add-mb MB to it:
-// open the writer (Mode::Update), write the group, commit. Each commit adds a new group
-// (/identify/bench_<i>), as a sweep's batch does.
-//   build/bench/bench_commit [--store-mb 1024] [--add-mb 1] [--commits 3] [--dir DIR] [--json FILE]
-// Prints the build time of the big store, then per commit its wall time and the store's size.
-// The target of issue 19 is < 0.5 s for 1 MB into 1 GB; today every commit copies the whole
-// store into its temp file (docs/store.md, "Integrity"), so a commit costs O(store).
+// Commit cost of a store (issue 19 item 3), per layout in one run: builds a store of about
+// --store-mb MB of synthetic result groups (random float64 datasets, which deflate little, so the
+// file is about as large as its content), then times StoreWriter commits that add one result of
+// --add-mb MB to it: open the writer (Mode::Update), write the group, commit. Each commit adds a
+// new group (/identify/bench_<i>), as a sweep's batch does. Layout `single` (schema_version 1,
+// GAITFLOW_STORE_LAYOUT=single) copies the whole store per commit; `parts` (schema_version 2)
+// copies the root only (docs/store.md, "Files on disk").
+//   build/bench/bench_commit [--store-mb 1024] [--add-mb 1] [--commits 3] [--layouts single,parts]
+//                            [--dir DIR] [--json FILE]
+// Prints per layout the build of the big store, then per commit its wall time and the store's size.
+// The target of issue 19 is < 0.5 s for 1 MB into 1 GB.
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -55,69 +57,80 @@ std::uintmax_t store_bytes(const std::string& store) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"bench_commit: time of committing a small result into a large store"};
+  CLI::App app{"bench_commit: time of committing a small result into a large store, per layout"};
   double store_mb = 1024, add_mb = 1;
   int commits = 3, threads = 2;
   std::string dir, json;
-  app.add_option("--store-mb", store_mb, "size of the big store to build (MB)")->capture_default_str();
+  std::vector<std::string> layouts{"single", "parts"};
+  app.add_option("--store-mb", store_mb, "size of the big store to build (MB of float64 data)")->capture_default_str();
   app.add_option("--add-mb", add_mb, "size of each committed result (MB)")->capture_default_str();
-  app.add_option("--commits", commits, "commits to time")->capture_default_str();
+  app.add_option("--commits", commits, "commits to time per layout")->capture_default_str();
   app.add_option("--threads", threads, "threads of the chunk filters")->capture_default_str();
-  app.add_option("--dir", dir, "directory of the store (default: a temp directory, removed after)");
+  app.add_option("--layouts", layouts, "single (schema_version 1, GAITFLOW_STORE_LAYOUT=single), parts (2)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"single", "parts"}));
+  app.add_option("--dir", dir, "directory of the stores (default: a temp directory)");
   app.add_option("--json", json, "also write the results as JSON to FILE");
   CLI11_PARSE(app, argc, argv);
   tbb::global_control gc(tbb::global_control::max_allowed_parallelism, static_cast<std::size_t>(threads));
-  const bool own_dir = dir.empty();
-  if (own_dir) dir = (fs::temp_directory_path() / ("gaitflow_bench_commit_" + std::to_string(::getpid()))).string();
+  if (dir.empty()) dir = (fs::temp_directory_path() / ("gaitflow_bench_commit_" + std::to_string(::getpid()))).string();
   fs::create_directories(dir);
-  const std::string store = (fs::path(dir) / "big.h5").string();
   const std::string producer = "bench_commit";
-
-  // The big store: groups of 64 MB (one dataset of random doubles each), in one commit.
-  const auto t0 = std::chrono::steady_clock::now();
-  {
-    StoreWriter w(store, producer, StoreWriter::Mode::Create);
-    const std::size_t per_group = 8 * 1024 * 1024;  // doubles: 64 MiB
-    const auto groups = static_cast<std::size_t>(store_mb * 1e6 / (8.0 * per_group) + 0.5);
-    for (std::size_t g = 0; g < std::max<std::size_t>(groups, 1); ++g) {
-      const std::string name = "/sync/bench_big_" + std::to_string(g);
-      w.create_group(name);
-      w.write(name + "/data", random_doubles(per_group, static_cast<unsigned>(g)), {per_group / 1024, 1024});
-    }
-    w.commit();
-  }
-  const double build_s = since(t0);
-  const std::uintmax_t big = store_bytes(store);
-  std::printf("bench_commit: store %s, %.1f MB, built in %.1f s (%d threads)\n", store.c_str(),
-              static_cast<double>(big) / 1e6, build_s, threads);
-  std::printf("%8s %12s %12s %14s\n", "commit", "add (MB)", "wall (s)", "store (MB)");
   std::vector<bench::JsonRow> rows;
-  const auto add = static_cast<std::size_t>(add_mb * 1e6 / 8.0);
-  for (int i = 0; i < commits; ++i) {
-    const std::vector<double> data = random_doubles(add, 1000u + static_cast<unsigned>(i));
-    const auto t1 = std::chrono::steady_clock::now();
+  std::printf("%-8s %8s %12s %12s %14s\n", "layout", "commit", "add (MB)", "wall (s)", "store (MB)");
+  for (const std::string& layout : layouts) {
+    if (layout == "single") ::setenv("GAITFLOW_STORE_LAYOUT", "single", 1);
+    else ::unsetenv("GAITFLOW_STORE_LAYOUT");
+    const std::string store = (fs::path(dir) / (layout + ".h5")).string();
+    // The big store: groups of 64 MiB (one dataset of random doubles each), in one commit.
+    const auto t0 = std::chrono::steady_clock::now();
     {
-      StoreWriter w(store, producer);
-      const std::string name = "/identify/bench_" + std::to_string(i);
-      w.create_group(name);
-      w.write(name + "/scores", data, {add});
+      StoreWriter w(store, producer, StoreWriter::Mode::Create);
+      const std::size_t per_group = 8 * 1024 * 1024;  // doubles: 64 MiB
+      const auto groups = static_cast<std::size_t>(store_mb * 1e6 / (8.0 * per_group) + 0.5);
+      for (std::size_t g = 0; g < std::max<std::size_t>(groups, 1); ++g) {
+        const std::string name = "/sync/bench_big_" + std::to_string(g);
+        w.create_group(name);
+        w.write(name + "/data", random_doubles(per_group, static_cast<unsigned>(g)), {per_group / 1024, 1024});
+      }
       w.commit();
     }
-    const double s = since(t1);
-    const std::uintmax_t now = store_bytes(store);
-    std::printf("%8d %12.2f %12.3f %14.1f\n", i, add_mb, s, static_cast<double>(now) / 1e6);
-    rows.emplace_back();
-    rows.back().set("layout", "single").set("commit", i).set("add_mb", add_mb).set("wall_s", s);
-    rows.back().set("store_mb", static_cast<double>(now) / 1e6);
+    const double build_s = since(t0);
+    const std::uintmax_t big = store_bytes(store);
+    std::printf("%-8s %8s %12s %12.1f %14.1f   (the big store, built in one commit)\n", layout.c_str(), "build", "",
+                build_s, static_cast<double>(big) / 1e6);
+    const auto add = static_cast<std::size_t>(add_mb * 1e6 / 8.0);
+    for (int i = 0; i < commits; ++i) {
+      const std::vector<double> data = random_doubles(add, 1000u + static_cast<unsigned>(i));
+      const auto t1 = std::chrono::steady_clock::now();
+      {
+        StoreWriter w(store, producer);
+        const std::string name = "/identify/bench_" + std::to_string(i);
+        w.create_group(name);
+        w.write(name + "/scores", data, {add});
+        w.commit();
+      }
+      const double s = since(t1);
+      const std::uintmax_t now = store_bytes(store);
+      std::printf("%-8s %8d %12.2f %12.3f %14.1f\n", layout.c_str(), i, add_mb, s, static_cast<double>(now) / 1e6);
+      std::fflush(stdout);
+      rows.emplace_back();
+      rows.back().set("layout", layout).set("commit", i).set("add_mb", add_mb).set("wall_s", s);
+      rows.back().set("store_mb", static_cast<double>(now) / 1e6).set("build_s", build_s);
+    }
+    std::error_code ec;
+    fs::remove(store, ec);
+    fs::remove(store + ".lock", ec);
+    fs::remove_all(store + ".parts", ec);
   }
+  ::unsetenv("GAITFLOW_STORE_LAYOUT");
   if (!json.empty()) {
     bench::JsonRow params;
-    params.set("store_mb", static_cast<double>(big) / 1e6).set("add_mb", add_mb).set("threads", threads);
-    params.set("build_s", build_s);
+    params.set("store_mb_data", store_mb).set("add_mb", add_mb).set("threads", threads).set("commits", commits);
     if (!bench::write_bench_json(json, "bench_commit", GAITFLOW_SOURCE_DIR, params, rows, "ok"))
       std::fprintf(stderr, "cannot write %s\n", json.c_str());
   }
   std::error_code ec;
-  if (own_dir) fs::remove_all(dir, ec);
+  fs::remove(dir, ec);  // only when empty (a --dir of the caller's keeps its other files)
   return 0;
 }

@@ -175,7 +175,7 @@ int main(int argc, char** argv) {
   for (int round = 0; round < rounds; ++round)
     for (const auto& scoring : scorings) {
       const std::string copy = (tmp / (scoring + "_" + std::to_string(round) + ".h5")).string();
-      fs::copy_file(store, copy, fs::copy_options::overwrite_existing);
+      copy_store(store, copy);
       const std::string& binary = scoring == "baseline" ? baseline : gaitflow;
       std::vector<std::string> args{binary, "sweep", "--store", copy, "--protocol", protocol,
                                     "--grid", grid, "--threads", std::to_string(threads), "--yes",

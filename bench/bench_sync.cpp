@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
       (void)synchronize_set(X, rows, p.F, p.b, p.dsi(), threads, {}, false);
       best_sync_set = std::min(best_sync_set, since(t));
     }
-    fs::copy_file(base, work, fs::copy_options::overwrite_existing);
+    copy_store(base, work);
     const auto t0 = std::chrono::steady_clock::now();
     const SyncSummary sum = run_sync(so);
     best_cmd = std::min(best_cmd, since(t0));

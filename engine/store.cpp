@@ -40,9 +40,14 @@ Store Store::open_read(const std::string& path) {
   if (is_hdf5 < 0) fail_h5(path, "", "cannot read file");
   if (is_hdf5 == 0) fail(path, "", "not an HDF5 file");
   Handle fapl = file_access(false, w);
-  Store store(checked(H5Fopen(path.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, Where{path, ""}, "cannot open file"),
-              path);
+  // The file itself, not a symbolic link to it: HDF5 looks for the parts beside the name it opened.
+  const std::string target = resolve_target(path);
+  Store store(
+      checked(H5Fopen(target.c_str(), H5F_ACC_RDONLY, fapl.get()), H5Fclose, Where{path, ""}, "cannot open file"),
+      path);
   store.check_schema();
+  if (store.read_attr_i64("/", "schema_version") > kStoreSingleFileVersion)
+    check_parts_present(store.file(), target, path);
   if (scope_open()) check_pin(resolve_target(path), path, store.ingest_id());
   return store;
 }
@@ -78,15 +83,15 @@ bool Store::exists(const std::string& obj) const {
   std::string prefix;
   for (const std::string& part : parts) {
     prefix += "/" + part;
-    if (H5Lexists(f, prefix.c_str(), H5P_DEFAULT) <= 0) return false;
+    if (H5Lexists(f, prefix.c_str(), link_access()) <= 0) return false;
   }
-  return parts.empty() || H5Oexists_by_name(f, prefix.c_str(), H5P_DEFAULT) > 0;
+  return parts.empty() || H5Oexists_by_name(f, prefix.c_str(), link_access()) > 0;
 }
 
 namespace {
 /// The kind of object at `obj` (H5I_BADID when there is none).
 H5I_type_t object_kind(hid_t f, const std::string& obj) {
-  const hid_t id = H5Oopen(f, obj.c_str(), H5P_DEFAULT);
+  const hid_t id = H5Oopen(f, obj.c_str(), link_access());
   if (id < 0) return H5I_BADID;
   const H5I_type_t kind = H5Iget_type(id);
   (void)H5Oclose(id);
@@ -107,16 +112,16 @@ std::vector<std::string> Store::list(const std::string& group) const {
   const Where w{path_, p};
   if (!exists(p)) fail(path_, p, "no such group");
   if (object_kind(file(), p) != H5I_GROUP) fail(path_, p, "is not a group");
-  Handle g = checked(H5Gopen2(file(), p.c_str(), H5P_DEFAULT), H5Gclose, w, "cannot open group");
+  Handle g = checked(H5Gopen2(file(), p.c_str(), group_access()), H5Gclose, w, "cannot open group");
   H5G_info_t info;
   check(H5Gget_info(g.get(), &info), w, "cannot list group");
   std::vector<std::string> names;
   names.reserve(static_cast<std::size_t>(info.nlinks));
   for (hsize_t i = 0; i < info.nlinks; ++i) {
-    const ssize_t len = H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, H5P_DEFAULT);
+    const ssize_t len = H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, link_access());
     if (len < 0) fail_h5(path_, p, "cannot list group");
     std::string name(static_cast<std::size_t>(len) + 1, '\0');
-    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), H5P_DEFAULT) < 0) {
+    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), link_access()) < 0) {
       fail_h5(path_, p, "cannot list group");
     }
     name.resize(static_cast<std::size_t>(len));
@@ -133,7 +138,7 @@ Opened open_dataset(hid_t f, const std::string& file, const std::string& p, bool
   if (!exists) fail(file, p, "no such dataset");
   if (object_kind(f, p) != H5I_DATASET) fail(file, p, "is not a dataset");
   Opened o;
-  o.dset = checked(H5Dopen2(f, p.c_str(), H5P_DEFAULT), H5Dclose, w, "cannot open dataset");
+  o.dset = checked(H5Dopen2(f, p.c_str(), dataset_access()), H5Dclose, w, "cannot open dataset");
   o.type = checked(H5Dget_type(o.dset.get()), H5Tclose, w, "cannot read dataset type");
   o.space = checked(H5Dget_space(o.dset.get()), H5Sclose, w, "cannot read dataspace");
   o.shape = extent(o.space.get(), w);
@@ -267,14 +272,14 @@ std::vector<std::string> Store::read_strings(const std::string& obj) const {
 
 bool Store::has_attr(const std::string& obj, const std::string& name) const {
   const std::string p = normalize(obj);
-  return exists(p) && H5Aexists_by_name(file(), p.c_str(), name.c_str(), H5P_DEFAULT) > 0;
+  return exists(p) && H5Aexists_by_name(file(), p.c_str(), name.c_str(), link_access()) > 0;
 }
 
 std::vector<std::string> Store::list_attrs(const std::string& obj) const {
   const std::string p = normalize(obj);
   const Where w{path_, p};
   if (!exists(p)) fail(path_, p, "no such object");
-  Handle o = checked(H5Oopen(file(), p.c_str(), H5P_DEFAULT), H5Oclose, w, "cannot open object");
+  Handle o = checked(H5Oopen(file(), p.c_str(), link_access()), H5Oclose, w, "cannot open object");
   std::vector<std::string> names;
   const H5A_operator2_t collect = [](hid_t, const char* name, const H5A_info_t*, void* out) -> herr_t {
     try {

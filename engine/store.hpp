@@ -33,6 +33,7 @@
 #include <hdf5.h>
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -44,7 +45,10 @@
 namespace gaitflow {
 
 inline constexpr const char* kStoreSchema = "gaitflow";  ///< root attribute `schema`
-inline constexpr std::int64_t kStoreSchemaVersion = 1;   ///< newest `schema_version` we read
+inline constexpr std::int64_t kStoreSchemaVersion = 2;   ///< newest `schema_version` we read (and write)
+/// schema_version 1: one self-contained HDF5 file. 2: a root file whose result and ingest groups
+/// are external links to immutable part files in `<store>.parts/` (docs/store.md, "Files on disk").
+inline constexpr std::int64_t kStoreSingleFileVersion = 1;
 
 /// Datasets larger than this many bytes are chunked and compressed.
 inline constexpr std::size_t kStoreChunkThreshold = 64 * 1024;
@@ -180,6 +184,8 @@ class Store {
 
  protected:
   friend class StoreWriter;  // copy_from reads another store's file id
+  friend void copy_store(const std::string& from, const std::string& to);
+  friend void pack_store(const std::string& from, const std::string& to, const std::string& producer);
   Store(Handle file, std::string display_path) noexcept : file_(std::move(file)), path_(std::move(display_path)) {}
   /// The file id; throws StoreError when the store has been closed (e.g. after commit()).
   hid_t file() const;
@@ -228,11 +234,22 @@ class StoreWriter : public Store {
     CreateReplacingNewer,
   };
 
+  /// The files a store is written as.
+  enum class Layout {
+    /// schema_version 2 (a root and its parts), or 1 for a new store or a version-1 store when
+    /// the environment sets GAITFLOW_STORE_LAYOUT=single. A version-1 store is migrated to
+    /// version 2 by its first write (which copies it whole, once).
+    Default,
+    /// One self-contained file (schema_version 1), whatever the existing store: `gaitflow pack`.
+    Single,
+  };
+
   /// Starts writing `path`. A store started empty gets the root attributes schema,
   /// schema_version and `producer` (e.g. "gaitflow 0.1.0 (abc123)"). Throws StoreError when the
   /// existing target is refused (see Mode), StoreConflict when a ReadScope pinned other
   /// ingested data than the store now holds.
-  StoreWriter(const std::string& path, const std::string& producer, Mode mode = Mode::Update);
+  StoreWriter(const std::string& path, const std::string& producer, Mode mode = Mode::Update,
+              Layout layout = Layout::Default);
   ~StoreWriter();
   StoreWriter(StoreWriter&& o) noexcept;
   StoreWriter& operator=(StoreWriter&&) = delete;
@@ -317,7 +334,26 @@ class StoreWriter : public Store {
   }
 
  private:
-  void note_write(const std::string& obj);  // tracks what commit() must stamp
+  /// A part file this writer created (uncommitted: unreferenced by the store until commit).
+  struct Part {
+    std::string path;  // absolute or relative to the CWD, as opened
+    Handle file;       // held open read-write; writes through the root's link reach it
+  };
+  // Tracks what commit() must stamp; `prepare_unit`: prepare(obj) first (not for a removal).
+  void note_write(const std::string& obj, bool prepare_unit = true);
+  /// Parts layout: before `obj` is changed, gives its unit a part of this writer (a new one, or a
+  /// copy of the committed one: committed parts are never modified).
+  /// `group`: `obj` is a group being created (a dataset or attribute at a unit's own path stays in
+  /// the root).
+  void prepare(const std::string& obj, bool group = false);
+  /// Parts layout: creates the part of `unit` (copying `from`, a committed part file, if given)
+  /// and links it from the root at `unit`.
+  void make_part(const std::string& unit, const std::string& from);
+  /// Closes and deletes this writer's part of `unit` (if any).
+  void drop_part(const std::string& unit) noexcept;
+  /// Migrates the version-1 store at target_ into this (empty) writer.
+  void migrate_single_file();
+  void commit_parts();
   void stamp_integrity();
   /// The one clean-up of a writer that does not (or did not yet) commit: a failed construction
   /// or commit, or destruction. Closes and deletes the temp file (unless it was renamed over the
@@ -334,7 +370,19 @@ class StoreWriter : public Store {
   bool committed_ = false;
   bool ingest_written_ = false;          // /cycles or /postures changed: re-stamp the root
   std::vector<std::string> new_groups_;  // result groups created by this writer
+  bool parts_ = false;                   // schema_version 2: a root and part files
+  std::map<std::string, Part> fresh_;    // unit -> this writer's part of it
 };
+
+/// Copies a store to `to` (replacing a store there): a version-1 store byte for byte; a version-2
+/// store as its root and its parts, the copy's root naming the copy's own `<to>.parts/`. Takes
+/// `to`'s lock. For copies of a store (tests, benches, backups); `cp` of the root alone would leave
+/// the copy naming the original's parts.
+void copy_store(const std::string& from, const std::string& to);
+
+/// Writes `to` as one self-contained HDF5 file (schema_version 1) with the content of `from`
+/// (`gaitflow pack`): what to hand to a reader that does not follow external links, or to mail.
+void pack_store(const std::string& from, const std::string& to, const std::string& producer);
 
 /// Removes the temp files that writers killed before commit left beside `store` (the path as
 /// given; a StoreWriter names them `<target>.tmp.<pid>.<8 of [0-9a-z]>`, gaitflow before that

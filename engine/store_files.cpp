@@ -226,7 +226,7 @@ std::vector<std::string> remove_stale_store_temp_files(const std::string& store)
              (t.size() == 1 + kTagLength && t[0] == '.' && t.find_first_not_of(kTagChars, 1) == std::string::npos);
     };
     const bool temp = temp_tail(tail);
-    bool companion = tail == ".lock";
+    bool companion = tail == ".lock" || tail == ".parts";  // a shard's lock, its parts directory
     if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
       const std::size_t end = tail.find_first_not_of("0123456789", 5);
       companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
@@ -236,7 +236,7 @@ std::vector<std::string> remove_stale_store_temp_files(const std::string& store)
     if (p <= 0 || p == static_cast<long>(::getpid())) continue;
     if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)
     std::error_code rm;
-    if (fs::remove(e.path(), rm)) removed.push_back(e.path().string());
+    if (tail == ".parts" ? fs::remove_all(e.path(), rm) > 0 : fs::remove(e.path(), rm)) removed.push_back(e.path().string());
   }
   return removed;
 }

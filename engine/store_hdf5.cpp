@@ -407,10 +407,13 @@ OpenedAttr open_attr(hid_t f, const std::string& file, const std::string& p, boo
   const std::string where = p + ": attribute '" + name + "'";
   const Where w{file, where};
   if (!exists) fail(file, p, "no such object");
-  if (H5Aexists_by_name(f, p.c_str(), name.c_str(), H5P_DEFAULT) <= 0) fail(file, where, "not found");
+  // Through the object, not H5Aopen_by_name: HDF5 1.10 reads a variable-length string attribute
+  // opened by name through an external link from the wrong file's heap ("bad global heap
+  // collection signature").
   OpenedAttr a;
-  a.attr = checked(H5Aopen_by_name(f, p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose, w,
-                   "cannot open attribute");
+  a.obj = checked(H5Oopen(f, p.c_str(), link_access()), H5Oclose, w, "cannot open object");
+  if (H5Aexists(a.obj.get(), name.c_str()) <= 0) fail(file, where, "not found");
+  a.attr = checked(H5Aopen(a.obj.get(), name.c_str(), H5P_DEFAULT), H5Aclose, w, "cannot open attribute");
   a.type = checked(H5Aget_type(a.attr.get()), H5Tclose, w, "cannot read attribute type");
   a.space = checked(H5Aget_space(a.attr.get()), H5Sclose, w, "cannot read attribute dataspace");
   a.shape = extent(a.space.get(), w);

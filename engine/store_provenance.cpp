@@ -144,7 +144,8 @@ std::string result_group_of(const std::vector<std::string>& parts) {
 }
 }  // namespace
 
-void StoreWriter::note_write(const std::string& obj) {
+void StoreWriter::note_write(const std::string& obj, bool prepare_unit) {
+  if (prepare_unit) prepare(obj);
   const std::vector<std::string> parts = components(obj);
   if (!parts.empty() && (parts[0] == "cycles" || parts[0] == "postures")) ingest_written_ = true;
   const std::string g = result_group_of(parts);

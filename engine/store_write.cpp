@@ -20,6 +20,7 @@ using namespace detail;
 // StoreWriter: structure
 
 void StoreWriter::create_group(const std::string& obj) {
+  prepare(obj, true);
   note_write(obj);
   const hid_t f = file();
   // Groups are created one level at a time (not with H5Pset_create_intermediate_group) so that
@@ -35,19 +36,31 @@ void StoreWriter::create_group(const std::string& obj) {
     Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
     Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
     Handle g =
-        checked(H5Gcreate2(f, prefix.c_str(), lcpl.get(), gcpl.get(), H5P_DEFAULT), H5Gclose, w, "cannot create group");
+        checked(H5Gcreate2(f, prefix.c_str(), lcpl.get(), gcpl.get(), group_access()), H5Gclose, w, "cannot create group");
     check(g.close(), w, "cannot close group");
   }
 }
 
 void StoreWriter::remove(const std::string& obj) {
-  note_write(obj);
+  note_write(obj, false);
   const std::string p = normalize(obj);
   if (p == "/") fail(path_, p, "cannot remove the root group");
   if (!exists(p)) fail(path_, p, "cannot remove: no such object");
   // Unlinks the object; its file space is not reclaimed (HDF5 has no garbage collection of
-  // freed space across closes; h5repack would compact). Fine for our sizes.
-  check(H5Ldelete(file(), p.c_str(), H5P_DEFAULT), Where{path_, p}, "cannot remove");
+  // freed space across closes; h5repack would compact). Fine for our sizes. A whole part (a
+  // unit, or a family of them) is only unlinked from the root: its file goes after the commit.
+  if (parts_) {
+    const std::string unit = part_unit(p);
+    if (unit.empty() || unit == p) {
+      for (auto it = fresh_.begin(); it != fresh_.end();) {
+        const std::string u = (it++)->first;
+        if (u == p || u.rfind(p + "/", 0) == 0) drop_part(u);
+      }
+    } else {
+      prepare(p);
+    }
+  }
+  check(H5Ldelete(file(), p.c_str(), link_access()), Where{path_, p}, "cannot remove");
 }
 
 namespace {
@@ -72,7 +85,7 @@ void StoreWriter::copy_from(const Store& src, const std::string& obj) {
     for (const auto& name : src.list(p)) copy_from(src, p + "/" + name);
   } else {
     const Handle d =
-        checked(H5Dopen2(src.file(), p.c_str(), H5P_DEFAULT), H5Dclose, Where{src.path(), p}, "cannot open dataset");
+        checked(H5Dopen2(src.file(), p.c_str(), dataset_access()), H5Dclose, Where{src.path(), p}, "cannot open dataset");
     const auto [cls, size] = type_of(H5Dget_type(d.get()));
     std::vector<hsize_t> shape = src.shape(p);
     if (cls == H5T_FLOAT) {
@@ -88,8 +101,10 @@ void StoreWriter::copy_from(const Store& src, const std::string& obj) {
     }
   }
   for (const auto& name : src.list_attrs(p)) {
-    const Handle a = checked(H5Aopen_by_name(src.file(), p.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-                             Where{src.path(), p}, "cannot open attribute");
+    const Handle o = checked(H5Oopen(src.file(), p.c_str(), link_access()), H5Oclose, Where{src.path(), p},
+                             "cannot open object");
+    const Handle a =
+        checked(H5Aopen(o.get(), name.c_str(), H5P_DEFAULT), H5Aclose, Where{src.path(), p}, "cannot open attribute");
     const auto [cls, size] = type_of(H5Aget_type(a.get()));
     (void)size;
     if (cls == H5T_STRING) set_attr(p, name, src.read_attr_string(p, name));
@@ -158,11 +173,11 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
     check(H5Pset_deflate(dcpl.get(), kDeflateLevel), where, "cannot set deflate filter");
   }
   Handle lcpl = utf8_names(H5P_LINK_CREATE, where);
-  Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(), H5P_DEFAULT),
+  Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(), dataset_access()),
                         H5Dclose, where, "cannot create dataset");
   const auto drop = [&] {  // leave no half-written dataset behind
     (void)dset.close();
-    (void)H5Ldelete(f, p.c_str(), H5P_DEFAULT);
+    (void)H5Ldelete(f, p.c_str(), link_access());
   };
   if (compressed) {  // the filters in parallel (store_chunks.cpp), the same file as H5Dwrite's
     try {
@@ -277,7 +292,7 @@ void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::str
   const Where at{file, where};
   if (name.empty()) fail(file, p, "empty attribute name");
   if (!w.exists(p)) fail(file, p, "no such object");
-  Handle o = checked(H5Oopen(f, p.c_str(), H5P_DEFAULT), H5Oclose, at, "cannot open object");
+  Handle o = checked(H5Oopen(f, p.c_str(), link_access()), H5Oclose, at, "cannot open object");
   const htri_t present = H5Aexists(o.get(), name.c_str());
   if (present < 0) fail_h5(file, where, "cannot inspect attribute");
   if (present > 0) check(H5Adelete(o.get(), name.c_str()), at, "cannot replace attribute");
@@ -292,6 +307,7 @@ void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::str
 
 void StoreWriter::set_attr(const std::string& obj, const std::string& name, const std::string& value) {
   const std::string p = normalize(obj);
+  prepare(p);
   const Where at{path_, p};
   if (value.find('\0') != std::string::npos) {
     fail(path_, p + ": attribute '" + name + "'", "value contains a NUL character");
@@ -302,10 +318,12 @@ void StoreWriter::set_attr(const std::string& obj, const std::string& name, cons
 }
 
 void StoreWriter::set_attr(const std::string& obj, const std::string& name, std::int64_t value) {
+  prepare(normalize(obj));
   write_attr(*this, file(), path_, normalize(obj), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
 }
 
 void StoreWriter::set_attr(const std::string& obj, const std::string& name, double value) {
+  prepare(normalize(obj));
   write_attr(*this, file(), path_, normalize(obj), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
 }
 

@@ -2,6 +2,7 @@
 // temp file that starts as a copy of the store, commit (mode, fsync, atomic rename) and the one
 // clean-up of every failure. What a writer writes is in store_write.cpp.
 #include <fcntl.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -63,7 +64,7 @@ std::pair<std::string, std::int64_t> root_schema_of(const std::string& path) {
 }
 }  // namespace
 
-StoreWriter::StoreWriter(const std::string& path, const std::string& producer, Mode mode)
+StoreWriter::StoreWriter(const std::string& path, const std::string& producer, Mode mode, Layout layout)
     : Store(Handle(), path), target_(resolve_target(path)) {
   silence_hdf5_errors();
   const std::string root = "/";
@@ -111,8 +112,33 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
                  std::to_string(kStoreSchemaVersion) + "); not replacing it (ingest --force replaces it anyway)");
       }
     }
+    // The layout: version 2 (root + parts) unless a single file is asked for. A version-1 store
+    // stays one with GAITFLOW_STORE_LAYOUT=single, else its first update migrates it.
+    const char* env = std::getenv("GAITFLOW_STORE_LAYOUT");
+    const bool single_env = env != nullptr && std::string(env) == "single";
+    const std::int64_t old_version = existing ? root_schema_of(target_).second : 0;
+    const bool update = existing && mode == Mode::Update;
+    const bool old_parts = existing && old_version > kStoreSingleFileVersion;
+    if (layout == Layout::Single) {
+      if (update && old_parts) fail(path_, "", "cannot update a store of parts as a single file (gaitflow pack makes one)");
+      parts_ = false;
+    } else {
+      parts_ = (update && old_parts) || !single_env;
+    }
+    const bool migrate = update && parts_ && !old_parts;
+    // Parts no committed root names (what writers killed before their commit left) go now, under
+    // the lock; a new parts directory has none.
+    // A newer store's parts are left alone (we cannot read its root), until a commit replaces it.
+    if (parts_ && !(existing && old_version > kStoreSchemaVersion)) {
+      std::vector<PartLink> keep;
+      if (old_parts) {
+        const Store current = Store::open_read(target_);
+        keep = part_links(current.file(), current.path());
+      }
+      remove_unreferenced_parts(target_, keep);
+    }
     const int fd = create_temp(target_, path_, temp_);
-    if (existing && mode == Mode::Update) {
+    if (update && !migrate) {
       // Start from a byte copy of the existing store, which must be one we can read.
       try {
         copy_into(target_, fd, temp_, path_);
@@ -137,8 +163,13 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
       file_ = checked(H5Fcreate(temp_.c_str(), H5F_ACC_TRUNC, fcpl.get(), fapl.get()), H5Fclose, Where{path_, ""},
                       what.c_str());
       set_attr("/", "schema", std::string(kStoreSchema));
-      set_attr("/", "schema_version", kStoreSchemaVersion);
+      set_attr("/", "schema_version", parts_ ? kStoreSchemaVersion : kStoreSingleFileVersion);
       set_attr("/", "producer", producer);
+      if (migrate) {
+        migrate_single_file();  // the whole version-1 store, once, into parts
+        set_attr("/", "schema_version", kStoreSchemaVersion);
+        if (scope_open()) check_pin(target_, path_, ingest_id());
+      }
     }
   } catch (...) {
     abandon();
@@ -156,16 +187,23 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
       keep_mode_(o.keep_mode_),
       committed_(o.committed_),
       ingest_written_(o.ingest_written_),
-      new_groups_(std::move(o.new_groups_)) {
+      new_groups_(std::move(o.new_groups_)),
+      parts_(o.parts_),
+      fresh_(std::move(o.fresh_)) {
   o.temp_.clear();  // the moved-from writer no longer owns the file
   o.claim_.clear();
   o.lock_fd_ = -1;
+  o.fresh_.clear();
 }
 
 StoreWriter::~StoreWriter() { abandon(); }
 
 void StoreWriter::abandon() noexcept {
   (void)file_.close();
+  if (!committed_) {  // this writer's parts: never named by a committed root
+    while (!fresh_.empty()) drop_part(fresh_.begin()->first);
+  }
+  fresh_.clear();
   if (!temp_.empty() && !committed_) ::unlink(temp_.c_str());  // the target, if any, was never touched
   release_temp(claim_);
   unlock_store(lock_fd_);
@@ -177,7 +215,12 @@ void StoreWriter::commit() {
   try {
     stamp_integrity();
     const std::string ingest = ingest_written_ ? ingest_id() : "";
+    const std::vector<PartLink> links = parts_ ? part_links(f, path_) : std::vector<PartLink>{};
     check(H5Fflush(f, H5F_SCOPE_GLOBAL), Where{path_, ""}, "cannot flush file");
+    if (parts_) commit_parts();
+    // Testing hook (tests/test_integrity.cpp): die between the parts and the root, the moment a
+    // kill must leave the old store (and orphan parts) behind. Not for production use.
+    if (const char* k = std::getenv("GAITFLOW_TEST_KILL_BEFORE_ROOT"); k != nullptr && *k == '1') ::raise(SIGKILL);
     // With the default (weak) close degree the file only really closes once nothing in it is
     // open. Every handle of this class is scoped to one call, so only the file itself is.
     if (H5Fget_obj_count(f, H5F_OBJ_ALL | H5F_OBJ_LOCAL) != 1) {
@@ -199,11 +242,15 @@ void StoreWriter::commit() {
       fail(path_, "", "cannot rename " + temp_ + " over " + target_ + ": " + describe_errno(errno));
     }
     committed_ = true;
+    fresh_.clear();  // committed: named by the store now
     release_temp(claim_);
     if (ingest_written_) move_pin(target_, ingest);
     // Make the rename itself durable; best effort (not every file system syncs directories).
     const fs::path dir = fs::path(target_).parent_path();
     (void)sync_path(dir.empty() ? "." : dir.string(), true);
+    // The parts the new root does not name (replaced or removed groups; the old store's, after
+    // a Create), still under the lock.
+    if (parts_ || std::filesystem::exists(parts_dir(target_))) remove_unreferenced_parts(target_, links);
     unlock_store(lock_fd_);
   } catch (...) {
     abandon();

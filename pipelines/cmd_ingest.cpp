@@ -11,6 +11,7 @@
 #include "pipelines/cli.hpp"
 #include "pipelines/info.hpp"
 #include "pipelines/ingest.hpp"
+#include "pipelines/producer.hpp"
 
 namespace gaitflow::cli {
 
@@ -90,6 +91,22 @@ void add_ingest_commands(CLI::App& app, Action& action) {
     const bool c3d = p.size() > 4 && (p.substr(p.size() - 4) == ".c3d" || p.substr(p.size() - 4) == ".C3D");
     if (c3d) print_c3d_info(read_c3d_info(p, *info_markers), p, std::cout);
     else print_store_info(p, std::cout);
+    return 0;
+  });
+
+  auto pack_in = std::make_shared<std::string>(), pack_out = std::make_shared<std::string>();
+  CLI::App* pack = app.add_subcommand(
+      "pack",
+      "Write a store as one self-contained HDF5 file (schema_version 1): a store is its root file and\n"
+      "the part files in <store>.parts/ (docs/store.md, \"Files on disk\"); the packed file needs no\n"
+      "links (to mail, to archive, for readers that do not follow external links, or to rename a store).\n"
+      "Its next write turns it into root and parts again.\n"
+      "Example: gaitflow pack paper.h5 paper-single.h5");
+  pack->add_option("store", *pack_in, "the store")->required();
+  pack->add_option("out", *pack_out, "the single file to write (replaced if it is a store)")->required();
+  on_run(pack, action, [pack_in, pack_out] {
+    pack_store(*pack_in, *pack_out, producer_string());
+    std::cout << "packed " << *pack_in << " -> " << *pack_out << "\n";
     return 0;
   });
 }

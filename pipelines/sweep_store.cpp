@@ -42,6 +42,8 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const std::string shard = opt.store + ".tmp." + std::to_string(::getpid()) + ".shard";
   dist::remove_on_abort(shard);
   dist::remove_on_abort(shard + ".lock");
+  // The root alone: a store of parts (schema_version 2) names them relative to its directory, so
+  // the shard reads the store's parts in place and writes its new groups into <shard>.parts/.
   fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
   SweepOptions so = opt;
   so.check_size = false;
@@ -105,6 +107,7 @@ SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   std::error_code ec;
   fs::remove(shard, ec);
   fs::remove(shard + ".lock", ec);
+  fs::remove_all(shard + ".parts", ec);
   dist::remove_on_abort("");
   return sum;
 }

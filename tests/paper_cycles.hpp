@@ -19,7 +19,7 @@ struct PaperCycles {
   /// Copies the ingested paper set into `dir`, syncs it at b = 36 and reads the result back.
   explicit PaperCycles(const TempDir& dir) {
     const std::string store = dir / "paper.h5";
-    std::filesystem::copy_file(shared_paper_store(), store);
+    gaitflow::copy_store(shared_paper_store(), store);
     REQUIRE(run_cli("sync --store " + store + " --b 36 --D 30 --mu 0.05 --threads 2") == 0);
     const Store s = Store::open_read(store);
     const auto keys = s.list("/sync");

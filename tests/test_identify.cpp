@@ -613,7 +613,7 @@ TEST_CASE("Honest protocols on the paper set: who is testable, and cross-format 
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "p.h5";
-  std::filesystem::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   REQUIRE(test::run_cli("ingest-xformat --store " + store + " --data " + test::data_dir()) == 0);
   IdentifyOptions o;
   o.store = store;

@@ -206,9 +206,12 @@ TEST_CASE("Ingest stores the leg-angle signal, its left-behind maxima are exactl
 TEST_CASE("Ingest gives the same store bytes for --threads 1 and --threads 2", "[ingest][determinism][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
-  REQUIRE(test::ingest(tmp / "a.h5", "", " --threads 1") == 0);
-  REQUIRE(test::ingest(tmp / "b.h5", "", " --threads 2") == 0);
-  const std::string a = slurp(tmp / "a.h5"), b = slurp(tmp / "b.h5");
+  // The same name in two directories: a root names its parts after its own file name.
+  fs::create_directories(tmp.path / "a");
+  fs::create_directories(tmp.path / "b");
+  REQUIRE(test::ingest(tmp / "a/s.h5", "", " --threads 1") == 0);
+  REQUIRE(test::ingest(tmp / "b/s.h5", "", " --threads 2") == 0);
+  const std::string a = test::store_bytes(tmp / "a/s.h5"), b = test::store_bytes(tmp / "b/s.h5");
   REQUIRE(a.size() > 100000);
   CHECK(a == b);
 }

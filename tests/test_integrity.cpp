@@ -2,9 +2,12 @@
 // another process re-ingests the store mid-command, no file written through a symbolic link, a
 // full disk is exit 4 with the store intact, a newer store is not replaced without --force.
 #include <sys/mount.h>
+#include <sys/wait.h>
+#include <signal.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <random>
@@ -96,7 +99,7 @@ TEST_CASE("a command racing a re-ingest never commits results of the old cycles 
   for (const std::string& cmd : commands) {
     int conflicts = 0, clean = 0;
     for (int i = 0; i < 20; ++i) {
-      fs::copy_file(base, store, fs::copy_options::overwrite_existing);
+      copy_store(base, store);
       const std::string ingest = "ingest -q --store " + store + data_arg() + " --trials " + (i % 2 ? kSetA : kSetB);
       // Half the races open the window wide (the ingest lands between the reads and the write),
       // half leave the timing to chance.
@@ -267,10 +270,10 @@ TEST_CASE("ingest refuses to replace a store of a newer schema_version without -
   }
   const std::string before = test::slurp(store);
   CHECK(test::run_cli("ingest --store " + store + data_arg() + " --trials 07_01", tmp / "log") == 4);
-  CHECK_THAT(test::slurp(tmp / "log"), Contains("newer gaitflow (schema_version 99 > 1)") && Contains("--force"));
+  CHECK_THAT(test::slurp(tmp / "log"), Contains("newer gaitflow (schema_version 99 > 2)") && Contains("--force"));
   CHECK(test::slurp(store) == before);
   CHECK(test::run_cli("ingest -q --force --store " + store + data_arg() + " --trials 07_01") == 0);
-  CHECK(Store::open_read(store).read_attr_i64("/", "schema_version") == 1);
+  CHECK(Store::open_read(store).read_attr_i64("/", "schema_version") == 2);
 }
 
 TEST_CASE("a full disk is exit 4 with the store intact, no temp file and no crash", "[integrity][disk]") {
@@ -328,4 +331,45 @@ TEST_CASE("a full disk is exit 4 with the store intact, no temp file and no cras
       CHECK(temps() == 0);
     }
   }
+}
+
+TEST_CASE("kill -9 between the parts and the root leaves the old store and the next writer removes the orphans",
+          "[integrity][parts][kill]") {
+  GAITFLOW_REQUIRE_DATA();
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  copy_store(test::paper_store(), store);
+  const std::string parts = store + ".parts";
+  const auto files = [&] {
+    std::vector<std::string> out;
+    for (const auto& e : fs::directory_iterator(parts)) out.push_back(e.path().filename().string());
+    std::sort(out.begin(), out.end());
+    return out;
+  };
+  const std::string root_before = test::slurp(store);
+  const std::vector<std::string> before = files();
+  const std::string cmd = "identify --store " + store + " --protocol fullcycle --threads 2";
+  // The hook kills the writer after its parts reached the disk, before the root's rename.
+  const int rc = std::system(("GAITFLOW_TEST_KILL_BEFORE_ROOT=1 " + std::string(GAITFLOW_BINARY) + " " + cmd +
+                               " >/dev/null 2>&1")
+                                  .c_str());
+  CHECK(((WIFSIGNALED(rc) && WTERMSIG(rc) == SIGKILL) || (WIFEXITED(rc) && WEXITSTATUS(rc) == 128 + SIGKILL)));
+  CHECK(test::slurp(store) == root_before);  // the old root, byte for byte
+  const std::vector<std::string> killed = files();
+  CHECK(killed.size() > before.size());  // the dead writer's parts: unreferenced orphans
+  {
+    const Store s = Store::open_read(store);
+    CHECK(s.read_i32("/cycles/subject").data.size() > 0);
+    CHECK_FALSE(s.exists("/identify"));
+  }
+  // The next writer (under the lock) removes them; every part left is named by the root.
+  REQUIRE(test::run_cli(cmd) == 0);
+  const std::string root = test::slurp(store);
+  for (const std::string& f : files()) {
+    INFO(f);
+    CHECK(root.find(f) != std::string::npos);
+  }
+  const Store s = Store::open_read(store);
+  CHECK(s.list("/identify").size() == 1);
+  check_consistent(store);
 }

@@ -116,7 +116,7 @@ TEST_CASE("gaitflow angles on the paper set: stored, physiological, read back as
   GAITFLOW_REQUIRE_DATA();
   test::TempDir dir;
   const std::string store = dir / "paper.h5";
-  std::filesystem::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   const std::string log = dir / "angles.log";
   // The scope-all sync stored without its distance matrix (sync --distances none) serves the
   // angles: they reuse it rather than recompute it with the matrix (issue 21, item 7).

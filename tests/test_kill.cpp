@@ -1,6 +1,7 @@
 // kill -9 at several points of ingest and sync: the store is always either exactly what it was
-// before the command or exactly what a complete run gives (byte for byte), and the next command
-// runs (the lock dies with its holder). The sweep's kill-and-resume test is in test_sweep.cpp.
+// before the command or exactly what a complete run gives (the root byte for byte; the parts it
+// names never change), and the next command runs (the lock dies with its holder). The sweep's
+// kill-and-resume test is in test_sweep.cpp.
 #include <chrono>
 #include <filesystem>
 #include <string>
@@ -40,13 +41,16 @@ struct KillCount {
 /// check the store is the baseline or the complete result, then that the next run completes.
 KillCount kill_points(const std::string& store, const std::string& baseline, const std::string& args,
                       const std::string& dir) {
-  fs::copy_file(baseline, store, fs::copy_options::overwrite_existing);
+  copy_store(baseline, store);
+  // The root's bytes (a store of parts: the root names its parts, which open_read checks are all
+  // there; committed parts never change).
+  const std::string before = test::slurp(store);
   const double T = run_timed(args);
-  const std::string complete = test::slurp(store), before = test::slurp(baseline);
+  const std::string complete = test::slurp(store);
   REQUIRE(complete != before);
   KillCount c;
   for (double f : {0.02, 0.1, 0.2, 0.35, 0.5, 0.65, 0.8, 0.95}) {
-    fs::copy_file(baseline, store, fs::copy_options::overwrite_existing);
+    copy_store(baseline, store);
     const int rc = run_and_kill(args, f * T, dir);
     ++c.points;
     if (rc == 137) ++c.killed;
@@ -66,7 +70,7 @@ KillCount kill_points(const std::string& store, const std::string& baseline, con
         fs::remove(e.path());
   }
   // The killed holders' locks are gone: the same command runs and gives the complete result.
-  fs::copy_file(baseline, store, fs::copy_options::overwrite_existing);
+  copy_store(baseline, store);
   REQUIRE(test::run_cli(args) == 0);
   CHECK(test::slurp(store) == complete);
   return c;
@@ -81,7 +85,7 @@ TEST_CASE("kill -9 at several points of ingest and sync never leaves a damaged s
   const std::string data = " --data " + test::data_dir();
   // Baselines: a store of 3 trials (what ingest replaces) and one of the paper set (what sync updates).
   REQUIRE(test::run_cli("ingest --store " + small + data + " --trials 07_01,07_02,35_01") == 0);
-  std::filesystem::copy_file(test::shared_paper_store(), ingested);
+  copy_store(test::shared_paper_store(), ingested);
 
   const KillCount ingest =
       kill_points(store, small, "ingest --store " + store + data + " --trials paper --threads 1", dir.path.string());

@@ -75,7 +75,7 @@ TEST_CASE("CLI: --threads above the cores runs as many as the cores: one note, n
   test::TempDir tmp;
   const std::string a = tmp / "a.h5", b = tmp / "b.h5", log = tmp / "log";
   write_synthetic_store(a, {0.0, 0.6, 1.2}, 3, 0.02);
-  fs::copy_file(a, b);
+  copy_store(a, b);
   const int more = hardware_threads() + 3;
   REQUIRE(test::run_cli("sync --store " + a + kSync + " --threads 1", log) == 0);
   REQUIRE(test::run_cli("sync --store " + b + kSync + " --threads " + std::to_string(more), log) == 0);

@@ -207,7 +207,7 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   GAITFLOW_REQUIRE_DATA();
   const test::TempDir dir;
   const std::string all = dir / "all.h5", none = dir / "none.h5", sampled = dir / "sampled.h5";
-  for (const auto& s : {all, none, sampled}) fs::copy_file(test::paper_store(), s);
+  for (const auto& s : {all, none, sampled}) copy_store(test::paper_store(), s);
   const std::string params = " --b 10 --D 30 --mu 0.05 --threads 2";
   REQUIRE(test::run_cli("sync --store " + all + params + " --distances all") == 0);
   REQUIRE(test::run_cli("sync --store " + none + params + " --distances none") == 0);

@@ -129,7 +129,7 @@ TEST_CASE("train, analyze and export on the paper set", "[model][analyze][real]"
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "p.h5";
-  std::filesystem::copy_file(test::shared_paper_store(), store);  // ingest's default set
+  copy_store(test::shared_paper_store(), store);  // ingest's default set
   REQUIRE(test::run_cli("train --store " + store + " --scope subject --D 30") == 0);
   REQUIRE(test::run_cli("analyze --store " + store +
                         " --D 30 --cycles 02_01:0,05_01:0,07_02:0,02_01:0 "

@@ -30,11 +30,14 @@ struct PaperStore {
   test::TempDir dir;
   std::string ingested = dir / "ingested.h5", log = dir / "log";
   PaperStore() {
-    std::filesystem::copy_file(test::shared_paper_store(), ingested);
+    copy_store(test::shared_paper_store(), ingested);
   }
+  /// A copy as `<name>/store.h5`: every copy has the same file name, so that their roots (which
+  /// name their parts after it) compare byte for byte.
   std::string copy(const std::string& name) const {
-    const std::string p = dir / name;
-    fs::copy_file(ingested, p, fs::copy_options::overwrite_existing);
+    std::filesystem::create_directories(dir.path / name);
+    const std::string p = dir / (name + "/store.h5");
+    copy_store(ingested, p);
     return p;
   }
 };
@@ -50,33 +53,33 @@ TEST_CASE("mpirun -np 2 sync writes the single-process store bit for bit", "[mpi
     INFO(test::slurp(ps.log));
     REQUIRE(run_mpi(2, "sync --store " + two + " --scope " + scope + " --threads 1", ps.log) == 0);
     CHECK(test::slurp(ps.log).find("median of") != std::string::npos);  // rank 0 printed the results once
-    CHECK(test::slurp(one) == test::slurp(two));
+    CHECK(test::store_bytes(one) == test::store_bytes(two));
   }
   const std::string three = ps.copy("three.h5"), one = ps.copy("one.h5");
   REQUIRE(test::run_cli("sync --store " + one + " --D 25") == 0);
   REQUIRE(run_mpi(3, "sync --store " + three + " --D 25", ps.log) == 0);  // K does not divide the blocks
-  CHECK(test::slurp(one) == test::slurp(three));
+  CHECK(test::store_bytes(one) == test::store_bytes(three));
 }
 
 TEST_CASE("A rank that throws or is killed ends the job, the store is unchanged and a rerun works", "[mpi]") {
   GAITFLOW_REQUIRE_DATA();
   PaperStore ps;
-  const std::string store = ps.copy("s.h5"), before = test::slurp(store);
+  const std::string store = ps.copy("s.h5"), before = test::store_bytes(store);
 
   CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:throw:all-pairs") != 0);
   const std::string out = test::slurp(ps.log);
   CHECK(out.find("rank 1 of 2: error: fault injected") != std::string::npos);
   CHECK(out.find("it held all-pairs blocks i = 1 mod 2") != std::string::npos);
-  CHECK(test::slurp(store) == before);
+  CHECK(test::store_bytes(store) == before);
 
   CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:kill:all-pairs") != 0);
   CHECK(test::slurp(ps.log).find("rank 1") != std::string::npos);  // mpirun names the dead rank
-  CHECK(test::slurp(store) == before);
+  CHECK(test::store_bytes(store) == before);
 
   REQUIRE(run_mpi(2, "sync --store " + store, ps.log) == 0);
   const std::string one = ps.copy("one.h5");
   REQUIRE(test::run_cli("sync --store " + one) == 0);
-  CHECK(test::slurp(store) == test::slurp(one));
+  CHECK(test::store_bytes(store) == test::store_bytes(one));
 }
 
 TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a killed rank changes nothing",
@@ -87,17 +90,17 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a kill
   const std::string one = ps.copy("one.h5"), two = ps.copy("two.h5");
   REQUIRE(test::run_cli("sweep --store " + one + grid) == 0);
 
-  const std::string before = test::slurp(two);
+  const std::string before = test::store_bytes(two);
   CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=1:kill:sweep") != 0);
-  CHECK(test::slurp(two) == before);
+  CHECK(test::store_bytes(two) == before);
   CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=0:throw:sweep") != 0);
   CHECK(test::slurp(ps.log).find("rank 0 of 2: error: fault injected") != std::string::npos);
-  CHECK(test::slurp(two) == before);
+  CHECK(test::store_bytes(two) == before);
 
   // What the killed ranks left (their shards) goes with a later sweep, once their pids are
   // gone; the successful run leaves nothing of its own.
   std::set<std::string> left;
-  for (const auto& e : fs::directory_iterator(ps.dir.path)) left.insert(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(fs::path(two).parent_path())) left.insert(e.path().filename().string());
   REQUIRE(run_mpi(2, "sweep --store " + two + grid + " --progress json", ps.log) == 0);
   const std::string out = test::slurp(ps.log);
   INFO(out);
@@ -111,7 +114,7 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a kill
   REQUIRE(points.size() >= 8);
   for (std::size_t i = points.size() - 8; i < points.size(); ++i)
     CHECK(points[i].find("\"computed\": false") != std::string::npos);
-  for (const auto& e : fs::directory_iterator(ps.dir.path)) {
+  for (const auto& e : fs::directory_iterator(fs::path(two).parent_path())) {
     const std::string name = e.path().filename().string();
     INFO(name);
     CHECK((name.find(".tmp.") == std::string::npos || left.count(name) > 0));

@@ -254,7 +254,7 @@ TEST_CASE("sync, analyze, identify and info name cycles and results", "[outputs]
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "p.h5", log = tmp / "log";
-  fs::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   REQUIRE(test::run_cli("sync --store " + store, log) == 0);
   std::string out = slurp(log);
   const Store st0 = Store::open_read(store);

@@ -90,7 +90,7 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "paper.h5";
-  fs::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   const fs::path d(test::data_dir());
   const std::string log = tmp / "out.txt";
   REQUIRE(test::run_cli("train --store " + store + " --scope subject", log) == 0);

@@ -81,7 +81,7 @@ TEST_CASE("Fast subsequence scoring equals the reference bitwise on the paper se
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "paper.h5";
-  std::filesystem::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   struct Case {
     int d;
     double alpha;

@@ -109,7 +109,10 @@ std::vector<std::string> raw_read_vlen_strings(const std::string& file, const st
 template <class T>
 T raw_attr(const std::string& file, const std::string& obj, const std::string& name, hid_t mem_type, hid_t file_type) {
   Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
-  Raw a{H5Aopen_by_name(f.id, obj.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose};
+  // Through the object, as h5py does: HDF5 1.10's H5Aopen_by_name through an external link reads
+  // variable-length strings from the wrong file (docs/store.md, "Files on disk").
+  Raw o{H5Oopen(f.id, obj.c_str(), H5P_DEFAULT), H5Oclose};
+  Raw a{H5Aopen(o.id, name.c_str(), H5P_DEFAULT), H5Aclose};
   REQUIRE(a.id >= 0);
   Raw t{H5Aget_type(a.id), H5Tclose};
   CHECK(H5Tequal(t.id, file_type) > 0);
@@ -120,7 +123,10 @@ T raw_attr(const std::string& file, const std::string& obj, const std::string& n
 
 std::string raw_attr_string(const std::string& file, const std::string& obj, const std::string& name) {
   Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
-  Raw a{H5Aopen_by_name(f.id, obj.c_str(), name.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose};
+  // Through the object, as h5py does: HDF5 1.10's H5Aopen_by_name through an external link reads
+  // variable-length strings from the wrong file (docs/store.md, "Files on disk").
+  Raw o{H5Oopen(f.id, obj.c_str(), H5P_DEFAULT), H5Oclose};
+  Raw a{H5Aopen(o.id, name.c_str(), H5P_DEFAULT), H5Aclose};
   REQUIRE(a.id >= 0);
   Raw t{H5Aget_type(a.id), H5Tclose};
   REQUIRE(H5Tget_class(t.id) == H5T_STRING);
@@ -377,7 +383,7 @@ TEST_CASE("attributes on the root, a group and a dataset", "[store][roundtrip][a
   CHECK(raw_attr<double>(path, "/model/pca", "variance_kept", H5T_NATIVE_DOUBLE, H5T_IEEE_F64LE) == 0.95);
   // The schema attributes of a new store.
   CHECK(raw_attr_string(path, "/", "schema") == "gaitflow");
-  CHECK(raw_attr<std::int64_t>(path, "/", "schema_version", H5T_NATIVE_INT64, H5T_STD_I64LE) == 1);
+  CHECK(raw_attr<std::int64_t>(path, "/", "schema_version", H5T_NATIVE_INT64, H5T_STD_I64LE) == 2);
   CHECK(raw_attr_string(path, "/", "producer") == kProducer);
 }
 
@@ -543,9 +549,17 @@ TEST_CASE("compressed chunks filtered in parallel: byte-identical for any thread
       w.commit();
     });
   }
-  const std::string one = slurp(tmp / "t1.h5");
-  CHECK(one == slurp(tmp / "t2.h5"));
-  CHECK(one == slurp(tmp / "t4.h5"));
+  // The datasets' part (its name is the same in the three stores; the roots name their own).
+  const auto part = [&](int threads) {
+    const fs::path dir = tmp.path / ("t" + std::to_string(threads) + ".h5.parts");
+    std::vector<fs::path> files;
+    for (const auto& e : fs::directory_iterator(dir)) files.push_back(e.path());
+    REQUIRE(files.size() == 1);
+    return std::make_pair(files[0].filename().string(), slurp(files[0].string()));
+  };
+  const auto one = part(1);
+  CHECK(one == part(2));
+  CHECK(one == part(4));
 
   // The same datasets written by HDF5's filter pipeline (H5Dwrite, the same creation lists):
   // every chunk's stored bytes and filter mask are the same, and the values read back equal.
@@ -612,16 +626,28 @@ TEST_CASE_METHOD(SampleStore, "no object records its modification time", "[store
 
 TEST_CASE("the same content written twice gives byte-identical files", "[store][determinism]") {
   TempDir tmp;
-  write_sample(tmp / "a.h5");
+  fs::create_directories(tmp.path / "a");
+  fs::create_directories(tmp.path / "b");
+  write_sample(tmp / "a/s.h5");
   // Object timestamps have 1 s resolution: a later second would show in the bytes.
   std::this_thread::sleep_for(std::chrono::milliseconds(1100));
-  write_sample(tmp / "b.h5");
-  const std::string a = slurp(tmp / "a.h5"), b = slurp(tmp / "b.h5");
-  CHECK(a.size() > 10000);  // the large dataset is in there (compressed)
-  CHECK(a.size() == b.size());
-  const auto diff = std::mismatch(a.begin(), a.end(), b.begin(), b.end());
-  INFO("first differing byte at offset " << (diff.first - a.begin()));
-  CHECK((diff.first == a.end() && diff.second == b.end()));
+  write_sample(tmp / "b/s.h5");
+  // The root and each part (the root names its parts after the store's name: same names here).
+  std::vector<std::string> files{"s.h5"};
+  for (const auto& e : fs::directory_iterator(tmp.path / "a/s.h5.parts"))
+    files.push_back("s.h5.parts/" + e.path().filename().string());
+  CHECK(files.size() == 2);  // the root and the part of /cycles (/empty is a dataset in the root)
+  std::size_t total = 0;
+  for (const std::string& name : files) {
+    INFO(name);
+    const std::string a = slurp(tmp / ("a/" + name)), b = slurp(tmp / ("b/" + name));
+    total += a.size();
+    CHECK(a.size() == b.size());
+    const auto diff = std::mismatch(a.begin(), a.end(), b.begin(), b.end());
+    INFO("first differing byte at offset " << (diff.first - a.begin()));
+    CHECK((diff.first == a.end() && diff.second == b.end()));
+  }
+  CHECK(total > 10000);  // the large dataset is in there (compressed)
 }
 
 // ==========================================================================================
@@ -732,7 +758,7 @@ TEST_CASE_METHOD(SampleStore, "Mode::Create starts empty and replaces only a gai
   const Store s = Store::open_read(path);
   CHECK(s.list("/") == std::vector<std::string>{"trials"});
   CHECK(s.read_attr_string("/", "producer") == "gaitflow new (2222)");
-  CHECK(s.read_attr_i64("/", "schema_version") == 1);
+  CHECK(s.read_attr_i64("/", "schema_version") == 2);
 
   SECTION("a foreign HDF5 file is not replaced") {
     const std::string foreign = tmp / "foreign.h5";
@@ -753,11 +779,11 @@ TEST_CASE_METHOD(SampleStore, "Mode::Create starts empty and replaces only a gai
     }
     const std::string newer = slurp(path);
     CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer, StoreWriter::Mode::Create); }),
-               Contains("written by a newer gaitflow (schema_version 99 > 1); not replacing it"));
+               Contains("written by a newer gaitflow (schema_version 99 > 2); not replacing it"));
     CHECK(slurp(path) == newer);
     StoreWriter w(path, kProducer, StoreWriter::Mode::CreateReplacingNewer);
     w.commit();
-    CHECK(Store::open_read(path).read_attr_i64("/", "schema_version") == 1);
+    CHECK(Store::open_read(path).read_attr_i64("/", "schema_version") == 2);
   }
   CHECK(temp_files(tmp.path).empty());
 }
@@ -816,10 +842,10 @@ TEST_CASE("open_read refuses what is not a usable gaitflow store", "[store][erro
       w.commit();
     }
     CHECK_THAT(store_error([&] { (void)Store::open_read(path); }),
-               Contains(path + ": store written by a newer gaitflow (schema_version 99 > 1)"));
+               Contains(path + ": store written by a newer gaitflow (schema_version 99 > 2)"));
     // A writer refuses to update it too, and leaves it alone.
     const std::string before = slurp(path);
-    CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer); }), Contains("schema_version 99 > 1"));
+    CHECK_THAT(store_error([&] { StoreWriter w(path, kProducer); }), Contains("schema_version 99 > 2"));
     CHECK(slurp(path) == before);
     CHECK(temp_files(tmp.path).empty());
   }
@@ -1067,4 +1093,160 @@ TEST_CASE("Eigen reads and writes check the shape, naming file and object", "[st
   CHECK_THAT(err([&] { (void)s.read_rows("/fps"); }),
              Contains("/fps: expected a float64 dataset of rank 1 or more, found float64 scalar"));
   CHECK_THAT(err([&] { (void)s.read_rows("/i64"); }), Contains("found int64 [3]"));
+}
+
+// ==========================================================================================
+// The parts layout (schema_version 2, issue 19 item 3): a root file and one part per group
+
+namespace {
+
+/// The part files of `store`, by name.
+std::vector<std::string> part_files(const std::string& store) {
+  std::vector<std::string> out;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(store + ".parts", ec)) out.push_back(e.path().filename().string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+/// Sets (or, with nullptr, unsets) an environment variable for one scope.
+struct ScopedEnv {
+  std::string name;
+  ScopedEnv(const char* n, const char* value) : name(n) {
+    if (value) ::setenv(n, value, 1);
+    else ::unsetenv(n);
+  }
+  ~ScopedEnv() { ::unsetenv(name.c_str()); }
+};
+
+}  // namespace
+
+TEST_CASE_METHOD(SampleStore, "a store is a small root and a part per group and a commit writes only what it adds",
+                 "[store][parts]") {
+  {
+    const Store s = Store::open_read(path);
+    CHECK(s.read_attr_i64("/", "schema_version") == 2);
+    CHECK(s.read_matrix("/cycles/matrix") == sample_matrix());  // through the external link
+  }
+  // The plain C API (and so h5py) follows the links: the store reads as one file.
+  CHECK(raw_read<double>(path, "/cycles/large", H5T_NATIVE_DOUBLE).flat.size() == 200000);
+  const std::vector<std::string> before = part_files(path);
+  REQUIRE(before.size() == 1);
+  const std::string cycles_part = path + ".parts/" + before[0];
+  const std::string cycles_bytes = slurp(cycles_part);
+  CHECK(fs::file_size(path) < 16 * 1024);  // the root: attributes and links only
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/identify/run/confusion", large_matrix());
+    w.set_attr("/identify/run", "protocol", "fullcycle");
+    w.commit();
+  }
+  const std::vector<std::string> after = part_files(path);
+  CHECK(after.size() == 2);  // one new part; the /cycles part untouched, byte for byte
+  CHECK(slurp(cycles_part) == cycles_bytes);
+  {
+    const Store s = Store::open_read(path);
+    CHECK(s.list("/identify") == std::vector<std::string>{"run"});
+    CHECK(s.read_attr_string("/identify/run", "protocol") == "fullcycle");
+    CHECK(s.read_matrix("/identify/run/confusion") == large_matrix());
+    CHECK(s.read_matrix("/cycles/matrix") == sample_matrix());
+  }
+  // Changing a group copies its part (committed parts never change); the old part goes after.
+  {
+    StoreWriter w(path, kProducer);
+    w.set_attr("/cycles", "frame", "world");
+    w.commit();
+  }
+  CHECK(part_files(path).size() == 2);
+  CHECK_FALSE(fs::exists(cycles_part));  // replaced by a copy with the new attribute
+  CHECK(Store::open_read(path).read_attr_string("/cycles", "frame") == "world");
+  // Removing a group drops its part at the commit.
+  {
+    StoreWriter w(path, kProducer);
+    w.remove("/identify/run");
+    w.commit();
+  }
+  CHECK(part_files(path).size() == 1);
+  CHECK_FALSE(Store::open_read(path).exists("/identify/run"));
+}
+
+TEST_CASE("a version-1 single-file store is read as is and migrated by its next write", "[store][parts][migrate]") {
+  TempDir tmp;
+  const std::string path = tmp / "old.h5";
+  {
+    ScopedEnv env("GAITFLOW_STORE_LAYOUT", "single");
+    write_sample(path);
+    StoreWriter w(path, kProducer);  // a version-1 store stays one under the switch
+    w.write("/sync/k/x", sample_matrix());
+    w.commit();
+  }
+  CHECK_FALSE(fs::exists(path + ".parts"));
+  {
+    const Store s = Store::open_read(path);
+    CHECK(s.read_attr_i64("/", "schema_version") == 1);
+    CHECK(s.read_matrix("/sync/k/x") == sample_matrix());
+  }
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/identify/new/accuracy", std::vector<double>{0.5});
+    w.commit();
+  }
+  const Store s = Store::open_read(path);
+  CHECK(s.read_attr_i64("/", "schema_version") == 2);
+  CHECK(s.read_attr_string("/", "producer") == kProducer);
+  CHECK(s.read_matrix("/cycles/matrix") == sample_matrix());
+  CHECK(s.read_matrix("/cycles/large") == large_matrix());
+  CHECK(s.read_strings("/cycles/labels") == std::vector<std::string>{"Gonzàlez", "", "walk"});
+  CHECK(s.read_attr_i64("/cycles", "count") == 3);
+  CHECK(s.read_matrix("/sync/k/x") == sample_matrix());
+  CHECK(s.read_f64("/identify/new/accuracy").data == std::vector<double>{0.5});
+  CHECK(s.read_i64("/empty").data.empty());
+  CHECK(part_files(path).size() == 3);  // /cycles, /sync/k, /identify/new
+}
+
+TEST_CASE("a part name in the current directory is never read instead of the store's", "[store][parts][cwd]") {
+  TempDir tmp;
+  fs::create_directories(tmp.path / "a");
+  fs::create_directories(tmp.path / "cwd");
+  const std::string real = tmp / "a/s.h5", decoy = tmp / "cwd/s.h5";
+  write_sample(real);
+  {  // a store of the same name and layout, other numbers: its parts have the same names
+    StoreWriter w(decoy, kProducer);
+    w.write("/cycles/matrix", RowMatrix(sample_matrix() * 2.0));
+    w.commit();
+  }
+  REQUIRE(part_files(real) == part_files(decoy));
+  const fs::path cwd = fs::current_path();
+  fs::current_path(tmp.path / "cwd");
+  const auto restore = [&] { fs::current_path(cwd); };
+  try {
+    CHECK(Store::open_read(real).read_matrix("/cycles/matrix") == sample_matrix());
+    // Its part missing, HDF5 would look in the current directory: open_read refuses instead.
+    for (const std::string& name : part_files(real)) fs::remove(real + ".parts/" + name);
+    CHECK_THAT(store_error([&] { (void)Store::open_read(real); }), Contains("is missing"));
+  } catch (...) {
+    restore();
+    throw;
+  }
+  restore();
+}
+
+TEST_CASE_METHOD(SampleStore, "copy_store copies root and parts and pack_store makes one self-contained file",
+                 "[store][parts][copy]") {
+  fs::create_directories(tmp.path / "elsewhere");
+  const std::string copy = tmp / "elsewhere/copy.h5", packed = tmp / "packed.h5";
+  gaitflow::copy_store(path, copy);
+  gaitflow::pack_store(path, packed, kProducer);
+  fs::remove_all(path + ".parts");  // the original's parts gone: the copies stand alone
+  fs::remove(path);
+  for (const std::string& p : {copy, packed}) {
+    INFO(p);
+    const Store s = Store::open_read(p);
+    CHECK(s.read_matrix("/cycles/matrix") == sample_matrix());
+    CHECK(s.read_matrix("/cycles/large") == large_matrix());
+    CHECK(s.read_attr_string("/cycles", "frame") == "heading");
+  }
+  CHECK(Store::open_read(packed).read_attr_i64("/", "schema_version") == 1);
+  CHECK_FALSE(fs::exists(packed + ".parts"));
+  CHECK(part_files(copy).size() == 1);
 }

@@ -69,7 +69,7 @@ std::string slurp(const std::string& path) {
 }
 
 void copy_file(const std::string& from, const std::string& to) {
-  fs::copy_file(from, to, fs::copy_options::overwrite_existing);
+  copy_store(from, to);
 }
 
 /// The stored table of a sweep, column by column.

@@ -141,8 +141,8 @@ TEST_CASE("sync gives the same distance matrix, bitwise, for --threads 1 and 2",
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string a = tmp / "a.h5", b = tmp / "b.h5";
-  fs::copy_file(test::paper_store(), a);
-  fs::copy_file(test::paper_store(), b);
+  copy_store(test::paper_store(), a);
+  copy_store(test::paper_store(), b);
   REQUIRE(test::run_cli("sync --store " + a + " --D 15 --threads 1 --force") == 0);
   REQUIRE(test::run_cli("sync --store " + b + " --D 15 --threads 2 --force") == 0);
   const Store sa = Store::open_read(a), sb = Store::open_read(b);
@@ -173,7 +173,7 @@ TEST_CASE("sync reuses a group whose parameters match", "[sync][real]") {
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
-  fs::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   const std::string log = tmp / "log";
   REQUIRE(test::run_cli("sync --store " + store + " --D 12", log) == 0);
   CHECK(slurp(log).find("wrote") != std::string::npos);

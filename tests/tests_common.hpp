@@ -5,6 +5,7 @@
 #include <sys/file.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -12,6 +13,9 @@
 #include <iterator>
 #include <random>
 #include <string>
+#include <vector>
+
+#include "engine/store.hpp"
 
 namespace gaitflow::test {
 
@@ -61,6 +65,20 @@ inline std::string slurp(const std::string& path) {
   return {std::istreambuf_iterator<char>(in), {}};
 }
 
+/// The bytes of a store: its root file, then each of its part files (`<store>.parts/`, by name) with
+/// its name. Two stores of the same file name (in different directories) written alike compare
+/// equal; the root names its parts after its own file name.
+inline std::string store_bytes(const std::string& path) {
+  namespace fs = std::filesystem;
+  std::string out = slurp(path);
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& e : fs::directory_iterator(path + ".parts", ec)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  for (const auto& n : names) out += "\n--part " + n + "\n" + slurp(path + ".parts/" + n);
+  return out;
+}
+
 /// Runs the gaitflow CLI with `args`; returns its exit code. Output goes to `log` if given.
 inline int run_cli(const std::string& args, const std::string& log = "") {
   std::string cmd = std::string(GAITFLOW_BINARY) + " " + args;
@@ -100,8 +118,10 @@ inline std::string shared_paper_store() {
   if (!fs::exists(path)) {
     const std::string tmp = path + ".tmp." + std::to_string(::getpid());
     const int rc = ingest(tmp, "paper");
-    if (rc == 0) fs::rename(tmp, path);
-    else fs::remove(tmp, ec);
+    // A copy, not a rename: a store of parts names its parts directory after its own name.
+    if (rc == 0) gaitflow::copy_store(tmp, path);
+    fs::remove(tmp, ec);
+    fs::remove_all(tmp + ".parts", ec);
     fs::remove(tmp + ".lock", ec);  // the store lock ingest took on the temp name
     ::close(fd);  // releases the lock
     REQUIRE(rc == 0);
@@ -117,7 +137,7 @@ inline const std::string& paper_store() {
   static TempDir dir;
   static const std::string path = [] {
     const std::string p = dir / "paper.h5";
-    std::filesystem::copy_file(shared_paper_store(), p);
+    gaitflow::copy_store(shared_paper_store(), p);
     return p;
   }();
   return path;

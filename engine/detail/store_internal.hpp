@@ -114,6 +114,7 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
 
 /// An opened attribute with its type and element count (it must hold exactly one value).
 struct OpenedAttr {
+  Handle obj;  // the object the attribute is on (closed last)
   Handle attr, type, space;
   std::vector<hsize_t> shape;
 };
@@ -158,6 +159,37 @@ mode_t new_file_mode();
 int create_temp(const std::string& target, const std::string& display, std::string& temp);
 /// Copies the content of `from` into the descriptor `to`. Throws StoreError naming `display`.
 void copy_into(const std::string& from, int to, const std::string& temp, const std::string& display);
+
+// --- the parts layout (store_parts.cpp) ---------------------------------------------------------
+
+/// Access lists under which a traversed external link opens its file read-only (HDF5's default
+/// opens it with the parent's intent: a writer's RDWR root would open, and so touch, committed
+/// parts). Every path-based call of the store passes them. Created once, never freed.
+hid_t link_access();
+hid_t dataset_access();
+hid_t group_access();
+
+/// The result group (or ingest group) that `obj` belongs to, which lives in its own part file:
+/// "/<family>/<key>" for the families sync, models, identify, sweeps, analysis, angles, openset,
+/// "/<name>" for any other top-level group (trials, cycles, postures, gait, pca, xformat, augment).
+/// "" for the root and a family group itself.
+std::string part_unit(const std::string& obj);
+/// `<target>.parts`, the directory of a store's part files.
+std::string parts_dir(const std::string& target);
+
+/// One external link of a store's root: where it is (`where`, e.g. "/identify/K"), the file it
+/// names as stored (`file`, relative to the root's directory) and the object in it.
+struct PartLink {
+  std::string where, file, obj;
+};
+/// The external links of the root (top level and one level below), in name order.
+std::vector<PartLink> part_links(hid_t root, const std::string& display);
+/// Deletes the files of `<target>.parts/` that look like part files and that no link of
+/// `keep` names; returns how many. Only under the store's lock (no writer is creating parts).
+std::size_t remove_unreferenced_parts(const std::string& target, const std::vector<PartLink>& keep);
+/// Throws StoreError when a part a link of `root` names is not a file beside it (HDF5 would then
+/// look in the current directory).
+void check_parts_present(hid_t root, const std::string& root_path, const std::string& display);
 
 // --- ReadScope's pins (store_provenance.cpp) ---------------------------------------------------
 

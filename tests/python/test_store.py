@@ -108,8 +108,13 @@ def test_sweep(py_store):
 
 
 def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
-    path = tmp_path / "copy.h5"
-    shutil.copy(py_store.path, path)
+    # A store is its root and its parts directory, which the root names after its own file name:
+    # copy both, under the same name.
+    src = str(py_store.path)
+    path = tmp_path / os.path.basename(src)
+    shutil.copy(src, path)
+    if os.path.isdir(src + ".parts"):
+        shutil.copytree(src + ".parts", str(path) + ".parts")
     before = digest(path)
     st = gaitflow.Store(path)
     calls = []
@@ -127,14 +132,15 @@ def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
         st.sync(progress=stop, **slow)
     assert calls[-1].stages[-1][1] < calls[-1].stages[-1][2]  # stopped before the end
     assert digest(path) == before
-    assert not [f for f in os.listdir(tmp_path) if f not in ("copy.h5", "copy.h5.lock")]  # no temp file left
+    name = os.path.basename(src)
+    assert not [f for f in os.listdir(tmp_path) if f not in (name, name + ".lock", name + ".parts")]  # no temp file left
     def stop_now(p):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
         st.ingest(data=cmu, trials="paper", progress=stop_now)
     assert digest(path) == before
-    assert not [f for f in os.listdir(tmp_path) if f not in ("copy.h5", "copy.h5.lock")]
+    assert not [f for f in os.listdir(tmp_path) if f not in (name, name + ".lock", name + ".parts")]
     # and the store still works: the same sync then runs to the end
     s = st.sync(progress=False, b=3, mu=0.02, D=7, scope="all")
     assert not s.reused and digest(path) != before
