@@ -153,7 +153,12 @@ void check_parts_present(hid_t root, const std::string& root_path, const std::st
   const std::string dir = dir_of(root_path);
   for (const PartLink& l : part_links(root, display)) {
     std::error_code ec;
-    const fs::path p = fs::path(l.file).is_absolute() ? fs::path(l.file) : fs::path(dir) / l.file;
+    // Only parts below the root's own directory: a link elsewhere (absolute, or through "..") is
+    // not one gaitflow writes, and HDF5 would open whatever file it names.
+    const fs::path rel(l.file);
+    if (rel.is_absolute() || std::any_of(rel.begin(), rel.end(), [](const fs::path& c) { return c == ".."; }))
+      fail(display, l.where, "links to " + l.file + ", outside the store's directory (not a gaitflow part)");
+    const fs::path p = fs::path(dir) / l.file;
     if (!fs::is_regular_file(fs::symlink_status(p, ec)))
       fail(display, l.where,
            "its part file " + p.string() + " is missing (a store is its root file and its parts directory: copy "

@@ -355,8 +355,8 @@ SweepSummary SweepRun::run() {
   for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
-  // A commit rewrites the whole store (StoreWriter: a copy, fsync, rename), so its time grows
-  // with the store: a batch (points, syncs, models) is committed once its compute time reaches
+  // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
+  // file, whose time grows with the store; docs/store.md, "Files on disk"): a batch (points, syncs, models) is committed once its compute time reaches
   // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
   // of the compute however large the store grows, or once it holds commit_points results
   // (default kMaxPendingPoints)

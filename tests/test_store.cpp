@@ -1221,6 +1221,16 @@ TEST_CASE("a part name in the current directory is never read instead of the sto
   const auto restore = [&] { fs::current_path(cwd); };
   try {
     CHECK(Store::open_read(real).read_matrix("/cycles/matrix") == sample_matrix());
+    // A link out of the store's directory is refused too (HDF5 would open whatever it names).
+    {
+      const std::string odd = tmp / "a/odd.h5";
+      write_sample(odd);
+      Raw f{H5Fopen(odd.c_str(), H5F_ACC_RDWR, H5P_DEFAULT), H5Fclose};
+      REQUIRE(H5Ldelete(f.id, "/cycles", H5P_DEFAULT) >= 0);
+      const std::string elsewhere = "../cwd/s.h5.parts/" + part_files(decoy).at(0);
+      REQUIRE(H5Lcreate_external(elsewhere.c_str(), "/cycles", f.id, "/cycles", H5P_DEFAULT, H5P_DEFAULT) >= 0);
+    }
+    CHECK_THAT(store_error([&] { (void)Store::open_read(tmp / "a/odd.h5"); }), Contains("outside the store's directory"));
     // Its part missing, HDF5 would look in the current directory: open_read refuses instead.
     for (const std::string& name : part_files(real)) fs::remove(real + ".parts/" + name);
     CHECK_THAT(store_error([&] { (void)Store::open_read(real); }), Contains("is missing"));
