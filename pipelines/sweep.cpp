@@ -214,6 +214,7 @@ void SweepRun::plan() {
     io.model = opt_.model;
     io.params = pt.params;
     io.threads = opt_.threads;
+    io.keep_tests = opt_.keep_tests;
     IdentifyPlan ip;
     try {
       SweepPoint no_alpha = pt;
@@ -238,6 +239,9 @@ void SweepRun::plan() {
     target_[i] = identify_stage(st, ip, io);
     plan_.target(target_[i]);
   }
+  if (!opt_.keep_syncs)
+    for (std::size_t i = 0; i < plan_.size(); ++i)
+      if (plan_.stage(i).family == "sync" || plan_.stage(i).family == "models") plan_.drop_write(i);
   plan_.resolve(in);
   // Plan order: grouped by the first input stage a point reads that is computed here (its sync's
   // space, or its models), so each distinct synchronisation is computed once, early, and the
@@ -276,7 +280,7 @@ void SweepRun::take_row(std::size_t g, const IdentifyResult& r, bool computed) {
   row.accuracy = r.accuracy;
   row.mean_class_accuracy = r.mean_class_accuracy;
   row.seconds = r.seconds;
-  row.tests = r.tests.size();
+  row.tests = r.test_count();
   row.computed = computed;
 }
 
@@ -351,8 +355,8 @@ SweepSummary SweepRun::run() {
   for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
-  // A commit rewrites the whole store (StoreWriter: a copy, fsync, rename), so its time grows
-  // with the store: a batch (points, syncs, models) is committed once its compute time reaches
+  // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
+  // file, whose time grows with the store; docs/store.md, "Files on disk"): a batch (points, syncs, models) is committed once its compute time reaches
   // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
   // of the compute however large the store grows, or once it holds commit_points results
   // (default kMaxPendingPoints)

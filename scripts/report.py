@@ -215,7 +215,7 @@ def read_identify(f):
         r["trial_mean_class_accuracy"] = (scalar(g["trial_mean_class_accuracy"])
                                           if "trial_mean_class_accuracy" in g else None)
         r["trials"] = g["trial_true"].shape[0] if "trial_true" in g else None
-        r["tests"] = g["true"].shape[0] if "true" in g else None
+        r["tests"] = g["true"].shape[0] if "true" in g else (int(g.attrs["n_tests"]) if "n_tests" in g.attrs else None)
         r["subjects"] = len(g["subjects"]) if "subjects" in g else None
         # Honest protocols (issue 17): gallery subjects never tested, and why.
         r["not_testable"] = ["%02d (%s)" % (int(s), text(w)) for s, w in
