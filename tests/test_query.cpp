@@ -217,7 +217,7 @@ TEST_CASE("identify --query --fusion vote names each query cycle and trial by it
   GAITFLOW_REQUIRE_DATA();
   test::TempDir tmp;
   const std::string store = tmp / "paper.h5";
-  fs::copy_file(test::paper_store(), store);
+  copy_store(test::paper_store(), store);
   const fs::path d(test::data_dir());
   // The BVH readings of enrolled paper trials (S02: the subject the full-cycle score misses most).
   const std::string files = " --query " + (d / "bvh/02/02_01.bvh").string() + " " + (d / "bvh/07/07_01.bvh").string() +
