@@ -134,11 +134,19 @@ std::string normalize(const std::string& obj) {
 /// bytes whatever the library's defaults; v1.8 objects are readable by any h5py. The close
 /// degree stays the default: HDF5 refuses to open one file twice in a process with different
 /// degrees, and other code (tests, tools) opens our files with default lists.
+namespace {
+constexpr unsigned kPartFileCacheSize = 64;  // part files held open per root (a few fds each)
+}  // namespace
+
 Handle file_access(bool for_write, const Where& w) {
   Handle fapl = checked(H5Pcreate(H5P_FILE_ACCESS), H5Pclose, w, "cannot create property list");
 #if (H5_VERS_MAJOR == 1 && H5_VERS_MINOR == 10 && H5_VERS_RELEASE >= 7) || H5_VERSION_GE(1, 12, 1)
   check(H5Pset_file_locking(fapl.get(), true, true), w, "cannot set file locking");
 #endif
+  // Keep the part files that external links open (schema_version 2) open while the root is,
+  // instead of opening and closing a part for every object reached through its link: without
+  // the cache, reading many small datasets of one part (e.g. every trial's gait tables) cost 15x.
+  check(H5Pset_elink_file_cache_size(fapl.get(), kPartFileCacheSize), w, "cannot set the external link file cache");
   if (for_write) {
     check(H5Pset_libver_bounds(fapl.get(), H5F_LIBVER_V18, H5F_LIBVER_V110), w, "cannot set library version bounds");
   }
