@@ -43,17 +43,6 @@ std::vector<double> random_doubles(std::size_t n, unsigned seed) {
   return v;
 }
 
-std::uintmax_t store_bytes(const std::string& store) {
-  std::error_code ec;
-  std::uintmax_t n = fs::file_size(store, ec);
-  if (ec) n = 0;
-  const fs::path parts = store + ".parts";
-  if (fs::is_directory(parts, ec))
-    for (const auto& e : fs::recursive_directory_iterator(parts, ec))
-      if (e.is_regular_file(ec)) n += e.file_size(ec);
-  return n;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -96,7 +85,7 @@ int main(int argc, char** argv) {
       w.commit();
     }
     const double build_s = since(t0);
-    const std::uintmax_t big = store_bytes(store);
+    const std::uintmax_t big = store_disk_bytes(store);
     std::printf("%-8s %8s %12s %12.1f %14.1f   (the big store, built in one commit)\n", layout.c_str(), "build", "",
                 build_s, static_cast<double>(big) / 1e6);
     const auto add = static_cast<std::size_t>(add_mb * 1e6 / 8.0);
@@ -111,7 +100,7 @@ int main(int argc, char** argv) {
         w.commit();
       }
       const double s = since(t1);
-      const std::uintmax_t now = store_bytes(store);
+      const std::uintmax_t now = store_disk_bytes(store);
       std::printf("%-8s %8d %12.2f %12.3f %14.1f\n", layout.c_str(), i, add_mb, s, static_cast<double>(now) / 1e6);
       std::fflush(stdout);
       rows.emplace_back();

@@ -48,19 +48,6 @@ struct Run {
   std::uintmax_t bytes = 0;  // the store's size on disk after the run
 };
 
-/// Bytes of a store on disk: the file, plus its parts directory `<store>.parts/` when it has one.
-std::uintmax_t store_bytes(const std::string& store) {
-  namespace fs = std::filesystem;
-  std::error_code ec;
-  std::uintmax_t n = fs::file_size(store, ec);
-  if (ec) n = 0;
-  const fs::path parts = store + ".parts";
-  if (fs::is_directory(parts, ec))
-    for (const auto& e : fs::recursive_directory_iterator(parts, ec))
-      if (e.is_regular_file(ec)) n += e.file_size(ec);
-  return n;
-}
-
 /// Runs argv with GAITFLOW_SCORING=`scoring` (stdout/stderr to `log`); wall and CPU of the child.
 Run run_child(const std::vector<std::string>& args, const std::string& scoring, const std::string& log) {
   Run r;
@@ -165,7 +152,7 @@ int main(int argc, char** argv) {
   }
   std::printf("bench_sweep: %s sweep of %zu points (%s), %d threads, store %s\n", protocol.c_str(), points,
               grid.c_str(), threads, store.c_str());
-  const std::uintmax_t input_bytes = store_bytes(store);
+  const std::uintmax_t input_bytes = store_disk_bytes(store);
   std::printf("input store: %.1f MB\n", static_cast<double>(input_bytes) / 1e6);
   std::printf("%-10s %5s %10s %10s %10s %10s %12s %12s\n", "scoring", "round", "wall (s)", "points/s", "user (s)",
               "sys (s)", "CPU util", "store (MB)");
@@ -190,7 +177,7 @@ int main(int argc, char** argv) {
         runs.push_back(r);
         continue;
       }
-      r.bytes = store_bytes(copy);
+      r.bytes = store_disk_bytes(copy);
       std::printf("%-10s %5d %10.2f %10.2f %10.2f %10.2f %11.1f%% %12.1f\n", scoring.c_str(), round, r.wall,
                   static_cast<double>(points) / r.wall, r.user, r.sys, 100 * (r.user + r.sys) / (r.wall * threads),
                   static_cast<double>(r.bytes) / 1e6);

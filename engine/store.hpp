@@ -383,6 +383,10 @@ class StoreWriter : public Store {
 /// the copy naming the original's parts.
 void copy_store(const std::string& from, const std::string& to);
 
+/// Bytes a store takes on disk: its file plus, for a version-2 store, every file of its parts
+/// directory `<store>.parts/` (0 for what does not exist).
+std::uintmax_t store_disk_bytes(const std::string& store);
+
 /// Writes `to` as one self-contained HDF5 file (schema_version 1) with the content of `from`
 /// (`gaitflow pack`): what to hand to a reader that does not follow external links, or to mail.
 void pack_store(const std::string& from, const std::string& to, const std::string& producer);

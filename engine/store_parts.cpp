@@ -323,6 +323,18 @@ void StoreWriter::commit_parts() {
 // ---------------------------------------------------------------------------------------------
 // Copies
 
+std::uintmax_t store_disk_bytes(const std::string& store) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  std::uintmax_t n = fs::file_size(store, ec);
+  if (ec) n = 0;
+  const fs::path parts = parts_dir(store);
+  if (fs::is_directory(parts, ec))
+    for (const auto& e : fs::recursive_directory_iterator(parts, ec))
+      if (e.is_regular_file(ec)) n += e.file_size(ec);
+  return n;
+}
+
 void copy_store(const std::string& from, const std::string& to) {
   const Store src = Store::open_read(from);
   const std::int64_t version = src.read_attr_i64("/", "schema_version");

@@ -15,6 +15,15 @@ ScoreNorm parse_score_norm(const std::string& s) { return parse_enum(kScoreNormN
 
 namespace {
 double finite_or_lowest(double v) { return std::isfinite(v) ? v : std::numeric_limits<double>::lowest(); }
+
+/// The mean of every score but the best one's (index b), non-finite scores as the lowest double:
+/// the cohort of the other models (T-norm, cohort normalisation). Needs at least 2 scores.
+double mean_of_others(const std::vector<double>& scores, std::size_t b) {
+  double mean = 0;
+  for (std::size_t k = 0; k < scores.size(); ++k)
+    if (k != b) mean += finite_or_lowest(scores[k]);
+  return mean / static_cast<double>(scores.size() - 1);
+}
 }  // namespace
 
 NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm norm, int frames,
@@ -54,10 +63,7 @@ NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm no
         out.statistic = 0;
         break;
       }
-      double mean = 0;
-      for (std::size_t k = 0; k < S; ++k)
-        if (k != b) mean += finite_or_lowest(scores[k]);
-      mean /= static_cast<double>(S - 1);
+      const double mean = mean_of_others(scores, b);
       double var = 0;
       for (std::size_t k = 0; k < S; ++k)
         if (k != b) var += (finite_or_lowest(scores[k]) - mean) * (finite_or_lowest(scores[k]) - mean);
@@ -78,10 +84,7 @@ NormalisedScore normalise_scores(const std::vector<double>& scores, ScoreNorm no
         out.statistic = 0;
         break;
       }
-      double mean = 0;
-      for (std::size_t k = 0; k < S; ++k)
-        if (k != b) mean += finite_or_lowest(scores[k]);
-      out.statistic = top - mean / static_cast<double>(S - 1);
+      out.statistic = top - mean_of_others(scores, b);
       break;
     }
   }
