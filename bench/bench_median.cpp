@@ -16,6 +16,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -128,7 +129,10 @@ int main(int argc, char** argv) {
     run_ingest(io);
     set = read_training_set(Store::open_read(paper));
     pca = fit_training_pca(set);
-    std::remove(paper.c_str());
+    std::error_code ec;  // the store is its file, its parts directory (schema_version 2) and its lock
+    std::filesystem::remove(paper, ec);
+    std::filesystem::remove_all(paper + ".parts", ec);
+    std::filesystem::remove(paper + ".lock", ec);
   }
   const DsiParams P{D, 0.05, Boundary::Cyclic, Precision::Double};
   const int cores = effective_threads(threads);
