@@ -126,26 +126,15 @@ void write_group(StoreWriter& w, const IdentifyResult& res, bool keep_tests) {
   if (p.fusion != Fusion::None) {  // the fused decisions, one per query trial (repetition)
     w.set_attr(g, "fusion", fusion_name(p.fusion));
     w.set_attr(g, "fusion_unit", fusion_unit_name(p.fusion_unit));
-    std::vector<std::string> id;
-    std::vector<std::int32_t> tr, pr, rep, n, votes;
-    std::vector<double> sc;
-    for (const TrialOutcome& t : res.trials) {
-      id.push_back(t.trial);
-      tr.push_back(t.true_subject);
-      pr.push_back(t.predicted);
-      rep.push_back(t.repeat);
-      n.push_back(t.tests);
-      sc.insert(sc.end(), t.scores.begin(), t.scores.end());
-      votes.insert(votes.end(), t.votes.begin(), t.votes.end());
-    }
+    const TrialColumns t = trial_columns(res.trials);
     const std::vector<hsize_t> dims{static_cast<hsize_t>(res.trials.size()), static_cast<hsize_t>(res.subjects.size())};
-    w.write(g + "/trial_id", id);
-    w.write(g + "/trial_true", tr);
-    w.write(g + "/trial_predicted", pr);
-    w.write(g + "/trial_repeat", rep);
-    w.write(g + "/trial_tests", n);
-    w.write(g + "/trial_scores", sc, dims);
-    w.write(g + "/trial_votes", votes, dims);
+    w.write(g + "/trial_id", t.id);
+    w.write(g + "/trial_true", t.true_subject);
+    w.write(g + "/trial_predicted", t.predicted);
+    w.write(g + "/trial_repeat", t.repeat);
+    w.write(g + "/trial_tests", t.tests);
+    w.write(g + "/trial_scores", t.scores, dims);
+    w.write(g + "/trial_votes", t.votes, dims);
     w.write(g + "/trial_confusion", res.trial_confusion);
     w.write_scalar(g + "/trial_accuracy", res.trial_accuracy);
     w.write_scalar(g + "/trial_mean_class_accuracy", res.trial_mean_class_accuracy);
@@ -163,6 +152,20 @@ void write_group(StoreWriter& w, const IdentifyResult& res, bool keep_tests) {
 }
 
 }  // namespace
+
+TrialColumns trial_columns(const std::vector<TrialOutcome>& trials) {
+  TrialColumns c;
+  for (const TrialOutcome& t : trials) {
+    c.id.push_back(t.trial);
+    c.true_subject.push_back(t.true_subject);
+    c.predicted.push_back(t.predicted);
+    c.repeat.push_back(t.repeat);
+    c.tests.push_back(t.tests);
+    c.scores.insert(c.scores.end(), t.scores.begin(), t.scores.end());
+    c.votes.insert(c.votes.end(), t.votes.begin(), t.votes.end());
+  }
+  return c;
+}
 
 TestColumns test_columns(const std::vector<TestOutcome>& tests) {
   TestColumns c;

@@ -171,6 +171,15 @@ struct TrialOutcome {
   std::vector<std::int32_t> votes;  ///< tests naming each subject (subjects order)
 };
 
+/// The fused decisions as columns, one entry per decision (as stored under /identify/<key>/trial_*
+/// and handed to Python): `scores` and `votes` are [decisions x subjects] row-major.
+struct TrialColumns {
+  std::vector<std::string> id;
+  std::vector<std::int32_t> true_subject, predicted, repeat, tests, votes;
+  std::vector<double> scores;
+};
+TrialColumns trial_columns(const std::vector<TrialOutcome>& trials);
+
 /// Fuses tests into one decision per (repeat, trial), in order of first appearance. `trial_of`:
 /// per test, its trial id; every test needs a score vector of subjects.size(). Throws
 /// std::logic_error when one does not, or a trial's tests disagree on the true subject.

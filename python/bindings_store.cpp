@@ -289,20 +289,12 @@ py::dict identify_dict(const IdentifyResult& r) {
   d["not_testable"] = r.not_testable;
   d["not_testable_reason"] = r.not_testable_reason;
   if (r.params.fusion != Fusion::None) {  // the fused decisions (one per query trial, or per cycle)
-    std::vector<std::string> id;
-    std::vector<std::int32_t> tr, pr, rep, n;
-    for (const TrialOutcome& t : r.trials) {
-      id.push_back(t.trial);
-      tr.push_back(t.true_subject);
-      pr.push_back(t.predicted);
-      rep.push_back(t.repeat);
-      n.push_back(t.tests);
-    }
-    d["trial_id"] = id;
-    d["trial_true"] = to_numpy(tr);
-    d["trial_predicted"] = to_numpy(pr);
-    d["trial_repeat"] = to_numpy(rep);
-    d["trial_tests"] = to_numpy(n);
+    const TrialColumns t = trial_columns(r.trials);
+    d["trial_id"] = t.id;
+    d["trial_true"] = to_numpy(t.true_subject);
+    d["trial_predicted"] = to_numpy(t.predicted);
+    d["trial_repeat"] = to_numpy(t.repeat);
+    d["trial_tests"] = to_numpy(t.tests);
     d["trial_accuracy"] = r.trial_accuracy;
     d["trial_mean_class_accuracy"] = r.trial_mean_class_accuracy;
   }
