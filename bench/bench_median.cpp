@@ -19,6 +19,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -28,6 +29,7 @@
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
+#include "nodes/cycle_source.hpp"
 #include "nodes/median.hpp"
 #include "nodes/resample.hpp"
 #include "pipelines/augment.hpp"
@@ -63,19 +65,41 @@ std::uint64_t cycle_seed(std::uint64_t seed, std::size_t i) {
   return z ^ (z >> 31);
 }
 
-/// N augmented cycles of the paper set, in its PCA space, resampled to F frames: [N, F*b].
-RowMatrix augmented_set(const TrainingSet& set, const Pca& pca, std::size_t N, int b, int F, int threads) {
+/// Cycles [i0, i0 + X.rows()) of the N augmented cycles of the paper set, in its PCA space,
+/// resampled to F frames, into X.
+void augmented_rows(const TrainingSet& set, const Pca& pca, std::size_t N, std::size_t i0, int b, int F, int threads,
+                    RowMatrix& X) {
   const AugmentOptions ao;  // the command's defaults: warp, tempo, noise
   const std::size_t M = set.postures.size();
-  RowMatrix X(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(F) * b);
   run_in_arena(threads, [&] {
-    graph_for_each(N, 64, [&](std::size_t i) {
+    graph_for_each(static_cast<std::size_t>(X.rows()), 64, [&](std::size_t k) {
+      const std::size_t i = i0 + k;
       const RowMatrix p = augment_cycle(set.postures[i * M / N], cycle_seed(1, i), ao.warp, ao.tempo, ao.noise);
       const RowMatrix r = project_and_resample(pca, p, b, F);
-      X.row(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+      X.row(static_cast<Eigen::Index>(k)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
     });
   });
+}
+
+/// N augmented cycles of the paper set, in its PCA space, resampled to F frames: [N, F*b].
+RowMatrix augmented_set(const TrainingSet& set, const Pca& pca, std::size_t N, int b, int F, int threads) {
+  RowMatrix X(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(F) * b);
+  augmented_rows(set, pca, N, 0, b, F, threads, X);
   return X;
+}
+
+/// The same cycles written to a FileSource in `dir` in blocks of 4,096 (never all in memory).
+std::unique_ptr<FileSource> augmented_file(const TrainingSet& set, const Pca& pca, std::size_t N, int b, int F,
+                                           int threads, const std::string& dir) {
+  auto file = std::make_unique<FileSource>(static_cast<std::size_t>(F) * static_cast<std::size_t>(b), dir);
+  constexpr std::size_t kBlock = 4096;
+  RowMatrix X;
+  for (std::size_t i0 = 0; i0 < N; i0 += kBlock) {
+    X.resize(static_cast<Eigen::Index>(std::min(kBlock, N - i0)), static_cast<Eigen::Index>(F) * b);
+    augmented_rows(set, pca, N, i0, b, F, threads, X);
+    file->append(X.data(), static_cast<std::size_t>(X.rows()));
+  }
+  return file;
 }
 
 std::vector<std::size_t> parse_list(const std::string& s) {
@@ -90,7 +114,8 @@ std::vector<std::size_t> parse_list(const std::string& s) {
 
 int main(int argc, char** argv) {
   CLI::App app{"bench_median: exact streamed and sampled medians of augmented sets"};
-  std::string data, json, sampled_list = "5000,20000", bounds_list = "paired";
+  std::string data, json, sampled_list = "5000,20000", bounds_list = "paired", source = "memory", scratch;
+  std::size_t tile_rows = kMedianTileRows;
   std::size_t exact_N = 1000, seeds_N = 2000;
   int D = 40, b = 10, F = 174, threads = 2, seeds = 100;
   double confidence = MedianOptions{}.confidence;
@@ -105,6 +130,11 @@ int main(int argc, char** argv) {
   app.add_option("--D", D, "disparity range");
   app.add_option("--b", b, "PCA dimensions");
   app.add_option("--threads", threads, "worker threads");
+  app.add_option("--source", source, "where the sampled median reads X: memory, or file (out of core: X written "
+                 "in blocks to an unlinked scratch file and read back in tiles)")
+      ->check(CLI::IsMember({"memory", "file"}));
+  app.add_option("--scratch", scratch, "directory of the scratch file (default: the system temp directory)");
+  app.add_option("--tile-rows", tile_rows, "out of core: cycles a tile reads at once, each side");
   app.add_option("--json", json, "also write the figures as JSON to this file");
   CLI11_PARSE(app, argc, argv);
   progress::Settings quiet;
@@ -197,7 +227,14 @@ int main(int argc, char** argv) {
   }
 
   for (std::size_t N : sampled_N) {
-    RowMatrix X = augmented_set(set, pca, N, b, F, threads);
+    const bool on_disk = source == "file";
+    const auto tg = std::chrono::steady_clock::now();
+    RowMatrix X;
+    std::unique_ptr<FileSource> file;
+    if (on_disk) file = augmented_file(set, pca, N, b, F, threads, scratch);
+    else X = augmented_set(set, pca, N, b, F, threads);
+    const double make_s = since(tg);
+    const double x_mb = 8e-6 * static_cast<double>(N) * F * b;
     for (MedianBound bound : bounds) {
       MedianOptions o;
       o.method = MedianMethod::Sampled;
@@ -205,7 +242,8 @@ int main(int argc, char** argv) {
       o.bound = bound;
       reset_peak();
       const auto t0 = std::chrono::steady_clock::now();
-      const MedianResult r = sampled_median(X, F, b, P, threads, o);
+      const MedianResult r = on_disk ? sampled_median(*file, F, b, P, threads, o, {}, tile_rows)
+                                     : sampled_median(X, F, b, P, threads, o);
       const double s = since(t0), rss = peak_rss_mb();
       const double all = static_cast<double>(N) * static_cast<double>(N - 1);
       const auto known = exact_of.find(N);
@@ -213,15 +251,16 @@ int main(int argc, char** argv) {
       const char* bn = name_of(kMedianBoundNames, bound);
       if (same == "NO") checks = std::string("sampled median (") + bn + ") differs from the exact one at N = " + std::to_string(N);
       std::printf("sampled N=%-7zu %-11s %9.1f s  %12zu pairs (%.5f of N(N-1)), %d rounds, %zu survivors, peak RSS "
-                  "%7.1f MB (X %6.1f MB), exact median: %s\n",
-                  N, bn, s, r.pairs, static_cast<double>(r.pairs) / all, r.rounds, r.survivors, rss,
-                  8e-6 * static_cast<double>(X.size()), same.c_str());
+                  "%7.1f MB (X %6.1f MB %s), median %lld, row sum %.17g, exact median: %s\n",
+                  N, bn, s, r.pairs, static_cast<double>(r.pairs) / all, r.rounds, r.survivors, rss, x_mb,
+                  on_disk ? "on disk" : "in memory", static_cast<long long>(r.median), r.row_sum, same.c_str());
       std::fflush(stdout);
       bench::JsonRow row;
       row.set("what", "sampled").set("bound", bn).set("N", N).set("seconds", s).set("pairs", r.pairs).set(
           "pair_share", static_cast<double>(r.pairs) / all).set("rounds", r.rounds).set("survivors", r.survivors).set(
           "median", static_cast<long long>(r.median)).set("row_sum", r.row_sum).set("peak_rss_mb", rss).set(
-          "x_mb", 8e-6 * static_cast<double>(X.size())).set("exact_median", same);
+          "x_mb", x_mb).set("exact_median", same).set("source", source).set("make_x_s", make_s);
+      if (on_disk) row.set("tile_rows", tile_rows).set("scratch_bytes", file->bytes());
       if (exact_rate > 0) row.set("projected_s_at_exact_rate", static_cast<double>(r.pairs) / exact_rate);
       rows.push_back(row);
     }
@@ -230,7 +269,7 @@ int main(int argc, char** argv) {
 
   bench::JsonRow params;
   params.set("exact_N", exact_N).set("sampled_N", sampled_list).set("seeds_N", seeds_N).set("seeds", seeds).set(
-      "confidence", confidence).set("bounds", bounds_list).set("F", F).set("b", b).set("D", D).set("threads", cores);
+      "confidence", confidence).set("bounds", bounds_list).set("source", source).set("F", F).set("b", b).set("D", D).set("threads", cores);
   if (!json.empty() && !bench::write_bench_json(json, "bench_median", GAITFLOW_SOURCE_DIR, params, rows, checks)) {
     std::fprintf(stderr, "cannot write %s\n", json.c_str());
     return 1;

@@ -8,7 +8,7 @@ target_link_libraries(gaitflow_nodes PUBLIC gaitflow::engine GSL::gsl
   PRIVATE gaitflow_warnings gaitflow_arch)
 # Not reached by the fuzz targets (fuzz/: the ASF/AMC, BVH and C3D parsers, text_lines): no
 # libFuzzer coverage instrumentation (see GAITFLOW_NO_FUZZ_COVERAGE).
-set(GAITFLOW_NODES_UNFUZZED allpairs allpairs_stream median dsi dsi_float dsi_pair pca resample model loo_model
+set(GAITFLOW_NODES_UNFUZZED allpairs allpairs_stream median cycle_source dsi dsi_float dsi_pair pca resample model loo_model
   similarity cycles postures gait_events gait_params)
 list(TRANSFORM GAITFLOW_NODES_UNFUZZED PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
 list(TRANSFORM GAITFLOW_NODES_UNFUZZED APPEND .cpp)

@@ -80,6 +80,13 @@ std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const D
 RowMatrix pair_distances(const RowMatrix& X, int F, int b, const DsiParams& params, const std::vector<int>& rows,
                          const std::vector<int>& cols, int threads = 0);
 
+/// out[i * ld + j] = D_{a_ids[i], b_ids[j]} (0 where a_ids[i] == b_ids[j]), with the base cycle
+/// a_ids[i] in row i of A and the other cycle b_ids[j] in row j of B (both row-major, F*b values a
+/// row): the blocks and kernel of pair_distances(), each cell bitwise equal to it when the rows
+/// are the same values. For a set read in pieces (the sampled median out of core, median.cpp).
+void pair_distances_rows(const double* A, const std::vector<int>& a_ids, const double* B, const std::vector<int>& b_ids,
+                         int F, int b, const DsiParams& params, double* out, std::size_t ld, int threads = 0);
+
 /// The same matrix from a plain serial loop over every ordered pair with the per-direction
 /// kernel (tests, and a baseline for the benchmark).
 RowMatrix all_pairs_distance_serial(const RowMatrix& X, int F, int b, const DsiParams& params);

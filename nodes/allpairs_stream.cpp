@@ -200,4 +200,25 @@ RowMatrix pair_distances(const RowMatrix& X, int F, int b, const DsiParams& para
   return out;
 }
 
+void pair_distances_rows(const double* A, const std::vector<int>& a_ids, const double* B, const std::vector<int>& b_ids,
+                         int F, int b, const DsiParams& params, double* out, std::size_t ld, int threads) {
+  validate(params, F);
+  if (b < 1) throw UsageError("pair_distances_rows: b must be >= 1 (b = " + std::to_string(b) + ")");
+  if (ld < b_ids.size()) throw UsageError("pair_distances_rows: the output's row stride is less than its columns");
+  if (a_ids.empty() || b_ids.empty()) return;
+  const std::size_t w = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
+  const std::size_t chunks = (a_ids.size() + kBases - 1) / kBases, blocks = chunks * b_ids.size();
+  run_in_arena(threads, [&] {
+    tbb::enumerable_thread_specific<PairWorkspaces> workspaces;
+    graph_for_each(blocks, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t k) {
+      const std::size_t j = k / chunks, i0 = (k % chunks) * kBases, i1 = std::min(a_ids.size(), i0 + kBases);
+      PairWorkspaces& ws = workspaces.local();
+      const int m = b_ids[j];
+      ws.prepare(B + j * w, F, b, params);
+      for (std::size_t i = i0; i < i1; ++i)
+        out[i * ld + j] = a_ids[i] == m ? 0.0 : ws.distance(A + i * w, params);
+    });
+  });
+}
+
 }  // namespace gaitflow

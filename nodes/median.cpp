@@ -9,6 +9,7 @@
 #include <string>
 
 #include "engine/errors.hpp"
+#include "nodes/cycle_source.hpp"
 
 namespace gaitflow {
 
@@ -67,11 +68,54 @@ std::vector<int> sub(const std::vector<int>& v, std::size_t a, std::size_t b) {
   return {v.begin() + static_cast<std::ptrdiff_t>(a), v.begin() + static_cast<std::ptrdiff_t>(std::min(v.size(), b))};
 }
 
+/// What the searches read X through, and how much of it a tile holds (out of core).
+struct Input {
+  const CycleSource& X;
+  int F, b;
+  const DsiParams& params;
+  int threads;
+  std::size_t tile;  ///< rows of X read at once (each of the two sides of a tile), out of core
+  std::size_t N() const { return X.rows(); }
+};
+
+/// out(i, j) = D_{rows[i], cols[j]} (0 where rows[i] == cols[j]): pair_distances() on X in
+/// memory; out of core, tiles of at most `tile` rows and `tile` columns, their cycles read into
+/// two buffers, the same kernel on each cell (pair_distances_rows), so the same bits.
+RowMatrix distances(const Input& in, const std::vector<int>& rows, const std::vector<int>& cols) {
+  if (const RowMatrix* X = in.X.matrix()) return pair_distances(*X, in.F, in.b, in.params, rows, cols, in.threads);
+  const Eigen::Index w = static_cast<Eigen::Index>(in.X.width());
+  if (w != static_cast<Eigen::Index>(in.F) * in.b)
+    throw UsageError("sampled_median: X has " + std::to_string(w) + " values a row, expected F*b = " +
+                     std::to_string(in.F) + "*" + std::to_string(in.b));
+  RowMatrix out = RowMatrix::Zero(static_cast<Eigen::Index>(rows.size()), static_cast<Eigen::Index>(cols.size()));
+  const std::size_t T = std::max<std::size_t>(1, in.tile);
+  RowMatrix A, B;  // Eigen's aligned rows, as X's in memory
+  const auto load = [&](RowMatrix& buf, const std::vector<int>& ids, std::size_t k0, std::size_t k1) {
+    buf.resize(static_cast<Eigen::Index>(k1 - k0), w);
+    in.X.gather(ids.data() + k0, k1 - k0, buf.data());
+    return std::vector<int>(ids.begin() + static_cast<std::ptrdiff_t>(k0), ids.begin() + static_cast<std::ptrdiff_t>(k1));
+  };
+  const bool cols_once = cols.size() <= T;  // the columns fit one tile: read them once
+  std::vector<int> bids;
+  if (cols_once && !cols.empty()) bids = load(B, cols, 0, cols.size());
+  for (std::size_t i0 = 0; i0 < rows.size(); i0 += T) {
+    const std::size_t i1 = std::min(rows.size(), i0 + T);
+    const std::vector<int> aids = load(A, rows, i0, i1);
+    for (std::size_t j0 = 0; j0 < cols.size(); j0 += T) {
+      const std::size_t j1 = std::min(cols.size(), j0 + T);
+      if (!cols_once) bids = load(B, cols, j0, j1);
+      pair_distances_rows(A.data(), aids, B.data(), bids, in.F, in.b, in.params,
+                          out.data() + i0 * cols.size() + j0, cols.size(), in.threads);
+    }
+  }
+  return out;
+}
+
 /// The survivors' exact rows, in slices of rows; each row summed in the order m = 0..N-1; the
 /// least (ties: lowest index, `alive` is in index order) is the median.
-void finish(const RowMatrix& X, int F, int b, const DsiParams& params, int threads, const std::vector<int>& alive,
-            MedianResult& r, const std::function<void(std::size_t)>& report) {
-  const std::size_t N = static_cast<std::size_t>(X.rows());
+void finish(const Input& in, const std::vector<int>& alive, MedianResult& r,
+            const std::function<void(std::size_t)>& report) {
+  const std::size_t N = in.N();
   r.survivors = alive.size();
   std::vector<int> all(N);
   std::iota(all.begin(), all.end(), 0);
@@ -80,7 +124,7 @@ void finish(const RowMatrix& X, int F, int b, const DsiParams& params, int threa
   for (std::size_t i0 = 0; i0 < alive.size(); i0 += rows_step) {
     const std::vector<int> rows = sub(alive, i0, i0 + rows_step);
     report(rows.size() * (N - 1));
-    const RowMatrix d = pair_distances(X, F, b, params, rows, all, threads);
+    const RowMatrix d = distances(in, rows, all);
     for (std::size_t i = 0; i < rows.size(); ++i) {
       double sum = 0;
       for (std::size_t m = 0; m < N; ++m)
@@ -103,10 +147,9 @@ std::size_t pairs_of(const std::vector<int>& rows, const std::vector<int>& cols)
 }
 
 /// The first version: independent bounds on each candidate's mean (median.hpp).
-void independent_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                        const MedianOptions& opt, std::vector<int>& alive, MedianResult& r,
+void independent_rounds(const Input& in, const MedianOptions& opt, std::vector<int>& alive, MedianResult& r,
                         const std::function<void(std::size_t)>& report) {
-  const std::size_t N = static_cast<std::size_t>(X.rows());
+  const std::size_t N = in.N();
   const auto worth = [N](std::size_t batch) { return 4 * batch <= N - 1; };
   int K = 0;
   for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
@@ -123,7 +166,7 @@ void independent_rounds(const RowMatrix& X, int F, int b, const DsiParams& param
     const std::size_t step = std::max<std::size_t>(1, kMaxCells / alive.size());
     for (std::size_t c0 = 0; c0 < cols.size(); c0 += step) {
       const std::vector<int> slice = sub(cols, c0, c0 + step);
-      const RowMatrix d = pair_distances(X, F, b, params, alive, slice, threads);
+      const RowMatrix d = distances(in, alive, slice);
       for (std::size_t i = 0; i < alive.size(); ++i)
         for (std::size_t j = 0; j < slice.size(); ++j) {
           if (slice[j] == alive[i]) continue;  // a candidate's own column: D_{n,n} is not a term of D_n
@@ -149,9 +192,9 @@ void independent_rounds(const RowMatrix& X, int F, int b, const DsiParams& param
 }
 
 /// Paired bounds on the differences to an anchor (median.hpp).
-void paired_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, int threads, const MedianOptions& opt,
-                   std::vector<int>& alive, MedianResult& r, const std::function<void(std::size_t)>& report) {
-  const std::size_t N = static_cast<std::size_t>(X.rows());
+void paired_rounds(const Input& in, const MedianOptions& opt, std::vector<int>& alive, MedianResult& r,
+                   const std::function<void(std::size_t)>& report) {
+  const std::size_t N = in.N();
   const auto worth = [N](std::size_t batch) { return 2 * batch <= N - 1; };
   int K = 0;
   for (std::size_t batch = kFirstBatch; worth(batch); batch *= 2) ++K;
@@ -178,7 +221,7 @@ void paired_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, in
     };
     if (anchor < 0) {
       // Round 0 whole (N x B_0 distances): its least row mean is the anchor.
-      const RowMatrix d = pair_distances(X, F, b, params, rows, cols, threads);
+      const RowMatrix d = distances(in, rows, cols);
       r.pairs += pairs_of(rows, cols);
       Eigen::Index ia = 0;
       d.rowwise().sum().minCoeff(&ia);  // ties: the first, the lowest index
@@ -190,7 +233,7 @@ void paired_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, in
       const std::size_t step = std::max<std::size_t>(1, kMaxCells / rows.size());
       for (std::size_t c0 = 0; c0 < cols.size(); c0 += step) {
         const std::vector<int> slice = sub(cols, c0, c0 + step);
-        const RowMatrix d = pair_distances(X, F, b, params, rows, slice, threads);
+        const RowMatrix d = distances(in, rows, slice);
         r.pairs += pairs_of(rows, slice);
         add(d, ia);
         report(0);
@@ -216,8 +259,14 @@ void paired_rounds(const RowMatrix& X, int F, int b, const DsiParams& params, in
 
 MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
                             const MedianOptions& opt, const AllPairsProgress& progress) {
+  return sampled_median(MatrixSource(X), F, b, params, threads, opt, progress);
+}
+
+MedianResult sampled_median(const CycleSource& X, int F, int b, const DsiParams& params, int threads,
+                            const MedianOptions& opt, const AllPairsProgress& progress, std::size_t tile_rows) {
   opt.validate();
-  const std::size_t N = static_cast<std::size_t>(X.rows());
+  const std::size_t N = X.rows();
+  const Input in{X, F, b, params, threads, tile_rows};
   MedianResult r;
   if (N < 2) {
     if (progress) progress(0, 0);
@@ -228,9 +277,9 @@ MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& p
   };
   std::vector<int> alive(N);
   std::iota(alive.begin(), alive.end(), 0);
-  if (opt.bound == MedianBound::Paired) paired_rounds(X, F, b, params, threads, opt, alive, r, report);
-  else independent_rounds(X, F, b, params, threads, opt, alive, r, report);
-  finish(X, F, b, params, threads, alive, r, report);
+  if (opt.bound == MedianBound::Paired) paired_rounds(in, opt, alive, r, report);
+  else independent_rounds(in, opt, alive, r, report);
+  finish(in, alive, r, report);
   return r;
 }
 

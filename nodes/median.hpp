@@ -98,4 +98,19 @@ MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& par
 MedianResult sampled_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
                             const MedianOptions& opt, const AllPairsProgress& progress = {});
 
+class CycleSource;  // nodes/cycle_source.hpp
+/// Default rows of X a tile of the out-of-core search reads at once (each side: 2 x 2048 rows of
+/// F*b = 1,740 values are 57 MB).
+inline constexpr std::size_t kMedianTileRows = 2048;
+
+/// The same search on X in memory or on disk (a FileSource, issue 19): X in memory is read in
+/// place (the function above); out of core, each call for distances reads tiles of at most
+/// `tile_rows` cycles on each side (the rounds: the survivors against the drawn columns; the
+/// full rows: a slice of survivors against all N columns, streamed in order), so memory is the
+/// in-memory search's less X, plus two tiles. Pairs, rounds, survivors, winner and row sum are
+/// bitwise those of the in-memory search, whatever `tile_rows`.
+MedianResult sampled_median(const CycleSource& X, int F, int b, const DsiParams& params, int threads,
+                            const MedianOptions& opt, const AllPairsProgress& progress = {},
+                            std::size_t tile_rows = kMedianTileRows);
+
 }  // namespace gaitflow

@@ -13,6 +13,7 @@
 #include "engine/store.hpp"
 #include "engine/store_spill.hpp"
 #include "nodes/allpairs.hpp"
+#include "nodes/cycle_source.hpp"
 #include "nodes/median.hpp"
 #include "pipelines/sync.hpp"
 #include "tests_common.hpp"
@@ -253,6 +254,62 @@ TEST_CASE("sampled_median, paired bound: eliminates more than the independent on
   CHECK(survivors[0] * 2 < survivors[1]);
   CHECK(pairs[0] < pairs[1]);
   CHECK(pairs[0] / 10 < e.pairs);
+}
+
+TEST_CASE("sampled_median out of core: a FileSource read in tiles gives the in-memory search bit for bit",
+          "[median][sampled]") {
+  // Cycles spread along one direction (as above), so that several rounds eliminate candidates
+  // and a few survive to full rows; tiles of 7 and 50 rows make every read stream (round 0's
+  // 32 columns are more than one tile of 7), 4096 holds the whole set in one tile.
+  const int N = 200, F = 16, b = 3;
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  const RowMatrix w = random_cycles(1, F, b, 91), noise = random_cycles(N, F, b, 92);
+  RowMatrix X(N, F * b);
+  for (int i = 0; i < N; ++i) X.row(i) = (0.5 + static_cast<double>((i * 101) % N) / N) * w.row(0) + 0.05 * noise.row(i);
+  const test::TempDir dir;
+  FileSource file(static_cast<std::size_t>(F * b), dir.path.string());
+  file.append(X.data(), 100);  // in two pieces, as a stream of cycles writes it
+  file.append(X.row(100).data(), N - 100);
+  REQUIRE(file.rows() == static_cast<std::size_t>(N));
+  CHECK(file.bytes() == static_cast<std::size_t>(N) * F * b * sizeof(double));
+  {
+    const std::vector<int> ids{199, 5, 6, 7, 0, 0, 150};
+    RowMatrix g(static_cast<Eigen::Index>(ids.size()), F * b), h(g.rows(), g.cols());
+    file.gather(ids.data(), ids.size(), g.data());
+    MatrixSource(X).gather(ids.data(), ids.size(), h.data());
+    for (std::size_t i = 0; i < ids.size(); ++i) CHECK(same_bits(g.row(static_cast<Eigen::Index>(i)).data(), X.row(ids[i]).data(), F * b));
+    CHECK(same_bits(g.data(), h.data(), static_cast<std::size_t>(g.size())));
+    const int bad = N;
+    CHECK_THROWS_AS(file.gather(&bad, 1, g.data()), UsageError);
+  }
+  const MedianResult e = exact_median(X, F, b, P, 2);
+  int rounds_seen = 0;
+  for (MedianBound bound : {MedianBound::Paired, MedianBound::Independent})
+    for (std::uint64_t seed : {1, 2}) {
+      MedianOptions o;
+      o.method = MedianMethod::Sampled;
+      o.bound = bound;
+      o.seed = seed;
+      const MedianResult m = sampled_median(X, F, b, P, 2, o);
+      CHECK(m.median == e.median);
+      rounds_seen = std::max(rounds_seen, m.rounds);
+      // Tiles of 7 rows on 2 threads, of 50 on 1 (of 4096 for the last seed: one tile).
+      for (const auto& [tile, threads] : {std::pair<std::size_t, int>{7, 2}, {seed == 2 ? 4096 : 50, 1}}) {
+          CAPTURE(name_of(kMedianBoundNames, bound), seed, tile, threads);
+          const MedianResult f = sampled_median(file, F, b, P, threads, o, {}, tile);
+          CHECK(f.median == m.median);
+          CHECK(same_bits(&f.row_sum, &m.row_sum, 1));
+          CHECK(f.pairs == m.pairs);
+          CHECK(f.rounds == m.rounds);
+          CHECK(f.survivors == m.survivors);
+          CHECK(f.samples == m.samples);
+        }
+    }
+  CHECK(rounds_seen >= 2);  // the paired search ran rounds after round 0 (columns in slices)
+  // A source whose rows are not F*b values is a usage error.
+  MedianOptions o;
+  o.method = MedianMethod::Sampled;
+  CHECK_THROWS_AS(sampled_median(file, F + 1, b, P, 1, o), UsageError);
 }
 
 TEST_CASE("sync --distances all|none and --median sampled on the paper set: today's median and paths",
