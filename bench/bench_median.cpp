@@ -6,8 +6,12 @@
 // to F frames in memory (no store: a 100,000-cycle store of postures would take 4 GB), so N is
 // limited by X = N x F x b doubles only. Each measurement resets the peak RSS first
 // (/proc/self/clear_refs), so it counts X, the search's own memory and the process.
+// `--source file` runs the sampled median out of core: X is written in blocks of 4,096 cycles to an
+// unlinked scratch file (in --scratch, default the temp directory) and the search reads it in
+// tiles of --tile-rows cycles (nodes/cycle_source.hpp), so X is never in memory.
 //   build/bench/bench_median [--exact-N 1000] [--sampled-N 5000,20000] [--seeds-N 2000]
-//       [--seeds 100] [--bounds paired,independent] [--F 174] [--D 40] [--b 10] [--threads 2] [--json FILE]
+//       [--seeds 100] [--bounds paired,independent] [--F 174] [--D 40] [--b 10] [--threads 2]
+//       [--source memory|file] [--scratch DIR] [--tile-rows 2048] [--json FILE]
 // Rows: "exact" (time, pairs/s, the projection to N = 10,000 by N(N-1)), "sampled" (pairs, their
 // share of N(N-1), rounds, survivors; `exact_median` is the exact one where this run knows it),
 // "seeds" (how many of --seeds seeds gave the exact median at --seeds-N).
