@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <limits>
 #include <optional>
 #include <string_view>
@@ -15,6 +16,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/c3d_joint_centres.hpp"
 #include "nodes/c3d_markers.hpp"
 #include "nodes/detail/text_lines.hpp"
 
@@ -399,6 +401,31 @@ class C3dReader {
         out.xyz.row(r).segment<3>(3 * joint::LHip) = hips[0].transpose();
         out.xyz.row(r).segment<3>(3 * joint::RHip) = hips[1].transpose();
       }
+      if (rm.set->anatomical) {
+        const MarkerSet& ms = *rm.set;
+        const auto at = [&](int j) { return Eigen::Vector3d(out.xyz.row(r).segment<3>(3 * j).transpose()); };
+        const auto put = [&](int j, const Eigen::Vector3d& v) { out.xyz.row(r).segment<3>(3 * j) = v.transpose(); };
+        Eigen::Vector3d back = Eigen::Vector3d::Zero();
+        for (std::size_t p : rm.posterior) back += m[slot(p)];
+        back /= static_cast<double>(rm.posterior.size());
+        const SegmentFrame pelvis = pelvis_frame(m[slot(rm.lasi)], m[slot(rm.rasi)], back);
+        const SegmentFrame thorax = thorax_frame(m[slot(rm.thorax[0])], m[slot(rm.thorax[1])],
+                                                 m[slot(rm.thorax[2])], m[slot(rm.thorax[3])]);
+        const auto sho = shoulder_joint_centres(at(joint::LShoulder), at(joint::RShoulder), thorax, ms.shoulder_fraction);
+        put(joint::LShoulder, sho[0]);
+        put(joint::RShoulder, sho[1]);
+        // Medial is +z (to the right) on the left side, -z on the right.
+        put(joint::LElbow, medial_joint_centre(at(joint::LElbow), sho[0], thorax.z, ms.elbow_offset));
+        put(joint::RElbow, medial_joint_centre(at(joint::RElbow), sho[1], -thorax.z, ms.elbow_offset));
+        const auto& lw = rm.joints[joint::LWrist];
+        const auto& rw = rm.joints[joint::RWrist];
+        put(joint::LWrist, wrist_joint_centre(m[slot(lw[0])], m[slot(lw[1])], at(joint::LElbow), true, ms.wrist_offset));
+        put(joint::RWrist, wrist_joint_centre(m[slot(rw[0])], m[slot(rw[1])], at(joint::RElbow), false, ms.wrist_offset));
+        put(joint::LKnee, medial_joint_centre(at(joint::LKnee), at(joint::LHip), pelvis.z, ms.knee_offset));
+        put(joint::RKnee, medial_joint_centre(at(joint::RKnee), at(joint::RHip), -pelvis.z, ms.knee_offset));
+        put(joint::LAnkle, medial_joint_centre(at(joint::LAnkle), at(joint::LKnee), pelvis.z, ms.ankle_offset));
+        put(joint::RAnkle, medial_joint_centre(at(joint::RAnkle), at(joint::RKnee), -pelvis.z, ms.ankle_offset));
+      }
       if (rm.has_feet)
         for (std::size_t k = 0; k < 4; ++k) out.feet.row(r).segment<3>(3 * static_cast<Eigen::Index>(k)) = m[slot(rm.feet[k])].transpose();
     }
@@ -494,6 +521,8 @@ class C3dReader {
 
 Joints load_c3d(const std::string& path, const std::string& marker_map) {
   if (marker_map.empty()) return load_c3d_bytes(text::read_file(path), path);
+  if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map))
+    return load_c3d_bytes_as(text::read_file(path), path, b);
   const MarkerSet set = read_marker_map(marker_map);
   return load_c3d_bytes_as(text::read_file(path), path, &set);
 }
@@ -508,7 +537,8 @@ Joints load_c3d_bytes_as(std::string_view bytes, const std::string& name_for_err
 
 C3dInfo read_c3d_info(const std::string& path, const std::string& marker_map) {
   std::optional<MarkerSet> set;
-  if (!marker_map.empty()) set = read_marker_map(marker_map);
+  if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map)) set = *b;
+  else if (!marker_map.empty()) set = read_marker_map(marker_map);
   const std::string bytes = text::read_file(path);
   return C3dReader(path, bytes).info(set ? &*set : nullptr);
 }

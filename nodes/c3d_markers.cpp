@@ -69,6 +69,8 @@ std::vector<std::string> missing(const MarkerSet& set, const std::vector<std::st
       out.push_back(alt);
     }
   }
+  if (set.anatomical)
+    for (const auto& m : set.thorax) need(m);
   if (set.feet_required)
     for (const auto& m : set.feet) need(m);
   return out;
@@ -92,6 +94,28 @@ const MarkerSet& cmu_marker_set() {
   return s;
 }
 
+const MarkerSet& cmu_anatomical_marker_set() {
+  static const MarkerSet s = [] {
+    MarkerSet m = cmu_like("CMU anatomical");
+    m.joints[joint::Head] = {"LFHD", "RFHD", "LBHD", "RBHD"};
+    m.hip_regression = true;
+    m.left_asis = "LFWT";
+    m.right_asis = "RFWT";
+    m.posterior = {{"LBWT", "RBWT"}};
+    m.anatomical = true;
+    return m;
+  }();
+  return s;
+}
+
+const MarkerSet* builtin_marker_set(const std::string& name) {
+  const std::string n = upper(name);
+  if (n == "CMU-ANATOMICAL") return &cmu_anatomical_marker_set();
+  if (n == "CMU") return &cmu_marker_set();
+  if (n == "PLUGIN-GAIT") return &plugin_gait_marker_set();
+  return nullptr;
+}
+
 const MarkerSet& plugin_gait_marker_set() {
   static const MarkerSet s = [] {
     MarkerSet m = cmu_like("Plug-in Gait");
@@ -109,6 +133,7 @@ std::vector<std::size_t> ResolvedMarkers::used() const {
     u.push_back(rasi);
     u.insert(u.end(), posterior.begin(), posterior.end());
   }
+  if (set && set->anatomical) u.insert(u.end(), thorax.begin(), thorax.end());
   if (has_feet) u.insert(u.end(), feet.begin(), feet.end());
   std::sort(u.begin(), u.end());
   u.erase(std::unique(u.begin(), u.end()), u.end());
@@ -121,7 +146,7 @@ ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const Ma
   for (const auto& l : labels) have.push_back(marker_key(l));
   std::vector<const MarkerSet*> candidates;
   if (set) candidates = {set};
-  else candidates = {&cmu_marker_set(), &plugin_gait_marker_set()};
+  else candidates = {&cmu_anatomical_marker_set(), &cmu_marker_set(), &plugin_gait_marker_set()};
   const MarkerSet* chosen = nullptr;
   std::string lacks;
   for (const MarkerSet* c : candidates) {
@@ -158,6 +183,8 @@ ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const Ma
         break;
       }
   }
+  if (chosen->anatomical)
+    for (std::size_t k = 0; k < 4; ++k) r.thorax[k] = index(chosen->thorax[k]);
   r.has_feet = std::all_of(chosen->feet.begin(), chosen->feet.end(), [&](const std::string& m) {
     return !m.empty() && std::find(have.begin(), have.end(), m) != have.end();
   });

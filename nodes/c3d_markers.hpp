@@ -2,7 +2,14 @@
 // Marker sets of C3D files: which markers make each joint of the body model (method.md §1).
 //
 // Built in (auto-detected in this order, the first whose markers the file has all of):
-//  - "CMU" (the CMU database's 41-marker Vicon set): head = mean(LFHD, RFHD), shoulders
+//  - "CMU anatomical" (the default for the CMU database's 41-marker Vicon set; issue 17): joint
+//    centres from the landmarks (nodes/c3d_joint_centres.hpp): hips by Harrington et al. (2007)
+//    on LFWT/RFWT (ASIS) and LBWT/RBWT (PSIS); shoulders 17% of the biacromial width below
+//    LSHO/RSHO in the ISB thorax frame of C7, CLAV, STRN, T10 (Rab et al. 2002); elbows, knees,
+//    ankles medial of LELB/LKNE/LANK by half a fixed joint width plus the marker radius; wrists
+//    palmar of mid(LWRA, LWRB) / mid(RWRA, RWRB) (Plug-in Gait's rule); head =
+//    mean(LFHD, RFHD, LBHD, RBHD);
+//  - "CMU" (the same files, the joints as the markers: `--markers cmu`): head = mean(LFHD, RFHD), shoulders
 //    LSHO/RSHO, elbows LELB/RELB, wrists mean(LWRA, LWRB) / mean(RWRA, RWRB), hips
 //    mean(LFWT, LBWT) / mean(RFWT, RBWT), knees LKNE/RKNE, ankles LANK/RANK;
 //  - "Plug-in Gait" (Vicon's lower/full-body model): the same markers except the hips, which
@@ -36,10 +43,24 @@ struct MarkerSet {
   /// (`feet_required`: a file without them is an error, as a user map asks).
   std::array<std::string, 4> feet{"LHEE", "LTOE", "RHEE", "RTOE"};
   bool feet_required = false;
+  /// "CMU anatomical": shoulders, elbows, knees and ankles moved from the lateral markers to the
+  /// joint centres (c3d_joint_centres.hpp); needs hip_regression and the four thorax markers.
+  bool anatomical = false;
+  std::array<std::string, 4> thorax{"C7", "CLAV", "STRN", "T10"};  ///< C7, IJ, PX, T8 stand-in
+  double shoulder_fraction = 0.17;  ///< Rab et al. (2002): of |RSHO - LSHO|, below the acromion
+  /// Marker to joint centre, metres: half a joint width (thickness at the wrist) + the marker
+  /// radius (7 mm). Widths are adult means (knee 100 mm, ankle 70 mm, elbow 70 mm, wrist
+  /// thickness 40 mm), not fitted to any trial; Plug-in Gait measures them per subject.
+  double knee_offset = 0.057, ankle_offset = 0.042, elbow_offset = 0.042, wrist_offset = 0.027;
 };
 
 const MarkerSet& cmu_marker_set();
+const MarkerSet& cmu_anatomical_marker_set();
 const MarkerSet& plugin_gait_marker_set();
+
+/// A built-in set by name (case-insensitive): "cmu-anatomical", "cmu" (the waist-marker set
+/// before issue 17), "plugin-gait"; nullptr for any other name.
+const MarkerSet* builtin_marker_set(const std::string& name);
 
 /// Reads a user marker map (JSON, docs/data.md). Throws InputError (exit 2) naming the file for a
 /// malformed map, an unknown joint name or a joint without markers.
@@ -53,13 +74,14 @@ struct ResolvedMarkers {
   std::array<std::vector<std::size_t>, kJoints> joints;  ///< points averaged per joint
   std::size_t lasi = 0, rasi = 0;                         ///< hip_regression only
   std::vector<std::size_t> posterior;                     ///< hip_regression only
+  std::array<std::size_t, 4> thorax{};                    ///< anatomical only
   bool has_feet = false;
   std::array<std::size_t, 4> feet{};
   /// Every point used, ascending, without repeats.
   std::vector<std::size_t> used() const;
 };
 
-/// Finds the markers of `set` (nullptr: auto-detect CMU, then Plug-in Gait) among the file's
+/// Finds the markers of `set` (nullptr: auto-detect CMU anatomical, CMU, then Plug-in Gait) among the file's
 /// `labels` (as stored). Throws DataError (exit 3) naming the file, the markers it has, and for
 /// each candidate set the markers it lacks.
 ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const MarkerSet* set, const std::string& file);

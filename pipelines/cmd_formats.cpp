@@ -16,7 +16,7 @@ namespace gaitflow::cli {
 
 void add_format_commands(CLI::App& app, Action& action) {
   struct Opts {
-    std::string data, trials = "paper";
+    std::string data, trials = "paper", markers;
     Format other = Format::Bvh;
     bool per_trial = false;
   };
@@ -31,6 +31,9 @@ void add_format_commands(CLI::App& app, Action& action) {
   cmd->add_option("--trials", o->trials, "trial ids SS_TT,... | paper | all")->capture_default_str();
   add_enum_option(cmd, "--format", o->other, kFormatNames, "the format compared with AMC: bvh | c3d");
   cmd->add_flag("--per-trial", o->per_trial, "also print each trial's mean per limb");
+  cmd->add_option("--markers", o->markers,
+                  "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
+                  "(default: detect)");
   on_run(cmd, action, [o] {
     if (o->other != Format::Bvh && o->other != Format::C3d) throw UsageError("--format must be bvh or c3d");
     const std::string data = resolve_data_dir(o->data);
@@ -48,7 +51,9 @@ void add_format_commands(CLI::App& app, Action& action) {
       Joints a, b;
       try {
         a = load_joints(*amc);
-        b = load_joints(*other);
+        TrialSpec spec = *other;
+        if (o->other == Format::C3d) spec.markers = o->markers;
+        b = load_joints(spec);
       } catch (const InputError& e) {
         skipped.push_back(id + " (" + e.what() + ")");
         continue;
@@ -116,6 +121,9 @@ void add_format_commands(CLI::App& app, Action& action) {
   add_data_option(xc, x->data);
   xc->add_option("--trials", x->trials, "trial ids SS_TT,... (default: every trial of the store)");
   xc->add_option("--formats", x->formats, "comma-separated: bvh, c3d")->capture_default_str();
+  xc->add_option("--markers", x->o.markers,
+                 "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
+                 "(default: detect)");
   add_threads_option(xc, x->o.threads);
   on_run(xc, action, [x] {
     x->o.data_dir = resolve_data_dir(x->data);

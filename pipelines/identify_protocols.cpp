@@ -215,6 +215,7 @@ XformatIngestSummary run_ingest_xformat(const XformatIngestOptions& opt) {
         continue;
       }
       jobs.push_back({*spec, {}, ""});
+      if (f == Format::C3d) jobs.back().spec.markers = opt.markers;
     }
   run_in_arena(opt.threads, [&] {
     graph_for_each(jobs.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {

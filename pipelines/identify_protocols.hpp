@@ -40,6 +40,7 @@ struct XformatIngestOptions {
   std::string store, data_dir;
   std::vector<Format> formats{Format::Bvh, Format::C3d};
   std::vector<std::string> trials;  ///< empty: every trial of the store
+  std::string markers;              ///< C3D marker map or built-in set name (TrialSpec::markers); empty: detect
   int threads = 0;
 };
 struct XformatIngestSummary {

@@ -17,6 +17,7 @@
 #include "engine/store.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/c3d.hpp"
+#include "nodes/c3d_joint_centres.hpp"
 #include "nodes/c3d_markers.hpp"
 #include "tests_common.hpp"
 
@@ -567,7 +568,8 @@ TEST_CASE("07_01.c3d relabelled Plug-in Gait: the same joints, hips by the Harri
           "[c3d][data][markers]") {
   GAITFLOW_REQUIRE_DATA();
   const std::string bytes = read_bytes(c3d_path("07_01"));
-  const Joints cmu = load_c3d_bytes(bytes, "cmu.c3d");
+  // The CMU set (the joints as the markers); auto-detection now picks "CMU anatomical" first.
+  const Joints cmu = load_c3d_bytes_as(bytes, "cmu.c3d", &cmu_marker_set());
   const Joints pig = load_c3d_bytes(relabel(bytes, kCmuToPig), "pig.c3d");
   REQUIRE(pig.frames() == cmu.frames());
   // Every joint but the hips and the joint made from them (pelvis): bit for bit.
@@ -625,7 +627,7 @@ TEST_CASE("07_01.c3d with a user marker map: exactly the same joints and feet", 
   test::TempDir dir;
   const std::string bytes = read_bytes(c3d_path("07_01"));
   write_bytes(dir / "cmu.c3d", bytes);
-  const Joints cmu = load_c3d(dir / "cmu.c3d");
+  const Joints cmu = load_c3d(dir / "cmu.c3d", "cmu");  // the built-in CMU set by name
   const Joints by_map = load_c3d(dir / "cmu.c3d", write_map(dir, "cmu.json", kCmuMap));
   REQUIRE(by_map.xyz == cmu.xyz);
   REQUIRE(by_map.feet == cmu.feet);
@@ -780,4 +782,98 @@ TEST_CASE("ingest and info of lab C3D files: Plug-in Gait detected, --markers, e
   const Joints j = load_c3d(dir / "data/c3d/07/07_01.c3d");
   const auto stored = Store::open_read(dir / "pig.h5").read_f64("/trials/07_01/joints").data;
   REQUIRE(stored == std::vector<double>(j.xyz.data(), j.xyz.data() + j.xyz.size()));
+}
+
+// ---- anatomical joint centres (issue 17): each rule on hand-made markers ---------------------
+
+namespace {
+
+/// A proper rotation (yaw 30, pitch -10, roll 5 degrees) and an offset: every rule must be
+/// invariant under it (a lab frame is any proper frame).
+Eigen::Vector3d pose(const Eigen::Vector3d& body) {
+  const Eigen::Matrix3d r = (Eigen::AngleAxisd(0.5236, Eigen::Vector3d::UnitY()) *
+                             Eigen::AngleAxisd(-0.1745, Eigen::Vector3d::UnitZ()) *
+                             Eigen::AngleAxisd(0.0873, Eigen::Vector3d::UnitX()))
+                                .toRotationMatrix();
+  return r * body + Eigen::Vector3d(2.0, 0.1, -1.5);
+}
+Eigen::Vector3d posed_axis(const Eigen::Vector3d& body_axis) { return pose(body_axis) - pose(Eigen::Vector3d::Zero()); }
+
+}  // namespace
+
+TEST_CASE("joint centres: ISB thorax frame from C7, CLAV, STRN, T10", "[c3d][joint_centres]") {
+  // Body frame: x anterior, y up, z right. IJ 1.40 m up and 6 cm in front of C7 (1.45 m up);
+  // PX 1.20 m up and in front, T10 1.20 m up behind: the long axis is vertical.
+  const Eigen::Vector3d clav(0.06, 1.40, 0), c7(-0.06, 1.45, 0), strn(0.08, 1.20, 0), t10(-0.10, 1.20, 0);
+  const SegmentFrame f = thorax_frame(pose(c7), pose(clav), pose(strn), pose(t10));
+  // y: from mid(STRN, T10) = (-0.01, 1.20) to mid(CLAV, C7) = (0, 1.425): tilted forward by atan(0.01/0.225).
+  const Eigen::Vector3d y = Eigen::Vector3d(0.01, 0.225, 0).normalized();
+  CHECK((f.y - posed_axis(y)).norm() < 1e-12);
+  CHECK((f.z - posed_axis(Eigen::Vector3d::UnitZ())).norm() < 1e-12);  // the plane is the sagittal one
+  CHECK((f.x - posed_axis(y.cross(Eigen::Vector3d::UnitZ()))).norm() < 1e-12);
+  CHECK((f.origin - pose(clav)).norm() < 1e-12);
+  CHECK(f.x.cross(f.y).dot(f.z) == Approx(1.0));  // right-handed, orthonormal
+}
+
+TEST_CASE("joint centres: shoulders 17% of the biacromial width below the acromions (Rab 2002)",
+          "[c3d][joint_centres]") {
+  SegmentFrame thorax;
+  thorax.origin = pose(Eigen::Vector3d(0, 1.4, 0));
+  thorax.x = posed_axis(Eigen::Vector3d::UnitX());
+  thorax.y = posed_axis(Eigen::Vector3d::UnitY());
+  thorax.z = posed_axis(Eigen::Vector3d::UnitZ());
+  const Eigen::Vector3d lsho(0, 1.45, -0.20), rsho(0, 1.45, 0.20);  // 0.40 m apart
+  const auto s = shoulder_joint_centres(pose(lsho), pose(rsho), thorax);
+  CHECK((s[0] - pose(Eigen::Vector3d(0, 1.45 - 0.068, -0.20))).norm() < 1e-12);
+  CHECK((s[1] - pose(Eigen::Vector3d(0, 1.45 - 0.068, 0.20))).norm() < 1e-12);
+  const auto half = shoulder_joint_centres(pose(lsho), pose(rsho), thorax, 0.5);
+  CHECK((half[1] - pose(Eigen::Vector3d(0, 1.25, 0.20))).norm() < 1e-12);
+}
+
+TEST_CASE("joint centres: knee, ankle, elbow medial of the lateral marker, orthogonal to the segment",
+          "[c3d][joint_centres]") {
+  // A left thigh leaning 0.1 m outwards over 0.4 m; the pelvis's right axis (+z) is medial.
+  const Eigen::Vector3d hip(0, 0.9, -0.10), kne(0, 0.5, -0.20);
+  const Eigen::Vector3d c = medial_joint_centre(pose(kne), pose(hip), posed_axis(Eigen::Vector3d::UnitZ()), 0.057);
+  CHECK((c - pose(kne)).norm() == Approx(0.057));
+  CHECK((c - pose(kne)).dot(pose(kne) - pose(hip)) == Approx(0.0).margin(1e-12));  // orthogonal to the thigh
+  // Along z made orthogonal to the thigh direction (0, -0.4, -0.1)/|.|: (0, -0.1, 0.4)/|.|.
+  const Eigen::Vector3d expect = kne + 0.057 * Eigen::Vector3d(0, -0.1, 0.4).normalized();
+  CHECK((c - pose(expect)).norm() < 1e-12);
+  // The right side: medial is -z; a vertical shank moves straight inwards.
+  const Eigen::Vector3d rk(0, 0.5, 0.15), ra(0, 0.1, 0.15);
+  CHECK((medial_joint_centre(pose(ra), pose(rk), -posed_axis(Eigen::Vector3d::UnitZ()), 0.042) -
+         pose(Eigen::Vector3d(0, 0.1, 0.108)))
+            .norm() < 1e-12);
+  // NaN in, NaN out.
+  const Eigen::Vector3d nan = Eigen::Vector3d::Constant(std::nan(""));
+  CHECK(!medial_joint_centre(nan, hip, Eigen::Vector3d::UnitZ(), 0.05).allFinite());
+}
+
+TEST_CASE("joint centres: the pelvis frame is Harrington's, CMU anatomical set on a synthetic file",
+          "[c3d][joint_centres]") {
+  const Eigen::Vector3d lasi(0.05, 1.0, -0.12), rasi(0.05, 1.0, 0.12), mpsi(-0.12, 1.03, 0);
+  const SegmentFrame p = pelvis_frame(pose(lasi), pose(rasi), pose(mpsi));
+  CHECK((p.z - posed_axis(Eigen::Vector3d::UnitZ())).norm() < 1e-12);
+  CHECK((p.x - posed_axis(Eigen::Vector3d(0.17, -0.03, 0).normalized())).norm() < 1e-12);
+  const auto h = hip_joint_centres(pose(lasi), pose(rasi), pose(mpsi));
+  const double pw = 0.24, pd = (Eigen::Vector3d(0.17, -0.03, 0)).norm();
+  const Eigen::Vector3d local(-0.24 * pd - 0.0099, -0.30 * pw - 0.0109, 0.33 * pw + 0.0073);
+  CHECK((h[1] - (p.origin + local.x() * p.x + local.y() * p.y + local.z() * p.z)).norm() < 1e-12);
+  // The built-in set: its markers, looked up by name; detection prefers it when the file has them.
+  const MarkerSet& a = cmu_anatomical_marker_set();
+  CHECK(a.anatomical);
+  CHECK(a.hip_regression);
+  CHECK(a.left_asis == "LFWT");
+  CHECK(builtin_marker_set("CMU-Anatomical") == &a);
+  CHECK(builtin_marker_set("cmu") == &cmu_marker_set());
+  CHECK(builtin_marker_set("cmu.json") == nullptr);
+  std::vector<std::string> labels;
+  for (const char* m : {"LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "LSHO", "LELB", "LWRA", "LWRB",
+                        "RSHO", "RELB", "RWRA", "RWRB", "LFWT", "RFWT", "LBWT", "RBWT", "LKNE", "LANK", "RKNE", "RANK"})
+    labels.push_back(std::string("s:") + m);
+  CHECK(resolve_markers(labels, nullptr, "x.c3d").set == &a);
+  labels.erase(labels.begin() + 4);  // no C7: the CMU set
+  CHECK(resolve_markers(labels, nullptr, "x.c3d").set == &cmu_marker_set());
+  REQUIRE_THROWS_WITH(resolve_markers(labels, &a, "x.c3d"), Contains("the CMU anatomical set needs C7 (missing)"));
 }

@@ -1,5 +1,6 @@
 // The same trial (07_01) from AMC, BVH and C3D describes the same motion.
 #include <cmath>
+#include <map>
 
 #include "engine/config.hpp"
 #include "nodes/asf_amc.hpp"
@@ -66,11 +67,11 @@ TEST_CASE("07_01 from AMC, BVH and C3D: same frames, knee and elbow angles corre
     const auto ka = joint_angle(a, ang.p, ang.m, ang.q), kb = joint_angle(b, ang.p, ang.m, ang.q),
                kc = joint_angle(c, ang.p, ang.m, ang.q);
     CHECK(correlation(ka, kb) > 0.9);
-    // The C3D hips are, per method.md §1, the mean of the waist markers (LFWT/LBWT: front and back of
-    // the pelvis), about 10 cm above and lateral to the hip joint centre the skeleton uses. So
-    // the marker knee angle never reaches the skeleton's full extension (AMC/BVH: 180°, C3D:
-    // ~160-168°) and the extension phase differs; the flexion peaks agree in time and size.
-    // Measured on 07_01: 0.899 (left) and 0.849 (right) for knees, > 0.9 for elbows.
+    // The C3D joints are estimated from markers (method.md §1, "CMU anatomical": hip centres by
+    // Harrington et al. 2007, knees and ankles medial of the lateral markers); the knee angle's
+    // extension phase still differs from the skeleton's. Measured on 07_01: knees 0.941 (left),
+    // 0.899 (right) (the CMU set, hips = the waist markers' mean, 10 cm too high: 0.899, 0.849);
+    // elbows 0.986, 0.995 (CMU set 0.999, 0.998).
     const double floor = ang.m == joint::LKnee || ang.m == joint::RKnee ? 0.8 : 0.9;
     CHECK(correlation(ka, kc) > floor);
     CHECK(correlation(kb, kc) > floor);
@@ -140,4 +141,45 @@ TEST_CASE("AMC and cgspeed BVH readings of the paper trials give the same postur
   CHECK(compared == 19);  // SOURCES.md: MotionBuilder BVH for 19 paper trials (16_15, 16_31: Daz only)
   CHECK(torso_sum / compared < 0.5);
   CHECK(torso_max < 1.2);
+}
+
+TEST_CASE("AMC and C3D readings (02_01, 07_01): the anatomical joint centres remove most systematic angles",
+          "[formats][real][alignment][c3d]") {
+  // Bounds from the real data (gaitflow compare-formats --format c3d [--markers cmu]), systematic
+  // angle (between the two readings' mean limb directions) averaged over the two trials:
+  //   limb           CMU set (joints = markers)   CMU anatomical (nodes/c3d_joint_centres.hpp)
+  //   neck           27.4                         10.3
+  //   upper arms     13.0 / 12.0                  7.3 / 7.3
+  //   thighs         9.0 / 8.9                    4.5 / 4.3
+  //   all limbs, mean frame-by-frame angle  8.22  4.91
+  // Every bound below fails with the old set (checked at the end).
+  GAITFLOW_REQUIRE_DATA();
+  const std::string dir = test::data_dir();
+  const auto systematic = [&](const std::string& markers) {
+    std::map<std::string, double> sys;
+    double all = 0;
+    int frames = 0;
+    for (const char* id : {"02_01", "07_01"}) {
+      TrialSpec c3d = locate_trial(id, dir, Format::C3d);
+      c3d.markers = markers;
+      const FormatDifference d = compare_readings(load_joints(locate_trial(id, dir, Format::Amc)), load_joints(c3d));
+      for (const auto& l : d.limbs) sys[l.limb] += l.systematic_deg / 2;
+      all += d.mean_deg * d.frames;
+      frames += d.frames;
+    }
+    sys["all"] = all / frames;
+    return sys;
+  };
+  const auto within = [](std::map<std::string, double> s) {
+    return s["neck"] < 13 && s["left_arm"] < 9 && s["right_arm"] < 9 && s["left_thigh"] < 6 && s["right_thigh"] < 6 &&
+           s["left_leg"] < 4 && s["right_leg"] < 4 && s["left_forearm"] < 4 && s["right_forearm"] < 4 &&
+           s["torso"] < 3.5 && s["hip"] < 1 && s["all"] < 5.5;
+  };
+  const auto now = systematic("");  // auto-detected: CMU anatomical
+  for (const auto& [limb, v] : now) UNSCOPED_INFO(limb << " " << v);
+  CHECK(within(now));
+  const auto old = systematic("cmu");
+  CHECK(!within(old));
+  CHECK(old.at("neck") > 20);  // the head from the front head markers, the neck from the acromions
+  CHECK(old.at("all") > 7.5);
 }
