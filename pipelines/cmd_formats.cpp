@@ -2,12 +2,15 @@
 // BVH, C3D), compared limb by limb (nodes/format_alignment.hpp; method.md "Cross-format alignment").
 #include <cstdio>
 #include <iostream>
+#include <fstream>
 #include <map>
+#include <optional>
 
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/format_alignment.hpp"
+#include "nodes/format_calibration.hpp"
 #include "pipelines/cli.hpp"
 #include "pipelines/identify_protocols.hpp"
 #include "pipelines/ingest.hpp"
@@ -16,7 +19,7 @@ namespace gaitflow::cli {
 
 void add_format_commands(CLI::App& app, Action& action) {
   struct Opts {
-    std::string data, trials = "paper", markers;
+    std::string data, trials = "paper", markers, write_calibration, calibration;
     Format other = Format::Bvh;
     bool per_trial = false;
   };
@@ -31,11 +34,26 @@ void add_format_commands(CLI::App& app, Action& action) {
   cmd->add_option("--trials", o->trials, "trial ids SS_TT,... | paper | all")->capture_default_str();
   add_enum_option(cmd, "--format", o->other, kFormatNames, "the format compared with AMC: bvh | c3d");
   cmd->add_flag("--per-trial", o->per_trial, "also print each trial's mean per limb");
+  cmd->add_option("--write-calibration", o->write_calibration,
+                  "C3D: learn per-joint offsets from the compared trials (all, and without each subject) and write "
+                  "them to this JSON file (nodes/format_calibration.hpp)");
+  cmd->add_option("--format-calibration", o->calibration,
+                  "C3D: apply this calibration before comparing, leave-one-subject-out (a trial of subject s gets "
+                  "the offsets learned without s)")
+      ->check(CLI::ExistingFile);
   cmd->add_option("--markers", o->markers,
                   "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
                   "(default: detect)");
   on_run(cmd, action, [o] {
     if (o->other != Format::Bvh && o->other != Format::C3d) throw UsageError("--format must be bvh or c3d");
+    if ((!o->write_calibration.empty() || !o->calibration.empty()) && o->other != Format::C3d)
+      throw UsageError("--write-calibration and --format-calibration take --format c3d");
+    if (!o->write_calibration.empty() && !o->calibration.empty())
+      throw UsageError("--write-calibration learns from the readings as the marker set gives them: not with "
+                       "--format-calibration");
+    std::optional<FormatCalibration> calibration;
+    if (!o->calibration.empty()) calibration = read_format_calibration(o->calibration);
+    std::vector<std::pair<std::string, std::pair<Joints, Joints>>> pairs;  // for --write-calibration
     const std::string data = resolve_data_dir(o->data);
     std::map<std::string, std::vector<double>> mean_of, sys_of, p95_of, max_of;
     std::vector<std::string> skipped;
@@ -54,11 +72,13 @@ void add_format_commands(CLI::App& app, Action& action) {
         TrialSpec spec = *other;
         if (o->other == Format::C3d) spec.markers = o->markers;
         b = load_joints(spec);
+        if (calibration) apply_joint_offsets(b, offsets_for(*calibration, id.substr(0, id.find('_')), o->calibration));
       } catch (const InputError& e) {
         skipped.push_back(id + " (" + e.what() + ")");
         continue;
       }
       const FormatDifference d = compare_readings(a, b);
+      if (!o->write_calibration.empty()) pairs.push_back({id, {a, b}});
       ++compared;
       total += d.mean_deg * d.frames;
       frames += d.frames;
@@ -98,6 +118,17 @@ void add_format_commands(CLI::App& app, Action& action) {
     }
     std::snprintf(buf, sizeof buf, "all limbs      %5.2f\n", frames > 0 ? total / frames : 0.0);
     std::cout << buf;
+    if (!o->write_calibration.empty()) {
+      std::vector<PairedReading> paired;
+      for (const auto& [id, ab] : pairs) paired.push_back({id, id.substr(0, id.find('_')), &ab.first, &ab.second});
+      FormatCalibration c = learn_format_calibration(paired);
+      c.markers = o->markers;
+      std::ofstream out(o->write_calibration, std::ios::binary | std::ios::trunc);
+      out << format_calibration_json(c);
+      if (!out.flush()) throw UsageError("--write-calibration: cannot write " + o->write_calibration);
+      std::cout << "format calibration from " << paired.size() << " trials (" << c.without.size()
+                << " leave-one-subject-out sets) -> " << o->write_calibration << "\n";
+    }
     if (!skipped.empty()) {
       std::cout << "skipped (" << skipped.size() << ", no file of both formats):";
       for (const auto& s : skipped) std::cout << " " << s;
@@ -121,6 +152,10 @@ void add_format_commands(CLI::App& app, Action& action) {
   add_data_option(xc, x->data);
   xc->add_option("--trials", x->trials, "trial ids SS_TT,... (default: every trial of the store)");
   xc->add_option("--formats", x->formats, "comma-separated: bvh, c3d")->capture_default_str();
+  xc->add_option("--format-calibration", x->o.format_calibration,
+                 "C3D: per-joint offsets from compare-formats --write-calibration, applied leave-one-subject-out (a "
+                 "reading of subject s gets the offsets learned without s; refused when only s's trials made them)")
+      ->check(CLI::ExistingFile);
   xc->add_option("--markers", x->o.markers,
                  "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
                  "(default: detect)");

@@ -6,12 +6,14 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <set>
 
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/store.hpp"
+#include "nodes/format_calibration.hpp"
 #include "pipelines/gait_store.hpp"
 #include "pipelines/naming.hpp"
 #include "pipelines/producer.hpp"
@@ -206,6 +208,12 @@ XformatIngestSummary run_ingest_xformat(const XformatIngestOptions& opt) {
   };
   std::vector<Job> jobs;
   XformatIngestSummary sum;
+  std::optional<FormatCalibration> calibration;
+  if (!opt.format_calibration.empty()) {
+    calibration = read_format_calibration(opt.format_calibration);
+    if (calibration->format != "c3d")
+      throw UsageError(opt.format_calibration + ": a calibration of " + calibration->format + " readings (c3d only)");
+  }
   for (const auto& id : ids)
     for (Format f : opt.formats) {
       if (f == Format::Amc || f == Format::Auto) throw UsageError("ingest-xformat: --formats takes bvh, c3d");
@@ -216,11 +224,22 @@ XformatIngestSummary run_ingest_xformat(const XformatIngestOptions& opt) {
       }
       jobs.push_back({*spec, {}, ""});
       if (f == Format::C3d) jobs.back().spec.markers = opt.markers;
+      if (f == Format::C3d && calibration)  // refuses, before any work, offsets learned from this subject only
+        (void)offsets_for(*calibration, id.substr(0, id.find('_')), opt.format_calibration);
     }
   run_in_arena(opt.threads, [&] {
     graph_for_each(jobs.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
       try {
-        jobs[k].result = process_trial(jobs[k].spec, PostureFrame::Heading, cycles);
+        if (calibration && jobs[k].spec.format == Format::C3d) {
+          TrialResult& r = jobs[k].result;
+          r.spec = jobs[k].spec;
+          r.joints = load_joints(r.spec);
+          const std::string& id = r.spec.id;
+          apply_joint_offsets(r.joints, offsets_for(*calibration, id.substr(0, id.find('_')), opt.format_calibration));
+          split_cycles(r, PostureFrame::Heading, cycles);
+        } else {
+          jobs[k].result = process_trial(jobs[k].spec, PostureFrame::Heading, cycles);
+        }
       } catch (const InputError& e) {
         jobs[k].error = e.what();
       }
@@ -271,6 +290,8 @@ XformatIngestSummary run_ingest_xformat(const XformatIngestOptions& opt) {
              "second-format readings (cgspeed BVH, C3D) of the store's trials: test cycles of identify --holdout "
              "xformat, never used for training (method.md §10)");
   w.set_attr("/xformat", "data_dir", opt.data_dir);
+  w.set_attr("/xformat", "c3d_markers", opt.markers.empty() ? std::string("detected") : opt.markers);
+  w.set_attr("/xformat", "format_calibration", opt.format_calibration);
   std::string skipped;
   for (const auto& s : sum.skipped) skipped += (skipped.empty() ? "" : "; ") + s;
   w.set_attr("/xformat", "skipped", skipped);

@@ -41,6 +41,8 @@ struct XformatIngestOptions {
   std::vector<Format> formats{Format::Bvh, Format::C3d};
   std::vector<std::string> trials;  ///< empty: every trial of the store
   std::string markers;              ///< C3D marker map or built-in set name (TrialSpec::markers); empty: detect
+  std::string format_calibration;   ///< compare-formats --write-calibration file, applied to C3D readings
+                                    ///< leave-one-subject-out (nodes/format_calibration.hpp); empty: none
   int threads = 0;
 };
 struct XformatIngestSummary {

@@ -1,13 +1,17 @@
 // The same trial (07_01) from AMC, BVH and C3D describes the same motion.
+#include <Eigen/Geometry>
 #include <cmath>
 #include <map>
 
 #include "engine/config.hpp"
+#include "engine/errors.hpp"
+#include "engine/store.hpp"
 #include "nodes/asf_amc.hpp"
 #include "nodes/body_model.hpp"
 #include "nodes/bvh.hpp"
 #include "nodes/c3d.hpp"
 #include "nodes/format_alignment.hpp"
+#include "nodes/format_calibration.hpp"
 #include "pipelines/ingest.hpp"
 #include "tests_common.hpp"
 
@@ -182,4 +186,78 @@ TEST_CASE("AMC and C3D readings (02_01, 07_01): the anatomical joint centres rem
   CHECK(!within(old));
   CHECK(old.at("neck") > 20);  // the head from the front head markers, the neck from the acromions
   CHECK(old.at("all") > 7.5);
+}
+
+TEST_CASE("format calibration: known offsets recovered, leave-one-subject-out, never from the tested subject",
+          "[formats][real][calibration]") {
+  GAITFLOW_REQUIRE_DATA();
+  const std::string dir = test::data_dir();
+  const Joints amc07 = load_joints(locate_trial("07_01", dir, Format::Amc));
+  // A second "format" made by hand: the AMC yawed by 90 degrees and moved (another lab frame),
+  // with known joint offsets removed (in the frames apply_joint_offsets uses).
+  JointOffsets known;
+  for (int k = 0; k < kJoints; ++k) known.offset[k] = Eigen::Vector3d(0.01 * (k % 3), -0.02, 0.005 * (k % 2 ? 1 : -1));
+  known.offset[joint::Pelvis].setZero();
+  known.offset[joint::Neck].setZero();
+  // The hips only apart (the pelvis, their mean, is the registration's anchor: a shift of it
+  // would be a translation).
+  known.offset[joint::LHip] = Eigen::Vector3d(0, 0, 0.01);
+  known.offset[joint::RHip] = Eigen::Vector3d(0, 0, -0.01);
+  JointOffsets minus = known;
+  for (auto& v : minus.offset) v = -v;
+  Joints other = amc07;
+  const Eigen::Matrix3d yaw = Eigen::AngleAxisd(M_PI / 2, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  for (int t = 0; t < other.frames(); ++t)
+    for (int k = 0; k < kJoints; ++k)
+      other.xyz.row(t).segment<3>(3 * k) = (yaw * amc07.at(t, k) + Eigen::Vector3d(3, 0, -1)).transpose();
+  apply_joint_offsets(other, minus);
+  const JointOffsets learned = learn_joint_offsets({{"07_01", "07", &amc07, &other}});
+  for (int k = 0; k < kJoints; ++k) {
+    INFO(kJointNames[k] << " learned " << learned.offset[k].transpose() << " known " << known.offset[k].transpose());
+    CHECK((learned.offset[k] - known.offset[k]).norm() < 0.003);  // the frames move with the offsets: ~mm
+  }
+
+  // Real pairs: 02_01 and 07_01 (two subjects).
+  const Joints amc02 = load_joints(locate_trial("02_01", dir, Format::Amc));
+  const Joints c02 = load_joints(locate_trial("02_01", dir, Format::C3d));
+  const Joints c07 = load_joints(locate_trial("07_01", dir, Format::C3d));
+  const std::vector<PairedReading> pairs{{"02_01", "02", &amc02, &c02}, {"07_01", "07", &amc07, &c07}};
+  const FormatCalibration cal = learn_format_calibration(pairs);
+  REQUIRE(cal.without.size() == 2);
+  // A reading of subject 07 gets the offsets learned from 02_01 alone, and the other way round;
+  // never offsets that saw its own subject.
+  const JointOffsets& for07 = offsets_for(cal, "07", "cal.json");
+  const JointOffsets& for02 = offsets_for(cal, "02", "cal.json");
+  REQUIRE(for07.trials == std::vector<std::string>{"02_01"});
+  REQUIRE(for02.trials == std::vector<std::string>{"07_01"});
+  const JointOffsets only02 = learn_joint_offsets({pairs[0]});
+  for (int k = 0; k < kJoints; ++k) REQUIRE(for07.offset[k] == only02.offset[k]);
+  REQUIRE((for07.offset[joint::Head] - cal.all.offset[joint::Head]).norm() > 1e-4);  // "all" saw 07_01
+  REQUIRE(&offsets_for(cal, "05", "cal.json") == &cal.all);                           // a subject it never saw
+  // Learned from 07_01 only: refused for subject 07's readings.
+  const FormatCalibration only07 = learn_format_calibration({pairs[1]});
+  REQUIRE(only07.without.empty());
+  REQUIRE_THROWS_AS(offsets_for(only07, "07", "c.json"), UsageError);
+  REQUIRE_THROWS_WITH(offsets_for(only07, "07", "c.json"), Catch::Matchers::Contains("learned from subject 07's trial 07_01"));
+  // The file round-trips (6 decimals: micrometres).
+  const FormatCalibration back = parse_format_calibration(format_calibration_json(cal), "x.json");
+  REQUIRE(back.without.size() == 2);
+  REQUIRE(back.without.at("07").trials == for07.trials);
+  for (int k = 0; k < kJoints; ++k) REQUIRE((back.without.at("07").offset[k] - for07.offset[k]).norm() < 1e-5);
+  REQUIRE_THROWS_AS(parse_format_calibration(R"({"format_calibration": "c3d"})", "bad.json"), InputError);
+
+  // The commands: written by compare-formats, refused by ingest-xformat when a tested subject is
+  // the only one it was learned from (exit 2), applied leave-one-subject-out otherwise.
+  test::TempDir tmp;
+  REQUIRE(test::run_cli("compare-formats --data '" + dir + "' --trials 07_01 --format c3d --write-calibration " +
+                        (tmp / "c07.json")) == 0);
+  REQUIRE(test::run_cli("compare-formats --data '" + dir + "' --trials 02_01,07_01 --format c3d --write-calibration " +
+                        (tmp / "c.json")) == 0);
+  REQUIRE(test::ingest(tmp / "s.h5", "02_01,07_01") == 0);
+  REQUIRE(test::run_cli("ingest-xformat --store " + (tmp / "s.h5") + " --data '" + dir + "' --formats c3d --format-calibration " +
+                        (tmp / "c07.json"), tmp / "x.log") == 2);
+  REQUIRE(test::slurp(tmp / "x.log").find("learned from subject 07's trial 07_01") != std::string::npos);
+  REQUIRE(test::run_cli("ingest-xformat --store " + (tmp / "s.h5") + " --data '" + dir +
+                        "' --formats c3d --format-calibration " + (tmp / "c.json")) == 0);
+  REQUIRE(Store::open_read(tmp / "s.h5").read_attr_string("/xformat", "format_calibration") == tmp / "c.json");
 }
