@@ -53,16 +53,18 @@ class C3dReader {
  public:
   C3dReader(const std::string& path, std::string_view bytes) : path_(path), bytes_(bytes) {}
 
-  Joints read(const MarkerSet* set) {
+  /// `among` empty: `set`, or (nullptr) auto-detection; else the first of `among` that fits.
+  Joints read(const MarkerSet* set, const std::vector<const MarkerSet*>& among = {}) {
     read_header_and_preamble();
     read_parameters();
     const Layout l = layout();
-    Joints j = read_points(l, resolve_markers(labels(l.points), set, path_));
+    Joints j = read_points(l, among.empty() ? resolve_markers(labels(l.points), set, path_)
+                                            : resolve_markers_among(labels(l.points), among, path_));
     j.file_events = events(l);
     return j;
   }
 
-  C3dInfo info(const MarkerSet* set) {
+  C3dInfo info(const MarkerSet* set, const std::vector<const MarkerSet*>& among = {}) {
     read_header_and_preamble();
     read_parameters();
     const Layout l = layout();
@@ -78,7 +80,8 @@ class C3dReader {
     i.analog_per_frame = l.analog;
     i.events = events(l);
     try {
-      i.marker_set = resolve_markers(i.labels, set, path_).set->name;
+      i.marker_set = (among.empty() ? resolve_markers(i.labels, set, path_)
+                                    : resolve_markers_among(i.labels, among, path_)).set->name;
     } catch (const DataError& e) {
       i.marker_set_error = e.what();
     }
@@ -521,6 +524,8 @@ class C3dReader {
 
 Joints load_c3d(const std::string& path, const std::string& marker_map) {
   if (marker_map.empty()) return load_c3d_bytes(text::read_file(path), path);
+  if (is_anatomical_detection(marker_map) && !std::filesystem::exists(marker_map))
+    return C3dReader(path, text::read_file(path)).read(nullptr, anatomical_detection());
   if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map))
     return load_c3d_bytes_as(text::read_file(path), path, b);
   const MarkerSet set = read_marker_map(marker_map);
@@ -536,6 +541,10 @@ Joints load_c3d_bytes_as(std::string_view bytes, const std::string& name_for_err
 }
 
 C3dInfo read_c3d_info(const std::string& path, const std::string& marker_map) {
+  if (is_anatomical_detection(marker_map) && !std::filesystem::exists(marker_map)) {
+    const std::string bytes = text::read_file(path);
+    return C3dReader(path, bytes).info(nullptr, anatomical_detection());
+  }
   std::optional<MarkerSet> set;
   if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map)) set = *b;
   else if (!marker_map.empty()) set = read_marker_map(marker_map);

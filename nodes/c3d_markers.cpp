@@ -116,6 +116,12 @@ const MarkerSet* builtin_marker_set(const std::string& name) {
   return nullptr;
 }
 
+bool is_anatomical_detection(const std::string& name) { return upper(name) == "ANATOMICAL"; }
+
+std::vector<const MarkerSet*> anatomical_detection() {
+  return {&cmu_anatomical_marker_set(), &cmu_marker_set(), &plugin_gait_marker_set()};
+}
+
 const MarkerSet& plugin_gait_marker_set() {
   static const MarkerSet s = [] {
     MarkerSet m = cmu_like("Plug-in Gait");
@@ -141,12 +147,16 @@ std::vector<std::size_t> ResolvedMarkers::used() const {
 }
 
 ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const MarkerSet* set, const std::string& file) {
+  if (set) return resolve_markers_among(labels, {set}, file);
+  return resolve_markers_among(labels, {&cmu_marker_set(), &plugin_gait_marker_set()}, file);
+}
+
+ResolvedMarkers resolve_markers_among(const std::vector<std::string>& labels,
+                                      const std::vector<const MarkerSet*>& candidates, const std::string& file) {
+  const bool named = candidates.size() == 1;
   std::vector<std::string> have;
   have.reserve(labels.size());
   for (const auto& l : labels) have.push_back(marker_key(l));
-  std::vector<const MarkerSet*> candidates;
-  if (set) candidates = {set};
-  else candidates = {&cmu_anatomical_marker_set(), &cmu_marker_set(), &plugin_gait_marker_set()};
   const MarkerSet* chosen = nullptr;
   std::string lacks;
   for (const MarkerSet* c : candidates) {
@@ -162,7 +172,7 @@ ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const Ma
     for (const auto& h : have) shown.push_back(text::printable(h, 32));
     throw DataError(file + ": POINT:LABELS: no marker set fits this file's " + std::to_string(have.size()) +
                     " markers (" + (shown.empty() ? "none" : join(shown, " ")) + ")" + lacks +
-                    (set ? "" : "; name the markers of every joint in a map file: ingest --markers map.json "
+                    (named ? "" : "; name the markers of every joint in a map file: ingest --markers map.json "
                                 "(docs/data.md)"));
   }
   const auto index = [&](const std::string& m) {  // first point with that label

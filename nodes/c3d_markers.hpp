@@ -1,15 +1,17 @@
 #pragma once
 // Marker sets of C3D files: which markers make each joint of the body model (method.md §1).
 //
-// Built in (auto-detected in this order, the first whose markers the file has all of):
-//  - "CMU anatomical" (the default for the CMU database's 41-marker Vicon set; issue 17): joint
+// Built in. Auto-detected (the first whose markers the file has all of): "CMU", then "Plug-in
+// Gait" (SPEC §1 fixes the CMU joints); "CMU anatomical" by name, or first with the name
+// "anatomical" (the default of the cross-format tools compare-formats and ingest-xformat):
+//  - "CMU anatomical" (issue 17; `--markers cmu-anatomical`): joint
 //    centres from the landmarks (nodes/c3d_joint_centres.hpp): hips by Harrington et al. (2007)
 //    on LFWT/RFWT (ASIS) and LBWT/RBWT (PSIS); shoulders 17% of the biacromial width below
 //    LSHO/RSHO in the ISB thorax frame of C7, CLAV, STRN, T10 (Rab et al. 2002); elbows, knees,
 //    ankles medial of LELB/LKNE/LANK by half a fixed joint width plus the marker radius; wrists
 //    palmar of mid(LWRA, LWRB) / mid(RWRA, RWRB) (Plug-in Gait's rule); head =
 //    mean(LFHD, RFHD, LBHD, RBHD);
-//  - "CMU" (the same files, the joints as the markers: `--markers cmu`): head = mean(LFHD, RFHD), shoulders
+//  - "CMU" (SPEC §1: the joints as the markers; `--markers cmu`): head = mean(LFHD, RFHD), shoulders
 //    LSHO/RSHO, elbows LELB/RELB, wrists mean(LWRA, LWRB) / mean(RWRA, RWRB), hips
 //    mean(LFWT, LBWT) / mean(RFWT, RBWT), knees LKNE/RKNE, ankles LANK/RANK;
 //  - "Plug-in Gait" (Vicon's lower/full-body model): the same markers except the hips, which
@@ -58,9 +60,15 @@ const MarkerSet& cmu_marker_set();
 const MarkerSet& cmu_anatomical_marker_set();
 const MarkerSet& plugin_gait_marker_set();
 
-/// A built-in set by name (case-insensitive): "cmu-anatomical", "cmu" (the waist-marker set
-/// before issue 17), "plugin-gait"; nullptr for any other name.
+/// A built-in set by name (case-insensitive): "cmu-anatomical", "cmu" (SPEC §1's set),
+/// "plugin-gait"; nullptr for any other name (also for "anatomical": see
+/// anatomical_detection()).
 const MarkerSet* builtin_marker_set(const std::string& name);
+/// The marker-set name "anatomical" (case-insensitive): detect CMU anatomical, then CMU, then
+/// Plug-in Gait.
+bool is_anatomical_detection(const std::string& name);
+/// The candidates of that detection, in order.
+std::vector<const MarkerSet*> anatomical_detection();
 
 /// Reads a user marker map (JSON, docs/data.md). Throws InputError (exit 2) naming the file for a
 /// malformed map, an unknown joint name or a joint without markers.
@@ -81,10 +89,13 @@ struct ResolvedMarkers {
   std::vector<std::size_t> used() const;
 };
 
-/// Finds the markers of `set` (nullptr: auto-detect CMU anatomical, CMU, then Plug-in Gait) among the file's
+/// Finds the markers of `set` (nullptr: auto-detect CMU, then Plug-in Gait) among the file's
 /// `labels` (as stored). Throws DataError (exit 3) naming the file, the markers it has, and for
 /// each candidate set the markers it lacks.
 ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const MarkerSet* set, const std::string& file);
+/// The same among `candidates`, the first that fits (nullptr entries are not allowed).
+ResolvedMarkers resolve_markers_among(const std::vector<std::string>& labels,
+                                      const std::vector<const MarkerSet*>& candidates, const std::string& file);
 
 /// Left and right hip joint centres by Harrington et al. (2007), J Biomech 40:595-602, the
 /// regression on pelvic width PW = |RASI − LASI| and depth PD (mid-ASIS to mid-PSIS along the

@@ -19,7 +19,7 @@ namespace gaitflow::cli {
 
 void add_format_commands(CLI::App& app, Action& action) {
   struct Opts {
-    std::string data, trials = "paper", markers, write_calibration, calibration;
+    std::string data, trials = "paper", markers = "anatomical", write_calibration, calibration;
     Format other = Format::Bvh;
     bool per_trial = false;
   };
@@ -42,8 +42,9 @@ void add_format_commands(CLI::App& app, Action& action) {
                   "the offsets learned without s)")
       ->check(CLI::ExistingFile);
   cmd->add_option("--markers", o->markers,
-                  "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
-                  "(default: detect)");
+                  "C3D: a marker map (JSON, docs/data.md) or a built-in set: anatomical (CMU anatomical where the "
+                  "file has its markers, else detect) | cmu-anatomical | cmu (SPEC's, as ingest) | plugin-gait")
+      ->capture_default_str();
   on_run(cmd, action, [o] {
     if (o->other != Format::Bvh && o->other != Format::C3d) throw UsageError("--format must be bvh or c3d");
     if ((!o->write_calibration.empty() || !o->calibration.empty()) && o->other != Format::C3d)
@@ -157,8 +158,9 @@ void add_format_commands(CLI::App& app, Action& action) {
                  "reading of subject s gets the offsets learned without s; refused when only s's trials made them)")
       ->check(CLI::ExistingFile);
   xc->add_option("--markers", x->o.markers,
-                 "C3D: a marker map (JSON, docs/data.md) or a built-in set: cmu-anatomical | cmu | plugin-gait "
-                 "(default: detect)");
+                 "C3D: a marker map (JSON, docs/data.md) or a built-in set: anatomical (CMU anatomical where the "
+                 "file has its markers, else detect) | cmu-anatomical | cmu (SPEC's, as ingest) | plugin-gait")
+      ->capture_default_str();
   add_threads_option(xc, x->o.threads);
   on_run(xc, action, [x] {
     x->o.data_dir = resolve_data_dir(x->data);

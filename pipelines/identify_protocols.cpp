@@ -290,7 +290,7 @@ XformatIngestSummary run_ingest_xformat(const XformatIngestOptions& opt) {
              "second-format readings (cgspeed BVH, C3D) of the store's trials: test cycles of identify --holdout "
              "xformat, never used for training (method.md §10)");
   w.set_attr("/xformat", "data_dir", opt.data_dir);
-  w.set_attr("/xformat", "c3d_markers", opt.markers.empty() ? std::string("detected") : opt.markers);
+  w.set_attr("/xformat", "c3d_markers", opt.markers.empty() ? std::string("detected (SPEC)") : opt.markers);
   w.set_attr("/xformat", "format_calibration", opt.format_calibration);
   std::string skipped;
   for (const auto& s : sum.skipped) skipped += (skipped.empty() ? "" : "; ") + s;

@@ -40,7 +40,9 @@ struct XformatIngestOptions {
   std::string store, data_dir;
   std::vector<Format> formats{Format::Bvh, Format::C3d};
   std::vector<std::string> trials;  ///< empty: every trial of the store
-  std::string markers;              ///< C3D marker map or built-in set name (TrialSpec::markers); empty: detect
+  /// C3D marker map or built-in set name (TrialSpec::markers); default: CMU anatomical where the
+  /// file has its markers, else detect (nodes/c3d_markers.hpp); "" = SPEC §1's detection
+  std::string markers = "anatomical";
   std::string format_calibration;   ///< compare-formats --write-calibration file, applied to C3D readings
                                     ///< leave-one-subject-out (nodes/format_calibration.hpp); empty: none
   int threads = 0;

@@ -568,8 +568,7 @@ TEST_CASE("07_01.c3d relabelled Plug-in Gait: the same joints, hips by the Harri
           "[c3d][data][markers]") {
   GAITFLOW_REQUIRE_DATA();
   const std::string bytes = read_bytes(c3d_path("07_01"));
-  // The CMU set (the joints as the markers); auto-detection now picks "CMU anatomical" first.
-  const Joints cmu = load_c3d_bytes_as(bytes, "cmu.c3d", &cmu_marker_set());
+  const Joints cmu = load_c3d_bytes_as(bytes, "cmu.c3d", &cmu_marker_set());  // = auto-detection
   const Joints pig = load_c3d_bytes(relabel(bytes, kCmuToPig), "pig.c3d");
   REQUIRE(pig.frames() == cmu.frames());
   // Every joint but the hips and the joint made from them (pelvis): bit for bit.
@@ -627,7 +626,9 @@ TEST_CASE("07_01.c3d with a user marker map: exactly the same joints and feet", 
   test::TempDir dir;
   const std::string bytes = read_bytes(c3d_path("07_01"));
   write_bytes(dir / "cmu.c3d", bytes);
-  const Joints cmu = load_c3d(dir / "cmu.c3d", "cmu");  // the built-in CMU set by name
+  const Joints cmu = load_c3d(dir / "cmu.c3d");
+  REQUIRE(load_c3d(dir / "cmu.c3d", "cmu").xyz == cmu.xyz);  // the built-in CMU set by name
+  REQUIRE(load_c3d(dir / "cmu.c3d", "cmu-anatomical").xyz == load_c3d(dir / "cmu.c3d", "anatomical").xyz);
   const Joints by_map = load_c3d(dir / "cmu.c3d", write_map(dir, "cmu.json", kCmuMap));
   REQUIRE(by_map.xyz == cmu.xyz);
   REQUIRE(by_map.feet == cmu.feet);
@@ -872,8 +873,10 @@ TEST_CASE("joint centres: the pelvis frame is Harrington's, CMU anatomical set o
   for (const char* m : {"LFHD", "RFHD", "LBHD", "RBHD", "C7", "T10", "CLAV", "STRN", "LSHO", "LELB", "LWRA", "LWRB",
                         "RSHO", "RELB", "RWRA", "RWRB", "LFWT", "RFWT", "LBWT", "RBWT", "LKNE", "LANK", "RKNE", "RANK"})
     labels.push_back(std::string("s:") + m);
-  CHECK(resolve_markers(labels, nullptr, "x.c3d").set == &a);
+  CHECK(resolve_markers(labels, nullptr, "x.c3d").set == &cmu_marker_set());  // SPEC §1's set by default
+  CHECK(is_anatomical_detection("Anatomical"));
+  CHECK(resolve_markers_among(labels, anatomical_detection(), "x.c3d").set == &a);
   labels.erase(labels.begin() + 4);  // no C7: the CMU set
-  CHECK(resolve_markers(labels, nullptr, "x.c3d").set == &cmu_marker_set());
+  CHECK(resolve_markers_among(labels, anatomical_detection(), "x.c3d").set == &cmu_marker_set());
   REQUIRE_THROWS_WITH(resolve_markers(labels, &a, "x.c3d"), Contains("the CMU anatomical set needs C7 (missing)"));
 }

@@ -71,11 +71,11 @@ TEST_CASE("07_01 from AMC, BVH and C3D: same frames, knee and elbow angles corre
     const auto ka = joint_angle(a, ang.p, ang.m, ang.q), kb = joint_angle(b, ang.p, ang.m, ang.q),
                kc = joint_angle(c, ang.p, ang.m, ang.q);
     CHECK(correlation(ka, kb) > 0.9);
-    // The C3D joints are estimated from markers (method.md §1, "CMU anatomical": hip centres by
-    // Harrington et al. 2007, knees and ankles medial of the lateral markers); the knee angle's
-    // extension phase still differs from the skeleton's. Measured on 07_01: knees 0.941 (left),
-    // 0.899 (right) (the CMU set, hips = the waist markers' mean, 10 cm too high: 0.899, 0.849);
-    // elbows 0.986, 0.995 (CMU set 0.999, 0.998).
+    // The C3D hips are, per SPEC §1 (the CMU set), the mean of the waist markers (LFWT/LBWT:
+    // front and back of the pelvis), about 10 cm above the hip joint centre the skeleton uses. So
+    // the marker knee angle never reaches the skeleton's full extension and the extension phase
+    // differs; the flexion peaks agree in time and size. Measured on 07_01: knees 0.899 (left),
+    // 0.849 (right), elbows > 0.99 (with `--markers cmu-anatomical`: knees 0.941, 0.899).
     const double floor = ang.m == joint::LKnee || ang.m == joint::RKnee ? 0.8 : 0.9;
     CHECK(correlation(ka, kc) > floor);
     CHECK(correlation(kb, kc) > floor);
@@ -179,10 +179,10 @@ TEST_CASE("AMC and C3D readings (02_01, 07_01): the anatomical joint centres rem
            s["left_leg"] < 4 && s["right_leg"] < 4 && s["left_forearm"] < 4 && s["right_forearm"] < 4 &&
            s["torso"] < 3.5 && s["hip"] < 1 && s["all"] < 5.5;
   };
-  const auto now = systematic("");  // auto-detected: CMU anatomical
+  const auto now = systematic("anatomical");  // the cross-format tools' default: CMU anatomical
   for (const auto& [limb, v] : now) UNSCOPED_INFO(limb << " " << v);
   CHECK(within(now));
-  const auto old = systematic("cmu");
+  const auto old = systematic("");  // SPEC §1's CMU set, as ingest reads a C3D
   CHECK(!within(old));
   CHECK(old.at("neck") > 20);  // the head from the front head markers, the neck from the acromions
   CHECK(old.at("all") > 7.5);
@@ -219,8 +219,10 @@ TEST_CASE("format calibration: known offsets recovered, leave-one-subject-out, n
 
   // Real pairs: 02_01 and 07_01 (two subjects).
   const Joints amc02 = load_joints(locate_trial("02_01", dir, Format::Amc));
-  const Joints c02 = load_joints(locate_trial("02_01", dir, Format::C3d));
-  const Joints c07 = load_joints(locate_trial("07_01", dir, Format::C3d));
+  TrialSpec s02 = locate_trial("02_01", dir, Format::C3d), s07 = locate_trial("07_01", dir, Format::C3d);
+  s02.markers = s07.markers = "anatomical";  // as compare-formats and ingest-xformat read them
+  const Joints c02 = load_joints(s02);
+  const Joints c07 = load_joints(s07);
   const std::vector<PairedReading> pairs{{"02_01", "02", &amc02, &c02}, {"07_01", "07", &amc07, &c07}};
   const FormatCalibration cal = learn_format_calibration(pairs);
   REQUIRE(cal.without.size() == 2);
