@@ -1,6 +1,7 @@
 // The same trial (07_01) from AMC, BVH and C3D describes the same motion.
 #include <Eigen/Geometry>
 #include <cmath>
+#include <fstream>
 #include <map>
 
 #include "engine/config.hpp"
@@ -253,8 +254,9 @@ TEST_CASE("format calibration: known offsets recovered, leave-one-subject-out, n
   test::TempDir tmp;
   REQUIRE(test::run_cli("compare-formats --data '" + dir + "' --trials 07_01 --format c3d --write-calibration " +
                         (tmp / "c07.json")) == 0);
-  REQUIRE(test::run_cli("compare-formats --data '" + dir + "' --trials 02_01,07_01 --format c3d --write-calibration " +
-                        (tmp / "c.json")) == 0);
+  REQUIRE(parse_format_calibration(test::slurp(tmp / "c07.json"), "c07.json").all.trials ==
+          std::vector<std::string>{"07_01"});
+  std::ofstream(tmp / "c.json") << format_calibration_json(cal);
   REQUIRE(test::ingest(tmp / "s.h5", "02_01,07_01") == 0);
   REQUIRE(test::run_cli("ingest-xformat --store " + (tmp / "s.h5") + " --data '" + dir + "' --formats c3d --format-calibration " +
                         (tmp / "c07.json"), tmp / "x.log") == 2);
