@@ -7,6 +7,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdint>
+#include <filesystem>
 #include <limits>
 #include <optional>
 #include <string_view>
@@ -15,6 +16,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "nodes/body_model.hpp"
+#include "nodes/c3d_joint_centres.hpp"
 #include "nodes/c3d_markers.hpp"
 #include "nodes/detail/text_lines.hpp"
 
@@ -51,16 +53,18 @@ class C3dReader {
  public:
   C3dReader(const std::string& path, std::string_view bytes) : path_(path), bytes_(bytes) {}
 
-  Joints read(const MarkerSet* set) {
+  /// `among` empty: `set`, or (nullptr) auto-detection; else the first of `among` that fits.
+  Joints read(const MarkerSet* set, const std::vector<const MarkerSet*>& among = {}) {
     read_header_and_preamble();
     read_parameters();
     const Layout l = layout();
-    Joints j = read_points(l, resolve_markers(labels(l.points), set, path_));
+    Joints j = read_points(l, among.empty() ? resolve_markers(labels(l.points), set, path_)
+                                            : resolve_markers_among(labels(l.points), among, path_));
     j.file_events = events(l);
     return j;
   }
 
-  C3dInfo info(const MarkerSet* set) {
+  C3dInfo info(const MarkerSet* set, const std::vector<const MarkerSet*>& among = {}) {
     read_header_and_preamble();
     read_parameters();
     const Layout l = layout();
@@ -76,7 +80,8 @@ class C3dReader {
     i.analog_per_frame = l.analog;
     i.events = events(l);
     try {
-      i.marker_set = resolve_markers(i.labels, set, path_).set->name;
+      i.marker_set = (among.empty() ? resolve_markers(i.labels, set, path_)
+                                    : resolve_markers_among(i.labels, among, path_)).set->name;
     } catch (const DataError& e) {
       i.marker_set_error = e.what();
     }
@@ -399,6 +404,31 @@ class C3dReader {
         out.xyz.row(r).segment<3>(3 * joint::LHip) = hips[0].transpose();
         out.xyz.row(r).segment<3>(3 * joint::RHip) = hips[1].transpose();
       }
+      if (rm.set->anatomical) {
+        const MarkerSet& ms = *rm.set;
+        const auto at = [&](int j) { return Eigen::Vector3d(out.xyz.row(r).segment<3>(3 * j).transpose()); };
+        const auto put = [&](int j, const Eigen::Vector3d& v) { out.xyz.row(r).segment<3>(3 * j) = v.transpose(); };
+        Eigen::Vector3d back = Eigen::Vector3d::Zero();
+        for (std::size_t p : rm.posterior) back += m[slot(p)];
+        back /= static_cast<double>(rm.posterior.size());
+        const SegmentFrame pelvis = pelvis_frame(m[slot(rm.lasi)], m[slot(rm.rasi)], back);
+        const SegmentFrame thorax = thorax_frame(m[slot(rm.thorax[0])], m[slot(rm.thorax[1])],
+                                                 m[slot(rm.thorax[2])], m[slot(rm.thorax[3])]);
+        const auto sho = shoulder_joint_centres(at(joint::LShoulder), at(joint::RShoulder), thorax, ms.shoulder_fraction);
+        put(joint::LShoulder, sho[0]);
+        put(joint::RShoulder, sho[1]);
+        // Medial is +z (to the right) on the left side, -z on the right.
+        put(joint::LElbow, medial_joint_centre(at(joint::LElbow), sho[0], thorax.z, ms.elbow_offset));
+        put(joint::RElbow, medial_joint_centre(at(joint::RElbow), sho[1], -thorax.z, ms.elbow_offset));
+        const auto& lw = rm.joints[joint::LWrist];
+        const auto& rw = rm.joints[joint::RWrist];
+        put(joint::LWrist, wrist_joint_centre(m[slot(lw[0])], m[slot(lw[1])], at(joint::LElbow), true, ms.wrist_offset));
+        put(joint::RWrist, wrist_joint_centre(m[slot(rw[0])], m[slot(rw[1])], at(joint::RElbow), false, ms.wrist_offset));
+        put(joint::LKnee, medial_joint_centre(at(joint::LKnee), at(joint::LHip), pelvis.z, ms.knee_offset));
+        put(joint::RKnee, medial_joint_centre(at(joint::RKnee), at(joint::RHip), -pelvis.z, ms.knee_offset));
+        put(joint::LAnkle, medial_joint_centre(at(joint::LAnkle), at(joint::LKnee), pelvis.z, ms.ankle_offset));
+        put(joint::RAnkle, medial_joint_centre(at(joint::RAnkle), at(joint::RKnee), -pelvis.z, ms.ankle_offset));
+      }
       if (rm.has_feet)
         for (std::size_t k = 0; k < 4; ++k) out.feet.row(r).segment<3>(3 * static_cast<Eigen::Index>(k)) = m[slot(rm.feet[k])].transpose();
     }
@@ -494,6 +524,10 @@ class C3dReader {
 
 Joints load_c3d(const std::string& path, const std::string& marker_map) {
   if (marker_map.empty()) return load_c3d_bytes(text::read_file(path), path);
+  if (is_anatomical_detection(marker_map) && !std::filesystem::exists(marker_map))
+    return C3dReader(path, text::read_file(path)).read(nullptr, anatomical_detection());
+  if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map))
+    return load_c3d_bytes_as(text::read_file(path), path, b);
   const MarkerSet set = read_marker_map(marker_map);
   return load_c3d_bytes_as(text::read_file(path), path, &set);
 }
@@ -507,8 +541,13 @@ Joints load_c3d_bytes_as(std::string_view bytes, const std::string& name_for_err
 }
 
 C3dInfo read_c3d_info(const std::string& path, const std::string& marker_map) {
+  if (is_anatomical_detection(marker_map) && !std::filesystem::exists(marker_map)) {
+    const std::string bytes = text::read_file(path);
+    return C3dReader(path, bytes).info(nullptr, anatomical_detection());
+  }
   std::optional<MarkerSet> set;
-  if (!marker_map.empty()) set = read_marker_map(marker_map);
+  if (const MarkerSet* b = builtin_marker_set(marker_map); b && !std::filesystem::exists(marker_map)) set = *b;
+  else if (!marker_map.empty()) set = read_marker_map(marker_map);
   const std::string bytes = text::read_file(path);
   return C3dReader(path, bytes).info(set ? &*set : nullptr);
 }

@@ -69,6 +69,8 @@ std::vector<std::string> missing(const MarkerSet& set, const std::vector<std::st
       out.push_back(alt);
     }
   }
+  if (set.anatomical)
+    for (const auto& m : set.thorax) need(m);
   if (set.feet_required)
     for (const auto& m : set.feet) need(m);
   return out;
@@ -92,6 +94,34 @@ const MarkerSet& cmu_marker_set() {
   return s;
 }
 
+const MarkerSet& cmu_anatomical_marker_set() {
+  static const MarkerSet s = [] {
+    MarkerSet m = cmu_like("CMU anatomical");
+    m.joints[joint::Head] = {"LFHD", "RFHD", "LBHD", "RBHD"};
+    m.hip_regression = true;
+    m.left_asis = "LFWT";
+    m.right_asis = "RFWT";
+    m.posterior = {{"LBWT", "RBWT"}};
+    m.anatomical = true;
+    return m;
+  }();
+  return s;
+}
+
+const MarkerSet* builtin_marker_set(const std::string& name) {
+  const std::string n = upper(name);
+  if (n == "CMU-ANATOMICAL") return &cmu_anatomical_marker_set();
+  if (n == "CMU") return &cmu_marker_set();
+  if (n == "PLUGIN-GAIT") return &plugin_gait_marker_set();
+  return nullptr;
+}
+
+bool is_anatomical_detection(const std::string& name) { return upper(name) == "ANATOMICAL"; }
+
+std::vector<const MarkerSet*> anatomical_detection() {
+  return {&cmu_anatomical_marker_set(), &cmu_marker_set(), &plugin_gait_marker_set()};
+}
+
 const MarkerSet& plugin_gait_marker_set() {
   static const MarkerSet s = [] {
     MarkerSet m = cmu_like("Plug-in Gait");
@@ -109,6 +139,7 @@ std::vector<std::size_t> ResolvedMarkers::used() const {
     u.push_back(rasi);
     u.insert(u.end(), posterior.begin(), posterior.end());
   }
+  if (set && set->anatomical) u.insert(u.end(), thorax.begin(), thorax.end());
   if (has_feet) u.insert(u.end(), feet.begin(), feet.end());
   std::sort(u.begin(), u.end());
   u.erase(std::unique(u.begin(), u.end()), u.end());
@@ -116,12 +147,16 @@ std::vector<std::size_t> ResolvedMarkers::used() const {
 }
 
 ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const MarkerSet* set, const std::string& file) {
+  if (set) return resolve_markers_among(labels, {set}, file);
+  return resolve_markers_among(labels, {&cmu_marker_set(), &plugin_gait_marker_set()}, file);
+}
+
+ResolvedMarkers resolve_markers_among(const std::vector<std::string>& labels,
+                                      const std::vector<const MarkerSet*>& candidates, const std::string& file) {
+  const bool named = candidates.size() == 1;
   std::vector<std::string> have;
   have.reserve(labels.size());
   for (const auto& l : labels) have.push_back(marker_key(l));
-  std::vector<const MarkerSet*> candidates;
-  if (set) candidates = {set};
-  else candidates = {&cmu_marker_set(), &plugin_gait_marker_set()};
   const MarkerSet* chosen = nullptr;
   std::string lacks;
   for (const MarkerSet* c : candidates) {
@@ -137,7 +172,7 @@ ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const Ma
     for (const auto& h : have) shown.push_back(text::printable(h, 32));
     throw DataError(file + ": POINT:LABELS: no marker set fits this file's " + std::to_string(have.size()) +
                     " markers (" + (shown.empty() ? "none" : join(shown, " ")) + ")" + lacks +
-                    (set ? "" : "; name the markers of every joint in a map file: ingest --markers map.json "
+                    (named ? "" : "; name the markers of every joint in a map file: ingest --markers map.json "
                                 "(docs/data.md)"));
   }
   const auto index = [&](const std::string& m) {  // first point with that label
@@ -158,6 +193,8 @@ ResolvedMarkers resolve_markers(const std::vector<std::string>& labels, const Ma
         break;
       }
   }
+  if (chosen->anatomical)
+    for (std::size_t k = 0; k < 4; ++k) r.thorax[k] = index(chosen->thorax[k]);
   r.has_feet = std::all_of(chosen->feet.begin(), chosen->feet.end(), [&](const std::string& m) {
     return !m.empty() && std::find(have.begin(), have.end(), m) != have.end();
   });
