@@ -347,8 +347,19 @@ class Out:
             add_footnote(fig, "data: " + foot)
         path = os.path.join(self.dir, self.name(base, tag))
         t0 = time.process_time()
+        check = os.environ.get("GAITFLOW_CHECK_LAYOUT") and self.fmt == "png"
+        if check:
+            fig.set_dpi(self.dpi)  # savefig then keeps the dpi, and the extents checked are those drawn
         fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
                     **({"pil_kwargs": PNG_OPTIONS} if self.fmt == "png" else {}))
+        if check:
+            problems = layout_problems(fig)
+            line = "%s: %s\n" % (os.path.basename(path), "; ".join(problems) if problems else "ok")
+            fd = os.open(os.environ["GAITFLOW_CHECK_LAYOUT"], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, line.encode())  # one write per figure: the drawing processes share the file
+            finally:
+                os.close(fd)
         titles = [t.get_text() for t in ([fig._suptitle] if fig._suptitle is not None else []) if t.get_text()]
         axes_titles = [a.get_title() for a in fig.axes if a.get_visible() and a.get_title()]
         plt.close(fig)
@@ -380,6 +391,60 @@ def add_footnote(fig, text_):
         lg.set_bbox_to_anchor((0, d, 1, k), transform=fig.transFigure)
     fig.set_size_inches(w, H)
     fig.text(0.006, 0.25 * d, text_, ha="left", va="bottom", fontsize=6.5, color="0.45")
+
+
+def fixed_layout(fig, left, right, top, bottom, wspace=None, hspace=None):
+    """Margins in inches (from the figure's edges to the axes' edges: tick labels, axis labels,
+    titles, legends and the suptitle go there) and the gaps between axes (fractions of the mean
+    axes width / height, as subplots_adjust takes them) instead of a tight_layout pass, which
+    draws the figure once more only to measure its text (about 14% of the drawing time; issue 20,
+    docs/performance.md). The margins were taken from tight_layout's on the paper's store, with a
+    little more room; the figures' tests check that no text leaves the figure and that no two
+    panels' labels overlap (check_layout)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        wspace=wspace, hspace=hspace)
+
+
+def layout_problems(fig):
+    """What a fixed layout got wrong, after the figure was drawn (savefig): text that leaves the
+    figure, and labels of two panels, or a panel's and the figure's own text (suptitle, legends,
+    footnote), that overlap. [] when none. Costs only the extents of text already laid out; run
+    where GAITFLOW_CHECK_LAYOUT names a file (the figure tests), see Out.save."""
+    from matplotlib.text import Text
+    r = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    tol = 1.5  # pixels
+    out = []
+
+    def outside(e):
+        return e.x0 < -tol or e.y0 < -tol or e.x1 > W + tol or e.y1 > H + tol
+    axes = [a for a in fig.axes if a.get_visible() and a.name != "3d"]
+    boxes = [(a, a.get_tightbbox(r), a.get_position()) for a in axes]
+    for a, ta, _ in boxes:  # the drawn tick labels, axis labels, titles and legends of a panel
+        if outside(ta):
+            out.append("panel %r: its labels leave the figure (%.0f..%.0f x %.0f..%.0f of %.0f x %.0f px)"
+                       % (a.get_title()[:30], ta.x0, ta.x1, ta.y0, ta.y1, W, H))
+
+    def overlap(a, b):
+        return min(a.x1, b.x1) - max(a.x0, b.x0) > tol and min(a.y1, b.y1) - max(a.y0, b.y0) > tol
+    for i, (a, ta, pa) in enumerate(boxes):
+        for b, tb, pb in boxes[i + 1:]:
+            if overlap(pa, pb):  # twins, insets and colorbars inside a panel: drawn over it on purpose
+                continue
+            if overlap(ta, tb):
+                out.append("panels %r and %r overlap" % (a.get_title()[:30], b.get_title()[:30]))
+    own = [t for t in fig.texts if t.get_visible() and t.get_text().strip()]
+    own += [fig._suptitle] if fig._suptitle is not None and fig._suptitle.get_text() else []
+    for t in own + list(fig.legends):
+        e = t.get_window_extent(r)
+        if outside(e):
+            out.append("%r leaves the figure" % (t.get_text()[:30] if isinstance(t, Text) else "the legend"))
+        for a, ta, _ in boxes:
+            if overlap(e, ta):
+                what = t.get_text()[:30] if isinstance(t, Text) else "the legend"
+                out.append("%r overlaps panel %r" % (what, a.get_title()[:30]))
+    return out
 
 
 def phase(F):
@@ -478,7 +543,7 @@ def fig_pca_variance(f, out):
     if ev is not None:
         sub += "; total variance Σλ = %.3f" % float(np.sum(ev))
     fig.suptitle(sub, y=0.995, fontsize=9, color="0.3")
-    fig.tight_layout()
+    fixed_layout(fig, 0.72, 0.16, 0.62, 0.6, wspace=0.16)
     out.save(fig, "pca_variance", caption="Explained variance ratio per principal component and cumulative; "
              "the dashed line marks the b used by the first synchronisation.", store_path="/pca")
 
@@ -536,7 +601,7 @@ def fig_sync_before_after(f, out):
         fig.legend(handles, names, loc="lower center", ncol=min(len(names), 7), frameon=False)
         fig.suptitle("%d walking cycles in the first %d PCA dimensions, before and after DSI "
                      "synchronisation to the median\n(%s; colour = subject)" % (N, nd, describe(f, sync_params(f, g))))
-        fig.tight_layout(rect=(0, 0.07 if len(names) > 7 else 0.045, 1, 1))
+        fixed_layout(fig, 0.82, 0.26, 0.82, 1.4 if len(names) > 7 else 1.1, wspace=0.13, hspace=0.21)
         out.save(fig, "sync_before_after", key, sync_tag(f, key),
                  "The first PCA dimensions of every cycle over the normalised gait cycle, before and after "
                  "synchronisation to the median (black); colour = subject.", "/sync/" + key)
@@ -596,7 +661,7 @@ def fig_distance_matrix(f, out):
         bt = np.median(M[~same & off]) if (~same & off).any() else float("nan")
         ax.set_title("DSI distance matrix, %d cycles (%s)\nmedian within-subject %.1f, "
                      "between-subject %.1f" % (N, describe(f, sync_params(f, g)), w, bt))
-        fig.tight_layout()
+        fixed_layout(fig, 0.3, 0.68, 0.52, 0.7)
         out.save(fig, "distance_matrix", key, sync_tag(f, key),
                  "Synchronisation distance D(n,m) of every ordered pair of cycles, grouped by subject.", "/sync/" + key)
 
@@ -647,7 +712,7 @@ def fig_model_mean_sigma(f, out):
                 axes[nrow - 2, c].tick_params(labelbottom=True)
         fig.suptitle(r"Action model $\Gamma$ (all subjects): mean performance $\bar{\Psi}_t$ $\pm$ $\sigma_t$ (1 and 3) per PCA dimension" "\n"
                      "%s cycles; %s" % (attr(m, "n_cycles", "?"), describe(f, model_params(f, f["models"][key]))))
-        fig.tight_layout()
+        fixed_layout(fig, 0.82, 0.26, 0.9, 0.6, wspace=0.27, hspace=0.36)
         out.save(fig, "model_mean_sigma", key, model_tag(f, key),
                  "Mean performance with ±1σ and ±3σ bands per PCA dimension.", "/models/%s/all" % key)
 
@@ -820,7 +885,7 @@ def fig_subject_models(f, out):
         fig.legend(h, lab, loc="center right", frameon=False)
         fig.suptitle("Per-subject mean performances (each synchronised to its own median) vs the action model\n"
                      "%s" % describe(f, model_params(f, g)))
-        fig.tight_layout(rect=(0, 0, 0.83, 1))
+        fixed_layout(fig, 0.82, 2.35, 0.82, 0.6, wspace=0.23, hspace=0.16)
         out.save(fig, "subject_models", key, model_tag(f, key),
                  "Each subject's own mean performance against the action model.", "/models/" + key)
 
@@ -903,7 +968,7 @@ def fig_analysis_cosines(f, out):
         fig.legend(h, lab, loc="lower center", ncol=P, frameon=False)
         fig.suptitle("Gait analysis: limb direction cosines (%s) of %d synchronised performances\n"
                      "action model: %s" % (frame, P, analysis_model_text(f, g)))
-        fig.tight_layout(rect=(0, 0.035, 1, 1))
+        fixed_layout(fig, 1.0, 0.26, 0.82, 0.95, wspace=0.24, hspace=0.14)
         out.save(fig, "analysis_cosines", key, analysis_tag(f, key),
                  "Direction cosines of each analysed limb and axis over the synchronised cycle.", "/analysis/" + key)
 
@@ -958,7 +1023,7 @@ def fig_analysis_angles(f, out):
             ax.legend(loc="upper left", fontsize=7)
         fig.suptitle("Gait analysis: differences between synchronised performances\naction model: %s"
                      % analysis_model_text(f, g))
-        fig.tight_layout()
+        fixed_layout(fig, 0.64, 0.26, 0.82, 0.6, wspace=0.17, hspace=0.38)
         out.save(fig, "analysis_angles", key, analysis_tag(f, key),
                  "Angle between corresponding limbs per pair, and each performance's deviation from the model.",
                  "/analysis/" + key)
@@ -1248,7 +1313,7 @@ def fig_disparity_path(f, out):
         fig.suptitle("Disparity path of %s against the median %s\n(%s; D(n,m) = %.2f)"
                      % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])),
                         describe(f, sync_params(f, g)), float(g["distance"][med, m])), fontsize=10.5)
-        fig.tight_layout()
+        fixed_layout(fig, 0.74, 0.66, 0.8, 0.6, wspace=0.17)
         out.save(fig, "disparity_path", key, sync_tag(f, key),
                  "The disparity path Δ(p) of one typical cycle (the median distance from the pattern) against the "
                  "median cycle, among every cycle's path, and the same path over the frame-to-frame distance matrix.",
@@ -1283,7 +1348,7 @@ def fig_sync_pair(f, out):
         fig.suptitle("Synchronised pair: %s onto the median %s\n(%s)"
                      % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])), describe(f, sync_params(f, g))),
                      fontsize=10.5)
-        fig.tight_layout()
+        fixed_layout(fig, 0.82, 0.26, 0.8, 0.6, wspace=0.13, hspace=0.16)
         out.save(fig, "sync_pair", key, sync_tag(f, key),
                  "PC1 and PC2 of the pair of the disparity-path figure over phase, before and after warping the "
                  "other cycle onto the median by its disparity path.", "/sync/" + key)
@@ -1356,7 +1421,7 @@ def fig_dataset(f, out):
     ax.set_ylim(0, top * 1.15 + 1)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title("Walking cycles per subject: %d kept, %d discarded" % (len(subj), len(dtrial)))
-    fig.tight_layout()
+    fixed_layout(fig, 0.65, 0.15, 0.38, 0.6)
     out.save(fig, "dataset_cycles", caption="Kept cycles and discarded ones by reason, per subject.",
              store_path="/cycles")
 
@@ -1482,7 +1547,7 @@ def fig_confusion(f, out, key=None):
     mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
     ax.set_title("%s · %s\naccuracy %s · per-subject %s"
                  % (attr(g, "protocol", "?"), group_parameters(f, members), pct(acc), pct(mca)), fontsize=9.5)
-    fig.tight_layout()
+    fixed_layout(fig, 0.68 if counts else 0.52, 0.15, 0.52, 0.56 + (0.2 if S > 14 else 0))
     same = (" The %d runs named in the title have exactly this matrix (and accuracy): one figure for them all."
             % len(members)) if len(members) > 1 else ""
     out.save(fig, "confusion", key, identify_tag(f, key),
@@ -1680,7 +1745,7 @@ def fig_joint_angles(f, out):
         sg = f["sync"][sk] if "sync" in f and sk in f["sync"] else None
         fig.suptitle("Sagittal joint angles, mean ± 1 s.d. per subject over the synchronised cycle\n%s" %
                      (describe(f, sync_params(f, sg)) if sg is not None else sk))
-        fig.tight_layout(rect=(0, 0.09, 1, 1))
+        fixed_layout(fig, 0.74, 0.25, 0.82, 1.42, wspace=0.14, hspace=0.11)
         out.save(fig, "joint_angles", key, angles_tag(f, key),
                  "Hip and knee flexion (and ankle dorsiflexion where the trials have feet) per subject, "
                  "mean ± 1 s.d. of its cycles, over the phase of the median cycle.", "/angles/" + key)
