@@ -1082,44 +1082,81 @@ def fig_segmentation(f, out, key=None):
         for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
                                 f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
             disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+    from matplotlib.collections import PolyCollection
+    from matplotlib.ticker import MaxNLocator
     for sub in ([key] if key is not None else keys):
         trials = [t for t in f["trials"] if "leg_angle" in f["trials"][t]
                   and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
         if not trials:
             continue
-        fig, axes = plt.subplots(len(trials), 1, figsize=(12, 1.9 * len(trials) + 1.1), squeeze=False)
+        # One panel for the subject, one band per trial (top to bottom, the trials in store order)
+        # with its own degree scale: a panel per trial cost about 70 ms of ticks and axes each
+        # (docs/performance.md); the same signal, maxima, cycles and labels.
+        sig = [np.degrees(np.asarray(f["trials"][t]["leg_angle"][:], dtype=float)) for t in trials]
+        finite = np.concatenate([th[np.isfinite(th)] for th in sig] + [np.zeros(0)])
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        hi = hi if hi > lo else lo + 1.0
+        lo, hi = lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo)
+        span, n = hi - lo, len(trials)
+        pitch = 1.45 * span  # a band and the line of its label
+        H = 1.3 * n + 1.6
+        fig, ax = plt.subplots(figsize=(12, H))
+        base = {t: (n - 1 - k) * pitch - lo for k, t in enumerate(trials)}  # y of the band = angle + base
+        label_y = ax.get_yaxis_transform()  # x in axes fractions, y in data
+        lines, spans, marks = [], {"kept": [], "incomplete": [], "other": []}, {k: ([], []) for k in MAXIMUM_STYLE}
+        ticks, tick_labels = [], []
+        levels = [v for v in MaxNLocator(3).tick_values(lo, hi) if lo <= v <= hi]
         nk = nd = 0
         reasons = {}
-        for ax, t in zip(axes[:, 0], trials):
+        xmax = 1
+        for t, th in zip(trials, sig):
             g = f["trials"][t]
-            th = np.degrees(np.asarray(g["leg_angle"][:], dtype=float))
+            y0 = base[t]
             fps = float(attr(g, "fps", 120.0))
-            x = np.arange(len(th))
+            xmax = max(xmax, len(th) - 1)
+            box = (y0 + lo, y0 + hi)
             for a, z in kept.get(t, []):
-                ax.axvspan(a, z, color="tab:green", alpha=0.13, lw=0)
+                spans["kept"].append((a, z, box))
             for a, z, why in disc.get(t, []):
                 r = short_reason(why)
-                c = "0.82" if r.startswith("incomplete cycle") else "tab:red"
-                ax.axvspan(a, z, color=c, alpha=0.25 if c != "0.82" else 0.35, lw=0)
+                spans["incomplete" if r.startswith("incomplete cycle") else "other"].append((a, z, box))
                 reasons[r] = reasons.get(r, 0) + 1
                 if not r.startswith("incomplete cycle"):
-                    ax.text(0.5 * (a + z), 0.96, r, transform=ax.get_xaxis_transform(), ha="center", va="top",
-                            fontsize=7, color="darkred")
-            ax.plot(x, th, color="0.15", lw=1.0)
+                    ax.text(0.5 * (a + z), y0 + hi - 0.02 * span, r, ha="center", va="top", fontsize=7,
+                            color="darkred")
+            lines.append(np.column_stack([np.arange(len(th)), th + y0]))
             mx = np.asarray(g["maxima"][:], dtype=int) if "maxima" in g else np.zeros(0, int)
             kinds = [text(k) for k in g["maxima_kind"][:]] if "maxima_kind" in g else ["?"] * len(mx)
-            for kind, (m, c, _) in MAXIMUM_STYLE.items():
+            for kind in MAXIMUM_STYLE:
                 sel = np.array([k == kind for k in kinds], dtype=bool)
                 if sel.any():
-                    ax.plot(mx[sel], th[mx[sel]], m, color=c, ms=6, mew=1.5, ls="none",
-                            mfc=c if m != "o" else "none")
+                    marks[kind][0].extend(mx[sel].tolist())
+                    marks[kind][1].extend((th[mx[sel]] + y0).tolist())
             k1, d1 = len(kept.get(t, [])), len(disc.get(t, []))
             nk, nd = nk + k1, nd + d1
-            ax.set_xlim(0, max(len(th) - 1, 1))
-            ax.set_ylabel("leg angle (°)")
-            ax.set_title("%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
-                         % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), fontsize=9, loc="left")
-        axes[-1, 0].set_xlabel("frame")
+            ticks += [v + y0 for v in levels]
+            tick_labels += ["%g" % v for v in levels]
+            ax.text(0.0, y0 + hi + 0.06 * span, "%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
+                    % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), transform=label_y,
+                    fontsize=9, ha="left", va="bottom")
+        styles = {"kept": ("tab:green", 0.13), "incomplete": ("0.82", 0.35), "other": ("tab:red", 0.25)}
+        for what, rects in spans.items():
+            if rects:
+                c, alpha = styles[what]
+                ax.add_collection(PolyCollection([[(a, y0), (z, y0), (z, y1), (a, y1)] for a, z, (y0, y1) in rects],
+                                                 facecolors=c, alpha=alpha, linewidths=0))
+        ax.add_collection(LineCollection(lines, colors="0.15", linewidths=1.0))
+        for kind, (m, c, _) in MAXIMUM_STYLE.items():
+            if marks[kind][0]:
+                ax.plot(marks[kind][0], marks[kind][1], m, color=c, ms=6, mew=1.5, ls="none",
+                        mfc=c if m != "o" else "none")
+        ax.set_xlim(0, xmax)
+        ax.set_ylim(-0.1 * span, (n - 1) * pitch + 1.3 * span)
+        ax.set_yticks(ticks)
+        ax.set_yticklabels(tick_labels, fontsize=8)
+        ax.grid(axis="y", visible=False)
+        ax.set_ylabel("leg angle (°), one band per trial")
+        ax.set_xlabel("frame")
         handles = [Line2D([], [], color="0.15", lw=1, label="smoothed angle between the legs")]
         handles += [Line2D([], [], marker=m, color=c, mfc=c if m != "o" else "none", ls="none", label=lab)
                     for m, c, lab in MAXIMUM_STYLE.values()]
@@ -1128,14 +1165,11 @@ def fig_segmentation(f, out, key=None):
                     Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
         fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
         fig.suptitle("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
-                     % (sub, len(trials), "" if len(trials) == 1 else "s", nk, nd),
-                     y=1 - 0.12 / (1.9 * len(trials) + 1.1), va="top")
-        H = 1.9 * len(trials) + 1.1  # fixed margins (in inches): no tight_layout pass, half the drawing time
-        fig.subplots_adjust(left=0.06, right=0.99, top=1 - 0.8 / H, bottom=1.2 / H, hspace=0.62)
+                     % (sub, n, "" if n == 1 else "s", nk, nd), y=1 - 0.12 / H, va="top")
+        fixed_layout(fig, 0.6, 0.12, 0.55, 1.05)
         out.save(fig, "segmentation", sub, "S" + sub,
                  "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
                  "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
-
 
 def gait_event_keys(f):
     """The trials a gait-events figure is drawn for: the first trial (by name) of each subject
