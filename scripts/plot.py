@@ -54,6 +54,10 @@ PSI = r"$\tilde{\psi}_{%d}$"  # PCA score of dimension k
 plt.rcParams.update({
     "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 10, "legend.fontsize": 8,
     "figure.titlesize": 12, "axes.grid": True, "grid.alpha": 0.3, "grid.linewidth": 0.5,
+    # Titles at the top of their panel (+ axes.titlepad) instead of placed above whatever the
+    # panel's x axis has at its top: none of these figures has ticks there, and the placement
+    # measures the axis of every panel of a row (about a tenth of a gait-events figure's time).
+    "axes.titley": 1.0,
 })
 
 

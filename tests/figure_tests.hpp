@@ -57,7 +57,11 @@ inline std::filesystem::path paper_figures() {
     fs::remove_all(out, ec);
     fs::create_directories(out);
     const std::string log = (root / "paper.log").string();
+    // Every figure's fixed layout is checked as it is drawn (plot.py, layout_problems): one line
+    // per PNG in DIR/layout_check.txt, "FILE: ok" or what is clipped or overlaps.
+    ::setenv("GAITFLOW_CHECK_LAYOUT", (out / "layout_check.txt").c_str(), 1);
     const int rc = run_cli("paper --no-table --data '" + data_dir() + "' --out '" + out.string() + "'", log);
+    ::unsetenv("GAITFLOW_CHECK_LAYOUT");
     INFO(slurp(log));
     if (rc != 0) ::close(lock);
     REQUIRE(rc == 0);

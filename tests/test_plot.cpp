@@ -46,6 +46,19 @@ TEST_CASE("every figure of the paper store, drawn once for the figure tests", "[
   CHECK(manifest.find("\"footnote\": \"/sync/b10_mu0.05_D40_") != std::string::npos);  // the key, as a footnote
   CHECK(manifest.find("Disparity path of ") != std::string::npos);
   CHECK(manifest.find("Cycle segmentation, subject 07") != std::string::npos);
+  // Fixed margins instead of tight_layout (issue 20): no figure has text outside it or panels
+  // whose labels overlap, as drawn (one line per PNG of the manifest).
+  std::size_t files = 0;
+  for (std::size_t at = 0; (at = manifest.find("\"file\": \"", at)) != std::string::npos; ++at) ++files;
+  std::ifstream check((paper / "layout_check.txt").string());
+  std::size_t lines = 0;
+  for (std::string line; std::getline(check, line); ++lines) {
+    INFO(line);
+    CHECK(line.size() > 4);
+    CHECK(line.substr(line.size() - 4) == ": ok");
+  }
+  CHECK(files >= kFigures.size());
+  CHECK(lines == files);
 }
 
 /// A small store with a sync (PCA, the sync set and its disparity paths) and the segmentation signal.
