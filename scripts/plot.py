@@ -109,6 +109,10 @@ SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"Crea
 # up to a fifth of a tall figure's time (segmentation_S35: 1320 x 5300 pixels), several times
 # faster (docs/performance.md).
 PNG_OPTIONS = {"compress_level": 1}
+# The segmentation and gait-events figures (one per subject, 12 in wide, up to 23 bands) are saved
+# at 9/11 of --dpi (90 at the default 110): 1080 pixels wide, their 7-9 pt text still legible, and
+# about a sixth less of their drawing time (issue 20, docs/performance.md).
+BIG_DPI_SCALE = 90 / 110
 FOOTNOTE_IN = 0.24  # inches added below a figure for its footnote (the store key)
 
 
@@ -342,19 +346,21 @@ class Out:
         self.used.add(n)
         return n + "." + self.fmt
 
-    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None):
+    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None, dpi_scale=1.0):
         """Saves `fig` as base[_tag].fmt; `caption` says what it shows (manifest), `store_path`
         (e.g. /sync/<key>) is drawn as the footnote; `keys`: every store key the figure shows
-        (several runs sharing one confusion figure), `key` first."""
+        (several runs sharing one confusion figure), `key` first. `dpi_scale`: the big figures drawn
+        once per subject are saved at BIG_DPI_SCALE of --dpi (docs/figures.md)."""
         foot = store_path or (key and ("key " + key)) or ""
         if foot:
             add_footnote(fig, "data: " + foot)
         path = os.path.join(self.dir, self.name(base, tag))
         t0 = time.process_time()
+        dpi = max(DPI_RANGE[0], int(round(self.dpi * dpi_scale)))
         check = os.environ.get("GAITFLOW_CHECK_LAYOUT") and self.fmt == "png"
         if check:
-            fig.set_dpi(self.dpi)  # savefig then keeps the dpi, and the extents checked are those drawn
-        fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
+            fig.set_dpi(dpi)  # savefig then keeps the dpi, and the extents checked are those drawn
+        fig.savefig(path, dpi=dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
                     **({"pil_kwargs": PNG_OPTIONS} if self.fmt == "png" else {}))
         if check:
             problems = layout_problems(fig)
@@ -1173,7 +1179,8 @@ def fig_segmentation(f, out, key=None):
         fixed_layout(fig, 0.6, 0.12, 0.55, 1.05)
         out.save(fig, "segmentation", sub, "S" + sub,
                  "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
-                 "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
+                 "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub,
+                 dpi_scale=BIG_DPI_SCALE)
 
 def gait_event_keys(f):
     """The trials a gait-events figure is drawn for: the first trial (by name) of each subject
@@ -1273,7 +1280,7 @@ def fig_gait_events(f, out, key=None):
         out.save(fig, "gait_events", t, t,
                  "Gait-event signals of trial %s by Zeni et al. 2008 and O'Connor et al. 2007, their heel strikes "
                  "and toe offs per foot, and the kept and discarded cycles (method.md, Gait events)." % t,
-                 "/trials/%s/events" % t)
+                 "/trials/%s/events" % t, dpi_scale=BIG_DPI_SCALE)
 
 
 def pair_of(g):

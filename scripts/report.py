@@ -131,8 +131,9 @@ class Drawer:
 def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
     """(order, task) per figure to draw, of the kinds in `sections` (None: all): one task per figure
     kind, or per key for the kinds drawn key by key; the costliest first, so that the workers end
-    together. Cost in panels of about 70 ms (measured, docs/performance.md): a segmentation figure
-    one per trial, a confusion heatmap 2, a sweep 5, any other figure (several panels) 10."""
+    together. Cost in units of about 70 ms of CPU (measured on the paper store, docs/performance.md):
+    a segmentation figure 1 + a quarter per trial (one panel, a band per trial), a gait-events
+    figure 3, a confusion heatmap 2, a sweep 5, any other figure (several panels) 5."""
     tasks = []
     for i, fg in enumerate(plot.FIGURES):
         if sections is not None and fg.section not in sections:
@@ -148,8 +149,8 @@ def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
     def cost(t):
         fn, key = t[1][2], t[1][3]
         if fn == "fig_segmentation":
-            return trials.get(key, 1)
-        return {"fig_confusion": 2, "fig_sweep": 5}.get(fn, 10)
+            return 1 + trials.get(key, 1) / 4
+        return {"fig_gait_events": 3, "fig_confusion": 2, "fig_sweep": 5}.get(fn, 5)
     return sorted(tasks, key=lambda t: -cost(t))
 
 
