@@ -1581,10 +1581,11 @@ def fig_confusion(f, out, key=None):
     ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
     ax.set_yticks(range(S))
     ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
-    ax.set_xticks(np.arange(-0.5, S, 1), minor=True)
-    ax.set_yticks(np.arange(-0.5, S, 1), minor=True)
-    ax.tick_params(which="minor", length=0)
-    ax.grid(which="minor", color="white", lw=0.8)
+    # White lines between the cells: one collection, not a minor tick per line (each tick is
+    # made and drawn with its own lines and label).
+    edges = np.arange(-0.5, S, 1)
+    ax.add_collection(LineCollection([[(e, -0.5), (e, S - 0.5)] for e in edges] +
+                                     [[(-0.5, e), (S - 0.5, e)] for e in edges], colors="white", linewidths=0.8))
     ax.grid(which="major", visible=False)
     ax.set_xlabel("predicted subject")
     ax.set_ylabel("true subject (tests)")
