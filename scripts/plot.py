@@ -54,6 +54,10 @@ PSI = r"$\tilde{\psi}_{%d}$"  # PCA score of dimension k
 plt.rcParams.update({
     "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 10, "legend.fontsize": 8,
     "figure.titlesize": 12, "axes.grid": True, "grid.alpha": 0.3, "grid.linewidth": 0.5,
+    # Titles at the top of their panel (+ axes.titlepad) instead of placed above whatever the
+    # panel's x axis has at its top: none of these figures has ticks there, and the placement
+    # measures the axis of every panel of a row (about a tenth of a gait-events figure's time).
+    "axes.titley": 1.0,
 })
 
 
@@ -105,6 +109,10 @@ SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"Crea
 # up to a fifth of a tall figure's time (segmentation_S35: 1320 x 5300 pixels), several times
 # faster (docs/performance.md).
 PNG_OPTIONS = {"compress_level": 1}
+# The segmentation and gait-events figures (one per subject, 12 in wide, up to 23 bands) are saved
+# at 9/11 of --dpi (90 at the default 110): 1080 pixels wide, their 7-9 pt text still legible, and
+# about a sixth less of their drawing time (issue 20, docs/performance.md).
+BIG_DPI_SCALE = 90 / 110
 FOOTNOTE_IN = 0.24  # inches added below a figure for its footnote (the store key)
 
 
@@ -338,17 +346,30 @@ class Out:
         self.used.add(n)
         return n + "." + self.fmt
 
-    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None):
+    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None, dpi_scale=1.0):
         """Saves `fig` as base[_tag].fmt; `caption` says what it shows (manifest), `store_path`
         (e.g. /sync/<key>) is drawn as the footnote; `keys`: every store key the figure shows
-        (several runs sharing one confusion figure), `key` first."""
+        (several runs sharing one confusion figure), `key` first. `dpi_scale`: the big figures drawn
+        once per subject are saved at BIG_DPI_SCALE of --dpi (docs/figures.md)."""
         foot = store_path or (key and ("key " + key)) or ""
         if foot:
             add_footnote(fig, "data: " + foot)
         path = os.path.join(self.dir, self.name(base, tag))
         t0 = time.process_time()
-        fig.savefig(path, dpi=self.dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
+        dpi = max(DPI_RANGE[0], int(round(self.dpi * dpi_scale)))
+        check = os.environ.get("GAITFLOW_CHECK_LAYOUT") and self.fmt == "png"
+        if check:
+            fig.set_dpi(dpi)  # savefig then keeps the dpi, and the extents checked are those drawn
+        fig.savefig(path, dpi=dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
                     **({"pil_kwargs": PNG_OPTIONS} if self.fmt == "png" else {}))
+        if check:
+            problems = layout_problems(fig)
+            line = "%s: %s\n" % (os.path.basename(path), "; ".join(problems) if problems else "ok")
+            fd = os.open(os.environ["GAITFLOW_CHECK_LAYOUT"], os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+            try:
+                os.write(fd, line.encode())  # one write per figure: the drawing processes share the file
+            finally:
+                os.close(fd)
         titles = [t.get_text() for t in ([fig._suptitle] if fig._suptitle is not None else []) if t.get_text()]
         axes_titles = [a.get_title() for a in fig.axes if a.get_visible() and a.get_title()]
         plt.close(fig)
@@ -380,6 +401,60 @@ def add_footnote(fig, text_):
         lg.set_bbox_to_anchor((0, d, 1, k), transform=fig.transFigure)
     fig.set_size_inches(w, H)
     fig.text(0.006, 0.25 * d, text_, ha="left", va="bottom", fontsize=6.5, color="0.45")
+
+
+def fixed_layout(fig, left, right, top, bottom, wspace=None, hspace=None):
+    """Margins in inches (from the figure's edges to the axes' edges: tick labels, axis labels,
+    titles, legends and the suptitle go there) and the gaps between axes (fractions of the mean
+    axes width / height, as subplots_adjust takes them) instead of a tight_layout pass, which
+    draws the figure once more only to measure its text (about 14% of the drawing time; issue 20,
+    docs/performance.md). The margins were taken from tight_layout's on the paper's store, with a
+    little more room; the figures' tests check that no text leaves the figure and that no two
+    panels' labels overlap (check_layout)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1 - right / w, top=1 - top / h, bottom=bottom / h,
+                        wspace=wspace, hspace=hspace)
+
+
+def layout_problems(fig):
+    """What a fixed layout got wrong, after the figure was drawn (savefig): text that leaves the
+    figure, and labels of two panels, or a panel's and the figure's own text (suptitle, legends,
+    footnote), that overlap. [] when none. Costs only the extents of text already laid out; run
+    where GAITFLOW_CHECK_LAYOUT names a file (the figure tests), see Out.save."""
+    from matplotlib.text import Text
+    r = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    tol = 1.5  # pixels
+    out = []
+
+    def outside(e):
+        return e.x0 < -tol or e.y0 < -tol or e.x1 > W + tol or e.y1 > H + tol
+    axes = [a for a in fig.axes if a.get_visible() and a.name != "3d"]
+    boxes = [(a, a.get_tightbbox(r), a.get_position()) for a in axes]
+    for a, ta, _ in boxes:  # the drawn tick labels, axis labels, titles and legends of a panel
+        if outside(ta):
+            out.append("panel %r: its labels leave the figure (%.0f..%.0f x %.0f..%.0f of %.0f x %.0f px)"
+                       % (a.get_title()[:30], ta.x0, ta.x1, ta.y0, ta.y1, W, H))
+
+    def overlap(a, b):
+        return min(a.x1, b.x1) - max(a.x0, b.x0) > tol and min(a.y1, b.y1) - max(a.y0, b.y0) > tol
+    for i, (a, ta, pa) in enumerate(boxes):
+        for b, tb, pb in boxes[i + 1:]:
+            if overlap(pa, pb):  # twins, insets and colorbars inside a panel: drawn over it on purpose
+                continue
+            if overlap(ta, tb):
+                out.append("panels %r and %r overlap" % (a.get_title()[:30], b.get_title()[:30]))
+    own = [t for t in fig.texts if t.get_visible() and t.get_text().strip()]
+    own += [fig._suptitle] if fig._suptitle is not None and fig._suptitle.get_text() else []
+    for t in own + list(fig.legends):
+        e = t.get_window_extent(r)
+        if outside(e):
+            out.append("%r leaves the figure" % (t.get_text()[:30] if isinstance(t, Text) else "the legend"))
+        for a, ta, _ in boxes:
+            if overlap(e, ta):
+                what = t.get_text()[:30] if isinstance(t, Text) else "the legend"
+                out.append("%r overlaps panel %r" % (what, a.get_title()[:30]))
+    return out
 
 
 def phase(F):
@@ -478,7 +553,7 @@ def fig_pca_variance(f, out):
     if ev is not None:
         sub += "; total variance Σλ = %.3f" % float(np.sum(ev))
     fig.suptitle(sub, y=0.995, fontsize=9, color="0.3")
-    fig.tight_layout()
+    fixed_layout(fig, 0.72, 0.16, 0.62, 0.6, wspace=0.16)
     out.save(fig, "pca_variance", caption="Explained variance ratio per principal component and cumulative; "
              "the dashed line marks the b used by the first synchronisation.", store_path="/pca")
 
@@ -536,7 +611,7 @@ def fig_sync_before_after(f, out):
         fig.legend(handles, names, loc="lower center", ncol=min(len(names), 7), frameon=False)
         fig.suptitle("%d walking cycles in the first %d PCA dimensions, before and after DSI "
                      "synchronisation to the median\n(%s; colour = subject)" % (N, nd, describe(f, sync_params(f, g))))
-        fig.tight_layout(rect=(0, 0.07 if len(names) > 7 else 0.045, 1, 1))
+        fixed_layout(fig, 0.82, 0.26, 0.82, 1.4 if len(names) > 7 else 1.1, wspace=0.13, hspace=0.21)
         out.save(fig, "sync_before_after", key, sync_tag(f, key),
                  "The first PCA dimensions of every cycle over the normalised gait cycle, before and after "
                  "synchronisation to the median (black); colour = subject.", "/sync/" + key)
@@ -596,7 +671,7 @@ def fig_distance_matrix(f, out):
         bt = np.median(M[~same & off]) if (~same & off).any() else float("nan")
         ax.set_title("DSI distance matrix, %d cycles (%s)\nmedian within-subject %.1f, "
                      "between-subject %.1f" % (N, describe(f, sync_params(f, g)), w, bt))
-        fig.tight_layout()
+        fixed_layout(fig, 0.3, 0.68, 0.52, 0.7)
         out.save(fig, "distance_matrix", key, sync_tag(f, key),
                  "Synchronisation distance D(n,m) of every ordered pair of cycles, grouped by subject.", "/sync/" + key)
 
@@ -647,7 +722,7 @@ def fig_model_mean_sigma(f, out):
                 axes[nrow - 2, c].tick_params(labelbottom=True)
         fig.suptitle(r"Action model $\Gamma$ (all subjects): mean performance $\bar{\Psi}_t$ $\pm$ $\sigma_t$ (1 and 3) per PCA dimension" "\n"
                      "%s cycles; %s" % (attr(m, "n_cycles", "?"), describe(f, model_params(f, f["models"][key]))))
-        fig.tight_layout()
+        fixed_layout(fig, 0.82, 0.26, 0.9, 0.6, wspace=0.27, hspace=0.36)
         out.save(fig, "model_mean_sigma", key, model_tag(f, key),
                  "Mean performance with ±1σ and ±3σ bands per PCA dimension.", "/models/%s/all" % key)
 
@@ -820,7 +895,7 @@ def fig_subject_models(f, out):
         fig.legend(h, lab, loc="center right", frameon=False)
         fig.suptitle("Per-subject mean performances (each synchronised to its own median) vs the action model\n"
                      "%s" % describe(f, model_params(f, g)))
-        fig.tight_layout(rect=(0, 0, 0.83, 1))
+        fixed_layout(fig, 0.82, 2.35, 0.82, 0.6, wspace=0.23, hspace=0.16)
         out.save(fig, "subject_models", key, model_tag(f, key),
                  "Each subject's own mean performance against the action model.", "/models/" + key)
 
@@ -903,7 +978,7 @@ def fig_analysis_cosines(f, out):
         fig.legend(h, lab, loc="lower center", ncol=P, frameon=False)
         fig.suptitle("Gait analysis: limb direction cosines (%s) of %d synchronised performances\n"
                      "action model: %s" % (frame, P, analysis_model_text(f, g)))
-        fig.tight_layout(rect=(0, 0.035, 1, 1))
+        fixed_layout(fig, 1.0, 0.26, 0.82, 0.95, wspace=0.24, hspace=0.14)
         out.save(fig, "analysis_cosines", key, analysis_tag(f, key),
                  "Direction cosines of each analysed limb and axis over the synchronised cycle.", "/analysis/" + key)
 
@@ -958,7 +1033,7 @@ def fig_analysis_angles(f, out):
             ax.legend(loc="upper left", fontsize=7)
         fig.suptitle("Gait analysis: differences between synchronised performances\naction model: %s"
                      % analysis_model_text(f, g))
-        fig.tight_layout()
+        fixed_layout(fig, 0.64, 0.26, 0.82, 0.6, wspace=0.17, hspace=0.38)
         out.save(fig, "analysis_angles", key, analysis_tag(f, key),
                  "Angle between corresponding limbs per pair, and each performance's deviation from the model.",
                  "/analysis/" + key)
@@ -1017,44 +1092,81 @@ def fig_segmentation(f, out, key=None):
         for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
                                 f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
             disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+    from matplotlib.collections import PolyCollection
+    from matplotlib.ticker import MaxNLocator
     for sub in ([key] if key is not None else keys):
         trials = [t for t in f["trials"] if "leg_angle" in f["trials"][t]
                   and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
         if not trials:
             continue
-        fig, axes = plt.subplots(len(trials), 1, figsize=(12, 1.9 * len(trials) + 1.1), squeeze=False)
+        # One panel for the subject, one band per trial (top to bottom, the trials in store order)
+        # with its own degree scale: a panel per trial cost about 70 ms of ticks and axes each
+        # (docs/performance.md); the same signal, maxima, cycles and labels.
+        sig = [np.degrees(np.asarray(f["trials"][t]["leg_angle"][:], dtype=float)) for t in trials]
+        finite = np.concatenate([th[np.isfinite(th)] for th in sig] + [np.zeros(0)])
+        lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+        hi = hi if hi > lo else lo + 1.0
+        lo, hi = lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo)
+        span, n = hi - lo, len(trials)
+        pitch = 1.45 * span  # a band and the line of its label
+        H = 1.3 * n + 1.6
+        fig, ax = plt.subplots(figsize=(12, H))
+        base = {t: (n - 1 - k) * pitch - lo for k, t in enumerate(trials)}  # y of the band = angle + base
+        label_y = ax.get_yaxis_transform()  # x in axes fractions, y in data
+        lines, spans, marks = [], {"kept": [], "incomplete": [], "other": []}, {k: ([], []) for k in MAXIMUM_STYLE}
+        ticks, tick_labels = [], []
+        levels = [v for v in MaxNLocator(3).tick_values(lo, hi) if lo <= v <= hi]
         nk = nd = 0
         reasons = {}
-        for ax, t in zip(axes[:, 0], trials):
+        xmax = 1
+        for t, th in zip(trials, sig):
             g = f["trials"][t]
-            th = np.degrees(np.asarray(g["leg_angle"][:], dtype=float))
+            y0 = base[t]
             fps = float(attr(g, "fps", 120.0))
-            x = np.arange(len(th))
+            xmax = max(xmax, len(th) - 1)
+            box = (y0 + lo, y0 + hi)
             for a, z in kept.get(t, []):
-                ax.axvspan(a, z, color="tab:green", alpha=0.13, lw=0)
+                spans["kept"].append((a, z, box))
             for a, z, why in disc.get(t, []):
                 r = short_reason(why)
-                c = "0.82" if r.startswith("incomplete cycle") else "tab:red"
-                ax.axvspan(a, z, color=c, alpha=0.25 if c != "0.82" else 0.35, lw=0)
+                spans["incomplete" if r.startswith("incomplete cycle") else "other"].append((a, z, box))
                 reasons[r] = reasons.get(r, 0) + 1
                 if not r.startswith("incomplete cycle"):
-                    ax.text(0.5 * (a + z), 0.96, r, transform=ax.get_xaxis_transform(), ha="center", va="top",
-                            fontsize=7, color="darkred")
-            ax.plot(x, th, color="0.15", lw=1.0)
+                    ax.text(0.5 * (a + z), y0 + hi - 0.02 * span, r, ha="center", va="top", fontsize=7,
+                            color="darkred")
+            lines.append(np.column_stack([np.arange(len(th)), th + y0]))
             mx = np.asarray(g["maxima"][:], dtype=int) if "maxima" in g else np.zeros(0, int)
             kinds = [text(k) for k in g["maxima_kind"][:]] if "maxima_kind" in g else ["?"] * len(mx)
-            for kind, (m, c, _) in MAXIMUM_STYLE.items():
+            for kind in MAXIMUM_STYLE:
                 sel = np.array([k == kind for k in kinds], dtype=bool)
                 if sel.any():
-                    ax.plot(mx[sel], th[mx[sel]], m, color=c, ms=6, mew=1.5, ls="none",
-                            mfc=c if m != "o" else "none")
+                    marks[kind][0].extend(mx[sel].tolist())
+                    marks[kind][1].extend((th[mx[sel]] + y0).tolist())
             k1, d1 = len(kept.get(t, [])), len(disc.get(t, []))
             nk, nd = nk + k1, nd + d1
-            ax.set_xlim(0, max(len(th) - 1, 1))
-            ax.set_ylabel("leg angle (°)")
-            ax.set_title("%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
-                         % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), fontsize=9, loc="left")
-        axes[-1, 0].set_xlabel("frame")
+            ticks += [v + y0 for v in levels]
+            tick_labels += ["%g" % v for v in levels]
+            ax.text(0.0, y0 + hi + 0.06 * span, "%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
+                    % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), transform=label_y,
+                    fontsize=9, ha="left", va="bottom")
+        styles = {"kept": ("tab:green", 0.13), "incomplete": ("0.82", 0.35), "other": ("tab:red", 0.25)}
+        for what, rects in spans.items():
+            if rects:
+                c, alpha = styles[what]
+                ax.add_collection(PolyCollection([[(a, y0), (z, y0), (z, y1), (a, y1)] for a, z, (y0, y1) in rects],
+                                                 facecolors=c, alpha=alpha, linewidths=0))
+        ax.add_collection(LineCollection(lines, colors="0.15", linewidths=1.0))
+        for kind, (m, c, _) in MAXIMUM_STYLE.items():
+            if marks[kind][0]:
+                ax.plot(marks[kind][0], marks[kind][1], m, color=c, ms=6, mew=1.5, ls="none",
+                        mfc=c if m != "o" else "none")
+        ax.set_xlim(0, xmax)
+        ax.set_ylim(-0.1 * span, (n - 1) * pitch + 1.3 * span)
+        ax.set_yticks(ticks)
+        ax.set_yticklabels(tick_labels, fontsize=8)
+        ax.grid(axis="y", visible=False)
+        ax.set_ylabel("leg angle (°), one band per trial")
+        ax.set_xlabel("frame")
         handles = [Line2D([], [], color="0.15", lw=1, label="smoothed angle between the legs")]
         handles += [Line2D([], [], marker=m, color=c, mfc=c if m != "o" else "none", ls="none", label=lab)
                     for m, c, lab in MAXIMUM_STYLE.values()]
@@ -1063,14 +1175,12 @@ def fig_segmentation(f, out, key=None):
                     Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
         fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
         fig.suptitle("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
-                     % (sub, len(trials), "" if len(trials) == 1 else "s", nk, nd),
-                     y=1 - 0.12 / (1.9 * len(trials) + 1.1), va="top")
-        H = 1.9 * len(trials) + 1.1  # fixed margins (in inches): no tight_layout pass, half the drawing time
-        fig.subplots_adjust(left=0.06, right=0.99, top=1 - 0.8 / H, bottom=1.2 / H, hspace=0.62)
+                     % (sub, n, "" if n == 1 else "s", nk, nd), y=1 - 0.12 / H, va="top")
+        fixed_layout(fig, 0.6, 0.12, 0.55, 1.05)
         out.save(fig, "segmentation", sub, "S" + sub,
                  "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
-                 "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub)
-
+                 "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub,
+                 dpi_scale=BIG_DPI_SCALE)
 
 def gait_event_keys(f):
     """The trials a gait-events figure is drawn for: the first trial (by name) of each subject
@@ -1170,7 +1280,7 @@ def fig_gait_events(f, out, key=None):
         out.save(fig, "gait_events", t, t,
                  "Gait-event signals of trial %s by Zeni et al. 2008 and O'Connor et al. 2007, their heel strikes "
                  "and toe offs per foot, and the kept and discarded cycles (method.md, Gait events)." % t,
-                 "/trials/%s/events" % t)
+                 "/trials/%s/events" % t, dpi_scale=BIG_DPI_SCALE)
 
 
 def pair_of(g):
@@ -1248,7 +1358,7 @@ def fig_disparity_path(f, out):
         fig.suptitle("Disparity path of %s against the median %s\n(%s; D(n,m) = %.2f)"
                      % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])),
                         describe(f, sync_params(f, g)), float(g["distance"][med, m])), fontsize=10.5)
-        fig.tight_layout()
+        fixed_layout(fig, 0.74, 0.66, 0.8, 0.6, wspace=0.17)
         out.save(fig, "disparity_path", key, sync_tag(f, key),
                  "The disparity path Δ(p) of one typical cycle (the median distance from the pattern) against the "
                  "median cycle, among every cycle's path, and the same path over the frame-to-frame distance matrix.",
@@ -1283,7 +1393,7 @@ def fig_sync_pair(f, out):
         fig.suptitle("Synchronised pair: %s onto the median %s\n(%s)"
                      % (cycle_name(f, int(rows[m])), cycle_name(f, int(rows[med])), describe(f, sync_params(f, g))),
                      fontsize=10.5)
-        fig.tight_layout()
+        fixed_layout(fig, 0.82, 0.26, 0.8, 0.6, wspace=0.13, hspace=0.16)
         out.save(fig, "sync_pair", key, sync_tag(f, key),
                  "PC1 and PC2 of the pair of the disparity-path figure over phase, before and after warping the "
                  "other cycle onto the median by its disparity path.", "/sync/" + key)
@@ -1356,7 +1466,7 @@ def fig_dataset(f, out):
     ax.set_ylim(0, top * 1.15 + 1)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title("Walking cycles per subject: %d kept, %d discarded" % (len(subj), len(dtrial)))
-    fig.tight_layout()
+    fixed_layout(fig, 0.65, 0.15, 0.38, 0.6)
     out.save(fig, "dataset_cycles", caption="Kept cycles and discarded ones by reason, per subject.",
              store_path="/cycles")
 
@@ -1471,10 +1581,11 @@ def fig_confusion(f, out, key=None):
     ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
     ax.set_yticks(range(S))
     ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
-    ax.set_xticks(np.arange(-0.5, S, 1), minor=True)
-    ax.set_yticks(np.arange(-0.5, S, 1), minor=True)
-    ax.tick_params(which="minor", length=0)
-    ax.grid(which="minor", color="white", lw=0.8)
+    # White lines between the cells: one collection, not a minor tick per line (each tick is
+    # made and drawn with its own lines and label).
+    edges = np.arange(-0.5, S, 1)
+    ax.add_collection(LineCollection([[(e, -0.5), (e, S - 0.5)] for e in edges] +
+                                     [[(-0.5, e), (S - 0.5, e)] for e in edges], colors="white", linewidths=0.8))
     ax.grid(which="major", visible=False)
     ax.set_xlabel("predicted subject")
     ax.set_ylabel("true subject (tests)")
@@ -1482,7 +1593,7 @@ def fig_confusion(f, out, key=None):
     mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
     ax.set_title("%s · %s\naccuracy %s · per-subject %s"
                  % (attr(g, "protocol", "?"), group_parameters(f, members), pct(acc), pct(mca)), fontsize=9.5)
-    fig.tight_layout()
+    fixed_layout(fig, 0.68 if counts else 0.52, 0.15, 0.52, 0.56 + (0.2 if S > 14 else 0))
     same = (" The %d runs named in the title have exactly this matrix (and accuracy): one figure for them all."
             % len(members)) if len(members) > 1 else ""
     out.save(fig, "confusion", key, identify_tag(f, key),
@@ -1680,7 +1791,7 @@ def fig_joint_angles(f, out):
         sg = f["sync"][sk] if "sync" in f and sk in f["sync"] else None
         fig.suptitle("Sagittal joint angles, mean ± 1 s.d. per subject over the synchronised cycle\n%s" %
                      (describe(f, sync_params(f, sg)) if sg is not None else sk))
-        fig.tight_layout(rect=(0, 0.09, 1, 1))
+        fixed_layout(fig, 0.74, 0.25, 0.82, 1.42, wspace=0.14, hspace=0.11)
         out.save(fig, "joint_angles", key, angles_tag(f, key),
                  "Hip and knee flexion (and ankle dorsiflexion where the trials have feet) per subject, "
                  "mean ± 1 s.d. of its cycles, over the phase of the median cycle.", "/angles/" + key)
