@@ -354,8 +354,6 @@ std::size_t space_stage(Stages& st, const IdentifyPlan& plan) {
   return st.plan().add(std::move(s));
 }
 
-namespace {
-
 /// Estimated seconds of one thread's work for a protocol run (kernel calls x their timed cost).
 double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip) {
   if (!st.estimating()) return 0;
@@ -401,8 +399,6 @@ double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams&
     cost += units * (sq * dist + Nel * path + (action ? N * (N - 1) * dist + N * path : 0));
   return cost;
 }
-
-}  // namespace
 
 std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyOptions& opt, bool write, bool naive) {
   const std::string key = "identify:" + plan.key + (naive ? "#naive" : "") + (write ? "" : "#unwritten");

@@ -178,6 +178,50 @@ void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Ei
 
 }  // namespace
 
+namespace {
+
+/// One model's cells into the outcomes `out` of one alpha (score_windows()'s decision; S, row_min
+/// and cosines as score_windows_alphas() forms them, cosines only read at alpha != 0).
+void decide_model(std::vector<TestOutcome>& out, double alpha, bool first, int subject, const RowMatrix& S,
+                  const Eigen::VectorXd& row_min, const RowMatrix& cosines) {
+  const int W = static_cast<int>(S.rows()), F = static_cast<int>(S.cols());
+  if (alpha == 0) {
+    for (int w = 0; w < W; ++w) {
+      TestOutcome& o = out[w];
+      if (first) {
+        o.score = comparable(-S(w, 0));
+        o.predicted = subject;
+      }
+      if (-row_min[w] > o.score) {  // NaN (no number in the row) never wins
+        o.score = -row_min[w];
+        o.predicted = subject;
+      }
+    }
+    return;
+  }
+  // The bound −S >= score needs alpha >= 0 (validate() keeps it so; else every cell is scored).
+  const bool bounded = alpha >= 0;
+  for (int w = 0; w < W; ++w) {
+    TestOutcome& o = out[w];
+    if (!first && bounded && !(-row_min[w] > o.score)) continue;
+    const double* s = S.row(w).data();
+    const double* c = cosines.row(w).data();
+    for (int t = 0; t < F; ++t) {
+      const bool forced = first && t == 0;
+      if (!forced && bounded && !(-s[t] > o.score)) continue;
+      double score = -s[t];
+      score += alpha * direction_log_term(c[t]);
+      score = comparable(score);
+      if (forced || score > o.score) {
+        o.score = score;
+        o.predicted = subject;
+      }
+    }
+  }
+}
+
+}  // namespace
+
 /// The reference's scores and argmax, faster: S as window_sums() forms it, and since the
 /// direction term is never positive (log of at most 1, times alpha >= 0) a cell scores at most
 /// −S(w, t): a window's cells are looked at only where −S can still beat the window's best so
@@ -187,55 +231,62 @@ void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Ei
 std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
                                        const std::vector<ScoredModel>& models) {
   if (reference_scoring_selected()) return score_windows_reference(ctx, sp, x, models);
-  const int d = ctx.params.d, b = sp.b, F = sp.F, W = F - d + 1;
-  const double alpha = ctx.params.alpha;
-  std::vector<TestOutcome> out = fresh_outcomes(W);
+  return std::move(score_windows_variants(ctx, sp, x, models, {{ctx.params.d, ctx.params.alpha}}).front());
+}
+
+std::vector<std::vector<TestOutcome>> score_windows_variants(const Context& ctx, const Space& sp, const double* x,
+                                                             const std::vector<ScoredModel>& models,
+                                                             const std::vector<ScoringVariant>& variants) {
+  const int b = sp.b, F = sp.F;
+  std::vector<std::vector<TestOutcome>> outs(variants.size());
+  if (reference_scoring_selected()) {
+    for (std::size_t k = 0; k < variants.size(); ++k) {
+      Context c = ctx;
+      c.params.d = variants[k].d;
+      c.params.alpha = variants[k].alpha;
+      outs[k] = score_windows_reference(c, sp, x, models);
+    }
+    return outs;
+  }
+  // The distinct d (first appearance order); per d the test's window directions, and whether an
+  // alpha != 0 needs the cosines.
+  struct PerD {
+    int d;
+    bool directions = false;
+    RowMatrix u;
+  };
+  std::vector<PerD> per_d;
+  std::vector<std::size_t> d_of(variants.size());
   const Eigen::Map<const RowMatrix> X(x, F, b);
+  for (std::size_t k = 0; k < variants.size(); ++k) {
+    std::size_t i = 0;
+    while (i < per_d.size() && per_d[i].d != variants[k].d) ++i;
+    if (i == per_d.size()) per_d.push_back({variants[k].d, false, {}});
+    d_of[k] = i;
+    per_d[i].directions = per_d[i].directions || variants[k].alpha != 0;
+    outs[k] = fresh_outcomes(F - variants[k].d + 1);
+  }
+  for (auto& pd : per_d)
+    if (pd.directions) pd.u = window_directions(X, F - pd.d + 1, pd.d);
   const RowMatrix X2 = X.cwiseAbs2();
-  const RowMatrix u = window_directions(X, W, d);
-  RowMatrix Wt(F, b), v(F, b), S, ext, cosines;
+  RowMatrix Wt(F, b), v(F, b), delta, S, ext, cosines;
   Eigen::VectorXd row_min;
-  // The bound −S >= score needs alpha >= 0 (validate() keeps it so; else every cell is scored).
-  const bool bounded = alpha >= 0;
   for (const auto& sm : models) {
     const bool first = &sm == &models.front();
     per_step_weights(sm, F, Wt);
-    window_sums(posture_distances(X, X2, sm.model->mean, Wt), d, ext, S, row_min);
-    if (alpha == 0) {
-      for (int w = 0; w < W; ++w) {
-        TestOutcome& o = out[w];
-        if (first) {
-          o.score = comparable(-S(w, 0));
-          o.predicted = sm.subject;
-        }
-        if (-row_min[w] > o.score) {  // NaN (no number in the row) never wins
-          o.score = -row_min[w];
-          o.predicted = sm.subject;
-        }
+    delta = posture_distances(X, X2, sm.model->mean, Wt);  // the same for every d
+    for (std::size_t i = 0; i < per_d.size(); ++i) {
+      const PerD& pd = per_d[i];
+      window_sums(delta, pd.d, ext, S, row_min);
+      if (pd.directions) {
+        mean_directions(sm.model->mean, pd.d, v);
+        cosines = (pd.u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
       }
-      continue;
-    }
-    mean_directions(sm.model->mean, d, v);
-    cosines = (u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
-    for (int w = 0; w < W; ++w) {
-      TestOutcome& o = out[w];
-      if (!first && bounded && !(-row_min[w] > o.score)) continue;
-      const double* s = S.row(w).data();
-      const double* c = cosines.row(w).data();
-      for (int t = 0; t < F; ++t) {
-        const bool forced = first && t == 0;
-        if (!forced && bounded && !(-s[t] > o.score)) continue;
-        double score = -s[t];
-        score += alpha * direction_log_term(c[t]);
-        score = comparable(score);
-        if (forced || score > o.score) {
-          o.score = score;
-          o.predicted = sm.subject;
-        }
-      }
+      for (std::size_t k = 0; k < variants.size(); ++k)
+        if (d_of[k] == i) decide_model(outs[k], variants[k].alpha, first, sm.subject, S, row_min, cosines);
     }
   }
-  return out;
+  return outs;
 }
 
 std::vector<TestOutcome> score_windows_all(const Context& ctx, const Space& sp, const double* x,

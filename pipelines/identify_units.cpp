@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
+#include <optional>
 #include <random>
 #include <set>
 #include <stdexcept>
@@ -52,30 +54,73 @@ RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionMode
   return m.sigma.cwiseMax(floor).cwiseAbs2().cwiseInverse();
 }
 
+namespace {
+
+/// The models a unit scores against: those of the subjects it removes cycles from relearnt, the
+/// others the full ones (`relearnt` and `action` own what `models` points to).
+struct UnitModels {
+  std::map<int, ActionModel> relearnt;
+  std::unique_ptr<ActionModel> action;
+  std::vector<ScoredModel> models;
+};
+
+void unit_models(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
+                 const std::set<std::int64_t>& removed, UnitModels& um) {
+  for (int s : ctx.candidates()) {
+    const Rows& rows = sp.members.at(s);
+    bool hit = false;
+    for (auto r : rows) hit = hit || removed.count(r);
+    if (hit) um.relearnt.emplace(s, model_without(ctx, sp, sp.dist.at(s), rows, removed));
+  }
+  if (ctx.need_action) {
+    Rows all(static_cast<std::size_t>(sp.resampled.rows()));
+    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
+    um.action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, removed));
+  }
+  for (int s : ctx.candidates()) {
+    const ActionModel* m = um.relearnt.count(s) ? &um.relearnt.at(s) : &full.at(s);
+    um.models.push_back({s, m, inverse_variance(ctx, sp, *m, um.action.get())});
+  }
+}
+
+void label_outcomes(const Context& ctx, std::vector<TestOutcome>& got, std::int64_t row, int repeat,
+                    std::vector<TestOutcome>& out) {
+  for (auto& o : got) {
+    o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
+    o.cycle = row;
+    o.repeat = repeat;
+    out.push_back(std::move(o));
+  }
+}
+
+/// run_unit() of a subsequence unit for several (d, alpha) at once (score_windows_variants()):
+/// one outcome list per variant.
+std::vector<std::vector<TestOutcome>> run_unit_variants(const Context& ctx, const Space& sp,
+                                                        const std::map<int, ActionModel>& full, const Rows& tests,
+                                                        const Rows& left_out, int repeat,
+                                                        const std::vector<ScoringVariant>& variants) {
+  const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
+  UnitModels um;
+  unit_models(ctx, sp, full, removed, um);
+  std::vector<std::vector<TestOutcome>> out(variants.size());
+  for (auto row : tests) {
+    auto got = score_windows_variants(ctx, sp, sp.resampled.row(row).data(), um.models, variants);
+    for (std::size_t k = 0; k < variants.size(); ++k) label_outcomes(ctx, got[k], row, repeat, out[k]);
+  }
+  return out;
+}
+
+}  // namespace
+
 /// Runs one unit of a protocol: the test cycles `tests` are removed at once from their sets,
 /// the affected models relearnt, and every test cycle scored against every eligible subject.
 std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
                                   const Rows& tests, const Rows& left_out, int repeat) {
   const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
   if (ctx.params.method != Method::Mean) return run_unit_discriminant(ctx, sp, tests, removed, repeat);
-  std::map<int, ActionModel> relearnt;
-  for (int s : ctx.candidates()) {
-    const Rows& rows = sp.members.at(s);
-    bool hit = false;
-    for (auto r : rows) hit = hit || removed.count(r);
-    if (hit) relearnt.emplace(s, model_without(ctx, sp, sp.dist.at(s), rows, removed));
-  }
-  std::unique_ptr<ActionModel> action;
-  if (ctx.need_action) {
-    Rows all(static_cast<std::size_t>(sp.resampled.rows()));
-    for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
-    action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, removed));
-  }
-  std::vector<ScoredModel> models;
-  for (int s : ctx.candidates()) {
-    const ActionModel* m = relearnt.count(s) ? &relearnt.at(s) : &full.at(s);
-    models.push_back({s, m, inverse_variance(ctx, sp, *m, action.get())});
-  }
+  UnitModels um;
+  unit_models(ctx, sp, full, removed, um);
+  const std::vector<ScoredModel>& models = um.models;
   std::vector<TestOutcome> out;
   for (auto row : tests) {
     const double* x = sp.resampled.row(row).data();
@@ -84,12 +129,7 @@ std::vector<TestOutcome> run_unit(const Context& ctx, const Space& sp, const std
       got.push_back(score_full_cycle(ctx, sp, x, models));
     else if (ctx.params.fusion != Fusion::None) got = score_windows_all(ctx, sp, x, models);  // every model's score
     else got = score_windows(ctx, sp, x, models);
-    for (auto& o : got) {
-      o.true_subject = ctx.subject[static_cast<std::size_t>(row)];
-      o.cycle = row;
-      o.repeat = repeat;
-      out.push_back(o);
-    }
+    label_outcomes(ctx, got, row, repeat, out);
   }
   return out;
 }
@@ -222,8 +262,22 @@ std::vector<Rows> kfold_folds(const Context& ctx) {
 
 }  // namespace identify_detail
 
-IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
-                                      const std::atomic<bool>* cancel, bool naive, progress::Stage* bar) {
+bool runs_shareable(const IdentifyParams& p) {
+  return p.method == Method::Mean && (p.protocol == Protocol::Subseq || p.protocol == Protocol::SubseqAll) &&
+         p.fusion == Fusion::None && !identify_detail::reference_scoring_selected();
+}
+
+namespace {
+
+/// compute_identify_units() for plans[k] with params[k] (one entry: the plain run of plans[0] with
+/// opt.params; several: runs_shareable(), one shared run of the units, opt.params = params[0]).
+std::vector<IdentifyResult> identify_units_impl(const IdentifyInputs& in, const std::vector<const IdentifyPlan*>& plans,
+                                                const IdentifyOptions& opt, const std::vector<IdentifyParams>& params,
+                                                const std::atomic<bool>* cancel, bool naive, progress::Stage* bar) {
+  const IdentifyPlan& plan = *plans.front();
+  const bool multi = params.size() > 1;
+  std::vector<identify_detail::ScoringVariant> variants;
+  for (const auto& p : params) variants.push_back({p.d, p.alpha});
   using namespace identify_detail;
   const auto t0 = std::chrono::steady_clock::now();
   Context ctx;
@@ -239,8 +293,6 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
   const bool fold = opt.params.pca_scope == PcaScope::Fold;
   if (fold ? !in.training : !in.space) throw DataError("identification inputs not loaded for this plan");
 
-  IdentifyResult res;
-  res.key = plan.key;
   std::map<int, ActionModel> global_full;
   if (!fold) {
     const std::vector<int>& el = ctx.candidates();
@@ -347,7 +399,7 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
           unit_repeat.push_back(0);
         }
   }
-  std::vector<std::vector<TestOutcome>> results(units.size());
+  std::vector<std::vector<std::vector<TestOutcome>>> results(units.size());  // [unit][point]
   std::atomic<bool> cancelled{false};
   if (bar) bar->set_total(units.size());
   run_in_arena(opt.threads, [&] {
@@ -356,46 +408,74 @@ IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPl
         cancelled = true;
         return;
       }
-      if (fold) {
-        const Space sp = fold_space(ctx, *in.training, plan.sync, left_out[u]);
-        results[u] = run_unit(ctx, sp, full_models(ctx, sp), units[u], left_out[u], unit_repeat[u]);
-      } else {
-        results[u] = run_unit(ctx, *space, global_full, units[u], left_out[u], unit_repeat[u]);
-      }
+      std::optional<Space> fsp;
+      if (fold) fsp.emplace(fold_space(ctx, *in.training, plan.sync, left_out[u]));
+      const Space& sp = fold ? *fsp : *space;
+      const std::map<int, ActionModel> fold_full = fold ? full_models(ctx, sp) : std::map<int, ActionModel>{};
+      const std::map<int, ActionModel>& full = fold ? fold_full : global_full;
+      if (multi) results[u] = run_unit_variants(ctx, sp, full, units[u], left_out[u], unit_repeat[u], variants);
+      else results[u] = {run_unit(ctx, sp, full, units[u], left_out[u], unit_repeat[u])};
       if (bar) bar->advance();
     });
   });
   if (cancelled) throw Interrupted();
-  for (auto& r : results) res.tests.insert(res.tests.end(), r.begin(), r.end());
-  std::vector<std::string> trial_of;  // --fusion: each test's trial (xformat: the reading, trial:format)
-  if (opt.params.fusion != Fusion::None)
-    for (const auto& t : res.tests) {
-      const auto c = static_cast<std::size_t>(t.cycle);
-      std::string id = c < n_store ? ctx.trial[c] : ctx.trial[c] + ":" + plan.xformat->format.at(c - n_store);
-      if (opt.params.fusion_unit == FusionUnit::Cycle)
-        id += "@" + std::to_string(c < n_store ? t.cycle : plan.xformat->row.at(c - n_store));
-      trial_of.push_back(std::move(id));
+  std::vector<IdentifyResult> all(params.size());
+  for (std::size_t a = 0; a < params.size(); ++a) {
+    IdentifyResult& res = all[a];
+    res.key = plans[a]->key;
+    for (auto& r : results) res.tests.insert(res.tests.end(), r[a].begin(), r[a].end());
+    std::vector<std::string> trial_of;  // --fusion: each test's trial (xformat: the reading, trial:format)
+    if (opt.params.fusion != Fusion::None)
+      for (const auto& t : res.tests) {
+        const auto c = static_cast<std::size_t>(t.cycle);
+        std::string id = c < n_store ? ctx.trial[c] : ctx.trial[c] + ":" + plan.xformat->format.at(c - n_store);
+        if (opt.params.fusion_unit == FusionUnit::Cycle)
+          id += "@" + std::to_string(c < n_store ? t.cycle : plan.xformat->row.at(c - n_store));
+        trial_of.push_back(std::move(id));
+      }
+    if (holdout == Holdout::Xformat) {  // the tests' rows point into /xformat
+      for (auto& t : res.tests)
+        t.cycle = plan.xformat->row.at(static_cast<std::size_t>(t.cycle - static_cast<std::int64_t>(n_store)));
+      res.test_cycles = "/xformat";
     }
-  if (holdout == Holdout::Xformat) {  // the tests' rows point into /xformat
-    for (auto& t : res.tests)
-      t.cycle = plan.xformat->row.at(static_cast<std::size_t>(t.cycle - static_cast<std::int64_t>(n_store)));
-    res.test_cycles = "/xformat";
+    summarise(res, ctx.candidates());
+    if (opt.params.fusion != Fusion::None) {
+      res.trials = fuse_trials(res.tests, trial_of, res.subjects, opt.params.fusion);
+      summarise_trials(res);
+      // Windows keep only their best, as without fusion: the per-trial vectors are what is stored.
+      for (auto& t : res.tests)
+        if (t.window >= 0) t.scores.clear();
+    }
+    res.not_testable = plan.not_testable;
+    res.not_testable_reason = plan.not_testable_reason;
+    res.params = params[a];
+    res.sync = plan.sync;
+    res.sync_key = plan.sync_key;
   }
-  summarise(res, ctx.candidates());
-  if (opt.params.fusion != Fusion::None) {
-    res.trials = fuse_trials(res.tests, trial_of, res.subjects, opt.params.fusion);
-    summarise_trials(res);
-    // Windows keep only their best, as without fusion: the per-trial vectors are what is stored.
-    for (auto& t : res.tests)
-      if (t.window >= 0) t.scores.clear();
-  }
-  res.not_testable = plan.not_testable;
-  res.not_testable_reason = plan.not_testable_reason;
-  res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  res.params = opt.params;
-  res.sync = plan.sync;
-  res.sync_key = plan.sync_key;
-  return res;
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  for (auto& r : all) r.seconds = seconds / static_cast<double>(all.size());
+  return all;
+}
+
+}  // namespace
+
+IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
+                                      const std::atomic<bool>* cancel, bool naive, progress::Stage* bar) {
+  return std::move(identify_units_impl(in, {&plan}, opt, {opt.params}, cancel, naive, bar).front());
+}
+
+std::vector<IdentifyResult> compute_identify_units_shared(const IdentifyInputs& in,
+                                                          const std::vector<const IdentifyPlan*>& plans,
+                                                          const std::vector<IdentifyParams>& params,
+                                                          const IdentifyOptions& opt, const std::atomic<bool>* cancel,
+                                                          progress::Stage* bar) {
+  if (plans.size() != params.size() || params.empty())
+    throw std::logic_error("compute_identify_units_shared: plans and parameters");
+  if (params.size() > 1 && !runs_shareable(params.front()))
+    throw std::logic_error("compute_identify_units_shared: these parameters do not share a run");
+  IdentifyOptions o = opt;
+  o.params = params.front();
+  return identify_units_impl(in, plans, o, params, cancel, false, bar);
 }
 
 }  // namespace gaitflow

@@ -193,6 +193,7 @@ class SweepRun {
   SweepSummary sum_;
   std::vector<char> have_;  // grid order: row finished
   std::size_t syncs_to_compute_ = 0;
+  std::size_t group_size_ = 1;  // the most points sharing one run (d, alpha)
   std::mutex report_mutex_;
   Clock::time_point last_stage_report_{};
   double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
@@ -206,6 +207,8 @@ void SweepRun::plan() {
   target_.resize(n);
   std::map<std::string, IdentifyPlan> memo;  // a point without its alpha -> its plan (alpha is cheap to vary)
   std::unordered_map<std::string, std::size_t> point_of;  // identify key -> grid index
+  std::vector<IdentifyPlan> plans(n);
+  std::vector<IdentifyOptions> opts(n);
   for (std::size_t i = 0; i < n; ++i) {
     SweepPoint pt = grid_point(opt_.grid, i, opt_.base_sync, opt_.base);
     IdentifyOptions io;
@@ -236,8 +239,43 @@ void SweepRun::plan() {
       throw UsageError("--grid: points " + std::to_string(it->second) + " and " + std::to_string(i) +
                        " are the same computation (/identify/" + ip.key + "; F=0 means F=" + std::to_string(pt.sync.F) +
                        ")");
-    target_[i] = identify_stage(st, ip, io);
-    plan_.target(target_[i]);
+    plans[i] = std::move(ip);
+    opts[i] = std::move(io);
+  }
+  // The points that differ only in d and alpha share one run of their units
+  // (identify_shared_stages(): the left-out models and the posture distances once, every point
+  // decided from them); the others are planned alone.
+  std::map<std::string, std::vector<std::vector<std::size_t>>> runs;  // point without d, alpha -> runs
+  std::vector<std::pair<std::string, std::size_t>> run_of(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    SweepPoint p = sum_.rows[i].point;
+    p.params.alpha = 0;
+    p.params.d = 0;
+    const std::string m = identify_runs_shareable(opts[i].params) ? describe_point(p) : "#" + std::to_string(i);
+    auto& list = runs[m];
+    std::size_t r = 0;
+    while (r < list.size() && !identify_plans_shareable(plans[list[r].front()], plans[i])) ++r;
+    if (r == list.size()) list.emplace_back();
+    list[r].push_back(i);
+    run_of[i] = {m, r};
+  }
+  std::vector<char> planned(n, 0);
+  for (std::size_t i = 0; i < n; ++i) {
+    if (planned[i]) continue;
+    const std::vector<std::size_t>& group = runs.at(run_of[i].first).at(run_of[i].second);
+    std::vector<IdentifyPlan> gp;
+    std::vector<IdentifyOptions> go;
+    for (std::size_t k : group) {
+      gp.push_back(plans[k]);
+      go.push_back(opts[k]);
+    }
+    const std::vector<std::size_t> stages = identify_shared_stages(st, gp, go);
+    for (std::size_t k = 0; k < group.size(); ++k) {
+      target_[group[k]] = stages[k];
+      planned[group[k]] = 1;
+      plan_.target(stages[k]);
+    }
+    group_size_ = std::max(group_size_, group.size());
   }
   if (!opt_.keep_syncs)
     for (std::size_t i = 0; i < plan_.size(); ++i)
@@ -249,9 +287,11 @@ void SweepRun::plan() {
   std::vector<std::tuple<std::size_t, std::size_t, std::size_t>> rank(n);
   std::map<std::size_t, std::size_t> group;
   for (std::size_t i = 0; i < n; ++i) {
-    const Stage& s = plan_.stage(target_[i]);
-    const std::size_t g0 = group.emplace(s.inputs.size() > 1 ? s.inputs[1] : 0, group.size()).first->second;
-    const std::size_t g1 = s.inputs.size() > 2 ? s.inputs[2] : 0;
+    // A point's inputs (a point of a shared alpha run: that run's).
+    const Stage* s = &plan_.stage(target_[i]);
+    if (s->inputs.size() == 1 && plan_.stage(s->inputs[0]).family == "identify_shared") s = &plan_.stage(s->inputs[0]);
+    const std::size_t g0 = group.emplace(s->inputs.size() > 1 ? s->inputs[1] : 0, group.size()).first->second;
+    const std::size_t g1 = s->inputs.size() > 2 ? s->inputs[2] : 0;
     rank[i] = {g0, g1, i};
   }
   order_.resize(n);
@@ -331,8 +371,9 @@ SweepSummary SweepRun::run() {
   }
   have_.assign(n, 0);
   const int threads = effective_threads(opt_.threads);
-  const std::size_t L =
-      opt_.max_in_flight ? opt_.max_in_flight : std::max<std::size_t>(2, static_cast<std::size_t>(threads) / 4);
+  // Points in flight: 2 runs of units (or threads / 4), a run being the points that share it.
+  const std::size_t L = opt_.max_in_flight ? opt_.max_in_flight
+                                           : std::max<std::size_t>(2, static_cast<std::size_t>(threads) / 4) * group_size_;
   oneapi::tbb::global_control limit_threads(oneapi::tbb::global_control::max_allowed_parallelism,
                                             static_cast<std::size_t>(threads));
   StageRunOptions ro;

@@ -43,6 +43,24 @@ std::size_t check_equal(const Context& ctx, const Space& sp, const double* x, co
     for (std::size_t w = 0; w < all.size(); ++w) bad_all += !same_bits(all[w].scores.at(k), one[w].score);
   }
   CHECK(bad_all == 0);
+  // Several (d, alpha) at once (a sweep's points that share a run): each variant's outcomes
+  // bitwise the scorer's own at that d and alpha, whichever variants share the run, in any order.
+  const int d = ctx.params.d, d2 = d > 1 ? d - 1 : d + 2;
+  const std::vector<ScoringVariant> variants{{d, 0.0}, {d2, 2.5}, {d, ctx.params.alpha}, {d2, 0.0}, {d, 0.0}};
+  const auto multi = score_windows_variants(ctx, sp, x, models, variants);
+  REQUIRE(multi.size() == variants.size());
+  std::size_t bad_multi = 0;
+  for (std::size_t k = 0; k < variants.size(); ++k) {
+    Context c = ctx;
+    c.params.d = variants[k].d;
+    c.params.alpha = variants[k].alpha;
+    const std::vector<TestOutcome> one = score_windows_reference(c, sp, x, models);
+    REQUIRE(multi[k].size() == one.size());
+    for (std::size_t w = 0; w < one.size(); ++w)
+      bad_multi += !(multi[k][w].predicted == one[w].predicted && same_bits(multi[k][w].score, one[w].score) &&
+                     multi[k][w].window == one[w].window);
+  }
+  CHECK(bad_multi == 0);
   return fast.size();
 }
 

@@ -8,6 +8,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <map>
@@ -299,7 +300,7 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
   const std::vector<Case> cases = {
       {Protocol::FullCycle, "mu=0.02,0.2 D=5,8 alpha=0,2 d=4,8 covariance=pca,action"},
       {Protocol::KFold, "mu=0.05 b=4,6 alpha=0,1 holdout=cycle,trial"},
-      {Protocol::Subseq, "D=6 alpha=0,1 covariance=pca,model"},
+      {Protocol::Subseq, "D=6 alpha=0,4 d=4,8 covariance=pca,model"},  // shared runs over d and alpha
       {Protocol::SubseqAll, "alpha=1 d=5"},
       {Protocol::FullCycle, "mu=0.05 pca_scope=global,fold"},
   };
@@ -328,7 +329,12 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
       const Store st = Store::open_read(store);
       const auto predicted = st.read_i32("/identify/" + r.key + "/predicted").data;
       REQUIRE(predicted.size() == r.tests.size());
-      for (std::size_t k = 0; k < predicted.size(); ++k) CHECK(predicted[k] == r.tests[k].predicted);
+      const auto score = st.read_f64("/identify/" + r.key + "/score").data;
+      REQUIRE(score.size() == r.tests.size());
+      std::size_t differ = 0;
+      for (std::size_t k = 0; k < predicted.size(); ++k)
+        differ += predicted[k] != r.tests[k].predicted || std::memcmp(&score[k], &r.tests[k].score, sizeof score[k]) != 0;
+      CHECK(differ == 0);  // bitwise: the subseq points share one run between their alphas
       some_wrong = some_wrong || r.accuracy < 1.0;
     }
   }

@@ -79,6 +79,19 @@ TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* 
 /// before/after in one run).
 std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
                                        const std::vector<ScoredModel>& models);
+/// A (d, alpha) of score_windows_variants().
+struct ScoringVariant {
+  int d = 10;
+  double alpha = 1;
+};
+/// score_windows() for several (d, alpha) at once (a sweep's points that differ only in d and
+/// alpha): each model's posture distances are formed once, its window sums and cosines once per
+/// d, and every variant's outcomes decided from them by score_windows()'s code, so outcome k is
+/// bitwise score_windows() with params.d, params.alpha = variants[k] (tests/test_scoring.cpp).
+/// Under GAITFLOW_SCORING=reference: score_windows_reference() per variant.
+std::vector<std::vector<TestOutcome>> score_windows_variants(const Context& ctx, const Space& sp, const double* x,
+                                                             const std::vector<ScoredModel>& models,
+                                                             const std::vector<ScoringVariant>& variants);
 /// score_windows() with every model's score per window (--fusion): each outcome's `scores` holds
 /// every model's best over its phases t, in `models` order; score and predicted are bitwise
 /// score_windows()'s (the same cells scored by the same expression; tests/test_scoring.cpp).
@@ -117,6 +130,22 @@ struct IdentifyInputs {
   std::shared_ptr<const Pca> pca;                                    ///< holdout xformat: projects its tests
 };
 
+/// Whether points of `params` that differ only in d and alpha can share one run of their units
+/// (compute_identify_units_shared()): the mean method, a subsequence protocol, no fusion, the fast
+/// scoring.
+bool runs_shareable(const IdentifyParams& params);
+/// compute_identify_units() for the points plans[k] with params[k], which differ only in d, alpha
+/// and the keys (runs_shareable()), in one run: the units and their left-out models once, each
+/// test's posture distances once per model, window sums and cosines once per d, every point
+/// decided from them (score_windows_variants()). `in.models`: full models whose means and sigmas
+/// are those of every point's models (they do not depend on d: learn_model()). Result k is
+/// bitwise compute_identify_units() of plans[k] with params[k]; its `seconds` is the shared run's
+/// time over the points.
+std::vector<IdentifyResult> compute_identify_units_shared(const IdentifyInputs& in,
+                                                          const std::vector<const IdentifyPlan*>& plans,
+                                                          const std::vector<IdentifyParams>& params,
+                                                          const IdentifyOptions& opt, const std::atomic<bool>* cancel,
+                                                          progress::Stage* bar);
 /// Runs the protocol's units on `in` (no store access). `naive`: left-out models by a full
 /// re-synchronisation. `bar` (may be null) counts the units.
 IdentifyResult compute_identify_units(const IdentifyInputs& in, const IdentifyPlan& plan, const IdentifyOptions& opt,
