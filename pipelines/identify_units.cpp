@@ -1,6 +1,8 @@
 // The units of a protocol run (method.md §10): the Space of the cycles, left-out models, full-cycle
 // and subsequence scoring, the k-fold deal, and the summary (confusion, accuracies). In memory
 // only: the identify stage (pipelines/identify.cpp) hands it its inputs.
+#include <oneapi/tbb/parallel_for.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -66,12 +68,17 @@ struct UnitModels {
 
 void unit_models(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
                  const std::set<std::int64_t>& removed, UnitModels& um) {
+  std::vector<int> hit;  // the candidates whose sets lose a cycle: relearnt, in parallel
   for (int s : ctx.candidates()) {
-    const Rows& rows = sp.members.at(s);
-    bool hit = false;
-    for (auto r : rows) hit = hit || removed.count(r);
-    if (hit) um.relearnt.emplace(s, model_without(ctx, sp, sp.dist.at(s), rows, removed));
+    bool h = false;
+    for (auto r : sp.members.at(s)) h = h || removed.count(r);
+    if (h) hit.push_back(s);
   }
+  std::vector<ActionModel> learnt(hit.size());
+  oneapi::tbb::parallel_for(std::size_t{0}, hit.size(), [&](std::size_t k) {
+    learnt[k] = model_without(ctx, sp, sp.dist.at(hit[k]), sp.members.at(hit[k]), removed);
+  });
+  for (std::size_t k = 0; k < hit.size(); ++k) um.relearnt.emplace(hit[k], std::move(learnt[k]));
   if (ctx.need_action) {
     Rows all(static_cast<std::size_t>(sp.resampled.rows()));
     for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
@@ -102,11 +109,15 @@ std::vector<std::vector<TestOutcome>> run_unit_variants(const Context& ctx, cons
   const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
   UnitModels um;
   unit_models(ctx, sp, full, removed, um);
+  // The tests scored in parallel (each into its own slot: the outcomes do not depend on the
+  // schedule), so a unit's tail does not leave a core idle.
+  std::vector<std::vector<std::vector<TestOutcome>>> got(tests.size());
+  oneapi::tbb::parallel_for(std::size_t{0}, tests.size(), [&](std::size_t i) {
+    got[i] = score_windows_variants(ctx, sp, sp.resampled.row(tests[i]).data(), um.models, variants);
+  });
   std::vector<std::vector<TestOutcome>> out(variants.size());
-  for (auto row : tests) {
-    auto got = score_windows_variants(ctx, sp, sp.resampled.row(row).data(), um.models, variants);
-    for (std::size_t k = 0; k < variants.size(); ++k) label_outcomes(ctx, got[k], row, repeat, out[k]);
-  }
+  for (std::size_t i = 0; i < tests.size(); ++i)
+    for (std::size_t k = 0; k < variants.size(); ++k) label_outcomes(ctx, got[i][k], tests[i], repeat, out[k]);
   return out;
 }
 
