@@ -150,13 +150,29 @@ namespace {
 /// − δ(w−1, t−1) + δ(w−1+d, t−1+d)), so bitwise equal to it; but from δ laid out cyclically
 /// extended (columns F..F+d−1 repeat 0..d−1), so the inner loops have no modulo and vectorise.
 /// Also returns per row w the smallest S (NaN ignored), in `row_min`.
-void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Eigen::VectorXd& row_min) {
-  const int F = static_cast<int>(delta.rows()), W = F - d + 1, E = F + d;
+void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Eigen::VectorXd& row_min);
+
+/// δ laid out cyclically extended by `d` columns (columns F..F+d−1 repeat 0..d−1).
+void extend_cyclically(const RowMatrix& delta, int d, RowMatrix& ext) {
+  const int F = static_cast<int>(delta.rows()), E = F + d;
   ext.resize(F, E);
   for (int p = 0; p < F; ++p) {
     ext.row(p).head(F) = delta.row(p);
     ext.row(p).segment(F, d) = delta.row(p).head(d);
   }
+}
+
+/// window_sums() from δ already extended by at least d columns (extend_cyclically(); the sums
+/// read columns 0..F+d−2 only, so a longer extension gives the same bits).
+void window_sums_extended(const RowMatrix& ext, int d, RowMatrix& S, Eigen::VectorXd& row_min);
+
+void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Eigen::VectorXd& row_min) {
+  extend_cyclically(delta, d, ext);
+  window_sums_extended(ext, d, S, row_min);
+}
+
+void window_sums_extended(const RowMatrix& ext, int d, RowMatrix& S, Eigen::VectorXd& row_min) {
+  const int F = static_cast<int>(ext.rows()), W = F - d + 1;
   S.resize(W, F);
   row_min.resize(W);
   for (int t = 0; t < F; ++t) S(0, t) = 0;
@@ -181,7 +197,7 @@ void window_sums(const RowMatrix& delta, int d, RowMatrix& ext, RowMatrix& S, Ei
 namespace {
 
 /// One model's cells into the outcomes `out` of one alpha (score_windows()'s decision; S, row_min
-/// and cosines as score_windows_alphas() forms them, cosines only read at alpha != 0).
+/// and cosines as score_windows_variants() forms them, cosines only read at alpha != 0).
 void decide_model(std::vector<TestOutcome>& out, double alpha, bool first, int subject, const RowMatrix& S,
                   const Eigen::VectorXd& row_min, const RowMatrix& cosines) {
   const int W = static_cast<int>(S.rows()), F = static_cast<int>(S.cols());
@@ -266,18 +282,22 @@ std::vector<std::vector<TestOutcome>> score_windows_variants(const Context& ctx,
     per_d[i].directions = per_d[i].directions || variants[k].alpha != 0;
     outs[k] = fresh_outcomes(F - variants[k].d + 1);
   }
-  for (auto& pd : per_d)
+  int d_max = 0;
+  for (auto& pd : per_d) {
     if (pd.directions) pd.u = window_directions(X, F - pd.d + 1, pd.d);
+    d_max = std::max(d_max, pd.d);
+  }
   const RowMatrix X2 = X.cwiseAbs2();
-  RowMatrix Wt(F, b), v(F, b), delta, S, ext, cosines;
+  RowMatrix Wt(F, b), v(F, b), S, ext, cosines;
   Eigen::VectorXd row_min;
   for (const auto& sm : models) {
     const bool first = &sm == &models.front();
     per_step_weights(sm, F, Wt);
-    delta = posture_distances(X, X2, sm.model->mean, Wt);  // the same for every d
+    // δ, and its cyclic extension by the largest d, are the same for every d.
+    extend_cyclically(posture_distances(X, X2, sm.model->mean, Wt), d_max, ext);
     for (std::size_t i = 0; i < per_d.size(); ++i) {
       const PerD& pd = per_d[i];
-      window_sums(delta, pd.d, ext, S, row_min);
+      window_sums_extended(ext, pd.d, S, row_min);
       if (pd.directions) {
         mean_directions(sm.model->mean, pd.d, v);
         cosines = (pd.u * v.transpose()).cwiseMax(-1.0).cwiseMin(1.0);
