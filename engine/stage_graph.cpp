@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <sstream>
 #include <stdexcept>
+#include <thread>
+#include <utility>
 
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
@@ -187,7 +189,17 @@ StageRunner::StageRunner(const StagePlan& plan, std::string store_path, StageRun
       for (std::size_t in : plan_.stage(i).inputs) consumers_left_[in]++;
 }
 
-StageRunner::~StageRunner() = default;
+StageRunner::~StageRunner() {
+  if (commit_thread_.joinable()) commit_thread_.join();  // its result is dropped (an error unwinding)
+}
+
+bool StageRunner::held_for_commit(std::size_t i) const {
+  for (std::size_t p : pending_)
+    if (p == i) return true;
+  for (std::size_t p : committing_)
+    if (p == i) return true;
+  return false;
+}
 
 const Store& StageRunner::reader() {
   if (!reader_) reader_ = std::make_unique<Store>(Store::open_read(store_path_));
@@ -206,8 +218,7 @@ StageValue StageRunner::value(std::size_t i) const {
 
 void StageRunner::release(std::size_t i) {
   std::lock_guard lock(state_mutex_);
-  for (std::size_t p : pending_)
-    if (p == i) return;  // written at the next commit
+  if (held_for_commit(i)) return;  // written at the next commit (or the one running)
   values_.at(i).reset();
 }
 
@@ -281,11 +292,7 @@ void StageRunner::run_set(const std::vector<char>& want) {
     if (!reuse) {
       if (s.write) pending_.push_back(i);
       for (std::size_t k : s.inputs)
-        if (--consumers_left_[k] == 0 && !plan_.is_target(k)) {
-          bool is_pending = false;
-          for (std::size_t p : pending_) is_pending = is_pending || p == k;
-          if (!is_pending) values_[k].reset();
-        }
+        if (--consumers_left_[k] == 0 && !plan_.is_target(k) && !held_for_commit(k)) values_[k].reset();
     }
     if (opt_.on_stage) opt_.on_stage(i, plan_.status(i), secs);
   };
@@ -316,21 +323,64 @@ void StageRunner::run_set(const std::vector<char>& want) {
 }
 
 double StageRunner::commit(const std::function<void(StoreWriter&)>& extra) {
-  const auto t0 = std::chrono::steady_clock::now();
-  close_reader();  // never a handle on the store while it is being replaced
+  wait_commit();
   std::vector<std::size_t> pending;
   {
     std::lock_guard lock(state_mutex_);
     pending.swap(pending_);
   }
-  if (!opt_.write || (pending.empty() && !extra)) return 0;
-  // In the run's arena: the store's parallel chunk filters use --threads threads.
-  run_in_arena(opt_.threads, [&] {
-    StoreWriter w(store_path_, opt_.producer);
-    for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
-    if (extra) extra(w);
-    w.commit();
+  return write(pending, extra);
+}
+
+void StageRunner::commit_async() {
+  wait_commit();
+  {
+    std::lock_guard lock(state_mutex_);
+    committing_.swap(pending_);
+  }
+  commit_seconds_ = 0;
+  commit_error_ = nullptr;
+  commit_thread_ = std::thread([this] {
+    try {
+      commit_seconds_ = write(committing_, {});
+    } catch (...) {
+      commit_error_ = std::current_exception();
+    }
   });
+}
+
+double StageRunner::wait_commit() {
+  if (!commit_thread_.joinable()) return 0;
+  commit_thread_.join();
+  {
+    std::lock_guard lock(state_mutex_);
+    // Not written after an error: pending again, so the next commit writes them.
+    if (commit_error_) pending_.insert(pending_.begin(), committing_.begin(), committing_.end());
+    else
+      for (std::size_t i : committing_)  // consumers that finished while it wrote
+        if (consumers_left_[i] == 0 && !plan_.is_target(i)) values_[i].reset();
+    committing_.clear();
+  }
+  if (commit_error_) std::rethrow_exception(std::exchange(commit_error_, nullptr));
+  return commit_seconds_;
+}
+
+double StageRunner::write(const std::vector<std::size_t>& pending, const std::function<void(StoreWriter&)>& extra) {
+  const auto t0 = std::chrono::steady_clock::now();
+  {
+    // One thread at a time on the store: a run's loads wait while the writer works, and the
+    // reader is closed (never a handle on the store while it is being replaced).
+    std::lock_guard store_lock(store_mutex_);
+    reader_.reset();
+    if (!opt_.write || (pending.empty() && !extra)) return 0;
+    // In the run's arena: the store's parallel chunk filters use --threads threads.
+    run_in_arena(opt_.threads, [&] {
+      StoreWriter w(store_path_, opt_.producer);
+      for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
+      if (extra) extra(w);
+      w.commit();
+    });
+  }
   std::lock_guard lock(state_mutex_);
   for (std::size_t i : pending)
     if (consumers_left_[i] == 0 && !plan_.is_target(i)) values_[i].reset();

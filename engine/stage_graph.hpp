@@ -27,12 +27,14 @@
 //   const auto& r = run.get<Result>(t);
 #include <atomic>
 #include <cstddef>
+#include <exception>
 #include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
+#include <thread>
 #include <vector>
 
 namespace gaitflow {
@@ -222,7 +224,17 @@ class StageRunner {
   std::size_t pending() const { return pending_.size(); }
   /// Writes every pending result (and whatever `extra` writes) in one atomic store update.
   /// Closes the run's reader first; a later run() reopens it. Returns the seconds it took.
+  /// Waits for a background commit first.
   double commit(const std::function<void(StoreWriter&)>& extra = {});
+  /// commit() on a background thread, so the next run() computes while it writes: the results
+  /// pending now are written in one atomic update (their values kept until it is done); the
+  /// store is read and written by one thread at a time (a run's loads wait for it). One at a
+  /// time: waits for the previous one first.
+  void commit_async();
+  /// Waits for the background commit (if any); returns its seconds (0 if none) and rethrows
+  /// what it threw.
+  double wait_commit();
+  bool committing() const { return commit_thread_.joinable(); }
   /// The store as this run reads it (opened on first use).
   const Store& reader();
   /// Closes the reader (before another process or writer replaces the store).
@@ -230,6 +242,8 @@ class StageRunner {
 
  private:
   void run_set(const std::vector<char>& want);
+  double write(const std::vector<std::size_t>& pending, const std::function<void(StoreWriter&)>& extra);
+  bool held_for_commit(std::size_t i) const;  // under state_mutex_
   const StagePlan& plan_;
   std::string store_path_;
   StageRunOptions opt_;
@@ -238,6 +252,10 @@ class StageRunner {
   std::vector<double> seconds_;
   std::vector<std::size_t> consumers_left_;  // computed consumers not yet run, per stage
   std::vector<std::size_t> pending_;         // computed, with write(), not yet committed
+  std::vector<std::size_t> committing_;      // being written by the background commit
+  std::thread commit_thread_;
+  double commit_seconds_ = 0;
+  std::exception_ptr commit_error_;
   std::unique_ptr<Store> reader_;
   std::mutex store_mutex_;  // HDF5 access: one thread at a time
   std::mutex state_mutex_;

@@ -404,17 +404,35 @@ SweepSummary SweepRun::run() {
   // (memory; a kill loses at most that).
   const std::size_t max_pending = opt_.commit_points ? opt_.commit_points : std::max(L, kMaxPendingPoints);
   std::exception_ptr failure;
-  auto commit = [&](bool with_table) {
-    std::function<void(StoreWriter&)> extra;
-    if (with_table) extra = [&](StoreWriter& w) { write_sweep_table(w, opt_, sum_, since(t0_)); };
-    last_commit_seconds = runner.commit(extra);
-    std::vector<std::size_t> done;
-    done.swap(pending);
-    pending_seconds = 0;
+  // A batch is committed in the background while the next waves compute (StageRunner::
+  // commit_async()); its points are reported finished once it is written, so a kill loses at
+  // most the batch being written and the one computing.
+  std::vector<std::size_t> committing;  // the points of the background commit
+  auto finished_points = [&](std::vector<std::size_t>& done) {
     for (std::size_t g : done) {
       runner.release(target_[g]);
       finish_point(g, true);
     }
+    done.clear();
+  };
+  auto wait_commit = [&] {
+    if (!runner.committing()) return;
+    last_commit_seconds = runner.wait_commit();
+    finished_points(committing);
+  };
+  auto commit_background = [&] {
+    wait_commit();
+    committing.swap(pending);
+    pending_seconds = 0;
+    runner.commit_async();
+  };
+  auto commit = [&](bool with_table) {
+    wait_commit();
+    std::function<void(StoreWriter&)> extra;
+    if (with_table) extra = [&](StoreWriter& w) { write_sweep_table(w, opt_, sum_, since(t0_)); };
+    last_commit_seconds = runner.commit(extra);
+    pending_seconds = 0;
+    finished_points(pending);
   };
   try {
     for (std::size_t k = 0; k < stored.size() && !cancelled(); k += L) {
@@ -452,10 +470,18 @@ SweepSummary SweepRun::run() {
         stage_seconds_ = 0;
       }
       if (cancelled()) break;
-      if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit(false);
+      if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit_background();
     }
+    wait_commit();
   } catch (...) {
     failure = std::current_exception();
+  }
+  if (failure) {
+    try {  // the background commit's points: finished if it was written
+      wait_commit();
+    } catch (...) {}
+    pending.insert(pending.end(), committing.begin(), committing.end());  // not written: pending again
+    committing.clear();
   }
   sum_.interrupted = cancelled();
   const auto finished = static_cast<std::size_t>(std::count(have_.begin(), have_.end(), 1));
