@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
+#include <memory>
 #include <thread>
 
 #include "engine/stage_graph.hpp"
@@ -124,6 +125,63 @@ TEST_CASE("stage plan: shared stages are planned once, stored ones reused, force
   CHECK(again.status(d2) == StageStatus::Compute);
   CHECK(again.status(b2) == StageStatus::Reuse);
   CHECK(again.status(a2) == StageStatus::Unneeded);
+}
+
+TEST_CASE("stage runner: a background commit writes while the next run computes; a failed one stays pending", "[stages]") {
+  test::TempDir tmp;
+  const std::string store = tiny_store(tmp);
+  std::atomic<int> computed{0};
+  StagePlan plan;
+  const auto a = plan.add(number_stage("a", {}, 10, &computed));  // stored: 1.5
+  const auto b = plan.add(number_stage("b", {a}, 1, &computed));
+  const auto c = plan.add(number_stage("c", {a}, 2, &computed));
+  Stage bad = number_stage("e", {}, 7, &computed);
+  auto fail = std::make_shared<std::atomic<bool>>(true);
+  const auto write_e = bad.write;
+  bad.write = [fail, write_e](StoreWriter& w, const StageValue& v) {
+    if (fail->exchange(false)) throw StoreError("t.h5: a write that fails once");
+    write_e(w, v);
+  };
+  const auto e = plan.add(std::move(bad));
+  for (auto t : {b, c, e}) plan.target(t);
+  {
+    const Store st = Store::open_read(store);
+    plan.resolve(st);
+  }
+  StageRunOptions ro;
+  ro.threads = 2;
+  ro.producer = producer_string();
+  StageRunner run(plan, store, ro);
+  run.run({b});
+  CHECK(run.pending() == 1);
+  run.commit_async();
+  CHECK(run.committing());
+  CHECK(run.pending() == 0);
+  run.run({c});  // reads a from the store: waits for the writer, never beside it
+  CHECK(run.get<double>(c) == Approx(3.5));
+  CHECK(run.get<double>(b) == Approx(2.5));  // held while it was written
+  CHECK(run.wait_commit() >= 0);
+  CHECK_FALSE(run.committing());
+  CHECK(run.pending() == 1);  // c
+  {
+    const Store st = Store::open_read(store);
+    CHECK(st.read_f64("/stored/b").data.at(0) == Approx(2.5));
+    CHECK_FALSE(st.exists("/stored/c"));
+  }
+  run.run({e});
+  run.commit_async();  // c and e: e's write throws, nothing is written
+  CHECK_THROWS_AS(run.wait_commit(), StoreError);
+  CHECK(run.pending() == 2);  // pending again
+  {
+    const Store st = Store::open_read(store);
+    CHECK_FALSE(st.exists("/stored/c"));
+  }
+  run.commit();
+  CHECK(run.pending() == 0);
+  const Store st = Store::open_read(store);
+  CHECK(st.read_f64("/stored/c").data.at(0) == Approx(3.5));
+  CHECK(st.read_f64("/stored/e").data.at(0) == Approx(7.0));
+  CHECK(computed == 3);
 }
 
 TEST_CASE("stage runner: independent stages run concurrently, inputs before consumers", "[stages]") {
