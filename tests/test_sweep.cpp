@@ -300,7 +300,7 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
   const std::vector<Case> cases = {
       {Protocol::FullCycle, "mu=0.02,0.2 D=5,8 alpha=0,2 d=4,8 covariance=pca,action"},
       {Protocol::KFold, "mu=0.05 b=4,6 alpha=0,1 holdout=cycle,trial"},
-      {Protocol::Subseq, "D=6 alpha=0,4 d=4,8 covariance=pca,model"},  // shared runs over d and alpha
+      {Protocol::Subseq, "D=6 alpha=0,4 d=4,8 covariance=model"},  // one shared run over d and alpha
       {Protocol::SubseqAll, "alpha=1 d=5"},
       {Protocol::FullCycle, "mu=0.05 pca_scope=global,fold"},
   };
