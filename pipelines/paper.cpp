@@ -1,5 +1,6 @@
 #include "pipelines/paper.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cerrno>
 #include <cstdlib>
@@ -10,6 +11,7 @@
 #include <functional>
 #include <iomanip>
 #include <iostream>
+#include <map>
 #include <optional>
 #include <set>
 #include <sstream>
@@ -112,7 +114,10 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
   for (std::size_t t : {job.pca, job.sync_all, job.sync_subject, job.models_all, job.models_subject, job.angles})
     job.plan->target(t);
   job.plan->target(job.analyze, true);
-  for (const PaperRun& r : paper_runs(opt.table)) {
+  const std::vector<PaperRun> runs = paper_runs(opt.table);
+  std::vector<IdentifyOptions> run_opts;
+  std::vector<IdentifyPlan> run_plans;
+  for (const PaperRun& r : runs) {
     IdentifyOptions o;
     o.store = store;
     o.sync = subject;
@@ -121,7 +126,32 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
     o.params.alpha = r.alpha;
     o.params.covariance = r.covariance;
     o.keep_tests = opt.keep_tests;
-    job.identify.push_back(identify_stage(st, plan_identify(in, o), o));
+    run_plans.push_back(plan_identify(in, o));
+    run_opts.push_back(std::move(o));
+  }
+  // The runs that differ only in alpha (the subsequence ones of one covariance) share one run of
+  // their units, as a sweep's points do (identify_shared_stages(): bitwise each run's own result);
+  // the others are planned alone. Runs of equal keys (the first two are in the table) are one stage.
+  std::map<std::string, std::size_t> stage_of;  // identify key -> stage
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    if (stage_of.count(run_plans[k].key)) continue;
+    std::vector<IdentifyPlan> gp{run_plans[k]};
+    std::vector<IdentifyOptions> go{run_opts[k]};
+    if (identify_runs_shareable(run_opts[k].params))
+      for (std::size_t j = k + 1; j < runs.size(); ++j) {
+        const bool same_run = runs[j].protocol == runs[k].protocol && runs[j].covariance == runs[k].covariance;
+        const bool seen = std::any_of(gp.begin(), gp.end(), [&](const IdentifyPlan& p) { return p.key == run_plans[j].key; });
+        if (same_run && !seen && identify_runs_shareable(run_opts[j].params) &&
+            identify_plans_shareable(run_plans[k], run_plans[j])) {
+          gp.push_back(run_plans[j]);
+          go.push_back(run_opts[j]);
+        }
+      }
+    const std::vector<std::size_t> stages = identify_shared_stages(st, gp, go);
+    for (std::size_t g = 0; g < gp.size(); ++g) stage_of.emplace(gp[g].key, stages[g]);
+  }
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    job.identify.push_back(stage_of.at(run_plans[k].key));
     job.plan->target(job.identify.back(), true);  // recomputed, as `gaitflow identify` does
   }
   for (Holdout h : comparison_holdouts(in))
