@@ -43,8 +43,39 @@ void sum_to_root(double* data, std::size_t n);
 /// Every rank's `values` (the same length on all ranks), concatenated in rank order, on rank 0
 /// (other ranks get an empty vector).
 std::vector<double> gather_to_root(const std::vector<double>& values);
+/// Every rank's `bytes` (any length), on rank 0 in rank order (other ranks get an empty vector).
+std::vector<std::string> gather_strings_to_root(const std::string& bytes);
+/// Rank 0's `bytes` on every rank.
+void broadcast(std::string& bytes);
 /// Blocks until every rank is here.
 void barrier();
+
+/// A shared counter of work items on rank 0, drawn by every rank in any order: next() returns
+/// 0, 1, 2, ... over all ranks together, each value once (MPI_Fetch_and_op on a window of rank
+/// 0, passive target: rank 0 need not call anything for the others to draw). Constructed and
+/// closed collectively (close()); one that is destroyed unclosed (an exception on its way to
+/// abort_all) frees nothing, since the other ranks are not there to free it with. One process:
+/// a plain counter.
+class WorkCounter {
+ public:
+  WorkCounter();
+  ~WorkCounter() = default;
+  void close();
+  WorkCounter(const WorkCounter&) = delete;
+  WorkCounter& operator=(const WorkCounter&) = delete;
+  std::size_t next();
+
+ private:
+  long long local_ = 0;
+  void* window_ = nullptr;  // MPI_Win, when distributed
+};
+
+/// Bytes this rank has sent to other ranks and received from them through the calls above
+/// (payloads only, not MPI's own headers), for the cost model (docs/scaling.md).
+std::size_t bytes_sent();
+std::size_t bytes_received();
+/// GAITFLOW_DEBUG set (not "0"): prints "gaitflow: rank r of K: <what>" on stderr.
+void debug(const std::string& what);
 
 /// What this rank holds now, for error messages ("all-pairs blocks 1, 3, 5 of set all").
 void set_work(const std::string& what);

@@ -326,6 +326,13 @@ double StageRunner::commit(const std::function<void(StoreWriter&)>& extra) {
   if (!opt_.write || (pending.empty() && !extra)) return 0;
   // In the run's arena: the store's parallel chunk filters use --threads threads.
   run_in_arena(opt_.threads, [&] {
+    if (opt_.staged) {
+      StoreWriter w = StoreWriter::staged(store_path_, opt_.producer);
+      for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
+      if (extra) extra(w);
+      opt_.staged(w.stage());
+      return;
+    }
     StoreWriter w(store_path_, opt_.producer);
     for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
     if (extra) extra(w);

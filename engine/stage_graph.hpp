@@ -39,6 +39,7 @@ namespace gaitflow {
 
 class Store;
 class StoreWriter;
+struct StagedPart;
 
 namespace progress {
 class Stage;
@@ -155,6 +156,9 @@ struct StageRunOptions {
   const std::atomic<bool>* cancel = nullptr;  ///< stop at the next task boundary
   bool write = true;                          ///< false: commit() writes nothing (MPI rank > 0)
   std::string producer;                       ///< the producer attribute of the commit
+  /// Set (a distributed sweep's ranks): commit() writes through a staged writer
+  /// (StoreWriter::staged: part files only, no root commit) and hands the parts it wrote here.
+  std::function<void(const std::vector<StagedPart>&)> staged;
   /// Called (serially) after each stage has run, with its index, status and seconds.
   std::function<void(std::size_t, StageStatus, double)> on_stage;
   /// Forwarded to StageContext::status.

@@ -116,6 +116,13 @@ using ArrayI64 = Array<std::int64_t>;
 class StoreWriter;
 class MatrixSpill;
 
+/// A part file a staged writer wrote (StoreWriter::staged): the unit it holds ("/identify/<key>")
+/// and its name as a root's link gives it, relative to the store's directory
+/// ("<store file name>.parts/<part name>").
+struct StagedPart {
+  std::string unit, file;
+};
+
 /// An open store, read side. Object paths are absolute ("/cycles/start") or relative to the
 /// root ("cycles/start"); "/" is the root group. Not for concurrent use (see the top).
 class Store {
@@ -267,6 +274,23 @@ class StoreWriter : public Store {
   const std::string& target_path() const noexcept { return target_; }
   const std::string& temp_path() const noexcept { return temp_; }
 
+  // --- staged parts (distributed runs) -----------------------------------------------------
+  /// A writer of part files only, for the ranks of a distributed run (engine/distributed.hpp):
+  /// no lock, no in-process claim, no commit of the root. It starts from a private copy of the
+  /// store's root (`<target>.tmp.<pid>.<random>`); each group it writes goes to a new part file
+  /// in `<store>.parts/`, named as a commit names it. stage() ends it. The one writer that holds
+  /// the store's lock (a StoreWriter opened before the staged writers start, so that its clean-up
+  /// of unreferenced parts cannot remove theirs) links the staged parts (link_staged) and commits.
+  static StoreWriter staged(const std::string& path, const std::string& producer);
+  /// Stamps, flushes and fsyncs this staged writer's parts (and the parts directory), deletes its
+  /// root copy and returns the parts. Until a committed root names them they are orphans: a
+  /// rank killed now leaves the store as it was, and the next writer removes them.
+  std::vector<StagedPart> stage();
+  /// Links a staged part at its unit (parts layout). A unit present already is left as it is:
+  /// the staged file is then unreferenced and goes with this commit's clean-up. In a single-file
+  /// store the part's unit is copied in instead (its file goes with the clean-up as well).
+  void link_staged(const StagedPart& part);
+
   // --- structure ------------------------------------------------------------------------
   /// Creates group `obj` and any missing parents; an existing group is fine.
   void create_group(const std::string& obj);
@@ -342,6 +366,8 @@ class StoreWriter : public Store {
     std::string path;  // absolute or relative to the CWD, as opened
     Handle file;       // held open read-write; writes through the root's link reach it
   };
+  struct StagedTag {};
+  StoreWriter(const std::string& path, const std::string& producer, StagedTag);
   // Tracks what commit() must stamp; `prepare_unit`: prepare(obj) first (not for a removal).
   void note_write(const std::string& obj, bool prepare_unit = true);
   /// Parts layout: before `obj` is changed, gives its unit a part of this writer (a new one, or a
@@ -375,6 +401,7 @@ class StoreWriter : public Store {
   std::vector<std::string> new_groups_;  // result groups created by this writer
   bool parts_ = false;                   // schema_version 2: a root and part files
   std::map<std::string, Part> fresh_;    // unit -> this writer's part of it
+  bool staged_ = false;                  // staged(): parts only, no lock, no root commit
 };
 
 /// Copies a store to `to` (replacing a store there): a version-1 store byte for byte; a version-2

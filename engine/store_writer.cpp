@@ -189,7 +189,8 @@ StoreWriter::StoreWriter(StoreWriter&& o) noexcept
       ingest_written_(o.ingest_written_),
       new_groups_(std::move(o.new_groups_)),
       parts_(o.parts_),
-      fresh_(std::move(o.fresh_)) {
+      fresh_(std::move(o.fresh_)),
+      staged_(o.staged_) {
   o.temp_.clear();  // the moved-from writer no longer owns the file
   o.claim_.clear();
   o.lock_fd_ = -1;
@@ -211,6 +212,7 @@ void StoreWriter::abandon() noexcept {
 
 void StoreWriter::commit() {
   if (committed_) fail(path_, "", "store already committed");
+  if (staged_) fail(path_, "", "a staged writer does not commit (stage() ends it)");
   const hid_t f = file();
   try {
     stamp_integrity();

@@ -16,6 +16,7 @@
 #include <unordered_map>
 
 #include "engine/config.hpp"
+#include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
@@ -88,6 +89,368 @@ double commit_seconds_estimate(const std::string& store) {
 }
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
+
+/// The stage families a sweep counts (the others, e.g. the in-memory space, are not stages users tune).
+std::optional<SweepStage> sweep_stage_of(const std::string& family) {
+  if (family == "pca") return SweepStage::Pca;
+  if (family == "resample") return SweepStage::Resample;
+  if (family == "sync") return SweepStage::Sync;
+  if (family == "models") return SweepStage::Models;
+  if (family == "identify") return SweepStage::Identify;
+  return std::nullopt;
+}
+
+class SweepRun {
+ public:
+  SweepRun(const SweepOptions& opt, bool estimate_costs) : opt_(opt), estimate_costs_(estimate_costs) {}
+  SweepRun(const SweepRun&) = delete;
+  SweepRun& operator=(const SweepRun&) = delete;
+
+  /// Plans every point (validating it) and resolves the plan against the store; no work.
+  void plan();
+  SweepEstimate estimate(int ranks) const;
+  const StagePlan& stage_plan() const { return plan_; }
+  /// The tasks of a distributed run (sweep_tasks), largest estimated cost first.
+  std::vector<std::vector<std::size_t>> tasks(std::vector<double>* costs) const;
+  SweepSummary run();
+
+ private:
+  void finish_point(std::size_t g, bool computed);
+  void report_stage(const std::string& what);
+  void take_row(std::size_t g, const IdentifyResult& r, bool computed);
+  bool cancelled() const { return opt_.cancel && opt_.cancel->load(); }
+
+  const SweepOptions& opt_;
+  bool estimate_costs_ = false;
+  Clock::time_point t0_ = Clock::now();
+  StagePlan plan_;
+  std::vector<std::size_t> target_;  // grid order -> identify stage
+  std::vector<std::size_t> order_;   // plan order -> grid index
+  std::vector<std::string> sync_key_;  // grid order -> the key of the synchronisation it reads
+  SweepSummary sum_;
+  std::vector<char> have_;  // grid order: row finished
+  std::size_t syncs_to_compute_ = 0;
+  std::mutex report_mutex_;
+  Clock::time_point last_stage_report_{};
+  double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
+  std::vector<double> task_costs_;  // distributed runs: each task's estimated cost
+};
+
+void SweepRun::plan() {
+  const Store in = Store::open_read(opt_.store);
+  Stages st(plan_, in, estimate_costs_);
+  const std::size_t n = opt_.grid.points();
+  sum_.rows.resize(n);
+  target_.resize(n);
+  sync_key_.resize(n);
+  std::map<std::string, IdentifyPlan> memo;  // a point without its alpha -> its plan (alpha is cheap to vary)
+  std::unordered_map<std::string, std::size_t> point_of;  // identify key -> grid index
+  for (std::size_t i = 0; i < n; ++i) {
+    SweepPoint pt = grid_point(opt_.grid, i, opt_.base_sync, opt_.base);
+    IdentifyOptions io;
+    io.store = opt_.store;
+    io.sync = pt.sync;
+    io.model = opt_.model;
+    io.params = pt.params;
+    io.threads = opt_.threads;
+    io.keep_tests = opt_.keep_tests;
+    IdentifyPlan ip;
+    try {
+      SweepPoint no_alpha = pt;
+      no_alpha.params.alpha = 0;
+      const std::string m = describe_point(no_alpha);
+      auto it = memo.find(m);
+      if (it == memo.end()) it = memo.emplace(m, plan_identify(in, io)).first;
+      ip = it->second;
+      pt.params.validate(ip.sync.F);
+    } catch (const UsageError& e) {
+      throw UsageError("grid point " + std::to_string(i) + " (" + describe_point(pt) + "): " + e.what());
+    }
+    ip.key = identify_key(ip.sync_key, pt.params, ip.model);
+    sync_key_[i] = ip.sync_key;
+    pt.sync = ip.sync;
+    SweepRow& row = sum_.rows[i];
+    row.identify_key = ip.key;
+    row.point = pt;
+    if (auto [it, fresh] = point_of.emplace(ip.key, i); !fresh)
+      throw UsageError("--grid: points " + std::to_string(it->second) + " and " + std::to_string(i) +
+                       " are the same computation (/identify/" + ip.key + "; F=0 means F=" + std::to_string(pt.sync.F) +
+                       ")");
+    target_[i] = identify_stage(st, ip, io);
+    plan_.target(target_[i]);
+  }
+  if (!opt_.keep_syncs)
+    for (std::size_t i = 0; i < plan_.size(); ++i)
+      if (plan_.stage(i).family == "sync" || plan_.stage(i).family == "models") plan_.drop_write(i);
+  plan_.resolve(in);
+  // Plan order: grouped by the first input stage a point reads that is computed here (its sync's
+  // space, or its models), so each distinct synchronisation is computed once, early, and the
+  // points that read it follow it.
+  std::vector<std::tuple<std::size_t, std::size_t, std::size_t>> rank(n);
+  std::map<std::size_t, std::size_t> group;
+  for (std::size_t i = 0; i < n; ++i) {
+    const Stage& s = plan_.stage(target_[i]);
+    const std::size_t g0 = group.emplace(s.inputs.size() > 1 ? s.inputs[1] : 0, group.size()).first->second;
+    const std::size_t g1 = s.inputs.size() > 2 ? s.inputs[2] : 0;
+    rank[i] = {g0, g1, i};
+  }
+  order_.resize(n);
+  for (std::size_t i = 0; i < n; ++i) order_[i] = i;
+  std::stable_sort(order_.begin(), order_.end(), [&](std::size_t a, std::size_t b) { return rank[a] < rank[b]; });
+  for (std::size_t i = 0; i < plan_.size(); ++i)
+    if (plan_.stage(i).family == "sync" && plan_.status(i) == StageStatus::Compute) ++syncs_to_compute_;
+}
+
+std::vector<std::vector<std::size_t>> SweepRun::tasks(std::vector<double>* costs) const {
+  // One task per synchronisation the points read (each is then computed by one rank), in plan
+  // order; its cost is that of the distinct stages its points compute (their syncs, models and
+  // identifications; a stored point costs a read, counted as 1 ms).
+  std::map<std::string, std::size_t> task_of;
+  std::vector<std::vector<std::size_t>> tasks;
+  for (std::size_t g : order_) {
+    const auto [it, fresh] = task_of.emplace(sync_key_[g], tasks.size());
+    if (fresh) tasks.emplace_back();
+    tasks[it->second].push_back(g);
+  }
+  std::vector<double> cost(tasks.size(), 0.0);
+  for (std::size_t t = 0; t < tasks.size(); ++t) {
+    std::set<std::size_t> seen;
+    std::vector<std::size_t> todo;
+    for (std::size_t g : tasks[t]) todo.push_back(target_[g]);
+    while (!todo.empty()) {
+      const std::size_t i = todo.back();
+      todo.pop_back();
+      if (!seen.insert(i).second) continue;
+      if (plan_.status(i) == StageStatus::Reuse) cost[t] += plan_.is_target(i) ? 1e-3 : 0.0;
+      if (plan_.status(i) != StageStatus::Compute) continue;
+      cost[t] += plan_.stage(i).cost;
+      for (std::size_t j : plan_.stage(i).inputs) todo.push_back(j);
+    }
+  }
+  // Largest first (then plan order): the last tasks dealt, which decide how evenly the ranks
+  // finish, are the smallest.
+  std::vector<std::size_t> by(tasks.size());
+  for (std::size_t t = 0; t < by.size(); ++t) by[t] = t;
+  std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) { return cost[a] > cost[b]; });
+  std::vector<std::vector<std::size_t>> out;
+  if (costs) costs->clear();
+  for (std::size_t t : by) {
+    out.push_back(tasks[t]);
+    if (costs) costs->push_back(cost[t]);
+  }
+  return out;
+}
+
+SweepEstimate SweepRun::estimate(int ranks) const {
+  SweepEstimate e;
+  e.points = sum_.rows.size();
+  e.workers = effective_threads(opt_.threads) * std::max(1, ranks);
+  for (std::size_t t : target_) e.to_compute += plan_.status(t) == StageStatus::Compute;
+  e.syncs = syncs_to_compute_;
+  // Serial work, measured on the paper set (12 MB, 2 cores): a new synchronisation costs about
+  // a commit (commit_seconds_estimate); a point about 0.05 s of loading and committing.
+  const double serial = static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) +
+                        static_cast<double>(e.to_compute) * 0.05;
+  e.seconds = serial + plan_.compute_cost() / e.workers;
+  return e;
+}
+
+void SweepRun::take_row(std::size_t g, const IdentifyResult& r, bool computed) {
+  SweepRow& row = sum_.rows[g];
+  row.accuracy = r.accuracy;
+  row.mean_class_accuracy = r.mean_class_accuracy;
+  row.seconds = r.seconds;
+  row.tests = r.test_count();
+  row.computed = computed;
+}
+
+void SweepRun::finish_point(std::size_t g, bool computed) {
+  have_[g] = 1;
+  sum_.rows[g].computed = computed;
+  sum_.finished++;
+  if (!opt_.progress) return;
+  SweepProgress ev;
+  ev.kind = SweepProgress::Kind::Point;
+  ev.done = sum_.finished;
+  ev.total = sum_.rows.size();
+  ev.row = &sum_.rows[g];
+  ev.index = g;
+  ev.counts = sum_.counts;
+  ev.elapsed = since(t0_);
+  ev.eta = ev.done ? ev.elapsed / static_cast<double>(ev.done) * static_cast<double>(ev.total - ev.done) : -1;
+  std::lock_guard lock(report_mutex_);
+  opt_.progress(ev);
+}
+
+void SweepRun::report_stage(const std::string& what) {
+  if (!opt_.progress) return;
+  std::lock_guard lock(report_mutex_);
+  const auto now = Clock::now();
+  if (now - last_stage_report_ < std::chrono::milliseconds(200)) return;
+  last_stage_report_ = now;
+  SweepProgress ev;
+  ev.kind = SweepProgress::Kind::Stage;
+  ev.done = sum_.finished;
+  ev.total = sum_.rows.size();
+  ev.stage = what;
+  ev.counts = sum_.counts;
+  ev.elapsed = since(t0_);
+  opt_.progress(ev);
+}
+
+SweepSummary SweepRun::run() {
+  sum_.key = sweep_key(opt_);
+  const std::size_t n = sum_.rows.size();
+  // The work: the whole plan order, or (distributed) the tasks rank 0 made from its estimate,
+  // broadcast (so every rank deals the same list), drawn one at a time.
+  std::vector<std::vector<std::size_t>> tasks;
+  if (opt_.draw) {
+    std::string text;
+    if (dist::is_root()) {
+      std::vector<double> costs;
+      tasks = this->tasks(&costs);
+      for (std::size_t t = 0; t < tasks.size(); ++t) {
+        char c[40];
+        std::snprintf(c, sizeof c, "%.17g", costs[t]);
+        text += c;
+        for (std::size_t g : tasks[t]) text += " " + std::to_string(g);
+        text += "\n";
+      }
+      task_costs_ = costs;
+    }
+    dist::broadcast(text);
+    if (!dist::is_root()) {
+      tasks.clear();
+      task_costs_.clear();
+      std::size_t at = 0;
+      while (at < text.size()) {
+        const std::size_t end = text.find('\n', at);
+        const std::vector<std::string> f = split(text.substr(at, end - at), ' ');
+        task_costs_.push_back(std::stod(f.at(0)));
+        tasks.emplace_back();
+        for (std::size_t k = 1; k < f.size(); ++k) tasks.back().push_back(static_cast<std::size_t>(std::stoull(f[k])));
+        at = end + 1;
+      }
+    }
+  } else {
+    tasks.push_back(order_);
+  }
+  have_.assign(n, 0);
+  const int threads = effective_threads(opt_.threads);
+  const std::size_t L =
+      opt_.max_in_flight ? opt_.max_in_flight : std::max<std::size_t>(2, static_cast<std::size_t>(threads) / 4);
+  oneapi::tbb::global_control limit_threads(oneapi::tbb::global_control::max_allowed_parallelism,
+                                            static_cast<std::size_t>(threads));
+  StageRunOptions ro;
+  ro.threads = opt_.threads;
+  ro.cancel = opt_.cancel;
+  ro.producer = producer_string();
+  ro.progress = false;  // the sweep reports points and stages itself
+  ro.status = [this](const std::string& what) { report_stage(what); };
+  ro.staged = opt_.staged;
+  ro.on_stage = [this](std::size_t i, StageStatus status, double seconds) {
+    if (const auto k = sweep_stage_of(plan_.stage(i).family)) {
+      std::lock_guard lock(report_mutex_);
+      auto& c = status == StageStatus::Compute ? sum_.counts.computed : sum_.counts.reused;
+      c[static_cast<std::size_t>(*k)]++;
+      if (status == StageStatus::Compute && *k != SweepStage::Identify) stage_seconds_ += seconds;
+    }
+  };
+  StageRunner runner(plan_, opt_.store, ro);
+  std::vector<std::size_t> pending;  // computed points not yet committed
+  double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
+  // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
+  // file, whose time grows with the store; docs/store.md, "Files on disk"): a batch (points, syncs, models) is committed once its compute time reaches
+  // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
+  // of the compute however large the store grows, or once it holds commit_points results
+  // (default kMaxPendingPoints)
+  // (memory; a kill loses at most that).
+  const std::size_t max_pending = opt_.commit_points ? opt_.commit_points : std::max(L, kMaxPendingPoints);
+  std::exception_ptr failure;
+  auto commit = [&](bool with_table) {
+    std::function<void(StoreWriter&)> extra;
+    if (with_table) extra = [&](StoreWriter& w) { write_sweep_table(w, opt_, sum_, since(t0_)); };
+    last_commit_seconds = runner.commit(extra);
+    std::vector<std::size_t> done;
+    done.swap(pending);
+    pending_seconds = 0;
+    for (std::size_t g : done) {
+      runner.release(target_[g]);
+      finish_point(g, true);
+    }
+  };
+  // One task's points: those stored read, the others computed in waves.
+  auto run_points = [&](const std::vector<std::size_t>& order) {
+    std::vector<std::size_t> stored, computed;
+    for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
+    for (std::size_t k = 0; k < stored.size() && !cancelled(); k += L) {
+      std::vector<std::size_t> wave;
+      for (std::size_t j = k; j < std::min(stored.size(), k + L); ++j) wave.push_back(target_[stored[j]]);
+      runner.run(wave);
+      for (std::size_t j = k; j < std::min(stored.size(), k + L); ++j) {
+        const std::size_t g = stored[j];
+        if (!runner.done(target_[g])) continue;
+        take_row(g, runner.get<IdentifyResult>(target_[g]), false);
+        runner.release(target_[g]);
+        finish_point(g, false);
+      }
+    }
+    // The points to compute, L at a time in plan order (each point parallel inside, over its
+    // test units; a wave computes the syncs and models its points need that are not there yet).
+    for (std::size_t k = 0; k < computed.size() && !cancelled(); k += L) {
+      std::vector<std::size_t> wave;
+      const std::size_t end = std::min(computed.size(), k + L);
+      for (std::size_t j = k; j < end; ++j) wave.push_back(target_[computed[j]]);
+      try {
+        runner.run(wave);
+      } catch (const Interrupted&) {}
+      for (std::size_t j = k; j < end; ++j) {
+        const std::size_t g = computed[j];
+        if (!runner.done(target_[g])) continue;
+        const IdentifyResult& r = runner.get<IdentifyResult>(target_[g]);
+        take_row(g, r, true);
+        pending.push_back(g);
+        pending_seconds += r.seconds;
+      }
+      {
+        std::lock_guard lock(report_mutex_);
+        pending_seconds += stage_seconds_;
+        stage_seconds_ = 0;
+      }
+      if (cancelled()) break;
+      if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit(false);
+    }
+  };
+  try {
+    for (std::size_t done_tasks = 0; !cancelled();) {
+      const std::size_t t = opt_.draw ? opt_.draw() : done_tasks;
+      if (t >= tasks.size()) break;
+      run_points(tasks[t]);
+      ++done_tasks;
+      sum_.tasks++;
+      sum_.cost += t < task_costs_.size() ? task_costs_[t] : 0.0;
+    }
+  } catch (...) {
+    failure = std::current_exception();
+  }
+  sum_.interrupted = cancelled();
+  const auto finished = static_cast<std::size_t>(std::count(have_.begin(), have_.end(), 1));
+  const bool complete = !failure && !sum_.interrupted && finished + pending.size() == n && !opt_.draw;
+  // Whatever finished is committed (also after an error or an interrupt); the table only when
+  // every point has its result (a distributed rank: never, rank 0 writes it).
+  try {
+    if (complete || runner.pending() > 0) commit(complete);
+  } catch (...) {
+    if (!failure) throw;
+  }
+  if (failure) std::rethrow_exception(failure);
+  sum_.seconds = since(t0_);
+  sum_.have = have_;
+  return sum_;
+}
+
+}  // namespace
+
 void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds) {
   const std::string g = "/sweeps/" + sum.key;
   if (w.exists(g)) w.remove(g);
@@ -156,283 +519,6 @@ void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSumma
   w.set_attr(g, "last_run_seconds", seconds);
 }
 
-/// The stage families a sweep counts (the others, e.g. the in-memory space, are not stages users tune).
-std::optional<SweepStage> sweep_stage_of(const std::string& family) {
-  if (family == "pca") return SweepStage::Pca;
-  if (family == "resample") return SweepStage::Resample;
-  if (family == "sync") return SweepStage::Sync;
-  if (family == "models") return SweepStage::Models;
-  if (family == "identify") return SweepStage::Identify;
-  return std::nullopt;
-}
-
-class SweepRun {
- public:
-  SweepRun(const SweepOptions& opt, bool estimate_costs) : opt_(opt), estimate_costs_(estimate_costs) {}
-  SweepRun(const SweepRun&) = delete;
-  SweepRun& operator=(const SweepRun&) = delete;
-
-  /// Plans every point (validating it) and resolves the plan against the store; no work.
-  void plan();
-  SweepEstimate estimate(int ranks) const;
-  const StagePlan& stage_plan() const { return plan_; }
-  SweepSummary run();
-
- private:
-  void finish_point(std::size_t g, bool computed);
-  void report_stage(const std::string& what);
-  void take_row(std::size_t g, const IdentifyResult& r, bool computed);
-  bool cancelled() const { return opt_.cancel && opt_.cancel->load(); }
-
-  const SweepOptions& opt_;
-  bool estimate_costs_ = false;
-  Clock::time_point t0_ = Clock::now();
-  StagePlan plan_;
-  std::vector<std::size_t> target_;  // grid order -> identify stage
-  std::vector<std::size_t> order_;   // plan order -> grid index
-  SweepSummary sum_;
-  std::vector<char> have_;  // grid order: row finished
-  std::size_t syncs_to_compute_ = 0;
-  std::mutex report_mutex_;
-  Clock::time_point last_stage_report_{};
-  double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
-};
-
-void SweepRun::plan() {
-  const Store in = Store::open_read(opt_.store);
-  Stages st(plan_, in, estimate_costs_);
-  const std::size_t n = opt_.grid.points();
-  sum_.rows.resize(n);
-  target_.resize(n);
-  std::map<std::string, IdentifyPlan> memo;  // a point without its alpha -> its plan (alpha is cheap to vary)
-  std::unordered_map<std::string, std::size_t> point_of;  // identify key -> grid index
-  for (std::size_t i = 0; i < n; ++i) {
-    SweepPoint pt = grid_point(opt_.grid, i, opt_.base_sync, opt_.base);
-    IdentifyOptions io;
-    io.store = opt_.store;
-    io.sync = pt.sync;
-    io.model = opt_.model;
-    io.params = pt.params;
-    io.threads = opt_.threads;
-    io.keep_tests = opt_.keep_tests;
-    IdentifyPlan ip;
-    try {
-      SweepPoint no_alpha = pt;
-      no_alpha.params.alpha = 0;
-      const std::string m = describe_point(no_alpha);
-      auto it = memo.find(m);
-      if (it == memo.end()) it = memo.emplace(m, plan_identify(in, io)).first;
-      ip = it->second;
-      pt.params.validate(ip.sync.F);
-    } catch (const UsageError& e) {
-      throw UsageError("grid point " + std::to_string(i) + " (" + describe_point(pt) + "): " + e.what());
-    }
-    ip.key = identify_key(ip.sync_key, pt.params, ip.model);
-    pt.sync = ip.sync;
-    SweepRow& row = sum_.rows[i];
-    row.identify_key = ip.key;
-    row.point = pt;
-    if (auto [it, fresh] = point_of.emplace(ip.key, i); !fresh)
-      throw UsageError("--grid: points " + std::to_string(it->second) + " and " + std::to_string(i) +
-                       " are the same computation (/identify/" + ip.key + "; F=0 means F=" + std::to_string(pt.sync.F) +
-                       ")");
-    target_[i] = identify_stage(st, ip, io);
-    plan_.target(target_[i]);
-  }
-  if (!opt_.keep_syncs)
-    for (std::size_t i = 0; i < plan_.size(); ++i)
-      if (plan_.stage(i).family == "sync" || plan_.stage(i).family == "models") plan_.drop_write(i);
-  plan_.resolve(in);
-  // Plan order: grouped by the first input stage a point reads that is computed here (its sync's
-  // space, or its models), so each distinct synchronisation is computed once, early, and the
-  // points that read it follow it.
-  std::vector<std::tuple<std::size_t, std::size_t, std::size_t>> rank(n);
-  std::map<std::size_t, std::size_t> group;
-  for (std::size_t i = 0; i < n; ++i) {
-    const Stage& s = plan_.stage(target_[i]);
-    const std::size_t g0 = group.emplace(s.inputs.size() > 1 ? s.inputs[1] : 0, group.size()).first->second;
-    const std::size_t g1 = s.inputs.size() > 2 ? s.inputs[2] : 0;
-    rank[i] = {g0, g1, i};
-  }
-  order_.resize(n);
-  for (std::size_t i = 0; i < n; ++i) order_[i] = i;
-  std::stable_sort(order_.begin(), order_.end(), [&](std::size_t a, std::size_t b) { return rank[a] < rank[b]; });
-  for (std::size_t i = 0; i < plan_.size(); ++i)
-    if (plan_.stage(i).family == "sync" && plan_.status(i) == StageStatus::Compute) ++syncs_to_compute_;
-}
-
-SweepEstimate SweepRun::estimate(int ranks) const {
-  SweepEstimate e;
-  e.points = sum_.rows.size();
-  e.workers = effective_threads(opt_.threads) * std::max(1, ranks);
-  for (std::size_t t : target_) e.to_compute += plan_.status(t) == StageStatus::Compute;
-  e.syncs = syncs_to_compute_;
-  // Serial work, measured on the paper set (12 MB, 2 cores): a new synchronisation costs about
-  // a commit (commit_seconds_estimate); a point about 0.05 s of loading and committing.
-  const double serial = static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) +
-                        static_cast<double>(e.to_compute) * 0.05;
-  e.seconds = serial + plan_.compute_cost() / e.workers;
-  return e;
-}
-
-void SweepRun::take_row(std::size_t g, const IdentifyResult& r, bool computed) {
-  SweepRow& row = sum_.rows[g];
-  row.accuracy = r.accuracy;
-  row.mean_class_accuracy = r.mean_class_accuracy;
-  row.seconds = r.seconds;
-  row.tests = r.test_count();
-  row.computed = computed;
-}
-
-void SweepRun::finish_point(std::size_t g, bool computed) {
-  have_[g] = 1;
-  sum_.rows[g].computed = computed;
-  sum_.finished++;
-  if (!opt_.progress) return;
-  SweepProgress ev;
-  ev.kind = SweepProgress::Kind::Point;
-  ev.done = sum_.finished;
-  ev.total = sum_.rows.size();
-  ev.row = &sum_.rows[g];
-  ev.index = g;
-  ev.counts = sum_.counts;
-  ev.elapsed = since(t0_);
-  ev.eta = ev.done ? ev.elapsed / static_cast<double>(ev.done) * static_cast<double>(ev.total - ev.done) : -1;
-  std::lock_guard lock(report_mutex_);
-  opt_.progress(ev);
-}
-
-void SweepRun::report_stage(const std::string& what) {
-  if (!opt_.progress) return;
-  std::lock_guard lock(report_mutex_);
-  const auto now = Clock::now();
-  if (now - last_stage_report_ < std::chrono::milliseconds(200)) return;
-  last_stage_report_ = now;
-  SweepProgress ev;
-  ev.kind = SweepProgress::Kind::Stage;
-  ev.done = sum_.finished;
-  ev.total = sum_.rows.size();
-  ev.stage = what;
-  ev.counts = sum_.counts;
-  ev.elapsed = since(t0_);
-  opt_.progress(ev);
-}
-
-SweepSummary SweepRun::run() {
-  sum_.key = sweep_key(opt_);
-  const std::size_t n = sum_.rows.size();
-  std::vector<std::size_t> order = order_;
-  if (opt_.share_count > 1) {
-    // A distributed run's share: a contiguous slice of the plan order, so that the points
-    // reading one synchronisation mostly land on one rank (only a slice's edges repeat a sync).
-    const auto K = static_cast<std::size_t>(opt_.share_count), r = static_cast<std::size_t>(opt_.share_index);
-    order.assign(order_.begin() + static_cast<std::ptrdiff_t>(r * n / K),
-                 order_.begin() + static_cast<std::ptrdiff_t>((r + 1) * n / K));
-  }
-  have_.assign(n, 0);
-  const int threads = effective_threads(opt_.threads);
-  const std::size_t L =
-      opt_.max_in_flight ? opt_.max_in_flight : std::max<std::size_t>(2, static_cast<std::size_t>(threads) / 4);
-  oneapi::tbb::global_control limit_threads(oneapi::tbb::global_control::max_allowed_parallelism,
-                                            static_cast<std::size_t>(threads));
-  StageRunOptions ro;
-  ro.threads = opt_.threads;
-  ro.cancel = opt_.cancel;
-  ro.producer = producer_string();
-  ro.progress = false;  // the sweep reports points and stages itself
-  ro.status = [this](const std::string& what) { report_stage(what); };
-  ro.on_stage = [this](std::size_t i, StageStatus status, double seconds) {
-    if (const auto k = sweep_stage_of(plan_.stage(i).family)) {
-      std::lock_guard lock(report_mutex_);
-      auto& c = status == StageStatus::Compute ? sum_.counts.computed : sum_.counts.reused;
-      c[static_cast<std::size_t>(*k)]++;
-      if (status == StageStatus::Compute && *k != SweepStage::Identify) stage_seconds_ += seconds;
-    }
-  };
-  StageRunner runner(plan_, opt_.store, ro);
-  // Points whose result is stored: read, no other stage needed.
-  std::vector<std::size_t> stored, computed;
-  for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
-  std::vector<std::size_t> pending;  // computed points not yet committed
-  double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
-  // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
-  // file, whose time grows with the store; docs/store.md, "Files on disk"): a batch (points, syncs, models) is committed once its compute time reaches
-  // 4x the last commit's time (before the first: its estimate), which keeps commits at most 20%
-  // of the compute however large the store grows, or once it holds commit_points results
-  // (default kMaxPendingPoints)
-  // (memory; a kill loses at most that).
-  const std::size_t max_pending = opt_.commit_points ? opt_.commit_points : std::max(L, kMaxPendingPoints);
-  std::exception_ptr failure;
-  auto commit = [&](bool with_table) {
-    std::function<void(StoreWriter&)> extra;
-    if (with_table) extra = [&](StoreWriter& w) { write_sweep_table(w, opt_, sum_, since(t0_)); };
-    last_commit_seconds = runner.commit(extra);
-    std::vector<std::size_t> done;
-    done.swap(pending);
-    pending_seconds = 0;
-    for (std::size_t g : done) {
-      runner.release(target_[g]);
-      finish_point(g, true);
-    }
-  };
-  try {
-    for (std::size_t k = 0; k < stored.size() && !cancelled(); k += L) {
-      std::vector<std::size_t> wave;
-      for (std::size_t j = k; j < std::min(stored.size(), k + L); ++j) wave.push_back(target_[stored[j]]);
-      runner.run(wave);
-      for (std::size_t j = k; j < std::min(stored.size(), k + L); ++j) {
-        const std::size_t g = stored[j];
-        if (!runner.done(target_[g])) continue;
-        take_row(g, runner.get<IdentifyResult>(target_[g]), false);
-        runner.release(target_[g]);
-        finish_point(g, false);
-      }
-    }
-    // The points to compute, L at a time in plan order (each point parallel inside, over its
-    // test units; a wave computes the syncs and models its points need that are not there yet).
-    for (std::size_t k = 0; k < computed.size() && !cancelled(); k += L) {
-      std::vector<std::size_t> wave;
-      const std::size_t end = std::min(computed.size(), k + L);
-      for (std::size_t j = k; j < end; ++j) wave.push_back(target_[computed[j]]);
-      try {
-        runner.run(wave);
-      } catch (const Interrupted&) {}
-      for (std::size_t j = k; j < end; ++j) {
-        const std::size_t g = computed[j];
-        if (!runner.done(target_[g])) continue;
-        const IdentifyResult& r = runner.get<IdentifyResult>(target_[g]);
-        take_row(g, r, true);
-        pending.push_back(g);
-        pending_seconds += r.seconds;
-      }
-      {
-        std::lock_guard lock(report_mutex_);
-        pending_seconds += stage_seconds_;
-        stage_seconds_ = 0;
-      }
-      if (cancelled()) break;
-      if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit(false);
-    }
-  } catch (...) {
-    failure = std::current_exception();
-  }
-  sum_.interrupted = cancelled();
-  const auto finished = static_cast<std::size_t>(std::count(have_.begin(), have_.end(), 1));
-  const bool complete = !failure && !sum_.interrupted && finished + pending.size() == n;
-  // Whatever finished is committed (also after an error or an interrupt); the table only when
-  // every point has its result.
-  try {
-    if (complete || runner.pending() > 0) commit(complete);
-  } catch (...) {
-    if (!failure) throw;
-  }
-  if (failure) std::rethrow_exception(failure);
-  sum_.seconds = since(t0_);
-  return sum_;
-}
-
-}  // namespace
-
 SweepEstimate estimate_sweep(const SweepOptions& opt, int ranks) {
   SweepRun run(opt, true);
   run.plan();
@@ -475,14 +561,22 @@ void check_sweep_size(const SweepEstimate& e, bool yes) {
 
 SweepSummary run_sweep(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
-  SweepRun run(opt, opt.check_size);
+  // A distributed run's rank 0 estimates every stage: its tasks are dealt by cost.
+  const bool root_of_many = opt.draw && dist::is_root();
+  SweepRun run(opt, (opt.check_size && !opt.draw) || root_of_many);
   run.plan();  // everything validated before any work
-  if (opt.check_size) {
-    const SweepEstimate e = run.estimate(1);
+  if (opt.check_size && (!opt.draw || root_of_many)) {  // once, on rank 0 (a refusal ends every rank)
+    const SweepEstimate e = run.estimate(opt.draw ? dist::size() : 1);
     progress::note(describe_estimate(e));
     check_sweep_size(e, opt.yes);
   }
   return run.run();
+}
+
+std::vector<std::vector<std::size_t>> sweep_tasks(const SweepOptions& opt, std::vector<double>* costs) {
+  SweepRun run(opt, true);
+  run.plan();
+  return run.tasks(costs);
 }
 
 }  // namespace gaitflow

@@ -190,10 +190,13 @@ struct SweepOptions {
   std::size_t commit_points = 0;              ///< most points a commit waits for (0: 64, or max_in_flight if more)
   const std::atomic<bool>* cancel = nullptr;  ///< set (e.g. by SIGINT) to stop at the next task boundary
   std::function<void(const SweepProgress&)> progress;  ///< optional
-  /// Distributed runs: only slice share_index of share_count equal contiguous slices of the plan
-  /// order (points grouped by their syncs) is run; the table is then not written (see
-  /// run_sweep_distributed).
-  int share_index = 0, share_count = 1;
+  /// Distributed runs (run_sweep_distributed sets both on every rank). The points are grouped
+  /// into tasks by the synchronisation they read (sweep_tasks), and the run draws task numbers
+  /// from `draw` (a counter the ranks share: each task goes to the first rank that asks) until
+  /// one is past the last; it writes its results through staged writers (StoreWriter::staged:
+  /// part files, no root), hands their parts to `staged`, and writes no table.
+  std::function<std::size_t()> draw;
+  std::function<void(const std::vector<StagedPart>&)> staged;
   /// Run even above kConfirmPoints points to compute or kConfirmSeconds estimated (`--yes`).
   bool yes = false;
   /// Print the estimate (progress::note) and check it against the limits before the run. The
@@ -216,6 +219,11 @@ struct SweepSummary {
   std::size_t finished = 0;  ///< points finished in this run (computed or reused)
   bool interrupted = false;  ///< stopped by `cancel`: no table written
   double seconds = 0;
+  /// Per grid point: its row was finished by this run (all of them for a whole run; a
+  /// distributed rank's share for one of its ranks).
+  std::vector<char> have;
+  std::size_t tasks = 0;     ///< distributed runs: tasks this rank ran (of all in sweep_tasks)
+  double cost = 0;           ///< their estimated cost (seconds of one thread; rank 0 alone knows it)
 };
 
 /// The /sweeps/<key> name of a sweep: "<protocol>_<16 hex digits>", a hash of its canonical
@@ -242,14 +250,25 @@ void check_sweep_size(const SweepEstimate& e, bool yes);
 SweepSummary run_sweep(const SweepOptions& opt);
 
 /// run_sweep over the ranks of a distributed run (engine/distributed.hpp; run_sweep itself with
-/// one rank). Rank r runs slice r of K of the plan order on its own copy of the store
-/// (`<store>.tmp.<pid>.shard`); when every rank is done, rank 0 copies the shards' new
-/// /pca, /sync, /models and /identify groups into the store in one atomic update, then runs the
-/// whole grid there (every stage now reused) to write the table. The results are those of a
-/// single process: each stage is the same deterministic computation wherever it runs. A rank
-/// that fails ends the job before rank 0 writes anything. Counts in the summary are the sums
-/// over the ranks (a sync or model that two ranks both needed is computed by both).
+/// one rank). Rank 0 opens the store's writer first (its lock is held for the whole run, so no
+/// other writer's clean-up can remove the ranks' uncommitted parts); every rank then draws tasks
+/// (groups of points reading one synchronisation, largest estimated cost first) from a counter
+/// on rank 0, computes them and writes their results as part files of the store itself
+/// (StoreWriter::staged), fsynced. Rank 0 gathers the parts' names and the rows (a few hundred
+/// bytes a point), links the parts into its root, writes the table and commits: one atomic
+/// update, nothing copied. The results are those of a single process whatever the schedule:
+/// each stage is the same deterministic computation wherever it runs. A rank that fails ends
+/// the job before rank 0 commits: the store is unchanged and the parts written so far are
+/// removed by the next writer. Counts in the summary are the sums over the ranks.
 SweepSummary run_sweep_distributed(const SweepOptions& opt);
+
+/// Writes the table of `sum` (every row finished) as /sweeps/<key>, replacing one there.
+void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds);
+
+/// The tasks a distributed sweep deals out (grid indices, each task the points that read one
+/// synchronisation, in plan order), largest estimated cost first, with their costs (seconds of
+/// one thread, from the plan's kernel timings). `costs` may be null.
+std::vector<std::vector<std::size_t>> sweep_tasks(const SweepOptions& opt, std::vector<double>* costs = nullptr);
 
 // --- stored sweeps -----------------------------------------------------------------------------
 

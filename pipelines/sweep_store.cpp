@@ -3,7 +3,9 @@
 #include <signal.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <optional>
 #include <cerrno>
 #include <cstdio>
 #include <filesystem>
@@ -26,89 +28,139 @@ namespace gaitflow {
 
 using Clock = std::chrono::steady_clock;
 
+namespace {
+
+/// What a rank sends rank 0 when its tasks are done (text, numbers as %.17g, which round-trips):
+/// "rank <interrupted> <tasks> <busy seconds>", "counts <computed/reused per stage>", one
+/// "row <grid index> <accuracy> <mean class accuracy> <seconds> <tests> <computed>" per point it
+/// finished and one "part <unit> <file>" per part file it staged.
+std::string rank_report(const SweepSummary& mine, const std::vector<StagedPart>& parts, double busy) {
+  std::string out;
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "rank %d %zu %.17g\n", mine.interrupted ? 1 : 0, mine.tasks, busy);
+  out += buf;
+  out += "counts";
+  for (std::size_t k = 0; k < kSweepStages; ++k)
+    out += " " + std::to_string(mine.counts.computed[k]) + " " + std::to_string(mine.counts.reused[k]);
+  out += "\n";
+  for (std::size_t g = 0; g < mine.have.size(); ++g) {
+    if (!mine.have[g]) continue;
+    const SweepRow& r = mine.rows[g];
+    std::snprintf(buf, sizeof buf, "row %zu %.17g %.17g %.17g %zu %d\n", g, r.accuracy, r.mean_class_accuracy,
+                  r.seconds, r.tests, r.computed ? 1 : 0);
+    out += buf;
+  }
+  for (const StagedPart& p : parts) out += "part " + p.unit + " " + p.file + "\n";
+  return out;
+}
+
+}  // namespace
+
 SweepSummary run_sweep_distributed(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const int K = dist::size(), r = dist::rank();
   if (K == 1) return run_sweep(opt);
   const auto t0 = Clock::now();
-  if (opt.check_size) {  // once for the whole grid, on every rank (a rank that refuses ends them all)
-    const SweepEstimate e = estimate_sweep(opt, K);
-    if (r == 0) progress::note(describe_estimate(e));
-    check_sweep_size(e, opt.yes);
-  }
-  // 1. This rank's points, on its own shard (a copy of the store: the stages it already holds
-  //    are reused, the new ones stay in the shard).
-  // Not <store>.tmp.<pid> itself: that is the temp file of rank 0's own writer of the store.
-  const std::string shard = opt.store + ".tmp." + std::to_string(::getpid()) + ".shard";
-  dist::remove_on_abort(shard);
-  dist::remove_on_abort(shard + ".lock");
-  // The root alone: a store of parts (schema_version 2) names them relative to its directory, so
-  // the shard reads the store's parts in place and writes its new groups into <shard>.parts/.
-  fs::copy_file(opt.store, shard, fs::copy_options::overwrite_existing);
+  // 1. Rank 0 opens the store's one writer before any rank writes a part: its construction
+  //    removes the parts no commit names (a killed run's), and its lock, held to the commit,
+  //    keeps every other writer (and its clean-up) out until the ranks' parts are linked.
+  std::optional<StoreWriter> w;
+  if (r == 0) w.emplace(opt.store, producer_string());
+  dist::barrier();
+  // 2. Every rank draws tasks and stages its results as part files of the store.
+  std::vector<StagedPart> parts;
   SweepOptions so = opt;
-  so.check_size = false;
-  so.store = shard;
-  so.share_index = r;
-  so.share_count = K;
   if (r != 0) so.progress = nullptr;
-  const std::size_t n = opt.grid.points();
-  dist::set_work("sweep points " + std::to_string(static_cast<std::size_t>(r) * n / static_cast<std::size_t>(K)) +
-                 ".." + std::to_string((static_cast<std::size_t>(r) + 1) * n / static_cast<std::size_t>(K)) +
-                 " of the plan order of " + std::to_string(n) + ", shard " + shard);
+  dist::WorkCounter counter;
+  std::size_t drawn = 0;
+  so.draw = [&] {
+    const std::size_t t = counter.next();
+    dist::set_work("sweep task " + std::to_string(t) + " (tasks " + std::to_string(++drawn) + " drawn by this rank)");
+    return t;
+  };
+  so.staged = [&](const std::vector<StagedPart>& p) { parts.insert(parts.end(), p.begin(), p.end()); };
+  const auto t_run = Clock::now();
   const SweepSummary mine = run_sweep(so);
+  const double busy = std::chrono::duration<double>(Clock::now() - t_run).count();
   dist::fault_point("sweep");
+  counter.close();
   dist::set_work("");
-  // 2. Gather the shards' names (pids), statuses and stage counts on rank 0.
-  std::vector<double> info{static_cast<double>(::getpid()), mine.interrupted ? 1.0 : 0.0};
-  for (std::size_t k = 0; k < kSweepStages; ++k) {
-    info.push_back(static_cast<double>(mine.counts.computed[k]));
-    info.push_back(static_cast<double>(mine.counts.reused[k]));
+  // 3. Rank 0 gathers the rows and the parts' names (not the results: they are on disk).
+  const std::size_t sent0 = dist::bytes_sent();
+  const std::vector<std::string> reports = dist::gather_strings_to_root(rank_report(mine, parts, busy));
+  dist::debug("sweep: " + std::to_string(mine.tasks) + " tasks (estimated " + std::to_string(mine.cost) + " s), " +
+              std::to_string(std::count(mine.have.begin(), mine.have.end(), 1)) + " points, " +
+              std::to_string(parts.size()) + " parts staged, busy " + std::to_string(busy) + " s; report " +
+              std::to_string(r == 0 ? dist::bytes_received() : dist::bytes_sent() - sent0) + " bytes " +
+              (r == 0 ? "received" : "sent") + ", " + std::to_string(dist::bytes_sent()) + " bytes sent in all");
+  if (r != 0) {
+    dist::barrier();  // rank 0 has committed
+    return mine;
   }
-  const std::vector<double> all = dist::gather_to_root(info);
-  SweepSummary sum;
-  if (r == 0) {
-    bool interrupted = false;
-    StageCounts counts;
-    StoreWriter w(opt.store, producer_string());
-    for (int q = 0; q < K; ++q) {
-      const double* v = all.data() + static_cast<std::size_t>(q) * info.size();
-      interrupted = interrupted || v[1] != 0.0;
-      for (std::size_t k = 0; k < kSweepStages; ++k) {
-        counts.computed[k] += static_cast<std::size_t>(v[2 + 2 * k]);
-        counts.reused[k] += static_cast<std::size_t>(v[3 + 2 * k]);
-      }
-      const std::string path = opt.store + ".tmp." + std::to_string(static_cast<long>(v[0])) + ".shard";
-      const Store s = Store::open_read(path);
-      if (s.exists("/pca") && !w.exists("/pca")) w.copy_from(s, "/pca");
-      for (const char* top : {"/sync", "/models", "/identify"}) {
-        if (!s.exists(top)) continue;
-        for (const auto& name : s.list(top)) {
-          const std::string g = std::string(top) + "/" + name;
-          if (!w.exists(g)) w.copy_from(s, g);
+  SweepSummary sum = mine;
+  sum.counts = StageCounts{};
+  bool interrupted = false;
+  std::vector<StagedPart> all_parts;
+  std::vector<std::size_t> others;  // points the other ranks finished
+  for (int q = 0; q < K; ++q) {
+    const std::string& text = reports[static_cast<std::size_t>(q)];
+    for (std::size_t at = 0; at < text.size();) {
+      const std::size_t end = text.find('\n', at);
+      const std::vector<std::string> f = split(text.substr(at, end - at), ' ');
+      at = end == std::string::npos ? text.size() : end + 1;
+      if (f.empty()) continue;
+      if (f[0] == "rank" && f.size() == 4) {
+        interrupted = interrupted || f[1] == "1";
+      } else if (f[0] == "counts" && f.size() == 1 + 2 * kSweepStages) {
+        for (std::size_t k = 0; k < kSweepStages; ++k) {
+          sum.counts.computed[k] += std::stoull(f[1 + 2 * k]);
+          sum.counts.reused[k] += std::stoull(f[2 + 2 * k]);
         }
+      } else if (f[0] == "row" && f.size() == 7) {
+        const std::size_t g = std::stoull(f[1]);
+        if (g >= sum.rows.size()) throw DataError("rank " + std::to_string(q) + " reported grid point " + f[1]);
+        SweepRow& row = sum.rows[g];
+        row.accuracy = std::stod(f[2]);
+        row.mean_class_accuracy = std::stod(f[3]);
+        row.seconds = std::stod(f[4]);
+        row.tests = std::stoull(f[5]);
+        row.computed = f[6] == "1";
+        if (!sum.have[g]) others.push_back(g);
+        sum.have[g] = 1;
+      } else if (f[0] == "part" && f.size() == 3) {
+        all_parts.push_back({f[1], f[2]});
+      } else {
+        throw DataError("rank " + std::to_string(q) + " sent an unreadable line to rank 0: " + f[0]);
       }
     }
-    w.commit();
-    // 3. The whole grid on the store: every stage is there now, so this only writes the table.
-    if (interrupted) {
-      sum = mine;
-      sum.interrupted = true;
-    } else {
-      SweepOptions whole = opt;
-      whole.check_size = false;
-      sum = run_sweep(whole);
-    }
-    sum.counts = counts;
-    sum.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
-  } else {
-    sum = mine;
   }
-  dist::barrier();  // rank 0 has read every shard
-  std::error_code ec;
-  fs::remove(shard, ec);
-  fs::remove(shard + ".lock", ec);
-  fs::remove_all(shard + ".parts", ec);
-  dist::remove_on_abort("");
+  // 4. One commit: the parts linked (or, for a single-file store, copied in), the table.
+  for (const StagedPart& p : all_parts) w->link_staged(p);
+  sum.finished = static_cast<std::size_t>(std::count(sum.have.begin(), sum.have.end(), 1));
+  sum.interrupted = interrupted || sum.finished != sum.rows.size();
+  if (!sum.interrupted) write_sweep_table(*w, opt, sum, std::chrono::duration<double>(Clock::now() - t0).count());
+  w->commit();
+  {  // a single-file store: the staged parts were copied in and removed; their directory goes too
+    std::error_code ec;
+    fs::remove(w->target_path() + ".parts", ec);  // (a store of parts: not empty, left alone)
+  }
+  if (opt.progress) {  // the other ranks' points, now committed
+    std::size_t done = mine.finished;
+    for (std::size_t g : others) {
+      SweepProgress ev;
+      ev.kind = SweepProgress::Kind::Point;
+      ev.done = ++done;
+      ev.total = sum.rows.size();
+      ev.row = &sum.rows[g];
+      ev.index = g;
+      ev.counts = sum.counts;
+      ev.elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
+      ev.eta = 0;
+      opt.progress(ev);
+    }
+  }
+  sum.seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+  dist::barrier();
   return sum;
 }
 

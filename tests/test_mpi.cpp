@@ -2,6 +2,7 @@
 // for bit, and a rank that throws or is killed ends the job with the store unchanged.
 // Everything stays on loopback; CI runs as root, hence the OMPI_ALLOW_RUN_AS_ROOT variables.
 #include <filesystem>
+#include <map>
 #include <set>
 #include <string>
 #include <vector>
@@ -90,47 +91,67 @@ TEST_CASE("mpirun -np 2 sweep gives the single-process table and results, a kill
   const std::string one = ps.copy("one.h5"), two = ps.copy("two.h5");
   REQUIRE(test::run_cli("sweep --store " + one + grid) == 0);
 
-  const std::string before = test::store_bytes(two);
+  // The committed store: the root and the parts it had. A failed run may leave part files that
+  // no root names (the ranks stage theirs before rank 0 commits); the next writer removes them.
+  const auto parts = [](const std::string& store) {
+    std::map<std::string, std::string> out;
+    for (const auto& e : fs::directory_iterator(store + ".parts")) out[e.path().filename().string()] = test::slurp(e.path());
+    return out;
+  };
+  const std::string root = test::slurp(two);
+  const auto parts_before = parts(two);
+  const auto unchanged = [&] {
+    const auto now = parts(two);
+    for (const auto& [name, bytes] : parts_before)
+      if (!now.count(name) || now.at(name) != bytes) return false;
+    return test::slurp(two) == root;
+  };
   CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=1:kill:sweep") != 0);
-  CHECK(test::store_bytes(two) == before);
+  CHECK(unchanged());
+  CHECK(parts(two).size() > parts_before.size());  // rank 1 had staged its parts: orphans now
   CHECK(run_mpi(2, "sweep --store " + two + grid, ps.log, "GAITFLOW_FAULT=0:throw:sweep") != 0);
   CHECK(test::slurp(ps.log).find("rank 0 of 2: error: fault injected") != std::string::npos);
-  CHECK(test::store_bytes(two) == before);
+  CHECK(unchanged());
 
-  // What the killed ranks left (their shards) goes with a later sweep, once their pids are
-  // gone; the successful run leaves nothing of its own.
+  // What the killed ranks left (their root copies) goes with a later sweep, once their pids are
+  // gone; the successful run leaves nothing of its own, and no orphan part.
   std::set<std::string> left;
   for (const auto& e : fs::directory_iterator(fs::path(two).parent_path())) left.insert(e.path().filename().string());
-  REQUIRE(run_mpi(2, "sweep --store " + two + grid + " --progress json", ps.log) == 0);
+  REQUIRE(run_mpi(2, "sweep --store " + two + grid + " --progress json", ps.log, "GAITFLOW_DEBUG=1") == 0);
   const std::string out = test::slurp(ps.log);
   INFO(out);
   CHECK(out.find("(id /sweeps/") != std::string::npos);
-  // Rank 0's final pass over the whole grid finds every point's result merged from the shards:
-  // its 8 point events (the last 8) all say computed false.
-  std::vector<std::string> points;
+  // Rank 0 reports every point once: its own as it stages them, the other rank's after the commit.
+  std::set<std::string> indices;
   for (std::size_t at = out.find("{\"event\": \"point\""); at != std::string::npos;
-       at = out.find("{\"event\": \"point\"", at + 1))
-    points.push_back(out.substr(at, out.find('\n', at) - at));
-  REQUIRE(points.size() >= 8);
-  for (std::size_t i = points.size() - 8; i < points.size(); ++i)
-    CHECK(points[i].find("\"computed\": false") != std::string::npos);
+       at = out.find("{\"event\": \"point\"", at + 1)) {
+    const std::size_t k = out.find("\"point\": ", at);
+    REQUIRE(k != std::string::npos);
+    indices.insert(out.substr(k + 9, out.find_first_of(",}", k) - k - 9));
+  }
+  CHECK(indices.size() == 8);
+  // What each rank sent rank 0 (GAITFLOW_DEBUG): the names of its parts and its rows, not results.
+  CHECK(out.find("rank 1 of 2: sweep: ") != std::string::npos);
   for (const auto& e : fs::directory_iterator(fs::path(two).parent_path())) {
     const std::string name = e.path().filename().string();
     INFO(name);
     CHECK((name.find(".tmp.") == std::string::npos || left.count(name) > 0));
   }
+  CHECK(parts(two).size() == parts(one).size());  // the orphans are gone, every unit linked once
 
   const Store a = Store::open_read(one), b = Store::open_read(two);
   REQUIRE(a.list("/sweeps") == b.list("/sweeps"));
   const std::string table = "/sweeps/" + a.list("/sweeps").front();
   for (const char* col : {"mu", "alpha", "accuracy", "mean_class_accuracy"})
     CHECK(a.read_f64(table + "/" + col).data == b.read_f64(table + "/" + col).data);
+  CHECK(a.read_i64(table + "/tests").data == b.read_i64(table + "/tests").data);
   CHECK(a.read_strings(table + "/identify_key") == b.read_strings(table + "/identify_key"));
   for (const std::string top : {"/identify", "/sync", "/models"}) CHECK(a.list(top) == b.list(top));
   for (const auto& key : a.list("/identify")) {
     const std::string g = "/identify/" + key;
     CHECK(a.read_i32(g + "/predicted").data == b.read_i32(g + "/predicted").data);
     CHECK(a.read_f64(g + "/score").data == b.read_f64(g + "/score").data);
+    CHECK(a.read_attr_string(g, "ingest_id") == b.read_attr_string(g, "ingest_id"));
   }
   for (const auto& key : a.list("/sync"))
     for (const auto& set : a.list("/sync/" + key))
