@@ -5,8 +5,10 @@
 #include <cstdio>
 #include <cstdlib>
 #include <limits>
+#include <thread>
 
 #include "engine/errors.hpp"
+#include "engine/graph.hpp"
 
 #if defined(GAITFLOW_WITH_MPI)
 // The C API only: Open MPI's mpi.h otherwise pulls in its deprecated C++ bindings.
@@ -18,7 +20,7 @@
 namespace gaitflow::dist {
 
 namespace {
-int g_rank = 0, g_size = 1;
+int g_rank = 0, g_size = 1, g_node_size = 1;
 #if defined(GAITFLOW_WITH_MPI)
 bool g_started = false;
 #endif
@@ -43,9 +45,15 @@ void init(int* argc, char*** argv) {
     if (const char* e = std::getenv(v); e && *e && std::string(e) != "0") launched = true;
   if (!launched) return;
   int provided = 0;
-  MPI_Init_thread(argc, argv, MPI_THREAD_FUNNELED, &provided);
+  // Serialized: MPI is called by one thread at a time, not always the main one (a sync stage's
+  // all-pairs pass draws its blocks and sums its matrix from a oneTBB worker).
+  MPI_Init_thread(argc, argv, MPI_THREAD_SERIALIZED, &provided);
   MPI_Comm_rank(MPI_COMM_WORLD, &g_rank);
   MPI_Comm_size(MPI_COMM_WORLD, &g_size);
+  MPI_Comm node;
+  MPI_Comm_split_type(MPI_COMM_WORLD, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node);
+  MPI_Comm_size(node, &g_node_size);
+  MPI_Comm_free(&node);
   g_started = true;
 #else
   (void)argc;
@@ -79,6 +87,14 @@ void abort_all(int code) {
 
 int rank() { return g_rank; }
 int size() { return g_size; }
+int node_size() { return g_node_size; }
+
+int root_threads(int threads) {
+  const int t = effective_threads(threads);
+  if (g_size <= 1 || g_rank != 0 || g_node_size <= 1) return t;
+  const int hw = std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  return std::max(t, std::min(t * g_node_size, hw));
+}
 
 void sum_to_root(double* data, std::size_t n) {
 #if defined(GAITFLOW_WITH_MPI)

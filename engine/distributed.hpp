@@ -17,7 +17,8 @@
 
 namespace gaitflow::dist {
 
-/// Starts MPI when built with it (threads: funneled; the flow graphs never call MPI).
+/// Starts MPI when built with it (MPI_THREAD_SERIALIZED: one thread at a time calls MPI, a
+/// flow graph's worker included).
 void init(int* argc, char*** argv);
 /// Ends MPI (collectively); a no-op without it.
 void finalize();
@@ -29,6 +30,13 @@ void remove_on_abort(const std::string& path);
 
 int rank();  ///< 0 .. size()-1
 int size();  ///< number of ranks (1 without MPI)
+/// Ranks on this rank's node (MPI_COMM_TYPE_SHARED; 1 without MPI).
+int node_size();
+/// Threads for work rank 0 does alone while the other ranks wait (after a distributed all-pairs
+/// pass: the median, the paths, the store's compression): `threads` (resolved as
+/// effective_threads does) times the ranks of its node, whose cores are idle then, at most the
+/// node's hardware threads. `threads` itself elsewhere and in a single process.
+int root_threads(int threads);
 inline bool is_root() { return rank() == 0; }
 bool built_with_mpi();
 

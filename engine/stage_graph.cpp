@@ -325,7 +325,7 @@ double StageRunner::commit(const std::function<void(StoreWriter&)>& extra) {
   }
   if (!opt_.write || (pending.empty() && !extra)) return 0;
   // In the run's arena: the store's parallel chunk filters use --threads threads.
-  run_in_arena(opt_.threads, [&] {
+  run_in_arena(opt_.commit_threads > 0 ? opt_.commit_threads : opt_.threads, [&] {
     if (opt_.staged) {
       StoreWriter w = StoreWriter::staged(store_path_, opt_.producer);
       for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);

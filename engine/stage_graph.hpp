@@ -156,6 +156,7 @@ struct StageRunOptions {
   const std::atomic<bool>* cancel = nullptr;  ///< stop at the next task boundary
   bool write = true;                          ///< false: commit() writes nothing (MPI rank > 0)
   std::string producer;                       ///< the producer attribute of the commit
+  int commit_threads = 0;                     ///< threads of commit()'s chunk filters (0: threads)
   /// Set (a distributed sweep's ranks): commit() writes through a staged writer
   /// (StoreWriter::staged: part files only, no root commit) and hands the parts it wrote here.
   std::function<void(const std::vector<StagedPart>&)> staged;

@@ -104,8 +104,18 @@ class BlockSource {
   BlockSource(int N, const AllPairsShare& share, AllPairsKernel kernel) : list_(N, kernel), share_(share) {}
   Block operator()(tbb::flow_control& fc) {
     Block blk;
-    while (list_.next(blk))
-      if (static_cast<int>(i_++ % static_cast<std::size_t>(share_.count)) == share_.index) return blk;
+    while (list_.next(blk)) {
+      const std::size_t i = i_++;
+      if (share_.draw) {  // dynamic: the blocks of the chunks this rank draws (increasing)
+        if (i >= end_) {
+          begin_ = share_.draw() * std::max<std::size_t>(1, share_.chunk);
+          end_ = begin_ + std::max<std::size_t>(1, share_.chunk);
+        }
+        if (i >= begin_) return blk;
+        continue;
+      }
+      if (static_cast<int>(i % static_cast<std::size_t>(share_.count)) == share_.index) return blk;
+    }
     fc.stop();
     return {};
   }
@@ -113,11 +123,14 @@ class BlockSource {
  private:
   BlockList list_;
   AllPairsShare share_;
-  std::size_t i_ = 0;
+  std::size_t i_ = 0, begin_ = 0, end_ = 0;
 };
 
 /// Ordered pairs (n != m) in this share's blocks.
 std::size_t share_pairs(int N, const AllPairsShare& share, AllPairsKernel kernel) {
+  if (share.draw)  // not known before: the even share (progress only)
+    return static_cast<std::size_t>(N) * static_cast<std::size_t>(std::max(N - 1, 0)) /
+           static_cast<std::size_t>(std::max(share.count, 1));
   BlockList list(N, kernel);
   Block blk;
   std::size_t i = 0, pairs = 0;

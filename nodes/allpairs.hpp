@@ -17,8 +17,13 @@ using AllPairsProgress = std::function<void(std::size_t done, std::size_t total)
 /// below is computed only when i mod count == index; the other cells stay 0. Every share's
 /// cells are written by the same kernel, so the element-wise sum of all shares' matrices is
 /// the full matrix bit for bit.
+/// With `draw` set the share is dynamic instead: the blocks are dealt in chunks of `chunk`
+/// consecutive blocks, chunk c = draw() (a counter the ranks share, dist::WorkCounter), so a
+/// rank on a slower core simply takes fewer; `draw` is called from one thread at a time.
 struct AllPairsShare {
   int index = 0, count = 1;
+  std::function<std::size_t()> draw;
+  std::size_t chunk = 8;
 };
 
 /// How the all-pairs pass runs the kernel.

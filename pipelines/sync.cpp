@@ -186,14 +186,30 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
   } else if (shared) {
     // Each rank computes its round-robin share of the blocks; rank 0 sums the shares (each cell
     // is one rank's value plus zeros: the single-process matrix bit for bit) and goes on alone.
-    const AllPairsShare share{dist::rank(), dist::size()};
-    dist::set_work("all-pairs blocks i = " + std::to_string(share.index) + " mod " + std::to_string(share.count) +
-                   " of " + std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) +
-                   " cycles)");
+    // The blocks are drawn in chunks from a counter on rank 0 (a rank on a slower or busier core
+    // takes fewer); every block is still computed by exactly one rank.
+    dist::WorkCounter counter;
+    AllPairsShare share{dist::rank(), dist::size()};
+    std::size_t chunks = 0;
+    share.draw = [&] {
+      ++chunks;
+      return counter.next();
+    };
+    dist::set_work("all-pairs blocks (chunks of " + std::to_string(share.chunk) + " drawn from rank 0's counter) of " +
+                   std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) + " cycles)");
+    const auto t0 = std::chrono::steady_clock::now();
     s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress, share);
+    const auto t1 = std::chrono::steady_clock::now();
     dist::fault_point("all-pairs");
+    counter.close();
+    const std::size_t sent = dist::bytes_sent(), received = dist::bytes_received();
     dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
     dist::set_work("");
+    const auto seconds = [](auto a, auto b) { return std::to_string(std::chrono::duration<double>(b - a).count()); };
+    dist::debug("sync: " + std::to_string(N) + " cycles: all-pairs share " + seconds(t0, t1) + " s (" +
+                std::to_string(chunks) + " chunks drawn), then the sum at rank 0 " +
+                seconds(t1, std::chrono::steady_clock::now()) + " s (" + std::to_string(dist::bytes_sent() - sent) +
+                " bytes sent, " + std::to_string(dist::bytes_received() - received) + " received)");
     if (!dist::is_root()) return s;
     median_from_matrix(s);
     if (!how.in_memory && !how.keep(N)) s.distance.resize(0, 0);
@@ -206,6 +222,8 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
   s.disparity.assign(N * static_cast<std::size_t>(F), 0);
   s.synchronized.resize(resampled.rows(), resampled.cols());
   const double* base = resampled.row(s.median).data();
+  // Under MPI rank 0 does this alone while the other ranks wait: with their node's cores.
+  if (shared) threads = dist::root_threads(threads);
   run_in_arena(threads, [&] {
     graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t m) {
       std::vector<int> path(static_cast<std::size_t>(F), 0);
@@ -406,7 +424,9 @@ SyncSummary run_sync(const SyncOptions& opt) {
   if (!sum.reused && share.count > 1)
     progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
                    std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
-  StageRunner run(*job.plan, opt.store, command_run_options(opt.threads, opt.hooks));
+  StageRunOptions ro = command_run_options(opt.threads, opt.hooks);
+  ro.commit_threads = dist::root_threads(opt.threads);  // rank 0 writes while the others wait
+  StageRunner run(*job.plan, opt.store, ro);
   run.run();
   if (opt.hooks.cancelled()) throw Interrupted();  // stopped at a stage boundary: nothing is written
   const Pca& pca = run.get<Pca>(job.pca);
@@ -439,7 +459,11 @@ SyncSummary run_sync(const SyncOptions& opt) {
   }
   if (!sum.reused && dist::is_root()) {
     progress::Stage write("write " + opt.store);
+    const auto tw = std::chrono::steady_clock::now();
     run.commit();
+    dist::debug("sync: commit " + std::to_string(std::chrono::duration<double>(std::chrono::steady_clock::now() - tw).count()) +
+                " s, whole command so far " +
+                std::to_string(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count()) + " s");
   }
   sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return sum;

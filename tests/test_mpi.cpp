@@ -70,7 +70,7 @@ TEST_CASE("A rank that throws or is killed ends the job, the store is unchanged 
   CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:throw:all-pairs") != 0);
   const std::string out = test::slurp(ps.log);
   CHECK(out.find("rank 1 of 2: error: fault injected") != std::string::npos);
-  CHECK(out.find("it held all-pairs blocks i = 1 mod 2") != std::string::npos);
+  CHECK(out.find("it held all-pairs blocks (chunks of 8 drawn from rank 0's counter)") != std::string::npos);
   CHECK(test::store_bytes(store) == before);
 
   CHECK(run_mpi(2, "sync --store " + store, ps.log, "GAITFLOW_FAULT=1:kill:all-pairs") != 0);
