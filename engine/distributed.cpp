@@ -68,17 +68,7 @@ void finalize() {
 #endif
 }
 
-namespace {
-std::vector<std::string> g_remove_on_abort;
-}
-
-void remove_on_abort(const std::string& path) {
-  if (path.empty()) g_remove_on_abort.clear();
-  else g_remove_on_abort.push_back(path);
-}
-
 void abort_all(int code) {
-  for (const auto& p : g_remove_on_abort) std::remove(p.c_str());
 #if defined(GAITFLOW_WITH_MPI)
   if (g_started && g_size > 1) MPI_Abort(MPI_COMM_WORLD, code);
 #endif

@@ -3,8 +3,9 @@
 //
 // With -DGAITFLOW_WITH_MPI=ON, `mpirun -np K gaitflow sync ...` starts K processes (ranks);
 // every rank reads the store (it must be on a filesystem they all see), runs its own oneTBB flow
-// graph on a static, deterministic share of the work (share_of), and sends its results to rank
-// 0, which alone writes the store. Without MPI (or under a plain `gaitflow ...`) there is one
+// graph on its share of the work (a static one, mine(), or one drawn from a WorkCounter), and
+// sends rank 0 its results (sync) or the names of the part files it wrote them to (sweep); rank 0
+// alone commits the store. Without MPI (or under a plain `gaitflow ...`) there is one
 // rank and every call here is a no-op, so the pipelines are written once for both.
 //
 // Failure: an exception on any rank is reported by that rank ("rank r of K: ...", with the work
@@ -22,11 +23,8 @@ namespace gaitflow::dist {
 void init(int* argc, char*** argv);
 /// Ends MPI (collectively); a no-op without it.
 void finalize();
-/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed and
-/// the files given to remove_on_abort() are deleted.
+/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed.
 [[noreturn]] void abort_all(int code);
-/// Files this rank deletes if it ends the job (its shard); "" clears the list.
-void remove_on_abort(const std::string& path);
 
 int rank();  ///< 0 .. size()-1
 int size();  ///< number of ranks (1 without MPI)

@@ -420,10 +420,9 @@ void pack_store(const std::string& from, const std::string& to, const std::strin
 
 /// Removes the temp files that writers killed before commit left beside `store` (the path as
 /// given; a StoreWriter names them `<target>.tmp.<pid>.<8 of [0-9a-z]>`, gaitflow before that
-/// `<target>.tmp.<pid>`), and what a distributed sweep's shard `<store>.tmp.<pid>.shard` leaves
-/// (the shard itself, its `.lock`, its own writer's temp files), when process `<pid>` no longer
-/// exists on this host (never this process's own). Returns the paths removed. Meant for a store
-/// no writer of another host is writing.
+/// `<target>.tmp.<pid>`; a distributed sweep's staged writers make the same), when process
+/// `<pid>` no longer exists on this host (never this process's own). Returns the paths removed.
+/// Meant for a store no writer of another host is writing.
 std::vector<std::string> remove_stale_store_temp_files(const std::string& store);
 
 }  // namespace gaitflow

@@ -214,29 +214,19 @@ std::vector<std::string> remove_stale_store_temp_files(const std::string& store)
   for (const auto& e : fs::directory_iterator(dir, ec)) {
     const std::string name = e.path().filename().string();
     if (name.rfind(prefix, 0) != 0) continue;
-    // <store>.tmp.<pid>, or a distributed sweep's shard <store>.tmp.<pid>.shard and what it
-    // leaves beside itself: <store>.tmp.<pid>.shard.lock, <store>.tmp.<pid>.shard.tmp.<pid2>
+    // <store>.tmp.<pid>.<8 of [0-9a-z]>, a writer's temp file (before: <store>.tmp.<pid>); a
+    // distributed sweep's ranks make the same (their staged writers' root copies).
     const std::string rest = name.substr(prefix.size());
     const std::string pid = rest.substr(0, rest.find_first_not_of("0123456789"));
-    std::string tail = rest.substr(pid.size());
-    if (tail.rfind(".shard", 0) == 0) tail = tail.substr(6);
-    // A writer's temp file is <store>.tmp.<pid>.<8 of [0-9a-z]> (before: <store>.tmp.<pid>).
-    const auto temp_tail = [](const std::string& t) {  // "" or ".<tag>"
-      return t.empty() ||
-             (t.size() == 1 + kTagLength && t[0] == '.' && t.find_first_not_of(kTagChars, 1) == std::string::npos);
-    };
-    const bool temp = temp_tail(tail);
-    bool companion = tail == ".lock" || tail == ".parts";  // a shard's lock, its parts directory
-    if (tail.rfind(".tmp.", 0) == 0) {  // the shard's own writer's temp file: .tmp.<pid2>[.<tag>]
-      const std::size_t end = tail.find_first_not_of("0123456789", 5);
-      companion = end != 5 && temp_tail(end == std::string::npos ? "" : tail.substr(end));
-    }
-    if (pid.empty() || pid.size() > 9 || !(temp || companion)) continue;
+    const std::string tail = rest.substr(pid.size());
+    const bool temp = tail.empty() || (tail.size() == 1 + kTagLength && tail[0] == '.' &&
+                                       tail.find_first_not_of(kTagChars, 1) == std::string::npos);
+    if (pid.empty() || pid.size() > 9 || !temp) continue;
     const long p = std::strtol(pid.c_str(), nullptr, 10);
     if (p <= 0 || p == static_cast<long>(::getpid())) continue;
     if (::kill(static_cast<pid_t>(p), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours to judge)
     std::error_code rm;
-    if (tail == ".parts" ? fs::remove_all(e.path(), rm) > 0 : fs::remove(e.path(), rm)) removed.push_back(e.path().string());
+    if (fs::remove(e.path(), rm)) removed.push_back(e.path().string());
   }
   return removed;
 }

@@ -47,14 +47,13 @@
 // task boundary (no new point, no new identification unit; a running all-pairs pass is
 // cancelled), commits what finished and writes no table.
 //
-// Several processes (a later MPI backend). Stage keys are pure functions of the parameters
-// (relative to the store's training set), every stage result is deterministic and bit-identical
-// for any thread count and schedule, and grid points are independent once their inputs exist.
-// So the plan can be partitioned without changing results: rank r takes the sync groups (or
-// points) with index % P == r, or the all-pairs blocks of one large sync (blocks of one other
-// cycle m x up to 32 base cycles n write disjoint cells of the distance matrix), computes them
-// into its own store shard (or sends them to one writer rank), and the sweep's table is then
-// assembled from the stored stages exactly as a resumed run does (every point reused).
+// Several processes (MPI, run_sweep_distributed). Stage keys are pure functions of the
+// parameters (relative to the store's training set), every stage result is deterministic and
+// bit-identical for any thread count and schedule, and grid points are independent once their
+// inputs exist. So the plan can be dealt out without changing results: the points reading one
+// synchronisation form a task, the ranks draw tasks from a shared counter (largest estimated
+// first), write their results as part files of the store, and rank 0 links them and writes the
+// table in one commit (docs/mpi.md).
 #include <array>
 #include <atomic>
 #include <cstdint>

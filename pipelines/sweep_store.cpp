@@ -1,4 +1,4 @@
-// Sweeps over several processes (MPI shards merged into the store) and stored sweep tables
+// Sweeps over several processes (MPI: ranks stage part files, rank 0 links them) and stored sweep tables
 // (reading, the best row, CSV export).
 #include <signal.h>
 #include <unistd.h>

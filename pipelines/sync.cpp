@@ -421,9 +421,10 @@ SyncSummary run_sync(const SyncOptions& opt) {
   sum.reused = job.plan->status(job.sync) == StageStatus::Reuse;
   sum.median_method = name_of(kMedianMethodNames, opt.median.method);
   const AllPairsShare share{dist::rank(), dist::size()};
-  if (!sum.reused && share.count > 1)
-    progress::note("sync: " + std::to_string(share.count) + " ranks; rank r computes the all-pairs blocks i = r mod " +
-                   std::to_string(share.count) + " of each set, rank 0 gathers them and writes the store");
+  if (!sum.reused && share.count > 1 && dist::is_root())
+    progress::note("sync: " + std::to_string(share.count) +
+                   " ranks draw the all-pairs blocks of each set in chunks from a counter on rank 0; rank 0 sums "
+                   "them and writes the store");
   StageRunOptions ro = command_run_options(opt.threads, opt.hooks);
   ro.commit_threads = dist::root_threads(opt.threads);  // rank 0 writes while the others wait
   StageRunner run(*job.plan, opt.store, ro);

@@ -1010,9 +1010,6 @@ TEST_CASE("remove_stale_store_temp_files removes only what dead processes left",
   const std::vector<std::string> stale{
       "store.h5.tmp." + dead + ".a1b2c3d4",  // a writer's temp file
       "store.h5.tmp." + dead,                // the older name
-      "store.h5.tmp." + dead + ".shard",     // a sweep shard and what it leaves
-      "store.h5.tmp." + dead + ".shard.lock",
-      "store.h5.tmp." + dead + ".shard.tmp.12345.zzzz9999",
   };
   const std::vector<std::string> kept{
       "store.h5.tmp." + mine + ".a1b2c3d4",  // this process's own
