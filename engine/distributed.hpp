@@ -3,8 +3,9 @@
 //
 // With -DGAITFLOW_WITH_MPI=ON, `mpirun -np K gaitflow sync ...` starts K processes (ranks);
 // every rank reads the store (it must be on a filesystem they all see), runs its own oneTBB flow
-// graph on a static, deterministic share of the work (share_of), and sends its results to rank
-// 0, which alone writes the store. Without MPI (or under a plain `gaitflow ...`) there is one
+// graph on its share of the work (a static one, mine(), or one drawn from a WorkCounter), and
+// sends rank 0 its results (sync) or the names of the part files it wrote them to (sweep); rank 0
+// alone commits the store. Without MPI (or under a plain `gaitflow ...`) there is one
 // rank and every call here is a no-op, so the pipelines are written once for both.
 //
 // Failure: an exception on any rank is reported by that rank ("rank r of K: ...", with the work
@@ -17,18 +18,23 @@
 
 namespace gaitflow::dist {
 
-/// Starts MPI when built with it (threads: funneled; the flow graphs never call MPI).
+/// Starts MPI when built with it (MPI_THREAD_SERIALIZED: one thread at a time calls MPI, a
+/// flow graph's worker included).
 void init(int* argc, char*** argv);
 /// Ends MPI (collectively); a no-op without it.
 void finalize();
-/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed and
-/// the files given to remove_on_abort() are deleted.
+/// Ends every rank at once with `code` (MPI_Abort), after this rank's message is printed.
 [[noreturn]] void abort_all(int code);
-/// Files this rank deletes if it ends the job (its shard); "" clears the list.
-void remove_on_abort(const std::string& path);
 
 int rank();  ///< 0 .. size()-1
 int size();  ///< number of ranks (1 without MPI)
+/// Ranks on this rank's node (MPI_COMM_TYPE_SHARED; 1 without MPI).
+int node_size();
+/// Threads for work rank 0 does alone while the other ranks wait (after a distributed all-pairs
+/// pass: the median, the paths, the store's compression): `threads` (resolved as
+/// effective_threads does) times the ranks of its node, whose cores are idle then, at most the
+/// node's hardware threads. `threads` itself elsewhere and in a single process.
+int root_threads(int threads);
 inline bool is_root() { return rank() == 0; }
 bool built_with_mpi();
 
@@ -43,8 +49,39 @@ void sum_to_root(double* data, std::size_t n);
 /// Every rank's `values` (the same length on all ranks), concatenated in rank order, on rank 0
 /// (other ranks get an empty vector).
 std::vector<double> gather_to_root(const std::vector<double>& values);
+/// Every rank's `bytes` (any length), on rank 0 in rank order (other ranks get an empty vector).
+std::vector<std::string> gather_strings_to_root(const std::string& bytes);
+/// Rank 0's `bytes` on every rank.
+void broadcast(std::string& bytes);
 /// Blocks until every rank is here.
 void barrier();
+
+/// A shared counter of work items on rank 0, drawn by every rank in any order: next() returns
+/// 0, 1, 2, ... over all ranks together, each value once (MPI_Fetch_and_op on a window of rank
+/// 0, passive target: rank 0 need not call anything for the others to draw). Constructed and
+/// closed collectively (close()); one that is destroyed unclosed (an exception on its way to
+/// abort_all) frees nothing, since the other ranks are not there to free it with. One process:
+/// a plain counter.
+class WorkCounter {
+ public:
+  WorkCounter();
+  ~WorkCounter() = default;
+  void close();
+  WorkCounter(const WorkCounter&) = delete;
+  WorkCounter& operator=(const WorkCounter&) = delete;
+  std::size_t next();
+
+ private:
+  long long local_ = 0;
+  void* window_ = nullptr;  // MPI_Win, when distributed
+};
+
+/// Bytes this rank has sent to other ranks and received from them through the calls above
+/// (payloads only, not MPI's own headers), for the cost model (docs/scaling.md).
+std::size_t bytes_sent();
+std::size_t bytes_received();
+/// GAITFLOW_DEBUG set (not "0"): prints "gaitflow: rank r of K: <what>" on stderr.
+void debug(const std::string& what);
 
 /// What this rank holds now, for error messages ("all-pairs blocks 1, 3, 5 of set all").
 void set_work(const std::string& what);

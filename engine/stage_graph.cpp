@@ -374,7 +374,14 @@ double StageRunner::write(const std::vector<std::size_t>& pending, const std::fu
     reader_.reset();
     if (!opt_.write || (pending.empty() && !extra)) return 0;
     // In the run's arena: the store's parallel chunk filters use --threads threads.
-    run_in_arena(opt_.threads, [&] {
+    run_in_arena(opt_.commit_threads > 0 ? opt_.commit_threads : opt_.threads, [&] {
+      if (opt_.staged) {
+        StoreWriter w = StoreWriter::staged(store_path_, opt_.producer);
+        for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
+        if (extra) extra(w);
+        opt_.staged(w.stage());
+        return;
+      }
       StoreWriter w(store_path_, opt_.producer);
       for (std::size_t i : pending) plan_.stage(i).write(w, values_[i]);
       if (extra) extra(w);

@@ -16,6 +16,7 @@
 #include <unordered_map>
 
 #include "engine/config.hpp"
+#include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
@@ -88,73 +89,6 @@ double commit_seconds_estimate(const std::string& store) {
 }
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
 
-void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds) {
-  const std::string g = "/sweeps/" + sum.key;
-  if (w.exists(g)) w.remove(g);
-  w.create_group(g);
-  const std::size_t n = sum.rows.size();
-  std::vector<double> mu(n), alpha(n), acc(n), mca(n), secs(n);
-  std::vector<std::int64_t> D(n), b(n), F(n), d(n), tests(n);
-  std::vector<std::string> boundary(n), cov(n), scope(n), holdout(n), key(n);
-  std::size_t best = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const SweepRow& r = sum.rows[i];
-    mu[i] = r.point.sync.mu;
-    D[i] = r.point.sync.D;
-    b[i] = r.point.sync.b;
-    F[i] = r.point.sync.F;
-    boundary[i] = boundary_name(r.point.sync.boundary);
-    alpha[i] = r.point.params.alpha;
-    d[i] = r.point.params.d;
-    cov[i] = covariance_name(r.point.params.covariance);
-    scope[i] = pca_scope_name(r.point.params.pca_scope);
-    holdout[i] = holdout_name(r.point.params.holdout);
-    acc[i] = r.accuracy;
-    mca[i] = r.mean_class_accuracy;
-    secs[i] = r.seconds;
-    tests[i] = static_cast<std::int64_t>(r.tests);
-    key[i] = r.identify_key;
-    const SweepRow& bb = sum.rows[best];
-    if (better_point(r.accuracy, r.mean_class_accuracy, bb.accuracy, bb.mean_class_accuracy)) best = i;
-  }
-  w.write(g + "/mu", mu);
-  w.write(g + "/D", D);
-  w.write(g + "/b", b);
-  w.write(g + "/F", F);
-  w.write(g + "/boundary", boundary);
-  w.write(g + "/alpha", alpha);
-  w.write(g + "/d", d);
-  w.write(g + "/covariance", cov);
-  w.write(g + "/pca_scope", scope);
-  w.write(g + "/holdout", holdout);
-  w.write(g + "/accuracy", acc);
-  w.write(g + "/mean_class_accuracy", mca);
-  w.write(g + "/seconds", secs);
-  w.write(g + "/tests", tests);
-  w.write(g + "/identify_key", key);
-  const IdentifyParams& bp = opt.base;
-  w.set_attr(g, "grid", opt.grid.canonical());
-  w.set_attr(g, "description", sweep_description(opt));
-  w.set_attr(g, "protocol", protocol_name(bp.protocol));
-  if (bp.protocol == Protocol::Subseq) w.set_attr(g, "repeats", static_cast<std::int64_t>(bp.repeats));
-  if (bp.protocol == Protocol::KFold) w.set_attr(g, "folds", static_cast<std::int64_t>(bp.folds));
-  w.set_attr(g, "seed", static_cast<std::int64_t>(bp.seed));
-  w.set_attr(g, "excluded_subjects", exclude_text(bp.exclude));
-  w.set_attr(g, "ends", ends_name(opt.model.ends));
-  w.set_attr(g, "points", static_cast<std::int64_t>(n));
-  w.set_attr(g, "columns",
-             "mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
-             "identify_key");
-  w.set_attr(g, "best_point", static_cast<std::int64_t>(best));
-  std::string stages;
-  for (std::size_t s = 0; s < kSweepStages; ++s)
-    stages += (s ? " " : "") + std::string(sweep_stage_name(static_cast<SweepStage>(s))) + "=" +
-              std::to_string(sum.counts.computed[s]) + "/" + std::to_string(sum.counts.reused[s]);
-  w.set_attr(g, "last_run_stages_computed_reused", stages);
-  w.set_attr(g, "last_run_stages_computed", static_cast<std::int64_t>(sum.counts.total_computed()));
-  w.set_attr(g, "last_run_stages_reused", static_cast<std::int64_t>(sum.counts.total_reused()));
-  w.set_attr(g, "last_run_seconds", seconds);
-}
 
 /// The stage families a sweep counts (the others, e.g. the in-memory space, are not stages users tune).
 std::optional<SweepStage> sweep_stage_of(const std::string& family) {
@@ -176,6 +110,8 @@ class SweepRun {
   void plan();
   SweepEstimate estimate(int ranks) const;
   const StagePlan& stage_plan() const { return plan_; }
+  /// The tasks of a distributed run (sweep_tasks), largest estimated cost first.
+  std::vector<std::vector<std::size_t>> tasks(std::vector<double>* costs) const;
   SweepSummary run();
 
  private:
@@ -190,6 +126,7 @@ class SweepRun {
   StagePlan plan_;
   std::vector<std::size_t> target_;  // grid order -> identify stage
   std::vector<std::size_t> order_;   // plan order -> grid index
+  std::vector<std::string> sync_key_;  // grid order -> the key of the synchronisation it reads
   SweepSummary sum_;
   std::vector<char> have_;  // grid order: row finished
   std::size_t syncs_to_compute_ = 0;
@@ -197,6 +134,7 @@ class SweepRun {
   std::mutex report_mutex_;
   Clock::time_point last_stage_report_{};
   double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
+  std::vector<double> task_costs_;  // distributed runs: each task's estimated cost
 };
 
 void SweepRun::plan() {
@@ -205,6 +143,7 @@ void SweepRun::plan() {
   const std::size_t n = opt_.grid.points();
   sum_.rows.resize(n);
   target_.resize(n);
+  sync_key_.resize(n);
   std::map<std::string, IdentifyPlan> memo;  // a point without its alpha -> its plan (alpha is cheap to vary)
   std::unordered_map<std::string, std::size_t> point_of;  // identify key -> grid index
   std::vector<IdentifyPlan> plans(n);
@@ -231,6 +170,7 @@ void SweepRun::plan() {
       throw UsageError("grid point " + std::to_string(i) + " (" + describe_point(pt) + "): " + e.what());
     }
     ip.key = identify_key(ip.sync_key, pt.params, ip.model);
+    sync_key_[i] = ip.sync_key;
     pt.sync = ip.sync;
     SweepRow& row = sum_.rows[i];
     row.identify_key = ip.key;
@@ -301,6 +241,46 @@ void SweepRun::plan() {
     if (plan_.stage(i).family == "sync" && plan_.status(i) == StageStatus::Compute) ++syncs_to_compute_;
 }
 
+std::vector<std::vector<std::size_t>> SweepRun::tasks(std::vector<double>* costs) const {
+  // One task per synchronisation the points read (each is then computed by one rank), in plan
+  // order; its cost is that of the distinct stages its points compute (their syncs, models and
+  // identifications; a stored point costs a read, counted as 1 ms).
+  std::map<std::string, std::size_t> task_of;
+  std::vector<std::vector<std::size_t>> tasks;
+  for (std::size_t g : order_) {
+    const auto [it, fresh] = task_of.emplace(sync_key_[g], tasks.size());
+    if (fresh) tasks.emplace_back();
+    tasks[it->second].push_back(g);
+  }
+  std::vector<double> cost(tasks.size(), 0.0);
+  for (std::size_t t = 0; t < tasks.size(); ++t) {
+    std::set<std::size_t> seen;
+    std::vector<std::size_t> todo;
+    for (std::size_t g : tasks[t]) todo.push_back(target_[g]);
+    while (!todo.empty()) {
+      const std::size_t i = todo.back();
+      todo.pop_back();
+      if (!seen.insert(i).second) continue;
+      if (plan_.status(i) == StageStatus::Reuse) cost[t] += plan_.is_target(i) ? 1e-3 : 0.0;
+      if (plan_.status(i) != StageStatus::Compute) continue;
+      cost[t] += plan_.stage(i).cost;
+      for (std::size_t j : plan_.stage(i).inputs) todo.push_back(j);
+    }
+  }
+  // Largest first (then plan order): the last tasks dealt, which decide how evenly the ranks
+  // finish, are the smallest.
+  std::vector<std::size_t> by(tasks.size());
+  for (std::size_t t = 0; t < by.size(); ++t) by[t] = t;
+  std::stable_sort(by.begin(), by.end(), [&](std::size_t a, std::size_t b) { return cost[a] > cost[b]; });
+  std::vector<std::vector<std::size_t>> out;
+  if (costs) costs->clear();
+  for (std::size_t t : by) {
+    out.push_back(tasks[t]);
+    if (costs) costs->push_back(cost[t]);
+  }
+  return out;
+}
+
 SweepEstimate SweepRun::estimate(int ranks) const {
   SweepEstimate e;
   e.points = sum_.rows.size();
@@ -361,13 +341,39 @@ void SweepRun::report_stage(const std::string& what) {
 SweepSummary SweepRun::run() {
   sum_.key = sweep_key(opt_);
   const std::size_t n = sum_.rows.size();
-  std::vector<std::size_t> order = order_;
-  if (opt_.share_count > 1) {
-    // A distributed run's share: a contiguous slice of the plan order, so that the points
-    // reading one synchronisation mostly land on one rank (only a slice's edges repeat a sync).
-    const auto K = static_cast<std::size_t>(opt_.share_count), r = static_cast<std::size_t>(opt_.share_index);
-    order.assign(order_.begin() + static_cast<std::ptrdiff_t>(r * n / K),
-                 order_.begin() + static_cast<std::ptrdiff_t>((r + 1) * n / K));
+  // The work: the whole plan order, or (distributed) the tasks rank 0 made from its estimate,
+  // broadcast (so every rank deals the same list), drawn one at a time.
+  std::vector<std::vector<std::size_t>> tasks;
+  if (opt_.draw) {
+    std::string text;
+    if (dist::is_root()) {
+      std::vector<double> costs;
+      tasks = this->tasks(&costs);
+      for (std::size_t t = 0; t < tasks.size(); ++t) {
+        char c[40];
+        std::snprintf(c, sizeof c, "%.17g", costs[t]);
+        text += c;
+        for (std::size_t g : tasks[t]) text += " " + std::to_string(g);
+        text += "\n";
+      }
+      task_costs_ = costs;
+    }
+    dist::broadcast(text);
+    if (!dist::is_root()) {
+      tasks.clear();
+      task_costs_.clear();
+      std::size_t at = 0;
+      while (at < text.size()) {
+        const std::size_t end = text.find('\n', at);
+        const std::vector<std::string> f = split(text.substr(at, end - at), ' ');
+        task_costs_.push_back(std::stod(f.at(0)));
+        tasks.emplace_back();
+        for (std::size_t k = 1; k < f.size(); ++k) tasks.back().push_back(static_cast<std::size_t>(std::stoull(f[k])));
+        at = end + 1;
+      }
+    }
+  } else {
+    tasks.push_back(order_);
   }
   have_.assign(n, 0);
   const int threads = effective_threads(opt_.threads);
@@ -382,6 +388,7 @@ SweepSummary SweepRun::run() {
   ro.producer = producer_string();
   ro.progress = false;  // the sweep reports points and stages itself
   ro.status = [this](const std::string& what) { report_stage(what); };
+  ro.staged = opt_.staged;
   ro.on_stage = [this](std::size_t i, StageStatus status, double seconds) {
     if (const auto k = sweep_stage_of(plan_.stage(i).family)) {
       std::lock_guard lock(report_mutex_);
@@ -391,9 +398,6 @@ SweepSummary SweepRun::run() {
     }
   };
   StageRunner runner(plan_, opt_.store, ro);
-  // Points whose result is stored: read, no other stage needed.
-  std::vector<std::size_t> stored, computed;
-  for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
   // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
@@ -434,7 +438,10 @@ SweepSummary SweepRun::run() {
     pending_seconds = 0;
     finished_points(pending);
   };
-  try {
+  // One task's points: those stored read, the others computed in waves.
+  auto run_points = [&](const std::vector<std::size_t>& order) {
+    std::vector<std::size_t> stored, computed;
+    for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
     for (std::size_t k = 0; k < stored.size() && !cancelled(); k += L) {
       std::vector<std::size_t> wave;
       for (std::size_t j = k; j < std::min(stored.size(), k + L); ++j) wave.push_back(target_[stored[j]]);
@@ -472,6 +479,16 @@ SweepSummary SweepRun::run() {
       if (cancelled()) break;
       if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit_background();
     }
+  };
+  try {
+    for (std::size_t done_tasks = 0; !cancelled();) {
+      const std::size_t t = opt_.draw ? opt_.draw() : done_tasks;
+      if (t >= tasks.size()) break;
+      run_points(tasks[t]);
+      ++done_tasks;
+      sum_.tasks++;
+      sum_.cost += t < task_costs_.size() ? task_costs_[t] : 0.0;
+    }
     wait_commit();
   } catch (...) {
     failure = std::current_exception();
@@ -485,9 +502,9 @@ SweepSummary SweepRun::run() {
   }
   sum_.interrupted = cancelled();
   const auto finished = static_cast<std::size_t>(std::count(have_.begin(), have_.end(), 1));
-  const bool complete = !failure && !sum_.interrupted && finished + pending.size() == n;
+  const bool complete = !failure && !sum_.interrupted && finished + pending.size() == n && !opt_.draw;
   // Whatever finished is committed (also after an error or an interrupt); the table only when
-  // every point has its result.
+  // every point has its result (a distributed rank: never, rank 0 writes it).
   try {
     if (complete || runner.pending() > 0) commit(complete);
   } catch (...) {
@@ -495,10 +512,79 @@ SweepSummary SweepRun::run() {
   }
   if (failure) std::rethrow_exception(failure);
   sum_.seconds = since(t0_);
+  sum_.have = have_;
   return sum_;
 }
 
 }  // namespace
+
+void write_sweep_table(StoreWriter& w, const SweepOptions& opt, const SweepSummary& sum, double seconds) {
+  const std::string g = "/sweeps/" + sum.key;
+  if (w.exists(g)) w.remove(g);
+  w.create_group(g);
+  const std::size_t n = sum.rows.size();
+  std::vector<double> mu(n), alpha(n), acc(n), mca(n), secs(n);
+  std::vector<std::int64_t> D(n), b(n), F(n), d(n), tests(n);
+  std::vector<std::string> boundary(n), cov(n), scope(n), holdout(n), key(n);
+  std::size_t best = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const SweepRow& r = sum.rows[i];
+    mu[i] = r.point.sync.mu;
+    D[i] = r.point.sync.D;
+    b[i] = r.point.sync.b;
+    F[i] = r.point.sync.F;
+    boundary[i] = boundary_name(r.point.sync.boundary);
+    alpha[i] = r.point.params.alpha;
+    d[i] = r.point.params.d;
+    cov[i] = covariance_name(r.point.params.covariance);
+    scope[i] = pca_scope_name(r.point.params.pca_scope);
+    holdout[i] = holdout_name(r.point.params.holdout);
+    acc[i] = r.accuracy;
+    mca[i] = r.mean_class_accuracy;
+    secs[i] = r.seconds;
+    tests[i] = static_cast<std::int64_t>(r.tests);
+    key[i] = r.identify_key;
+    const SweepRow& bb = sum.rows[best];
+    if (better_point(r.accuracy, r.mean_class_accuracy, bb.accuracy, bb.mean_class_accuracy)) best = i;
+  }
+  w.write(g + "/mu", mu);
+  w.write(g + "/D", D);
+  w.write(g + "/b", b);
+  w.write(g + "/F", F);
+  w.write(g + "/boundary", boundary);
+  w.write(g + "/alpha", alpha);
+  w.write(g + "/d", d);
+  w.write(g + "/covariance", cov);
+  w.write(g + "/pca_scope", scope);
+  w.write(g + "/holdout", holdout);
+  w.write(g + "/accuracy", acc);
+  w.write(g + "/mean_class_accuracy", mca);
+  w.write(g + "/seconds", secs);
+  w.write(g + "/tests", tests);
+  w.write(g + "/identify_key", key);
+  const IdentifyParams& bp = opt.base;
+  w.set_attr(g, "grid", opt.grid.canonical());
+  w.set_attr(g, "description", sweep_description(opt));
+  w.set_attr(g, "protocol", protocol_name(bp.protocol));
+  if (bp.protocol == Protocol::Subseq) w.set_attr(g, "repeats", static_cast<std::int64_t>(bp.repeats));
+  if (bp.protocol == Protocol::KFold) w.set_attr(g, "folds", static_cast<std::int64_t>(bp.folds));
+  w.set_attr(g, "seed", static_cast<std::int64_t>(bp.seed));
+  w.set_attr(g, "excluded_subjects", exclude_text(bp.exclude));
+  w.set_attr(g, "ends", ends_name(opt.model.ends));
+  w.set_attr(g, "points", static_cast<std::int64_t>(n));
+  w.set_attr(g, "columns",
+             "mu,D,b,F,boundary,alpha,d,covariance,pca_scope,holdout,accuracy,mean_class_accuracy,seconds,tests,"
+             "identify_key");
+  w.set_attr(g, "best_point", static_cast<std::int64_t>(best));
+  std::string stages;
+  for (std::size_t s = 0; s < kSweepStages; ++s)
+    stages += (s ? " " : "") + std::string(sweep_stage_name(static_cast<SweepStage>(s))) + "=" +
+              std::to_string(sum.counts.computed[s]) + "/" + std::to_string(sum.counts.reused[s]);
+  w.set_attr(g, "last_run_stages_computed_reused", stages);
+  w.set_attr(g, "last_run_stages_computed", static_cast<std::int64_t>(sum.counts.total_computed()));
+  w.set_attr(g, "last_run_stages_reused", static_cast<std::int64_t>(sum.counts.total_reused()));
+  w.set_attr(g, "last_run_seconds", seconds);
+}
 
 SweepEstimate estimate_sweep(const SweepOptions& opt, int ranks) {
   SweepRun run(opt, true);
@@ -542,14 +628,22 @@ void check_sweep_size(const SweepEstimate& e, bool yes) {
 
 SweepSummary run_sweep(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
-  SweepRun run(opt, opt.check_size);
+  // A distributed run's rank 0 estimates every stage: its tasks are dealt by cost.
+  const bool root_of_many = opt.draw && dist::is_root();
+  SweepRun run(opt, (opt.check_size && !opt.draw) || root_of_many);
   run.plan();  // everything validated before any work
-  if (opt.check_size) {
-    const SweepEstimate e = run.estimate(1);
+  if (opt.check_size && (!opt.draw || root_of_many)) {  // once, on rank 0 (a refusal ends every rank)
+    const SweepEstimate e = run.estimate(opt.draw ? dist::size() : 1);
     progress::note(describe_estimate(e));
     check_sweep_size(e, opt.yes);
   }
   return run.run();
+}
+
+std::vector<std::vector<std::size_t>> sweep_tasks(const SweepOptions& opt, std::vector<double>* costs) {
+  SweepRun run(opt, true);
+  run.plan();
+  return run.tasks(costs);
 }
 
 }  // namespace gaitflow
