@@ -127,7 +127,7 @@ TEST_CASE("stage plan: shared stages are planned once, stored ones reused, force
   CHECK(again.status(a2) == StageStatus::Unneeded);
 }
 
-TEST_CASE("stage runner: a background commit writes while the next run computes; a failed one stays pending", "[stages]") {
+TEST_CASE("stage runner: a background commit writes while the next run computes, and a failed one stays pending", "[stages]") {
   test::TempDir tmp;
   const std::string store = tiny_store(tmp);
   std::atomic<int> computed{0};
