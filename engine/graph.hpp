@@ -36,9 +36,19 @@ inline int effective_threads(int threads) {
 }
 
 /// Runs `fn` inside a task arena of effective_threads(threads) threads and returns its result.
+/// Called from inside an arena of that many threads already (a stage of the stage graph running
+/// its own parallel work), `fn` runs in that arena, isolated (the calling thread takes only the
+/// tasks `fn` spawns while it waits, never another stage's): a nested arena would hold only the
+/// thread that entered it and the arena's idle workers, not the threads waiting in the outer
+/// arena, so a stage run by a worker while the command's thread waited in the outer graph got
+/// one core of two (`sync --force` at N = 2,000: 26.7 s at 50% CPU, 14.4 s with both cores).
 template <class F>
 decltype(auto) run_in_arena(int threads, F&& fn) {
-  oneapi::tbb::task_arena arena(effective_threads(threads));
+  const int want = effective_threads(threads);
+  if (oneapi::tbb::this_task_arena::current_thread_index() != oneapi::tbb::task_arena::not_initialized &&
+      oneapi::tbb::this_task_arena::max_concurrency() == want)
+    return oneapi::tbb::this_task_arena::isolate(std::forward<F>(fn));
+  oneapi::tbb::task_arena arena(want);
   return arena.execute(std::forward<F>(fn));
 }
 
