@@ -1,8 +1,8 @@
 #!/bin/sh
-# One run of the distributed-efficiency measurements of docs/scaling.md ("Distributed runs"), for
-# farm-bench's paired runs, e.g.
-#   farm-bench -n 3 --warmup 0 --timeout 500 --vs 'bench/mpi_efficiency.sh sweep t2 /tmp/b' -- bench/mpi_efficiency.sh sweep mpi2 /tmp/a
-#   farm-bench -n 3 --warmup 0 --timeout 600 --vs 'bench/mpi_efficiency.sh sync t2 /tmp/big.h5' -- bench/mpi_efficiency.sh sync mpi2 /tmp/big.h5
+# One run of the distributed-efficiency measurements of docs/scaling.md ("Distributed runs"), to be
+# timed in paired, alternating runs, e.g.
+#   for i in 1 2 3; do for m in t2 mpi2; do /usr/bin/time -f "$m %e s" bench/mpi_efficiency.sh sweep $m /tmp/s_$m; done; done
+#   for i in 1 2 3; do for m in t2 mpi2; do /usr/bin/time -f "$m %e s" bench/mpi_efficiency.sh sync $m /tmp/big.h5; done; done
 # WHAT: sweep (the 96-point grid of docs/mpi.md on a fresh copy of PAPER) or sync (sync --force of
 # STORE, e.g. `gaitflow augment --store paper.h5 --cycles 2000 --seed 1 --out big.h5`).
 # MODE: mpi2 (2 ranks x 1 thread), mpi2nb (the same, --bind-to none), t2 (1 process x 2 threads).
