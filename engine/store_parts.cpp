@@ -86,6 +86,20 @@ hid_t group_access() {
   return p;
 }
 
+void create_parent_groups(hid_t f, const std::string& unit, const Where& w) {
+  const std::vector<std::string> c = components(unit);
+  std::string parent;
+  for (std::size_t i = 0; i + 1 < c.size(); ++i) {
+    parent += "/" + c[i];
+    if (H5Lexists(f, parent.c_str(), link_access()) > 0) continue;
+    Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
+    Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
+    Handle g = checked(H5Gcreate2(f, parent.c_str(), lcpl.get(), gcpl.get(), group_access()), H5Gclose, w,
+                       "cannot create group");
+    check(g.close(), w, "cannot close group");
+  }
+}
+
 std::string part_unit(const std::string& obj) {
   const std::vector<std::string> c = components(obj);
   if (c.empty()) return "";
@@ -252,17 +266,7 @@ void StoreWriter::make_part(const std::string& unit, const std::string& from) {
       }
     }
     // The root: the unit's parent groups (kept in the root), and the link, replacing the old one.
-    const std::vector<std::string> c = components(unit);
-    std::string parent;
-    for (std::size_t i = 0; i + 1 < c.size(); ++i) {
-      parent += "/" + c[i];
-      if (H5Lexists(f, parent.c_str(), link_access()) > 0) continue;
-      Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
-      Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
-      Handle g = checked(H5Gcreate2(f, parent.c_str(), lcpl.get(), gcpl.get(), group_access()), H5Gclose, w,
-                         "cannot create group");
-      check(g.close(), w, "cannot close group");
-    }
+    create_parent_groups(f, unit, w);
     if (H5Lexists(f, unit.c_str(), link_access()) > 0)
       check(H5Ldelete(f, unit.c_str(), link_access()), w, "cannot replace link");
     Handle lcpl = utf8_names(H5P_LINK_CREATE, w);

@@ -109,17 +109,7 @@ void StoreWriter::link_staged(const StagedPart& p) {
   }
   if (!fs::is_regular_file(fs::symlink_status(file_path)))
     fail(path_, unit, "its staged part " + file_path + " is missing");
-  const std::vector<std::string> c = components(unit);
-  std::string parent;
-  for (std::size_t i = 0; i + 1 < c.size(); ++i) {
-    parent += "/" + c[i];
-    if (H5Lexists(f, parent.c_str(), link_access()) > 0) continue;
-    Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);
-    Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
-    Handle g = checked(H5Gcreate2(f, parent.c_str(), lcpl.get(), gcpl.get(), group_access()), H5Gclose, w,
-                       "cannot create group");
-    check(g.close(), w, "cannot close group");
-  }
+  create_parent_groups(f, unit, w);
   Handle lcpl = utf8_names(H5P_LINK_CREATE, w);
   check(H5Lcreate_external(p.file.c_str(), unit.c_str(), f, unit.c_str(), lcpl.get(), link_access()), w,
         "cannot link staged part");

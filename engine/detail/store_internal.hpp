@@ -169,6 +169,10 @@ hid_t link_access();
 hid_t dataset_access();
 hid_t group_access();
 
+/// Creates in the root file `f` the groups above `unit` that it lacks (a unit's parents stay in
+/// the root; the unit itself becomes a link to its part).
+void create_parent_groups(hid_t f, const std::string& unit, const Where& w);
+
 /// The result group (or ingest group) that `obj` belongs to, which lives in its own part file:
 /// "/<family>/<key>" for the families sync, models, identify, sweeps, analysis, angles, openset,
 /// "/<name>" for any other top-level group (trials, cycles, postures, gait, pca, xformat, augment).
