@@ -224,6 +224,10 @@ void add_identify_commands(CLI::App& app, Action& action) {
       print_query(run_query(q), o->json, std::cout);
       return 0;
     }
+    // The query-mode options mean nothing to the protocols: refused rather than ignored.
+    for (const char* opt : {"--json", "--reject-below", "--norm"})
+      if (cmd->count(opt))
+        throw UsageError(std::string(opt) + " is for query mode (--query FILES); the protocols print their tables");
     if (plan_requested())
       return print_stage_plan(*plan_identify_job(o->o, true, false, true).plan,
                               std::string("gaitflow identify ") + protocol_name(o->o.params.protocol));

@@ -248,6 +248,12 @@ TEST_CASE("Identification input checks", "[identify][errors]") {
   CHECK_THROWS_AS(run_identify(o), UsageError);
   CHECK(test::run_cli("identify --store " + store + " --protocol sometimes") == 2);
   CHECK(test::run_cli("identify --store " + store + " --covariance wrong") == 2);
+  // Query-mode options without --query are refused, not ignored (the protocols print tables).
+  const std::string log = tmp / "query_opts.log";
+  for (const char* opt : {"--json", "--reject-below -100", "--norm raw"}) {
+    CHECK(test::run_cli("identify --store " + store + " " + opt, log) == 2);
+    CHECK(test::slurp(log).find("is for query mode") != std::string::npos);
+  }
 }
 
 TEST_CASE("A subject with a single cycle is an error naming it, unless excluded or --skip-ineligible",
