@@ -301,6 +301,9 @@ class StoreWriter : public Store {
   /// Copies group or dataset `obj` (with everything under it and its attributes) from `src`
   /// to the same path here, creating its parent groups. Fails if `obj` exists here.
   void copy_from(const Store& src, const std::string& obj);
+  /// Copies `src`'s root attributes (but its schema version) and every top-level group (pack,
+  /// migration of a single-file store).
+  void copy_contents(const Store& src);
 
   // --- datasets ---------------------------------------------------------------------------
   /// float64 [rows, cols].

@@ -201,6 +201,16 @@ void copy_into(const std::string& from, int to, const std::string& temp, const s
   ::close(in);
 }
 
+void copy_into_and_close(const std::string& from, int to, const std::string& temp, const std::string& display) {
+  try {
+    copy_into(from, to, temp, display);
+  } catch (...) {
+    ::close(to);
+    throw;
+  }
+  ::close(to);
+}
+
 }  // namespace detail
 
 using namespace detail;

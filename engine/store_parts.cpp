@@ -241,13 +241,7 @@ void StoreWriter::make_part(const std::string& unit, const std::string& from) {
   try {
     Handle fapl = file_access(true, w);
     if (!from.empty()) {
-      try {
-        copy_into(from, fd, path, path_);
-      } catch (...) {
-        ::close(fd);
-        throw;
-      }
-      ::close(fd);
+      copy_into_and_close(from, fd, path, path_);
       part.file = checked(H5Fopen(path.c_str(), H5F_ACC_RDWR, fapl.get()), H5Fclose, w, "cannot open part copy");
     } else {
       ::close(fd);
@@ -289,21 +283,22 @@ void StoreWriter::drop_part(const std::string& unit) noexcept {
   fresh_.erase(it);
 }
 
-void StoreWriter::migrate_single_file() {
-  const Store old = Store::open_read(target_);
+void StoreWriter::copy_contents(const Store& src) {
   const std::string root = "/";
-  for (const std::string& a : old.list_attrs(root)) {
+  for (const std::string& a : src.list_attrs(root)) {
     if (a == "schema_version") continue;
-    const Handle at = checked(H5Aopen_by_name(old.file(), "/", a.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-                              Where{old.path(), root}, "cannot open attribute");
+    const Handle at = checked(H5Aopen_by_name(src.file(), "/", a.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
+                              Where{src.path(), root}, "cannot open attribute");
     const Handle t(H5Aget_type(at.get()), H5Tclose);
     const H5T_class_t cls = H5Tget_class(t.get());
-    if (cls == H5T_STRING) set_attr(root, a, old.read_attr_string(root, a));
-    else if (cls == H5T_FLOAT) set_attr(root, a, old.read_attr_double(root, a));
-    else if (cls == H5T_INTEGER) set_attr(root, a, old.read_attr_i64(root, a));
+    if (cls == H5T_STRING) set_attr(root, a, src.read_attr_string(root, a));
+    else if (cls == H5T_FLOAT) set_attr(root, a, src.read_attr_double(root, a));
+    else if (cls == H5T_INTEGER) set_attr(root, a, src.read_attr_i64(root, a));
   }
-  for (const std::string& name : old.list(root)) copy_from(old, "/" + name);
+  for (const std::string& name : src.list(root)) copy_from(src, "/" + name);
 }
+
+void StoreWriter::migrate_single_file() { copy_contents(Store::open_read(target_)); }
 
 void StoreWriter::commit_parts() {
   // Every part reaches the disk, with the store's mode, before the root that names it.
@@ -384,18 +379,7 @@ void copy_store(const std::string& from, const std::string& to) {
 void pack_store(const std::string& from, const std::string& to, const std::string& producer) {
   const Store src = Store::open_read(from);
   StoreWriter w(to, producer, StoreWriter::Mode::Create, StoreWriter::Layout::Single);
-  const std::string root = "/";
-  for (const std::string& a : src.list_attrs(root)) {
-    if (a == "schema_version") continue;
-    const Handle at = checked(H5Aopen_by_name(src.file(), "/", a.c_str(), H5P_DEFAULT, H5P_DEFAULT), H5Aclose,
-                              Where{src.path(), root}, "cannot open attribute");
-    const Handle t(H5Aget_type(at.get()), H5Tclose);
-    const H5T_class_t cls = H5Tget_class(t.get());
-    if (cls == H5T_STRING) w.set_attr(root, a, src.read_attr_string(root, a));
-    else if (cls == H5T_FLOAT) w.set_attr(root, a, src.read_attr_double(root, a));
-    else if (cls == H5T_INTEGER) w.set_attr(root, a, src.read_attr_i64(root, a));
-  }
-  for (const std::string& name : src.list(root)) w.copy_from(src, "/" + name);
+  w.copy_contents(src);
   w.commit();
 }
 

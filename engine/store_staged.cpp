@@ -35,13 +35,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, S
     // The root (for a single-file store: the whole file) as it is now: the groups the writes
     // read and the parents of the new links. Never committed.
     const int fd = create_temp(target_, path_, temp_);
-    try {
-      copy_into(target_, fd, temp_, path_);
-    } catch (...) {
-      ::close(fd);
-      throw;
-    }
-    ::close(fd);
+    copy_into_and_close(target_, fd, temp_, path_);
     Handle fapl = file_access(true, Where{path_, "/"});
     file_ = checked(H5Fopen(temp_.c_str(), H5F_ACC_RDWR, fapl.get()), H5Fclose, Where{path_, ""},
                     "cannot open root copy for writing");

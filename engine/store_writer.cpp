@@ -140,13 +140,7 @@ StoreWriter::StoreWriter(const std::string& path, const std::string& producer, M
     const int fd = create_temp(target_, path_, temp_);
     if (update && !migrate) {
       // Start from a byte copy of the existing store, which must be one we can read.
-      try {
-        copy_into(target_, fd, temp_, path_);
-      } catch (...) {
-        ::close(fd);
-        throw;
-      }
-      ::close(fd);
+      copy_into_and_close(target_, fd, temp_, path_);
       Handle fapl = file_access(true, w);
       file_ = checked(H5Fopen(temp_.c_str(), H5F_ACC_RDWR, fapl.get()), H5Fclose, Where{path_, ""},
                       "cannot open copy for writing");

@@ -159,6 +159,8 @@ mode_t new_file_mode();
 int create_temp(const std::string& target, const std::string& display, std::string& temp);
 /// Copies the content of `from` into the descriptor `to`. Throws StoreError naming `display`.
 void copy_into(const std::string& from, int to, const std::string& temp, const std::string& display);
+/// copy_into(), then closes `to` (also when the copy fails).
+void copy_into_and_close(const std::string& from, int to, const std::string& temp, const std::string& display);
 
 // --- the parts layout (store_parts.cpp) ---------------------------------------------------------
 
