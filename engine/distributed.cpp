@@ -1,6 +1,7 @@
 #include "engine/distributed.hpp"
 
 #include <algorithm>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
@@ -70,7 +71,16 @@ void finalize() {
 
 void abort_all(int code) {
 #if defined(GAITFLOW_WITH_MPI)
-  if (g_started && g_size > 1) MPI_Abort(MPI_COMM_WORLD, code);
+  if (g_started && g_size > 1) {
+    // What this rank wrote last (its error message) travels to mpirun through its daemon's I/O
+    // forwarding; MPI_Abort makes mpirun kill every rank, and on a busy machine the message was
+    // sometimes lost on the way (a CI run of test_mpi saw no "rank 1 of 2: error: ..." line).
+    // Flush, then give the forwarding a moment before the abort.
+    std::fflush(stdout);
+    std::fflush(stderr);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    MPI_Abort(MPI_COMM_WORLD, code);
+  }
 #endif
   std::exit(code);
 }
