@@ -18,6 +18,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     struct TrainExtra {
       double far = -1;
       bool no_calibrate = false;
+      Covariance covariance = Covariance::Pca;
     };
     auto o = std::make_shared<TrainOptions>();
     auto x = std::make_shared<TrainExtra>();
@@ -33,6 +34,10 @@ void add_model_commands(CLI::App& app, Action& action) {
                     "calibrate the open-set threshold `identify --query` uses at this false-accept rate "
                     "(0..1; default: at the equal error rate; see `gaitflow openset`)");
     cmd->add_flag("--no-calibrate", x->no_calibrate, "do not calibrate the open-set threshold");
+    add_enum_option(cmd, "--covariance", x->covariance, kCovarianceNames,
+                    "the covariance the open-set threshold is calibrated for: pca (the query default) | model "
+                    "(the lower equal error rate, docs/method.md; query with `identify --query --covariance model`) | "
+                    "action");
     add_threads_option(cmd, o->threads);
     on_run(cmd, action, [o, x] {
       if (plan_requested()) return print_stage_plan(*plan_train(*o, true).plan, "gaitflow train");
@@ -42,7 +47,7 @@ void add_model_commands(CLI::App& app, Action& action) {
                 << " models, sync " << (s.sync_reused ? "reused" : "computed") << ", " << std::fixed
                 << std::setprecision(3) << s.seconds << " s)\n";
       for (const auto& [name, n] : s.n_cycles) std::cout << "  " << name << ": " << n << " cycles\n";
-      if (!x->no_calibrate) print_calibration(calibrate_open_set(o->store, o->sync, o->model, x->far, o->threads), std::cout);
+      if (!x->no_calibrate) print_calibration(calibrate_open_set(o->store, o->sync, o->model, x->far, o->threads, x->covariance), std::cout);
       return 0;
     });
   }

@@ -241,8 +241,12 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   const std::size_t S = el.size();
   res.key = g.plan.key;
   // The world model without each enrolled subject (its leave-one-subject-out queries' background:
-  // an impostor must not be in the world model it is normalised by, as a stranger is not).
-  std::vector<ActionModel> world_minus(opt.world ? S : 0);
+  // an impostor must not be in the world model it is normalised by, as a stranger is not). It is
+  // also the whole-action model without that subject, whose sigma_t weighs the distances under
+  // --covariance action (every model) and model (a model of < 2 cycles): an impostor must not be
+  // in the variances it is scored with either.
+  const bool need_action = ctx.need_action;
+  std::vector<ActionModel> world_minus(opt.world || need_action ? S : 0);
   run_in_arena(opt.threads, [&] {
     graph_for_each(world_minus.size(), 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t k) {
       std::set<std::int64_t> removed(sp.members.at(el[k]).begin(), sp.members.at(el[k]).end());
@@ -251,6 +255,23 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   });
   auto world_minus_subject = [&](int s) -> const ActionModel& {
     return world_minus[static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin())];
+  };
+  // The gallery's models with their 1/c from the action model `action` (covariance action, or
+  // model for a model of < 2 cycles); with --covariance pca, 1/c is 1/lambda: the gallery's own.
+  auto models_with_action = [&](const ActionModel& action) {
+    std::vector<ScoredModel> models = g.models;
+    if (need_action)
+      for (auto& sm : models) sm.inv_c = inverse_variance(ctx, sp, *sm.model, &action);
+    return models;
+  };
+  // Leave-one-subject-out (and cross-format impostor) queries of subject s: the gallery without s
+  // in any variance (s's own model is dropped from the gallery afterwards).
+  std::vector<std::vector<ScoredModel>> models_minus(need_action ? S : 0);
+  for (std::size_t k = 0; k < models_minus.size(); ++k) models_minus[k] = models_with_action(world_minus[k]);
+  auto impostor_scores = [&](int s, const double* x) {
+    if (!need_action) return gallery_scores(g, x);
+    const auto k = static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin());
+    return score_full_cycle(ctx, sp, x, models_minus[k]).scores;
   };
   res.subjects.assign(el.begin(), el.end());
   res.formats = g.formats;
@@ -332,7 +353,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     graph_for_each(jobs, 2 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t j) {
       if (j < enrolled.size()) {
         const double* x = sp.resampled.row(enrolled[j]).data();
-        full_scores[j] = gallery_scores(g, x);
+        full_scores[j] = impostor_scores(ctx.subject[static_cast<std::size_t>(enrolled[j])], x);
         if (opt.world)
           enrolled_world[j] = world_score(g, world_minus_subject(ctx.subject[static_cast<std::size_t>(enrolled[j])]), x);
         return;
@@ -345,10 +366,11 @@ OpensetResult run_openset(const OpensetOptions& opt) {
         for (auto r : rows)
           if (ctx.trial[static_cast<std::size_t>(r)] == trial) removed.insert(r);
         const ActionModel m = model_without(ctx, sp, sp.dist.at(s), rows, removed);
-        std::vector<ScoredModel> models = g.models;
+        // Nor in the world model, nor in the action model whose sigma_t may weigh the distances.
+        const ActionModel world = opt.world || need_action ? world_without(g, removed) : ActionModel{};
+        std::vector<ScoredModel> models = models_with_action(world);
         for (auto& sm : models)
-          if (sm.subject == s) sm = {s, &m, inverse_variance(ctx, sp, m, g.action.get())};
-        const ActionModel world = opt.world ? world_without(g, removed) : ActionModel{};  // nor in the world model
+          if (sm.subject == s) sm = {s, &m, inverse_variance(ctx, sp, m, need_action ? &world : nullptr)};
         int k = 0;
         for (auto r : removed) {
           const double* x = sp.resampled.row(r).data();
@@ -373,7 +395,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
         return;
       }
       j -= strangers.size();
-      cross_full[j] = gallery_scores(g, cross_x[j].data());
+      cross_full[j] = impostor_scores(cross_cycles[j].subject, cross_x[j].data());
       if (opt.world) cross_world[j] = world_score(g, world_minus_subject(cross_cycles[j].subject), cross_x[j].data());
     });
   });

@@ -101,11 +101,12 @@ std::vector<TrialSpec> collect_motion_files(const std::vector<std::string>& path
                                             std::vector<std::string>& skipped);
 
 /// `train`'s calibration: run_openset without strangers on the subject-scope models of `sync`
-/// (its scope forced to subject) and `model`, scoring as `identify --query` does by default
-/// (alpha 1, covariance pca); stores /openset/<key>. A store with fewer than 2 subjects, or none
-/// with 2 trials, cannot be calibrated: the result's `calibration` says why (no error).
+/// (its scope forced to subject) and `model`, scoring as `identify --query` does with alpha 1 and
+/// `covariance` (pca: the query default; `identify --query --covariance model` reads the
+/// calibration of `train --covariance model`); stores /openset/<key>. A store with fewer than 2
+/// subjects, or none with 2 trials, cannot be calibrated: the result's `calibration` says why (no error).
 OpensetResult calibrate_open_set(const std::string& store, const SyncParams& sync, const ModelOptions& model,
-                                 double far, int threads);
+                                 double far, int threads, Covariance covariance = Covariance::Pca);
 /// One line per level of the default normalisation: the thresholds stored, and how.
 void print_calibration(const OpensetResult& r, std::ostream& out);
 

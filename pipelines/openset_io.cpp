@@ -87,8 +87,9 @@ Calibration read_calibration(const Store& st, const std::string& key, ScoreNorm 
 }
 
 OpensetResult calibrate_open_set(const std::string& store, const SyncParams& sync, const ModelOptions& model,
-                                 double far, int threads) {
+                                 double far, int threads, Covariance covariance) {
   OpensetOptions o;
+  o.params.covariance = covariance;
   o.store = store;
   o.sync = sync;
   o.sync.scope = SyncScope::Subject;

@@ -488,6 +488,87 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
     CHECK(world->genuine[i] == Approx(raw->genuine[i] - without).epsilon(1e-12));
   }
 }
+TEST_CASE("Open set, covariance model and action: no query is in the variances it is scored with",
+          "[identify][openset][leak]") {
+  // Under --covariance action every model's distances are weighed by the whole-action model's
+  // sigma_t, under model a model of < 2 cycles falls back to it. That action model must leave out
+  // what the query's models do: a genuine query's trial (10_01 leaves 10 one cycle, 10_02), a
+  // leave-one-subject-out query's whole subject.
+  std::mt19937_64 rng(17);
+  std::vector<test::SyntheticCycle> cycles;
+  for (const auto& [subject, trial, style, n] : std::vector<std::tuple<int, std::string, double, int>>{
+           {10, "10_01", 0.0, 2}, {10, "10_02", 0.05, 1}, {11, "11_01", 0.6, 2}, {11, "11_02", 0.65, 2},
+           {12, "12_01", 1.2, 2}})
+    for (int k = 0; k < n; ++k) cycles.push_back({subject, trial, gait_cycle(52, style, 0.05, rng)});
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  test::write_cycles_store(store, cycles);
+  for (const Covariance cov : {Covariance::Model, Covariance::Action}) {
+    INFO(covariance_name(cov));
+    OpensetOptions o;
+    o.store = store;
+    o.sync.b = 6;
+    o.sync.D = 8;
+    o.sync.scope = SyncScope::Subject;
+    o.model.d = 8;
+    o.params.d = 8;
+    o.params.covariance = cov;
+    o.world = false;
+    o.write = false;
+    const OpensetResult r = run_openset(o);
+    const OpensetLevel& raw = r.norms.front().cycle;
+    REQUIRE(r.norms.front().norm == ScoreNorm::Raw);
+    const auto g = identify_detail::load_gallery(store, o.sync, o.model, o.params, 1);
+    const auto& ctx = g.ctx;
+    const auto& sp = *g.space;
+    auto rows_where = [&](auto pred) {
+      std::set<std::int64_t> out;
+      for (std::size_t i = 0; i < ctx.trial.size(); ++i)
+        if (pred(i)) out.insert(static_cast<std::int64_t>(i));
+      return out;
+    };
+    // The best score of cycle `row` against the gallery, every 1/c from `action`; subject s's
+    // model replaced by `own` (nullptr: dropped, leave-one-subject-out).
+    auto best = [&](std::int64_t row, int s, const ActionModel* own,
+                    const ActionModel& action) {
+      std::vector<identify_detail::ScoredModel> models;
+      for (const auto& sm : g.models) {
+        const ActionModel* m = sm.subject == s ? own : sm.model;
+        if (m) models.push_back({sm.subject, m, identify_detail::inverse_variance(ctx, sp, *m, &action)});
+      }
+      return identify_detail::score_full_cycle(ctx, sp, sp.resampled.row(row).data(), models).score;
+    };
+    // 10_01's two cycles: 10's model is 10_02's single cycle (the fallback to the action model).
+    const std::set<std::int64_t> t1 = rows_where([&](std::size_t i) { return ctx.trial[i] == "10_01"; });
+    const identify_detail::Rows& rows10 = sp.members.at(10);
+    const ActionModel m10 = identify_detail::model_without(ctx, sp, sp.dist.at(10), rows10, t1);
+    REQUIRE(m10.n_cycles == 1);
+    const ActionModel act = identify_detail::world_without(g, t1);
+    int checked = 0;
+    for (std::size_t i = 0; i < raw.genuine.size(); ++i) {
+      if (raw.genuine_id[i].rfind("10_01 cycle ", 0) != 0) continue;
+      INFO(raw.genuine_id[i]);
+      const std::int64_t row = *std::next(t1.begin(), std::stoi(raw.genuine_id[i].substr(12)));
+      CHECK(raw.genuine[i] == Approx(best(row, 10, &m10, act)).epsilon(1e-12));
+      CHECK(raw.genuine[i] != Approx(best(row, 10, &m10, *g.action)).epsilon(1e-9));  // the leak would differ
+      ++checked;
+    }
+    CHECK(checked == 2);
+    if (cov != Covariance::Action) continue;  // under model, full models (>= 2 cycles) use their own sigma_t
+    for (std::size_t i = 0; i < raw.loso.size(); ++i) {
+      INFO(raw.loso_id[i]);
+      const std::string t = raw.loso_id[i].substr(0, 5);
+      const int s = std::stoi(t.substr(0, 2));
+      const std::set<std::int64_t> own = rows_where([&](std::size_t k) { return ctx.trial[k] == t; });
+      const std::int64_t row = *std::next(own.begin(), std::stoi(raw.loso_id[i].substr(12)));
+      const ActionModel without = identify_detail::world_without(
+          g, rows_where([&](std::size_t k) { return ctx.subject[k] == s; }));
+      CHECK(raw.loso[i] == Approx(best(row, s, nullptr, without)).epsilon(1e-12));
+      CHECK(raw.loso[i] != Approx(best(row, s, nullptr, *g.action)).epsilon(1e-9));
+    }
+  }
+}
+
 // --- the honest protocols (issue 17) -----------------------------------------------------------
 
 namespace {
