@@ -32,6 +32,9 @@ void add_openset_command(CLI::App& app, Action& action) {
   add_sync_options(cmd, o->sync);
   add_model_options(cmd, o->model);
   add_threads_option(cmd, o->threads);
+  cmd->add_option("--queries-csv", o->queries_csv,
+                  "write every cycle query (kind, scores against every model, its vector in the PCA metric) to this "
+                  "CSV, e.g. for scripts/openset_stats.py");
   auto per_subject = std::make_shared<ScoreNorm>(ScoreNorm::Raw);
   add_enum_option(cmd, "--per-subject", *per_subject, kScoreNormNames,
                   "also print, for this normalisation, every subject's genuine and leave-one-subject-out queries "

@@ -18,6 +18,7 @@
 #include "engine/graph.hpp"
 #include "engine/store.hpp"
 #include "nodes/resample.hpp"
+#include "pipelines/detail/csv.hpp"
 #include "pipelines/detail/gallery.hpp"
 #include "pipelines/ingest.hpp"
 #include "pipelines/naming.hpp"
@@ -39,6 +40,7 @@ struct Query {
   std::vector<double> scores;
   std::string format;  ///< of the query file
   double world = kNaN;  ///< score against the world model without the query's trial (genuine) or subject
+  std::int64_t row = -1;  ///< an enrolled cycle's row (genuine, leave-one-subject-out)
 };
 
 /// Sum, sum of squares and count of the scores of subject j's cycles against model k.
@@ -220,6 +222,28 @@ void write_level(StoreWriter& w, const std::string& g, const std::string& level,
   w.set_attr(g, level + "_genuine_named", L.genuine_named);
 }
 
+/// `openset --queries-csv`: one row per cycle query, with its scores and its vector in the PCA
+/// metric (the vectors of genuine and leave-one-subject-out queries are the enrolled cycles').
+void write_queries_csv(const std::string& file, const std::vector<int>& el, const Space& sp,
+                       const std::vector<std::pair<const char*, const std::vector<Query>*>>& groups,
+                       const std::vector<const double*>& vectors) {
+  std::vector<std::string> cols{"kind", "id", "trial", "subject", "format", "world"};
+  for (int s : el) cols.push_back("score_" + subject_name(s));
+  const int n = sp.F * sp.b;
+  for (int k = 0; k < n; ++k) cols.push_back("x" + std::to_string(k));
+  csv::Table t(file, cols);
+  std::size_t at = 0;
+  for (const auto& [kind, qs] : groups)
+    for (const Query& q : *qs) {
+      t.text(kind).text(q.id).text(q.trial).num(q.subject).text(q.format).num(q.world);
+      for (double v : q.scores) t.num(v);
+      const double* x = vectors.at(at++);
+      for (int k = 0; k < n; ++k) t.num(x[k] * std::sqrt(sp.inv_lambda[k % sp.b]));
+      t.row();
+    }
+  t.close();
+}
+
 std::string joined(const std::vector<std::string>& v) {
   std::string s;
   for (const auto& x : v) s += (s.empty() ? "" : ",") + x;
@@ -377,7 +401,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
           const TestOutcome o = score_full_cycle(ctx, sp, x, models);
           genuine_units[j].push_back({trial + " cycle " + std::to_string(k++), trial, s, o.scores,
                                       g.cycle_format[static_cast<std::size_t>(r)],
-                                      opt.world ? world_score(g, world, x) : kNaN});
+                                      opt.world ? world_score(g, world, x) : kNaN, r});
         }
         for (std::size_t c = 0; c < cross_cycles.size(); ++c)
           if (cross_cycles[c].trial == trial) {
@@ -409,7 +433,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     const auto i = static_cast<std::size_t>(enrolled[j]);
     const int s = ctx.subject[i];
     Query q{ctx.trial[i] + " cycle " + std::to_string(cycle_in_trial[ctx.trial[i]]++), ctx.trial[i], s,
-            full_scores[j], g.cycle_format[i], enrolled_world[j]};
+            full_scores[j], g.cycle_format[i], enrolled_world[j], enrolled[j]};
     for (std::size_t k = 0; k < S; ++k) {
       if (el[k] == s) {
         q.scores[k] = kNaN;  // leave the subject out of the gallery
@@ -457,6 +481,16 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     if (!cross_genuine.count(fmt))
       res.skipped.push_back(std::to_string(fuse_trials(qs).size()) + " stranger trial(s) in " + fmt +
                             ": not evaluated (no " + fmt + " copies of training trials given with --cross-format)");
+  res.covariance = covariance_name(ctx.params.covariance);
+  if (!opt.queries_csv.empty()) {
+    std::vector<const double*> x;
+    for (const auto* qs : {&genuine, &loso})
+      for (const Query& q : *qs) x.push_back(sp.resampled.row(q.row).data());
+    for (std::size_t i = 0; i < strangers.size(); ++i)
+      if (std::find(g.formats.begin(), g.formats.end(), strangers[i].format) != g.formats.end())
+        x.push_back(stranger_x[i].data());
+    write_queries_csv(opt.queries_csv, el, sp, {{"genuine", &genuine}, {"loso", &loso}, {"stranger", &strangers_same}}, x);
+  }
   const std::vector<Query> genuine_t = fuse_trials(genuine), loso_t = fuse_trials(loso),
                            strangers_t = fuse_trials(strangers_same);
   for (const auto& e : kScoreNormNames) {

@@ -41,6 +41,12 @@ struct OpensetOptions {
   /// a world model relearnt per genuine trial and per left-out subject. `train`'s calibration
   /// leaves it out (so `train` costs what it did); `openset` evaluates it.
   bool world = true;
+  /// Non-empty: write every cycle query (genuine, leave-one-subject-out, stranger; the training
+  /// format's) to this CSV: its kind, id, trial, subject, score against every enrolled model (NaN:
+  /// not in its gallery), world score and its resampled cycle in the PCA metric (F*b values,
+  /// coordinate k scaled by 1/sqrt(lambda_k)), for analyses outside gaitflow
+  /// (scripts/openset_stats.py; docs/method.md "Open-set identification").
+  std::string queries_csv;
 };
 
 /// One decision level (single cycles, or trials: the mean of their cycles' score vectors).
@@ -76,6 +82,7 @@ struct OpensetResult {
   std::vector<std::string> skipped;  ///< stranger paths skipped, with why
   CohortStats cohort;                ///< Z-norm statistics of every model over all enrolled cycles
   CohortStats genuine_cohort;        ///< G-norm statistics: every model's genuine scores
+  std::string covariance;            ///< the covariance the scores were computed with
   double seconds = 0;
 };
 

@@ -128,7 +128,8 @@ void print_openset(const OpensetResult& r, std::ostream& out) {
   out << "); genuine (trial-disjoint): " << any.cycle.genuine.size() << " cycles / " << any.trial.genuine.size()
       << " trials; impostors: leave-one-subject-out " << any.cycle.loso.size() << " cycles / " << any.trial.loso.size()
       << " trials, strangers " << any.cycle.stranger.size() << " cycles / " << any.trial.stranger.size()
-      << " trials\nthresholds calibrated on the training set alone (genuine vs leave-one-subject-out, "
+      << " trials; covariance " << r.covariance
+      << "\nthresholds calibrated on the training set alone (genuine vs leave-one-subject-out, "
       << r.calibration << "); EER over every impostor, strangers included\n";
   out << "norm    level       EER    EER(train)  threshold    named   LOSO unk  strangers unk   CMC 1..5\n";
   for (const auto& n : r.norms) {

@@ -2,6 +2,9 @@
 // without leaks and without waste, determinism, and the paper set.
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <limits>
+#include <sstream>
 #include <map>
 #include <random>
 #include <tuple>
@@ -515,9 +518,42 @@ TEST_CASE("Open set, covariance model and action: no query is in the variances i
     o.params.covariance = cov;
     o.world = false;
     o.write = false;
+    o.queries_csv = tmp / "q.csv";
     const OpensetResult r = run_openset(o);
     const OpensetLevel& raw = r.norms.front().cycle;
     REQUIRE(r.norms.front().norm == ScoreNorm::Raw);
+    CHECK(r.covariance == covariance_name(cov));
+    {
+      // --queries-csv: one row per cycle query, in the evaluation's order; the best score is the
+      // raw statistic, a leave-one-subject-out query's own model is not in its gallery (nan).
+      std::ifstream in(o.queries_csv);
+      std::string line;
+      std::vector<std::vector<std::string>> rows;
+      while (std::getline(in, line)) {
+        std::vector<std::string> cells;
+        std::stringstream ss(line);
+        for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+        rows.push_back(cells);
+      }
+      REQUIRE(rows.size() == 1 + raw.genuine.size() + raw.loso.size());
+      const std::size_t S = r.subjects.size();
+      CHECK(rows[0].size() == 6 + S + static_cast<std::size_t>(6 * 52));  // b = 6, F = the longest cycle, 52
+      CHECK(rows[0][6] == "score_10");
+      for (std::size_t i = 1; i < rows.size(); ++i) {
+        REQUIRE(rows[i].size() == rows[0].size());
+        const bool genuine = i <= raw.genuine.size();
+        const std::size_t k = genuine ? i - 1 : i - 1 - raw.genuine.size();
+        CHECK(rows[i][0] == (genuine ? "genuine" : "loso"));
+        CHECK(rows[i][1] == (genuine ? raw.genuine_id[k] : raw.loso_id[k]));
+        double top = -std::numeric_limits<double>::infinity();
+        for (std::size_t j = 0; j < S; ++j) {
+          const double v = std::stod(rows[i][6 + j]);
+          if (!genuine && r.subjects[j] == std::stoi(rows[i][3])) CHECK(std::isnan(v));
+          if (!std::isnan(v)) top = std::max(top, v);
+        }
+        CHECK(top == (genuine ? raw.genuine[k] : raw.loso[k]));
+      }
+    }
     const auto g = identify_detail::load_gallery(store, o.sync, o.model, o.params, 1);
     const auto& ctx = g.ctx;
     const auto& sp = *g.space;
