@@ -195,6 +195,20 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
                         json_log) == 0);
   CHECK(slurp(json_log).find("the cross-format threshold calibrated on BVH copies of training trials") !=
         std::string::npos);
+
+  // train --covariance model calibrates the threshold identify --query --covariance model reads
+  // (its own key); the stranger is still unknown against it.
+  REQUIRE(test::run_cli("train --store " + store + " --scope subject --covariance model", log) == 0);
+  INFO(slurp(log));
+  CHECK(slurp(log).find("/openset/fullcycle_a1_d10_model_") != std::string::npos);
+  REQUIRE(test::run_cli("identify --store " + store + " --json --covariance model --query " +
+                            (d / "asfamc/46/46_01.amc").string(),
+                        json_log) == 0);
+  const std::string model_json = slurp(json_log);
+  INFO(model_json);
+  CHECK(model_json.find("\"source\": \"calibrated on the training set") != std::string::npos);
+  CHECK(model_json.find("/openset/fullcycle_a1_d10_model_") != std::string::npos);
+  CHECK(model_json.find("\"trial\": \"46_01\", \"predicted\": \"unknown\"") != std::string::npos);
 }
 
 namespace {
