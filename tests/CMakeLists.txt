@@ -54,6 +54,14 @@ if(EXISTS /usr/bin/python3)
   set_tests_properties(outputs_pandas PROPERTIES SKIP_RETURN_CODE 77 LABELS "python;real")
 endif()
 
+# scripts/openset_stats.py (issue 17 item 2) on `openset --queries-csv`: its raw EER is the stored one,
+# its nested statistics leave every query's trial or subject out.
+if(EXISTS /usr/bin/python3)
+  add_test(NAME openset_stats COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/openset_stats_check.py
+    $<TARGET_FILE:gaitflow> ${CMAKE_SOURCE_DIR})
+  set_tests_properties(openset_stats PROPERTIES SKIP_RETURN_CODE 77 LABELS "python;real")
+endif()
+
 # The docs' benchmark tables are the ones scripts/bench_tables.py makes from bench/results/*.json
 # (issue 20: tables made by a script, not by hand): fails when a table was edited by hand or a
 # JSON file changed without regenerating them.
