@@ -72,6 +72,15 @@ void add_data_option(CLI::App* cmd, std::string& data) {
   cmd->add_option("--data", data, "CMU data directory (else $GAITFLOW_DATA, data/cmu, ../shared/data/cmu)");
 }
 
+CLI::Option* add_markers_option(CLI::App* cmd, std::string& markers, const std::string& what) {
+  return cmd
+      ->add_option("--markers", markers,
+                   "C3D marker map (JSON, docs/data.md), or a built-in set: cmu (SPEC's: the joints as the markers) | "
+                   "cmu-anatomical (joint centres, issue 17) | plugin-gait | anatomical (cmu-anatomical where the "
+                   "file has its markers, else detect); " + what)
+      ->check(CLI::ExistingFile | CLI::IsMember({"cmu-anatomical", "cmu", "plugin-gait", "anatomical"}, CLI::ignore_case));
+}
+
 void on_run(CLI::App* cmd, Action& action, Action run) {
   cmd->callback([&action, run = std::move(run)] { action = run; });
 }

@@ -58,6 +58,9 @@ CLI::Option* add_store_option(CLI::App* cmd, std::string& store, const std::stri
 
 /// --data of the commands that read CMU trials (ingest, paper).
 void add_data_option(CLI::App* cmd, std::string& data);
+/// --markers: the marker set C3D files are read with (a map file or a built-in set's name);
+/// `what` ends the help (the default, or what the option is for).
+CLI::Option* add_markers_option(CLI::App* cmd, std::string& markers, const std::string& what);
 
 /// Makes `run` the action when `cmd` is the command given (CLI11 calls back after parsing).
 void on_run(CLI::App* cmd, Action& action, Action run);

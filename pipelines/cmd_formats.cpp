@@ -41,10 +41,7 @@ void add_format_commands(CLI::App& app, Action& action) {
                   "C3D: apply this calibration before comparing, leave-one-subject-out (a trial of subject s gets "
                   "the offsets learned without s)")
       ->check(CLI::ExistingFile);
-  cmd->add_option("--markers", o->markers,
-                  "C3D: a marker map (JSON, docs/data.md) or a built-in set: anatomical (CMU anatomical where the "
-                  "file has its markers, else detect) | cmu-anatomical | cmu (SPEC's, as ingest) | plugin-gait")
-      ->capture_default_str();
+  add_markers_option(cmd, o->markers, "the C3D readings' set")->capture_default_str();
   on_run(cmd, action, [o] {
     if (o->other != Format::Bvh && o->other != Format::C3d) throw UsageError("--format must be bvh or c3d");
     if ((!o->write_calibration.empty() || !o->calibration.empty()) && o->other != Format::C3d)
@@ -157,10 +154,7 @@ void add_format_commands(CLI::App& app, Action& action) {
                  "C3D: per-joint offsets from compare-formats --write-calibration, applied leave-one-subject-out (a "
                  "reading of subject s gets the offsets learned without s; refused when only s's trials made them)")
       ->check(CLI::ExistingFile);
-  xc->add_option("--markers", x->o.markers,
-                 "C3D: a marker map (JSON, docs/data.md) or a built-in set: anatomical (CMU anatomical where the "
-                 "file has its markers, else detect) | cmu-anatomical | cmu (SPEC's, as ingest) | plugin-gait")
-      ->capture_default_str();
+  add_markers_option(xc, x->o.markers, "the C3D readings' set")->capture_default_str();
   add_threads_option(xc, x->o.threads);
   on_run(xc, action, [x] {
     x->o.data_dir = resolve_data_dir(x->data);

@@ -146,6 +146,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
     Format format = Format::Auto;
     std::string exclude = "55";
     std::vector<std::string> query;
+    std::string markers = kQueryMarkers;
     bool json = false, force = false, compare = false;
     double reject = 0;
     ScoreNorm norm = kDefaultScoreNorm;
@@ -194,6 +195,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
   add_model_options(cmd, o->o.model);
   cmd->add_option("--query", o->query, "trial files or directories to identify (query mode)");
   add_enum_option(cmd, "--format", o->format, kFormatNames, "query file format: " + enum_choices(kFormatNames, " | "));
+  add_markers_option(cmd, o->markers, "query mode: the set of C3D queries")->capture_default_str();
   cmd->add_flag("--json", o->json, "query mode: print one JSON object");
   cmd->add_option("--reject-below", o->reject,
                   "query mode: report `unknown` below this value of the --norm statistic (overrides the threshold "
@@ -214,6 +216,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       q.store = o->o.store;
       q.paths = o->query;
       q.format = o->format;
+      q.markers = o->markers;
       q.sync = o->o.sync;
       q.model = o->o.model;
       q.params = o->o.params;
@@ -225,7 +228,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       return 0;
     }
     // The query-mode options mean nothing to the protocols: refused rather than ignored.
-    for (const char* opt : {"--json", "--reject-below", "--norm"})
+    for (const char* opt : {"--json", "--reject-below", "--norm", "--markers"})
       if (cmd->count(opt))
         throw UsageError(std::string(opt) + " is for query mode (--query FILES); the protocols print their tables");
     if (plan_requested())

@@ -43,12 +43,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
   add_enum_option(ing, "--gait-events", o->cycles.events, kEventMethodNames,
                   "the events the strides (gait parameters) and heel-strike cycles use: zeni (default) | oconnor; "
                   "both methods' events are stored");
-  ing->add_option("--markers", o->markers,
-                  "C3D marker map (JSON, docs/data.md), or a built-in set: cmu (SPEC's: the joints as the markers) | "
-                  "cmu-anatomical (joint centres, issue 17) | plugin-gait | anatomical (cmu-anatomical where the "
-                  "file has its markers, else detect); default: detect CMU, then Plug-in Gait")
-      ->check(CLI::ExistingFile |
-              CLI::IsMember({"cmu-anatomical", "cmu", "plugin-gait", "anatomical"}, CLI::ignore_case));
+  add_markers_option(ing, o->markers, "default: detect CMU, then Plug-in Gait");
   add_threads_option(ing, o->threads);
   ing->add_flag("--force", o->force, "replace the store even if a newer gaitflow wrote it (schema_version > 1)");
   ing->add_flag("--skip-missing", o->skip_missing,
@@ -86,11 +81,7 @@ void add_ingest_commands(CLI::App& app, Action& action) {
                                       "analog channels, labels, marker set, events).\n"
                                       "Examples: gaitflow info paper.h5\n          gaitflow info trial.c3d");
   info->add_option("store", *info_path, "HDF5 store, or a .c3d file")->required();
-  info->add_option("--markers", *info_markers,
-                   "C3D marker map (JSON) or built-in set (cmu | cmu-anatomical | plugin-gait | anatomical) to check the "
-                   "file against")
-      ->check(CLI::ExistingFile |
-              CLI::IsMember({"cmu-anatomical", "cmu", "plugin-gait", "anatomical"}, CLI::ignore_case));
+  add_markers_option(info, *info_markers, "the set to check the file against");
   on_run(info, action, [info_path, info_markers] {
     const std::string& p = *info_path;
     const bool c3d = p.size() > 4 && (p.substr(p.size() - 4) == ".c3d" || p.substr(p.size() - 4) == ".C3D");

@@ -23,6 +23,7 @@ void add_openset_command(CLI::App& app, Action& action) {
                   "training trials in another format (files or directories, e.g. data/bvh): calibrates a "
                   "threshold for queries in that format");
   add_enum_option(cmd, "--format", o->format, kFormatNames, "stranger file format: " + enum_choices(kFormatNames, " | "));
+  add_markers_option(cmd, o->markers, "the set of C3D strangers and --cross-format trials")->capture_default_str();
   add_enum_option(cmd, "--norm", o->norm, kScoreNormNames, "the normalisation stored as the query default");
   cmd->add_option("--far", o->far,
                   "calibrate the thresholds at this false-accept rate of the leave-one-subject-out impostors "

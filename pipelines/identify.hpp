@@ -307,12 +307,18 @@ IdentifyJob plan_identify_job(const IdentifyOptions& opt, bool write = true, boo
 /// of its reduced set (all pairs recomputed). For tests of the fast leave-one-out.
 IdentifyResult run_identify_naive(const IdentifyOptions& opt);
 
+/// The marker set a query or stranger C3D file is read with by default: the CMU anatomical joint
+/// centres, whose postures match the AMC training data's best (method.md "Cross-format alignment";
+/// `ingest` keeps the SPEC's set).
+inline constexpr const char* kQueryMarkers = "anatomical";
+
 /// Query mode: new trials named against the per-subject models of the whole training set (every
 /// subject with >= 2 cycles), with the open-set threshold `train` calibrated (pipelines/openset.hpp).
 struct QueryOptions {
   std::string store;
   std::vector<std::string> paths;  ///< files or directories
   Format format = Format::Auto;
+  std::string markers = kQueryMarkers;  ///< the marker set of C3D queries (TrialSpec::markers)
   SyncParams sync;
   ModelOptions model;
   /// alpha, d, covariance are used; protocol subseq-all with fusion sum|vote names each cycle by

@@ -232,7 +232,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   const auto t0 = std::chrono::steady_clock::now();
   if (opt.far >= 0 && !(opt.far <= 1)) throw UsageError("--far must be between 0 and 1");
   OpensetResult res;
-  std::vector<TrialSpec> stranger_specs = collect_motion_files(opt.strangers, opt.format, res.skipped);
+  std::vector<TrialSpec> stranger_specs = collect_motion_files(opt.strangers, opt.format, res.skipped, opt.markers);
   const ReadScope scope;
   Gallery g = load_gallery(opt.store, opt.sync, opt.model, opt.params, opt.threads, opt.world);
   const Space& sp = *g.space;
@@ -276,7 +276,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   // Other-format copies of training trials (--cross-format): their cycles are genuine queries
   // against the gallery with their trial's model left out, and leave-one-subject-out impostors.
   std::vector<TrialSpec> cross_specs;
-  for (auto& spec : collect_motion_files(opt.cross_format, opt.format, res.skipped)) {
+  for (auto& spec : collect_motion_files(opt.cross_format, opt.format, res.skipped, opt.markers)) {
     const bool known = std::find(ctx.trial.begin(), ctx.trial.end(), spec.id) != ctx.trial.end() &&
                        std::find(el.begin(), el.end(), spec.subject) != el.end();
     const std::string fmt = format_name(spec.format);

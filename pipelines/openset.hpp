@@ -29,6 +29,7 @@ struct OpensetOptions {
   IdentifyParams params;               ///< alpha, d, covariance are used
   std::vector<std::string> strangers;  ///< files or directories of never-enrolled subjects' trials
   Format format = Format::Auto;
+  std::string markers = kQueryMarkers;  ///< the marker set of C3D strangers and cross-format trials
   ScoreNorm norm = kDefaultScoreNorm;  ///< the stored default
   double far = -1;                     ///< < 0: thresholds at the EER; else at this false-accept rate
   bool write = true;                   ///< store /openset/<key>
@@ -96,9 +97,10 @@ struct Calibration {
 Calibration read_calibration(const Store& store, const std::string& key, ScoreNorm norm, bool norm_given);
 
 /// Motion files of `paths` (files, or every .amc/.bvh/.c3d under a directory, sorted); what a
-/// directory holds that is not read goes to `skipped` as "path: why".
+/// directory holds that is not read goes to `skipped` as "path: why". A C3D file is read with the
+/// marker set `markers` (TrialSpec::markers: a built-in set's name or a map file).
 std::vector<TrialSpec> collect_motion_files(const std::vector<std::string>& paths, Format format,
-                                            std::vector<std::string>& skipped);
+                                            std::vector<std::string>& skipped, const std::string& markers);
 
 /// `train`'s calibration: run_openset without strangers on the subject-scope models of `sync`
 /// (its scope forced to subject) and `model`, scoring as `identify --query` does by default

@@ -17,7 +17,7 @@
 namespace gaitflow {
 
 std::vector<TrialSpec> collect_motion_files(const std::vector<std::string>& paths, Format format,
-                                            std::vector<std::string>& skipped) {
+                                            std::vector<std::string>& skipped, const std::string& markers) {
   namespace fs = std::filesystem;
   std::vector<TrialSpec> specs;
   for (const auto& p : paths) {
@@ -44,6 +44,7 @@ std::vector<TrialSpec> collect_motion_files(const std::vector<std::string>& path
     std::sort(files.begin(), files.end());
     for (const auto& f : files) specs.push_back(trial_from_path(f.string(), format));
   }
+  for (auto& spec : specs) spec.markers = markers;  // read by the C3D reader alone
   std::sort(skipped.begin(), skipped.end());
   return specs;
 }

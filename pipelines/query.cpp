@@ -73,7 +73,7 @@ QueryResult run_query(const QueryOptions& opt) {
   QueryResult out;
   out.fusion = fusion_name(fusion);
   if (fusion != Fusion::None) out.d = opt.params.d;
-  const std::vector<TrialSpec> specs = collect_motion_files(opt.paths, opt.format, out.skipped);
+  const std::vector<TrialSpec> specs = collect_motion_files(opt.paths, opt.format, out.skipped, opt.markers);
   if (specs.empty()) throw DataError("--query: no motion files found" + std::string(out.skipped.empty() ? "" : " (every file was skipped)"));
 
   const ReadScope scope;  // what this command reads must still hold when it writes
@@ -167,7 +167,9 @@ QueryResult run_query(const QueryOptions& opt) {
         trial_threshold = cross->second.second;
       }
       out.warnings.push_back(
-          tr.spec.path + " is " + upper(qt.format) + " but the models were trained on " + trained + ": " +
+          tr.spec.path + " is " + upper(qt.format) +
+          (tr.spec.format == Format::C3d ? " (joints from the marker set '" + opt.markers + "', --markers)" : "") +
+          " but the models were trained on " + trained + ": " +
           (use_cross ? "the cross-format threshold calibrated on " + upper(qt.format) +
                            " copies of training trials (openset --cross-format) is used"
                      : "scores across formats are not comparable with the training data's, and no cross-format "

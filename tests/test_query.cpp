@@ -148,7 +148,15 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
   const std::string json = slurp(json_log);
   INFO(json);
   CHECK(json.find("warning: ") != std::string::npos);
-  CHECK(json.find("07_01.c3d is C3D but the models were trained on AMC") != std::string::npos);
+  CHECK(json.find("07_01.c3d is C3D (joints from the marker set 'anatomical', --markers) but the models were "
+                  "trained on AMC") != std::string::npos);
+  // Read with the CMU anatomical joint centres (the query default), the C3D of 07_01 is closest to
+  // S07's model (with the SPEC's markers as joints, `--markers cmu`, it was S39's: issue 17).
+  {
+    const std::size_t t = json.find("\"trial\": \"07_01\"", json.find("\"trials\": ["));
+    REQUIRE(t != std::string::npos);
+    CHECK(json.find("\"best\": \"07\"", t) < json.find("\"trial\": ", t + 1));
+  }
   CHECK(json.find("no cross-format threshold is calibrated") != std::string::npos);
   CHECK(json.find("README.txt: not a motion file") != std::string::npos);
   CHECK(json.find("\"trial\": \"03_02\", \"predicted\": \"none\", \"reason\": \"no complete walking cycle found") !=
