@@ -165,7 +165,9 @@ void add_identify_commands(CLI::App& app, Action& action) {
   cmd->add_option("--repeats", o->o.params.repeats, "repetitions R (subseq)")->capture_default_str();
   cmd->add_option("--folds", o->o.params.folds, "folds K (kfold: folds stratified by subject)")->capture_default_str();
   cmd->add_option("--seed", o->o.params.seed, "seed of the subseq draws and the kfold folds")->capture_default_str();
-  add_enum_option(cmd, "--covariance", o->o.params.covariance, kCovarianceNames);
+  add_enum_option(cmd, "--covariance", o->o.params.covariance, kCovarianceNames,
+                  "pca (the paper's; the protocols' default) | model | action; query mode: model unless given (the "
+                  "open-set default, docs/method.md)");
   add_enum_option(cmd, "--pca-scope", o->o.params.pca_scope, kPcaScopeNames,
                   "global (one PCA space, the paper) | fold (PCA relearnt without the tested cycles)");
   add_enum_option(cmd, "--holdout", o->o.params.holdout, kHoldoutNames,
@@ -220,6 +222,7 @@ void add_identify_commands(CLI::App& app, Action& action) {
       q.sync = o->o.sync;
       q.model = o->o.model;
       q.params = o->o.params;
+      if (!cmd->count("--covariance")) q.params.covariance = kQueryCovariance;  // the open-set default
       q.has_reject = cmd->count("--reject-below") > 0;
       q.reject_below = o->reject;
       q.threads = o->o.threads;

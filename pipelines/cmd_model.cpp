@@ -18,7 +18,7 @@ void add_model_commands(CLI::App& app, Action& action) {
     struct TrainExtra {
       double far = -1;
       bool no_calibrate = false;
-      Covariance covariance = Covariance::Pca;
+      Covariance covariance = kQueryCovariance;
     };
     auto o = std::make_shared<TrainOptions>();
     auto x = std::make_shared<TrainExtra>();
@@ -35,9 +35,9 @@ void add_model_commands(CLI::App& app, Action& action) {
                     "(0..1; default: at the equal error rate; see `gaitflow openset`)");
     cmd->add_flag("--no-calibrate", x->no_calibrate, "do not calibrate the open-set threshold");
     add_enum_option(cmd, "--covariance", x->covariance, kCovarianceNames,
-                    "the covariance the open-set threshold is calibrated for: pca (the query default) | model "
-                    "(the lower equal error rate, docs/method.md; query with `identify --query --covariance model`) | "
-                    "action");
+                    "the covariance the open-set threshold is calibrated for: model (the query default: the lower "
+                    "equal error rate, docs/method.md) | pca (the paper's; query with `identify --query --covariance "
+                    "pca`) | action");
     add_threads_option(cmd, o->threads);
     on_run(cmd, action, [o, x] {
       if (plan_requested()) return print_stage_plan(*plan_train(*o, true).plan, "gaitflow train");

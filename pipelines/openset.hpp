@@ -22,11 +22,24 @@ namespace gaitflow {
 /// lowest equal error rate on the paper set (docs/method.md, measured with `gaitflow openset`).
 inline constexpr ScoreNorm kDefaultScoreNorm = ScoreNorm::Raw;
 
+/// The covariance of open-set use (`identify --query`, `train`'s calibration, `openset`) unless
+/// told otherwise: each model's own σ_t² (docs/method.md "Open-set identification": EER 9.0%
+/// against pca's 11.7% on the paper gallery, 11.3% against 33.5% on the second, every stranger
+/// trial `unknown` at the stored threshold against 80%; closed-set naming one cycle in 111 worse).
+/// The protocols (`identify`, `sweep`, `paper`) keep the paper's pca.
+inline constexpr Covariance kQueryCovariance = Covariance::Model;
+/// IdentifyParams with the open-set covariance.
+inline IdentifyParams open_set_params() {
+  IdentifyParams p;
+  p.covariance = kQueryCovariance;
+  return p;
+}
+
 struct OpensetOptions {
   std::string store;
   SyncParams sync;
   ModelOptions model;
-  IdentifyParams params;               ///< alpha, d, covariance are used
+  IdentifyParams params = open_set_params();  ///< alpha, d, covariance are used
   std::vector<std::string> strangers;  ///< files or directories of never-enrolled subjects' trials
   Format format = Format::Auto;
   std::string markers = kQueryMarkers;  ///< the marker set of C3D strangers and cross-format trials
@@ -111,11 +124,11 @@ std::vector<TrialSpec> collect_motion_files(const std::vector<std::string>& path
 
 /// `train`'s calibration: run_openset without strangers on the subject-scope models of `sync`
 /// (its scope forced to subject) and `model`, scoring as `identify --query` does with alpha 1 and
-/// `covariance` (pca: the query default; `identify --query --covariance model` reads the
-/// calibration of `train --covariance model`); stores /openset/<key>. A store with fewer than 2
+/// `covariance` (model: the query default; `identify --query --covariance pca` reads the
+/// calibration of `train --covariance pca`); stores /openset/<key>. A store with fewer than 2
 /// subjects, or none with 2 trials, cannot be calibrated: the result's `calibration` says why (no error).
 OpensetResult calibrate_open_set(const std::string& store, const SyncParams& sync, const ModelOptions& model,
-                                 double far, int threads, Covariance covariance = Covariance::Pca);
+                                 double far, int threads, Covariance covariance = kQueryCovariance);
 /// One line per level of the default normalisation: the thresholds stored, and how.
 void print_calibration(const OpensetResult& r, std::ostream& out);
 

@@ -432,6 +432,7 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
   o.model.d = 8;
   o.params.d = 8;
   o.params.alpha = 0;
+  o.params.covariance = Covariance::Pca;  // the distances above are in the PCA metric
   o.write = false;
   const OpensetResult r = run_openset(o);
   const OpensetLevel& L = r.norms.front().cycle;

@@ -97,6 +97,7 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
   const std::string log = tmp / "out.txt";
   REQUIRE(test::run_cli("train --store " + store + " --scope subject", log) == 0);
   CHECK(slurp(log).find("open-set threshold (raw, eer)") != std::string::npos);
+  CHECK(slurp(log).find("/openset/fullcycle_a1_d10_model_") != std::string::npos);  // the open-set covariance
 
   // The evaluation, with two never-enrolled subjects as strangers.
   OpensetOptions o;
@@ -115,7 +116,7 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
   CHECK(raw.cycle.loso.size() == 124);
   CHECK(raw.trial.loso.size() == 67);
   CHECK(raw.trial.stranger.size() == 4);
-  // Far better than chance, not perfect (the measured EER is 11.7%, docs/method.md): a broken
+  // Far better than chance, not perfect (the measured EER is 9.0% with the open-set default covariance model, docs/method.md): a broken
   // genuine/impostor split (e.g. the tested trial left in its model) would move it far.
   CHECK(raw.cycle.roc.eer > 0.02);
   CHECK(raw.cycle.roc.eer < 0.25);
@@ -204,19 +205,19 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
   CHECK(slurp(json_log).find("the cross-format threshold calibrated on BVH copies of training trials") !=
         std::string::npos);
 
-  // train --covariance model calibrates the threshold identify --query --covariance model reads
-  // (its own key); the stranger is still unknown against it.
-  REQUIRE(test::run_cli("train --store " + store + " --scope subject --covariance model", log) == 0);
+  // train --covariance pca (the paper's) calibrates the threshold identify --query --covariance pca
+  // reads (its own key); the stranger is still unknown against it.
+  REQUIRE(test::run_cli("train --store " + store + " --scope subject --covariance pca", log) == 0);
   INFO(slurp(log));
-  CHECK(slurp(log).find("/openset/fullcycle_a1_d10_model_") != std::string::npos);
-  REQUIRE(test::run_cli("identify --store " + store + " --json --covariance model --query " +
+  CHECK(slurp(log).find("/openset/fullcycle_a1_d10_pca_") != std::string::npos);
+  REQUIRE(test::run_cli("identify --store " + store + " --json --covariance pca --query " +
                             (d / "asfamc/46/46_01.amc").string(),
                         json_log) == 0);
-  const std::string model_json = slurp(json_log);
-  INFO(model_json);
-  CHECK(model_json.find("\"source\": \"calibrated on the training set") != std::string::npos);
-  CHECK(model_json.find("/openset/fullcycle_a1_d10_model_") != std::string::npos);
-  CHECK(model_json.find("\"trial\": \"46_01\", \"predicted\": \"unknown\"") != std::string::npos);
+  const std::string pca_json = slurp(json_log);
+  INFO(pca_json);
+  CHECK(pca_json.find("\"source\": \"calibrated on the training set") != std::string::npos);
+  CHECK(pca_json.find("/openset/fullcycle_a1_d10_pca_") != std::string::npos);
+  CHECK(pca_json.find("\"trial\": \"46_01\", \"predicted\": \"unknown\"") != std::string::npos);
 }
 
 namespace {
