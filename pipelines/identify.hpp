@@ -275,16 +275,17 @@ std::size_t space_stage(Stages& st, const IdentifyPlan& plan);
 std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyOptions& opt, bool write = true,
                            bool naive = false);
 
-/// Whether grid points of `params` that differ only in d and alpha can share one run of their
-/// units (identify_shared_stages()): the mean method, a subsequence protocol, no fusion, the fast
-/// scoring.
+/// Whether grid points of `params` that differ only in d, alpha and covariance can share one run
+/// of their units (identify_shared_stages()): the mean method, a subsequence or full-cycle
+/// protocol, no fusion, the fast scoring.
 bool identify_runs_shareable(const IdentifyParams& params);
 /// Whether the points of plans a and b can share a run (the same plan but for d, alpha, the
-/// models' d and the keys).
+/// models' d and the keys; covariance model and action share one, pca another: the space).
 bool identify_plans_shareable(const IdentifyPlan& a, const IdentifyPlan& b);
 /// The identify stages of the grid points `plans` (identify_runs_shareable() and pairwise
-/// identify_plans_shareable()): one in-memory stage runs their units once for every (d, alpha)
-/// (compute_identify_units_shared(): the left-out models and posture distances once), and each
+/// identify_plans_shareable()): one in-memory stage runs their units once for every (d, alpha,
+/// covariance) (compute_identify_units_shared(): the left-out models once; the posture distances
+/// once per covariance, the full cycles' warps once; full cycles: one run per d), and each
 /// point's identify stage (stored, read and written as identify_stage()'s, the same key) takes
 /// its result from it: bitwise the point's own run. Returns the points' stages, in `plans` order.
 /// pipelines/identify_shared.cpp.

@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include <stdexcept>
 
 #include "nodes/discriminant.hpp"
 #include "nodes/similarity.hpp"
@@ -33,24 +34,42 @@ void select_reference_scoring(bool on) { reference_flag().store(on, std::memory_
 
 TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
                              const std::vector<ScoredModel>& models) {
-  TestOutcome o;
-  o.score = -std::numeric_limits<double>::infinity();
+  return std::move(score_full_cycle_variants(ctx, sp, x, {&models}, {ctx.params.alpha}).front());
+}
+
+std::vector<TestOutcome> score_full_cycle_variants(const Context& ctx, const Space& sp, const double* x,
+                                                   const std::vector<const std::vector<ScoredModel>*>& models,
+                                                   const std::vector<double>& alphas) {
+  if (models.empty() || models.size() != alphas.size())
+    throw std::logic_error("score_full_cycle_variants: models and alphas");
+  const std::vector<ScoredModel>& first = *models.front();
+  for (const auto* m : models)
+    if (m->size() != first.size() ||
+        !std::equal(m->begin(), m->end(), first.begin(),
+                    [](const ScoredModel& a, const ScoredModel& b) { return a.subject == b.subject && a.model == b.model; }))
+      throw std::logic_error("score_full_cycle_variants: the variants score different models");
+  std::vector<TestOutcome> out(models.size());
+  for (auto& o : out) o.score = -std::numeric_limits<double>::infinity();
   std::vector<int> path;
   DsiWorkspace ws;
   RowMatrix xs(sp.F, sp.b);
-  for (const auto& sm : models) {
-    dsi_path(sm.model->mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
+  for (std::size_t m = 0; m < first.size(); ++m) {
+    const ActionModel& model = *first[m].model;
+    dsi_path(model.mean.data(), x, sp.F, sp.b, ctx.dsi, path, ws);
     synchronize(x, path, sp.F, sp.b, ctx.dsi.boundary, xs.data());
     const RowMatrix v = direction_vectors(xs, ctx.params.d);
-    const double s =
-        comparable(sequence_log_similarity(xs, sm.model->mean, v, sm.model->direction, sm.inv_c, ctx.params.alpha));
-    o.scores.push_back(s);
-    if (&sm == &models.front() || s > o.score) {
-      o.score = s;
-      o.predicted = sm.subject;
+    for (std::size_t k = 0; k < models.size(); ++k) {
+      const ScoredModel& sm = (*models[k])[m];
+      const double s = comparable(sequence_log_similarity(xs, model.mean, v, model.direction, sm.inv_c, alphas[k]));
+      TestOutcome& o = out[k];
+      o.scores.push_back(s);
+      if (m == 0 || s > o.score) {
+        o.score = s;
+        o.predicted = sm.subject;
+      }
     }
   }
-  return o;
+  return out;
 }
 
 namespace {

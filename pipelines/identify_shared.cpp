@@ -1,7 +1,9 @@
-// The identify stages of grid points that differ only in d and alpha (pipelines/identify.hpp,
-// identify_shared_stages()): one in-memory stage runs the protocol's units once, each test's
-// posture distances formed once per model and its windows scored for every (d, alpha) from them
-// (score_windows_variants()), and each point's own identify stage takes its result from it. A
+// The identify stages of grid points that differ only in d, alpha and covariance
+// (pipelines/identify.hpp, identify_shared_stages()): one in-memory stage runs the protocol's
+// units once, each test's posture distances formed once per model and covariance and its windows
+// scored for every (d, alpha) from them (score_windows_variants()), or (full cycles, per d) each
+// test warped onto each model once and scored for every (alpha, covariance)
+// (score_full_cycle_variants()), and each point's own identify stage takes its result from it. A
 // subsequence sweep over alpha = 0, 1 and d = 5, 10, 20 draws the units, relearns the left-out
 // models and forms the distances once instead of six times (issue 20); every result is bitwise
 // that of the point's own run (tests/test_scoring.cpp, tests/test_sweep.cpp).
@@ -62,13 +64,17 @@ std::vector<std::size_t> identify_shared_stages(Stages& st, const std::vector<Id
   Stage g;
   g.family = "identify_shared";
   g.key = "identify_shared:";
-  g.label = "identify " + std::to_string(plans.size()) + " points of " + p0.sync_key + " (d, alpha:";
+  const bool covs = std::any_of(opts.begin(), opts.end(),
+                                [&](const IdentifyOptions& o) { return o.params.covariance != opts[0].params.covariance; });
+  g.label = "identify " + std::to_string(plans.size()) + " " + protocol_name(opts[0].params.protocol) + " points of " +
+            p0.sync_key + (covs ? " (d, alpha, covariance:" : " (d, alpha:");
   g.inputs = {st.labels_stage(), space_stage(st, p0)};
   std::vector<int> ds;
   std::vector<std::size_t> model_input(plans.size());  // point -> its models' input
   for (std::size_t k = 0; k < plans.size(); ++k) {
     g.key += (k ? "," : "") + plans[k].key;
-    g.label += " " + std::to_string(opts[k].params.d) + "," + key_number(opts[k].params.alpha);
+    g.label += " " + std::to_string(opts[k].params.d) + "," + key_number(opts[k].params.alpha) +
+               (covs ? std::string(",") + covariance_name(opts[k].params.covariance) : std::string());
     const auto it = std::find(ds.begin(), ds.end(), opts[k].params.d);
     if (it == ds.end()) {
       ds.push_back(opts[k].params.d);
@@ -94,8 +100,9 @@ std::vector<std::size_t> identify_shared_stages(Stages& st, const std::vector<Id
     IdentifyOptions run = o0;
     run.threads = c.threads;
     // One run on the first d's models when every d's means and sigmas are the same (always, by
-    // learn_model()); else one run per d on its own models.
-    bool one = true;
+    // learn_model()) and the scoring reads nothing else of them (subsequences); else one run per
+    // d on its own models.
+    bool one = runs_share_models_over_d(o0.params);
     for (std::size_t i = 3; i < c.inputs.size(); ++i)
       one = one && same_means(c.input<SubjectModels>(2).models, c.input<SubjectModels>(i).models);
     std::vector<IdentifyResult> out(shared->size());

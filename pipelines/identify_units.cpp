@@ -50,8 +50,12 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
 
 /// 1/c for scoring against `target` (method.md §10 covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action) {
-  if (ctx.params.covariance == Covariance::Pca) return sp.inv_lambda;
-  const ActionModel& m = ctx.params.covariance == Covariance::Action || target.n_cycles < 2 ? *action : target;
+  return inverse_variance(ctx.params.covariance, sp, target, action);
+}
+
+RowMatrix inverse_variance(Covariance c, const Space& sp, const ActionModel& target, const ActionModel* action) {
+  if (c == Covariance::Pca) return sp.inv_lambda;
+  const ActionModel& m = c == Covariance::Action || target.n_cycles < 2 ? *action : target;
   const double floor = sigma_floor(m);
   return m.sigma.cwiseMax(floor).cwiseAbs2().cwiseInverse();
 }
@@ -65,6 +69,17 @@ struct UnitModels {
   std::unique_ptr<ActionModel> action;
   std::vector<ScoredModel> models;
 };
+
+/// The scored models of a unit for covariance `c` (the relearnt ones where a set lost a cycle).
+std::vector<ScoredModel> scored_models(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
+                                       const UnitModels& um, Covariance c) {
+  std::vector<ScoredModel> models;
+  for (int s : ctx.candidates()) {
+    const ActionModel* m = um.relearnt.count(s) ? &um.relearnt.at(s) : &full.at(s);
+    models.push_back({s, m, inverse_variance(c, sp, *m, um.action.get())});
+  }
+  return models;
+}
 
 void unit_models(const Context& ctx, const Space& sp, const std::map<int, ActionModel>& full,
                  const std::set<std::int64_t>& removed, UnitModels& um) {
@@ -84,10 +99,7 @@ void unit_models(const Context& ctx, const Space& sp, const std::map<int, Action
     for (std::size_t i = 0; i < all.size(); ++i) all[i] = static_cast<std::int64_t>(i);
     um.action = std::make_unique<ActionModel>(model_without(ctx, sp, sp.action_dist, all, removed));
   }
-  for (int s : ctx.candidates()) {
-    const ActionModel* m = um.relearnt.count(s) ? &um.relearnt.at(s) : &full.at(s);
-    um.models.push_back({s, m, inverse_variance(ctx, sp, *m, um.action.get())});
-  }
+  um.models = scored_models(ctx, sp, full, um, ctx.params.covariance);
 }
 
 void label_outcomes(const Context& ctx, std::vector<TestOutcome>& got, std::int64_t row, int repeat,
@@ -100,8 +112,9 @@ void label_outcomes(const Context& ctx, std::vector<TestOutcome>& got, std::int6
   }
 }
 
-/// run_unit() of a subsequence unit for several (d, alpha) at once (score_windows_variants()):
-/// one outcome list per variant.
+/// run_unit() of a subsequence or full-cycle unit for several (d, alpha, covariance) at once: the
+/// left-out models once, each covariance's 1/c of them; subsequences: score_windows_variants() per
+/// covariance, full cycles: score_full_cycle_variants() (one d). One outcome list per variant.
 std::vector<std::vector<TestOutcome>> run_unit_variants(const Context& ctx, const Space& sp,
                                                         const std::map<int, ActionModel>& full, const Rows& tests,
                                                         const Rows& left_out, int repeat,
@@ -111,9 +124,38 @@ std::vector<std::vector<TestOutcome>> run_unit_variants(const Context& ctx, cons
   unit_models(ctx, sp, full, removed, um);
   // The tests scored in parallel (each into its own slot: the outcomes do not depend on the
   // schedule), so a unit's tail does not leave a core idle.
+  std::map<Covariance, std::vector<ScoredModel>> by_cov;
+  for (const auto& v : variants)
+    if (!by_cov.count(v.covariance))
+      by_cov.emplace(v.covariance, v.covariance == ctx.params.covariance ? um.models
+                                                                          : scored_models(ctx, sp, full, um, v.covariance));
+  const bool full_cycle = ctx.params.protocol == Protocol::FullCycle;
   std::vector<std::vector<std::vector<TestOutcome>>> got(tests.size());
   oneapi::tbb::parallel_for(std::size_t{0}, tests.size(), [&](std::size_t i) {
-    got[i] = score_windows_variants(ctx, sp, sp.resampled.row(tests[i]).data(), um.models, variants);
+    const double* x = sp.resampled.row(tests[i]).data();
+    got[i].resize(variants.size());
+    if (full_cycle) {
+      std::vector<const std::vector<ScoredModel>*> lists;
+      std::vector<double> alphas;
+      for (const auto& v : variants) {
+        lists.push_back(&by_cov.at(v.covariance));
+        alphas.push_back(v.alpha);
+      }
+      std::vector<TestOutcome> o = score_full_cycle_variants(ctx, sp, x, lists, alphas);
+      for (std::size_t k = 0; k < variants.size(); ++k) got[i][k].push_back(std::move(o[k]));
+      return;
+    }
+    for (const auto& [cov, models] : by_cov) {
+      std::vector<ScoringVariant> vs;
+      std::vector<std::size_t> which;
+      for (std::size_t k = 0; k < variants.size(); ++k)
+        if (variants[k].covariance == cov) {
+          vs.push_back(variants[k]);
+          which.push_back(k);
+        }
+      std::vector<std::vector<TestOutcome>> o = score_windows_variants(ctx, sp, x, models, vs);
+      for (std::size_t j = 0; j < which.size(); ++j) got[i][which[j]] = std::move(o[j]);
+    }
   });
   std::vector<std::vector<TestOutcome>> out(variants.size());
   for (std::size_t i = 0; i < tests.size(); ++i)
@@ -274,9 +316,12 @@ std::vector<Rows> kfold_folds(const Context& ctx) {
 }  // namespace identify_detail
 
 bool runs_shareable(const IdentifyParams& p) {
-  return p.method == Method::Mean && (p.protocol == Protocol::Subseq || p.protocol == Protocol::SubseqAll) &&
+  return p.method == Method::Mean &&
+         (p.protocol == Protocol::Subseq || p.protocol == Protocol::SubseqAll || p.protocol == Protocol::FullCycle) &&
          p.fusion == Fusion::None && !identify_detail::reference_scoring_selected();
 }
+
+bool runs_share_models_over_d(const IdentifyParams& p) { return p.protocol != Protocol::FullCycle; }
 
 namespace {
 
@@ -288,7 +333,7 @@ std::vector<IdentifyResult> identify_units_impl(const IdentifyInputs& in, const 
   const IdentifyPlan& plan = *plans.front();
   const bool multi = params.size() > 1;
   std::vector<identify_detail::ScoringVariant> variants;
-  for (const auto& p : params) variants.push_back({p.d, p.alpha});
+  for (const auto& p : params) variants.push_back({p.d, p.alpha, p.covariance});
   using namespace identify_detail;
   const auto t0 = std::chrono::steady_clock::now();
   Context ctx;
@@ -484,6 +529,10 @@ std::vector<IdentifyResult> compute_identify_units_shared(const IdentifyInputs& 
     throw std::logic_error("compute_identify_units_shared: plans and parameters");
   if (params.size() > 1 && !runs_shareable(params.front()))
     throw std::logic_error("compute_identify_units_shared: these parameters do not share a run");
+  for (const auto& p : params)  // one d for full cycles (their models' directions depend on it); one kind of 1/c
+    if ((!runs_share_models_over_d(p) && p.d != params.front().d) ||
+        (p.covariance == Covariance::Pca) != (params.front().covariance == Covariance::Pca))
+      throw std::logic_error("compute_identify_units_shared: these parameters do not share a run");
   IdentifyOptions o = opt;
   o.params = params.front();
   return identify_units_impl(in, plans, o, params, cancel, false, bar);

@@ -129,9 +129,11 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
     run_plans.push_back(plan_identify(in, o));
     run_opts.push_back(std::move(o));
   }
-  // The runs that differ only in alpha (the subsequence ones of one covariance) share one run of
-  // their units, as a sweep's points do (identify_shared_stages(): bitwise each run's own result);
-  // the others are planned alone. Runs of equal keys (the first two are in the table) are one stage.
+  // The runs of one protocol that differ only in alpha and covariance share one run of their units
+  // (identify_shared_stages(): the left-out models, and the full cycles' warps, once; bitwise each
+  // run's own result), as a sweep's points do: pca at alpha 0, 1, 4, and model and action (one
+  // space, with the action distances) at alpha 0, 1, 4, per protocol. Runs of equal keys (the
+  // first two are in the table) are one stage.
   std::map<std::string, std::size_t> stage_of;  // identify key -> stage
   for (std::size_t k = 0; k < runs.size(); ++k) {
     if (stage_of.count(run_plans[k].key)) continue;
@@ -139,7 +141,7 @@ PaperJob plan_paper(const std::string& store, const PaperOptions& opt, bool esti
     std::vector<IdentifyOptions> go{run_opts[k]};
     if (identify_runs_shareable(run_opts[k].params))
       for (std::size_t j = k + 1; j < runs.size(); ++j) {
-        const bool same_run = runs[j].protocol == runs[k].protocol && runs[j].covariance == runs[k].covariance;
+        const bool same_run = runs[j].protocol == runs[k].protocol;
         const bool seen = std::any_of(gp.begin(), gp.end(), [&](const IdentifyPlan& p) { return p.key == run_plans[j].key; });
         if (same_run && !seen && identify_runs_shareable(run_opts[j].params) &&
             identify_plans_shareable(run_plans[k], run_plans[j])) {

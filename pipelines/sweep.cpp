@@ -182,15 +182,16 @@ void SweepRun::plan() {
     plans[i] = std::move(ip);
     opts[i] = std::move(io);
   }
-  // The points that differ only in d and alpha share one run of their units
-  // (identify_shared_stages(): the left-out models and the posture distances once, every point
-  // decided from them); the others are planned alone.
+  // The points that differ only in d, alpha and covariance (model, action) share one run of their
+  // units (identify_shared_stages(): the left-out models once, the posture distances or the full
+  // cycles' warps once, every point decided from them); the others are planned alone.
   std::map<std::string, std::vector<std::vector<std::size_t>>> runs;  // point without d, alpha -> runs
   std::vector<std::pair<std::string, std::size_t>> run_of(n);
   for (std::size_t i = 0; i < n; ++i) {
     SweepPoint p = sum_.rows[i].point;
     p.params.alpha = 0;
     p.params.d = 0;
+    p.params.covariance = Covariance::Pca;  // model and action share a run; pca's space is another plan
     const std::string m = identify_runs_shareable(opts[i].params) ? describe_point(p) : "#" + std::to_string(i);
     auto& list = runs[m];
     std::size_t r = 0;

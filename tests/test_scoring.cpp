@@ -2,9 +2,12 @@
 // replaced: every score and prediction bitwise equal, on random data (ties, exact matches, both
 // covariance layouts, several d and alpha) and on the real paper set through the whole protocol.
 #include <cstring>
+#include <limits>
+#include <stdexcept>
 #include <filesystem>
 #include <random>
 
+#include "nodes/similarity.hpp"
 #include "pipelines/detail/identify_units.hpp"
 #include "tests_common.hpp"
 
@@ -106,6 +109,87 @@ TEST_CASE("Fast subsequence scoring equals the reference bitwise on random data"
           }
   CHECK(cases == 3 * 3 * 4 * 4 * 2);
   CHECK(windows > 10000);
+}
+
+TEST_CASE("Full-cycle scoring of several (alpha, covariance) at once equals one run per variant bitwise",
+          "[identify][scoring]") {
+  // score_full_cycle_variants() (the paper's alpha x covariance table in one run) against each
+  // variant scored on its own, written out here as score_full_cycle() was before it shared the
+  // warps: per model the DSI path, the synchronised test, its directions, the log-similarity.
+  std::mt19937_64 rng(21);
+  std::normal_distribution<double> n(0.0, 1.0);
+  std::size_t compared = 0, bad = 0;
+  for (int F : {20, 47})
+    for (int b : {1, 5})
+      for (int d : {1, 6}) {
+        INFO("F " << F << " b " << b << " d " << d);
+        Context ctx;
+        ctx.params.d = d;
+        ctx.dsi.D = F / 4;
+        ctx.dsi.mu = 0.05;
+        Space sp;
+        sp.F = F;
+        sp.b = b;
+        const int S = 4;
+        std::vector<ActionModel> ms(S);
+        for (auto& m : ms) {
+          m.mean = RowMatrix::NullaryExpr(F, b, [&] { return n(rng); });
+          m.direction = direction_vectors(m.mean, d);
+        }
+        ms[2] = ms[0];  // a tie: the first subject must win in both
+        // Three covariance layouts of the same models (one 1/c row, per step, and a third) and
+        // the alphas of the paper (0, 1, 4) and a large one, in a mixed order.
+        std::vector<std::vector<ScoredModel>> lists(3);
+        for (std::size_t c = 0; c < lists.size(); ++c)
+          for (int s = 0; s < S; ++s)
+            lists[c].push_back({30 + s, &ms[static_cast<std::size_t>(s)],
+                                RowMatrix::NullaryExpr(c == 1 ? F : 1, b, [&] { return 0.2 + std::abs(n(rng)); })});
+        const std::vector<std::pair<std::size_t, double>> variants = {{0, 1.0}, {1, 0.0}, {2, 4.0}, {0, 0.0},
+                                                                      {1, 4.0}, {2, 1.0}, {0, 1e3}};
+        std::vector<const std::vector<ScoredModel>*> models;
+        std::vector<double> alphas;
+        for (const auto& [c, a] : variants) {
+          models.push_back(&lists[c]);
+          alphas.push_back(a);
+        }
+        RowMatrix x(F, b);
+        for (int t = 0; t < F; ++t) x.row(t) = ms[1].mean.row((t + 3) % F);
+        x += 0.2 * RowMatrix::NullaryExpr(F, b, [&] { return n(rng); });
+        for (const RowMatrix* test : {&x, &ms[3].mean}) {
+          const std::vector<TestOutcome> multi = score_full_cycle_variants(ctx, sp, test->data(), models, alphas);
+          REQUIRE(multi.size() == variants.size());
+          for (std::size_t k = 0; k < variants.size(); ++k) {
+            std::vector<int> path;
+            RowMatrix xs(F, b);
+            double best = -std::numeric_limits<double>::infinity();
+            int who = -1;
+            for (const ScoredModel& sm : *models[k]) {
+              dsi_path(sm.model->mean.data(), test->data(), F, b, ctx.dsi, path);
+              synchronize(test->data(), path, F, b, ctx.dsi.boundary, xs.data());
+              const double sc = comparable(sequence_log_similarity(xs, sm.model->mean, direction_vectors(xs, d),
+                                                                   sm.model->direction, sm.inv_c, alphas[k]));
+              bad += !same_bits(multi[k].scores.at(static_cast<std::size_t>(&sm - models[k]->data())), sc);
+              if (who < 0 || sc > best) {
+                best = sc;
+                who = sm.subject;
+              }
+            }
+            bad += !(multi[k].predicted == who && same_bits(multi[k].score, best) && multi[k].scores.size() == S);
+            ++compared;
+            // score_full_cycle() is the one-variant case.
+            Context one = ctx;
+            one.params.alpha = alphas[k];
+            const TestOutcome o = score_full_cycle(one, sp, test->data(), *models[k]);
+            bad += !(o.predicted == who && same_bits(o.score, best));
+          }
+        }
+        // The variants must score the same models: a list of other models is refused.
+        std::vector<ScoredModel> other = lists[0];
+        other[1].model = &ms[3];
+        CHECK_THROWS_AS(score_full_cycle_variants(ctx, sp, x.data(), {&lists[0], &other}, {0.0, 1.0}), std::logic_error);
+      }
+  CHECK(compared == 2 * 2 * 2 * 2 * 7);
+  CHECK(bad == 0);
 }
 
 TEST_CASE("Fast subsequence scoring equals the reference bitwise on the paper set", "[identify][scoring][real]") {

@@ -298,9 +298,10 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
     std::string grid;
   };
   const std::vector<Case> cases = {
-      {Protocol::FullCycle, "mu=0.02,0.2 D=5,8 alpha=0,2 d=4,8 covariance=pca,action"},
+      // shared runs over alpha and (model, action), one per d: full cycles read the models' directions
+      {Protocol::FullCycle, "mu=0.02,0.2 D=5,8 alpha=0,2 d=4,8 covariance=pca,model,action"},
       {Protocol::KFold, "mu=0.05 b=4,6 alpha=0,1 holdout=cycle,trial"},
-      {Protocol::Subseq, "D=6 alpha=0,4 d=4,8 covariance=model"},  // one shared run over d and alpha
+      {Protocol::Subseq, "D=6 alpha=0,4 d=4,8 covariance=model,action"},  // one shared run over d, alpha, covariance
       {Protocol::SubseqAll, "alpha=1 d=5"},
       {Protocol::FullCycle, "mu=0.05 pca_scope=global,fold"},
   };
@@ -334,7 +335,7 @@ TEST_CASE("A sweep's table equals running each grid point alone", "[sweep]") {
       std::size_t differ = 0;
       for (std::size_t k = 0; k < predicted.size(); ++k)
         differ += predicted[k] != r.tests[k].predicted || std::memcmp(&score[k], &r.tests[k].score, sizeof score[k]) != 0;
-      CHECK(differ == 0);  // bitwise: the subseq points share one run between their alphas
+      CHECK(differ == 0);  // bitwise: the points share runs between their alphas and covariances
       some_wrong = some_wrong || r.accuracy < 1.0;
     }
   }

@@ -60,6 +60,8 @@ ActionModel model_without(const Context& ctx, const Space& sp, const RowMatrix& 
                           const std::set<std::int64_t>& removed);
 /// 1/c for scoring against `target` (method.md §10, covariance options).
 RowMatrix inverse_variance(const Context& ctx, const Space& sp, const ActionModel& target, const ActionModel* action);
+/// The same for covariance `c` in place of ctx.params.covariance.
+RowMatrix inverse_variance(Covariance c, const Space& sp, const ActionModel& target, const ActionModel* action);
 /// A score as the argmax compares it: NaN (never expected: validate() keeps the arithmetic
 /// finite) counts as -inf, the lowest score.
 double comparable(double score);
@@ -68,6 +70,15 @@ double comparable(double score);
 /// names an eligible subject). pipelines/identify_scoring.cpp.
 TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* x,
                              const std::vector<ScoredModel>& models);
+/// score_full_cycle() for several (alpha, 1/c) at once (paper's α × covariance table, a sweep's
+/// points that differ in alpha or covariance): models[k] are variant k's scored models, the same
+/// subjects and models in the same order for every k (only inv_c differs); each model's warp of x
+/// (its DSI path, the synchronised x and its directions) is formed once and every variant scored
+/// from it by score_full_cycle()'s expression, so outcome k is bitwise score_full_cycle() with
+/// models[k] and params.alpha = alphas[k] (score_full_cycle() is the one-variant call of it).
+std::vector<TestOutcome> score_full_cycle_variants(const Context& ctx, const Space& sp, const double* x,
+                                                   const std::vector<const std::vector<ScoredModel>*>& models,
+                                                   const std::vector<double>& alphas);
 /// Subsequence test of x [F*b]: every window of d postures of x against every cyclic window of
 /// every model's mean; one outcome per window w (0..F−d), the best (model, phase) names it (ties
 /// and the first model as in score_full_cycle). Per model the posture distances
@@ -79,10 +90,12 @@ TestOutcome score_full_cycle(const Context& ctx, const Space& sp, const double* 
 /// before/after in one run).
 std::vector<TestOutcome> score_windows(const Context& ctx, const Space& sp, const double* x,
                                        const std::vector<ScoredModel>& models);
-/// A (d, alpha) of score_windows_variants().
+/// A (d, alpha) of score_windows_variants(); the covariance of a shared run's point
+/// (compute_identify_units_shared(): each covariance's models are scored on their own).
 struct ScoringVariant {
   int d = 10;
   double alpha = 1;
+  Covariance covariance = Covariance::Pca;
 };
 /// score_windows() for several (d, alpha) at once (a sweep's points that differ only in d and
 /// alpha): each model's posture distances are formed once, its window sums and cosines once per
@@ -130,14 +143,20 @@ struct IdentifyInputs {
   std::shared_ptr<const Pca> pca;                                    ///< holdout xformat: projects its tests
 };
 
-/// Whether points of `params` that differ only in d and alpha can share one run of their units
-/// (compute_identify_units_shared()): the mean method, a subsequence protocol, no fusion, the fast
-/// scoring.
+/// Whether points of `params` that differ only in d, alpha and covariance can share one run of
+/// their units (compute_identify_units_shared()): the mean method, a subsequence or full-cycle
+/// protocol, no fusion, the fast scoring.
 bool runs_shareable(const IdentifyParams& params);
-/// compute_identify_units() for the points plans[k] with params[k], which differ only in d, alpha
-/// and the keys (runs_shareable()), in one run: the units and their left-out models once, each
-/// test's posture distances once per model, window sums and cosines once per d, every point
-/// decided from them (score_windows_variants()). `in.models`: full models whose means and sigmas
+/// Whether a shared run's points of different d score against one set of models (the
+/// subsequence scoring reads only the means and sigmas, which do not depend on d); full cycles
+/// read the model's directions too: one run per d on that d's models.
+bool runs_share_models_over_d(const IdentifyParams& params);
+/// compute_identify_units() for the points plans[k] with params[k], which differ only in d, alpha,
+/// covariance and the keys (runs_shareable(); full cycles: one d), in one run: the units and their
+/// left-out models once; subsequences: per covariance each test's posture distances once per
+/// model, window sums and cosines once per d, every point decided from them
+/// (score_windows_variants()); full cycles: each test's warp onto each model once, every point
+/// scored from it (score_full_cycle_variants()). `in.models`: full models whose means and sigmas
 /// are those of every point's models (they do not depend on d: learn_model()). Result k is
 /// bitwise compute_identify_units() of plans[k] with params[k]; its `seconds` is the shared run's
 /// time over the points.
