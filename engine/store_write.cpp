@@ -25,12 +25,18 @@ void StoreWriter::create_group(const std::string& obj) {
   const hid_t f = file();
   // Groups are created one level at a time (not with H5Pset_create_intermediate_group) so that
   // every one gets the untimed creation list.
+  // Top down, so each level's parent is known to exist: one link lookup per level (exists() and
+  // is_group() would walk every ancestor again, O(depth²) lookups per dataset written; a third of
+  // an ingest's HDF5 time, docs/performance.md).
   std::string prefix;
   for (const std::string& part : components(obj)) {
     prefix += "/" + part;
     const Where w{path_, prefix};
-    if (exists(prefix)) {
-      if (!is_group(prefix)) fail(path_, prefix, "exists and is not a group");
+    if (H5Lexists(f, prefix.c_str(), link_access()) > 0 && H5Oexists_by_name(f, prefix.c_str(), link_access()) > 0) {
+      const hid_t id = H5Oopen(f, prefix.c_str(), link_access());
+      const H5I_type_t kind = id < 0 ? H5I_BADID : H5Iget_type(id);
+      if (id >= 0) (void)H5Oclose(id);
+      if (kind != H5I_GROUP) fail(path_, prefix, "exists and is not a group");
       continue;
     }
     Handle gcpl = untimed_creation(H5P_GROUP_CREATE, w);

@@ -55,15 +55,22 @@ XformatCycles read_xformat(const Store& st) {
 }
 
 std::map<std::string, double> trial_speeds(const Store& st) {
+  // Only the strides' speed column (read_trial_gaits() reads all ten and the sides: a tenth of the
+  // reads; this runs three times per `paper`, on the planning's serial path).
   std::map<std::string, double> out;
-  for (const TrialGait& g : read_trial_gaits(st)) {
+  if (!st.exists("/trials")) return out;
+  for (const std::string& t : st.list("/trials")) {
+    const std::string g = "/trials/" + t + "/gait/strides/", d = g + kGaitParameters[gp::Speed].name;
+    if (!st.exists(g + "side") || !st.exists(d)) continue;
+    if (st.shape(d) != st.shape(g + "side"))
+      throw StoreError(st.path() + ": " + d + " does not match its strides");
     std::vector<double> v;
-    for (const Stride& s : g.strides)
-      if (s.values.size() > gp::Speed && std::isfinite(s.values[gp::Speed])) v.push_back(s.values[gp::Speed]);
+    for (double x : st.read_f64(d).data)
+      if (std::isfinite(x)) v.push_back(x);
     if (v.empty()) continue;
     std::sort(v.begin(), v.end());
     const std::size_t n = v.size();
-    out[g.trial] = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+    out[t] = n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
   }
   return out;
 }

@@ -1060,9 +1060,40 @@ def segmentation_keys(f):
     """Two-digit subjects with at least one trial holding the stored leg-angle signal."""
     if "trials" not in f:
         return []
-    subs = {"%02d" % int(attr(f["trials"][t], "subject", int(t.split("_")[0]) if t[:2].isdigit() else 0))
-            for t in f["trials"] if "leg_angle" in f["trials"][t]}
-    return sorted(subs)
+
+    def keys():
+        subs = {"%02d" % int(attr(f["trials"][t], "subject", int(t.split("_")[0]) if t[:2].isdigit() else 0))
+                for t in f["trials"] if "leg_angle" in f["trials"][t]}
+        return sorted(subs)
+    return memo(f, "segmentation_keys", keys)
+
+
+def segmentation_trials(f):
+    """Two-digit subject -> its trials holding the leg-angle signal, in store order."""
+    def trials():
+        out = {}
+        for t in f["trials"]:
+            if "leg_angle" in f["trials"][t]:
+                out.setdefault("%02d" % int(attr(f["trials"][t], "subject", 0)), []).append(t)
+        return out
+    return memo(f, "segmentation_trials", trials)
+
+
+def cycle_spans(f):
+    """(kept, discarded): per trial its kept cycles' (start, stop) and its discarded ones'
+    (start, stop, reason), in /cycles order; read once per store file (every segmentation and
+    gait-events figure asks)."""
+    def spans():
+        kept, disc = {}, {}
+        if "cycles/trial" in f:
+            for t, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:], f["cycles/stop"][:]):
+                kept.setdefault(text(t), []).append((int(a), int(z)))
+        if "cycles/discarded/trial" in f:
+            for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
+                                    f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
+                disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+        return kept, disc
+    return memo(f, "cycle_spans", spans)
 
 
 MAXIMUM_STYLE = {  # kind -> (marker, colour, legend)
@@ -1083,20 +1114,11 @@ def fig_segmentation(f, out, key=None):
                     "re-ingest to get it): segmentation figures skipped")
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    kept = {}
-    if "cycles/trial" in f:
-        for t, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:], f["cycles/stop"][:]):
-            kept.setdefault(text(t), []).append((int(a), int(z)))
-    disc = {}
-    if "cycles/discarded/trial" in f:
-        for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
-                                f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
-            disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+    kept, disc = cycle_spans(f)
     from matplotlib.collections import PolyCollection
     from matplotlib.ticker import MaxNLocator
     for sub in ([key] if key is not None else keys):
-        trials = [t for t in f["trials"] if "leg_angle" in f["trials"][t]
-                  and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
+        trials = segmentation_trials(f).get(sub, [])
         if not trials:
             continue
         # One panel for the subject, one band per trial (top to bottom, the trials in store order)
@@ -1187,11 +1209,14 @@ def gait_event_keys(f):
     that holds stored events (one per subject keeps the report's drawing time bounded)."""
     if "trials" not in f:
         return []
-    first = {}
-    for t in sorted(f["trials"]):
-        if "events" in f["trials"][t] and "zeni" in f["trials"][t]["events"]:
-            first.setdefault(t.split("_")[0], t)
-    return sorted(first.values())
+
+    def keys():
+        first = {}
+        for t in sorted(f["trials"]):
+            if "events" in f["trials"][t] and "zeni" in f["trials"][t]["events"]:
+                first.setdefault(t.split("_")[0], t)
+        return sorted(first.values())
+    return memo(f, "gait_event_keys", keys)
 
 
 EVENT_STYLE = {"heel_strike": ("v", "heel strike"), "toe_off": ("^", "toe off")}
@@ -1239,15 +1264,9 @@ def fig_gait_events(f, out, key=None):
             ax.set_ylabel(ylab, fontsize=8)
             ax.set_title(title, fontsize=9, loc="left")
         ax = axes[2]
-        kept = []
-        if "cycles/trial" in f:
-            kept = [(int(a), int(z)) for tt, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:],
-                                                        f["cycles/stop"][:]) if text(tt) == t]
-        disc = []
-        if "cycles/discarded/trial" in f:
-            disc = [(int(a), int(z), short_reason(text(w))) for tt, a, z, w in
-                    zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
-                        f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]) if text(tt) == t]
+        spans = cycle_spans(f)
+        kept = spans[0].get(t, [])
+        disc = [(a, z, short_reason(w)) for a, z, w in spans[1].get(t, [])]
         for a, z in kept:
             ax.axvspan(a, z, color="tab:green", alpha=0.25, lw=0)
         for a, z, why in disc:
