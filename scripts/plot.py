@@ -61,6 +61,36 @@ plt.rcParams.update({
 })
 
 
+def _share_text_metrics():
+    """Text extents measured once per process rather than once per figure: matplotlib caches a
+    text's (width, height, descent) per renderer, and every figure saved gets a new renderer, so
+    each figure measured its tick labels, titles and legend entries afresh (FreeType lays the
+    glyphs out each time: about 0.1 ms per string, a tenth of the drawing; issue 20,
+    docs/performance.md). For Agg the extents depend only on the text, the font properties and
+    the dpi, so they are cached by those across figures; the pixels are the same."""
+    import functools
+    import matplotlib.text as mtext
+    from matplotlib.backends.backend_agg import RendererAgg
+    per_renderer = mtext._get_text_metrics_with_cache
+    measure = {}  # dpi -> a 1 x 1 renderer that only measures
+
+    @functools.lru_cache(16384)
+    def agg_metrics(text_, fontprop, ismath, dpi):
+        if dpi not in measure:
+            measure[dpi] = RendererAgg(1, 1, dpi)
+        return measure[dpi].get_text_width_height_descent(text_, fontprop, ismath)
+
+    def metrics(renderer, text_, fontprop, ismath, dpi):
+        if type(renderer) is RendererAgg and ismath != "TeX":
+            return agg_metrics(text_, fontprop.copy(), ismath, renderer.dpi)
+        return per_renderer(renderer, text_, fontprop, ismath, dpi)
+    if hasattr(mtext, "_get_text_metrics_with_cache"):  # matplotlib 3.6-3.9 (Debian 12: 3.6)
+        mtext._get_text_metrics_with_cache = metrics
+
+
+_share_text_metrics()
+
+
 def note(msg):
     print("plot: " + msg)
 
