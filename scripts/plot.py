@@ -87,6 +87,35 @@ def _share_text_metrics():
     if hasattr(mtext, "_get_text_metrics_with_cache"):  # matplotlib 3.6-3.9 (Debian 12: 3.6)
         mtext._get_text_metrics_with_cache = metrics
 
+    # The glyph bitmap of a string, likewise: RendererAgg.draw_text lays the string out with
+    # FreeType and rasterises it at angle 0 for every text drawn (the same tick labels in every
+    # figure); the bitmap, its descent and offset depend only on the string, the font, the dpi,
+    # the hinting and antialiasing, so they are kept and handed to the same draw_text_image call.
+    from math import cos, radians, sin
+    from matplotlib.backends.backend_agg import get_hinting_flag
+    draw_text = RendererAgg.draw_text
+
+    @functools.lru_cache(8192)
+    def glyphs(renderer_dpi, text_, fontprop, flags, antialiased):
+        font = RendererAgg._prepare_font(measure.setdefault(renderer_dpi, RendererAgg(1, 1, renderer_dpi)), fontprop)
+        font.set_text(text_, 0, flags=flags)
+        font.draw_glyphs_to_bitmap(antialiased=antialiased)
+        image = np.array(font.get_image())
+        image.setflags(write=False)
+        xo, yo = font.get_bitmap_offset()
+        return image, font.get_descent() / 64.0, xo / 64.0, yo / 64.0
+
+    def cached_draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        if ismath or type(self) is not RendererAgg:
+            return draw_text(self, gc, x, y, s, prop, angle, ismath, mtext)
+        image, d, xo, yo = glyphs(self.dpi, s, prop.copy(), get_hinting_flag(),
+                                  bool(matplotlib.rcParams["text.antialiased"]))
+        xd, yd = d * sin(radians(angle)), d * cos(radians(angle))  # as RendererAgg.draw_text
+        self._renderer.draw_text_image(image, round(x + xo + xd), round(y + yo + yd) + 1, angle, gc)
+    version = tuple(int(v) for v in re.findall(r"\d+", matplotlib.__version__)[:2])
+    if (3, 6) <= version < (3, 8):  # the draw_text above (3.8 takes the antialiasing per text)
+        RendererAgg.draw_text = cached_draw_text
+
 
 _share_text_metrics()
 
