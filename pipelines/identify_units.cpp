@@ -122,14 +122,15 @@ std::vector<std::vector<TestOutcome>> run_unit_variants(const Context& ctx, cons
   const std::set<std::int64_t> removed(left_out.begin(), left_out.end());
   UnitModels um;
   unit_models(ctx, sp, full, removed, um);
-  // The tests scored in parallel (each into its own slot: the outcomes do not depend on the
-  // schedule), so a unit's tail does not leave a core idle.
+  // Each covariance's 1/c of the same models (model and action share a run).
   std::map<Covariance, std::vector<ScoredModel>> by_cov;
   for (const auto& v : variants)
     if (!by_cov.count(v.covariance))
       by_cov.emplace(v.covariance, v.covariance == ctx.params.covariance ? um.models
                                                                           : scored_models(ctx, sp, full, um, v.covariance));
   const bool full_cycle = ctx.params.protocol == Protocol::FullCycle;
+  // The tests scored in parallel (each into its own slot: the outcomes do not depend on the
+  // schedule), so a unit's tail does not leave a core idle.
   std::vector<std::vector<std::vector<TestOutcome>>> got(tests.size());
   oneapi::tbb::parallel_for(std::size_t{0}, tests.size(), [&](std::size_t i) {
     const double* x = sp.resampled.row(tests[i]).data();

@@ -61,17 +61,17 @@ plt.rcParams.update({
 })
 
 
-def _share_text_metrics():
-    """Text extents measured once per process rather than once per figure: matplotlib caches a
-    text's (width, height, descent) per renderer, and every figure saved gets a new renderer, so
-    each figure measured its tick labels, titles and legend entries afresh (FreeType lays the
-    glyphs out each time: about 0.1 ms per string, a tenth of the drawing; issue 20,
-    docs/performance.md). For Agg the extents depend only on the text, the font properties and
-    the dpi, so they are cached by those across figures; the pixels are the same."""
+def _share_text_layout():
+    """Text extents (and below, glyph bitmaps) once per process rather than once per figure:
+    matplotlib caches a text's (width, height, descent) per renderer, and every figure saved gets
+    a new renderer, so each figure measured its tick labels, titles and legend entries afresh
+    (FreeType lays the glyphs out each time: about 0.1 ms per string, a tenth of the drawing;
+    issue 20, docs/performance.md). For Agg the extents depend only on the text, the font
+    properties and the dpi, so they are cached by those across figures; the pixels are the same."""
     import functools
     import matplotlib.text as mtext
     from matplotlib.backends.backend_agg import RendererAgg
-    per_renderer = mtext._get_text_metrics_with_cache
+    per_renderer = getattr(mtext, "_get_text_metrics_with_cache", None)
     measure = {}  # dpi -> a 1 x 1 renderer that only measures
 
     @functools.lru_cache(16384)
@@ -84,7 +84,7 @@ def _share_text_metrics():
         if type(renderer) is RendererAgg and ismath != "TeX":
             return agg_metrics(text_, fontprop.copy(), ismath, renderer.dpi)
         return per_renderer(renderer, text_, fontprop, ismath, dpi)
-    if hasattr(mtext, "_get_text_metrics_with_cache"):  # matplotlib 3.6-3.9 (Debian 12: 3.6)
+    if per_renderer is not None:  # matplotlib 3.6-3.9 (Debian 12: 3.6)
         mtext._get_text_metrics_with_cache = metrics
 
     # The glyph bitmap of a string, likewise: RendererAgg.draw_text lays the string out with
@@ -97,7 +97,9 @@ def _share_text_metrics():
 
     @functools.lru_cache(8192)
     def glyphs(renderer_dpi, text_, fontprop, flags, antialiased):
-        font = RendererAgg._prepare_font(measure.setdefault(renderer_dpi, RendererAgg(1, 1, renderer_dpi)), fontprop)
+        if renderer_dpi not in measure:
+            measure[renderer_dpi] = RendererAgg(1, 1, renderer_dpi)
+        font = measure[renderer_dpi]._prepare_font(fontprop)
         font.set_text(text_, 0, flags=flags)
         font.draw_glyphs_to_bitmap(antialiased=antialiased)
         image = np.array(font.get_image())
@@ -117,7 +119,7 @@ def _share_text_metrics():
         RendererAgg.draw_text = cached_draw_text
 
 
-_share_text_metrics()
+_share_text_layout()
 
 
 def note(msg):
