@@ -61,6 +61,67 @@ plt.rcParams.update({
 })
 
 
+def _share_text_layout():
+    """Text extents (and below, glyph bitmaps) once per process rather than once per figure:
+    matplotlib caches a text's (width, height, descent) per renderer, and every figure saved gets
+    a new renderer, so each figure measured its tick labels, titles and legend entries afresh
+    (FreeType lays the glyphs out each time: about 0.1 ms per string, a tenth of the drawing;
+    issue 20, docs/performance.md). For Agg the extents depend only on the text, the font
+    properties and the dpi, so they are cached by those across figures; the pixels are the same."""
+    import functools
+    import matplotlib.text as mtext
+    from matplotlib.backends.backend_agg import RendererAgg
+    per_renderer = getattr(mtext, "_get_text_metrics_with_cache", None)
+    measure = {}  # dpi -> a 1 x 1 renderer that only measures
+
+    @functools.lru_cache(16384)
+    def agg_metrics(text_, fontprop, ismath, dpi):
+        if dpi not in measure:
+            measure[dpi] = RendererAgg(1, 1, dpi)
+        return measure[dpi].get_text_width_height_descent(text_, fontprop, ismath)
+
+    def metrics(renderer, text_, fontprop, ismath, dpi):
+        if type(renderer) is RendererAgg and ismath != "TeX":
+            return agg_metrics(text_, fontprop.copy(), ismath, renderer.dpi)
+        return per_renderer(renderer, text_, fontprop, ismath, dpi)
+    if per_renderer is not None:  # matplotlib 3.6-3.9 (Debian 12: 3.6)
+        mtext._get_text_metrics_with_cache = metrics
+
+    # The glyph bitmap of a string, likewise: RendererAgg.draw_text lays the string out with
+    # FreeType and rasterises it at angle 0 for every text drawn (the same tick labels in every
+    # figure); the bitmap, its descent and offset depend only on the string, the font, the dpi,
+    # the hinting and antialiasing, so they are kept and handed to the same draw_text_image call.
+    from math import cos, radians, sin
+    from matplotlib.backends.backend_agg import get_hinting_flag
+    draw_text = RendererAgg.draw_text
+
+    @functools.lru_cache(8192)
+    def glyphs(renderer_dpi, text_, fontprop, flags, antialiased):
+        if renderer_dpi not in measure:
+            measure[renderer_dpi] = RendererAgg(1, 1, renderer_dpi)
+        font = measure[renderer_dpi]._prepare_font(fontprop)
+        font.set_text(text_, 0, flags=flags)
+        font.draw_glyphs_to_bitmap(antialiased=antialiased)
+        image = np.array(font.get_image())
+        image.setflags(write=False)
+        xo, yo = font.get_bitmap_offset()
+        return image, font.get_descent() / 64.0, xo / 64.0, yo / 64.0
+
+    def cached_draw_text(self, gc, x, y, s, prop, angle, ismath=False, mtext=None):
+        if ismath or type(self) is not RendererAgg:
+            return draw_text(self, gc, x, y, s, prop, angle, ismath, mtext)
+        image, d, xo, yo = glyphs(self.dpi, s, prop.copy(), get_hinting_flag(),
+                                  bool(matplotlib.rcParams["text.antialiased"]))
+        xd, yd = d * sin(radians(angle)), d * cos(radians(angle))  # as RendererAgg.draw_text
+        self._renderer.draw_text_image(image, round(x + xo + xd), round(y + yo + yd) + 1, angle, gc)
+    version = tuple(int(v) for v in re.findall(r"\d+", matplotlib.__version__)[:2])
+    if (3, 6) <= version < (3, 8):  # the draw_text above (3.8 takes the antialiasing per text)
+        RendererAgg.draw_text = cached_draw_text
+
+
+_share_text_layout()
+
+
 def note(msg):
     print("plot: " + msg)
 
@@ -1060,9 +1121,40 @@ def segmentation_keys(f):
     """Two-digit subjects with at least one trial holding the stored leg-angle signal."""
     if "trials" not in f:
         return []
-    subs = {"%02d" % int(attr(f["trials"][t], "subject", int(t.split("_")[0]) if t[:2].isdigit() else 0))
-            for t in f["trials"] if "leg_angle" in f["trials"][t]}
-    return sorted(subs)
+
+    def keys():
+        subs = {"%02d" % int(attr(f["trials"][t], "subject", int(t.split("_")[0]) if t[:2].isdigit() else 0))
+                for t in f["trials"] if "leg_angle" in f["trials"][t]}
+        return sorted(subs)
+    return memo(f, "segmentation_keys", keys)
+
+
+def segmentation_trials(f):
+    """Two-digit subject -> its trials holding the leg-angle signal, in store order."""
+    def trials():
+        out = {}
+        for t in f["trials"]:
+            if "leg_angle" in f["trials"][t]:
+                out.setdefault("%02d" % int(attr(f["trials"][t], "subject", 0)), []).append(t)
+        return out
+    return memo(f, "segmentation_trials", trials)
+
+
+def cycle_spans(f):
+    """(kept, discarded): per trial its kept cycles' (start, stop) and its discarded ones'
+    (start, stop, reason), in /cycles order; read once per store file (every segmentation and
+    gait-events figure asks)."""
+    def spans():
+        kept, disc = {}, {}
+        if "cycles/trial" in f:
+            for t, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:], f["cycles/stop"][:]):
+                kept.setdefault(text(t), []).append((int(a), int(z)))
+        if "cycles/discarded/trial" in f:
+            for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
+                                    f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
+                disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+        return kept, disc
+    return memo(f, "cycle_spans", spans)
 
 
 MAXIMUM_STYLE = {  # kind -> (marker, colour, legend)
@@ -1083,20 +1175,11 @@ def fig_segmentation(f, out, key=None):
                     "re-ingest to get it): segmentation figures skipped")
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
-    kept = {}
-    if "cycles/trial" in f:
-        for t, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:], f["cycles/stop"][:]):
-            kept.setdefault(text(t), []).append((int(a), int(z)))
-    disc = {}
-    if "cycles/discarded/trial" in f:
-        for t, a, z, why in zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
-                                f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]):
-            disc.setdefault(text(t), []).append((int(a), int(z), text(why)))
+    kept, disc = cycle_spans(f)
     from matplotlib.collections import PolyCollection
     from matplotlib.ticker import MaxNLocator
     for sub in ([key] if key is not None else keys):
-        trials = [t for t in f["trials"] if "leg_angle" in f["trials"][t]
-                  and "%02d" % int(attr(f["trials"][t], "subject", 0)) == sub]
+        trials = segmentation_trials(f).get(sub, [])
         if not trials:
             continue
         # One panel for the subject, one band per trial (top to bottom, the trials in store order)
@@ -1187,11 +1270,14 @@ def gait_event_keys(f):
     that holds stored events (one per subject keeps the report's drawing time bounded)."""
     if "trials" not in f:
         return []
-    first = {}
-    for t in sorted(f["trials"]):
-        if "events" in f["trials"][t] and "zeni" in f["trials"][t]["events"]:
-            first.setdefault(t.split("_")[0], t)
-    return sorted(first.values())
+
+    def keys():
+        first = {}
+        for t in sorted(f["trials"]):
+            if "events" in f["trials"][t] and "zeni" in f["trials"][t]["events"]:
+                first.setdefault(t.split("_")[0], t)
+        return sorted(first.values())
+    return memo(f, "gait_event_keys", keys)
 
 
 EVENT_STYLE = {"heel_strike": ("v", "heel strike"), "toe_off": ("^", "toe off")}
@@ -1239,15 +1325,9 @@ def fig_gait_events(f, out, key=None):
             ax.set_ylabel(ylab, fontsize=8)
             ax.set_title(title, fontsize=9, loc="left")
         ax = axes[2]
-        kept = []
-        if "cycles/trial" in f:
-            kept = [(int(a), int(z)) for tt, a, z in zip(f["cycles/trial"][:], f["cycles/start"][:],
-                                                        f["cycles/stop"][:]) if text(tt) == t]
-        disc = []
-        if "cycles/discarded/trial" in f:
-            disc = [(int(a), int(z), short_reason(text(w))) for tt, a, z, w in
-                    zip(f["cycles/discarded/trial"][:], f["cycles/discarded/start"][:],
-                        f["cycles/discarded/stop"][:], f["cycles/discarded/reason"][:]) if text(tt) == t]
+        spans = cycle_spans(f)
+        kept = spans[0].get(t, [])
+        disc = [(a, z, short_reason(w)) for a, z, w in spans[1].get(t, [])]
         for a, z in kept:
             ax.axvspan(a, z, color="tab:green", alpha=0.25, lw=0)
         for a, z, why in disc:
