@@ -1,6 +1,7 @@
 #include "engine/config.hpp"
 
 #include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -224,6 +225,17 @@ TrialSpec trial_from_path(const std::string& path, Format format) {
     t.skeleton = asf.string();
   }
   return t;
+}
+
+std::size_t env_count(const char* name, std::size_t fallback) {
+  const char* e = std::getenv(name);
+  if (e == nullptr || *e == '\0') return fallback;
+  char* end = nullptr;
+  errno = 0;
+  const unsigned long long v = std::strtoull(e, &end, 10);
+  if (end == e || *end != '\0' || v < 1 || errno == ERANGE || *e == '-')
+    throw UsageError(std::string(name) + " must be a whole number >= 1, not '" + e + "'");
+  return static_cast<std::size_t>(v);
 }
 
 std::vector<std::string> split(const std::string& s, char sep) {

@@ -1,5 +1,6 @@
 #pragma once
 // Configuration shared by the commands: where the CMU data is, which trials make a set.
+#include <cstddef>
 #include <optional>
 #include <string>
 #include <vector>
@@ -17,6 +18,11 @@ std::string resolve_data_dir(const std::string& cli_value);
 /// without a point). The store's group keys print mu and alpha with it, so that two different
 /// values never share a key (and a result computed for one is never reused for the other).
 std::string key_number(double v);
+
+/// A count from the environment: variable `name` when set (a whole number >= 1; UsageError
+/// otherwise), else `fallback`. For the sizes of the streamed commands' slices (tests force tiny
+/// ones: GAITFLOW_AUGMENT_CHUNK, GAITFLOW_SYNC_SLICE_ROWS, GAITFLOW_SYNC_BLOCK).
+std::size_t env_count(const char* name, std::size_t fallback);
 
 /// The items between the separators, empty ones kept: "a,,b" -> {"a", "", "b"}, "" -> {""}.
 std::vector<std::string> split(const std::string& s, char sep = ',');

@@ -97,7 +97,22 @@ std::string Store::compute_ingest_id() const {
   const auto ints = [&](const char* obj) {
     h.add_values(exists(obj) ? read_i64(obj).data : std::vector<std::int64_t>{});
   };
-  const auto reals = [&](const char* obj) { h.add_values(exists(obj) ? read_f64(obj).data : std::vector<double>{}); };
+  const auto reals = [&](const char* obj) {
+    const std::vector<hsize_t> sh = exists(obj) ? shape(obj) : std::vector<hsize_t>{};
+    if (sh.size() != 2) {
+      h.add_values(exists(obj) ? read_f64(obj).data : std::vector<double>{});
+      return;
+    }
+    // The same bytes as add_values(read_f64(obj).data), read in slices of 2^17 rows: the
+    // postures of 100,000 cycles are 3.9 GB (issue 19).
+    const std::uint64_t n = sh[0] * sh[1];
+    h.add(&n, sizeof n);
+    constexpr hsize_t kSlice = hsize_t{1} << 17;
+    for (hsize_t r = 0; sh[1] > 0 && r < sh[0]; r += kSlice) {
+      const RowMatrix m = read_matrix_rows(obj, r, std::min(kSlice, sh[0] - r));
+      h.add(m.data(), static_cast<std::size_t>(m.size()) * sizeof(double));
+    }
+  };
   ints("/cycles/subject");
   for (const std::string& t : exists("/cycles/trial") ? read_strings("/cycles/trial") : std::vector<std::string>{}) {
     h.add(t.data(), t.size());

@@ -9,6 +9,10 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <stdexcept>
+#include <utility>
+
+#include <oneapi/tbb/parallel_for.h>
 
 #include "engine/detail/store_internal.hpp"
 #include "engine/errors.hpp"
@@ -19,33 +23,33 @@ using namespace detail;
 
 namespace {
 
-int open_unnamed(const std::string& dir) {
+int open_unnamed(const std::string& dir, const std::string& what) {
   const std::string base = dir.empty() ? std::filesystem::temp_directory_path().string() : dir;
   std::string name = base + "/.gaitflow-spill-XXXXXX";
   const int fd = ::mkstemp(name.data());
   if (fd < 0)
-    throw StoreError(base + ": cannot create a temp file for the distance matrix (" + describe_errno(errno) + ")");
+    throw StoreError(base + ": cannot create a temp file for " + what + " (" + describe_errno(errno) + ")");
   ::unlink(name.c_str());  // the data lives as long as the descriptor
   return fd;
 }
 
-void write_all(int fd, const unsigned char* p, std::size_t n, std::uint64_t offset) {
+void write_all(int fd, const unsigned char* p, std::size_t n, std::uint64_t offset, const std::string& what) {
   while (n > 0) {
     const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(offset));
     if (w < 0 && errno == EINTR) continue;
     if (w <= 0)
-      throw StoreError("the distance matrix's temp file: cannot write (" + describe_errno(w < 0 ? errno : ENOSPC) + ")");
+      throw StoreError(what + "'s temp file: cannot write (" + describe_errno(w < 0 ? errno : ENOSPC) + ")");
     p += w;
     n -= static_cast<std::size_t>(w);
     offset += static_cast<std::uint64_t>(w);
   }
 }
 
-void read_all(int fd, unsigned char* p, std::size_t n, std::uint64_t offset) {
+void read_all(int fd, unsigned char* p, std::size_t n, std::uint64_t offset, const std::string& what) {
   while (n > 0) {
     const ssize_t r = ::pread(fd, p, n, static_cast<off_t>(offset));
     if (r < 0 && errno == EINTR) continue;
-    if (r <= 0) throw StoreError("the distance matrix's temp file: cannot read it back");
+    if (r <= 0) throw StoreError(what + "'s temp file: cannot read it back");
     p += r;
     n -= static_cast<std::size_t>(r);
     offset += static_cast<std::uint64_t>(r);
@@ -54,22 +58,33 @@ void read_all(int fd, unsigned char* p, std::size_t n, std::uint64_t offset) {
 
 }  // namespace
 
-MatrixSpill::MatrixSpill(std::size_t rows, std::size_t cols, const std::string& dir) : rows_(rows), cols_(cols) {
-  const std::vector<hsize_t> shape{static_cast<hsize_t>(rows), static_cast<hsize_t>(cols)};
+MatrixSpill::MatrixSpill(std::size_t rows, std::size_t cols, const std::string& dir)
+    : MatrixSpill({static_cast<hsize_t>(rows), static_cast<hsize_t>(cols)}, dir, "the distance matrix") {}
+
+MatrixSpill::MatrixSpill(std::vector<hsize_t> shape, const std::string& dir, std::string what)
+    : shape_(std::move(shape)), what_(std::move(what)) {
+  if (shape_.size() < 2) throw std::logic_error("MatrixSpill: a dataset of rank >= 2");
+  rows_ = static_cast<std::size_t>(shape_[0]);
+  cols_ = 1;
+  for (std::size_t k = 1; k < shape_.size(); ++k) cols_ *= static_cast<std::size_t>(shape_[k]);
   // The rule of the store's writes (store_write.cpp): chunked above the threshold, else contiguous.
-  chunked_ = rows * cols * sizeof(double) > kStoreChunkThreshold;
+  chunked_ = rows_ * cols_ * sizeof(double) > kStoreChunkThreshold;
   if (!chunked_) {
-    band_ = std::max<std::size_t>(rows, 1);
-    small_.assign(rows * cols, 0.0);
-    small_rows_.assign(rows, 0);
+    band_ = std::max<std::size_t>(rows_, 1);
+    small_.assign(rows_ * cols_, 0.0);
+    small_rows_.assign(rows_, 0);
     return;
   }
-  chunk_ = chunk_shape(shape, sizeof(double));
+  chunk_ = chunk_shape(shape_, sizeof(double));
+  if (shape_.size() > 2 && !std::equal(chunk_.begin() + 1, chunk_.end(), shape_.begin() + 1))
+    throw StoreError(what_ + ": rows of " + std::to_string(cols_) + " values are too wide to be spilled in bands");
   band_ = static_cast<std::size_t>(chunk_[0]);
-  const std::size_t row_chunks = (rows + band_ - 1) / band_;
-  const std::size_t col_chunks = (cols + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
-  entries_.resize(row_chunks * col_chunks);
-  fd_ = open_unnamed(dir);
+  entries_.resize((rows_ + band_ - 1) / band_ * col_chunks());
+  fd_ = open_unnamed(dir, what_);
+}
+
+std::size_t MatrixSpill::col_chunks() const {
+  return shape_.size() > 2 ? 1 : (cols_ + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
 }
 
 MatrixSpill::~MatrixSpill() {
@@ -87,8 +102,9 @@ void MatrixSpill::add_band(std::size_t row0, std::size_t count, const double* da
               small_rows_.begin() + static_cast<std::ptrdiff_t>(row0 + count), 1);
     return;
   }
-  const std::vector<hsize_t> shape{static_cast<hsize_t>(count), static_cast<hsize_t>(cols_)};
-  const std::size_t col_chunks = (cols_ + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
+  std::vector<hsize_t> shape = shape_;  // the band's
+  shape[0] = static_cast<hsize_t>(count);
+  const std::size_t col_chunks = this->col_chunks();
   for (std::size_t j = 0; j < col_chunks; ++j) {
     FilteredChunk c = filter_chunk(data, sizeof(double), shape, chunk_, j, kDeflateLevel);
     std::uint64_t offset = 0;
@@ -97,7 +113,7 @@ void MatrixSpill::add_band(std::size_t row0, std::size_t count, const double* da
       offset = end_;
       end_ += c.bytes.size();
     }
-    write_all(fd_, c.bytes.data(), c.bytes.size(), offset);
+    write_all(fd_, c.bytes.data(), c.bytes.size(), offset, what_);
     std::lock_guard lock(mutex_);
     entries_[row0 / band_ * col_chunks + j] = Entry{offset, c.bytes.size(), c.mask, true};
   }
@@ -115,18 +131,48 @@ std::uint64_t MatrixSpill::stored_bytes() const {
 }
 
 void MatrixSpill::write_chunks(hid_t dset, const std::string& file, const std::string& obj) const {
-  if (!complete()) fail(file, obj, "the distance matrix is incomplete (a band was never computed)");
-  const std::size_t col_chunks = (cols_ + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
+  if (!complete()) fail(file, obj, what_ + " is incomplete (a band was never computed)");
+  const std::size_t col_chunks = this->col_chunks();
   std::vector<unsigned char> buf;
   for (std::size_t i = 0; i < entries_.size(); ++i) {
     const Entry& e = entries_[i];
     buf.resize(static_cast<std::size_t>(e.size));
-    read_all(fd_, buf.data(), buf.size(), e.offset);
-    const hsize_t offset[2] = {static_cast<hsize_t>(i / col_chunks) * chunk_[0],
-                               static_cast<hsize_t>(i % col_chunks) * chunk_[1]};
-    if (H5Dwrite_chunk(dset, H5P_DEFAULT, e.mask, offset, buf.size(), buf.data()) < 0)
+    read_all(fd_, buf.data(), buf.size(), e.offset, what_);
+    std::vector<hsize_t> offset(shape_.size(), 0);
+    offset[0] = static_cast<hsize_t>(i / col_chunks) * chunk_[0];
+    if (shape_.size() == 2) offset[1] = static_cast<hsize_t>(i % col_chunks) * chunk_[1];
+    if (H5Dwrite_chunk(dset, H5P_DEFAULT, e.mask, offset.data(), buf.size(), buf.data()) < 0)
       fail_h5(file, obj, "cannot write dataset");
   }
+}
+
+void SpillRows::append(const double* rows, std::size_t count) {
+  const std::size_t cols = spill_.cols();
+  if (this->rows() + count > spill_.rows())
+    throw StoreError("rows " + std::to_string(this->rows()) + " + " + std::to_string(count) + " of a spill of " +
+                     std::to_string(spill_.rows()));
+  pending_.insert(pending_.end(), rows, rows + count * cols);
+  flush(false);
+}
+
+void SpillRows::finish() {
+  if (rows() != spill_.rows())
+    throw std::logic_error("SpillRows::finish: " + std::to_string(rows()) + " of " + std::to_string(spill_.rows()) +
+                           " rows came");
+  flush(true);
+}
+
+void SpillRows::flush(bool last) {
+  const std::size_t cols = std::max<std::size_t>(spill_.cols(), 1), band = spill_.band_rows();
+  const std::size_t have = pending_.size() / cols;
+  const std::size_t bands = last ? (have + band - 1) / band : have / band;
+  if (bands == 0) return;
+  oneapi::tbb::parallel_for(std::size_t{0}, bands, [&](std::size_t j) {
+    spill_.add_band(row0_ + j * band, std::min(band, have - j * band), pending_.data() + j * band * cols);
+  });
+  const std::size_t used = std::min(have, bands * band);
+  pending_.erase(pending_.begin(), pending_.begin() + static_cast<std::ptrdiff_t>(used * cols));
+  row0_ += used;
 }
 
 }  // namespace gaitflow

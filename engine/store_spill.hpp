@@ -1,6 +1,7 @@
 #pragma once
 // A large float64 matrix written to the store while it is computed, never held whole in memory
-// (issue 19 item 1: the N x N distance matrix of `sync --distances all`).
+// (issue 19 item 1: the N x N distance matrix of `sync --distances all`; the [N, F, b] sets of a
+// streamed `sync` and the postures of `augment`).
 //
 // The producer hands over bands of whole rows as they finish (any order, from any thread); each
 // band's chunks are gathered, shuffled and deflated at once, exactly as the store's own writes
@@ -11,6 +12,7 @@
 // chunk (<= 1 MiB) per band being filtered, plus the chunk index.
 #include <hdf5.h>
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <mutex>
@@ -25,12 +27,20 @@ class MatrixSpill {
   /// holds what the store will hold; "" = the system temp directory) and unlinked at once: it
   /// disappears with the process, even a killed one. Throws StoreError when it cannot be made.
   MatrixSpill(std::size_t rows, std::size_t cols, const std::string& dir = "");
+  /// A float64 dataset of any rank >= 2 (e.g. [N, F, b], issue 19: the resampled and synchronised
+  /// sets of `sync` streamed), handed over in bands of whole rows of its first axis: rows() =
+  /// shape[0], cols() = the product of the others. A rank above 2 must be chunked whole in the
+  /// inner axes (true while one row, cols() doubles, fits in a chunk: up to 131,072 values);
+  /// StoreError otherwise. `what` names the data in error messages.
+  MatrixSpill(std::vector<hsize_t> shape, const std::string& dir, std::string what);
   ~MatrixSpill();
   MatrixSpill(const MatrixSpill&) = delete;
   MatrixSpill& operator=(const MatrixSpill&) = delete;
 
   std::size_t rows() const { return rows_; }
   std::size_t cols() const { return cols_; }
+  /// The dataset's shape ({rows, cols} for the matrix constructor).
+  const std::vector<hsize_t>& shape() const { return shape_; }
   /// The rows of a band: the chunk height of the store's chunking of [rows, cols] (whole rows up
   /// to 131,072 columns), or every row when the matrix is small enough to be stored contiguous.
   /// Bands start at multiples of it; the last one may be shorter.
@@ -58,7 +68,9 @@ class MatrixSpill {
     std::uint32_t mask = 0;
     bool present = false;
   };
-  std::size_t rows_, cols_, band_;
+  std::size_t rows_, cols_, band_ = 0;
+  std::vector<hsize_t> shape_;
+  std::string what_ = "the distance matrix";
   bool chunked_;
   std::vector<hsize_t> chunk_;
   std::vector<double> small_;  // the whole matrix when it is stored contiguous (<= 64 KiB)
@@ -67,6 +79,27 @@ class MatrixSpill {
   mutable std::mutex mutex_;
   std::uint64_t end_ = 0;  // bytes appended so far
   std::vector<Entry> entries_;
+  std::size_t col_chunks() const;  // chunks across a band (1 above rank 2)
+};
+
+/// The rows of a MatrixSpill handed over in order, any number at a time (issue 19: `augment`'s
+/// postures, a streamed `sync`'s sets): each whole band goes to the spill at once, its chunks
+/// filtered in parallel on the calling task arena's threads; the rows of an unfinished band wait
+/// for the next ones. Memory: one band plus the rows of one append.
+class SpillRows {
+ public:
+  explicit SpillRows(MatrixSpill& spill) : spill_(spill) {}
+  /// Appends `count` rows (count x spill.cols() values, row-major); StoreError past the last row.
+  void append(const double* rows, std::size_t count);
+  /// Hands over the last, short band; std::logic_error unless every row has come.
+  void finish();
+  std::size_t rows() const { return row0_ + pending_.size() / std::max<std::size_t>(spill_.cols(), 1); }
+
+ private:
+  void flush(bool last);
+  MatrixSpill& spill_;
+  std::vector<double> pending_;  // rows [row0_, rows())
+  std::size_t row0_ = 0;
 };
 
 }  // namespace gaitflow

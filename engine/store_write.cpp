@@ -207,7 +207,7 @@ void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
 
 void StoreWriter::write(const std::string& obj, const MatrixSpill& spill) {
   note_write(obj);
-  const std::vector<hsize_t> shape{static_cast<hsize_t>(spill.rows()), static_cast<hsize_t>(spill.cols())};
+  const std::vector<hsize_t>& shape = spill.shape();
   if (!spill.chunked() && !spill.complete()) fail(path_, normalize(obj), "the spilled matrix is incomplete");
   const double* data = spill.chunked() ? nullptr : spill.small_data().data();
   write_dataset(*this, file(), path_, obj, numeric_payload(data, spill.rows() * spill.cols()), shape, &spill);

@@ -65,36 +65,30 @@ Pca fit_pca(const RowMatrix& X) { return fit_pca(std::vector<const RowMatrix*>{&
 
 namespace {
 
-/// fit_pca over view(*block) of every block (the block itself, or its top rows).
-template <class View>
-Pca fit_pca_of(const std::vector<const RowMatrix*>& blocks, const View& view) {
-  const bool several = blocks.size() > 1;
-  const auto rows_of = [&view](const RowMatrix& B) { return view(B).rows(); };
-
-  // Validate: shapes, finiteness, total row count.
+/// The fit of the blocks for_each(f) hands to f(k, block) in order (block k: a matrix or a view
+/// of one), two passes: the checks and the mean, then the scatter.
+template <class ForEach>
+Pca fit_pca_of(const ForEach& for_each, bool several) {
+  // Pass 1: shapes, finiteness, the row count and the column sums.
   Eigen::Index P = 0, D = -1;
-  for (std::size_t k = 0; k < blocks.size(); ++k) {
-    if (blocks[k] == nullptr) throw std::invalid_argument("fit_pca: block " + std::to_string(k) + " is a null pointer");
-    const RowMatrix& B = *blocks[k];
-    const Eigen::Index rows = rows_of(B);
-    if (rows == 0) continue;  // an empty block contributes nothing, whatever its width
+  Eigen::VectorXd mean;
+  for_each([&](std::size_t k, const auto& B) {
+    const Eigen::Index rows = B.rows();
+    if (rows == 0) return;  // an empty block contributes nothing, whatever its width
     if (D < 0) {
       D = B.cols();
       if (D == 0) throw DataError("PCA: postures have no columns");
+      mean = Eigen::VectorXd::Zero(D);
     } else if (B.cols() != D) {
       throw DataError("PCA: block " + std::to_string(k) + " has " + std::to_string(B.cols()) +
                       " columns, earlier blocks have " + std::to_string(D));
     }
-    check_finite(view(B), k, P, several);
+    check_finite(B, k, P, several);
     P += rows;
-  }
+    mean += B.colwise().sum().transpose();
+  });
   if (P == 0) throw DataError("PCA: no postures to fit");
   const double inv_p = 1.0 / static_cast<double>(P);
-
-  // Pass 1: the mean.
-  Eigen::VectorXd mean = Eigen::VectorXd::Zero(D);
-  for (const RowMatrix* B : blocks)
-    if (rows_of(*B) > 0) mean += view(*B).colwise().sum().transpose();
   mean *= inv_p;
 
   // Pass 2: scatter of the centred rows, C = Σ (x−m)(x−m)^T, plus the residual sum s = Σ (x−m)
@@ -102,12 +96,12 @@ Pca fit_pca_of(const std::vector<const RowMatrix*>& blocks, const View& view) {
   // left by the rounded mean (Chan, Golub & LeVeque 1983).
   Eigen::MatrixXd C = Eigen::MatrixXd::Zero(D, D);
   Eigen::VectorXd s = Eigen::VectorXd::Zero(D);
-  for (const RowMatrix* B : blocks) {
-    if (rows_of(*B) == 0) continue;
-    RowMatrix Xc = view(*B).rowwise() - mean.transpose();
+  for_each([&](std::size_t, const auto& B) {
+    if (B.rows() == 0) return;
+    RowMatrix Xc = B.rowwise() - mean.transpose();
     C.selfadjointView<Eigen::Lower>().rankUpdate(Xc.transpose());  // lower triangle += Xc^T Xc
     s += Xc.colwise().sum().transpose();
-  }
+  });
   C.selfadjointView<Eigen::Lower>().rankUpdate(s, -inv_p);
   C *= inv_p;
   // The solver reads only the lower triangle; fill the upper one too for a clean matrix.
@@ -144,13 +138,36 @@ Pca fit_pca_of(const std::vector<const RowMatrix*>& blocks, const View& view) {
 
 }  // namespace
 
-Pca fit_pca(const std::vector<const RowMatrix*>& blocks) {
-  return fit_pca_of(blocks, [](const RowMatrix& B) -> const RowMatrix& { return B; });
+Pca fit_pca(const std::vector<const RowMatrix*>& blocks) { return fit_pca(blocks, 0); }
+
+namespace {
+
+/// Hands block k to f(k, view): the block itself, or its top rows.
+template <class F>
+void visit_block(const F& f, std::size_t k, const RowMatrix& B, Eigen::Index skip_last) {
+  if (skip_last <= 0) f(k, B);
+  else f(k, B.topRows(std::max<Eigen::Index>(0, B.rows() - skip_last)));
 }
 
+}  // namespace
+
 Pca fit_pca(const std::vector<const RowMatrix*>& blocks, Eigen::Index skip_last) {
-  if (skip_last <= 0) return fit_pca(blocks);
-  return fit_pca_of(blocks, [skip_last](const RowMatrix& B) { return B.topRows(std::max<Eigen::Index>(0, B.rows() - skip_last)); });
+  for (std::size_t k = 0; k < blocks.size(); ++k)
+    if (blocks[k] == nullptr) throw std::invalid_argument("fit_pca: block " + std::to_string(k) + " is a null pointer");
+  return fit_pca_of(
+      [&](const auto& f) {
+        for (std::size_t k = 0; k < blocks.size(); ++k) visit_block(f, k, *blocks[k], skip_last);
+      },
+      blocks.size() > 1);
+}
+
+Pca fit_pca(const PcaBlocks& blocks, Eigen::Index skip_last, bool several) {
+  return fit_pca_of(
+      [&](const auto& f) {
+        std::size_t k = 0;
+        blocks([&](const RowMatrix& B) { visit_block(f, k++, B, skip_last); });
+      },
+      several);
 }
 
 }  // namespace gaitflow

@@ -16,6 +16,7 @@
 //  * Eigenvectors of a repeated eigenvalue (e.g. the null space of rank-deficient data) span a
 //    well-defined subspace, but the basis inside it is not unique and follows round-off.
 #include <Eigen/Core>
+#include <functional>
 #include <vector>
 
 #include "engine/messages.hpp"
@@ -64,5 +65,13 @@ Pca fit_pca(const std::vector<const RowMatrix*>& blocks);
 /// bitwise fit_pca() of the blocks' topRows(rows - skip_last) copies. A block with fewer rows
 /// counts as empty.
 Pca fit_pca(const std::vector<const RowMatrix*>& blocks, Eigen::Index skip_last);
+
+/// A sequence of blocks handed over one at a time: blocks(f) calls f(block) for each, in order,
+/// the same blocks every call (e.g. slices of cycles read from the store, issue 19).
+using PcaBlock = std::function<void(const RowMatrix&)>;
+using PcaBlocks = std::function<void(const PcaBlock&)>;
+/// The same fit of such a sequence (it is walked twice), bitwise fit_pca(vector of the same
+/// blocks, skip_last) without holding them together. `several`: error messages name the block.
+Pca fit_pca(const PcaBlocks& blocks, Eigen::Index skip_last, bool several = true);
 
 }  // namespace gaitflow

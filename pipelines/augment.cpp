@@ -3,12 +3,15 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <stdexcept>
 #include <filesystem>
 
+#include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
+#include "engine/store_spill.hpp"
 #include "pipelines/producer.hpp"
 #include "pipelines/sync.hpp"
 
@@ -35,6 +38,18 @@ struct Rng {
   }
 };
 
+/// The new length m of a cycle of n frames: the first draw of its generator.
+int synthetic_length(Rng& rng, int n, double tempo) {
+  const double s = 1.0 + tempo * (2 * rng.uniform() - 1);
+  return std::max(3, static_cast<int>(std::lround(n * s)));
+}
+
+/// The seed of synthetic cycle i's generator.
+std::uint64_t cycle_seed(std::uint64_t seed, std::size_t i) {
+  Rng mix{seed ^ (0xD1B54A32D192ED03ull * (i + 1))};
+  return mix.next();
+}
+
 }  // namespace
 
 void AugmentOptions::validate() const {
@@ -52,8 +67,7 @@ RowMatrix augment_cycle(const RowMatrix& P, std::uint64_t cycle_seed, double war
   const int n = static_cast<int>(P.rows()) - 1;
   if (n < 2 || P.cols() != kPostureDim) throw DataError("augment: a cycle needs >= 2 frames of 36 values");
   Rng rng{cycle_seed};
-  const double s = 1.0 + tempo * (2 * rng.uniform() - 1);
-  const int m = std::max(3, static_cast<int>(std::lround(n * s)));
+  const int m = synthetic_length(rng, n, tempo);
   double a[3];
   for (double& ak : a) ak = warp / 3.0 * (2 * rng.uniform() - 1);
   double o[kPostureDim], h[kPostureDim], th[kPostureDim];
@@ -107,39 +121,61 @@ AugmentSummary run_augment(const AugmentOptions& opt) {
   const std::size_t N = opt.cycles, M = set.postures.size();
   std::vector<std::size_t> source(N);
   for (std::size_t i = 0; i < N; ++i) source[i] = i * M / N;  // N, M < 2^31: no overflow
-  std::vector<RowMatrix> cycles(N);
+  // Each cycle's length is the first draw of its generator: /postures/offsets and the shape of
+  // /postures/data are known before any posture is made, so the postures go to the store in
+  // bands as they are made (a MatrixSpill: the dataset write(data) would make, byte for byte),
+  // never all in memory (issue 19: 100,000 cycles are 3.9 GB of them).
+  std::vector<std::int64_t> offsets{0};
+  offsets.reserve(N + 1);
+  for (std::size_t i = 0; i < N; ++i) {
+    Rng rng{cycle_seed(opt.seed, i)};
+    offsets.push_back(offsets.back() + synthetic_length(rng, static_cast<int>(set.postures[source[i]].rows()) - 1, opt.tempo));
+  }
+  const auto P = static_cast<hsize_t>(offsets.back());
+  const std::string dir = std::filesystem::path(opt.out).parent_path().string();
+  MatrixSpill data({P, static_cast<hsize_t>(kPostureDim)}, dir.empty() ? "." : dir, "the synthetic postures");
+  RowMatrix closing(static_cast<Eigen::Index>(N), kPostureDim);
+  SpillRows rows(data);
+  // Cycles made at once (GAITFLOW_AUGMENT_CHUNK for tests): about 80 MB of postures.
+  const std::size_t chunk = env_count("GAITFLOW_AUGMENT_CHUNK", 2048);
   progress::Stage stage("augment", N, "cycles");
   run_in_arena(opt.threads, [&] {
-    graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(opt.threads)), [&](std::size_t i) {
-      Rng mix{opt.seed ^ (0xD1B54A32D192ED03ull * (i + 1))};
-      cycles[i] = augment_cycle(set.postures[source[i]], mix.next(), opt.warp, opt.tempo, opt.noise);
-      stage.advance();
-    });
+    const std::size_t in_flight = 4 * static_cast<std::size_t>(effective_threads(opt.threads));
+    for (std::size_t c0 = 0; c0 < N; c0 += chunk) {
+      std::vector<RowMatrix> cycles(std::min(N, c0 + chunk) - c0);
+      graph_for_each(cycles.size(), in_flight, [&](std::size_t k) {
+        const std::size_t i = c0 + k;
+        cycles[k] = augment_cycle(set.postures[source[i]], cycle_seed(opt.seed, i), opt.warp, opt.tempo, opt.noise);
+        stage.advance();
+      });
+      for (std::size_t k = 0; k < cycles.size(); ++k) {
+        const RowMatrix& p = cycles[k];
+        const auto n = p.rows() - 1;
+        if (n != offsets[c0 + k + 1] - offsets[c0 + k]) throw std::logic_error("augment: a cycle's length changed");
+        rows.append(p.data(), static_cast<std::size_t>(n));
+        closing.row(static_cast<Eigen::Index>(c0 + k)) = p.row(n);
+        RowMatrix().swap(cycles[k]);
+      }
+    }
+    rows.finish();
   });
 
   AugmentSummary sum;
   std::vector<std::int32_t> subject;
   std::vector<std::string> trial;
-  std::vector<std::int64_t> start, stop, offsets{0}, src;
-  std::vector<double> data, closing;
+  std::vector<std::int64_t> start, stop, src;
   std::vector<char> used(M, 0);
   for (std::size_t i = 0; i < N; ++i) {
-    const RowMatrix& p = cycles[i];
-    const auto n = p.rows() - 1;
     const int s = set.subject[source[i]];
     char name[32];
     std::snprintf(name, sizeof name, "aug_%02d_%06zu", s, i);
     subject.push_back(s);
     trial.emplace_back(name);
     start.push_back(0);
-    stop.push_back(n);
+    stop.push_back(offsets[i + 1] - offsets[i]);
     src.push_back(static_cast<std::int64_t>(source[i]));
-    data.insert(data.end(), p.data(), p.data() + n * kPostureDim);
-    closing.insert(closing.end(), p.data() + n * kPostureDim, p.data() + (n + 1) * kPostureDim);
-    offsets.push_back(offsets.back() + n);
     sum.per_subject[s]++;
     used[source[i]] = 1;
-    RowMatrix().swap(cycles[i]);
   }
   StoreWriter w(opt.out, producer_string(), StoreWriter::Mode::Create);
   if (!data_dir.empty()) w.set_attr("/", "data_dir", data_dir);
@@ -157,10 +193,9 @@ AugmentSummary run_augment(const AugmentOptions& opt) {
   w.write("/cycles/discarded/start", std::vector<std::int64_t>{});
   w.write("/cycles/discarded/stop", std::vector<std::int64_t>{});
   w.write("/cycles/discarded/reason", std::vector<std::string>{});
-  const auto P = static_cast<hsize_t>(offsets.back());
-  w.write("/postures/data", data, {P, static_cast<hsize_t>(kPostureDim)});
+  w.write("/postures/data", data);
   w.write("/postures/offsets", offsets);
-  w.write("/postures/closing", closing, {static_cast<hsize_t>(N), static_cast<hsize_t>(kPostureDim)});
+  w.write("/postures/closing", closing);
   w.set_attr("/postures", "frame", frame);
   if (!layout.empty()) w.set_attr("/postures", "layout", layout);
   w.write("/augment/source_cycle", src);

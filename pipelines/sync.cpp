@@ -47,6 +47,15 @@ std::string sync_key(const SyncParams& p) {
 TrainingSet read_training_set(const Store& store) { return read_training_set(store, std::int64_t{1} << 20); }
 
 TrainingSet read_training_set(const Store& store, std::int64_t slice_rows) {
+  TrainingSet s;
+  TrainingSet labels = read_training_set(store, slice_rows, [&s](std::size_t, std::vector<RowMatrix>& cycles) {
+    for (auto& p : cycles) s.postures.push_back(std::move(p));
+  });
+  labels.postures = std::move(s.postures);
+  return labels;
+}
+
+TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const CycleSlices& each) {
   if (!store.exists("/postures/data")) throw DataError(store.path() + ": no postures (run `gaitflow ingest` first)");
   TrainingSet s;
   s.subject = store.read_i32("/cycles/subject").data;
@@ -62,22 +71,25 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows) {
   for (std::size_t i = 0; i < N; ++i)
     if (offsets[i + 1] - offsets[i] < 2 || offsets[i] < 0)
       throw StoreError(store.path() + ": /postures/offsets not increasing at row " + std::to_string(i) + " of /cycles");
-  s.postures.resize(N);
+  for (std::size_t i = 0; i < N; ++i)
+    s.longest = std::max(s.longest, static_cast<int>(offsets[i + 1] - offsets[i]));
   // /postures/data in slices of whole cycles (2^20 rows are 300 MB), so that the command never
   // holds the postures twice (issue 19: 100,000 cycles are about 4 GB of them).
+  std::vector<RowMatrix> cycles;
   for (std::size_t i0 = 0; i0 < N;) {
     std::size_t i1 = i0 + 1;
     while (i1 < N && offsets[i1 + 1] - offsets[i0] <= slice_rows) ++i1;
     const RowMatrix data = store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]),
                                                   static_cast<hsize_t>(offsets[i1] - offsets[i0]));
+    cycles.resize(i1 - i0);
     for (std::size_t i = i0; i < i1; ++i) {
       const Eigen::Index a = offsets[i] - offsets[i0], n = offsets[i + 1] - offsets[i];
-      RowMatrix p(n + 1, kPostureDim);
+      RowMatrix& p = cycles[i - i0];
+      p.resize(n + 1, kPostureDim);
       p.topRows(n) = data.middleRows(a, n);
       p.row(n) = closing.row(static_cast<Eigen::Index>(i));
-      s.postures[i] = std::move(p);
-      s.longest = std::max(s.longest, static_cast<int>(n));
     }
+    each(i0, cycles);
     i0 = i1;
   }
   return s;
@@ -142,8 +154,8 @@ void median_from_matrix(SyncedSet& s) {
   for (std::size_t n = 0; n < N; ++n) s.median_info.row_sums[n] = matrix_row_sum(s.distance, static_cast<Eigen::Index>(n));
 }
 
-/// The exact median from streamed row sums; a kept matrix goes to a MatrixSpill in bands of its
-/// chunk rows (the stream's bands are a multiple of them, at least 32 rows).
+}  // namespace
+
 void median_streamed(SyncedSet& s, const RowMatrix& x, int F, int b, const DsiParams& dsi, int threads,
                      const AllPairsProgress& progress, const SyncMedian& how) {
   const std::size_t N = static_cast<std::size_t>(x.rows());
@@ -165,8 +177,6 @@ void median_streamed(SyncedSet& s, const RowMatrix& x, int F, int b, const DsiPa
   }
   s.median = s.median_info.median;
 }
-
-}  // namespace
 
 SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycles, int F, int b,
                           const DsiParams& dsi, int threads, const AllPairsProgress& progress, bool distributed,
@@ -267,7 +277,7 @@ std::string megabytes(double bytes) {
 
 }  // namespace
 
-SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads, bool matrix) {
+SyncParams resolve_frames(const Store& store, SyncParams p) {
   const bool longest = p.F == 0;
   if (longest) {
     if (!store.exists("/cycles/start")) throw DataError(store.path() + ": no cycles (run `gaitflow ingest` first)");
@@ -281,9 +291,16 @@ SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads, bo
     p.F = static_cast<int>(F);
   }
   p.validate();
+  return p;
+}
+
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads, bool matrix, bool streamed) {
+  const bool longest = p.F == 0;
+  p = resolve_frames(store, p);
   const std::size_t N =
       store.exists("/cycles/subject") ? static_cast<std::size_t>(store.shape("/cycles/subject").at(0)) : 0;
-  const double need = sync_memory_estimate(p, N, threads, matrix), limit = memory_limit();
+  const double need = streamed ? stream_memory_estimate(p, N, threads, matrix) : sync_memory_estimate(p, N, threads, matrix),
+               limit = memory_limit();
   if (need > limit)
     throw UsageError("--frames " + std::to_string(p.F) + (longest ? " (the longest cycle)" : "") + " needs about " +
                      megabytes(need) + " of memory (" + std::to_string(N) + " cycles x F x b = " + std::to_string(p.b) +
@@ -300,13 +317,15 @@ void write_synced(StoreWriter& w, const std::string& g, const SyncedSet& s, int 
   const auto N = static_cast<hsize_t>(s.cycles.size());
   const auto hF = static_cast<hsize_t>(F), hb = static_cast<hsize_t>(b);
   w.write(g + "/cycles", s.cycles);
-  w.write(g + "/resampled", s.resampled, {N, hF, hb});
+  if (s.resampled_spill) w.write(g + "/resampled", *s.resampled_spill);
+  else w.write(g + "/resampled", s.resampled, {N, hF, hb});
   const bool kept = s.distance_spill || s.distance.size() > 0 || N == 0;
   if (s.distance_spill) w.write(g + "/distance", *s.distance_spill);
   else if (kept) w.write(g + "/distance", s.distance);
   w.write_scalar(g + "/median", s.median);
   w.write(g + "/disparity", s.disparity, {N, hF});
-  w.write(g + "/synchronized", s.synchronized, {N, hF, hb});
+  if (s.synchronized_spill) w.write(g + "/synchronized", *s.synchronized_spill);
+  else w.write(g + "/synchronized", s.synchronized, {N, hF, hb});
   // How the median was found (docs/store.md): the method, its cost and the winner's exact D_n.
   const MedianResult& m = s.median_info;
   const bool sampled = s.median_options.method == MedianMethod::Sampled;
@@ -411,9 +430,32 @@ SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
   return job;
 }
 
+std::vector<std::pair<std::string, std::int64_t>> stored_medians(const Store& in, const std::string& key) {
+  const std::string g = "/sync/" + key;
+  std::vector<std::pair<std::string, std::string>> sets;  // name, group
+  if (in.exists(g + "/median")) sets.emplace_back("all", g);
+  else
+    for (const auto& n : in.list(g))
+      if (in.is_group(g + "/" + n)) sets.emplace_back(n, g + "/" + n);
+  std::vector<std::pair<std::string, std::int64_t>> medians;
+  for (const auto& [name, sg] : sets) {
+    const auto cycles = in.read_i64(sg + "/cycles").data;
+    const std::int64_t m = in.read_scalar_i64(sg + "/median");
+    if (m >= 0 && static_cast<std::size_t>(m) < cycles.size()) medians.emplace_back(name, cycles[static_cast<std::size_t>(m)]);
+  }
+  return medians;
+}
+
 SyncSummary run_sync(const SyncOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
+  bool streams = false;
+  {
+    const Store in = Store::open_read(opt.store);
+    (void)sync_median_of(opt);  // its usage errors first, as plan_sync gives them
+    streams = sync_streams(opt, in, resolve_frames(in, opt.params));  // each path checks its memory
+  }
+  if (streams) return run_sync_streamed(opt);
   const SyncJob job = plan_sync(opt);
   SyncSummary sum;
   sum.key = sync_key(job.params);
@@ -442,19 +484,8 @@ SyncSummary run_sync(const SyncOptions& opt) {
         sum.medians.emplace_back(name, set.cycles[static_cast<std::size_t>(set.median)]);
         sum.pairs += set.median_info.pairs;
       }
-    } else {  // the stored medians (two small reads per set, not the whole group)
-      const std::string g = "/sync/" + sum.key;
-      std::vector<std::pair<std::string, std::string>> sets;  // name, group
-      if (in.exists(g + "/median")) sets.emplace_back("all", g);
-      else
-        for (const auto& n : in.list(g))
-          if (in.is_group(g + "/" + n)) sets.emplace_back(n, g + "/" + n);
-      for (const auto& [name, sg] : sets) {
-        const auto cycles = in.read_i64(sg + "/cycles").data;
-        const std::int64_t m = in.read_scalar_i64(sg + "/median");
-        if (m >= 0 && static_cast<std::size_t>(m) < cycles.size())
-          sum.medians.emplace_back(name, cycles[static_cast<std::size_t>(m)]);
-      }
+    } else {
+      sum.medians = stored_medians(in, sum.key);
     }
     for (const auto& [name, row] : sum.medians) sum.median_names.push_back(cycle_name(labels, row));
   }

@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include <functional>
 #include <map>
 #include <memory>
 
@@ -71,6 +72,13 @@ TrainingSet read_training_set(const Store& store);
 /// The same, reading /postures/data in slices of whole cycles of about `slice_rows` rows (the
 /// one above: 2^20), so that the postures are never held twice.
 TrainingSet read_training_set(const Store& store, std::int64_t slice_rows);
+/// Called with the postures of cycles first, first + 1, ... of one slice (each cycle's frames then
+/// its closing frame); it may take (move) them.
+using CycleSlices = std::function<void(std::size_t first, std::vector<RowMatrix>& postures)>;
+/// The labels (subject, trial, longest; postures empty) after handing the postures to `each`
+/// slice by slice, in order, with the checks of the one above: the postures are never all in
+/// memory (a streamed sync, issue 19).
+TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const CycleSlices& each);
 
 /// PCA over all postures of the training cycles (closing frames excluded).
 Pca fit_training_pca(const TrainingSet& set);
@@ -116,6 +124,9 @@ struct SyncedSet {
   std::int64_t median = 0;              ///< index into cycles
   std::vector<std::int32_t> disparity;  ///< [N, F]
   RowMatrix synchronized;               ///< [N, F*b]
+  /// A streamed sync (sync_stream.cpp) has the two [N, F, b] sets in these instead of
+  /// `resampled` and `synchronized` (then empty): compressed, waiting for the commit.
+  std::shared_ptr<const MatrixSpill> resampled_spill, synchronized_spill;
   /// How the median was found: method, confidence and seed (sampled), and what it cost.
   MedianOptions median_options;
   MedianResult median_info;  ///< pairs, the winner's exact row sum, the row sums (exact)
@@ -125,6 +136,12 @@ struct SyncedSet {
 double matrix_row_sum(const RowMatrix& distance, Eigen::Index n);
 /// Median = argmin of the distance matrix's row sums (ties: lowest index).
 std::int64_t select_median(const RowMatrix& distance);
+
+/// The exact median of X from streamed row sums into s.median and s.median_info; a matrix that
+/// `how` keeps goes to s.distance_spill in bands of its chunk rows (the stream's bands are a
+/// multiple of them, at least 32 rows).
+void median_streamed(SyncedSet& s, const RowMatrix& x, int F, int b, const DsiParams& dsi, int threads,
+                     const AllPairsProgress& progress, const SyncMedian& how);
 
 /// All-pairs distances, the median, and every cycle synchronised to the median. `progress` is
 /// passed to the all-pairs pass (an exception it throws cancels the pass and comes out here).
@@ -145,6 +162,17 @@ void write_sync_group(StoreWriter& w, const std::string& key, const SyncParams& 
 /// The `/sync/<key>` group name of a parameter set.
 std::string sync_key(const SyncParams& p);
 
+/// `sync --stream`: whether the command streams (pipelines/sync_stream.cpp, issue 19): the postures
+/// read from the store slice by slice, X in a file beside the store (sampled) or in memory
+/// (exact), the synchronised set made in blocks and both [N, F, b] sets compressed as they come.
+/// The datasets are bitwise those of the in-memory stage graph; only scope all, one process.
+enum class SyncStream { Auto, On, Off };
+inline constexpr EnumTable<SyncStream, 3> kStreamNames{
+    {{SyncStream::Auto, "auto"}, {SyncStream::On, "on"}, {SyncStream::Off, "off"}}};
+/// `--stream auto` streams when the in-memory path would need more than this (the postures and
+/// sync_memory_estimate without the matrix): N = 10,000 augmented cycles at F = 174, b = 10.
+inline constexpr double kStreamAboveBytes = 1e9;
+
 struct SyncOptions {
   std::string store;
   SyncParams params;
@@ -154,6 +182,7 @@ struct SyncOptions {
   /// --median, --confidence, --seed and --distances (SyncMedian: `sync` streams the matrix).
   MedianOptions median;
   DistancesMode distances = DistancesMode::Auto;
+  SyncStream stream = SyncStream::Auto;  ///< --stream
 };
 
 struct SyncSummary {
@@ -184,11 +213,27 @@ SyncJob plan_sync(const SyncOptions& opt, bool estimate = false);
 /// Runs (or reuses) the synchronisation and writes /pca and /sync/<key> atomically.
 SyncSummary run_sync(const SyncOptions& opt);
 
+/// Whether run_sync streams (SyncStream; UsageError for --stream on where it cannot: MPI, scope
+/// subject). `p` resolved.
+bool sync_streams(const SyncOptions& opt, const Store& store, const SyncParams& p);
+/// Bytes a streamed sync of N cycles holds at its peak, about (X when the median is exact, the
+/// disparities, a slice of postures, a block of cycles, the DP rows of each thread).
+double stream_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool exact);
+/// run_sync's streamed path (pipelines/sync_stream.cpp): the same store, bitwise.
+SyncSummary run_sync_streamed(const SyncOptions& opt);
+/// Medians of a stored /sync/<key> (set name -> cycle row), two small reads a set.
+std::vector<std::pair<std::string, std::int64_t>> stored_medians(const Store& store, const std::string& key);
+
 /// Resolves F (0 -> longest cycle of the store) and validates, including that the memory the
 /// store's N cycles need at this F (sync_memory_estimate, with `threads` workers; 0 = all cores)
 /// is within memory_limit(): UsageError otherwise. Used before any work starts.
 /// `matrix`: the run holds the N x N matrix in memory (sync_memory_estimate).
-SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads = 0, bool matrix = true);
+/// F resolved and the parameters validated, without the memory check.
+SyncParams resolve_frames(const Store& store, SyncParams p);
+/// `streamed`: the limit is checked against stream_memory_estimate instead (`matrix` then means
+/// an exact median, whose X is held).
+SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads = 0, bool matrix = true,
+                               bool streamed = false);
 
 /// The SyncMedian of a `gaitflow sync` run (streamed; under MPI, with more than one rank, the
 /// shared all-pairs pass still holds the matrix).

@@ -1,4 +1,4 @@
-// kill -9 at several points of ingest and sync: the store is always either exactly what it was
+// kill -9 at several points of ingest and sync (in memory and streamed): the store is always either exactly what it was
 // before the command or exactly what a complete run gives (the root byte for byte; the parts it
 // names never change), and the next command runs (the lock dies with its holder). The sweep's
 // kill-and-resume test is in test_sweep.cpp.
@@ -90,6 +90,13 @@ TEST_CASE("kill -9 at several points of ingest and sync never leaves a damaged s
   const KillCount ingest =
       kill_points(store, small, "ingest --store " + store + data + " --trials paper --threads 1", dir.path.string());
   const KillCount sync = kill_points(store, ingested, "sync --store " + store + " --threads 1", dir.path.string());
+  // The streamed sync (issue 19) commits as atomically: its sets wait in unlinked spill files.
+  ::setenv("GAITFLOW_SYNC_BLOCK", "16", 1);
+  const KillCount streamed =
+      kill_points(store, ingested, "sync --store " + store + " --threads 1 --stream on", dir.path.string());
+  ::unsetenv("GAITFLOW_SYNC_BLOCK");
+  CHECK(streamed.readable == streamed.points);
+  CHECK(streamed.killed >= 4);
   WARN("kill points: ingest " << ingest.points << " (" << ingest.killed << " killed mid-run), sync " << sync.points
                               << " (" << sync.killed << " killed); readable " << ingest.readable + sync.readable);
   CHECK(ingest.readable == ingest.points);

@@ -1,0 +1,231 @@
+// `gaitflow sync`, streamed (issue 19): the store's postures read slice by slice, never all in
+// memory; X (N x F*b) in an unlinked file beside the store for the sampled median (in memory for
+// the exact one, which reads every row N times); the synchronised set made in blocks of cycles;
+// the two [N, F, b] sets compressed band by band into MatrixSpills as they come, so the commit
+// writes them without holding them. Every dataset is bitwise the one the stage graph's in-memory
+// path stores (sync.cpp): the same PCA fit over the same per-cycle blocks in the same order, the
+// same resampling of each cycle, the same median searches and paths.
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <numeric>
+
+#include "engine/config.hpp"
+#include "engine/distributed.hpp"
+#include "engine/errors.hpp"
+#include "engine/graph.hpp"
+#include "engine/progress.hpp"
+#include "engine/store.hpp"
+#include "engine/store_spill.hpp"
+#include "nodes/cycle_source.hpp"
+#include "nodes/resample.hpp"
+#include "pipelines/naming.hpp"
+#include "pipelines/producer.hpp"
+#include "pipelines/stages.hpp"
+#include "pipelines/sync.hpp"
+
+namespace gaitflow {
+
+namespace {
+
+/// Rows of /postures/data read at once (GAITFLOW_SYNC_SLICE_ROWS for tests): 2^17 rows, 38 MB
+/// (and as much again for the per-cycle copies).
+std::size_t slice_rows() { return env_count("GAITFLOW_SYNC_SLICE_ROWS", std::size_t{1} << 17); }
+/// Cycles synchronised at once (GAITFLOW_SYNC_BLOCK for tests): 2,048, 28 MB of X at F*b = 1,740.
+std::size_t block_cycles() { return env_count("GAITFLOW_SYNC_BLOCK", 2048); }
+
+bool pca_stored(const Store& st) {
+  return st.exists("/pca/mean") && st.exists("/pca/components") && st.exists("/pca/eigenvalues") &&
+         st.exists("/pca/explained_variance_ratio");
+}
+
+void throw_if_cancelled(const SyncOptions& opt) {
+  if (opt.hooks.cancelled()) throw Interrupted();
+}
+
+/// fit_training_pca of the store's training set, read slice by slice (twice: the fit's passes).
+Pca fit_streamed_pca(const Store& in, std::size_t N) {
+  progress::Stage stage("pca");
+  const PcaBlocks blocks = [&in](const PcaBlock& f) {
+    read_training_set(in, static_cast<std::int64_t>(slice_rows()), [&f](std::size_t, std::vector<RowMatrix>& cycles) {
+      for (const RowMatrix& p : cycles) f(p);
+    });
+  };
+  return fit_pca(blocks, 1, N > 1);
+}
+
+/// Resamples every cycle (resample_set's, cycle by cycle) into the spill of /resampled and into X:
+/// `memory` (exact) or `file` (sampled).
+void resample_streamed(const Store& in, const Pca& pca, const SyncParams& p, const SyncOptions& opt,
+                       MatrixSpill& spill, RowMatrix* memory, FileSource* file) {
+  const auto w = static_cast<Eigen::Index>(p.F) * p.b;
+  SpillRows rows(spill);
+  progress::Stage stage("resample", spill.rows(), "cycles");
+  run_in_arena(opt.threads, [&] {
+    const std::size_t in_flight = 4 * static_cast<std::size_t>(effective_threads(opt.threads));
+    read_training_set(in, static_cast<std::int64_t>(slice_rows()), [&](std::size_t i0, std::vector<RowMatrix>& cycles) {
+      throw_if_cancelled(opt);
+      RowMatrix block(static_cast<Eigen::Index>(cycles.size()), w);
+      graph_for_each(cycles.size(), in_flight, [&](std::size_t k) {
+        const RowMatrix r = project_and_resample(pca, cycles[k], p.b, p.F);
+        block.row(static_cast<Eigen::Index>(k)) = Eigen::Map<const Eigen::RowVectorXd>(r.data(), r.size());
+        stage.advance();
+      });
+      rows.append(block.data(), cycles.size());
+      if (memory) memory->middleRows(static_cast<Eigen::Index>(i0), block.rows()) = block;
+      else file->append(block.data(), cycles.size());
+    });
+    rows.finish();
+  });
+}
+
+/// Every cycle synchronised to the median (synchronize_set's paths), in blocks of cycles read
+/// from X: the disparities into s, the synchronised rows into the spill of /synchronized.
+void synchronize_streamed(const CycleSource& X, const SyncParams& p, const SyncOptions& opt, SyncedSet& s,
+                          MatrixSpill& spill) {
+  const std::size_t N = X.rows(), w = X.width(), F = static_cast<std::size_t>(p.F);
+  const DsiParams dsi = p.dsi();
+  std::vector<double> base(w);
+  const int median = static_cast<int>(s.median);
+  X.gather(&median, 1, base.data());
+  s.disparity.assign(N * F, 0);
+  SpillRows rows(spill);
+  progress::Stage stage("synchronise", N, "cycles");
+  const std::size_t block = block_cycles();
+  run_in_arena(opt.threads, [&] {
+    const std::size_t in_flight = 4 * static_cast<std::size_t>(effective_threads(opt.threads));
+    std::vector<int> ids;
+    for (std::size_t i0 = 0; i0 < N; i0 += block) {
+      throw_if_cancelled(opt);
+      const std::size_t n = std::min(block, N - i0);
+      ids.resize(n);
+      std::iota(ids.begin(), ids.end(), static_cast<int>(i0));
+      std::vector<double> x(n * w), out(n * w);
+      X.gather(ids.data(), n, x.data());
+      graph_for_each(n, in_flight, [&](std::size_t k) {
+        const std::size_t m = i0 + k;
+        std::vector<int> path(F, 0);
+        const double* xm = x.data() + k * w;
+        if (static_cast<std::int64_t>(m) != s.median) dsi_path(base.data(), xm, p.F, p.b, dsi, path);
+        synchronize(xm, path, p.F, p.b, dsi.boundary, out.data() + k * w);
+        std::copy(path.begin(), path.end(), s.disparity.begin() + static_cast<std::ptrdiff_t>(m * F));
+        stage.advance();
+      });
+      rows.append(out.data(), n);
+    }
+    rows.finish();
+  });
+}
+
+}  // namespace
+
+double stream_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool exact) {
+  const double n = static_cast<double>(N), F = p.F, b = p.b, D = p.D;
+  // A slice holds whole cycles of about 150 postures (walking at 120 Hz).
+  const double slice = std::min(static_cast<double>(slice_rows()), 150.0 * n);
+  const double block = static_cast<double>(std::min(block_cycles(), N));
+  return 8.0 * ((exact ? n * F * b : 0.0) + 0.5 * n * F + kPostureDim * n + 2.0 * kPostureDim * slice +
+                3.0 * block * F * b) +
+         8.0 * effective_threads(threads) * F * (F + 2.0 * D + 40.0);
+}
+
+bool sync_streams(const SyncOptions& opt, const Store& st, const SyncParams& p) {
+  if (opt.stream == SyncStream::Off) return false;
+  const bool can = dist::size() <= 1 && p.scope == SyncScope::All;
+  if (opt.stream == SyncStream::On) {
+    if (!can)
+      throw UsageError("--stream on synchronises one set (--scope all) in one process: not with --scope subject or "
+                       "under MPI (use --stream off)");
+    return true;
+  }
+  if (!can || !st.exists("/postures/data") || !st.exists("/cycles/subject")) return false;
+  const double postures = 8.0 * kPostureDim * static_cast<double>(st.shape("/postures/data").at(0));
+  const auto N = static_cast<std::size_t>(st.shape("/cycles/subject").at(0));
+  return postures + sync_memory_estimate(p, N, opt.threads, false) > kStreamAboveBytes;
+}
+
+SyncSummary run_sync_streamed(const SyncOptions& opt) {
+  const ReadScope scope;  // what this command reads must still hold when it writes
+  const auto t0 = std::chrono::steady_clock::now();
+  const SyncMedian how = sync_median_of(opt);
+  const bool exact = how.median.method == MedianMethod::Exact;
+  SyncSummary sum;
+  sum.median_method = name_of(kMedianMethodNames, how.median.method);
+  Pca pca;
+  bool fitted = false;
+  SyncParams p;
+  SyncedSet set;
+  {
+    const Store in = Store::open_read(opt.store);
+    p = resolve_sync_params(in, opt.params, opt.threads, exact, true);
+    if (p.scope != SyncScope::All) throw UsageError("--stream on synchronises one set: --scope all");
+    sum.key = sync_key(p);
+    sum.F = p.F;
+    const CycleLabels labels = read_cycle_labels(in);
+    const std::size_t N = labels.subject.size();
+    fitted = !pca_stored(in);
+    if (!opt.force && !fitted && sync_group_serves(in, sum.key, how)) {  // reuse, as the stage graph does
+      sum.reused = true;
+      pca = read_pca(in);
+      sum.medians = stored_medians(in, sum.key);
+    } else {
+      pca = fitted ? fit_streamed_pca(in, N) : read_pca(in);
+      throw_if_cancelled(opt);
+      const std::vector<hsize_t> shape{N, static_cast<hsize_t>(p.F), static_cast<hsize_t>(p.b)};
+      auto resampled = std::make_shared<MatrixSpill>(shape, how.spill_dir, "the resampled set");
+      auto synchronized = std::make_shared<MatrixSpill>(shape, how.spill_dir, "the synchronised set");
+      const auto w = static_cast<std::size_t>(p.F) * static_cast<std::size_t>(p.b);
+      RowMatrix X;  // exact: every row is read N times
+      std::unique_ptr<FileSource> file;
+      if (exact) X.resize(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(w));
+      else file = std::make_unique<FileSource>(w, how.spill_dir);
+      resample_streamed(in, pca, p, opt, *resampled, exact ? &X : nullptr, file.get());
+      throw_if_cancelled(opt);
+
+      set.cycles.resize(N);
+      std::iota(set.cycles.begin(), set.cycles.end(), std::int64_t{0});
+      set.median_options = how.median;
+      const std::size_t pairs = N > 1 ? N * (N - 1) : 0;
+      progress::Stage stage(exact ? "all-pairs DSI" : "sampled median", exact ? pairs : 0, "pairs");
+      const AllPairsProgress progress = [&](std::size_t done, std::size_t total) {
+        if (opt.hooks.cancelled()) throw Interrupted();  // a task boundary inside the pass
+        stage.set_total(total);
+        stage.set_done(done);
+      };
+      run_in_arena(opt.threads, [&] {
+        if (exact) {
+          median_streamed(set, X, p.F, p.b, p.dsi(), opt.threads, progress, how);
+        } else {
+          set.median_info = sampled_median(*file, p.F, p.b, p.dsi(), opt.threads, how.median, progress);
+          set.median = set.median_info.median;
+        }
+      });
+      throw_if_cancelled(opt);
+      const MatrixSource memory(X);
+      synchronize_streamed(exact ? static_cast<const CycleSource&>(memory) : *file, p, opt, set, *synchronized);
+      set.resampled_spill = std::move(resampled);
+      set.synchronized_spill = std::move(synchronized);
+      sum.medians.emplace_back("all", set.median);
+      sum.pairs = set.median_info.pairs;
+    }
+    for (const auto& [name, row] : sum.medians) sum.median_names.push_back(cycle_name(labels, row));
+  }
+  double c = 0;
+  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k) sum.explained.push_back(c += pca.explained_variance_ratio[k]);
+  if (!sum.reused) {
+    throw_if_cancelled(opt);  // nothing is written
+    progress::Stage write("write " + opt.store);
+    std::vector<std::pair<std::string, SyncedSet>> sets;
+    sets.emplace_back("all", std::move(set));
+    run_in_arena(opt.threads, [&] {  // the store's chunk filters use --threads threads
+      StoreWriter w(opt.store, producer_string());
+      if (fitted) write_pca(w, pca);
+      write_sync_group(w, sum.key, p, sets);
+      w.commit();
+    });
+  }
+  sum.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  return sum;
+}
+
+}  // namespace gaitflow
