@@ -42,8 +42,8 @@ measure() {
 
 measure "$B" augment --store "$PAPER" --cycles "$N" --seed "$SEED" --out "$STORE" --threads 2
 A_WALL=$WALL A_CPU=$CPU A_RSS=$RSS A_L0=$LOAD0 A_L1=$LOAD1
-A_DISK=$(du -sm "$STORE" | cut -f1)
-echo "augment N=$N: $A_WALL s wall, $A_CPU CPU-s, peak RSS $A_RSS MB, store $A_DISK MB (load $A_L0 -> $A_L1)"
+A_DISK=$(du -smc "$STORE" "$STORE.parts" 2>/dev/null | tail -1 | cut -f1)
+echo "augment N=$N: $A_WALL s wall, $A_CPU CPU-s, peak RSS $A_RSS MB, store $A_DISK MiB (load $A_L0 -> $A_L1)"
 measure "$B" sync --store "$STORE" "$@"
 echo "sync    N=$N: $WALL s wall, $CPU CPU-s, peak RSS $RSS MB (load $LOAD0 -> $LOAD1; sync $*)"
 rm -f "$T"
@@ -56,7 +56,7 @@ if [ -n "$JSON" ]; then  # bench/bench_json.hpp's layout, for scripts/bench_tabl
  "machine": {"cpu": "$CPU_NAME", "cores": $(nproc)},
  "params": {"N": $N, "seed": $SEED, "sync": "$*"},
  "results": [
-  {"command": "augment", "wall_s": $A_WALL, "cpu_s": $A_CPU, "peak_rss_mb": $A_RSS, "store_mb": $A_DISK, "load_before": $A_L0, "load_after": $A_L1},
+  {"command": "augment", "wall_s": $A_WALL, "cpu_s": $A_CPU, "peak_rss_mb": $A_RSS, "store_mib": $A_DISK, "load_before": $A_L0, "load_after": $A_L1},
   {"command": "sync", "wall_s": $WALL, "cpu_s": $CPU, "peak_rss_mb": $RSS, "load_before": $LOAD0, "load_after": $LOAD1}
  ],
  "checks": "peak RSS of each command < 1024 MB: $OK"}

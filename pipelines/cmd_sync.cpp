@@ -40,8 +40,8 @@ void add_sync_commands(CLI::App& app, Action& action) {
                   "auto | on | off: on = the postures read slice by slice, X in a file beside the store (--median "
                   "sampled) or in memory (exact), the synchronised set made in blocks and both [N, F, b] sets "
                   "compressed as they come, never held whole; the store is bitwise the same. Only --scope all in "
-                  "one process. auto (the default) streams when the in-memory path would need more than 1 GB "
-                  "(docs/scaling.md)");
+                  "one process. auto (the default) streams when the postures and sets the in-memory path holds "
+                  "exceed 1 GB (docs/scaling.md)");
   cmd->add_option("--seed", o->median.seed, "--median sampled: seed of the sampled columns")->capture_default_str();
   on_run(cmd, action, [o] {
     if (plan_requested()) return print_stage_plan(*plan_sync(*o, true).plan, "gaitflow sync");

@@ -169,8 +169,9 @@ std::string sync_key(const SyncParams& p);
 enum class SyncStream { Auto, On, Off };
 inline constexpr EnumTable<SyncStream, 3> kStreamNames{
     {{SyncStream::Auto, "auto"}, {SyncStream::On, "on"}, {SyncStream::Off, "off"}}};
-/// `--stream auto` streams when the in-memory path would need more than this (the postures and
-/// sync_memory_estimate without the matrix): N = 10,000 augmented cycles at F = 174, b = 10.
+/// `--stream auto` streams when what the in-memory path holds and the streamed one does not (the
+/// postures, 8 x 36 bytes each, and the sets of sync_memory_estimate, 8 x (6 N F b + N F / 2)
+/// bytes) exceeds this: from about N = 10,000 augmented cycles at F = 174, b = 10.
 inline constexpr double kStreamAboveBytes = 1e9;
 
 struct SyncOptions {

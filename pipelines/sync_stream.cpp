@@ -45,7 +45,6 @@ void throw_if_cancelled(const SyncOptions& opt) {
 
 /// fit_training_pca of the store's training set, read slice by slice (twice: the fit's passes).
 Pca fit_streamed_pca(const Store& in, std::size_t N) {
-  progress::Stage stage("pca");
   const PcaBlocks blocks = [&in](const PcaBlock& f) {
     read_training_set(in, static_cast<std::int64_t>(slice_rows()), [&f](std::size_t, std::vector<RowMatrix>& cycles) {
       for (const RowMatrix& p : cycles) f(p);
@@ -57,10 +56,9 @@ Pca fit_streamed_pca(const Store& in, std::size_t N) {
 /// Resamples every cycle (resample_set's, cycle by cycle) into the spill of /resampled and into X:
 /// `memory` (exact) or `file` (sampled).
 void resample_streamed(const Store& in, const Pca& pca, const SyncParams& p, const SyncOptions& opt,
-                       MatrixSpill& spill, RowMatrix* memory, FileSource* file) {
+                       MatrixSpill& spill, RowMatrix* memory, FileSource* file, progress::Stage& stage) {
   const auto w = static_cast<Eigen::Index>(p.F) * p.b;
   SpillRows rows(spill);
-  progress::Stage stage("resample", spill.rows(), "cycles");
   run_in_arena(opt.threads, [&] {
     const std::size_t in_flight = 4 * static_cast<std::size_t>(effective_threads(opt.threads));
     read_training_set(in, static_cast<std::int64_t>(slice_rows()), [&](std::size_t i0, std::vector<RowMatrix>& cycles) {
@@ -82,7 +80,7 @@ void resample_streamed(const Store& in, const Pca& pca, const SyncParams& p, con
 /// Every cycle synchronised to the median (synchronize_set's paths), in blocks of cycles read
 /// from X: the disparities into s, the synchronised rows into the spill of /synchronized.
 void synchronize_streamed(const CycleSource& X, const SyncParams& p, const SyncOptions& opt, SyncedSet& s,
-                          MatrixSpill& spill) {
+                          MatrixSpill& spill, progress::Stage& stage) {
   const std::size_t N = X.rows(), w = X.width(), F = static_cast<std::size_t>(p.F);
   const DsiParams dsi = p.dsi();
   std::vector<double> base(w);
@@ -90,7 +88,6 @@ void synchronize_streamed(const CycleSource& X, const SyncParams& p, const SyncO
   X.gather(&median, 1, base.data());
   s.disparity.assign(N * F, 0);
   SpillRows rows(spill);
-  progress::Stage stage("synchronise", N, "cycles");
   const std::size_t block = block_cycles();
   run_in_arena(opt.threads, [&] {
     const std::size_t in_flight = 4 * static_cast<std::size_t>(effective_threads(opt.threads));
@@ -139,9 +136,10 @@ bool sync_streams(const SyncOptions& opt, const Store& st, const SyncParams& p) 
     return true;
   }
   if (!can || !st.exists("/postures/data") || !st.exists("/cycles/subject")) return false;
+  // What streaming saves: the postures and the sets (the DP rows of the threads are the same).
   const double postures = 8.0 * kPostureDim * static_cast<double>(st.shape("/postures/data").at(0));
   const auto N = static_cast<std::size_t>(st.shape("/cycles/subject").at(0));
-  return postures + sync_memory_estimate(p, N, opt.threads, false) > kStreamAboveBytes;
+  return postures + sync_memory_estimate(p, N, 0, false) - sync_memory_estimate(p, 0, 0, false) > kStreamAboveBytes;
 }
 
 SyncSummary run_sync_streamed(const SyncOptions& opt) {
@@ -169,7 +167,16 @@ SyncSummary run_sync_streamed(const SyncOptions& opt) {
       pca = read_pca(in);
       sum.medians = stored_medians(in, sum.key);
     } else {
+      // The run's progress stages, opened together as the stage graph opens its own (the Python
+      // package's watcher sees them all).
+      const std::size_t pairs = N > 1 ? N * (N - 1) : 0;
+      progress::Stage pca_stage("pca"), resample_stage("resample", N, "cycles"),
+          median_stage(exact ? "all-pairs DSI" : "sampled median", exact ? pairs : 0, "pairs"),
+          sync_stage("synchronise", N, "cycles");
+      const WatchedStages watching(opt.hooks.watch, {&pca_stage, &resample_stage, &median_stage, &sync_stage});
       pca = fitted ? fit_streamed_pca(in, N) : read_pca(in);
+      pca_stage.set_total(1);
+      pca_stage.set_done(1);
       throw_if_cancelled(opt);
       const std::vector<hsize_t> shape{N, static_cast<hsize_t>(p.F), static_cast<hsize_t>(p.b)};
       auto resampled = std::make_shared<MatrixSpill>(shape, how.spill_dir, "the resampled set");
@@ -179,18 +186,16 @@ SyncSummary run_sync_streamed(const SyncOptions& opt) {
       std::unique_ptr<FileSource> file;
       if (exact) X.resize(static_cast<Eigen::Index>(N), static_cast<Eigen::Index>(w));
       else file = std::make_unique<FileSource>(w, how.spill_dir);
-      resample_streamed(in, pca, p, opt, *resampled, exact ? &X : nullptr, file.get());
+      resample_streamed(in, pca, p, opt, *resampled, exact ? &X : nullptr, file.get(), resample_stage);
       throw_if_cancelled(opt);
 
       set.cycles.resize(N);
       std::iota(set.cycles.begin(), set.cycles.end(), std::int64_t{0});
       set.median_options = how.median;
-      const std::size_t pairs = N > 1 ? N * (N - 1) : 0;
-      progress::Stage stage(exact ? "all-pairs DSI" : "sampled median", exact ? pairs : 0, "pairs");
       const AllPairsProgress progress = [&](std::size_t done, std::size_t total) {
         if (opt.hooks.cancelled()) throw Interrupted();  // a task boundary inside the pass
-        stage.set_total(total);
-        stage.set_done(done);
+        median_stage.set_total(total);
+        median_stage.set_done(done);
       };
       run_in_arena(opt.threads, [&] {
         if (exact) {
@@ -202,7 +207,8 @@ SyncSummary run_sync_streamed(const SyncOptions& opt) {
       });
       throw_if_cancelled(opt);
       const MatrixSource memory(X);
-      synchronize_streamed(exact ? static_cast<const CycleSource&>(memory) : *file, p, opt, set, *synchronized);
+      synchronize_streamed(exact ? static_cast<const CycleSource&>(memory) : *file, p, opt, set, *synchronized,
+                           sync_stage);
       set.resampled_spill = std::move(resampled);
       set.synchronized_spill = std::move(synchronized);
       sum.medians.emplace_back("all", set.median);
