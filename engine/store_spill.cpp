@@ -27,8 +27,7 @@ int open_unnamed(const std::string& dir, const std::string& what) {
   const std::string base = dir.empty() ? std::filesystem::temp_directory_path().string() : dir;
   std::string name = base + "/.gaitflow-spill-XXXXXX";
   const int fd = ::mkstemp(name.data());
-  if (fd < 0)
-    throw StoreError(base + ": cannot create a temp file for " + what + " (" + describe_errno(errno) + ")");
+  if (fd < 0) throw StoreError(base + ": cannot create a temp file for " + what + " (" + describe_errno(errno) + ")");
   ::unlink(name.c_str());  // the data lives as long as the descriptor
   return fd;
 }
@@ -37,8 +36,7 @@ void write_all(int fd, const unsigned char* p, std::size_t n, std::uint64_t offs
   while (n > 0) {
     const ssize_t w = ::pwrite(fd, p, n, static_cast<off_t>(offset));
     if (w < 0 && errno == EINTR) continue;
-    if (w <= 0)
-      throw StoreError(what + "'s temp file: cannot write (" + describe_errno(w < 0 ? errno : ENOSPC) + ")");
+    if (w <= 0) throw StoreError(what + "'s temp file: cannot write (" + describe_errno(w < 0 ? errno : ENOSPC) + ")");
     p += w;
     n -= static_cast<std::size_t>(w);
     offset += static_cast<std::uint64_t>(w);
@@ -84,7 +82,8 @@ MatrixSpill::MatrixSpill(std::vector<hsize_t> shape, const std::string& dir, std
 }
 
 std::size_t MatrixSpill::col_chunks() const {
-  return shape_.size() > 2 ? 1 : (cols_ + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
+  return shape_.size() > 2 ? 1
+                           : (cols_ + static_cast<std::size_t>(chunk_[1]) - 1) / static_cast<std::size_t>(chunk_[1]);
 }
 
 MatrixSpill::~MatrixSpill() {

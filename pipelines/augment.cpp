@@ -129,7 +129,8 @@ AugmentSummary run_augment(const AugmentOptions& opt) {
   offsets.reserve(N + 1);
   for (std::size_t i = 0; i < N; ++i) {
     Rng rng{cycle_seed(opt.seed, i)};
-    offsets.push_back(offsets.back() + synthetic_length(rng, static_cast<int>(set.postures[source[i]].rows()) - 1, opt.tempo));
+    offsets.push_back(offsets.back() +
+                      synthetic_length(rng, static_cast<int>(set.postures[source[i]].rows()) - 1, opt.tempo));
   }
   const auto P = static_cast<hsize_t>(offsets.back());
   const std::string dir = std::filesystem::path(opt.out).parent_path().string();

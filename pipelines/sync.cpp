@@ -71,8 +71,7 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
   for (std::size_t i = 0; i < N; ++i)
     if (offsets[i + 1] - offsets[i] < 2 || offsets[i] < 0)
       throw StoreError(store.path() + ": /postures/offsets not increasing at row " + std::to_string(i) + " of /cycles");
-  for (std::size_t i = 0; i < N; ++i)
-    s.longest = std::max(s.longest, static_cast<int>(offsets[i + 1] - offsets[i]));
+  for (std::size_t i = 0; i < N; ++i) s.longest = std::max(s.longest, static_cast<int>(offsets[i + 1] - offsets[i]));
   // /postures/data in slices of whole cycles (2^20 rows are 300 MB), so that the command never
   // holds the postures twice (issue 19: 100,000 cycles are about 4 GB of them).
   std::vector<RowMatrix> cycles;
@@ -299,7 +298,8 @@ SyncParams resolve_sync_params(const Store& store, SyncParams p, int threads, bo
   p = resolve_frames(store, p);
   const std::size_t N =
       store.exists("/cycles/subject") ? static_cast<std::size_t>(store.shape("/cycles/subject").at(0)) : 0;
-  const double need = streamed ? stream_memory_estimate(p, N, threads, matrix) : sync_memory_estimate(p, N, threads, matrix),
+  const double need = streamed ? stream_memory_estimate(p, N, threads, matrix)
+                               : sync_memory_estimate(p, N, threads, matrix),
                limit = memory_limit();
   if (need > limit)
     throw UsageError("--frames " + std::to_string(p.F) + (longest ? " (the longest cycle)" : "") + " needs about " +
@@ -441,7 +441,8 @@ std::vector<std::pair<std::string, std::int64_t>> stored_medians(const Store& in
   for (const auto& [name, sg] : sets) {
     const auto cycles = in.read_i64(sg + "/cycles").data;
     const std::int64_t m = in.read_scalar_i64(sg + "/median");
-    if (m >= 0 && static_cast<std::size_t>(m) < cycles.size()) medians.emplace_back(name, cycles[static_cast<std::size_t>(m)]);
+    if (m >= 0 && static_cast<std::size_t>(m) < cycles.size())
+      medians.emplace_back(name, cycles[static_cast<std::size_t>(m)]);
   }
   return medians;
 }
@@ -452,8 +453,9 @@ SyncSummary run_sync(const SyncOptions& opt) {
   bool streams = false;
   {
     const Store in = Store::open_read(opt.store);
-    (void)sync_median_of(opt);  // its usage errors first, as plan_sync gives them
-    streams = sync_streams(opt, in, resolve_frames(in, opt.params));  // each path checks its memory
+    // Its usage errors first, as plan_sync gives them; each path then checks its own memory.
+    (void)sync_median_of(opt);
+    streams = sync_streams(opt, in, resolve_frames(in, opt.params));
   }
   if (streams) return run_sync_streamed(opt);
   const SyncJob job = plan_sync(opt);

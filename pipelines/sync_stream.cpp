@@ -55,8 +55,8 @@ Pca fit_streamed_pca(const Store& in, std::size_t N) {
 
 /// Resamples every cycle (resample_set's, cycle by cycle) into the spill of /resampled and into X:
 /// `memory` (exact) or `file` (sampled).
-void resample_streamed(const Store& in, const Pca& pca, const SyncParams& p, const SyncOptions& opt,
-                       MatrixSpill& spill, RowMatrix* memory, FileSource* file, progress::Stage& stage) {
+void resample_streamed(const Store& in, const Pca& pca, const SyncParams& p, const SyncOptions& opt, MatrixSpill& spill,
+                       RowMatrix* memory, FileSource* file, progress::Stage& stage) {
   const auto w = static_cast<Eigen::Index>(p.F) * p.b;
   SpillRows rows(spill);
   run_in_arena(opt.threads, [&] {
@@ -131,8 +131,9 @@ bool sync_streams(const SyncOptions& opt, const Store& st, const SyncParams& p) 
   const bool can = dist::size() <= 1 && p.scope == SyncScope::All;
   if (opt.stream == SyncStream::On) {
     if (!can)
-      throw UsageError("--stream on synchronises one set (--scope all) in one process: not with --scope subject or "
-                       "under MPI (use --stream off)");
+      throw UsageError(
+          "--stream on synchronises one set (--scope all) in one process: not with --scope subject or "
+          "under MPI (use --stream off)");
     return true;
   }
   if (!can || !st.exists("/postures/data") || !st.exists("/cycles/subject")) return false;
@@ -217,7 +218,8 @@ SyncSummary run_sync_streamed(const SyncOptions& opt) {
     for (const auto& [name, row] : sum.medians) sum.median_names.push_back(cycle_name(labels, row));
   }
   double c = 0;
-  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k) sum.explained.push_back(c += pca.explained_variance_ratio[k]);
+  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
+    sum.explained.push_back(c += pca.explained_variance_ratio[k]);
   if (!sum.reused) {
     throw_if_cancelled(opt);  // nothing is written
     progress::Stage write("write " + opt.store);

@@ -93,7 +93,7 @@ TEST_CASE("kill -9 at several points of ingest and sync never leaves a damaged s
   // The streamed sync (issue 19) commits as atomically: its sets wait in unlinked spill files.
   ::setenv("GAITFLOW_SYNC_BLOCK", "16", 1);
   const KillCount streamed =
-      kill_points(store, ingested, "sync --store " + store + " --threads 1 --stream on", dir.path.string());
+      kill_points(store, ingested, "sync --store " + store + " --threads 1 --D 10 --stream on", dir.path.string());
   ::unsetenv("GAITFLOW_SYNC_BLOCK");
   CHECK(streamed.readable == streamed.points);
   CHECK(streamed.killed >= 4);

@@ -145,18 +145,27 @@ TEST_CASE("fit_pca of blocks handed over one at a time: the vector fit bit for b
   for (const auto& B : blocks) ptrs.push_back(&B);
   for (Eigen::Index skip : {0, 1}) {
     const Pca a = fit_pca(ptrs, skip);
-    const Pca b = fit_pca([&](const PcaBlock& f) { for (const auto& B : blocks) f(B); }, skip);
+    const Pca b = fit_pca(
+        [&](const PcaBlock& f) {
+          for (const auto& B : blocks) f(B);
+        },
+        skip);
     CHECK(a.mean == b.mean);
     CHECK(a.components == b.components);
     CHECK(a.eigenvalues == b.eigenvalues);
     CHECK(a.samples == b.samples);
   }
   blocks[4](2, 3) = std::nan("");
-  CHECK_THROWS_WITH(fit_pca([&](const PcaBlock& f) { for (const auto& B : blocks) f(B); }, 1),
+  CHECK_THROWS_WITH(fit_pca(
+                        [&](const PcaBlock& f) {
+                          for (const auto& B : blocks) f(B);
+                        },
+                        1),
                     Catch::Contains("block 4 row 2"));
 }
 
-TEST_CASE("augment writes its postures in bands: the cycles made one by one, for any chunk", "[stream][augment][real]") {
+TEST_CASE("augment writes its postures in bands: the cycles made one by one, for any chunk",
+          "[stream][augment][real]") {
   GAITFLOW_REQUIRE_DATA();
   const test::TempDir dir;
   const std::string src = test::paper_store(), whole = dir / "whole.h5", chunked = dir / "chunked.h5";
@@ -241,7 +250,8 @@ TEST_CASE("sync --stream on stores bitwise what the in-memory path stores: sampl
   }
 }
 
-TEST_CASE("sync --stream: bad input and what it cannot stream are errors, the store unchanged", "[stream][sync][errors]") {
+TEST_CASE("sync --stream: bad input and what it cannot stream are errors, the store unchanged",
+          "[stream][sync][errors]") {
   const test::TempDir dir;
   CHECK(test::run_cli("sync --store " + (dir / "missing.h5") + " --stream on") == 4);
   CHECK(test::run_cli("sync --store " + (dir / "missing.h5") + " --stream sometimes") != 0);
