@@ -408,9 +408,13 @@ bool sync_group_serves(const Store& st, const std::string& key, const SyncMedian
     // --distances auto takes what is stored: the matrix is a by-product, not part of the result.
     if ((how.in_memory || how.distances == DistancesMode::All) && !st.exists(sg + "/distance")) return false;
     // Groups written before the median was recorded are exact.
-    if (how.median.method == MedianMethod::Exact && st.has_attr(sg, "median_method") &&
-        st.read_attr_string(sg, "median_method") != "exact")
-      return false;
+    if (st.has_attr(sg, "median_method") && st.read_attr_string(sg, "median_method") != "exact") {
+      if (how.median.method == MedianMethod::Exact) return false;
+      // A sampled median serves a sampled request whose certificate it meets: stored with at
+      // least the confidence asked for (the seed and the bound may differ; --force recomputes).
+      if (!st.has_attr(sg, "median_confidence") || st.read_attr_double(sg, "median_confidence") < how.median.confidence)
+        return false;
+    }
   }
   return true;
 }

@@ -366,8 +366,15 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   CHECK(sync_group_serves(sn, key, streamed));
   CHECK(!sync_group_serves(ss, key, streamed));
   streamed.median.method = MedianMethod::Sampled;
+  streamed.median.confidence = 0.99;  // as stored
   CHECK(sync_group_serves(ss, key, streamed));
   CHECK(sync_group_serves(sa, key, streamed));
+  streamed.median.confidence = 0.9;
+  CHECK(sync_group_serves(ss, key, streamed));
+  // A sampled median stored at confidence 0.99 does not certify a request for 0.999 (the default).
+  streamed.median.confidence = 0.999;
+  CHECK(!sync_group_serves(ss, key, streamed));
+  CHECK(sync_group_serves(sa, key, streamed));  // an exact one serves any
   // Ten seeds of the sampled search on the paper set, each bound: the exact median every time.
   MedianOptions o;
   o.method = MedianMethod::Sampled;
