@@ -37,9 +37,11 @@ substep() {  # substep NAME COMMAND...
 # 1 and 2 threads (26 s; a determinism check, not a memory one; ingest's own tests stay), and
 # the Python package's
 # tests and the pandas check of the CSV export (the sanitizer trees do not build the Python module:
-# GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off). Their code paths are
+# GAITFLOW_SANITIZE/GAITFLOW_FUZZ turn GAITFLOW_PYTHON off), and the open-set statistics script's
+# check (scripts/openset_stats.py on an `openset --queries-csv` of the paper set: 23 s under ASan,
+# its Python the most of it; the CSV's C++ has a test of its own in test_identify). Their code paths are
 # covered under the sanitizers by the unit and CLI tests that stay.
-slow_tests='^outputs_pandas$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set|^test_scoring:Fast subsequence scoring equals the reference bitwise on the paper set|^test_dsi:Fast kernels equal the reference on the paper set|^test_dsi_pair:dsi_distance_both equals the reference on the paper set|^test_query:gaitflow paper runs the experiments end to end|^test_query:Open set on the paper set|^test_ingest:Ingest gives the same store bytes for --threads 1 and --threads 2|^test_identify:Honest protocols on the paper set'
+slow_tests='^outputs_pandas$|^openset_stats$|^test_(report|plot|install|kill|mpi|python):|^test_integrity:a command racing|^test_sweep:(kill -9|SIGINT stops)|^test_precision:float on the paper set|^test_scoring:Fast subsequence scoring equals the reference bitwise on the paper set|^test_dsi:Fast kernels equal the reference on the paper set|^test_dsi_pair:dsi_distance_both equals the reference on the paper set|^test_query:gaitflow paper runs the experiments end to end|^test_query:Open set on the paper set|^test_ingest:Ingest gives the same store bytes for --threads 1 and --threads 2|^test_identify:Honest protocols on the paper set'
 targets=(gaitflow)
 for f in tests/test_*.cpp; do
   t=$(basename "$f" .cpp)
