@@ -43,6 +43,13 @@ double Pca::explained_variance(int b) const {
   return explained_variance_ratio.head(b).sum();
 }
 
+std::vector<double> Pca::cumulative_explained() const {
+  std::vector<double> out;
+  double c = 0;
+  for (Eigen::Index k = 0; k < explained_variance_ratio.size(); ++k) out.push_back(c += explained_variance_ratio[k]);
+  return out;
+}
+
 RowMatrix Pca::project(const RowMatrix& X, int b) const {
   check_b(b, dim(), "projection");
   if (X.cols() != mean.size())

@@ -36,6 +36,8 @@ struct Pca {
   /// Fraction of the variance explained by the first b components (sum of the first b ratios).
   /// Throws UsageError unless 0 <= b <= dim().
   double explained_variance(int b) const;
+  /// explained_variance(b) for b = 1..dim(): the running sums of the ratios.
+  std::vector<double> cumulative_explained() const;
 
   /// Projects the rows of X (P x D) onto the first b components: (X − ψ̄) · [e_1..e_b], P x b.
   /// Throws UsageError unless 0 <= b <= dim(), DataError if X does not have D columns.

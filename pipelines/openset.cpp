@@ -277,9 +277,8 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       world_minus[k] = world_without(g, removed);
     });
   });
-  auto world_minus_subject = [&](int s) -> const ActionModel& {
-    return world_minus[static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin())];
-  };
+  auto enrolled_index = [&](int s) { return static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin()); };
+  auto world_minus_subject = [&](int s) -> const ActionModel& { return world_minus[enrolled_index(s)]; };
   // The gallery's models with their 1/c from the action model `action` (covariance action, or
   // model for a model of < 2 cycles); with --covariance pca, 1/c is 1/lambda: the gallery's own.
   auto models_with_action = [&](const ActionModel& action) {
@@ -294,8 +293,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   for (std::size_t k = 0; k < models_minus.size(); ++k) models_minus[k] = models_with_action(world_minus[k]);
   auto impostor_scores = [&](int s, const double* x) {
     if (!need_action) return gallery_scores(g, x);
-    const auto k = static_cast<std::size_t>(std::find(el.begin(), el.end(), s) - el.begin());
-    return score_full_cycle(ctx, sp, x, models_minus[k]).scores;
+    return score_full_cycle(ctx, sp, x, models_minus[enrolled_index(s)]).scores;
   };
   res.subjects.assign(el.begin(), el.end());
   res.formats = g.formats;

@@ -244,10 +244,7 @@ std::string run_paper(const PaperOptions& opt) {
   const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
 
   const Pca& pca = run.get<Pca>(job.pca);
-  std::vector<double> explained;
-  double cum = 0;
-  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
-    explained.push_back(cum += pca.explained_variance_ratio[k]);
+  const std::vector<double> explained = pca.cumulative_explained();
   auto medians = [&](std::size_t t) {
     std::vector<std::pair<std::string, std::int64_t>> m;
     for (const auto& [name, set] : run.get<SyncResult>(t).sets)

@@ -33,6 +33,11 @@ CycleLabels read_cycle_labels(const Store& st) {
   return l;
 }
 
+bool pca_stored(const Store& st) {
+  return st.exists("/pca/mean") && st.exists("/pca/components") && st.exists("/pca/eigenvalues") &&
+         st.exists("/pca/explained_variance_ratio");
+}
+
 Pca read_pca(const Store& st) {
   Pca p;
   const auto mean = st.read_f64("/pca/mean").data;
@@ -195,10 +200,7 @@ std::size_t Stages::pca() {
   s.label = "pca";
   s.store_path = "/pca";
   s.inputs = {training()};
-  s.stored = [](const Store& st) {
-    return st.exists("/pca/mean") && st.exists("/pca/components") && st.exists("/pca/eigenvalues") &&
-           st.exists("/pca/explained_variance_ratio");
-  };
+  s.stored = [](const Store& st) { return pca_stored(st); };
   s.load = [](const Store& st) { return make_stage_value(read_pca(st)); };
   s.compute = [](const StageContext& c) { return make_stage_value(fit_training_pca(c.input<TrainingSet>(0))); };
   s.write = [](StoreWriter& w, const StageValue& v) { write_pca(w, value_as<Pca>(v)); };

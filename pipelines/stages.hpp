@@ -68,6 +68,8 @@ Joints read_trial_joints(const Store& store, const std::string& trial);
 
 /// Reads /pca.
 Pca read_pca(const Store& store);
+/// Whether the store holds every dataset of /pca that read_pca reads.
+bool pca_stored(const Store& store);
 
 /// Seconds per cell of the DSI kernels and of the subsequence scoring, timed once per
 /// (F, D, b, boundary) at a small size (a few milliseconds): the stages' cost estimates.

@@ -235,14 +235,20 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
   if (shared) threads = dist::root_threads(threads);
   run_in_arena(threads, [&] {
     graph_for_each(N, 4 * static_cast<std::size_t>(effective_threads(threads)), [&](std::size_t m) {
-      std::vector<int> path(static_cast<std::size_t>(F), 0);
-      const double* xm = resampled.row(static_cast<Eigen::Index>(m)).data();
-      if (static_cast<std::int64_t>(m) != s.median) dsi_path(base, xm, F, b, dsi, path);
-      synchronize(xm, path, F, b, dsi.boundary, s.synchronized.row(static_cast<Eigen::Index>(m)).data());
-      std::copy(path.begin(), path.end(), s.disparity.begin() + static_cast<std::ptrdiff_t>(m * F));
+      const auto r = static_cast<Eigen::Index>(m);
+      synchronize_to_median(base, resampled.row(r).data(), static_cast<std::int64_t>(m) == s.median, F, b, dsi,
+                            s.synchronized.row(r).data(), s.disparity.data() + m * static_cast<std::size_t>(F));
     });
   });
   return s;
+}
+
+void synchronize_to_median(const double* base, const double* xm, bool is_median, int F, int b, const DsiParams& dsi,
+                           double* out, std::int32_t* disparity) {
+  std::vector<int> path(static_cast<std::size_t>(F), 0);
+  if (!is_median) dsi_path(base, xm, F, b, dsi, path);
+  synchronize(xm, path, F, b, dsi.boundary, out);
+  std::copy(path.begin(), path.end(), disparity);
 }
 
 double sync_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool matrix) {
@@ -479,9 +485,7 @@ SyncSummary run_sync(const SyncOptions& opt) {
   run.run();
   if (opt.hooks.cancelled()) throw Interrupted();  // stopped at a stage boundary: nothing is written
   const Pca& pca = run.get<Pca>(job.pca);
-  double c = 0;
-  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
-    sum.explained.push_back(c += pca.explained_variance_ratio[k]);
+  sum.explained = pca.cumulative_explained();
   if (dist::is_root()) {
     const Store in = Store::open_read(opt.store);
     const CycleLabels labels = read_cycle_labels(in);

@@ -200,6 +200,10 @@ struct SyncSummary {
 
 /// Replaces /pca with `pca` (mean, components, eigenvalues, explained_variance_ratio).
 void write_pca(StoreWriter& w, const Pca& pca);
+/// Cycle xm synchronised to the median `base` (itself when `is_median`: the identity path):
+/// the F x b synchronised row into `out`, its F disparities into `disparity`.
+void synchronize_to_median(const double* base, const double* xm, bool is_median, int F, int b, const DsiParams& dsi,
+                           double* out, std::int32_t* disparity);
 
 /// A synchronisation planned against its store (pipelines/stages.hpp): the plan (resolved), its
 /// sync and PCA stages, and the resolved parameters.

@@ -34,11 +34,6 @@ std::size_t slice_rows() { return env_count("GAITFLOW_SYNC_SLICE_ROWS", std::siz
 /// Cycles synchronised at once (GAITFLOW_SYNC_BLOCK for tests): 2,048, 28 MB of X at F*b = 1,740.
 std::size_t block_cycles() { return env_count("GAITFLOW_SYNC_BLOCK", 2048); }
 
-bool pca_stored(const Store& st) {
-  return st.exists("/pca/mean") && st.exists("/pca/components") && st.exists("/pca/eigenvalues") &&
-         st.exists("/pca/explained_variance_ratio");
-}
-
 void throw_if_cancelled(const SyncOptions& opt) {
   if (opt.hooks.cancelled()) throw Interrupted();
 }
@@ -101,11 +96,8 @@ void synchronize_streamed(const CycleSource& X, const SyncParams& p, const SyncO
       X.gather(ids.data(), n, x.data());
       graph_for_each(n, in_flight, [&](std::size_t k) {
         const std::size_t m = i0 + k;
-        std::vector<int> path(F, 0);
-        const double* xm = x.data() + k * w;
-        if (static_cast<std::int64_t>(m) != s.median) dsi_path(base.data(), xm, p.F, p.b, dsi, path);
-        synchronize(xm, path, p.F, p.b, dsi.boundary, out.data() + k * w);
-        std::copy(path.begin(), path.end(), s.disparity.begin() + static_cast<std::ptrdiff_t>(m * F));
+        synchronize_to_median(base.data(), x.data() + k * w, static_cast<std::int64_t>(m) == s.median, p.F, p.b,
+                              dsi, out.data() + k * w, s.disparity.data() + m * F);
         stage.advance();
       });
       rows.append(out.data(), n);
@@ -217,9 +209,7 @@ SyncSummary run_sync_streamed(const SyncOptions& opt) {
     }
     for (const auto& [name, row] : sum.medians) sum.median_names.push_back(cycle_name(labels, row));
   }
-  double c = 0;
-  for (Eigen::Index k = 0; k < pca.explained_variance_ratio.size(); ++k)
-    sum.explained.push_back(c += pca.explained_variance_ratio[k]);
+  sum.explained = pca.cumulative_explained();
   if (!sum.reused) {
     throw_if_cancelled(opt);  // nothing is written
     progress::Stage write("write " + opt.store);
