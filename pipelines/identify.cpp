@@ -365,8 +365,11 @@ double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams&
   const double F = sp.F, cells = F * (2.0 * sp.D + 1) * sp.b;
   const double dist = k.dist * cells, path = k.path * cells;
   // A window scoring: the distances' two products; at alpha != 0 also the cosines' product (about
-  // half of that) and the direction term's log for the few cells that can still win (negligible).
-  const double window = F * F * k.window * (ip.alpha != 0 ? 1.5 : 1.0);
+  // half of that) and the direction term's log for the few cells that can still win. The window
+  // sums and decisions around the products take about as long again: x2, measured on the paper
+  // set (2026-12-25: the 480-point subseq grid of docs/performance.md used 27.6 CPU-s where the
+  // products alone gave 16 s, a 12-point grid 1.5 for 0.9).
+  const double window = 2.0 * F * F * k.window * (ip.alpha != 0 ? 1.5 : 1.0);
   double Nel = 0, sq = 0;  // eligible cycles; sum of n (n - 1) over the eligible subjects
   for (int s : plan.eligible) {
     Nel += n_of[s];

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
+#include <ctime>
+#include <limits>
 #include <cstdio>
 #include <iostream>
 #include <numeric>
@@ -91,8 +93,16 @@ SyncResult read_sync_group(const Store& st, const std::string& key) {
   return r;
 }
 
+namespace {
+/// CPU seconds the calling thread has used (POSIX thread CPU-time clock).
+double thread_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+}  // namespace
+
 KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
-  using Clock = std::chrono::steady_clock;
   // Cost grows with the cells; time them at a small size (a few milliseconds in all).
   const int Fc = std::min(F, 256), Dc = std::min({D, Fc - 1, 128});
   std::mt19937_64 rng(7);
@@ -104,17 +114,20 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
   DsiWorkspace ws;
   std::vector<int> path;
   const double cells = static_cast<double>(Fc) * (2.0 * Dc + 1) * b;
+  // The calling thread's CPU time, best of several calls: on a loaded machine the wall time of
+  // one call includes the time the thread waited for a core (the estimate varied 7x between
+  // three `sweep --plan` runs at load average 3 when it was timed by the wall clock).
   const auto per_cell = [&](const auto& fn) {
     fn();  // warm-up (the workspace grows once)
-    int n = 0;
-    const auto t0 = Clock::now();
-    double elapsed = 0;
-    do {
+    double best = std::numeric_limits<double>::infinity(), spent = 0;
+    for (int n = 0; n < 1000 && (n < 5 || spent < 2e-3); ++n) {
+      const double t0 = thread_cpu_seconds();
       fn();
-      ++n;
-      elapsed = std::chrono::duration<double>(Clock::now() - t0).count();
-    } while (elapsed < 2e-3 && n < 1000);
-    return elapsed / n / cells;
+      const double t = thread_cpu_seconds() - t0;
+      best = std::min(best, t);
+      spent += t;
+    }
+    return best / cells;
   };
   KernelCost k;
   k.dist = per_cell([&] { (void)dsi_distance(x.data(), y.data(), Fc, b, p, ws); });

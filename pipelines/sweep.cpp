@@ -288,10 +288,13 @@ SweepEstimate SweepRun::estimate(int ranks) const {
   e.workers = effective_threads(opt_.threads) * std::max(1, ranks);
   for (std::size_t t : target_) e.to_compute += plan_.status(t) == StageStatus::Compute;
   e.syncs = syncs_to_compute_;
-  // Serial work, measured on the paper set (12 MB, 2 cores): a new synchronisation costs about
-  // a commit (commit_seconds_estimate); a point about 0.05 s of loading and committing.
-  const double serial = static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) +
-                        static_cast<double>(e.to_compute) * 0.05;
+  // Besides the stages' work: the start (reading the labels and the plan, about 0.3 s on the paper
+  // set) and the last commit with the table, which nothing overlaps; the earlier commits run in
+  // the background while the next points compute (at most about a fifth of the compute, see
+  // run()). With --keep-syncs each new synchronisation is written too (a commit's worth each).
+  if (e.to_compute == 0) return e;  // every point stored: read, nothing computed or committed
+  const double serial = 0.3 + commit_seconds_estimate(opt_.store) +
+                        (opt_.keep_syncs ? static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) / e.workers : 0.0);
   e.seconds = serial + plan_.compute_cost() / e.workers;
   return e;
 }

@@ -252,6 +252,8 @@ TEST_CASE("The sweep estimate leaves out what the store holds, over an hour need
   CHECK(more.syncs == 1);
   CHECK(more.seconds > 0);
   CHECK(estimate_sweep(o, 2).workers == 2);
+  o.keep_syncs = true;  // the new synchronisation is then written too
+  CHECK(estimate_sweep(o).seconds > more.seconds);
 
   SweepEstimate big;
   big.points = big.to_compute = 10;
