@@ -56,6 +56,11 @@ void read_all(int fd, unsigned char* p, std::size_t n, std::uint64_t offset, con
 
 }  // namespace
 
+std::string spill_dir_beside(const std::string& store_path) {
+  const std::string dir = std::filesystem::path(store_path).parent_path().string();
+  return dir.empty() ? "." : dir;
+}
+
 MatrixSpill::MatrixSpill(std::size_t rows, std::size_t cols, const std::string& dir)
     : MatrixSpill({static_cast<hsize_t>(rows), static_cast<hsize_t>(cols)}, dir, "the distance matrix") {}
 

@@ -21,6 +21,10 @@
 
 namespace gaitflow {
 
+/// The directory a spill beside `store_path` goes in: the store's own directory ("." for a bare
+/// file name), so that the spill's disk is the store's.
+std::string spill_dir_beside(const std::string& store_path);
+
 class MatrixSpill {
  public:
   /// A rows x cols matrix. The temp file is made in `dir` (the store's directory, so that it

@@ -133,8 +133,7 @@ AugmentSummary run_augment(const AugmentOptions& opt) {
                       synthetic_length(rng, static_cast<int>(set.postures[source[i]].rows()) - 1, opt.tempo));
   }
   const auto P = static_cast<hsize_t>(offsets.back());
-  const std::string dir = std::filesystem::path(opt.out).parent_path().string();
-  MatrixSpill data({P, static_cast<hsize_t>(kPostureDim)}, dir.empty() ? "." : dir, "the synthetic postures");
+  MatrixSpill data({P, static_cast<hsize_t>(kPostureDim)}, spill_dir_beside(opt.out), "the synthetic postures");
   RowMatrix closing(static_cast<Eigen::Index>(N), kPostureDim);
   SpillRows rows(data);
   // Cycles made at once (GAITFLOW_AUGMENT_CHUNK for tests): about 80 MB of postures.

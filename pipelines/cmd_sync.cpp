@@ -44,7 +44,11 @@ void add_sync_commands(CLI::App& app, Action& action) {
                   "exceed 1 GB (docs/scaling.md)");
   cmd->add_option("--seed", o->median.seed, "--median sampled: seed of the sampled columns")->capture_default_str();
   on_run(cmd, action, [o] {
-    if (plan_requested()) return print_stage_plan(*plan_sync(*o, true).plan, "gaitflow sync");
+    if (plan_requested()) {
+      if (!sync_run_streams(*o)) return print_stage_plan(*plan_sync(*o, true).plan, "gaitflow sync");
+      std::cout << streamed_sync_plan(*o);
+      return 0;
+    }
     const SyncSummary s = run_sync(*o);
     std::cout << (s.reused ? "reused " : "wrote ") << "/sync/" << s.key << " (F = " << s.F << ", " << std::fixed
               << std::setprecision(3) << s.seconds << " s)\n";

@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <map>
 #include <numeric>
 
@@ -396,8 +395,7 @@ SyncMedian sync_median_of(const SyncOptions& opt) {
   if (opt.median.method == MedianMethod::Sampled && opt.distances == DistancesMode::Auto)
     how.distances = DistancesMode::None;
   how.in_memory = false;
-  const std::string dir = std::filesystem::path(opt.store).parent_path().string();
-  how.spill_dir = dir.empty() ? "." : dir;
+  how.spill_dir = spill_dir_beside(opt.store);
   how.validate();
   return how;
 }
@@ -457,17 +455,17 @@ std::vector<std::pair<std::string, std::int64_t>> stored_medians(const Store& in
   return medians;
 }
 
+bool sync_run_streams(const SyncOptions& opt) {
+  const Store in = Store::open_read(opt.store);
+  // Its usage errors first, as plan_sync gives them; each path then checks its own memory.
+  (void)sync_median_of(opt);
+  return sync_streams(opt, in, resolve_frames(in, opt.params));
+}
+
 SyncSummary run_sync(const SyncOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
   const auto t0 = std::chrono::steady_clock::now();
-  bool streams = false;
-  {
-    const Store in = Store::open_read(opt.store);
-    // Its usage errors first, as plan_sync gives them; each path then checks its own memory.
-    (void)sync_median_of(opt);
-    streams = sync_streams(opt, in, resolve_frames(in, opt.params));
-  }
-  if (streams) return run_sync_streamed(opt);
+  if (sync_run_streams(opt)) return run_sync_streamed(opt);
   const SyncJob job = plan_sync(opt);
   SyncSummary sum;
   sum.key = sync_key(job.params);

@@ -221,6 +221,11 @@ SyncSummary run_sync(const SyncOptions& opt);
 /// Whether run_sync streams (SyncStream; UsageError for --stream on where it cannot: MPI, scope
 /// subject). `p` resolved.
 bool sync_streams(const SyncOptions& opt, const Store& store, const SyncParams& p);
+/// Whether run_sync(opt) takes the streamed path, from its store (reads shapes only).
+bool sync_run_streams(const SyncOptions& opt);
+/// What a streamed run would do, as `sync --plan` prints it: its steps (it runs no stage graph),
+/// the key, N, and the peak memory it expects (stream_memory_estimate).
+std::string streamed_sync_plan(const SyncOptions& opt);
 /// Bytes a streamed sync of N cycles holds at its peak, about (X when the median is exact, the
 /// disparities, a slice of postures, a block of cycles, the DP rows of each thread).
 double stream_memory_estimate(const SyncParams& p, std::size_t N, int threads, bool exact);

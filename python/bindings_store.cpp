@@ -174,6 +174,12 @@ py::dict sync(const std::string& store, const py::dict& params, int threads, boo
   SyncOptions opt;
   opt.store = store;
   opt.params = sync_params(kw);
+  kw.get_enum("median", opt.median.method, kMedianMethodNames);
+  kw.get_enum("median_bound", opt.median.bound, kMedianBoundNames);
+  kw.get("confidence", opt.median.confidence);
+  kw.get("seed", opt.median.seed);
+  kw.get_enum("distances", opt.distances, kDistancesNames);
+  kw.get_enum("stream", opt.stream, kStreamNames);
   kw.done();
   check_threads(threads);
   opt.threads = threads;
@@ -184,6 +190,8 @@ py::dict sync(const std::string& store, const py::dict& params, int threads, boo
   d["reused"] = s.reused;
   d["F"] = s.F;
   d["explained"] = to_numpy(s.explained);
+  d["median_method"] = s.median_method;
+  d["pairs"] = s.pairs;
   d["seconds"] = s.seconds;
   return d;
 }

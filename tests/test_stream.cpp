@@ -219,6 +219,16 @@ TEST_CASE("sync --stream on stores bitwise what the in-memory path stores: sampl
   const ScopedEnv slice("GAITFLOW_SYNC_SLICE_ROWS", "50"), block("GAITFLOW_SYNC_BLOCK", "5");
   const std::string sampled = params + " --median sampled --seed 4 --confidence 0.99";
   REQUIRE(test::run_cli("sync --store " + mem + sampled + " --stream off") == 0);
+  // --plan says the run streams and what it will do, and writes nothing.
+  const std::string plain = test::store_bytes(str);
+  REQUIRE(test::run_cli("sync --store " + str + sampled + " --stream on --plan", log) == 0);
+  const std::string plan = test::slurp(log);
+  CHECK(plan.find("streamed (--stream on; it runs no stage graph)") != std::string::npos);
+  CHECK(plan.find("X in a file beside the store") != std::string::npos);
+  CHECK(plan.find("sampled median") != std::string::npos);
+  CHECK(test::store_bytes(str) == plain);
+  REQUIRE(test::run_cli("sync --store " + str + sampled + " --stream off --plan", log) == 0);
+  CHECK(test::slurp(log).find("streamed") == std::string::npos);  // the stage graph's plan
   REQUIRE(test::run_cli("sync --store " + str + sampled + " --stream on", log) == 0);
   const std::string out = test::slurp(log);
   CHECK(out.find("wrote /sync/") != std::string::npos);
@@ -229,6 +239,8 @@ TEST_CASE("sync --stream on stores bitwise what the in-memory path stores: sampl
   // A second run reuses the group (as the stage graph does), an exact request recomputes it.
   REQUIRE(test::run_cli("sync --store " + str + sampled + " --stream on", log) == 0);
   CHECK(test::slurp(log).find("reused /sync/") != std::string::npos);
+  REQUIRE(test::run_cli("sync --store " + str + sampled + " --stream on --plan", log) == 0);
+  CHECK(test::slurp(log).find("is stored and serves this request: reused") != std::string::npos);
   // Exact with the matrix kept (PCA reused from the store), one thread against two.
   const std::string exact = " --b 8 --D 10 --mu 0.05 --median exact --distances all";
   REQUIRE(test::run_cli("sync --store " + mem + exact + " --threads 2 --stream off") == 0);

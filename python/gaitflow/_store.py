@@ -50,7 +50,8 @@ class SyncSet:
 class SyncResult:
     """A synchronisation /sync/<key>: ``key``, ``params`` (b, mu, D, F, boundary, scope, precision),
     ``sets`` (name -> :class:`SyncSet`), ``explained`` (cumulative explained variance, b = 1..36),
-    ``reused`` (read from the store) and ``seconds``."""
+    ``reused`` (read from the store), ``median_method`` ("exact" or "sampled"), ``pairs`` (ordered
+    pairs the median search computed; 0 when reused) and ``seconds``."""
 
     def __init__(self, store, summary):
         d = _core.read_sync(store.path, summary["key"])
@@ -59,6 +60,7 @@ class SyncResult:
         self.sets = {s["name"]: SyncSet(s, labels) for s in d["sets"]}
         self.explained = summary.get("explained")
         self.reused, self.seconds = summary.get("reused"), summary.get("seconds")
+        self.median_method, self.pairs = summary.get("median_method"), summary.get("pairs")
 
     def __getitem__(self, name):
         return self.sets[name]
@@ -188,11 +190,17 @@ class Store:
                     frame, int(threads), bool(force))
 
     def sync(self, b=None, mu=None, D=None, F=None, boundary=None, scope=None, precision=None, threads=0,
-             force=False, progress=None):
+             force=False, progress=None, median=None, median_bound=None, confidence=None, seed=None,
+             distances=None, stream=None):
         """``gaitflow sync``: the PCA space, all-pairs DSI distances, the median and every cycle
         synchronised to it (defaults: the CLI's, b=10 mu=0.05 D=40 F=longest cycle, cyclic,
-        scope all, double). Returns a :class:`SyncResult`."""
-        p = _params(b=b, mu=mu, D=D, F=F, boundary=boundary, scope=scope, precision=precision)
+        scope all, double). ``median`` ("exact" | "sampled"), ``median_bound``, ``confidence``,
+        ``seed``, ``distances`` ("auto" | "all" | "none") and ``stream`` ("auto" | "on" | "off":
+        the streamed path of issue 19, docs/scaling.md) are the CLI's options of the same names.
+        Returns a :class:`SyncResult`."""
+        p = _params(b=b, mu=mu, D=D, F=F, boundary=boundary, scope=scope, precision=precision, median=median,
+                    median_bound=median_bound, confidence=confidence, seed=seed, distances=distances,
+                    stream=stream)
         s = _run(_core.sync, progress, self.path, p, int(threads), bool(force))
         return SyncResult(self, s)
 

@@ -160,6 +160,33 @@ def test_keyboard_interrupt_leaves_the_store_unchanged(py_store, tmp_path, cmu):
     assert not s.reused and digest(path) != before
 
 
+def test_sync_stream_and_median_options_equal_the_clis(tmp_path, cmu):
+    """sync(stream=, median=, ...) are the CLI's --stream, --median, ...: the streamed store is
+    bitwise the in-memory one and the CLI's, and a bad value is a UsageError naming it."""
+    opts = dict(b=4, mu=0.02, D=6, scope="all", median="sampled", confidence=0.99, seed=3)
+    stores = {}
+    for mode in ("on", "off"):
+        path = tmp_path / (mode + ".h5")
+        cli("ingest", "--store", path, "--trials", TRIALS, "--data", cmu)
+        st = gaitflow.Store(path)
+        s = st.sync(stream=mode, progress=False, **opts)
+        assert not s.reused and s.median_method == "sampled" and s.pairs > 0
+        stores[mode] = (st, s)
+    (on, s_on), (off, s_off) = stores["on"], stores["off"]
+    assert s_on.key == s_off.key
+    for attr in ("resampled", "synchronized", "disparity"):
+        assert getattr(s_on["all"], attr).tobytes() == getattr(s_off["all"], attr).tobytes(), attr
+    assert s_on["all"].median == s_off["all"].median
+    cli("sync", "--store", tmp_path / "off.h5", "--b", 4, "--mu", 0.02, "--D", 6, "--scope", "all",
+        "--median", "sampled", "--confidence", 0.99, "--seed", 3, "--stream", "on", "--force")
+    again = gaitflow.Store(tmp_path / "off.h5").get_sync(s_off.key)
+    assert again["all"].synchronized.tobytes() == s_on["all"].synchronized.tobytes()
+    with pytest.raises(gaitflow.UsageError, match="stream"):
+        on.sync(stream="sometimes", **opts)
+    with pytest.raises(gaitflow.UsageError, match="scope"):
+        on.sync(stream="on", b=4, mu=0.02, D=6, scope="subject")
+
+
 def test_store_errors(tmp_path, py_store):
     notstore = tmp_path / "x.h5"
     notstore.write_text("not hdf5")
