@@ -113,20 +113,8 @@ std::vector<std::string> Store::list(const std::string& group) const {
   if (!exists(p)) fail(path_, p, "no such group");
   if (object_kind(file(), p) != H5I_GROUP) fail(path_, p, "is not a group");
   Handle g = checked(H5Gopen2(file(), p.c_str(), group_access()), H5Gclose, w, "cannot open group");
-  H5G_info_t info;
-  check(H5Gget_info(g.get(), &info), w, "cannot list group");
   std::vector<std::string> names;
-  names.reserve(static_cast<std::size_t>(info.nlinks));
-  for (hsize_t i = 0; i < info.nlinks; ++i) {
-    const ssize_t len = H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, link_access());
-    if (len < 0) fail_h5(path_, p, "cannot list group");
-    std::string name(static_cast<std::size_t>(len) + 1, '\0');
-    if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), link_access()) < 0) {
-      fail_h5(path_, p, "cannot list group");
-    }
-    name.resize(static_cast<std::size_t>(len));
-    names.push_back(std::move(name));
-  }
+  for (GroupLink& l : group_links(g.get(), w)) names.push_back(std::move(l.name));
   std::sort(names.begin(), names.end());
   return names;
 }

@@ -4,6 +4,7 @@
 // Not thread-safe (libhdf5 is not).
 #include <algorithm>
 #include <cstdlib>
+#include <exception>
 #include <iterator>
 #include <limits>
 #include <mutex>
@@ -126,6 +127,28 @@ std::string normalize(const std::string& obj) {
   return out.empty() ? "/" : out;
 }
 
+std::vector<GroupLink> group_links(hid_t group, const Where& w) {
+  struct Visit {
+    std::vector<GroupLink> out;
+    std::exception_ptr error;
+  } v;
+  const H5L_iterate_t collect = [](hid_t, const char* name, const H5L_info_t* info, void* data) -> herr_t {
+    auto& vis = *static_cast<Visit*>(data);
+    try {
+      vis.out.push_back({name, *info});
+      return 0;
+    } catch (...) {  // e.g. bad_alloc: never through HDF5's C frames
+      vis.error = std::current_exception();
+      return -1;
+    }
+  };
+  hsize_t idx = 0;
+  const herr_t rc = H5Literate(group, H5_INDEX_NAME, H5_ITER_INC, &idx, collect, &v);
+  if (v.error) std::rethrow_exception(v.error);
+  check(rc, w, "cannot list group");
+  return std::move(v.out);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Property lists and types
 
@@ -135,7 +158,8 @@ std::string normalize(const std::string& obj) {
 /// degree stays the default: HDF5 refuses to open one file twice in a process with different
 /// degrees, and other code (tests, tools) opens our files with default lists.
 namespace {
-constexpr unsigned kPartFileCacheSize = 64;  // part files held open per root (a few fds each)
+constexpr unsigned kPartFileCacheSize = 64;  // part files held open per root (a few fds each; 2048 made a
+                                             // fully stored 480-point sweep slower: 1.5 CPU-s, not 0.9)
 }  // namespace
 
 Handle file_access(bool for_write, const Where& w) {

@@ -114,21 +114,13 @@ std::vector<PartLink> part_links(hid_t root, const std::string& display) {
   const auto visit = [&](const std::string& group, auto& self, int depth) -> void {
     const Where w{display, group};
     Handle g = checked(H5Gopen2(root, group.c_str(), group_access()), H5Gclose, w, "cannot open group");
-    H5G_info_t info;
-    check(H5Gget_info(g.get(), &info), w, "cannot list group");
-    for (hsize_t i = 0; i < info.nlinks; ++i) {
-      const ssize_t len = H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, nullptr, 0, link_access());
-      if (len < 0) fail_h5(display, group, "cannot list group");
-      std::string name(static_cast<std::size_t>(len) + 1, '\0');
-      if (H5Lget_name_by_idx(g.get(), ".", H5_INDEX_NAME, H5_ITER_INC, i, name.data(), name.size(), link_access()) < 0)
-        fail_h5(display, group, "cannot list group");
-      name.resize(static_cast<std::size_t>(len));
+    for (const GroupLink& link : group_links(g.get(), w)) {
+      const std::string& name = link.name;
       const std::string where = (group == "/" ? "" : group) + "/" + name;
-      H5L_info_t li;
-      check(H5Lget_info(root, where.c_str(), &li, link_access()), Where{display, where}, "cannot read link");
+      const H5L_info_t& li = link.info;
       if (li.type == H5L_TYPE_EXTERNAL) {
         std::vector<char> buf(li.u.val_size);
-        check(H5Lget_val(root, where.c_str(), buf.data(), buf.size(), link_access()), Where{display, where},
+        check(H5Lget_val(g.get(), name.c_str(), buf.data(), buf.size(), link_access()), Where{display, where},
               "cannot read external link");
         const char* file = nullptr;
         const char* obj = nullptr;

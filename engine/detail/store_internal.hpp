@@ -51,6 +51,16 @@ std::vector<std::string> components(const std::string& obj);
 /// The canonical absolute form of an object path: "a/b/" -> "/a/b", "" or "/" -> "/".
 std::string normalize(const std::string& obj);
 
+/// A link of a group: its name and HDF5's link info (type; an external link's value size).
+struct GroupLink {
+  std::string name;
+  H5L_info_t info;
+};
+/// Every link of the open group `group`, in name order, in one H5Literate pass (listing by index,
+/// H5Lget_name_by_idx, rebuilds and sorts a dense group's whole link table at each call:
+/// quadratic in the links, 37% of a fully stored 480-point sweep). Throws StoreError at `w`.
+std::vector<GroupLink> group_links(hid_t group, const Where& w);
+
 // --- property lists, types, dataspaces (store_hdf5.cpp) ----------------------------------------
 
 /// File access list (lock-tolerant; `for_write` also fixes the format version bounds).
