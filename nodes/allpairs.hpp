@@ -75,9 +75,14 @@ using DistanceBandSink = std::function<void(int row0, int rows, const double* da
 /// Memory: N sums, one open band (band_rows x N doubles, only with a sink) and the bands being
 /// sunk, plus the per-thread DP scratch. band_rows <= 0: 32. Per-direction kernel; precision and
 /// errors as all_pairs_distance().
+/// With a `share` (distributed runs) only the bands dealt to this rank are computed, each whole
+/// (all its rows' N - 1 distances, in the same order): their rows' sums are bitwise the
+/// single-process ones and every other row's sum is 0, so the element-wise sum of all ranks'
+/// vectors is the single-process vector bit for bit (no sink then: UsageError). Progress counts
+/// this rank's pairs against the whole set's.
 std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
                                        const AllPairsProgress& progress = {}, int band_rows = 0,
-                                       const DistanceBandSink& sink = {});
+                                       const DistanceBandSink& sink = {}, const AllPairsShare& share = {});
 
 /// out(i, j) = D_{rows[i], cols[j]} (0 where rows[i] == cols[j]), the per-direction kernel of
 /// all_pairs_distance() in parallel blocks (one column, up to 32 rows): each cell bitwise equal to

@@ -45,7 +45,12 @@ using BandPtr = std::shared_ptr<Band>;
 /// band's rows in the fewest near-equal chunks of at most kBases.
 class BandBlocks {
  public:
-  BandBlocks(int N, int band) : N_(N), band_(band) { start_band(); }
+  /// `share`: only the bands this rank is dealt (band k of a static share when k mod count ==
+  /// index; of a dynamic one, the bands share.draw() returns, one a draw), each whole.
+  BandBlocks(int N, int band, const AllPairsShare& share = {}) : N_(N), band_(band), share_(share) {
+    r0_ = next_band_row();
+    start_band();
+  }
   bool next(Block& b) {
     if (r0_ >= N_) return false;
     const long long count = r1_ - r0_;
@@ -54,7 +59,7 @@ class BandBlocks {
       sub_ = 0;
       if (++m_ == N_) {
         m_ = 0;
-        r0_ = r1_;
+        r0_ = next_band_row();
         start_band();
       }
     }
@@ -71,7 +76,22 @@ class BandBlocks {
     r1_ = std::min(N_, r0_ + band_);
     subs_ = std::max(1, (r1_ - r0_ + kBases - 1) / kBases);
   }
+  /// The first row of the next band this rank computes (N_ when there is none).
+  int next_band_row() {
+    const std::size_t bands = (static_cast<std::size_t>(N_) + static_cast<std::size_t>(band_) - 1) / static_cast<std::size_t>(band_);
+    std::size_t k = 0;
+    if (share_.draw) {
+      k = share_.draw();
+    } else {
+      while (band_k_ < bands && static_cast<int>(band_k_ % static_cast<std::size_t>(share_.count)) != share_.index)
+        ++band_k_;
+      k = band_k_++;
+    }
+    return k < bands ? static_cast<int>(k) * band_ : N_;
+  }
   int N_, band_;
+  AllPairsShare share_;
+  std::size_t band_k_ = 0;  // static share: the next band to consider
   int r0_ = 0, r1_ = 0, m_ = 0, sub_ = 0, subs_ = 1;
   std::size_t seq_ = 0;
 };
@@ -121,10 +141,15 @@ class Accumulate {
 }  // namespace
 
 std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                                       const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink) {
+                                       const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink,
+                                       const AllPairsShare& share) {
   detail::check_pair_inputs(X, F, b, params, "all_pairs_row_sums");
   if (threads < 0)
     throw UsageError("all_pairs_row_sums: threads must be >= 0 (threads = " + std::to_string(threads) + ")");
+  if (share.count < 1 || share.index < 0 || share.index >= share.count)
+    throw UsageError("all_pairs_row_sums: share " + std::to_string(share.index) + " of " + std::to_string(share.count));
+  if (sink && (share.count > 1 || share.draw))
+    throw UsageError("all_pairs_row_sums: a shared pass keeps no bands (no sink)");
   const int N = static_cast<int>(X.rows());
   std::vector<double> sums(static_cast<std::size_t>(N), 0.0);
   if (N < 2) {
@@ -139,7 +164,7 @@ std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const D
   const int workers = effective_threads(threads);
   run_in_arena(threads, [&] {
     tbb::enumerable_thread_specific<PairWorkspaces> workspaces;
-    BandBlocks list(N, band);
+    BandBlocks list(N, band, share);
     flow::graph g;  // declared before its nodes: destroyed after them
     flow::input_node<Block> source(g, [&](tbb::flow_control& fc) {
       Block blk;

@@ -27,8 +27,12 @@ std::int64_t argmin_row_sum(const std::vector<double>& sums) {
 
 MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
                           const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink) {
+  return median_of_row_sums(all_pairs_row_sums(X, F, b, params, threads, progress, band_rows, sink));
+}
+
+MedianResult median_of_row_sums(std::vector<double> row_sums) {
   MedianResult r;
-  r.row_sums = all_pairs_row_sums(X, F, b, params, threads, progress, band_rows, sink);
+  r.row_sums = std::move(row_sums);
   const std::size_t N = r.row_sums.size();
   r.pairs = N > 1 ? N * (N - 1) : 0;
   if (N == 0) return r;

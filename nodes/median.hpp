@@ -68,6 +68,8 @@ std::int64_t argmin_row_sum(const std::vector<double>& sums);
 /// matrix); `band_rows` and `sink` are passed on (the matrix kept in bands, allpairs.hpp).
 MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
                           const AllPairsProgress& progress = {}, int band_rows = 0, const DistanceBandSink& sink = {});
+/// The median of row sums already summed (ties: lowest index): median, row_sum, row_sums, pairs.
+MedianResult median_of_row_sums(std::vector<double> row_sums);
 
 /// Sampled median (successive elimination, Bagaria et al., AISTATS 2018). Round r draws
 /// B_r = 32 * 2^r columns uniformly with replacement (std::mt19937_64 seeded with `seed`), the same

@@ -203,24 +203,40 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
       ++chunks;
       return counter.next();
     };
-    dist::set_work("all-pairs blocks (chunks of " + std::to_string(share.chunk) + " drawn from rank 0's counter) of " +
-                   std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) + " cycles)");
+    // Without a kept matrix (--distances none, or auto above kAutoKeepDistances) the ranks are
+    // dealt whole bands of 32 rows instead and send only their rows' sums (N doubles, each one
+    // rank's, zeros elsewhere): no rank holds the N x N matrix.
+    const bool sums_only = !how.in_memory && !how.keep(N);
+    if (sums_only)
+      dist::set_work("all-pairs row sums: bands of 32 rows drawn from rank 0's counter, " + std::to_string(N) +
+                     " cycles");
+    else
+      dist::set_work("all-pairs blocks (chunks of " + std::to_string(share.chunk) + " drawn from rank 0's counter) of " +
+                     std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) + " cycles)");
     const auto t0 = std::chrono::steady_clock::now();
-    s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress, share);
+    std::vector<double> sums;
+    if (sums_only) sums = all_pairs_row_sums(resampled, F, b, dsi, threads, progress, 0, {}, share);
+    else s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress, share);
     const auto t1 = std::chrono::steady_clock::now();
     dist::fault_point("all-pairs");
     counter.close();
     const std::size_t sent = dist::bytes_sent(), received = dist::bytes_received();
-    dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
+    if (sums_only) dist::sum_to_root(sums.data(), sums.size());
+    else dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
     dist::set_work("");
     const auto seconds = [](auto a, auto b) { return std::to_string(std::chrono::duration<double>(b - a).count()); };
-    dist::debug("sync: " + std::to_string(N) + " cycles: all-pairs share " + seconds(t0, t1) + " s (" +
+    dist::debug("sync: " + std::to_string(N) + " cycles: all-pairs " + (sums_only ? "row sums " : "") + "share " +
+                seconds(t0, t1) + " s (" +
                 std::to_string(chunks) + " chunks drawn), then the sum at rank 0 " +
                 seconds(t1, std::chrono::steady_clock::now()) + " s (" + std::to_string(dist::bytes_sent() - sent) +
                 " bytes sent, " + std::to_string(dist::bytes_received() - received) + " received)");
     if (!dist::is_root()) return s;
-    median_from_matrix(s);
-    if (!how.in_memory && !how.keep(N)) s.distance.resize(0, 0);
+    if (sums_only) {
+      s.median_info = median_of_row_sums(std::move(sums));
+      s.median = s.median_info.median;
+    } else {
+      median_from_matrix(s);
+    }
   } else if (how.in_memory) {
     s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
     median_from_matrix(s);

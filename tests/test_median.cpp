@@ -103,6 +103,48 @@ TEST_CASE("all_pairs_row_sums: the matrix's row sums bit for bit, any threads an
   CHECK_THROWS_AS(all_pairs_row_sums(random_cycles(3, F, b, 1), F, b, P, -1), UsageError);
 }
 
+TEST_CASE("all_pairs_row_sums shared: each rank's bands whole, the ranks' sums add up to the single sums bit for bit",
+          "[median][allpairs][mpi]") {
+  const int N = 75, F = 16, b = 3;  // 3 bands of 32 rows, the last one short
+  const RowMatrix X = random_cycles(N, F, b, 9);
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  const std::vector<double> ref = all_pairs_row_sums(X, F, b, P, 2);
+  for (int K : {2, 3, 4}) {
+    CAPTURE(K);
+    std::vector<double> total(N, 0.0);
+    std::vector<int> owners(N, 0);
+    for (int k = 0; k < K; ++k) {
+      const std::vector<double> part = all_pairs_row_sums(X, F, b, P, 2, {}, 0, {}, AllPairsShare{k, K});
+      REQUIRE(part.size() == ref.size());
+      for (int n = 0; n < N; ++n) {
+        if (part[n] != 0.0) {
+          ++owners[n];
+          CHECK(part[n] == ref[n]);  // a whole row, summed in the same order
+        }
+        total[n] += part[n];
+        CHECK((part[n] != 0.0) == ((n / 32) % K == k));  // band n / 32 is rank (n / 32) mod K's
+      }
+    }
+    CHECK(same_bits(total.data(), ref.data(), ref.size()));
+    CHECK(std::all_of(owners.begin(), owners.end(), [](int c) { return c == 1; }));
+  }
+  // Dynamic: bands as a shared counter deals them (run one after the other, the first "rank"
+  // draws every band and the second none; test_mpi runs the real counter across processes).
+  std::size_t next = 0;
+  AllPairsShare a{0, 2}, c{1, 2};
+  a.draw = c.draw = [&] { return next++; };
+  const auto pa = all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, a);
+  const auto pc = all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, c);
+  std::vector<double> sum(N);
+  for (int n = 0; n < N; ++n) sum[n] = pa[n] + pc[n];
+  CHECK(same_bits(sum.data(), ref.data(), ref.size()));
+  CHECK(median_of_row_sums(sum).median == exact_median(X, F, b, P, 2).median);
+  // A shared pass keeps no bands; a bad share is refused.
+  const DistanceBandSink sink = [](int, int, const double*) {};
+  CHECK_THROWS_AS(all_pairs_row_sums(X, F, b, P, 1, {}, 0, sink, AllPairsShare{0, 2}), UsageError);
+  CHECK_THROWS_AS(all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, AllPairsShare{2, 2}), UsageError);
+}
+
 TEST_CASE("pair_distances gives the matrix's cells, 0 on the diagonal", "[median][allpairs]") {
   const int N = 41, F = 12, b = 2;
   const RowMatrix X = random_cycles(N, F, b, 9);

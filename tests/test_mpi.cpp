@@ -60,6 +60,23 @@ TEST_CASE("mpirun -np 2 sync writes the single-process store bit for bit", "[mpi
   REQUIRE(test::run_cli("sync --store " + one + " --D 25") == 0);
   REQUIRE(run_mpi(3, "sync --store " + three + " --D 25", ps.log) == 0);  // K does not divide the blocks
   CHECK(test::store_bytes(one) == test::store_bytes(three));
+  // Without the matrix (--distances none) the ranks are dealt bands of rows and send their row
+  // sums only: the same stored median, row sums and sets, and no /distance.
+  const std::string none1 = ps.copy("none1.h5"), none3 = ps.copy("none3.h5");
+  REQUIRE(test::run_cli("sync --store " + none1 + " --D 25 --distances none --threads 2") == 0);
+  REQUIRE(run_mpi(3, "sync --store " + none3 + " --D 25 --distances none --threads 1", ps.log,
+                  "GAITFLOW_DEBUG=1") == 0);
+  INFO(test::slurp(ps.log));
+  CHECK(test::slurp(ps.log).find("all-pairs row sums") != std::string::npos);
+  CHECK(test::store_bytes(none1) == test::store_bytes(none3));
+  const Store st = Store::open_read(none3);
+  bool found = false;
+  for (const auto& key : st.list("/sync")) {
+    found = true;
+    CHECK_FALSE(st.exists("/sync/" + key + "/distance"));
+    CHECK(st.exists("/sync/" + key + "/row_sums"));
+  }
+  CHECK(found);
 }
 
 TEST_CASE("A rank that throws or is killed ends the job, the store is unchanged and a rerun works", "[mpi]") {
