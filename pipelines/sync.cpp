@@ -444,7 +444,11 @@ SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
   job.plan = std::make_unique<StagePlan>();
   const Store in = Store::open_read(opt.store);
   const SyncMedian how = sync_median_of(opt);
-  job.params = resolve_sync_params(in, opt.params, opt.threads, dist::size() > 1 && how.median.method == MedianMethod::Exact);
+  // Under MPI an exact median holds the matrix on every rank only when it is kept (else the
+  // ranks send row sums).
+  const auto N = in.exists("/cycles/subject") ? static_cast<std::size_t>(in.shape("/cycles/subject").at(0)) : 0;
+  job.params = resolve_sync_params(in, opt.params, opt.threads,
+                                   dist::size() > 1 && how.median.method == MedianMethod::Exact && how.keep(N));
   Stages st(*job.plan, in, estimate);
   job.sync = st.sync(job.params, true, how);
   job.pca = st.pca();
