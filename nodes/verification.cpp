@@ -161,6 +161,87 @@ double threshold_at_far(const std::vector<double>& impostor, double far) {
   return next > above ? (above + next) / 2 : std::nextafter(above, std::numeric_limits<double>::infinity());
 }
 
+const char* window_stat_name(WindowStat w) { return name_of(kWindowStatNames, w); }
+
+NormalisedScore window_statistic(const std::vector<double>& m, std::size_t S, WindowStat stat,
+                                 std::vector<double>* mean_out) {
+  if (S == 0 || m.empty() || m.size() % S != 0)
+    throw std::invalid_argument("window_statistic: " + std::to_string(m.size()) + " scores are not W x " +
+                                std::to_string(S) + " windows");
+  const std::size_t W = m.size() / S;
+  std::vector<double> mean(S, 0.0), votes(S, 0.0);
+  std::vector<char> in(S, 0);
+  for (std::size_t w = 0; w < W; ++w) {
+    const double* row = m.data() + w * S;
+    std::size_t best = S;
+    for (std::size_t k = 0; k < S; ++k) {
+      if (std::isnan(row[k])) continue;
+      in[k] = 1;
+      mean[k] += finite_or_lowest(row[k]) / static_cast<double>(W);
+      if (best == S || finite_or_lowest(row[k]) > finite_or_lowest(row[best])) best = k;
+    }
+    if (best < S) votes[best] += 1;
+  }
+  for (std::size_t k = 0; k < S; ++k)
+    if (!in[k]) mean[k] = std::numeric_limits<double>::lowest();
+  // The model of the largest mean (ties: the first); for Vote, of the most votes (ties: the larger mean).
+  std::size_t b = 0;
+  for (std::size_t k = 1; k < S; ++k) {
+    const bool better = stat == WindowStat::Vote
+                            ? votes[k] > votes[b] || (votes[k] == votes[b] && mean[k] > mean[b])
+                            : mean[k] > mean[b];
+    if (in[k] && (!in[b] || better)) b = k;
+  }
+  NormalisedScore out;
+  out.best = in[b] ? static_cast<int>(b) : -1;
+  if (out.best < 0) return out;
+  switch (stat) {
+    case WindowStat::Mean: out.statistic = mean[b]; break;
+    case WindowStat::Vote: out.statistic = votes[b] / static_cast<double>(W); break;
+    case WindowStat::Median: {
+      std::vector<double> col(W);
+      for (std::size_t w = 0; w < W; ++w) col[w] = finite_or_lowest(m[w * S + b]);
+      std::sort(col.begin(), col.end());
+      out.statistic = W % 2 ? col[W / 2] : (col[W / 2 - 1] + col[W / 2]) / 2;
+      break;
+    }
+  }
+  if (mean_out) *mean_out = std::move(mean);
+  return out;
+}
+
+NestedRates nested_rates(const std::vector<double>& genuine, const std::vector<int>& genuine_subject,
+                         const std::vector<char>& genuine_correct, const std::vector<double>& impostor,
+                         const std::vector<int>& impostor_subject, double far) {
+  if (genuine.size() != genuine_subject.size() || genuine.size() != genuine_correct.size() ||
+      impostor.size() != impostor_subject.size())
+    throw std::invalid_argument("nested_rates: statistics and labels differ in length");
+  NestedRates r;
+  if (genuine.empty() || impostor.empty()) return r;
+  std::vector<int> subjects(genuine_subject);
+  subjects.insert(subjects.end(), impostor_subject.begin(), impostor_subject.end());
+  std::sort(subjects.begin(), subjects.end());
+  subjects.erase(std::unique(subjects.begin(), subjects.end()), subjects.end());
+  std::size_t named = 0, rejected = 0;
+  for (int s : subjects) {
+    std::vector<double> g, im;  // the other subjects' queries: what calibrates s's threshold
+    for (std::size_t i = 0; i < genuine.size(); ++i)
+      if (genuine_subject[i] != s) g.push_back(genuine[i]);
+    for (std::size_t i = 0; i < impostor.size(); ++i)
+      if (impostor_subject[i] != s) im.push_back(impostor[i]);
+    if (g.empty() || im.empty()) return r;
+    const double t = far < 0 ? roc_curve(g, im).eer_threshold : threshold_at_far(im, far);
+    for (std::size_t i = 0; i < genuine.size(); ++i)
+      if (genuine_subject[i] == s) named += genuine[i] >= t && genuine_correct[i];
+    for (std::size_t i = 0; i < impostor.size(); ++i)
+      if (impostor_subject[i] == s) rejected += impostor[i] < t;
+  }
+  r.genuine_named = static_cast<double>(named) / static_cast<double>(genuine.size());
+  r.impostor_rejected = static_cast<double>(rejected) / static_cast<double>(impostor.size());
+  r.valid = true;
+  return r;
+}
+
 std::vector<double> cmc_curve(const std::vector<int>& ranks, int max_rank) {
   std::vector<double> c(static_cast<std::size_t>(std::max(max_rank, 0)), 0.0);
   if (ranks.empty()) return c;

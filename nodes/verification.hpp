@@ -83,4 +83,39 @@ double fraction_at_least(const std::vector<double>& values, double threshold);
 /// CMC: entry r-1 = fraction of ranks <= r, r = 1..max_rank.
 std::vector<double> cmc_curve(const std::vector<int>& ranks, int max_rank);
 
+/// An open-set statistic of a query's windows of d postures (a cycle's, or every window of a
+/// trial's cycles), each scored against every model (its best over the model's phases): the
+/// evidence fused over the windows rather than one full-cycle score (method.md "Open-set
+/// identification", issue 17).
+enum class WindowStat {
+  Mean,    ///< named by the largest mean window score (sum fusion); the statistic is that mean
+  Median,  ///< named as Mean; the statistic is the median of the windows' scores against it
+  Vote,    ///< named by the most windows (ties: the larger mean); the statistic is their share
+};
+inline constexpr EnumTable<WindowStat, 3> kWindowStatNames{
+    {{WindowStat::Mean, "win-mean"}, {WindowStat::Median, "win-median"}, {WindowStat::Vote, "win-vote"}}};
+const char* window_stat_name(WindowStat w);
+
+/// The statistic and named model (index into the S columns) of the windows `m` [W x S] row-major;
+/// NaN entries (a model outside the query's gallery) never win and count as the lowest score.
+/// `mean` receives the mean window score per model (NaN columns: the lowest double), the vector
+/// the rank of the true model is taken in. Throws std::invalid_argument unless m.size() is a
+/// positive multiple of S.
+NormalisedScore window_statistic(const std::vector<double>& m, std::size_t S, WindowStat stat,
+                                 std::vector<double>* mean = nullptr);
+
+/// Rates at a threshold learnt without the tested subject (nested calibration): for each subject
+/// s, the threshold is calibrated on the genuine and impostor statistics of the other subjects
+/// only (at their equal error rate, or, with far >= 0, at that false-accept rate of their
+/// impostors) and applied to s's queries. An impostor's subject is the query's true subject (a
+/// leave-one-subject-out impostor), not the model it is named by.
+struct NestedRates {
+  double genuine_named = 0;      ///< genuine queries at or above their threshold and named right
+  double impostor_rejected = 0;  ///< impostor queries below their threshold
+  bool valid = false;            ///< false: some subject's complement had no genuine or no impostor query
+};
+NestedRates nested_rates(const std::vector<double>& genuine, const std::vector<int>& genuine_subject,
+                         const std::vector<char>& genuine_correct, const std::vector<double>& impostor,
+                         const std::vector<int>& impostor_subject, double far);
+
 }  // namespace gaitflow

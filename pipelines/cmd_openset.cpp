@@ -36,6 +36,11 @@ void add_openset_command(CLI::App& app, Action& action) {
   cmd->add_option("--queries-csv", o->queries_csv,
                   "write every cycle query (kind, scores against every model, its vector in the PCA metric) to this "
                   "CSV, e.g. for scripts/openset_stats.py");
+  cmd->add_flag("--windows", o->windows,
+               "also evaluate open-set statistics of the queries' windows of d postures (win-mean, win-median, "
+               "win-vote; per cycle and per trial: every window of its cycles)");
+  cmd->add_option("--windows-csv", o->windows_csv,
+                  "write every cycle query's windows of d postures (their best score against every model) to this CSV");
   auto per_subject = std::make_shared<ScoreNorm>(ScoreNorm::Raw);
   add_enum_option(cmd, "--per-subject", *per_subject, kScoreNormNames,
                   "also print, for this normalisation, every subject's genuine and leave-one-subject-out queries "

@@ -41,7 +41,18 @@ struct Query {
   std::string format;  ///< of the query file
   double world = kNaN;  ///< score against the world model without the query's trial (genuine) or subject
   std::int64_t row = -1;  ///< an enrolled cycle's row (genuine, leave-one-subject-out)
+  /// Its windows of d postures (OpensetOptions::windows): [W x S] row-major, each window's best
+  /// score over the phases of every model (NaN: not in its gallery), against the same models.
+  std::vector<double> windows;
 };
+
+/// score_windows_all() as one [W x S] row-major matrix.
+std::vector<double> window_matrix(const Context& ctx, const Space& sp, const double* x,
+                                  const std::vector<ScoredModel>& models) {
+  std::vector<double> m;
+  for (const TestOutcome& o : score_windows_all(ctx, sp, x, models)) m.insert(m.end(), o.scores.begin(), o.scores.end());
+  return m;
+}
 
 /// Sum, sum of squares and count of the scores of subject j's cycles against model k.
 struct CohortSums {
@@ -153,10 +164,11 @@ std::vector<Query> fuse_trials(const std::vector<Query>& cycles) {
   for (const auto& c : cycles) {
     auto [it, fresh] = at.emplace(c.trial, out.size());
     if (fresh) {
-      out.push_back({c.trial, c.trial, c.subject, std::vector<double>(c.scores.size(), 0.0), c.format, 0.0});
+      out.push_back({c.trial, c.trial, c.subject, std::vector<double>(c.scores.size(), 0.0), c.format, 0.0, -1, {}});
       n.push_back(0);
     }
     for (std::size_t k = 0; k < c.scores.size(); ++k) out[it->second].scores[k] += c.scores[k];
+    out[it->second].windows.insert(out[it->second].windows.end(), c.windows.begin(), c.windows.end());
     out[it->second].world += c.world;
     n[it->second] += 1;
   }
@@ -167,24 +179,40 @@ std::vector<Query> fuse_trials(const std::vector<Query>& cycles) {
   return out;
 }
 
+/// The statistic, named subject and true subject's rank of one query from its windows (NaN: a
+/// model outside its gallery).
+Decision decide_windows(const Query& q, WindowStat stat, const std::vector<int>& eligible) {
+  std::vector<double> mean;
+  const NormalisedScore n = window_statistic(q.windows, eligible.size(), stat, &mean);
+  Decision d;
+  d.statistic = n.statistic;
+  d.named = n.best >= 0 ? eligible[static_cast<std::size_t>(n.best)] : 0;
+  const auto truth = std::find(eligible.begin(), eligible.end(), q.subject);
+  if (q.subject && truth != eligible.end() && !std::isnan(q.windows[static_cast<std::size_t>(truth - eligible.begin())]))
+    d.rank = rank_of(mean, static_cast<std::size_t>(truth - eligible.begin()));
+  return d;
+}
+
+template <class Decide>
 OpensetLevel evaluate(const std::vector<Query>& genuine, const std::vector<Query>& loso,
-                      const std::vector<Query>& strangers, ScoreNorm norm, int F, const CohortSums& sums,
-                      const GenuineSums& gsums, const std::vector<int>& eligible, double far) {
+                      const std::vector<Query>& strangers, const Decide& decide_one, double far) {
   OpensetLevel L;
   std::vector<int> ranks;
   for (const auto& q : genuine) {
-    const Decision d = decide(q, norm, F, sums, gsums, eligible);
+    const Decision d = decide_one(q);
     L.genuine.push_back(d.statistic);
     L.genuine_id.push_back(q.id);
+    L.genuine_subject.push_back(q.subject);
     L.genuine_correct.push_back(d.named == q.subject ? 1 : 0);
     L.genuine_rank.push_back(d.rank);
   }
   for (const auto& q : loso) {
-    L.loso.push_back(decide(q, norm, F, sums, gsums, eligible).statistic);
+    L.loso.push_back(decide_one(q).statistic);
     L.loso_id.push_back(q.id);
+    L.loso_subject.push_back(q.subject);
   }
   for (const auto& q : strangers) {
-    L.stranger.push_back(decide(q, norm, F, sums, gsums, eligible).statistic);
+    L.stranger.push_back(decide_one(q).statistic);
     L.stranger_id.push_back(q.id);
   }
   if (L.genuine.empty() || L.loso.empty())
@@ -200,7 +228,15 @@ OpensetLevel evaluate(const std::vector<Query>& genuine, const std::vector<Query
   std::size_t named = 0;
   for (std::size_t i = 0; i < L.genuine.size(); ++i) named += L.genuine[i] >= L.threshold && L.genuine_correct[i];
   L.genuine_named = static_cast<double>(named) / static_cast<double>(L.genuine.size());
+  L.nested = nested_rates(L.genuine, L.genuine_subject, L.genuine_correct, L.loso, L.loso_subject, far);
   return L;
+}
+
+OpensetLevel evaluate(const std::vector<Query>& genuine, const std::vector<Query>& loso,
+                      const std::vector<Query>& strangers, ScoreNorm norm, int F, const CohortSums& sums,
+                      const GenuineSums& gsums, const std::vector<int>& eligible, double far) {
+  return evaluate(
+      genuine, loso, strangers, [&](const Query& q) { return decide(q, norm, F, sums, gsums, eligible); }, far);
 }
 
 void write_level(StoreWriter& w, const std::string& g, const std::string& level, const OpensetLevel& L) {
@@ -220,6 +256,10 @@ void write_level(StoreWriter& w, const std::string& g, const std::string& level,
   w.set_attr(g, level + "_stranger_rejected", L.stranger_rejected);
   w.set_attr(g, level + "_loso_rejected", L.loso_rejected);
   w.set_attr(g, level + "_genuine_named", L.genuine_named);
+  if (L.nested.valid) {
+    w.set_attr(g, level + "_genuine_named_nested", L.nested.genuine_named);
+    w.set_attr(g, level + "_loso_rejected_nested", L.nested.impostor_rejected);
+  }
 }
 
 /// `openset --queries-csv`: one row per cycle query, with its scores and its vector in the PCA
@@ -241,6 +281,22 @@ void write_queries_csv(const std::string& file, const std::vector<int>& el, cons
       for (int k = 0; k < n; ++k) t.num(x[k] * std::sqrt(sp.inv_lambda[k % sp.b]));
       t.row();
     }
+  t.close();
+}
+
+/// `openset --windows-csv`: one row per window of every cycle query, its score against every model.
+void write_windows_csv(const std::string& file, const std::vector<int>& el,
+                       const std::vector<std::pair<const char*, const std::vector<Query>*>>& groups) {
+  std::vector<std::string> cols{"kind", "id", "trial", "subject", "window"};
+  for (int s : el) cols.push_back("score_" + subject_name(s));
+  csv::Table t(file, cols);
+  for (const auto& [kind, qs] : groups)
+    for (const Query& q : *qs)
+      for (std::size_t w = 0; w * el.size() < q.windows.size(); ++w) {
+        t.text(kind).text(q.id).text(q.trial).num(q.subject).num(static_cast<std::int64_t>(w));
+        for (std::size_t k = 0; k < el.size(); ++k) t.num(q.windows[w * el.size() + k]);
+        t.row();
+      }
   t.close();
 }
 
@@ -291,10 +347,14 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   // in any variance (s's own model is dropped from the gallery afterwards).
   std::vector<std::vector<ScoredModel>> models_minus(need_action ? S : 0);
   for (std::size_t k = 0; k < models_minus.size(); ++k) models_minus[k] = models_with_action(world_minus[k]);
+  auto impostor_models = [&](int s) -> const std::vector<ScoredModel>& {
+    return need_action ? models_minus[enrolled_index(s)] : g.models;
+  };
   auto impostor_scores = [&](int s, const double* x) {
     if (!need_action) return gallery_scores(g, x);
-    return score_full_cycle(ctx, sp, x, models_minus[enrolled_index(s)]).scores;
+    return score_full_cycle(ctx, sp, x, impostor_models(s)).scores;
   };
+  const bool windows = opt.windows || !opt.windows_csv.empty();
   res.subjects.assign(el.begin(), el.end());
   res.formats = g.formats;
   for (const auto& spec : stranger_specs)
@@ -356,7 +416,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     for (std::size_t c = 0; c < tr.cycles.size(); ++c) {
       Query q{tr.spec.id + (stranger ? "" : "." + std::string(format_name(tr.spec.format))) + " cycle " +
                   std::to_string(c),
-              tr.spec.id, stranger ? 0 : tr.spec.subject, {}, format_name(tr.spec.format)};
+              tr.spec.id, stranger ? 0 : tr.spec.subject, {}, format_name(tr.spec.format), kNaN, -1, {}};
       (stranger ? strangers : cross_cycles).push_back(q);
       (stranger ? stranger_x : cross_x).push_back(project_and_resample(*g.pca, tr.postures[c], sp.b, sp.F));
       if (!stranger) cross_fmt.push_back(format_name(tr.spec.format));
@@ -366,7 +426,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
   // 2. Score: every enrolled cycle against every full model; per trial of a subject with >= 2
   // trials, its cycles (and its cross-format copies') against the models with that subject's
   // model relearnt without the trial; strangers and cross-format cycles against the full models.
-  std::vector<std::vector<double>> full_scores(enrolled.size());
+  std::vector<std::vector<double>> full_scores(enrolled.size()), full_windows(enrolled.size());
   std::vector<double> enrolled_world(enrolled.size(), kNaN), cross_world(cross_cycles.size(), kNaN);
   std::vector<std::vector<Query>> genuine_units(held.size()), cross_genuine_units(held.size());
   std::vector<std::vector<double>> cross_full(cross_cycles.size());
@@ -376,6 +436,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       if (j < enrolled.size()) {
         const double* x = sp.resampled.row(enrolled[j]).data();
         full_scores[j] = impostor_scores(ctx.subject[static_cast<std::size_t>(enrolled[j])], x);
+        if (windows) full_windows[j] = window_matrix(ctx, sp, x, impostor_models(ctx.subject[static_cast<std::size_t>(enrolled[j])]));
         if (opt.world)
           enrolled_world[j] = world_score(g, world_minus_subject(ctx.subject[static_cast<std::size_t>(enrolled[j])]), x);
         return;
@@ -399,7 +460,8 @@ OpensetResult run_openset(const OpensetOptions& opt) {
           const TestOutcome o = score_full_cycle(ctx, sp, x, models);
           genuine_units[j].push_back({trial + " cycle " + std::to_string(k++), trial, s, o.scores,
                                       g.cycle_format[static_cast<std::size_t>(r)],
-                                      opt.world ? world_score(g, world, x) : kNaN, r});
+                                      opt.world ? world_score(g, world, x) : kNaN, r,
+                                      windows ? window_matrix(ctx, sp, x, models) : std::vector<double>{}});
         }
         for (std::size_t c = 0; c < cross_cycles.size(); ++c)
           if (cross_cycles[c].trial == trial) {
@@ -413,6 +475,7 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       j -= held.size();
       if (j < strangers.size()) {
         strangers[j].scores = gallery_scores(g, stranger_x[j].data());
+        if (windows) strangers[j].windows = window_matrix(ctx, sp, stranger_x[j].data(), g.models);
         if (opt.world) strangers[j].world = world_score(g, *g.world, stranger_x[j].data());
         return;
       }
@@ -431,10 +494,11 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     const auto i = static_cast<std::size_t>(enrolled[j]);
     const int s = ctx.subject[i];
     Query q{ctx.trial[i] + " cycle " + std::to_string(cycle_in_trial[ctx.trial[i]]++), ctx.trial[i], s,
-            full_scores[j], g.cycle_format[i], enrolled_world[j], enrolled[j]};
+            full_scores[j], g.cycle_format[i], enrolled_world[j], enrolled[j], std::move(full_windows[j])};
     for (std::size_t k = 0; k < S; ++k) {
       if (el[k] == s) {
         q.scores[k] = kNaN;  // leave the subject out of the gallery
+        for (std::size_t w = k; w < q.windows.size(); w += S) q.windows[w] = kNaN;
         continue;
       }
       auto& a = sums.by_model[k][s];
@@ -489,6 +553,8 @@ OpensetResult run_openset(const OpensetOptions& opt) {
         x.push_back(stranger_x[i].data());
     write_queries_csv(opt.queries_csv, el, sp, {{"genuine", &genuine}, {"loso", &loso}, {"stranger", &strangers_same}}, x);
   }
+  if (!opt.windows_csv.empty())
+    write_windows_csv(opt.windows_csv, el, {{"genuine", &genuine}, {"loso", &loso}, {"stranger", &strangers_same}});
   const std::vector<Query> genuine_t = fuse_trials(genuine), loso_t = fuse_trials(loso),
                            strangers_t = fuse_trials(strangers_same);
   for (const auto& e : kScoreNormNames) {
@@ -506,6 +572,12 @@ OpensetResult run_openset(const OpensetOptions& opt) {
     }
     res.norms.push_back(std::move(n));
   }
+  if (windows)
+    for (const auto& e : kWindowStatNames) {
+      auto by = [&](const Query& q) { return decide_windows(q, e.value, el); };
+      res.windows.push_back({e.value, evaluate(genuine, loso, strangers_same, by, opt.far),
+                             evaluate(genuine_t, loso_t, strangers_t, by, opt.far)});
+    }
   res.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (!opt.write) return res;
 
@@ -544,6 +616,12 @@ OpensetResult run_openset(const OpensetOptions& opt) {
       write_level(w, gn + "/" + fmt, "cycle", L);
       write_level(w, gn + "/" + fmt, "trial", n.trial_by_format.at(fmt));
     }
+  }
+  for (const auto& e : res.windows) {
+    const std::string gn = grp + "/" + window_stat_name(e.stat);
+    w.create_group(gn);
+    write_level(w, gn, "cycle", e.cycle);
+    write_level(w, gn, "trial", e.trial);
   }
   std::vector<std::string> cross;
   for (const auto& [fmt, q] : cross_genuine) cross.push_back(fmt);

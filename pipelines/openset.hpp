@@ -61,12 +61,19 @@ struct OpensetOptions {
   /// coordinate k scaled by 1/sqrt(lambda_k)), for analyses outside gaitflow
   /// (scripts/openset_stats.py; docs/method.md "Open-set identification").
   std::string queries_csv;
+  /// Score every cycle query's windows of d postures too (score_windows_all: each window's best
+  /// over every model's phases, against the models its cycle is scored with).
+  bool windows = false;
+  /// Non-empty: write those window scores, one row per window (kind, id, trial, subject, window,
+  /// score against every enrolled model; NaN: not in its gallery).
+  std::string windows_csv;
 };
 
 /// One decision level (single cycles, or trials: the mean of their cycles' score vectors).
 struct OpensetLevel {
   std::vector<double> genuine, loso, stranger;  ///< the statistic of every query
   std::vector<std::string> genuine_id, loso_id, stranger_id;  ///< the query (trial, or "trial cycle k")
+  std::vector<int> genuine_subject, loso_subject;  ///< the query's true subject
   std::vector<char> genuine_correct;  ///< the genuine query's best model is its subject
   std::vector<int> genuine_rank;      ///< rank of its subject's model (1 = best)
   Roc roc;           ///< genuine vs every impostor (leave-one-subject-out and strangers)
@@ -76,6 +83,9 @@ struct OpensetLevel {
   /// With `threshold`: fractions of strangers / leave-one-subject-out queries rejected
   /// (`unknown`) and of genuine queries accepted and named correctly.
   double stranger_rejected = 0, loso_rejected = 0, genuine_named = 0;
+  /// The genuine named and leave-one-subject-out rejected at a threshold calibrated without the
+  /// query's subject (nested_rates): out of sample for every query, as a stranger's rate is.
+  NestedRates nested;
 };
 
 struct OpensetNorm {
@@ -86,10 +96,17 @@ struct OpensetNorm {
   std::map<std::string, OpensetLevel> cycle_by_format, trial_by_format;
 };
 
+/// The open-set evaluation of a window statistic (OpensetOptions::windows).
+struct OpensetWindows {
+  WindowStat stat = WindowStat::Mean;
+  OpensetLevel cycle, trial;  ///< a cycle's windows; every window of a trial's cycles
+};
+
 struct OpensetResult {
   std::string key;                 ///< /openset/<key> (the gallery's scoring key)
   std::vector<std::int32_t> subjects;  ///< enrolled
   std::vector<OpensetNorm> norms;  ///< every normalisation, kScoreNormNames order
+  std::vector<OpensetWindows> windows;  ///< every window statistic (OpensetOptions::windows), kWindowStatNames order
   ScoreNorm default_norm = kDefaultScoreNorm;
   std::string calibration;  ///< "eer" or "far=<x>"
   std::vector<std::string> formats;  ///< the training data's formats

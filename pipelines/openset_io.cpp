@@ -8,6 +8,7 @@
 #include <iomanip>
 #include <map>
 #include <ostream>
+#include <sstream>
 
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
@@ -132,26 +133,38 @@ void print_openset(const OpensetResult& r, std::ostream& out) {
       << " trials; covariance " << r.covariance
       << "\nthresholds calibrated on the training set alone (genuine vs leave-one-subject-out, "
       << r.calibration << "); EER over every impostor, strangers included\n";
-  out << "norm    level       EER    EER(train)  threshold    named   LOSO unk  strangers unk   CMC 1..5\n";
+  out << "norm       level       EER    EER(train)  threshold    named   LOSO unk  strangers unk   CMC 1..5"
+         "             nested: named  LOSO unk\n";
+  auto row = [&](const std::string& name, const std::string& label, const OpensetLevel& L, bool is_default) {
+    out << std::left << std::setw(11) << name << std::setw(10) << label << std::right << std::fixed
+        << std::setprecision(1) << std::setw(6) << 100 * L.roc.eer << "%" << std::setw(10) << 100 * L.roc_training.eer
+        << "%" << std::setprecision(3) << std::setw(12) << L.threshold << std::setprecision(1) << std::setw(8)
+        << 100 * L.genuine_named << "%" << std::setw(9) << 100 * L.loso_rejected << "%" << std::setw(13);
+    if (L.stranger.empty()) out << "-" << " ";
+    else out << 100 * L.stranger_rejected << "%";
+    out << "  ";
+    std::ostringstream cmc;
+    for (double c : L.cmc) cmc << " " << std::fixed << std::setprecision(1) << 100 * c;
+    out << std::left << std::setw(26) << cmc.str() << std::right;
+    if (L.nested.valid)
+      out << std::setw(13) << 100 * L.nested.genuine_named << "%" << std::setw(9) << 100 * L.nested.impostor_rejected
+          << "%";
+    else out << std::setw(14) << "-" << std::setw(10) << "-";
+    out << (is_default ? "   (default)" : "") << "\n";
+  };
   for (const auto& n : r.norms) {
-    std::vector<std::pair<std::string, const OpensetLevel*>> rows{{"cycle", &n.cycle}, {"trial", &n.trial}};
+    row(score_norm_name(n.norm), "cycle", n.cycle, n.norm == r.default_norm);
+    row(score_norm_name(n.norm), "trial", n.trial, false);
     for (const auto& [fmt, L] : n.cycle_by_format) {
-      rows.emplace_back(fmt + " cycle", &L);
-      rows.emplace_back(fmt + " trial", &n.trial_by_format.at(fmt));
-    }
-    for (const auto& [label, L] : rows) {
-      out << std::left << std::setw(8) << score_norm_name(n.norm) << std::setw(10) << label
-          << std::right << std::fixed << std::setprecision(1) << std::setw(6) << 100 * L->roc.eer << "%"
-          << std::setw(10) << 100 * L->roc_training.eer << "%" << std::setprecision(3) << std::setw(12)
-          << L->threshold << std::setprecision(1) << std::setw(8) << 100 * L->genuine_named << "%" << std::setw(9)
-          << 100 * L->loso_rejected << "%" << std::setw(13);
-      if (L->stranger.empty()) out << "-" << " ";
-      else out << 100 * L->stranger_rejected << "%";
-      out << "  ";
-      for (double c : L->cmc) out << " " << std::setprecision(1) << 100 * c;
-      out << (n.norm == r.default_norm && L == &n.cycle ? "   (default)" : "") << "\n";
+      row(score_norm_name(n.norm), fmt + " cycle", L, false);
+      row(score_norm_name(n.norm), fmt + " trial", n.trial_by_format.at(fmt), false);
     }
   }
+  for (const auto& w : r.windows) {
+    row(window_stat_name(w.stat), "cycle", w.cycle, false);
+    row(window_stat_name(w.stat), "trial", w.trial, false);
+  }
+  out << std::defaultfloat;
   if (!r.skipped.empty()) {
     out << "skipped:\n";
     for (const auto& s : r.skipped) out << "  " << s << "\n";

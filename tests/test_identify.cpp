@@ -352,6 +352,51 @@ TEST_CASE("Open-set maths: ROC and EER, threshold at a FAR, CMC, score normalisa
   CHECK(parse_score_norm("world") == ScoreNorm::World);
 }
 
+TEST_CASE("Open-set maths: window statistics and the nested (leave-one-subject-out) calibration",
+          "[identify][openset]") {
+  // Four windows against three models; the third is outside the query's gallery (NaN).
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<double> m{-1, -2, nan, -1, -3, nan, -5, -2, nan, -9, -2, nan};
+  std::vector<double> mean;
+  const NormalisedScore wm = window_statistic(m, 3, WindowStat::Mean, &mean);
+  CHECK(wm.best == 1);  // means -4, -2.25 (the NaN model never wins)
+  CHECK(wm.statistic == -2.25);
+  CHECK(mean[0] == -4.0);
+  CHECK(mean[2] == std::numeric_limits<double>::lowest());
+  CHECK(rank_of(mean, 0) == 2);
+  const NormalisedScore md = window_statistic(m, 3, WindowStat::Median);
+  CHECK(md.best == 1);
+  CHECK(md.statistic == -2.0);  // -3 -2 -2 -2
+  const NormalisedScore v = window_statistic(m, 3, WindowStat::Vote);
+  CHECK(v.best == 1);  // 2 votes each: the larger mean
+  CHECK(v.statistic == 0.5);
+  // Three windows vote for model 0, whose mean one bad window spoils: vote and mean disagree.
+  const std::vector<double> m2{-1, -2, -1, -2, -1, -2, -100, -2};
+  CHECK(window_statistic(m2, 2, WindowStat::Vote).best == 0);
+  CHECK(window_statistic(m2, 2, WindowStat::Vote).statistic == 0.75);
+  CHECK(window_statistic(m2, 2, WindowStat::Mean).best == 1);
+  CHECK_THROWS(window_statistic(m2, 3, WindowStat::Mean));
+  CHECK_THROWS(window_statistic({}, 2, WindowStat::Mean));
+  CHECK(std::string(window_stat_name(WindowStat::Median)) == "win-median");
+  // Nested: subject s's queries meet the threshold of the others' genuine and impostor queries.
+  // s = 1: the others' EER threshold is 5 (genuine 5, 6 against impostors 4, 3): 10 named, 7 accepted;
+  // s = 2: 7 (genuine 10, 6; impostors 7, 3): 5 rejected, 4 rejected; s = 3: 7: 6 rejected, 3 rejected.
+  const std::vector<double> g{10, 5, 6}, im{7, 4, 3};
+  const std::vector<int> gs{1, 2, 3}, is{1, 2, 3};
+  const NestedRates n = nested_rates(g, gs, {1, 1, 1}, im, is, -1);
+  REQUIRE(n.valid);
+  CHECK(n.genuine_named == Approx(1.0 / 3));
+  CHECK(n.impostor_rejected == Approx(2.0 / 3));
+  // In sample (one threshold from every query: 6, FAR 1/3 = FRR 1/3) the rates would be 2/3 and 2/3.
+  CHECK(roc_curve(g, im).eer_threshold == 6.0);
+  CHECK(nested_rates(g, gs, {0, 1, 1}, im, is, -1).genuine_named == 0.0);  // named wrongly
+  const NestedRates f = nested_rates(g, gs, {1, 1, 1}, im, is, 0.0);  // above every other impostor
+  CHECK(f.genuine_named == Approx(1.0 / 3));
+  CHECK(f.impostor_rejected == Approx(2.0 / 3));
+  // Subject 1 alone has genuine queries: its complement cannot calibrate.
+  CHECK_FALSE(nested_rates({10}, {1}, {1}, im, is, -1).valid);
+  CHECK_THROWS(nested_rates(g, {1, 2}, {1, 1, 1}, im, is, -1));
+}
 TEST_CASE("Full-cycle tests keep every subject's score, stored as [tests x subjects]", "[identify][openset]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
@@ -434,15 +479,24 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
   o.params.alpha = 0;
   o.params.covariance = Covariance::Pca;  // the distances above are in the PCA metric
   o.write = false;
+  o.windows = true;  // the window statistics' queries too: their windows meet the same models
   const OpensetResult r = run_openset(o);
   const OpensetLevel& L = r.norms.front().cycle;
   REQUIRE(L.genuine.size() == 8);
   REQUIRE(L.loso.size() == 8);
-  for (std::size_t i = 0; i < L.genuine.size(); ++i) {
-    INFO(L.genuine_id[i]);
-    const bool first = L.genuine_id[i].rfind("10_", 0) == 0;
-    CHECK(L.genuine_correct[i] == (first ? 0 : 1));
-    CHECK(L.genuine_rank[i] == (first ? 2 : 1));
+  REQUIRE(r.windows.size() == kWindowStatNames.size());
+  std::vector<std::pair<const OpensetLevel*, std::size_t>> levels{{&L, 8}, {&r.norms.front().trial, 4}};
+  for (const auto& w : r.windows) levels.insert(levels.end(), {{&w.cycle, 8}, {&w.trial, 4}});  // 4 trials
+  for (const auto& [lv, n] : levels) {
+    REQUIRE(lv->genuine.size() == n);
+    for (std::size_t i = 0; i < lv->genuine.size(); ++i) {
+      INFO(lv->genuine_id[i]);
+      const bool first = lv->genuine_id[i].rfind("10_", 0) == 0;
+      CHECK(lv->genuine_correct[i] == (first ? 0 : 1));
+      CHECK(lv->genuine_rank[i] == (first ? 2 : 1));
+      CHECK(lv->genuine_subject[i] == (first ? 10 : 11));
+    }
+    CHECK(lv->nested.valid);  // two subjects with genuine and impostor queries each
   }
   // The world model of a query leaves out what its subject's model does: a genuine query's trial,
   // a leave-one-subject-out query's whole subject (a stranger is in no world model either).
