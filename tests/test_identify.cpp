@@ -480,7 +480,31 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
   o.params.covariance = Covariance::Pca;  // the distances above are in the PCA metric
   o.write = false;
   o.windows = true;  // the window statistics' queries too: their windows meet the same models
+  o.windows_csv = tmp / "w.csv";
   const OpensetResult r = run_openset(o);
+  {
+    // --windows-csv: one row per window (F - d + 1 = 45 per cycle) of the 8 genuine and 8
+    // leave-one-subject-out cycles; a leave-one-subject-out window's own model is nan.
+    std::ifstream in(o.windows_csv);
+    std::string line;
+    std::getline(in, line);
+    CHECK(line == "kind,id,trial,subject,window,score_10,score_11");
+    std::size_t rows = 0, own_nan = 0, loso = 0;
+    while (std::getline(in, line)) {
+      std::vector<std::string> c;
+      std::stringstream ss(line);
+      for (std::string x; std::getline(ss, x, ',');) c.push_back(x);
+      REQUIRE(c.size() == 7);
+      ++rows;
+      if (c[0] == "loso") {
+        ++loso;
+        own_nan += std::isnan(std::stod(c[c[3] == "10" ? 5 : 6])) && !std::isnan(std::stod(c[c[3] == "10" ? 6 : 5]));
+      }
+    }
+    CHECK(rows == 16 * 45);
+    CHECK(loso == 8 * 45);
+    CHECK(own_nan == loso);
+  }
   const OpensetLevel& L = r.norms.front().cycle;
   REQUIRE(L.genuine.size() == 8);
   REQUIRE(L.loso.size() == 8);
