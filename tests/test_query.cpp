@@ -193,7 +193,7 @@ TEST_CASE("Open set on the paper set: train calibrates a threshold, identify --q
                             (d / "bvh/08").string(),
                         log) == 0);
   INFO(slurp(log));
-  CHECK(slurp(log).find("raw     bvh cycle") != std::string::npos);
+  CHECK(slurp(log).find("raw        bvh cycle") != std::string::npos);
   {
     const Store st = Store::open_read(store);
     const Calibration c = read_calibration(st, r.key, ScoreNorm::Raw, false);
