@@ -3,7 +3,7 @@
 target at the trial level; docs/method.md "Trial-level decisions").
 
     gaitflow openset --store paper.h5 --strangers DIRS... --queries-csv q.csv --windows-csv w.csv
-    /usr/bin/python3 scripts/openset_trials.py q.csv w.csv
+    /usr/bin/python3 scripts/openset_trials.py q.csv w.csv [v.csv]
 
 A trial's evidence is its cycles' full-cycle scores (q.csv) or every window of its cycles (w.csv),
 each a vector over the enrolled models (NaN: outside the query's gallery). The named model is the
@@ -17,6 +17,8 @@ leave-one-subject-out trials rejected at it, the same with each subject's thresh
 without that subject (nested), the strangers rejected, and an oracle bound: the most genuine
 trials named at any threshold that rejects >= 95% of the strangers (chosen on the strangers, so
 not a method: it shows what no threshold can exceed).
+With a third table v.csv (`--windows-csv` of another run, e.g. `--covariance pca`): a trial named by
+the vote of v.csv's windows, accepted on the mean of q.csv's cycle scores against that subject.
 """
 import collections
 import csv
@@ -42,13 +44,13 @@ def read_groups(path):
     return subjects, {k: np.where(np.isnan(v := np.array(m)), -np.inf, v) for k, m in groups.items()}
 
 
-def cycle_stats(M):
+def cycle_stats(M, key=None):
     w = int(np.argmax(M.mean(0)))
     c = M[:, w]
     return w, {"cycles mean": c.mean(), "cycles median": np.median(c), "cycles min": c.min(), "cycles max": c.max()}
 
 
-def window_stats(M):
+def window_stats(M, key=None):
     w = int(np.argmax(M.mean(0)))
     c = M[:, w]
     other = np.delete(M, w, axis=1).max(1) if M.shape[1] > 1 else np.zeros(len(c))
@@ -56,10 +58,21 @@ def window_stats(M):
                "windows margin": np.mean(c - other)}
 
 
+def voted_stats(votes_of):
+    """Named by the most windows of the same trial in another table; statistic: the cycles' mean."""
+    def stats(M, key):
+        V = votes_of[key]
+        votes = np.where(np.isinf(V).all(0), -1, np.bincount(V.argmax(1), minlength=V.shape[1]))
+        w = int(np.argmax(votes))
+        return w, {"voted, mean": M.mean(0)[w]}
+    return stats
+
+
 def report(subjects, groups, stats):
     by = collections.defaultdict(lambda: collections.defaultdict(list))
-    for (kind, _, subject), M in groups.items():
-        w, values = stats(M)
+    for key, M in groups.items():
+        kind, _, subject = key
+        w, values = stats(M, key)
         for name, v in values.items():
             by[name][kind].append((v, subjects[w] == subject, subject))
     for name, d in by.items():
@@ -86,15 +99,20 @@ def report(subjects, groups, stats):
         print(line)
 
 
-def main(queries_csv, windows_csv):
+def main(queries_csv, windows_csv, votes_csv=None):
     subjects, groups = read_groups(queries_csv)
     print("trials: %d genuine, %d leave-one-subject-out, %d strangers" % tuple(
         sum(k[0] == kind for k in groups) for kind in ("genuine", "loso", "stranger")))
     report(subjects, groups, cycle_stats)
     report(*read_groups(windows_csv), window_stats)
+    if votes_csv:
+        vs, votes = read_groups(votes_csv)
+        assert list(vs) == list(subjects), "the tables enrol different subjects"
+        report(subjects, groups, voted_stats(votes))
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 3:
-        sys.exit("usage: openset_trials.py QUERIES.csv WINDOWS.csv (gaitflow openset --queries-csv --windows-csv)")
-    main(sys.argv[1], sys.argv[2])
+    if len(sys.argv) not in (3, 4):
+        sys.exit("usage: openset_trials.py QUERIES.csv WINDOWS.csv [VOTES.csv] (gaitflow openset --queries-csv "
+                 "--windows-csv)")
+    main(*sys.argv[1:])
