@@ -522,6 +522,22 @@ TEST_CASE("Open set: a genuine query's whole trial is left out of its subject's 
     }
     CHECK(lv->nested.valid);  // two subjects with genuine and impostor queries each
   }
+  {
+    // The window statistics do not depend on the thread count: bitwise the same with 1 and 2.
+    OpensetOptions o1 = o, o2 = o;
+    o1.windows_csv = o2.windows_csv = "";
+    o1.threads = 1;
+    o2.threads = 2;
+    const OpensetResult r1 = run_openset(o1), r2 = run_openset(o2);
+    REQUIRE(r1.windows.size() == r2.windows.size());
+    for (std::size_t k = 0; k < r1.windows.size(); ++k)
+      for (const auto& [a, b] : {std::pair{&r1.windows[k].cycle, &r2.windows[k].cycle},
+                                 std::pair{&r1.windows[k].trial, &r2.windows[k].trial}}) {
+        CHECK(a->genuine == b->genuine);
+        CHECK(a->loso == b->loso);
+        CHECK(a->threshold == b->threshold);
+      }
+  }
   // The world model of a query leaves out what its subject's model does: a genuine query's trial,
   // a leave-one-subject-out query's whole subject (a stranger is in no world model either).
   const auto gal = identify_detail::load_gallery(store, o.sync, o.model, o.params, 1, true);
