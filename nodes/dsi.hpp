@@ -113,6 +113,7 @@ class DsiWorkspace {
     std::ptrdiff_t stride = 0;        ///< B row length
     std::vector<std::ptrdiff_t> off;  ///< where a tile column goes in B (per absolute column)
     std::vector<T, CacheAligned<T>> band;
+    std::vector<T, CacheAligned<T>> tile;  ///< phase 1's W rows of (n, m) costs (row_len_ each)
   };
   PairBand<double> pair_;
 };

@@ -18,19 +18,19 @@ constexpr int kPad = dsi_avx512::kPadBytes / static_cast<int>(sizeof(double));
 /// The zero row's index in DsiWorkspace::rows_ (dsi.cpp: kRolling = kTileRows + 1 rolling rows).
 constexpr int kZeroRow = dsi_avx512::kTileRows + 1;
 
-using PairFn = void (*)(const double*, int, const double*, std::ptrdiff_t, const double*, double*, int, int, int, int,
-                        double, const DsiWorkspace::PairBand<double>&, double*);
+using BlockFn = void (*)(const double*, int, const double*, std::ptrdiff_t, const double*, double* const*, int, int,
+                         int, int, double, const DsiWorkspace::PairBand<double>&, double*, double*, std::ptrdiff_t);
 template <int KC>
-void pair_rows_double(const double* xn, int b, const double* xm, std::ptrdiff_t ld, const double* prev, double* last,
-                      int p0, int R, int F, int D, double mu, const DsiWorkspace::PairBand<double>& pb,
-                      double* band) {
-  dsi_avx512::pair_rows<double, KC>(xn, b, xm, ld, prev, last, p0, R, F, D, mu, pb, band);
+void pair_block_double(const double* xn, int b, const double* xm, std::ptrdiff_t ld, const double* prev,
+                       double* const* rows, int p0, int R, int F, int D, double mu,
+                       const DsiWorkspace::PairBand<double>& pb, double* band, double* tile, std::ptrdiff_t tile_ld) {
+  dsi_avx512::pair_block<double, KC>(xn, b, xm, ld, prev, rows, p0, R, F, D, mu, pb, band, tile, tile_ld);
 }
 template <std::size_t... I>
-constexpr std::array<PairFn, sizeof...(I) + 1> pair_table(std::index_sequence<I...>) {
-  return {&pair_rows_double<0>, &pair_rows_double<static_cast<int>(I) + 1>...};
+constexpr std::array<BlockFn, sizeof...(I) + 1> block_table(std::index_sequence<I...>) {
+  return {&pair_block_double<0>, &pair_block_double<static_cast<int>(I) + 1>...};
 }
-constexpr auto kPairRows = pair_table(std::make_index_sequence<kUnrolled>{});
+constexpr auto kPairBlocks = block_table(std::make_index_sequence<kUnrolled>{});
 #endif
 
 }  // namespace
@@ -47,16 +47,18 @@ DsiPairDistances dsi_distance_both_prepared(const double* xn, const double* xm, 
     double* rows = ws.rows_.data();
     const double* zero = rows + kZeroRow * len + kPad;
     double* const mn_rows[2] = {rows + 2 * len + kPad, rows + 3 * len + kPad};
-    const PairFn fn = kPairRows[b <= kUnrolled ? static_cast<std::size_t>(b) : 0];
     double* band = pb.band.data();
+    const std::size_t tile_size = static_cast<std::size_t>(W) * static_cast<std::size_t>(len);
+    if (pb.tile.size() < tile_size) pb.tile.assign(tile_size, 0.0);
+    double* const nm_rows[2] = {rows + kPad, rows + len + kPad};
+    const BlockFn blk = kPairBlocks[b <= kUnrolled ? static_cast<std::size_t>(b) : 0];
     const double* prev = zero;
-    double* last = nullptr;
-    for (int p0 = 0, blk = 0; p0 < F; p0 += W, ++blk) {  // phase 1: (n, m) in blocks of W rows, B filled
-      last = rows + (blk & 1) * len + kPad;
-      fn(xn, b, ws.xmt_.data(), ws.ld_, prev, last, p0, std::min(W, F - p0), F, D, params.mu, pb, band);
-      prev = last;
+    for (int p0 = 0; p0 < F; p0 += W) {  // phase 1: (n, m) in blocks of W rows, B filled
+      const int R = std::min(W, F - p0);
+      blk(xn, b, ws.xmt_.data(), ws.ld_, prev, nm_rows, p0, R, F, D, params.mu, pb, band, pb.tile.data() + kPad, len);
+      prev = nm_rows[(p0 + R - 1) & 1];
     }
-    const double nm = last[F - 1 + D];  // S(F-1, 0)
+    const double nm = prev[F - 1 + D];  // S(F-1, 0)
     return {nm, dsi_avx512::pair_mn_rows<double>(pb, zero, mn_rows, params.mu)};  // phase 2: (m, n)
   }
 #endif

@@ -6,15 +6,15 @@
 // The cost band of (m, n) is the band of (n, m) read along its diagonals: with q = p + d,
 // E_{m,n}(q mod F, -d) = E_{n,m}(p, d) bitwise, since (a - b)² = (b - a)² exactly (negation is
 // exact and round-to-nearest is symmetric). So the kernel computes every cost once:
-// - Phase 1, the (n, m) DP in blocks of W rows (W = lanes of a vector). For each W-column vector
-//   J of the xmt layout (dsi_common.hpp: column j = sample j - D of x_m), the tile's W rows get
-//   their cost vectors E[r] (x_m's column vector loaded once per dimension for all W rows, x_n(p)
-//   broadcast from memory; t = x_m - x_n, e = fma(t, t, e), k = 0..b-1: the reference's
-//   operations up to the sign of t); the rows' DP updates follow in registers (only a block's last
-//   row is stored: the next block's first row reads it); then the W x W tile is transposed in
-//   registers and its columns stored into the band buffer B laid out for the (m, n) DP: column
+// - Phase 1, the (n, m) DP in blocks of W rows (W = lanes of a vector). First the block's cost
+//   tiles: for each W-column vector J of the xmt layout (dsi_common.hpp: column j = sample j - D
+//   of x_m), the W rows' cost vectors E[r] (x_m's column vector loaded once per dimension for all
+//   W rows, x_n(p) broadcast from memory; t = x_m - x_n, e = fma(t, t, e), k = 0..b-1: the
+//   reference's operations up to the sign of t), stored into a W-row cost buffer (L1) and,
+//   transposed in registers, into the band buffer B laid out for the (m, n) DP: column
 //   qabs = J + c - D of the tile is (m, n)'s row q' = qabs mod F, and the tile's rows p0 .. p0+W-1
-//   are that row's cells p_ext = p + q' - qabs (disparity d' = p_ext - q').
+//   are that row's cells p_ext = p + q' - qabs (disparity d' = p_ext - q'). The tiles do not
+//   depend on one another. Then the block's W DP rows over the cost buffer, row by row.
 // - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B).
 // Both DPs are column-indexed exactly as dsi_row_avx512.hpp's rows: (n, m) row p at columns
 // p + d + D, (m, n) row q' at columns q' + d' + Dr with Dr = D rounded up to a multiple of W (so
@@ -127,35 +127,37 @@ void prepare_band(DsiWorkspace::PairBand<T>& pb, int F, int D) {
 /// What a tile column needs.
 template <class T, int KC>
 struct PairCtx {
-  using V = typename Vec<T>::V;
   static constexpr int W = Vec<T>::kW;
   const T* xr[W];  ///< x_n(p0 + r), r < W (rows past the cycle repeat its last row)
   int b;
   const T* xm;  ///< xmt, column 0 of dimension 0
   std::ptrdiff_t ld;
-  V vmu, one, inf;
 };
 
-/// Cost vectors of the tile's W rows at column vector J (the operations of row_block per cell).
+/// Cost vectors of the tile's W rows at column vector J (the operations of row_block per cell, up
+/// to the sign of t: t = x_m - x_n, e = fma(t, t, e), k = 0..b-1). For a compile-time b the W
+/// rows' x_n values come from one pointer (xw: W rows of KC values, consecutive), broadcast from
+/// memory straight into the subtractions, so they need no register per row. (Two of the
+/// subtractions as fnmadd, as row_block does, measured no faster here, within 1%.)
 template <class T, int KC>
-[[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, int J, typename Vec<T>::V* e) {
+[[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
+                                              typename Vec<T>::V* e) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
   for (int r = 0; r < W; ++r) e[r] = O::zero();
+  const T* x = c.xm + J;
   if constexpr (KC > 0) {
 #pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k) {
-      const V xm = O::load(c.xm + k * c.ld + J);
+    for (int k = 0; k < KC; ++k, x += c.ld) {
+      const V xm = O::load(x);
 #pragma GCC unroll 16
       for (int r = 0; r < W; ++r) {
-        const V xn = O::set1(c.xr[r][k]);
-        const V t = k < kOnFma ? O::fnmadd(xn, c.one, xm) : O::sub(xm, xn);  // x_m - x_n, rounded once
+        const V t = O::sub(xm, O::set1(xw[r * KC + k]));
         e[r] = O::fmadd(t, t, e[r]);
       }
     }
   } else {
-    const T* x = c.xm + J;
     for (int k = 0; k < c.b; ++k, x += c.ld) {
       const V xm = O::load(x);
 #pragma GCC unroll 16
@@ -177,95 +179,125 @@ template <class T>
   return O::add(e, O::min(O::add(O::min(r, l), vmu), s));
 }
 
-/// Phase 1 for rows p0 .. p0+R-1 (R <= W, p0 a multiple of W). prev: column 0 of row p0-1 (or of
-/// the zero row); last: column 0 of the buffer that receives row p0+R-1.
-template <class T, int KC>
-void pair_rows(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* __restrict prev,
-               T* __restrict last, int p0, int R, int F, int D, T mu, const DsiWorkspace::PairBand<T>& pb, T* __restrict band) {
+/// Where a DP row's vectors start: the one holding column lo - 1, or 0 (then column -1, in the
+/// pad before column 0, is set to +inf in `cur`). As row() in dsi_row_avx512.hpp.
+template <class T>
+[[gnu::always_inline]] inline int dp_row_start(T* cur, int lo) {
+  constexpr int W = Vec<T>::kW;
+  int j0 = (lo - 1) & ~(W - 1);
+  if (j0 < 0) {
+    Vec<T>::store(cur - W, Vec<T>::set1(Vec<T>::kInfinity));
+    j0 = 0;
+  }
+  return j0;
+}
+
+/// One DP row over a row of costs: for the vectors J from the one holding column lo - 1 to the
+/// one holding hi + 1, cur[J] = dp_step(e[J], prev[J - W], prev[J]), lanes outside the band
+/// [lo, hi] +inf (as row<T, KC> stores them). e, prev, cur: column 0 pointers (e's lanes outside
+/// the band are never used).
+template <class T>
+[[gnu::always_inline]] inline void dp_row(const T* __restrict e, const T* __restrict prev, T* __restrict cur, int lo,
+                                          int hi, typename Vec<T>::V vmu) {
   using O = Vec<T>;
   using V = typename O::V;
   using M = typename O::M;
+  constexpr int W = O::kW;
+  const int j0 = dp_row_start(cur, lo);
+  const int jl = (hi + 1) & ~(W - 1);
+  const M m_lo = band_mask<T>(j0, lo, hi), m_hi = band_mask<T>(jl, lo, hi);
+  V a = O::load(prev + j0 - W);
+  {
+    const V r = O::load(prev + j0);
+    V out = O::blend_inf(m_lo, dp_step<T>(O::load(e + j0), a, r, vmu));
+    if (j0 == jl) out = O::blend_inf(m_hi, out);
+    O::store(cur + j0, out);
+    a = r;
+  }
+  int J = j0 + W;
+#pragma GCC unroll 4
+  for (; J < jl; J += W) {
+    const V r = O::load(prev + J);
+    O::store(cur + J, dp_step<T>(O::load(e + J), a, r, vmu));
+    a = r;
+  }
+  if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu)));
+}
+
+/// A tile column's cost rows into `tile` (row r at tile + r * tile_ld, column-indexed as the DP
+/// rows), their transpose into B (unmasked where every row and lane is in band: inner).
+template <class T>
+[[gnu::always_inline]] inline void emit_tile(const typename Vec<T>::V* e, int J, int p0, int R, int D, bool inner,
+                                             const std::ptrdiff_t* off, T* __restrict band, T* __restrict tile,
+                                             std::ptrdiff_t tile_ld) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  using M = typename O::M;
+  constexpr int W = O::kW;
+#pragma GCC unroll 16
+  for (int r = 0; r < W; ++r) O::store(tile + r * tile_ld + J, e[r]);
+  V col[W];
+  Transpose<T>::run(e, col);
+  if (inner) {
+#pragma GCC unroll 16
+    for (int cc = 0; cc < W; ++cc) O::storeu(band + off[J + cc - D] + p0, col[cc]);
+  } else {
+#pragma GCC unroll 16
+    for (int cc = 0; cc < W; ++cc) {
+      const int qabs = J + cc - D;
+      // Rows r < R with |qabs - (p0 + r)| <= D.
+      const int from = std::max(qabs - D - p0, 0), to = std::min(qabs + D - p0, R - 1);
+      if (from > to) continue;
+      const M m = static_cast<M>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
+      O::mask_storeu(band + off[qabs] + p0, m, col[cc]);
+    }
+  }
+}
+
+/// Phase 1 for rows p0 .. p0+R-1 (R <= W, p0 a multiple of W), costs and DP apart: first every
+/// tile column J of the block (the cost vectors of its R rows into `tile`, transposed into B:
+/// emit_tile), with no dependency between tile columns; then the R DP rows over `tile`, each a
+/// row of independent vectors (dp_row). (In the previous kernel the block's DP ran in registers
+/// per tile column, a chain of W dependent DP steps per column that the tiles' arithmetic could
+/// not hide.) rows: the (n, m) DP row buffers, row p in rows[p & 1]; prev: row p0-1 (or the zero
+/// row). The cells and their operations are those of row<T, KC>.
+template <class T, int KC>
+void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* prev,
+                T* const* rows, int p0, int R, int F, int D, T mu, const DsiWorkspace::PairBand<T>& pb,
+                T* __restrict band, T* __restrict tile, std::ptrdiff_t tile_ld) {
+  using O = Vec<T>;
+  using V = typename O::V;
   constexpr int W = O::kW;
   PairCtx<T, KC> c;
   for (int r = 0; r < W; ++r) c.xr[r] = xn + static_cast<std::ptrdiff_t>(std::min(p0 + r, F - 1)) * b;
   c.b = b;
   c.xm = xm;
   c.ld = ld;
-  c.vmu = O::set1(mu);
-  c.one = O::set1(T(1));
-  asm("" : "+v"(c.one));
-  c.inf = O::set1(O::kInfinity);
-  int j0[W], jl[W];
-  M m_lo[W], m_hi[W];
-  for (int r = 0; r < R; ++r) {
-    const int lo = p0 + r, hi = lo + 2 * D;
-    j0[r] = (lo - 1) & ~(W - 1);
-    if (j0[r] < 0) j0[r] = 0;  // p = 0: column -1 is +inf (sold below)
-    jl[r] = (hi + 1) & ~(W - 1);
-    m_lo[r] = band_mask<T>(j0[r], lo, hi);
-    m_hi[r] = band_mask<T>(jl[r], lo, hi);
-  }
-  V sold[W];  // row r at J - W (+inf where not computed)
-  for (int r = 0; r < W; ++r) sold[r] = c.inf;
-  V pa = O::load(prev + j0[0] - W);  // row p0-1 at J - W
   const std::ptrdiff_t* off = pb.off.data() + D + W;
-  const int Jend = jl[R - 1];
-  // Full tile columns: every row in range and unmasked, every B column unmasked (see the top).
+  // Tile columns: the vectors holding the block's band columns p0 .. p0+R-1+2D. Those where
+  // every row is in band at every lane (Jin0 .. Jin1, full blocks only) store B unmasked.
+  const int Jend = (p0 + R - 1 + 2 * D) & ~(W - 1);
+  const int Jin0 = p0 + W, Jin1 = ((p0 + 2 * D + 1) & ~(W - 1)) - W;
   const bool full_block = R == W;
-  const int Jin0 = j0[R - 1] + W, Jin1 = jl[0] - W;
-  for (int J = j0[0]; J <= Jend; J += W) {
+  // x_n's W rows from one pointer (rows past the cycle repeat its last row).
+  T xpad[W * (KC > 0 ? KC : 1)];
+  const T* xw = xn + static_cast<std::ptrdiff_t>(p0) * b;
+  if (KC > 0 && p0 + W > F) {
+    for (int r = 0; r < W; ++r)
+      for (int k = 0; k < KC; ++k) xpad[r * KC + k] = c.xr[r][k];
+    xw = xpad;
+  }
+  for (int J = p0; J <= Jend; J += W) {
     V e[W];
-    tile_costs<T, KC>(c, J, e);
-    const V pr = O::load(prev + J);
-    const bool inner = full_block && J >= Jin0 && J <= Jin1;
-    V a = pa, rr = pr;
-    if (inner) {
-#pragma GCC unroll 16
-      for (int r = 0; r < W; ++r) {
-        const V out = dp_step<T>(e[r], a, rr, c.vmu);
-        a = sold[r];
-        rr = out;
-        sold[r] = out;
-      }
-    } else {
-      // Unrolled too (with compile-time indices e[] and sold[] stay in registers; a run-time
-      // index put them on the stack for every column).
-#pragma GCC unroll 16
-      for (int r = 0; r < W; ++r) {
-        if (r >= R) break;
-        V out = c.inf;
-        if (J >= j0[r] && J <= jl[r]) {
-          out = dp_step<T>(e[r], a, rr, c.vmu);
-          if (J == j0[r]) out = O::blend_inf(m_lo[r], out);
-          if (J == jl[r]) out = O::blend_inf(m_hi[r], out);
-        }
-        a = sold[r];
-        rr = out;
-        sold[r] = out;
-      }
-    }
-    if (J >= j0[R - 1]) O::store(last + J, sold[R - 1]);
-    pa = pr;
-    // The tile's columns into B.
-    V col[W];
-    Transpose<T>::run(e, col);
-    if (inner) {
-#pragma GCC unroll 16
-      for (int cc = 0; cc < W; ++cc) {
-        const int qabs = J + cc - D;
-        O::storeu(band + off[qabs] + p0, col[cc]);
-      }
-    } else {
-#pragma GCC unroll 16
-      for (int cc = 0; cc < W; ++cc) {
-        const int qabs = J + cc - D;
-        // Rows r < R with |qabs - (p0 + r)| <= D.
-        const int from = std::max(qabs - D - p0, 0), to = std::min(qabs + D - p0, R - 1);
-        if (from > to) continue;
-        const M m = static_cast<M>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
-        O::mask_storeu(band + off[qabs] + p0, m, col[cc]);
-      }
-    }
+    tile_costs<T, KC>(c, xw, J, e);
+    emit_tile<T>(e, J, p0, R, D, full_block && J >= Jin0 && J <= Jin1, off, band, tile, tile_ld);
+  }
+  const V vmu = O::set1(mu);
+  for (int r = 0; r < R; ++r) {
+    const int p = p0 + r;
+    T* cur = rows[p & 1];
+    dp_row<T>(tile + r * tile_ld, prev, cur, p, p + 2 * D, vmu);
+    prev = cur;
   }
 }
 
@@ -274,40 +306,17 @@ void pair_rows(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdi
 template <class T>
 T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T* const* rows, T mu) {
   using O = Vec<T>;
-  using V = typename O::V;
-  using M = typename O::M;
   constexpr int W = O::kW;
   const int F = pb.F, D = pb.D, s = pb.Dr - pb.D;
-  const V vmu = O::set1(mu);
+  const auto vmu = O::set1(mu);
   const T* prev = zero;
   T* cur = rows[0];
   for (int q = 0; q < F; ++q) {
     cur = rows[q & 1];
-    const int lo = q + s, hi = lo + 2 * D;
-    int j0 = (lo - 1) & ~(W - 1);
-    if (j0 < 0) {
-      O::store(cur - W, O::set1(O::kInfinity));
-      j0 = 0;
-    }
-    const int jl = (hi + 1) & ~(W - 1);
-    const M m_lo = band_mask<T>(j0, lo, hi), m_hi = band_mask<T>(jl, lo, hi);
-    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride - j0;  // column J at e + J
-    V a = O::load(prev + j0 - W);
-    {
-      const V r = O::load(prev + j0);
-      V out = O::blend_inf(m_lo, dp_step<T>(O::load(e + j0), a, r, vmu));
-      if (j0 == jl) out = O::blend_inf(m_hi, out);
-      O::store(cur + j0, out);
-      a = r;
-    }
-    int J = j0 + W;
-#pragma GCC unroll 4
-    for (; J < jl; J += W) {
-      const V r = O::load(prev + J);
-      O::store(cur + J, dp_step<T>(O::load(e + J), a, r, vmu));
-      a = r;
-    }
-    if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu)));
+    const int lo = q + s;
+    // B row q holds column J at e + J (its first vector, column band_row_base, at the row's start).
+    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride - band_row_base(q, s, W);
+    dp_row<T>(e, prev, cur, lo, lo + 2 * D, vmu);
     prev = cur;
   }
   return cur[F - 1 + s + D];
