@@ -4,7 +4,8 @@
 //
 // For each D: N random smooth cycles; the all-pairs matrix with every thread count and both
 // kernels (the pair kernel: both directions of a pair from one cost band; and the per-direction
-// kernel, the all-pairs default), best of --repeat runs, interleaved; and on the same data
+// kernel; all_pairs_distance runs the pair kernel by default at b >= 12, or b >= 7 with D >= 15:
+// all_pairs_kernel), best of --repeat runs, interleaved; and on the same data
 // the reference kernel over --ref-pairs pairs. One DP cell is one directed (p, d) entry
 // including its cost: an ordered pair has F (2D+1) cells, for either kernel.
 // It also checks that every thread count and both kernels give the serial matrix bit for bit,

@@ -64,7 +64,11 @@ std::size_t run_block(const Block& blk, const RowMatrix& X, int F, int b, const 
 /// whole column is small. `next` advances and returns false at the end.
 class BlockList {
  public:
-  BlockList(int N, AllPairsKernel kernel) : N_(N), pair_(kernel == AllPairsKernel::Pair) { start_column(); }
+  BlockList(int N, AllPairsKernel kernel) : N_(N), pair_(kernel == AllPairsKernel::Pair) {
+    if (kernel == AllPairsKernel::Auto)
+      throw UsageError("all-pairs blocks: AllPairsKernel::Auto must be resolved first (all_pairs_kernel)");
+    start_column();
+  }
   bool next(Block& blk) {
     if (m_ >= (pair_ ? N_ - 1 : N_)) return false;
     const int first = pair_ ? m_ + 1 : 0, count = N_ - first;
@@ -200,7 +204,23 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
   g.wait_for_all();
 }
 
+/// Where the pair kernel is the faster (see all_pairs_kernel in allpairs.hpp): b >= 12, or b >= 7
+/// with D >= 15.
+bool pair_kernel_pays(int b, int D) { return b >= 12 || (b >= 7 && D >= 15); }
+
 }  // namespace
+
+AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel kernel) {
+  if (kernel != AllPairsKernel::Auto) return kernel;
+#if defined(__AVX512F__)
+  const bool pair_built = true;  // nodes/dsi_pair.cpp's AVX-512 kernel; elsewhere it runs both directions apart
+#else
+  const bool pair_built = false;
+#endif
+  return pair_built && params.precision == Precision::Double && pair_kernel_pays(b, params.D)
+             ? AllPairsKernel::Pair
+             : AllPairsKernel::PerDirection;
+}
 
 std::size_t all_pairs_blocks(int N, AllPairsKernel kernel) {
   BlockList list(N, kernel);
@@ -231,7 +251,8 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
   // --threads' one meaning (engine/graph.hpp): 0 = every core, more than the cores = the cores.
   // The graph is built inside the arena, so it attaches to (and runs in) it.
   const int workers = effective_threads(threads);
-  run_in_arena(threads, [&] { run_graph(X, F, b, params, 2 * workers, progress, share, kernel, out); });
+  const AllPairsKernel k = all_pairs_kernel(b, params, kernel);
+  run_in_arena(threads, [&] { run_graph(X, F, b, params, 2 * workers, progress, share, k, out); });
   return out;
 }
 

@@ -26,18 +26,30 @@ struct AllPairsShare {
   std::size_t chunk = 8;
 };
 
-/// How the all-pairs pass runs the kernel.
-/// PerDirection is the default: the pair kernel is bitwise equal but, as built so far, not yet
-/// faster (bench_dsi prints both side by side; docs/performance.md has the figures).
+/// How the all-pairs pass runs the kernel. Both give the same matrix bit for bit.
 enum class AllPairsKernel {
   PerDirection,  ///< every ordered pair on its own (dsi_distance_prepared); blocks per column
   Pair,          ///< each unordered pair {n, m} once, both directions from one cost band
                  ///< (dsi_distance_both); blocks over the upper triangle
+  Auto,          ///< the faster of the two for b and params: all_pairs_kernel()
 };
 
-/// Number of blocks of an N-cycle set (the unit the shares are made of).
+/// The kernel Auto runs: Pair in double precision where the pair kernel is built for the target
+/// (AVX-512) and b >= 12, or b >= 7 with D >= 15; else PerDirection. Measured (serial loops in
+/// one process, thread CPU time, F = 200; docs/performance.md), pair / per-direction: b = 10
+/// 1.05x at D = 10, 1.34x at D = 20, 1.34x at D = 100; b = 7 0.91x at D = 10, 1.04x at D = 20,
+/// 1.19x at D = 100; b = 12 1.10x at D = 10; b = 16 1.21x at D = 5, 1.70x at D = 100; b = 36
+/// 1.6-2.7x (the per-direction rows overflow L1 there); slower for b <= 6 at small D and at
+/// b = 1 (0.65x at D = 100). In single precision the pair path runs the float per-direction
+/// kernel both ways (no gain). Kernels other than Auto are returned as they are.
+AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel kernel = AllPairsKernel::Auto);
+
+/// Number of blocks of an N-cycle set (the unit the shares are made of) for a kernel other than
+/// Auto (pass all_pairs_kernel(b, params) for the blocks all_pairs_distance runs by default;
+/// UsageError for Auto).
 std::size_t all_pairs_blocks(int N, AllPairsKernel kernel = AllPairsKernel::PerDirection);
-/// Ordered pairs (n != m) in a share's blocks (N(N-1) for the whole set).
+/// Ordered pairs (n != m) in a share's blocks (N(N-1) for the whole set). As all_pairs_blocks,
+/// for a kernel other than Auto (UsageError for Auto, which needs b and params to resolve).
 std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share, AllPairsKernel kernel = AllPairsKernel::PerDirection);
 
 /// out(n, m) = D_{n,m} (n = base cycle, m = the cycle synchronised onto it), out(n, n) = 0.
@@ -56,10 +68,11 @@ std::size_t all_pairs_share_pairs(int N, const AllPairsShare& share, AllPairsKer
 /// threads: worker threads, as `--threads` everywhere (engine/graph.hpp effective_threads): a
 /// task_arena of that size capped at the machine's concurrency; 0 = every core.
 /// Throws UsageError for bad params (validate()), X.cols() != F*b, or threads < 0.
-/// Both kernels give the same matrix bit for bit (each equals dsi_distance_reference per cell).
+/// Both kernels give the same matrix bit for bit (each equals dsi_distance_reference per cell);
+/// `kernel` picks one (Auto: all_pairs_kernel(b, params)).
 RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
                              const AllPairsProgress& progress = {}, const AllPairsShare& share = {},
-                             AllPairsKernel kernel = AllPairsKernel::PerDirection);
+                             AllPairsKernel kernel = AllPairsKernel::Auto);
 
 /// A finished band of rows of the distance matrix: rows [row0, row0 + rows), all N columns,
 /// row-major (rows x N values, out(n, n) = 0), valid during the call only.

@@ -58,7 +58,7 @@ DsiPairDistances dsi_distance_both_prepared(const double* xn, const double* xm, 
       blk(xn, b, ws.xmt_.data(), ws.ld_, prev, nm_rows, p0, R, F, D, params.mu, pb, band, pb.tile.data() + kPad, len);
       prev = nm_rows[(p0 + R - 1) & 1];
     }
-    const double nm = prev[F - 1 + D];  // S(F-1, 0)
+    const double nm = prev[F - 1 + D];                                            // S(F-1, 0)
     return {nm, dsi_avx512::pair_mn_rows<double>(pb, zero, mn_rows, params.mu)};  // phase 2: (m, n)
   }
 #endif

@@ -276,7 +276,8 @@ std::size_t Stages::sync(const SyncParams& p, bool distributed, const SyncMedian
   std::vector<std::size_t> set_pairs;
   std::size_t pairs = 0, n = 0;
   for (const auto& [name, rows] : sync_sets(labels_->subject, p.scope)) {
-    set_pairs.push_back(all_pairs_share_pairs(static_cast<int>(rows.size()), share));
+    set_pairs.push_back(
+        all_pairs_share_pairs(static_cast<int>(rows.size()), share, all_pairs_kernel(p.b, p.dsi())));
     pairs += set_pairs.back();
     n += rows.size();
   }

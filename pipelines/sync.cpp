@@ -205,7 +205,8 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
       return counter.next();
     };
     dist::set_work("all-pairs blocks (chunks of " + std::to_string(share.chunk) + " drawn from rank 0's counter) of " +
-                   std::to_string(all_pairs_blocks(static_cast<int>(N))) + " (" + std::to_string(N) + " cycles)");
+                   std::to_string(all_pairs_blocks(static_cast<int>(N), all_pairs_kernel(b, dsi))) + " (" +
+                   std::to_string(N) + " cycles)");
     const auto t0 = std::chrono::steady_clock::now();
     s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress, share);
     const auto t1 = std::chrono::steady_clock::now();

@@ -152,3 +152,37 @@ TEST_CASE("the pair kernel gives the per-direction kernel's matrix, and shares s
     }
   }
 }
+
+TEST_CASE("Auto runs the faster kernel for b and precision, with the same matrix", "[allpairs][pair][auto]") {
+  DsiParams P{20, 0.02, Boundary::Cyclic};
+#if defined(__AVX512F__)
+  const AllPairsKernel wide = AllPairsKernel::Pair;  // the AVX-512 pair kernel is built
+#else
+  const AllPairsKernel wide = AllPairsKernel::PerDirection;
+#endif
+  CHECK(all_pairs_kernel(10, P) == wide);
+  CHECK(all_pairs_kernel(7, P) == wide);
+  CHECK(all_pairs_kernel(6, P) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(1, P) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(10, DsiParams{14, 0.02, Boundary::Cyclic}) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(12, DsiParams{0, 0.02, Boundary::Cyclic}) == wide);
+  CHECK(all_pairs_kernel(10, P, AllPairsKernel::PerDirection) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(1, P, AllPairsKernel::Pair) == AllPairsKernel::Pair);
+  DsiParams Pf = P;
+  Pf.precision = Precision::Float;
+  CHECK(all_pairs_kernel(10, Pf) == AllPairsKernel::PerDirection);
+  // Counting blocks needs a resolved kernel.
+  CHECK_THROWS_AS(all_pairs_blocks(10, AllPairsKernel::Auto), UsageError);
+  CHECK_THROWS_AS(all_pairs_share_pairs(10, AllPairsShare{0, 2}, AllPairsKernel::Auto), UsageError);
+
+  // The default (Auto) matrix is both kernels' bit for bit, at a b on either side of the switch.
+  for (int b : {3, 10}) {
+    INFO("b=" << b);
+    const int N = 13, F = 50;
+    const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(b));
+    const RowMatrix def = all_pairs_distance(X, F, b, P, 2);
+    CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, P, 2, {}, {}, AllPairsKernel::Pair)));
+    CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, P, 1, {}, {}, AllPairsKernel::PerDirection)));
+    CHECK(bitwise_equal(def, pairwise_loop(X, F, b, P)));
+  }
+}

@@ -14,7 +14,8 @@
 //   transposed in registers, into the band buffer B laid out for the (m, n) DP: column
 //   qabs = J + c - D of the tile is (m, n)'s row q' = qabs mod F, and the tile's rows p0 .. p0+W-1
 //   are that row's cells p_ext = p + q' - qabs (disparity d' = p_ext - q'). The tiles do not
-//   depend on one another. Then the block's W DP rows over the cost buffer, row by row.
+//   depend on one another (two are computed at a time). Then the block's W DP rows over the cost
+//   buffer, row by row.
 // - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B).
 // Both DPs are column-indexed exactly as dsi_row_avx512.hpp's rows: (n, m) row p at columns
 // p + d + D, (m, n) row q' at columns q' + d' + Dr with Dr = D rounded up to a multiple of W (so
@@ -139,44 +140,62 @@ struct PairCtx {
 /// rows' x_n values come from one pointer (xw: W rows of KC values, consecutive), broadcast from
 /// memory straight into the subtractions, so they need no register per row. (Two of the
 /// subtractions as fnmadd, as row_block does, measured no faster here, within 1%.)
-template <class T, int KC>
+template <class T, int KC, int NC = 1>
 [[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
                                               typename Vec<T>::V* e) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
-  for (int r = 0; r < W; ++r) e[r] = O::zero();
+  for (int r = 0; r < NC * W; ++r) e[r] = O::zero();
   const T* x = c.xm + J;
   if constexpr (KC > 0) {
 #pragma GCC unroll 16
     for (int k = 0; k < KC; ++k, x += c.ld) {
-      const V xm = O::load(x);
+      V xm[NC];
+      for (int u = 0; u < NC; ++u) xm[u] = O::load(x + u * W);
 #pragma GCC unroll 16
       for (int r = 0; r < W; ++r) {
-        const V t = O::sub(xm, O::set1(xw[r * KC + k]));
-        e[r] = O::fmadd(t, t, e[r]);
+        if constexpr (NC == 1) {
+          const V t = O::sub(xm[0], O::set1(xw[r * KC + k]));
+          e[r] = O::fmadd(t, t, e[r]);
+        } else {
+          const V xn = O::set1(xw[r * KC + k]);
+          for (int u = 0; u < NC; ++u) {
+            const V t = O::sub(xm[u], xn);
+            e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
+          }
+        }
       }
     }
   } else {
     for (int k = 0; k < c.b; ++k, x += c.ld) {
-      const V xm = O::load(x);
+      V xm[NC];
+      for (int u = 0; u < NC; ++u) xm[u] = O::load(x + u * W);
 #pragma GCC unroll 16
       for (int r = 0; r < W; ++r) {
-        const V t = O::sub(xm, O::set1(c.xr[r][k]));
-        e[r] = O::fmadd(t, t, e[r]);
+        const V xn = O::set1(c.xr[r][k]);
+        for (int u = 0; u < NC; ++u) {
+          const V t = O::sub(xm[u], xn);
+          e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
+        }
       }
     }
   }
 }
 
 /// One DP vector: E + min(min(S(d+1), S(d-1)) + mu, S(d)) from row p-1's vectors a (J - W) and
-/// r (J), as row_block computes it.
+/// r (J), as row_block computes it, with both additions as fma(x, 1, y) (x * 1 is exact, so it
+/// rounds x + y once, exactly as vaddpd; one = 1 hidden from the optimiser): they then run on the
+/// FMA pipes, the min on the add pipes (Zen 5 runs vminpd and vaddpd on the same pipes: in a
+/// register-only loop here, min + add mixed ran at 7.3e9 zmm ops/s, either alone 7.2e9, min + fma
+/// 14.5e9). Measured: phase 2 1.06x.
 template <class T>
 [[gnu::always_inline]] inline typename Vec<T>::V dp_step(typename Vec<T>::V e, typename Vec<T>::V a,
-                                                         typename Vec<T>::V r, typename Vec<T>::V vmu) {
+                                                         typename Vec<T>::V r, typename Vec<T>::V vmu,
+                                                         typename Vec<T>::V one) {
   using O = Vec<T>;
   const auto l = O::template shift_in<2>(a, r), s = O::template shift_in<1>(a, r);
-  return O::add(e, O::min(O::add(O::min(r, l), vmu), s));
+  return O::fmadd(e, one, O::min(O::fmadd(O::min(r, l), one, vmu), s));
 }
 
 /// Where a DP row's vectors start: the one holding column lo - 1, or 0 (then column -1, in the
@@ -205,11 +224,13 @@ template <class T>
   constexpr int W = O::kW;
   const int j0 = dp_row_start(cur, lo);
   const int jl = (hi + 1) & ~(W - 1);
+  V one = O::set1(T(1));
+  asm("" : "+v"(one));
   const M m_lo = band_mask<T>(j0, lo, hi), m_hi = band_mask<T>(jl, lo, hi);
   V a = O::load(prev + j0 - W);
   {
     const V r = O::load(prev + j0);
-    V out = O::blend_inf(m_lo, dp_step<T>(O::load(e + j0), a, r, vmu));
+    V out = O::blend_inf(m_lo, dp_step<T>(O::load(e + j0), a, r, vmu, one));
     if (j0 == jl) out = O::blend_inf(m_hi, out);
     O::store(cur + j0, out);
     a = r;
@@ -218,10 +239,10 @@ template <class T>
 #pragma GCC unroll 4
   for (; J < jl; J += W) {
     const V r = O::load(prev + J);
-    O::store(cur + J, dp_step<T>(O::load(e + J), a, r, vmu));
+    O::store(cur + J, dp_step<T>(O::load(e + J), a, r, vmu, one));
     a = r;
   }
-  if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu)));
+  if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu, one)));
 }
 
 /// A tile column's cost rows into `tile` (row r at tile + r * tile_ld, column-indexed as the DP
@@ -262,9 +283,9 @@ template <class T>
 /// not hide.) rows: the (n, m) DP row buffers, row p in rows[p & 1]; prev: row p0-1 (or the zero
 /// row). The cells and their operations are those of row<T, KC>.
 template <class T, int KC>
-void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* prev,
-                T* const* rows, int p0, int R, int F, int D, T mu, const DsiWorkspace::PairBand<T>& pb,
-                T* __restrict band, T* __restrict tile, std::ptrdiff_t tile_ld) {
+void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrdiff_t ld, const T* prev, T* const* rows,
+                int p0, int R, int F, int D, T mu, const DsiWorkspace::PairBand<T>& pb, T* __restrict band,
+                T* __restrict tile, std::ptrdiff_t tile_ld) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
@@ -287,7 +308,18 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
       for (int k = 0; k < KC; ++k) xpad[r * KC + k] = c.xr[r][k];
     xw = xpad;
   }
-  for (int J = p0; J <= Jend; J += W) {
+  // Two tile columns at a time for a compile-time b: 16 independent FMA chains (one column's 8
+  // have their latency about equal to their throughput), each broadcast of x_n serving both
+  // (measured 1.08x one column at a time at b = 10, D = 100; for a run-time b, 0.82x at b = 36).
+  int J = p0;
+  if constexpr (KC > 0)
+    for (; J + W <= Jend; J += 2 * W) {
+      V e[2 * W];
+      tile_costs<T, KC, 2>(c, xw, J, e);
+      emit_tile<T>(e, J, p0, R, D, full_block && J >= Jin0 && J <= Jin1, off, band, tile, tile_ld);
+      emit_tile<T>(e + W, J + W, p0, R, D, full_block && J + W >= Jin0 && J + W <= Jin1, off, band, tile, tile_ld);
+    }
+  for (; J <= Jend; J += W) {
     V e[W];
     tile_costs<T, KC>(c, xw, J, e);
     emit_tile<T>(e, J, p0, R, D, full_block && J >= Jin0 && J <= Jin1, off, band, tile, tile_ld);
