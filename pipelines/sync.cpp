@@ -238,7 +238,7 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
     } else {
       median_from_matrix(s);
     }
-  } else if (how.in_memory) {
+  } else if (how.matrix_in_memory(N)) {
     s.distance = all_pairs_distance(resampled, F, b, dsi, threads, progress);
     median_from_matrix(s);
   } else {
@@ -445,11 +445,13 @@ SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
   job.plan = std::make_unique<StagePlan>();
   const Store in = Store::open_read(opt.store);
   const SyncMedian how = sync_median_of(opt);
-  // Under MPI an exact median holds the matrix on every rank only when it is kept (else the
-  // ranks send row sums).
+  // An exact median holds the matrix when it is computed whole in memory (a kept one of at most
+  // kAutoKeepDistances cycles) and, under MPI, on every rank whenever it is kept (else the ranks
+  // send row sums).
   const auto N = in.exists("/cycles/subject") ? static_cast<std::size_t>(in.shape("/cycles/subject").at(0)) : 0;
   job.params = resolve_sync_params(in, opt.params, opt.threads,
-                                   dist::size() > 1 && how.median.method == MedianMethod::Exact && how.keep(N));
+                                   how.median.method == MedianMethod::Exact &&
+                                       (how.matrix_in_memory(N) || (dist::size() > 1 && how.keep(N))));
   Stages st(*job.plan, in, estimate);
   job.sync = st.sync(job.params, true, how);
   job.pca = st.pca();

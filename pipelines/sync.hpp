@@ -111,6 +111,13 @@ struct SyncMedian {
   bool keep(std::size_t N) const {
     return distances == DistancesMode::All || (distances == DistancesMode::Auto && N <= kAutoKeepDistances);
   }
+  /// Whether an exact median of N cycles computes the whole matrix in memory (all_pairs_distance,
+  /// whose kernel may take both directions of a pair at once) rather than streamed row sums: when
+  /// in_memory, or when the matrix is kept anyway and N <= kAutoKeepDistances (at most 128 MB).
+  /// The stored datasets are the same bit for bit either way.
+  bool matrix_in_memory(std::size_t N) const {
+    return in_memory || (median.method == MedianMethod::Exact && keep(N) && N <= kAutoKeepDistances);
+  }
   /// UsageError for a bad confidence, or --median sampled with --distances all.
   void validate() const;
 };
