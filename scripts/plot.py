@@ -118,8 +118,126 @@ def _share_text_layout():
     if (3, 6) <= version < (3, 8):  # the draw_text above (3.8 takes the antialiasing per text)
         RendererAgg.draw_text = cached_draw_text
 
+    # Mathtext ($\tilde{\psi}_1$, the model's symbols) likewise: every RendererAgg makes its own
+    # MathTextParser, whose parse cache is keyed by the parser, so each figure parsed and
+    # rasterised its formulas again (about 5 ms each). One parser per process, with a larger cache
+    # (the raster it returns is only read: draw_text_image).
+    from matplotlib.mathtext import MathTextParser
+    shared_parser = MathTextParser("Agg")
+    parse_once = functools.lru_cache(1024)(
+        lambda s, dpi, prop: MathTextParser._parse_cached.__wrapped__(shared_parser, s, dpi, prop))
+
+    class SharedMathText:
+        @staticmethod
+        def parse(s, dpi=72, prop=None):
+            return parse_once(s, dpi, prop.copy() if prop is not None else None)
+    agg_init = RendererAgg.__init__
+
+    def init(self, *a, **k):
+        agg_init(self, *a, **k)
+        self.mathtext_parser = SharedMathText
+    if (3, 6) <= version < (3, 8) and hasattr(MathTextParser._parse_cached, "__wrapped__"):
+        RendererAgg.__init__ = init
+
 
 _share_text_layout()
+
+
+def write_png(fh, rgba, dpi):
+    """An RGBA image (h x w x 4 uint8) as a PNG: filter type 0 (none) on every row, deflate level
+    1, and the resolution (pHYs) as Pillow writes it. Pillow tries four filters per row and keeps
+    the one with the smallest sum (libpng's heuristic): on plots (flat colours, thin lines) that
+    costs more than the deflate itself and gives larger files; here the 53 figures of `gaitflow
+    paper` encode in a third of the CPU time and about 5% smaller (docs/performance.md). The
+    pixels are the same (an image decoder reads the same RGBA)."""
+    import struct
+    import zlib
+    h, w, _ = rgba.shape
+    rows = np.asarray(rgba, dtype=np.uint8).reshape(h, 4 * w)
+    raw = np.zeros((min(h, 64), 4 * w + 1), np.uint8)  # 64 rows at a time, each after its filter byte
+    z = zlib.compressobj(1)
+    idat = []
+    for y in range(0, h, len(raw)):
+        n = min(len(raw), h - y)
+        raw[:n, 1:] = rows[y:y + n]
+        idat.append(z.compress(raw[:n]))
+    idat.append(z.flush())
+
+    def chunk(tag, data):
+        return struct.pack(">I", len(data)) + tag + data + struct.pack(">I", zlib.crc32(data, zlib.crc32(tag)))
+    ppm = int(dpi / 0.0254 + 0.5)  # pixels per metre, as Pillow's dpi=
+    fh.write(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)) +
+             chunk(b"pHYs", struct.pack(">IIB", ppm, ppm, 1)) + chunk(b"IDAT", b"".join(idat)) +
+             chunk(b"IEND", b""))
+
+
+def _fast_png():
+    """savefig(..., format="png") through write_png for the Agg canvas when no metadata is asked
+    for (SAVE_METADATA["png"] drops Pillow's Software entry) and no pil_kwargs: the rendering is
+    matplotlib's own (FigureCanvasAgg.draw, under savefig's dpi and facecolor)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    import functools
+    print_png = FigureCanvasAgg.print_png
+
+    @functools.wraps(print_png)  # the same signature: savefig passes only what print_png takes
+    def fast(self, filename_or_obj, *args, metadata=None, pil_kwargs=None):
+        if args or pil_kwargs or any(v is not None for v in (metadata or {}).values()):
+            return print_png(self, filename_or_obj, *args, metadata=metadata, pil_kwargs=pil_kwargs)
+        FigureCanvasAgg.draw(self)
+        rgba = np.asarray(self.buffer_rgba())
+        if hasattr(filename_or_obj, "write"):
+            return write_png(filename_or_obj, rgba, self.figure.dpi)
+        with open(filename_or_obj, "wb") as fh:
+            write_png(fh, rgba, self.figure.dpi)
+    FigureCanvasAgg.print_png = fast
+
+
+_fast_png()
+
+
+def fonts_in_memory():
+    """FreeType reads the font files from memory instead of through a Python file object:
+    matplotlib's FT2Font loads every glyph of every string it lays out afresh (no glyph cache),
+    and with a file each load is a seek and a read through Python (strace of one process drawing
+    the paper's figures: 192,000 lseek and 80,000 read calls, about 25 µs per glyph). The same
+    font bytes, so the same glyphs and pixels. For the Agg (PNG) and SVG figures only: the PDF
+    backend embeds a font from its FT2Font's file name (plot.py --format pdf does not call this)."""
+    import functools
+    import io
+    from matplotlib import font_manager, ft2font
+    if getattr(font_manager, "_gaitflow_in_memory", False) or not hasattr(font_manager, "_get_font"):
+        return
+
+    @functools.lru_cache(16)
+    def data(path):
+        with open(path, "rb") as fh:
+            return fh.read()
+
+    @functools.lru_cache(64)
+    def get_font(font_filepaths, hinting_factor, *, _kerning_factor, thread_id):  # font_manager._get_font's
+        first, *rest = font_filepaths
+        return ft2font.FT2Font(io.BytesIO(data(first)), hinting_factor, _kerning_factor=_kerning_factor,
+                               _fallback_list=[ft2font.FT2Font(io.BytesIO(data(p)), hinting_factor,
+                                                               _kerning_factor=_kerning_factor) for p in rest])
+    font_manager._get_font = get_font
+    font_manager._gaitflow_in_memory = True
+    if hasattr(os, "register_at_fork"):  # as matplotlib's own cache: FT2Fonts are not shared across a fork
+        os.register_at_fork(after_in_child=get_font.cache_clear)
+
+
+def warm_up():
+    """Draws and saves (to memory) one small figure with the kinds of text the figures have (tick
+    labels, a title, mathtext, a legend): the fonts are loaded and the first-figure costs paid
+    once, in report.py's parent before it forks its drawing processes, rather than once in each
+    (about 45 ms of CPU per process; the parent does it while `gaitflow paper` ingests)."""
+    import io
+    fig, ax = plt.subplots(figsize=(3, 2))
+    ax.plot([0, 1], [0, 1], "o-", label="performance")
+    ax.set_title("Warm-up")
+    ax.set_ylabel(PSI % 1)
+    ax.legend()
+    fig.savefig(io.BytesIO(), format="png", dpi=DPI, metadata=SAVE_METADATA["png"])
+    plt.close(fig)
 
 
 def note(msg):
@@ -166,10 +284,6 @@ FORMATS = ("png", "svg", "pdf")
 DPI_RANGE = (20, 1200)
 plt.rcParams["svg.hashsalt"] = "gaitflow"  # SVG ids from a fixed salt: the same store, the same file
 SAVE_METADATA = {"png": {"Software": None}, "svg": {"Date": None}, "pdf": {"CreationDate": None}}
-# zlib level 1 instead of Pillow's 6: the same pixels, files about 5% larger, and the encoding,
-# up to a fifth of a tall figure's time (segmentation_S35: 1320 x 5300 pixels), several times
-# faster (docs/performance.md).
-PNG_OPTIONS = {"compress_level": 1}
 # The segmentation and gait-events figures (one per subject, 12 in wide, up to 23 bands) are saved
 # at 9/11 of --dpi (90 at the default 110): 1080 pixels wide, their 7-9 pt text still legible, and
 # about a sixth less of their drawing time (issue 20, docs/performance.md).
@@ -407,22 +521,25 @@ class Out:
         self.used.add(n)
         return n + "." + self.fmt
 
-    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None, dpi_scale=1.0):
+    def save(self, fig, base, key=None, tag="", caption="", store_path=None, keys=None, dpi_scale=1.0, keep=False):
         """Saves `fig` as base[_tag].fmt; `caption` says what it shows (manifest), `store_path`
         (e.g. /sync/<key>) is drawn as the footnote; `keys`: every store key the figure shows
         (several runs sharing one confusion figure), `key` first. `dpi_scale`: the big figures drawn
-        once per subject are saved at BIG_DPI_SCALE of --dpi (docs/figures.md)."""
+        once per subject are saved at BIG_DPI_SCALE of --dpi (docs/figures.md). `keep`: a figure
+        of kept_figure(), left open for the next key (its footnote is made at its first save and
+        only its text changes after)."""
         foot = store_path or (key and ("key " + key)) or ""
-        if foot:
-            add_footnote(fig, "data: " + foot)
+        if keep and getattr(fig, "_gaitflow_footnote", None) is not None:
+            fig._gaitflow_footnote.set_text("data: " + foot if foot else "")
+        elif foot or keep:
+            fig._gaitflow_footnote = add_footnote(fig, "data: " + foot if foot else "")
         path = os.path.join(self.dir, self.name(base, tag))
         t0 = time.process_time()
         dpi = max(DPI_RANGE[0], int(round(self.dpi * dpi_scale)))
         check = os.environ.get("GAITFLOW_CHECK_LAYOUT") and self.fmt == "png"
         if check:
             fig.set_dpi(dpi)  # savefig then keeps the dpi, and the extents checked are those drawn
-        fig.savefig(path, dpi=dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt],
-                    **({"pil_kwargs": PNG_OPTIONS} if self.fmt == "png" else {}))
+        fig.savefig(path, dpi=dpi, format=self.fmt, metadata=SAVE_METADATA[self.fmt])  # PNG: write_png
         if check:
             problems = layout_problems(fig)
             line = "%s: %s\n" % (os.path.basename(path), "; ".join(problems) if problems else "ok")
@@ -433,7 +550,8 @@ class Out:
                 os.close(fd)
         titles = [t.get_text() for t in ([fig._suptitle] if fig._suptitle is not None else []) if t.get_text()]
         axes_titles = [a.get_title() for a in fig.axes if a.get_visible() and a.get_title()]
-        plt.close(fig)
+        if not keep:
+            plt.close(fig)
         self.save_seconds += time.process_time() - t0
         self.written.append(path)
         keys = list(keys) if keys else ([key] if key else [])
@@ -461,7 +579,33 @@ def add_footnote(fig, text_):
     for lg in fig.legends:
         lg.set_bbox_to_anchor((0, d, 1, k), transform=fig.transFigure)
     fig.set_size_inches(w, H)
-    fig.text(0.006, 0.25 * d, text_, ha="left", va="bottom", fontsize=6.5, color="0.45")
+    return fig.text(0.006, 0.25 * d, text_, ha="left", va="bottom", fontsize=6.5, color="0.45")
+
+
+_KEPT = {}  # (kind, shape) -> what make() returned: kept_figure()
+
+
+def kept_figure(kind, shape, make):
+    """make()'s figure (and the artists it returns with it) for figures of `kind` and `shape`,
+    made once per process and drawn again for every key of that kind (the 17 confusion figures,
+    the 12 gait-events figures): a new figure costs its Axes, and at its first draw every Tick
+    (5 artists each) and text layout, about half of such a figure's time (issue 20,
+    docs/performance.md). The caller sets every artist that depends on the key before each
+    Out.save(..., keep=True); the figure tests check that such a figure is pixel for pixel the
+    one drawn afresh (GAITFLOW_FRESH_FIGURES=1 draws every figure afresh)."""
+    if os.environ.get("GAITFLOW_FRESH_FIGURES"):
+        forget_kept()
+    k = (kind, shape)
+    if k not in _KEPT:
+        _KEPT[k] = make()
+    return _KEPT[k]
+
+
+def forget_kept():
+    """Closes the kept figures (after a figure failed: its state is not known)."""
+    for v in _KEPT.values():
+        plt.close(v[0] if isinstance(v, tuple) else v)
+    _KEPT.clear()
 
 
 def fixed_layout(fig, left, right, top, bottom, wspace=None, hspace=None):
@@ -1165,16 +1309,37 @@ MAXIMUM_STYLE = {  # kind -> (marker, colour, legend)
 }
 
 
+def segmentation_canvas(n):
+    """The figure of a segmentation figure of n trials (kept_figure): its size, axis labels,
+    legend, suptitle position and layout."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    H = 1.3 * n + 1.6
+    fig, ax = plt.subplots(figsize=(12, H))
+    ax.grid(axis="y", visible=False)
+    ax.set_ylabel("leg angle (°), one band per trial")
+    ax.set_xlabel("frame")
+    handles = [Line2D([], [], color="0.15", lw=1, label="smoothed angle between the legs")]
+    handles += [Line2D([], [], marker=m, color=c, mfc=c if m != "o" else "none", ls="none", label=lab)
+                for m, c, lab in MAXIMUM_STYLE.values()]
+    handles += [Patch(color="tab:green", alpha=0.3, label="kept cycle"),
+                Patch(color="0.82", label="discarded: incomplete at a trial's end"),
+                Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
+    fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
+    fig.suptitle("", y=1 - 0.12 / H, va="top")
+    fixed_layout(fig, 0.6, 0.12, 0.55, 1.05)
+    return fig, ax, []
+
+
 def fig_segmentation(f, out, key=None):
-    """Per subject: each trial's leg-angle signal with its maxima and the kept/discarded cycles."""
+    """Per subject: each trial's leg-angle signal with its maxima and the kept/discarded cycles.
+    One figure per process and number of trials, its data drawn anew per subject (kept_figure)."""
     if "trials" not in f or not len(f["trials"]):
         return note("no /trials: segmentation figures skipped")
     keys = segmentation_keys(f)
     if not keys:
         return note("/trials/<t> hold no leg_angle (a store ingested before gaitflow stored it; "
                     "re-ingest to get it): segmentation figures skipped")
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
     kept, disc = cycle_spans(f)
     from matplotlib.collections import PolyCollection
     from matplotlib.ticker import MaxNLocator
@@ -1192,8 +1357,10 @@ def fig_segmentation(f, out, key=None):
         lo, hi = lo - 0.04 * (hi - lo), hi + 0.04 * (hi - lo)
         span, n = hi - lo, len(trials)
         pitch = 1.45 * span  # a band and the line of its label
-        H = 1.3 * n + 1.6
-        fig, ax = plt.subplots(figsize=(12, H))
+        fig, ax, drawn = kept_figure("segmentation", n, lambda: segmentation_canvas(n))
+        for a in drawn:  # the previous subject's data
+            a.remove()
+        drawn.clear()
         base = {t: (n - 1 - k) * pitch - lo for k, t in enumerate(trials)}  # y of the band = angle + base
         label_y = ax.get_yaxis_transform()  # x in axes fractions, y in data
         lines, spans, marks = [], {"kept": [], "incomplete": [], "other": []}, {k: ([], []) for k in MAXIMUM_STYLE}
@@ -1215,8 +1382,8 @@ def fig_segmentation(f, out, key=None):
                 spans["incomplete" if r.startswith("incomplete cycle") else "other"].append((a, z, box))
                 reasons[r] = reasons.get(r, 0) + 1
                 if not r.startswith("incomplete cycle"):
-                    ax.text(0.5 * (a + z), y0 + hi - 0.02 * span, r, ha="center", va="top", fontsize=7,
-                            color="darkred")
+                    drawn.append(ax.text(0.5 * (a + z), y0 + hi - 0.02 * span, r, ha="center", va="top", fontsize=7,
+                                         color="darkred"))
             lines.append(np.column_stack([np.arange(len(th)), th + y0]))
             mx = np.asarray(g["maxima"][:], dtype=int) if "maxima" in g else np.zeros(0, int)
             kinds = [text(k) for k in g["maxima_kind"][:]] if "maxima_kind" in g else ["?"] * len(mx)
@@ -1229,41 +1396,31 @@ def fig_segmentation(f, out, key=None):
             nk, nd = nk + k1, nd + d1
             ticks += [v + y0 for v in levels]
             tick_labels += ["%g" % v for v in levels]
-            ax.text(0.0, y0 + hi + 0.06 * span, "%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
-                    % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), transform=label_y,
-                    fontsize=9, ha="left", va="bottom")
+            drawn.append(ax.text(0.0, y0 + hi + 0.06 * span, "%s: %d frames (%.1f s), %d cycle%s kept, %d discarded"
+                                 % (t, len(th), len(th) / fps, k1, "" if k1 == 1 else "s", d1), transform=label_y,
+                                 fontsize=9, ha="left", va="bottom"))
         styles = {"kept": ("tab:green", 0.13), "incomplete": ("0.82", 0.35), "other": ("tab:red", 0.25)}
         for what, rects in spans.items():
             if rects:
                 c, alpha = styles[what]
-                ax.add_collection(PolyCollection([[(a, y0), (z, y0), (z, y1), (a, y1)] for a, z, (y0, y1) in rects],
-                                                 facecolors=c, alpha=alpha, linewidths=0))
-        ax.add_collection(LineCollection(lines, colors="0.15", linewidths=1.0))
+                drawn.append(ax.add_collection(PolyCollection([[(a, y0), (z, y0), (z, y1), (a, y1)]
+                                                               for a, z, (y0, y1) in rects],
+                                                              facecolors=c, alpha=alpha, linewidths=0)))
+        drawn.append(ax.add_collection(LineCollection(lines, colors="0.15", linewidths=1.0)))
         for kind, (m, c, _) in MAXIMUM_STYLE.items():
             if marks[kind][0]:
-                ax.plot(marks[kind][0], marks[kind][1], m, color=c, ms=6, mew=1.5, ls="none",
-                        mfc=c if m != "o" else "none")
+                drawn.extend(ax.plot(marks[kind][0], marks[kind][1], m, color=c, ms=6, mew=1.5, ls="none",
+                                     mfc=c if m != "o" else "none"))
         ax.set_xlim(0, xmax)
         ax.set_ylim(-0.1 * span, (n - 1) * pitch + 1.3 * span)
         ax.set_yticks(ticks)
         ax.set_yticklabels(tick_labels, fontsize=8)
-        ax.grid(axis="y", visible=False)
-        ax.set_ylabel("leg angle (°), one band per trial")
-        ax.set_xlabel("frame")
-        handles = [Line2D([], [], color="0.15", lw=1, label="smoothed angle between the legs")]
-        handles += [Line2D([], [], marker=m, color=c, mfc=c if m != "o" else "none", ls="none", label=lab)
-                    for m, c, lab in MAXIMUM_STYLE.values()]
-        handles += [Patch(color="tab:green", alpha=0.3, label="kept cycle"),
-                    Patch(color="0.82", label="discarded: incomplete at a trial's end"),
-                    Patch(color="tab:red", alpha=0.35, label="discarded: other reason (named)")]
-        fig.legend(handles=handles, loc="lower center", ncol=4, frameon=False, fontsize=7.5)
-        fig.suptitle("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
-                     % (sub, n, "" if n == 1 else "s", nk, nd), y=1 - 0.12 / H, va="top")
-        fixed_layout(fig, 0.6, 0.12, 0.55, 1.05)
+        fig._suptitle.set_text("Cycle segmentation, subject %s: %d trial%s, %d cycles kept, %d discarded"
+                               % (sub, n, "" if n == 1 else "s", nk, nd))
         out.save(fig, "segmentation", sub, "S" + sub,
                  "Leg-angle signal used by cycle detection (method.md §3) per trial, with its candidate maxima "
                  "and the kept and discarded cycles.", "/trials/%s_*/leg_angle, /cycles" % sub,
-                 dpi_scale=BIG_DPI_SCALE)
+                 dpi_scale=BIG_DPI_SCALE, keep=True)
 
 def gait_event_keys(f):
     """The trials a gait-events figure is drawn for: the first trial (by name) of each subject
@@ -1284,54 +1441,84 @@ EVENT_STYLE = {"heel_strike": ("v", "heel strike"), "toe_off": ("^", "toe off")}
 SIDE_COLOR = {"left": "tab:blue", "right": "tab:red"}
 
 
+GAIT_PANELS = [("zeni", "position relative to the pelvis\nalong the direction of travel (m)",
+                "Zeni et al. 2008: heel − pelvis (maxima: heel strike), toe − pelvis (minima: toe off)"),
+               ("oconnor", "foot-centre vertical\nvelocity (m/s)",
+                "O'Connor et al. 2007: foot-centre vertical velocity (heel strike: the minimum before the foot "
+                "comes to rest; toe off: the maximum of the lift)")]
+
+
+def gait_events_canvas(methods):
+    """The figure of a gait-events figure whose trial has the event methods `methods`
+    (kept_figure): its three panels with their labels, the cycle panel's rows, the legend."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+    fig, axes = plt.subplots(3, 1, figsize=(12, 7.4), sharex=True, gridspec_kw={"height_ratios": [3, 3, 1.2]})
+    for ax, (m, ylab, title) in zip(axes[:2], GAIT_PANELS):
+        if m not in methods:
+            ax.set_visible(False)
+            continue
+        ax.set_ylabel(ylab, fontsize=8)
+        ax.set_title(title, fontsize=9, loc="left")
+    ax = axes[2]
+    ax.set_yticks([1, 0])
+    ax.set_yticklabels(["Zeni HS", "O'Connor HS"], fontsize=8)
+    ax.set_ylim(-0.6, 1.6)
+    handles = [Line2D([], [], color="tab:blue", label="left"), Line2D([], [], color="tab:red", label="right"),
+               Line2D([], [], color="0.3", ls="--", label="toe (Zeni)"),
+               Line2D([], [], marker="v", color="0.3", ls="none", label="heel strike"),
+               Line2D([], [], marker="^", color="0.3", ls="none", label="toe off"),
+               Patch(color="tab:green", alpha=0.4, label="kept cycle")]
+    fig.legend(handles=handles, loc="lower center", ncol=6, frameon=False, fontsize=8)
+    fig.suptitle("")
+    fig.subplots_adjust(left=0.09, right=0.99, top=0.92, bottom=0.12, hspace=0.35)
+    return fig, axes, []
+
+
 def fig_gait_events(f, out, key=None):
-    """One trial: the Zeni and O'Connor signals with their events, and the kept/discarded cycles."""
+    """One trial: the Zeni and O'Connor signals with their events, and the kept/discarded cycles.
+    One figure per process (and set of methods), its data drawn anew for each trial (kept_figure)."""
     keys = gait_event_keys(f)
     if not keys:
         return note("/trials/<t> hold no events (a store ingested before gaitflow detected gait events; "
                     "re-ingest to get them): gait-event figures skipped")
-    from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
     for t in ([key] if key is not None else keys):
         g = f["trials"][t]
         ev = g["events"]
         fps = float(attr(g, "fps", 120.0))
-        fig, axes = plt.subplots(3, 1, figsize=(12, 7.4), sharex=True,
-                                 gridspec_kw={"height_ratios": [3, 3, 1.2]})
-        panels = [("zeni", "position relative to the pelvis\nalong the direction of travel (m)",
-                   "Zeni et al. 2008: heel − pelvis (maxima: heel strike), toe − pelvis (minima: toe off)"),
-                  ("oconnor", "foot-centre vertical\nvelocity (m/s)",
-                   "O'Connor et al. 2007: foot-centre vertical velocity (heel strike: the minimum before the foot "
-                   "comes to rest; toe off: the maximum of the lift)")]
-        for ax, (m, ylab, title) in zip(axes[:2], panels):
+        methods = tuple(m for m, _, _ in GAIT_PANELS if m in ev)
+        fig, axes, drawn = kept_figure("gait_events", methods, lambda: gait_events_canvas(methods))
+        for a in drawn:  # the previous trial's data
+            a.remove()
+        drawn.clear()
+        for ax in axes:
+            ax.relim()
+        for ax, (m, _, _) in zip(axes[:2], GAIT_PANELS):
             if m not in ev:
-                ax.set_visible(False)
                 continue
             sig = np.asarray(ev[m]["signal"][:], dtype=float)
             x = np.arange(sig.shape[0])
             for s, side in enumerate(("left", "right")):
                 c = SIDE_COLOR[side]
-                ax.plot(x, sig[:, s], color=c, lw=1.0)
+                drawn += ax.plot(x, sig[:, s], color=c, lw=1.0)
                 if m == "zeni":
-                    ax.plot(x, sig[:, 2 + s], color=c, lw=1.0, ls="--")
+                    drawn += ax.plot(x, sig[:, 2 + s], color=c, lw=1.0, ls="--")
                 for kind, (mk, _) in EVENT_STYLE.items():
                     name = "%s_%s" % (side, kind)
                     if name not in ev[m]:
                         continue
                     fr = np.asarray(ev[m][name][:], dtype=int)
                     col = s if kind == "heel_strike" or m != "zeni" else 2 + s
-                    ax.plot(fr, sig[fr, col], mk, color=c, ms=6, ls="none")
-            ax.axhline(0, color="0.6", lw=0.6)
-            ax.set_ylabel(ylab, fontsize=8)
-            ax.set_title(title, fontsize=9, loc="left")
+                    drawn += ax.plot(fr, sig[fr, col], mk, color=c, ms=6, ls="none")
+            drawn.append(ax.axhline(0, color="0.6", lw=0.6))
         ax = axes[2]
         spans = cycle_spans(f)
         kept = spans[0].get(t, [])
         disc = [(a, z, short_reason(w)) for a, z, w in spans[1].get(t, [])]
         for a, z in kept:
-            ax.axvspan(a, z, color="tab:green", alpha=0.25, lw=0)
+            drawn.append(ax.axvspan(a, z, color="tab:green", alpha=0.25, lw=0))
         for a, z, why in disc:
-            ax.axvspan(a, z, color="0.82" if why.startswith("incomplete") else "tab:red", alpha=0.35, lw=0)
+            drawn.append(ax.axvspan(a, z, color="0.82" if why.startswith("incomplete") else "tab:red", alpha=0.35, lw=0))
         for row, m in enumerate(("zeni", "oconnor")):
             if m not in ev:
                 continue
@@ -1339,28 +1526,18 @@ def fig_gait_events(f, out, key=None):
                 name = side + "_heel_strike"
                 if name in ev[m]:
                     fr = np.asarray(ev[m][name][:], dtype=int)
-                    ax.plot(fr, np.full(len(fr), 1 - row + (0.15 if side == "right" else -0.15)), "|",
-                            color=SIDE_COLOR[side], ms=9, mew=1.6)
-        ax.set_yticks([1, 0])
-        ax.set_yticklabels(["Zeni HS", "O'Connor HS"], fontsize=8)
-        ax.set_ylim(-0.6, 1.6)
+                    drawn += ax.plot(fr, np.full(len(fr), 1 - row + (0.15 if side == "right" else -0.15)), "|",
+                                     color=SIDE_COLOR[side], ms=9, mew=1.6)
         rule = text(attr(f["cycles"], "rule", "leg-angle")) if "cycles" in f else "leg-angle"
         ax.set_title("cycles (%s rule): kept green, discarded grey (incomplete) / red (other)" % rule,
                      fontsize=9, loc="left")
         ax.set_xlabel("frame (%g fps)" % fps)
         ax.set_xlim(0, max(int(attr(g, "frames", 1)) - 1, 1))
-        handles = [Line2D([], [], color="tab:blue", label="left"), Line2D([], [], color="tab:red", label="right"),
-                   Line2D([], [], color="0.3", ls="--", label="toe (Zeni)"),
-                   Line2D([], [], marker="v", color="0.3", ls="none", label="heel strike"),
-                   Line2D([], [], marker="^", color="0.3", ls="none", label="toe off"),
-                   Patch(color="tab:green", alpha=0.4, label="kept cycle")]
-        fig.legend(handles=handles, loc="lower center", ncol=6, frameon=False, fontsize=8)
-        fig.suptitle("Gait events, %s: %s" % (t, "heel strike and toe off per foot by two methods"))
-        fig.subplots_adjust(left=0.09, right=0.99, top=0.92, bottom=0.12, hspace=0.35)
+        fig._suptitle.set_text("Gait events, %s: %s" % (t, "heel strike and toe off per foot by two methods"))
         out.save(fig, "gait_events", t, t,
                  "Gait-event signals of trial %s by Zeni et al. 2008 and O'Connor et al. 2007, their heel strikes "
                  "and toe offs per foot, and the kept and discarded cycles (method.md, Gait events)." % t,
-                 "/trials/%s/events" % t, dpi_scale=BIG_DPI_SCALE)
+                 "/trials/%s/events" % t, dpi_scale=BIG_DPI_SCALE, keep=True)
 
 
 def pair_of(g):
@@ -1628,9 +1805,35 @@ def group_parameters(f, keys):
     return "; ".join(run_parameters(f, g) for g in gs)
 
 
+def confusion_canvas(S, counts, fs):
+    """The figure of a confusion heatmap of S subjects (kept_figure): the two images (the diagonal
+    in blue, confusions in red), a text per cell (shown where fig_confusion writes one), the
+    white lines between the cells, the ticks and the fixed layout."""
+    side = 2.6 + 0.16 * S
+    fig, ax = plt.subplots(figsize=(side + 0.9, side))
+    zero = np.ma.masked_all((S, S))
+    diag = ax.imshow(zero, cmap="Blues", vmin=-15, vmax=100, interpolation="nearest")
+    off = ax.imshow(zero, cmap="Reds", vmin=-15, vmax=100, interpolation="nearest")
+    cells = [[ax.text(j, i, "", ha="center", va="center", fontsize=fs, visible=False) for j in range(S)]
+             for i in range(S)] if fs else []
+    ax.set_xticks(range(S))
+    ax.set_yticks(range(S))
+    # White lines between the cells: one collection, not a minor tick per line (each tick is
+    # made and drawn with its own lines and label).
+    edges = np.arange(-0.5, S, 1)
+    ax.add_collection(LineCollection([[(e, -0.5), (e, S - 0.5)] for e in edges] +
+                                     [[(-0.5, e), (S - 0.5, e)] for e in edges], colors="white", linewidths=0.8))
+    ax.grid(which="major", visible=False)
+    ax.set_xlabel("predicted subject")
+    ax.set_ylabel("true subject (tests)")
+    fixed_layout(fig, 0.68 if counts else 0.52, 0.15, 0.52, 0.56 + (0.2 if S > 14 else 0))
+    return fig, ax, diag, off, cells
+
+
 def fig_confusion(f, out, key=None):
     """Confusion heatmap: the diagonal (correct) in blue, confusions in red; cells in percent. One
-    figure per group of runs that draw the same (confusion_groups), `key` its first."""
+    figure per group of runs that draw the same (confusion_groups), `key` its first; one figure
+    per process and shape, drawn again for each key (kept_figure)."""
     if key is None:
         return note("no /identify/<key> with a confusion matrix: confusion figures skipped")
     members = next((m for m in confusion_groups(f) if key in m), [key])
@@ -1642,44 +1845,29 @@ def fig_confusion(f, out, key=None):
     if "true" in g:
         t, c = np.unique(np.asarray(g["true"][:]), return_counts=True)
         counts = dict(zip(t.tolist(), c.tolist()))
-    side = 2.6 + 0.16 * S
-    fig, ax = plt.subplots(figsize=(side + 0.9, side))
-    eye = np.eye(S, dtype=bool)
-    ax.imshow(np.ma.masked_where(~eye, C), cmap="Blues", vmin=-15, vmax=100, interpolation="nearest")
-    ax.imshow(np.ma.masked_where(eye | (C <= 0), C), cmap="Reds", vmin=-15, vmax=100, interpolation="nearest")
     fs = 8 if S <= 12 else (6.5 if S <= 20 else 0)
-    if fs:
-        for i in range(S):
-            for j in range(S):
-                v = C[i, j]
-                if v < 0.05 and i != j:
-                    continue
-                s = "%.0f" % v if v >= 9.95 or v == 0 else "%.1f" % v
-                ax.text(j, i, s, ha="center", va="center", fontsize=fs,
-                        color="white" if v > 50 else "0.1")
-    ax.set_xticks(range(S))
+    fig, ax, diag, off, cells = kept_figure("confusion", (S, bool(counts)), lambda: confusion_canvas(S, bool(counts), fs))
+    eye = np.eye(S, dtype=bool)
+    diag.set_data(np.ma.masked_where(~eye, C))
+    off.set_data(np.ma.masked_where(eye | (C <= 0), C))
+    for i, row in enumerate(cells):
+        for j, cell in enumerate(row):
+            v = C[i, j]
+            cell.set_visible(not (v < 0.05 and i != j))
+            cell.set_text("%.0f" % v if v >= 9.95 or v == 0 else "%.1f" % v)
+            cell.set_color("white" if v > 50 else "0.1")
     ax.set_xticklabels(["%02d" % s for s in subjects], rotation=90 if S > 14 else 0, fontsize=8)
-    ax.set_yticks(range(S))
     ax.set_yticklabels(["%02d (%d)" % (s, counts.get(s, 0)) if counts else "%02d" % s for s in subjects], fontsize=8)
-    # White lines between the cells: one collection, not a minor tick per line (each tick is
-    # made and drawn with its own lines and label).
-    edges = np.arange(-0.5, S, 1)
-    ax.add_collection(LineCollection([[(e, -0.5), (e, S - 0.5)] for e in edges] +
-                                     [[(-0.5, e), (S - 0.5, e)] for e in edges], colors="white", linewidths=0.8))
-    ax.grid(which="major", visible=False)
-    ax.set_xlabel("predicted subject")
-    ax.set_ylabel("true subject (tests)")
     acc = scalar(g["accuracy"]) if "accuracy" in g else float("nan")
     mca = scalar(g["mean_class_accuracy"]) if "mean_class_accuracy" in g else float("nan")
     ax.set_title("%s · %s\naccuracy %s · per-subject %s"
                  % (attr(g, "protocol", "?"), group_parameters(f, members), pct(acc), pct(mca)), fontsize=9.5)
-    fixed_layout(fig, 0.68 if counts else 0.52, 0.15, 0.52, 0.56 + (0.2 if S > 14 else 0))
     same = (" The %d runs named in the title have exactly this matrix (and accuracy): one figure for them all."
             % len(members)) if len(members) > 1 else ""
     out.save(fig, "confusion", key, identify_tag(f, key),
              "Confusion matrix in percent of each true subject's tests; the diagonal is the per-subject accuracy."
              + same, "/identify/" + key + (" (+ %d more)" % (len(members) - 1) if len(members) > 1 else ""),
-             keys=members)
+             keys=members, keep=True)
 
 
 def sweep_columns(g):
@@ -2054,6 +2242,8 @@ def main(argv=None):
     if not make_dir("plot", args.out):
         f.close()
         return 2
+    if args.format in ("png", "svg"):
+        fonts_in_memory()
     out = Out(args.out, args.format, args.dpi)
     failed = []
     with f:
@@ -2061,6 +2251,7 @@ def main(argv=None):
             try:
                 draw(fg, f, out)
             except Exception:
+                forget_kept()
                 plt.close("all")
                 failed.append(fg.name)
                 print("plot: %s failed:\n%s" % (fg.name, traceback.format_exc()), file=sys.stderr)

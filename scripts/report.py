@@ -94,6 +94,7 @@ def draw_task(task):
         with h5py.File(store, "r") as f:
             plot.draw(plot.FIGURE_BY_NAME[fn_name], f, out, key)
     except Exception:
+        plot.forget_kept()
         plt.close("all")
         error = traceback.format_exc()
     return {"fn": fn_name, "key": key, "records": out.records, "shown": out.shown, "manifest": out.manifest,
@@ -1205,6 +1206,9 @@ def main(argv=None):
     if not plot.make_dir("report", figdir):
         return 2
     store = os.path.abspath(args.store)
+    plot.fonts_in_memory()  # PNG and SVG only
+    if args.jobs > 1:
+        plot.warm_up()  # inherited by the forked drawing processes
     drawer = Drawer(args.jobs)
     t_ready = time.monotonic()
     if args.serve:

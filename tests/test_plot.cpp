@@ -61,6 +61,55 @@ TEST_CASE("every figure of the paper store, drawn once for the figure tests", "[
   CHECK(lines == files);
 }
 
+TEST_CASE_METHOD(test::FigureRun, "plot.write_png: Pillow reads back the canvas's pixels and dpi", "[plot]") {
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
+  // savefig(format="png") goes through write_png (filter none, deflate 1): the decoded file is the
+  // rendered RGBA buffer, at the dpi asked for; with metadata to write, Pillow's encoder is used.
+  const std::string py =
+      "import io,sys\nsys.path.insert(0,sys.argv[1])\nimport plot\nimport numpy as np\nfrom PIL import Image\n"
+      "fig,ax=plot.plt.subplots(figsize=(3,2))\nax.plot([0,1],[1,0],'o-')\nax.set_title(plot.PSI%1)\n"
+      "b=io.BytesIO()\nfig.savefig(b,format='png',dpi=73,metadata=plot.SAVE_METADATA['png'])\n"
+      "want=np.asarray(fig.canvas.buffer_rgba())\nim=Image.open(io.BytesIO(b.getvalue()))\n"
+      "assert im.mode=='RGBA' and im.size==(219,146),(im.mode,im.size)\n"
+      "assert np.array_equal(np.asarray(im),want)\nassert abs(im.info['dpi'][0]-73)<0.01,im.info\n"
+      "m=io.BytesIO()\nfig.savefig(m,format='png',dpi=73,metadata={'Title':'x'})\n"
+      "assert Image.open(io.BytesIO(m.getvalue())).text.get('Title')=='x'\nprint('ok')\n";
+  const std::string cmd = "/usr/bin/python3 -c \"" + py + "\" '" + std::string(GAITFLOW_SOURCE_DIR) + "/scripts' >'" +
+                          log + "' 2>&1";
+  const int rc = std::system(cmd.c_str());
+  INFO(slurp(log));
+  CHECK(rc == 0);
+  CHECK(slurp(log) == "ok\n");
+}
+
+TEST_CASE_METHOD(test::FigureRun, "figures drawn on a kept figure are byte for byte those drawn afresh", "[plot][real]") {
+  GAITFLOW_REQUIRE_DATA();
+  GAITFLOW_REQUIRE_FIGURE_PYTHON("plot");
+  // The confusion, gait-events and segmentation figures are drawn on one figure per process and
+  // shape, its data replaced per key (plot.py kept_figure, issue 20): the paper's figures (two
+  // drawing processes, the figure server) against every figure made anew (GAITFLOW_FRESH_FIGURES)
+  // in one process. PNGs of equal pixels are equal files (plot.write_png), so the bytes are compared.
+  const fs::path paper = test::paper_figures();
+  const fs::path fresh = dir.path / "fresh";
+  const std::string cmd = "GAITFLOW_FRESH_FIGURES=1 /usr/bin/python3 '" + std::string(GAITFLOW_SOURCE_DIR) +
+                          "/scripts/report.py' --quiet --jobs 1 --store '" + (paper / "paper.h5").string() +
+                          "' --out '" + fresh.string() + "' >>'" + log + "' 2>&1";
+  REQUIRE(std::system(cmd.c_str()) == 0);
+  std::size_t kept = 0, files = 0;
+  for (const auto& e : fs::directory_iterator(paper / "figures")) {
+    if (e.path().extension() != ".png") continue;
+    const std::string name = e.path().filename().string();
+    INFO(name);
+    ++files;
+    for (const char* kind : {"confusion_", "gait_events_", "segmentation_"}) kept += name.rfind(kind, 0) == 0;
+    CHECK(slurp(e.path().string()) == slurp((fresh / "figures" / name).string()));
+  }
+  CHECK(kept >= 30);  // 12 gait-events, 12 segmentation and the confusion figures: each process drew several
+  std::size_t again = 0;
+  for (const auto& e : fs::directory_iterator(fresh / "figures")) again += e.path().extension() == ".png";
+  CHECK(again == files);
+}
+
 /// A small store with a sync (PCA, the sync set and its disparity paths) and the segmentation signal.
 std::string small_synced_store(const test::TempDir& dir, const std::string& log) {
   const std::string store = dir / "small.h5";
