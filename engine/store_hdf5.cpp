@@ -161,6 +161,14 @@ Handle untimed_creation(hid_t cls, const Where& w) {
   return plist;
 }
 
+Handle sized_transfer(std::size_t n, const Where& w) {
+  Handle plist = checked(H5Pcreate(H5P_DATASET_XFER), H5Pclose, w, "cannot create property list");
+  // 32 bytes an element: more than any type the store converts (a string reference is 16).
+  const std::size_t bytes = std::clamp<std::size_t>(n * 32, 4096, std::size_t{1} << 20);
+  check(H5Pset_buffer(plist.get(), bytes, nullptr, nullptr), w, "cannot size the transfer buffer");
+  return plist;
+}
+
 /// Link/attribute creation list marking names as UTF-8.
 Handle utf8_names(hid_t cls, const Where& w) {
   Handle plist = checked(H5Pcreate(cls), H5Pclose, w, "cannot create property list");
@@ -387,7 +395,7 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
       for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
     } else {
       VlenArena arena;  // declared before the read: frees the strings also when it throws
-      Handle dxpl = checked(H5Pcreate(H5P_DATASET_XFER), H5Pclose, w, "cannot create property list");
+      Handle dxpl = sized_transfer(n, w);
       check(H5Pset_vlen_mem_manager(dxpl.get(), &VlenArena::alloc, &arena, &VlenArena::release, &arena), w,
             "cannot set the string memory manager");
       read(ptrs.data(), dxpl.get());
