@@ -161,12 +161,14 @@ Handle untimed_creation(hid_t cls, const Where& w) {
   return plist;
 }
 
-Handle sized_transfer(std::size_t n, const Where& w) {
-  Handle plist = checked(H5Pcreate(H5P_DATASET_XFER), H5Pclose, w, "cannot create property list");
-  // 32 bytes an element: more than any type the store converts (a string reference is 16).
-  const std::size_t bytes = std::clamp<std::size_t>(n * 32, 4096, std::size_t{1} << 20);
-  check(H5Pset_buffer(plist.get(), bytes, nullptr, nullptr), w, "cannot size the transfer buffer");
-  return plist;
+hid_t small_transfer() {
+  static const hid_t p = [] {
+    const hid_t l = H5Pcreate(H5P_DATASET_XFER);
+    if (l < 0 || H5Pset_buffer(l, std::size_t{64} << 10, nullptr, nullptr) < 0)
+      throw StoreError("HDF5: cannot create a dataset transfer list");
+    return l;
+  }();
+  return p;
 }
 
 /// Link/attribute creation list marking names as UTF-8.
@@ -395,7 +397,7 @@ std::vector<std::string> read_string_data(hid_t id, bool attr, hid_t ftype, hid_
       for (const char* p : ptrs) out.emplace_back(p ? p : "");  // a null string reads as ""
     } else {
       VlenArena arena;  // declared before the read: frees the strings also when it throws
-      Handle dxpl = sized_transfer(n, w);
+      Handle dxpl = checked(H5Pcopy(small_transfer()), H5Pclose, w, "cannot create property list");
       check(H5Pset_vlen_mem_manager(dxpl.get(), &VlenArena::alloc, &arena, &VlenArena::release, &arena), w,
             "cannot set the string memory manager");
       read(ptrs.data(), dxpl.get());

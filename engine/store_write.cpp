@@ -194,8 +194,7 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
       throw;
     }
   } else if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
-    const Handle dxpl = sized_transfer(n, where);
-    if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, dxpl.get(), payload.data) < 0) {
+    if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, small_transfer(), payload.data) < 0) {
       const std::string detail = hdf5_detail();
       drop();
       throw StoreError(message(file, p, "cannot write dataset") + (detail.empty() ? "" : " (HDF5: " + detail + ")"));

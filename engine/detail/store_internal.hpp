@@ -59,10 +59,11 @@ Handle file_access(bool for_write, const Where& w);
 Handle untimed_creation(hid_t cls, const Where& w);
 /// Link/attribute creation list marking names as UTF-8.
 Handle utf8_names(hid_t cls, const Where& w);
-/// A dataset transfer list whose conversion buffers fit `n` elements (at least 4 KiB, at most
-/// HDF5's default 1 MiB): a write or read that converts (variable-length strings) otherwise
-/// allocates and zeroes 1 MiB for each dataset, however small.
-Handle sized_transfer(std::size_t n, const Where& w);
+/// The dataset transfer list of the store's writes and string reads: 64 KiB conversion buffers
+/// instead of HDF5's default 1 MiB, which a write or read that converts (variable-length
+/// strings) allocates and zeroes for each dataset, however small (larger ones are converted in
+/// pieces). Created once, never freed.
+hid_t small_transfer();
 /// The variable-length UTF-8 string type (what h5py writes for `str`).
 Handle vlen_utf8(const Where& w);
 /// A short name of an element type for messages: "float64", "int32", "uint8", "string"...
