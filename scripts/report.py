@@ -200,6 +200,13 @@ def read_dataset(f):
     return d
 
 
+def store_reads(f):
+    """(read_dataset, read_gait, read_identify) of the store file f, read once per file (plot.memo):
+    report.py's parent reads them while its drawing processes draw the last figures, so the page
+    after the last figure only formats and embeds (docs/performance.md)."""
+    return tuple(plot.memo(f, "report:" + fn.__name__, lambda fn=fn: fn(f)) for fn in (read_dataset, read_gait, read_identify))
+
+
 def read_identify(f):
     runs = []
     if "identify" not in f:
@@ -553,7 +560,7 @@ def build(f, store, out_dir, results, link):
             page.add(page.img(path, alt, caption, key))
 
     # ---- data set
-    d = read_dataset(f)
+    d, gait, runs = store_reads(f)
     section("data", "Data set", "method.md §1-§3")
     page.add('<p class="lead">CMU motion-capture walking trials are read, turned into the 15-joint body model and '
              'the 36 direction cosines of its 12 limbs per frame (a <i>posture</i>), and cut into walking cycles: '
@@ -660,7 +667,6 @@ def build(f, store, out_dir, results, link):
             page.add(missing("This store has no joint angles.", g_store % "angles"))
 
     # ---- gait parameters (method.md "Gait events and spatio-temporal parameters")
-    gait = read_gait(f)
     if gait["trials"] or figures_of(results, "fig_gait_events") or ("angles" in f and len(f["angles"])):
         section("gait", "Gait parameters", "method.md, Gait events and spatio-temporal parameters")
         page.add('<p class="lead">Heel strikes and toe offs per foot from the kinematics by two published methods '
@@ -852,7 +858,6 @@ def build(f, store, out_dir, results, link):
     end()
 
     # ---- Identification
-    runs = read_identify(f)
     members = sweep_members(f)
     run_by_key = {r["key"]: r for r in runs}
     section("identify", "Gait identification", "method.md §10")
@@ -1124,7 +1129,7 @@ def render(store, out_dir, results, link):
     tail = ('</div></main><footer><div class="wrap">gaitflow report · %d figures · no network resources</div></footer>'
             '<div id="zoom" title="click or Esc to close"><img id="zoom-img" alt=""></div></body></html>\n'
             % page.nfig)
-    return head + top + "".join(page.parts) + tail
+    return [head, top] + page.parts + [tail]  # written piece by piece: the page is 10 MB of base64
 
 
 def open_checked(store):
@@ -1220,16 +1225,19 @@ def main(argv=None):
         with h5py.File(store, "r") as f:
             drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi))
     t_finish = time.monotonic()
+    if args.jobs > 1:  # the page's store reads while the drawing processes draw
+        with h5py.File(store, "r") as f:
+            store_reads(f)
     results = drawer.results()
     t_drawn = time.monotonic()
     for r in results:
         r["section"] = plot.FIGURE_BY_NAME[r["fn"]].section
     plot.write_manifest(os.path.join(figdir, "figures.json"), [e for r in results for e in r["manifest"]])
-    doc = render(store, args.out, results, args.link)
+    doc = render(store, args.out, results, args.link)  # a list of strings
     path = os.path.join(args.out, "report.html")
     tmp = path + ".tmp.%d" % os.getpid()
     with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(doc)
+        fh.writelines(doc)
     os.replace(tmp, path)
     if args.timings:
         t_end = time.monotonic()
