@@ -129,15 +129,16 @@ class Drawer:
             self.pool.join()
 
 
-def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
-    """(order, task) per figure to draw, of the kinds in `sections` (None: all): one task per figure
+def figure_tasks(f, store, figdir, fmt, dpi, sections=None, keyed=None):
+    """(order, task) per figure to draw, of the kinds in `sections` (None: all) and, where `keyed`
+    is True or False, only the kinds drawn key by key or only the others: one task per figure
     kind, or per key for the kinds drawn key by key; the costliest first, so that the workers end
     together. Cost in units of about 70 ms of CPU (measured on the paper store, docs/performance.md):
     a segmentation figure 1 + a quarter per trial (one panel, a band per trial), a gait-events
     figure 3, a confusion heatmap 2, a sweep 5, any other figure (several panels) 5."""
     tasks = []
     for i, fg in enumerate(plot.FIGURES):
-        if sections is not None and fg.section not in sections:
+        if (sections is not None and fg.section not in sections) or (keyed is not None and bool(fg.keys) != keyed):
             continue
         for j, k in enumerate((fg.keys(f) if fg.keys else None) or [None]):
             tasks.append(((i, j), (store, figdir, fg.name, k, fmt, dpi)))
@@ -1158,8 +1159,9 @@ def serve(args, store, figdir, drawer):
         f = open_checked(args.store)
         if f is None:
             return False
-        with f:
-            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections))
+        with f:  # the figures without keys at once, then those whose keys are read from the store
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections, keyed=False))
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections, keyed=True))
         drawn.update(sections)
         return True
 
