@@ -1216,6 +1216,8 @@ def main(argv=None):
     plot.fonts_in_memory()  # PNG and SVG only
     if args.jobs > 1:
         plot.warm_up()  # inherited by the forked drawing processes
+        import gc
+        gc.freeze()  # the objects inherited stay out of the children's collections (no copy-on-write by them)
     drawer = Drawer(args.jobs)
     t_ready = time.monotonic()
     if args.serve:
