@@ -94,6 +94,7 @@ def draw_task(task):
         with h5py.File(store, "r") as f:
             plot.draw(plot.FIGURE_BY_NAME[fn_name], f, out, key)
     except Exception:
+        plot.forget_kept()
         plt.close("all")
         error = traceback.format_exc()
     return {"fn": fn_name, "key": key, "records": out.records, "shown": out.shown, "manifest": out.manifest,
@@ -128,15 +129,16 @@ class Drawer:
             self.pool.join()
 
 
-def figure_tasks(f, store, figdir, fmt, dpi, sections=None):
-    """(order, task) per figure to draw, of the kinds in `sections` (None: all): one task per figure
+def figure_tasks(f, store, figdir, fmt, dpi, sections=None, keyed=None):
+    """(order, task) per figure to draw, of the kinds in `sections` (None: all) and, where `keyed`
+    is True or False, only the kinds drawn key by key or only the others: one task per figure
     kind, or per key for the kinds drawn key by key; the costliest first, so that the workers end
     together. Cost in units of about 70 ms of CPU (measured on the paper store, docs/performance.md):
     a segmentation figure 1 + a quarter per trial (one panel, a band per trial), a gait-events
     figure 3, a confusion heatmap 2, a sweep 5, any other figure (several panels) 5."""
     tasks = []
     for i, fg in enumerate(plot.FIGURES):
-        if sections is not None and fg.section not in sections:
+        if (sections is not None and fg.section not in sections) or (keyed is not None and bool(fg.keys) != keyed):
             continue
         for j, k in enumerate((fg.keys(f) if fg.keys else None) or [None]):
             tasks.append(((i, j), (store, figdir, fg.name, k, fmt, dpi)))
@@ -197,6 +199,13 @@ def read_dataset(f):
     fps = sorted({t["fps"] for t in d["trials"]})
     d["fps"] = fps[0] if len(fps) == 1 else None
     return d
+
+
+def store_reads(f):
+    """(read_dataset, read_gait, read_identify) of the store file f, read once per file (plot.memo):
+    report.py's parent reads them while its drawing processes draw the last figures, so the page
+    after the last figure only formats and embeds (docs/performance.md)."""
+    return tuple(plot.memo(f, "report:" + fn.__name__, lambda fn=fn: fn(f)) for fn in (read_dataset, read_gait, read_identify))
 
 
 def read_identify(f):
@@ -552,7 +561,7 @@ def build(f, store, out_dir, results, link):
             page.add(page.img(path, alt, caption, key))
 
     # ---- data set
-    d = read_dataset(f)
+    d, gait, runs = store_reads(f)
     section("data", "Data set", "method.md §1-§3")
     page.add('<p class="lead">CMU motion-capture walking trials are read, turned into the 15-joint body model and '
              'the 36 direction cosines of its 12 limbs per frame (a <i>posture</i>), and cut into walking cycles: '
@@ -659,7 +668,6 @@ def build(f, store, out_dir, results, link):
             page.add(missing("This store has no joint angles.", g_store % "angles"))
 
     # ---- gait parameters (method.md "Gait events and spatio-temporal parameters")
-    gait = read_gait(f)
     if gait["trials"] or figures_of(results, "fig_gait_events") or ("angles" in f and len(f["angles"])):
         section("gait", "Gait parameters", "method.md, Gait events and spatio-temporal parameters")
         page.add('<p class="lead">Heel strikes and toe offs per foot from the kinematics by two published methods '
@@ -851,7 +859,6 @@ def build(f, store, out_dir, results, link):
     end()
 
     # ---- Identification
-    runs = read_identify(f)
     members = sweep_members(f)
     run_by_key = {r["key"]: r for r in runs}
     section("identify", "Gait identification", "method.md §10")
@@ -1123,7 +1130,7 @@ def render(store, out_dir, results, link):
     tail = ('</div></main><footer><div class="wrap">gaitflow report · %d figures · no network resources</div></footer>'
             '<div id="zoom" title="click or Esc to close"><img id="zoom-img" alt=""></div></body></html>\n'
             % page.nfig)
-    return head + top + "".join(page.parts) + tail
+    return [head, top] + page.parts + [tail]  # written piece by piece: the page is 10 MB of base64
 
 
 def open_checked(store):
@@ -1152,8 +1159,9 @@ def serve(args, store, figdir, drawer):
         f = open_checked(args.store)
         if f is None:
             return False
-        with f:
-            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections))
+        with f:  # the figures without keys at once, then those whose keys are read from the store
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections, keyed=False))
+            drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi, sections, keyed=True))
         drawn.update(sections)
         return True
 
@@ -1205,6 +1213,11 @@ def main(argv=None):
     if not plot.make_dir("report", figdir):
         return 2
     store = os.path.abspath(args.store)
+    plot.fonts_in_memory()  # PNG and SVG only
+    if args.jobs > 1:
+        plot.warm_up()  # inherited by the forked drawing processes
+        import gc
+        gc.freeze()  # the objects inherited stay out of the children's collections (no copy-on-write by them)
     drawer = Drawer(args.jobs)
     t_ready = time.monotonic()
     if args.serve:
@@ -1216,16 +1229,19 @@ def main(argv=None):
         with h5py.File(store, "r") as f:
             drawer.submit(figure_tasks(f, store, figdir, args.format, args.dpi))
     t_finish = time.monotonic()
+    if args.jobs > 1:  # the page's store reads while the drawing processes draw
+        with h5py.File(store, "r") as f:
+            store_reads(f)
     results = drawer.results()
     t_drawn = time.monotonic()
     for r in results:
         r["section"] = plot.FIGURE_BY_NAME[r["fn"]].section
     plot.write_manifest(os.path.join(figdir, "figures.json"), [e for r in results for e in r["manifest"]])
-    doc = render(store, args.out, results, args.link)
+    doc = render(store, args.out, results, args.link)  # a list of strings
     path = os.path.join(args.out, "report.html")
     tmp = path + ".tmp.%d" % os.getpid()
     with open(tmp, "w", encoding="utf-8") as fh:
-        fh.write(doc)
+        fh.writelines(doc)
     os.replace(tmp, path)
     if args.timings:
         t_end = time.monotonic()
