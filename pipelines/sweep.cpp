@@ -288,12 +288,13 @@ SweepEstimate SweepRun::estimate(int ranks) const {
   e.workers = effective_threads(opt_.threads) * std::max(1, ranks);
   for (std::size_t t : target_) e.to_compute += plan_.status(t) == StageStatus::Compute;
   e.syncs = syncs_to_compute_;
-  // Besides the stages' work: the start (reading the labels and the plan, about 0.3 s on the paper
-  // set) and the last commit with the table, which nothing overlaps; the earlier commits run in
-  // the background while the next points compute (at most about a fifth of the compute, see
-  // run()). With --keep-syncs each new synchronisation is written too (a commit's worth each).
+  // Besides the stages' work: the last commit with the table, which nothing overlaps; the earlier
+  // commits run in the background while the next points compute (at most about a fifth of the
+  // compute, see run()). With --keep-syncs each new synchronisation is written too (a commit's
+  // worth each). Measured on the paper set, quiet (2026-12-25): 480 points 11.6 s estimated for
+  // a 12.1 s run; 12 subseq points 0.7 for 0.81; 24 fullcycle 0.75 for 0.67; 12 kfold 0.4 for 0.44.
   if (e.to_compute == 0) return e;  // every point stored: read, nothing computed or committed
-  const double serial = 0.3 + commit_seconds_estimate(opt_.store) +
+  const double serial = commit_seconds_estimate(opt_.store) +
                         (opt_.keep_syncs ? static_cast<double>(e.syncs) * commit_seconds_estimate(opt_.store) / e.workers : 0.0);
   e.seconds = serial + plan_.compute_cost() / e.workers;
   return e;
