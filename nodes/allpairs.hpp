@@ -21,6 +21,8 @@ using AllPairsProgress = std::function<void(std::size_t done, std::size_t total)
 /// consecutive blocks, chunk c = draw() (a counter the ranks share, dist::WorkCounter), so a
 /// rank on a slower core simply takes fewer; `draw` is called from one thread at a time.
 struct AllPairsShare {
+  AllPairsShare() = default;
+  AllPairsShare(int share_index, int share_count) : index(share_index), count(share_count) {}
   int index = 0, count = 1;
   std::function<std::size_t()> draw;
   std::size_t chunk = 8;

@@ -225,7 +225,7 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
     if (sums_only) dist::sum_to_root(sums.data(), sums.size());
     else dist::sum_to_root(s.distance.data(), static_cast<std::size_t>(s.distance.size()));
     dist::set_work("");
-    const auto seconds = [](auto a, auto b) { return std::to_string(std::chrono::duration<double>(b - a).count()); };
+    const auto seconds = [](auto from, auto to) { return std::to_string(std::chrono::duration<double>(to - from).count()); };
     dist::debug("sync: " + std::to_string(N) + " cycles: all-pairs " + (sums_only ? "row sums " : "") + "share " +
                 seconds(t0, t1) + " s (" +
                 std::to_string(chunks) + " chunks drawn), then the sum at rank 0 " +
