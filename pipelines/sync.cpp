@@ -206,7 +206,7 @@ SyncedSet synchronize_set(RowMatrix resampled_in, std::vector<std::int64_t> cycl
     // Without a kept matrix (--distances none, or auto above kAutoKeepDistances) the ranks are
     // dealt whole bands of 32 rows instead and send only their rows' sums (N doubles, each one
     // rank's, zeros elsewhere): no rank holds the N x N matrix.
-    const bool sums_only = !how.in_memory && !how.keep(N);
+    const bool sums_only = !how.holds_matrix(N, true);
     if (sums_only)
       dist::set_work("all-pairs row sums: bands of 32 rows drawn from rank 0's counter, " + std::to_string(N) +
                      " cycles");
@@ -445,13 +445,9 @@ SyncJob plan_sync(const SyncOptions& opt, bool estimate) {
   job.plan = std::make_unique<StagePlan>();
   const Store in = Store::open_read(opt.store);
   const SyncMedian how = sync_median_of(opt);
-  // An exact median holds the matrix when it is computed whole in memory (a kept one of at most
-  // kAutoKeepDistances cycles) and, under MPI, on every rank whenever it is kept (else the ranks
-  // send row sums).
   const auto N = in.exists("/cycles/subject") ? static_cast<std::size_t>(in.shape("/cycles/subject").at(0)) : 0;
   job.params = resolve_sync_params(in, opt.params, opt.threads,
-                                   how.median.method == MedianMethod::Exact &&
-                                       (how.matrix_in_memory(N) || (dist::size() > 1 && how.keep(N))));
+                                   how.median.method == MedianMethod::Exact && how.holds_matrix(N, dist::size() > 1));
   Stages st(*job.plan, in, estimate);
   job.sync = st.sync(job.params, true, how);
   job.pca = st.pca();

@@ -118,6 +118,12 @@ struct SyncMedian {
   bool matrix_in_memory(std::size_t N) const {
     return in_memory || (median.method == MedianMethod::Exact && keep(N) && N <= kAutoKeepDistances);
   }
+  /// Whether an exact median of N cycles holds the N x N matrix: in one process when
+  /// matrix_in_memory(N); shared over MPI ranks (`shared`) on every rank whenever it is in memory
+  /// or kept (else the ranks send row sums only).
+  bool holds_matrix(std::size_t N, bool shared) const {
+    return shared ? in_memory || keep(N) : matrix_in_memory(N);
+  }
   /// UsageError for a bad confidence, or --median sampled with --distances all.
   void validate() const;
 };

@@ -143,7 +143,8 @@ std::string streamed_sync_plan(const SyncOptions& opt) {
   const SyncParams p = resolve_frames(in, opt.params);
   const auto N = static_cast<std::size_t>(in.shape("/cycles/subject").at(0));
   const std::string key = sync_key(p);
-  const bool reuse = !opt.force && pca_stored(in) && sync_group_serves(in, key, how);  // as run_sync_streamed
+  const bool has_pca = pca_stored(in);
+  const bool reuse = !opt.force && has_pca && sync_group_serves(in, key, how);  // as run_sync_streamed
   char mem[64];
   std::snprintf(mem, sizeof mem, "%.0f MB", stream_memory_estimate(p, N, opt.threads, exact) / 1e6);
   std::string t = "gaitflow sync: streamed (--stream " + std::string(name_of(kStreamNames, opt.stream)) +
@@ -151,14 +152,14 @@ std::string streamed_sync_plan(const SyncOptions& opt) {
                   mem + "\n";
   if (reuse) return t + "   /sync/" + key + " is stored and serves this request: reused, nothing computed\n";
   const std::string x = exact ? "X in memory" : "X in a file beside the store";
-  t += std::string("   1 pca          ") + (pca_stored(in) ? "read /pca" : "fitted from /postures/data in slices") + "\n";
+  t += std::string("   1 pca          ") + (has_pca ? "read /pca" : "fitted from /postures/data in slices") + "\n";
   t += "   2 resample     the postures read slice by slice, " + x + "\n";
   t += std::string("   3 median       ") +
        (exact ? "all-pairs DSI, " + std::to_string(N > 1 ? N * (N - 1) : 0) + " ordered pairs (row sums streamed)"
               : "sampled median (bounds, then exact row sums of the survivors)") +
        "\n";
   t += "   4 synchronise  in blocks onto the median; both [N, F, b] sets compressed as they come\n";
-  t += "   5 write        /sync/" + key + (pca_stored(in) ? "" : " and /pca") + " in one commit\n";
+  t += "   5 write        /sync/" + key + (has_pca ? "" : " and /pca") + " in one commit\n";
   return t;
 }
 
