@@ -135,6 +135,8 @@ TEST_CASE("all_pairs_row_sums shared: each rank's bands whole, the ranks' sums a
   a.draw = c.draw = [&] { return next++; };
   const auto pa = all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, a);
   const auto pc = all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, c);
+  CHECK(std::all_of(pc.begin(), pc.end(), [](double v) { return v == 0.0; }));  // the counter, not index/count
+  CHECK(next >= 3);                                                              // every band was drawn
   std::vector<double> sum(N);
   for (int n = 0; n < N; ++n) sum[n] = pa[n] + pc[n];
   CHECK(same_bits(sum.data(), ref.data(), ref.size()));
