@@ -11,10 +11,14 @@
 
 #include <algorithm>
 #include <bit>
+#include <cstdlib>
 #include <cstring>
+#include <stdexcept>
+#include <string>
 #include <vector>
 
 #include "engine/detail/store_internal.hpp"
+#include "engine/errors.hpp"
 #include "engine/graph.hpp"
 
 namespace gaitflow::detail {
@@ -119,14 +123,48 @@ FilteredChunk filter_chunk(const void* data, std::size_t elem_size, const std::v
   job.index = index;
   std::vector<unsigned char> raw, shuffled;
   gather(grid, grid.origin(index), static_cast<const unsigned char*>(data), elem_size, raw);
+  if (level < 0) return FilteredChunk{std::move(raw), 0};  // no filters: the chunk as stored
   shuffle(raw, elem_size, shuffled);
   deflate_chunk(job, shuffled, level);
   return FilteredChunk{std::move(job.bytes), job.mask};
 }
 
-void write_chunks_deflated(hid_t dset, const std::string& file, const std::string& obj, const void* data,
-                           std::size_t elem_size, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
-                           int level) {
+std::vector<unsigned char> unfilter_chunk(const FilteredChunk& c, std::size_t elem_size, const std::vector<hsize_t>& chunk) {
+  std::size_t n = 1;
+  for (hsize_t k : chunk) n *= static_cast<std::size_t>(k);
+  std::vector<unsigned char> shuffled(n * elem_size), out(n * elem_size);
+  if ((c.mask & (1u << 1)) != 0) {  // deflate skipped: the shuffled bytes as they are
+    if (c.bytes.size() != shuffled.size()) throw std::logic_error("unfilter_chunk: a chunk of the wrong size");
+    shuffled = c.bytes;
+  } else {
+    uLongf len = static_cast<uLongf>(shuffled.size());
+    if (uncompress(shuffled.data(), &len, c.bytes.data(), static_cast<uLong>(c.bytes.size())) != Z_OK ||
+        len != shuffled.size())
+      throw std::logic_error("unfilter_chunk: a chunk that does not inflate to its size");
+  }
+  for (std::size_t i = 0; i < n; ++i)
+    for (std::size_t j = 0; j < elem_size; ++j) out[i * elem_size + j] = shuffled[j * n + i];
+  return out;
+}
+
+bool compress_always() {
+  const char* e = std::getenv("GAITFLOW_STORE_COMPRESSION");
+  if (e == nullptr || *e == '\0' || std::string(e) == "auto") return false;
+  if (std::string(e) == "always") return true;
+  throw UsageError("GAITFLOW_STORE_COMPRESSION='" + std::string(e) + "': expected auto or always");
+}
+
+bool deflate_pays(const FilteredChunk& first, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
+                  std::size_t elem_size) {
+  if (first.mask != 0) return false;  // deflate failed or grew it
+  std::size_t bytes = elem_size;
+  for (std::size_t i = 0; i < shape.size(); ++i) bytes *= static_cast<std::size_t>(std::min(shape[i], chunk[i]));
+  return 3 * first.bytes.size() <= 2 * bytes;
+}
+
+void write_chunks(hid_t dset, const std::string& file, const std::string& obj, const void* data, std::size_t elem_size,
+                  const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk, int level,
+                  const FilteredChunk* first) {
   static_assert(std::endian::native == std::endian::little,
                 "the chunks are written as raw little-endian bytes (the store's file types)");
   const ChunkGrid grid(shape, chunk);
@@ -146,7 +184,9 @@ void write_chunks_deflated(hid_t dset, const std::string& file, const std::strin
           oneapi::tbb::make_filter<ChunkJob, ChunkJob>(oneapi::tbb::filter_mode::parallel,
                                                        [&](ChunkJob job) {
                                                          FilteredChunk c =
-                                                             filter_chunk(bytes, elem_size, shape, chunk, job.index, level);
+                                                             job.index == 0 && first != nullptr
+                                                                 ? *first
+                                                                 : filter_chunk(bytes, elem_size, shape, chunk, job.index, level);
                                                          job.bytes = std::move(c.bytes);
                                                          job.mask = c.mask;
                                                          return job;

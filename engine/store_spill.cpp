@@ -82,6 +82,7 @@ MatrixSpill::MatrixSpill(std::vector<hsize_t> shape, const std::string& dir, std
   if (shape_.size() > 2 && !std::equal(chunk_.begin() + 1, chunk_.end(), shape_.begin() + 1))
     throw StoreError(what_ + ": rows of " + std::to_string(cols_) + " values are too wide to be spilled in bands");
   band_ = static_cast<std::size_t>(chunk_[0]);
+  if (compress_always()) deflate_ = Deflate::Yes;
   entries_.resize((rows_ + band_ - 1) / band_ * col_chunks());
   fd_ = open_unnamed(dir, what_);
 }
@@ -110,17 +111,32 @@ void MatrixSpill::add_band(std::size_t row0, std::size_t count, const double* da
   shape[0] = static_cast<hsize_t>(count);
   const std::size_t col_chunks = this->col_chunks();
   for (std::size_t j = 0; j < col_chunks; ++j) {
-    FilteredChunk c = filter_chunk(data, sizeof(double), shape, chunk_, j, kDeflateLevel);
+    const std::size_t index = row0 / band_ * col_chunks + j;
+    Deflate deflate;
+    {
+      std::lock_guard lock(mutex_);
+      deflate = deflate_;
+    }
+    // Filtered until the first chunk has decided (unfiltered again at the end if it says no).
+    const bool filter = deflate != Deflate::No;
+    FilteredChunk c = filter_chunk(data, sizeof(double), shape, chunk_, j, filter ? kDeflateLevel : -1);
     std::uint64_t offset = 0;
     {
       std::lock_guard lock(mutex_);
+      if (index == 0 && deflate_ == Deflate::Unknown)
+        deflate_ = deflate_pays(c, shape_, chunk_, sizeof(double)) ? Deflate::Yes : Deflate::No;
       offset = end_;
       end_ += c.bytes.size();
     }
     write_all(fd_, c.bytes.data(), c.bytes.size(), offset, what_);
     std::lock_guard lock(mutex_);
-    entries_[row0 / band_ * col_chunks + j] = Entry{offset, c.bytes.size(), c.mask, true};
+    entries_[index] = Entry{offset, c.bytes.size(), c.mask, true, filter};
   }
+}
+
+bool MatrixSpill::deflates() const {
+  std::lock_guard lock(mutex_);
+  return deflate_ == Deflate::Yes;
 }
 
 bool MatrixSpill::complete() const {
@@ -137,15 +153,19 @@ std::uint64_t MatrixSpill::stored_bytes() const {
 void MatrixSpill::write_chunks(hid_t dset, const std::string& file, const std::string& obj) const {
   if (!complete()) fail(file, obj, what_ + " is incomplete (a band was never computed)");
   const std::size_t col_chunks = this->col_chunks();
-  std::vector<unsigned char> buf;
+  const bool deflate = deflates();
+  FilteredChunk buf;
   for (std::size_t i = 0; i < entries_.size(); ++i) {
     const Entry& e = entries_[i];
-    buf.resize(static_cast<std::size_t>(e.size));
-    read_all(fd_, buf.data(), buf.size(), e.offset, what_);
+    buf.bytes.resize(static_cast<std::size_t>(e.size));
+    buf.mask = e.mask;
+    read_all(fd_, buf.bytes.data(), buf.bytes.size(), e.offset, what_);
+    // Filtered before the first chunk said no: back to the gathered bytes.
+    if (e.filtered && !deflate) buf = FilteredChunk{unfilter_chunk(buf, sizeof(double), chunk_), 0};
     std::vector<hsize_t> offset(shape_.size(), 0);
     offset[0] = static_cast<hsize_t>(i / col_chunks) * chunk_[0];
     if (shape_.size() == 2) offset[1] = static_cast<hsize_t>(i % col_chunks) * chunk_[1];
-    if (H5Dwrite_chunk(dset, H5P_DEFAULT, e.mask, offset.data(), buf.size(), buf.data()) < 0)
+    if (H5Dwrite_chunk(dset, H5P_DEFAULT, buf.mask, offset.data(), buf.bytes.size(), buf.bytes.data()) < 0)
       fail_h5(file, obj, "cannot write dataset");
   }
 }

@@ -4,8 +4,9 @@
 // streamed `sync` and the postures of `augment`).
 //
 // The producer hands over bands of whole rows as they finish (any order, from any thread); each
-// band's chunks are gathered, shuffled and deflated at once, exactly as the store's own writes
-// filter them (engine/store_chunks.cpp), and kept in an unnamed temp file beside the store. At
+// band's chunks are gathered (and, where deflate pays, shuffled and deflated) at once, exactly
+// as the store's own writes filter them (engine/store_chunks.cpp: the decision is taken on the
+// first chunk, as there), and kept in an unnamed temp file beside the store. At
 // commit, StoreWriter::write(obj, spill) creates the dataset with the store's creation list and
 // hands the chunks to H5Dwrite_chunk in chunk order: the dataset and the file are byte for byte
 // what write(obj, matrix) would have written, for every band order and thread count. Memory: one
@@ -59,8 +60,11 @@ class MatrixSpill {
   std::uint64_t stored_bytes() const;
 
   // For StoreWriter::write(obj, spill) (engine/store_write.cpp).
-  /// The store writes this matrix chunked and compressed (else contiguous, from small_data()).
+  /// The store writes this matrix chunked (else contiguous, from small_data()).
   bool chunked() const { return chunked_; }
+  /// Chunked: with shuffle + deflate (decided at the first chunk, as the store's writes decide;
+  /// every chunk of a complete spill is then stored filtered or not accordingly).
+  bool deflates() const;
   const std::vector<hsize_t>& chunk() const { return chunk_; }
   const std::vector<double>& small_data() const { return small_; }
   /// Hands every chunk to H5Dwrite_chunk on `dset`, in chunk order; `file`, `obj` name errors.
@@ -71,7 +75,9 @@ class MatrixSpill {
     std::uint64_t offset = 0, size = 0;
     std::uint32_t mask = 0;
     bool present = false;
+    bool filtered = false;  ///< shuffled + deflated (else the gathered bytes as stored)
   };
+  enum class Deflate { Unknown, Yes, No };  ///< decided by the first chunk (deflate_pays)
   std::size_t rows_, cols_, band_ = 0;
   std::vector<hsize_t> shape_;
   std::string what_ = "the distance matrix";
@@ -83,6 +89,7 @@ class MatrixSpill {
   mutable std::mutex mutex_;
   std::uint64_t end_ = 0;  // bytes appended so far
   std::vector<Entry> entries_;
+  Deflate deflate_ = Deflate::Unknown;
   std::size_t col_chunks() const;  // chunks across a band (1 above rank 2)
 };
 

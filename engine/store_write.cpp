@@ -2,6 +2,7 @@
 // (chunked and compressed when large) and attributes. Its lifetime and commit are in
 // store_writer.cpp.
 #include <algorithm>
+#include <optional>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -149,9 +150,11 @@ Payload numeric_payload(const T* data, std::size_t count, bool compressible = tr
 }
 
 /// Creates dataset `obj` with `shape` and writes `payload` into it. Large numeric datasets are
-/// chunked with shuffle + deflate(4), their chunks filtered in parallel on the calling task
-/// arena's threads; the rest is contiguous.
-/// `spill`: the data come from its filtered chunks (payload.data then unused when chunked).
+/// chunked, with shuffle + deflate(4) where that pays (deflate_pays; every one with
+/// GAITFLOW_STORE_COMPRESSION=always; a chunked spill decided it at its first chunk), their
+/// chunks gathered and filtered in parallel on the calling task arena's threads; the rest is
+/// contiguous.
+/// `spill`: the data come from its chunks (payload.data then unused when chunked).
 void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::string& obj, const Payload& payload,
                    const std::vector<hsize_t>& shape, const MatrixSpill* spill = nullptr) {
   const std::string p = normalize(obj);
@@ -169,14 +172,27 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
 
   Handle space = make_space(shape, where);
   Handle dcpl = untimed_creation(H5P_DATASET_CREATE, where);
-  const bool compressed = payload.compressible && !shape.empty() && n * payload.elem_size > kStoreChunkThreshold;
+  const bool chunked = payload.compressible && !shape.empty() && n * payload.elem_size > kStoreChunkThreshold;
   std::vector<hsize_t> chunk;
-  if (compressed) {
+  std::optional<FilteredChunk> first;  // auto: chunk 0 filtered to decide, then written as is
+  bool deflate = false;
+  if (chunked) {
     chunk = chunk_shape(shape, payload.elem_size);
     if (spill && (!spill->chunked() || spill->chunk() != chunk)) fail(file, p, "the spill's chunking is not the store's");
+    if (spill) {
+      deflate = spill->deflates();
+    } else if (compress_always()) {
+      deflate = true;
+    } else {
+      first = filter_chunk(payload.data, payload.elem_size, shape, chunk, 0, kDeflateLevel);
+      deflate = deflate_pays(*first, shape, chunk, payload.elem_size);
+      if (!deflate) first.reset();
+    }
     check(H5Pset_chunk(dcpl.get(), static_cast<int>(chunk.size()), chunk.data()), where, "cannot set chunking");
-    check(H5Pset_shuffle(dcpl.get()), where, "cannot set shuffle filter");
-    check(H5Pset_deflate(dcpl.get(), kDeflateLevel), where, "cannot set deflate filter");
+    if (deflate) {
+      check(H5Pset_shuffle(dcpl.get()), where, "cannot set shuffle filter");
+      check(H5Pset_deflate(dcpl.get(), kDeflateLevel), where, "cannot set deflate filter");
+    }
   }
   Handle lcpl = utf8_names(H5P_LINK_CREATE, where);
   Handle dset = checked(H5Dcreate2(f, p.c_str(), payload.file_type, space.get(), lcpl.get(), dcpl.get(), dataset_access()),
@@ -185,20 +201,19 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
     (void)dset.close();
     (void)H5Ldelete(f, p.c_str(), link_access());
   };
-  if (compressed) {  // the filters in parallel (store_chunks.cpp), the same file as H5Dwrite's
-    try {
+  try {  // a failed write (a full disk) leaves no dataset behind; fail_h5 says why in words
+    if (chunked) {  // the filters in parallel (store_chunks.cpp), the same file as H5Dwrite's
       if (spill) spill->write_chunks(dset.get(), file, p);
-      else write_chunks_deflated(dset.get(), file, p, payload.data, payload.elem_size, shape, chunk, kDeflateLevel);
-    } catch (...) {
-      drop();
-      throw;
+      else
+        write_chunks(dset.get(), file, p, payload.data, payload.elem_size, shape, chunk, deflate ? kDeflateLevel : -1,
+                     first ? &*first : nullptr);
+    } else if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
+      if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, small_transfer(), payload.data) < 0)
+        fail_h5(file, p, "cannot write dataset");
     }
-  } else if (n > 0) {  // HDF5 refuses a null buffer even for zero elements
-    if (H5Dwrite(dset.get(), payload.mem_type, H5S_ALL, H5S_ALL, small_transfer(), payload.data) < 0) {
-      const std::string detail = hdf5_detail();
-      drop();
-      throw StoreError(message(file, p, "cannot write dataset") + (detail.empty() ? "" : " (HDF5: " + detail + ")"));
-    }
+  } catch (...) {
+    drop();
+    throw;
   }
   check(dset.close(), where, "cannot close dataset");
 }

@@ -171,12 +171,16 @@ TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix),
     std::size_t rows, cols;
   };
   // contiguous (<= 64 KiB); one chunk; 4 bands of 150 rows with a short last one; 2 column chunks.
+  // Random values hardly deflate (no filters: the chunks filtered before the first band came are
+  // unfiltered again); small integers do (shuffle + deflate).
+  for (const bool deflates : {false, true})
   for (const Shape sh : {Shape{5, 5}, Shape{200, 40}, Shape{590, 600}, Shape{3, 140000}}) {
-    CAPTURE(sh.rows, sh.cols);
+    CAPTURE(sh.rows, sh.cols, deflates);
     RowMatrix M(static_cast<Eigen::Index>(sh.rows), static_cast<Eigen::Index>(sh.cols));
     std::mt19937_64 rng(sh.rows);
     std::uniform_real_distribution<double> u(0, 100);
-    for (Eigen::Index i = 0; i < M.size(); ++i) M.data()[i] = i % 3 ? u(rng) : std::round(u(rng));
+    for (Eigen::Index i = 0; i < M.size(); ++i)
+      M.data()[i] = deflates ? static_cast<double>(i % 7) : i % 3 ? u(rng) : std::round(u(rng));
     MatrixSpill spill(sh.rows, sh.cols, dir.path.string());
     std::vector<std::size_t> starts;
     for (std::size_t r = 0; r < sh.rows; r += spill.band_rows()) starts.push_back(r);
@@ -208,6 +212,7 @@ TEST_CASE("MatrixSpill: the store's dataset and file are those of write(matrix),
     const RowMatrix back = Store::open_read(a).read_matrix("/m");
     CHECK(same_bits(back.data(), M.data(), static_cast<std::size_t>(M.size())));
     CHECK(test::slurp(a) == test::slurp(c));
+    if (spill.chunked()) CHECK(spill.deflates() == deflates);
     fs::remove(a);
     fs::remove(c);
   }

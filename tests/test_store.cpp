@@ -27,6 +27,7 @@ using gaitflow::RowMatrix;
 using gaitflow::Store;
 using gaitflow::StoreError;
 using gaitflow::StoreWriter;
+using gaitflow::test::ScopedEnv;
 using gaitflow::test::TempDir;
 namespace fs = std::filesystem;
 
@@ -566,6 +567,7 @@ std::vector<std::string> raw_chunks(const std::string& file, const std::string& 
 
 TEST_CASE("compressed chunks filtered in parallel: byte-identical for any thread count and to HDF5's own filters",
           "[store][layout][determinism]") {
+  const ScopedEnv always("GAITFLOW_STORE_COMPRESSION", "always");  // every large dataset filtered
   TempDir tmp;
   for (int threads : {1, 2, 4}) {
     gaitflow::run_in_arena(threads, [&] {
@@ -628,6 +630,69 @@ TEST_CASE("compressed chunks filtered in parallel: byte-identical for any thread
   const Store s = Store::open_read(ours);
   CHECK(s.read_i64("/c/bits").data.size() == 300001);
   CHECK(s.read_matrix("/c/big2d") == large_matrix());
+}
+
+TEST_CASE("deflate only where it pays: large datasets that hardly deflate are chunked without filters", "[store][layout]") {
+  TempDir tmp;
+  const auto layout = [](const std::string& file, const char* name) {
+    Raw f{H5Fopen(file.c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+    Raw d{H5Dopen2(f.id, name, H5P_DEFAULT), H5Dclose};
+    Raw dcpl{H5Dget_create_plist(d.id), H5Pclose};
+    return std::make_pair(H5Pget_layout(dcpl.id), H5Pget_nfilters(dcpl.id));
+  };
+  const auto write = [&](const std::string& name, int threads) {
+    gaitflow::run_in_arena(threads, [&] {
+      StoreWriter w(tmp / name, kProducer);
+      write_chunk_cases(w);
+      w.commit();
+    });
+    const fs::path dir = tmp.path / (name + ".parts");
+    std::vector<std::string> files;
+    for (const auto& e : fs::directory_iterator(dir)) files.push_back(e.path().string());
+    REQUIRE(files.size() == 1);
+    return files[0];
+  };
+  const std::string a = write("auto.h5", 1);
+  // Normal deviates deflate about 1.1x, random bits not at all: chunked, no filters.
+  for (const char* name : {"/c/noisy", "/c/bits"}) {
+    INFO(name);
+    CHECK(layout(a, name) == std::make_pair(H5D_CHUNKED, 0));
+  }
+  // Repeating integers and the structured matrix deflate many times: chunked and filtered.
+  for (const char* name : {"/c/small", "/c/big2d"}) {
+    INFO(name);
+    CHECK(layout(a, name) == std::make_pair(H5D_CHUNKED, 2));
+  }
+  // What is read back is what was written, and the file is the same for any thread count.
+  const Store s = Store::open_read(tmp / "auto.h5");
+  CHECK(s.read_matrix("/c/big2d") == large_matrix());
+  const auto bits = s.read_i64("/c/bits").data;
+  {  // the draws of write_chunk_cases again
+    std::mt19937_64 rng(7);
+    std::normal_distribution<double> normal;
+    std::vector<double> noisy(70001);
+    for (auto& v : noisy) v = normal(rng);
+    CHECK(s.read_f64("/c/noisy").data == noisy);
+    std::vector<std::int64_t> expected(300001);
+    for (auto& v : expected) v = static_cast<std::int64_t>(rng());
+    CHECK(bits == expected);
+  }
+  CHECK(slurp(a) == slurp(write("auto2.h5", 2)));
+  {
+    const ScopedEnv always("GAITFLOW_STORE_COMPRESSION", "always");
+    const std::string b = write("always.h5", 1);
+    for (const char* name : {"/c/noisy", "/c/bits", "/c/small", "/c/big2d"}) {
+      INFO(name);
+      CHECK(layout(b, name) == std::make_pair(H5D_CHUNKED, 2));
+    }
+    CHECK(Store::open_read(tmp / "always.h5").read_i64("/c/bits").data == bits);
+  }
+  {
+    const ScopedEnv bad("GAITFLOW_STORE_COMPRESSION", "sometimes");
+    StoreWriter w(tmp / "bad.h5", kProducer);
+    CHECK_THROWS_WITH(write_chunk_cases(w), Catch::Contains("GAITFLOW_STORE_COMPRESSION='sometimes'") &&
+                                                Catch::Contains("expected auto or always"));
+  }
 }
 
 TEST_CASE_METHOD(SampleStore, "no object records its modification time", "[store][layout][determinism]") {
@@ -1130,16 +1195,6 @@ std::vector<std::string> part_files(const std::string& store) {
   std::sort(out.begin(), out.end());
   return out;
 }
-
-/// Sets (or, with nullptr, unsets) an environment variable for one scope.
-struct ScopedEnv {
-  std::string name;
-  ScopedEnv(const char* n, const char* value) : name(n) {
-    if (value) ::setenv(n, value, 1);
-    else ::unsetenv(n);
-  }
-  ~ScopedEnv() { ::unsetenv(name.c_str()); }
-};
 
 }  // namespace
 

@@ -17,18 +17,10 @@
 #include "tests_common.hpp"
 
 using namespace gaitflow;
+using gaitflow::test::ScopedEnv;
 namespace fs = std::filesystem;
 
 namespace {
-
-/// Sets an environment variable for the commands a test runs, and removes it at scope exit.
-struct ScopedEnv {
-  std::string name;
-  ScopedEnv(std::string n, const std::string& value) : name(std::move(n)) { ::setenv(name.c_str(), value.c_str(), 1); }
-  ~ScopedEnv() { ::unsetenv(name.c_str()); }
-  ScopedEnv(const ScopedEnv&) = delete;
-  ScopedEnv& operator=(const ScopedEnv&) = delete;
-};
 
 /// Cycle i's seed as `augment` derives it (splitmix64 of seed ^ (0xD1B5...ED03 * (i + 1))): the
 /// augment of the in-memory version, restated here so that a change of it fails the test.

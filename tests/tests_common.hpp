@@ -13,11 +13,25 @@
 #include <iterator>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "engine/store.hpp"
 
 namespace gaitflow::test {
+
+/// Sets (or, with nullptr, unsets) an environment variable for one scope, for the code and the
+/// commands a test runs; removes it at scope exit.
+struct ScopedEnv {
+  std::string name;
+  ScopedEnv(std::string n, const char* value) : name(std::move(n)) {
+    if (value) ::setenv(name.c_str(), value, 1);
+    else ::unsetenv(name.c_str());
+  }
+  ~ScopedEnv() { ::unsetenv(name.c_str()); }
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+};
 
 /// The real CMU data: $GAITFLOW_DATA, else ../shared/data/cmu beside the project.
 /// Returns "" when it is absent; a real-data test must then call require_data().

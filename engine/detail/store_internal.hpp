@@ -108,18 +108,34 @@ struct FilteredChunk {
   std::uint32_t mask = 0;
 };
 /// Chunk `index` (row-major over the chunk grid) of the row-major `data` of `shape`, gathered,
-/// shuffled and deflated exactly as write_chunks_deflated does it (no HDF5 call: thread-safe).
+/// shuffled and deflated exactly as write_chunks does it (no HDF5 call: thread-safe). With
+/// `level` < 0 (a dataset without filters) only gathered: the chunk's bytes as HDF5 stores them.
 FilteredChunk filter_chunk(const void* data, std::size_t elem_size, const std::vector<hsize_t>& shape,
                            const std::vector<hsize_t>& chunk, std::size_t index, int level);
+/// The gathered bytes of a chunk filter_chunk shuffled and deflated (its inverse).
+std::vector<unsigned char> unfilter_chunk(const FilteredChunk& c, std::size_t elem_size, const std::vector<hsize_t>& chunk);
 
-/// Writes every chunk of the chunked dataset `dset` (created with shuffle + deflate(`level`)
-/// and chunk shape `chunk`) from the row-major buffer `data` of `shape` elements of `elem_size`
-/// bytes: the filters run in parallel on the calling task arena's threads, the chunks go to
-/// H5Dwrite_chunk in order. The same file as H5Dwrite through HDF5's filters, for every thread
-/// count. Throws StoreError (naming `file` and `obj`) when a write fails.
-void write_chunks_deflated(hid_t dset, const std::string& file, const std::string& obj, const void* data,
-                           std::size_t elem_size, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
-                           int level);
+/// GAITFLOW_STORE_COMPRESSION: false for `auto` (or unset: the default), true for `always`;
+/// UsageError for anything else (docs/store.md).
+bool compress_always();
+/// Whether deflate pays for a large dataset under `auto`: its first chunk, filtered, is at most
+/// 2/3 of the bytes of data it holds (the padding past an edge not counted). Measured float64
+/// data (postures, joints, resampled and synchronised sets, distances) deflate only 1.16-1.31x,
+/// at about 50 MB/s a core, against a write of the same bytes at memory speed: those are stored
+/// without filters. Tables, labels, disparities (17x) and the like stay compressed.
+bool deflate_pays(const FilteredChunk& first, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
+                  std::size_t elem_size);
+
+/// Writes every chunk of the chunked dataset `dset` (created with chunk shape `chunk` and, for
+/// `level` >= 0, shuffle + deflate(`level`); none for `level` < 0) from the row-major buffer
+/// `data` of `shape` elements of `elem_size` bytes: the filters run in parallel on the calling
+/// task arena's threads, the chunks go to H5Dwrite_chunk in order. The same file as H5Dwrite
+/// through HDF5's filters, for every thread count. Throws StoreError (naming `file` and `obj`)
+/// when a write fails. `first`, if given, is chunk 0 already filtered (filter_chunk with the
+/// same arguments): it is written, not redone.
+void write_chunks(hid_t dset, const std::string& file, const std::string& obj, const void* data, std::size_t elem_size,
+                  const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk, int level,
+                  const FilteredChunk* first = nullptr);
 
 // --- reading strings and attributes (store_hdf5.cpp) -------------------------------------------
 
