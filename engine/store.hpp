@@ -115,6 +115,9 @@ using ArrayI64 = Array<std::int64_t>;
 
 class StoreWriter;
 class MatrixSpill;
+namespace detail {
+struct SyncFile;  // engine/detail/store_internal.hpp
+}
 
 /// A part file a staged writer wrote (StoreWriter::staged): the unit it holds ("/identify/<key>")
 /// and its name as a root's link gives it, relative to the store's directory
@@ -385,7 +388,9 @@ class StoreWriter : public Store {
   void drop_part(const std::string& unit) noexcept;
   /// Migrates the version-1 store at target_ into this (empty) writer.
   void migrate_single_file();
-  void commit_parts();
+  /// Flushes and closes this writer's parts, gives them the store's mode and opens them and the
+  /// parts directory for the fsyncs before the root's rename (detail::sync_all).
+  std::vector<detail::SyncFile> close_parts();
   void stamp_integrity();
   /// The one clean-up of a writer that does not (or did not yet) commit: a failed construction
   /// or commit, or destruction. Closes and deletes the temp file (unless it was renamed over the

@@ -8,6 +8,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cerrno>
 #include <cstdio>
 #include <cstdlib>
@@ -17,6 +18,8 @@
 #include <random>
 #include <set>
 #include <string>
+#include <system_error>
+#include <thread>
 #include <vector>
 
 #include "engine/detail/store_internal.hpp"
@@ -35,6 +38,29 @@ bool sync_path(const std::string& path, bool dir) {
   const bool ok = ::fsync(fd) == 0;
   ::close(fd);
   return ok;
+}
+
+SyncFile::~SyncFile() {
+  if (fd >= 0) ::close(fd);
+}
+
+void sync_all(std::vector<SyncFile>& files, const std::string& store) {
+  constexpr std::size_t kMaxThreads = 16;
+  std::vector<int> err(files.size(), 0);
+  std::atomic<std::size_t> next{0};
+  const auto work = [&] {
+    for (std::size_t i = next++; i < files.size(); i = next++) err[i] = ::fsync(files[i].fd) == 0 ? 0 : errno;
+  };
+  std::vector<std::thread> helpers;
+  try {
+    while (helpers.size() + 1 < std::min(files.size(), kMaxThreads)) helpers.emplace_back(work);
+  } catch (const std::system_error&) {  // no thread to be had: the calling thread syncs the rest
+  }
+  work();
+  for (auto& t : helpers) t.join();
+  for (std::size_t i = 0; i < files.size(); ++i)
+    if (err[i] != 0) fail(store, files[i].unit, "cannot sync " + files[i].path + ": " + describe_errno(err[i]));
+  files.clear();  // closes them
 }
 
 /// The file a store path names. A symbolic link (the last component; a chain of them) is followed

@@ -292,23 +292,27 @@ void StoreWriter::copy_contents(const Store& src) {
 
 void StoreWriter::migrate_single_file() { copy_contents(Store::open_read(target_)); }
 
-void StoreWriter::commit_parts() {
-  // Every part reaches the disk, with the store's mode, before the root that names it.
+std::vector<SyncFile> StoreWriter::close_parts() {
+  // Every part closed and given the store's mode; the caller fsyncs them (and the parts
+  // directory, opened here too) before the root that names them replaces the store.
   const mode_t mode = keep_mode_ ? static_cast<mode_t>(mode_) : new_file_mode();
+  std::vector<SyncFile> files;
   for (auto& [unit, part] : fresh_) {
     const Where w{path_, unit};
     check(H5Fflush(part.file.get(), H5F_SCOPE_LOCAL), w, "cannot flush part");
     if (part.file.close() < 0) fail_h5(path_, unit, "cannot close part " + part.path);
     const int fd = ::open(part.path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     if (fd < 0) fail(path_, unit, "cannot reopen " + part.path + ": " + std::strerror(errno));
-    const bool moded = ::fchmod(fd, mode) == 0;
-    const bool synced = ::fsync(fd) == 0;
-    const int err = errno;
-    ::close(fd);
-    if (!moded || !synced) fail(path_, unit, "cannot sync " + part.path + ": " + describe_errno(err));
+    files.emplace_back(fd, unit, part.path);
+    if (::fchmod(fd, mode) != 0) fail(path_, unit, "cannot set the mode of " + part.path + ": " + describe_errno(errno));
   }
-  if (!fresh_.empty() && !sync_path(parts_dir(target_), true))
-    fail(path_, "", "cannot sync " + parts_dir(target_) + ": " + describe_errno(errno));
+  if (!fresh_.empty()) {
+    const std::string dir = parts_dir(target_);
+    const int fd = ::open(dir.c_str(), O_DIRECTORY | O_RDONLY | O_CLOEXEC);
+    if (fd < 0) fail(path_, "", "cannot open " + dir + ": " + describe_errno(errno));
+    files.emplace_back(fd, "", dir);
+  }
+  return files;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -56,7 +56,8 @@ std::vector<StagedPart> StoreWriter::stage() {
     check(H5Fflush(f, H5F_SCOPE_GLOBAL), Where{path_, ""}, "cannot flush file");
     const std::string prefix = fs::path(target_).filename().string() + ".parts/";
     for (const auto& [unit, part] : fresh_) out.push_back({unit, prefix + fs::path(part.path).filename().string()});
-    commit_parts();  // each part closed, given the store's mode and fsynced, then the directory
+    std::vector<SyncFile> files = close_parts();  // each part and the directory fsynced (together)
+    sync_all(files, path_);
     committed_ = true;  // the parts are no longer this writer's to delete
     fresh_.clear();
     (void)file_.close();

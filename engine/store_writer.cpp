@@ -213,27 +213,26 @@ void StoreWriter::commit() {
     const std::string ingest = ingest_written_ ? ingest_id() : "";
     const std::vector<PartLink> links = parts_ ? part_links(f, path_) : std::vector<PartLink>{};
     check(H5Fflush(f, H5F_SCOPE_GLOBAL), Where{path_, ""}, "cannot flush file");
-    if (parts_) commit_parts();
-    // Testing hook (tests/test_integrity.cpp): die between the parts and the root, the moment a
-    // kill must leave the old store (and orphan parts) behind. Not for production use.
-    if (const char* k = std::getenv("GAITFLOW_TEST_KILL_BEFORE_ROOT"); k != nullptr && *k == '1') ::raise(SIGKILL);
+    // The new parts, the parts directory and the new root reach the disk before the rename
+    // replaces the store; their fsyncs run together (sync_all).
+    std::vector<SyncFile> files;
+    if (parts_) files = close_parts();
     // With the default (weak) close degree the file only really closes once nothing in it is
     // open. Every handle of this class is scoped to one call, so only the file itself is.
     if (H5Fget_obj_count(f, H5F_OBJ_ALL | H5F_OBJ_LOCAL) != 1) {
       fail(path_, "", "cannot commit: objects of the file are still open");
     }
     if (file_.close() < 0) fail_h5(path_, "", "cannot close file");
-    // The temp file gets the replaced store's permissions (it was created 0600), then reaches
-    // the disk before it replaces the store.
+    // The temp file gets the replaced store's permissions (it was created 0600).
     const int fd = ::open(temp_.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
     if (fd < 0) fail(path_, "", "cannot reopen " + temp_ + ": " + std::strerror(errno));
-    const bool moded = ::fchmod(fd, keep_mode_ ? static_cast<mode_t>(mode_) : new_file_mode()) == 0;
-    const int mode_err = errno;
-    const bool synced = ::fsync(fd) == 0;
-    const int sync_err = errno;
-    ::close(fd);
-    if (!moded) fail(path_, "", "cannot set the mode of " + temp_ + ": " + std::strerror(mode_err));
-    if (!synced) fail(path_, "", "cannot sync " + temp_ + ": " + describe_errno(sync_err));
+    files.emplace_back(fd, "", temp_);
+    if (::fchmod(fd, keep_mode_ ? static_cast<mode_t>(mode_) : new_file_mode()) != 0)
+      fail(path_, "", "cannot set the mode of " + temp_ + ": " + std::strerror(errno));
+    sync_all(files, path_);
+    // Testing hook (tests/test_integrity.cpp): die between the parts and the root, the moment a
+    // kill must leave the old store (and orphan parts) behind. Not for production use.
+    if (const char* k = std::getenv("GAITFLOW_TEST_KILL_BEFORE_ROOT"); k != nullptr && *k == '1') ::raise(SIGKILL);
     if (::rename(temp_.c_str(), target_.c_str()) != 0) {  // atomic replacement on POSIX
       fail(path_, "", "cannot rename " + temp_ + " over " + target_ + ": " + describe_errno(errno));
     }

@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <sys/types.h>
@@ -152,6 +153,24 @@ T read_attr_number(hid_t f, const std::string& file, const std::string& p, bool 
 
 /// fsync of a path (so the renamed file's data is on disk); `dir` opens a directory.
 bool sync_path(const std::string& path, bool dir);
+/// A file (or directory) opened for an fsync by sync_all(): closed by its destructor.
+struct SyncFile {
+  int fd = -1;
+  std::string unit;  ///< the object named in an error ("" for the store itself)
+  std::string path;  ///< the file named in an error
+  SyncFile(int f, std::string u, std::string p) : fd(f), unit(std::move(u)), path(std::move(p)) {}
+  SyncFile(SyncFile&& o) noexcept : fd(std::exchange(o.fd, -1)), unit(std::move(o.unit)), path(std::move(o.path)) {}
+  SyncFile(const SyncFile&) = delete;
+  SyncFile& operator=(const SyncFile&) = delete;
+  SyncFile& operator=(SyncFile&&) = delete;
+  ~SyncFile();
+};
+/// fsyncs every file of `files` concurrently (up to 16 threads; ext4 and other journalling file
+/// systems commit concurrent fsyncs in one journal transaction, so a commit's n new files cost
+/// about one fsync's latency instead of n), then closes them. Returns once every fsync has ended;
+/// throws StoreError (naming `store` and the file) for the first that failed. Each file is on disk
+/// when it returns, as after one fsync each in turn.
+void sync_all(std::vector<SyncFile>& files, const std::string& store);
 /// The file a store path names, symbolic links (the last component; a chain of them) followed.
 std::string resolve_target(const std::string& path);
 /// The key of a store in the process's tables: its resolved target, absolute and normalised.
