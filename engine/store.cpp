@@ -177,7 +177,8 @@ M read_eigen(const Opened& o, hsize_t rows, hsize_t cols, const Where& w) {
   if (rows > limit || cols > limit) fail(w.file, w.obj, "dataset too large for a matrix");
   (void)element_count(o.shape, w);
   M m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
-  if (m.size() > 0) {
+  if (m.size() > 0 && !(o.shape.size() == 2 && read_rows_deflated(o.dset.get(), H5T_NATIVE_DOUBLE, w.file, w.obj,
+                                                                    o.shape, 0, o.shape[0], m.data()))) {
     check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, m.data()), w, "cannot read dataset");
   }
   return m;
@@ -206,6 +207,7 @@ RowMatrix Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t 
                        std::to_string(o.shape[0]));
   RowMatrix m(static_cast<Eigen::Index>(count), static_cast<Eigen::Index>(o.shape[1]));
   if (m.size() == 0) return m;
+  if (read_rows_deflated(o.dset.get(), H5T_NATIVE_DOUBLE, path_, p, o.shape, row0, count, m.data())) return m;
   const hsize_t start[2] = {row0, 0}, size[2] = {count, o.shape[1]};
   check(H5Sselect_hyperslab(o.space.get(), H5S_SELECT_SET, start, nullptr, size, nullptr), w, "cannot select rows");
   const Handle mem = checked(H5Screate_simple(2, size, nullptr), H5Sclose, w, "cannot make a dataspace");

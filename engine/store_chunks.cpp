@@ -7,11 +7,14 @@
 // HDF5 1.10 runs its filters on the calling thread only; deflate at ~50 MB/s was most of a
 // large commit (issue 20: 0.5 s of a 3.8 s sync of 600 cycles).
 #include <oneapi/tbb/parallel_pipeline.h>
+#include <oneapi/tbb/task_arena.h>
 #include <zlib.h>
 
 #include <algorithm>
 #include <bit>
 #include <cstring>
+#include <mutex>
+#include <string>
 #include <vector>
 
 #include "engine/detail/store_internal.hpp"
@@ -156,6 +159,158 @@ void write_chunks_deflated(hid_t dset, const std::string& file, const std::strin
             if (H5Dwrite_chunk(dset, H5P_DEFAULT, job.mask, offset.data(), job.bytes.size(), job.bytes.data()) < 0)
               fail_h5(file, obj, "cannot write dataset");
           }));
+}
+
+namespace {
+
+/// A stored chunk on its way to the caller's rows: its index and raw (filtered) bytes.
+struct RawChunk {
+  hsize_t index = 0;
+  std::vector<unsigned char> bytes;
+  std::uint32_t mask = 0;
+};
+
+/// Chunk buffers for one read, reused: a fresh buffer of a chunk's size is fresh pages, and a
+/// page fault costs microseconds (8 chunks of the postures: ~2,000 faults).
+class BufferPool {
+ public:
+  std::vector<unsigned char> take(std::size_t n) {
+    std::vector<unsigned char> b;
+    {
+      std::lock_guard lock(mutex_);
+      if (!free_.empty()) {
+        b = std::move(free_.back());
+        free_.pop_back();
+      }
+    }
+    b.resize(n);
+    return b;
+  }
+  void give(std::vector<unsigned char>&& b) {
+    std::lock_guard lock(mutex_);
+    free_.push_back(std::move(b));
+  }
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::vector<unsigned char>> free_;
+};
+
+/// Whether `dset` is chunked in whole rows with exactly the filters shuffle, deflate (in that
+/// order) and a file type of `mem_type`; its chunk height if so, else 0.
+hsize_t deflated_row_chunks(hid_t dset, hid_t mem_type, const std::vector<hsize_t>& shape) {
+  if (shape.size() != 2) return 0;
+  const Handle type(H5Dget_type(dset), H5Tclose);
+  if (!type.valid() || H5Tequal(type.get(), mem_type) <= 0) return 0;
+  const Handle dcpl(H5Dget_create_plist(dset), H5Pclose);
+  if (!dcpl.valid() || H5Pget_layout(dcpl.get()) != H5D_CHUNKED) return 0;
+  hsize_t chunk[2] = {0, 0};
+  if (H5Pget_chunk(dcpl.get(), 2, chunk) != 2 || chunk[0] == 0 || chunk[1] != shape[1]) return 0;
+  if (H5Pget_nfilters(dcpl.get()) != 2) return 0;
+  const H5Z_filter_t want[2] = {H5Z_FILTER_SHUFFLE, H5Z_FILTER_DEFLATE};
+  for (unsigned i = 0; i < 2; ++i) {
+    unsigned flags = 0, config = 0;
+    std::size_t nvalues = 8;
+    unsigned values[8] = {};
+    char name[64];
+    if (H5Pget_filter2(dcpl.get(), i, &flags, &nvalues, values, sizeof name, name, &config) != want[i]) return 0;
+  }
+  return chunk[0];
+}
+
+}  // namespace
+
+bool read_rows_deflated(hid_t dset, hid_t mem_type, const std::string& file, const std::string& obj,
+                        const std::vector<hsize_t>& shape, hsize_t row0, hsize_t count, void* out) {
+  const hsize_t rows_per_chunk = deflated_row_chunks(dset, mem_type, shape);
+  if (rows_per_chunk == 0 || count == 0) return false;
+  const std::size_t elem = H5Tget_size(mem_type), width = static_cast<std::size_t>(shape[1]);
+  const std::size_t chunk_elems = static_cast<std::size_t>(rows_per_chunk) * width, chunk_bytes = chunk_elems * elem;
+  const hsize_t first = row0 / rows_per_chunk, last = (row0 + count - 1) / rows_per_chunk;
+  // Every chunk allocated (an unwritten one reads as the fill value: H5Dread's business).
+  for (hsize_t c = first; c <= last; ++c) {
+    const hsize_t offset[2] = {c * rows_per_chunk, 0};
+    hsize_t size = 0;
+    if (H5Dget_chunk_storage_size(dset, offset, &size) < 0 || size == 0) return false;
+    if (size > compressBound(static_cast<uLong>(chunk_bytes))) return false;  // not ours (or damaged): H5Dread says
+  }
+  auto* dst = static_cast<unsigned char*>(out);
+  const auto where = [&](hsize_t c) { return obj + " (chunk " + std::to_string(c) + ")"; };
+  // Inflates and unshuffles chunk `raw` straight into the caller's rows of it (no HDF5 call).
+  BufferPool pool;
+  const auto decode = [&](RawChunk& raw) {
+    std::vector<unsigned char> plain;
+    struct Give {  // both buffers back to the pool, also on a throw
+      BufferPool& pool;
+      std::vector<unsigned char>& a;
+      std::vector<unsigned char>& b;
+      ~Give() {
+        pool.give(std::move(a));
+        pool.give(std::move(b));
+      }
+    } give{pool, raw.bytes, plain};
+    const std::vector<unsigned char>* shuffled = &raw.bytes;
+    if (!(raw.mask & (1u << 1))) {  // deflate applied
+      plain = pool.take(chunk_bytes);
+      uLongf len = static_cast<uLongf>(chunk_bytes);
+      const int rc = uncompress(plain.data(), &len, raw.bytes.data(), static_cast<uLong>(raw.bytes.size()));
+      if (rc != Z_OK || len != chunk_bytes)
+        fail(file, where(raw.index), "cannot read dataset: the chunk does not inflate to its size (damaged store?)");
+      shuffled = &plain;
+    } else if (raw.bytes.size() != chunk_bytes) {
+      fail(file, where(raw.index), "cannot read dataset: the chunk is not of its size (damaged store?)");
+    }
+    const hsize_t c0 = raw.index * rows_per_chunk;
+    const hsize_t r0 = std::max(c0, row0), r1 = std::min(c0 + rows_per_chunk, row0 + count);
+    const std::size_t e0 = static_cast<std::size_t>(r0 - c0) * width, e1 = static_cast<std::size_t>(r1 - c0) * width;
+    unsigned char* to = dst + static_cast<std::size_t>(r0 - row0) * width * elem;
+    const unsigned char* in = shuffled->data();
+    if (raw.mask & 1u) {  // shuffle skipped
+      std::memcpy(to, in + e0 * elem, (e1 - e0) * elem);
+      return;
+    }
+    for (std::size_t j = 0; j < elem; ++j) {  // byte j of element e sits at j * chunk_elems + e
+      const unsigned char* plane = in + j * chunk_elems;
+      for (std::size_t e = e0; e < e1; ++e) to[(e - e0) * elem + j] = plane[e];
+    }
+  };
+  hsize_t next = first;
+  const auto read_raw = [&] {
+    RawChunk raw;
+    raw.index = next++;
+    const hsize_t offset[2] = {raw.index * rows_per_chunk, 0};
+    hsize_t size = 0;
+    if (H5Dget_chunk_storage_size(dset, offset, &size) < 0) fail_h5(file, where(raw.index), "cannot read dataset");
+    raw.bytes = pool.take(static_cast<std::size_t>(size));
+    if (H5Dread_chunk(dset, H5P_DEFAULT, offset, &raw.mask, raw.bytes.data()) < 0)
+      fail_h5(file, where(raw.index), "cannot read dataset");
+    return raw;
+  };
+  if (oneapi::tbb::this_task_arena::current_thread_index() == oneapi::tbb::task_arena::not_initialized) {
+    while (next <= last) {  // no arena chosen: this thread only
+      RawChunk raw = read_raw();
+      decode(raw);
+    }
+    return true;
+  }
+  // The HDF5 calls in the serial first filter, one at a time; isolated, so that a thread waiting
+  // here takes no task from outside (e.g. another stage that would wait for the caller's lock).
+  const std::size_t tokens = 2 * static_cast<std::size_t>(oneapi::tbb::this_task_arena::max_concurrency());
+  oneapi::tbb::this_task_arena::isolate([&] {
+    oneapi::tbb::parallel_pipeline(
+        tokens,
+        oneapi::tbb::make_filter<void, RawChunk>(oneapi::tbb::filter_mode::serial_in_order,
+                                                 [&](oneapi::tbb::flow_control& fc) {
+                                                   if (next > last) {
+                                                     fc.stop();
+                                                     return RawChunk{};
+                                                   }
+                                                   return read_raw();
+                                                 }) &
+            oneapi::tbb::make_filter<RawChunk, void>(oneapi::tbb::filter_mode::parallel,
+                                                     [&](RawChunk raw) { decode(raw); }));
+  });
+  return true;
 }
 
 }  // namespace gaitflow::detail

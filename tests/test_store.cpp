@@ -10,6 +10,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 #include <fstream>
 #include <iterator>
 #include <limits>
@@ -271,6 +272,72 @@ TEST_CASE("read_matrix_rows reads a range of rows, chunked or not, as read_matri
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 5001, 0), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/nothing", 0, 1), gaitflow::StoreError);
+}
+
+TEST_CASE("chunked rows are decoded in parallel into the bytes H5Dread gives, for any thread count, and a damaged "
+          "chunk is an error naming the store, the dataset and the chunk",
+          "[store][roundtrip][determinism][errors]") {
+  TempDir tmp;
+  const std::string path = tmp / "store.h5";
+  RowMatrix big(12000, 36);  // 12000 x 36 doubles in a part: several whole-row chunks, shuffle + deflate
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> normal;
+  for (Eigen::Index i = 0; i < big.size(); ++i) big.data()[i] = i % 3 ? normal(rng) : std::round(normal(rng) * 8);
+  {
+    StoreWriter w(path, kProducer);
+    w.write("/cycles/big", big);
+    w.commit();
+  }
+  std::vector<fs::path> parts;
+  for (const auto& e : fs::directory_iterator(tmp.path / "store.h5.parts")) parts.push_back(e.path());
+  REQUIRE(parts.size() == 1);
+  // HDF5's own read of the part (its filter pipeline), the reference.
+  std::vector<double> ref(static_cast<std::size_t>(big.size()));
+  hsize_t chunks = 0, size1 = 0;
+  haddr_t addr1 = 0;
+  {
+    Raw f{H5Fopen(parts[0].c_str(), H5F_ACC_RDONLY, H5P_DEFAULT), H5Fclose};
+    Raw d{H5Dopen2(f.id, "/cycles/big", H5P_DEFAULT), H5Dclose};
+    REQUIRE(d.id >= 0);
+    REQUIRE(H5Dread(d.id, H5T_NATIVE_DOUBLE, H5S_ALL, H5S_ALL, H5P_DEFAULT, ref.data()) >= 0);
+    Raw sp{H5Dget_space(d.id), H5Sclose};
+    REQUIRE(H5Dget_num_chunks(d.id, sp.id, &chunks) >= 0);
+    hsize_t offset[2] = {0, 0};
+    unsigned mask = 0;
+    REQUIRE(H5Dget_chunk_info(d.id, sp.id, 1, offset, &mask, &addr1, &size1) >= 0);
+  }
+  REQUIRE(chunks >= 3);
+  REQUIRE(std::memcmp(ref.data(), big.data(), ref.size() * sizeof(double)) == 0);
+  {
+    const Store s = Store::open_read(path);
+    for (int threads : {1, 2, 4})
+      gaitflow::run_in_arena(threads, [&] {
+        CAPTURE(threads);
+        const RowMatrix all = s.read_matrix("/cycles/big");
+        CHECK(std::memcmp(all.data(), ref.data(), ref.size() * sizeof(double)) == 0);
+        // Ranges inside one chunk, across chunk edges, up to the last (edge) chunk.
+        for (const auto& [r0, n] : std::vector<std::pair<hsize_t, hsize_t>>{{0, 12000}, {1, 1}, {100, 5000}, {9000, 3000}, {11999, 1}}) {
+          CAPTURE(r0, n);
+          const RowMatrix part = s.read_matrix_rows("/cycles/big", r0, n);
+          REQUIRE(part.rows() == static_cast<Eigen::Index>(n));
+          CHECK(std::memcmp(part.data(), ref.data() + r0 * 36, n * 36 * sizeof(double)) == 0);
+        }
+      });
+  }
+  // Damage chunk 1's deflate stream: the read names the store, the dataset and the chunk.
+  {
+    std::fstream f(parts[0], std::ios::in | std::ios::out | std::ios::binary);
+    f.seekp(static_cast<std::streamoff>(addr1 + size1 / 2));
+    const std::string junk(64, '\x5a');
+    f.write(junk.data(), static_cast<std::streamsize>(junk.size()));
+  }
+  const Store s = Store::open_read(path);
+  CHECK_THROWS_WITH(s.read_matrix("/cycles/big"), Contains("store.h5") && Contains("/cycles/big (chunk 1)"));  // outside an arena
+  for (int threads : {1, 2})
+    gaitflow::run_in_arena(threads, [&] {
+      CHECK_THROWS_WITH(s.read_matrix_rows("/cycles/big", 0, 12000), Contains("store.h5") && Contains("/cycles/big (chunk 1)"));
+      CHECK_NOTHROW(s.read_matrix_rows("/cycles/big", 0, 10));  // chunk 0 alone is intact
+    });
 }
 
 TEST_CASE("a rank-3 float64 array keeps its shape [2,3,4]", "[store][roundtrip]") {

@@ -122,6 +122,19 @@ void write_chunks_deflated(hid_t dset, const std::string& file, const std::strin
                            std::size_t elem_size, const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk,
                            int level);
 
+/// Reads rows [row0, row0 + count) of the rank-2 dataset `dset` of `shape` into `out` (row-major,
+/// count x shape[1] elements of `mem_type`) when its chunks are what write_chunks_deflated
+/// writes: whole rows (chunk width shape[1]), shuffle + deflate, every chunk allocated, and the
+/// file type is `mem_type` itself. The raw chunks are read in order (H5Dread_chunk) and
+/// inflated and unshuffled straight into `out` in parallel on the calling task arena's threads
+/// (HDF5 1.10 runs its filters on one thread, through a chunk cache: the postures of the paper
+/// set took 90 ms that way); the same bytes as H5Dread. Outside a task arena the chunks are
+/// decoded on the calling thread. Returns false, having read nothing, for any other dataset
+/// (the caller reads it with H5Dread); throws StoreError (naming `file`, `obj` and the chunk)
+/// for a chunk that does not decode to its size.
+bool read_rows_deflated(hid_t dset, hid_t mem_type, const std::string& file, const std::string& obj,
+                        const std::vector<hsize_t>& shape, hsize_t row0, hsize_t count, void* out);
+
 // --- reading strings and attributes (store_hdf5.cpp) -------------------------------------------
 
 /// Reads the strings of a dataset (`attr` false) or attribute (`attr` true) `id` whose file
