@@ -443,8 +443,11 @@ SweepSummary SweepRun::run() {
     pending_seconds = 0;
     finished_points(pending);
   };
-  // One task's points: those stored read, the others computed in waves.
-  auto run_points = [&](const std::vector<std::size_t>& order) {
+  // One task's points: those stored read, the others computed in waves. `last`: no task
+  // follows (not a distributed run), so the batch of its last wave is left to the final commit,
+  // which writes it with the table (a background commit of it would overlap nothing and
+  // the final commit would wait for it: two commits' time at the end instead of one).
+  auto run_points = [&](const std::vector<std::size_t>& order, bool last) {
     std::vector<std::size_t> stored, computed;
     for (std::size_t g : order) (plan_.status(target_[g]) == StageStatus::Reuse ? stored : computed).push_back(g);
     for (std::size_t k = 0; k < stored.size() && !cancelled(); k += L) {
@@ -481,7 +484,7 @@ SweepSummary SweepRun::run() {
         pending_seconds += stage_seconds_;
         stage_seconds_ = 0;
       }
-      if (cancelled()) break;
+      if (cancelled() || (last && end == computed.size())) break;
       if (pending.size() >= max_pending || pending_seconds >= 4 * last_commit_seconds) commit_background();
     }
   };
@@ -489,7 +492,7 @@ SweepSummary SweepRun::run() {
     for (std::size_t done_tasks = 0; !cancelled();) {
       const std::size_t t = opt_.draw ? opt_.draw() : done_tasks;
       if (t >= tasks.size()) break;
-      run_points(tasks[t]);
+      run_points(tasks[t], !opt_.draw && t + 1 == tasks.size());
       ++done_tasks;
       sum_.tasks++;
       sum_.cost += t < task_costs_.size() ? task_costs_[t] : 0.0;
