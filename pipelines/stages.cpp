@@ -116,11 +116,13 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
   const double cells = static_cast<double>(Fc) * (2.0 * Dc + 1) * b;
   // The calling thread's CPU time, best of several calls: on a loaded machine the wall time of
   // one call includes the time the thread waited for a core (the estimate varied 7x between
-  // three `sweep --plan` runs at load average 3 when it was timed by the wall clock).
+  // three `sweep --plan` runs at load average 3 when it was timed by the wall clock). At least 5
+  // calls and 0.5 ms per kernel (was 2 ms: the same estimates, 11.5-11.8 s for the 480-point
+  // grid in 3 runs each, but 0.2 instead of 0.1 CPU-s of serial start for its 16 kernel sets).
   const auto per_cell = [&](const auto& fn) {
     fn();  // warm-up (the workspace grows once)
     double best = std::numeric_limits<double>::infinity(), spent = 0;
-    for (int n = 0; n < 1000 && (n < 5 || spent < 2e-3); ++n) {
+    for (int n = 0; n < 1000 && (n < 5 || spent < 5e-4); ++n) {
       const double t0 = thread_cpu_seconds();
       fn();
       const double t = thread_cpu_seconds() - t0;
