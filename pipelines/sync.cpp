@@ -1,5 +1,7 @@
 #include "pipelines/sync.hpp"
 
+#include <oneapi/tbb/parallel_for.h>
+#include <oneapi/tbb/task_arena.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -80,13 +82,20 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
     const RowMatrix data = store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]),
                                                   static_cast<hsize_t>(offsets[i1] - offsets[i0]));
     cycles.resize(i1 - i0);
-    for (std::size_t i = i0; i < i1; ++i) {
+    const auto fill = [&](std::size_t i) {
       const Eigen::Index a = offsets[i] - offsets[i0], n = offsets[i + 1] - offsets[i];
       RowMatrix& p = cycles[i - i0];
       p.resize(n + 1, kPostureDim);
       p.topRows(n) = data.middleRows(a, n);
       p.row(n) = closing.row(static_cast<Eigen::Index>(i));
-    }
+    };
+    // Each cycle's matrix is fresh memory (a page fault per 4 KiB): filled on the task arena's
+    // threads where there is one (a sweep's start: 10 CPU-ms for the paper set), isolated, so a
+    // thread waiting here takes no other stage (which could wait for the store this load holds).
+    if (oneapi::tbb::this_task_arena::current_thread_index() != oneapi::tbb::task_arena::not_initialized)
+      oneapi::tbb::this_task_arena::isolate([&] { oneapi::tbb::parallel_for(i0, i1, fill); });
+    else
+      for (std::size_t i = i0; i < i1; ++i) fill(i);
     each(i0, cycles);
     i0 = i1;
   }
