@@ -11,6 +11,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <sys/types.h>
@@ -137,6 +138,19 @@ void write_chunks(hid_t dset, const std::string& file, const std::string& obj, c
                   const std::vector<hsize_t>& shape, const std::vector<hsize_t>& chunk, int level,
                   const FilteredChunk* first = nullptr);
 
+/// Reads rows [row0, row0 + count) of the rank-2 dataset `dset` of `shape` into `out` (row-major,
+/// count x shape[1] elements of `mem_type`) when its chunks are what write_chunks
+/// writes: whole rows (chunk width shape[1]), shuffle + deflate, every chunk allocated, and the
+/// file type is `mem_type` itself. The raw chunks are read in order (H5Dread_chunk) and
+/// inflated and unshuffled straight into `out` in parallel on the calling task arena's threads
+/// (HDF5 1.10 runs its filters on one thread, through a chunk cache: the postures of the paper
+/// set took 90 ms that way); the same bytes as H5Dread. Outside a task arena the chunks are
+/// decoded on the calling thread. Returns false, having read nothing, for any other dataset
+/// (the caller reads it with H5Dread); throws StoreError (naming `file`, `obj` and the chunk)
+/// for a chunk that does not decode to its size.
+bool read_rows_deflated(hid_t dset, hid_t mem_type, const std::string& file, const std::string& obj,
+                        const std::vector<hsize_t>& shape, hsize_t row0, hsize_t count, void* out);
+
 // --- reading strings and attributes (store_hdf5.cpp) -------------------------------------------
 
 /// Reads the strings of a dataset (`attr` false) or attribute (`attr` true) `id` whose file
@@ -168,6 +182,24 @@ T read_attr_number(hid_t f, const std::string& file, const std::string& p, bool 
 
 /// fsync of a path (so the renamed file's data is on disk); `dir` opens a directory.
 bool sync_path(const std::string& path, bool dir);
+/// A file (or directory) opened for an fsync by sync_all(): closed by its destructor.
+struct SyncFile {
+  int fd = -1;
+  std::string unit;  ///< the object named in an error ("" for the store itself)
+  std::string path;  ///< the file named in an error
+  SyncFile(int f, std::string u, std::string p) : fd(f), unit(std::move(u)), path(std::move(p)) {}
+  SyncFile(SyncFile&& o) noexcept : fd(std::exchange(o.fd, -1)), unit(std::move(o.unit)), path(std::move(o.path)) {}
+  SyncFile(const SyncFile&) = delete;
+  SyncFile& operator=(const SyncFile&) = delete;
+  SyncFile& operator=(SyncFile&&) = delete;
+  ~SyncFile();
+};
+/// fsyncs every file of `files` concurrently (up to 16 threads; ext4 and other journalling file
+/// systems commit concurrent fsyncs in one journal transaction, so a commit's n new files cost
+/// about one fsync's latency instead of n), then closes them. Returns once every fsync has ended;
+/// throws StoreError (naming `store` and the file) for the first that failed. Each file is on disk
+/// when it returns, as after one fsync each in turn.
+void sync_all(std::vector<SyncFile>& files, const std::string& store);
 /// The file a store path names, symbolic links (the last component; a chain of them) followed.
 std::string resolve_target(const std::string& path);
 /// The key of a store in the process's tables: its resolved target, absolute and normalised.
