@@ -76,8 +76,9 @@ void Store::check_schema() const {
 // ---------------------------------------------------------------------------------------------
 // Store: structure
 
-bool Store::exists(const std::string& obj) const {
-  const hid_t f = file();
+bool Store::exists(const std::string& obj) const { return exists_in(file(), obj); }
+
+bool detail::exists_in(hid_t f, const std::string& obj) {
   const std::vector<std::string> parts = components(obj);
   // H5Lexists fails (rather than answering false) when a parent is missing: walk down.
   std::string prefix;

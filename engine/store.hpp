@@ -383,6 +383,12 @@ class StoreWriter : public Store {
   void make_part(const std::string& unit, const std::string& from);
   /// Closes and deletes this writer's part of `unit` (if any).
   void drop_part(const std::string& unit) noexcept;
+  /// The file a write of `obj` goes to: this writer's part of its unit when it has one (the part
+  /// holds the unit at the same path), else the root. Writing into the part directly rather than
+  /// through the root's external link: HDF5 copies and frees the file access list at every
+  /// traversal of an external link, and a dataset write traverses its path several times
+  /// (docs/performance.md, "gaitflow paper").
+  hid_t file_of(const std::string& obj) const;
   /// Migrates the version-1 store at target_ into this (empty) writer.
   void migrate_single_file();
   void commit_parts();

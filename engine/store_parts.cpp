@@ -210,6 +210,14 @@ void StoreWriter::prepare(const std::string& obj, bool group) {
   fail(path_, unit, "cannot find the part this link names");
 }
 
+hid_t StoreWriter::file_of(const std::string& obj) const {
+  if (parts_ && !fresh_.empty()) {
+    const auto it = fresh_.find(part_unit(obj));
+    if (it != fresh_.end()) return it->second.file.get();
+  }
+  return file();
+}
+
 void StoreWriter::make_part(const std::string& unit, const std::string& from) {
   const hid_t f = file();
   const Where w{path_, unit};

@@ -22,7 +22,6 @@ using namespace detail;
 void StoreWriter::create_group(const std::string& obj) {
   prepare(obj, true);
   note_write(obj);
-  const hid_t f = file();
   // Groups are created one level at a time (not with H5Pset_create_intermediate_group) so that
   // every one gets the untimed creation list.
   // Top down, so each level's parent is known to exist: one link lookup per level (exists() and
@@ -32,6 +31,7 @@ void StoreWriter::create_group(const std::string& obj) {
   for (const std::string& part : components(obj)) {
     prefix += "/" + part;
     const Where w{path_, prefix};
+    const hid_t f = file_of(prefix);  // the root above the unit, its part from the unit down
     if (H5Lexists(f, prefix.c_str(), link_access()) > 0 && H5Oexists_by_name(f, prefix.c_str(), link_access()) > 0) {
       const hid_t id = H5Oopen(f, prefix.c_str(), link_access());
       const H5I_type_t kind = id < 0 ? H5I_BADID : H5Iget_type(id);
@@ -163,7 +163,7 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
          "shape " + describe_shape(shape) + " holds " + std::to_string(n) + " elements but the data has " +
              std::to_string(payload.count));
   }
-  if (w.exists(p)) fail(file, p, "already exists (remove it first)");
+  if (exists_in(f, p)) fail(file, p, "already exists (remove it first)");
   const std::size_t slash = p.find_last_of('/');
   if (slash > 0) w.create_group(p.substr(0, slash));
 
@@ -207,7 +207,7 @@ void write_dataset(StoreWriter& w, hid_t f, const std::string& file, const std::
 void StoreWriter::write(const std::string& obj, const RowMatrix& m) {
   note_write(obj);
   // RowMatrix is row-major, so m.data() is already in HDF5's (C) order.
-  write_dataset(*this, file(), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())),
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())),
                 {static_cast<hsize_t>(m.rows()), static_cast<hsize_t>(m.cols())});
 }
 
@@ -216,33 +216,33 @@ void StoreWriter::write(const std::string& obj, const MatrixSpill& spill) {
   const std::vector<hsize_t>& shape = spill.shape();
   if (!spill.chunked() && !spill.complete()) fail(path_, normalize(obj), "the spilled matrix is incomplete");
   const double* data = spill.chunked() ? nullptr : spill.small_data().data();
-  write_dataset(*this, file(), path_, obj, numeric_payload(data, spill.rows() * spill.cols()), shape, &spill);
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(data, spill.rows() * spill.cols()), shape, &spill);
 }
 
 void StoreWriter::write(const std::string& obj, const RowMatrix& m, std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())), shape);
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(m.data(), static_cast<std::size_t>(m.size())), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const Eigen::VectorXd& v) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(v.data(), static_cast<std::size_t>(v.size())),
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(v.data(), static_cast<std::size_t>(v.size())),
                 {static_cast<hsize_t>(v.size())});
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data, std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int32_t>& data, std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<std::int64_t>& data, std::vector<hsize_t> shape) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(data.data(), data.size()), shape);
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(data.data(), data.size()), shape);
 }
 
 void StoreWriter::write(const std::string& obj, const std::vector<double>& data) {
@@ -272,19 +272,19 @@ void StoreWriter::write(const std::string& obj, const std::vector<std::string>& 
   // Variable-length strings live on HDF5's global heap; the dataset holds only references, so
   // compressing it would gain nothing: always contiguous.
   Handle type = vlen_utf8(where);
-  write_dataset(*this, file(), path_, p,
+  write_dataset(*this, file_of(p), path_, p,
                 Payload{ptrs.data(), ptrs.size(), sizeof(const char*), type.get(), type.get(), false},
                 {static_cast<hsize_t>(strings.size())});
 }
 
 void StoreWriter::write_scalar(const std::string& obj, std::int64_t value) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(&value, 1, false), {});
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(&value, 1, false), {});
 }
 
 void StoreWriter::write_scalar(const std::string& obj, double value) {
   note_write(obj);
-  write_dataset(*this, file(), path_, obj, numeric_payload(&value, 1, false), {});
+  write_dataset(*this, file_of(obj), path_, obj, numeric_payload(&value, 1, false), {});
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -292,12 +292,12 @@ void StoreWriter::write_scalar(const std::string& obj, double value) {
 
 namespace {
 /// Writes (replacing) scalar attribute `name` on `p`.
-void write_attr(StoreWriter& w, hid_t f, const std::string& file, const std::string& p, const std::string& name,
+void write_attr(hid_t f, const std::string& file, const std::string& p, const std::string& name,
                 hid_t file_type, hid_t mem_type, const void* value) {
   const std::string where = p + ": attribute '" + name + "'";
   const Where at{file, where};
   if (name.empty()) fail(file, p, "empty attribute name");
-  if (!w.exists(p)) fail(file, p, "no such object");
+  if (!exists_in(f, p)) fail(file, p, "no such object");
   Handle o = checked(H5Oopen(f, p.c_str(), link_access()), H5Oclose, at, "cannot open object");
   const htri_t present = H5Aexists(o.get(), name.c_str());
   if (present < 0) fail_h5(file, where, "cannot inspect attribute");
@@ -320,17 +320,17 @@ void StoreWriter::set_attr(const std::string& obj, const std::string& name, cons
   }
   Handle type = vlen_utf8(at);
   const char* c = value.c_str();
-  write_attr(*this, file(), path_, p, name, type.get(), type.get(), &c);
+  write_attr(file_of(p), path_, p, name, type.get(), type.get(), &c);
 }
 
 void StoreWriter::set_attr(const std::string& obj, const std::string& name, std::int64_t value) {
   prepare(normalize(obj));
-  write_attr(*this, file(), path_, normalize(obj), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
+  write_attr(file_of(obj), path_, normalize(obj), name, H5T_STD_I64LE, H5T_NATIVE_INT64, &value);
 }
 
 void StoreWriter::set_attr(const std::string& obj, const std::string& name, double value) {
   prepare(normalize(obj));
-  write_attr(*this, file(), path_, normalize(obj), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
+  write_attr(file_of(obj), path_, normalize(obj), name, H5T_IEEE_F64LE, H5T_NATIVE_DOUBLE, &value);
 }
 
 }  // namespace gaitflow

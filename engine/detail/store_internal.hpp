@@ -50,6 +50,9 @@ void check(herr_t rc, const Where& w, const char* what);
 std::vector<std::string> components(const std::string& obj);
 /// The canonical absolute form of an object path: "a/b/" -> "/a/b", "" or "/" -> "/".
 std::string normalize(const std::string& obj);
+/// Whether object `obj` exists in file `f` (Store::exists on a file id: every level's link, top
+/// down, then the object the last one names).
+bool exists_in(hid_t f, const std::string& obj);
 
 /// A link of a group: its name and HDF5's link info (type; an external link's value size).
 struct GroupLink {
