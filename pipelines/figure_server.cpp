@@ -63,7 +63,7 @@ FigureServer::FigureServer(const std::string& store, const std::string& out, boo
 
 FigureServer::~FigureServer() {
   if (pid_ < 0) return;
-  ::close(fd_);  // end of input before `finish`: the script stops drawing and writes no page
+  if (fd_ >= 0) ::close(fd_);  // end of input before `finish`: the script stops drawing and writes no page
   (void)wait();
   std::error_code ec;
   fs::remove(timings_, ec);
@@ -85,10 +85,16 @@ int FigureServer::wait() {
   return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
 }
 
-FigureTimings FigureServer::finish() {
+void FigureServer::draw_rest() {
+  if (fd_ < 0) return;
   static const char kFinish[] = "finish\n";
   (void)::send(fd_, kFinish, sizeof kFinish - 1, MSG_NOSIGNAL);
   ::close(fd_);
+  fd_ = -1;
+}
+
+FigureTimings FigureServer::finish() {
+  draw_rest();
   const int status = wait();
   FigureTimings t;
   std::ifstream in(timings_);

@@ -35,7 +35,11 @@ class FigureServer {
 
   /// The store (as committed now) holds what these report sections show: draw their figures.
   void draw(const std::vector<std::string>& sections);
-  /// Draws the rest, waits for report.html; throws DataError as run_report() does.
+  /// The store holds everything now: draw the rest, then write report.html (without waiting;
+  /// finish() waits). After it the script's page is written even if the caller fails.
+  void draw_rest();
+  /// Draws the rest (draw_rest(), if not said yet), waits for report.html; throws DataError as
+  /// run_report() does.
   FigureTimings finish();
 
  private:

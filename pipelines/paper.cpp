@@ -184,17 +184,21 @@ std::string run_paper(const PaperOptions& opt) {
   fs::create_directories(opt.out);
   const std::string store = (fs::path(opt.out) / "paper.h5").string();
   std::vector<std::pair<std::string, double>> stages;
+  // A stage's line (printed, and in summary.md) for the wall time since t0.
+  auto note_stage = [&](const std::string& name, std::chrono::steady_clock::time_point t0) {
+    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    char secs[32];
+    std::snprintf(secs, sizeof secs, "%.2f s", s);
+    progress::note("paper: " + name + ": " + secs);
+    stages.emplace_back(name, s);
+  };
   auto timed = [&](const std::string& name, const std::function<void()>& fn) {
     const auto t0 = std::chrono::steady_clock::now();
     {
       progress::Stage st(name);
       fn();
     }
-    const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    char secs[32];
-    std::snprintf(secs, sizeof secs, "%.2f s", s);
-    progress::note("paper: " + name + ": " + secs);
-    stages.emplace_back(name, s);
+    note_stage(name, t0);
   };
   const auto t_start = std::chrono::steady_clock::now();
   // The figures are drawn while the rest runs: scripts/report.py starts now (its imports overlap
@@ -235,14 +239,9 @@ std::string run_paper(const PaperOptions& opt) {
       stages.emplace_back("  " + job.plan->stage(i).label, run.seconds(i));
   timed("store the results (one commit)", [&] { run.commit(); });
   // The figure server draws the rest of the figures (scripts/plot.py's list) into OUT/figures and
-  // embeds them all in OUT/report.html.
-  if (figures) {
-    cli::FigureTimings ft;
-    timed("figures and report.html (what is left after the commit)", [&] { ft = figures->finish(); });
-    add_figure_split(ft, stages);
-  }
-  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
-
+  // embeds them all in OUT/report.html, while summary.md (but its per-stage table) is written here.
+  const auto t_rest = std::chrono::steady_clock::now();
+  if (figures) figures->draw_rest();
   const Pca& pca = run.get<Pca>(job.pca);
   const std::vector<double> explained = pca.cumulative_explained();
   auto medians = [&](std::size_t t) {
@@ -368,6 +367,17 @@ std::string run_paper(const PaperOptions& opt) {
       print_identify_result(run.get<IdentifyResult>(job.honest[k]),
                             std::string("Full cycles, holdout ") + holdout_name(job.honest_holdouts[k]), md, true);
   }
+  if (figures) {  // what the figures add after the commit
+    const std::string name = "figures and report.html (what is left after the commit)";
+    cli::FigureTimings ft;
+    {
+      progress::Stage st(name);
+      ft = figures->finish();
+    }
+    note_stage(name, t_rest);
+    add_figure_split(ft, stages);
+  }
+  const double total = std::chrono::duration<double>(std::chrono::steady_clock::now() - t_start).count();
   md << "## Per-stage wall time\n\n| stage | seconds |\n|---|---|\n";
   for (const auto& [name, secs] : stages) {
     std::snprintf(buf, sizeof buf, "| %s | %.2f |\n", name.c_str(), secs);
