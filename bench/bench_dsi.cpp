@@ -9,8 +9,8 @@
 // the reference kernel over --ref-pairs pairs. One DP cell is one directed (p, d) entry
 // including its cost: an ordered pair has F (2D+1) cells, for either kernel.
 // It also checks that every thread count and both kernels give the serial matrix bit for bit,
-// that the fast and reference kernels agree on the sampled pairs, and that float's pair path
-// (since 2026-12-17 the float per-direction kernel run both ways) equals the float
+// that the fast and reference kernels agree on the sampled pairs, and that float's pair kernel
+// and the float all-pairs matrices (both kernels, every thread count) equal the float
 // per-direction matrix bit for bit. --json FILE writes every figure
 // (bench/bench_json.hpp: one results row per D, threads and kernel).
 #include <CLI/CLI.hpp>
@@ -223,7 +223,7 @@ int main(int argc, char** argv) {
   std::printf("cells/pair = F(2D+1); best of %d runs; reference timed on %d pairs\n", repeat, ref_pairs);
   if (peak > 0)
     std::printf("core FP pipes: %.3g zmm ops/s (FMA + add mix); FP%% = a kernel's share of it per core\n", peak);
-  std::printf("\n%5s %7s %14s %9s %12s %14s %8s %8s %5s\n", "D", "threads", "kernel", "seconds", "cells/s",
+  std::printf("\n%5s %7s %20s %9s %12s %14s %8s %8s %5s\n", "D", "threads", "kernel", "seconds", "cells/s",
               "cells/s/core", "speedup", "new/old", "FP%");
 
   std::vector<bench::JsonRow> rows;
@@ -245,13 +245,17 @@ int main(int argc, char** argv) {
         if (n != m) sample.emplace_back(n, m);
 
     // Serial per-direction kernel (no flow graph: the baseline matrix), the reference kernel,
-    // and the flow graph at each thread count with both kernels, interleaved within every
-    // repetition so that a slow spell of this shared machine hits them all alike; best of
-    // `repeat` for each.
-    RowMatrix serial;
+    // and the flow graph at each thread count with both kernels in both precisions (run k:
+    // kernel k & 1, float when k >= 2), interleaved within every repetition so that a slow
+    // spell of this shared machine hits them all alike; best of `repeat` for each. The float
+    // matrices must all equal the first one (and, below, the serial float kernel's).
+    RowMatrix serial, float_graph;
+    DsiParams Pf = P;
+    Pf.precision = Precision::Float;
     double t_serial = 1e300, t_ref = 1e300;
-    std::vector<std::array<double, 2>> t_threads(threads.size(), {1e300, 1e300});
-    std::vector<std::array<bool, 2>> same(threads.size(), {true, true});
+    constexpr int kRuns = 4;
+    std::vector<std::array<double, kRuns>> t_threads(threads.size(), {1e300, 1e300, 1e300, 1e300});
+    std::vector<std::array<bool, kRuns>> same(threads.size(), {true, true, true, true});
     double max_rel = 0.0;
     std::size_t mismatches = 0;
     for (int r = 0; r < repeat; ++r) {
@@ -267,33 +271,37 @@ int main(int argc, char** argv) {
       }
       t_ref = std::min(t_ref, seconds_since(t0));
       for (std::size_t ti = 0; ti < threads.size(); ++ti)
-        for (int k = 0; k < 2; ++k) {
+        for (int k = 0; k < kRuns; ++k) {
           t0 = Clock::now();
-          const RowMatrix out = all_pairs_distance(X, F, b, P, threads[ti], {}, {}, kernels[k]);
+          const RowMatrix out = all_pairs_distance(X, F, b, k >= 2 ? Pf : P, threads[ti], {}, {}, kernels[k & 1]);
           t_threads[ti][k] = std::min(t_threads[ti][k], seconds_since(t0));
-          same[ti][k] = same[ti][k] && out.size() == serial.size() &&
-                        std::memcmp(out.data(), serial.data(), sizeof(double) * static_cast<std::size_t>(out.size())) ==
+          if (k >= 2 && float_graph.size() == 0) float_graph = out;
+          const RowMatrix& want = k >= 2 ? float_graph : serial;
+          same[ti][k] = same[ti][k] && out.size() == want.size() &&
+                        std::memcmp(out.data(), want.data(), sizeof(double) * static_cast<std::size_t>(out.size())) ==
                             0;
         }
     }
     const double ref_rate = cells_per_pair * static_cast<double>(sample.size()) / t_ref;
     for (std::size_t ti = 0; ti < threads.size(); ++ti)
-      for (int k = 0; k < 2; ++k) {
+      for (int k = 0; k < kRuns; ++k) {
+        const bool single = k >= 2, pair = (k & 1) != 0;
+        const std::string label = std::string(kernel_label(kernels[k & 1])) + (single ? " float" : "");
         if (!same[ti][k])
-          fail(std::string(kernel_label(kernels[k])) + " matrix at D=" + std::to_string(D) +
-               " threads=" + std::to_string(threads[ti]) + " differs from the serial one");
+          fail(label + " matrix at D=" + std::to_string(D) + " threads=" + std::to_string(threads[ti]) +
+               " differs from the serial one");
         const double rate = cells_per_pair * static_cast<double>(pairs) / t_threads[ti][k];
         const double per_core = rate / threads[ti], speedup = t_threads[0][k] / t_threads[ti][k];
-        const double vs_old = t_threads[ti][0] / t_threads[ti][k];
-        const double share = fp_share(per_core, k == 1, false);
-        std::printf("%5d %7d %14s %9.4f %12.4g %14.4g %8.2f %8.2f %4.0f%%%s\n", D, threads[ti], kernel_label(kernels[k]),
+        const double vs_old = t_threads[ti][k & 2] / t_threads[ti][k];  // per-direction, same precision
+        const double share = fp_share(per_core, pair, single);
+        std::printf("%5d %7d %20s %9.4f %12.4g %14.4g %8.2f %8.2f %4.0f%%%s\n", D, threads[ti], label.c_str(),
                     t_threads[ti][k], rate, per_core, speedup, vs_old, 100.0 * share,
                     same[ti][k] ? "" : "  MISMATCH vs serial");
         rows.push_back(bench::JsonRow()
                            .set("D", D)
                            .set("threads", threads[ti])
-                           .set("kernel", kernel_label(kernels[k]))
-                           .set("precision", "double")
+                           .set("kernel", kernel_label(kernels[k & 1]))
+                           .set("precision", single ? "float" : "double")
                            .set("graph", "all_pairs_distance")
                            .set("seconds", t_threads[ti][k])
                            .set("cells_per_s", rate)
@@ -312,6 +320,8 @@ int main(int argc, char** argv) {
     bool float_same = false;
     const double float_pair = float_pair_rate(X, F, b, P, repeat, float_matrix, float_same);
     if (!float_same) fail("float pair matrix at D=" + std::to_string(D) + " differs from the float per-direction one");
+    if (std::memcmp(float_graph.data(), float_matrix.data(), sizeof(double) * static_cast<std::size_t>(N) * N) != 0)
+      fail("float all-pairs matrix at D=" + std::to_string(D) + " differs from the serial float kernel's");
     std::printf(
         "      serial kernels (1 thread, no graph), cells/s: pair %.4g (FP %.0f%%), per-direction %.4g (FP %.0f%%), "
         "pair/per-direction %.2fx; generic row kernel %.4g, reference %.4g\n",
@@ -380,7 +390,7 @@ int main(int argc, char** argv) {
 #endif
   std::printf(
       "\nspeedup = time(first thread count) / time, same kernel; new/old = per-direction time / this kernel's "
-      "time, same thread count\n");
+      "time, same thread count and precision\n");
   // Vector FP-pipe ops per directed cell: per-direction 2b + 6 per 8 cells (b subtractions,
   // some as fnmadd, b FMAs, 2 min, 2 add, 2 valignq); pair 2b + 15 per 16 cells (one cost for
   // two cells, 6 DP ops for each direction, the 8 x 8 transpose's 24 shuffles per 64 costs);

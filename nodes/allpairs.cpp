@@ -204,20 +204,23 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
   g.wait_for_all();
 }
 
-/// Where the pair kernel is the faster (see all_pairs_kernel in allpairs.hpp): b >= 12, or b >= 7
-/// with D >= 15.
-bool pair_kernel_pays(int b, int D) { return b >= 12 || (b >= 7 && D >= 15); }
+/// Where the pair kernel is the faster (see all_pairs_kernel in allpairs.hpp): double b >= 12, or
+/// b >= 7 with D >= 15; float b >= 12, or b >= 8 with D >= 20.
+bool pair_kernel_pays(int b, int D, Precision precision) {
+  if (precision == Precision::Float) return b >= 12 || (b >= 8 && D >= 20);
+  return b >= 12 || (b >= 7 && D >= 15);
+}
 
 }  // namespace
 
 AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel kernel) {
   if (kernel != AllPairsKernel::Auto) return kernel;
 #if defined(__AVX512F__)
-  const bool pair_built = true;  // nodes/dsi_pair.cpp's AVX-512 kernel; elsewhere it runs both directions apart
+  const bool pair_built = true;  // the AVX-512 pair kernels; elsewhere they run the two directions apart
 #else
   const bool pair_built = false;
 #endif
-  return pair_built && params.precision == Precision::Double && pair_kernel_pays(b, params.D)
+  return pair_built && pair_kernel_pays(b, params.D, params.precision)
              ? AllPairsKernel::Pair
              : AllPairsKernel::PerDirection;
 }

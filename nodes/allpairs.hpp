@@ -36,14 +36,18 @@ enum class AllPairsKernel {
   Auto,          ///< the faster of the two for b and params: all_pairs_kernel()
 };
 
-/// The kernel Auto runs: Pair in double precision where the pair kernel is built for the target
-/// (AVX-512) and b >= 12, or b >= 7 with D >= 15; else PerDirection. Measured (serial loops in
-/// one process, thread CPU time, F = 200; docs/performance.md), pair / per-direction: b = 10
-/// 1.05x at D = 10, 1.34x at D = 20, 1.34x at D = 100; b = 7 0.91x at D = 10, 1.04x at D = 20,
-/// 1.19x at D = 100; b = 12 1.10x at D = 10; b = 16 1.21x at D = 5, 1.70x at D = 100; b = 36
-/// 1.6-2.7x (the per-direction rows overflow L1 there); slower for b <= 6 at small D and at
-/// b = 1 (0.65x at D = 100). In single precision the pair path runs the float per-direction
-/// kernel both ways (no gain). Kernels other than Auto are returned as they are.
+/// The kernel Auto runs: Pair where the pair kernel is built for the target (AVX-512) and, in
+/// double precision, b >= 12, or b >= 7 with D >= 15; in single precision b >= 12, or b >= 8
+/// with D >= 20; else PerDirection. Measured (docs/performance.md; F = 200), pair /
+/// per-direction in double (serial loops in one process, thread CPU time): b = 10 1.05x at
+/// D = 10, 1.34x at D = 20, 1.34x at D = 100; b = 7 0.91x at D = 10, 1.04x at D = 20, 1.19x at
+/// D = 100; b = 12 1.10x at D = 10; b = 16 1.21x at D = 5, 1.70x at D = 100; b = 36 1.6-2.7x
+/// (the per-direction rows overflow L1 there); slower for b <= 6 at small D and at b = 1 (0.65x
+/// at D = 100). In float (all_pairs_distance, 1 thread, process CPU time): b = 10 1.02x at
+/// D = 10, 1.04x at D = 20, 1.22x at D = 30, 1.26x at D = 50 and 100; b = 8 0.91x at D = 10,
+/// 1.06x at D = 30; b = 6 0.87-0.96x; b = 4 0.86x; b = 1 0.66x; b = 12 1.11x at D = 10, 1.37x
+/// at D = 30; b = 16 1.38x at D = 5, 1.63x at D = 100; b = 36 1.68x at D = 10, 2.28x at
+/// D = 100. Kernels other than Auto are returned as they are.
 AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel kernel = AllPairsKernel::Auto);
 
 /// Number of blocks of an N-cycle set (the unit the shares are made of) for a kernel other than

@@ -22,6 +22,7 @@
 //   Across builds they can differ in the last bits: the cost uses a fused multiply-add only
 //   where the target has one (e.g. -march=native on x86-64-v3 and later, every AArch64).
 #include <cstddef>
+#include <cstdint>
 #include <new>
 #include <string>
 #include <vector>
@@ -112,6 +113,7 @@ class DsiWorkspace {
     int Dr = 0;                       ///< D rounded up to a multiple of the vector lanes
     std::ptrdiff_t stride = 0;        ///< B row length
     std::vector<std::ptrdiff_t> off;  ///< where a tile column goes in B (per absolute column)
+    std::vector<std::uint16_t> rows_in_band;  ///< a full block's rows in band, by tile column - p0
     std::vector<T, CacheAligned<T>> band;
     std::vector<T, CacheAligned<T>> tile;  ///< phase 1's W rows of (n, m) costs (row_len_ each)
   };

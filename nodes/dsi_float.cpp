@@ -20,6 +20,7 @@
 
 #include "engine/errors.hpp"
 #include "nodes/detail/dsi_common.hpp"
+#include "nodes/detail/dsi_pair_avx512.hpp"
 #include "nodes/detail/dsi_row_avx512.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && defined(__AVX512F__)
@@ -100,12 +101,22 @@ constexpr std::array<TiledFloatFn, sizeof...(I) + 1> tiled_table(std::index_sequ
 }
 constexpr auto kRowsAvx512 = avx512_table(std::make_index_sequence<kUnrolled>{});
 constexpr auto kTiledAvx512 = tiled_table(std::make_index_sequence<kUnrolled>{});
+/// The float pair kernel with a compile-time b only for these b (a run-time b elsewhere: at
+/// b = 10, D = 100 0.93x the compile-time one; each instantiation costs compile time twice in CI).
+constexpr auto kPairBlocks = dsi_avx512::pair_block_table_for<float, kUnrolled, 6, 8, 10, 12, 16>();
 constexpr int kTileRows = dsi_avx512::kTileRows;
 #else
 constexpr int kTileRows = 1;
 #endif
 /// Rolling row buffers (a block of kTileRows rows and the row before it); one more is all zeros.
 constexpr int kRolling = kTileRows + 1;
+
+/// The base cycle x_n (F x b doubles) in float, in ws.xn_.
+const float* base_to_float(const double* xn, DsiWorkspaceFloat& ws) {
+  const std::size_t n = static_cast<std::size_t>(ws.F_) * static_cast<std::size_t>(ws.b_);
+  for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
+  return ws.xn_.data();
+}
 
 }  // namespace
 
@@ -124,8 +135,7 @@ void DsiWorkspaceFloat::prepare_other(const double* xm, int F, int b, const DsiP
 
 double dsi_distance_float_prepared(const double* xn, const DsiParams& params, DsiWorkspaceFloat& ws) {
   const int F = ws.F_, b = ws.b_, D = ws.D_;
-  const std::size_t n = static_cast<std::size_t>(F) * static_cast<std::size_t>(b);
-  for (std::size_t i = 0; i < n; ++i) ws.xn_[i] = static_cast<float>(xn[i]);
+  const float* xnf = base_to_float(xn, ws);
   const std::ptrdiff_t len = ws.row_len_;
   // Rows in turn over kRolling buffers for blocks of rows, else over two (see dsi.cpp).
   const bool blocks = dsi_tiled_rows_pay(b, D, sizeof(float));
@@ -133,7 +143,6 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
   const float* zero = ws.rows_.data() + kRolling * len;  // all zeros: S(0,d) = E(0,d)
   const std::size_t fn = b <= kUnrolled ? static_cast<std::size_t>(b) : 0;
   const float mu = static_cast<float>(params.mu);
-  const float* xnf = ws.xn_.data();
 #if defined(__AVX512F__)
   if (!ws.generic_kernel) {  // column-indexed rows: S(p, d) at kPadF + p + d + D
     const float* prev = zero + kPadF;
@@ -172,10 +181,16 @@ double dsi_distance_float_prepared(const double* xn, const DsiParams& params, Ds
 
 DsiPairDistances dsi_distance_float_both_prepared(const double* xn, const double* xm, const DsiParams& params,
                                                   DsiWorkspaceFloat& ws) {
-  // The two directions in turn with the per-direction kernel. (A float pair kernel, one cost band
-  // for both directions as dsi_distance_both_prepared, was 0.74-0.75x of this in bench_dsi and
-  // 17 more unrolled instantiations to compile in every tree: removed, docs/performance.md.)
   const int F = ws.F_, b = ws.b_;
+#if defined(__AVX512F__)
+  if (!ws.generic_kernel) {
+    return dsi_avx512::pair_distances<float>(kPairBlocks[b <= kUnrolled ? static_cast<std::size_t>(b) : 0],
+                                             base_to_float(xn, ws), b, ws.xmt_.data(), ws.ld_, F, ws.D_,
+                                             static_cast<float>(params.mu), ws.rows_.data(), ws.row_len_, kRolling,
+                                             ws.pair_);
+  }
+#endif
+  // Portable path: the two directions in turn with the per-direction kernel.
   DsiPairDistances out;
   out.nm = dsi_distance_float_prepared(xn, params, ws);
   ws.prepare_other(xn, F, b, params);

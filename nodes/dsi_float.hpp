@@ -35,6 +35,7 @@ class DsiWorkspaceFloat {
   Buffer xmt_;                  ///< b rows x ld_ columns, column j = sample j - D (see dsi.cpp)
   Buffer xn_;                   ///< the base cycle in float
   Buffer rows_;                 ///< rolling DP rows (2, or 9 for blocks of 8 rows) + a zero row (see dsi.cpp)
+  DsiWorkspace::PairBand<float> pair_;  ///< the pair kernel's band and cost buffer (dsi_pair_avx512.hpp)
 };
 
 /// D_{n,m} in single precision against the cycle last given to ws.prepare_other().

@@ -168,21 +168,27 @@ TEST_CASE("Auto runs the faster kernel for b and precision, with the same matrix
   CHECK(all_pairs_kernel(12, DsiParams{0, 0.02, Boundary::Cyclic}) == wide);
   CHECK(all_pairs_kernel(10, P, AllPairsKernel::PerDirection) == AllPairsKernel::PerDirection);
   CHECK(all_pairs_kernel(1, P, AllPairsKernel::Pair) == AllPairsKernel::Pair);
-  DsiParams Pf = P;
+  DsiParams Pf = P;  // float: b >= 12, or b >= 8 with D >= 20
   Pf.precision = Precision::Float;
-  CHECK(all_pairs_kernel(10, Pf) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(10, Pf) == wide);
+  CHECK(all_pairs_kernel(8, Pf) == wide);
+  CHECK(all_pairs_kernel(7, Pf) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(10, DsiParams{19, 0.02, Boundary::Cyclic, Precision::Float}) == AllPairsKernel::PerDirection);
+  CHECK(all_pairs_kernel(12, DsiParams{0, 0.02, Boundary::Cyclic, Precision::Float}) == wide);
   // Counting blocks needs a resolved kernel.
   CHECK_THROWS_AS(all_pairs_blocks(10, AllPairsKernel::Auto), UsageError);
   CHECK_THROWS_AS(all_pairs_share_pairs(10, AllPairsShare{0, 2}, AllPairsKernel::Auto), UsageError);
 
-  // The default (Auto) matrix is both kernels' bit for bit, at a b on either side of the switch.
-  for (int b : {3, 10}) {
-    INFO("b=" << b);
-    const int N = 13, F = 50;
-    const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(b));
-    const RowMatrix def = all_pairs_distance(X, F, b, P, 2);
-    CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, P, 2, {}, {}, AllPairsKernel::Pair)));
-    CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, P, 1, {}, {}, AllPairsKernel::PerDirection)));
-    CHECK(bitwise_equal(def, pairwise_loop(X, F, b, P)));
-  }
+  // The default (Auto) matrix is both kernels' bit for bit, at a b on either side of the switch,
+  // in both precisions.
+  for (const DsiParams& Q : {P, Pf})
+    for (int b : {3, 10}) {
+      INFO("b=" << b << " " << precision_name(Q.precision));
+      const int N = 13, F = 50;
+      const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(b));
+      const RowMatrix def = all_pairs_distance(X, F, b, Q, 2);
+      CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, Q, 2, {}, {}, AllPairsKernel::Pair)));
+      CHECK(bitwise_equal(def, all_pairs_distance(X, F, b, Q, 1, {}, {}, AllPairsKernel::PerDirection)));
+      if (Q.precision == Precision::Double) CHECK(bitwise_equal(def, pairwise_loop(X, F, b, Q)));
+    }
 }

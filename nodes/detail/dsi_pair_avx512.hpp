@@ -28,7 +28,11 @@
 #include <immintrin.h>
 
 #include <algorithm>
+#include <array>
 #include <cstddef>
+#include <cstdint>
+#include <cstdlib>
+#include <utility>
 #include <vector>
 
 #include "nodes/detail/dsi_row_avx512.hpp"
@@ -36,13 +40,20 @@
 
 namespace gaitflow::dsi_avx512 {
 
-/// In-register transpose of a W x W tile: out[c] lane r = in[r] lane c.
+/// Rows of a phase-1 block and of its W x W cost tiles: W (8 in double, 16 in float).
+/// Tile columns computed at a time for a compile-time b: kTileCols (see pair_block).
 template <class T>
-struct Transpose;
+inline constexpr int kTileCols = Vec<T>::kW == 8 ? 2 : 1;
+
+/// A block's W x W cost tile transposed in registers: from_rows(in), in[r] = row r's W lanes;
+/// then v[c] lane r = row r of column c.
+template <class T>
+struct TileCols;
 
 template <>
-struct Transpose<double> {
-  [[gnu::always_inline]] static inline void run(const __m512d* in, __m512d* out) {
+struct TileCols<double> {  // 8 x 8: 24 shuffles
+  __m512d v[8];
+  [[gnu::always_inline]] inline void from_rows(const __m512d* in) {
     __m512d t[8], u[8];
     for (int i = 0; i < 4; ++i) {
       t[2 * i] = _mm512_unpacklo_pd(in[2 * i], in[2 * i + 1]);      // r0[0] r1[0] r0[2] r1[2] ..
@@ -57,16 +68,17 @@ struct Transpose<double> {
       u[o + 3] = _mm512_permutex2var_pd(t[o + 1], hi, t[o + 3]);  // [3] | [7]
     }
     for (int c = 0; c < 4; ++c) {
-      out[c] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0x44);      // r0..r7 [c]
-      out[c + 4] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0xEE);  // r0..r7 [c + 4]
+      v[c] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0x44);      // r0..r7 [c]
+      v[c + 4] = _mm512_shuffle_f64x2(u[c], u[c + 4], 0xEE);  // r0..r7 [c + 4]
     }
   }
 };
 
 template <>
-struct Transpose<float> {
-  [[gnu::always_inline]] static inline void run(const __m512* in, __m512* out) {
-    __m512 t[16], u[16], v[16];
+struct TileCols<float> {  // 16 x 16: 64 shuffles
+  __m512 v[16];
+  [[gnu::always_inline]] inline void from_rows(const __m512* in) {
+    __m512 t[16], u[16], w[16];
     for (int i = 0; i < 8; ++i) {
       t[2 * i] = _mm512_unpacklo_ps(in[2 * i], in[2 * i + 1]);      // r0[0] r1[0] r0[1] r1[1] | [4] ..
       t[2 * i + 1] = _mm512_unpackhi_ps(in[2 * i], in[2 * i + 1]);  // r0[2] r1[2] r0[3] r1[3] | ..
@@ -82,17 +94,17 @@ struct Transpose<float> {
     }
     // 128-bit lanes: u[4i + c] lane L holds rows 4i..4i+3 of column c + 4L.
     for (int c = 0; c < 4; ++c) {
-      v[c] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0x88);            // rows 0-3 L0, L2 | rows 4-7 L0, L2
-      v[c + 4] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0xDD);        // L1, L3
-      v[c + 8] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0x88);   // rows 8-11, 12-15
-      v[c + 12] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0xDD);  //
+      w[c] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0x88);            // rows 0-3 L0, L2 | rows 4-7 L0, L2
+      w[c + 4] = _mm512_shuffle_f32x4(u[c], u[c + 4], 0xDD);        // L1, L3
+      w[c + 8] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0x88);   // rows 8-11, 12-15
+      w[c + 12] = _mm512_shuffle_f32x4(u[c + 8], u[c + 12], 0xDD);  //
     }
     for (int c = 0; c < 4; ++c) {
-      // v[c]: [r0-3 col c, r0-3 col c+8, r4-7 col c, r4-7 col c+8]; v[c+8] the same for rows 8-15.
-      out[c] = _mm512_shuffle_f32x4(v[c], v[c + 8], 0x88);            // col c: r0-3 r4-7 r8-11 r12-15
-      out[c + 8] = _mm512_shuffle_f32x4(v[c], v[c + 8], 0xDD);        // col c + 8
-      out[c + 4] = _mm512_shuffle_f32x4(v[c + 4], v[c + 12], 0x88);   // col c + 4
-      out[c + 12] = _mm512_shuffle_f32x4(v[c + 4], v[c + 12], 0xDD);  // col c + 12
+      // w[c]: [r0-3 col c, r0-3 col c+8, r4-7 col c, r4-7 col c+8]; w[c+8] the same for rows 8-15.
+      v[c] = _mm512_shuffle_f32x4(w[c], w[c + 8], 0x88);            // col c: r0-3 r4-7 r8-11 r12-15
+      v[c + 8] = _mm512_shuffle_f32x4(w[c], w[c + 8], 0xDD);        // col c + 8
+      v[c + 4] = _mm512_shuffle_f32x4(w[c + 4], w[c + 12], 0x88);   // col c + 4
+      v[c + 12] = _mm512_shuffle_f32x4(w[c + 4], w[c + 12], 0xDD);  // col c + 12
     }
   }
 };
@@ -123,23 +135,30 @@ void prepare_band(DsiWorkspace::PairBand<T>& pb, int F, int D) {
     pb.off[static_cast<std::size_t>(qabs + D + W)] =
         W + static_cast<std::ptrdiff_t>(qq) * pb.stride - band_row_base(qq, s, W) + (qq - qabs) + pb.Dr;
   }
+  // rows_in_band[x + D + W]: the rows r < W of a full block with |x - r| <= D (bit r), for the
+  // tile columns x = qabs - p0 = -D - W .. D + 2W - 1.
+  pb.rows_in_band.assign(static_cast<std::size_t>(2 * D + 3 * W), 0);
+  for (int x = -D - W; x < D + 2 * W; ++x)
+    for (int r = 0; r < W; ++r)
+      if (std::abs(x - r) <= D)
+        pb.rows_in_band[static_cast<std::size_t>(x + D + W)] |= static_cast<std::uint16_t>(1u << r);
 }
 
 /// What a tile column needs.
 template <class T, int KC>
 struct PairCtx {
-  static constexpr int W = Vec<T>::kW;
-  const T* xr[W];  ///< x_n(p0 + r), r < W (rows past the cycle repeat its last row)
+  const T* xr[Vec<T>::kW];  ///< x_n(p0 + r), r < W (rows past the cycle repeat its last row)
   int b;
   const T* xm;  ///< xmt, column 0 of dimension 0
   std::ptrdiff_t ld;
 };
 
-/// Cost vectors of the tile's W rows at column vector J (the operations of row_block per cell, up
-/// to the sign of t: t = x_m - x_n, e = fma(t, t, e), k = 0..b-1). For a compile-time b the W
-/// rows' x_n values come from one pointer (xw: W rows of KC values, consecutive), broadcast from
-/// memory straight into the subtractions, so they need no register per row. (Two of the
-/// subtractions as fnmadd, as row_block does, measured no faster here, within 1%.)
+/// Cost vectors of the tile's W rows at column vectors J .. J + (NC-1) W (the operations of
+/// row_block per cell, up to the sign of t: t = x_m - x_n, e = fma(t, t, e), k = 0..b-1;
+/// e[u * W + r]: row r, column vector u). For a compile-time b the W rows' x_n values come from
+/// one pointer (xw: W rows of KC values, consecutive), broadcast from memory, so they need no
+/// register per row. (Two of the subtractions as fnmadd, as row_block does, measured no faster
+/// here, within 1%.)
 template <class T, int KC, int NC = 1>
 [[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
                                               typename Vec<T>::V* e) {
@@ -148,38 +167,24 @@ template <class T, int KC, int NC = 1>
   constexpr int W = O::kW;
   for (int r = 0; r < NC * W; ++r) e[r] = O::zero();
   const T* x = c.xm + J;
+  // k = 0..b-1: the same step for a compile-time b (unrolled) and a run-time one.
+  const auto dim = [&](int k, const T* xk) [[gnu::always_inline]] {
+    V xm[NC];
+    for (int u = 0; u < NC; ++u) xm[u] = O::load(xk + u * W);
+#pragma GCC unroll 16
+    for (int r = 0; r < W; ++r) {
+      const V xn = O::set1(KC > 0 ? xw[r * KC + k] : c.xr[r][k]);
+      for (int u = 0; u < NC; ++u) {
+        const V t = O::sub(xm[u], xn);
+        e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
+      }
+    }
+  };
   if constexpr (KC > 0) {
 #pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k, x += c.ld) {
-      V xm[NC];
-      for (int u = 0; u < NC; ++u) xm[u] = O::load(x + u * W);
-#pragma GCC unroll 16
-      for (int r = 0; r < W; ++r) {
-        if constexpr (NC == 1) {
-          const V t = O::sub(xm[0], O::set1(xw[r * KC + k]));
-          e[r] = O::fmadd(t, t, e[r]);
-        } else {
-          const V xn = O::set1(xw[r * KC + k]);
-          for (int u = 0; u < NC; ++u) {
-            const V t = O::sub(xm[u], xn);
-            e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
-          }
-        }
-      }
-    }
+    for (int k = 0; k < KC; ++k, x += c.ld) dim(k, x);
   } else {
-    for (int k = 0; k < c.b; ++k, x += c.ld) {
-      V xm[NC];
-      for (int u = 0; u < NC; ++u) xm[u] = O::load(x + u * W);
-#pragma GCC unroll 16
-      for (int r = 0; r < W; ++r) {
-        const V xn = O::set1(c.xr[r][k]);
-        for (int u = 0; u < NC; ++u) {
-          const V t = O::sub(xm[u], xn);
-          e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
-        }
-      }
-    }
+    for (int k = 0; k < c.b; ++k, x += c.ld) dim(k, x);
   }
 }
 
@@ -245,23 +250,25 @@ template <class T>
   if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu, one)));
 }
 
-/// A tile column's cost rows into `tile` (row r at tile + r * tile_ld, column-indexed as the DP
-/// rows), their transpose into B (unmasked where every row and lane is in band: inner).
+/// A block's W x W tile at column vector J, its W rows in `rows` (rows[r] = row r, cost buffer
+/// or registers), transposed into B: unmasked where every row and lane is in band (inner), else
+/// each column's rows in band (from the table for a full block).
 template <class T>
-[[gnu::always_inline]] inline void emit_tile(const typename Vec<T>::V* e, int J, int p0, int R, int D, bool inner,
-                                             const std::ptrdiff_t* off, T* __restrict band, T* __restrict tile,
-                                             std::ptrdiff_t tile_ld) {
+[[gnu::always_inline]] inline void emit_band(const typename Vec<T>::V* rows, int J, int p0, int R, int D, bool inner,
+                                             const std::ptrdiff_t* off, const std::uint16_t* rows_in_band,
+                                             T* __restrict band) {
   using O = Vec<T>;
-  using V = typename O::V;
   using M = typename O::M;
   constexpr int W = O::kW;
-#pragma GCC unroll 16
-  for (int r = 0; r < W; ++r) O::store(tile + r * tile_ld + J, e[r]);
-  V col[W];
-  Transpose<T>::run(e, col);
+  TileCols<T> cols;
+  cols.from_rows(rows);
   if (inner) {
 #pragma GCC unroll 16
-    for (int cc = 0; cc < W; ++cc) O::storeu(band + off[J + cc - D] + p0, col[cc]);
+    for (int cc = 0; cc < W; ++cc) O::storeu(band + off[J + cc - D] + p0, cols.v[cc]);
+  } else if (R == W) {  // a full block: column x = J + cc - D - p0 at rows_in_band[x + D + W]
+    const std::uint16_t* m = rows_in_band + (J - p0 + W);
+#pragma GCC unroll 16
+    for (int cc = 0; cc < W; ++cc) O::mask_storeu(band + off[J + cc - D] + p0, static_cast<M>(m[cc]), cols.v[cc]);
   } else {
 #pragma GCC unroll 16
     for (int cc = 0; cc < W; ++cc) {
@@ -270,14 +277,43 @@ template <class T>
       const int from = std::max(qabs - D - p0, 0), to = std::min(qabs + D - p0, R - 1);
       if (from > to) continue;
       const M m = static_cast<M>(((1u << (to + 1)) - 1u) & ~((1u << from) - 1u));
-      O::mask_storeu(band + off[qabs] + p0, m, col[cc]);
+      O::mask_storeu(band + off[qabs] + p0, m, cols.v[cc]);
     }
+  }
+}
+
+/// Where a block's tiles go (pair_block).
+template <class T>
+struct BlockTiles {
+  int p0, R, D, Jin0, Jin1;  ///< the block, D, its inner tile columns (full blocks)
+  const std::ptrdiff_t* off;
+  const std::uint16_t* rows_in_band;
+  T* band;
+  T* tile;
+  std::ptrdiff_t tile_ld;
+  bool inner(int J) const { return R == Vec<T>::kW && J >= Jin0 && J <= Jin1; }
+};
+
+/// The cost rows of tile columns J .. J + (NC-1) W into the cost buffer and, transposed, into B.
+template <class T, int KC, int NC>
+[[gnu::always_inline]] inline void block_tiles(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
+                                               const BlockTiles<T>& bt) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  constexpr int W = O::kW;
+  V e[NC * W];
+  tile_costs<T, KC, NC>(c, xw, J, e);
+#pragma GCC unroll 2
+  for (int u = 0; u < NC; ++u) {
+#pragma GCC unroll 16
+    for (int r = 0; r < W; ++r) O::store(bt.tile + r * bt.tile_ld + J + u * W, e[u * W + r]);
+    emit_band<T>(e + u * W, J + u * W, bt.p0, bt.R, bt.D, bt.inner(J + u * W), bt.off, bt.rows_in_band, bt.band);
   }
 }
 
 /// Phase 1 for rows p0 .. p0+R-1 (R <= W, p0 a multiple of W), costs and DP apart: first every
 /// tile column J of the block (the cost vectors of its R rows into `tile`, transposed into B:
-/// emit_tile), with no dependency between tile columns; then the R DP rows over `tile`, each a
+/// emit_band), with no dependency between tile columns; then the R DP rows over `tile`, each a
 /// row of independent vectors (dp_row). (In the previous kernel the block's DP ran in registers
 /// per tile column, a chain of W dependent DP steps per column that the tiles' arithmetic could
 /// not hide.) rows: the (n, m) DP row buffers, row p in rows[p & 1]; prev: row p0-1 (or the zero
@@ -295,11 +331,11 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   c.xm = xm;
   c.ld = ld;
   const std::ptrdiff_t* off = pb.off.data() + D + W;
+  const std::uint16_t* rib = pb.rows_in_band.data();
   // Tile columns: the vectors holding the block's band columns p0 .. p0+R-1+2D. Those where
   // every row is in band at every lane (Jin0 .. Jin1, full blocks only) store B unmasked.
   const int Jend = (p0 + R - 1 + 2 * D) & ~(W - 1);
   const int Jin0 = p0 + W, Jin1 = ((p0 + 2 * D + 1) & ~(W - 1)) - W;
-  const bool full_block = R == W;
   // x_n's W rows from one pointer (rows past the cycle repeat its last row).
   T xpad[W * (KC > 0 ? KC : 1)];
   const T* xw = xn + static_cast<std::ptrdiff_t>(p0) * b;
@@ -308,22 +344,15 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
       for (int k = 0; k < KC; ++k) xpad[r * KC + k] = c.xr[r][k];
     xw = xpad;
   }
-  // Two tile columns at a time for a compile-time b: 16 independent FMA chains (one column's 8
-  // have their latency about equal to their throughput), each broadcast of x_n serving both
-  // (measured 1.08x one column at a time at b = 10, D = 100; for a run-time b, 0.82x at b = 36).
+  // In double two tile columns at a time for a compile-time b: 16 independent FMA chains (one
+  // column's 8 have their latency about equal to their throughput), each broadcast of x_n
+  // serving both (measured 1.08x one column at a time at b = 10, D = 100; for a run-time b,
+  // 0.82x at b = 36). In float one column has 16 chains (two would need all 32 registers).
+  const BlockTiles<T> bt{p0, R, D, Jin0, Jin1, off, rib, band, tile, tile_ld};
   int J = p0;
-  if constexpr (KC > 0)
-    for (; J + W <= Jend; J += 2 * W) {
-      V e[2 * W];
-      tile_costs<T, KC, 2>(c, xw, J, e);
-      emit_tile<T>(e, J, p0, R, D, full_block && J >= Jin0 && J <= Jin1, off, band, tile, tile_ld);
-      emit_tile<T>(e + W, J + W, p0, R, D, full_block && J + W >= Jin0 && J + W <= Jin1, off, band, tile, tile_ld);
-    }
-  for (; J <= Jend; J += W) {
-    V e[W];
-    tile_costs<T, KC>(c, xw, J, e);
-    emit_tile<T>(e, J, p0, R, D, full_block && J >= Jin0 && J <= Jin1, off, band, tile, tile_ld);
-  }
+  if constexpr (KC > 0 && kTileCols<T> == 2)
+    for (; J + W <= Jend; J += 2 * W) block_tiles<T, KC, 2>(c, xw, J, bt);
+  for (; J <= Jend; J += W) block_tiles<T, KC, 1>(c, xw, J, bt);
   const V vmu = O::set1(mu);
   for (int r = 0; r < R; ++r) {
     const int p = p0 + r;
@@ -352,6 +381,52 @@ T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T*
     prev = cur;
   }
   return cur[F - 1 + s + D];
+}
+
+/// pair_block<T, KC> for one KC.
+template <class T>
+using PairBlockFn = void (*)(const T*, int, const T*, std::ptrdiff_t, const T*, T* const*, int, int, int, int, T,
+                             const DsiWorkspace::PairBand<T>&, T*, T*, std::ptrdiff_t);
+
+/// pair_block<T, KC> by b: entry b for the compile-time b = 1 .. sizeof...(I), entry 0 the
+/// run-time b.
+template <class T, std::size_t... I>
+constexpr std::array<PairBlockFn<T>, sizeof...(I) + 1> pair_block_table(std::index_sequence<I...>) {
+  return {&pair_block<T, 0>, &pair_block<T, static_cast<int>(I) + 1>...};
+}
+
+/// The same with a compile-time b only for the b in Bs (each <= N), the run-time b elsewhere.
+template <class T, std::size_t N, int... Bs>
+constexpr std::array<PairBlockFn<T>, N + 1> pair_block_table_for() {
+  std::array<PairBlockFn<T>, N + 1> t{};
+  t.fill(&pair_block<T, 0>);
+  ((t[static_cast<std::size_t>(Bs)] = &pair_block<T, Bs>), ...);
+  return t;
+}
+
+/// Both distances of a pair: phase 1 with `blk` (pair_block<T, b or 0>) over blocks of W rows,
+/// then phase 2. xn: F x b values of T; xmt, ld: x_m laid out (dsi_common.hpp); rows: the
+/// workspace's DP row buffers, `len` values each, 64-byte aligned: rows 0-1 for (n, m), rows
+/// 2-3 for (m, n), row zero_row all zeros; pb: the band and cost buffer, sized here.
+template <class T>
+DsiPairDistances pair_distances(PairBlockFn<T> blk, const T* xn, int b, const T* xmt, std::ptrdiff_t ld, int F, int D,
+                                T mu, T* rows, std::ptrdiff_t len, int zero_row, DsiWorkspace::PairBand<T>& pb) {
+  constexpr std::ptrdiff_t kPad = kPadBytes / static_cast<int>(sizeof(T));
+  prepare_band(pb, F, D);
+  const T* zero = rows + zero_row * len + kPad;
+  T* const nm_rows[2] = {rows + kPad, rows + len + kPad};
+  T* const mn_rows[2] = {rows + 2 * len + kPad, rows + 3 * len + kPad};
+  constexpr int W = Vec<T>::kW;
+  const std::size_t tile_size = static_cast<std::size_t>(W) * static_cast<std::size_t>(len);
+  if (pb.tile.size() < tile_size) pb.tile.assign(tile_size, T(0));
+  const T* prev = zero;
+  for (int p0 = 0; p0 < F; p0 += W) {  // phase 1: (n, m) in blocks of W rows, B filled
+    const int R = std::min(W, F - p0);
+    blk(xn, b, xmt, ld, prev, nm_rows, p0, R, F, D, mu, pb, pb.band.data(), pb.tile.data() + kPad, len);
+    prev = nm_rows[(p0 + R - 1) & 1];
+  }
+  const T nm = prev[F - 1 + D];                                         // S(F-1, 0)
+  return {static_cast<double>(nm), static_cast<double>(pair_mn_rows<T>(pb, zero, mn_rows, mu))};  // phase 2: (m, n)
 }
 
 }  // namespace gaitflow::dsi_avx512
