@@ -157,34 +157,36 @@ struct PairCtx {
 /// row_block per cell, up to the sign of t: t = x_m - x_n, e = fma(t, t, e), k = 0..b-1;
 /// e[u * W + r]: row r, column vector u). For a compile-time b the W rows' x_n values come from
 /// one pointer (xw: W rows of KC values, consecutive), broadcast from memory, so they need no
-/// register per row. (Two of the subtractions as fnmadd, as row_block does, measured no faster
-/// here, within 1%.)
-template <class T, int KC, int NC = 1>
-[[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
-                                              typename Vec<T>::V* e) {
+/// register per row (tile_dim: one dimension k). (Two of the subtractions as fnmadd, as
+/// row_block does, measured no faster here, within 1%.)
+template <class T, int KC, int NC>
+[[gnu::always_inline]] inline void tile_dim(const PairCtx<T, KC>& c, const T* __restrict xw, int k,
+                                            const T* __restrict xk, typename Vec<T>::V* e) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
-  for (int r = 0; r < NC * W; ++r) e[r] = O::zero();
-  const T* x = c.xm + J;
-  // k = 0..b-1: the same step for a compile-time b (unrolled) and a run-time one.
-  const auto dim = [&](int k, const T* xk) [[gnu::always_inline]] {
-    V xm[NC];
-    for (int u = 0; u < NC; ++u) xm[u] = O::load(xk + u * W);
+  V xm[NC];
+  for (int u = 0; u < NC; ++u) xm[u] = O::load(xk + u * W);
 #pragma GCC unroll 16
-    for (int r = 0; r < W; ++r) {
-      const V xn = O::set1(KC > 0 ? xw[r * KC + k] : c.xr[r][k]);
-      for (int u = 0; u < NC; ++u) {
-        const V t = O::sub(xm[u], xn);
-        e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
-      }
+  for (int r = 0; r < W; ++r) {
+    const V xn = O::set1(KC > 0 ? xw[r * KC + k] : c.xr[r][k]);
+    for (int u = 0; u < NC; ++u) {
+      const V t = O::sub(xm[u], xn);
+      e[u * W + r] = O::fmadd(t, t, e[u * W + r]);
     }
-  };
-  if constexpr (KC > 0) {
+  }
+}
+
+template <class T, int KC, int NC = 1>
+[[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
+                                              typename Vec<T>::V* e) {
+  for (int r = 0; r < NC * Vec<T>::kW; ++r) e[r] = Vec<T>::zero();
+  const T* x = c.xm + J;
+  if constexpr (KC > 0) {  // k = 0..b-1, unrolled for a compile-time b
 #pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k, x += c.ld) dim(k, x);
+    for (int k = 0; k < KC; ++k, x += c.ld) tile_dim<T, KC, NC>(c, xw, k, x, e);
   } else {
-    for (int k = 0; k < c.b; ++k, x += c.ld) dim(k, x);
+    for (int k = 0; k < c.b; ++k, x += c.ld) tile_dim<T, KC, NC>(c, xw, k, x, e);
   }
 }
 
