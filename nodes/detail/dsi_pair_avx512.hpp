@@ -252,9 +252,9 @@ template <class T>
   if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu, one)));
 }
 
-/// A block's W x W tile at column vector J, its W rows in `rows` (rows[r] = row r, cost buffer
-/// or registers), transposed into B: unmasked where every row and lane is in band (inner), else
-/// each column's rows in band (from the table for a full block).
+/// A block's W x W tile at column vector J (rows[r]: row r's cost vector) transposed into B:
+/// unmasked where every row and lane is in band (inner), else each column's rows in band (from
+/// PairBand::rows_in_band for a full block: 1.03-1.06x computing the masks per column).
 template <class T>
 [[gnu::always_inline]] inline void emit_band(const typename Vec<T>::V* rows, int J, int p0, int R, int D, bool inner,
                                              const std::ptrdiff_t* off, const std::uint16_t* rows_in_band,
