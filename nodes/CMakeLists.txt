@@ -19,6 +19,12 @@ set_source_files_properties(${GAITFLOW_NODES_UNFUZZED} PROPERTIES COMPILE_OPTION
 # kernel dsi_pair.cpp, which had neither exemption, was the slowest file of the CI's sanitizer
 # tree), and every access those pointers make is still bounds-checked by ASan; every other UBSan
 # check stays.
+# The pair kernels' compile-time-b variants likewise: in the sanitizer trees only the run-time b
+# and b = 10 are instantiated (GAITFLOW_FEW_KERNEL_VARIANTS: dsi_pair.cpp took 282 s of a 494 s
+# sanitizer build with its 17, 20 s with two). The run-time-b kernel is the same template code,
+# so ASan still checks every access of it on every b the tests use; the Release suite checks
+# each compile-time variant bitwise against the reference.
 if(GAITFLOW_SANITIZE OR GAITFLOW_FUZZ)
   set_property(SOURCE dsi.cpp dsi_float.cpp dsi_pair.cpp APPEND PROPERTY COMPILE_OPTIONS -fno-sanitize=pointer-overflow)
+  set_property(SOURCE dsi_float.cpp dsi_pair.cpp APPEND PROPERTY COMPILE_DEFINITIONS GAITFLOW_FEW_KERNEL_VARIANTS)
 endif()

@@ -103,7 +103,11 @@ constexpr auto kRowsAvx512 = avx512_table(std::make_index_sequence<kUnrolled>{})
 constexpr auto kTiledAvx512 = tiled_table(std::make_index_sequence<kUnrolled>{});
 /// The float pair kernel with a compile-time b only for these b (a run-time b elsewhere: at
 /// b = 10, D = 100 0.93x the compile-time one; each instantiation costs compile time twice in CI).
+#if defined(GAITFLOW_FEW_KERNEL_VARIANTS)
+constexpr auto kPairBlocks = dsi_avx512::pair_block_table_for<float, kUnrolled, 10>();  // as dsi_pair.cpp
+#else
 constexpr auto kPairBlocks = dsi_avx512::pair_block_table_for<float, kUnrolled, 6, 8, 10, 12, 16>();
+#endif
 constexpr int kTileRows = dsi_avx512::kTileRows;
 #else
 constexpr int kTileRows = 1;

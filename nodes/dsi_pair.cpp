@@ -16,7 +16,13 @@ namespace {
 constexpr int kUnrolled = 16;  ///< b up to this is a compile-time constant (as dsi.cpp's kChunk)
 /// The zero row's index in DsiWorkspace::rows_ (dsi.cpp: kRolling = kTileRows + 1 rolling rows).
 constexpr int kZeroRow = dsi_avx512::kTileRows + 1;
+#if defined(GAITFLOW_FEW_KERNEL_VARIANTS)
+// The sanitizer trees (nodes/CMakeLists.txt): the run-time b and b = 10 only; clang's ASan +
+// UBSan at -O1 took 280 s for the 17 instantiations.
+constexpr auto kPairBlocks = dsi_avx512::pair_block_table_for<double, kUnrolled, 10>();
+#else
 constexpr auto kPairBlocks = dsi_avx512::pair_block_table<double>(std::make_index_sequence<kUnrolled>{});
+#endif
 #endif
 
 }  // namespace
