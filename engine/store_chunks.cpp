@@ -90,6 +90,23 @@ void gather(const ChunkGrid& g, const std::vector<hsize_t>& origin, const unsign
   }
 }
 
+/// Inflates `in` into `out` (exactly `size` bytes): false when it does not inflate to that size.
+bool inflate_exact(const std::vector<unsigned char>& in, std::vector<unsigned char>& out, std::size_t size) {
+  out.resize(size);
+  uLongf len = static_cast<uLongf>(size);
+  return uncompress(out.data(), &len, in.data(), static_cast<uLong>(in.size())) == Z_OK && len == size;
+}
+
+/// The reverse of shuffle() for elements [e0, e1) of a chunk of `n` elements: element e (byte j
+/// at j * n + e of `in`) to `to` + (e - e0) * elem.
+void unshuffle_range(const unsigned char* in, std::size_t n, std::size_t elem, std::size_t e0, std::size_t e1,
+                     unsigned char* to) {
+  for (std::size_t j = 0; j < elem; ++j) {
+    const unsigned char* plane = in + j * n;
+    for (std::size_t e = e0; e < e1; ++e) to[(e - e0) * elem + j] = plane[e];
+  }
+}
+
 /// HDF5's shuffle filter: byte j of element i goes to position j * n + i.
 void shuffle(const std::vector<unsigned char>& in, std::size_t elem, std::vector<unsigned char>& out) {
   const std::size_t n = in.size() / elem;
@@ -134,18 +151,14 @@ FilteredChunk filter_chunk(const void* data, std::size_t elem_size, const std::v
 std::vector<unsigned char> unfilter_chunk(const FilteredChunk& c, std::size_t elem_size, const std::vector<hsize_t>& chunk) {
   std::size_t n = 1;
   for (hsize_t k : chunk) n *= static_cast<std::size_t>(k);
-  std::vector<unsigned char> shuffled(n * elem_size), out(n * elem_size);
+  std::vector<unsigned char> shuffled, out(n * elem_size);
   if ((c.mask & (1u << 1)) != 0) {  // deflate skipped: the shuffled bytes as they are
-    if (c.bytes.size() != shuffled.size()) throw std::logic_error("unfilter_chunk: a chunk of the wrong size");
+    if (c.bytes.size() != out.size()) throw std::logic_error("unfilter_chunk: a chunk of the wrong size");
     shuffled = c.bytes;
-  } else {
-    uLongf len = static_cast<uLongf>(shuffled.size());
-    if (uncompress(shuffled.data(), &len, c.bytes.data(), static_cast<uLong>(c.bytes.size())) != Z_OK ||
-        len != shuffled.size())
-      throw std::logic_error("unfilter_chunk: a chunk that does not inflate to its size");
+  } else if (!inflate_exact(c.bytes, shuffled, out.size())) {
+    throw std::logic_error("unfilter_chunk: a chunk that does not inflate to its size");
   }
-  for (std::size_t i = 0; i < n; ++i)
-    for (std::size_t j = 0; j < elem_size; ++j) out[i * elem_size + j] = shuffled[j * n + i];
+  unshuffle_range(shuffled.data(), n, elem_size, 0, n, out.data());
   return out;
 }
 
@@ -291,9 +304,7 @@ bool read_rows_deflated(hid_t dset, hid_t mem_type, const std::string& file, con
     const std::vector<unsigned char>* shuffled = &raw.bytes;
     if (!(raw.mask & (1u << 1))) {  // deflate applied
       plain = pool.take(chunk_bytes);
-      uLongf len = static_cast<uLongf>(chunk_bytes);
-      const int rc = uncompress(plain.data(), &len, raw.bytes.data(), static_cast<uLong>(raw.bytes.size()));
-      if (rc != Z_OK || len != chunk_bytes)
+      if (!inflate_exact(raw.bytes, plain, chunk_bytes))
         fail(file, where(raw.index), "cannot read dataset: the chunk does not inflate to its size (damaged store?)");
       shuffled = &plain;
     } else if (raw.bytes.size() != chunk_bytes) {
@@ -308,10 +319,7 @@ bool read_rows_deflated(hid_t dset, hid_t mem_type, const std::string& file, con
       std::memcpy(to, in + e0 * elem, (e1 - e0) * elem);
       return;
     }
-    for (std::size_t j = 0; j < elem; ++j) {  // byte j of element e sits at j * chunk_elems + e
-      const unsigned char* plane = in + j * chunk_elems;
-      for (std::size_t e = e0; e < e1; ++e) to[(e - e0) * elem + j] = plane[e];
-    }
+    unshuffle_range(in, chunk_elems, elem, e0, e1, to);
   };
   hsize_t next = first;
   const auto read_raw = [&] {
