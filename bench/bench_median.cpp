@@ -12,14 +12,20 @@
 //   build/bench/bench_median [--exact-N 1000] [--sampled-N 5000,20000] [--seeds-N 2000]
 //       [--seeds 100] [--bounds paired,independent] [--F 174] [--D 40] [--b 10] [--threads 2]
 //       [--source memory|file] [--scratch DIR] [--tile-rows 2048] [--json FILE]
-// Rows: "exact" (time, pairs/s, the projection to N = 10,000 by N(N-1)), "sampled" (pairs, their
+//       [--exact-kernels auto|pair|per-direction,...] [--exact-repeat 1]
+// `--exact-kernels per-direction,pair --exact-repeat 2` runs the exact row sums with each kernel in
+// turn (A B A B) on the same X, and checks that they are the same bit for bit.
+// Rows: "exact" (time, process CPU seconds, pairs/s, cells/s/core with F (2D+1) cells a pair, the
+// projection to N = 10,000 by N(N-1)), "sampled" (pairs, their
 // share of N(N-1), rounds, survivors; `exact_median` is the exact one where this run knows it),
 // "seeds" (how many of --seeds seeds gave the exact median at --seeds-N).
 #include <CLI/CLI.hpp>
+#include <sys/resource.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -46,6 +52,14 @@ namespace {
 
 double since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+/// User + system CPU seconds of this process so far.
+double cpu_seconds() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return static_cast<double>(u.ru_utime.tv_sec + u.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(u.ru_utime.tv_usec + u.ru_stime.tv_usec);
 }
 
 /// Resets the peak RSS (Linux: "5" to clear_refs) so that the next peak_rss_mb() is this step's.
@@ -106,6 +120,22 @@ std::unique_ptr<FileSource> augmented_file(const TrainingSet& set, const Pca& pc
   return file;
 }
 
+std::vector<std::string> parse_names(const std::string& s) {
+  std::vector<std::string> v;
+  std::stringstream in(s);
+  for (std::string item; std::getline(in, item, ',');)
+    if (!item.empty()) v.push_back(item);
+  return v;
+}
+
+/// The 1-minute load average (/proc/loadavg), -1 where unknown.
+double load_average() {
+  std::ifstream f("/proc/loadavg");
+  double l = -1;
+  f >> l;
+  return l;
+}
+
 std::vector<std::size_t> parse_list(const std::string& s) {
   std::vector<std::size_t> v;
   std::stringstream in(s);
@@ -119,6 +149,8 @@ std::vector<std::size_t> parse_list(const std::string& s) {
 int main(int argc, char** argv) {
   CLI::App app{"bench_median: exact streamed and sampled medians of augmented sets"};
   std::string data, json, sampled_list = "5000,20000", bounds_list = "paired", source = "memory", scratch;
+  std::string kernels_list = "auto";
+  int exact_repeat = 1;
   std::size_t tile_rows = kMedianTileRows;
   std::size_t exact_N = 1000, seeds_N = 2000;
   int D = 40, b = 10, F = 174, threads = 2, seeds = 100;
@@ -126,6 +158,9 @@ int main(int argc, char** argv) {
   app.add_option("--data", data, "CMU data directory (else GAITFLOW_DATA)");
   app.add_option("--exact-N", exact_N, "cycles of the exact streamed median (0: none)");
   app.add_option("--sampled-N", sampled_list, "cycle counts of the sampled median, comma separated");
+  app.add_option("--exact-kernels", kernels_list, "kernels of the exact row sums, comma separated, run in turn: "
+                 "auto, pair, per-direction");
+  app.add_option("--exact-repeat", exact_repeat, "rounds of --exact-kernels (A B A B ...)");
   app.add_option("--seeds-N", seeds_N, "cycles of the seeds check (0: none)");
   app.add_option("--seeds", seeds, "seeds of the seeds check");
   app.add_option("--bounds", bounds_list, "bounds of the sampled median, comma separated: paired, independent");
@@ -173,28 +208,56 @@ int main(int argc, char** argv) {
   std::vector<bench::JsonRow> rows;
   std::map<std::size_t, std::int64_t> exact_of;  // N -> exact median, where computed
   std::string checks = "ok";
+  std::vector<AllPairsKernel> kernels;
+  for (const std::string& k : parse_names(kernels_list)) {
+    if (k == "auto") kernels.push_back(AllPairsKernel::Auto);
+    else if (k == "pair") kernels.push_back(AllPairsKernel::Pair);
+    else if (k == "per-direction") kernels.push_back(AllPairsKernel::PerDirection);
+    else {
+      std::fprintf(stderr, "--exact-kernels: unknown kernel '%s' (auto, pair, per-direction)\n", k.c_str());
+      return 2;
+    }
+  }
   std::printf("median bench: augmented paper set, F=%d b=%d D=%d mu=0.05 cyclic, %d threads\n", F, b, D, cores);
 
-  auto exact_row = [&](std::size_t N) {
+  // The exact row sums of N cycles with each kernel in turn, exact_repeat rounds; returns the last
+  // pairs/s.
+  auto exact_rows = [&](std::size_t N) {
     RowMatrix X = augmented_set(set, pca, N, b, F, threads);
-    reset_peak();
-    const auto t0 = std::chrono::steady_clock::now();
-    const MedianResult r = exact_median(X, F, b, P, threads);
-    const double s = since(t0), rss = peak_rss_mb();
-    exact_of[N] = r.median;
-    const double pairs = static_cast<double>(r.pairs), rate = pairs / s;
-    const double projected = 1e4 * 9999 / rate;
-    std::printf("exact   N=%-7zu %9.1f s  %12.0f pairs  %9.0f pairs/s  peak RSS %7.1f MB (X %6.1f MB)  "
-                "projected N=10000: %.0f s\n",
-                N, s, pairs, rate, rss, 8e-6 * static_cast<double>(X.size()), projected);
-    bench::JsonRow row;
-    row.set("what", "exact").set("N", N).set("seconds", s).set("pairs", pairs).set("pairs_per_s", rate).set(
-        "peak_rss_mb", rss).set("x_mb", 8e-6 * static_cast<double>(X.size())).set("projected_s_N10000", projected);
-    rows.push_back(row);
+    std::vector<double> first;
+    double rate = 0;
+    for (int round = 0; round < exact_repeat; ++round)
+      for (AllPairsKernel kernel : kernels) {
+        const AllPairsKernel ran = all_pairs_kernel(b, P, kernel);
+        const char* kn = ran == AllPairsKernel::Pair ? "pair" : "per-direction";
+        reset_peak();
+        const double c0 = cpu_seconds();
+        const auto t0 = std::chrono::steady_clock::now();
+        const MedianResult r = exact_median(X, F, b, P, threads, {}, 0, {}, kernel);
+        const double s = since(t0), cpu = cpu_seconds() - c0, rss = peak_rss_mb();
+        exact_of[N] = r.median;
+        if (first.empty()) first = r.row_sums;
+        else if (std::memcmp(first.data(), r.row_sums.data(), first.size() * sizeof(double)) != 0)
+          checks = "the exact row sums differ between kernels at N = " + std::to_string(N);
+        const double pairs = static_cast<double>(r.pairs);
+        rate = pairs / s;
+        const double projected = 1e4 * 9999 / rate, cells = pairs * F * (2.0 * D + 1);
+        std::printf("exact   N=%-7zu %-13s %9.1f s  %8.1f CPU-s  %12.0f pairs  %9.0f pairs/s  %.3g cells/s/core  "
+                    "peak RSS %7.1f MB (X %6.1f MB)  projected N=10000: %.0f s  (load %.2f)\n",
+                    N, kn, s, cpu, pairs, rate, cells / s / cores, rss, 8e-6 * static_cast<double>(X.size()), projected,
+                    load_average());
+        std::fflush(stdout);
+        bench::JsonRow row;
+        row.set("what", "exact").set("kernel", kn).set("N", N).set("seconds", s).set("cpu_s", cpu).set("pairs", pairs).set(
+            "pairs_per_s", rate).set("cells_per_s_per_core", cells / s / cores).set("cells_per_cpu_s", cells / cpu).set(
+            "peak_rss_mb", rss).set("x_mb", 8e-6 * static_cast<double>(X.size())).set("projected_s_N10000", projected).set(
+            "load", load_average());
+        rows.push_back(row);
+      }
     return rate;
   };
   double exact_rate = 0;
-  if (exact_N > 1) exact_rate = exact_row(exact_N);
+  if (exact_N > 1) exact_rate = exact_rows(exact_N);
 
   if (seeds_N > 1 && seeds > 0) {
     const RowMatrix X = augmented_set(set, pca, seeds_N, b, F, threads);
@@ -273,7 +336,7 @@ int main(int argc, char** argv) {
 
   bench::JsonRow params;
   params.set("exact_N", exact_N).set("sampled_N", sampled_list).set("seeds_N", seeds_N).set("seeds", seeds).set(
-      "confidence", confidence).set("bounds", bounds_list).set("source", source).set("F", F).set("b", b).set("D", D).set("threads", cores);
+      "confidence", confidence).set("bounds", bounds_list).set("exact_kernels", kernels_list).set("exact_repeat", exact_repeat).set("source", source).set("F", F).set("b", b).set("D", D).set("threads", cores);
   if (!json.empty() && !bench::write_bench_json(json, "bench_median", GAITFLOW_SOURCE_DIR, params, rows, checks)) {
     std::fprintf(stderr, "cannot write %s\n", json.c_str());
     return 1;

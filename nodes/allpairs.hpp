@@ -85,15 +85,28 @@ RowMatrix all_pairs_distance(const RowMatrix& X, int F, int b, const DsiParams& 
 using DistanceBandSink = std::function<void(int row0, int rows, const double* data)>;
 
 /// The row sums D_n = sum_{m != n} D_{n,m} of the matrix all_pairs_distance() computes, without
-/// holding it (nodes/allpairs_stream.cpp, issue 19): the blocks (one other cycle m, up to 32
-/// base cycles n) go band by band (`band_rows` rows of bases, all m in order), a sequencer_node
-/// hands their values in block order to a serial node that adds them to the row sums, so each
-/// D_n is summed in the order m = 0..N-1: bitwise what select_median() sums from the matrix,
-/// for every thread count. With a `sink`, each band, once all its blocks are in, is passed to
-/// it as a whole (from a parallel node: different bands may be sunk concurrently, each once).
-/// Memory: N sums, one open band (band_rows x N doubles, only with a sink) and the bands being
-/// sunk, plus the per-thread DP scratch. band_rows <= 0: 32. Per-direction kernel; precision and
-/// errors as all_pairs_distance().
+/// holding it (nodes/allpairs_stream.cpp, issues 19-20), bitwise what select_median() sums from
+/// the matrix (the order m = 0..N-1 for every row), for every thread count and either kernel.
+/// The blocks go band by band (`band_rows` rows of bases [r0, r1)); a sequencer_node hands
+/// their values in block order to a serial node that adds them to the row sums.
+/// Which kernel runs (`kernel`; Auto: all_pairs_kernel(b, params), Pair only where no sink and
+/// no share is given, else PerDirection; Pair with a sink or a share: UsageError):
+/// - Pair (issue 20): each unordered pair once, both directions from one cost band. Band k
+///   computes only the pairs {n, m} with n in the band and m > n: first those with m in the band
+///   (into a band x band stash, added to the band's rows once all are in), then m = r1..N-1 (one
+///   block: one m against up to 32 of the band's rows), D_{n,m} to row n and D_{m,n} to row m.
+///   Row n gets its columns < r0 from the earlier bands, then the band's own, then m >= r1, each
+///   in column order: the same additions in the same order as the per-direction pass. Half the
+///   cost bands of PerDirection.
+/// - PerDirection: every ordered pair on its own, each band's rows against all m in order. The
+///   path with a `sink` (a band's rows need their columns < r0, which the pair path added in
+///   earlier bands) and with a `share` (each rank sums whole rows, so that the element-wise sum
+///   of the ranks' vectors is exact; the pair path spreads a row's terms over several bands).
+/// With a `sink`, each band, once all its blocks are in, is passed to it as a whole (from a
+/// parallel node: different bands may be sunk concurrently, each once).
+/// Memory: N sums, one open band (band_rows x N doubles, only with a sink; band_rows^2 with the
+/// pair kernel) and the bands being sunk, plus the per-thread DP scratch. band_rows <= 0: 32.
+/// Precision and errors as all_pairs_distance().
 /// With a `share` (distributed runs) only the bands dealt to this rank are computed, each whole
 /// (all its rows' N - 1 distances, in the same order): their rows' sums are bitwise the
 /// single-process ones and every other row's sum is 0, so the element-wise sum of all ranks'
@@ -101,7 +114,8 @@ using DistanceBandSink = std::function<void(int row0, int rows, const double* da
 /// this rank's pairs against the whole set's.
 std::vector<double> all_pairs_row_sums(const RowMatrix& X, int F, int b, const DsiParams& params, int threads = 0,
                                        const AllPairsProgress& progress = {}, int band_rows = 0,
-                                       const DistanceBandSink& sink = {}, const AllPairsShare& share = {});
+                                       const DistanceBandSink& sink = {}, const AllPairsShare& share = {},
+                                       AllPairsKernel kernel = AllPairsKernel::Auto);
 
 /// out(i, j) = D_{rows[i], cols[j]} (0 where rows[i] == cols[j]), the per-direction kernel of
 /// all_pairs_distance() in parallel blocks (one column, up to 32 rows): each cell bitwise equal to

@@ -26,8 +26,9 @@ std::int64_t argmin_row_sum(const std::vector<double>& sums) {
 }
 
 MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                          const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink) {
-  return median_of_row_sums(all_pairs_row_sums(X, F, b, params, threads, progress, band_rows, sink));
+                          const AllPairsProgress& progress, int band_rows, const DistanceBandSink& sink,
+                          AllPairsKernel kernel) {
+  return median_of_row_sums(all_pairs_row_sums(X, F, b, params, threads, progress, band_rows, sink, {}, kernel));
 }
 
 MedianResult median_of_row_sums(std::vector<double> row_sums) {

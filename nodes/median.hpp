@@ -65,9 +65,11 @@ struct MedianResult {
 std::int64_t argmin_row_sum(const std::vector<double>& sums);
 
 /// Exact median from all_pairs_row_sums() (same sums, bitwise, as select_median() of the
-/// matrix); `band_rows` and `sink` are passed on (the matrix kept in bands, allpairs.hpp).
+/// matrix); `band_rows`, `sink` and `kernel` are passed on (the matrix kept in bands, the
+/// kernel: allpairs.hpp).
 MedianResult exact_median(const RowMatrix& X, int F, int b, const DsiParams& params, int threads,
-                          const AllPairsProgress& progress = {}, int band_rows = 0, const DistanceBandSink& sink = {});
+                          const AllPairsProgress& progress = {}, int band_rows = 0, const DistanceBandSink& sink = {},
+                          AllPairsKernel kernel = AllPairsKernel::Auto);
 /// The median of row sums already summed (ties: lowest index): median, row_sum, row_sums, pairs.
 MedianResult median_of_row_sums(std::vector<double> row_sums);
 

@@ -103,6 +103,60 @@ TEST_CASE("all_pairs_row_sums: the matrix's row sums bit for bit, any threads an
   CHECK_THROWS_AS(all_pairs_row_sums(random_cycles(3, F, b, 1), F, b, P, -1), UsageError);
 }
 
+TEST_CASE("all_pairs_row_sums with the pair kernel: the per-direction and the matrix's row sums bit for bit",
+          "[median][allpairs]") {
+  struct Shape {
+    int F, b, D;
+  };
+  // b = 3, D = 4: Auto runs per-direction; b = 10, D = 20: Auto runs the pair kernel (AVX-512).
+  for (const Shape sh : {Shape{16, 3, 4}, Shape{24, 10, 20}})
+    for (Precision prec : {Precision::Double, Precision::Float})
+      for (Boundary bound : {Boundary::Cyclic, Boundary::Clamp}) {
+        const DsiParams P{sh.D, 0.05, bound, prec};
+        const int F = sh.F;
+        for (int N : {1, 2, 3, 31, 33, 70}) {
+          const RowMatrix X = random_cycles(N, F, sh.b, 11 + static_cast<std::uint64_t>(N));
+          const RowMatrix M = all_pairs_distance(X, F, sh.b, P, 2, {}, {}, AllPairsKernel::PerDirection);
+          const std::vector<double> ref = matrix_sums(M);
+          const std::vector<double> per = all_pairs_row_sums(X, F, sh.b, P, 1, {}, 0, {}, {}, AllPairsKernel::PerDirection);
+          REQUIRE(per.size() == ref.size());
+          CHECK(same_bits(per.data(), ref.data(), ref.size()));
+          for (int threads : {1, 2})
+            for (int band : {0, 1, 7, 32, 40}) {
+              CAPTURE(sh.b, sh.D, prec == Precision::Float, bound == Boundary::Clamp, N, threads, band);
+              std::size_t last_done = 0;
+              bool in_order = true;
+              for (AllPairsKernel k : {AllPairsKernel::Pair, AllPairsKernel::Auto}) {
+                const auto sums = all_pairs_row_sums(
+                    X, F, sh.b, P, threads,
+                    [&](std::size_t done, std::size_t total) {
+                      in_order = in_order && done >= last_done && total == static_cast<std::size_t>(N * (N - 1));
+                      last_done = done;
+                    },
+                    band, {}, {}, k);
+                REQUIRE(sums.size() == ref.size());
+                CHECK(same_bits(sums.data(), ref.data(), ref.size()));
+                CHECK(in_order);
+                CHECK(last_done == static_cast<std::size_t>(N * (N - 1)));
+                last_done = 0;
+              }
+              if (N > 2 && band == 0) {
+                const MedianResult e = exact_median(X, F, sh.b, P, threads, {}, 0, {}, AllPairsKernel::Pair);
+                CHECK(e.median == select_median(M));
+                CHECK(e.row_sum == matrix_row_sum(M, e.median));
+              }
+            }
+        }
+      }
+  // The pair path needs the whole pass in one process and no kept bands.
+  const int F = 16, b = 3;
+  const RowMatrix X = random_cycles(5, F, b, 3);
+  const DsiParams P{4, 0.05, Boundary::Cyclic, Precision::Double};
+  const DistanceBandSink sink = [](int, int, const double*) {};
+  CHECK_THROWS_AS(all_pairs_row_sums(X, F, b, P, 1, {}, 0, sink, {}, AllPairsKernel::Pair), UsageError);
+  CHECK_THROWS_AS(all_pairs_row_sums(X, F, b, P, 1, {}, 0, {}, AllPairsShare{0, 2}, AllPairsKernel::Pair), UsageError);
+}
+
 TEST_CASE("all_pairs_row_sums shared: each rank's bands whole, the ranks' sums add up to the single sums bit for bit",
           "[median][allpairs][mpi]") {
   const int N = 75, F = 16, b = 3;  // 3 bands of 32 rows, the last one short
@@ -385,6 +439,10 @@ TEST_CASE("sync --distances all|none and --median sampled on the paper set: toda
   const auto sums = sa.read_f64(g + "/row_sums").data;
   REQUIRE(sums.size() == ref.size());
   CHECK(same_bits(sums.data(), ref.data(), ref.size()));
+  // --distances none: the streamed row sums (the pair kernel at b = 10, D = 30 where it is built).
+  const auto none_sums = sn.read_f64(g + "/row_sums").data;
+  REQUIRE(none_sums.size() == ref.size());
+  CHECK(same_bits(none_sums.data(), ref.data(), ref.size()));
   CHECK(!sn.exists(g + "/distance"));
   CHECK(!ss.exists(g + "/distance"));
   CHECK(sa.read_attr_string(g, "distances") == "all");
