@@ -12,7 +12,7 @@
 //   build/bench/bench_median [--exact-N 1000] [--sampled-N 5000,20000] [--seeds-N 2000]
 //       [--seeds 100] [--bounds paired,independent] [--F 174] [--D 40] [--b 10] [--threads 2]
 //       [--source memory|file] [--scratch DIR] [--tile-rows 2048] [--json FILE]
-//       [--exact-kernels auto|pair|per-direction,...] [--exact-repeat 1]
+//       [--exact-kernels auto|pair|per-direction,...] [--exact-repeat 1] [--precision double|float]
 // `--exact-kernels per-direction,pair --exact-repeat 2` runs the exact row sums with each kernel in
 // turn (A B A B) on the same X, and checks that they are the same bit for bit.
 // Rows: "exact" (time, process CPU seconds, pairs/s, cells/s/core with F (2D+1) cells a pair, the
@@ -149,7 +149,7 @@ std::vector<std::size_t> parse_list(const std::string& s) {
 int main(int argc, char** argv) {
   CLI::App app{"bench_median: exact streamed and sampled medians of augmented sets"};
   std::string data, json, sampled_list = "5000,20000", bounds_list = "paired", source = "memory", scratch;
-  std::string kernels_list = "auto";
+  std::string kernels_list = "auto", precision = "double";
   int exact_repeat = 1;
   std::size_t tile_rows = kMedianTileRows;
   std::size_t exact_N = 1000, seeds_N = 2000;
@@ -160,6 +160,7 @@ int main(int argc, char** argv) {
   app.add_option("--sampled-N", sampled_list, "cycle counts of the sampled median, comma separated");
   app.add_option("--exact-kernels", kernels_list, "kernels of the exact row sums, comma separated, run in turn: "
                  "auto, pair, per-direction");
+  app.add_option("--precision", precision, "DSI precision: double or float");
   app.add_option("--exact-repeat", exact_repeat, "rounds of --exact-kernels (A B A B ...)");
   app.add_option("--seeds-N", seeds_N, "cycles of the seeds check (0: none)");
   app.add_option("--seeds", seeds, "seeds of the seeds check");
@@ -203,7 +204,7 @@ int main(int argc, char** argv) {
     std::filesystem::remove_all(paper + ".parts", ec);
     std::filesystem::remove(paper + ".lock", ec);
   }
-  const DsiParams P{D, 0.05, Boundary::Cyclic, Precision::Double};
+  const DsiParams P{D, 0.05, Boundary::Cyclic, parse_precision(precision)};
   const int cores = effective_threads(threads);
   std::vector<bench::JsonRow> rows;
   std::map<std::size_t, std::int64_t> exact_of;  // N -> exact median, where computed
@@ -218,7 +219,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::printf("median bench: augmented paper set, F=%d b=%d D=%d mu=0.05 cyclic, %d threads\n", F, b, D, cores);
+  std::printf("median bench: augmented paper set, F=%d b=%d D=%d mu=0.05 cyclic, %s, %d threads\n", F, b, D,
+              precision.c_str(), cores);
 
   // The exact row sums of N cycles with each kernel in turn, exact_repeat rounds; returns the last
   // pairs/s.
@@ -336,7 +338,7 @@ int main(int argc, char** argv) {
 
   bench::JsonRow params;
   params.set("exact_N", exact_N).set("sampled_N", sampled_list).set("seeds_N", seeds_N).set("seeds", seeds).set(
-      "confidence", confidence).set("bounds", bounds_list).set("exact_kernels", kernels_list).set("exact_repeat", exact_repeat).set("source", source).set("F", F).set("b", b).set("D", D).set("threads", cores);
+      "confidence", confidence).set("bounds", bounds_list).set("exact_kernels", kernels_list).set("exact_repeat", exact_repeat).set("precision", precision).set("source", source).set("F", F).set("b", b).set("D", D).set("threads", cores);
   if (!json.empty() && !bench::write_bench_json(json, "bench_median", GAITFLOW_SOURCE_DIR, params, rows, checks)) {
     std::fprintf(stderr, "cannot write %s\n", json.c_str());
     return 1;
