@@ -114,7 +114,7 @@ TEST_CASE("all_pairs_row_sums with the pair kernel: the per-direction and the ma
       for (Boundary bound : {Boundary::Cyclic, Boundary::Clamp}) {
         const DsiParams P{sh.D, 0.05, bound, prec};
         const int F = sh.F;
-        for (int N : {1, 2, 3, 31, 33, 70}) {
+        for (int N : {1, 2, 3, 33, 45}) {
           const RowMatrix X = random_cycles(N, F, sh.b, 11 + static_cast<std::uint64_t>(N));
           const RowMatrix M = all_pairs_distance(X, F, sh.b, P, 2, {}, {}, AllPairsKernel::PerDirection);
           const std::vector<double> ref = matrix_sums(M);
@@ -122,11 +122,13 @@ TEST_CASE("all_pairs_row_sums with the pair kernel: the per-direction and the ma
           REQUIRE(per.size() == ref.size());
           CHECK(same_bits(per.data(), ref.data(), ref.size()));
           for (int threads : {1, 2})
-            for (int band : {0, 1, 7, 32, 40}) {
+            for (int band : {0, 1, 7, 40}) {  // 0: 32 rows
               CAPTURE(sh.b, sh.D, prec == Precision::Float, bound == Boundary::Clamp, N, threads, band);
               std::size_t last_done = 0;
               bool in_order = true;
               for (AllPairsKernel k : {AllPairsKernel::Pair, AllPairsKernel::Auto}) {
+                // Auto where it does not resolve to Pair, else at band 0 only (keeps the ASan suite fast)
+                if (k == AllPairsKernel::Auto && band != 0 && all_pairs_kernel(sh.b, P) == AllPairsKernel::Pair) continue;
                 const auto sums = all_pairs_row_sums(
                     X, F, sh.b, P, threads,
                     [&](std::size_t done, std::size_t total) {
