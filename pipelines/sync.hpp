@@ -112,7 +112,8 @@ struct SyncMedian {
     return distances == DistancesMode::All || (distances == DistancesMode::Auto && N <= kAutoKeepDistances);
   }
   /// Whether an exact median of N cycles computes the whole matrix in memory (all_pairs_distance,
-  /// whose kernel may take both directions of a pair at once) rather than streamed row sums: when
+  /// whose kernel may take both directions of a pair at once; streamed row sums do so only when
+  /// they keep no matrix, allpairs.hpp) rather than streamed row sums: when
   /// in_memory, or when the matrix is kept anyway and N <= kAutoKeepDistances (at most 128 MB).
   /// The stored datasets are the same bit for bit either way.
   bool matrix_in_memory(std::size_t N) const {
