@@ -122,6 +122,24 @@ TEST_CASE("dsi_distance_both: every D of a cycle, every b up to 17", "[dsi][pair
   }
 }
 
+TEST_CASE("float pair kernel: half tiles, every D", "[dsi][pair][float]") {
+  // The float kernel computes only rows 0-7 of a block of at most 8 rows (F mod 16 = 1..8) and
+  // only rows 8-15 of the tile columns past every cell of rows 0-7: F = 24 and 40 (last block 8
+  // rows), 33 (1 row), 41 (9 rows: full tiles in the last block), every D, a compile-time b (10)
+  // and a run-time one (7), both boundaries; check_pair compares with the per-direction kernels.
+  std::mt19937_64 rng(23);
+  for (int F : {24, 33, 40, 41}) {
+    for (int b : {7, 10}) {
+      const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
+      for (int D = 0; D < F; ++D)
+        for (Boundary boundary : {Boundary::Cyclic, Boundary::Clamp}) {
+          INFO("F=" << F << " b=" << b << " D=" << D << " " << boundary_name(boundary));
+          check_pair(xn, xm, F, b, DsiParams{D, 0.05, boundary});
+        }
+    }
+  }
+}
+
 TEST_CASE("dsi_distance_both: one workspace across sizes and many bases", "[dsi][pair][workspace]") {
   std::mt19937_64 rng(5);
   DsiWorkspace ws;

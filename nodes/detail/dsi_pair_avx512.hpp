@@ -159,7 +159,7 @@ struct PairCtx {
 /// one pointer (xw: W rows of KC values, consecutive), broadcast from memory, so they need no
 /// register per row (tile_dim: one dimension k). (Two of the subtractions as fnmadd, as
 /// row_block does, measured no faster here, within 1%.)
-template <class T, int KC, int NC>
+template <class T, int KC, int NC, int R0 = 0, int R1 = Vec<T>::kW>
 [[gnu::always_inline]] inline void tile_dim(const PairCtx<T, KC>& c, const T* __restrict xw, int k,
                                             const T* __restrict xk, typename Vec<T>::V* e) {
   using O = Vec<T>;
@@ -168,7 +168,7 @@ template <class T, int KC, int NC>
   V xm[NC];
   for (int u = 0; u < NC; ++u) xm[u] = O::load(xk + u * W);
 #pragma GCC unroll 16
-  for (int r = 0; r < W; ++r) {
+  for (int r = R0; r < R1; ++r) {
     const V xn = O::set1(KC > 0 ? xw[r * KC + k] : c.xr[r][k]);
     for (int u = 0; u < NC; ++u) {
       const V t = O::sub(xm[u], xn);
@@ -177,16 +177,18 @@ template <class T, int KC, int NC>
   }
 }
 
-template <class T, int KC, int NC = 1>
+/// The tile's cost vectors (tile_dim over the b dimensions) for its rows R0 .. R1-1; the other
+/// rows' vectors are left 0 (rows that are not in band anywhere in the tile, or past the cycle).
+template <class T, int KC, int NC = 1, int R0 = 0, int R1 = Vec<T>::kW>
 [[gnu::always_inline]] inline void tile_costs(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
                                               typename Vec<T>::V* e) {
   for (int r = 0; r < NC * Vec<T>::kW; ++r) e[r] = Vec<T>::zero();
   const T* x = c.xm + J;
   if constexpr (KC > 0) {  // k = 0..b-1, unrolled for a compile-time b
 #pragma GCC unroll 16
-    for (int k = 0; k < KC; ++k, x += c.ld) tile_dim<T, KC, NC>(c, xw, k, x, e);
+    for (int k = 0; k < KC; ++k, x += c.ld) tile_dim<T, KC, NC, R0, R1>(c, xw, k, x, e);
   } else {
-    for (int k = 0; k < c.b; ++k, x += c.ld) tile_dim<T, KC, NC>(c, xw, k, x, e);
+    for (int k = 0; k < c.b; ++k, x += c.ld) tile_dim<T, KC, NC, R0, R1>(c, xw, k, x, e);
   }
 }
 
@@ -297,14 +299,14 @@ struct BlockTiles {
 };
 
 /// The cost rows of tile columns J .. J + (NC-1) W into the cost buffer and, transposed, into B.
-template <class T, int KC, int NC>
+template <class T, int KC, int NC, int R0 = 0, int R1 = Vec<T>::kW>
 [[gnu::always_inline]] inline void block_tiles(const PairCtx<T, KC>& c, const T* __restrict xw, int J,
                                                const BlockTiles<T>& bt) {
   using O = Vec<T>;
   using V = typename O::V;
   constexpr int W = O::kW;
   V e[NC * W];
-  tile_costs<T, KC, NC>(c, xw, J, e);
+  tile_costs<T, KC, NC, R0, R1>(c, xw, J, e);
 #pragma GCC unroll 2
   for (int u = 0; u < NC; ++u) {
 #pragma GCC unroll 16
@@ -354,7 +356,21 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   int J = p0;
   if constexpr (KC > 0 && kTileCols<T> == 2)
     for (; J + W <= Jend; J += 2 * W) block_tiles<T, KC, 2>(c, xw, J, bt);
-  for (; J <= Jend; J += W) block_tiles<T, KC, 1>(c, xw, J, bt);
+  if constexpr (kTileCols<T> == 1) {
+    // Half tiles where half the rows have no cell in band: a block of at most W/2 rows (the
+    // cycle's last, when F mod W <= W/2), and a full block's last tile columns, those past
+    // every cell of rows 0 .. W/2-1 (J > p0 + W/2 - 1 + 2D).
+    constexpr int H = W / 2;
+    if (R <= H) {
+      for (; J <= Jend; J += W) block_tiles<T, KC, 1, 0, H>(c, xw, J, bt);
+    } else {
+      const int Jh = ((p0 + H - 1 + 2 * D) & ~(W - 1)) + W;  // the first tile column past rows < H
+      for (; J < Jh; J += W) block_tiles<T, KC, 1>(c, xw, J, bt);
+      for (; J <= Jend; J += W) block_tiles<T, KC, 1, H, W>(c, xw, J, bt);
+    }
+  } else {
+    for (; J <= Jend; J += W) block_tiles<T, KC, 1>(c, xw, J, bt);
+  }
   const V vmu = O::set1(mu);
   for (int r = 0; r < R; ++r) {
     const int p = p0 + r;
