@@ -14,7 +14,8 @@
 //   transposed in registers, into the band buffer B laid out for the (m, n) DP: column
 //   qabs = J + c - D of the tile is (m, n)'s row q' = qabs mod F, and the tile's rows p0 .. p0+W-1
 //   are that row's cells p_ext = p + q' - qabs (disparity d' = p_ext - q'). The tiles do not
-//   depend on one another (two are computed at a time). Then the block's W DP rows over the cost
+//   depend on one another (in double two are computed at a time; in float, half tiles of 8 rows
+//   where the other 8 have no cell in band: pair_block). Then the block's W DP rows over the cost
 //   buffer, row by row.
 // - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B).
 // Both DPs are column-indexed exactly as dsi_row_avx512.hpp's rows: (n, m) row p at columns
@@ -359,7 +360,10 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   if constexpr (kTileCols<T> == 1) {
     // Half tiles where half the rows have no cell in band: a block of at most W/2 rows (the
     // cycle's last, when F mod W <= W/2), and a full block's last tile columns, those past
-    // every cell of rows 0 .. W/2-1 (J > p0 + W/2 - 1 + 2D).
+    // every cell of rows 0 .. W/2-1 (J > p0 + W/2 - 1 + 2D). At F = 200, D = 100: 7% fewer
+    // tile FMAs (13.5 tiles per full block instead of 14, the last block's 14 at half cost),
+    // measured 1.005-1.02x at b = 10, 1.03-1.05x at D = 50 and at b = 7, 12, 16. (Leaving the
+    // empty rows' stores into the cost buffer out measured slower, 0.95-0.97x.)
     constexpr int H = W / 2;
     if (R <= H) {
       for (; J <= Jend; J += W) block_tiles<T, KC, 1, 0, H>(c, xw, J, bt);
