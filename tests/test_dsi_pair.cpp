@@ -89,13 +89,15 @@ TEST_CASE("dsi_distance_both equals two reference calls on random inputs", "[dsi
   // F multiples of 8 and not (the (m, n) band's wrap lands on unaligned vectors), D = 0, D = F-1,
   // D a multiple of 8 and not, F < 8 (one partial block), every compiled-in b and run-time b up to
   // 40, the bench size F = 200, b = 10, D = 100; for float's 16 lanes also F and D at and around
-  // multiples of 16, F < 16.
+  // multiples of 16, F < 16; phase 2's rows in registers up to 24 vectors and in memory past
+  // that: float D = 183 and 184, double D = 91 and 92.
   const auto c = GENERATE(Case{1, 3, 0}, Case{2, 1, 1}, Case{5, 2, 4}, Case{8, 1, 0}, Case{8, 4, 7}, Case{9, 3, 8},
                           Case{16, 1, 15}, Case{17, 5, 16}, Case{23, 16, 7}, Case{24, 9, 8}, Case{30, 36, 29},
                           Case{37, 17, 10}, Case{40, 33, 12}, Case{41, 40, 40}, Case{50, 10, 25}, Case{64, 2, 63},
                           Case{90, 36, 20}, Case{100, 12, 99}, Case{200, 10, 100}, Case{203, 36, 100},
                           Case{131, 6, 64}, Case{61, 13, 30}, Case{15, 10, 14}, Case{16, 10, 3}, Case{32, 10, 16},
-                          Case{33, 10, 31}, Case{47, 4, 17}, Case{48, 36, 32}, Case{49, 10, 15});
+                          Case{33, 10, 31}, Case{47, 4, 17}, Case{48, 36, 32}, Case{49, 10, 15},
+                          Case{200, 10, 183}, Case{200, 10, 184}, Case{100, 8, 91}, Case{100, 8, 92});
   const auto boundary = GENERATE(Boundary::Cyclic, Boundary::Clamp);
   const double mu = GENERATE(0.0, 0.05, 3.0);
   INFO("F=" << c.F << " b=" << c.b << " D=" << c.D << " mu=" << mu << " " << boundary_name(boundary));

@@ -17,7 +17,8 @@
 //   depend on one another (in double two are computed at a time; in float, half tiles of 8 rows
 //   where the other 8 have no cell in band: pair_block). Then the block's W DP rows over the cost
 //   buffer, row by row.
-// - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B).
+// - Phase 2, the (m, n) DP row by row over B (the same add/min code, costs loaded from B), the
+//   row held in registers where it fits (pair_mn_rows_reg; else in memory, pair_mn_rows).
 // Both DPs are column-indexed exactly as dsi_row_avx512.hpp's rows: (n, m) row p at columns
 // p + d + D, (m, n) row q' at columns q' + d' + Dr with Dr = D rounded up to a multiple of W (so
 // that the tile's rows p0 = 0 mod W land on aligned vectors of B). Each DP performs per cell the
@@ -384,8 +385,9 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   }
 }
 
-/// Phase 2: the (m, n) DP over B, row by row (rows buffers: rows[0], rows[1] in turn; zero: the
-/// zero row; all column 0 pointers). Returns S(F-1, 0).
+/// Phase 2 with the rows in memory (where a row has more than kMaxRegRowVectors vectors; else
+/// pair_mn_rows_reg): the (m, n) DP over B, row by row (rows buffers: rows[0], rows[1] in turn;
+/// zero: the zero row; all column 0 pointers). Returns S(F-1, 0).
 template <class T>
 T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T* const* rows, T mu) {
   using O = Vec<T>;
@@ -403,6 +405,73 @@ T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T*
     prev = cur;
   }
   return cur[F - 1 + s + D];
+}
+
+/// Vectors of a phase-2 row held in registers (pair_mn_rows_reg): enough for any alignment of
+/// the row's first column, at least 3. Up to kMaxRegRowVectors (the row, its left neighbour and
+/// 7 more live vectors fit the 32 registers): float D <= 183, double D <= 91.
+template <class T>
+constexpr int mn_row_vectors(int D) {
+  constexpr int W = Vec<T>::kW;
+  return std::max(3, (2 * D + 2 + W - 1) / W + 1);
+}
+inline constexpr int kMaxRegRowVectors = 24;
+
+/// Phase 2 with the DP row in registers: the same cells and operations as pair_mn_rows (dp_row
+/// per row), but row q's NV vectors (columns j0 .. j0 + NV W - 1, j0 = band_row_base(q)) stay
+/// in v[] and each is updated in place from its left neighbour's previous value, so a row reads
+/// only B and stores nothing: the row-to-row chain no longer goes through a store and a load
+/// (store forwarding), which made phase 2 latency-bound (a DP row alone: about 19 cycles per row
+/// plus 1.4 per vector). When j0 advances by W, the vectors shift down by one and the new top one
+/// is +inf (its lanes are past row q-1's band; only masked lanes read them). The left neighbour
+/// of vector 0 is the zero row's for q = 0 and +inf after (the lanes read are out of row q-1's
+/// band, as dp_row's loads find them). Vector 0 and the last two are masked to the band as in
+/// dp_row, those between are in band. Returns S(F-1, 0). Measured 1.08-1.10x the whole float
+/// pair kernel at F = 200, b = 10, D = 100 (1.09x at D = 50, 1.13x at D = 25), bitwise the same.
+template <class T, int NV>
+T pair_mn_rows_reg(const DsiWorkspace::PairBand<T>& pb, T mu) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  constexpr int W = O::kW;
+  const int F = pb.F, D = pb.D, s = pb.Dr - pb.D;
+  const V vmu = O::set1(mu), inf = O::set1(O::kInfinity);
+  V one = O::set1(T(1));
+  asm("" : "+v"(one));
+  V v[NV];
+  for (int i = 0; i < NV; ++i) v[i] = O::zero();  // row -1: the zero row
+  int j0 = band_row_base(0, s, W);
+  V left = O::zero();
+  for (int q = 0; q < F; ++q) {
+    const int lo = q + s, hi = lo + 2 * D;
+    const int jq = band_row_base(q, s, W);
+    if (jq != j0) {  // advanced by W
+      for (int i = 0; i < NV - 1; ++i) v[i] = v[i + 1];
+      v[NV - 1] = inf;
+      j0 = jq;
+    }
+    // B row q: its vector i (column j0 + W i) at e + W i.
+    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride;
+    V a = left;
+#pragma GCC unroll 32
+    for (int i = 0; i < NV; ++i) {
+      const V r = v[i];
+      V out = dp_step<T>(O::load(e + W * i), a, r, vmu, one);
+      if (i == 0 || i >= NV - 2) out = O::blend_inf(band_mask<T>(j0 + W * i, lo, hi), out);
+      a = r;
+      v[i] = out;
+    }
+    left = inf;
+  }
+  alignas(64) T last[NV * W];
+  for (int i = 0; i < NV; ++i) O::store(last + W * i, v[i]);
+  return last[F - 1 + s + D - j0];  // column F-1 + s + D: S(F-1, 0)
+}
+
+/// pair_mn_rows_reg<T, NV> by NV (entries below 3 unused).
+template <class T, std::size_t... I>
+constexpr std::array<T (*)(const DsiWorkspace::PairBand<T>&, T), sizeof...(I)> mn_rows_reg_table(
+    std::index_sequence<I...>) {
+  return {&pair_mn_rows_reg<T, std::max(3, static_cast<int>(I))>...};
 }
 
 /// pair_block<T, KC> for one KC.
@@ -447,8 +516,13 @@ DsiPairDistances pair_distances(PairBlockFn<T> blk, const T* xn, int b, const T*
     blk(xn, b, xmt, ld, prev, nm_rows, p0, R, F, D, mu, pb, pb.band.data(), pb.tile.data() + kPad, len);
     prev = nm_rows[(p0 + R - 1) & 1];
   }
-  const T nm = prev[F - 1 + D];                                         // S(F-1, 0)
-  return {static_cast<double>(nm), static_cast<double>(pair_mn_rows<T>(pb, zero, mn_rows, mu))};  // phase 2: (m, n)
+  const T nm = prev[F - 1 + D];  // S(F-1, 0)
+  // Phase 2: (m, n), its rows in registers where they fit.
+  static constexpr auto kRegRows = mn_rows_reg_table<T>(std::make_index_sequence<kMaxRegRowVectors + 1>{});
+  const int nv = mn_row_vectors<T>(D);
+  const T mn = nv <= kMaxRegRowVectors ? kRegRows[static_cast<std::size_t>(nv)](pb, mu)
+                                       : pair_mn_rows<T>(pb, zero, mn_rows, mu);
+  return {static_cast<double>(nm), static_cast<double>(mn)};
 }
 
 }  // namespace gaitflow::dsi_avx512
