@@ -256,6 +256,107 @@ template <class T>
   if (J == jl) O::store(cur + J, O::blend_inf(m_hi, dp_step<T>(O::load(e + J), a, O::load(prev + J), vmu, one)));
 }
 
+/// Vectors of a DP row held in registers (dp_row_reg): enough for any alignment of the row's
+/// first column, at least 3. Up to kMaxRegRowVectors (the row, its left neighbour and 7 more
+/// live vectors fit the 32 registers): float D <= 183, double D <= 91.
+template <class T>
+constexpr int reg_row_vectors(int D) {
+  constexpr int W = Vec<T>::kW;
+  return std::max(3, (2 * D + 2 + W - 1) / W + 1);
+}
+inline constexpr int kMaxRegRowVectors = 24;
+
+/// dp_row with the rows in registers: v[i] holds row p-1's vector at column j0 + W i (j0 as
+/// dp_row_start: the vector holding lo - 1, or 0) and becomes row p's, each vector updated in
+/// place from its left neighbour's previous value (a: the one left of v[0]); e: the row's costs
+/// at column 0. The same cells and operations as dp_row, with NV vectors in every row: vector 0
+/// and the last two masked to the band, those between in band. No stores and no loads but the
+/// costs, so the row-to-row chain does not go through store forwarding (a DP row in memory alone
+/// took about 19 cycles per row plus 1.4 per vector: latency-bound).
+template <class T, int NV>
+[[gnu::always_inline]] inline void dp_row_reg(typename Vec<T>::V* v, typename Vec<T>::V a, const T* __restrict e,
+                                              int j0, int lo, int hi, typename Vec<T>::V vmu, typename Vec<T>::V one) {
+  using O = Vec<T>;
+  constexpr int W = O::kW;
+#pragma GCC unroll 32
+  for (int i = 0; i < NV; ++i) {
+    const typename O::V r = v[i];
+    typename O::V out = dp_step<T>(O::load(e + j0 + W * i), a, r, vmu, one);
+    if (i == 0 || i >= NV - 2) out = O::blend_inf(band_mask<T>(j0 + W * i, lo, hi), out);
+    a = r;
+    v[i] = out;
+  }
+}
+
+/// Moves dp_row_reg's vectors down by one when the next row's first vector is W further (at most
+/// once per row); the new top one is +inf (its lanes are past the previous row's band, read only
+/// by lanes out of band, as dp_row's loads find them).
+template <class T, int NV>
+[[gnu::always_inline]] inline void dp_row_reg_advance(typename Vec<T>::V* v, int& j0, int next_j0) {
+  if (next_j0 == j0) return;
+  for (int i = 0; i < NV - 1; ++i) v[i] = v[i + 1];
+  v[NV - 1] = Vec<T>::set1(Vec<T>::kInfinity);
+  j0 = next_j0;
+}
+
+/// Where dp_row_reg's first vector is for the band [lo, ...]: dp_row_start's j0.
+template <class T>
+inline int reg_row_start(int lo) {
+  return std::max(0, (lo - 1) & ~(Vec<T>::kW - 1));
+}
+
+/// Phase 1's R DP rows of a block (rows p0 .. p0+R-1 over the cost buffer `tile`, as pair_block's
+/// dp_row loop) in registers: row p0-1 loaded from prev, row p0+R-1 stored into `last` (its
+/// vectors up to the one holding column hi + 1, as dp_row stores them). The left neighbour of
+/// vector 0 is the zero row's (0) for p = 0 and +inf after (dp_row reads +inf there in every lane
+/// an in-band cell uses).
+template <class T, int NV>
+void dp_rows_reg(const T* __restrict tile, std::ptrdiff_t tile_ld, const T* __restrict prev, T* __restrict last,
+                 int p0, int R, int D, T mu) {
+  using O = Vec<T>;
+  using V = typename O::V;
+  constexpr int W = O::kW;
+  const V vmu = O::set1(mu), inf = O::set1(O::kInfinity);
+  V one = O::set1(T(1));
+  asm("" : "+v"(one));
+  int j0 = reg_row_start<T>(p0);
+  V v[NV];
+  for (int i = 0; i < NV; ++i) v[i] = O::load(prev + j0 + W * i);
+  for (int r = 0; r < R; ++r) {
+    const int p = p0 + r;
+    dp_row_reg_advance<T, NV>(v, j0, reg_row_start<T>(p));
+    dp_row_reg<T, NV>(v, p == 0 ? O::zero() : inf, tile + r * tile_ld, j0, p, p + 2 * D, vmu, one);
+  }
+  const int p = p0 + R - 1;
+  if (p == 0) O::store(last - W, inf);  // as dp_row_start
+  const int jl = (p + 2 * D + 1) & ~(W - 1);
+  for (int i = 0; i < NV && j0 + W * i <= jl; ++i) O::store(last + j0 + W * i, v[i]);
+}
+
+/// The NV that dp_rows_reg and pair_mn_rows_reg are built for: 3 .. kMaxRegRowVectors, or in
+/// the sanitizer trees (GAITFLOW_FEW_KERNEL_VARIANTS, nodes/CMakeLists.txt) only 3, 4 and 14 (so
+/// that both the register and the memory rows run there); rows of any other NV stay in memory.
+constexpr bool reg_rows_built(int nv) {
+#if defined(GAITFLOW_FEW_KERNEL_VARIANTS)
+  return nv == 3 || nv == 4 || nv == 14;
+#else
+  return nv >= 3 && nv <= kMaxRegRowVectors;
+#endif
+}
+
+/// dp_rows_reg<T, NV> by NV (nullptr where not built).
+template <class T>
+using RegRowsFn = void (*)(const T*, std::ptrdiff_t, const T*, T*, int, int, int, T);
+template <class T, int NV>
+constexpr RegRowsFn<T> dp_rows_reg_entry() {
+  if constexpr (reg_rows_built(NV)) return &dp_rows_reg<T, NV>;
+  return nullptr;
+}
+template <class T, std::size_t... I>
+constexpr std::array<RegRowsFn<T>, sizeof...(I)> dp_rows_reg_table(std::index_sequence<I...>) {
+  return {dp_rows_reg_entry<T, static_cast<int>(I)>()...};
+}
+
 /// A block's W x W tile at column vector J (rows[r]: row r's cost vector) transposed into B:
 /// unmasked where every row and lane is in band (inner), else each column's rows in band (from
 /// PairBand::rows_in_band for a full block: 1.03-1.06x computing the masks per column).
@@ -376,6 +477,15 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   } else {
     for (; J <= Jend; J += W) block_tiles<T, KC, 1>(c, xw, J, bt);
   }
+  // The block's DP rows: in registers where a row fits (float, F = 200, b = 10: 1.02-1.05x the
+  // kernel with phase 2's rows alone in registers at D = 100, 1.07x at D = 25 and 50), else in
+  // memory.
+  static constexpr auto kRegRows = dp_rows_reg_table<T>(std::make_index_sequence<kMaxRegRowVectors + 1>{});
+  const int nv = reg_row_vectors<T>(D);
+  if (nv <= kMaxRegRowVectors && kRegRows[static_cast<std::size_t>(nv)] != nullptr) {
+    kRegRows[static_cast<std::size_t>(nv)](tile, tile_ld, prev, rows[(p0 + R - 1) & 1], p0, R, D, mu);
+    return;
+  }
   const V vmu = O::set1(mu);
   for (int r = 0; r < R; ++r) {
     const int p = p0 + r;
@@ -407,27 +517,10 @@ T pair_mn_rows(const DsiWorkspace::PairBand<T>& pb, const T* __restrict zero, T*
   return cur[F - 1 + s + D];
 }
 
-/// Vectors of a phase-2 row held in registers (pair_mn_rows_reg): enough for any alignment of
-/// the row's first column, at least 3. Up to kMaxRegRowVectors (the row, its left neighbour and
-/// 7 more live vectors fit the 32 registers): float D <= 183, double D <= 91.
-template <class T>
-constexpr int mn_row_vectors(int D) {
-  constexpr int W = Vec<T>::kW;
-  return std::max(3, (2 * D + 2 + W - 1) / W + 1);
-}
-inline constexpr int kMaxRegRowVectors = 24;
-
-/// Phase 2 with the DP row in registers: the same cells and operations as pair_mn_rows (dp_row
-/// per row), but row q's NV vectors (columns j0 .. j0 + NV W - 1, j0 = band_row_base(q)) stay
-/// in v[] and each is updated in place from its left neighbour's previous value, so a row reads
-/// only B and stores nothing: the row-to-row chain no longer goes through a store and a load
-/// (store forwarding), which made phase 2 latency-bound (a DP row alone: about 19 cycles per row
-/// plus 1.4 per vector). When j0 advances by W, the vectors shift down by one and the new top one
-/// is +inf (its lanes are past row q-1's band; only masked lanes read them). The left neighbour
-/// of vector 0 is the zero row's for q = 0 and +inf after (the lanes read are out of row q-1's
-/// band, as dp_row's loads find them). Vector 0 and the last two are masked to the band as in
-/// dp_row, those between are in band. Returns S(F-1, 0). Measured 1.08-1.10x the whole float
-/// pair kernel at F = 200, b = 10, D = 100 (1.09x at D = 50, 1.13x at D = 25), bitwise the same.
+/// Phase 2 with the DP row in registers (dp_row_reg; rows of at most kMaxRegRowVectors
+/// vectors, else pair_mn_rows): the same cells and operations as pair_mn_rows, B row q read as
+/// row q's costs, nothing stored. Returns S(F-1, 0). Measured 1.06-1.10x the whole float pair
+/// kernel at F = 200, b = 10, D = 100 (bitwise the same distances).
 template <class T, int NV>
 T pair_mn_rows_reg(const DsiWorkspace::PairBand<T>& pb, T mu) {
   using O = Vec<T>;
@@ -439,39 +532,30 @@ T pair_mn_rows_reg(const DsiWorkspace::PairBand<T>& pb, T mu) {
   asm("" : "+v"(one));
   V v[NV];
   for (int i = 0; i < NV; ++i) v[i] = O::zero();  // row -1: the zero row
-  int j0 = band_row_base(0, s, W);
-  V left = O::zero();
+  int j0 = reg_row_start<T>(s);
   for (int q = 0; q < F; ++q) {
-    const int lo = q + s, hi = lo + 2 * D;
-    const int jq = band_row_base(q, s, W);
-    if (jq != j0) {  // advanced by W
-      for (int i = 0; i < NV - 1; ++i) v[i] = v[i + 1];
-      v[NV - 1] = inf;
-      j0 = jq;
-    }
-    // B row q: its vector i (column j0 + W i) at e + W i.
-    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride;
-    V a = left;
-#pragma GCC unroll 32
-    for (int i = 0; i < NV; ++i) {
-      const V r = v[i];
-      V out = dp_step<T>(O::load(e + W * i), a, r, vmu, one);
-      if (i == 0 || i >= NV - 2) out = O::blend_inf(band_mask<T>(j0 + W * i, lo, hi), out);
-      a = r;
-      v[i] = out;
-    }
-    left = inf;
+    const int lo = q + s;
+    dp_row_reg_advance<T, NV>(v, j0, reg_row_start<T>(lo));
+    // B row q holds column J at e + J (its first vector, column band_row_base = j0, at the row's start).
+    const T* e = pb.band.data() + W + static_cast<std::ptrdiff_t>(q) * pb.stride - j0;
+    dp_row_reg<T, NV>(v, q == 0 ? O::zero() : inf, e, j0, lo, lo + 2 * D, vmu, one);
   }
   alignas(64) T last[NV * W];
   for (int i = 0; i < NV; ++i) O::store(last + W * i, v[i]);
   return last[F - 1 + s + D - j0];  // column F-1 + s + D: S(F-1, 0)
 }
 
-/// pair_mn_rows_reg<T, NV> by NV (entries below 3 unused).
+/// pair_mn_rows_reg<T, NV> by NV (nullptr where not built: reg_rows_built).
+template <class T>
+using RegMnFn = T (*)(const DsiWorkspace::PairBand<T>&, T);
+template <class T, int NV>
+constexpr RegMnFn<T> mn_rows_reg_entry() {
+  if constexpr (reg_rows_built(NV)) return &pair_mn_rows_reg<T, NV>;
+  return nullptr;
+}
 template <class T, std::size_t... I>
-constexpr std::array<T (*)(const DsiWorkspace::PairBand<T>&, T), sizeof...(I)> mn_rows_reg_table(
-    std::index_sequence<I...>) {
-  return {&pair_mn_rows_reg<T, std::max(3, static_cast<int>(I))>...};
+constexpr std::array<RegMnFn<T>, sizeof...(I)> mn_rows_reg_table(std::index_sequence<I...>) {
+  return {mn_rows_reg_entry<T, static_cast<int>(I)>()...};
 }
 
 /// pair_block<T, KC> for one KC.
@@ -508,7 +592,8 @@ DsiPairDistances pair_distances(PairBlockFn<T> blk, const T* xn, int b, const T*
   T* const nm_rows[2] = {rows + kPad, rows + len + kPad};
   T* const mn_rows[2] = {rows + 2 * len + kPad, rows + 3 * len + kPad};
   constexpr int W = Vec<T>::kW;
-  const std::size_t tile_size = static_cast<std::size_t>(W) * static_cast<std::size_t>(len);
+  // (+ 3W: the register rows read up to 3W past a row's band at small D, dp_rows_reg)
+  const std::size_t tile_size = static_cast<std::size_t>(W) * static_cast<std::size_t>(len) + 3 * W;
   if (pb.tile.size() < tile_size) pb.tile.assign(tile_size, T(0));
   const T* prev = zero;
   for (int p0 = 0; p0 < F; p0 += W) {  // phase 1: (n, m) in blocks of W rows, B filled
@@ -519,9 +604,9 @@ DsiPairDistances pair_distances(PairBlockFn<T> blk, const T* xn, int b, const T*
   const T nm = prev[F - 1 + D];  // S(F-1, 0)
   // Phase 2: (m, n), its rows in registers where they fit.
   static constexpr auto kRegRows = mn_rows_reg_table<T>(std::make_index_sequence<kMaxRegRowVectors + 1>{});
-  const int nv = mn_row_vectors<T>(D);
-  const T mn = nv <= kMaxRegRowVectors ? kRegRows[static_cast<std::size_t>(nv)](pb, mu)
-                                       : pair_mn_rows<T>(pb, zero, mn_rows, mu);
+  const int nv = reg_row_vectors<T>(D);
+  const RegMnFn<T> reg = nv <= kMaxRegRowVectors ? kRegRows[static_cast<std::size_t>(nv)] : nullptr;
+  const T mn = reg != nullptr ? reg(pb, mu) : pair_mn_rows<T>(pb, zero, mn_rows, mu);
   return {static_cast<double>(nm), static_cast<double>(mn)};
 }
 
