@@ -269,7 +269,9 @@ void StageRunner::run_set(const std::vector<char>& want) {
     const auto t0 = Clock::now();
     StageValue v;
     const bool reuse = plan_.status(i) == StageStatus::Reuse;
-    if (reuse) {
+    if (reuse && s.held) {
+      v = s.held();
+    } else if (reuse) {
       std::lock_guard lock(store_mutex_);
       v = s.load(reader());
     } else {

@@ -84,6 +84,10 @@ struct Stage {
   std::function<bool(const Store&)> stored;
   /// Reads the stored result (called only when stored() is true).
   std::function<StageValue(const Store&)> load;
+  /// Set instead of `load` for a stored result the plan already holds in memory (e.g. the labels
+  /// read while planning): taken without the store's lock, so the thread that takes it is not
+  /// held up by another stage's read (it joins that read's parallel work instead).
+  std::function<StageValue()> held;
   /// Computes the result from the inputs' values: a pure function, no store access.
   std::function<StageValue(const StageContext&)> compute;
   /// Writes a computed result into the commit's writer (null: the result is not stored).

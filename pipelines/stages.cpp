@@ -187,7 +187,7 @@ std::size_t Stages::ingest(const std::string& label) {
 }
 
 std::size_t Stages::ingested(const std::string& family, const std::string& label, const std::string& path,
-                             std::function<StageValue(const Store&)> load) {
+                             std::function<StageValue(const Store&)> load, std::function<StageValue()> held) {
   Stage s;
   if (ingest_) s.inputs = {*ingest_};
   s.family = s.key = family;
@@ -195,12 +195,15 @@ std::size_t Stages::ingested(const std::string& family, const std::string& label
   s.store_path = path;
   s.stored = [](const Store&) { return true; };  // what ingest wrote (read_* name a missing part)
   s.load = std::move(load);
+  s.held = std::move(held);
   return plan_.add(std::move(s));
 }
 
 std::size_t Stages::labels_stage() {
+  // Read while planning: held, so not behind another stage's read (a sweep's start: the thread
+  // taking the labels waited for the training set's read instead of decoding half of it).
   auto l = labels_;
-  return ingested("labels", "labels (/cycles)", "/cycles", [l](const Store&) { return StageValue(l); });
+  return ingested("labels", "labels (/cycles)", "/cycles", nullptr, [l] { return StageValue(l); });
 }
 
 std::size_t Stages::training() {

@@ -113,9 +113,9 @@ class Stages {
   bool estimating() const { return estimate_; }
 
  private:
-  /// A stage of what ingest wrote (always stored).
+  /// A stage of what ingest wrote (always stored): read by `load`, or `held` in memory already.
   std::size_t ingested(const std::string& family, const std::string& label, const std::string& path,
-                       std::function<StageValue(const Store&)> load);
+                       std::function<StageValue(const Store&)> load, std::function<StageValue()> held = {});
   StagePlan& plan_;
   std::shared_ptr<const CycleLabels> labels_;
   bool estimate_ = false;

@@ -226,6 +226,43 @@ TEST_CASE("stage runner: independent stages run concurrently, inputs before cons
   CHECK(run.pending() == 0);                                              // nothing to write
 }
 
+TEST_CASE("stage runner: a held stage is taken without waiting for another stage's store read", "[stages]") {
+  // A sweep's start: the labels (held in memory since planning) waited behind the training set's
+  // read for the store's lock, and the thread that took them could not help with that read.
+  test::TempDir tmp;
+  const std::string store = tiny_store(tmp);
+  std::atomic<bool> held_taken{false};
+  StagePlan plan;
+  Stage slow = number_stage("a", {}, 0, nullptr);  // stored: read under the store's lock
+  slow.load = [&held_taken](const Store& st) {
+    // Holds the lock until the held stage has been taken (or 10 s: then the runner made it wait).
+    for (int k = 0; k < 10000 && !held_taken.load(); ++k) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    return make_stage_value(st.read_f64("/stored/a").data.at(0) + (held_taken.load() ? 0.0 : 100.0));
+  };
+  Stage held;
+  held.family = held.key = held.label = "held";
+  held.stored = [](const Store&) { return true; };
+  held.held = [&held_taken] {
+    held_taken = true;
+    return make_stage_value(2.5);
+  };  // no `load`: the runner must not call it
+  const auto a = plan.add(std::move(slow));
+  const auto h = plan.add(std::move(held));
+  plan.target(a);
+  plan.target(h);
+  {
+    const Store st = Store::open_read(store);
+    plan.resolve(st);
+  }
+  REQUIRE(plan.status(h) == StageStatus::Reuse);
+  StageRunOptions ro;
+  ro.threads = 2;
+  StageRunner run(plan, store, ro);
+  run.run();
+  CHECK(run.get<double>(h) == 2.5);
+  if (std::thread::hardware_concurrency() >= 2) CHECK(run.get<double>(a) == 1.5);  // read while h was taken
+}
+
 TEST_CASE("identify plans its syncs, space and models once and commits them with the result", "[stages][identify]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
