@@ -197,6 +197,20 @@ RowMatrix Store::read_matrix(const std::string& obj) const {
 }
 
 RowMatrix Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count) const {
+  RowMatrix m;
+  read_rows_checked(obj, row0, count, [&](hsize_t cols) {
+    m.resize(static_cast<Eigen::Index>(count), static_cast<Eigen::Index>(cols));
+    return m.data();
+  });
+  return m;
+}
+
+void Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, double* out) const {
+  read_rows_checked(obj, row0, count, [out](hsize_t) { return out; });
+}
+
+void Store::read_rows_checked(const std::string& obj, hsize_t row0, hsize_t count,
+                              const std::function<double*(hsize_t)>& dest) const {
   const std::string p = normalize(obj);
   const Where w{path_, p};
   Opened o = open_dataset(file(), path_, p, exists(p));
@@ -206,15 +220,14 @@ RowMatrix Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t 
   if (row0 > o.shape[0] || count > o.shape[0] - row0)
     fail(path_, p, "rows " + std::to_string(row0) + ".." + std::to_string(row0 + count) + " asked of " +
                        std::to_string(o.shape[0]));
-  RowMatrix m(static_cast<Eigen::Index>(count), static_cast<Eigen::Index>(o.shape[1]));
-  if (m.size() == 0) return m;
-  if (read_rows_deflated(o.dset.get(), H5T_NATIVE_DOUBLE, path_, p, o.shape, row0, count, m.data())) return m;
+  double* out = dest(o.shape[1]);
+  if (count == 0 || o.shape[1] == 0) return;
+  if (read_rows_deflated(o.dset.get(), H5T_NATIVE_DOUBLE, path_, p, o.shape, row0, count, out)) return;
   const hsize_t start[2] = {row0, 0}, size[2] = {count, o.shape[1]};
   check(H5Sselect_hyperslab(o.space.get(), H5S_SELECT_SET, start, nullptr, size, nullptr), w, "cannot select rows");
   const Handle mem = checked(H5Screate_simple(2, size, nullptr), H5Sclose, w, "cannot make a dataspace");
-  check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, mem.get(), o.space.get(), H5P_DEFAULT, m.data()), w,
+  check(H5Dread(o.dset.get(), H5T_NATIVE_DOUBLE, mem.get(), o.space.get(), H5P_DEFAULT, out), w,
         "cannot read dataset");
-  return m;
 }
 
 RowMatrix Store::read_rows(const std::string& obj, Eigen::Index cols) const {

@@ -33,6 +33,7 @@
 #include <hdf5.h>
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <string>
 #include <type_traits>
@@ -173,6 +174,9 @@ class Store {
   /// Rows [row0, row0 + count) of a rank-2 float dataset (a hyperslab: only those rows are read),
   /// bitwise the same rows as read_matrix(); StoreError when they are not all there.
   RowMatrix read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count) const;
+  /// The same rows into the caller's buffer `out` of count x (the dataset's columns) doubles
+  /// (e.g. one reused buffer for every slice of a large dataset: no fresh pages per slice).
+  void read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, double* out) const;
   /// A float dataset of rank >= 1 as a row-major matrix with one row per index of its first
   /// axis, the other axes flattened into the columns ([N, F, b] -> N x F*b, [N] -> N x 1); when
   /// `cols` >= 0 each row must hold exactly `cols` values.
@@ -204,6 +208,9 @@ class Store {
   hid_t file() const;
   /// Checks the root's schema attributes (throws StoreError).
   void check_schema() const;
+  /// read_matrix_rows(): the checks, then the rows into dest(columns) (called once, after them).
+  void read_rows_checked(const std::string& obj, hsize_t row0, hsize_t count,
+                         const std::function<double*(hsize_t)>& dest) const;
 
   Handle file_;
   std::string path_;

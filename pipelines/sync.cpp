@@ -5,6 +5,7 @@
 #include <sys/resource.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -45,7 +46,7 @@ std::string sync_key(const SyncParams& p) {
   return buf;
 }
 
-TrainingSet read_training_set(const Store& store) { return read_training_set(store, std::int64_t{1} << 20); }
+TrainingSet read_training_set(const Store& store) { return read_training_set(store, 0); }
 
 TrainingSet read_training_set(const Store& store, std::int64_t slice_rows) {
   TrainingSet s;
@@ -74,13 +75,21 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
       throw StoreError(store.path() + ": /postures/offsets not increasing at row " + std::to_string(i) + " of /cycles");
   for (std::size_t i = 0; i < N; ++i) s.longest = std::max(s.longest, static_cast<int>(offsets[i + 1] - offsets[i]));
   // /postures/data in slices of whole cycles (2^20 rows are 300 MB), so that the command never
-  // holds the postures twice (issue 19: 100,000 cycles are about 4 GB of them).
+  // holds the postures twice (issue 19: 100,000 cycles are about 4 GB of them), read into one
+  // buffer reused for every slice. `slice_rows` 0: an eighth of the rows, 4096 to 2^20 (a fresh
+  // page costs a fault, ~10 us on the development VM: the paper set's postures read at once, 4.8
+  // MB into fresh memory, were 16 of the sweep's serial start's CPU-ms; in slices 1.2 MB of them).
+  if (slice_rows <= 0) slice_rows = std::clamp<std::int64_t>(offsets.back() / 8, 4096, std::int64_t{1} << 20);
   std::vector<RowMatrix> cycles;
+  std::vector<double> buffer;
   for (std::size_t i0 = 0; i0 < N;) {
     std::size_t i1 = i0 + 1;
     while (i1 < N && offsets[i1 + 1] - offsets[i0] <= slice_rows) ++i1;
-    const RowMatrix data = store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]),
-                                                  static_cast<hsize_t>(offsets[i1] - offsets[i0]));
+    const Eigen::Index rows = offsets[i1] - offsets[i0];
+    buffer.resize(std::max(buffer.size(), static_cast<std::size_t>(rows) * kPostureDim));
+    store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]), static_cast<hsize_t>(rows),
+                           buffer.data());
+    const Eigen::Map<const RowMatrix> data(buffer.data(), rows, kPostureDim);
     cycles.resize(i1 - i0);
     const auto fill = [&](std::size_t i) {
       const Eigen::Index a = offsets[i] - offsets[i0], n = offsets[i + 1] - offsets[i];

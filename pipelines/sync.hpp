@@ -69,8 +69,8 @@ struct TrainingSet {
   int longest = 0;                  ///< longest cycle (frames a..b-1)
 };
 TrainingSet read_training_set(const Store& store);
-/// The same, reading /postures/data in slices of whole cycles of about `slice_rows` rows (the
-/// one above: 2^20), so that the postures are never held twice.
+/// The same, reading /postures/data in slices of whole cycles of about `slice_rows` rows (0, the
+/// one above: an eighth of the rows, 4096 to 2^20), so that the postures are never held twice.
 TrainingSet read_training_set(const Store& store, std::int64_t slice_rows);
 /// Called with the postures of cycles first, first + 1, ... of one slice (each cycle's frames then
 /// its closing frame); it may take (move) them.

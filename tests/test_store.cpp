@@ -270,6 +270,12 @@ TEST_CASE("read_matrix_rows reads a range of rows, chunked or not, as read_matri
     CHECK(part == big.middleRows(static_cast<Eigen::Index>(r0), static_cast<Eigen::Index>(n)));
   }
   CHECK(s.read_matrix_rows("/small", 1, 2) == sample_matrix().middleRows(1, 2));
+  // Into the caller's buffer: the same rows, nothing written past them.
+  std::vector<double> buf(2001 * 36, -7.0);
+  s.read_matrix_rows("/big", 1234, 2000, buf.data());
+  CHECK(Eigen::Map<const RowMatrix>(buf.data(), 2000, 36) == big.middleRows(1234, 2000));
+  CHECK(buf[2000 * 36] == -7.0);
+  CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001, buf.data()), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 5001, 0), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/nothing", 0, 1), gaitflow::StoreError);

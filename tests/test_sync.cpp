@@ -118,8 +118,9 @@ TEST_CASE("read_training_set in slices of cycles gives the postures of the whole
   const Store st = Store::open_read(test::paper_store());
   const RowMatrix data = st.read_matrix("/postures/data"), closing = st.read_matrix("/postures/closing");
   const auto offsets = st.read_i64("/postures/offsets").data;
-  // 1 row: a slice per cycle; 1000 rows: several cycles a slice; the default: one slice.
-  for (std::int64_t slice : {std::int64_t{1}, std::int64_t{1000}, std::int64_t{1} << 20}) {
+  // 1 row: a slice per cycle; 1000 rows: several cycles a slice; 0 (the default): slices of 4096
+  // rows into one reused buffer; 2^20: one slice.
+  for (std::int64_t slice : {std::int64_t{1}, std::int64_t{1000}, std::int64_t{0}, std::int64_t{1} << 20}) {
     CAPTURE(slice);
     const TrainingSet t = read_training_set(st, slice);
     REQUIRE(t.postures.size() + 1 == offsets.size());
