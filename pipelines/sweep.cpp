@@ -3,6 +3,7 @@
 #include "pipelines/sweep.hpp"
 
 #include <oneapi/tbb/global_control.h>
+#include <oneapi/tbb/task_arena.h>
 
 #include <algorithm>
 #include <chrono>
@@ -636,6 +637,13 @@ void check_sweep_size(const SweepEstimate& e, bool yes) {
 
 SweepSummary run_sweep(const SweepOptions& opt) {
   const ReadScope scope;  // what this command reads must still hold when it writes
+  // The worker threads started now, while this thread opens the store and plans (oneTBB starts
+  // them at the first parallel work, the training set's read: the worker came 10 ms into it and
+  // left most of it to this thread).
+  const int threads = effective_threads(opt.threads);
+  const oneapi::tbb::global_control limit_threads(oneapi::tbb::global_control::max_allowed_parallelism,
+                                                  static_cast<std::size_t>(threads));
+  if (threads > 1) oneapi::tbb::this_task_arena::enqueue([] {});
   // A distributed run's rank 0 estimates every stage: its tasks are dealt by cost.
   const bool root_of_many = opt.draw && dist::is_root();
   SweepRun run(opt, (opt.check_size && !opt.draw) || root_of_many);
