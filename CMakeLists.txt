@@ -19,6 +19,7 @@ option(GAITFLOW_FUZZ "Build the libFuzzer targets in fuzz/ (clang only: CC=clang
 # pybind11 are found; never in the sanitizer and fuzz trees (an instrumented extension module
 # cannot be loaded into an uninstrumented interpreter).
 option(GAITFLOW_PYTHON "Build the Python package gaitflow (pybind11, Debian's /usr/bin/python3)" ON)
+option(GAITFLOW_STATIC_HDF5 "Link the gaitflow binary with HDF5's static library where there is one (a faster process start: engine/CMakeLists.txt)" ON)
 option(GAITFLOW_WITH_MPI "Run sync and sweep over MPI ranks (mpirun -np K gaitflow ...; Debian libopenmpi-dev)" OFF)
 
 # Sanitizers (issue 9): GAITFLOW_SANITIZE for the test suite (gcc or clang), GAITFLOW_FUZZ for

@@ -42,5 +42,6 @@ set_target_properties(gaitflow_cli PROPERTIES UNITY_BUILD ${GAITFLOW_CLI_UNITY}
   UNITY_BUILD_BATCH_SIZE ${_gaitflow_cli_batch})
 
 add_executable(gaitflow main.cpp)
+set_target_properties(gaitflow PROPERTIES GAITFLOW_STATIC_HDF5 ON)  # engine/CMakeLists.txt
 target_link_libraries(gaitflow PRIVATE gaitflow_cli gaitflow_warnings)
 target_compile_options(gaitflow PRIVATE ${GAITFLOW_GLUE_OPTIONS} ${GAITFLOW_NO_FUZZ_COVERAGE})
