@@ -32,8 +32,9 @@ install(TARGETS gaitflow_engine gaitflow_nodes gaitflow_pipelines gaitflow_arch 
   ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
   LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
   RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-# The binary is copied as built: its only RUNPATH entry is HDF5's system directory, which CMake's
-# RPATH rewriting trips over (it expects the "dir:" it passed to the linker).
+# The binary is copied as built: its RUNPATH entries are system directories (HDF5's where it links
+# the shared library, Open MPI's), which CMake's RPATH rewriting trips over (it expects the "dir:"
+# it passed to the linker).
 install(PROGRAMS $<TARGET_FILE:gaitflow> DESTINATION ${CMAKE_INSTALL_BINDIR})
 
 # Every header but those under a detail/ folder (kernel internals, parser helpers: not API).
