@@ -4,7 +4,7 @@
 //
 // For each D: N random smooth cycles; the all-pairs matrix with every thread count and both
 // kernels (the pair kernel: both directions of a pair from one cost band; and the per-direction
-// kernel; all_pairs_distance runs the pair kernel by default at b >= 12, or b >= 7 with D >= 15:
+// kernel; all_pairs_distance runs the pair kernel by default at b >= 4, or D <= 5, or b >= 2 with D <= 30:
 // all_pairs_kernel), best of --repeat runs, interleaved; and on the same data
 // the reference kernel over --ref-pairs pairs. One DP cell is one directed (p, d) entry
 // including its cost: an ordered pair has F (2D+1) cells, for either kernel.

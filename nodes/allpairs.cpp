@@ -204,12 +204,9 @@ void run_graph(const RowMatrix& X, int F, int b, const DsiParams& params, int in
   g.wait_for_all();
 }
 
-/// Where the pair kernel is the faster (see all_pairs_kernel in allpairs.hpp): double b >= 12, or
-/// b >= 7 with D >= 15; float b >= 12, or b >= 8 with D >= 20.
-bool pair_kernel_pays(int b, int D, Precision precision) {
-  if (precision == Precision::Float) return b >= 12 || (b >= 8 && D >= 20);
-  return b >= 12 || (b >= 7 && D >= 15);
-}
+/// Where the pair kernel is the faster (see all_pairs_kernel in allpairs.hpp), in both
+/// precisions: b >= 4, or D <= 5, or b >= 2 with D <= 30.
+bool pair_kernel_pays(int b, int D) { return b >= 4 || D <= 5 || (b >= 2 && D <= 30); }
 
 }  // namespace
 
@@ -220,7 +217,7 @@ AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel k
 #else
   const bool pair_built = false;
 #endif
-  return pair_built && pair_kernel_pays(b, params.D, params.precision)
+  return pair_built && pair_kernel_pays(b, params.D)
              ? AllPairsKernel::Pair
              : AllPairsKernel::PerDirection;
 }

@@ -37,17 +37,13 @@ enum class AllPairsKernel {
 };
 
 /// The kernel Auto runs: Pair where the pair kernel is built for the target (AVX-512) and, in
-/// double precision, b >= 12, or b >= 7 with D >= 15; in single precision b >= 12, or b >= 8
-/// with D >= 20; else PerDirection. Measured (docs/performance.md; F = 200), pair /
-/// per-direction in double (serial loops in one process, thread CPU time): b = 10 1.05x at
-/// D = 10, 1.34x at D = 20, 1.34x at D = 100; b = 7 0.91x at D = 10, 1.04x at D = 20, 1.19x at
-/// D = 100; b = 12 1.10x at D = 10; b = 16 1.21x at D = 5, 1.70x at D = 100; b = 36 1.6-2.7x
-/// (the per-direction rows overflow L1 there); slower for b <= 6 at small D and at b = 1 (0.65x
-/// at D = 100). In float (all_pairs_distance, 1 thread, process CPU time): b = 10 1.02x at
-/// D = 10, 1.04x at D = 20, 1.22x at D = 30, 1.26x at D = 50 and 100; b = 8 0.91x at D = 10,
-/// 1.06x at D = 30; b = 6 0.87-0.96x; b = 4 0.86x; b = 1 0.66x; b = 12 1.11x at D = 10, 1.37x
-/// at D = 30; b = 16 1.38x at D = 5, 1.63x at D = 100; b = 36 1.68x at D = 10, 2.28x at
-/// D = 100. Kernels other than Auto are returned as they are.
+/// both precisions, b >= 4, or D <= 5, or b >= 2 with D <= 30; else PerDirection. Measured
+/// with the register DP rows (docs/performance.md "Which kernel where"; F = 200, bench_dsi's
+/// serial loops, 1 thread, quiet machine), pair / per-direction, double and float: b = 4-12 at
+/// D = 5-30 1.05-1.71x; b = 4 1.03-1.05x at D = 100, b = 5 1.06-1.08x, b = 6 1.15-1.16x,
+/// b = 10 1.39-1.57x; b = 1-3 at D <= 5 1.02-1.30x, b = 2-3 at D = 30 1.03-1.15x; slower at
+/// b = 1 with D = 30 in float (0.96x) and at b = 1-3 with D = 100 (0.72-0.98x). Kernels other
+/// than Auto are returned as they are.
 AllPairsKernel all_pairs_kernel(int b, const DsiParams& params, AllPairsKernel kernel = AllPairsKernel::Auto);
 
 /// Number of blocks of an N-cycle set (the unit the shares are made of) for a kernel other than

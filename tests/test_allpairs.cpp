@@ -160,21 +160,24 @@ TEST_CASE("Auto runs the faster kernel for b and precision, with the same matrix
 #else
   const AllPairsKernel wide = AllPairsKernel::PerDirection;
 #endif
-  CHECK(all_pairs_kernel(10, P) == wide);
-  CHECK(all_pairs_kernel(7, P) == wide);
-  CHECK(all_pairs_kernel(6, P) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(1, P) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(10, DsiParams{14, 0.02, Boundary::Cyclic}) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(12, DsiParams{0, 0.02, Boundary::Cyclic}) == wide);
-  CHECK(all_pairs_kernel(10, P, AllPairsKernel::PerDirection) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(1, P, AllPairsKernel::Pair) == AllPairsKernel::Pair);
-  DsiParams Pf = P;  // float: b >= 12, or b >= 8 with D >= 20
+  // Both precisions: b >= 4, or D <= 5, or b >= 2 with D <= 30.
+  for (const Precision prec : {Precision::Double, Precision::Float}) {
+    const auto at = [prec](int D) { return DsiParams{D, 0.02, Boundary::Cyclic, prec}; };
+    CHECK(all_pairs_kernel(10, at(20)) == wide);
+    CHECK(all_pairs_kernel(4, at(100)) == wide);
+    CHECK(all_pairs_kernel(6, at(14)) == wide);
+    CHECK(all_pairs_kernel(3, at(100)) == AllPairsKernel::PerDirection);
+    CHECK(all_pairs_kernel(3, at(31)) == AllPairsKernel::PerDirection);
+    CHECK(all_pairs_kernel(2, at(30)) == wide);
+    CHECK(all_pairs_kernel(1, at(30)) == AllPairsKernel::PerDirection);
+    CHECK(all_pairs_kernel(1, at(6)) == AllPairsKernel::PerDirection);
+    CHECK(all_pairs_kernel(1, at(5)) == wide);
+    CHECK(all_pairs_kernel(1, at(0)) == wide);
+    CHECK(all_pairs_kernel(10, at(20), AllPairsKernel::PerDirection) == AllPairsKernel::PerDirection);
+    CHECK(all_pairs_kernel(1, at(100), AllPairsKernel::Pair) == AllPairsKernel::Pair);
+  }
+  DsiParams Pf = P;
   Pf.precision = Precision::Float;
-  CHECK(all_pairs_kernel(10, Pf) == wide);
-  CHECK(all_pairs_kernel(8, Pf) == wide);
-  CHECK(all_pairs_kernel(7, Pf) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(10, DsiParams{19, 0.02, Boundary::Cyclic, Precision::Float}) == AllPairsKernel::PerDirection);
-  CHECK(all_pairs_kernel(12, DsiParams{0, 0.02, Boundary::Cyclic, Precision::Float}) == wide);
   // Counting blocks needs a resolved kernel.
   CHECK_THROWS_AS(all_pairs_blocks(10, AllPairsKernel::Auto), UsageError);
   CHECK_THROWS_AS(all_pairs_share_pairs(10, AllPairsShare{0, 2}, AllPairsKernel::Auto), UsageError);
@@ -182,7 +185,7 @@ TEST_CASE("Auto runs the faster kernel for b and precision, with the same matrix
   // The default (Auto) matrix is both kernels' bit for bit, at a b on either side of the switch,
   // in both precisions.
   for (const DsiParams& Q : {P, Pf})
-    for (int b : {3, 10}) {
+    for (int b : {1, 10}) {  // D = 20: per-direction at b = 1, pair at b = 10
       INFO("b=" << b << " " << precision_name(Q.precision));
       const int N = 13, F = 50;
       const RowMatrix X = random_cycles(N, F, b, static_cast<std::uint64_t>(b));
