@@ -205,8 +205,12 @@ RowMatrix Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t 
   return m;
 }
 
-void Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, double* out) const {
-  read_rows_checked(obj, row0, count, [out](hsize_t) { return out; });
+void Store::read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, hsize_t cols, double* out) const {
+  read_rows_checked(obj, row0, count, [&](hsize_t have) {
+    if (have != cols)
+      fail(path_, normalize(obj), std::to_string(have) + " columns where " + std::to_string(cols) + " were expected");
+    return out;
+  });
 }
 
 void Store::read_rows_checked(const std::string& obj, hsize_t row0, hsize_t count,

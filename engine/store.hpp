@@ -174,9 +174,10 @@ class Store {
   /// Rows [row0, row0 + count) of a rank-2 float dataset (a hyperslab: only those rows are read),
   /// bitwise the same rows as read_matrix(); StoreError when they are not all there.
   RowMatrix read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count) const;
-  /// The same rows into the caller's buffer `out` of count x (the dataset's columns) doubles
-  /// (e.g. one reused buffer for every slice of a large dataset: no fresh pages per slice).
-  void read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, double* out) const;
+  /// The same rows into the caller's buffer `out` of count x cols doubles (e.g. one reused
+  /// buffer for every slice of a large dataset: no fresh pages per slice); StoreError, and
+  /// nothing written, when the dataset's rows do not have `cols` values.
+  void read_matrix_rows(const std::string& obj, hsize_t row0, hsize_t count, hsize_t cols, double* out) const;
   /// A float dataset of rank >= 1 as a row-major matrix with one row per index of its first
   /// axis, the other axes flattened into the columns ([N, F, b] -> N x F*b, [N] -> N x 1); when
   /// `cols` >= 0 each row must hold exactly `cols` values.

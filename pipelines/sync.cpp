@@ -88,7 +88,7 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
     const Eigen::Index rows = offsets[i1] - offsets[i0];
     buffer.resize(std::max(buffer.size(), static_cast<std::size_t>(rows) * kPostureDim));
     store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]), static_cast<hsize_t>(rows),
-                           buffer.data());
+                           static_cast<hsize_t>(kPostureDim), buffer.data());
     const Eigen::Map<const RowMatrix> data(buffer.data(), rows, kPostureDim);
     cycles.resize(i1 - i0);
     const auto fill = [&](std::size_t i) {

@@ -272,10 +272,15 @@ TEST_CASE("read_matrix_rows reads a range of rows, chunked or not, as read_matri
   CHECK(s.read_matrix_rows("/small", 1, 2) == sample_matrix().middleRows(1, 2));
   // Into the caller's buffer: the same rows, nothing written past them.
   std::vector<double> buf(2001 * 36, -7.0);
-  s.read_matrix_rows("/big", 1234, 2000, buf.data());
+  s.read_matrix_rows("/big", 1234, 2000, 36, buf.data());
   CHECK(Eigen::Map<const RowMatrix>(buf.data(), 2000, 36) == big.middleRows(1234, 2000));
   CHECK(buf[2000 * 36] == -7.0);
-  CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001, buf.data()), gaitflow::StoreError);
+  CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001, 36, buf.data()), gaitflow::StoreError);
+  // A buffer sized for other rows is refused before anything is written into it.
+  std::vector<double> narrow(10 * 35, -7.0);
+  CHECK_THROWS_WITH(s.read_matrix_rows("/big", 0, 10, 35, narrow.data()),
+                    Contains("/big") && Contains("36 columns where 35"));
+  CHECK(std::all_of(narrow.begin(), narrow.end(), [](double v) { return v == -7.0; }));
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 4000, 1001), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/big", 5001, 0), gaitflow::StoreError);
   CHECK_THROWS_AS(s.read_matrix_rows("/nothing", 0, 1), gaitflow::StoreError);
