@@ -34,6 +34,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -344,18 +345,26 @@ constexpr bool reg_rows_built(int nv) {
 #endif
 }
 
-/// dp_rows_reg<T, NV> by NV (nullptr where not built).
+/// A register-row kernel by NV = 0 .. kMaxRegRowVectors: entry(std::integral_constant<int, NV>)
+/// for each (the kernel's instantiation for NV, or nullptr where not reg_rows_built).
+template <class Fn, class Entry, std::size_t... I>
+constexpr std::array<Fn, sizeof...(I)> reg_rows_table(Entry entry, std::index_sequence<I...>) {
+  return {entry(std::integral_constant<int, static_cast<int>(I)>{})...};
+}
+template <class Fn, class Entry>
+constexpr auto reg_rows_table(Entry entry) {
+  return reg_rows_table<Fn>(entry, std::make_index_sequence<kMaxRegRowVectors + 1>{});
+}
+/// The table's kernel for rows of disparity range D (nullptr: the rows stay in memory).
+template <class T, class Fn, std::size_t N>
+Fn reg_rows_for(const std::array<Fn, N>& table, int D) {
+  const int nv = reg_row_vectors<T>(D);
+  return nv < static_cast<int>(N) ? table[static_cast<std::size_t>(nv)] : nullptr;
+}
+
+/// dp_rows_reg<T, NV>'s type.
 template <class T>
 using RegRowsFn = void (*)(const T*, std::ptrdiff_t, const T*, T*, int, int, int, T);
-template <class T, int NV>
-constexpr RegRowsFn<T> dp_rows_reg_entry() {
-  if constexpr (reg_rows_built(NV)) return &dp_rows_reg<T, NV>;
-  return nullptr;
-}
-template <class T, std::size_t... I>
-constexpr std::array<RegRowsFn<T>, sizeof...(I)> dp_rows_reg_table(std::index_sequence<I...>) {
-  return {dp_rows_reg_entry<T, static_cast<int>(I)>()...};
-}
 
 /// A block's W x W tile at column vector J (rows[r]: row r's cost vector) transposed into B:
 /// unmasked where every row and lane is in band (inner), else each column's rows in band (from
@@ -480,10 +489,12 @@ void pair_block(const T* __restrict xn, int b, const T* __restrict xm, std::ptrd
   // The block's DP rows: in registers where a row fits (float, F = 200, b = 10: 1.02-1.05x the
   // kernel with phase 2's rows alone in registers at D = 100, 1.07x at D = 25 and 50), else in
   // memory.
-  static constexpr auto kRegRows = dp_rows_reg_table<T>(std::make_index_sequence<kMaxRegRowVectors + 1>{});
-  const int nv = reg_row_vectors<T>(D);
-  if (nv <= kMaxRegRowVectors && kRegRows[static_cast<std::size_t>(nv)] != nullptr) {
-    kRegRows[static_cast<std::size_t>(nv)](tile, tile_ld, prev, rows[(p0 + R - 1) & 1], p0, R, D, mu);
+  static constexpr auto kRegRows = reg_rows_table<RegRowsFn<T>>([](auto nv) -> RegRowsFn<T> {
+    if constexpr (reg_rows_built(decltype(nv)::value)) return &dp_rows_reg<T, decltype(nv)::value>;
+    return nullptr;
+  });
+  if (const RegRowsFn<T> reg = reg_rows_for<T>(kRegRows, D)) {
+    reg(tile, tile_ld, prev, rows[(p0 + R - 1) & 1], p0, R, D, mu);
     return;
   }
   const V vmu = O::set1(mu);
@@ -545,18 +556,9 @@ T pair_mn_rows_reg(const DsiWorkspace::PairBand<T>& pb, T mu) {
   return last[F - 1 + s + D - j0];  // column F-1 + s + D: S(F-1, 0)
 }
 
-/// pair_mn_rows_reg<T, NV> by NV (nullptr where not built: reg_rows_built).
+/// pair_mn_rows_reg<T, NV>'s type.
 template <class T>
 using RegMnFn = T (*)(const DsiWorkspace::PairBand<T>&, T);
-template <class T, int NV>
-constexpr RegMnFn<T> mn_rows_reg_entry() {
-  if constexpr (reg_rows_built(NV)) return &pair_mn_rows_reg<T, NV>;
-  return nullptr;
-}
-template <class T, std::size_t... I>
-constexpr std::array<RegMnFn<T>, sizeof...(I)> mn_rows_reg_table(std::index_sequence<I...>) {
-  return {mn_rows_reg_entry<T, static_cast<int>(I)>()...};
-}
 
 /// pair_block<T, KC> for one KC.
 template <class T>
@@ -603,9 +605,11 @@ DsiPairDistances pair_distances(PairBlockFn<T> blk, const T* xn, int b, const T*
   }
   const T nm = prev[F - 1 + D];  // S(F-1, 0)
   // Phase 2: (m, n), its rows in registers where they fit.
-  static constexpr auto kRegRows = mn_rows_reg_table<T>(std::make_index_sequence<kMaxRegRowVectors + 1>{});
-  const int nv = reg_row_vectors<T>(D);
-  const RegMnFn<T> reg = nv <= kMaxRegRowVectors ? kRegRows[static_cast<std::size_t>(nv)] : nullptr;
+  static constexpr auto kRegRows = reg_rows_table<RegMnFn<T>>([](auto nv) -> RegMnFn<T> {
+    if constexpr (reg_rows_built(decltype(nv)::value)) return &pair_mn_rows_reg<T, decltype(nv)::value>;
+    return nullptr;
+  });
+  const RegMnFn<T> reg = reg_rows_for<T>(kRegRows, D);
   const T mn = reg != nullptr ? reg(pb, mu) : pair_mn_rows<T>(pb, zero, mn_rows, mu);
   return {static_cast<double>(nm), static_cast<double>(mn)};
 }
