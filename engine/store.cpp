@@ -127,7 +127,7 @@ Opened open_dataset(hid_t f, const std::string& file, const std::string& p, bool
   if (!exists) fail(file, p, "no such dataset");
   if (object_kind(f, p) != H5I_DATASET) fail(file, p, "is not a dataset");
   Opened o;
-  o.dset = checked(H5Dopen2(f, p.c_str(), dataset_access()), H5Dclose, w, "cannot open dataset");
+  o.dset = checked(H5Dopen2(f, p.c_str(), dataset_read_access()), H5Dclose, w, "cannot open dataset");
   o.type = checked(H5Dget_type(o.dset.get()), H5Tclose, w, "cannot read dataset type");
   o.space = checked(H5Dget_space(o.dset.get()), H5Sclose, w, "cannot read dataspace");
   o.shape = extent(o.space.get(), w);

@@ -81,6 +81,15 @@ hid_t dataset_access() {
   static const hid_t p = readonly_links(H5P_DATASET_ACCESS);
   return p;
 }
+hid_t dataset_read_access() {
+  static const hid_t p = [] {
+    const hid_t l = readonly_links(H5P_DATASET_ACCESS);
+    if (H5Pset_chunk_cache(l, H5D_CHUNK_CACHE_NSLOTS_DEFAULT, 0, H5D_CHUNK_CACHE_W0_DEFAULT) < 0)
+      throw StoreError("cannot create an HDF5 access list");
+    return l;
+  }();
+  return p;
+}
 hid_t group_access() {
   static const hid_t p = readonly_links(H5P_GROUP_ACCESS);
   return p;

@@ -372,8 +372,35 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
 
 double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParams& params,
                 std::vector<int>& disparity) {
-  DsiWorkspace ws;
-  return dsi_path(xn, xm, F, b, params, disparity, ws);
+  ThreadDsiWorkspace ws;
+  return dsi_path(xn, xm, F, b, params, disparity, ws.get());
+}
+
+namespace {
+thread_local DsiWorkspace t_workspace;
+thread_local bool t_workspace_held = false;
+}  // namespace
+
+ThreadDsiWorkspace::ThreadDsiWorkspace() {
+  if (!t_workspace_held) {
+    t_workspace_held = true;
+    ws_ = &t_workspace;
+  } else {
+    ws_ = new DsiWorkspace;
+    owns_ = true;
+  }
+}
+
+ThreadDsiWorkspace::~ThreadDsiWorkspace() {
+  if (owns_) {
+    delete ws_;
+    return;
+  }
+  const std::size_t bytes = sizeof(double) * (ws_->xmt_.capacity() + ws_->rows_.capacity() + ws_->acc_.capacity() +
+                                               ws_->full_.capacity() + ws_->pair_.band.capacity() + ws_->pair_.tile.capacity());
+  if (bytes > (std::size_t{32} << 20)) *ws_ = DsiWorkspace{};
+  ws_->generic_kernel = false;
+  t_workspace_held = false;
 }
 
 // ---------------------------------------------------------------------------------------------

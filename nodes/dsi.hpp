@@ -120,6 +120,25 @@ class DsiWorkspace {
   PairBand<double> pair_;
 };
 
+/// This thread's DsiWorkspace for the span of one holder, for callers that make many short
+/// kernel calls from many tasks (a sweep's left-out models and full-cycle scorings): a fresh
+/// workspace per call is F rows of F + 2D doubles of new memory, zeroed, and on 2 threads the
+/// fresh pages were most of a fullcycle sweep's 15,600 page faults (5,000 on 1 thread). A holder
+/// is exclusive: a nested one on the same thread (another task run while this one waits) gets a
+/// workspace of its own. Above 32 MiB the workspace is released when its holder ends.
+class ThreadDsiWorkspace {
+ public:
+  ThreadDsiWorkspace();
+  ~ThreadDsiWorkspace();
+  ThreadDsiWorkspace(const ThreadDsiWorkspace&) = delete;
+  ThreadDsiWorkspace& operator=(const ThreadDsiWorkspace&) = delete;
+  DsiWorkspace& get() { return *ws_; }
+
+ private:
+  DsiWorkspace* ws_ = nullptr;
+  bool owns_ = false;
+};
+
 /// D_{n,m}: cost only, a few rolling DP rows (O(F + D) scratch), no path. Fast kernel
 /// (vectorised across disparities; rows in blocks of 8 when a row's x_m slice overflows L1).
 /// xn, xm: F x b row-major. Validates params (UsageError) and b >= 1.

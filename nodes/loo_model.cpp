@@ -28,7 +28,8 @@ ActionModel model_from_subset(const RowMatrix& resampled, const RowMatrix& dista
   for (char k : keep) kept += k ? 1 : 0;
   RowMatrix synced(kept, resampled.cols());
   std::vector<int> path;
-  DsiWorkspace ws;
+  ThreadDsiWorkspace tws;
+  DsiWorkspace& ws = tws.get();
   Eigen::Index r = 0;
   for (Eigen::Index m = 0; m < resampled.rows(); ++m) {
     if (!keep[static_cast<std::size_t>(m)]) continue;

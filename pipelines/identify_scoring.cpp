@@ -51,7 +51,8 @@ std::vector<TestOutcome> score_full_cycle_variants(const Context& ctx, const Spa
   std::vector<TestOutcome> out(models.size());
   for (auto& o : out) o.score = -std::numeric_limits<double>::infinity();
   std::vector<int> path;
-  DsiWorkspace ws;
+  ThreadDsiWorkspace tws;
+  DsiWorkspace& ws = tws.get();
   RowMatrix xs(sp.F, sp.b);
   for (std::size_t m = 0; m < first.size(); ++m) {
     const ActionModel& model = *first[m].model;

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <limits>
 #include <memory>
 #include <optional>
@@ -16,6 +17,7 @@
 #include "engine/config.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/memory.hpp"
 #include "engine/progress.hpp"
 #include "nodes/allpairs.hpp"
 #include "nodes/loo_model.hpp"
@@ -477,10 +479,20 @@ std::vector<IdentifyResult> identify_units_impl(const IdentifyInputs& in, const 
   });
   if (cancelled) throw Interrupted();
   std::vector<IdentifyResult> all(params.size());
-  for (std::size_t a = 0; a < params.size(); ++a) {
+  // Each point's result assembled on its own (in parallel: a sweep's shared run ends here, and
+  // its units' outcomes, moved into one fresh vector per point, are most of the run's last
+  // page faults); every point's tests in unit order, whatever the schedule.
+  const auto assemble = [&](std::size_t a) {
     IdentifyResult& res = all[a];
     res.key = plans[a]->key;
-    for (auto& r : results) res.tests.insert(res.tests.end(), r[a].begin(), r[a].end());
+    std::size_t count = 0;
+    for (const auto& r : results) count += r[a].size();
+    res.tests.reserve(count);
+    prefault(res.tests.data(), count * sizeof(TestOutcome));
+    for (auto& r : results) {
+      res.tests.insert(res.tests.end(), std::make_move_iterator(r[a].begin()), std::make_move_iterator(r[a].end()));
+      std::vector<TestOutcome>().swap(r[a]);
+    }
     std::vector<std::string> trial_of;  // --fusion: each test's trial (xformat: the reading, trial:format)
     if (opt.params.fusion != Fusion::None)
       for (const auto& t : res.tests) {
@@ -508,7 +520,12 @@ std::vector<IdentifyResult> identify_units_impl(const IdentifyInputs& in, const 
     res.params = params[a];
     res.sync = plan.sync;
     res.sync_key = plan.sync_key;
-  }
+  };
+  if (all.size() == 1) assemble(0);
+  else
+    run_in_arena(opt.threads, [&] {
+      graph_for_each(all.size(), static_cast<std::size_t>(effective_threads(opt.threads)), assemble);
+    });
   const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   for (auto& r : all) r.seconds = seconds / static_cast<double>(all.size());
   return all;

@@ -158,14 +158,52 @@ Stage keyed_stage(const std::string& family, const std::string& key, const std::
   return s;
 }
 
-Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs)
-    : plan_(plan), labels_(std::make_shared<const CycleLabels>(read_cycle_labels(store))), estimate_(estimate_costs) {}
+namespace {
+constexpr std::size_t kMaxTimedKernels = 16;
+}
+
+Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs, const std::vector<SyncParams>& ahead)
+    : plan_(plan), estimate_(estimate_costs) {
+  if (estimate_ && !ahead.empty()) {
+    std::vector<KernelKey> keys;
+    for (const SyncParams& p : ahead) {
+      const KernelKey k{p.F, p.D, p.b, static_cast<int>(p.boundary)};
+      if (std::find(keys.begin(), keys.end(), k) == keys.end() && keys.size() < kMaxTimedKernels) keys.push_back(k);
+    }
+    // Timed on the CPU clock of the thread that runs them, so the labels' read below and the
+    // plan can overlap them.
+    ahead_ = std::make_unique<oneapi::tbb::task_group>();
+    ahead_->run([this, keys] {
+      for (const auto& [F, D, b, boundary] : keys)
+        ahead_costs_.emplace(KernelKey{F, D, b, boundary}, time_kernels(F, D, b, static_cast<Boundary>(boundary)));
+    });
+  }
+  try {
+    labels_ = std::make_shared<const CycleLabels>(read_cycle_labels(store));
+  } catch (...) {
+    if (ahead_) ahead_->cancel(), (void)ahead_->wait();
+    throw;
+  }
+}
+
+Stages::~Stages() {
+  if (!ahead_) return;
+  try {
+    (void)ahead_->wait();
+  } catch (...) {  // never asked for: nothing to report
+  }
+}
 
 KernelCost Stages::kernel_cost(const SyncParams& p) {
   if (!estimate_) return {};
+  if (ahead_) {
+    (void)ahead_->wait();  // rethrows what the timing threw
+    ahead_.reset();
+    kernels_.merge(ahead_costs_);
+  }
   const auto key = std::make_tuple(p.F, p.D, p.b, static_cast<int>(p.boundary));
   if (auto it = kernels_.find(key); it != kernels_.end()) return it->second;
-  if (kernels_.size() < 16) return kernels_.emplace(key, time_kernels(p.F, p.D, p.b, p.boundary)).first->second;
+  if (kernels_.size() < kMaxTimedKernels) return kernels_.emplace(key, time_kernels(p.F, p.D, p.b, p.boundary)).first->second;
   KernelCost mean;  // beyond 16 distinct kernels, the mean of those timed
   for (const auto& [k, c] : kernels_) {
     mean.dist += c.dist / static_cast<double>(kernels_.size());

@@ -19,6 +19,8 @@
 // holds its sync key, and every parameter of the protocol and the models), relative to the
 // store's training set, whose identity (its ingest id) every stored result carries
 // (docs/store.md).
+#include <oneapi/tbb/task_group.h>
+
 #include <cstdint>
 #include <map>
 #include <memory>
@@ -87,7 +89,13 @@ Stage keyed_stage(const std::string& family, const std::string& key, const std::
 /// (for costs and set sizes) when made; the stages themselves read and write only when run.
 class Stages {
  public:
-  Stages(StagePlan& plan, const Store& store, bool estimate_costs = false);
+  /// `ahead` (with estimate_costs): the sync parameters (F resolved) whose kernels the plan
+  /// will ask for; they are timed on a thread of their own while the labels are read and the
+  /// plan is made (a sweep's serial start), kernel_cost() waits for them.
+  Stages(StagePlan& plan, const Store& store, bool estimate_costs = false, const std::vector<SyncParams>& ahead = {});
+  ~Stages();
+  Stages(const Stages&) = delete;
+  Stages& operator=(const Stages&) = delete;
 
   StagePlan& plan() { return plan_; }
   const CycleLabels& labels() const { return *labels_; }
@@ -120,7 +128,12 @@ class Stages {
   std::shared_ptr<const CycleLabels> labels_;
   bool estimate_ = false;
   std::optional<std::size_t> ingest_;
-  std::map<std::tuple<int, int, int, int>, KernelCost> kernels_;
+  using KernelKey = std::tuple<int, int, int, int>;  // F, D, b, boundary
+  std::map<KernelKey, KernelCost> kernels_;
+  // The kernels timed ahead: a task of the calling thread's arena (a worker that is idle during
+  // a command's serial start runs it; without workers, the wait runs it).
+  std::unique_ptr<oneapi::tbb::task_group> ahead_;
+  std::map<KernelKey, KernelCost> ahead_costs_;
 };
 
 /// A command's runner options: its threads and producer, and the caller's hooks (cancel flag,

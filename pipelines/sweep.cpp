@@ -140,8 +140,22 @@ class SweepRun {
 
 void SweepRun::plan() {
   const Store in = Store::open_read(opt_.store);
-  Stages st(plan_, in, estimate_costs_);
   const std::size_t n = opt_.grid.points();
+  // The points' kernels (F resolved as plan_identify() resolves it), timed ahead while the
+  // labels are read and the points planned.
+  std::vector<SyncParams> ahead;
+  if (estimate_costs_) {
+    std::optional<int> longest;
+    for (std::size_t i = 0; i < n && ahead.size() < 64; ++i) {
+      SyncParams p = grid_point(opt_.grid, i, opt_.base_sync, opt_.base).sync;
+      if (p.F == 0) {
+        if (!longest) longest = resolve_frames(in, p).F;
+        p.F = *longest;
+      }
+      ahead.push_back(p);
+    }
+  }
+  Stages st(plan_, in, estimate_costs_, ahead);
   sum_.rows.resize(n);
   target_.resize(n);
   sync_key_.resize(n);

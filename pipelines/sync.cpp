@@ -17,6 +17,7 @@
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/memory.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "engine/store_spill.hpp"
@@ -86,7 +87,13 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
     std::size_t i1 = i0 + 1;
     while (i1 < N && offsets[i1 + 1] - offsets[i0] <= slice_rows) ++i1;
     const Eigen::Index rows = offsets[i1] - offsets[i0];
-    buffer.resize(std::max(buffer.size(), static_cast<std::size_t>(rows) * kPostureDim));
+    if (const std::size_t need = static_cast<std::size_t>(rows) * kPostureDim; need > buffer.size()) {
+      buffer.clear();
+      buffer.shrink_to_fit();
+      buffer.reserve(need);
+      prefault(buffer.data(), need * sizeof(double));
+      buffer.resize(need);
+    }
     store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]), static_cast<hsize_t>(rows),
                            static_cast<hsize_t>(kPostureDim), buffer.data());
     const Eigen::Map<const RowMatrix> data(buffer.data(), rows, kPostureDim);
@@ -95,6 +102,7 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
       const Eigen::Index a = offsets[i] - offsets[i0], n = offsets[i + 1] - offsets[i];
       RowMatrix& p = cycles[i - i0];
       p.resize(n + 1, kPostureDim);
+      prefault(p.data(), static_cast<std::size_t>(p.size()) * sizeof(double));
       p.topRows(n) = data.middleRows(a, n);
       p.row(n) = closing.row(static_cast<Eigen::Index>(i));
     };

@@ -291,6 +291,32 @@ TEST_CASE("A workspace is reusable across problem sizes", "[dsi][workspace]") {
   }
 }
 
+TEST_CASE("The thread's workspace: one holder at a time, the same results as a fresh workspace", "[dsi][workspace]") {
+  std::mt19937_64 rng(11);
+  const DsiWorkspace* first = nullptr;
+  for (auto [F, b, D] : {std::tuple{60, 7, 20}, std::tuple{10, 3, 2}, std::tuple{120, 10, 40}}) {
+    const Samples xn = random_cycle(F, b, rng), xm = random_cycle(F, b, rng);
+    const DsiParams P{D, 0.05, Boundary::Cyclic};
+    std::vector<int> fresh_path, path;
+    DsiWorkspace fresh;
+    const double want = dsi_path(xn.data(), xm.data(), F, b, P, fresh_path, fresh);
+    ThreadDsiWorkspace held;
+    if (!first) first = &held.get();
+    CHECK(&held.get() == first);  // the thread's own, reused by every holder in turn
+    CHECK(dsi_path(xn.data(), xm.data(), F, b, P, path, held.get()) == want);
+    CHECK(path == fresh_path);
+    {
+      ThreadDsiWorkspace nested;  // another holder on this thread while the first holds it
+      CHECK(&nested.get() != &held.get());
+      std::vector<int> p2;
+      CHECK(dsi_path(xn.data(), xm.data(), F, b, P, p2, nested.get()) == want);
+    }
+    std::vector<int> p3;
+    CHECK(dsi_path(xn.data(), xm.data(), F, b, P, p3) == want);  // the overload without one: a nested holder here
+    CHECK(p3 == fresh_path);
+  }
+}
+
 TEST_CASE("Clamp forbids p + d outside the cycle", "[dsi][clamp]") {
   // With clamp and a huge D, the first sample can only match x_m(0..D) and the last
   // x_m(F-1-D..F-1).

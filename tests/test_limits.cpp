@@ -8,8 +8,11 @@
 #include <string>
 #include <vector>
 
+#include <oneapi/tbb/global_control.h>
+
 #include "engine/graph.hpp"
 #include "engine/store.hpp"
+#include "pipelines/stages.hpp"
 #include "pipelines/sweep.hpp"
 #include "pipelines/sync.hpp"
 #include "synthetic_store.hpp"
@@ -216,6 +219,36 @@ TEST_CASE_METHOD(SyntheticStore, "CLI: a sweep of more than 1000 points to compu
   out = slurp(log);
   CHECK(contains(out, "sweep: 4 points: 4 to compute (0 stored), 2 synchronisations; estimated "));
   CHECK(out.find("sweep: 4 points:") < out.find("(id /sweeps/"));
+}
+
+TEST_CASE("Kernels timed ahead give the plan its costs, also without a worker thread", "[sweep][estimate]") {
+  test::TempDir tmp;
+  const std::string store = tmp / "s.h5";
+  write_synthetic_store(store, {0.0, 0.6, 1.2}, 3, 0.02);
+  const Store in = Store::open_read(store);
+  SyncParams p;
+  p.b = 6;
+  p.D = 8;
+  p = resolve_frames(in, p);
+  REQUIRE(p.F > p.D);
+  for (const std::size_t threads : {std::size_t{1}, std::size_t{2}}) {
+    INFO(threads << " threads");
+    // One thread: no worker takes the timing task, kernel_cost's wait runs it (no deadlock).
+    const oneapi::tbb::global_control limit(oneapi::tbb::global_control::max_allowed_parallelism, threads);
+    StagePlan plan;
+    Stages st(plan, in, true, {p, p});
+    const KernelCost k = st.kernel_cost(p);
+    CHECK(k.dist > 0);
+    CHECK(k.path > 0);
+    CHECK(k.window > 0);
+    CHECK(st.kernel_cost(p).dist == k.dist);  // timed once
+    SyncParams q = p;
+    q.D = 5;  // not timed ahead: timed when asked
+    CHECK(st.kernel_cost(q).dist > 0);
+    Stages unused(plan, in, true, {p});  // never asked: its destructor waits for the task
+    Stages none(plan, in, false, {p});   // no estimate: nothing timed, zero costs
+    CHECK(none.kernel_cost(p).dist == 0);
+  }
 }
 
 TEST_CASE("The sweep estimate leaves out what the store holds, over an hour needs --yes", "[sweep][estimate]") {

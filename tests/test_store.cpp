@@ -20,6 +20,7 @@
 
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/memory.hpp"
 #include "engine/store.hpp"
 #include "tests_common.hpp"
 
@@ -215,6 +216,22 @@ struct SampleStore {
 
 // ==========================================================================================
 // Round trips
+
+TEST_CASE("prefault leaves memory as it was, whatever the range", "[memory]") {
+  std::vector<double> v(200000);
+  for (std::size_t i = 0; i < v.size(); ++i) v[i] = static_cast<double>(i) * 0.5;
+  gaitflow::prefault(v.data() + 3, (v.size() - 7) * sizeof(double));  // unaligned ends: only whole pages inside
+  gaitflow::prefault(v.data(), 100);                                   // below the minimum: nothing
+  gaitflow::prefault(nullptr, 1 << 20);                                // nothing
+  bool same = true;
+  for (std::size_t i = 0; i < v.size(); ++i) same = same && v[i] == static_cast<double>(i) * 0.5;
+  CHECK(same);
+  std::vector<double> fresh;
+  fresh.reserve(300000);
+  gaitflow::prefault(fresh.data(), fresh.capacity() * sizeof(double));  // fresh pages, then written
+  fresh.assign(300000, 2.0);
+  CHECK(std::all_of(fresh.begin(), fresh.end(), [](double x) { return x == 2.0; }));
+}
 
 TEST_CASE("a non-square RowMatrix keeps its shape and row-major order", "[store][roundtrip]") {
   TempDir tmp;

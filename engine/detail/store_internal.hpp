@@ -235,6 +235,11 @@ void copy_into_and_close(const std::string& from, int to, const std::string& tem
 /// parts). Every path-based call of the store passes them. Created once, never freed.
 hid_t link_access();
 hid_t dataset_access();
+/// dataset_access() without a chunk cache, for the reader's datasets: each is opened for one
+/// read of each chunk (the cache lives with the open dataset), so an uncompressed chunk is read
+/// straight into the caller's buffer instead of into fresh cache memory and copied from there
+/// (the postures of a sweep's start: 4.8 MB, ~1,200 page faults of ~9 us on the development VM).
+hid_t dataset_read_access();
 hid_t group_access();
 
 /// Creates in the root file `f` the groups above `unit` that it lacks (a unit's parents stay in

@@ -1,0 +1,23 @@
+#pragma once
+// Fresh memory without a page fault per page.
+//
+// A page of fresh memory is mapped by the kernel at its first touch: one page fault per 4 KiB,
+// about 9 us each on the development VM (a paravirtualised guest: every fault exits to the
+// host), where mapping the same pages in one madvise(MADV_POPULATE_WRITE) call costs about
+// 0.9 us a page (docs/performance.md, "Sweeps"). A 6-point sweep of the paper set took ~6,800
+// faults, the serial ones (its start: the postures read into fresh matrices; its end: the tests
+// of every point moved into one vector each) a fifth of its serial time.
+#include <cstddef>
+
+namespace gaitflow {
+
+/// Maps the whole pages inside [p, p + bytes) writable now (Linux 5.14 or later:
+/// MADV_POPULATE_WRITE; elsewhere, or for less than kPrefaultMinBytes, nothing). Contents are
+/// unchanged (the pages may be in use: populating a mapped page is a no-op), so it is only ever a
+/// hint: whatever it cannot do is left to the page faults it would have saved.
+void prefault(void* p, std::size_t bytes) noexcept;
+
+/// Below this a range is not worth the system call (a few pages fault as fast).
+inline constexpr std::size_t kPrefaultMinBytes = 16 * 1024;
+
+}  // namespace gaitflow
