@@ -8,6 +8,7 @@
 // faults, the serial ones (its start: the postures read into fresh matrices; its end: the tests
 // of every point moved into one vector each) a fifth of its serial time.
 #include <cstddef>
+#include <vector>
 
 namespace gaitflow {
 
@@ -19,5 +20,23 @@ void prefault(void* p, std::size_t bytes) noexcept;
 
 /// Below this a range is not worth the system call (a few pages fault as fast).
 inline constexpr std::size_t kPrefaultMinBytes = 16 * 1024;
+
+/// `count` doubles of this thread's scratch memory for the span of one holder (contents
+/// unspecified), kept for the thread's next holder: a task that needs the same temporary over
+/// and over (a left-out model's synchronised cycles) finds its pages mapped. A holder is
+/// exclusive: a nested one on the same thread (another task run while this one waits) gets
+/// memory of its own. Above 32 MiB the memory is released when its holder ends.
+class ThreadScratch {
+ public:
+  explicit ThreadScratch(std::size_t count);
+  ~ThreadScratch();
+  ThreadScratch(const ThreadScratch&) = delete;
+  ThreadScratch& operator=(const ThreadScratch&) = delete;
+  double* data() { return buf_->data(); }
+
+ private:
+  std::vector<double>* buf_ = nullptr;
+  bool owns_ = false;
+};
 
 }  // namespace gaitflow

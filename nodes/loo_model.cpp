@@ -1,6 +1,7 @@
 #include "nodes/loo_model.hpp"
 
 #include "engine/errors.hpp"
+#include "engine/memory.hpp"
 
 namespace gaitflow {
 
@@ -26,7 +27,10 @@ ActionModel model_from_subset(const RowMatrix& resampled, const RowMatrix& dista
   if (med < 0) throw DataError("cannot learn a model: every cycle of the set was left out");
   Eigen::Index kept = 0;
   for (char k : keep) kept += k ? 1 : 0;
-  RowMatrix synced(kept, resampled.cols());
+  // The synchronised cycles in the thread's scratch memory: a sweep learns thousands of these
+  // models, and fresh memory for each was most of a subseq sweep's page faults.
+  ThreadScratch scratch(static_cast<std::size_t>(kept) * static_cast<std::size_t>(resampled.cols()));
+  Eigen::Map<RowMatrix> synced(scratch.data(), kept, resampled.cols());
   std::vector<int> path;
   ThreadDsiWorkspace tws;
   DsiWorkspace& ws = tws.get();

@@ -55,7 +55,7 @@ RowMatrix splice_ends(const RowMatrix& M, int w) {
 
 }  // namespace
 
-ActionModel learn_model(const RowMatrix& synchronized, int F, int b, const ModelOptions& opt) {
+ActionModel learn_model(const Eigen::Ref<const RowMatrix>& synchronized, int F, int b, const ModelOptions& opt) {
   opt.validate(F);
   const Eigen::Index I = synchronized.rows();
   if (I < 1) throw DataError("cannot learn a model from an empty set of cycles");

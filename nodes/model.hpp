@@ -39,7 +39,7 @@ struct ActionModel {
 RowMatrix direction_vectors(const RowMatrix& X, int d);
 
 /// Learns a model from I synchronised cycles given as rows of `synchronized` [I, F*b].
-ActionModel learn_model(const RowMatrix& synchronized, int F, int b, const ModelOptions& opt);
+ActionModel learn_model(const Eigen::Ref<const RowMatrix>& synchronized, int F, int b, const ModelOptions& opt);
 
 /// The smallest σ used as a divisor: σ_t is floored at `kSigmaFloorRel` × the model's mean σ
 /// (σ = 0 where cycles coincide exactly would otherwise divide by zero).

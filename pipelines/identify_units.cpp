@@ -201,6 +201,7 @@ Space space_from_syncs(std::size_t cycles, const SyncResult& subj, const SyncRes
   sp.F = subj.params.F;
   sp.b = subj.params.b;
   sp.resampled.resize(static_cast<Eigen::Index>(cycles), static_cast<Eigen::Index>(sp.F) * sp.b);
+  prefault(sp.resampled.data(), static_cast<std::size_t>(sp.resampled.size()) * sizeof(double));
   for (const auto& [name, set] : subj.sets) {
     for (std::size_t k = 0; k < set.cycles.size(); ++k)
       sp.resampled.row(set.cycles[k]) = set.resampled.row(static_cast<Eigen::Index>(k));

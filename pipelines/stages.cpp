@@ -111,7 +111,8 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
   for (auto& v : x) v = nd(rng);
   for (auto& v : y) v = nd(rng);
   const DsiParams p{Dc, 0.05, boundary, Precision::Double};
-  DsiWorkspace ws;
+  ThreadDsiWorkspace tws;  // the thread's: warm for the stages this thread runs next
+  DsiWorkspace& ws = tws.get();
   std::vector<int> path;
   const double cells = static_cast<double>(Fc) * (2.0 * Dc + 1) * b;
   // The calling thread's CPU time, best of several calls: on a loaded machine the wall time of

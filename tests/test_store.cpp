@@ -233,6 +233,36 @@ TEST_CASE("prefault leaves memory as it was, whatever the range", "[memory]") {
   CHECK(std::all_of(fresh.begin(), fresh.end(), [](double x) { return x == 2.0; }));
 }
 
+TEST_CASE("ThreadScratch: one holder at a time, kept for the thread's next holder", "[memory]") {
+  const double* first = nullptr;
+  {
+    gaitflow::ThreadScratch a(1000);
+    first = a.data();
+    for (int i = 0; i < 1000; ++i) a.data()[i] = i;
+    gaitflow::ThreadScratch nested(1000);  // held: a nested holder gets its own
+    CHECK(nested.data() != a.data());
+    nested.data()[999] = -1;
+    CHECK(a.data()[999] == 999);
+  }
+  {
+    gaitflow::ThreadScratch again(500);  // smaller: the same memory
+    CHECK(again.data() == first);
+  }
+  {
+    gaitflow::ThreadScratch big(1 << 20);  // larger: grown, every element writable
+    for (int i = 0; i < (1 << 20); ++i) big.data()[i] = 1.0;
+    CHECK(big.data()[(1 << 20) - 1] == 1.0);
+  }
+  bool other_nested = true;
+  gaitflow::ThreadScratch mine(10);
+  std::thread([&] {  // another thread: its own scratch, not a nested holder of this thread's
+    gaitflow::ThreadScratch t(10);
+    gaitflow::ThreadScratch n(10);
+    other_nested = t.data() == mine.data() || n.data() == mine.data();
+  }).join();
+  CHECK(!other_nested);
+}
+
 TEST_CASE("a non-square RowMatrix keeps its shape and row-major order", "[store][roundtrip]") {
   TempDir tmp;
   const std::string path = tmp / "store.h5";
