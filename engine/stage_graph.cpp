@@ -211,6 +211,13 @@ void StageRunner::close_reader() {
   reader_.reset();
 }
 
+void StageRunner::adopt_reader(std::unique_ptr<Store> store) {
+  if (!store) return;
+  if (store->path() != store_path_) throw std::logic_error("adopt_reader: " + store->path() + " is not " + store_path_);
+  std::lock_guard lock(store_mutex_);
+  reader_ = std::move(store);
+}
+
 StageValue StageRunner::value(std::size_t i) const {
   if (!done_.at(i) || !values_[i]) throw std::logic_error("stage " + plan_.stage(i).key + " has no value");
   return values_[i];

@@ -248,6 +248,10 @@ class StageRunner {
   const Store& reader();
   /// Closes the reader (before another process or writer replaces the store).
   void close_reader();
+  /// Makes `store` (opened read-only on this run's store path, e.g. by the planner) the run's
+  /// reader, so the run does not open the root and its parts again (each open file costs HDF5 a
+  /// metadata cache, ~1.3 ms of fresh memory on the development VM).
+  void adopt_reader(std::unique_ptr<Store> store);
 
  private:
   void run_set(const std::vector<char>& want);

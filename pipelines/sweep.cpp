@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <memory>
 #include <optional>
 #include <set>
 #include <tuple>
@@ -136,10 +137,12 @@ class SweepRun {
   Clock::time_point last_stage_report_{};
   double stage_seconds_ = 0;  // compute seconds of the syncs and models not yet counted in a batch
   std::vector<double> task_costs_;  // distributed runs: each task's estimated cost
+  std::unique_ptr<Store> in_;       // the store as planned: the run's reader (StageRunner::adopt_reader)
 };
 
 void SweepRun::plan() {
-  const Store in = Store::open_read(opt_.store);
+  in_ = std::make_unique<Store>(Store::open_read(opt_.store));
+  const Store& in = *in_;
   const std::size_t n = opt_.grid.points();
   // The points' kernels (F resolved as plan_identify() resolves it), timed ahead while the
   // labels are read and the points planned.
@@ -418,6 +421,7 @@ SweepSummary SweepRun::run() {
     }
   };
   StageRunner runner(plan_, opt_.store, ro);
+  runner.adopt_reader(std::move(in_));  // the files the plan opened, not opened again
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
   // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole

@@ -263,6 +263,30 @@ TEST_CASE("stage runner: a held stage is taken without waiting for another stage
   if (std::thread::hardware_concurrency() >= 2) CHECK(run.get<double>(a) == 1.5);  // read while h was taken
 }
 
+TEST_CASE("stage runner: an adopted reader serves the run's loads, another store's is refused", "[stages]") {
+  test::TempDir tmp;
+  const std::string store = tiny_store(tmp);
+  StagePlan plan;
+  const auto a = plan.add(number_stage("a", {}, 0, nullptr));
+  plan.target(a);
+  auto planned = std::make_unique<Store>(Store::open_read(store));
+  plan.resolve(*planned);
+  REQUIRE(plan.status(a) == StageStatus::Reuse);
+  StageRunOptions ro;
+  ro.threads = 1;
+  StageRunner run(plan, store, ro);
+  const Store* adopted = planned.get();
+  run.adopt_reader(std::move(planned));
+  CHECK(&run.reader() == adopted);  // not opened again
+  run.run();
+  CHECK(run.get<double>(a) == 1.5);
+  const std::string other = tmp / "other.h5";
+  copy_store(store, other);
+  CHECK_THROWS_AS(run.adopt_reader(std::make_unique<Store>(Store::open_read(other))), std::logic_error);
+  run.adopt_reader(nullptr);  // nothing to adopt: the reader stays
+  CHECK(&run.reader() == adopted);
+}
+
 TEST_CASE("identify plans its syncs, space and models once and commits them with the result", "[stages][identify]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
