@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <cstdint>
+#include <cstdlib>
 
 namespace gaitflow {
 
@@ -21,6 +22,13 @@ void prefault(void* p, std::size_t bytes) noexcept {
   (void)p;
   (void)bytes;
 #endif
+}
+
+void warm_heap(std::size_t bytes) noexcept {
+  void* p = std::malloc(bytes);
+  if (p == nullptr) return;
+  prefault(p, bytes);
+  std::free(p);
 }
 
 namespace {

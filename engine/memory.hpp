@@ -21,6 +21,12 @@ void prefault(void* p, std::size_t bytes) noexcept;
 /// Below this a range is not worth the system call (a few pages fault as fast).
 inline constexpr std::size_t kPrefaultMinBytes = 16 * 1024;
 
+/// Maps `bytes` of the calling thread's malloc arena now: a block allocated, prefaulted and freed,
+/// so the thread's next allocations up to that size find their pages mapped (glibc keeps freed
+/// blocks up to M_TRIM_THRESHOLD, pipelines/main.cpp). For a thread about to allocate fresh
+/// memory in many small pieces: a worker's first task (the sweep's kernel timing).
+void warm_heap(std::size_t bytes) noexcept;
+
 /// `count` doubles of this thread's scratch memory for the span of one holder (contents
 /// unspecified), kept for the thread's next holder: a task that needs the same temporary over
 /// and over (a left-out model's synchronised cycles) finds its pages mapped. A holder is

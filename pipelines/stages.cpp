@@ -12,6 +12,7 @@
 #include "engine/distributed.hpp"
 #include "engine/errors.hpp"
 #include "engine/graph.hpp"
+#include "engine/memory.hpp"
 #include "engine/progress.hpp"
 #include "engine/store.hpp"
 #include "nodes/dsi.hpp"
@@ -118,12 +119,12 @@ KernelCost time_kernels(int F, int D, int b, Boundary boundary) {
   // The calling thread's CPU time, best of several calls: on a loaded machine the wall time of
   // one call includes the time the thread waited for a core (the estimate varied 7x between
   // three `sweep --plan` runs at load average 3 when it was timed by the wall clock). At least 5
-  // calls and 0.5 ms per kernel (was 2 ms: the same estimates, 11.5-11.8 s for the 480-point
-  // grid in 3 runs each, but 0.2 instead of 0.1 CPU-s of serial start for its 16 kernel sets).
+  // calls and 0.25 ms per kernel (was 2 ms, then 0.5: the same estimates, 11.5-11.8 s for the
+  // 480-point grid in 3 runs each; 11.5 s at 0.25 ms, 3 runs; a 6-point grid's kernels 4 -> 2.4 ms).
   const auto per_cell = [&](const auto& fn) {
     fn();  // warm-up (the workspace grows once)
     double best = std::numeric_limits<double>::infinity(), spent = 0;
-    for (int n = 0; n < 1000 && (n < 5 || spent < 5e-4); ++n) {
+    for (int n = 0; n < 1000 && (n < 5 || spent < 2.5e-4); ++n) {
       const double t0 = thread_cpu_seconds();
       fn();
       const double t = thread_cpu_seconds() - t0;
@@ -175,6 +176,7 @@ Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs, const s
     // plan can overlap them.
     ahead_ = std::make_unique<oneapi::tbb::task_group>();
     ahead_->run([this, keys] {
+      warm_heap(std::size_t{2} << 20);  // a worker's fresh arena: its timing's buffers without page faults
       for (const auto& [F, D, b, boundary] : keys)
         ahead_costs_.emplace(KernelKey{F, D, b, boundary}, time_kernels(F, D, b, static_cast<Boundary>(boundary)));
     });

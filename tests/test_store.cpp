@@ -231,6 +231,10 @@ TEST_CASE("prefault leaves memory as it was, whatever the range", "[memory]") {
   gaitflow::prefault(fresh.data(), fresh.capacity() * sizeof(double));  // fresh pages, then written
   fresh.assign(300000, 2.0);
   CHECK(std::all_of(fresh.begin(), fresh.end(), [](double x) { return x == 2.0; }));
+  gaitflow::warm_heap(std::size_t{1} << 20);  // then allocations as usual
+  gaitflow::warm_heap(0);
+  std::vector<double> after(100000, 3.0);
+  CHECK(after.back() == 3.0);
 }
 
 TEST_CASE("ThreadScratch: one holder at a time, kept for the thread's next holder", "[memory]") {
