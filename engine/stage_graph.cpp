@@ -89,10 +89,15 @@ std::map<std::string, std::pair<std::size_t, std::size_t>> StagePlan::counts() c
   return c;
 }
 
+double StagePlan::cost(std::size_t i) const {
+  const Stage& s = stages_.at(i);
+  return s.deferred_cost ? s.deferred_cost() : s.cost;
+}
+
 double StagePlan::compute_cost() const {
   double s = 0;
   for (std::size_t i = 0; i < stages_.size(); ++i)
-    if (status_[i] == StageStatus::Compute) s += stages_[i].cost;
+    if (status_[i] == StageStatus::Compute) s += cost(i);
   return s;
 }
 
@@ -142,7 +147,7 @@ std::string StagePlan::text() const {
                        : status_[i] == StageStatus::Reuse ? "reuse  "
                                                           : "before ";
     o << head << s.label << std::string(label_width + 2 - s.label.size(), ' ') << what;
-    o << "  " << (status_[i] == StageStatus::Compute ? "~" + cost_text(s.cost) : std::string("-"));
+    o << "  " << (status_[i] == StageStatus::Compute ? "~" + cost_text(cost(i)) : std::string("-"));
     if (!from.empty()) o << "  " << from;
     if (!s.store_path.empty()) o << "  " << s.store_path;
     if (is_target_[i]) o << "  (target)";
@@ -161,7 +166,7 @@ std::string StagePlan::dot(const std::string& title) const {
     const Stage& s = stages_[i];
     const bool c = status_[i] == StageStatus::Compute, ext = status_[i] == StageStatus::External;
     o << "  s" << i << " [label=\"" << dot_escape(s.label) << "\\n"
-      << (c ? "compute ~" + cost_text(s.cost) : std::string(ext ? "done before" : "reuse")) << "\", fillcolor=\""
+      << (c ? "compute ~" + cost_text(cost(i)) : std::string(ext ? "done before" : "reuse")) << "\", fillcolor=\""
       << (c     ? "lightsteelblue"
           : ext ? "khaki"
                 : "white")

@@ -94,6 +94,10 @@ struct Stage {
   std::function<void(StoreWriter&, const StageValue&)> write;
   /// Estimated seconds of one thread's work to compute it (plans, sweep estimates).
   double cost = 0;
+  /// Set instead of `cost` when the estimate waits for something still being measured (the DSI
+  /// kernels' timing, which a sweep overlaps with its training set's read): StagePlan::cost()
+  /// evaluates it when a cost is asked for.
+  std::function<double()> deferred_cost;
   /// > 0: the run opens a progress stage named progress_name with this many `progress_unit`s.
   std::size_t progress_total = 0;
   std::string progress_name, progress_unit;
@@ -138,6 +142,8 @@ class StagePlan {
   std::map<std::string, std::pair<std::size_t, std::size_t>> counts() const;
   /// Sum of the costs of the stages to compute.
   double compute_cost() const;
+  /// Stage i's estimated cost (its deferred_cost evaluated, if it has one).
+  double cost(std::size_t i) const;
 
   /// The plan as text: one line per needed stage in run order, with its inputs, status and cost.
   std::string text() const;

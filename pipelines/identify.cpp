@@ -355,52 +355,58 @@ std::size_t space_stage(Stages& st, const IdentifyPlan& plan) {
 }
 
 /// Estimated seconds of one thread's work for a protocol run (kernel calls x their timed cost).
-double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip) {
-  if (!st.estimating()) return 0;
+std::function<double()> identify_cost_later(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip) {
+  if (!st.estimating()) return [] { return 0.0; };
   std::map<int, double> n_of;  // cycles per subject
   for (int s : st.labels().subject) n_of[s] += 1;
   const double N = static_cast<double>(st.labels().subject.size());
-  const SyncParams& sp = plan.sync;
-  const KernelCost k = st.kernel_cost(sp);
-  const double F = sp.F, cells = F * (2.0 * sp.D + 1) * sp.b;
-  const double dist = k.dist * cells, path = k.path * cells;
-  // A window scoring: the distances' two products; at alpha != 0 also the cosines' product (about
-  // half of that) and the direction term's log for the few cells that can still win. The window
-  // sums and decisions around the products take about as long again: x2, measured on the paper
-  // set (2026-12-25: the 480-point subseq grid of docs/performance.md used 27.6 CPU-s where the
-  // products alone gave 16 s, a 12-point grid 1.5 for 0.9).
-  const double window = 2.0 * F * F * k.window * (ip.alpha != 0 ? 1.5 : 1.0);
+  const SyncParams sp = plan.sync;
   double Nel = 0, sq = 0;  // eligible cycles; sum of n (n - 1) over the eligible subjects
   for (int s : plan.eligible) {
     Nel += n_of[s];
     sq += n_of[s] * (n_of[s] - 1);
   }
   const double S = static_cast<double>(plan.eligible.size());
-  const bool action = ip.covariance != Covariance::Pca;
-  const double relearn_action = action ? (N - 1) * path : 0;  // per unit
-  double units = 0, cost = 0;
-  switch (ip.protocol) {
-    case Protocol::FullCycle:
-      units = Nel;
-      cost = Nel * S * path + sq * path;
-      break;
-    case Protocol::KFold:
-      units = std::min(static_cast<double>(ip.folds), Nel);
-      cost = Nel * S * path + units * std::min(Nel, (Nel / units) * (Nel / std::max(S, 1.0))) * path;
-      break;
-    case Protocol::Subseq:
-      units = ip.repeats;
-      cost = units * (S * S * window + Nel * path);
-      break;
-    case Protocol::SubseqAll:
-      units = Nel;
-      cost = Nel * S * window + sq * path;
-      break;
-  }
-  cost += units * relearn_action;
-  if (ip.pca_scope == PcaScope::Fold)  // each unit: its own distances and full models
-    cost += units * (sq * dist + Nel * path + (action ? N * (N - 1) * dist + N * path : 0));
-  return cost;
+  return [kernels = st.kernel_cost_later(sp), sp, ip, N, Nel, sq, S] {
+    const KernelCost k = kernels();
+    const double F = sp.F, cells = F * (2.0 * sp.D + 1) * sp.b;
+    const double dist = k.dist * cells, path = k.path * cells;
+    // A window scoring: the distances' two products; at alpha != 0 also the cosines' product
+    // (about half of that) and the direction term's log for the few cells that can still win.
+    // The window sums and decisions around the products take about as long again: x2, measured
+    // on the paper set (2026-12-25: the 480-point subseq grid of docs/performance.md used 27.6
+    // CPU-s where the products alone gave 16 s, a 12-point grid 1.5 for 0.9).
+    const double window = 2.0 * F * F * k.window * (ip.alpha != 0 ? 1.5 : 1.0);
+    const bool action = ip.covariance != Covariance::Pca;
+    const double relearn_action = action ? (N - 1) * path : 0;  // per unit
+    double units = 0, cost = 0;
+    switch (ip.protocol) {
+      case Protocol::FullCycle:
+        units = Nel;
+        cost = Nel * S * path + sq * path;
+        break;
+      case Protocol::KFold:
+        units = std::min(static_cast<double>(ip.folds), Nel);
+        cost = Nel * S * path + units * std::min(Nel, (Nel / units) * (Nel / std::max(S, 1.0))) * path;
+        break;
+      case Protocol::Subseq:
+        units = ip.repeats;
+        cost = units * (S * S * window + Nel * path);
+        break;
+      case Protocol::SubseqAll:
+        units = Nel;
+        cost = Nel * S * window + sq * path;
+        break;
+    }
+    cost += units * relearn_action;
+    if (ip.pca_scope == PcaScope::Fold)  // each unit: its own distances and full models
+      cost += units * (sq * dist + Nel * path + (action ? N * (N - 1) * dist + N * path : 0));
+    return cost;
+  };
+}
+
+double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip) {
+  return identify_cost_later(st, plan, ip)();
 }
 
 std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyOptions& opt, bool write, bool naive) {
@@ -441,7 +447,8 @@ std::size_t identify_stage(Stages& st, const IdentifyPlan& plan, const IdentifyO
   };
   if (write)
     s.write = [keep](StoreWriter& w, const StageValue& v) { write_group(w, value_as<IdentifyResult>(v), keep); };
-  s.cost = identify_cost(st, plan, opt.params);
+  if (st.deferring()) s.deferred_cost = identify_cost_later(st, plan, opt.params);
+  else s.cost = identify_cost(st, plan, opt.params);
   s.progress_total = 1;  // set to the units when the run starts
   s.progress_name = std::string("identify ") + protocol_name(opt.params.protocol);
   s.progress_unit = "units";

@@ -294,6 +294,9 @@ std::vector<std::size_t> identify_shared_stages(Stages& st, const std::vector<Id
 /// Estimated seconds of one thread's work for a protocol run (plans, sweep estimates; 0 when `st`
 /// is not estimating).
 double identify_cost(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip);
+/// identify_cost(), evaluated when called (the kernels' timing may still be running: deferred
+/// stage costs, Stages::deferring()).
+std::function<double()> identify_cost_later(Stages& st, const IdentifyPlan& plan, const IdentifyParams& ip);
 
 /// A protocol run planned against its store: the stage plan (resolved) and its target.
 struct IdentifyJob {

@@ -125,13 +125,19 @@ std::vector<std::size_t> identify_shared_stages(Stages& st, const std::vector<Id
   };
   // The estimate: the dearest point for the distances and models, plus a fifth of each other
   // point's cost for its window sums and decisions.
-  double most = 0, sum = 0;
-  for (std::size_t k = 0; k < plans.size(); ++k) {
-    const double c = identify_cost(st, plans[k], opts[k].params);
-    most = std::max(most, c);
-    sum += c;
-  }
-  g.cost = most + 0.2 * (sum - most);
+  std::vector<std::function<double()>> costs;
+  for (std::size_t k = 0; k < plans.size(); ++k) costs.push_back(identify_cost_later(st, plans[k], opts[k].params));
+  const auto shared_cost = [costs] {
+    double most = 0, sum = 0;
+    for (const auto& cost : costs) {
+      const double c = cost();
+      most = std::max(most, c);
+      sum += c;
+    }
+    return most + 0.2 * (sum - most);
+  };
+  if (st.deferring()) g.deferred_cost = shared_cost;
+  else g.cost = shared_cost();
   g.progress_total = 1;  // set to the units when the run starts
   g.progress_name = std::string("identify ") + protocol_name(o0.params.protocol);
   g.progress_unit = "units";

@@ -164,32 +164,23 @@ namespace {
 constexpr std::size_t kMaxTimedKernels = 16;
 }
 
-Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs, const std::vector<SyncParams>& ahead)
-    : plan_(plan), estimate_(estimate_costs) {
-  if (estimate_ && !ahead.empty()) {
-    std::vector<KernelKey> keys;
-    for (const SyncParams& p : ahead) {
-      const KernelKey k{p.F, p.D, p.b, static_cast<int>(p.boundary)};
-      if (std::find(keys.begin(), keys.end(), k) == keys.end() && keys.size() < kMaxTimedKernels) keys.push_back(k);
-    }
-    // Timed on the CPU clock of the thread that runs them, so the labels' read below and the
-    // plan can overlap them.
-    ahead_ = std::make_unique<oneapi::tbb::task_group>();
-    ahead_->run([this, keys] {
-      warm_heap(std::size_t{2} << 20);  // a worker's fresh arena: its timing's buffers without page faults
-      for (const auto& [F, D, b, boundary] : keys)
-        ahead_costs_.emplace(KernelKey{F, D, b, boundary}, time_kernels(F, D, b, static_cast<Boundary>(boundary)));
-    });
+KernelTimings::KernelTimings(const std::vector<SyncParams>& ahead) {
+  if (ahead.empty()) return;
+  std::vector<KernelKey> keys;
+  for (const SyncParams& p : ahead) {
+    const KernelKey k{p.F, p.D, p.b, static_cast<int>(p.boundary)};
+    if (std::find(keys.begin(), keys.end(), k) == keys.end() && keys.size() < kMaxTimedKernels) keys.push_back(k);
   }
-  try {
-    labels_ = std::make_shared<const CycleLabels>(read_cycle_labels(store));
-  } catch (...) {
-    if (ahead_) ahead_->cancel(), (void)ahead_->wait();
-    throw;
-  }
+  // Timed on the CPU clock of the thread that runs them.
+  ahead_ = std::make_unique<oneapi::tbb::task_group>();
+  ahead_->run([this, keys] {
+    warm_heap(std::size_t{2} << 20);  // a worker's fresh arena: its timing's buffers without page faults
+    for (const auto& [F, D, b, boundary] : keys)
+      ahead_costs_.emplace(KernelKey{F, D, b, boundary}, time_kernels(F, D, b, static_cast<Boundary>(boundary)));
+  });
 }
 
-Stages::~Stages() {
+KernelTimings::~KernelTimings() {
   if (!ahead_) return;
   try {
     (void)ahead_->wait();
@@ -197,14 +188,14 @@ Stages::~Stages() {
   }
 }
 
-KernelCost Stages::kernel_cost(const SyncParams& p) {
-  if (!estimate_) return {};
+KernelCost KernelTimings::get(const SyncParams& p) {
+  std::lock_guard lock(mutex_);
   if (ahead_) {
     (void)ahead_->wait();  // rethrows what the timing threw
     ahead_.reset();
     kernels_.merge(ahead_costs_);
   }
-  const auto key = std::make_tuple(p.F, p.D, p.b, static_cast<int>(p.boundary));
+  const KernelKey key{p.F, p.D, p.b, static_cast<int>(p.boundary)};
   if (auto it = kernels_.find(key); it != kernels_.end()) return it->second;
   if (kernels_.size() < kMaxTimedKernels) return kernels_.emplace(key, time_kernels(p.F, p.D, p.b, p.boundary)).first->second;
   KernelCost mean;  // beyond 16 distinct kernels, the mean of those timed
@@ -214,6 +205,24 @@ KernelCost Stages::kernel_cost(const SyncParams& p) {
     mean.window += c.window / static_cast<double>(kernels_.size());
   }
   return mean;
+}
+
+Stages::Stages(StagePlan& plan, const Store& store, bool estimate_costs, const std::vector<SyncParams>& ahead)
+    : plan_(plan),
+      estimate_(estimate_costs),
+      deferring_(estimate_costs && !ahead.empty()),
+      kernels_(std::make_shared<KernelTimings>(estimate_costs ? ahead : std::vector<SyncParams>{})) {
+  labels_ = std::make_shared<const CycleLabels>(read_cycle_labels(store));  // while the kernels are timed
+}
+
+KernelCost Stages::kernel_cost(const SyncParams& p) {
+  if (!estimate_) return {};
+  return kernels_->get(p);
+}
+
+std::function<KernelCost()> Stages::kernel_cost_later(const SyncParams& p) {
+  if (!estimate_) return [] { return KernelCost{}; };
+  return [k = kernels_, p] { return k->get(p); };
 }
 
 std::size_t Stages::ingest(const std::string& label) {
@@ -374,9 +383,12 @@ std::size_t Stages::sync(const SyncParams& p, bool distributed, const SyncMedian
     const SyncResult& r = value_as<SyncResult>(v);
     write_sync_group(w, r.key, r.params, r.sets);
   };
-  const KernelCost k = kernel_cost(p);
   const double cells = static_cast<double>(p.F) * (2.0 * p.D + 1) * p.b;
-  s.cost = (static_cast<double>(pairs) * k.dist + static_cast<double>(n) * k.path) * cells;
+  const auto cost = [pairs, n, cells](const KernelCost& k) {
+    return (static_cast<double>(pairs) * k.dist + static_cast<double>(n) * k.path) * cells;
+  };
+  if (deferring_) s.deferred_cost = [k = kernel_cost_later(p), cost] { return cost(k()); };
+  else s.cost = cost(kernel_cost(p));
   s.progress_total = pairs;
   s.progress_name = std::string("all-pairs DSI, scope ") + scope_name(p.scope);
   s.progress_unit = "pairs";

@@ -22,10 +22,13 @@
 #include <oneapi/tbb/task_group.h>
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "engine/stage_graph.hpp"
@@ -87,18 +90,39 @@ Stage keyed_stage(const std::string& family, const std::string& key, const std::
 /// Adds the stages of gaitflow's method to a plan. Stages shared by several targets (one PCA,
 /// one resampling per (b, F), one sync per key) are planned once. Reads the store's cycle labels
 /// (for costs and set sizes) when made; the stages themselves read and write only when run.
+/// The DSI kernels' timings of a plan's estimates, shared by the stages' deferred costs (they
+/// outlive the Stages that made them). Thread-safe.
+class KernelTimings {
+ public:
+  /// Starts timing `ahead`'s kernels (at most 16 distinct) as a task of the calling thread's
+  /// arena: an idle worker runs it; without workers, the first get() does.
+  explicit KernelTimings(const std::vector<SyncParams>& ahead = {});
+  ~KernelTimings();
+  KernelTimings(const KernelTimings&) = delete;
+  KernelTimings& operator=(const KernelTimings&) = delete;
+  /// p's kernels' costs: waits for the timing ahead (rethrowing what it threw), times p's
+  /// kernels if they were not among them (beyond 16 distinct: the mean of those timed).
+  KernelCost get(const SyncParams& p);
+
+ private:
+  using KernelKey = std::tuple<int, int, int, int>;  // F, D, b, boundary
+  std::mutex mutex_;
+  std::map<KernelKey, KernelCost> kernels_;
+  std::unique_ptr<oneapi::tbb::task_group> ahead_;
+  std::map<KernelKey, KernelCost> ahead_costs_;
+};
+
 class Stages {
  public:
   /// `ahead` (with estimate_costs): the sync parameters (F resolved) whose kernels the plan
-  /// will ask for; they are timed on a thread of their own while the labels are read and the
-  /// plan is made (a sweep's serial start), kernel_cost() waits for them.
+  /// will ask for. They are timed on a worker while the labels are read and the plan is made,
+  /// and the stages' costs are deferred (Stage::deferred_cost: evaluated when the estimate is
+  /// asked for, so a sweep's training set is read while the timing ends).
   Stages(StagePlan& plan, const Store& store, bool estimate_costs = false, const std::vector<SyncParams>& ahead = {});
-  ~Stages();
-  Stages(const Stages&) = delete;
-  Stages& operator=(const Stages&) = delete;
 
   StagePlan& plan() { return plan_; }
   const CycleLabels& labels() const { return *labels_; }
+  std::shared_ptr<const CycleLabels> shared_labels() const { return labels_; }
 
   /// Adds the ingest that made the store as an external stage (done before the run; `paper`):
   /// labels and training then show it as their input.
@@ -118,7 +142,11 @@ class Stages {
 
   /// Kernel costs for `p` (timed once; zero unless estimate_costs).
   KernelCost kernel_cost(const SyncParams& p);
+  /// kernel_cost(p), asked for later (by a deferred cost); zero unless estimate_costs.
+  std::function<KernelCost()> kernel_cost_later(const SyncParams& p);
   bool estimating() const { return estimate_; }
+  /// Whether the stages' costs are deferred (Stage::deferred_cost) instead of set now.
+  bool deferring() const { return deferring_; }
 
  private:
   /// A stage of what ingest wrote (always stored): read by `load`, or `held` in memory already.
@@ -126,14 +154,9 @@ class Stages {
                        std::function<StageValue(const Store&)> load, std::function<StageValue()> held = {});
   StagePlan& plan_;
   std::shared_ptr<const CycleLabels> labels_;
-  bool estimate_ = false;
+  bool estimate_ = false, deferring_ = false;
   std::optional<std::size_t> ingest_;
-  using KernelKey = std::tuple<int, int, int, int>;  // F, D, b, boundary
-  std::map<KernelKey, KernelCost> kernels_;
-  // The kernels timed ahead: a task of the calling thread's arena (a worker that is idle during
-  // a command's serial start runs it; without workers, the wait runs it).
-  std::unique_ptr<oneapi::tbb::task_group> ahead_;
-  std::map<KernelKey, KernelCost> ahead_costs_;
+  std::shared_ptr<KernelTimings> kernels_;
 };
 
 /// A command's runner options: its threads and producer, and the caller's hooks (cancel flag,

@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <set>
@@ -114,7 +115,9 @@ class SweepRun {
   const StagePlan& stage_plan() const { return plan_; }
   /// The tasks of a distributed run (sweep_tasks), largest estimated cost first.
   std::vector<std::vector<std::size_t>> tasks(std::vector<double>* costs) const;
-  SweepSummary run();
+  /// `before_compute` (if set): called once the training set is read, before any stage is
+  /// computed (the estimate and its --yes check: its kernels' timing overlaps that read).
+  SweepSummary run(const std::function<void()>& before_compute = {});
 
  private:
   void finish_point(std::size_t g, bool computed);
@@ -282,7 +285,7 @@ std::vector<std::vector<std::size_t>> SweepRun::tasks(std::vector<double>* costs
       if (!seen.insert(i).second) continue;
       if (plan_.status(i) == StageStatus::Reuse) cost[t] += plan_.is_target(i) ? 1e-3 : 0.0;
       if (plan_.status(i) != StageStatus::Compute) continue;
-      cost[t] += plan_.stage(i).cost;
+      cost[t] += plan_.cost(i);
       for (std::size_t j : plan_.stage(i).inputs) todo.push_back(j);
     }
   }
@@ -361,7 +364,7 @@ void SweepRun::report_stage(const std::string& what) {
   opt_.progress(ev);
 }
 
-SweepSummary SweepRun::run() {
+SweepSummary SweepRun::run(const std::function<void()>& before_compute) {
   sum_.key = sweep_key(opt_);
   const std::size_t n = sum_.rows.size();
   // The work: the whole plan order, or (distributed) the tasks rank 0 made from its estimate,
@@ -422,6 +425,12 @@ SweepSummary SweepRun::run() {
   };
   StageRunner runner(plan_, opt_.store, ro);
   runner.adopt_reader(std::move(in_));  // the files the plan opened, not opened again
+  if (before_compute) {
+    // The training set first, alone (a read: nothing is computed), while the kernels' timing
+    // ends on a worker; then the estimate.
+    if (const auto t = plan_.find("training"); t && plan_.status(*t) == StageStatus::Reuse) runner.run({*t});
+    before_compute();
+  }
   std::vector<std::size_t> pending;  // computed points not yet committed
   double pending_seconds = 0, last_commit_seconds = commit_seconds_estimate(opt_.store);
   // A commit writes the batch's groups and a new root (a version-1 store: a copy of the whole
@@ -666,12 +675,17 @@ SweepSummary run_sweep(const SweepOptions& opt) {
   const bool root_of_many = opt.draw && dist::is_root();
   SweepRun run(opt, (opt.check_size && !opt.draw) || root_of_many);
   run.plan();  // everything validated before any work
-  if (opt.check_size && (!opt.draw || root_of_many)) {  // once, on rank 0 (a refusal ends every rank)
+  const auto check = [&] {
     const SweepEstimate e = run.estimate(opt.draw ? dist::size() : 1);
     progress::note(describe_estimate(e));
     check_sweep_size(e, opt.yes);
+  };
+  if (!opt.check_size || (opt.draw && !root_of_many)) return run.run();
+  if (opt.draw) {  // once, on rank 0, before the tasks are dealt (a refusal ends every rank)
+    check();
+    return run.run();
   }
-  return run.run();
+  return run.run(check);  // after the training set's read, before any computing
 }
 
 std::vector<std::vector<std::size_t>> sweep_tasks(const SweepOptions& opt, std::vector<double>* costs) {

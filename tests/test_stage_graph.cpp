@@ -287,6 +287,32 @@ TEST_CASE("stage runner: an adopted reader serves the run's loads, another store
   CHECK(&run.reader() == adopted);
 }
 
+TEST_CASE("stage plan: a deferred cost is evaluated when a cost is asked for", "[stages]") {
+  test::TempDir tmp;
+  const std::string store = tiny_store(tmp);
+  StagePlan plan;
+  std::atomic<int> asked{0};
+  Stage d = number_stage("b", {}, 1, nullptr);  // not stored: computed
+  d.cost = 0;
+  d.deferred_cost = [&asked] {
+    ++asked;
+    return 2.5;
+  };
+  const auto i = plan.add(std::move(d));
+  const auto j = plan.add(number_stage("c", {i}, 1, nullptr));  // cost 1.0, set now
+  plan.target(j);
+  {
+    const Store st = Store::open_read(store);
+    plan.resolve(st);
+  }
+  CHECK(asked == 0);  // planning and resolving never ask
+  CHECK(plan.cost(i) == 2.5);
+  CHECK(plan.cost(j) == 1.0);
+  CHECK(plan.compute_cost() == 3.5);
+  CHECK(plan.text().find("~") != std::string::npos);
+  CHECK(asked >= 2);
+}
+
 TEST_CASE("identify plans its syncs, space and models once and commits them with the result", "[stages][identify]") {
   test::TempDir tmp;
   const std::string store = tmp / "s.h5";
