@@ -31,46 +31,16 @@ void warm_heap(std::size_t bytes) noexcept {
   std::free(p);
 }
 
-namespace {
-thread_local std::vector<double> t_scratch;
-thread_local bool t_scratch_held = false;
-constexpr std::size_t kKeepBytes = std::size_t{32} << 20;
-
-void grow(std::vector<double>& v, std::size_t count) {
+void grow_prefaulted(std::vector<double>& v, std::size_t count) {
   if (v.size() >= count) return;
   std::vector<double>().swap(v);
   v.reserve(count);
   prefault(v.data(), count * sizeof(double));
   v.resize(count);
 }
-}  // namespace
-
-ThreadScratch::ThreadScratch(std::size_t count) {
-  if (!t_scratch_held) {
-    t_scratch_held = true;
-    buf_ = &t_scratch;
-  } else {
-    buf_ = new std::vector<double>;
-    owns_ = true;
-  }
-  try {
-    grow(*buf_, count);
-  } catch (...) {  // no memory: the holder never existed
-    if (owns_) delete buf_;
-    else t_scratch_held = false;
-    throw;
-  }
-}
 
 ThreadScratch::~ThreadScratch() {
-  if (owns_) {
-    delete buf_;
-    owns_ = false;
-  } else if (buf_ != nullptr) {
-    if (buf_->capacity() * sizeof(double) > kKeepBytes) std::vector<double>().swap(*buf_);
-    t_scratch_held = false;
-  }
-  buf_ = nullptr;
+  if (held_.kept() && held_.get().capacity() * sizeof(double) > kThreadKeepBytes) std::vector<double>().swap(held_.get());
 }
 
 }  // namespace gaitflow

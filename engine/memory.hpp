@@ -8,6 +8,7 @@
 // faults, the serial ones (its start: the postures read into fresh matrices; its end: the tests
 // of every point moved into one vector each) a fifth of its serial time.
 #include <cstddef>
+#include <memory>
 #include <vector>
 
 namespace gaitflow {
@@ -27,22 +28,61 @@ inline constexpr std::size_t kPrefaultMinBytes = 16 * 1024;
 /// memory in many small pieces: a worker's first task (the sweep's kernel timing).
 void warm_heap(std::size_t bytes) noexcept;
 
-/// `count` doubles of this thread's scratch memory for the span of one holder (contents
-/// unspecified), kept for the thread's next holder: a task that needs the same temporary over
-/// and over (a left-out model's synchronised cycles) finds its pages mapped. A holder is
-/// exclusive: a nested one on the same thread (another task run while this one waits) gets
-/// memory of its own. Above 32 MiB the memory is released when its holder ends.
-class ThreadScratch {
+/// Grows `v` to at least `count` elements, its new memory mapped in one call (prefault); the
+/// contents after a growth are zeros, not the old ones.
+void grow_prefaulted(std::vector<double>& v, std::size_t count);
+
+/// This thread's T for the span of one holder, kept for the thread's next holder: a task that
+/// needs the same temporary over and over finds its memory mapped. A holder is exclusive: a
+/// nested one on the same thread (another task run while this one waits) gets a T of its own.
+template <class T>
+class ThreadHeld {
  public:
-  explicit ThreadScratch(std::size_t count);
-  ~ThreadScratch();
-  ThreadScratch(const ThreadScratch&) = delete;
-  ThreadScratch& operator=(const ThreadScratch&) = delete;
-  double* data() { return buf_->data(); }
+  ThreadHeld() {
+    Slot& s = slot();
+    if (s.held) {
+      own_ = std::make_unique<T>();
+      value_ = own_.get();
+    } else {
+      s.held = true;
+      value_ = &s.value;
+    }
+  }
+  ~ThreadHeld() {
+    if (!own_) slot().held = false;
+  }
+  ThreadHeld(const ThreadHeld&) = delete;
+  ThreadHeld& operator=(const ThreadHeld&) = delete;
+  T& get() { return *value_; }
+  /// Whether get() is the thread's kept T (not a nested holder's own).
+  bool kept() const { return !own_; }
 
  private:
-  std::vector<double>* buf_ = nullptr;
-  bool owns_ = false;
+  struct Slot {
+    T value{};
+    bool held = false;
+  };
+  static Slot& slot() {
+    thread_local Slot s;
+    return s;
+  }
+  T* value_ = nullptr;
+  std::unique_ptr<T> own_;
+};
+
+/// Above this a kept ThreadHeld value's memory is released when its holder ends.
+inline constexpr std::size_t kThreadKeepBytes = std::size_t{32} << 20;
+
+/// `count` doubles of this thread's scratch memory for the span of one holder (contents
+/// unspecified; a ThreadHeld vector): a left-out model's synchronised cycles.
+class ThreadScratch {
+ public:
+  explicit ThreadScratch(std::size_t count) { grow_prefaulted(held_.get(), count); }
+  ~ThreadScratch();
+  double* data() { return held_.get().data(); }
+
+ private:
+  ThreadHeld<std::vector<double>> held_;
 };
 
 }  // namespace gaitflow

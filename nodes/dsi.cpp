@@ -376,31 +376,13 @@ double dsi_path(const double* xn, const double* xm, int F, int b, const DsiParam
   return dsi_path(xn, xm, F, b, params, disparity, ws.get());
 }
 
-namespace {
-thread_local DsiWorkspace t_workspace;
-thread_local bool t_workspace_held = false;
-}  // namespace
-
-ThreadDsiWorkspace::ThreadDsiWorkspace() {
-  if (!t_workspace_held) {
-    t_workspace_held = true;
-    ws_ = &t_workspace;
-  } else {
-    ws_ = new DsiWorkspace;
-    owns_ = true;
-  }
-}
-
 ThreadDsiWorkspace::~ThreadDsiWorkspace() {
-  if (owns_) {
-    delete ws_;
-    return;
-  }
-  const std::size_t bytes = sizeof(double) * (ws_->xmt_.capacity() + ws_->rows_.capacity() + ws_->acc_.capacity() +
-                                               ws_->full_.capacity() + ws_->pair_.band.capacity() + ws_->pair_.tile.capacity());
-  if (bytes > (std::size_t{32} << 20)) *ws_ = DsiWorkspace{};
-  ws_->generic_kernel = false;
-  t_workspace_held = false;
+  if (!held_.kept()) return;
+  DsiWorkspace& ws = held_.get();
+  const std::size_t bytes = sizeof(double) * (ws.xmt_.capacity() + ws.rows_.capacity() + ws.acc_.capacity() +
+                                              ws.full_.capacity() + ws.pair_.band.capacity() + ws.pair_.tile.capacity());
+  if (bytes > kThreadKeepBytes) ws = DsiWorkspace{};
+  ws.generic_kernel = false;
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -28,6 +28,7 @@
 #include <vector>
 
 #include "engine/enum_names.hpp"
+#include "engine/memory.hpp"
 
 namespace gaitflow {
 
@@ -128,15 +129,11 @@ class DsiWorkspace {
 /// workspace of its own. Above 32 MiB the workspace is released when its holder ends.
 class ThreadDsiWorkspace {
  public:
-  ThreadDsiWorkspace();
   ~ThreadDsiWorkspace();
-  ThreadDsiWorkspace(const ThreadDsiWorkspace&) = delete;
-  ThreadDsiWorkspace& operator=(const ThreadDsiWorkspace&) = delete;
-  DsiWorkspace& get() { return *ws_; }
+  DsiWorkspace& get() { return held_.get(); }
 
  private:
-  DsiWorkspace* ws_ = nullptr;
-  bool owns_ = false;
+  ThreadHeld<DsiWorkspace> held_;
 };
 
 /// D_{n,m}: cost only, a few rolling DP rows (O(F + D) scratch), no path. Fast kernel

@@ -87,13 +87,7 @@ TrainingSet read_training_set(const Store& store, std::int64_t slice_rows, const
     std::size_t i1 = i0 + 1;
     while (i1 < N && offsets[i1 + 1] - offsets[i0] <= slice_rows) ++i1;
     const Eigen::Index rows = offsets[i1] - offsets[i0];
-    if (const std::size_t need = static_cast<std::size_t>(rows) * kPostureDim; need > buffer.size()) {
-      buffer.clear();
-      buffer.shrink_to_fit();
-      buffer.reserve(need);
-      prefault(buffer.data(), need * sizeof(double));
-      buffer.resize(need);
-    }
+    grow_prefaulted(buffer, static_cast<std::size_t>(rows) * kPostureDim);
     store.read_matrix_rows("/postures/data", static_cast<hsize_t>(offsets[i0]), static_cast<hsize_t>(rows),
                            static_cast<hsize_t>(kPostureDim), buffer.data());
     const Eigen::Map<const RowMatrix> data(buffer.data(), rows, kPostureDim);
